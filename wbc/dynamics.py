@@ -1,0 +1,156 @@
+"""Contact-consistent dynamics (the paper's equations (4)-(18)), in this project's sign.
+
+With f the environment's wrench on the robot (f = -f_paper) and Γ = Sᵀτ:
+
+    A q̈ + b + g = Γ + Jcᵀ f,        Jc q̈ + J̇c v = 0
+    Λc = (Jc A⁻¹ Jcᵀ)⁻¹               (5)     J̄cᵀ = Λc Jc A⁻¹        (8)
+    μc = Λc (Jc A⁻¹ b - J̇c v)        (6)     pc = Λc Jc A⁻¹ g       (7)
+    f  = -J̄cᵀ Γ + μc + pc             (9)
+    Pc = Jcᵀ J̄cᵀ,  hc = -Jcᵀ(μc+pc)  (11), (12)
+    A q̈ + b + g + hc = (I - Pc) Γ      (10)
+
+and for a task x with Jacobian J and drift J̇v:
+
+    Λ = [J A⁻¹ (I - Pc) Jᵀ]⁻¹          (15)   J̄ᵀ = Λ J A⁻¹ (I - Pc)   (16)
+    μ = J̄ᵀ b - Λ J̇ v + Λ J A⁻¹ Jcᵀ Λc J̇c v   (17)   p = J̄ᵀ g        (18)
+
+Everything is computed from a Cholesky factorisation of A and of Λc⁻¹; no explicit
+inverse of A is formed. ``Phi = A⁻¹ (I - Pc)`` is symmetric positive semi-definite: the
+constrained inverse inertia.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve, LinAlgError
+
+from .contacts import Contact, split, stack_terms
+from .errors import ConfigError
+
+
+def _chol(M: np.ndarray):
+    return cho_factor(M, lower=True, check_finite=False)
+
+
+def _spd_inverse_solve(M: np.ndarray, B: np.ndarray, rcond: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
+    """(M⁻¹ B, M⁻¹) for a symmetric positive (semi-)definite M, by Cholesky or, when M is
+    singular (redundant constraints), by an eigen-decomposition pseudo-inverse."""
+    try:
+        c = _chol(M)
+        Minv = cho_solve(c, np.eye(M.shape[0]), check_finite=False)
+    except LinAlgError:
+        w, V = np.linalg.eigh(M)
+        keep = w > rcond * max(w.max(), 1e-300)
+        Minv = (V[:, keep] / w[keep]) @ V[:, keep].T
+    return Minv @ B, Minv
+
+
+@dataclass
+class ContactDynamics:
+    """The contact space terms (5)-(12) at one state. Shapes: m stacked constraint rows."""
+
+    contacts: list
+    Jc: np.ndarray  # (m, nv)
+    dJc: np.ndarray  # (m,) J̇c v (minus any stabilisation acceleration)
+    A_chol: tuple  # Cholesky factor of A
+    AinvJcT: np.ndarray  # (nv, m) A⁻¹ Jcᵀ
+    Lambda_c: np.ndarray  # (m, m) (5)
+    JcbarT: np.ndarray  # (m, nv) J̄cᵀ = Λc Jc A⁻¹ (8)
+    mu_c: np.ndarray  # (m,) (6)
+    p_c: np.ndarray  # (m,) (7)
+    Pc: np.ndarray  # (nv, nv) (11)
+    h_c: np.ndarray  # (nv,) (12)
+    Phi: np.ndarray  # (nv, nv) A⁻¹ (I - Pc), symmetric
+    qdd_0: np.ndarray  # (nv,) q̈ at Γ = 0: -Phi (b + g) - A⁻¹ Jcᵀ Λc J̇c v
+
+    @property
+    def m(self) -> int:
+        return self.Jc.shape[0]
+
+    def wrenches(self, Gamma: np.ndarray) -> np.ndarray:
+        """Stacked contact wrenches (9) for generalised force Γ (nv,)."""
+        return -self.JcbarT @ Gamma + self.mu_c + self.p_c
+
+    def qdd(self, Gamma: np.ndarray) -> np.ndarray:
+        """q̈ from (10) for generalised force Γ (nv,)."""
+        return self.Phi @ Gamma + self.qdd_0
+
+
+def contact_dynamics(robot, contacts: list[Contact]) -> ContactDynamics:
+    """Λc, J̄c, μc, pc, Pc, hc (5)-(12) at the robot's current state (after ``robot.update``)."""
+    A, b, g = robot.A, robot.b, robot.g
+    nv = robot.nv
+    Ac = _chol(A)
+    Ainv_bg = cho_solve(Ac, np.column_stack([b, g]), check_finite=False)
+    Jc, dJc = stack_terms(robot, contacts)
+    m = Jc.shape[0]
+    if m == 0:
+        Ainv = cho_solve(Ac, np.eye(nv), check_finite=False)
+        z = np.zeros(0)
+        return ContactDynamics(
+            list(contacts), Jc, dJc, Ac, np.zeros((nv, 0)), np.zeros((0, 0)), np.zeros((0, nv)),
+            z, z, np.zeros((nv, nv)), np.zeros(nv), Ainv, -(Ainv_bg[:, 0] + Ainv_bg[:, 1]),
+        )
+    AinvJcT = cho_solve(Ac, Jc.T, check_finite=False)  # (nv, m)
+    Lc_inv = Jc @ AinvJcT
+    Lc_inv = 0.5 * (Lc_inv + Lc_inv.T)
+    JcbarT, Lambda_c = _spd_inverse_solve(Lc_inv, AinvJcT.T)  # Λc Jc A⁻¹ = J̄cᵀ
+    mu_c = JcbarT @ b - Lambda_c @ dJc
+    p_c = JcbarT @ g
+    Pc = Jc.T @ JcbarT
+    h_c = -Jc.T @ (mu_c + p_c)
+    Ainv = cho_solve(Ac, np.eye(nv), check_finite=False)
+    Phi = Ainv - AinvJcT @ JcbarT
+    Phi = 0.5 * (Phi + Phi.T)
+    qdd_0 = -Phi @ (b + g) - AinvJcT @ (Lambda_c @ dJc)
+    return ContactDynamics(list(contacts), Jc, dJc, Ac, AinvJcT, Lambda_c, JcbarT, mu_c, p_c, Pc, h_c, Phi, qdd_0)
+
+
+@dataclass
+class TaskDynamics:
+    """Operational-space terms (15)-(18) of a task with Jacobian J."""
+
+    Lambda: np.ndarray  # (nx, nx)
+    JbarT: np.ndarray  # (nx, nv)
+    mu: np.ndarray  # (nx,)
+    p: np.ndarray  # (nx,)
+
+
+def task_dynamics(
+    cd: ContactDynamics, robot, J: np.ndarray, dJ: np.ndarray, rcond: float = 1e-8
+) -> TaskDynamics:
+    """Λ, J̄ᵀ, μ, p (15)-(18) of a task (J (nx, nv), J̇v (nx,)) under the contacts ``cd``.
+
+    Λ is the pseudo-inverse of J Φ Jᵀ where the task is singular under the contacts.
+    """
+    J = np.atleast_2d(J)
+    if J.shape[1] != robot.nv:
+        raise ConfigError(f"task Jacobian must have {robot.nv} columns, got {J.shape}")
+    JPhi = J @ cd.Phi  # J A⁻¹ (I - Pc)
+    Linv = JPhi @ J.T
+    Linv = 0.5 * (Linv + Linv.T)
+    JbarT, Lam = _spd_inverse_solve(Linv, JPhi, rcond)
+    mu = JbarT @ robot.b - Lam @ dJ
+    if cd.m:
+        mu = mu + Lam @ (J @ (cd.AinvJcT @ (cd.Lambda_c @ cd.dJc)))
+    p = JbarT @ robot.g
+    return TaskDynamics(Lam, JbarT, mu, p)
+
+
+def constrained_dynamics(robot, contacts: list[Contact], q, v, tau) -> tuple[np.ndarray, list[np.ndarray]]:
+    """q̈ from (10) and each contact's wrench from (9) for actuated torques ``tau`` (na,).
+
+    Updates ``robot`` at (q, v). Wrenches are the environment's on the robot, in each
+    contact frame's axes, one array per contact.
+    """
+    robot.update(q, v)
+    tau = np.asarray(tau, dtype=float)
+    if tau.shape != (robot.na,):
+        raise ConfigError(f"tau must have shape ({robot.na},), got {tau.shape}")
+    if not np.all(np.isfinite(tau)):
+        raise ConfigError("tau is not finite")
+    cd = contact_dynamics(robot, contacts)
+    Gamma = robot.S.T @ tau
+    return cd.qdd(Gamma), split(contacts, cd.wrenches(Gamma))

@@ -1,0 +1,58 @@
+"""The exception tree of wbc: every error the toolbox raises derives from :class:`WbcError`."""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+
+class WbcError(Exception):
+    """Base class of every error raised by wbc."""
+
+
+class ConfigError(WbcError, ValueError):
+    """A bad argument: wrong shape, non-finite value, out-of-range parameter."""
+
+
+class UnknownNameError(WbcError, KeyError):
+    """A name (robot, frame, controller, solver, behaviour) that is not known.
+
+    The message lists the valid choices, closest matches first.
+    """
+
+    def __init__(self, kind: str, name: str, choices: Iterable[str], hint: str = "") -> None:
+        self.kind = kind
+        self.name = name
+        self.choices = sorted(choices)
+        close = difflib.get_close_matches(name, self.choices, n=5, cutoff=0.4)
+        msg = f"unknown {kind} {name!r}"
+        if close:
+            msg += f"; did you mean {', '.join(map(repr, close))}?"
+        shown = self.choices if len(self.choices) <= 30 else self.choices[:30] + ["..."]
+        msg += f" Valid {kind}s: {', '.join(shown)}."
+        if hint:
+            msg += " " + hint
+        super().__init__(msg)
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0])
+
+
+class ModelError(WbcError):
+    """A robot model that cannot be loaded or lacks what a profile needs."""
+
+
+class SolverNotFound(UnknownNameError):
+    """A QP back-end that is unknown or not installed; says how to install it."""
+
+
+class ControllerError(WbcError):
+    """Raised outside the control loop only (inside it, failures are a Command status)."""
+
+
+class SimulationError(WbcError):
+    """The MuJoCo scene cannot be built or stepped."""
+
+
+class FallDetected(WbcError):
+    """The robot fell (raised only where a caller asks for it; the runner records it as data)."""

@@ -1,0 +1,318 @@
+"""RobotModel: the controller's belief of the robot, built on pinocchio.
+
+The floating base is pinocchio's free-flyer joint: the paper's six virtual joints
+(section II). ``q = [p_base (3), quat_base (x, y, z, w), joints]`` and
+``v = [v_base (3), w_base (3) in the base's LOCAL frame, joint rates]``.
+
+One call to :meth:`RobotModel.update` per control step computes, once, every term a
+controller needs: A, b, g, frame placements, joint Jacobians (frame Jacobians and
+drifts are read from them on demand and cached for the step), CoM, its Jacobian and
+its drift.
+"""
+
+from __future__ import annotations
+
+import os
+import xml.etree.ElementTree as ET
+from dataclasses import replace
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import ConfigError, ModelError, UnknownNameError
+from .robots import PROFILES, RobotProfile, profile_for
+
+LOCAL = pin.ReferenceFrame.LOCAL
+WORLD = pin.ReferenceFrame.WORLD
+LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def available_robots() -> list[str]:
+    """Names of every robot of example-robot-data."""
+    from example_robot_data.robots_loader import ROBOTS
+
+    return sorted(ROBOTS)
+
+
+class RobotModel:
+    """A pinocchio model with its data, profile, actuated selection and limits.
+
+    Attributes (valid after :meth:`update`):
+        A: (nv, nv) joint-space inertia matrix, symmetric (armature included).
+        b: (nv,) Coriolis and centrifugal terms b(q, v).
+        g: (nv,) gravity terms g(q).
+        nle: (nv,) b + g.
+        com: (3,) centre of mass in the world [m]; Jcom (3, nv); com_drift (3,) = J̇com v.
+    Constant attributes:
+        S: (na, nv) actuated selection (19)-(20); tau_max (na,) [N·m];
+        q_min, q_max (na,) joint position limits [rad]; v_max (na,) [rad/s].
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        profile: RobotProfile | None = None,
+        *,
+        urdf_path: str | None = None,
+        srdf_path: str | None = None,
+        package_dirs: list[str] | None = None,
+        q_nominal: np.ndarray | None = None,
+    ) -> None:
+        self.model = model
+        self.urdf_path = urdf_path
+        self.srdf_path = srdf_path
+        self.package_dirs = package_dirs or []
+        self.name = profile.name if profile else model.name
+        if profile is not None:
+            for fr in profile.extra_frames:
+                self._add_frame(fr.name, fr.parent, fr.xyz, fr.rpy)
+        self.data = model.createData()
+        self.nq, self.nv = model.nq, model.nv
+        self.floating = model.joints[1].shortname() == "JointModelFreeFlyer" if model.njoints > 1 else False
+        self.n_base = 6 if self.floating else 0
+        self.na = self.nv - self.n_base
+        self.S = np.zeros((self.na, self.nv))
+        self.S[:, self.n_base :] = np.eye(self.na)
+        self.joint_names: list[str] = [
+            model.names[j] for j in range(2 if self.floating else 1, model.njoints)
+        ]
+        iq = model.nq - self.na
+        self.tau_max = np.array(model.effortLimit[self.n_base :], dtype=float)
+        self.q_min = np.array(model.lowerPositionLimit[iq:], dtype=float)
+        self.q_max = np.array(model.upperPositionLimit[iq:], dtype=float)
+        self.v_max = np.array(model.velocityLimit[self.n_base :], dtype=float)
+        self.mass = float(pin.computeTotalMass(model))
+        self.profile = profile
+        if profile is not None:
+            for f in (*profile.feet.values(), *profile.hands.values(), profile.torso):
+                self.frame_id(f)  # fail early on a profile that does not fit the model
+        self.q_nominal = self._nominal(q_nominal)
+        # per-step state
+        self._zero_v = np.zeros(self.nv)
+        self.q = self.q_nominal.copy()
+        self.v = np.zeros(self.nv)
+        self._jac_cache: dict[tuple[int, int], np.ndarray] = {}
+        self._drift_cache: dict[tuple[int, int], np.ndarray] = {}
+        self.update(self.q, self.v)
+
+    # ------------------------------------------------------------------ construction
+    def _add_frame(self, name: str, parent: str, xyz, rpy) -> None:
+        pid = self.frame_id(parent)
+        pf = self.model.frames[pid]
+        placement = pf.placement * pin.SE3(pin.rpy.rpyToMatrix(*rpy), np.asarray(xyz, float))
+        self.model.addFrame(pin.Frame(name, pf.parentJoint, pid, placement, pin.FrameType.OP_FRAME))
+
+    def _nominal(self, q_nominal: np.ndarray | None) -> np.ndarray:
+        if q_nominal is not None:
+            q = self.check_q(q_nominal)
+            return q.copy()
+        q = pin.neutral(self.model)
+        prof = self.profile
+        if prof is not None and prof.srdf_posture and self.srdf_path:
+            pin.loadReferenceConfigurations(self.model, self.srdf_path, False)
+            if self.model.referenceConfigurations.__contains__(prof.srdf_posture):
+                q = np.array(self.model.referenceConfigurations[prof.srdf_posture])
+        if prof is not None:
+            for jname, angle in prof.nominal.items():
+                if not self.model.existJointName(jname):
+                    raise ModelError(f"profile {prof.name!r} names joint {jname!r}, not in the model")
+                q[self.model.joints[self.model.getJointId(jname)].idx_q] = angle
+            if self.floating and prof.feet:
+                # put the soles on the ground z = 0
+                pin.framesForwardKinematics(self.model, self.data, q)
+                z = min(self.data.oMf[self.frame_id(f)].translation[2] for f in prof.feet.values())
+                q[2] -= z
+        return q
+
+    # ------------------------------------------------------------------ lookup
+    def frame_id(self, name: str) -> int:
+        """Index of frame ``name``; an unknown name lists the closest frame names."""
+        if not self.model.existFrame(name):
+            raise UnknownNameError("frame", name, [f.name for f in self.model.frames])
+        return self.model.getFrameId(name)
+
+    def foot(self, side: str) -> str:
+        return self._side(self.profile.feet if self.profile else {}, side, "foot")
+
+    def hand(self, side: str) -> str:
+        return self._side(self.profile.hands if self.profile else {}, side, "hand")
+
+    def _side(self, table: dict[str, str], side: str, what: str) -> str:
+        if side not in table:
+            raise UnknownNameError(f"{what} side", side, table)
+        return table[side]
+
+    @property
+    def sole_size(self) -> tuple[float, float]:
+        if self.profile is None:
+            raise ModelError(f"robot {self.name!r} has no profile, hence no sole size")
+        return self.profile.sole_size
+
+    # ------------------------------------------------------------------ validation
+    def check_q(self, q) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.nq,):
+            raise ConfigError(f"q must have shape ({self.nq},) for {self.name!r}, got {q.shape}")
+        if not np.all(np.isfinite(q)):
+            raise ConfigError("q is not finite")
+        return q
+
+    def check_v(self, v) -> np.ndarray:
+        v = np.asarray(v, dtype=float)
+        if v.shape != (self.nv,):
+            raise ConfigError(f"v must have shape ({self.nv},) for {self.name!r}, got {v.shape}")
+        if not np.all(np.isfinite(v)):
+            raise ConfigError("v is not finite")
+        return v
+
+    # ------------------------------------------------------------------ per step
+    def update(self, q, v) -> None:
+        """Compute every model term at (q, v), once for this control step."""
+        q = self.check_q(q)
+        v = self.check_v(v)
+        m, d = self.model, self.data
+        self.q, self.v = q, v
+        pin.computeAllTerms(m, d, q, v)  # M (upper), nle, joint Jacobians, com, Jcom
+        M = d.M
+        self.A = np.triu(M) + np.triu(M, 1).T
+        self.nle = d.nle.copy()
+        self.g = pin.computeGeneralizedGravity(m, d, q).copy()
+        self.b = self.nle - self.g
+        self.Jcom = d.Jcom.copy()
+        # forward pass with zero acceleration: data.a holds the bias accelerations
+        # that give every frame's drift J̇ v, and acom the CoM drift.
+        pin.centerOfMass(m, d, q, v, self._zero_v, False)
+        self.com = d.com[0].copy()
+        self.com_drift = d.acom[0].copy()
+        pin.updateFramePlacements(m, d)
+        self._jac_cache.clear()
+        self._drift_cache.clear()
+
+    def placement(self, frame: str | int) -> pin.SE3:
+        """oMf: placement of the frame in the world (a copy)."""
+        fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        return pin.SE3(self.data.oMf[fid])
+
+    def jacobian(self, frame: str | int, ref: pin.ReferenceFrame = LOCAL) -> np.ndarray:
+        """(6, nv) frame Jacobian [linear; angular] in reference frame ``ref``. Cached per step."""
+        fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        key = (fid, int(ref))
+        J = self._jac_cache.get(key)
+        if J is None:
+            J = pin.getFrameJacobian(self.model, self.data, fid, ref)
+            self._jac_cache[key] = J
+        return J
+
+    def drift(self, frame: str | int, ref: pin.ReferenceFrame = LOCAL) -> np.ndarray:
+        """(6,) J̇ v of the frame: the classical linear acceleration and the angular
+        acceleration of the frame when q̈ = 0, in reference frame ``ref``.
+
+        With this drift, the classical acceleration of the frame origin is
+        ``J[:3] q̈ + drift[:3]`` and its angular acceleration ``J[3:] q̈ + drift[3:]``.
+        """
+        fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        key = (fid, int(ref))
+        a = self._drift_cache.get(key)
+        if a is None:
+            a = pin.getFrameClassicalAcceleration(self.model, self.data, fid, ref).vector.copy()
+            self._drift_cache[key] = a
+        return a
+
+    def frame_velocity(self, frame: str | int, ref: pin.ReferenceFrame = LOCAL) -> np.ndarray:
+        """(6,) spatial velocity [linear; angular] of the frame in ``ref``."""
+        fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        return pin.getFrameVelocity(self.model, self.data, fid, ref).vector.copy()
+
+    def com_velocity(self) -> np.ndarray:
+        return self.Jcom @ self.v
+
+    def __repr__(self) -> str:
+        return f"RobotModel({self.name!r}, nq={self.nq}, nv={self.nv}, na={self.na}, mass={self.mass:.2f} kg)"
+
+
+# ---------------------------------------------------------------------- loaders
+def _read_srdf_sole_size(srdf_path: str | None) -> tuple[float, float] | None:
+    """The sole size (l_x, l_y) from an SRDF's ``specificities/feet`` entry, if any."""
+    if not srdf_path or not os.path.exists(srdf_path):
+        return None
+    try:
+        root = ET.parse(srdf_path).getroot()
+    except ET.ParseError:
+        return None
+    size = root.find("./specificities/feet/left/size")
+    if size is None:
+        return None
+    return float(size.get("width")), float(size.get("height"))
+
+
+def from_urdf(
+    urdf_path: str,
+    srdf_path: str | None = None,
+    profile: RobotProfile | None = None,
+    *,
+    package_dirs: list[str] | None = None,
+    floating: bool = True,
+    q_nominal: np.ndarray | None = None,
+) -> RobotModel:
+    """Load a user's URDF (with an optional SRDF) as a RobotModel.
+
+    ``floating`` adds a free-flyer root joint: the paper's six virtual joints.
+    """
+    if not os.path.exists(urdf_path):
+        raise ModelError(f"URDF file not found: {urdf_path}")
+    try:
+        if floating:
+            model = pin.buildModelFromUrdf(urdf_path, pin.JointModelFreeFlyer())
+        else:
+            model = pin.buildModelFromUrdf(urdf_path)
+    except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
+        raise ModelError(f"pinocchio cannot parse {urdf_path}: {exc}") from exc
+    if srdf_path is not None:
+        if not os.path.exists(srdf_path):
+            raise ModelError(f"SRDF file not found: {srdf_path}")
+        try:
+            pin.loadRotorParameters(model, srdf_path, False)
+            model.armature = np.multiply(model.rotorInertia.flat, np.square(model.rotorGearRatio.flat))
+        except Exception:  # an SRDF without rotor parameters
+            pass
+    if floating:
+        # the free-flyer has infinite limits in pinocchio's default; keep them finite
+        ub = model.upperPositionLimit.copy()
+        lb = model.lowerPositionLimit.copy()
+        ub[:7], lb[:7] = 1e3, -1e3
+        model.upperPositionLimit, model.lowerPositionLimit = ub, lb
+    if profile is not None and srdf_path is not None:
+        sole = _read_srdf_sole_size(srdf_path)
+        if sole is not None:
+            profile = replace(profile, sole_size=sole)
+    return RobotModel(
+        model, profile, urdf_path=urdf_path, srdf_path=srdf_path, package_dirs=package_dirs, q_nominal=q_nominal
+    )
+
+
+def load_robot(name: str = "talos") -> RobotModel:
+    """Load robot ``name`` of example-robot-data; floating-base robots get a free-flyer."""
+    from example_robot_data.robots_loader import ROBOTS
+
+    if not isinstance(name, str) or name not in ROBOTS:
+        raise UnknownNameError("robot", str(name), ROBOTS, hint=f"Robots with a wbc profile: {', '.join(PROFILES)}.")
+    loader_cls = ROBOTS[name]
+    loader = loader_cls.__new__(loader_cls)  # only its paths: we build the model ourselves
+    from example_robot_data.robots_loader import getModelPath
+
+    rel = os.path.join(loader_cls.path, loader_cls.urdf_subpath, loader_cls.urdf_filename or "")
+    if not loader_cls.urdf_filename:
+        raise ModelError(f"robot {name!r} has no URDF in example-robot-data (SDF only)")
+    model_path = getModelPath(rel)
+    urdf = os.path.join(model_path, rel)
+    srdf = None
+    if loader_cls.srdf_filename:
+        srdf = os.path.join(model_path, loader_cls.path, loader_cls.srdf_subpath, loader_cls.srdf_filename)
+    del loader
+    return from_urdf(
+        urdf,
+        srdf,
+        profile_for(name),
+        package_dirs=[os.path.join(model_path, "../..")],
+        floating=bool(loader_cls.free_flyer),
+    )
