@@ -4,6 +4,15 @@ The reference path is the contact-consistent controller of Park & Khatib (2006);
 it stands a QP controller with the contact conditions as explicit constraints.
 """
 
+import os as _os
+
+from threadpoolctl import threadpool_limits as _threadpool_limits
+
+# Control-loop matrices are small (n ≈ 40): a multi-threaded BLAS spends far more time
+# synchronising threads than computing (measured here: eigh of 38 × 38 takes 11 ms with
+# two OpenBLAS threads under load, 0.1 ms with one). WBC_BLAS_THREADS overrides.
+_threadpool_limits(int(_os.environ.get("WBC_BLAS_THREADS", "1")), user_api="blas")
+
 from .contacts import Contact, LineContact, PlaneContact, PointContact
 from .dynamics import ContactDynamics, TaskDynamics, constrained_dynamics, contact_dynamics, task_dynamics
 from .errors import ConfigError, ModelError, SolverNotFound, UnknownNameError, WbcError

@@ -143,6 +143,14 @@ class RobotModel:
         return table[side]
 
     @property
+    def base_frame(self) -> str:
+        """The body frame of the floating base (the pelvis of a humanoid)."""
+        for f in self.model.frames:
+            if f.parentJoint == 1 and f.type == pin.FrameType.BODY:
+                return f.name
+        return self.model.frames[1].name
+
+    @property
     def sole_size(self) -> tuple[float, float]:
         if self.profile is None:
             raise ModelError(f"robot {self.name!r} has no profile, hence no sole size")

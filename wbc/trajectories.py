@@ -1,22 +1,16 @@
 """Reference trajectories for humanoid whole-body control.
 
-Everything here is precomputed at construction so that evaluation inside a
-1 kHz control loop is O(1) or O(log n) (binary search over segment starts).
-Conventions: SI units (m, s, rad), float64, world frame with x forward,
-y left, z up.  Every time-parametrised trajectory is a callable
-``traj(t) -> (pos, vel, acc)`` and clamps outside its time span.
+Everything is precomputed at construction so that evaluation in a 1 kHz control loop is O(1) or O(log n)
+(binary search over segment starts).  SI units (m, s, rad), float64, world frame x forward, y left, z up.
+Every time-parametrised trajectory is a callable ``traj(t) -> (pos, vel, acc)`` clamped outside its span.
 
-Contents
---------
-* :func:`min_jerk`, :class:`MinJerk`, :class:`PiecewiseMinJerk` -- quintic
-  minimum-jerk interpolation (Flash & Hogan 1985) with zero boundary
-  velocity and acceleration.
-* :class:`Footstep`, :class:`ContactPhase`, :class:`FootstepPlan` -- a timed
-  footstep schedule with a piecewise ZMP reference.
-* :func:`swing_trajectory` / :class:`SwingTrajectory` -- swing-foot path.
-* :class:`ZmpPreviewCoM` -- Kajita et al. (2003) ZMP preview control of the
-  cart-table model with integral action (Katayama et al. 1985 formulation).
-* :class:`JumpProfile` -- vertical CoM profile for a vertical jump.
+* :func:`min_jerk`, :class:`MinJerk`, :class:`PiecewiseMinJerk`: quintic minimum-jerk interpolation
+  (Flash & Hogan 1985), zero velocity and acceleration at the ends.
+* :class:`Footstep`, :class:`ContactPhase`, :class:`FootstepPlan`: timed footsteps, contact schedule, ZMP reference.
+* :func:`swing_trajectory` / :class:`SwingTrajectory`: swing-foot path.
+* :class:`ZmpPreviewCoM`: ZMP preview control of the cart-table model (Kajita et al. 2003) with integral
+  action (incremental form of Katayama et al. 1985).
+* :class:`JumpProfile`: vertical CoM profile of a vertical jump.
 """
 
 from __future__ import annotations
@@ -25,6 +19,7 @@ import bisect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -65,7 +60,7 @@ def _vec3(name: str, value: ArrayLike) -> FloatArray:
     return v
 
 
-def _mj_basis(s):  # noqa: ANN001, ANN202 - works on floats and arrays
+def _mj_basis(s: Any) -> tuple[Any, Any, Any]:  # float or ndarray in, same type out
     """Min-jerk basis b(s) = 10s^3 - 15s^4 + 6s^5 and its first two s-derivatives."""
     s2 = s * s
     return (s2 * s * (10.0 - 15.0 * s + 6.0 * s2),
@@ -74,11 +69,7 @@ def _mj_basis(s):  # noqa: ANN001, ANN202 - works on floats and arrays
 
 
 def min_jerk(p0: ArrayLike, p1: ArrayLike, s: float) -> FloatArray:
-    """Min-jerk interpolation ``p0 + (p1 - p0) b(s)`` at normalised time ``s``.
-
-    ``s`` (dimensionless) is clipped to [0, 1]; ``b`` is the quintic with zero
-    first and second derivatives at both ends.
-    """
+    """Min-jerk interpolation ``p0 + (p1 - p0) b(s)``, ``s`` (dimensionless) clipped to [0, 1]."""
     a = np.asarray(p0, dtype=np.float64)
     b = _mj_basis(min(max(float(s), 0.0), 1.0))[0]
     return a + (np.asarray(p1, dtype=np.float64) - a) * b
@@ -92,9 +83,8 @@ class MinJerk:
         t0: start time [s].
         duration: motion duration [s], > 0.
 
-    ``traj(t)`` returns ``(pos, vel, acc)`` with ``p0``'s shape, in units of
-    ``p0``, ``p0``/s and ``p0``/s^2; it holds ``p0`` before ``t0`` and ``p1``
-    after ``t0 + duration``.
+    ``traj(t)`` returns ``(pos, vel, acc)`` of ``p0``'s shape, in units of ``p0``, ``p0``/s, ``p0``/s^2;
+    it holds ``p0`` before ``t0`` and ``p1`` after ``t0 + duration``.
     """
 
     def __init__(self, p0: ArrayLike, p1: ArrayLike, t0: float, duration: float) -> None:
@@ -161,16 +151,14 @@ class PiecewiseMinJerk:
 
 
 class SwingTrajectory:
-    """Swing-foot position: min-jerk in x-y, two min-jerk halves in z.
+    """Swing-foot position: min-jerk in x-y over the whole swing, two min-jerk halves in z.
 
-    z rises from ``p_start[2]`` to the apex ``max(z_start, z_end) + height`` in
-    the first half of the swing and descends to ``p_end[2]`` in the second, so
-    velocity and acceleration vanish at lift-off, apex and touch-down.
+    z rises from ``p_start[2]`` to the apex ``max(z_start, z_end) + height`` [m] in the first half and descends
+    to ``p_end[2]`` in the second, so velocity and acceleration vanish at lift-off, apex and touch-down.
     ``traj(t)`` returns (3,) ``(pos [m], vel [m/s], acc [m/s^2])``.
     """
 
-    def __init__(self, p_start: ArrayLike, p_end: ArrayLike, t0: float, duration: float,
-                 height: float) -> None:
+    def __init__(self, p_start: ArrayLike, p_end: ArrayLike, t0: float, duration: float, height: float) -> None:
         self.p_start = _vec3("p_start", p_start)
         self.p_end = _vec3("p_end", p_end)
         self.t0 = float(t0)
@@ -205,8 +193,8 @@ class SwingTrajectory:
 
 def swing_trajectory(p_start: ArrayLike, p_end: ArrayLike, t0: float, duration: float,
                      height: float) -> SwingTrajectory:
-    """Swing-foot trajectory from ``p_start`` to ``p_end`` [m] over ``[t0, t0+duration]`` [s]
-    with apex ``height`` [m] above the higher endpoint.  See :class:`SwingTrajectory`."""
+    """Swing from ``p_start`` to ``p_end`` [m] over ``[t0, t0+duration]`` [s], apex ``height`` [m] above the
+    higher endpoint.  See :class:`SwingTrajectory`."""
     return SwingTrajectory(p_start, p_end, t0, duration, height)
 
 
@@ -216,7 +204,7 @@ class Footstep:
 
     Attributes:
         side: ``"left"`` or ``"right"`` (the swinging/landing foot).
-        position: (3,) sole position in world frame [m].
+        position: (3,) sole position in world frame [m]; any array-like, stored as read-only float64.
         yaw: foot heading about world z [rad].
         t_start: lift-off time of the swing [s].
         t_end: touch-down time [s], > ``t_start``.
@@ -246,11 +234,10 @@ class Footstep:
 
 @dataclass(frozen=True)
 class ContactPhase:
-    """One interval of the contact schedule.
+    """One interval ``[t_start, t_end)`` [s] of the contact schedule.
 
-    ``support`` is ``"both"``, ``"left"`` or ``"right"`` (the feet in contact);
-    ``swing`` is the swinging foot or ``None``; ``[t_start, t_end)`` is the
-    interval [s]; ``step_index`` indexes :attr:`FootstepPlan.steps` during a swing.
+    ``support``: feet in contact, one of ``SUPPORTS``; ``swing``: swinging foot or ``None``;
+    ``step_index``: index into :attr:`FootstepPlan.steps` during a swing, else ``None``.
     """
 
     support: str
@@ -272,24 +259,21 @@ class FootstepPlan:
             the last swing is double support.
         zmp_blend: ZMP transfer in double support, one of ``ZMP_BLENDS``.
 
-    The ZMP reference starts at the midpoint of the initial feet, sits at the
-    support-foot centre (x, y) in single support, moves between consecutive
-    support feet in double support and ends at the midpoint of the final feet
-    (if there is a final double-support interval).  Outside
-    ``[t_begin, t_final]`` both feet are in contact and the ZMP is held.
+    The ZMP reference starts at the midpoint of the initial feet, sits at the support-foot centre (x, y) in
+    single support, moves between consecutive support feet in double support and ends at the midpoint of the
+    final feet (given a final double support).  Outside ``[t_begin, t_final]`` both feet are in contact and
+    the ZMP is held.
     """
 
-    def __init__(self, steps: Sequence[Footstep], initial_left: ArrayLike,
-                 initial_right: ArrayLike, t_begin: float | None = None,
-                 t_final: float | None = None, zmp_blend: str = "min_jerk") -> None:
+    def __init__(self, steps: Sequence[Footstep], initial_left: ArrayLike, initial_right: ArrayLike,
+                 t_begin: float | None = None, t_final: float | None = None, zmp_blend: str = "min_jerk") -> None:
         self.steps: tuple[Footstep, ...] = tuple(steps)
         if not self.steps:
             raise ConfigError("FootstepPlan needs at least one footstep")
         if zmp_blend not in ZMP_BLENDS:
             raise ConfigError(f"zmp_blend must be one of {ZMP_BLENDS}, got {zmp_blend!r}")
         self.zmp_blend = zmp_blend
-        feet = {"left": _vec3("initial_left", initial_left),
-                "right": _vec3("initial_right", initial_right)}
+        feet = {"left": _vec3("initial_left", initial_left), "right": _vec3("initial_right", initial_right)}
         self.initial_left, self.initial_right = feet["left"].copy(), feet["right"].copy()
         self.t_begin = self.steps[0].t_start if t_begin is None else float(t_begin)
         if self.t_begin > self.steps[0].t_start:
@@ -300,8 +284,7 @@ class FootstepPlan:
         cur, zmp_prev = self.t_begin, 0.5 * (feet["left"][:2] + feet["right"][:2])
         for i, st in enumerate(self.steps):
             if st.t_start < cur:
-                raise ConfigError(f"footstep {i} starts at {st.t_start} before the previous "
-                                  f"phase ends at {cur}; steps must be chronological")
+                raise ConfigError(f"footstep {i} starts at {st.t_start} before the previous phase ends at {cur}")
             support = _other(st.side)
             centre = feet[support][:2].copy()
             if st.t_start > cur:
@@ -330,25 +313,20 @@ class FootstepPlan:
         self._post = ContactPhase("both", None, self.t_final, math.inf)
 
     @classmethod
-    def straight(cls, n_steps: int, step_length: float, step_width: float, t_ss: float,
-                 t_ds: float, first_side: str = "right", start_left: ArrayLike | None = None,
-                 start_right: ArrayLike | None = None, t0: float = 0.0,
-                 t_ds_initial: float = 1.0, t_ds_final: float = 1.0,
+    def straight(cls, n_steps: int, step_length: float, step_width: float, t_ss: float, t_ds: float,
+                 first_side: str = "right", start_left: ArrayLike | None = None, start_right: ArrayLike | None = None,
+                 t0: float = 0.0, t_ds_initial: float = 1.0, t_ds_final: float = 1.0,
                  zmp_blend: str = "min_jerk") -> FootstepPlan:
         """Walk straight along +x.
 
-        Produces ``n_steps`` progressing steps on alternating feet (starting
-        with ``first_side``), landing at ``x = x_mid + (k+1) step_length`` and
-        ``y = y_mid +/- step_width/2`` (``x_mid, y_mid``: midpoint of the start
-        feet), followed by one closing step that brings the other foot side by
-        side -- ``n_steps + 1`` footsteps in total.  Each foot keeps its start z.
+        ``n_steps`` progressing steps on alternating feet (first ``first_side``) land at
+        ``x = x_mid + (k+1) step_length``, ``y = y_mid +/- step_width/2`` [m] (``x_mid, y_mid``: midpoint of the
+        start feet); one closing step then brings the other foot side by side: ``n_steps + 1`` footsteps in
+        total.  Each foot keeps its start z.  Start feet default to ``(0, +/- step_width/2, 0)``.
 
-        Timing [s]: double support ``t_ds_initial`` from ``t0``, swings of
-        ``t_ss`` separated by ``t_ds``, final double support ``t_ds_final``.
-        The initial transfer must be slow compared with the pendulum time
-        constant sqrt(h/g) (~0.3 s), since the CoM starts at rest and cannot
-        anticipate it; a short one makes the planned ZMP deviate strongly.
-        Start feet default to ``(0, +/- step_width/2, 0)`` [m].
+        Timing [s]: double support ``t_ds_initial`` from ``t0``, swings of ``t_ss`` separated by ``t_ds``, final
+        double support ``t_ds_final``.  The CoM starts at rest and cannot anticipate the first weight transfer,
+        so ``t_ds_initial`` must be long against the pendulum time constant sqrt(h/g) (~0.3 s).
         """
         if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
             raise ConfigError(f"n_steps must be an integer >= 1, got {n_steps!r}")
@@ -356,11 +334,8 @@ class FootstepPlan:
         width = _positive("step_width", step_width)
         t_ss, t_ds = _positive("t_ss", t_ss), _positive("t_ds", t_ds)
         t_ini, t_fin = _positive("t_ds_initial", t_ds_initial), _positive("t_ds_final", t_ds_final)
-        start = {
-            "left": _vec3("start_left", (0.0, 0.5 * width, 0.0) if start_left is None else start_left),
-            "right": _vec3("start_right", (0.0, -0.5 * width, 0.0) if start_right is None
-                           else start_right),
-        }
+        start = {"left": _vec3("start_left", (0.0, 0.5 * width, 0.0) if start_left is None else start_left),
+                 "right": _vec3("start_right", (0.0, -0.5 * width, 0.0) if start_right is None else start_right)}
         mid = 0.5 * (start["left"] + start["right"])
         steps: list[Footstep] = []
         t, side = float(t0) + t_ini, first_side
@@ -370,8 +345,7 @@ class FootstepPlan:
             pos = (mid[0] + adv, mid[1] + lateral, start[side][2])
             steps.append(Footstep(side, np.array(pos), 0.0, t, t + t_ss))
             t, side = t + t_ss + t_ds, _other(side)
-        return cls(steps, start["left"], start["right"], t_begin=float(t0),
-                   t_final=steps[-1].t_end + t_fin, zmp_blend=zmp_blend)
+        return cls(steps, start["left"], start["right"], float(t0), steps[-1].t_end + t_fin, zmp_blend)
 
     @property
     def duration(self) -> float:
@@ -402,6 +376,10 @@ class FootstepPlan:
 
     def zmp_reference(self, t: float | ArrayLike) -> FloatArray:
         """Reference ZMP (x, y) [m] at time(s) ``t`` [s]: shape (2,) or (len(t), 2)."""
+        if isinstance(t, (float, int)):   # fast scalar path for the control loop
+            i = min(max(bisect.bisect_right(self._starts_list, t) - 1, 0), len(self._phases) - 1)
+            sk = min(max((t - self._starts_list[i]) * float(self._inv_dur[i]), 0.0), 1.0)
+            return self._zmp_a[i] + self._zmp_d[i] * (_mj_basis(sk)[0] if self.zmp_blend == "min_jerk" else sk)
         tt = np.asarray(t, dtype=np.float64)
         k = np.clip(np.searchsorted(self._starts, tt, side="right") - 1, 0, len(self._phases) - 1)
         s = np.clip((tt - self._starts[k]) * self._inv_dur[k], 0.0, 1.0)
@@ -413,18 +391,16 @@ class FootstepPlan:
 class ZmpPreviewCoM:
     """CoM x-y trajectory from ZMP preview control (Kajita et al. 2003).
 
-    Cart-table model per horizontal axis, state ``x = (c, dc, ddc)``, input
-    jerk ``u``, output ZMP ``p = c - (h/g) ddc``, discretised exactly with
-    period ``dt``.  The servo uses the incremental (integral-action)
-    formulation: augmented state ``(p_k - p_ref_k, x_k - x_{k-1})``, cost
-    ``sum q_e e^2 + r du^2``, gains from the discrete algebraic Riccati
-    equation, giving
+    Cart-table model per horizontal axis: state ``x = (c, dc, ddc)``, input jerk ``u``, output ZMP
+    ``p = c - (h/g) ddc``, discretised exactly with period ``dt``.  Integral action through the incremental
+    form: augmented state ``(p_k - p_ref_k, x_k - x_{k-1})``, cost ``sum q_e e^2 + r du^2``, gains from the
+    discrete algebraic Riccati equation.  Summed from rest (``u_{-1} = 0``, ``x_{-1} = x_0``) the law is
 
         u_k = -K_e sum_i e_i - K_x (x_k - x_0) + sum_j G_j (p_ref_{k+j} - p_ref_{j-1}).
 
-    The whole trajectory over ``[t_start, t_end + tail_time]`` is simulated at
-    construction; ``traj(t)`` integrates the piecewise-constant jerk of the
-    sample before ``t`` (O(1)) and returns (2,) ``(pos [m], vel [m/s], acc [m/s^2])``.
+    The trajectory over ``[t_start, t_end + tail_time]`` is simulated at construction (arrays ``times``,
+    ``com_pos``, ``com_vel``, ``com_acc``, ``com_jerk``, ``zmp``, ``zmp_ref``); ``traj(t)`` integrates the
+    constant jerk of the sample before ``t`` (O(1)) and returns (2,) ``(pos [m], vel [m/s], acc [m/s^2])``.
 
     Args:
         plan_or_zmp_fn: a :class:`FootstepPlan` or a callable ``t -> (2,)`` ZMP [m].
@@ -433,16 +409,14 @@ class ZmpPreviewCoM:
         preview_time: preview horizon [s].
         q_e, r: weights on ZMP error [1/m^2] and jerk increment [s^6/m^2].
         g: gravity [m/s^2].
-        com0: (2,) initial CoM x-y [m] (default: reference ZMP at ``t_start``),
-            initially at rest.
+        com0: (2,) initial CoM x-y [m], at rest (default: reference ZMP at ``t_start``).
         t_start, t_end: time span [s] (default: the plan's; required for a callable).
         tail_time: extra simulated time after ``t_end`` [s] (default ``preview_time``).
     """
 
-    def __init__(self, plan_or_zmp_fn: FootstepPlan | Callable[[float], ArrayLike],
-                 com_height: float, dt: float, preview_time: float = 1.6, q_e: float = 1.0,
-                 r: float = 1e-6, g: float = 9.81, *, com0: ArrayLike | None = None,
-                 t_start: float | None = None, t_end: float | None = None,
+    def __init__(self, plan_or_zmp_fn: FootstepPlan | Callable[[float], ArrayLike], com_height: float, dt: float,
+                 preview_time: float = 1.6, q_e: float = 1.0, r: float = 1e-6, g: float = 9.81, *,
+                 com0: ArrayLike | None = None, t_start: float | None = None, t_end: float | None = None,
                  tail_time: float | None = None) -> None:
         h, self.dt = _positive("com_height", com_height), _positive("dt", dt)
         g, q_e, r = _positive("g", g), _positive("q_e", q_e), _positive("r", r)
@@ -457,7 +431,9 @@ class ZmpPreviewCoM:
             if t_start is None or t_end is None:
                 raise ConfigError("t_start and t_end are required when a ZMP callable is given")
             fn = plan_or_zmp_fn
-            ref_fn = lambda ts: np.array([np.asarray(fn(float(x)), dtype=np.float64) for x in ts])  # noqa: E731
+
+            def ref_fn(ts: FloatArray) -> FloatArray:
+                return np.array([np.asarray(fn(float(x)), dtype=np.float64) for x in ts])
         else:
             raise ConfigError("plan_or_zmp_fn must be a FootstepPlan or a callable t -> (2,) ZMP")
         self.t_start, self.t_end = float(t_start), float(t_end)
@@ -467,8 +443,8 @@ class ZmpPreviewCoM:
         if tail < 0.0:
             raise ConfigError(f"tail_time must be >= 0, got {tail_time!r}")
         n_prev = max(1, round(self.preview_time / self.dt))
-        n_k = int(math.ceil((self.t_end + tail - self.t_start) / self.dt - 1e-9))
-        grid = self.t_start + self.dt * np.arange(n_k + n_prev + 1)
+        n_k = math.ceil((self.t_end + tail - self.t_start) / self.dt - 1e-9)
+        grid: FloatArray = self.t_start + self.dt * np.arange(n_k + n_prev + 1, dtype=np.float64)
         ref = np.asarray(ref_fn(grid), dtype=np.float64)
         if ref.shape != (grid.size, 2):
             raise ConfigError(f"ZMP reference must be (2,) per sample, got shape {ref.shape[1:]}")
@@ -521,8 +497,7 @@ class ZmpPreviewCoM:
             else:
                 tau -= k * self.dt
         c, v, a, j = self.com_pos[k], self.com_vel[k], self.com_acc[k], self.com_jerk[k]
-        return (c + tau * (v + tau * (0.5 * a + tau * j / 6.0)),
-                v + tau * (a + 0.5 * tau * j), a + tau * j)
+        return c + tau * (v + tau * (0.5 * a + tau * j / 6.0)), v + tau * (a + 0.5 * tau * j), a + tau * j
 
     def zmp_at(self, t: float) -> FloatArray:
         """Cart-table ZMP (x, y) [m] of the planned CoM at time ``t`` [s]."""
@@ -530,11 +505,9 @@ class ZmpPreviewCoM:
         return c - (self.com_height / self.g) * a
 
 
-def _quintic(T: float, p0: float, v0: float, a0: float, p1: float, v1: float,
-             a1: float) -> FloatArray:
+def _quintic(T: float, p0: float, v0: float, a0: float, p1: float, v1: float, a1: float) -> FloatArray:
     """Coefficients (ascending powers of tau) of the quintic meeting the boundary states."""
-    mat = np.array([[T ** 3, T ** 4, T ** 5], [3 * T ** 2, 4 * T ** 3, 5 * T ** 4],
-                    [6 * T, 12 * T ** 2, 20 * T ** 3]])
+    mat = np.array([[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]])
     rhs = np.array([p1 - p0 - v0 * T - 0.5 * a0 * T * T, v1 - v0 - a0 * T, a1 - a0])
     return np.concatenate(([p0, v0, 0.5 * a0], np.linalg.solve(mat, rhs)))
 
@@ -542,26 +515,22 @@ def _quintic(T: float, p0: float, v0: float, a0: float, p1: float, v1: float,
 class JumpProfile:
     """Vertical CoM height profile for a vertical jump.
 
-    Phases (``phase(t)`` names): ``stand`` -> ``squat`` (min-jerk down by
-    ``squat_depth`` in ``t_squat``) -> ``push`` (quintic from rest at the squat
-    bottom to ``z_takeoff`` with velocity ``takeoff_velocity`` and
-    acceleration ``-g``, i.e. zero contact force at lift-off, in ``t_push``)
-    -> ``flight`` (ballistic, acc = -g, until the CoM is back at
-    ``z_touchdown``) -> ``landing`` (quintic from the touch-down state with
-    acc ``-g`` to rest at ``z_stand - landing_depth`` in ``t_land_absorb``)
-    -> ``recover`` (min-jerk back to ``z_stand`` in ``t_recover``) -> ``stand``.
-    Position, velocity and acceleration are continuous throughout.
+    Phases (``phase(t)`` names): ``stand`` -> ``squat`` (min-jerk down by ``squat_depth`` in ``t_squat``) ->
+    ``push`` (quintic in ``t_push`` from rest at the squat bottom to ``z_takeoff`` with velocity
+    ``takeoff_velocity`` and acceleration ``-g``, i.e. zero contact force at lift-off) -> ``flight``
+    (ballistic, acc = -g, until the CoM is back at ``z_touchdown``) -> ``landing`` (quintic in
+    ``t_land_absorb`` from the touch-down state, acc ``-g``, to rest at ``z_stand - landing_depth``) ->
+    ``recover`` (min-jerk back to ``z_stand`` in ``t_recover``) -> ``stand``.  Position, velocity and
+    acceleration are continuous.  The quintics are not checked for overshoot: keep ``t_land_absorb`` short
+    enough for the touch-down speed, about ``2 landing_depth / |v_touchdown|``.
 
-    Heights in m, times in s, velocities in m/s, ``g`` in m/s^2;
-    ``z_takeoff`` and ``z_touchdown`` default to ``z_stand``.
-    ``profile(t)`` returns floats ``(z, vz, az)``.
+    Heights in m, times in s, velocities in m/s, ``g`` in m/s^2; ``z_takeoff`` and ``z_touchdown`` default to
+    ``z_stand``.  ``profile(t)`` returns floats ``(z [m], vz [m/s], az [m/s^2])``.
     """
 
-    def __init__(self, z_stand: float, squat_depth: float, t_squat: float, t_push: float,
-                 takeoff_velocity: float, t0: float = 0.0, g: float = 9.81,
-                 landing_depth: float = 0.1, t_land_absorb: float = 0.3,
-                 t_recover: float = 0.6, z_takeoff: float | None = None,
-                 z_touchdown: float | None = None) -> None:
+    def __init__(self, z_stand: float, squat_depth: float, t_squat: float, t_push: float, takeoff_velocity: float,
+                 t0: float = 0.0, g: float = 9.81, landing_depth: float = 0.1, t_land_absorb: float = 0.3,
+                 t_recover: float = 0.6, z_takeoff: float | None = None, z_touchdown: float | None = None) -> None:
         self.z_stand = _positive("z_stand", z_stand)
         self.squat_depth = _positive("squat_depth", squat_depth)
         self.landing_depth = _positive("landing_depth", landing_depth)
@@ -587,21 +556,17 @@ class JumpProfile:
         self.t_touchdown = self.t_takeoff + self.flight_time
         self.t_end = self.t_touchdown + t_land + t_rec
         const = np.array([self.z_stand, 0, 0, 0, 0, 0], dtype=np.float64)
-        coeffs = [const,
-                  _quintic(t_squat, self.z_stand, 0.0, 0.0, z_b, 0.0, 0.0),
-                  _quintic(t_push, z_b, 0.0, 0.0, z_to, v, -g),
-                  np.array([z_to, v, -0.5 * g, 0.0, 0.0, 0.0]),
+        coeffs = [const, _quintic(t_squat, self.z_stand, 0.0, 0.0, z_b, 0.0, 0.0),
+                  _quintic(t_push, z_b, 0.0, 0.0, z_to, v, -g), np.array([z_to, v, -0.5 * g, 0.0, 0.0, 0.0]),
                   _quintic(t_land, z_td, -disc, -g, z_low, 0.0, 0.0),
-                  _quintic(t_rec, z_low, 0.0, 0.0, self.z_stand, 0.0, 0.0),
-                  const]
-        self.boundaries = (self.t0, self.t0 + t_squat, self.t_takeoff, self.t_touchdown,
-                           self.t_touchdown + t_land, self.t_end)
+                  _quintic(t_rec, z_low, 0.0, 0.0, self.z_stand, 0.0, 0.0), const]
+        self.boundaries = (self.t0, self.t0 + t_squat, self.t_takeoff, self.t_touchdown, self.t_touchdown + t_land,
+                           self.t_end)
         self._starts = [self.t0, *self.boundaries]   # segment 0 is 'stand' before t0
         self._pos = [tuple(cf[::-1].tolist()) for cf in coeffs]   # descending, for Horner
         self._vel = [tuple((cf[1:] * np.arange(1, 6))[::-1].tolist()) for cf in coeffs]
-        self._acc = [tuple((cf[2:] * np.array([2.0, 6.0, 12.0, 20.0]))[::-1].tolist())
-                     for cf in coeffs]
-        self._names = ("stand", "squat", "push", "flight", "landing", "recover", "stand")
+        self._acc = [tuple((cf[2:] * np.array([2.0, 6.0, 12.0, 20.0]))[::-1].tolist()) for cf in coeffs]
+        self._names = (*JUMP_PHASES, "stand")
 
     def _segment(self, t: float) -> int:
         return bisect.bisect_right(self.boundaries, t)
@@ -613,10 +578,8 @@ class JumpProfile:
     def __call__(self, t: float) -> tuple[float, float, float]:
         k = self._segment(t)
         tau = 0.0 if k in (0, 6) else t - self._starts[k]
-        out = []
-        for cf in (self._pos[k], self._vel[k], self._acc[k]):
-            acc = 0.0
+        out = [0.0, 0.0, 0.0]
+        for i, cf in enumerate((self._pos[k], self._vel[k], self._acc[k])):
             for c in cf:
-                acc = acc * tau + c
-            out.append(acc)
+                out[i] = out[i] * tau + c
         return out[0], out[1], out[2]

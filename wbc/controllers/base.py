@@ -66,6 +66,7 @@ class Controller(ABC):
 
 
 _REGISTRY: dict[str, Callable[..., Controller]] = {}
+_BUILTIN = ("analytic", "qp")
 
 
 def register(name: str):
@@ -80,8 +81,10 @@ def register(name: str):
 
 
 def available_controllers() -> list[str]:
-    from . import analytic, qp  # noqa: F401  (fill the registry)
+    import importlib
 
+    for mod in _BUILTIN:  # importing a module registers its controller
+        importlib.import_module(f"{__package__}.{mod}")
     return sorted(_REGISTRY)
 
 

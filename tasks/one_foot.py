@@ -1,0 +1,56 @@
+"""one_foot: shift the CoM over the left foot, break the right contact, lift the right foot.
+
+The sequence of the analytic- and QP-controller issues: the CoM moves over the left sole
+in 1.5 s, the right contact is broken with a ramp, the right foot rises 5 cm and the
+robot holds on one foot for 3 s. Success: no fall, the right foot 4 cm or more above the
+ground at the end, and the left foot slipping less than 2 mm.
+"""
+
+import numpy as np
+
+from wbc.behaviour import Outcome
+from wbc.humanoid import HumanoidBehaviour
+from wbc.trajectories import MinJerk
+
+
+class OneFoot(HumanoidBehaviour):
+    name = "one_foot"
+    description = "CoM over the left foot in 1.5 s, right contact broken with a ramp, right foot lifted 5 cm, 3 s hold"
+    duration = 6.5
+    tags = ("balance",)
+    t_shift, shift_time = 0.5, 1.5
+    t_break = 2.3
+    lift, lift_time = 0.05, 0.7
+    slip_limit = 0.002
+
+    def build(self) -> None:
+        left, right = self.feet["left"], self.feet["right"]
+        self.schedule.transition = 0.3
+        self.schedule.add(left, 0.0, ramp_in=False)
+        self.schedule.add(right, 0.0, self.t_break, ramp_in=False)
+        target = self.com0.copy()
+        target[:2] = self.sole0["left"].translation[:2]
+        self.com_traj = MinJerk(self.com0, target, self.t_shift, self.shift_time)
+        p0 = self.sole0["right"].translation
+        self.lift_traj = MinJerk(p0, p0 + np.array([0.0, 0.0, self.lift]), self.t_break + 0.05, self.lift_time)
+
+    def references(self, t: float) -> None:
+        p, v, a = self.com_traj(t)
+        self.com_task.set_reference(p, v, a)
+        swing = t >= self.t_break
+        self.set_swing("right", swing)
+        if swing:
+            p, v, a = self.lift_traj(t)
+            task = self.foot_tasks["right"]
+            task.set_reference(position=p, velocity=np.r_[v, 0, 0, 0], acceleration=np.r_[a, 0, 0, 0])
+
+    def evaluate(self, log) -> Outcome:
+        out = super().evaluate(log)
+        lift = float(log.pos["foot_right"][-1, 2] - log.pos["foot_right"][0, 2])
+        slip = float(np.max(np.linalg.norm(log.pos["foot_left"][:, :2] - log.pos["foot_left"][0, :2], axis=1)))
+        out.metrics.update(right_foot_lift_m=lift, left_foot_slip_m=slip)
+        if out.success and lift < 0.04:
+            out.success, out.failure = False, f"right foot lifted only {lift * 100:.1f} cm"
+        if out.success and slip > self.slip_limit:
+            out.success, out.failure = False, f"left foot slipped {slip * 1000:.1f} mm"
+        return out

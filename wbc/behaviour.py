@@ -1,0 +1,209 @@
+"""The behaviour API: a benchmark task (a whole behaviour) that any controller plays.
+
+A behaviour declares its robot, scene props, initial state, a timeline of phases
+(which contacts are active, with make/break ramps, and the task references and gains
+over time), its disturbances and its success criteria. The runner
+(:func:`wbc.runner.run`) plays it identically for every controller: each step it calls
+:meth:`Behaviour.update` with the time and the controller's robot model, and hands the
+returned contacts and tasks to the controller.
+
+Built-in behaviours live in the top-level ``tasks/`` folder of a checkout (installed
+under ``<prefix>/share/wbc/tasks`` by a wheel); a user's own file runs by path. A file
+defines one or more :class:`Behaviour` subclasses with a ``name``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import sys
+import sysconfig
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .contacts import Contact
+from .errors import ConfigError, UnknownNameError
+
+
+@dataclass
+class Push:
+    """An external force on a body: ``force`` (3,) [N] in the world, from ``t`` for ``duration`` [s]."""
+
+    t: float
+    body: str
+    force: tuple[float, float, float]
+    duration: float
+
+
+@dataclass
+class Outcome:
+    """A behaviour's verdict on a run, from the simulator's measurements."""
+
+    success: bool
+    failure: str | None = None
+    metrics: dict = field(default_factory=dict)
+
+
+class ContactSchedule:
+    """When each contact is active, with the section IV transition ramps.
+
+    A contact made at ``t_make`` ramps its normal-force upper bound from 0 to full over
+    ``transition``; a contact broken at ``t_break`` ramps it down to 0 over the
+    ``transition`` before ``t_break`` and is dropped at ``t_break``. A contact is anchored
+    (its placement recorded for drift stabilisation) when it becomes active.
+    """
+
+    def __init__(self, transition: float = 0.1) -> None:
+        if not transition >= 0:
+            raise ConfigError(f"transition must be >= 0 [s], got {transition}")
+        self.transition = float(transition)
+        self._windows: list[tuple[Contact, float, float]] = []
+        self._active: set[int] = set()
+
+    def add(self, contact: Contact, make: float = 0.0, brk: float = math.inf, *, ramp_in: bool = True) -> None:
+        """Activate ``contact`` on [make, brk). ``ramp_in=False``: fully loaded at once (initial contacts)."""
+        if brk <= make:
+            raise ConfigError(f"contact {contact.name!r}: break time {brk} must follow make time {make}")
+        self._windows.append((contact, float(make), float(brk), bool(ramp_in)))
+
+    def active(self, t: float, robot) -> list[Contact]:
+        out: list[Contact] = []
+        now: set[int] = set()
+        T = self.transition
+        for i, (c, t0, t1, ramp_in) in enumerate(self._windows):
+            if not (t0 <= t < t1):
+                continue
+            now.add(i)
+            if i not in self._active:
+                c.anchor(robot)
+            up = 1.0 if (not ramp_in or T == 0) else min(1.0, (t - t0) / T)
+            down = 1.0 if (T == 0 or math.isinf(t1)) else min(1.0, (t1 - t) / T)
+            c.ramp = max(0.0, min(up, down))
+            out.append(c)
+        self._active = now
+        return out
+
+    def is_active(self, contact: Contact, t: float) -> bool:
+        return any(c is contact and t0 <= t < t1 for c, t0, t1, _ in self._windows)
+
+
+class Behaviour:
+    """Base class of benchmark behaviours. Subclasses set ``name`` and override the hooks.
+
+    Constructor arguments are the run's conditions; a behaviour reads what it needs.
+
+    Args:
+        robot: the controller's RobotModel.
+        push: push size [N] for behaviours that take one.
+        mu: ground friction, also given to the contacts.
+        seed: seed of any randomness in the behaviour.
+    """
+
+    name = ""
+    description = ""
+    default_robot = "talos"
+    duration = 10.0
+    tags: tuple[str, ...] = ()
+
+    def __init__(self, robot, *, push: float = 0.0, mu: float = 0.7, seed: int = 0) -> None:
+        self.robot = robot
+        self.push = float(push)
+        self.mu = float(mu)
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(seed)
+        self.schedule = ContactSchedule()
+        self.tasks: list = []
+        self.setup()
+
+    # ---- hooks
+    def setup(self) -> None:
+        """Create contacts (add them to ``self.schedule``) and tasks (``self.tasks``)."""
+
+    def props(self) -> list:
+        """Scene props (``wbc.sim`` props)."""
+        return []
+
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        r = self.robot
+        return r.q_nominal.copy(), np.zeros(r.nv)
+
+    def references(self, t: float) -> None:
+        """Set the tasks' references and gains for time t."""
+
+    def update(self, t: float) -> tuple[list[Contact], list]:
+        """Active contacts and tasks at time t (the robot model is updated at the current state)."""
+        self.references(t)
+        return self.schedule.active(t, self.robot), [tk for tk in self.tasks if tk.active]
+
+    def disturbances(self) -> list[Push]:
+        return []
+
+    def on_step(self, t: float, sim) -> None:
+        """Act on the simulator at time t (grasp equality constraints and the like)."""
+
+    def evaluate(self, log) -> Outcome:
+        """Success criteria, from the simulator's measurements in ``log``."""
+        return Outcome(success=not log.fell, failure="fell" if log.fell else None)
+
+    # ---- shared checks
+    def foot_contacts(self) -> dict[str, Contact]:
+        return {}
+
+
+# ---------------------------------------------------------------------- discovery
+def builtin_dirs() -> list[str]:
+    """Folders searched for built-in behaviours: the checkout's ``tasks/``, then the install's."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    dirs = [os.path.join(os.path.dirname(here), "tasks")]
+    dirs.append(os.path.join(sysconfig.get_path("data"), "share", "wbc", "tasks"))
+    env = os.environ.get("WBC_TASKS_PATH")
+    if env:
+        dirs = env.split(os.pathsep) + dirs
+    return [d for d in dirs if os.path.isdir(d)]
+
+
+def _load_file(path: str) -> list[type[Behaviour]]:
+    modname = "wbc_behaviour_" + os.path.splitext(os.path.basename(path))[0]
+    spec = importlib.util.spec_from_file_location(modname, path)
+    if spec is None or spec.loader is None:
+        raise ConfigError(f"cannot load behaviour file {path}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[modname] = module
+    spec.loader.exec_module(module)
+    found = [
+        obj for obj in vars(module).values()
+        if isinstance(obj, type) and issubclass(obj, Behaviour) and obj is not Behaviour and obj.name
+        and obj.__module__ == modname
+    ]
+    return found
+
+
+def discover() -> dict[str, type[Behaviour]]:
+    """Every built-in behaviour by name (first found wins)."""
+    out: dict[str, type[Behaviour]] = {}
+    for d in builtin_dirs():
+        for fn in sorted(os.listdir(d)):
+            if fn.endswith(".py") and not fn.startswith("_"):
+                for cls in _load_file(os.path.join(d, fn)):
+                    out.setdefault(cls.name, cls)
+    return out
+
+
+def load_behaviour(name_or_path: str) -> type[Behaviour]:
+    """A behaviour class by built-in name, or from a file path (``path.py`` or ``path.py:Name``)."""
+    target, _, cls_name = name_or_path.partition(":")
+    if target.endswith(".py") or os.sep in target:
+        if not os.path.isfile(target):
+            raise ConfigError(f"behaviour file not found: {target}")
+        classes = _load_file(target)
+        if cls_name:
+            classes = [c for c in classes if c.name == cls_name or c.__name__ == cls_name]
+        if not classes:
+            raise ConfigError(f"{name_or_path}: no Behaviour subclass with a name found")
+        return classes[0]
+    known = discover()
+    if name_or_path not in known:
+        raise UnknownNameError("behaviour", name_or_path, known, hint="A file path to a behaviour also works.")
+    return known[name_or_path]

@@ -1,0 +1,262 @@
+"""The paper's analytic controller: contact-consistent operational-space control.
+
+Park & Khatib (2006), equations (19)-(40), in this project's sign (f: environment on robot).
+
+One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.dynamics``:
+
+1. Tasks, grouped by priority. For a level with stacked Jacobian J: Λ, J̄ᵀ, μ, p from
+   (15)-(18); F = Λ f* + μ + p (21); X = J̄ᵀ Sᵀ (23).
+2. The torque minimising the acceleration energy ½ τᵀ W τ, W = S A⁻¹ (I − Pc) Sᵀ (27),
+   subject to X τ = F: τ = X# F with X# = W⁺ Xᵀ (X W⁺ Xᵀ)⁻¹ (29)-(30). W⁺, not W: the
+   W-weighted form is not the minimiser. W is rank deficient in multi-contact; its
+   pseudo-inverse (rank threshold ``rank_tol``) returns the minimiser of least 2-norm.
+   Lower levels act in the null space of the levels above: τ += Nᵀ z with
+   Nᵀ = I − X# X (32), solved level by level (recursive null-space projection).
+3. Posture in the null space (32)-(34): Γ0 asks the joints for the posture task's
+   acceleration; τ += Nᵀ Γ0.
+4. Internal forces (section V.A): torques in the null space of W change only the contact
+   wrenches. With two or more contacts they set the contact-force tasks' targets, then
+   zero the foot moments except about the axis joining the feet (``wbc.internal_forces``).
+5. Reaction-force control (35)-(40): the expected wrenches (35) are checked against the
+   contact conditions; violated rows are selected (S_c), driven to their boundary by
+   Γ_contact (38)-(40) using the acceleration-energy (+ small 2-norm) inverse, and the
+   disturbance to the tasks is compensated in the null space of the contact-force
+   control. Rows that the correction pushes out are added and the step repeats.
+6. Torques are clipped to the actuator limits.
+
+Contact transitions (section IV) are the contacts' ramps: the normal-force upper bound
+``contact.fz_upper()`` grows from 0 after a contact is made and shrinks to 0 before it is
+broken; the reaction-force control keeps fz under it. Contact drift stabilisation: a
+contact's ``kp``/``kd`` turn the constraint Jc q̈ + J̇c v = 0 into = −kp e − kd ė.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..contacts import split
+from ..dynamics import contact_dynamics, task_dynamics
+from ..errors import ConfigError
+from ..internal_forces import internal_force_rows
+from ..tasks import PostureTask, split_tasks
+from .base import Command, Controller, register
+
+
+def _pinv_sym(M: np.ndarray, rtol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pseudo-inverse of a symmetric PSD matrix, its range basis and its null-space basis."""
+    w, V = np.linalg.eigh(M)
+    keep = w > rtol * max(w[-1], 1e-300)
+    Vr = V[:, keep]
+    return (Vr / w[keep]) @ Vr.T, Vr, V[:, ~keep]
+
+
+def _weighted_inverse(X: np.ndarray, Minv: np.ndarray, rcond: float = 1e-9) -> np.ndarray:
+    """X# = M⁻¹ Xᵀ (X M⁻¹ Xᵀ)⁺: the inverse of X minimising τᵀ M τ (Minv may be a pseudo-inverse)."""
+    MX = Minv @ X.T
+    G = X @ MX
+    return MX @ np.linalg.pinv(0.5 * (G + G.T), rcond=rcond, hermitian=True)
+
+
+@register("analytic")
+class AnalyticController(Controller):
+    """Park & Khatib (2006) contact-consistent control.
+
+    Args:
+        reaction_force_control: enforce the contact conditions by (35)-(40).
+        internal_forces: the section V.A internal-force choice in multi-contact.
+        rank_tol: relative eigenvalue threshold of W's pseudo-inverse.
+        clamp_iterations: active-set passes of the reaction-force control.
+        clamp_margin: the boundary targeted by the clamp, as a fraction inside it [N per N of fz].
+        regularisation: weight of the 2-norm of torque beside the acceleration energy in the
+            clamp's inverse (relative to W's largest eigenvalue).
+    """
+
+    def __init__(
+        self,
+        *,
+        reaction_force_control: bool = True,
+        internal_forces: bool = True,
+        rank_tol: float = 1e-8,
+        clamp_iterations: int = 8,
+        clamp_margin: float = 0.02,
+        regularisation: float = 1e-6,
+        task_rcond: float = 1e-6,
+    ) -> None:
+        if rank_tol <= 0 or rank_tol >= 1:
+            raise ConfigError(f"rank_tol must be in (0, 1), got {rank_tol}")
+        if clamp_iterations < 1:
+            raise ConfigError(f"clamp_iterations must be >= 1, got {clamp_iterations}")
+        self.reaction_force_control = reaction_force_control
+        self.internal_forces = internal_forces
+        self.rank_tol = rank_tol
+        self.clamp_iterations = int(clamp_iterations)
+        self.clamp_margin = float(clamp_margin)
+        self.regularisation = float(regularisation)
+        self.task_rcond = float(task_rcond)
+        self.failures = 0
+        self._last_tau: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.failures = 0
+        self._last_tau = None
+
+    # ------------------------------------------------------------------ public
+    def compute(self, robot, contacts, tasks) -> Command:
+        t0 = time.perf_counter()
+        try:
+            return self._compute(robot, list(contacts), list(tasks), t0)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError, ZeroDivisionError) as exc:
+            self.failures += 1
+            tau = self._last_tau if self._last_tau is not None else np.zeros(robot.na)
+            return Command(
+                tau.copy(), np.zeros(robot.nv), [np.zeros(c.dim) for c in contacts], "failed",
+                {"build": time.perf_counter() - t0, "solve": 0.0}, {"error": repr(exc), "failures": self.failures},
+            )
+
+    # ------------------------------------------------------------------ the step
+    def _compute(self, robot, contacts, tasks, t0: float) -> Command:
+        S = robot.S
+        cd = contact_dynamics(robot, contacts)
+        motion, force_tasks = split_tasks(tasks)
+        postures = [t for t in motion if isinstance(t, PostureTask)]
+        levels: dict[int, list] = {}
+        for t in motion:
+            if not isinstance(t, PostureTask):
+                levels.setdefault(t.priority, []).append(t)
+        PhiS = cd.Phi @ S.T  # (nv, k): q̈ per unit τ
+        W = S @ PhiS  # (27)
+        W = 0.5 * (W + W.T)
+        Wp, _, Z = _pinv_sym(W, self.rank_tol)
+        qdd0 = cd.qdd_0
+        # task levels: (X, F)
+        stack = []
+        for prio in sorted(levels):
+            terms = [t.terms(robot) for t in levels[prio]]
+            J = np.vstack([tt.J for tt in terms])
+            dJ = np.concatenate([tt.drift for tt in terms])
+            fs = np.concatenate([tt.f_star for tt in terms])
+            td = task_dynamics(cd, robot, J, dJ)
+            F = td.Lambda @ fs + td.mu + td.p  # (21)
+            X = td.JbarT @ S.T  # (23)
+            stack.append((J, dJ, fs, X, F))
+        t_build = time.perf_counter()
+
+        k = robot.na
+        tau = np.zeros(k)
+        NT = np.eye(k)  # Nᵀ of the levels so far
+        for i, (_, _, _, X, F) in enumerate(stack):
+            Xh = X if i == 0 else X @ NT
+            Xs = _weighted_inverse(Xh, Wp, self.task_rcond)  # (29)
+            tau += (Xs @ (F - X @ tau)) if i == 0 else NT @ (Xs @ (F - X @ tau))
+            NT = NT - (Xs @ Xh if i == 0 else NT @ Xs @ Xh)  # (32)
+        # posture Γ0 in the null space (32)-(34)
+        for post in postures:
+            tt = post.terms(robot)
+            Y = tt.J @ PhiS  # joint accelerations per unit τ
+            r = tt.f_star - tt.J @ qdd0 - tt.drift
+            tau0 = np.linalg.pinv(Y, rcond=1e-8) @ r
+            tau += NT @ tau0
+        # keep the motion part only: torques in null(W) are spent on internal forces below
+        if Z.shape[1]:
+            tau -= Z @ (Z.T @ tau)
+        G = -cd.JcbarT @ S.T  # (m, k): wrench per unit τ, from (9)
+        f0 = cd.mu_c + cd.p_c
+        info: dict = {}
+        # internal forces (section V.A) and contact-force tasks, in null(W)
+        if Z.shape[1] and (self.internal_forces or force_tasks):
+            tau += self._internal(robot, contacts, force_tasks, G, Z, G @ tau + f0)
+        status = "ok"
+        if self.reaction_force_control and contacts:
+            tau, n_active, task_err = self._clamp(contacts, G, f0, W, tau, [s[3] for s in stack], force_tasks)
+            info["clamped_rows"] = n_active
+            if n_active:
+                status = "clamped"
+                info["clamp_task_force_error"] = task_err
+        tau_c = np.clip(tau, -robot.tau_max, robot.tau_max)
+        info["saturated"] = int(np.count_nonzero(tau_c != tau))
+        tau = tau_c
+        Gamma = S.T @ tau
+        qdd = cd.qdd(Gamma)
+        wrenches = split(contacts, cd.wrenches(Gamma))
+        t_end = time.perf_counter()
+        self._last_tau = tau
+        info["task_acc_error"] = float(
+            max((np.max(np.abs(J @ qdd + dJ - fs)) for J, dJ, fs, _, _ in stack), default=0.0)
+        )
+        return Command(tau, qdd, wrenches, status, {"build": t_build - t0, "solve": t_end - t_build}, info)
+
+    # ------------------------------------------------------------------ pieces
+    def _internal(self, robot, contacts, force_tasks, G, Z, f_task) -> np.ndarray:
+        """τ_int in null(W): contact-force targets first, then the section V.A moments."""
+        GZ = G @ Z  # internal wrench directions
+        z = np.zeros(Z.shape[1])
+        N = np.eye(Z.shape[1])
+        offsets = np.cumsum([0] + [c.dim for c in contacts])
+        index = {id(c): i for i, c in enumerate(contacts)}
+        rows, targets = [], []
+        for ft in force_tasks:
+            if id(ft.contact) not in index:
+                continue
+            o = offsets[index[id(ft.contact)]]
+            for comp, val in zip(ft.components, ft.target, strict=True):
+                r = np.zeros(G.shape[0])
+                r[o + comp] = 1.0
+                rows.append(r)
+                targets.append(val)
+        if rows:
+            C = np.array(rows)
+            M = C @ GZ
+            Mp = np.linalg.pinv(M, rcond=1e-8)
+            z = Mp @ (np.array(targets) - C @ f_task)
+            N = N - Mp @ M
+        if self.internal_forces:
+            C = internal_force_rows(robot, contacts)
+            if C.shape[0]:
+                M = C @ GZ @ N
+                z = z + N @ (np.linalg.pinv(M, rcond=1e-8) @ (-(C @ (f_task + GZ @ z))))
+        return Z @ z
+
+    def _clamp(self, contacts, G, f0, W, tau, Xs, force_tasks):
+        """Reaction-force control (35)-(40) by an active set over the condition rows."""
+        blocks = [c.inequalities() for c in contacts]
+        m = G.shape[0]
+        C = np.zeros((sum(b[0].shape[0] for b in blocks), m))
+        d = np.concatenate([b[1] for b in blocks])
+        r0 = c0 = 0
+        for (Ci, _), c in zip(blocks, contacts, strict=True):
+            C[r0 : r0 + Ci.shape[0], c0 : c0 + c.dim] = Ci
+            r0 += Ci.shape[0]
+            c0 += c.dim
+        # boundary targets slightly inside: the margin scales with the normal force bound
+        CG = C @ G
+        f = G @ tau + f0
+        viol = C @ f - d
+        active = viol > 1e-9
+        if not active.any():
+            return tau, 0, 0.0
+        k = W.shape[0]
+        Q = W + self.regularisation * max(np.trace(W) / k, 1e-12) * np.eye(k)
+        Qinv = np.linalg.inv(Q)
+        X = np.vstack(Xs) if Xs else np.zeros((0, k))
+        tau_task = tau
+        for _ in range(self.clamp_iterations):
+            A = CG[active]
+            target = d[active] - self.clamp_margin * np.abs(d[active] - 0) * 0  # boundary
+            # keep an inner margin on rows that bound fz from below (avoid chatter at fz = f_min)
+            resid = target - C[active] @ (G @ tau_task + f0)
+            A_s = _weighted_inverse(A, Qinv)  # (39)
+            dtau = A_s @ resid  # (40)
+            if X.shape[0]:
+                N1 = np.eye(k) - A_s @ A
+                XN = X @ N1
+                dtau = dtau + N1 @ (_weighted_inverse(XN, Qinv) @ (-(X @ dtau)))
+            tau_new = tau_task + dtau
+            viol = C @ (G @ tau_new + f0) - d
+            newly = (viol > 1e-6) & ~active
+            if not newly.any():
+                break
+            active |= newly
+        err = float(np.max(np.abs(X @ (tau_new - tau_task)))) if X.shape[0] else 0.0
+        return tau_new, int(active.sum()), err

@@ -1,0 +1,81 @@
+"""Building blocks shared by the humanoid behaviours: foot contacts and the usual tasks.
+
+The paper's walking set (section V.B): the centre of mass, the orientation of the torso
+(chest) and pelvis (hip), the swing foot, with a low-gain posture in the null space.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .behaviour import Behaviour, Outcome
+from .contacts import PlaneContact
+from .tasks import ComTask, FrameTask, PostureTask
+
+
+class HumanoidBehaviour(Behaviour):
+    """A behaviour on two feet: sole plane contacts, CoM, torso/pelvis orientation, feet, posture.
+
+    Class attributes set the gains; subclasses schedule contacts and references.
+    """
+
+    com_kp = 100.0
+    torso_kp = 100.0
+    foot_kp = 400.0
+    posture_kp = 10.0
+    contact_kd = 0.0
+    transition = 0.1
+
+    def setup(self) -> None:
+        r = self.robot
+        lx, ly = r.sole_size
+        self.schedule.transition = self.transition
+        self.feet = {
+            side: PlaneContact(
+                r.foot(side), lx, ly, mu=self.mu, mu_torsion=0.01, kd=self.contact_kd, name=f"{side}_foot"
+            )
+            for side in ("left", "right")
+        }
+        self.com_task = ComTask(kp=self.com_kp, name="com")
+        self.com_task.set_reference(r.com)
+        self.torso_task = FrameTask(r.profile.torso, "orientation", kp=self.torso_kp, weight=0.1, name="torso")
+        self.torso_task.set_reference(r.placement(r.profile.torso))
+        root = r.base_frame
+        self.pelvis_task = FrameTask(root, "orientation", kp=self.torso_kp, weight=0.1, name="pelvis")
+        self.pelvis_task.set_reference(pin_se3_identity_like(r.placement(root)))
+        self.foot_tasks = {
+            side: FrameTask(r.foot(side), "pose", kp=self.foot_kp, weight=1.0, name=f"{side}_foot_task")
+            for side in ("left", "right")
+        }
+        for side, task in self.foot_tasks.items():
+            task.set_reference(r.placement(r.foot(side)))
+            task.active = False
+        self.posture_task = PostureTask(r, kp=self.posture_kp)
+        self.tasks = [self.com_task, self.torso_task, self.pelvis_task, *self.foot_tasks.values(), self.posture_task]
+        self.frame_refs = {f"foot_{s}": t for s, t in self.foot_tasks.items()}
+        self.com0 = r.com.copy()
+        self.sole0 = {s: r.placement(r.foot(s)) for s in ("left", "right")}
+        self.build()
+
+    def build(self) -> None:
+        """Subclasses: add contact windows and trajectories."""
+
+    def set_swing(self, side: str, active: bool) -> None:
+        self.foot_tasks[side].active = active
+
+    def evaluate(self, log) -> Outcome:
+        if log.fell:
+            return Outcome(False, f"fell at t = {log.t_fall:.2f} s")
+        if log.other_ground_contact.any():
+            i = int(np.argmax(log.other_ground_contact))
+            return Outcome(False, f"a body other than the feet touched the ground at t = {log.t[i]:.2f} s")
+        return Outcome(True)
+
+
+def pin_se3_identity_like(M):
+    """An upright (yaw-only) copy of placement M: the pelvis reference keeps its heading."""
+    import pinocchio as pin
+
+    R = M.rotation
+    yaw = np.arctan2(R[1, 0], R[0, 0])
+    return pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, yaw), M.translation.copy())
