@@ -147,9 +147,10 @@ class Behaviour:
         """Success criteria, from the simulator's measurements in ``log``."""
         return Outcome(success=not log.fell, failure="fell" if log.fell else None)
 
-    # ---- shared checks
-    def foot_contacts(self) -> dict[str, Contact]:
-        return {}
+    def contact_frames(self) -> list[str]:
+        """Frames whose bodies may touch the environment without it counting as a fall."""
+        prof = self.robot.profile
+        return list(prof.feet.values()) if prof else []
 
 
 # ---------------------------------------------------------------------- discovery

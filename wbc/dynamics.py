@@ -35,15 +35,26 @@ def _chol(M: np.ndarray):
 
 
 def _spd_inverse_solve(M: np.ndarray, B: np.ndarray, rcond: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
-    """(M⁻¹ B, M⁻¹) for a symmetric positive (semi-)definite M, by Cholesky or, when M is
-    singular (redundant constraints), by an eigen-decomposition pseudo-inverse."""
+    """(M⁺ B, M⁺) for a symmetric positive semi-definite M.
+
+    By Cholesky when M is well conditioned; when it is singular or nearly so (redundant
+    contact constraints, a stacked task whose rows conflict), by an eigen-decomposition
+    pseudo-inverse that drops eigenvalues below ``rcond`` times the largest. A Cholesky
+    factorisation that merely succeeds is not enough: on a singular M it returns a tiny
+    pivot and an enormous, meaningless inverse.
+    """
+    n = M.shape[0]
     try:
         c = _chol(M)
-        Minv = cho_solve(c, np.eye(M.shape[0]), check_finite=False)
+        d = np.abs(np.diag(c[0]))
+        if d.min() ** 2 > rcond * d.max() ** 2 * 1e2:
+            Minv = cho_solve(c, np.eye(n), check_finite=False)
+            return Minv @ B, Minv
     except LinAlgError:
-        w, V = np.linalg.eigh(M)
-        keep = w > rcond * max(w.max(), 1e-300)
-        Minv = (V[:, keep] / w[keep]) @ V[:, keep].T
+        pass
+    w, V = np.linalg.eigh(M)
+    keep = w > rcond * max(w.max(), 1e-300)
+    Minv = (V[:, keep] / w[keep]) @ V[:, keep].T
     return Minv @ B, Minv
 
 

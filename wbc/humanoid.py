@@ -23,7 +23,8 @@ class HumanoidBehaviour(Behaviour):
     torso_kp = 100.0
     foot_kp = 400.0
     posture_kp = 10.0
-    contact_kd = 0.0
+    contact_kp = 100.0
+    contact_kd = 20.0
     transition = 0.1
 
     def setup(self) -> None:
@@ -32,7 +33,7 @@ class HumanoidBehaviour(Behaviour):
         self.schedule.transition = self.transition
         self.feet = {
             side: PlaneContact(
-                r.foot(side), lx, ly, mu=self.mu, mu_torsion=0.01, kd=self.contact_kd, name=f"{side}_foot"
+                r.foot(side), lx, ly, mu=self.mu, mu_torsion=0.01, kp=self.contact_kp, kd=self.contact_kd, name=f"{side}_foot"
             )
             for side in ("left", "right")
         }

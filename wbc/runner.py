@@ -189,6 +189,9 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
     tau_prev = np.zeros(robot.na)
     wall0 = time.perf_counter()
     frame_of = log.frames
+    allowed = {sim.scene.body_name(sim.scene.frame_body[f]) for f in behaviour.contact_frames()}
+    allowed |= set(getattr(behaviour, "allowed_contact_bodies", ()))
+    mt, dt_ = robot_true.model, robot_true.model.createData()
     for i in range(n):
         t, q, v = sim.state()
         v_meas = v
@@ -221,7 +224,7 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
         log.time_update[i] = tb - ta
         log.time_build[i] = cmd.timings.get("build", 0.0)
         log.time_solve[i] = cmd.timings.get("solve", 0.0)
-        log.com[i] = sim.com()
+        log.com[i] = pin.centerOfMass(mt, dt_, q)  # the true CoM of the simulated state
         com_task = getattr(behaviour, "com_task", None)
         if com_task is not None:
             log.com_ref[i] = com_task.ref_pos
@@ -241,7 +244,7 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
         refs = getattr(behaviour, "frame_refs", {})
         for key, task in refs.items():
             log.pos_ref[key][i] = task.ref.translation
-        log.other_ground_contact[i] = sim.other_ground_contact()
+        log.other_ground_contact[i] = bool(set(sim.ground_contacts()) - allowed)
         log.base_height[i] = q[2]
         log.n = i + 1
         if on_step is not None:
