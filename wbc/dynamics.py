@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve, LinAlgError
+from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
 from .contacts import Contact, split, stack_terms
 from .errors import ConfigError
@@ -34,7 +34,9 @@ def _chol(M: np.ndarray):
     return cho_factor(M, lower=True, check_finite=False)
 
 
-def _spd_inverse_solve(M: np.ndarray, B: np.ndarray, rcond: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
+def _spd_inverse_solve(
+    M: np.ndarray, B: np.ndarray, rcond: float = 1e-10, scale: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(M⁺ B, M⁺) for a symmetric positive semi-definite M.
 
     By Cholesky when M is well conditioned; when it is singular or nearly so (redundant
@@ -42,18 +44,23 @@ def _spd_inverse_solve(M: np.ndarray, B: np.ndarray, rcond: float = 1e-10) -> tu
     pseudo-inverse that drops eigenvalues below ``rcond`` times the largest. A Cholesky
     factorisation that merely succeeds is not enough: on a singular M it returns a tiny
     pivot and an enormous, meaningless inverse.
+
+    ``scale`` (optional) is an absolute magnitude the eigenvalues are also measured against:
+    when every eigenvalue of M is rounding noise (a task wholly blocked by the contacts), a
+    threshold relative to M's own largest eigenvalue would keep that noise.
     """
     n = M.shape[0]
+    ref = 0.0 if scale is None else float(scale)
     try:
         c = _chol(M)
         d = np.abs(np.diag(c[0]))
-        if d.min() ** 2 > rcond * d.max() ** 2 * 1e2:
+        if d.min() ** 2 > rcond * max(d.max() ** 2, ref) * 1e2:
             Minv = cho_solve(c, np.eye(n), check_finite=False)
             return Minv @ B, Minv
     except LinAlgError:
         pass
     w, V = np.linalg.eigh(M)
-    keep = w > rcond * max(w.max(), 1e-300)
+    keep = w > rcond * max(w.max(), ref, 1e-300)
     Minv = (V[:, keep] / w[keep]) @ V[:, keep].T
     return Minv @ B, Minv
 
@@ -134,7 +141,9 @@ def task_dynamics(
 ) -> TaskDynamics:
     """Λ, J̄ᵀ, μ, p (15)-(18) of a task (J (nx, nv), J̇v (nx,)) under the contacts ``cd``.
 
-    Λ is the pseudo-inverse of J Φ Jᵀ where the task is singular under the contacts.
+    Λ is the pseudo-inverse of J Φ Jᵀ where the task is singular under the contacts
+    (directions with J Φ Jᵀ below ``rcond`` times the task's contact-free J A⁻¹ Jᵀ are dropped;
+    a task wholly blocked by the contacts gets Λ = 0).
     """
     J = np.atleast_2d(J)
     if J.shape[1] != robot.nv:
@@ -142,7 +151,13 @@ def task_dynamics(
     JPhi = J @ cd.Phi  # J A⁻¹ (I - Pc)
     Linv = JPhi @ J.T
     Linv = 0.5 * (Linv + Linv.T)
-    JbarT, Lam = _spd_inverse_solve(Linv, JPhi, rcond)
+    # the task's inverse inertia without contacts, J A⁻¹ Jᵀ = J Φ Jᵀ + (J A⁻¹ Jcᵀ) Λc (J A⁻¹ Jcᵀ)ᵀ:
+    # the scale against which a direction blocked by the contacts is singular
+    free = np.diag(Linv)
+    if cd.m:
+        JAJc = J @ cd.AinvJcT
+        free = free + np.einsum("ij,jk,ik->i", JAJc, cd.Lambda_c, JAJc)
+    JbarT, Lam = _spd_inverse_solve(Linv, JPhi, rcond, scale=float(free.max()))
     mu = JbarT @ robot.b - Lam @ dJ
     if cd.m:
         mu = mu + Lam @ (J @ (cd.AinvJcT @ (cd.Lambda_c @ cd.dJc)))

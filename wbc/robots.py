@@ -67,7 +67,9 @@ _TALOS = RobotProfile(
     srdf_posture="half_sitting",
 )
 
-_G1_LEG = {"hip_pitch": -0.312, "knee": 0.669, "ankle_pitch": -0.363}
+# ankle_pitch = -(hip_pitch + knee) keeps the soles flat on the ground (the pitch axes are
+# parallel and the soles are flat at q = 0); -0.363 left them pitched by 6 mrad.
+_G1_LEG = {"hip_pitch": -0.312, "knee": 0.669, "ankle_pitch": -0.357}
 _G1 = RobotProfile(
     name="g1",
     feet={"left": "left_sole", "right": "right_sole"},

@@ -46,6 +46,7 @@ class RunConfig:
     latency_steps: int = 0  # whole control steps between measurement and actuation
     controller_options: dict = field(default_factory=dict)
     stop_on_fall: bool = True
+    timeout_s: float | None = None  # wall-clock budget; past it the run ends as a failure
 
     def validate(self) -> None:
         if self.duration is not None and not (self.duration > 0 and math.isfinite(self.duration)):
@@ -251,6 +252,9 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
             on_step(i, t, sim, cmd)
         sim.step(tau)
         tau_prev = tau
+        if config.timeout_s is not None and (i & 255) == 0 and time.perf_counter() - wall0 > config.timeout_s:
+            log.failure = f"timeout: wall-clock budget of {config.timeout_s:.0f} s exceeded at t = {t:.2f} s"
+            break
         if q[2] < 0.5 * log.nominal_height or not np.all(np.isfinite(q)):
             log.fell = True
             log.t_fall = t

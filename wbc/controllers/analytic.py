@@ -52,11 +52,40 @@ def _pinv_sym(M: np.ndarray, rtol: float) -> tuple[np.ndarray, np.ndarray, np.nd
     return (Vr / w[keep]) @ Vr.T, Vr, V[:, ~keep]
 
 
-def _weighted_inverse(X: np.ndarray, Minv: np.ndarray, rcond: float = 1e-9) -> np.ndarray:
-    """X# = M⁻¹ Xᵀ (X M⁻¹ Xᵀ)⁺: the inverse of X minimising τᵀ M τ (Minv may be a pseudo-inverse)."""
+def _weighted_inverse(X: np.ndarray, Minv: np.ndarray, rcond: float = 1e-9, ref: float | None = None) -> np.ndarray:
+    """X# = M⁻¹ Xᵀ (X M⁻¹ Xᵀ)⁺: the inverse of X minimising τᵀ M τ (Minv may be a pseudo-inverse).
+
+    Eigenvalues of X M⁻¹ Xᵀ below ``rcond · ref`` are dropped; ``ref`` defaults to the largest
+    one. For a projected X (a lower priority level X Nᵀ) pass the largest eigenvalue of the
+    UNprojected X M⁻¹ Xᵀ: a level that the levels above leave no room for then gets a zero
+    inverse, not the inverse of round-off.
+    """
     MX = Minv @ X.T
+    if MX.shape[1] == 0:
+        return MX
     G = X @ MX
-    return MX @ np.linalg.pinv(0.5 * (G + G.T), rcond=rcond, hermitian=True)
+    w, V = np.linalg.eigh(0.5 * (G + G.T))
+    top = w[-1] if ref is None else ref
+    keep = w > rcond * max(top, 1e-300)
+    Vk = V[:, keep]
+    return (MX @ Vk / w[keep]) @ Vk.T
+
+
+def _top_eig(X: np.ndarray, Minv: np.ndarray) -> float:
+    """Largest eigenvalue of X M⁻¹ Xᵀ (0 for an empty X)."""
+    if X.shape[0] == 0:
+        return 0.0
+    return float(np.linalg.eigvalsh(X @ Minv @ X.T)[-1])
+
+
+def _pinv_ref(M: np.ndarray, rcond: float, ref: float | None = None) -> np.ndarray:
+    """Pseudo-inverse of M dropping singular values below ``rcond · ref`` (ref: the largest by default)."""
+    if M.size == 0:
+        return np.zeros((M.shape[1], M.shape[0]))
+    U, s, Vt = np.linalg.svd(M, full_matrices=False)
+    top = s[0] if ref is None else ref
+    keep = s > rcond * max(top, 1e-300)
+    return (Vt[keep].T / s[keep]) @ U[:, keep].T
 
 
 @register("analytic")
@@ -71,6 +100,9 @@ class AnalyticController(Controller):
         clamp_margin: the boundary targeted by the clamp, as a fraction inside it [N per N of fz].
         regularisation: weight of the 2-norm of torque beside the acceleration energy in the
             clamp's inverse (relative to W's largest eigenvalue).
+        task_rcond: relative singular-value threshold of each level's (X W⁺ Xᵀ) inverse.
+        degraded_tol: the status is ``degraded`` (not ``ok``) when the model's task
+            acceleration misses f* by more than ``degraded_tol · (1 + max|f*|)`` [m/s², rad/s²].
     """
 
     def __init__(
@@ -83,9 +115,12 @@ class AnalyticController(Controller):
         clamp_margin: float = 0.02,
         regularisation: float = 1e-6,
         task_rcond: float = 1e-6,
+        degraded_tol: float = 1e-6,
     ) -> None:
         if rank_tol <= 0 or rank_tol >= 1:
             raise ConfigError(f"rank_tol must be in (0, 1), got {rank_tol}")
+        if not degraded_tol > 0:
+            raise ConfigError(f"degraded_tol must be > 0, got {degraded_tol}")
         if clamp_iterations < 1:
             raise ConfigError(f"clamp_iterations must be >= 1, got {clamp_iterations}")
         self.reaction_force_control = reaction_force_control
@@ -95,6 +130,7 @@ class AnalyticController(Controller):
         self.clamp_margin = float(clamp_margin)
         self.regularisation = float(regularisation)
         self.task_rcond = float(task_rcond)
+        self.degraded_tol = float(degraded_tol)
         self.failures = 0
         self._last_tau: np.ndarray | None = None
 
@@ -128,7 +164,7 @@ class AnalyticController(Controller):
         PhiS = cd.Phi @ S.T  # (nv, k): q̈ per unit τ
         W = S @ PhiS  # (27)
         W = 0.5 * (W + W.T)
-        Wp, _, Z = _pinv_sym(W, self.rank_tol)
+        Wp, Vr, Z = _pinv_sym(W, self.rank_tol)
         qdd0 = cd.qdd_0
         # task levels: (X, F)
         stack = []
@@ -148,7 +184,8 @@ class AnalyticController(Controller):
         NT = np.eye(k)  # Nᵀ of the levels so far
         for i, (_, _, _, X, F) in enumerate(stack):
             Xh = X if i == 0 else X @ NT
-            Xs = _weighted_inverse(Xh, Wp, self.task_rcond)  # (29)
+            # lower levels: the threshold is relative to the unprojected level (see _weighted_inverse)
+            Xs = _weighted_inverse(Xh, Wp, self.task_rcond, None if i == 0 else _top_eig(X, Wp))  # (29)
             tau += (Xs @ (F - X @ tau)) if i == 0 else NT @ (Xs @ (F - X @ tau))
             NT = NT - (Xs @ Xh if i == 0 else NT @ Xs @ Xh)  # (32)
         # posture Γ0 in the null space (32)-(34)
@@ -174,6 +211,10 @@ class AnalyticController(Controller):
             if n_active:
                 status = "clamped"
                 info["clamp_task_force_error"] = task_err
+        if not np.all(np.isfinite(tau)):
+            # a NaN/inf in a reference or a model term: a failure status, not NaN torques
+            raise FloatingPointError("non-finite torque (check the task references and gains)")
+        info["w_rank"] = int(Vr.shape[1])
         tau_c = np.clip(tau, -robot.tau_max, robot.tau_max)
         info["saturated"] = int(np.count_nonzero(tau_c != tau))
         tau = tau_c
@@ -185,6 +226,11 @@ class AnalyticController(Controller):
         info["task_acc_error"] = float(
             max((np.max(np.abs(J @ qdd + dJ - fs)) for J, dJ, fs, _, _ in stack), default=0.0)
         )
+        # the tasks were not all met (saturation, a conflicting lower level, a singular
+        # task): say so, as base.STATUSES documents, unless the clamp already did
+        f_scale = max((float(np.max(np.abs(fs), initial=0.0)) for _, _, fs, _, _ in stack), default=0.0)
+        if status == "ok" and info["task_acc_error"] > self.degraded_tol * (1.0 + f_scale):
+            status = "degraded"
         return Command(tau, qdd, wrenches, status, {"build": t_build - t0, "solve": t_end - t_build}, info)
 
     # ------------------------------------------------------------------ pieces
@@ -208,14 +254,17 @@ class AnalyticController(Controller):
         if rows:
             C = np.array(rows)
             M = C @ GZ
-            Mp = np.linalg.pinv(M, rcond=1e-8)
+            Mp = _pinv_ref(M, 1e-8)
             z = Mp @ (np.array(targets) - C @ f_task)
             N = N - Mp @ M
         if self.internal_forces:
             C = internal_force_rows(robot, contacts)
             if C.shape[0]:
-                M = C @ GZ @ N
-                z = z + N @ (np.linalg.pinv(M, rcond=1e-8) @ (-(C @ (f_task + GZ @ z))))
+                CGZ = C @ GZ
+                M = CGZ @ N
+                # threshold relative to the unprojected rows: rows the force tasks already fix get no inverse
+                ref = float(np.linalg.norm(CGZ, 2)) if rows else None
+                z = z + N @ (_pinv_ref(M, 1e-8, ref) @ (-(C @ (f_task + GZ @ z))))
         return Z @ z
 
     def _clamp(self, contacts, G, f0, W, tau, Xs, force_tasks):
@@ -240,6 +289,7 @@ class AnalyticController(Controller):
         Q = W + self.regularisation * max(np.trace(W) / k, 1e-12) * np.eye(k)
         Qinv = np.linalg.inv(Q)
         X = np.vstack(Xs) if Xs else np.zeros((0, k))
+        X_top = _top_eig(X, Qinv)
         tau_task = tau
         for _ in range(self.clamp_iterations):
             A = CG[active]
@@ -251,7 +301,9 @@ class AnalyticController(Controller):
             if X.shape[0]:
                 N1 = np.eye(k) - A_s @ A
                 XN = X @ N1
-                dtau = dtau + N1 @ (_weighted_inverse(XN, Qinv) @ (-(X @ dtau)))
+                # relative to the unprojected tasks: a task the clamp leaves no room for is not
+                # "compensated" by inverting round-off
+                dtau = dtau + N1 @ (_weighted_inverse(XN, Qinv, 1e-9, X_top) @ (-(X @ dtau)))
             tau_new = tau_task + dtau
             viol = C @ (G @ tau_new + f0) - d
             newly = (viol > 1e-6) & ~active

@@ -1,0 +1,379 @@
+"""The benchmark report: ``report.md`` and PNG plots rebuilt from ``results.csv``."""
+
+from __future__ import annotations
+
+import glob
+import json
+import math
+import os
+import platform
+import re
+from collections import defaultdict
+from datetime import UTC, datetime
+
+import numpy as np
+
+SHIFT = 10.0  # shifted geometric mean shift (qpbenchmark's convention)
+
+
+def _f(x) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return math.nan
+    return v
+
+
+def _cpu() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip() + f" ({os.cpu_count()} cores)"
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for pkg in ("wbc", "pin", "mujoco", "proxsuite", "qpsolvers", "numpy", "scipy", "example-robot-data"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "-"
+    out["python"] = platform.python_version()
+    return out
+
+
+def shifted_geometric_mean(values, shift: float = SHIFT) -> float:
+    """exp(mean(log(x + shift))) - shift over finite values (NaN when there are none)."""
+    x = np.array([v for v in values if math.isfinite(v)], dtype=float)
+    if x.size == 0:
+        return math.nan
+    return float(np.exp(np.mean(np.log(np.maximum(x, 0.0) + shift))) - shift)
+
+
+def _cond_order(name: str) -> tuple:
+    m = re.match(r"([a-z]+)=([-+0-9.]+)", name)
+    return (0, "", 0.0) if name == "nominal" else ((1, m.group(1), float(m.group(2))) if m else (2, name, 0.0))
+
+
+def _cell(r: dict) -> str:
+    if r["success"] == "True":
+        s = "✓"
+    else:
+        s = "✗ " + _short(r["failure"])
+    return s
+
+
+def _short(text: str, n: int = 48) -> str:
+    text = (text or "failed").replace("|", "/").replace("\n", " ")
+    return text if len(text) <= n else text[: n - 1] + "…"
+
+
+def _mm(x) -> str:
+    v = _f(x)
+    return "–" if not math.isfinite(v) else f"{v * 1e3:.1f}"
+
+
+def _num(x, fmt="{:.2f}") -> str:
+    v = _f(x)
+    return "–" if not math.isfinite(v) else fmt.format(v)
+
+
+def summary_table(rows: list[dict]) -> str:
+    """One Markdown table of every row: the README's results table."""
+    lines = [
+        "| behaviour | condition | controller | result | CoM RMS [mm] | max friction ratio | min CoP margin [mm] "
+        "| slip [mm] | step median / p99 [µs] |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(rows, key=lambda r: (r["task"], _cond_order(r["condition"]), r["controller"], r["seed"])):
+        lines.append(
+            f"| {r['task']} | {r['condition']} | {r['controller']} | {_cell(r)} | {_mm(r['com_rms_m'])} "
+            f"| {_num(r['friction_ratio_max'])} | {_mm(r['cop_margin_min_m'])} | {_num(r['slip_mm_max'], '{:.1f}')} "
+            f"| {_num(r['step_us_median'], '{:.0f}')} / {_num(r['step_us_p99'], '{:.0f}')} |"
+        )
+    return "\n".join(lines)
+
+
+def push_recovery(rows: list[dict]) -> dict[str, dict[float, bool]]:
+    """controller -> {push [N]: survived} over the ``stand`` rows with a push condition."""
+    out: dict[str, dict[float, bool]] = defaultdict(dict)
+    for r in rows:
+        if r["task"] != "stand":
+            continue
+        m = re.fullmatch(r"push=([0-9.]+)", r["condition"])
+        p = float(m.group(1)) if m else (0.0 if r["condition"] == "nominal" else None)
+        if p is None:
+            continue
+        ok = r["success"] == "True"
+        out[r["controller"]][p] = out[r["controller"]].get(p, True) and ok
+    return dict(out)
+
+
+def largest_push(curve: dict[float, bool]) -> float:
+    """The largest push survived with every smaller push survived too."""
+    best = math.nan
+    for p in sorted(curve):
+        if not curve[p]:
+            break
+        best = p
+    return best
+
+
+def aggregate(rows: list[dict]) -> list[dict]:
+    """Per controller: success rate and shifted geometric means (normalised to the best)."""
+    by = defaultdict(list)
+    for r in rows:
+        by[r["controller"]].append(r)
+    agg = []
+    for ctrl, rs in sorted(by.items()):
+        agg.append({
+            "controller": ctrl,
+            "runs": len(rs),
+            "success_rate": sum(r["success"] == "True" for r in rs) / len(rs),
+            "step_us": shifted_geometric_mean([_f(r["step_us_median"]) for r in rs]),
+            "com_rms_mm": shifted_geometric_mean([_f(r["com_rms_m"]) * 1e3 for r in rs], shift=1.0),
+            "violation_pct": shifted_geometric_mean([_f(r["violation_fraction"]) * 100 for r in rs]),
+            "torque_rms": shifted_geometric_mean([_f(r["torque_rms"]) for r in rs]),
+        })
+    for key in ("step_us", "com_rms_mm", "violation_pct", "torque_rms"):
+        vals = [a[key] for a in agg if math.isfinite(a[key])]
+        best = min(vals) if vals else math.nan
+        for a in agg:
+            a[key + "_rel"] = a[key] / best if best and math.isfinite(best) and best > 0 else math.nan
+    return agg
+
+
+KNOWN_LIMITATIONS = [
+    "Contact-condition metrics use MuJoCo's true wrenches with a 5 N load threshold: instants with a nearly "
+    "unloaded foot are not judged for friction or CoP.",
+    "MuJoCo contacts are soft (solref 5 ms); the controllers assume rigid contacts. The first milliseconds "
+    "after a reset or a touch-down show the mismatch.",
+    "The model-mismatch condition scales every link's mass and inertia by the same factor in the controller's "
+    "model only; it does not perturb the centre-of-mass positions.",
+    "Compute times are Python wall-clock times on a shared 2-core machine; compare ratios within one run.",
+]
+
+
+def write_report(out_dir: str) -> str:
+    """Write ``report.md`` and the plots of ``out_dir/results.csv``; return the report's path."""
+    from .bench import read_table
+
+    rows = read_table(os.path.join(out_dir, "results.csv"))
+    settings = {}
+    sp = os.path.join(out_dir, "settings.json")
+    if os.path.exists(sp):
+        with open(sp) as fh:
+            settings = json.load(fh)
+    plots = make_plots(out_dir, rows)
+    v = _versions()
+    L = ["# wbc benchmark report", ""]
+    L.append(f"- wbc {v['wbc']}, generated {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}")
+    L.append(f"- CPU: {_cpu()}; Python {v['python']}")
+    L.append("- dependencies: " + ", ".join(f"{k} {val}" for k, val in v.items() if k not in ("wbc", "python")))
+    if settings:
+        L.append(f"- settings: `{settings.get('command', '')}`; tasks {', '.join(settings.get('tasks', []))}; "
+                 f"controllers {', '.join(settings.get('controllers', []))}; "
+                 f"conditions {', '.join(settings.get('conditions', []))}; seeds {settings.get('seeds')}; "
+                 f"workers {settings.get('workers')}; per-run budget {settings.get('timeout_s')} s")
+    n_ok = sum(r["success"] == "True" for r in rows)
+    L += ["", f"{len(rows)} runs, {n_ok} succeeded. Every metric is measured from MuJoCo (true contact wrenches, "
+          "true placements), not from the controllers' belief.", ""]
+    # per behaviour
+    tasks = sorted({r["task"] for r in rows})
+    for task in tasks:
+        rs = [r for r in rows if r["task"] == task]
+        ctrls = sorted({r["controller"] for r in rs})
+        L += [f"## {task}", ""]
+        L.append("| condition | " + " | ".join(ctrls) + " |")
+        L.append("|---|" + "---|" * len(ctrls))
+        for cond in sorted({r["condition"] for r in rs}, key=_cond_order):
+            cells = []
+            for c in ctrls:
+                rc = [r for r in rs if r["condition"] == cond and r["controller"] == c]
+                if not rc:
+                    cells.append("–")
+                    continue
+                r = rc[0]
+                detail = (f"CoM {_mm(r['com_rms_m'])} mm, fr {_num(r['friction_ratio_max'])}, "
+                          f"CoP {_mm(r['cop_margin_min_m'])} mm, slip {_num(r['slip_mm_max'], '{:.1f}')} mm, "
+                          f"{_num(r['step_us_median'], '{:.0f}')}/{_num(r['step_us_p99'], '{:.0f}')} µs")
+                cells.append(f"{_cell(r)} ({detail})")
+            L.append(f"| {cond} | " + " | ".join(cells) + " |")
+        L.append("")
+    # push recovery
+    curve = push_recovery(rows)
+    if curve:
+        L += ["## Push recovery (stand, lateral push on the torso, 0.1 s)", "",
+              "| controller | largest push survived [N] | pushes tried (✓ survived) |", "|---|---|---|"]
+        for ctrl, cv in sorted(curve.items()):
+            tried = ", ".join(f"{p:g}{'✓' if ok else '✗'}" for p, ok in sorted(cv.items()))
+            L.append(f"| {ctrl} | {_num(largest_push(cv), '{:g}')} | {tried} |")
+        L.append("")
+    # aggregate
+    agg = aggregate(rows)
+    if agg:
+        L += ["## Aggregate (shifted geometric mean; ratio to the best in brackets)", "",
+              "| controller | runs | success rate | step time [µs] | CoM RMS [mm] | violation [%] | torque RMS [N·m] |",
+              "|---|---|---|---|---|---|---|"]
+        for a in agg:
+            L.append(
+                f"| {a['controller']} | {a['runs']} | {a['success_rate'] * 100:.0f} % "
+                f"| {_num(a['step_us'], '{:.0f}')} ({_num(a['step_us_rel'])}) "
+                f"| {_num(a['com_rms_mm'])} ({_num(a['com_rms_mm_rel'])}) "
+                f"| {_num(a['violation_pct'])} ({_num(a['violation_pct_rel'])}) "
+                f"| {_num(a['torque_rms'])} ({_num(a['torque_rms_rel'])}) |"
+            )
+        L.append("")
+    if plots:
+        L += ["## Plots", ""]
+        for name in plots:
+            L.append(f"![{name}](plots/{name})")
+        L.append("")
+    L += ["## Known limitations", ""]
+    failed = [r for r in rows if r["success"] != "True"]
+    for r in failed:
+        L.append(f"- {r['task']} × {r['controller']} × {r['condition']} (seed {r['seed']}): "
+                 f"{r['failure'] or 'criteria not met'}")
+    for text in KNOWN_LIMITATIONS:
+        L.append(f"- {text}")
+    L.append("")
+    path = os.path.join(out_dir, "report.md")
+    with open(path, "w") as fh:
+        fh.write("\n".join(L))
+    return path
+
+
+# ---------------------------------------------------------------------- plots
+
+
+def make_plots(out_dir: str, rows: list[dict]) -> list[str]:
+    """The report's PNG plots; returns their file names (in ``out_dir/plots``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pdir = os.path.join(out_dir, "plots")
+    os.makedirs(pdir, exist_ok=True)
+    traces = {os.path.basename(p)[:-4]: p for p in glob.glob(os.path.join(out_dir, "traces", "*.npz"))}
+    made = []
+
+    def pick(task: str) -> dict[str, str]:
+        """One trace per controller for ``task``: the hardest condition it survived, else the first."""
+        out = {}
+        for slug, p in sorted(traces.items()):
+            parts = slug.split("__")
+            if len(parts) >= 4 and parts[0] == task:
+                out.setdefault(parts[1], p)
+                if "push" in parts[3]:
+                    out[parts[1]] = p
+        return out
+
+    # CoM against its reference
+    for task in ("stand", "walk"):
+        chosen = pick(task)
+        if not chosen:
+            continue
+        fig, axes = plt.subplots(3, 1, figsize=(8, 6.5), sharex=True)
+        for ctrl, p in sorted(chosen.items()):
+            d = np.load(p)
+            for k, ax in enumerate(axes):
+                ax.plot(d["t"], d["com"][:, k], label=f"{ctrl}")
+                if k == 0:
+                    pass
+                ax.plot(d["t"], d["com_ref"][:, k], "k--", lw=0.8, label="reference" if ctrl == min(chosen) else None)
+                ax.set_ylabel(f"CoM {'xyz'[k]} [m]")
+        axes[0].legend(fontsize=8)
+        axes[-1].set_xlabel("t [s]")
+        runs = ", ".join(os.path.basename(v)[:-4] for v in chosen.values())
+        fig.suptitle(f"{task}: CoM against its reference ({runs})",
+                     fontsize=8)
+        name = f"com_{task}.png"
+        fig.tight_layout()
+        fig.savefig(os.path.join(pdir, name), dpi=90)
+        plt.close(fig)
+        made.append(name)
+    # contact forces, friction ratio and CoP against their bounds
+    chosen = pick("stand") or pick("walk")
+    if chosen:
+        fig, axes = plt.subplots(3, len(chosen), figsize=(5 * len(chosen), 7), sharex=True, squeeze=False)
+        for j, (ctrl, p) in enumerate(sorted(chosen.items())):
+            d = np.load(p)
+            for key in [k[len("wrench_"):] for k in d.files if k.startswith("wrench_")]:
+                w = d[f"wrench_{key}"]
+                mu, lx, ly = d[f"params_{key}"]
+                fz = w[:, 2]
+                ok = fz > 5.0
+                axes[0, j].plot(d["t"], fz, label=key)
+                ratio = np.where(ok, np.hypot(w[:, 0], w[:, 1]) / (mu * np.maximum(fz, 1e-9)), np.nan)
+                axes[1, j].plot(d["t"], ratio, label=key)
+                copy = np.where(ok, w[:, 3] / np.maximum(fz, 1e-9), np.nan)
+                copx = np.where(ok, -w[:, 4] / np.maximum(fz, 1e-9), np.nan)
+                axes[2, j].plot(d["t"], copx, label=f"{key} x")
+                axes[2, j].plot(d["t"], copy, ":", label=f"{key} y")
+                if lx > 0:
+                    for b in (lx / 2, -lx / 2):
+                        axes[2, j].axhline(b, color="k", lw=0.6)
+                if ly > 0:
+                    for b in (ly / 2, -ly / 2):
+                        axes[2, j].axhline(b, color="gray", lw=0.6, ls="--")
+            axes[1, j].axhline(1.0, color="r", lw=0.8)
+            axes[0, j].set_title(f"{ctrl}: {os.path.basename(p)[:-4]}", fontsize=8)
+            axes[0, j].set_ylabel("true f_z [N]")
+            axes[1, j].set_ylabel("|f_t| / (μ f_z)")
+            axes[2, j].set_ylabel("CoP [m] (bounds: sole)")
+            axes[2, j].set_xlabel("t [s]")
+            axes[0, j].legend(fontsize=7)
+            axes[2, j].legend(fontsize=6)
+        fig.tight_layout()
+        name = "contact_forces.png"
+        fig.savefig(os.path.join(pdir, name), dpi=90)
+        plt.close(fig)
+        made.append(name)
+    # success against push size
+    curve = push_recovery(rows)
+    if curve:
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        for k, (ctrl, cv) in enumerate(sorted(curve.items())):
+            ps = sorted(cv)
+            ax.plot(ps, [1.0 * cv[p] + 0.03 * k for p in ps], "o-", label=ctrl)
+        ax.set_yticks([0, 1])
+        ax.set_yticklabels(["fell", "survived"])
+        ax.set_xlabel("lateral push on the torso, 0.1 s [N]")
+        ax.set_title("stand: success against push size")
+        ax.legend()
+        fig.tight_layout()
+        name = "push_recovery.png"
+        fig.savefig(os.path.join(pdir, name), dpi=90)
+        plt.close(fig)
+        made.append(name)
+    # compute-time histograms
+    times = defaultdict(list)
+    for slug, p in traces.items():
+        parts = slug.split("__")
+        if len(parts) >= 2:
+            times[parts[1]].append(np.load(p)["step_time"] * 1e6)
+    if times:
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        allv = np.concatenate([np.concatenate(v) for v in times.values()])
+        hi = np.percentile(allv, 99.5) if allv.size else 1.0
+        bins = np.linspace(0, hi, 80)
+        for ctrl, vs in sorted(times.items()):
+            v = np.concatenate(vs)
+            lab = f"{ctrl} (median {np.median(v):.0f} µs, p99 {np.percentile(v, 99):.0f})"
+            ax.hist(v, bins=bins, alpha=0.6, label=lab)
+        ax.set_xlabel("control step (model update + build + solve) [µs]")
+        ax.set_ylabel("steps")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        name = "compute_time.png"
+        fig.savefig(os.path.join(pdir, name), dpi=90)
+        plt.close(fig)
+        made.append(name)
+    return made

@@ -1,0 +1,601 @@
+"""Build the MuJoCo scene of a robot from the same URDF as its pinocchio model.
+
+What :func:`build_scene` does to the URDF, and why:
+
+- Parse it with ``mujoco.MjSpec.from_file``; visual geoms are dropped (MuJoCo's URDF
+  default ``discardvisual``); collision meshes are kept (their ``package://`` paths are
+  rewritten to the robot's package directories) so every link can still touch the world.
+- Add a free joint on the root link (the pinocchio free-flyer) and one torque motor per
+  actuated joint, in pinocchio's joint order, with ``ctrlrange = forcerange = ±`` the
+  URDF effort limit [N·m].
+- Zero the URDF's joint damping and dry friction: the controller's model (pinocchio) has
+  neither, so the simulated robot is the modelled one; joint position limits are kept
+  (they are hard stops of the real robot and the model ignores them on purpose).
+- Set every joint's armature [kg·m²] to pinocchio's ``model.armature`` so that the mass
+  matrices agree (tested to 1e-9).
+- Feet: remove the collision geoms of each foot body (and any other robot geom that
+  touches the ground in the nominal posture) and add a sole box whose bottom face is the
+  profile's sole rectangle ``l_x × l_y`` centred on the sole frame's origin.
+- Collision filtering: robot geoms collide only with the environment (ground, props),
+  never with each other (self-collision off). Hand geoms have their own bit so that
+  ladder rungs can ignore them (see :class:`~wbc.sim.props.Ladder`).
+- Friction: environment geoms have priority, so the ground's / prop's friction
+  ``(μ, torsional, rolling)`` is the friction of every contact with it.
+- Sites at every profile foot and hand frame (and any extra frame asked for), so the
+  frame pose can be read and the contact wrench expressed there.
+- Grasps: per hand frame one weld and one connect equality constraint to the world,
+  inactive; :meth:`~wbc.sim.Simulator.grasp` fills in the pose and activates one.
+
+Solver choices (measured on Talos standing under PD + gravity compensation, see
+tests/test_sim.py and the module docstring of :mod:`wbc.sim`): ``implicitfast``
+integrator, elliptic friction cone, Newton solver with tight tolerance.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ConfigError, SimulationError, UnknownNameError
+from .props import GeomDesc, Prop
+
+if TYPE_CHECKING:
+    from ..robot import RobotModel
+
+# contype / conaffinity bits
+_BIT_BODY = 1  # robot geoms other than the hands'
+_BIT_HAND = 2  # robot geoms of the hand bodies
+_ROOT_JOINT = "root"
+GROUND = "ground"
+
+_INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+}
+_CONES = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
+_GEOM_TYPES = {
+    "box": mujoco.mjtGeom.mjGEOM_BOX,
+    "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
+    "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
+}
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """MuJoCo solver options of a scene.
+
+    Attributes:
+        integrator: ``"implicitfast"`` (default), ``"implicit"``, ``"euler"`` or ``"rk4"``.
+        cone: friction cone, ``"elliptic"`` (default; the exact Coulomb cone, as the
+            controllers' exact contact check) or ``"pyramidal"``.
+        iterations / tolerance: Newton solver iteration cap and tolerance.
+        ls_iterations / ls_tolerance: line-search settings.
+        impratio: ratio of frictional to normal constraint impedance (elliptic cones);
+            > 1 makes friction harder, i.e. less creep under tangential load.
+        noslip_iterations: iterations of MuJoCo's no-slip post-processing (0 = off).
+        solref / solimp: contact softness of the environment geoms (MuJoCo's
+            (time constant [s], damping ratio) and impedance triple).
+    """
+
+    integrator: str = "implicitfast"
+    cone: str = "elliptic"
+    iterations: int = 100
+    tolerance: float = 1e-10
+    ls_iterations: int = 50
+    ls_tolerance: float = 1e-3
+    impratio: float = 10.0
+    noslip_iterations: int = 0
+    solref: tuple[float, float] = (0.005, 1.0)
+    solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
+
+
+@dataclass
+class Scene:
+    """A compiled MuJoCo scene of one robot and what is needed to map it to pinocchio.
+
+    Built by :func:`build_scene`; read by :class:`~wbc.sim.Simulator`. Index arrays map
+    pinocchio's joint order (``robot.joint_names``) onto MuJoCo's.
+
+    Attributes:
+        model: the compiled ``mujoco.MjModel``.
+        robot: the :class:`~wbc.robot.RobotModel` it was built from.
+        qpos_adr, dof_adr: (na,) MuJoCo qpos / dof addresses of the actuated joints, in
+            pinocchio order; actuator ``i`` drives pinocchio joint ``i``.
+        root_body: MuJoCo body id of the root link (free joint at qpos[0:7], qvel[0:6]).
+        sites: frame name -> site id, for each frame with a site.
+        frame_body: frame name -> MuJoCo body id carrying the frame.
+        sole_geoms: foot frame name -> geom id of its sole box.
+        hand_frames: the frames that may grasp (``grasp_eq`` has their constraints).
+        grasp_eq: (frame, "weld" | "connect") -> equality id.
+        graspable: geom name -> geom id of props a hand may grasp.
+        props: the props of the scene.
+        removed_geoms: names of URDF collision geoms removed or disabled (feet, and any
+            other that touched the ground in the nominal posture).
+        settings: the solver settings used.
+        mu: (sliding, torsional, rolling) friction of the ground.
+    """
+
+    model: mujoco.MjModel
+    robot: RobotModel
+    qpos_adr: np.ndarray
+    dof_adr: np.ndarray
+    root_body: int
+    sites: dict[str, int]
+    frame_body: dict[str, int]
+    sole_geoms: dict[str, int]
+    hand_frames: tuple[str, ...]
+    grasp_eq: dict[tuple[str, str], int]
+    graspable: dict[str, int]
+    props: tuple[Prop, ...]
+    removed_geoms: tuple[str, ...]
+    settings: SolverSettings
+    mu: tuple[float, float, float]
+    _spec: mujoco.MjSpec | None = field(repr=False, default=None)
+
+    @property
+    def timestep(self) -> float:
+        """Integration step [s]."""
+        return float(self.model.opt.timestep)
+
+    @property
+    def foot_frames(self) -> tuple[str, ...]:
+        return tuple(self.sole_geoms)
+
+    def site_id(self, frame: str) -> int:
+        if frame not in self.sites:
+            raise UnknownNameError("frame with a MuJoCo site", frame, self.sites)
+        return self.sites[frame]
+
+    def body_id(self, name: str) -> int:
+        """MuJoCo body id of body ``name``, or of the body carrying frame ``name``."""
+        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if bid >= 0:
+            return bid
+        if name in self.frame_body:
+            return self.frame_body[name]
+        raise UnknownNameError("body", name, self.body_names + list(self.frame_body))
+
+    @property
+    def body_names(self) -> list[str]:
+        m = self.model
+        return [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(1, m.nbody)]
+
+    def geom_name(self, gid: int) -> str:
+        return mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, gid) or f"geom{gid}"
+
+    def body_name(self, bid: int) -> str:
+        return mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, bid) or f"body{bid}"
+
+    # ------------------------------------------------------------------ state maps
+    def q_pin_to_mj(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """MuJoCo qpos from a pinocchio q: quaternion (x,y,z,w) -> (w,x,y,z), joints by name."""
+        qpos = np.empty(self.model.nq) if out is None else out
+        qpos[0:3] = q[0:3]
+        qpos[3] = q[6]
+        qpos[4:7] = q[3:6]
+        qpos[self.qpos_adr] = q[7:]
+        return qpos
+
+    def q_mj_to_pin(self, qpos: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Pinocchio q from a MuJoCo qpos (inverse of :meth:`q_pin_to_mj`, exact)."""
+        q = np.empty(self.robot.nq) if out is None else out
+        q[0:3] = qpos[0:3]
+        q[3:6] = qpos[4:7]
+        q[6] = qpos[3]
+        q[7:] = qpos[self.qpos_adr]
+        return q
+
+    def v_pin_to_mj(self, v: np.ndarray, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """MuJoCo qvel from a pinocchio v at pinocchio configuration q.
+
+        The base linear velocity goes from the base frame to the world frame
+        (``R v_lin``); the angular velocity stays in the base frame; joints by name.
+        """
+        qvel = np.empty(self.model.nv) if out is None else out
+        R = _rot_xyzw(q[3:7])
+        qvel[0:3] = R @ v[0:3]
+        qvel[3:6] = v[3:6]
+        qvel[self.dof_adr] = v[6:]
+        return qvel
+
+    def v_mj_to_pin(self, qvel: np.ndarray, qpos: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Pinocchio v from a MuJoCo qvel at MuJoCo configuration qpos."""
+        v = np.empty(self.robot.nv) if out is None else out
+        R = _rot_wxyz(qpos[3:7])
+        v[0:3] = qvel[0:3] @ R  # R^T v_world
+        v[3:6] = qvel[3:6]
+        v[6:] = qvel[self.dof_adr]
+        return v
+
+    def velocity_map(self, q: np.ndarray) -> np.ndarray:
+        """(nv, nv) T with ``v_mj = T v_pin`` at pinocchio configuration q: blkdiag(R, I3, P)."""
+        nv = self.robot.nv
+        T = np.zeros((nv, nv))
+        T[0:3, 0:3] = _rot_xyzw(q[3:7])
+        T[3:6, 3:6] = np.eye(3)
+        T[self.dof_adr, np.arange(6, nv)] = 1.0
+        return T
+
+    def save_xml(self, path: str) -> None:
+        """Write the scene as MJCF (for a viewer; the model itself is already compiled)."""
+        if self._spec is None:
+            raise SimulationError("this scene has no spec to save")
+        with open(path, "w") as fh:
+            fh.write(self._spec.to_xml())
+
+
+def _rot_xyzw(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrix of the unit quaternion (x, y, z, w)."""
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, np.array((quat[3], quat[0], quat[1], quat[2])))
+    return R.reshape(3, 3)
+
+
+def _rot_wxyz(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrix of the unit quaternion (w, x, y, z)."""
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, quat)
+    return R.reshape(3, 3)
+
+
+def _mat_to_wxyz(R: np.ndarray) -> np.ndarray:
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).reshape(9))
+    return q
+
+
+# ---------------------------------------------------------------------- building
+def _resolve_mesh_paths(spec: mujoco.MjSpec, package_dirs: Sequence[str], urdf_dir: str) -> None:
+    """Rewrite ``package://pkg/rest`` mesh files to absolute paths under the package dirs."""
+    for mesh in spec.meshes:
+        f = mesh.file
+        if f.startswith("package://"):
+            rel = f[len("package://") :]
+            for base in package_dirs:
+                cand = os.path.realpath(os.path.join(base, rel))
+                if os.path.exists(cand):
+                    mesh.file = cand
+                    break
+            else:
+                raise SimulationError(f"mesh {f!r} not found under the package directories {list(package_dirs)}")
+        elif f.startswith("file://"):
+            mesh.file = f[len("file://") :]
+        elif not os.path.isabs(f):
+            mesh.file = os.path.realpath(os.path.join(urdf_dir, f))
+
+
+def _frame_joint_name(robot: RobotModel, frame: str) -> tuple[str, pin.SE3]:
+    """(pinocchio parent joint name, placement of the frame in that joint's frame)."""
+    fr = robot.model.frames[robot.frame_id(frame)]
+    return robot.model.names[fr.parentJoint], fr.placement
+
+
+def _static_subtree(body: mujoco.MjsBody) -> list[mujoco.MjsBody]:
+    """The body and its descendants that have no joint (fused into it at compile time)."""
+    out = [body]
+    for child in body.bodies:
+        if not child.joints:
+            out.extend(_static_subtree(child))
+    return out
+
+
+def _subtree(body: mujoco.MjsBody) -> list[mujoco.MjsBody]:
+    out = [body]
+    for child in body.bodies:
+        out.extend(_subtree(child))
+    return out
+
+
+def build_scene(
+    robot: RobotModel,
+    *,
+    mu: float = 0.7,
+    torsional: float = 0.005,
+    rolling: float = 1e-4,
+    condim: int = 3,
+    props: Iterable[Prop] = (),
+    timestep: float = 0.001,
+    settings: SolverSettings | None = None,
+    sole_thickness: float = 0.02,
+    frames: Iterable[str] = (),
+    ground: bool = True,
+    ground_clearance: float = 0.002,
+    grasp_solref: tuple[float, float] = (0.01, 1.0),
+    hand_depth: int = 2,
+) -> Scene:
+    """Build and compile the MuJoCo scene of ``robot`` (a :class:`~wbc.robot.RobotModel`).
+
+    Args:
+        robot: the robot; its URDF, package dirs, profile (feet, hands, sole size) and
+            armature are used.
+        mu: sliding friction coefficient of the ground [-] (props default to it too).
+        torsional: torsional friction [m] of the environment (used when condim >= 4).
+        rolling: rolling friction [m] (used when condim == 6).
+        condim: contact dimensionality of environment contacts (3: sliding friction only;
+            a sole box still resists yaw through its several contact points).
+        props: :class:`~wbc.sim.props.Box` / ``Wall`` / ``Ladder`` objects.
+        timestep: integration step [s].
+        settings: solver options (defaults: :class:`SolverSettings`).
+        sole_thickness: height of the sole boxes above the sole frame [m].
+        frames: extra pinocchio frame names to get a site (the profile's feet, hands and
+            torso frames always do).
+        ground: add the ground plane z = 0 (named ``"ground"``).
+        ground_clearance: a non-foot robot geom closer than this to the ground [m] in the
+            nominal posture is disabled (it would be a spurious support).
+        grasp_solref: (time constant [s], damping ratio) of the grasp constraints.
+        hand_depth: the "hand" collision group (which props such as ladder rungs may
+            ignore) is the subtree of the body ``hand_depth`` moving links above the hand
+            frame's body: the hand with its wrist links.
+
+    Raises:
+        ConfigError: bad arguments or a robot without a profile / free-flyer.
+        SimulationError: MuJoCo cannot build the scene.
+    """
+    prof = robot.profile
+    if prof is None or not prof.feet:
+        raise ConfigError(f"robot {robot.name!r} needs a profile with feet to be simulated")
+    if not robot.floating:
+        raise ConfigError(f"robot {robot.name!r} must have a free-flyer root to be simulated")
+    if robot.nq - 7 != robot.na:
+        raise ConfigError("every actuated joint must have one configuration coordinate (no continuous joints)")
+    if not robot.urdf_path or not os.path.exists(robot.urdf_path):
+        raise ConfigError(f"robot {robot.name!r} has no URDF file to build a scene from: {robot.urdf_path!r}")
+    if not (timestep > 0 and np.isfinite(timestep)):
+        raise ConfigError(f"timestep must be positive [s], got {timestep!r}")
+    if not (mu >= 0 and np.isfinite(mu)):
+        raise ConfigError(f"mu must be a non-negative friction coefficient, got {mu!r}")
+    if condim not in (1, 3, 4, 6):
+        raise ConfigError(f"condim must be 1, 3, 4 or 6, got {condim!r}")
+    if not sole_thickness > 0:
+        raise ConfigError(f"sole_thickness must be positive [m], got {sole_thickness!r}")
+    settings = settings or SolverSettings()
+    if settings.integrator not in _INTEGRATORS:
+        raise UnknownNameError("integrator", settings.integrator, _INTEGRATORS)
+    if settings.cone not in _CONES:
+        raise UnknownNameError("friction cone", settings.cone, _CONES)
+    props = tuple(props)
+    friction = (float(mu), float(torsional), float(rolling))
+
+    try:
+        spec = mujoco.MjSpec.from_file(robot.urdf_path)
+    except Exception as exc:
+        raise SimulationError(f"MuJoCo cannot parse {robot.urdf_path}: {exc}") from exc
+    _resolve_mesh_paths(spec, robot.package_dirs, os.path.dirname(robot.urdf_path))
+
+    # ---- options
+    opt = spec.option
+    opt.timestep = float(timestep)
+    opt.integrator = _INTEGRATORS[settings.integrator]
+    opt.cone = _CONES[settings.cone]
+    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    opt.jacobian = mujoco.mjtJacobian.mjJAC_DENSE  # grasp wrenches read dense efc_J rows
+    opt.iterations = int(settings.iterations)
+    opt.tolerance = float(settings.tolerance)
+    opt.ls_iterations = int(settings.ls_iterations)
+    opt.ls_tolerance = float(settings.ls_tolerance)
+    opt.impratio = float(settings.impratio)
+    opt.noslip_iterations = int(settings.noslip_iterations)
+    opt.gravity = np.array([0.0, 0.0, -float(np.linalg.norm(robot.model.gravity.linear))])
+
+    # ---- root and joints
+    root = spec.worldbody.first_body()
+    if root is None:
+        raise SimulationError(f"the URDF {robot.urdf_path} has no link")
+    root.add_freejoint(name=_ROOT_JOINT)
+    model = robot.model
+    for j in spec.joints:
+        if j.name == _ROOT_JOINT:
+            continue
+        if not model.existJointName(j.name):
+            raise SimulationError(f"MuJoCo joint {j.name!r} is not in the pinocchio model")
+        pj = model.joints[model.getJointId(j.name)]
+        j.damping = np.zeros_like(np.asarray(j.damping, dtype=float))
+        j.frictionloss = 0.0
+        j.armature = float(model.armature[pj.idx_v])
+    for jn in robot.joint_names:
+        if spec.joint(jn) is None:
+            raise SimulationError(f"pinocchio joint {jn!r} has no MuJoCo joint")
+
+    # ---- motors, in pinocchio's joint order
+    for jn, tmax in zip(robot.joint_names, robot.tau_max, strict=True):
+        tmax = float(tmax)
+        if not (tmax > 0 and np.isfinite(tmax)):
+            raise ConfigError(f"joint {jn!r} has no finite positive effort limit ({tmax}) to set its motor range")
+        act = spec.add_actuator(name=jn, target=jn)
+        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        act.gainprm[0] = 1.0
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange = np.array([-tmax, tmax])
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = np.array([-tmax, tmax])
+
+    # ---- name URDF collision geoms after their link; collision bits
+    for b in _subtree(root):
+        for k, g in enumerate(b.geoms):
+            if not g.name:
+                g.name = f"{b.name}_collision{k}"
+            g.contype, g.conaffinity = _BIT_BODY, 0
+            g.condim = 3
+    hand_frames = tuple(prof.hands.values())
+    frame_names = list(dict.fromkeys([*prof.feet.values(), *hand_frames, prof.torso, *frames]))
+
+    def spec_body_of(frame: str) -> tuple[mujoco.MjsBody, pin.SE3]:
+        jname, placement = _frame_joint_name(robot, frame)
+        if model.joints[model.getJointId(jname)].shortname() == "JointModelFreeFlyer":
+            return root, placement
+        return spec.joint(jname).parent, placement
+
+    for hf in hand_frames:
+        body, _ = spec_body_of(hf)
+        for _ in range(hand_depth):  # up to the hand_depth-th moving ancestor, short of the root
+            parent = body.parent
+            while parent is not None and parent.name not in ("world", root.name) and not parent.joints:
+                parent = parent.parent  # a fixed link: fused into its parent
+            if parent is None or parent.name in ("world", root.name):
+                break
+            body = parent
+        for b in _subtree(body):
+            for g in b.geoms:
+                g.contype = _BIT_HAND
+
+    # ---- feet: drop their URDF collision geoms, add the sole boxes
+    removed: list[str] = []
+    lx, ly = prof.sole_size
+    sole_names: dict[str, str] = {}
+    for side, ff in prof.feet.items():
+        body, X = spec_body_of(ff)
+        for b in _static_subtree(body):
+            for g in list(b.geoms):
+                removed.append(g.name)
+                spec.delete(g)
+        center = X.act(np.array([0.0, 0.0, sole_thickness / 2]))
+        name = f"sole_{side}"
+        g = body.add_geom(
+            name=name,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[lx / 2, ly / 2, sole_thickness / 2],
+            pos=center,
+            quat=_mat_to_wxyz(X.rotation),
+            contype=_BIT_BODY,
+            conaffinity=0,
+            condim=3,
+            rgba=[0.2, 0.6, 0.3, 1.0],
+        )
+        g.mass = 0.0
+        g.density = 0.0
+        sole_names[ff] = name
+
+    # ---- sites
+    for fname in frame_names:
+        body, X = spec_body_of(fname)
+        body.add_site(name=fname, pos=X.translation, quat=_mat_to_wxyz(X.rotation), size=[0.01, 0.01, 0.01])
+
+    # ---- environment
+    env_bits = _BIT_BODY | _BIT_HAND
+    wb = spec.worldbody
+    if ground:
+        wb.add_geom(
+            name=GROUND,
+            type=mujoco.mjtGeom.mjGEOM_PLANE,
+            size=[0.0, 0.0, 0.05],
+            contype=0,
+            conaffinity=env_bits,
+            condim=condim,
+            priority=1,
+            friction=list(friction),
+            solref=list(settings.solref),
+            solimp=list(settings.solimp),
+            rgba=[0.85, 0.85, 0.85, 1.0],
+        )
+    descs: list[GeomDesc] = []
+    for p in props:
+        if not hasattr(p, "geoms"):
+            raise ConfigError(f"not a prop: {p!r} (use Box, Wall or Ladder)")
+        descs.extend(p.geoms())
+    seen = {GROUND} if ground else set()
+    for gd in descs:
+        if gd.name in seen:
+            raise ConfigError(f"two props define the geom {gd.name!r}: give the props distinct names")
+        seen.add(gd.name)
+        fr = list(friction)
+        if gd.friction is not None:
+            fr[0] = float(gd.friction)
+        wb.add_geom(
+            name=gd.name,
+            type=_GEOM_TYPES[gd.kind],
+            size=list(gd.size) + [0.0] * (3 - len(gd.size)),
+            pos=list(gd.pos),
+            quat=list(gd.quat_wxyz),
+            contype=0,
+            conaffinity=env_bits if gd.hand_collision else _BIT_BODY,
+            condim=condim,
+            priority=1,
+            friction=fr,
+            solref=list(settings.solref),
+            solimp=list(settings.solimp),
+            rgba=list(gd.rgba),
+        )
+
+    # ---- grasp constraints: hand body to the world, filled in and activated at grasp time
+    for hf in hand_frames:
+        body, _ = spec_body_of(hf)
+        for kind, eqtype in (("weld", mujoco.mjtEq.mjEQ_WELD), ("connect", mujoco.mjtEq.mjEQ_CONNECT)):
+            eq = spec.add_equality(name=f"grasp_{kind}:{hf}")
+            eq.type = eqtype
+            eq.objtype = mujoco.mjtObj.mjOBJ_BODY
+            eq.name1 = body.name
+            eq.name2 = "world"
+            eq.active = False
+            eq.solref = np.array(grasp_solref, dtype=float)
+
+    try:
+        m = spec.compile()
+    except Exception as exc:
+        raise SimulationError(f"MuJoCo cannot compile the scene of {robot.name!r}: {exc}") from exc
+
+    # ---- index maps
+    qpos_adr = np.array([m.jnt_qposadr[m.joint(jn).id] for jn in robot.joint_names], dtype=np.intp)
+    dof_adr = np.array([m.jnt_dofadr[m.joint(jn).id] for jn in robot.joint_names], dtype=np.intp)
+    rj = m.joint(_ROOT_JOINT).id
+    if m.jnt_qposadr[rj] != 0 or m.jnt_dofadr[rj] != 0:
+        raise SimulationError("the root free joint is not MuJoCo's first joint")
+    root_body = int(m.jnt_bodyid[rj])
+    sites = {f: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f) for f in frame_names}
+    frame_body = {f: int(m.site_bodyid[s]) for f, s in sites.items()}
+    sole_geoms = {f: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for f, n in sole_names.items()}
+    grasp_eq = {
+        (hf, kind): mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"grasp_{kind}:{hf}")
+        for hf in hand_frames
+        for kind in ("weld", "connect")
+    }
+    graspable = {gd.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, gd.name) for gd in descs if gd.graspable}
+
+    # ---- disable robot geoms (other than soles) that touch the ground in the nominal posture
+    if ground:
+        gid_ground = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, GROUND)
+        d = mujoco.MjData(m)
+        qpos = np.empty(m.nq)
+        qpos[0:3] = robot.q_nominal[0:3]
+        qpos[3], qpos[4:7] = robot.q_nominal[6], robot.q_nominal[3:6]
+        qpos[qpos_adr] = robot.q_nominal[7:]
+        d.qpos[:] = qpos
+        mujoco.mj_kinematics(m, d)
+        soles = set(sole_geoms.values())
+        fromto = np.zeros(6)
+        for gid in range(m.ngeom):
+            if m.geom_bodyid[gid] == 0 or gid in soles or m.geom_contype[gid] == 0:
+                continue
+            dist = mujoco.mj_geomDistance(m, d, gid, gid_ground, ground_clearance + 1.0, fromto)
+            if dist < ground_clearance:
+                m.geom_contype[gid] = 0
+                m.geom_conaffinity[gid] = 0
+                name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, gid)
+                spec.geom(name).contype = 0
+                removed.append(name)
+
+    return Scene(
+        model=m,
+        robot=robot,
+        qpos_adr=qpos_adr,
+        dof_adr=dof_adr,
+        root_body=root_body,
+        sites=sites,
+        frame_body=frame_body,
+        sole_geoms=sole_geoms,
+        hand_frames=hand_frames,
+        grasp_eq=grasp_eq,
+        graspable=graspable,
+        props=props,
+        removed_geoms=tuple(removed),
+        settings=settings,
+        mu=friction,
+        _spec=spec,
+    )

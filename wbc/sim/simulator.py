@@ -1,0 +1,578 @@
+"""The simulator: a MuJoCo scene stepped with torques, read in pinocchio conventions."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from ..errors import ConfigError, SimulationError, UnknownNameError
+from .scene import Scene, build_scene
+
+_BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
+_CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+_CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
+_EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+_BAD_STATE_WARNINGS = (
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+)
+
+
+@dataclass
+class _Push:
+    t0: float
+    t1: float
+    body: int
+    force: np.ndarray
+
+
+class Simulator:
+    """A robot in a MuJoCo scene, driven by joint torques.
+
+    All inputs and outputs use pinocchio's conventions (see ``DESIGN.md``): q with the base
+    quaternion (x, y, z, w), v with the base linear and angular velocity in the base frame,
+    joints in ``robot.joint_names`` order; wrenches are [f (3), m (3)] applied BY the
+    environment ON the robot.
+
+    Timing of what is read: :meth:`state` and :meth:`frame_placement` refer to the current
+    state (after the last step). Contact quantities (:meth:`contact_wrench`,
+    :meth:`in_contact`, :meth:`ground_contacts`) are the ones MuJoCo solved during the last
+    step, i.e. the forces that acted over it, computed at the state at the step's start
+    with the torque applied in it; they are expressed at the frame's pose at that same
+    instant. After :meth:`reset` they are those of a zero-torque forward pass.
+
+    The simulator works on its own copy of the scene's model (grasps edit ``eq_data``), so
+    one :class:`Scene` can back several simulators.
+
+    Args:
+        scene: a :class:`Scene`, or a :class:`~wbc.robot.RobotModel` (then
+            :func:`build_scene` is called with ``**build_kwargs``).
+    """
+
+    def __init__(self, scene, **build_kwargs) -> None:
+        if not isinstance(scene, Scene):
+            scene = build_scene(scene, **build_kwargs)
+        elif build_kwargs:
+            raise ConfigError("build options go to build_scene, not to a Simulator of an already built Scene")
+        self.scene = scene
+        self.robot = scene.robot
+        self.model = copy.deepcopy(scene.model)
+        self.data = mujoco.MjData(self.model)
+        self._kin = mujoco.MjData(self.model)  # kinematics of the current state
+        m = self.model
+        self.dt = float(m.opt.timestep)
+        self.na = len(scene.qpos_adr)
+        self._qadr = scene.qpos_adr
+        self._dadr = scene.dof_adr
+        self._tau_lo = m.actuator_ctrlrange[:, 0].copy()
+        self._tau_hi = m.actuator_ctrlrange[:, 1].copy()
+        self._tau_shape = (self.na,)
+        self._R9 = np.empty(9)
+        self._nq_pin, self._nv_pin = self.robot.nq, self.robot.nv
+        self._qvel_prev = np.zeros(m.nv)  # state at the start of the last step
+        self._quat_prev = np.array([1.0, 0.0, 0.0, 0.0])
+        self._is_robot_geom = m.geom_bodyid > 0
+        self._geom_body = m.geom_bodyid.copy()
+        # body -> its parent, to test subtree membership
+        self._body_parent = m.body_parentid.copy()
+        self._pushes: list[_Push] = []
+        self._pushed_bodies: set[int] = set()
+        self._grasps: dict[str, tuple[str, str]] = {}  # hand frame -> (target geom, kind)
+        self._f6n = np.empty((64, 6))
+        self._nstep = 0
+        self._kin_step = -1
+        self._contact_step = -1
+        self._con_body = np.empty(0, dtype=np.intp)
+        self._con_pos = np.empty((0, 3))
+        self._con_C = np.empty((0, 6))
+        self._con_fn = np.empty(0)
+        self._con_other = np.empty(0, dtype=np.intp)
+        self._bad_count = 0
+        self.reset(self.robot.q_nominal)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return float(self.data.time)
+
+    @property
+    def foot_frames(self) -> tuple[str, ...]:
+        return self.scene.foot_frames
+
+    @property
+    def applied_torque(self) -> np.ndarray:
+        """(na,) joint torques applied in the last step, after clipping [N·m], pinocchio order."""
+        return self.data.actuator_force.copy()
+
+    @property
+    def tau_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) torque limits [N·m], pinocchio order (copies)."""
+        return self._tau_lo.copy(), self._tau_hi.copy()
+
+    # ------------------------------------------------------------------ conversions
+    def q_pin_to_mj(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        return self.scene.q_pin_to_mj(q, out)
+
+    def q_mj_to_pin(self, qpos: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        return self.scene.q_mj_to_pin(qpos, out)
+
+    def v_pin_to_mj(self, v: np.ndarray, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        return self.scene.v_pin_to_mj(v, q, out)
+
+    def v_mj_to_pin(self, qvel: np.ndarray, qpos: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        return self.scene.v_mj_to_pin(qvel, qpos, out)
+
+    # ------------------------------------------------------------------ state
+    def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None, t: float = 0.0) -> None:
+        """Reset to pinocchio state (q, v) at time t [s]; clears pushes and grasps.
+
+        ``q`` defaults to the robot's nominal posture (soles on the ground), ``v`` to zero.
+        The base quaternion must be normalised (it is checked to 1e-6).
+        """
+        r = self.robot
+        q = r.q_nominal if q is None else r.check_q(q)
+        v = np.zeros(r.nv) if v is None else r.check_v(v)
+        if abs(float(np.linalg.norm(q[3:7])) - 1.0) > 1e-6:
+            raise ConfigError(f"the base quaternion of q must be normalised, its norm is {np.linalg.norm(q[3:7])}")
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        self._clear_pushes()
+        self._pushes.clear()
+        for hand in list(self._grasps):
+            self.release(hand)
+        self.scene.q_pin_to_mj(q, d.qpos)
+        self.scene.v_pin_to_mj(v, q, d.qvel)
+        d.time = float(t)
+        self._after_external_write()
+
+    def set_state_mj(self, qpos: np.ndarray, qvel: np.ndarray | None = None, t: float | None = None) -> None:
+        """Write a MuJoCo-convention state (qpos with (w,x,y,z), qvel linear part in world)."""
+        m, d = self.model, self.data
+        qpos = np.asarray(qpos, dtype=float)
+        if qpos.shape != (m.nq,) or not np.all(np.isfinite(qpos)):
+            raise ConfigError(f"qpos must be ({m.nq},) finite numbers")
+        d.qpos[:] = qpos
+        if qvel is not None:
+            qvel = np.asarray(qvel, dtype=float)
+            if qvel.shape != (m.nv,) or not np.all(np.isfinite(qvel)):
+                raise ConfigError(f"qvel must be ({m.nv},) finite numbers")
+            d.qvel[:] = qvel
+        if t is not None:
+            d.time = float(t)
+        self._after_external_write()
+
+    def _after_external_write(self) -> None:
+        """After writing the state: a zero-torque forward pass, so that contact quantities and
+        :meth:`acceleration` are those of the new state."""
+        d = self.data
+        d.ctrl[:] = 0.0
+        d.qacc_warmstart[:] = 0.0
+        mujoco.mj_forward(self.model, d)
+        self._qvel_prev[:] = d.qvel
+        self._quat_prev[:] = d.qpos[3:7]
+        self._bad_count = self._bad_warnings()
+        self._nstep += 1  # invalidates the caches
+
+    def state(
+        self, q_out: np.ndarray | None = None, v_out: np.ndarray | None = None
+    ) -> tuple[float, np.ndarray, np.ndarray]:
+        """(t [s], q, v) in pinocchio conventions (new arrays unless ``q_out``/``v_out`` given)."""
+        d = self.data
+        qpos, qvel = d.qpos, d.qvel
+        q = np.empty(self._nq_pin) if q_out is None else q_out
+        v = np.empty(self._nv_pin) if v_out is None else v_out
+        q[0:3] = qpos[0:3]
+        q[3:6] = qpos[4:7]
+        q[6] = qpos[3]
+        q[7:] = qpos[self._qadr]
+        mujoco.mju_quat2Mat(self._R9, qpos[3:7])
+        v[0:3] = qvel[0:3] @ self._R9.reshape(3, 3)  # R^T v_world
+        v[3:6] = qvel[3:6]
+        v[6:] = qvel[self._dadr]
+        return float(d.time), q, v
+
+    def state_mj(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """(t, qpos, qvel) in MuJoCo conventions (copies)."""
+        d = self.data
+        return float(d.time), d.qpos.copy(), d.qvel.copy()
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, tau: np.ndarray, nstep: int = 1) -> None:
+        """Apply joint torques ``tau`` (na,) [N·m] (pinocchio joint order) for ``nstep``
+        MuJoCo steps of ``dt`` each. MuJoCo clips them to the effort limits (the motors'
+        ``ctrlrange``); :attr:`applied_torque` is what was applied.
+
+        Pushes are switched on and off at the start of each call.
+
+        Raises:
+            ConfigError: tau of the wrong shape or not finite.
+            SimulationError: MuJoCo found the state diverging (it resets its data then).
+        """
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != self._tau_shape:
+            raise ConfigError(f"tau must have shape ({self.na},), got {tau.shape}")
+        if nstep != 1 and not (isinstance(nstep, (int, np.integer)) and nstep >= 1):
+            raise ConfigError(f"nstep must be a positive integer, got {nstep!r}")
+        d = self.data
+        d.ctrl[:] = tau
+        if not np.isfinite(d.ctrl).all():
+            d.ctrl[:] = 0.0
+            raise ConfigError("tau is not finite")
+        if self._pushes or self._pushed_bodies:
+            self._apply_pushes()
+        self._qvel_prev[:] = d.qvel
+        self._quat_prev[:] = d.qpos[3:7]
+        t_expected = d.time + (nstep - 0.5) * self.dt
+        if nstep == 1:
+            mujoco.mj_step(self.model, d)
+        else:
+            mujoco.mj_step(self.model, d, int(nstep))
+        self._nstep += 1
+        # MuJoCo resets the data (time too) when the state diverges
+        if d.time < t_expected or t_expected < self.dt:
+            bad = self._bad_warnings()
+            if bad != self._bad_count:
+                self._bad_count = bad
+                raise SimulationError(
+                    f"the MuJoCo simulation diverged near t = {t_expected:.4f} s (bad qpos/qvel/qacc); "
+                    "MuJoCo reset its data"
+                )
+
+    def acceleration(self) -> np.ndarray:
+        """(nv,) q̈ [m/s², rad/s²] of the last step in pinocchio's convention: the derivative
+        of v at the step's start state (MuJoCo's qacc, mapped back).
+
+        With ``v_mj = T v_pin`` the linear part needs d/dt(R v) = R(ω × v + v̇):
+        ``v̇_lin = Rᵀ qacc_lin − ω × v_lin``. Exact for the implicitfast / Euler integrators
+        (for RK4, MuJoCo's qacc is that of the first stage only).
+        """
+        d = self.data
+        a = np.empty(self._nv_pin)
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, self._quat_prev)
+        R = R.reshape(3, 3)
+        qv = self._qvel_prev
+        v_lin = qv[0:3] @ R
+        w = qv[3:6]
+        a[0:3] = d.qacc[0:3] @ R - _cross(w, v_lin)
+        a[3:6] = d.qacc[3:6]
+        a[6:] = d.qacc[self._dadr]
+        return a
+
+    def _bad_warnings(self) -> int:
+        w = self.data.warning
+        return sum(int(w[i].number) for i in _BAD_STATE_WARNINGS)
+
+    # ------------------------------------------------------------------ pushes
+    def push(self, body: str, force, duration: float) -> None:
+        """Push ``body`` with ``force`` (3,) [N] in the world frame, at its centre of mass,
+        for ``duration`` [s] starting now. ``body`` is a MuJoCo body or a frame with a site."""
+        self.schedule_push(self.time, body, force, duration)
+
+    def schedule_push(self, t0: float, body: str, force, duration: float) -> None:
+        """Push ``body`` with world ``force`` (3,) [N] at its CoM during [t0, t0 + duration) [s]."""
+        f = np.asarray(force, dtype=float)
+        if f.shape != (3,) or not np.all(np.isfinite(f)):
+            raise ConfigError(f"force must be 3 finite numbers [N], got {force!r}")
+        if not (duration > 0 and np.isfinite(duration)):
+            raise ConfigError(f"duration must be positive [s], got {duration!r}")
+        bid = self.scene.body_id(body)
+        self._pushes.append(_Push(float(t0), float(t0) + float(duration), bid, f.copy()))
+
+    def _apply_pushes(self) -> None:
+        d = self.data
+        # a push is on during the steps whose start time lies in [t0, t1); half a step of slack
+        t = d.time + 0.5 * self.dt
+        self._clear_pushes()
+        keep: list[_Push] = []
+        for p in self._pushes:
+            if t >= p.t1:
+                continue
+            keep.append(p)
+            if t >= p.t0:
+                d.xfrc_applied[p.body, 0:3] += p.force
+                self._pushed_bodies.add(p.body)
+        self._pushes = keep
+
+    def _clear_pushes(self) -> None:
+        for b in self._pushed_bodies:
+            self.data.xfrc_applied[b, :] = 0.0
+        self._pushed_bodies.clear()
+
+    # ------------------------------------------------------------------ kinematics
+    def frame_placement(self, frame: str) -> tuple[np.ndarray, np.ndarray]:
+        """(R (3, 3), p (3,) [m]) of ``frame`` in the world at the current state, from its site."""
+        sid = self.scene.site_id(frame)
+        kd = self._kinematics()
+        return kd.site_xmat[sid].reshape(3, 3).copy(), kd.site_xpos[sid].copy()
+
+    def _kinematics(self) -> mujoco.MjData:
+        if self._kin_step != self._nstep:
+            self._kin.qpos[:] = self.data.qpos
+            mujoco.mj_kinematics(self.model, self._kin)
+            self._kin_step = self._nstep
+        return self._kin
+
+    # ------------------------------------------------------------------ contacts
+    def _contacts(self) -> None:
+        """Cache the robot-environment contacts of the last step (world axes): per contact
+        the robot body, the other geom, the position p, and C = [f, τ + p × f], the force
+        and moment about the world origin ON the robot."""
+        if self._contact_step == self._nstep:
+            return
+        self._contact_step = self._nstep
+        m, d = self.model, self.data
+        n = d.ncon
+        if n == 0:
+            self._con_body = self._con_other = np.empty(0, dtype=np.intp)
+            self._con_pos = np.empty((0, 3))
+            self._con_C = np.empty((0, 6))
+            self._con_fn = np.empty(0)
+            return
+        con = d.contact
+        geoms = con.geom
+        robot = self._is_robot_geom[geoms]  # (n, 2)
+        on2 = robot[:, 1]  # the robot geom is geom2
+        mixed = robot[:, 0] != on2  # a robot-environment pair (all of them, with the default filtering)
+        if self._f6n.shape[0] < n:
+            self._f6n = np.empty((2 * n, 6))
+        F = self._f6n[:n]
+        if mixed.all():
+            for i in range(n):
+                mujoco.mj_contactForce(m, d, i, F[i])  # on geom2, in the contact frame
+        else:
+            F[:] = 0.0
+            for i in np.flatnonzero(mixed).tolist():
+                mujoco.mj_contactForce(m, d, i, F[i])
+        # rows of frame: normal (geom1 -> geom2), tangents; world = f_local @ frame
+        C = np.matmul(F.reshape(n, 2, 3), con.frame.reshape(n, 3, 3)).reshape(n, 6)
+        C *= np.where(on2, 1.0, -1.0)[:, None]  # now on the robot
+        p = con.pos
+        C[:, 3:6] += np.einsum("ijk,nj,nk->ni", _EPS, p, C[:, 0:3])  # + p × f
+        body = self._geom_body[np.where(on2, geoms[:, 1], geoms[:, 0])]
+        body[~mixed] = 0  # not a robot-environment pair: no frame is on body 0
+        self._con_body = body
+        self._con_other = np.where(on2, geoms[:, 0], geoms[:, 1])
+        self._con_pos = p
+        self._con_C = C
+        self._con_fn = np.abs(F[:, 0])  # normal force [N]
+
+    def _frame_mask(self, frame: str, subtree: bool) -> tuple[np.ndarray, int]:
+        sid = self.scene.site_id(frame)
+        fb = self.scene.frame_body[frame]
+        self._contacts()
+        if not subtree:
+            return self._con_body == fb, sid
+        return np.array([self._in_subtree(b, fb) for b in self._con_body], dtype=bool), sid
+
+    def _in_subtree(self, b: int, root: int) -> bool:
+        while b > 0:
+            if b == root:
+                return True
+            b = self._body_parent[b]
+        return False
+
+    def contact_wrench_world(self, frame: str, *, subtree: bool = False, grasp: bool = True) -> np.ndarray:
+        """(6,) total wrench [f (N), m (N·m)] of the environment on the body carrying
+        ``frame``, about the frame's origin, in WORLD axes (last step; see the class doc).
+
+        Sums every contact point between the environment and the body's geoms (or the
+        geoms of its whole subtree with ``subtree=True``, e.g. a hand's fingers) and, with
+        ``grasp=True``, the force of an active grasp constraint on that frame.
+        """
+        mask, sid = self._frame_mask(frame, subtree)
+        w = _shift(self._con_C[mask].sum(axis=0), self.data.site_xpos[sid])
+        if grasp and frame in self._grasps:
+            w += self._grasp_wrench_world(frame)
+        return w
+
+    def contact_wrench(self, frame: str, *, subtree: bool = False, grasp: bool = True) -> np.ndarray:
+        """(6,) wrench [fx fy fz mx my mz] of the environment ON the robot at ``frame``:
+        about the frame's origin, in the FRAME's axes (last step; see the class doc).
+
+        For a sole frame (z up into the leg) on the ground, fz > 0 is the normal force and
+        the centre of pressure in the sole frame is (−my / fz, mx / fz).
+        """
+        ww = self.contact_wrench_world(frame, subtree=subtree, grasp=grasp)
+        R = self.data.site_xmat[self.scene.site_id(frame)].reshape(3, 3)
+        return (ww.reshape(2, 3) @ R).reshape(6)  # R^T f, R^T m
+
+    def in_contact(self, frame: str, min_force: float = 0.0, *, subtree: bool = False) -> bool:
+        """Whether the body of ``frame`` (or its subtree) touched the environment in the last
+        step with a total normal force above ``min_force`` [N] (any contact when 0)."""
+        mask, _ = self._frame_mask(frame, subtree)
+        if not mask.any():
+            return False
+        return min_force <= 0.0 or bool(self._con_fn[mask].sum() > min_force)
+
+    def ground_contacts(self) -> list[str]:
+        """Sorted names of the robot bodies that touched the ground or a prop in the last step."""
+        self._contacts()
+        sc = self.scene
+        return sorted({sc.body_name(int(b)) for b in np.unique(self._con_body) if b > 0})
+
+    def contact_pairs(self) -> list[tuple[str, str]]:
+        """Sorted unique (robot body, environment geom) pairs in contact in the last step."""
+        self._contacts()
+        sc = self.scene
+        return sorted(
+            {
+                (sc.body_name(int(b)), sc.geom_name(int(g)))
+                for b, g in zip(self._con_body, self._con_other, strict=True)
+                if b > 0
+            }
+        )
+
+    def total_contact_wrench_world(self, point) -> np.ndarray:
+        """(6,) sum of every environment wrench on the robot (contacts and grasps), about
+        ``point`` (3,) [m] in world axes (last step)."""
+        self._contacts()
+        p = np.asarray(point, dtype=float)
+        w = _shift(self._con_C[self._con_body > 0].sum(axis=0), p)
+        for hand in self._grasps:
+            g = self._grasp_wrench_world(hand)
+            o = self.data.site_xpos[self.scene.sites[hand]]
+            w[0:3] += g[0:3]
+            w[3:6] += g[3:6] + _cross(o - p, g[0:3])
+        return w
+
+    # ------------------------------------------------------------------ grasps
+    @property
+    def grasps(self) -> dict[str, tuple[str, str]]:
+        """Active grasps: hand frame -> (target geom name, "weld" | "connect")."""
+        return dict(self._grasps)
+
+    def _hand(self, who: str) -> str:
+        sc = self.scene
+        if who in sc.hand_frames:
+            return who
+        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, who)
+        for hf in sc.hand_frames:
+            if bid >= 0 and sc.frame_body[hf] == bid:
+                return hf
+        raise UnknownNameError(
+            "grasping frame or body", who, [*sc.hand_frames, *(sc.body_name(sc.frame_body[h]) for h in sc.hand_frames)]
+        )
+
+    def grasp(self, who: str, target: str, *, kind: str = "weld", max_distance: float | None = 0.05) -> None:
+        """Attach hand ``who`` (a hand frame, or its MuJoCo body) to the prop geom ``target``
+        (e.g. ``"ladder_rung3"``) at their current relative pose.
+
+        ``kind="weld"`` locks position and orientation (a firm grasp); ``"connect"`` locks
+        only the hand frame's origin (a hook). The constraint was defined when the scene
+        was built and is switched on here through ``data.eq_active``; it acts from the
+        next step on (and so does :meth:`release`).
+
+        Raises:
+            UnknownNameError: unknown hand or target, or unknown kind.
+            SimulationError: the hand frame is farther than ``max_distance`` [m] from the
+                target's surface (None: no check).
+        """
+        hand = self._hand(who)
+        sc = self.scene
+        if target not in sc.graspable:
+            raise UnknownNameError("graspable geom", target, sc.graspable)
+        if kind not in ("weld", "connect"):
+            raise UnknownNameError("grasp kind", kind, ("weld", "connect"))
+        if hand in self._grasps:
+            self.release(hand)
+        m, d = self.model, self.data
+        kd = self._kinematics()  # current state
+        sid = sc.sites[hand]
+        p = kd.site_xpos[sid].copy()
+        if max_distance is not None:
+            dist = _point_geom_distance(m, kd, sc.graspable[target], p)
+            if dist > max_distance:
+                raise SimulationError(
+                    f"cannot grasp {target!r} with {hand!r}: the hand frame is {dist:.3f} m from it "
+                    f"(max_distance {max_distance} m)"
+                )
+        b = sc.frame_body[hand]
+        pb, Rb = kd.xpos[b], kd.xmat[b].reshape(3, 3)
+        eq = sc.grasp_eq[(hand, kind)]
+        data = m.eq_data[eq]
+        if kind == "weld":
+            # anchor: point in body2 (the world); then the same point in body1's frame and the
+            # pose of body2 relative to body1 (orientation: conjugate of body1's quaternion)
+            data[0:3] = p
+            data[3:6] = Rb.T @ (p - pb)
+            qb = np.empty(4)
+            mujoco.mju_negQuat(qb, kd.xquat[b])
+            data[6:10] = qb
+        else:
+            data[0:3] = Rb.T @ (p - pb)  # anchor on body1, in its frame
+            data[3:6] = p  # the same point on body2 (the world)
+        d.eq_active[eq] = 1
+        self._grasps[hand] = (target, kind)
+
+    def release(self, who: str) -> None:
+        """Release the grasp of hand ``who`` from the next step on (no-op when it holds nothing)."""
+        hand = self._hand(who)
+        if hand not in self._grasps:
+            return
+        _, kind = self._grasps.pop(hand)
+        self.data.eq_active[self.scene.grasp_eq[(hand, kind)]] = 0
+
+    def _grasp_wrench_world(self, hand: str) -> np.ndarray:
+        """(6,) wrench of the grasp constraint on the hand's body, about the hand frame's
+        origin, world axes, from the constraint rows of the last step."""
+        m, d = self.model, self.data
+        _, kind = self._grasps[hand]
+        eq = self.scene.grasp_eq[(hand, kind)]
+        nefc = d.nefc
+        rows = np.flatnonzero((d.efc_type[:nefc] == _EQUALITY) & (d.efc_id[:nefc] == eq))
+        if rows.size == 0:
+            return np.zeros(6)
+        J = d.efc_J.reshape(-1, m.nv)[rows]
+        # The constraint rows are K @ Jb with Jb the (6, nv) Jacobian of the hand's body at
+        # the hand frame's origin; the free-joint columns of Jb are invertible, so
+        # K = J[:, :6] Jb[:, :6]^-1, and the wrench at that origin is K^T f.
+        jp = np.zeros((3, m.nv))
+        jr = np.zeros((3, m.nv))
+        mujoco.mj_jacSite(m, d, jp, jr, self.scene.sites[hand])
+        Jb6 = np.vstack((jp[:, :6], jr[:, :6]))
+        K = np.linalg.solve(Jb6.T, J[:, :6].T).T
+        return K.T @ d.efc_force[rows]
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b for 3-vectors (np.cross is slow on small arrays)."""
+    return np.array((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
+
+
+def _shift(w0: np.ndarray, o: np.ndarray) -> np.ndarray:
+    """Wrench [f, m] about the world origin -> about point o: m_o = m - o × f (in place)."""
+    f = w0
+    w0[3] -= o[1] * f[2] - o[2] * f[1]
+    w0[4] -= o[2] * f[0] - o[0] * f[2]
+    w0[5] -= o[0] * f[1] - o[1] * f[0]
+    return w0
+
+
+def _point_geom_distance(m: mujoco.MjModel, d: mujoco.MjData, gid: int, p: np.ndarray) -> float:
+    """Distance [m] of point p to the surface of geom gid (0 inside), for props' geom types."""
+    c = d.geom_xpos[gid]
+    R = d.geom_xmat[gid].reshape(3, 3)
+    local = R.T @ (p - c)
+    size = m.geom_size[gid]
+    t = int(m.geom_type[gid])
+    if t == _BOX:
+        excess = np.maximum(np.abs(local) - size, 0.0)
+        return float(np.linalg.norm(excess))
+    if t in (_CAPSULE, _CYLINDER):
+        z = float(np.clip(local[2], -size[1], size[1]))
+        radial = float(np.hypot(local[0], local[1]))
+        if t == _CAPSULE:
+            return max(float(np.linalg.norm(local - np.array([0.0, 0.0, z]))) - size[0], 0.0)
+        return float(np.hypot(max(radial - size[0], 0.0), abs(local[2]) - size[1] if abs(local[2]) > size[1] else 0.0))
+    return float(np.linalg.norm(p - c))
+
+
+_EPS = np.zeros((3, 3, 3))  # Levi-Civita symbol: (a × b)_i = ε_ijk a_j b_k
+_EPS[0, 1, 2] = _EPS[1, 2, 0] = _EPS[2, 0, 1] = 1.0
+_EPS[0, 2, 1] = _EPS[2, 1, 0] = _EPS[1, 0, 2] = -1.0
