@@ -29,9 +29,14 @@ class Stand(HumanoidBehaviour):
 
     def evaluate(self, log) -> Outcome:
         out = super().evaluate(log)
-        rest = log.t < self.push_time if self.push > 0 else log.t > 1.0
-        rest &= log.t > 1.0
+        # "at rest": after the initial settling and before the push, and again 4 s after it
+        rest = (log.t > 1.0) & ((log.t < self.push_time) | (log.t > self.push_time + 4.0) | (self.push <= 0))
         if rest.any():
-            err = np.linalg.norm(log.com[rest, :2] - log.com_ref[rest, :2], axis=1)
+            err = np.linalg.norm(log.com[rest] - log.com_ref[rest], axis=1)
             out.metrics["com_error_rest_max_m"] = float(err.max())
+        if self.push > 0 and log.n:
+            after = log.t > self.push_time
+            if after.any():
+                dev = np.linalg.norm(log.com[after, :2] - log.com_ref[after, :2], axis=1)
+                out.metrics["push_com_excursion_m"] = float(dev.max())
         return out

@@ -146,14 +146,15 @@ def _jsonable(v) -> bool:
     return v is None or isinstance(v, (bool, int, str)) or (isinstance(v, float) and math.isfinite(v))
 
 
-def run_cell(cell: Cell, trace_dir: str | None = None, timeout_s: float | None = None) -> dict:
+def run_cell(cell: Cell, trace_dir: str | None = None, timeout_s: float | None = None,
+             duration: float | None = None) -> dict:
     """Run one cell and return its table row. Never raises: a failure is a row."""
     t0 = time.perf_counter()
     try:
         from .runner import RunConfig, run
 
         cfg = RunConfig(task=cell.task, controller=cell.controller, robot=cell.robot, seed=cell.seed,
-                        timeout_s=timeout_s, **cell.condition.kwargs)
+                        timeout_s=timeout_s, duration=duration, **cell.condition.kwargs)
         res = run(cfg)
         summary = res.summary()
         if trace_dir:
@@ -239,6 +240,7 @@ class BenchConfig:
     scheduler: str | None = None
     rerun: bool = False
     timeout_s: float = 900.0
+    duration: float | None = None  # cap every run's simulated time [s] (smoke tests)
     progress: bool = True
 
 
@@ -349,7 +351,7 @@ def _sweep(executor, todo, table, trace_dir, cfg, prog) -> None:
         while queue and len(pending) < limit:
             cell = queue.pop(0)
             try:
-                fut = executor.submit(run_cell, cell, trace_dir, cfg.timeout_s)
+                fut = executor.submit(run_cell, cell, trace_dir, cfg.timeout_s, cfg.duration)
             except BrokenProcessPool:
                 table.append(_row(cell, None, "crash: worker pool broken", 0.0))
                 prog.update(cell.slug)
@@ -370,7 +372,7 @@ def _write_settings(cfg: BenchConfig, cells: Iterable[Cell]) -> None:
     path = os.path.join(cfg.out, "settings.json")
     cells = list(cells)
     info = {
-        "quick": cfg.quick, "workers": cfg.workers, "scheduler": cfg.scheduler, "timeout_s": cfg.timeout_s,
+        "quick": cfg.quick, "duration": cfg.duration, "workers": cfg.workers, "scheduler": cfg.scheduler, "timeout_s": cfg.timeout_s,
         "tasks": sorted({c.task for c in cells}), "controllers": sorted({c.controller for c in cells}),
         "robots": sorted({c.robot for c in cells}), "conditions": sorted({c.condition.name for c in cells}),
         "seeds": sorted({c.seed for c in cells}), "command": " ".join(["wbc", *sys.argv[1:]]) if sys.argv else "",
@@ -402,6 +404,7 @@ def add_bench_parsers(sub) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a Dask scheduler, tcp://host:port")
     p.add_argument("--rerun", action="store_true", help="redo cells already in the table")
     p.add_argument("--timeout", type=float, default=900.0, help="wall-clock budget per run [s]")
+    p.add_argument("--duration", type=float, default=None, help="cap each run's simulated time [s]")
     p.set_defaults(func=cmd_bench)
     p = sub.add_parser("report", help="rebuild report.md and the plots from a results table")
     p.add_argument("dir")
@@ -413,7 +416,8 @@ def cmd_bench(args) -> int:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
     cfg = BenchConfig(tasks=args.tasks, controllers=args.controllers, robots=args.robots,
                       conditions=args.conditions, seeds=args.seeds, quick=args.quick, out=args.out,
-                      workers=args.workers, scheduler=args.scheduler, rerun=args.rerun, timeout_s=args.timeout)
+                      workers=args.workers, scheduler=args.scheduler, rerun=args.rerun, timeout_s=args.timeout,
+                      duration=args.duration)
     t0 = time.perf_counter()
     rows = run_bench(cfg)
     n_ok = sum(1 for r in rows if r["success"] == "True")

@@ -23,7 +23,7 @@ import pinocchio as pin
 
 from .behaviour import Behaviour, load_behaviour
 from .controllers import make_controller
-from .errors import ConfigError
+from .errors import ConfigError, SimulationError
 from .robot import RobotModel, load_robot
 
 STATUS_CODES = {"ok": 0, "clamped": 1, "degraded": 2, "infeasible": 3, "failed": 4}
@@ -250,7 +250,12 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
         log.n = i + 1
         if on_step is not None:
             on_step(i, t, sim, cmd)
-        sim.step(tau)
+        try:
+            sim.step(tau)
+        except SimulationError as exc:  # MuJoCo diverged: the run ends, recorded as a fall
+            log.failure = f"simulation diverged at t = {t:.3f} s: {exc}"
+            log.fell, log.t_fall = True, t
+            break
         tau_prev = tau
         if config.timeout_s is not None and (i & 255) == 0 and time.perf_counter() - wall0 > config.timeout_s:
             log.failure = f"timeout: wall-clock budget of {config.timeout_s:.0f} s exceeded at t = {t:.2f} s"

@@ -1,0 +1,65 @@
+"""Every behaviour × controller builds and runs its first second, deterministically."""
+
+import numpy as np
+import pytest
+
+from wbc.behaviour import discover, load_behaviour
+from wbc.controllers import available_controllers
+from wbc.errors import ConfigError, UnknownNameError
+from wbc.runner import RunConfig, run
+
+BEHAVIOURS = sorted(discover())
+CONTROLLERS = available_controllers()
+
+
+def test_the_five_behaviours_exist():
+    for name in ("stand", "walk", "jump", "climb_ladder", "wipe_window"):
+        assert name in BEHAVIOURS, f"{name} missing from {BEHAVIOURS}"
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+@pytest.mark.parametrize("task", BEHAVIOURS)
+def test_first_second_is_deterministic(task, controller):
+    cfg = dict(task=task, controller=controller, duration=1.0, seed=3)
+    a = run(RunConfig(**cfg))
+    b = run(RunConfig(**cfg))
+    assert a.log.failure is None, a.log.failure
+    assert a.log.n == b.log.n > 0
+    np.testing.assert_allclose(a.log.q, b.log.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.log.tau, b.log.tau, rtol=0, atol=1e-9)
+    assert np.all(np.isfinite(a.log.tau))
+    summary = a.summary()
+    for key in ("task", "controller", "robot", "success", "fell", "failure", "metrics", "step_time_us"):
+        assert key in summary
+
+
+def test_unknown_behaviour_lists_the_known_ones():
+    with pytest.raises(UnknownNameError) as e:
+        load_behaviour("stnad")
+    assert "stand" in str(e.value)
+
+
+def test_behaviour_by_file_path(tmp_path):
+    f = tmp_path / "my_behaviour.py"
+    f.write_text(
+        "from wbc.humanoid import HumanoidBehaviour\n"
+        "class Lean(HumanoidBehaviour):\n"
+        "    name = 'lean'\n"
+        "    duration = 0.3\n"
+        "    def build(self):\n"
+        "        for c in self.feet.values():\n"
+        "            self.schedule.add(c, 0.0, ramp_in=False)\n"
+        "    def references(self, t):\n"
+        "        self.com_task.set_reference(self.com0 + [0.01 * t, 0, 0])\n"
+    )
+    cls = load_behaviour(str(f))
+    assert cls.name == "lean"
+    res = run(RunConfig(task=str(f), controller="analytic"), behaviour_cls=cls)
+    assert res.outcome.success, res.outcome.failure
+    assert res.log.n == 300
+
+
+def test_bad_run_conditions_fail_clearly():
+    for bad in (dict(mu=0.0), dict(push=-1.0), dict(duration=-1.0), dict(latency_steps=-1)):
+        with pytest.raises(ConfigError):
+            run(RunConfig(task="stand", controller="analytic", **bad))
