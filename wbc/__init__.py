@@ -13,11 +13,6 @@ from threadpoolctl import threadpool_limits as _threadpool_limits
 # Control-loop matrices are small (n ≈ 40): a multi-threaded BLAS spends far more time
 # synchronising threads than computing (measured here: eigh of 38 × 38 takes 11 ms with
 # two OpenBLAS threads under load, 0.1 ms with one). WBC_BLAS_THREADS overrides.
-# threadpoolctl limits only the BLAS libraries already loaded: load numpy's and scipy's
-# (scipy.linalg bundles its own OpenBLAS, used by wbc.dynamics) before limiting them.
-import numpy as _np  # noqa: E402,F401
-import scipy.linalg as _scipy_linalg  # noqa: E402,F401
-
 _threadpool_limits(int(_os.environ.get("WBC_BLAS_THREADS", "1")), user_api="blas")
 
 from .contacts import Contact, LineContact, PlaneContact, PointContact

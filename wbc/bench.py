@@ -331,7 +331,10 @@ def run_bench(cfg: BenchConfig, executor: Executor | None = None) -> list[dict]:
             _sweep(executor, todo, table, trace_dir, cfg, prog)
         finally:
             if own:
-                executor.shutdown(wait=True, cancel_futures=True)
+                if client is None:
+                    executor.shutdown(wait=True, cancel_futures=True)
+                else:  # Dask's executor has no cancel_futures
+                    executor.shutdown(wait=True)
                 if client is not None:
                     client.close()
     table.close()

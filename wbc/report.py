@@ -268,6 +268,8 @@ def make_plots(out_dir: str, rows: list[dict]) -> list[str]:
         """One trace per controller for ``task``: the hardest condition it survived, else the first."""
         out = {}
         for slug, p in sorted(traces.items()):
+            if np.load(p)["t"].size == 0:
+                continue
             parts = slug.split("__")
             if len(parts) >= 4 and parts[0] == task:
                 out.setdefault(parts[1], p)
@@ -329,8 +331,9 @@ def make_plots(out_dir: str, rows: list[dict]) -> list[str]:
             axes[1, j].set_ylabel("|f_t| / (μ f_z)")
             axes[2, j].set_ylabel("CoP [m] (bounds: sole)")
             axes[2, j].set_xlabel("t [s]")
-            axes[0, j].legend(fontsize=7)
-            axes[2, j].legend(fontsize=6)
+            if axes[0, j].get_legend_handles_labels()[0]:
+                axes[0, j].legend(fontsize=7)
+                axes[2, j].legend(fontsize=6)
         fig.tight_layout()
         name = "contact_forces.png"
         fig.savefig(os.path.join(pdir, name), dpi=90)
@@ -358,7 +361,9 @@ def make_plots(out_dir: str, rows: list[dict]) -> list[str]:
     for slug, p in traces.items():
         parts = slug.split("__")
         if len(parts) >= 2:
-            times[parts[1]].append(np.load(p)["step_time"] * 1e6)
+            st = np.load(p)["step_time"]
+            if st.size:
+                times[parts[1]].append(st * 1e6)
     if times:
         fig, ax = plt.subplots(figsize=(6, 3.2))
         allv = np.concatenate([np.concatenate(v) for v in times.values()])

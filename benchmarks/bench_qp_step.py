@@ -1,0 +1,159 @@
+"""Per-step cost of the QP controller in a closed loop: Talos in double and single support.
+
+Each variant (back-end × formulation) runs the closed loop of ``wbc.runner`` (MuJoCo, 1 kHz):
+
+* double support: the ``stand`` behaviour, ``--steps`` steps;
+* single support: the ``one_foot`` behaviour, lengthened so that its single-support phase
+  (after the right contact is broken) holds ``--steps`` steps; only those steps are counted.
+
+Per step it records the model update (``robot.update``, timed by the runner), the build and
+the solve (the controller's ``cmd.timings``: build = task and contact terms, problem
+assembly; solve = the back-end call), their sum (the step), and, in the same run and on the
+same states, pinocchio's ``computeAllTerms`` (the floor of any model update): the step's
+ratio to it is reported. The first ``--warmup`` steps of each run are dropped.
+
+    python benchmarks/bench_qp_step.py [--steps 5000] [--warmup 200] [--variants all|default]
+
+Writes JSON (median, p99, mean per part, in µs) to benchmarks/results/qp_step.json. The load
+average and the CPU are recorded beside the numbers: on the shared machines these were
+measured on, other jobs change them more than anything in the code does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+import wbc  # noqa: F401  (sets the BLAS thread limit before anything is timed)
+from wbc.runner import RunConfig, run
+
+RESULTS = Path(__file__).resolve().parent / "results"
+TARGET_US = 100.0
+
+VARIANTS = {
+    "daqp-native/reduced": {"solver": "daqp-native"},
+    "proxsuite/reduced": {"solver": "proxsuite"},
+    "daqp-native/full": {"solver": "daqp-native", "formulation": "full"},
+    "proxsuite/full": {"solver": "proxsuite", "formulation": "full"},
+}
+
+
+def _stats(a_s: np.ndarray) -> dict[str, float]:
+    a = np.asarray(a_s) * 1e6
+    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)), "mean_us": float(a.mean()),
+            "n": int(a.size)}
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def measure(support: str, options: dict, steps: int, warmup: int) -> dict:
+    """One closed-loop run; the timing statistics of its counted steps."""
+    if support == "double":
+        cfg = RunConfig(task="stand", controller="qp", duration=(steps + warmup) * 1e-3, controller_options=options)
+        t_from = warmup * 1e-3
+    else:
+        t_break = 2.3  # tasks/one_foot.py: the right contact is broken at 2.3 s
+        t_from = t_break + 0.1 + warmup * 1e-3
+        cfg = RunConfig(task="one_foot", controller="qp", duration=t_from + steps * 1e-3, controller_options=options)
+    robot = wbc.load_robot("talos")
+    model, data = robot.model, robot.model.createData()
+    cat: list[float] = []
+
+    def on_step(i, t, sim, cmd):
+        _, q, v = sim.state()
+        t0 = time.perf_counter()
+        pin.computeAllTerms(model, data, q, v)
+        cat.append(time.perf_counter() - t0)
+
+    res = run(cfg, on_step=on_step)
+    log = res.log
+    keep = log.t >= t_from - 1e-9
+    if support == "single":
+        keep &= ~log.planned["foot_right"]
+    cat_a = np.asarray(cat[: log.n])[keep]
+    step = log.time_update + log.time_build + log.time_solve
+    out = {
+        "task": cfg.task,
+        "success": bool(res.outcome.success),
+        "failure": res.outcome.failure,
+        "controller_failures": int(res.controller_failures),
+        "statuses": {s: int(np.count_nonzero(log.status[keep] == c)) for s, c in
+                     (("ok", 0), ("clamped", 1), ("degraded", 2), ("infeasible", 3), ("failed", 4))},
+        "timings": {
+            "model_update": _stats(log.time_update[keep]),
+            "build": _stats(log.time_build[keep]),
+            "solve": _stats(log.time_solve[keep]),
+            "step": _stats(step[keep]),
+            "pinocchio_computeAllTerms": _stats(cat_a),
+        },
+    }
+    out["step_over_computeAllTerms_median"] = out["timings"]["step"]["median_us"] / out["timings"][
+        "pinocchio_computeAllTerms"]["median_us"]
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--steps", type=int, default=5000)
+    ap.add_argument("--warmup", type=int, default=200)
+    ap.add_argument("--variants", default="all", help="'all', 'default' or a comma list of " + ", ".join(VARIANTS))
+    ap.add_argument("--out", type=Path, default=RESULTS / "qp_step.json")
+    args = ap.parse_args()
+    if args.variants == "all":
+        names = list(VARIANTS)
+    elif args.variants == "default":
+        names = [next(iter(VARIANTS))]
+    else:
+        names = args.variants.split(",")
+    load0 = os.getloadavg()
+    results: dict = {}
+    for name in names:
+        for support in ("double", "single"):
+            t0 = time.time()
+            r = measure(support, VARIANTS[name], args.steps, args.warmup)
+            results.setdefault(name, {})[support] = r
+            tm = r["timings"]
+            st = tm["step"]
+            print(f"{name:22s} {support:6s} step median {st['median_us']:7.1f} µs p99 {st['p99_us']:8.1f}"
+                  f" | update {tm['model_update']['median_us']:6.1f} build {tm['build']['median_us']:6.1f}"
+                  f" solve {tm['solve']['median_us']:6.1f} | CAT {tm['pinocchio_computeAllTerms']['median_us']:5.1f}"
+                  f" ratio {r['step_over_computeAllTerms_median']:5.1f} | ok={r['success']} ({time.time() - t0:.0f} s)")
+    default = results[names[0]]["double"]["timings"]["step"]["median_us"]
+    doc = {
+        "benchmark": "QP controller step in the closed loop (MuJoCo, 1 kHz), Talos",
+        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "steps": args.steps,
+        "warmup": args.warmup,
+        "target": {"what": "double support, model update + build + solve, median", "target_us": TARGET_US,
+                   "variant": names[0], "measured_us": default, "met": bool(default <= TARGET_US)},
+        "variants": results,
+        "machine": {
+            "cpu": _cpu(), "cpu_count": os.cpu_count(),
+            "load_average_before": list(load0), "load_average_after": list(os.getloadavg()),
+            "python": platform.python_version(), "numpy": np.__version__, "pinocchio": pin.__version__,
+            "blas_threads": os.environ.get("WBC_BLAS_THREADS", "1"),
+        },
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(doc, indent=2))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

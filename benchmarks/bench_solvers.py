@@ -1,0 +1,191 @@
+"""QP back-ends compared on the problems of a closed-loop run.
+
+1. Record: the QP controller (DAQP) plays a behaviour in MuJoCo through ``wbc.runner``
+   (default ``one_foot``: double support, the CoM shift against the contact conditions, the
+   break ramp, single support); every problem handed to the back-end is copied.
+2. Reference: each problem solved by quadprog (Goldfarb-Idnani, an exact dual active-set
+   method), cross-checked with native DAQP at tight settings.
+3. Replay: each back-end × settings group solves the recorded sequence in order with one
+   solver object, warm-started from step to step as in the loop. Per back-end: solve time
+   (the back-end call, conversions included) median and p99, iterations (where the back-end
+   reports them), failures (not solved), and the deviation from the reference: contact
+   wrenches [N, N·m] and torques [N·m], max and p99 over the solved problems.
+
+    python benchmarks/bench_solvers.py [--task one_foot] [--every 1] [--solvers all]
+
+Writes JSON to benchmarks/results/solvers.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+import wbc
+from wbc.controllers.base import register
+from wbc.controllers.qp import QpController
+from wbc.runner import RunConfig, run
+from wbc.solvers import QpProblem, available_solvers, make_solver
+
+RESULTS = Path(__file__).resolve().parent / "results"
+ENTRANTS = [
+    ("daqp-native", "default"), ("proxsuite", "default"), ("proxsuite", "tight"), ("proxsuite", "loose"),
+    ("daqp", "default"), ("quadprog", "default"), ("proxqp", "default"), ("clarabel", "default"),
+    ("osqp", "default"),
+]
+
+
+class _Recorder:
+    """A back-end that passes problems through and keeps a copy of every ``every``-th."""
+
+    def __init__(self, inner, every: int, store: list, ctrl) -> None:
+        self.inner, self.every, self.store, self.ctrl = inner, every, store, ctrl
+        self.name = inner.name
+        self.created = 0
+        self.calls = 0
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def solve(self, p: QpProblem, x0=None):
+        if self.calls % self.every == 0:
+            lay = self.ctrl.layout
+            self.store.append({
+                "p": QpProblem.unchecked(p.H.copy(), p.g.copy(), p.A.copy(), p.b.copy(), p.C.copy(), p.l.copy(),
+                                         p.u.copy()),
+                "nv": lay.nv, "m": lay.m, "r_tau": lay.r_tau, "na": lay.na,
+            })
+        self.calls += 1
+        return self.inner.solve(p, x0)
+
+
+RECORDED: list = []
+EVERY = [1]
+
+
+@register("qp_recorded")
+class RecordingQp(QpController):
+    def _new_solver(self):
+        return _Recorder(super()._new_solver(), EVERY[0], RECORDED, self)
+
+
+def _torque(rec, x, tau_max):
+    r, na = rec["r_tau"], rec["na"]
+    p = rec["p"]
+    k0 = -tau_max - p.l[r : r + na]  # l = −τ_max − k0 on the torque rows
+    return p.C[r : r + na] @ x + k0
+
+
+def _stats(a) -> dict:
+    a = np.asarray(a, float)
+    if a.size == 0:
+        return {"median": None, "p99": None, "max": None}
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--task", default="one_foot")
+    ap.add_argument("--mu", type=float, default=0.7)
+    ap.add_argument("--every", type=int, default=1, help="record every k-th problem")
+    ap.add_argument("--solvers", default="all", help="'all' or a comma list of name[/settings]")
+    ap.add_argument("--out", type=Path, default=RESULTS / "solvers.json")
+    args = ap.parse_args()
+    EVERY[0] = args.every
+    entrants = ENTRANTS if args.solvers == "all" else [
+        (s.split("/")[0], s.split("/")[1] if "/" in s else "default") for s in args.solvers.split(",")]
+    load0 = os.getloadavg()
+    t0 = time.time()
+    res = run(RunConfig(task=args.task, controller="qp_recorded", mu=args.mu,
+                        controller_options={"solver": "daqp-native"}))
+    tau_max = wbc.load_robot(res.config.robot).tau_max
+    recs = RECORDED
+    print(f"recorded {len(recs)} problems from {args.task} (success {res.outcome.success}) in {time.time() - t0:.0f} s")
+    # reference
+    ref_solver = make_solver("quadprog")
+    chk_solver = make_solver("daqp-native", "tight")
+    refs, cross = [], []
+    for rec in recs:
+        s = ref_solver.solve(rec["p"])
+        c = chk_solver.solve(rec["p"])
+        refs.append(s.x if s.found else None)
+        if s.found and c.found:
+            cross.append(float(np.max(np.abs(s.x - c.x))))
+    print(f"reference: {sum(r is not None for r in refs)}/{len(recs)} solved; quadprog vs DAQP tight max |Δx| "
+          f"{max(cross):.2e}")
+    rows = []
+    avail = available_solvers()
+    for name, settings in entrants:
+        if name not in avail:
+            rows.append({"solver": name, "settings": settings, "skipped": "not installed"})
+            continue
+        opts = {**QpController.DEFAULT_OPTIONS.get(name, {})}
+        solver = make_solver(name, settings, options=opts or None)
+        times, iters, fails, df, dt_ = [], [], 0, [], []
+        t_start = time.time()
+        for rec, xr in zip(recs, refs, strict=True):
+            t = time.perf_counter()
+            sol = solver.solve(rec["p"])
+            times.append(time.perf_counter() - t)
+            if not sol.found:
+                fails += 1
+                continue
+            if sol.iterations >= 0:
+                iters.append(sol.iterations)
+            if xr is not None:
+                nv, m = rec["nv"], rec["m"]
+                df.append(float(np.max(np.abs(sol.x[nv : nv + m] - xr[nv : nv + m]), initial=0.0)))
+                dt_.append(float(np.max(np.abs(_torque(rec, sol.x, tau_max) - _torque(rec, xr, tau_max)))))
+        tu = np.asarray(times) * 1e6
+        row = {
+            "solver": name, "settings": settings, "problems": len(recs),
+            "time_us": {"median": float(np.median(tu)), "p99": float(np.percentile(tu, 99)), "mean": float(tu.mean())},
+            "iterations": _stats(iters) if iters else "not reported",
+            "failures": fails,
+            "force_deviation_N": _stats(df),
+            "torque_deviation_Nm": _stats(dt_),
+            "wall_s": time.time() - t_start,
+        }
+        rows.append(row)
+        it = row["iterations"]
+        it_s = f"{it['median']:.0f}/{it['max']:.0f}" if isinstance(it, dict) else "-"
+        print(f"{name:12s} {settings:8s} median {row['time_us']['median']:8.1f} µs  p99 {row['time_us']['p99']:9.1f}"
+              f"  it {it_s:>9s}  fail {fails:4d}  dF max {row['force_deviation_N']['max']:.2e} N"
+              f"  dτ max {row['torque_deviation_Nm']['max']:.2e} N·m")
+    doc = {
+        "benchmark": "QP back-ends on the problems of a closed-loop run",
+        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "task": args.task, "mu": args.mu, "problems": len(recs), "every": args.every,
+        "recording_run_success": bool(res.outcome.success),
+        "problem_sizes": sorted({(r["p"].n, r["p"].n_eq, r["p"].n_in) for r in recs}),
+        "reference": {"solver": "quadprog", "cross_check": "daqp-native/tight",
+                      "cross_check_max_abs_dx": max(cross) if cross else None},
+        "results": rows,
+        "machine": {"cpu": platform.processor() or _cpu(), "cpu_count": os.cpu_count(),
+                    "load_average_before": list(load0), "load_average_after": list(os.getloadavg()),
+                    "python": platform.python_version(), "numpy": np.__version__},
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(doc, indent=2))
+    print(f"wrote {args.out}")
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown"
+
+
+if __name__ == "__main__":
+    main()

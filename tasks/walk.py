@@ -1,0 +1,251 @@
+"""walk: straight walking on flat ground (the paper, V.B).
+
+Ten forward steps (plus one closing step that brings the feet side by side) along +x.
+The gait cycle is designed first (``FootstepPlan.straight``: footholds and timing), the CoM
+motion is then composed from it by ZMP preview control of the cart-table model (Kajita et
+al. 2003, ``ZmpPreviewCoM``) at the CoM height of the nominal posture, so that in double
+support the CoM moves toward the next support foot and in single support it already
+moves toward the next one, as the paper describes.
+
+Control variables (the paper's walking set): the CoM position, the torso (chest) and
+pelvis (hip) orientations, and in single support the swing foot pose (``swing_trajectory``
+from the foot's lift-off placement to the planned foothold); a low-gain posture in the null
+space. Contact transitions (section IV): the swing foot's contact is broken with a
+ramp-down of its normal-force bound over ``transition`` before lift-off and made with a
+ramp-up of the same length after touch-down; the swing foot's position gains are lowered
+over the last part of the swing so that it approaches the ground compliantly.
+
+Double support leaves the split of the horizontal force between the feet free (an internal
+force: it moves nothing). Left to the controllers' default choice (least torque / the
+section V.A moments), the feet squeeze each other and the unloading foot carried up to
+μ f_z of tangential force before lift-off (true friction ratio 1.0, 2 mm slip with the
+analytic controller, 6 mm with the QP). A contact-force task (the paper's V.E force
+control, ``ContactForceTask``, in the internal-force space) therefore asks the less
+loaded foot for the share of m c̈ that matches its planned share of the load.
+
+Timing: 0.7 s initial double support, 11 swings of 0.6 s, 10 double supports of 0.25 s,
+0.6 s final double support: 10.4 s at 1 kHz. Change the gait attributes in a subclass and
+recompute ``duration`` there.
+
+Success (measured in MuJoCo): no fall (base above 70 % of its nominal height, no body but
+the feet on the ground), every planned step completed (foot on the ground, within
+``foothold_tol`` of its foothold), at least ``min_distance`` travelled by the base, the
+base at the end within ``path_tol`` of the planned path, and no stance foot slipping more
+than ``slip_limit``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from wbc.behaviour import Outcome
+from wbc.humanoid import HumanoidBehaviour
+from wbc.tasks import ContactForceTask
+from wbc.trajectories import FootstepPlan, ZmpPreviewCoM, swing_trajectory
+
+MIN_FZ = 5.0  # [N] a true normal force above this counts as loaded (as wbc.metrics)
+
+
+class Walk(HumanoidBehaviour):
+    name = "walk"
+    description = "10 forward steps of 0.16 m (1.6 m) on flat ground; CoM by ZMP preview; ramped contact changes"
+    tags = ("locomotion",)
+
+    # gait (seconds, metres)
+    n_steps = 10
+    step_length = 0.16
+    t_ss = 0.6
+    t_ds = 0.25
+    t_ds_initial = 0.7
+    t_ds_final = 0.6
+    swing_height = 0.05
+    first_side = "right"
+    transition = 0.1  # contact make/break ramp [s]
+    ramp_force = 1000.0  # normal-force bound at full ramp [N] (the robot weighs 885 N)
+    # swing-foot gains: position kp lowered over the last ``approach_fraction`` of the swing
+    foot_kp = 400.0
+    foot_rot_kp = 400.0
+    approach_fraction = 0.3
+    approach_kp = 40.0
+    touchdown_depth = 0.0  # [m] the swing target this far below the foothold (0: on it)
+    # double support: ask the less loaded foot for the share of the horizontal force that
+    # matches its share of the load (no tangential "squeeze" between the feet)
+    tangential_split = True
+    tangential_weight = 1e-2  # [1/N²] (QP cost weight)
+    # success thresholds
+    min_distance = 1.5
+    path_tol = 0.1
+    slip_limit = 0.01
+    foothold_tol = 0.05
+
+    duration = t_ds_initial + (n_steps + 1) * t_ss + n_steps * t_ds + t_ds_final
+
+    def build(self) -> None:
+        r = self.robot
+        self.schedule.transition = self.transition
+        for c in self.feet.values():
+            c.ramp_force = self.ramp_force
+        sl, sr = self.sole0["left"].translation.copy(), self.sole0["right"].translation.copy()
+        width = float(sl[1] - sr[1])
+        self.plan = FootstepPlan.straight(
+            self.n_steps, self.step_length, width, self.t_ss, self.t_ds, first_side=self.first_side,
+            start_left=sl, start_right=sr, t0=0.0, t_ds_initial=self.t_ds_initial, t_ds_final=self.t_ds_final,
+        )
+        ground = 0.5 * (sl[2] + sr[2])
+        self.com_height = float(self.com0[2] - ground)
+        self.com_plan = ZmpPreviewCoM(self.plan, self.com_height, 1e-3, com0=self.com0[:2])
+        # contact windows: each foot is in contact from t = 0 to its first lift-off, then
+        # from each touch-down to its next lift-off; the last window stays open
+        self.windows: dict[str, list[tuple[float, float]]] = {"left": [], "right": []}
+        make = {"left": 0.0, "right": 0.0}
+        for st in self.plan.steps:
+            self.windows[st.side].append((make[st.side], st.t_start))
+            make[st.side] = st.t_end
+        for side in ("left", "right"):
+            self.windows[side].append((make[side], math.inf))
+            for k, (t0, t1) in enumerate(self.windows[side]):
+                self.schedule.add(self.feet[side], t0, t1, ramp_in=k > 0)
+        # swing: the foot lands flat, heading +x
+        self.flat = np.eye(3)
+        self._swing_index: int | None = None
+        self._swing = None
+        self.base0 = r.q_nominal[:3].copy()
+        self.mass = float(sum(I.mass for I in r.model.inertias))
+        self.split_tasks = {
+            side: ContactForceTask(self.feet[side], np.zeros(6), components=[0, 1], weight=self.tangential_weight,
+                                   name=f"{side}_foot_tangential")
+            for side in ("left", "right")
+        }
+        for ft in self.split_tasks.values():
+            ft.active = False
+        if self.tangential_split:
+            self.tasks.extend(self.split_tasks.values())
+        self.com_plan_xy0 = np.asarray(self.com_plan(0.0)[0]).copy()
+
+    # ------------------------------------------------------------------ references
+    def references(self, t: float) -> None:
+        p2, v2, a2 = self.com_plan(t)
+        self.com_task.set_reference(
+            np.array([p2[0], p2[1], self.com0[2]]), np.array([v2[0], v2[1], 0.0]), np.array([a2[0], a2[1], 0.0])
+        )
+        ph = self.plan.phase(t)
+        for side in ("left", "right"):
+            if side != ph.swing:
+                self.set_swing(side, False)
+        if ph.swing is None:
+            self._swing_index = None
+            if self.tangential_split:
+                self._split(t, a2)
+            return
+        for ft in self.split_tasks.values():
+            ft.active = False
+        side, i = ph.swing, ph.step_index
+        task = self.foot_tasks[side]
+        if i != self._swing_index:  # lift-off: swing from where the foot is to the planned foothold
+            st = self.plan.steps[i]
+            p0 = self.robot.placement(self.robot.foot(side)).translation.copy()
+            target = np.array(st.position, dtype=float)
+            target[2] -= self.touchdown_depth
+            self._swing = swing_trajectory(p0, target, st.t_start, st.duration, self.swing_height)
+            self._swing_index = i
+            self.set_swing(side, True)
+        p, v, a = self._swing(t)
+        s = (t - ph.t_start) / (ph.t_end - ph.t_start)
+        s0 = 1.0 - self.approach_fraction
+        if s <= s0:
+            kp = self.foot_kp
+        else:  # compliant approach: the position gain falls smoothly to approach_kp at touch-down
+            w = min(1.0, (s - s0) / max(self.approach_fraction, 1e-9))
+            w = w * w * (3.0 - 2.0 * w)
+            kp = (1.0 - w) * self.foot_kp + w * self.approach_kp
+        task.set_gains(np.array([kp, kp, kp, self.foot_rot_kp, self.foot_rot_kp, self.foot_rot_kp]))
+        task.set_reference(position=p, rotation=self.flat, velocity=np.r_[v, 0.0, 0.0, 0.0],
+                           acceleration=np.r_[a, 0.0, 0.0, 0.0])
+
+    def _split(self, t: float, acc2: np.ndarray) -> None:
+        """Tangential-force target in double support: the less loaded foot carries the share of
+        m c̈ that its planned share of the load (the planned ZMP between the soles) gives it; the
+        other foot takes the rest. One foot only: the two feet's targets together would also
+        ask for the total, which is not an internal force."""
+        r = self.robot
+        zmp = self.com_plan.zmp_at(t)
+        cl = r.placement(r.foot("left")).translation[:2]
+        cr = r.placement(r.foot("right")).translation[:2]
+        d = cr - cl
+        share_r = float(np.clip(np.dot(zmp - cl, d) / max(float(d @ d), 1e-9), 0.0, 1.0))
+        side, share = ("right", share_r) if share_r <= 0.5 else ("left", 1.0 - share_r)
+        f = self.mass * np.array([acc2[0], acc2[1], 9.81])
+        ft = self.split_tasks[side]
+        w = np.zeros(6)
+        w[:3] = r.placement(r.foot(side)).rotation.T @ (share * f)
+        ft.set_reference(w)
+        ft.active = True
+        self.split_tasks["left" if side == "right" else "right"].active = False
+
+    # ------------------------------------------------------------------ evaluation
+    def planned_base_xy(self, t: float) -> np.ndarray:
+        """The base's planned horizontal position at t: the start base moved with the planned CoM."""
+        return self.base0[:2] + (np.asarray(self.com_plan(t)[0]) - self.com_plan_xy0)
+
+    def evaluate(self, log) -> Outcome:
+        out = super().evaluate(log)
+        m = out.metrics
+        n = log.n
+        if n == 0:
+            return Outcome(False, out.failure or "no step recorded", m)
+        t_last = float(log.t[-1])
+        base = log.q[:, :3]
+        m["distance_m"] = float(base[-1, 0] - base[0, 0])
+        m["planned_distance_m"] = float(self.n_steps * self.step_length)
+        dev = base[-1, :2] - self.planned_base_xy(t_last)
+        m["path_deviation_m"] = float(np.linalg.norm(dev))
+        m["path_lateral_deviation_m"] = float(abs(dev[1]))
+        # steps: a step is completed when its foot carries load (true contact, fz > MIN_FZ)
+        # before its contact window closes, within foothold_tol of the planned foothold
+        done = 0
+        lengths = []
+        nxt = {side: iter(w[1:]) for side, w in self.windows.items()}
+        for i, st in enumerate(self.plan.steps):
+            key = f"foot_{st.side}"
+            other = f"foot_{'left' if st.side == 'right' else 'right'}"
+            t0, t1 = next(nxt[st.side])
+            loaded = (log.t >= t0) & (log.t < t1) & log.touch[key] & (log.wrench[key][:, 2] > MIN_FZ)
+            idx = np.flatnonzero(loaded)
+            if not idx.size:
+                break
+            k = int(idx[0])
+            if float(np.linalg.norm(log.pos[key][k, :2] - np.asarray(st.position)[:2])) > self.foothold_tol:
+                break
+            done += 1
+            if i < self.n_steps:
+                lengths.append(float(log.pos[key][k, 0] - log.pos[other][k, 0]))
+        m["steps_completed"] = done
+        m["steps_planned"] = len(self.plan.steps)
+        m["step_length_min_m"] = float(min(lengths)) if lengths else 0.0
+        # stance slip: over each planned contact window, from the first loaded sample on
+        slip = 0.0
+        for side in ("left", "right"):
+            key = f"foot_{side}"
+            loaded = log.touch[key] & (log.wrench[key][:, 2] > MIN_FZ)
+            for t0, t1 in self.windows[side]:
+                idx = np.flatnonzero((log.t >= t0) & (log.t < t1) & loaded)
+                if idx.size:
+                    p = log.pos[key][idx[0] : idx[-1] + 1, :2]
+                    slip = max(slip, float(np.max(np.linalg.norm(p - p[0], axis=1))))
+        m["stance_slip_max_m"] = slip
+        if not out.success:
+            return out
+        fails = []
+        if done < len(self.plan.steps):
+            fails.append(f"{done} of {len(self.plan.steps)} steps completed")
+        if m["distance_m"] < self.min_distance:
+            fails.append(f"travelled {m['distance_m']:.3f} m < {self.min_distance} m")
+        if m["path_deviation_m"] > self.path_tol:
+            fails.append(f"base {m['path_deviation_m']:.3f} m from the planned path")
+        if slip > self.slip_limit:
+            fails.append(f"a stance foot slipped {slip * 1000:.1f} mm")
+        if fails:
+            out.success, out.failure = False, "; ".join(fails)
+        return out

@@ -1,0 +1,158 @@
+"""Tests of the QP back-ends (wbc.solvers) on problems with an independent answer.
+
+The reference of the small problems is closed form: the projection of a point c onto
+{x : Σx = s, l <= x <= u} is x_i = clip(c_i − λ, l_i, u_i) with λ found by bisection, which
+shares nothing with any QP solver.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wbc import solvers
+from wbc.errors import ConfigError, SolverNotFound, UnknownNameError
+from wbc.solvers import QpProblem, available_solvers, make_solver, solve_qp
+
+BACKENDS = available_solvers()
+PLAIN = ("proxsuite", "daqp-native", "daqp", "osqp", "quadprog", "clarabel", "proxqp")
+
+
+def _projection(c, s, lo, hi):
+    """argmin ½‖x − c‖² s.t. Σx = s, lo <= x <= hi, by bisection on the multiplier."""
+    a, b = -1e3, 1e3
+    for _ in range(200):
+        lam = 0.5 * (a + b)
+        if np.clip(c - lam, lo, hi).sum() > s:
+            a = lam
+        else:
+            b = lam
+    return np.clip(c - 0.5 * (a + b), lo, hi)
+
+
+def _capped_simplex(n=12, seed=0):
+    rng = np.random.default_rng(seed)
+    c = rng.standard_normal(n)
+    lo, hi = np.zeros(n), np.full(n, 0.3)
+    p = QpProblem(np.eye(n), -c, np.ones((1, n)), np.array([1.0]), np.eye(n), lo, hi)
+    return p, _projection(c, 1.0, lo, hi)
+
+
+def test_the_five_qpsolvers_and_both_native_backends_are_available():
+    for name in PLAIN:
+        assert name in BACKENDS, f"{name} missing from {BACKENDS}"
+
+
+@pytest.mark.parametrize("name", PLAIN)
+@pytest.mark.parametrize("seed", (0, 1))
+def test_every_backend_solves_the_projection(name, seed):
+    p, x_ref = _capped_simplex(seed=seed)
+    sol = solve_qp(p, name, "tight")
+    assert sol.found and sol.status == "solved", sol
+    assert np.max(np.abs(sol.x - x_ref)) < 1e-6
+    eq, viol = p.residuals(sol.x)
+    assert eq < 1e-7 and viol < 1e-7
+    assert sol.solve_time > 0 and sol.solver
+
+
+@pytest.mark.parametrize("name", PLAIN)
+def test_one_sided_rows_and_infinite_bounds(name):
+    # min ½‖x‖² + 1ᵀx  s.t. x_0 >= 0.25 (lower only), x_1 <= -2 (upper only), x_2 free
+    n = 3
+    C = np.eye(n)
+    p = QpProblem(np.eye(n), np.ones(n), C=C, l=np.array([0.25, -np.inf, -np.inf]), u=np.array([np.inf, -2.0, np.inf]))
+    sol = solve_qp(p, name, "tight")
+    assert sol.found
+    np.testing.assert_allclose(sol.x, [0.25, -2.0, -1.0], atol=1e-6)
+
+
+@pytest.mark.parametrize("name", PLAIN)
+def test_an_infeasible_problem_is_a_status_not_an_exception(name):
+    n = 4
+    C = np.vstack([np.eye(n)[:1], -np.eye(n)[:1]])  # x0 >= 1 and -x0 >= 1
+    p = QpProblem(np.eye(n), np.ones(n), C=C, l=np.array([1.0, 1.0]), u=np.array([np.inf, np.inf]))
+    sol = solve_qp(p, name, {"max_iter": 200})
+    assert not sol.found and sol.x is None
+    assert sol.status in ("infeasible", "max_iter", "failed")
+
+
+@pytest.mark.parametrize("name", ("proxsuite", "daqp-native"))
+def test_native_backends_keep_one_object_per_size(name):
+    s = make_solver(name)
+    p, _ = _capped_simplex(seed=0)
+    first = s.solve(p)
+    again = s.solve(p)
+    assert s.created == 1
+    assert again.found and again.iterations <= first.iterations  # warm: starts at the answer
+    p2, x2 = _capped_simplex(n=9, seed=1)
+    assert s.solve(p2).found and s.created == 2
+    assert s.solve(p).found and s.created == 2  # the first size is still cached
+    sol = s.solve(p2)
+    assert np.max(np.abs(sol.x - x2)) < 1e-6
+
+
+def test_proxsuite_warm_start_takes_fewer_iterations_on_a_nearby_problem():
+    p, _ = _capped_simplex(seed=0)
+    warm = make_solver("proxsuite")
+    cold = make_solver("proxsuite", warm_start=False)
+    warm.solve(p)
+    cold.solve(p)
+    p.g = p.g + 1e-3
+    assert warm.solve(p).iterations <= cold.solve(p).iterations
+
+
+def test_unknown_solver_lists_the_available_ones_and_how_to_install():
+    with pytest.raises(SolverNotFound) as err:
+        make_solver("gurobbi")
+    msg = str(err.value)
+    assert "proxsuite" in msg and "daqp" in msg and "pip install qpsolvers[NAME]" in msg
+    assert isinstance(err.value, UnknownNameError)
+
+
+def test_known_but_missing_solver_says_which_extra_to_install():
+    missing = [s for s in solvers.QPSOLVERS_KNOWN if s not in solvers._qpsolvers_installed()]
+    if not missing:
+        pytest.skip("every qpsolvers back-end is installed")
+    with pytest.raises(SolverNotFound, match=rf"pip install qpsolvers\[{missing[0]}\]"):
+        make_solver(f"qpsolvers:{missing[0]}")
+
+
+def test_qpsolvers_prefix_reaches_an_installed_solver():
+    s = make_solver("qpsolvers:quadprog")
+    p, x_ref = _capped_simplex()
+    assert np.max(np.abs(s.solve(p).x - x_ref)) < 1e-8
+
+
+def test_settings_groups():
+    assert set(solvers.SETTINGS) == {"tight", "default", "loose"}
+    eps = [solvers.SETTINGS[k]["eps_abs"] for k in ("tight", "default", "loose")]
+    assert eps == sorted(eps) and len(set(eps)) == 3
+    with pytest.raises(UnknownNameError, match="tight"):
+        make_solver("proxsuite", "very-tight")
+    with pytest.raises(ConfigError, match="eps"):
+        make_solver("proxsuite", {"epsilon": 1e-3})
+    s = make_solver("proxsuite", {"eps_abs": 1e-5})
+    assert s.settings["eps_abs"] == 1e-5 and s.settings["max_iter"] == solvers.SETTINGS["default"]["max_iter"]
+
+
+def test_loose_settings_are_less_accurate_on_a_weakly_curved_problem():
+    # a direction of curvature 1e-6: the loose tolerance leaves it far from its optimum
+    n = 6
+    H = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 1e-6])
+    g = np.array([1.0, -1.0, 0.5, 0.0, 0.0, -1e-6])  # x5* = 1
+    p = QpProblem(H, g, C=np.eye(n)[:1], l=np.array([-10.0]), u=np.array([10.0]))
+    tight = solve_qp(p, "proxsuite", "tight").x
+    loose = solve_qp(p, "proxsuite", "loose").x
+    assert abs(tight[5] - 1.0) < 1e-3
+    assert abs(loose[5] - 1.0) > 10 * abs(tight[5] - 1.0)
+
+
+def test_problem_shapes_are_checked():
+    with pytest.raises(ConfigError):
+        QpProblem(np.eye(3), np.zeros(2))
+    with pytest.raises(ConfigError):
+        QpProblem(np.eye(2), np.zeros(2), np.ones((1, 3)), np.ones(1))
+    with pytest.raises(ConfigError):
+        QpProblem(np.eye(2), np.zeros(2), C=np.ones((2, 2)), l=np.zeros(1), u=np.zeros(2))
+    p = QpProblem(np.eye(2), np.zeros(2))
+    assert (p.n, p.n_eq, p.n_in) == (2, 0, 0)

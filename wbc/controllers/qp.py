@@ -1,0 +1,778 @@
+"""The QP whole-body controller: one quadratic program per step over (q̈, f).
+
+Variables and constraints (``formulation="reduced"``, the default; n = nv + m):
+
+    x = (q̈ [nv], f [m])                      f: stacked contact wrenches, environment on robot
+    A_u q̈ + nle_u − Jc,uᵀ f = 0               the 6 floating-base rows of A q̈ + nle = Sᵀτ + Jcᵀ f
+    Jc q̈ = −(J̇c v + stabilisation)           rigid contacts (``contact.terms`` drift)
+    l_c <= C_c f <= u_c                        contact conditions, per contact
+    −τ_max <= τ(x) <= τ_max                    τ(x) = S (A q̈ + nle − Jcᵀ f): affine in x
+    q̈_min(q, v) <= q̈_j <= q̈_max(q, v)        optional joint position limits
+
+τ is eliminated: the actuated rows of the dynamics define it. ``formulation="full"`` keeps
+it as a variable, x = (q̈, f, τ), with all nv dynamics rows as equalities and the torque
+limits as bounds on τ (measured slower: see benchmarks/bench_qp_step.py).
+
+The contact conditions (``cone="pyramid"``, the default) are each contact's own rows
+(``Contact.inequalities``): the friction pyramid of ``n_facets`` facets, the CoP inside the
+line or sole, torsional friction, and f_min <= f_z <= f_max with f_max scaled by the
+contact's transition ramp. ``cone="cwc"`` uses for plane contacts the rectangle's contact
+wrench cone (``PlaneContact.wrench_cone``) beside the f_z bounds.
+
+Objective (½ xᵀHx + gᵀx; every term is a weighted square):
+
+    Σ_tasks  w ‖J q̈ + J̇v − f*‖²                       motion tasks of one priority level
+    + Σ_force w ‖f_sel − f_target‖²                      ContactForceTask
+    + ε_a (q̈ᵀ A q̈ + 2 nleᵀ q̈)                           acceleration energy (``energy="paper"``)
+    + w_int ‖C_int f‖²                                   internal forces (the paper, V.A)
+    + ε_τ ‖τ(x)‖²                                        2-norm of torque: the tie-break
+    + w_ref ‖f − f_ref‖²                                 optional reference split
+
+The acceleration energy: on the constraint set Jc q̈ = −J̇c v, the paper's criterion
+½ ΓᵀA⁻¹(I − Pc)Γ (the energy of the acceleration the torques cause, (24)-(27)) equals
+½ (q̈ − q̈₀)ᵀ A (q̈ − q̈₀) with q̈₀ the acceleration at Γ = 0, which is q̈ᵀAq̈ + 2 nleᵀq̈ up to a
+constant. ``energy="plain"`` uses q̈ᵀAq̈ alone (not the paper's minimiser). With the
+internal-force rows (``wbc.internal_forces``: the foot moments perpendicular to the axis
+joining the contacts) and the torque 2-norm as tie-break, the QP with no inequality active
+reproduces the analytic controller: the same acceleration-energy minimiser, the same
+internal forces, the same least-norm torques. Forces are never regularised toward zero.
+
+Priorities: ``hierarchy=False`` (default) stacks every task in one cost with its weight
+(lower priorities usually carry smaller weights). ``hierarchy=True`` solves one QP per
+priority level, highest first; each level keeps the levels above at their optimum by
+two-sided rows |J_k q̈ − J_k q̈*_k| <= ``hierarchy_tol`` on every task row above it (the
+optimal task accelerations of a least-squares level are unique even where q̈ is not).
+
+Back-ends: ``solver="proxsuite"`` (native, dense, warm-started, one object per problem
+size, reused across steps: sizes change only with the contact set) or any qpsolvers name
+(``daqp``, ``osqp``, ``quadprog``, ``clarabel``, ``proxqp``, ``qpsolvers:<name>``); tolerances
+as a named group of ``wbc.solvers.SETTINGS``.
+
+Failures are data. ``compute`` never raises. When a solve fails or is infeasible, the
+command carries status ``"infeasible"`` or ``"failed"``, ``controller.failures`` counts it,
+and τ is the safe fallback:
+
+* the previous successful τ, while the failures in a row are at most ``hold_steps`` and
+  the contact set is the one it was computed for (one missed step of a 1 kHz loop changes
+  the state by far less than the torque a fresh solve would change);
+* otherwise gravity compensation of the static contact solution: the contact wrenches
+  nearest the reference split that balance gravity at q̈ = 0 (least squares on the
+  floating-base rows), τ = g_u − Jc,uᵀ f, clipped to the torque limits; with no contact,
+  τ = g_u clipped.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..contacts import Contact, PlaneContact
+from ..errors import ConfigError, UnknownNameError
+from ..solvers import QpProblem, Solution, make_solver
+from ..tasks import split_tasks
+from .base import Command, Controller, register
+
+FORMULATIONS = ("reduced", "full")
+CONES = ("pyramid", "cwc")
+ENERGIES = ("paper", "plain")
+FORCE_REFERENCES = (None, "split")
+GRAVITY = 9.81
+
+
+def _nonneg(name: str, value: float) -> float:
+    value = float(value)
+    if not (value >= 0 and math.isfinite(value)):
+        raise ConfigError(f"{name} must be finite and >= 0, got {value}")
+    return value
+
+
+@dataclass
+class _ContactRows:
+    """One contact's constant condition rows: ``C`` (r, dim); ``fz_row`` index of the
+    two-sided f_z bound row (or -1); ``d`` (r,) the constant right-hand sides."""
+
+    C: np.ndarray
+    d: np.ndarray
+    fz_row: int
+
+
+def _contact_key(c: Contact, cone: str, margin: float) -> tuple:
+    return (type(c), c.kind, c.mu, c.n_facets, c.inner, c.bilateral, getattr(c, "lx", 0.0), getattr(c, "ly", 0.0),
+            getattr(c, "mu_torsion", 0.0), c.f_max, cone, margin)
+
+
+def _contact_rows(c: Contact, cone: str, margin: float = 0.0) -> _ContactRows:
+    """The condition rows of a contact, with the f_z bounds as one two-sided row first.
+
+    ``margin`` shrinks the friction rows (tangential force and torsion against f_z) by that
+    fraction; the CoP rows are kept.
+    """
+    C, d = c.inequalities()
+    if c.bilateral:
+        return _ContactRows(C, d, -1)
+    pure_fz = (np.count_nonzero(C, axis=1) == 1) & (C[:, 2] != 0)
+    rest_C, rest_d = C[~pure_fz].copy(), d[~pure_fz]
+    if cone == "cwc" and isinstance(c, PlaneContact):
+        rest_C = c.wrench_cone(c.mu * math.cos(math.pi / 4) * (1.0 - margin))
+        rest_d = np.zeros(rest_C.shape[0])
+    elif margin > 0:
+        dim = c.dim
+        friction = np.any(rest_C[:, :2] != 0, axis=1)
+        if dim > 3:
+            friction |= rest_C[:, dim - 1] != 0  # torsion rows: |m_z| <= μ' f_z
+        rest_C[friction, 2] *= 1.0 - margin
+    fz = np.zeros((1, c.dim))
+    fz[0, 2] = 1.0
+    return _ContactRows(np.vstack([fz, rest_C]), np.concatenate([[0.0], rest_d]), 0)
+
+
+class _Layout:
+    """Preallocated problem arrays for one structure (contact set, options, task rows)."""
+
+    def __init__(self, ctrl: QpController, robot, contacts: list[Contact], n_hard: int, n_hier: int) -> None:
+        nv, na, nb = robot.nv, robot.na, robot.n_base
+        self.nv, self.na, self.nb = nv, na, nb
+        self.dims = [c.dim for c in contacts]
+        self.m = m = int(sum(self.dims))
+        self.offsets = np.concatenate([[0], np.cumsum(self.dims)]).astype(int)
+        self.full = ctrl.formulation == "full"
+        self.n = n = nv + m + (na if self.full else 0)
+        self.rows = [_contact_rows(c, ctrl.cone, ctrl.friction_margin) for c in contacts]
+        n_c = int(sum(r.C.shape[0] for r in self.rows))
+        self.n_tau = na if ctrl.torque_limits else 0
+        self.n_jl = na if ctrl.joint_limits else 0
+        # equality rows: dynamics (base rows, or all rows when τ is kept), contacts, hard tasks
+        self.n_dyn = nv if self.full else nb
+        self.n_eq = self.n_dyn + m + n_hard
+        self.n_in0 = n_c + self.n_tau + self.n_jl
+        self.n_in = self.n_in0 + n_hier
+        self.H = np.zeros((n, n))
+        self.g = np.zeros(n)
+        self.A = np.zeros((self.n_eq, n))
+        self.b = np.zeros(self.n_eq)
+        self.C = np.zeros((self.n_in, n))
+        self.l = np.full(self.n_in, -np.inf)
+        self.u = np.full(self.n_in, np.inf)
+        # contact rows: constant blocks
+        r0 = 0
+        self.fz_rows: list[int] = []
+        for k, (rows, off) in enumerate(zip(self.rows, self.offsets[:-1], strict=True)):
+            nr = rows.C.shape[0]
+            self.C[r0 : r0 + nr, nv + off : nv + off + self.dims[k]] = rows.C
+            self.u[r0 : r0 + nr] = rows.d
+            self.fz_rows.append(r0 + rows.fz_row if rows.fz_row >= 0 else -1)
+            r0 += nr
+        self.r_tau = r0
+        self.r_jl = r0 + self.n_tau
+        if self.full:
+            # torque limits on τ itself; the torque as a function of x is x[nv+m:]
+            if self.n_tau:
+                self.C[self.r_tau : self.r_tau + na, nv + m :] = np.eye(na)
+                self.l[self.r_tau : self.r_tau + na] = -robot.tau_max
+                self.u[self.r_tau : self.r_tau + na] = robot.tau_max
+            self.A[:nv, nv + m :] = -robot.S.T
+        if self.n_jl:
+            self.C[self.r_jl : self.r_jl + na, nb:nv] = np.eye(na)
+        # the torque map τ = K x + k0 (reduced: K = [A_u, −Jc,uᵀ]; full: K = [0 0 I])
+        self.K = np.zeros((na, n))
+        if self.full:
+            self.K[:, nv + m :] = np.eye(na)
+        self.l_tau = -robot.tau_max
+        self.u_tau = robot.tau_max.copy()
+        # internal-force blocks: per contact, the H slice of its moments and the moment axes
+        # (plane: mx my mz, axes 0:3; line: mx mz, axes 0 and 2, a slice with step 2)
+        self.moment_blocks: list[tuple[int, slice, slice] | None] = []
+        for k, c in enumerate(contacts):
+            if c.bilateral or c.kind == "point":
+                self.moment_blocks.append(None)
+                continue
+            s0 = nv + int(self.offsets[k]) + 3
+            nm = c.dim - 3
+            self.moment_blocks.append((k, slice(s0, s0 + nm), slice(0, 3, 1 if nm == 3 else 2)))
+        n_mom = sum((b[1].stop - b[1].start) for b in self.moment_blocks if b is not None)
+        self.M_stack = np.zeros((nb + n_mom, m))  # [Jc,bᵀ; C_int]: its null space is the tie-break's
+        # two plane contacts (double support on soles): the free internal forces in closed form
+        self.two_planes = len(contacts) == 2 and all(c.kind == "plane" and not c.bilateral for c in contacts)
+        self.N2 = np.zeros((m, 2))
+        self.f_diag = np.arange(nv, nv + m)  # indices of the force variables
+        self.tau_diag = np.arange(nv + m, n)  # of τ (full formulation)
+        self.K_in_C = ctrl.torque_limits and not self.full
+        if self.K_in_C:
+            self.K = self.C[self.r_tau : self.r_tau + na]  # a view: the torque rows are K
+        self.Hp = np.zeros((n, n))
+        self.gp = np.zeros(n)
+        self.Jc = np.zeros((m, nv))
+        self.Nc: np.ndarray | None = None  # null-space basis of Jc (hierarchy only)
+        self._kept_f: list = []
+
+
+@register("qp")
+class QpController(Controller):
+    """QP whole-body controller over (q̈, f); see the module docstring for the formulation.
+
+    Args:
+        solver: back-end name (``wbc.solvers.available_solvers()``).
+        settings: tolerance group of ``wbc.solvers.SETTINGS`` or a dict of its keys.
+        solver_options: raw options passed to the back-end.
+        formulation: ``"reduced"`` (τ eliminated) or ``"full"`` (τ a variable).
+        hierarchy: strict priorities by a hierarchy of QPs (one per priority level).
+        hierarchy_tol: slack of the rows that keep a level's task accelerations [task units/s²].
+        hard_tasks: names of motion tasks enforced exactly as equality constraints.
+        acceleration_energy: ε_a, weight of the acceleration energy [s⁴/(kg·m²)-ish; tiny].
+        energy: ``"paper"`` (the paper's acceleration energy) or ``"plain"`` (q̈ᵀAq̈).
+        internal_forces: add the section V.A internal-force rows w_int ‖C_int f‖².
+        internal_weight: w_int [1/(N·m)²] of the section V.A moment rows.
+        tie_break_weight: w_tb [1/(N·m)²] of the projected least-norm-torque condition on the
+            internal forces C_int leaves free (see :meth:`_internal`).
+        torque_weight: ε_τ, weight of a plain ‖τ‖² [1/(N·m)²] (default 0: the projected
+            tie-break needs no such term, and it would bias the tasks).
+        equality_penalty: ρ of ρ‖A_eq x − b_eq‖², added to H for definiteness (no effect on
+            the solution).
+        force_reference: ``None`` or ``"split"`` (the weight shared between the supports by
+            the CoM position, ramp-scaled).
+        force_reference_weight: w_ref [1/N²].
+        cone: ``"pyramid"`` (each contact's rows) or ``"cwc"`` (rectangle wrench cone for
+            plane contacts).
+        friction_margin: fraction in [0, 1) by which the QP shrinks every friction row
+            (μ and μ' become (1 − margin) μ, (1 − margin) μ'): the simulator's soft contacts
+            creep before the true cone's boundary.
+        torque_limits: enforce |τ| <= τ_max.
+        joint_limits: joint position limits as acceleration bounds over ``joint_limit_horizon``:
+            q̈ ∈ [2(q_min − q − v T)/T², 2(q_max − q − v T)/T²].
+        joint_limit_horizon: T [s].
+        hold_steps: failures in a row during which the previous τ is held (then gravity
+            compensation); see the module docstring.
+    """
+
+    def __init__(
+        self,
+        *,
+        solver: str = "proxsuite",
+        settings: str | dict = "default",
+        solver_options: dict | None = None,
+        formulation: str = "reduced",
+        hierarchy: bool = False,
+        hierarchy_tol: float = 1e-6,
+        hard_tasks: tuple[str, ...] | list[str] = (),
+        acceleration_energy: float = 1e-7,
+        energy: str = "paper",
+        internal_forces: bool = True,
+        internal_weight: float = 1e-4,
+        tie_break_weight: float = 1e-4,
+        torque_weight: float = 0.0,
+        equality_penalty: float = 1e-6,
+        force_reference: str | None = None,
+        force_reference_weight: float = 1e-5,
+        cone: str = "pyramid",
+        friction_margin: float = 0.2,
+        torque_limits: bool = True,
+        joint_limits: bool = False,
+        joint_limit_horizon: float = 0.05,
+        hold_steps: int = 20,
+    ) -> None:
+        for name, val, valid in (("formulation", formulation, FORMULATIONS), ("cone", cone, CONES),
+                                 ("energy", energy, ENERGIES)):
+            if val not in valid:
+                raise UnknownNameError(name, str(val), valid)
+        if force_reference not in FORCE_REFERENCES:
+            raise UnknownNameError("force reference", str(force_reference), ["None", "split"])
+        self.solver_name = solver
+        self.settings = settings
+        self.solver_options = dict(solver_options or {})
+        self.formulation = formulation
+        self.hierarchy = bool(hierarchy)
+        self.hierarchy_tol = _nonneg("hierarchy_tol", hierarchy_tol)
+        if isinstance(hard_tasks, str):
+            hard_tasks = (hard_tasks,)
+        self.hard_tasks = tuple(hard_tasks)
+        self.acceleration_energy = _nonneg("acceleration_energy", acceleration_energy)
+        self.energy = energy
+        self.internal_forces = bool(internal_forces)
+        self.internal_weight = _nonneg("internal_weight", internal_weight)
+        self.torque_weight = _nonneg("torque_weight", torque_weight)
+        self.tie_break_weight = _nonneg("tie_break_weight", tie_break_weight)
+        self.equality_penalty = _nonneg("equality_penalty", equality_penalty)
+        self.force_reference = force_reference
+        self.force_reference_weight = _nonneg("force_reference_weight", force_reference_weight)
+        self.cone = cone
+        self.friction_margin = float(friction_margin)
+        if not 0.0 <= self.friction_margin < 1.0:
+            raise ConfigError(f"friction_margin must be in [0, 1), got {friction_margin}")
+        self.torque_limits = bool(torque_limits)
+        self.joint_limits = bool(joint_limits)
+        self.joint_limit_horizon = float(joint_limit_horizon)
+        if not (self.joint_limit_horizon > 0 and math.isfinite(self.joint_limit_horizon)):
+            raise ConfigError(f"joint_limit_horizon must be > 0 [s], got {joint_limit_horizon}")
+        if int(hold_steps) != hold_steps or hold_steps < 0:
+            raise ConfigError(f"hold_steps must be an integer >= 0, got {hold_steps}")
+        self.hold_steps = int(hold_steps)
+        # fails here, at construction, on an unknown or uninstalled back-end
+        self._solvers = [self._new_solver()]
+        self.failures = 0
+        self._streak = 0
+        self._layouts: dict[tuple, _Layout] = {}
+        self.layout: _Layout | None = None
+        self._last: tuple[tuple, Command] | None = None
+
+    #: back-end options the controller's problems need unless the user sets them: the
+    #: regularisation weights (1e-7) are far below proxsuite's default proximal ρ (1e-6),
+    #: which then dominates the weak directions and takes thousands of iterations; and the
+    #: hierarchy's thin feasible sets (rows ± 1e-6 beside active contact rows) trip its
+    #: infeasibility test at the default eps_primal_inf (1e-4): measured false positives
+    DEFAULT_OPTIONS = {"proxsuite": {"default_rho": 1e-9, "eps_primal_inf": 1e-8},
+                       "proxqp": {"rho": 1e-9}}  # (qpsolvers passes no eps_primal_inf)
+
+    def _new_solver(self):
+        opts = {**self.DEFAULT_OPTIONS.get(self.solver_name, {}), **self.solver_options}
+        return make_solver(self.solver_name, self.settings, options=opts or None)
+
+    def reset(self) -> None:
+        for s in self._solvers:
+            s.reset()
+        self.failures = 0
+        self._streak = 0
+        self._last = None
+
+    def __repr__(self) -> str:
+        return (f"QpController(solver={self.solver_name!r}, settings={self.settings!r}, "
+                f"formulation={self.formulation!r}, hierarchy={self.hierarchy})")
+
+    # ------------------------------------------------------------------ public
+    def compute(self, robot, contacts, tasks) -> Command:
+        t0 = time.perf_counter()
+        contacts = list(contacts)
+        try:
+            return self._compute(robot, contacts, list(tasks), t0)
+        except Exception as exc:  # the control loop never raises: a failure is data
+            return self._fail(robot, contacts, "failed", time.perf_counter() - t0, 0.0, {"error": repr(exc)})
+
+    # ------------------------------------------------------------------ the step
+    def _levels(self, soft, force):
+        """[(motion task indices, force tasks, is the regularisation level)], highest first.
+
+        Weighted: one level with everything. Hierarchy: one pure level per priority (tasks
+        only, so that the regularisers do not bias a level that later levels must keep), then
+        a last level of the regularisers alone within what the task levels left free.
+        """
+        if not self.hierarchy:
+            return [(list(range(len(soft))), list(force), True)]
+        prios = sorted({t.priority for t in soft} | {ft.priority for ft in force})
+        out = [([i for i, t in enumerate(soft) if t.priority == p], [ft for ft in force if ft.priority == p], False)
+               for p in prios]
+        out.append(([], [], True))
+        return out
+
+    def _compute(self, robot, contacts, tasks, t0: float) -> Command:
+        motion, force = split_tasks(tasks)
+        hard = [t for t in motion if t.name in self.hard_tasks]
+        soft = [t for t in motion if t.name not in self.hard_tasks] if hard else motion
+        terms = [t.terms(robot) for t in soft]
+        hard_terms = [t.terms(robot) for t in hard]
+        index = {id(c): i for i, c in enumerate(contacts)}
+        force = [ft for ft in force if id(ft.contact) in index]
+        levels = self._levels(soft, force)
+        n_hard = int(sum(tt.J.shape[0] for tt in hard_terms))
+        # rows by which the hierarchy keeps the levels above: every task level but the last
+        n_hier = 0
+        for lt, lf, is_reg in levels:
+            if not is_reg:
+                n_hier += int(sum(terms[i].J.shape[0] for i in lt) + sum(len(ft.components) for ft in lf))
+        key = (tuple(_contact_key(c, self.cone, self.friction_margin) for c in contacts), robot.nv, n_hard, n_hier)
+        lay = self._layouts.get(key)
+        if lay is None:
+            if len(self._layouts) > 16:
+                self._layouts.clear()
+            lay = self._layouts[key] = _Layout(self, robot, contacts, n_hard, n_hier)
+        self.layout = lay  # the current problem's arrays (diagnostics, benchmarks)
+        k0 = self._fill_common(lay, robot, contacts, hard_terms)
+        nv = lay.nv
+        t_build = time.perf_counter() - t0
+        t_solve = 0.0
+        iterations = 0
+        sol: Solution | None = None
+        x = None
+        status = "ok"
+        n_in = lay.n_in0
+        kept: list[np.ndarray] = []
+        lay.Nc = None
+        lay._kept_f = []
+        n_levels = len(levels)
+        done = 0
+        for k, (lt_idx, lf, is_reg) in enumerate(levels):
+            tb = time.perf_counter()
+            if is_reg:
+                self._regularise(lay, robot, contacts, k0)
+                H, g = lay.H, lay.g
+                if self.hierarchy and self.acceleration_energy > 0:
+                    # alone in its level, the regularisation's scale is free: bring its
+                    # weights to O(1) so that absolute solver tolerances mean the same
+                    H *= 1.0 / self.acceleration_energy
+                    g *= 1.0 / self.acceleration_energy
+            else:
+                # a pure task level; a 1e-10 Tikhonov term keeps it strictly convex (it would
+                # bias the regularisation level's tiny weights, so that level has none)
+                H, g = lay.Hp.copy(), lay.gp.copy()
+                H.flat[:: lay.n + 1] += 1e-10
+            lt = [terms[i] for i in lt_idx]
+            if lt:
+                if len(lt) == 1:
+                    J, w, r = lt[0].J, lt[0].weight, lt[0].f_star - lt[0].drift
+                else:
+                    J = np.vstack([tt.J for tt in lt])
+                    w = np.concatenate([tt.weight for tt in lt])
+                    r = np.concatenate([tt.f_star - tt.drift for tt in lt])
+                WJ = w[:, None] * J
+                H[:nv, :nv] += J.T @ WJ
+                g[:nv] -= r @ WJ
+            for ft in lf:
+                idx = nv + lay.offsets[index[id(ft.contact)]] + ft.components
+                H[idx, idx] += ft.weight
+                g[idx] -= ft.weight * ft.target
+            prob = QpProblem.unchecked(H, g, lay.A, lay.b, lay.C[:n_in], lay.l[:n_in], lay.u[:n_in])
+            if len(self._solvers) <= k:
+                self._solvers.append(self._new_solver())
+            ts = time.perf_counter()
+            t_build += ts - tb
+            s = self._solvers[k].solve(prob)
+            t_solve += time.perf_counter() - ts
+            iterations += max(s.iterations, 0)
+            if not s.found:
+                if k == 0:
+                    fail = "infeasible" if s.status == "infeasible" else "failed"
+                    return self._fail(robot, contacts, fail, t_build, t_solve,
+                                      {"solve_status": s.status, "iterations": iterations,
+                                       "solver": self._solvers[0].name})
+                status = "degraded"
+                failed_level = (k, s.status)
+                break
+            sol, x = s, s.x
+            done = k + 1
+            if not is_reg:
+                # keep this level's task accelerations (and forces) at their optimum below
+                tb = time.perf_counter()
+                n_in = lay.n_in0 + self._keep_rows(lay, kept, lt, lf, index, x)
+                t_build += time.perf_counter() - tb
+        # unpack
+        qdd = x[:nv].copy()
+        f = x[nv : nv + lay.m]
+        tau = lay.K @ x
+        if not lay.full:
+            tau += k0
+        wrenches = [f[lay.offsets[i] : lay.offsets[i + 1]].copy() for i in range(len(contacts))]
+        z = sol.z
+        active = int(np.count_nonzero(np.abs(z[: lay.n_in0]) > 1e-9)) if z is not None else -1
+        info = {"solver": self._solvers[0].name, "iterations": iterations, "solve_status": sol.status,
+                "levels": n_levels, "active_rows": active, "failures": self.failures}
+        if status == "degraded":
+            info["levels_solved"] = done
+            info["level_failure"] = failed_level
+        cmd = Command(tau, qdd, wrenches, status, {"build": t_build, "solve": t_solve}, info)
+        self._streak = 0
+        self._last = (self._contact_ids(contacts), cmd)
+        return cmd
+
+    def _keep_rows(self, lay: _Layout, kept: list, lt, lf, index, x) -> int:
+        """Rows that keep every solved level at its optimum; their count (written after the
+        base inequality rows).
+
+        The task rows of the levels so far are reduced to an independent set within the
+        contact constraints first (the rows J_kept N_c, N_c a basis of null(Jc), by SVD):
+        a posture level and the contacts together over-determine q̈, and the redundant rows
+        would make the next levels degenerate (proxsuite then reports them infeasible). The
+        rows R = Uᵀ J_kept keep |R (x − x*)| <= ``hierarchy_tol``, x* the latest solution.
+        """
+        nv, tol = lay.nv, self.hierarchy_tol
+        kept.extend(tt.J for tt in lt)
+        r = lay.n_in0
+        if kept:
+            J = np.vstack(kept)
+            if lay.m:
+                if lay.Nc is None:
+                    _, sv, Vt = np.linalg.svd(lay.Jc)
+                    rank = int(np.count_nonzero(sv > 1e-10 * max(sv[0], 1e-300)))
+                    lay.Nc = Vt[rank:].T
+                B = J @ lay.Nc
+            else:
+                B = J
+            U, sv, _ = np.linalg.svd(B, full_matrices=False)
+            rank = int(np.count_nonzero(sv > 1e-9 * max(sv[0], 1e-300))) if sv.size else 0
+            R = U[:, :rank].T @ J
+            y = R @ x[:nv]
+            lay.C[r : r + rank] = 0.0
+            lay.C[r : r + rank, :nv] = R
+            lay.l[r : r + rank] = y - tol
+            lay.u[r : r + rank] = y + tol
+            r += rank
+        kept_f = getattr(lay, "_kept_f", [])
+        kept_f.extend(lf)
+        lay._kept_f = kept_f
+        for ft in kept_f:
+            d = len(ft.components)
+            idx = nv + lay.offsets[index[id(ft.contact)]] + ft.components
+            lay.C[r : r + d] = 0.0
+            lay.C[np.arange(r, r + d), idx] = 1.0
+            lay.l[r : r + d] = x[idx] - tol
+            lay.u[r : r + d] = x[idx] + tol
+            r += d
+        return r - lay.n_in0
+
+    def _fill_common(self, lay: _Layout, robot, contacts, hard_terms):
+        """Write this step's constraint rows and the equality penalty; return k0 = τ(0)."""
+        nv, nb, na, m = lay.nv, lay.nb, lay.na, lay.m
+        A_rb, nle = robot.A, robot.nle
+        # contact Jacobians (m, nv) and drifts (m,)
+        if len(contacts) == 1:
+            ct = contacts[0].terms(robot)
+            Jc, dc = ct.J, ct.drift
+        elif contacts:
+            cts = [c.terms(robot) for c in contacts]
+            Jc = np.vstack([t.J for t in cts])
+            dc = np.concatenate([t.drift for t in cts])
+        else:
+            Jc, dc = np.zeros((0, nv)), np.zeros(0)
+        JcT = Jc.T
+        # equalities: dynamics rows, then contacts, then hard tasks
+        Aeq, beq = lay.A, lay.b
+        nd = lay.n_dyn
+        Aeq[:nd, :nv] = A_rb[:nd]
+        Aeq[:nd, nv : nv + m] = JcT[:nd]
+        Aeq[:nd, nv : nv + m] *= -1.0
+        np.negative(nle[:nd], out=beq[:nd])
+        Aeq[nd : nd + m, :nv] = Jc
+        np.negative(dc, out=beq[nd : nd + m])
+        r = nd + m
+        for tt in hard_terms:
+            d = tt.J.shape[0]
+            Aeq[r : r + d, :nv] = tt.J
+            beq[r : r + d] = tt.f_star - tt.drift
+            r += d
+        # torque map τ = K x + k0 (in the reduced form K is a view of the torque rows of C)
+        K = lay.K
+        if not lay.full:
+            K[:, :nv] = A_rb[nb:]
+            K[:, nv:] = JcT[nb:]
+            K[:, nv:] *= -1.0
+            k0 = nle[nb:]
+            if lay.n_tau:
+                np.subtract(lay.l_tau, k0, out=lay.l[lay.r_tau : lay.r_tau + na])
+                np.subtract(lay.u_tau, k0, out=lay.u[lay.r_tau : lay.r_tau + na])
+        else:
+            k0 = np.zeros(na)
+        # contact f_z bounds (ramped)
+        for c, rz in zip(contacts, lay.fz_rows, strict=True):
+            if rz >= 0:
+                lay.l[rz] = c.fz_lower()
+                lay.u[rz] = c.fz_upper()
+        if lay.n_jl:
+            T = self.joint_limit_horizon
+            q, v = robot.q[robot.nq - na :], robot.v[nb:]
+            lay.l[lay.r_jl : lay.r_jl + na] = (2.0 / (T * T)) * (robot.q_min - q - v * T)
+            lay.u[lay.r_jl : lay.r_jl + na] = (2.0 / (T * T)) * (robot.q_max - q - v * T)
+        # the equality penalty ρ‖A x − b‖² (zero on the feasible set, so it changes no
+        # solution) makes H positive definite where only the equalities fix x (the contact
+        # wrenches' base resultant)
+        Hp, gp = lay.Hp, lay.gp
+        rho = self.equality_penalty
+        np.dot(Aeq.T, Aeq, out=Hp)
+        Hp *= rho
+        np.dot(beq, Aeq, out=gp)
+        gp *= -rho
+        lay.Jc = Jc
+        return k0
+
+    def _regularise(self, lay: _Layout, robot, contacts, k0) -> None:
+        """lay.H, lay.g = the equality penalty plus the regularisers of the module docstring."""
+        nv, m = lay.nv, lay.m
+        H, g = lay.H, lay.g
+        K = lay.K
+        ea, et = self.acceleration_energy, self.torque_weight
+        if lay.full or et == 0:
+            np.copyto(H, lay.Hp)
+            np.copyto(g, lay.gp)
+            if lay.full and et > 0:
+                H[lay.tau_diag, lay.tau_diag] += et
+        else:
+            np.dot(K.T, K, out=H)
+            H *= et
+            H += lay.Hp
+            np.dot(k0, K, out=g)
+            g *= et
+            g += lay.gp
+        H[:nv, :nv] += ea * robot.A
+        if self.energy == "paper":
+            g[:nv] += ea * robot.nle
+        if m and len(contacts) >= 2 and self.internal_forces:
+            self._internal(lay, robot, contacts, H, g, lay.Jc, k0)
+        if m and self.force_reference == "split" and self.force_reference_weight > 0:
+            wr = self.force_reference_weight
+            f_ref = self.reference_split(robot, contacts)
+            H[lay.f_diag, lay.f_diag] += wr
+            g[nv : nv + m] -= wr * f_ref
+
+    def _internal(self, lay: _Layout, robot, contacts, H, g, Jc, k0) -> None:
+        """The internal-force terms (see the module docstring).
+
+        1. w_int ‖C_int f‖²: per contact, the projector P on the moments perpendicular to the
+           axis from its centre to the centroid of the other contacts. ``internal_force_rows``
+           gives the same rows up to an orthonormal change of basis, hence the same C_intᵀC_int.
+        2. The torque tie-break among the internal forces that remain free: with N2 a basis of
+           {f : Jc,bᵀ f = 0, C_int f = 0} (no base wrench, no moment perpendicular to the axis)
+           and T = ∂τ/∂f N2 = −Jc,uᵀ N2, the cost w_tb ‖Tᵀ τ(x)‖². Tᵀτ = 0 is the optimality
+           condition of min ‖τ‖² over those forces, and some internal force meets it for every
+           q̈: the term picks the analytic controller's least-norm torque without biasing any
+           task, and keeps those forces well determined (a plain ε‖τ‖² would give them a
+           curvature of ε times a squared lever arm only).
+        """
+        w = self.internal_weight
+        oMf = robot.data.oMf
+        Ms = [oMf[c.fid(robot)] for c in contacts]
+        pos = [M.translation for M in Ms]
+        total = sum(pos[1:], pos[0])
+        k = len(contacts)
+        Mst = lay.M_stack
+        Mst.fill(0.0)
+        nb, nv = lay.nb, lay.nv
+        Mst[:nb] = Jc[:, :nb].T
+        r = nb
+        for blk in lay.moment_blocks:
+            if blk is None:
+                continue
+            i, sl, ax = blk
+            nm = sl.stop - sl.start
+            axis = (total - pos[i]) / (k - 1) - pos[i]
+            nrm2 = float(axis @ axis)
+            if nrm2 > 1e-12:
+                u = Ms[i].rotation.T @ axis
+                P = np.multiply.outer(u, u * (-1.0 / nrm2))
+                P.flat[::4] += 1.0
+                Pb = P[ax, ax]
+                if w > 0:
+                    H[sl, sl] += w * Pb
+                Mst[r : r + nm, sl.start - nv : sl.stop - nv] = Pb
+            r += nm
+        wt = self.tie_break_weight
+        if wt <= 0:
+            return
+        N2 = self._free_internal(lay, contacts, Ms, pos) if lay.two_planes else None
+        if N2 is None:
+            _, sv, Vt = np.linalg.svd(Mst)
+            rank = int(np.count_nonzero(sv > 1e-9 * max(sv[0], 1e-300)))
+            if rank >= lay.m:
+                return
+            N2 = Vt[rank:].T  # (m, r): the internal forces left free
+        T = Jc[:, nb:].T @ N2  # (na, r), sign dropped: only its span matters
+        if lay.full:
+            ii = lay.tau_diag
+            H[np.ix_(ii, ii)] += wt * (T @ T.T)
+        else:
+            R = T.T @ lay.K  # (r, n)
+            H += wt * (R.T @ R)
+            g += wt * (R.T @ (T.T @ k0))
+
+    @staticmethod
+    def _free_internal(lay: _Layout, contacts, Ms, pos) -> np.ndarray | None:
+        """Closed form of the internal forces C_int leaves free for two plane contacts: the
+        squeeze along the axis u joining their centres (f₁ = u, f₂ = −u) and the twist about
+        it (m₁ = u, m₂ = −u), each in its contact's axes; (12, 2). Both make no wrench at the
+        base (equal and opposite along the line through the centres) and no moment
+        perpendicular to u. Orthonormal columns; None if the centres coincide."""
+        axis = pos[1] - pos[0]
+        nrm = math.sqrt(float(axis @ axis))
+        if nrm <= 1e-6:
+            return None
+        u = axis / (nrm * math.sqrt(2.0))  # orthonormal columns: the same cost as the SVD basis
+        N2 = lay.N2
+        u1 = Ms[0].rotation.T @ u
+        u2 = Ms[1].rotation.T @ u
+        N2[0:3, 0] = u1
+        N2[6:9, 0] = -u2
+        N2[3:6, 1] = u1
+        N2[9:12, 1] = -u2
+        return N2
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def reference_split(robot, contacts) -> np.ndarray:
+        """(m,) stacked reference wrenches: the robot's weight shared between the contacts by
+        the CoM position (linear along the axis of two contacts, inverse squared horizontal
+        distance for more), scaled by each contact's ramp; normal force in each contact
+        frame, no moments."""
+        oMf = robot.data.oMf
+        k = len(contacts)
+        pos = np.array([oMf[c.fid(robot)].translation for c in contacts])
+        com = robot.com
+        if k == 1:
+            share = np.ones(1)
+        elif k == 2:
+            a = pos[0, :2] - pos[1, :2]
+            den = float(a @ a)
+            s0 = float(np.clip((com[:2] - pos[1, :2]) @ a / den, 0.0, 1.0)) if den > 1e-12 else 0.5
+            share = np.array([s0, 1.0 - s0])
+        else:
+            d2 = np.sum((pos[:, :2] - com[:2]) ** 2, axis=1) + 1e-4
+            share = 1.0 / d2
+        ramp = np.array([0.0 if c.bilateral else min(max(c.ramp, 0.0), 1.0) for c in contacts])
+        share = share * ramp
+        tot = share.sum()
+        share = share / tot if tot > 1e-12 else share
+        weight = robot.mass * GRAVITY
+        out = np.zeros(sum(c.dim for c in contacts))
+        o = 0
+        for i, c in enumerate(contacts):
+            f_world = np.array([0.0, 0.0, share[i] * weight])
+            f_local = oMf[c.fid(robot)].rotation.T @ f_world
+            out[o : o + c.dim][: 3] = f_local  # every contact type starts with (fx, fy, fz)
+            o += c.dim
+        return out
+
+    @staticmethod
+    def _contact_ids(contacts) -> tuple:
+        return tuple(id(c) for c in contacts)
+
+    def safe_command(self, robot, contacts) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Gravity compensation of the static contact solution (see the module docstring)."""
+        nb = robot.n_base
+        g = robot.g
+        if not contacts or nb == 0:
+            tau = g[nb:].copy()
+            wr = [np.zeros(c.dim) for c in contacts]
+        else:
+            Jc = np.vstack([c.terms(robot).J for c in contacts])
+            f_ref = self.reference_split(robot, contacts)
+            B = Jc[:, :nb].T  # (6, m): base wrench of the contact wrenches
+            f = f_ref + np.linalg.lstsq(B, g[:nb] - B @ f_ref, rcond=None)[0]
+            tau = g[nb:] - Jc[:, nb:].T @ f
+            wr, o = [], 0
+            for c in contacts:
+                wr.append(f[o : o + c.dim].copy())
+                o += c.dim
+        tau = np.clip(np.nan_to_num(tau), -robot.tau_max, robot.tau_max)
+        return tau, wr
+
+    def _fail(self, robot, contacts, status: str, t_build: float, t_solve: float, info: dict) -> Command:
+        self.failures += 1
+        self._streak += 1
+        info = dict(info)
+        info["failures"] = self.failures
+        info.setdefault("solver", self._solvers[0].name if self._solvers else self.solver_name)
+        last = self._last
+        if last is not None and self._streak <= self.hold_steps and last[0] == self._contact_ids(contacts):
+            prev = last[1]
+            tau, qdd, wr = prev.tau.copy(), prev.qdd.copy(), [w.copy() for w in prev.wrenches]
+            info["fallback"] = "hold"
+        else:
+            try:
+                tau, wr = self.safe_command(robot, contacts)
+                info["fallback"] = "gravity"
+            except Exception as exc:  # a robot whose model itself is broken: zero torque
+                tau, wr = np.zeros(robot.na), [np.zeros(c.dim) for c in contacts]
+                info["fallback"] = "zero"
+                info["fallback_error"] = repr(exc)
+            qdd = np.zeros(robot.nv)
+        return Command(tau, qdd, wr, status, {"build": t_build, "solve": t_solve}, info)
+
+
+__all__ = ["CONES", "ENERGIES", "FORMULATIONS", "QpController"]
