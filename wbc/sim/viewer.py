@@ -1,0 +1,36 @@
+"""MuJoCo's passive viewer as an ``on_step`` hook (needs a display)."""
+
+from __future__ import annotations
+
+import os
+import time
+
+from ..errors import SimulationError
+
+
+class PassiveViewer:
+    """Shows the simulation in MuJoCo's passive viewer, paced to real time."""
+
+    def __init__(self, realtime: bool = True) -> None:
+        if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+            raise SimulationError("--viewer needs a display (DISPLAY is not set); use --video FILE to render offscreen")
+        self.realtime = realtime
+        self._viewer = None
+        self._wall0 = None
+
+    def __call__(self, i: int, t: float, sim, cmd) -> None:
+        import mujoco.viewer
+
+        if self._viewer is None:
+            self._viewer = mujoco.viewer.launch_passive(sim.model, sim.data)
+            self._wall0 = time.perf_counter() - t
+        if i % 16 == 0:
+            self._viewer.sync()
+            if self.realtime:
+                lag = t - (time.perf_counter() - self._wall0)
+                if lag > 0:
+                    time.sleep(lag)
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
