@@ -167,7 +167,22 @@ class Contact:
         return min(self.f_min, self.fz_upper())
 
     def inequalities(self) -> tuple[np.ndarray, np.ndarray]:
-        """The contact conditions as rows ``C f <= d``: C (m, dim), d (m,)."""
+        """The contact conditions as rows ``C f <= d``: C (m, dim), d (m,).
+
+        Rebuilt only when a parameter changes (the ramp changes only the bounds on fz).
+        """
+        key = (self.fz_lower(), self.fz_upper(), self.mu, self.n_facets, self.inner, self.bilateral, self.f_max,
+               getattr(self, "mu_torsion", None), getattr(self, "lx", None), getattr(self, "ly", None))
+        cached = getattr(self, "_ineq_cache", None)
+        if cached is not None and cached[0] == key:
+            return cached[1], cached[2]
+        C, d = self._build_inequalities()
+        C.setflags(write=False)
+        d.setflags(write=False)
+        self._ineq_cache = (key, C, d)
+        return C, d
+
+    def _build_inequalities(self) -> tuple[np.ndarray, np.ndarray]:
         rows: list[np.ndarray] = []
         rhs: list[float] = []
         dim = self.dim

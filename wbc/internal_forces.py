@@ -17,6 +17,11 @@ from __future__ import annotations
 import numpy as np
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b for 3-vectors (np.cross costs ~10 µs of argument handling per call)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def internal_force_rows(robot, contacts) -> np.ndarray:
     """(r, m) rows on the stacked contact wrench (m = Σ dim). Empty with fewer than two contacts."""
     m = sum(c.dim for c in contacts)
@@ -35,9 +40,9 @@ def internal_force_rows(robot, contacts) -> np.ndarray:
                 u = R.T @ (axis / norm)  # axis in the contact frame
                 # two unit vectors perpendicular to u
                 a = np.eye(3)[np.argmin(np.abs(u))]
-                e1 = np.cross(u, a)
+                e1 = _cross(u, a)
                 e1 /= np.linalg.norm(e1)
-                e2 = np.cross(u, e1)
+                e2 = _cross(u, e1)
                 moment_cols = [j for j, r in enumerate(c.rows) if r >= 3]  # reduced indices of moments
                 moment_axes = [c.rows[j] - 3 for j in moment_cols]
                 for e in (e1, e2):

@@ -193,7 +193,10 @@ class AnalyticController(Controller):
             tt = post.terms(robot)
             Y = tt.J @ PhiS  # joint accelerations per unit τ
             r = tt.f_star - tt.J @ qdd0 - tt.drift
-            tau0 = np.linalg.pinv(Y, rcond=1e-8) @ r
+            if Y.shape[0] == robot.na and np.array_equal(tt.J, S):
+                tau0 = Wp @ r  # a full posture: Y = S Φ Sᵀ = W, whose pseudo-inverse we have
+            else:
+                tau0 = np.linalg.pinv(Y, rcond=1e-8) @ r
             tau += NT @ tau0
         # keep the motion part only: torques in null(W) are spent on internal forces below
         if Z.shape[1]:
