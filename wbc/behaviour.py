@@ -157,7 +157,9 @@ class Behaviour:
 def builtin_dirs() -> list[str]:
     """Folders searched for built-in behaviours: the checkout's ``tasks/``, then the install's."""
     here = os.path.dirname(os.path.abspath(__file__))
-    dirs = [os.path.join(os.path.dirname(here), "tasks")]
+    root = os.path.dirname(here)
+    # a checkout: the package sits beside pyproject.toml and tasks/ (in site-packages it does not)
+    dirs = [os.path.join(root, "tasks")] if os.path.exists(os.path.join(root, "pyproject.toml")) else []
     dirs.append(os.path.join(sysconfig.get_path("data"), "share", "wbc", "tasks"))
     env = os.environ.get("WBC_TASKS_PATH")
     if env:
