@@ -83,7 +83,7 @@ def default_conditions(task: str, quick: bool) -> list[Condition]:
     return out
 
 
-QUICK_TASKS = ("stand", "walk", "one_foot")
+QUICK_TASKS = ("stand", "walk", "one_foot", "jump", "climb_ladder", "wipe_window")
 
 
 @dataclass(frozen=True)
