@@ -27,7 +27,8 @@ def test_wheel_ships_behaviours_and_no_top_level_tasks_package(tmp_path):
     deps = [p for p in site.getsitepackages() if os.path.isdir(p)]
     with open(os.path.join(sp, "_deps.pth"), "w") as fh:  # addsitedir also reads their .pth files
         fh.write("".join(f"import site; site.addsitedir({p!r})\n" for p in deps))
-    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--prefix", str(venv),
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--ignore-installed",
+                    "--prefix", str(venv),
                     str(tmp_path / wheel)], check=True, capture_output=True)
     code = ("import wbc, os; from wbc.behaviour import discover; "
             "assert 'site-packages' in wbc.__file__, wbc.__file__; print(sorted(discover()))")

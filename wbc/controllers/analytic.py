@@ -315,3 +315,14 @@ class AnalyticController(Controller):
             active |= newly
         err = float(np.max(np.abs(X @ (tau_new - tau_task)))) if X.shape[0] else 0.0
         return tau_new, int(active.sum()), err
+
+
+@register("analytic_plain")
+class PlainAnalyticController(AnalyticController):
+    """The analytic controller without reaction-force control (35)-(40) and without the
+    section V.A internal-force choice: the baseline that shows what those two recover."""
+
+    def __init__(self, **kw) -> None:
+        kw.setdefault("reaction_force_control", False)
+        kw.setdefault("internal_forces", False)
+        super().__init__(**kw)
