@@ -38,9 +38,9 @@ from wbc.runner import RunConfig, run
 RESULTS = Path(__file__).resolve().parent / "results"
 TARGET_US = 100.0
 
-VARIANTS = {
-    "daqp-native/reduced": {"solver": "daqp-native"},
+VARIANTS = {  # the first is the controller's default (the target is judged on it)
     "proxsuite/reduced": {"solver": "proxsuite"},
+    "daqp-native/reduced": {"solver": "daqp-native"},
     "daqp-native/full": {"solver": "daqp-native", "formulation": "full"},
     "proxsuite/full": {"solver": "proxsuite", "formulation": "full"},
 }

@@ -126,8 +126,9 @@ def main() -> None:
         if name not in avail:
             rows.append({"solver": name, "settings": settings, "skipped": "not installed"})
             continue
+        # the back-end as the QP controller builds it (its default options and arguments)
         opts = {**QpController.DEFAULT_OPTIONS.get(name, {})}
-        solver = make_solver(name, settings, options=opts or None)
+        solver = make_solver(name, settings, options=opts or None, **QpController.DEFAULT_KW.get(name, {}))
         times, iters, fails, df, dt_ = [], [], 0, [], []
         t_start = time.time()
         for rec, xr in zip(recs, refs, strict=True):

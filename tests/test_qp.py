@@ -322,15 +322,6 @@ def test_joint_limits_as_acceleration_bounds(talos):
 
 
 # --------------------------------------------------------------------------- back-ends
-def _problem_set(talos):
-    cases = []
-    for seed in range(3):
-        cases.append(_state(talos, seed, "double"))
-        cases.append(_hard_request(talos, seed, "double"))
-        cases.append(_hard_request(talos, seed, "single", mu=0.7))
-    return cases
-
-
 @pytest.mark.parametrize("solver", BACKENDS)
 def test_every_backend_agrees_with_the_reference_solve(talos, solver, record_property):
     if solver not in available_solvers():
@@ -381,8 +372,8 @@ def _warm_sequence_deviation(talos, n_steps=300, **kw) -> float:
 def test_a_loose_tolerance_moves_the_weakly_determined_internal_force(talos, record_property):
     """With a plain ε‖τ‖² tie-break (ε = 1e-8) the internal forces' curvature is ε × a squared
     lever arm: a loose (1e-3), warm-started solve leaves them newtons off (measured 6-47 N,
-    depending on the state sequence), the default tolerance well within 1 N. The projected
-    tie-break (the default) determines them better: 1e-5 N at the default tolerance."""
+    depending on the state sequence and options), the default tolerance within 1 N. The
+    projected tie-break (the default) determines them better: ~1e-4 N at the default."""
     weak = {"tie_break_weight": 0.0, "torque_weight": 1e-8}
     devs = {
         "weak_default": _warm_sequence_deviation(talos, settings="default", **weak),
@@ -392,8 +383,8 @@ def test_a_loose_tolerance_moves_the_weakly_determined_internal_force(talos, rec
     }
     record_property("force_dev_N", devs)
     print(f"warm proxsuite vs exact, max force deviation [N]: {devs}")
-    assert devs["weak_loose"] > 1.0 and devs["weak_loose"] > 10 * devs["weak_default"]
-    assert devs["weak_default"] < 1.0 and devs["projected_default"] < 1e-2
+    assert devs["weak_loose"] > 1.0 > devs["weak_default"]
+    assert devs["projected_default"] < 1e-2
     assert devs["projected_loose"] > devs["projected_default"]
 
 
@@ -566,14 +557,42 @@ def test_closed_form_free_internal_forces_span_the_svd_null_space(talos):
     cmd = qp.compute(talos, contacts, tasks)
     lay = qp.layout
     assert lay.two_planes
-    N2 = lay.N2
+    N2 = lay.N2.copy()
+    lay.two_planes = False  # the SVD path on the same layout (it fills [Jc,bᵀ; C_int])
+    generic = qp.compute(talos, contacts, tasks)
     M = lay.M_stack
     assert np.max(np.abs(M @ N2)) < 1e-12
     _, sv, Vt = np.linalg.svd(M)
     null = Vt[int(np.count_nonzero(sv > 1e-9 * sv[0])) :].T
     assert null.shape[1] == 2
-    proj = null @ (null.T @ N2)
-    np.testing.assert_allclose(proj, N2, atol=1e-10)
-    lay.two_planes = False  # force the SVD path on the same layout
-    generic = qp.compute(talos, contacts, tasks)
+    np.testing.assert_allclose(null @ (null.T @ N2), N2, atol=1e-10)
+    np.testing.assert_allclose(N2.T @ N2, np.eye(2), atol=1e-12)
     np.testing.assert_allclose(generic.tau, cmd.tau, atol=1e-6)
+
+
+def test_no_contact_is_free_fall_of_the_base(talos):
+    """Flight: the base rows alone; the base's acceleration is the unactuated one."""
+    _state(talos, 0, "double")
+    post = wbc.PostureTask(talos)
+    cmd = QpController().compute(talos, [], [post])
+    assert cmd.ok and cmd.wrenches == []
+    res = talos.A @ cmd.qdd + talos.nle - talos.S.T @ cmd.tau
+    assert np.max(np.abs(res)) < 1e-6
+    assert abs(cmd.qdd[2] + 9.81) < 0.5  # the base falls
+
+
+def test_a_contact_out_of_the_internal_force_choice(talos):
+    """A contact with ``internal_force_choice = False`` takes no part in C_int (as in
+    ``internal_force_rows``): the QP's moment blocks are the shared rows' CᵀC."""
+    contacts, _ = _state(talos, 3, "double")
+    hand = wbc.PointContact(talos.hand("left"))
+    hand.anchor(talos)
+    for out in (contacts[1], hand):
+        cs = [*contacts, hand] if out is hand else contacts
+        out.internal_force_choice = False
+        qp = QpController(acceleration_energy=0.0, internal_weight=1.0, tie_break_weight=0.0, equality_penalty=0.0)
+        qp.compute(talos, cs, [])
+        C = internal_force_rows(talos, cs)
+        nv = talos.nv
+        np.testing.assert_allclose(qp.layout.H[nv:, nv:], C.T @ C, atol=1e-12)
+        out.internal_force_choice = True

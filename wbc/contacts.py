@@ -70,6 +70,10 @@ class Contact:
     """
 
     kind = "point"
+    #: whether the contact takes part in the section V.A internal-force choice
+    #: (:func:`wbc.internal_forces.internal_force_rows`); off for a contact whose whole
+    #: wrench a ContactForceTask sets (a hand in hybrid force control)
+    internal_force_choice = True
 
     def __init__(
         self,
@@ -113,8 +117,11 @@ class Contact:
         self.ramp_force = 1000.0
         #: the contact's anchored placement oMc (set by :meth:`anchor`) for stabilisation
         self.oMc_ref: pin.SE3 | None = None
+        #: a moving reference (:meth:`set_reference`): twist and acceleration (6,) [linear;
+        #: angular] in world-aligned axes, or None for a fixed contact
+        self.ref_velocity: np.ndarray | None = None
+        self.ref_acceleration: np.ndarray | None = None
         self._fid: int | None = None
-        self._facets = self._pyramid()
 
     # ------------------------------------------------------------------ geometry
     def _pyramid(self) -> np.ndarray:
@@ -136,6 +143,20 @@ class Contact:
     def anchor(self, robot) -> None:
         """Record the frame's current placement as the contact's fixed placement."""
         self.oMc_ref = robot.placement(self.fid(robot))
+        self.ref_velocity = self.ref_acceleration = None
+
+    def set_reference(self, placement: pin.SE3, velocity=None, acceleration=None) -> None:
+        """A moving contact reference, e.g. a hand sliding on a surface (hybrid control).
+
+        ``placement`` replaces the anchor; ``velocity`` and ``acceleration`` (6,) [linear;
+        angular] in world-aligned axes (the classical acceleration of the frame origin) are
+        the reference's; the stabilisation then drives the constrained DOF toward it:
+        Jc q̈ + J̇c v = a_ref - kp e - kd (ė - v_ref), in the contact frame's axes. Call it
+        every step; :meth:`anchor` (a contact being made) returns to a fixed reference.
+        """
+        self.oMc_ref = pin.SE3(placement)
+        self.ref_velocity = None if velocity is None else np.asarray(velocity, dtype=float).reshape(6)
+        self.ref_acceleration = None if acceleration is None else np.asarray(acceleration, dtype=float).reshape(6)
 
     # ------------------------------------------------------------------ per step
     def terms(self, robot) -> ContactTerms:
@@ -143,7 +164,7 @@ class Contact:
         fid = self.fid(robot)
         J = robot.jacobian(fid, LOCAL)[self.rows]
         drift = robot.drift(fid, LOCAL)[self.rows]
-        if self.kp > 0 or self.kd > 0:
+        if self.kp > 0 or self.kd > 0 or self.ref_acceleration is not None:
             drift = drift + self.stabilisation(robot, J)
         return ContactTerms(J, drift)
 
@@ -153,7 +174,16 @@ class Contact:
         if self.oMc_ref is not None and self.kp > 0:
             oMc = robot.data.oMf[self.fid(robot)]
             e = pin.log6(self.oMc_ref.actInv(oMc)).vector[self.rows]
-        return self.kp * e + self.kd * (J @ robot.v)
+        de = J @ robot.v
+        if self.ref_velocity is None and self.ref_acceleration is None:
+            return self.kp * e + self.kd * de
+        R = robot.data.oMf[self.fid(robot)].rotation
+        out = self.kp * e
+        if self.ref_velocity is not None:
+            de = de - _local(R, self.ref_velocity)[self.rows]
+        if self.ref_acceleration is not None:
+            out = out - _local(R, self.ref_acceleration)[self.rows]
+        return out + self.kd * de
 
     # ------------------------------------------------------------------ conditions
     def fz_upper(self) -> float:
@@ -210,7 +240,7 @@ class Contact:
             rhs.append(up)
         # friction pyramid: n_i · f_t <= μ_p fz
         mp = self.mu_pyramid
-        for nx, ny in self._facets:
+        for nx, ny in self._pyramid():
             r = np.zeros(dim)
             r[0], r[1], r[2] = nx, ny, -mp
             rows.append(r)
@@ -371,6 +401,11 @@ class PlaneContact(LineContact):
         """(4, 3) corner positions of the sole in the contact frame [m]."""
         X, Y = self.lx / 2, self.ly / 2
         return np.array([[X, Y, 0], [X, -Y, 0], [-X, -Y, 0], [-X, Y, 0]], dtype=float)
+
+
+def _local(R: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A world-aligned (6,) [linear; angular] vector in the axes of a frame of rotation R."""
+    return np.concatenate([R.T @ x[:3], R.T @ x[3:]])
 
 
 def stack_terms(robot, contacts) -> tuple[np.ndarray, np.ndarray]:

@@ -25,14 +25,19 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def internal_force_rows(robot, contacts) -> np.ndarray:
     """(r, m) rows on the stacked contact wrench (m = Σ dim). Empty with fewer than two contacts."""
     m = sum(c.dim for c in contacts)
-    if len(contacts) < 2:
+    # a contact with ``internal_force_choice = False`` (e.g. a hand whose whole wrench a
+    # ContactForceTask sets) takes no part: neither its moments nor its centre
+    part = [i for i, c in enumerate(contacts) if getattr(c, "internal_force_choice", True)]
+    if len(part) < 2:
         return np.zeros((0, m))
     centres = np.array([robot.data.oMf[c.fid(robot)].translation for c in contacts])
     rows: list[np.ndarray] = []
-    offset = 0
-    for i, c in enumerate(contacts):
+    offsets = np.cumsum([0] + [c.dim for c in contacts])
+    for i in part:
+        c = contacts[i]
+        offset = int(offsets[i])
         if c.dim > 3 and not c.bilateral:
-            others = np.delete(centres, i, axis=0).mean(axis=0)
+            others = centres[[j for j in part if j != i]].mean(axis=0)
             axis = others - centres[i]
             norm = np.linalg.norm(axis)
             if norm > 1e-6:
@@ -50,5 +55,4 @@ def internal_force_rows(robot, contacts) -> np.ndarray:
                     row[offset + np.array(moment_cols)] = e[moment_axes]
                     if np.linalg.norm(row) > 1e-9:
                         rows.append(row)
-        offset += c.dim
     return np.array(rows) if rows else np.zeros((0, m))

@@ -65,6 +65,14 @@ _TALOS = RobotProfile(
     sole_size=(0.205, 0.122),  # talos.srdf feet/size: width (x) 0.205, height (y) 0.122
     torso="torso_2_link",
     srdf_posture="half_sitting",
+    # hand contact frames at the gripper's fingertips: origin on the plane of the three
+    # fingertip pads' ends, centred between them; axes those of the gripper base link, whose
+    # z axis points from the tips back into the hand (the contact normal into the robot
+    # when the tips press on a surface). Used by the wipe_window behaviour.
+    extra_frames=(
+        ExtraFrame("gripper_left_fingertips", "gripper_left_base_link", (0.0, 0.0, -0.1516)),
+        ExtraFrame("gripper_right_fingertips", "gripper_right_base_link", (0.0, 0.0, -0.1516)),
+    ),
 )
 
 # ankle_pitch = -(hip_pitch + knee) keeps the soles flat on the ground (the pitch axes are

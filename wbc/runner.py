@@ -172,7 +172,11 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
     ctrl_robot = robot if robot is not robot_true else load_robot(config.robot)
     behaviour = bcls(ctrl_robot, push=config.push, mu=config.mu, seed=config.seed)
     duration = config.duration or bcls.duration
-    sim = wsim.Simulator(robot_true, mu=config.mu, props=behaviour.props(), timestep=config.dt)
+    # a behaviour may log a hand at another frame of it (``log_hand_frames``: side -> frame, e.g.
+    # a fingertip contact frame); those frames get a MuJoCo site
+    log_hands = dict(getattr(behaviour, "log_hand_frames", None) or {})
+    sim = wsim.Simulator(robot_true, mu=config.mu, props=behaviour.props(), timestep=config.dt,
+                         frames=tuple(log_hands.values()))
     q0, v0 = behaviour.initial_state()
     sim.reset(q0, v0)
     for p in behaviour.disturbances():
@@ -181,6 +185,7 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
     prof = robot_true.profile
     feet = dict(prof.feet) if prof else {}
     hands = dict(prof.hands) if prof else {}
+    hands.update(log_hands)
     log = Log(n, robot_true, feet, hands)
     log.dt = config.dt
     log.tau_max = robot_true.tau_max

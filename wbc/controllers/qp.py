@@ -9,56 +9,80 @@ Variables and constraints (``formulation="reduced"``, the default; n = nv + m):
     −τ_max <= τ(x) <= τ_max                    τ(x) = S (A q̈ + nle − Jcᵀ f): affine in x
     q̈_min(q, v) <= q̈_j <= q̈_max(q, v)        optional joint position limits
 
-τ is eliminated: the actuated rows of the dynamics define it. ``formulation="full"`` keeps
-it as a variable, x = (q̈, f, τ), with all nv dynamics rows as equalities and the torque
-limits as bounds on τ (measured slower: see benchmarks/bench_qp_step.py).
+τ is eliminated: the actuated rows of the dynamics define it, so the returned τ, q̈ and f
+satisfy them exactly. ``formulation="full"`` keeps τ as a variable, x = (q̈, f, τ), with all
+nv dynamics rows as equalities and the torque limits as bounds on τ: the same solutions,
+measured 1.5-2× slower per step (benchmarks/bench_qp_step.py), hence not the default.
 
-The contact conditions (``cone="pyramid"``, the default) are each contact's own rows
+Contact conditions (``cone="pyramid"``, the default) are each contact's own rows
 (``Contact.inequalities``): the friction pyramid of ``n_facets`` facets, the CoP inside the
 line or sole, torsional friction, and f_min <= f_z <= f_max with f_max scaled by the
 contact's transition ramp. ``cone="cwc"`` uses for plane contacts the rectangle's contact
-wrench cone (``PlaneContact.wrench_cone``) beside the f_z bounds.
+wrench cone (``PlaneContact.wrench_cone``) beside the f_z bounds. ``friction_margin``
+(default 0.2) shrinks μ and μ' in the QP's rows: MuJoCo's soft contacts creep well inside
+the cone (the unloading foot of the one-foot sequence at μ = 0.3: 2.3 mm with no margin,
+1.3 mm at 0.2, 0.7 mm at 0.4).
 
-Objective (½ xᵀHx + gᵀx; every term is a weighted square):
+Objective, ½ xᵀHx + gᵀx, of weighted squares:
 
-    Σ_tasks  w ‖J q̈ + J̇v − f*‖²                       motion tasks of one priority level
-    + Σ_force w ‖f_sel − f_target‖²                      ContactForceTask
-    + ε_a (q̈ᵀ A q̈ + 2 nleᵀ q̈)                           acceleration energy (``energy="paper"``)
-    + w_int ‖C_int f‖²                                   internal forces (the paper, V.A)
-    + ε_τ ‖τ(x)‖²                                        2-norm of torque: the tie-break
-    + w_ref ‖f − f_ref‖²                                 optional reference split
+    Σ_tasks  w ‖J q̈ + J̇v − f*‖²                  motion tasks (of one priority level)
+    + Σ_force w ‖f_sel − f_target‖²                 ContactForceTask
+    + ε_a (q̈ᵀ A q̈ + 2 nleᵀ q̈)                      acceleration energy (``energy="paper"``)
+    + w_int ‖C_int f‖²                              internal forces, the paper's V.A rows
+    + w_tb ‖Tᵀ τ(x)‖²                               least-norm torque among what C_int leaves
+    + w_ref ‖Nᵀ (f − f_split)‖²                     optional: ``force_reference="split"``
+    + ρ ‖A_u q̈ + nle_u − Jc,uᵀ f‖²                 zero on the feasible set: definiteness only
 
-The acceleration energy: on the constraint set Jc q̈ = −J̇c v, the paper's criterion
-½ ΓᵀA⁻¹(I − Pc)Γ (the energy of the acceleration the torques cause, (24)-(27)) equals
-½ (q̈ − q̈₀)ᵀ A (q̈ − q̈₀) with q̈₀ the acceleration at Γ = 0, which is q̈ᵀAq̈ + 2 nleᵀq̈ up to a
-constant. ``energy="plain"`` uses q̈ᵀAq̈ alone (not the paper's minimiser). With the
-internal-force rows (``wbc.internal_forces``: the foot moments perpendicular to the axis
-joining the contacts) and the torque 2-norm as tie-break, the QP with no inequality active
-reproduces the analytic controller: the same acceleration-energy minimiser, the same
-internal forces, the same least-norm torques. Forces are never regularised toward zero.
+* Acceleration energy: on the constraint set Jc q̈ = −J̇c v, the paper's criterion
+  ΓᵀA⁻¹(I − Pc)Γ (the energy of the acceleration the torques cause, (24)-(27)) equals
+  (q̈ − q̈₀)ᵀA(q̈ − q̈₀), q̈₀ the acceleration at Γ = 0, which is q̈ᵀAq̈ + 2 nleᵀq̈ plus a
+  constant. ``energy="plain"`` drops the linear term (then it is not the paper's minimiser;
+  with a CoM task the two nearly agree, gravity doing no work on motions that hold the CoM).
+* Internal forces (``internal_forces=True``): C_int = ``wbc.internal_forces`` rows (the foot
+  moments perpendicular to the axis joining the contacts; only contacts whose
+  ``internal_force_choice`` is set take part). The two internal directions C_int
+  leaves free (for two soles: the squeeze along the axis and the twist about it) are picked
+  as the analytic controller does, by the least 2-norm of τ, through its optimality
+  condition Tᵀτ = 0 (T = ∂τ/∂f on those directions). Both terms can be zeroed by internal
+  forces at any q̈, so they bias no task, and they determine the internal forces well (a
+  plain ε‖τ‖² would: its curvature there is ε × a squared lever arm; ``torque_weight``).
+* ``force_reference="split"`` (with ``internal_forces=False``): the internal forces nearest
+  the weight shared between the supports by the CoM position (ramp-scaled), zero tangential
+  forces and moments; projected on the internal forces N, so it cannot sag the CoM. It
+  removes the squeeze the paper's choice asks for (one-foot sequence at μ = 0.7: the right
+  foot creeps 4.2 mm with the paper's choice, 0.02 mm with the split).
 
-Priorities: ``hierarchy=False`` (default) stacks every task in one cost with its weight
-(lower priorities usually carry smaller weights). ``hierarchy=True`` solves one QP per
-priority level, highest first; each level keeps the levels above at their optimum by
-two-sided rows |J_k q̈ − J_k q̈*_k| <= ``hierarchy_tol`` on every task row above it (the
-optimal task accelerations of a least-squares level are unique even where q̈ is not).
+With no inequality active, the QP reproduces the analytic controller (torques within ~1e-4
+relative with the tasks determining q̈; ~2e-6 with ``hierarchy=True`` when they do not):
+the same acceleration-energy minimiser, internal forces and least-norm torques. The
+residual difference is the bias of ε_a = 1e-7 against task weights of 1.
 
-Back-ends: ``solver="proxsuite"`` (native, dense, warm-started, one object per problem
-size, reused across steps: sizes change only with the contact set) or any qpsolvers name
-(``daqp``, ``osqp``, ``quadprog``, ``clarabel``, ``proxqp``, ``qpsolvers:<name>``); tolerances
-as a named group of ``wbc.solvers.SETTINGS``.
+Priorities: ``hierarchy=False`` (default) stacks every task in one cost with its weight.
+``hierarchy=True`` solves one QP per priority level, highest first, each with its tasks
+only, then a last level of the regularisers alone. A level keeps those above at their
+optimum (the optimal task accelerations of a least-squares level are unique even where q̈
+is not) by rows |R (x − x*)| <= ``hierarchy_tol``, R an independent set of the kept task
+rows within the contact constraints (redundant rows make the next level degenerate).
+
+Back-ends (``solver``): ``"proxsuite"`` (default: native dense ProxQP, warm-started, one
+object per problem size reused across steps; sizes change only with the contact set),
+``"daqp-native"`` (native DAQP, exact active set, about as fast), or any qpsolvers name
+(``daqp``, ``osqp``, ``quadprog``, ``clarabel``, ``proxqp``, ``qpsolvers:<name>``);
+tolerances as a named group of ``wbc.solvers.SETTINGS``.
 
 Failures are data. ``compute`` never raises. When a solve fails or is infeasible, the
-command carries status ``"infeasible"`` or ``"failed"``, ``controller.failures`` counts it,
-and τ is the safe fallback:
+command has status ``"infeasible"`` or ``"failed"``, ``controller.failures`` counts it, and τ
+is the safe fallback:
 
-* the previous successful τ, while the failures in a row are at most ``hold_steps`` and
-  the contact set is the one it was computed for (one missed step of a 1 kHz loop changes
-  the state by far less than the torque a fresh solve would change);
+* the previous successful τ, while the failures in a row are at most ``hold_steps`` (20)
+  and the contact set is the one it was computed for (a few missed steps of a 1 kHz loop
+  change the state far less than the torque a fresh solve would change);
 * otherwise gravity compensation of the static contact solution: the contact wrenches
   nearest the reference split that balance gravity at q̈ = 0 (least squares on the
   floating-base rows), τ = g_u − Jc,uᵀ f, clipped to the torque limits; with no contact,
   τ = g_u clipped.
+
+A failed lower level of a hierarchy keeps the levels above: status ``"degraded"``.
 """
 
 from __future__ import annotations
@@ -101,7 +125,7 @@ class _ContactRows:
 
 def _contact_key(c: Contact, cone: str, margin: float) -> tuple:
     return (type(c), c.kind, c.mu, c.n_facets, c.inner, c.bilateral, getattr(c, "lx", 0.0), getattr(c, "ly", 0.0),
-            getattr(c, "mu_torsion", 0.0), c.f_max, cone, margin)
+            getattr(c, "mu_torsion", 0.0), c.f_max, cone, margin, getattr(c, "internal_force_choice", True))
 
 
 def _contact_rows(c: Contact, cone: str, margin: float = 0.0) -> _ContactRows:
@@ -171,8 +195,6 @@ class _Layout:
             # torque limits on τ itself; the torque as a function of x is x[nv+m:]
             if self.n_tau:
                 self.C[self.r_tau : self.r_tau + na, nv + m :] = np.eye(na)
-                self.l[self.r_tau : self.r_tau + na] = -robot.tau_max
-                self.u[self.r_tau : self.r_tau + na] = robot.tau_max
             self.A[:nv, nv + m :] = -robot.S.T
         if self.n_jl:
             self.C[self.r_jl : self.r_jl + na, nb:nv] = np.eye(na)
@@ -180,13 +202,13 @@ class _Layout:
         self.K = np.zeros((na, n))
         if self.full:
             self.K[:, nv + m :] = np.eye(na)
-        self.l_tau = -robot.tau_max
-        self.u_tau = robot.tau_max.copy()
         # internal-force blocks: per contact, the H slice of its moments and the moment axes
         # (plane: mx my mz, axes 0:3; line: mx mz, axes 0 and 2, a slice with step 2)
+        # (only contacts that take part in the choice: ``internal_force_choice``)
+        self.part = [k for k, c in enumerate(contacts) if getattr(c, "internal_force_choice", True)]
         self.moment_blocks: list[tuple[int, slice, slice] | None] = []
         for k, c in enumerate(contacts):
-            if c.bilateral or c.kind == "point":
+            if c.bilateral or c.kind == "point" or k not in self.part:
                 self.moment_blocks.append(None)
                 continue
             s0 = nv + int(self.offsets[k]) + 3
@@ -195,7 +217,8 @@ class _Layout:
         n_mom = sum((b[1].stop - b[1].start) for b in self.moment_blocks if b is not None)
         self.M_stack = np.zeros((nb + n_mom, m))  # [Jc,bᵀ; C_int]: its null space is the tie-break's
         # two plane contacts (double support on soles): the free internal forces in closed form
-        self.two_planes = len(contacts) == 2 and all(c.kind == "plane" and not c.bilateral for c in contacts)
+        self.two_planes = len(contacts) == 2 and len(self.part) == 2 and all(
+            c.kind == "plane" and not c.bilateral for c in contacts)
         self.N2 = np.zeros((m, 2))
         self.f_diag = np.arange(nv, nv + m)  # indices of the force variables
         self.tau_diag = np.arange(nv + m, n)  # of τ (full formulation)
@@ -265,7 +288,7 @@ class QpController(Controller):
         torque_weight: float = 0.0,
         equality_penalty: float = 1e-6,
         force_reference: str | None = None,
-        force_reference_weight: float = 1e-5,
+        force_reference_weight: float = 1e-4,
         cone: str = "pyramid",
         friction_margin: float = 0.2,
         torque_limits: bool = True,
@@ -322,12 +345,19 @@ class QpController(Controller):
     #: which then dominates the weak directions and takes thousands of iterations; and the
     #: hierarchy's thin feasible sets (rows ± 1e-6 beside active contact rows) trip its
     #: infeasibility test at the default eps_primal_inf (1e-4): measured false positives
-    DEFAULT_OPTIONS = {"proxsuite": {"default_rho": 1e-9, "eps_primal_inf": 1e-8},
+    #: max_iter 200: a solve takes 1-15 iterations here; an infeasible one runs to the cap
+    #: (proxsuite rarely certifies infeasibility), so the cap bounds a failed step's time
+    DEFAULT_OPTIONS = {"proxsuite": {"default_rho": 1e-9, "eps_primal_inf": 1e-8, "max_iter": 200},
                        "proxqp": {"rho": 1e-9}}  # (qpsolvers passes no eps_primal_inf)
+
+    #: back-end constructor arguments: proxsuite without its Ruiz equilibration (measured
+    #: 30 % faster per update at the same accuracy on these problems)
+    DEFAULT_KW = {"proxsuite": {"precondition": False}}
 
     def _new_solver(self):
         opts = {**self.DEFAULT_OPTIONS.get(self.solver_name, {}), **self.solver_options}
-        return make_solver(self.solver_name, self.settings, options=opts or None)
+        return make_solver(self.solver_name, self.settings, options=opts or None,
+                           **self.DEFAULT_KW.get(self.solver_name, {}))
 
     def reset(self) -> None:
         for s in self._solvers:
@@ -556,11 +586,14 @@ class QpController(Controller):
             K[:, nv:] = JcT[nb:]
             K[:, nv:] *= -1.0
             k0 = nle[nb:]
-            if lay.n_tau:
-                np.subtract(lay.l_tau, k0, out=lay.l[lay.r_tau : lay.r_tau + na])
-                np.subtract(lay.u_tau, k0, out=lay.u[lay.r_tau : lay.r_tau + na])
+            if lay.n_tau:  # −τ_max <= K x + k0 <= τ_max
+                np.subtract(-robot.tau_max, k0, out=lay.l[lay.r_tau : lay.r_tau + na])
+                np.subtract(robot.tau_max, k0, out=lay.u[lay.r_tau : lay.r_tau + na])
         else:
             k0 = np.zeros(na)
+            if lay.n_tau:
+                np.negative(robot.tau_max, out=lay.l[lay.r_tau : lay.r_tau + na])
+                lay.u[lay.r_tau : lay.r_tau + na] = robot.tau_max
         # contact f_z bounds (ramped)
         for c, rz in zip(contacts, lay.fz_rows, strict=True):
             if rz >= 0:
@@ -576,10 +609,10 @@ class QpController(Controller):
         # wrenches' base resultant)
         Hp, gp = lay.Hp, lay.gp
         rho = self.equality_penalty
-        np.dot(Aeq.T, Aeq, out=Hp)
-        Hp *= rho
-        np.dot(beq, Aeq, out=gp)
-        gp *= -rho
+        Ad = Aeq[:nd] * math.sqrt(rho)  # the dynamics rows suffice: εA already covers q̈
+        np.dot(Ad.T, Ad, out=Hp)
+        np.dot(beq[:nd], Ad, out=gp)
+        gp *= -math.sqrt(rho)
         lay.Jc = Jc
         return k0
 
@@ -604,13 +637,22 @@ class QpController(Controller):
         H[:nv, :nv] += ea * robot.A
         if self.energy == "paper":
             g[:nv] += ea * robot.nle
-        if m and len(contacts) >= 2 and self.internal_forces:
+        if m and len(lay.part) >= 2 and self.internal_forces:
             self._internal(lay, robot, contacts, H, g, lay.Jc, k0)
-        if m and self.force_reference == "split" and self.force_reference_weight > 0:
-            wr = self.force_reference_weight
-            f_ref = self.reference_split(robot, contacts)
-            H[lay.f_diag, lay.f_diag] += wr
-            g[nv : nv + m] -= wr * f_ref
+        if m and len(contacts) >= 2 and self.force_reference == "split" and self.force_reference_weight > 0:
+            # w_ref ‖Nᵀ(f − f_ref)‖², N an orthonormal basis of the internal forces (no base
+            # wrench): the reference picks the internal forces only, never the motion, so
+            # it cannot sag the CoM (a cost on f itself trades the tasks for the reference)
+            Jb = lay.Jc[:, : lay.nb]
+            _, sv, Vt = np.linalg.svd(Jb.T)
+            rank = int(np.count_nonzero(sv > 1e-9 * max(sv[0], 1e-300))) if sv.size else 0
+            N = Vt[rank:]  # (r, m)
+            if N.shape[0]:
+                f_ref = self.reference_split(robot, contacts)
+                wr = self.force_reference_weight
+                fs = slice(nv, nv + m)
+                H[fs, fs] += wr * (N.T @ N)
+                g[fs] -= wr * (N.T @ (N @ f_ref))
 
     def _internal(self, lay: _Layout, robot, contacts, H, g, Jc, k0) -> None:
         """The internal-force terms (see the module docstring).
@@ -630,12 +672,15 @@ class QpController(Controller):
         oMf = robot.data.oMf
         Ms = [oMf[c.fid(robot)] for c in contacts]
         pos = [M.translation for M in Ms]
-        total = sum(pos[1:], pos[0])
-        k = len(contacts)
+        k = len(lay.part)
+        total = sum((pos[i] for i in lay.part[1:]), pos[lay.part[0]]) if k else None
+        wt = self.tie_break_weight
+        generic = wt > 0 and not lay.two_planes  # the SVD path needs [Jc,bᵀ; C_int]
         Mst = lay.M_stack
-        Mst.fill(0.0)
         nb, nv = lay.nb, lay.nv
-        Mst[:nb] = Jc[:, :nb].T
+        if generic:
+            Mst.fill(0.0)
+            Mst[:nb] = Jc[:, :nb].T
         r = nb
         for blk in lay.moment_blocks:
             if blk is None:
@@ -651,13 +696,16 @@ class QpController(Controller):
                 Pb = P[ax, ax]
                 if w > 0:
                     H[sl, sl] += w * Pb
-                Mst[r : r + nm, sl.start - nv : sl.stop - nv] = Pb
+                if generic:
+                    Mst[r : r + nm, sl.start - nv : sl.stop - nv] = Pb
             r += nm
-        wt = self.tie_break_weight
         if wt <= 0:
             return
         N2 = self._free_internal(lay, contacts, Ms, pos) if lay.two_planes else None
         if N2 is None:
+            if not generic:  # coincident centres: fill the stack after all
+                lay.two_planes = False
+                return self._internal(lay, robot, contacts, H, g, Jc, k0)
             _, sv, Vt = np.linalg.svd(Mst)
             rank = int(np.count_nonzero(sv > 1e-9 * max(sv[0], 1e-300)))
             if rank >= lay.m:
@@ -669,8 +717,9 @@ class QpController(Controller):
             H[np.ix_(ii, ii)] += wt * (T @ T.T)
         else:
             R = T.T @ lay.K  # (r, n)
-            H += wt * (R.T @ R)
-            g += wt * (R.T @ (T.T @ k0))
+            R *= math.sqrt(wt)
+            H += R.T @ R
+            g += (T.T @ k0) @ (R * math.sqrt(wt))
 
     @staticmethod
     def _free_internal(lay: _Layout, contacts, Ms, pos) -> np.ndarray | None:
