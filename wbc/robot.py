@@ -89,6 +89,9 @@ class RobotModel:
         self.q_nominal = self._nominal(q_nominal)
         # per-step state
         self._zero_v = np.zeros(self.nv)
+        il = np.tril_indices(self.nv, -1)
+        self._lower = np.ravel_multi_index(il, (self.nv, self.nv))
+        self._upper = np.ravel_multi_index((il[1], il[0]), (self.nv, self.nv))
         self.q = self.q_nominal.copy()
         self.v = np.zeros(self.nv)
         self._jac_cache: dict[tuple[int, int], np.ndarray] = {}
@@ -181,8 +184,9 @@ class RobotModel:
         m, d = self.model, self.data
         self.q, self.v = q, v
         pin.computeAllTerms(m, d, q, v)  # M (upper), nle, joint Jacobians, com, Jcom
-        M = d.M
-        self.A = np.triu(M) + np.triu(M, 1).T
+        A = d.M.copy()  # crba fills the upper triangle: mirror it (np.triu costs 3× more)
+        A.flat[self._lower] = A.flat[self._upper]
+        self.A = A
         self.nle = d.nle.copy()
         self.g = pin.computeGeneralizedGravity(m, d, q).copy()
         self.b = self.nle - self.g
