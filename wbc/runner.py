@@ -220,7 +220,12 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
         if config.latency_steps:
             delay.append(tau)
             tau = delay.pop(0) if len(delay) > config.latency_steps else tau_prev
-        behaviour.on_step(t, sim)
+        try:
+            behaviour.on_step(t, sim)
+        except Exception as exc:  # a behaviour's scene action failed (a grasp out of reach, ...)
+            log.failure = f"exception in the behaviour: {type(exc).__name__}: {exc}"
+            log.extra["traceback"] = np.array([traceback.format_exc()])
+            break
         # ---- record (measured from MuJoCo where it matters)
         log.t[i] = t
         log.q[i] = q

@@ -1,0 +1,612 @@
+"""climb_ladder: the hands grasp the rungs of an inclined ladder and the feet climb it (the paper, V.D).
+
+The scene is a stair-ladder (:class:`wbc.sim.props.Ladder`) inclined 0.5 rad (28.6°) from the
+vertical, i.e. 61° from the ground, with rungs every 0.22 m along the rails (0.19 m rise). The
+robot starts on the ground at the ladder's foot, leaning toward it, with both hands already
+on rung 5 (grasped at t = 0; the initial posture is solved by inverse kinematics). The
+climbing cycle is designed from the foot and hand positions at the ladder contacts (the
+paper: "the climbing cycle is produced by designing the foot and hand positions at the
+ladder contacts") and repeats per rung level, one limb moving at a time:
+
+1. CoM over the left sole; the right foot's contact is broken with a force ramp, the foot
+   swings (up and back, over the rung, onto it: the rung under the ball of the foot) and the
+   rung contact is made with a ramp after an approach at low position gains (section IV);
+2. CoM over the right foot and a little up; the left foot is broken and swings up to the
+   same rung while the CoM rises the rest of the rung's height over the right foot (the
+   hands "control the ascent of the centre of mass");
+3. CoM back to the middle; then each hand in turn is released (force ramp), moved one rung
+   up (off the ladder plane and back) and grasped again (ramp up).
+
+Three cycles take both feet from the ground to rung 2 (and the hands from rung 5 to rung 8).
+Tasks: CoM, torso and pelvis orientation, the swinging foot or hand (pose), the feet's pitch
+about the rung they stand on, the grasping hands' orientation, a low-gain posture, and the
+contact-wrench targets below.
+
+Contact models:
+
+* Grasp: in MuJoCo a weld equality constraint switched on at grasp and off at release
+  (:meth:`Simulator.grasp` / :meth:`Simulator.release`, called from :meth:`on_step`); in the
+  controllers a bilateral :class:`PointContact` at the wrist centre (``bilateral=True``,
+  |f_i| <= ``hand_f_max``) and a task holding the hand's orientation. Talos' wrists hold
+  only 3-6.6 N·m and the hand frame is 9 cm beyond the wrist centre, so the controllers plan
+  the grasps to transmit forces but no moment about the wrist. The transition ramp of a
+  grasp scales its f_max, in ``ramp_levels`` steps (the QP keys its constant bilateral rows
+  by f_max, so a continuous ramp would rebuild its problem every step).
+* Foot on a rung: a :class:`LineContact` along the rung. The sole box touches the capsule
+  along a line, so the contact transmits no pitch moment about the rung: a line contact (5
+  constrained DOF, rotation about the rung free, the CoP along it within the sole width) is
+  the model that matches; a thin plane contact would promise a pitch moment the rung cannot
+  give. Its frame is added on the sole, ``ball`` = 8 cm ahead of the sole centre (the rung
+  under the ball of the foot keeps the shins and knees behind the rungs above). MuJoCo's
+  box-capsule collision gives one contact point (at one end of the line), i.e. no torsional
+  friction: the line contact's μ' is set small (``rung_torsion``). The free pitch of the foot
+  about the rung is a stiff orientation task (light DOF: a few N·m of CoP error would tip it).
+* Internal forces: every contact's wrench gets a target (:class:`ContactForceTask`): the static
+  wrench distribution that holds the robot with the least torque relative to each joint's
+  limit (:meth:`contact_wrench_targets`). The controllers' own least-2-norm choice weighs a
+  3 N·m wrist like a 300 N·m knee and loads the arms; with the targets the feet carry the
+  weight and the hands balance (about 45 N each on the ground, pitch balance on the rungs).
+
+Success (from MuJoCo): no fall; at the end both soles touch rung 2 or higher (sole-rung geom
+contacts) and rest on it (sole height within 3 cm of the rung top), both hands grasp; no grasp
+was missed (hand farther than ``grasp_distance`` from its rung); no robot body other than
+the soles and hands touched the ladder or the ground. Measured: the highest rung each foot
+reached and held (0.3 s), the grasps, the hands' largest force, the feet's slip on the rungs,
+the cause of a failure.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from wbc.behaviour import Outcome
+from wbc.contacts import LineContact, PointContact
+from wbc.errors import ConfigError, SimulationError
+from wbc.humanoid import HumanoidBehaviour
+from wbc.sim.props import Ladder
+from wbc.tasks import ContactForceTask, FrameTask
+from wbc.trajectories import PiecewiseMinJerk
+
+_SIDES = ("left", "right")
+_SIGN = {"left": 1.0, "right": -1.0}
+
+
+class _Hold:
+    """A limb's contact window at a ladder place: ``index`` = rung (-1: the ground)."""
+
+    def __init__(self, contact, index: int, make: float, brk: float) -> None:
+        self.contact, self.index, self.make, self.brk = contact, index, make, brk
+
+
+class ClimbLadder(HumanoidBehaviour):
+    name = "climb_ladder"
+    description = "grasp the rungs of a 61° ladder and climb: both feet from the ground to rung 2, one limb at a time"
+    tags = ("multi-contact", "grasp")
+
+    # ---- ladder
+    incline = 0.5  # from the vertical [rad] (28.6°: 61.4° from the ground)
+    rung_spacing = 0.22
+    rung_radius = 0.02
+    ladder_width = 0.6
+    ladder_x = 0.05  # foot of the ladder [m]; the soles start centred at x = 0
+    n_rungs = 10
+    # ---- plan
+    hand_rung0 = 5  # rung grasped at t = 0
+    hand_y = 0.2  # lateral hand position on the rungs [m]
+    foot_y = 0.085
+    ball = 0.08  # rung under the ball of the foot: contact line this far ahead of the sole centre [m]
+    target_rung = 2  # both feet end on this rung
+    com_height = 0.88  # CoM above the feet's level [m]
+    ik_base_pitch = 0.3  # initial posture: pelvis and torso pitch toward the ladder [rad]
+    ik_torso_pitch = 0.55
+    com_rise_ds = 0.05  # part of the ascent done in double support (upper foot bent, lower leg extended)
+    com_side = 0.085  # lateral CoM shift toward the support foot [m]: over its sole
+    com_dx = -0.03  # CoM behind the rung line the feet stand on (the hands pull) [m]
+    # ---- timing [s]
+    t_settle = 0.5
+    transition = 0.3  # contact make/break force ramps
+    t_com_shift = 1.0
+    t_com_centre = 0.8
+    t_swing = (0.35, 0.6, 0.35, 0.3)  # lift / over / above / press
+    t_hand = (0.5, 0.4, 0.3)  # away / to the rung / press
+    t_final = 1.5
+    # ---- gains and limits
+    com_kp = 100.0
+    foot_kp = 400.0
+    approach_kp = 25.0  # foot/hand gains in the last swing segment (section IV: soft approach)
+    hand_kp = 200.0
+    grasp_orient_kp = 50.0
+    foot_pitch_kp = 2000.0  # a foot on a rung pivots about it: a light DOF, a stiff task
+    hand_f_max = 80.0  # grasp force bound per component [N]
+    grasp_distance = 0.05  # a grasp is made only with the hand frame this close to the rung [m]
+    rung_torsion = 0.002  # μ' of the sole on a rung [m]: MuJoCo's box-capsule contact is one point (no torsion)
+    force_task_weight = 1e-6  # QP weight of the contact-wrench targets [1/N²]: below the motion tasks
+    ramp_levels = 10
+
+    duration = 34.5  # >= the plan's length (34.4 s); checked in build()
+
+    # ------------------------------------------------------------------ setup
+    def setup(self) -> None:
+        r = self.robot
+        self.ladder = Ladder(
+            (self.ladder_x, 0.0, 0.0), self.n_rungs, rung_spacing=self.rung_spacing, rung_radius=self.rung_radius,
+            width=self.ladder_width, incline=self.incline, name="ladder",
+        )
+        self.rung_frames = {s: self._add_frame(f"{s}_rung_contact", r.foot(s), (self.ball, 0.0, 0.0)) for s in _SIDES}
+        self.q0 = self._initial_posture()
+        r.update(self.q0, np.zeros(r.nv))
+        # grasp contact frames: at the wrist centre (the arm_*_7 link origin), world-aligned at q0
+        R0 = {s: r.placement(f"arm_{s}_7_link").rotation.copy() for s in _SIDES}
+        self.grasp_frames = {
+            s: self._add_frame(f"{s}_grasp_wrist", f"arm_{s}_7_link", (0.0, 0.0, 0.0), R0[s].T) for s in _SIDES
+        }
+        r.update(self.q0, np.zeros(r.nv))
+        super().setup()  # feet, CoM/torso/pelvis/foot/posture tasks at the initial posture; calls build()
+
+    def _add_frame(self, name: str, parent: str, xyz, R=None) -> str:
+        m = self.robot.model
+        if not m.existFrame(name):
+            pid = m.getFrameId(parent)
+            pf = m.frames[pid]
+            X = pf.placement * pin.SE3(np.eye(3) if R is None else np.asarray(R, float), np.asarray(xyz, float))
+            m.addFrame(pin.Frame(name, pf.parentJoint, pid, X, pin.FrameType.OP_FRAME))
+            self.robot.data = m.createData()
+        return name
+
+    def props(self) -> list:
+        return [self.ladder]
+
+    def initial_state(self):
+        return self.q0.copy(), np.zeros(self.robot.nv)
+
+    def contact_frames(self) -> list[str]:
+        prof = self.robot.profile
+        return [*prof.feet.values(), *prof.hands.values()]
+
+    # ------------------------------------------------------------------ geometry
+    def rung_top(self, i: int) -> np.ndarray:
+        """Top line centre of rung i (the sole frame's height on it) [m]."""
+        return self.ladder.rung_position(i) + np.array([0.0, 0.0, self.rung_radius])
+
+    def sole_target(self, side: str, level: int) -> np.ndarray:
+        """Sole-centre position of ``side`` at ``level`` (-1: the ground)."""
+        y = _SIGN[side] * self.foot_y
+        if level < 0:
+            return np.array([0.0, y, 0.0])
+        p = self.rung_top(level)
+        return np.array([p[0] - self.ball, y, p[2]])
+
+    def support_x(self, level: int) -> float:
+        """x of the feet's sagittal support at ``level``: the rung line, or the sole centres on the ground."""
+        return 0.0 if level < 0 else float(self.ladder.rung_position(level)[0]) + self.com_dx
+
+    def level_z(self, level: int) -> float:
+        return 0.0 if level < 0 else float(self.rung_top(level)[2])
+
+    def hand_target(self, side: str, rung: int) -> np.ndarray:
+        return self.ladder.rung_position(rung) + np.array([0.0, _SIGN[side] * self.hand_y, 0.0])
+
+    def _initial_posture(self) -> np.ndarray:
+        """Standing on the ground, soles flat at x = 0, hands on ``hand_rung0``."""
+        return self.posture_at(-1, self.hand_rung0, np.array([0.0, 0.0, self.com_height]))
+
+    def posture_at(self, level, hand_rung: int, com_ref: np.ndarray, q_start=None) -> np.ndarray:
+        """A static posture by two-level inverse kinematics (damped, joint limits by clamping).
+
+        Level 1 (exact): soles flat at ``level`` (an int, or a dict side -> level), hands on
+        ``hand_rung``, the CoM at ``com_ref``. Level 2, in level 1's null space: pelvis and
+        torso pitched by ``ik_base_pitch`` / ``ik_torso_pitch`` and the joints near the seed.
+        ``self.ik_residual`` is the largest level-1 error [m or rad].
+        """
+        r = self.robot
+        m = r.model
+        d = m.createData()
+        if q_start is None:  # arms reaching forward (a seed away from the sideways nominal arms)
+            q_start = r.q_nominal.copy()
+            for s, sg in (("left", 1.0), ("right", -1.0)):
+                for j, a in ((1, -0.9), (2, 0.5), (3, 0.1), (4, -1.0)):
+                    q_start[7 + r.joint_names.index(f"arm_{s}_{j}_joint")] = a * (sg if j < 4 else 1.0)
+        q = q_start.copy()
+        q_reg = q_start[7:].copy()
+        hard = []
+        for s in _SIDES:
+            lev = level[s] if isinstance(level, dict) else level
+            hard.append((m.getFrameId(r.foot(s)), pin.SE3(np.eye(3), self.sole_target(s, lev)), True))
+            hard.append((m.getFrameId(r.hand(s)), pin.SE3(np.eye(3), self.hand_target(s, hand_rung)), False))
+        soft = [
+            (m.getFrameId(f), pin.rpy.rpyToMatrix(0.0, pitch, 0.0))
+            for f, pitch in ((r.base_frame, self.ik_base_pitch), (r.profile.torso, self.ik_torso_pitch))
+        ]
+        nv = m.nv
+        P = np.zeros((nv - 6, nv))
+        P[:, 6:] = np.eye(nv - 6)
+        for _ in range(500):
+            pin.forwardKinematics(m, d, q)
+            pin.updateFramePlacements(m, d)
+            pin.computeJointJacobians(m, d, q)
+            J1, e1 = [], []
+            for fid, M, full in hard:
+                J = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
+                oMf = d.oMf[fid]
+                J1.append(J[:3])
+                e1.append(M.translation - oMf.translation)
+                if full:
+                    J1.append(J[3:])
+                    e1.append(oMf.rotation @ pin.log3(oMf.rotation.T @ M.rotation))
+            J1.append(pin.jacobianCenterOfMass(m, d, q))
+            e1.append(com_ref - pin.centerOfMass(m, d, q))
+            J2, e2 = [], []
+            for fid, R in soft:
+                oMf = d.oMf[fid]
+                J2.append(0.3 * pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)[3:])
+                e2.append(0.3 * (oMf.rotation @ pin.log3(oMf.rotation.T @ R)))
+            J2.append(0.05 * P)
+            e2.append(0.05 * (q_reg - q[7:]))
+            J1, e1, J2, e2 = np.vstack(J1), np.concatenate(e1), np.vstack(J2), np.concatenate(e2)
+            J1p = J1.T @ np.linalg.inv(J1 @ J1.T + 1e-8 * np.eye(J1.shape[0]))
+            dq1 = J1p @ e1
+            N1 = np.eye(nv) - J1p @ J1
+            JN = J2 @ N1
+            dq = dq1 + N1 @ (JN.T @ np.linalg.solve(JN @ JN.T + 1e-6 * np.eye(JN.shape[0]), e2 - J2 @ dq1))
+            n = float(np.linalg.norm(dq))
+            if n > 0.2:
+                dq *= 0.2 / n
+            q = pin.integrate(m, q, dq)
+            q[7:] = np.clip(q[7:], m.lowerPositionLimit[7:], m.upperPositionLimit[7:])
+            if n < 1e-10:
+                break
+        q[3:7] /= np.linalg.norm(q[3:7])
+        self.ik_residual = float(np.max(np.abs(e1)))
+        return q
+
+    # ------------------------------------------------------------------ the plan
+    def build(self) -> None:
+        r = self.robot
+        self.schedule.transition = self.transition
+        lx, ly = r.sole_size
+        self.rung_contacts = {
+            s: LineContact(self.rung_frames[s], ly, mu=self.mu, mu_torsion=self.rung_torsion, kp=self.contact_kp,
+                           kd=self.contact_kd, name=f"{s}_rung")
+            for s in _SIDES
+        }
+        self.hand_contacts = {
+            s: PointContact(self.grasp_frames[s], mu=self.mu, bilateral=True, f_max=self.hand_f_max,
+                            kp=self.contact_kp, kd=self.contact_kd, name=f"{s}_grasp")
+            for s in _SIDES
+        }
+        # while grasped, the hand's orientation (locked by the weld in MuJoCo) is a task the
+        # wrist holds: the grasp transmits no moment in the controllers' model
+        self.grasp_orient_tasks = {
+            s: FrameTask(r.hand(s), "orientation", kp=self.grasp_orient_kp, weight=0.1, name=f"{s}_hand_orientation")
+            for s in _SIDES
+        }
+        # the internal forces: every contact's wrench is asked for the static distribution of
+        # least torque relative to the joint limits (see contact_wrench_targets)
+        every = [*self.feet.values(), *self.rung_contacts.values(), *self.hand_contacts.values()]
+        self.force_tasks = {
+            id(c): ContactForceTask(c, np.zeros(c.dim), weight=self.force_task_weight, name=f"{c.name}_force")
+            for c in every
+        }
+        self.hand_tasks = {
+            s: FrameTask(r.hand(s), "pose", kp=self.hand_kp, weight=1.0, name=f"{s}_hand_task") for s in _SIDES
+        }
+        self.pitch_tasks = {
+            s: FrameTask(self.rung_frames[s], "orientation", axes="y", kp=self.foot_pitch_kp, weight=0.1,
+                         name=f"{s}_foot_pitch")
+            for s in _SIDES
+        }
+        for s in _SIDES:
+            self.grasp_orient_tasks[s].set_reference(r.placement(r.hand(s)))
+            self.hand_tasks[s].set_reference(r.placement(r.hand(s)))
+            self.hand_tasks[s].active = False
+            self.pitch_tasks[s].set_reference(rotation=np.eye(3))
+            self.pitch_tasks[s].active = False
+        self.tasks = [*self.tasks[:-1], *self.hand_tasks.values(), *self.grasp_orient_tasks.values(),
+                      *self.pitch_tasks.values(), self.tasks[-1],
+                      *self.force_tasks.values()]
+        self.frame_refs.update({f"hand_{s}": t for s, t in self.hand_tasks.items()})
+        self.pelvis_task.set_reference(r.placement(r.base_frame))  # the IK posture leans forward
+        self.hand_rot0 = {s: r.placement(r.hand(s)).rotation.copy() for s in _SIDES}
+        self.foot_rot0 = {s: r.placement(r.foot(s)).rotation.copy() for s in _SIDES}
+        # approach (section IV): soft in position, the orientation held (a foot touching down on one
+        # end of a rung is otherwise turned about it)
+        self._approach_gains = np.r_[np.full(3, self.approach_kp), np.full(3, self.foot_kp)]
+        self.posture_task.set_reference(self.q0[7:])
+
+        # timeline
+        self.foot_holds = {s: [_Hold(self.feet[s], -1, 0.0, math.inf)] for s in _SIDES}
+        self.hand_holds = {s: [_Hold(self.hand_contacts[s], self.hand_rung0, 0.0, math.inf)] for s in _SIDES}
+        self.foot_swings: dict[str, list] = {s: [] for s in _SIDES}  # (t0, t1, t_approach, traj)
+        self.hand_swings: dict[str, list] = {s: [] for s in _SIDES}
+        c0 = self.com0.copy()
+        self._com_t = [0.0, self.t_settle]
+        self._com_p = [c0, np.array([self.support_x(-1), 0.0, self.com_height])]
+        t = self.t_settle
+        level = -1
+        hand_rung = self.hand_rung0
+        while level < self.target_rung:
+            new = level + 1
+            # 1. CoM over the left foot, right foot up
+            z = self.level_z(level) + self.com_height
+            t = self._com_to(t, self.t_com_shift, self.support_x(level), +self.com_side, z)
+            t = self._foot_move(t, "right", level, new)
+            # 2. CoM over the right foot and partly up; left foot up while the CoM keeps rising
+            xm = 0.5 * (self.support_x(level) + self.support_x(new))
+            z_ds = self.level_z(level) + self.com_height + self.com_rise_ds
+            t = self._com_to(t, self.t_com_shift, xm, -self.com_side, z_ds)
+            t_end = self._foot_move(t, "left", level, new)
+            self._com_t.append(t_end - self.transition)
+            self._com_p.append(np.array([self.support_x(new), -self.com_side, self.level_z(new) + self.com_height]))
+            t = t_end
+            # 3. CoM to the middle, then the hands one rung up, one at a time
+            t = self._com_to(t, self.t_com_centre, self.support_x(new), 0.0, self.level_z(new) + self.com_height)
+            for s in ("right", "left"):
+                t = self._hand_move(t, s, hand_rung, hand_rung + 1)
+            hand_rung += 1
+            level = new
+        self._com_t.append(t + 0.01)
+        self._com_p.append(self._com_p[-1].copy())
+        self.t_end_plan = t
+        self.t_check = t + self.t_final
+        self.final_hand_rung = hand_rung
+        if self.t_check > self.duration + 1e-9:
+            raise ConfigError(f"climb_ladder plan lasts {self.t_check:.2f} s > duration {self.duration} s")
+        self.com_traj = PiecewiseMinJerk(self._com_t, self._com_p)
+        for holds in (*self.foot_holds.values(), *self.hand_holds.values()):
+            for h in holds:
+                self.schedule.add(h.contact, h.make, h.brk, ramp_in=h.make > 0.0)
+
+    def _com_to(self, t: float, T: float, x: float, y: float, z: float) -> float:
+        if t > self._com_t[-1] + 1e-9:  # hold the last point until t
+            self._com_t.append(t)
+            self._com_p.append(self._com_p[-1].copy())
+        self._com_t.append(t + T)
+        self._com_p.append(np.array([x, y, z]))
+        return t + T
+
+    def _foot_move(self, t: float, side: str, level: int, new: int) -> float:
+        """Break ``side``'s contact at ``level`` (ramp), swing to rung ``new``, make it (ramp). Returns the end."""
+        T = self.transition
+        t_brk = t + T
+        self.foot_holds[side][-1].brk = t_brk
+        p0, p1 = self.sole_target(side, level), self.sole_target(side, new)
+        back = 0.05 if level >= 0 else 0.0
+        w = [
+            p0,
+            p0 + np.array([-back, 0.0, 0.06]),
+            np.array([p1[0] - 0.06, p1[1], p1[2] + 0.06]),
+            p1 + np.array([0.0, 0.0, 0.012]),
+            p1 + np.array([0.0, 0.0, -0.004]),
+        ]
+        ts = np.cumsum([t_brk, *self.t_swing])
+        self.foot_swings[side].append((t_brk, ts[-1], ts[-2], PiecewiseMinJerk(ts, w)))
+        t_make = ts[-1]
+        self.foot_holds[side].append(_Hold(self.rung_contacts[side], new, t_make, math.inf))
+        return t_make + T
+
+    def _hand_move(self, t: float, side: str, rung: int, new: int) -> float:
+        T = self.transition
+        t_brk = t + T
+        self.hand_holds[side][-1].brk = t_brk
+        p0, p1 = self.hand_target(side, rung), self.hand_target(side, new)
+        away = -0.08 * np.array([math.cos(self.incline), 0.0, -math.sin(self.incline)])  # off the ladder plane
+        w = [p0, p0 + away + 0.3 * (p1 - p0), p1 + away, p1]
+        ts = np.cumsum([t_brk, *self.t_hand])
+        self.hand_swings[side].append((t_brk, ts[-1], ts[-2], PiecewiseMinJerk(ts, w)))
+        self.hand_holds[side].append(_Hold(self.hand_contacts[side], new, ts[-1], math.inf))
+        return ts[-1] + T
+
+    # ------------------------------------------------------------------ per step
+    def _holding(self, holds, t: float):
+        for h in holds:
+            if h.make <= t < h.brk:
+                return h
+        return None
+
+    def references(self, t: float) -> None:
+        p, v, a = self.com_traj(t)
+        self.com_task.set_reference(p, v, a)
+        for s in _SIDES:
+            # feet
+            task = self.foot_tasks[s]
+            sw = next((x for x in self.foot_swings[s] if x[0] <= t < x[1]), None)
+            self.set_swing(s, sw is not None)
+            if sw is not None:
+                p, v, a = sw[3](t)
+                task.set_gains(self._approach_gains if t >= sw[2] else self.foot_kp)
+                task.set_reference(position=p, rotation=self.foot_rot0[s], velocity=np.r_[v, 0, 0, 0],
+                                   acceleration=np.r_[a, 0, 0, 0])
+            h = self._holding(self.foot_holds[s], t)
+            self.pitch_tasks[s].active = h is not None and h.index >= 0
+            # hands
+            task = self.hand_tasks[s]
+            sw = next((x for x in self.hand_swings[s] if x[0] <= t < x[1]), None)
+            task.active = sw is not None
+            self.grasp_orient_tasks[s].active = self._holding(self.hand_holds[s], t) is not None
+            if sw is not None:
+                p, v, a = sw[3](t)
+                task.set_gains(self._approach_gains if t >= sw[2] else self.hand_kp)
+                task.set_reference(position=p, rotation=self.hand_rot0[s], velocity=np.r_[v, 0, 0, 0],
+                                   acceleration=np.r_[a, 0, 0, 0])
+
+    def update(self, t: float):
+        self.references(t)
+        contacts = self.schedule.active(t, self.robot)
+        n = self.ramp_levels
+        for c in contacts:
+            if c.bilateral:  # the schedule's ramp scales a grasp's force bound, in n steps
+                c.f_max = self.hand_f_max * max(math.ceil(c.ramp * n - 1e-9), 0.2) / n
+        self.contact_wrench_targets(contacts)
+        return contacts, [tk for tk in self.tasks if tk.active]
+
+    def contact_wrench_targets(self, contacts) -> None:
+        """Targets of the contact wrenches: the static distribution that holds the robot against
+        gravity with the least torque relative to each joint's limit.
+
+        Minimise ‖(g_a − J_aᵀ f) / τ_max‖² + Σ_c ε_c ‖f_c‖² subject to the floating-base
+        equilibrium J_uᵀ f = g_u; ε_c grows as contact c's transition ramp goes to zero, so a
+        contact being made or broken takes little load. The controllers meet these targets
+        with the internal forces (the analytic controller exactly where the null space of W
+        allows, the QP as a weighted cost); the controller's own least-norm choice would treat
+        a 3 N·m wrist like a 300 N·m knee and load the hands.
+        """
+        r = self.robot
+        if not contacts:
+            return
+        J = np.vstack([c.terms(r).J for c in contacts])
+        nb = r.n_base
+        Ju, Ja = J[:, :nb], J[:, nb:]
+        g = r.g
+        w2 = r.tau_max ** -2.0
+        H = (Ja * w2) @ Ja.T
+        reg = []
+        for c in contacts:
+            e = np.full(c.dim, 1e-7 + 1e-3 * (1.0 - min(max(c.ramp, 0.0), 1.0)))
+            if c.kind == "line":  # a rung: roll moment (CoP along the rung) and yaw moment are scarce
+                e[3:] += 1e-3
+            elif c.kind == "plane" and not c.bilateral:  # a sole: keep the CoP off the edges
+                e[3:] += 3e-4
+            reg.append(e)
+        H[np.diag_indices_from(H)] += np.concatenate(reg)
+        m = J.shape[0]
+        K = np.zeros((m + nb, m + nb))
+        K[:m, :m] = H
+        K[:m, m:] = Ju
+        K[m:, :m] = Ju.T
+        sol = np.linalg.solve(K, np.concatenate([Ja @ (w2 * g[nb:]), g[:nb]]))
+        o = 0
+        for c in contacts:
+            self.force_tasks[id(c)].set_reference(sol[o : o + c.dim])
+            o += c.dim
+
+    def on_step(self, t: float, sim) -> None:
+        if not hasattr(self, "_grasped"):
+            self._grasped = {}
+            self._rec_t, self._rec = [], {s: [] for s in _SIDES}
+            self._rec_other = []
+            sc = sim.scene
+            self._rung_ids = {name: i for i, name in enumerate(self.ladder.rung_names)}
+            self._sole_body = {s: sc.body_name(sc.frame_body[self.robot.foot(s)]) for s in _SIDES}
+            self._grasp_log = []
+            self._missed = []  # grasps that failed: (t, side, rung, reason)
+            allowed = {sc.body_name(sc.frame_body[f]) for f in self.contact_frames()}
+            self._allowed = allowed
+            self._other_contacts = []  # (t, robot body, environment geom) of unplanned touches
+        for s in _SIDES:
+            hand = self.robot.hand(s)
+            h = self._holding(self.hand_holds[s], t)
+            want = None if h is None else self.ladder.rung_name(h.index)
+            if self._grasped.get(s) != want:
+                if self._grasped.get(s) is not None:
+                    sim.release(hand)
+                if want is not None:
+                    try:
+                        sim.grasp(hand, want, kind="weld", max_distance=self.grasp_distance)
+                    except SimulationError as exc:  # the hand is not at the rung: record, do not grasp
+                        self._missed.append((round(t, 3), s, want, str(exc)))
+                self._grasped[s] = want
+                self._grasp_log.append((t, s, want))
+        # measurements (MuJoCo): which rungs each sole touches; other robot-ladder contacts
+        if int(round(t * 1000)) % 10 == 0:
+            pairs = sim.contact_pairs()
+            self._rec_t.append(t)
+            for s in _SIDES:
+                idx = [self._rung_ids[g] for b, g in pairs if b == self._sole_body[s] and g in self._rung_ids]
+                on_ground = any(b == self._sole_body[s] and g == "ground" for b, g in pairs)
+                self._rec[s].append(max(idx) if idx else (-1 if on_ground else -2))
+            for b, g in pairs:
+                if b not in self._allowed and len(self._other_contacts) < 50:
+                    self._other_contacts.append((round(t, 3), b, g))
+
+    # ------------------------------------------------------------------ verdict
+    def evaluate(self, log) -> Outcome:
+        out = super().evaluate(log)
+        m = out.metrics
+        t_end = float(log.t[-1]) if log.n else 0.0
+        m["t_end_s"] = t_end
+        rec_t = np.array(getattr(self, "_rec_t", []))
+        reached = {}
+        final = {}
+        for s in _SIDES:
+            rr = np.array(self._rec[s]) if rec_t.size else np.zeros(0, int)
+            # highest rung touched continuously for >= 0.3 s
+            best = -1
+            for i in range(self.n_rungs):
+                on = rr >= i
+                if _longest_run(on) * 0.01 >= 0.3:
+                    best = i
+            reached[s] = best
+            tail = rr[rec_t >= t_end - 0.5] if rr.size else rr
+            final[s] = int(tail.min()) if tail.size else -2
+            m[f"{s}_foot_highest_rung_held"] = best
+            m[f"{s}_foot_final_rung"] = final[s]
+        m["grasps"] = len([g for g in getattr(self, "_grasp_log", []) if g[2] is not None])
+        # rest on the rung: sole height at the rung top at the end
+        z_ok = True
+        for s in _SIDES:
+            if final[s] >= 0:
+                z = float(log.pos[f"foot_{s}"][-1, 2])
+                dz = z - float(self.rung_top(final[s])[2])
+                m[f"{s}_sole_height_error_m"] = dz
+                z_ok &= abs(dz) < 0.03
+        # the hands' largest force (MuJoCo: the weld's), the feet's slip on their rungs
+        for s in _SIDES:
+            key = f"hand_{s}"
+            if key in log.wrench and log.n:
+                m[f"{s}_hand_force_max_N"] = float(np.max(np.linalg.norm(log.wrench[key][:, :3], axis=1)))
+        slip = 0.0
+        T = self.transition
+        for s in _SIDES:
+            for h in self.foot_holds[s]:
+                if h.index < 0:
+                    continue
+                sel = (log.t >= h.make + T) & (log.t < min(h.brk - T, t_end))
+                if sel.any():
+                    p = log.pos[f"foot_{s}"][sel]
+                    slip = max(slip, float(np.max(np.linalg.norm(p - p[0], axis=1))))
+        m["rung_slip_max_mm"] = 1e3 * slip
+        arms = [j for j, n in enumerate(self.robot.joint_names) if n.startswith("arm_")]
+        if log.n:
+            sat = np.abs(log.tau[:, arms]) >= self.robot.tau_max[arms] - 1e-6
+            m["arm_saturated_fraction"] = float(np.mean(sat.any(axis=1)))
+        grasped = getattr(self, "_grasped", {})
+        m["final_grasps"] = {s: grasped.get(s) for s in _SIDES}
+        missed = getattr(self, "_missed", [])
+        if missed:
+            m["missed_grasps"] = [list(x[:3]) for x in missed]
+        others = getattr(self, "_other_contacts", [])
+        if others:
+            m["unplanned_contacts"] = sorted({f"{b}-{g}" for _, b, g in others})
+            m["first_unplanned_contact"] = list(others[0])
+        if not out.success:
+            if others and out.failure.startswith("a body other"):
+                out.failure = f"{others[0][1]} touched {others[0][2]} at t = {others[0][0]:.2f} s"
+            out.failure = f"{out.failure}; feet reached rungs L{reached['left']} / R{reached['right']}"
+            return out
+        if missed:
+            t_m, side, rung = missed[0][:3]
+            out.success, out.failure = False, f"the {side} hand missed {rung} at t = {t_m:.2f} s"
+            return out
+        if t_end < self.t_check - 0.01:
+            out.success, out.failure = False, f"run ended at {t_end:.2f} s, before the climb's end {self.t_check:.2f} s"
+            return out
+        if min(final.values()) < self.target_rung:
+            out.success = False
+            out.failure = (f"feet end on rungs L{final['left']} / R{final['right']} (< {self.target_rung}); "
+                           f"highest held L{reached['left']} / R{reached['right']}")
+        elif not z_ok:
+            out.success, out.failure = False, "a foot does not rest on its rung (sole height off by > 3 cm)"
+        elif any(grasped.get(s) is None for s in _SIDES):
+            out.success, out.failure = False, f"the hands do not both grasp a rung at the end: {m['final_grasps']}"
+        return out
+
+
+def _longest_run(mask: np.ndarray) -> int:
+    best = cur = 0
+    for v in mask:
+        cur = cur + 1 if v else 0
+        best = max(best, cur)
+    return best
