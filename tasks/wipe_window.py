@@ -1,0 +1,581 @@
+"""wipe_window: walking with manipulation (the paper, V.E): hybrid motion/force control of a
+hand on a window while walking.
+
+The robot walks two steps (plus the closing step) to a wall, raises its right hand in front
+of the window pane, brings the fingertips to the pane with low gains (section IV), makes the
+contact, ramps the normal force to 20 N and wipes: the fingertips trace horizontal strokes on
+the pane (0 -> +0.1 -> -0.1 -> 0 m: 0.4 m of path in 5 s) pressing 20 N. Then it side-steps
+along the wall (two side steps of 0.1 m, four footsteps, the left foot leading) with the
+hand pressing and sliding along with it, 0.2 m.
+
+Design
+------
+* Hand contact: a :class:`~wbc.contacts.PlaneContact` (``hand_contact = "point"``: a
+  :class:`~wbc.contacts.PointContact` plus an orientation task) on
+  ``gripper_right_fingertips``, a Talos profile frame on the plane of the three fingertip
+  pads, centred between them, z axis from the tips back into the hand: with the fingers
+  pointing at the wall (+x) its z is the pane's normal into the robot (−x). The patch
+  (``hand_patch``, 3 × 6 cm) lies inside the pads' support. The runner logs the hand at
+  that frame (``log_hand_frames``): ``log.wrench['hand_right']`` is the true MuJoCo wrench of
+  the pane on the hand, at the fingertips, in the contact frame, and
+  ``log.planned['hand_right']`` the controller's contact set.
+* Sliding: option (a) of the issue, a moving contact reference
+  (:meth:`Contact.set_reference`): every step the contact's reference is the wiping path
+  on the pane (tangential position, velocity, feed-forward acceleration), so the constraint
+  is Jc q̈ + J̇c v = a_ref − kp e − kd (ė − v_ref) instead of a fixed placement. Along the
+  normal the reference is the hand's own position (no position servo): the normal is force
+  controlled, the plane motion controlled, the hybrid split. Chosen over a normal-only
+  contact because it needs no new contact kind: both controllers, the internal-force code
+  and the metrics work unchanged, and the model stays consistent (the contact moves where
+  its reference says).
+* Forces: a :class:`~wbc.tasks.ContactForceTask` sets the hand's whole wrench: the normal
+  force (ramped to 20 N after the contact is made), the kinetic friction the sliding
+  fingertips drag along, −μ_w f_n v̂ (μ_w the pane's friction, v̂ the reference sliding
+  direction, smoothed near rest), and zero moments (the CoP at the fingertips' centre).
+  Feet + hand are a redundant contact set: the analytic controller meets the targets with
+  internal forces (null space of W), the QP adds them to its cost. The hand takes no part
+  in the section V.A choice (``internal_force_choice = False``): with it, the feet's V.A
+  axis pointed at the centroid of the other foot AND the hand, which freed the feet's yaw
+  moments (measured ±100 N·m in the unclamped solution). The contact's model μ
+  (``hand_mu``) is above the pane's: a sliding contact's tangential force is the friction
+  it drags, not a stiction condition, and its cone must contain that target.
+* Double support: the lighter foot's whole wrench is set too (its share of the feet's total
+  force, no moment; ``_split``): left to the least-norm torque, the squeeze and the twist
+  between the feet grew to tens of N and N·m on the foot about to lift off, the
+  reaction-force control clamped them, and its correction (which does not keep force tasks)
+  dropped the hand's force to 0 for up to 0.16 s at each foot transition.
+* Balance: the CoM follows ZMP preview control of each walking plan (forward, then
+  sideways), shifted forward by f_n z_hand / (m g) while pressing, so that the feet's centre
+  of pressure stays where the plan puts it despite the push of the wall.
+* Approach (section IV): the hand pose task brings the fingertips 4 cm in front of the pane
+  at normal gains, then moves its target 5 mm past the surface with low position gains; the
+  contact is made when the model's fingertips reach the pane (the wall's position is part
+  of the scene, as the ground's is), with a ramp-up of its normal-force bound, then the
+  force target ramps to 20 N. The arm's posture reference moves to an inverse-kinematics
+  posture of the wiping pose.
+* QP weights (the analytic controller meets force tasks exactly and keeps the posture in
+  the null space, so none of them matters to it): hand wrench 0.1 /N², feet split 1e-4 /N²
+  (a tie-break), posture 1e-2 (with the default 1e-3 the QP swung the free left arm by up to
+  1.6 rad to fine-tune the contact wrenches, and it hit the wall).
+
+Measuring the force: MuJoCo's soft contact model makes a SLIDING contact chatter. Its convex
+relaxation of friction lifts the surfaces micrometres apart, so the per-step normal force
+alternates between 0 and about twice its mean (a bare box pressed on a wall with a constant
+20 N and dragged at 0.1 m/s, μ = 0.25: per-step RMS error 22 N around a mean of 20.00 N;
+frictionless: 0). The force is therefore judged as a force sensor of 50 Hz bandwidth would
+see it: its mean over the last ``force_window`` = 20 ms (the impulse over 20 steps). The
+raw per-step figures are reported beside (``normal_force_rms_error_raw_n``,
+``raw_zero_force_fraction``, ``raw_zero_force_longest_s``).
+
+Success (MuJoCo): no fall and no body but the feet and the right hand touching anything;
+normal-force RMS error ≤ 5 N while wiping (``normal_force_rms_error_n``); the normal force >
+0 at every step of the wiping and side-stepping phases (the contact kept); ≥ 0.3 m traced by
+the fingertips on the pane while wiping (``traced_distance_m``); both feet ≥ 80 % of the
+planned 0.2 m along the wall.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from wbc.behaviour import Outcome
+from wbc.contacts import PlaneContact, PointContact
+from wbc.humanoid import HumanoidBehaviour
+from wbc.sim.props import Wall
+from wbc.tasks import ContactForceTask, FrameTask
+from wbc.trajectories import Footstep, FootstepPlan, MinJerk, PiecewiseMinJerk, ZmpPreviewCoM, swing_trajectory
+
+GRAVITY = 9.81
+
+
+def _arm_ik(robot, q0: np.ndarray, frame: str, p: np.ndarray, normal: np.ndarray, joints: list[str],
+            iterations: int = 300) -> tuple[np.ndarray, np.ndarray]:
+    """Arm joint angles putting ``frame`` at ``p`` with its z axis along ``normal`` (base fixed).
+
+    Damped least squares on the named joints, within their limits; returns (q, rotation of
+    the frame). Deterministic; used once, to pick the posture reference of the wiping pose.
+    """
+    m = robot.model
+    d = m.createData()
+    fid = m.getFrameId(frame)
+    iq = np.array([m.joints[m.getJointId(j)].idx_q for j in joints])
+    iv = np.array([m.joints[m.getJointId(j)].idx_v for j in joints])
+    lo, hi = m.lowerPositionLimit[iq], m.upperPositionLimit[iq]
+    q = q0.copy()
+    for _ in range(iterations):
+        pin.forwardKinematics(m, d, q)
+        pin.updateFramePlacements(m, d)
+        M = d.oMf[fid]
+        e = np.r_[p - M.translation, np.cross(M.rotation[:, 2], normal)]
+        if np.linalg.norm(e) < 1e-9:
+            break
+        J = pin.computeFrameJacobian(m, d, q, fid, pin.LOCAL_WORLD_ALIGNED)[:, iv]
+        dq = np.linalg.solve(J.T @ J + 1e-4 * np.eye(len(iv)), J.T @ e)
+        q[iq] = np.clip(q[iq] + 0.5 * dq, lo, hi)
+    pin.forwardKinematics(m, d, q)
+    pin.updateFramePlacements(m, d)
+    return q, d.oMf[fid].rotation.copy()
+
+
+class _PoseMinJerk:
+    """Min-jerk position and min-jerk slerp of the rotation, R0 -> R1 about a fixed axis.
+
+    ``traj(t)`` returns (p, R, twist (6,), acceleration (6,)), [linear; angular] in the world.
+    """
+
+    def __init__(self, p0, R0, p1, R1, t0: float, T: float) -> None:
+        self.pos = MinJerk(p0, p1, t0, T)
+        self.s = MinJerk(0.0, 1.0, t0, T)
+        self.R0 = np.array(R0)
+        self.w = pin.log3(self.R0.T @ np.asarray(R1))  # body axis × angle
+        self.axis = self.R0 @ self.w  # the same axis in the world
+
+    def __call__(self, t: float):
+        p, v, a = self.pos(t)
+        s, ds, dds = self.s(t)
+        R = self.R0 @ pin.exp3(self.w * float(s))
+        return p, R, np.r_[v, self.axis * float(ds)], np.r_[a, self.axis * float(dds)]
+
+
+class WipeWindow(HumanoidBehaviour):
+    name = "wipe_window"
+    description = ("walk 2 steps to a wall, press the right fingertips on the window with 20 N while tracing 0.4 m "
+                   "of strokes, then side-step 2 steps along the wall keeping the sliding contact")
+    tags = ("manipulation", "locomotion", "force")
+
+    # scene
+    wall_x = 0.78  # front face of the wall [m]
+    window_center = (-0.15, 1.05)  # (y, z) [m]
+    window_size = (1.1, 0.5)
+    window_friction = 0.2
+    # forward walk
+    n_steps = 2
+    step_length = 0.15
+    t_ss = 0.6
+    t_ds = 0.25
+    t_ds_initial = 0.7
+    t_ds_final = 0.6
+    swing_height = 0.05
+    transition = 0.1
+    ramp_force = 1000.0
+    foot_kp = 400.0
+    approach_fraction = 0.3
+    approach_kp = 40.0
+    # hand
+    hand_side = "right"  # the frame names below and ``log_hand_frames`` are the right hand's
+    hand_frame = "gripper_right_fingertips"
+    hand_y = -0.25  # wiping centre on the pane [m]
+    hand_z = 1.05
+    t_raise, raise_time = 3.0, 1.5  # to the pre-contact pose
+    pre_gap = 0.04  # [m] in front of the pane at the end of the raise
+    approach_time = 1.2
+    approach_depth = 0.005  # the low-gain target this far past the surface [m]
+    approach_kp_hand = 25.0
+    hand_kp = 100.0
+    hand_rot_kp = 100.0
+    contact_tol = 0.002  # fingertips within this of the pane: the contact is made [m]
+    t_make_latest = 5.6  # the contact is made by then at the latest [s]
+    hand_contact_kp = 100.0
+    hand_contact_kd = 20.0
+    hand_mu = 0.6  # model μ of the sliding contact (> the pane's; see the docstring)
+    hand_contact = "plane"  # "plane" (the three fingertips flat on the pane) or "point"
+    hand_patch = (0.03, 0.06)  # plane contact l_x × l_y [m], inside the fingertips' support
+    hand_mu_torsion = 0.02  # [m]
+    hand_ramp_force = 60.0  # the normal-force bound ramps 0 -> this over ``transition``, then off [N]
+    force_delay, force_ramp = 0.1, 0.5
+    normal_force = 20.0
+    hand_force_weight = 0.1  # [1/N²] QP cost weight of the hand wrench task (analytic: exact)
+    posture_weight = 1e-2  # QP cost weight of the posture (default 1e-3)
+    split_weight = 1e-4  # [1/N²] QP cost weight of the feet's split (a tie-break; analytic: exact)
+    friction_v0 = 0.02  # [m/s] smoothing of the friction direction near zero speed
+    friction_feedforward = True
+    # wiping: horizontal strokes (offsets along y [m]) at these times after t_wipe
+    t_wipe = 6.3
+    wipe_offsets = (0.0, 0.1, -0.1, 0.0)
+    wipe_times = (0.0, 1.25, 3.75, 5.0)
+    # side steps (along +y, the left foot leading)
+    side_pause = 0.3
+    n_side = 2
+    side_step = 0.1
+    side_t_ss = 0.7
+    side_t_ds = 0.3
+    side_t_ds_initial = 0.8
+    side_t_ds_final = 0.7
+    t_hold = 0.5
+    # success thresholds
+    force_rms_limit = 5.0
+    force_window = 0.02  # [s] averaging window of the measured normal force (see evaluate)
+    min_trace = 0.3
+    side_fraction = 0.8
+
+    log_hand_frames = {"right": "gripper_right_fingertips"}
+
+    def __init_subclass__(cls, **kw) -> None:
+        super().__init_subclass__(**kw)
+        if "duration" not in cls.__dict__:  # a variant's timeline sets its duration
+            cls.duration = cls.timeline()["end"]
+
+    # ------------------------------------------------------------------ timeline
+    @classmethod
+    def timeline(cls) -> dict[str, float]:
+        t_wipe_end = cls.t_wipe + cls.wipe_times[-1]
+        t_side = t_wipe_end + cls.side_pause
+        n = 2 * cls.n_side
+        t_side_end = t_side + cls.side_t_ds_initial + n * cls.side_t_ss + (n - 1) * cls.side_t_ds + cls.side_t_ds_final
+        return {"wipe": cls.t_wipe, "wipe_end": t_wipe_end, "side": t_side, "side_end": t_side_end,
+                "end": t_side_end + cls.t_hold}
+
+    # ------------------------------------------------------------------ scene
+    def props(self) -> list:
+        return [Wall(x=self.wall_x, window_center=self.window_center, window_size=self.window_size,
+                     friction=self.window_friction, window_friction=self.window_friction)]
+
+    def contact_frames(self) -> list[str]:
+        return [*super().contact_frames(), self.hand_frame]
+
+    # ------------------------------------------------------------------ build
+    def build(self) -> None:
+        r = self.robot
+        tl = self.timeline()
+        self.tl = tl
+        self.schedule.transition = self.transition
+        for c in self.feet.values():
+            c.ramp_force = self.ramp_force
+        self.mass = float(sum(I.mass for I in r.model.inertias))
+        sl, sr = self.sole0["left"].translation.copy(), self.sole0["right"].translation.copy()
+        width = float(sl[1] - sr[1])
+        ground = 0.5 * (sl[2] + sr[2])
+        self.com_height = float(self.com0[2] - ground)
+        # forward walk
+        self.plan_a = FootstepPlan.straight(
+            self.n_steps, self.step_length, width, self.t_ss, self.t_ds, first_side="right", start_left=sl,
+            start_right=sr, t0=0.0, t_ds_initial=self.t_ds_initial, t_ds_final=self.t_ds_final)
+        self.com_a = ZmpPreviewCoM(self.plan_a, self.com_height, 1e-3, com0=self.com0[:2])
+        # side steps along +y: left leads, right follows, n_side times
+        fl, fr = self.plan_a.final_left.copy(), self.plan_a.final_right.copy()
+        steps, t = [], tl["side"] + self.side_t_ds_initial
+        pos = {"left": fl.copy(), "right": fr.copy()}
+        for _ in range(self.n_side):
+            for side in ("left", "right"):
+                pos[side] = pos[side] + np.array([0.0, self.side_step, 0.0])
+                steps.append(Footstep(side, pos[side].copy(), 0.0, t, t + self.side_t_ss))
+                t += self.side_t_ss + self.side_t_ds
+        self.plan_b = FootstepPlan(steps, fl, fr, t_begin=tl["side"], t_final=steps[-1].t_end + self.side_t_ds_final)
+        com_a_end = np.asarray(self.com_a(tl["side"])[0]).copy()
+        self.com_b = ZmpPreviewCoM(self.plan_b, self.com_height, 1e-3, com0=com_a_end)
+        self.plans = (self.plan_a, self.plan_b)
+        # foot contact windows over both plans
+        self.windows: dict[str, list[tuple[float, float]]] = {"left": [], "right": []}
+        make = {"left": 0.0, "right": 0.0}
+        for plan in self.plans:
+            for st in plan.steps:
+                self.windows[st.side].append((make[st.side], st.t_start))
+                make[st.side] = st.t_end
+        for side in ("left", "right"):
+            self.windows[side].append((make[side], math.inf))
+            for k, (t0, t1) in enumerate(self.windows[side]):
+                self.schedule.add(self.feet[side], t0, t1, ramp_in=k > 0)
+        self.flat = pin.rpy.rpyToMatrix(0.0, 0.0, 0.0)
+        # QP only (the analytic controller puts the posture in the null space, where its weight
+        # plays no part): a posture weight above the default keeps the free arm from being
+        # swung to fine-tune the contact wrenches
+        self.posture_task.weight = np.full(self.posture_task.dim, self.posture_weight)
+        # double support: the lighter foot's whole wrench is set (see _split)
+        self.split_tasks = {
+            side: ContactForceTask(self.feet[side], np.zeros(6), weight=self.split_weight, name=f"{side}_foot_split")
+            for side in ("left", "right")
+        }
+        for ft in self.split_tasks.values():
+            ft.active = False
+            self.tasks.append(ft)
+        self._swing_key = None
+        self._swing = None
+        # hand: contact, tasks, force task
+        gains = dict(kp=self.hand_contact_kp, kd=self.hand_contact_kd, name="right_hand")
+        if self.hand_contact == "plane":
+            self.hand = PlaneContact(self.hand_frame, *self.hand_patch, mu=self.hand_mu,
+                                     mu_torsion=self.hand_mu_torsion, **gains)
+        else:
+            self.hand = PointContact(self.hand_frame, mu=self.hand_mu, **gains)
+        self.hand.ramp_force = self.hand_ramp_force
+        # the force task sets the hand's whole wrench (forces; zero moments: the CoP at the
+        # fingertips' centre); the section V.A choice stays between the feet
+        self.hand.internal_force_choice = False
+        self.hand_pose = FrameTask(self.hand_frame, "pose", kp=self.hand_kp, weight=1.0, name="hand_pose")
+        self.hand_rot = FrameTask(self.hand_frame, "orientation", kp=self.hand_rot_kp, weight=0.1, name="hand_rot")
+        self.hand_pose.active = self.hand_rot.active = False
+        self.hand_force = ContactForceTask(self.hand, np.zeros(self.hand.dim), weight=self.hand_force_weight,
+                                           name="hand_force")
+        self.hand_force.active = False
+        self.tasks.extend([self.hand_pose, self.hand_rot, self.hand_force])
+        self.frame_refs[f"hand_{self.hand_side}"] = self.hand_pose
+        self.normal = np.array([-1.0, 0.0, 0.0])  # the pane's normal into the robot
+        # the wiping pose: arm posture reference by IK at the planned standing place
+        q_stand = r.q_nominal.copy()
+        q_stand[:2] += 0.5 * (fl[:2] + fr[:2]) - 0.5 * (sl[:2] + sr[:2])
+        self.p_center = np.array([self.wall_x, self.hand_y, self.hand_z])
+        arm = [f"arm_{self.hand_side}_{i}_joint" for i in range(1, 8)]
+        q_ik, self.R_hand = _arm_ik(r, q_stand, self.hand_frame, self.p_center, self.normal, arm)
+        names = r.joint_names
+        self.arm_idx = np.array([names.index(j) for j in arm])
+        self.arm_nominal = self.posture_task.ref_pos[self.arm_idx].copy()
+        iq = np.array([r.model.joints[r.model.getJointId(j)].idx_q for j in arm])
+        self.arm_wipe = q_ik[iq].copy()
+        self.arm_traj = MinJerk(self.arm_nominal, self.arm_wipe, self.t_raise, self.raise_time)
+        # wiping path on the pane (y offsets), and the side-step slide
+        self.wipe = PiecewiseMinJerk(np.array(self.wipe_times) + tl["wipe"], np.array(self.wipe_offsets)[:, None])
+        t_first = self.plan_b.steps[0].t_start
+        self.slide = MinJerk(0.0, self.n_side * self.side_step, t_first, self.plan_b.steps[-1].t_end - t_first)
+        self.p_pre = self.p_center + self.pre_gap * self.normal
+        self.p_in = self.p_center - self.approach_depth * self.normal
+        self.t_approach = self.t_raise + self.raise_time
+        self._approach = _PoseMinJerk(self.p_pre, self.R_hand, self.p_in, self.R_hand, self.t_approach,
+                                      self.approach_time)
+        self._raise = None  # built at t_raise from where the hand is
+        self.t_contact: float | None = None
+        self._force_traj = None
+
+    # ------------------------------------------------------------------ references
+    def _com(self, t: float):
+        plan = self.com_a if t < self.tl["side"] else self.com_b
+        p2, v2, a2 = plan(t)
+        p = np.array([p2[0], p2[1], self.com0[2]])
+        v = np.array([v2[0], v2[1], 0.0])
+        a = np.array([a2[0], a2[1], 0.0])
+        # lean into the wall: the push f_n at height z_hand moves the CoP back by f_n z / (m g)
+        fn, dfn, ddfn = self._fn(t)
+        k = self.hand_z / (self.mass * GRAVITY)
+        p[0] += k * fn
+        v[0] += k * dfn
+        a[0] += k * ddfn
+        return p, v, a
+
+    def _fn(self, t: float):
+        if self._force_traj is None:
+            return 0.0, 0.0, 0.0
+        f, df, ddf = self._force_traj(t)
+        return float(f), float(df), float(ddf)
+
+    def references(self, t: float) -> None:
+        p, v, a = self._com(t)
+        self.com_task.set_reference(p, v, a)
+        self._feet(t)
+        self._hand(t)
+        self._split(t, a)
+
+    def _split(self, t: float, com_acc: np.ndarray) -> None:
+        """Double support: the internal forces between the feet, set explicitly.
+
+        The lighter foot (by the planned ZMP between the soles, as in the walk behaviour)
+        carries its share of the feet's total force, m (c̈ + g) minus the hand's target
+        force, with no moment about its centre; the other foot takes the rest. Without it
+        the squeeze along and the twist about the axis joining the feet are left to the
+        least-norm torque, and with the hand pushing they grow to tens of N and N·m on the
+        foot about to lift off: the reaction-force control then clamps them, and its
+        correction (which does not keep the force tasks) drops the hand's force to 0.
+        """
+        for ft in self.split_tasks.values():
+            ft.active = False
+        k = 0 if t < self.tl["side"] else 1
+        if self.plans[k].phase(t).swing is not None:
+            return
+        r = self.robot
+        zmp = (self.com_a if k == 0 else self.com_b).zmp_at(t)
+        cl = r.placement(r.foot("left")).translation[:2]
+        cr = r.placement(r.foot("right")).translation[:2]
+        d = cr - cl
+        share_r = float(np.clip(np.dot(zmp - cl, d) / max(float(d @ d), 1e-9), 0.0, 1.0))
+        side, share = ("right", share_r) if share_r <= 0.5 else ("left", 1.0 - share_r)
+        f = self.mass * (np.asarray(com_acc, float) + np.array([0.0, 0.0, GRAVITY]))
+        if self.hand_force.active:
+            f = f - r.placement(self.hand_frame).rotation @ self.hand_force.wrench[:3]
+        w = np.zeros(6)
+        w[:3] = r.placement(r.foot(side)).rotation.T @ (share * f)
+        ft = self.split_tasks[side]
+        ft.set_reference(w)
+        ft.active = True
+
+    def _feet(self, t: float) -> None:
+        k = 0 if t < self.tl["side"] else 1
+        plan = self.plans[k]
+        ph = plan.phase(t)
+        for side in ("left", "right"):
+            if side != ph.swing:
+                self.set_swing(side, False)
+        if ph.swing is None:
+            self._swing_key = None
+            return
+        side, i = ph.swing, ph.step_index
+        task = self.foot_tasks[side]
+        if (k, i) != self._swing_key:
+            st = plan.steps[i]
+            p0 = self.robot.placement(self.robot.foot(side)).translation.copy()
+            self._swing = swing_trajectory(p0, np.array(st.position, dtype=float), st.t_start, st.duration,
+                                           self.swing_height)
+            self._swing_key = (k, i)
+            self.set_swing(side, True)
+        p, v, a = self._swing(t)
+        s = (t - ph.t_start) / (ph.t_end - ph.t_start)
+        s0 = 1.0 - self.approach_fraction
+        if s <= s0:
+            kp = self.foot_kp
+        else:
+            w = min(1.0, (s - s0) / max(self.approach_fraction, 1e-9))
+            w = w * w * (3.0 - 2.0 * w)
+            kp = (1.0 - w) * self.foot_kp + w * self.approach_kp
+        task.set_gains(np.array([kp, kp, kp, self.foot_kp, self.foot_kp, self.foot_kp]))
+        task.set_reference(position=p, rotation=self.flat, velocity=np.r_[v, 0.0, 0.0, 0.0],
+                           acceleration=np.r_[a, 0.0, 0.0, 0.0])
+
+    def _hand(self, t: float) -> None:
+        r = self.robot
+        if t < self.t_raise:
+            return
+        # posture reference of the arm toward the wiping posture
+        qa, dqa, ddqa = self.arm_traj(t)
+        self.posture_task.ref_pos[self.arm_idx] = qa
+        self.posture_task.ref_vel[self.arm_idx] = dqa
+        self.posture_task.ref_acc[self.arm_idx] = ddqa
+        M = r.placement(self.hand_frame)
+        if self.t_contact is None:
+            if self._raise is None:
+                self._raise = _PoseMinJerk(M.translation, M.rotation, self.p_pre, self.R_hand, self.t_raise,
+                                           self.raise_time)
+            reached = M.translation @ -self.normal >= self.wall_x - self.contact_tol
+            if t >= self.t_approach and (reached or t >= self.t_make_latest):
+                self._make_contact(t)
+            else:
+                task = self.hand_pose
+                task.active = True
+                if t < self.t_approach:
+                    p, R, v, a = self._raise(t)
+                    kp = self.hand_kp
+                else:  # section IV: low gains on approach
+                    p, R, v, a = self._approach(t)
+                    kp = self.approach_kp_hand
+                task.set_gains(np.array([kp, kp, kp, self.hand_rot_kp, self.hand_rot_kp, self.hand_rot_kp]))
+                task.set_reference(position=p, rotation=R, velocity=v, acceleration=a)
+                return
+        # in contact: moving contact reference, force targets (a point contact leaves the
+        # rotations free: an orientation task holds them)
+        self.hand_pose.active = False
+        point = self.hand.kind == "point"
+        self.hand_rot.active = point
+        self.hand_rot.set_reference(rotation=self.R_hand)
+        p0 = self.p_touch
+        dy_w, vy_w, ay_w = self.wipe(t)
+        dy_s, vy_s, ay_s = self.slide(t)
+        p_ref = p0 + np.array([0.0, float(dy_w[0]) + float(dy_s), 0.0])
+        v_ref = np.array([0.0, float(vy_w[0]) + float(vy_s), 0.0])
+        a_ref = np.array([0.0, float(ay_w[0]) + float(ay_s), 0.0])
+        p_ref[0] = M.translation[0]  # along the normal: force control, no position servo
+        R_ref = M.rotation if point else self.R_hand
+        self.hand.set_reference(pin.SE3(R_ref, p_ref), np.r_[v_ref, 0.0, 0.0, 0.0], np.r_[a_ref, 0.0, 0.0, 0.0])
+        fn = self._fn(t)[0]
+        f = np.zeros(self.hand.dim)
+        f[2] = fn
+        if self.friction_feedforward:
+            vt = v_ref - self.normal * float(v_ref @ self.normal)
+            ft_world = -self.window_friction * fn * vt / math.sqrt(float(vt @ vt) + self.friction_v0 ** 2)
+            f[:2] = (M.rotation.T @ ft_world)[:2]
+        self.hand_force.set_reference(f)
+        self.hand_force.active = True
+
+    def _make_contact(self, t: float) -> None:
+        self.t_contact = t
+        self.schedule.add(self.hand, t)
+        M = self.robot.placement(self.hand_frame)
+        self.p_touch = np.array([self.wall_x, M.translation[1], M.translation[2]])
+        self._force_traj = MinJerk(0.0, self.normal_force, t + self.force_delay, self.force_ramp)
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, log) -> Outcome:
+        out = super().evaluate(log)
+        m = out.metrics
+        key = f"hand_{self.hand_side}"
+        tl = self.tl
+        if log.n == 0:
+            return Outcome(False, out.failure or "no step recorded", m)
+        # true normal force of the pane on the hand: world force along the pane's normal
+        f_world = np.einsum("nij,nj->ni", log.rot[key], log.wrench[key][:, :3])
+        fn_raw = f_world @ self.normal
+        # MuJoCo's soft contact model makes a SLIDING contact chatter: its convex relaxation
+        # of friction lifts the surfaces apart by micrometres, so the per-step force
+        # alternates between 0 and about twice its mean (measured on a bare box pressed with
+        # a constant 20 N and dragged at 0.1 m/s: per-step RMS error 22 N, mean 20.00 N). The
+        # force is judged at a sensor's bandwidth: its mean over the last ``force_window``
+        # (the impulse over 20 steps / 20 ms); the raw per-step figures are reported too.
+        n_win = max(1, int(round(self.force_window / log.dt)))
+        fn = np.convolve(fn_raw, np.ones(n_win) / n_win)[: len(fn_raw)]
+        t = log.t
+        wiping = (t >= tl["wipe"]) & (t < tl["wipe_end"])
+        side = (t >= tl["side"]) & (t < tl["side_end"])
+        kept = (t >= tl["wipe"]) & (t < tl["side_end"])
+        m["t_contact_s"] = self.t_contact
+        if wiping.any():
+            err = fn[wiping] - self.normal_force
+            m["normal_force_rms_error_n"] = float(np.sqrt(np.mean(err**2)))
+            m["normal_force_max_error_n"] = float(np.max(np.abs(err)))
+            m["normal_force_rms_error_raw_n"] = float(np.sqrt(np.mean((fn_raw[wiping] - self.normal_force) ** 2)))
+            m["normal_force_mean_n"] = float(np.mean(fn_raw[wiping]))
+            m["traced_distance_m"] = _path_length(log.pos[key][wiping][:, 1:], 10)
+        else:
+            m["normal_force_rms_error_n"] = math.nan
+            m["traced_distance_m"] = 0.0
+        if side.any():
+            m["normal_force_rms_error_side_n"] = float(np.sqrt(np.mean((fn[side] - self.normal_force) ** 2)))
+            m["slide_distance_m"] = _path_length(log.pos[key][side][:, 1:], 10)
+        if kept.any():
+            m["normal_force_min_n"] = float(fn[kept].min())
+            m["contact_lost_steps"] = int(np.count_nonzero(~(fn[kept] > 0)))
+            m["raw_zero_force_fraction"] = float(np.mean(~(fn_raw[kept] > 0)))
+            m["raw_zero_force_longest_s"] = _longest_run(~(fn_raw[kept] > 0)) * log.dt
+            expected_steps = int(round((tl["side_end"] - tl["wipe"]) / log.dt))
+            m["contact_phase_complete"] = bool(np.count_nonzero(kept) >= expected_steps - 1)
+        lateral = {s: float(log.pos[f"foot_{s}"][-1, 1] - log.pos[f"foot_{s}"][0, 1]) for s in ("left", "right")}
+        m["side_step_min_m"] = min(lateral.values())
+        m["side_step_planned_m"] = self.n_side * self.side_step
+        m["walk_forward_m"] = float(min(log.pos[f"foot_{s}"][-1, 0] - log.pos[f"foot_{s}"][0, 0]
+                                        for s in ("left", "right")))
+        if not out.success:
+            return out
+        fails = []
+        if self.t_contact is None or not m.get("contact_phase_complete", False):
+            fails.append("the hand contact phase was not completed")
+        else:
+            if not m["normal_force_rms_error_n"] <= self.force_rms_limit:
+                fails.append(f"normal-force RMS error {m['normal_force_rms_error_n']:.2f} N > {self.force_rms_limit} N")
+            if m["contact_lost_steps"]:
+                i = int(np.flatnonzero(kept & ~(fn > 0))[0])
+                fails.append(f"hand contact lost ({m['contact_lost_steps']} steps, first at t = {t[i]:.3f} s)")
+            if m["traced_distance_m"] < self.min_trace:
+                fails.append(f"traced {m['traced_distance_m']:.3f} m < {self.min_trace} m")
+        if m["side_step_min_m"] < self.side_fraction * m["side_step_planned_m"]:
+            fails.append(f"side-stepped only {m['side_step_min_m']:.3f} m of {m['side_step_planned_m']:.2f} m")
+        if fails:
+            out.success, out.failure = False, "; ".join(fails)
+        return out
+
+
+def _longest_run(mask: np.ndarray) -> int:
+    """Length of the longest run of True in a boolean array."""
+    if not mask.any():
+        return 0
+    edges = np.diff(np.r_[0, mask.astype(np.int8), 0])
+    return int(np.max(np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)))
+
+
+def _path_length(p: np.ndarray, every: int) -> float:
+    """Length [m] of a sampled path, subsampled every ``every`` samples (ignores vibration)."""
+    if len(p) < 2:
+        return 0.0
+    q = p[::every]
+    if (len(p) - 1) % every:
+        q = np.vstack([q, p[-1]])
+    return float(np.sum(np.linalg.norm(np.diff(q, axis=0), axis=1)))
+
+
+WipeWindow.duration = WipeWindow.timeline()["end"]
