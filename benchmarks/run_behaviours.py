@@ -12,7 +12,7 @@ import json
 import os
 import platform
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 import wbc
 from wbc.behaviour import discover
@@ -47,7 +47,7 @@ def main() -> None:
                   f"step median {s['step_time_us']['median']:.0f} µs)", flush=True)
     results.sort(key=lambda r: (r["task"], r["controller"]))
     doc = {
-        "generated": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "generated": datetime.now(UTC).isoformat(timespec="seconds"),
         "wbc": wbc.__version__, "python": platform.python_version(), "machine": platform.machine(),
         "runs": results,
     }

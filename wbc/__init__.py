@@ -15,11 +15,11 @@ from threadpoolctl import threadpool_limits as _threadpool_limits
 # two OpenBLAS threads under load, 0.1 ms with one). WBC_BLAS_THREADS overrides.
 _threadpool_limits(int(_os.environ.get("WBC_BLAS_THREADS", "1")), user_api="blas")
 
-from .contacts import Contact, LineContact, PlaneContact, PointContact
-from .dynamics import ContactDynamics, TaskDynamics, constrained_dynamics, contact_dynamics, task_dynamics
-from .errors import ConfigError, ModelError, SolverNotFound, UnknownNameError, WbcError
-from .robot import RobotModel, available_robots, from_urdf, load_robot
-from .tasks import ComTask, ContactForceTask, FrameTask, PostureTask, Task, TaskTerms
+from .contacts import Contact, LineContact, PlaneContact, PointContact  # noqa: E402
+from .dynamics import ContactDynamics, TaskDynamics, constrained_dynamics, contact_dynamics, task_dynamics  # noqa: E402
+from .errors import ConfigError, ModelError, SolverNotFound, UnknownNameError, WbcError  # noqa: E402
+from .robot import RobotModel, available_robots, from_urdf, load_robot  # noqa: E402
+from .tasks import ComTask, ContactForceTask, FrameTask, PostureTask, Task, TaskTerms  # noqa: E402
 
 __version__ = "0.1.0"
 

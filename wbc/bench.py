@@ -375,7 +375,8 @@ def _write_settings(cfg: BenchConfig, cells: Iterable[Cell]) -> None:
     path = os.path.join(cfg.out, "settings.json")
     cells = list(cells)
     info = {
-        "quick": cfg.quick, "duration": cfg.duration, "workers": cfg.workers, "scheduler": cfg.scheduler, "timeout_s": cfg.timeout_s,
+        "quick": cfg.quick, "duration": cfg.duration, "workers": cfg.workers, "scheduler": cfg.scheduler,
+        "timeout_s": cfg.timeout_s,
         "tasks": sorted({c.task for c in cells}), "controllers": sorted({c.controller for c in cells}),
         "robots": sorted({c.robot for c in cells}), "conditions": sorted({c.condition.name for c in cells}),
         "seeds": sorted({c.seed for c in cells}), "command": " ".join(["wbc", *sys.argv[1:]]) if sys.argv else "",
@@ -386,6 +387,7 @@ def _write_settings(cfg: BenchConfig, cells: Iterable[Cell]) -> None:
             old = json.load(fh)
     for k in ("tasks", "controllers", "robots", "conditions", "seeds"):  # resumed sweeps accumulate
         info[k] = sorted(set(info[k]) | set(old.get(k, [])), key=str)
+    info["commands"] = [*old.get("commands", []), info["command"]]
     with open(path, "w") as fh:
         json.dump(info, fh, indent=2)
 

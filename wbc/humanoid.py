@@ -33,7 +33,8 @@ class HumanoidBehaviour(Behaviour):
         self.schedule.transition = self.transition
         self.feet = {
             side: PlaneContact(
-                r.foot(side), lx, ly, mu=self.mu, mu_torsion=0.01, kp=self.contact_kp, kd=self.contact_kd, name=f"{side}_foot"
+                r.foot(side), lx, ly, mu=self.mu, mu_torsion=0.01, kp=self.contact_kp, kd=self.contact_kd,
+                name=f"{side}_foot",
             )
             for side in ("left", "right")
         }

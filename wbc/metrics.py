@@ -87,7 +87,7 @@ def compute_metrics(log) -> dict:
             fr.append(cm["friction_ratio_max"])
             slip.append(cm["slip_mm"])
             tilt.append(cm["tilt_deg"])
-            if "cop_margin_min_m" in cm:
+            if "cop_margin_min_m" in cm and key.startswith("foot_"):  # the sole's CoP, as the issue asks
                 cop.append(cm["cop_margin_min_m"])
     m["friction_ratio_max"] = max(fr) if fr else math.nan
     m["cop_margin_min_m"] = min(cop) if cop else math.nan

@@ -177,7 +177,9 @@ def write_report(out_dir: str) -> str:
     L.append(f"- CPU: {_cpu()}; Python {v['python']}")
     L.append("- dependencies: " + ", ".join(f"{k} {val}" for k, val in v.items() if k not in ("wbc", "python")))
     if settings:
-        L.append(f"- settings: `{settings.get('command', '')}`; tasks {', '.join(settings.get('tasks', []))}; "
+        cmds = settings.get("commands") or [settings.get("command", "")]
+        L.append("- made by: " + "; then ".join(f"`{c}`" for c in cmds))
+        L.append(f"- settings: tasks {', '.join(settings.get('tasks', []))}; "
                  f"controllers {', '.join(settings.get('controllers', []))}; "
                  f"conditions {', '.join(settings.get('conditions', []))}; seeds {settings.get('seeds')}; "
                  f"workers {settings.get('workers')}; per-run budget {settings.get('timeout_s')} s")
@@ -264,18 +266,29 @@ def make_plots(out_dir: str, rows: list[dict]) -> list[str]:
     traces = {os.path.basename(p)[:-4]: p for p in glob.glob(os.path.join(out_dir, "traces", "*.npz"))}
     made = []
 
+    from .bench import Cell
+    from .bench import parse_condition as _pc
+
+    ok = {}
+    for r in rows:
+        try:
+            slug = Cell(r["task"], r["controller"], r["robot"], _pc(r["condition"]), int(r["seed"])).slug
+        except Exception:  # a condition this version cannot parse: no trace preference
+            continue
+        ok[slug] = (r["success"] == "True", _cond_order(r["condition"]))
+
     def pick(task: str) -> dict[str, str]:
-        """One trace per controller for ``task``: the hardest condition it survived, else the first."""
-        out = {}
+        """One trace per controller for ``task``: its hardest condition survived, else its first."""
+        best: dict[str, tuple] = {}
         for slug, p in sorted(traces.items()):
-            if np.load(p)["t"].size == 0:
-                continue
             parts = slug.split("__")
-            if len(parts) >= 4 and parts[0] == task:
-                out.setdefault(parts[1], p)
-                if "push" in parts[3]:
-                    out[parts[1]] = p
-        return out
+            if len(parts) < 4 or parts[0] != task or np.load(p)["t"].size == 0:
+                continue
+            success, order = ok.get(slug, (False, (9, "", 0.0)))
+            rank = (success, order if success else tuple(-x if isinstance(x, float) else x for x in order))
+            if parts[1] not in best or rank > best[parts[1]][0]:
+                best[parts[1]] = (rank, p)
+        return {c: p for c, (_, p) in best.items()}
 
     # CoM against its reference
     for task in ("stand", "walk"):
