@@ -36,8 +36,6 @@ than ``slip_limit``.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from wbc.behaviour import Outcome
@@ -96,17 +94,7 @@ class Walk(HumanoidBehaviour):
         ground = 0.5 * (sl[2] + sr[2])
         self.com_height = float(self.com0[2] - ground)
         self.com_plan = ZmpPreviewCoM(self.plan, self.com_height, 1e-3, com0=self.com0[:2])
-        # contact windows: each foot is in contact from t = 0 to its first lift-off, then
-        # from each touch-down to its next lift-off; the last window stays open
-        self.windows: dict[str, list[tuple[float, float]]] = {"left": [], "right": []}
-        make = {"left": 0.0, "right": 0.0}
-        for st in self.plan.steps:
-            self.windows[st.side].append((make[st.side], st.t_start))
-            make[st.side] = st.t_end
-        for side in ("left", "right"):
-            self.windows[side].append((make[side], math.inf))
-            for k, (t0, t1) in enumerate(self.windows[side]):
-                self.schedule.add(self.feet[side], t0, t1, ramp_in=k > 0)
+        self.windows = self.schedule_footsteps(self.plan)
         # swing: the foot lands flat, heading +x
         self.flat = np.eye(3)
         self._swing_index: int | None = None

@@ -267,17 +267,7 @@ class WipeWindow(HumanoidBehaviour):
         com_a_end = np.asarray(self.com_a(tl["side"])[0]).copy()
         self.com_b = ZmpPreviewCoM(self.plan_b, self.com_height, 1e-3, com0=com_a_end)
         self.plans = (self.plan_a, self.plan_b)
-        # foot contact windows over both plans
-        self.windows: dict[str, list[tuple[float, float]]] = {"left": [], "right": []}
-        make = {"left": 0.0, "right": 0.0}
-        for plan in self.plans:
-            for st in plan.steps:
-                self.windows[st.side].append((make[st.side], st.t_start))
-                make[st.side] = st.t_end
-        for side in ("left", "right"):
-            self.windows[side].append((make[side], math.inf))
-            for k, (t0, t1) in enumerate(self.windows[side]):
-                self.schedule.add(self.feet[side], t0, t1, ramp_in=k > 0)
+        self.windows = self.schedule_footsteps(*self.plans)  # foot contact windows over both plans
         self.flat = pin.rpy.rpyToMatrix(0.0, 0.0, 0.0)
         # QP only (the analytic controller puts the posture in the null space, where its weight
         # plays no part): a posture weight above the default keeps the free arm from being

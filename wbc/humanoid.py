@@ -6,6 +6,8 @@ The paper's walking set (section V.B): the centre of mass, the orientation of th
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .behaviour import Behaviour, Outcome
@@ -61,6 +63,25 @@ class HumanoidBehaviour(Behaviour):
 
     def build(self) -> None:
         """Subclasses: add contact windows and trajectories."""
+
+    def schedule_footsteps(self, *plans) -> dict[str, list[tuple[float, float]]]:
+        """Add the feet's contact windows of footstep plans to the schedule; return them.
+
+        Each foot is in contact from t = 0 to its first lift-off, then from each touch-down
+        to its next lift-off; the last window stays open. The initial contacts are loaded at
+        once, every later one is made with the schedule's ramp (section IV).
+        """
+        windows: dict[str, list[tuple[float, float]]] = {"left": [], "right": []}
+        make = {"left": 0.0, "right": 0.0}
+        for plan in plans:
+            for st in plan.steps:
+                windows[st.side].append((make[st.side], st.t_start))
+                make[st.side] = st.t_end
+        for side in ("left", "right"):
+            windows[side].append((make[side], math.inf))
+            for k, (t0, t1) in enumerate(windows[side]):
+                self.schedule.add(self.feet[side], t0, t1, ramp_in=k > 0)
+        return windows
 
     def set_swing(self, side: str, active: bool) -> None:
         self.foot_tasks[side].active = active
