@@ -244,8 +244,6 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
             R, p = sim.frame_placement(frame)
             log.pos[key][i] = p
             log.rot[key][i] = R
-            log.wrench[key][i] = sim.contact_wrench(frame)
-            log.touch[key][i] = sim.in_contact(frame)
             if frame in active:
                 c, w = active[frame]
                 log.planned[key][i] = True
@@ -255,7 +253,6 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
         refs = getattr(behaviour, "frame_refs", {})
         for key, task in refs.items():
             log.pos_ref[key][i] = task.ref.translation
-        log.other_ground_contact[i] = bool(set(sim.ground_contacts()) - allowed)
         log.base_height[i] = q[2]
         log.n = i + 1
         if on_step is not None:
@@ -266,6 +263,11 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
             log.failure = f"simulation diverged at t = {t:.3f} s: {exc}"
             log.fell, log.t_fall = True, t
             break
+        # the contact forces that acted during this step, under this step's command
+        for key, frame in frame_of.items():
+            log.wrench[key][i] = sim.contact_wrench(frame)
+            log.touch[key][i] = sim.in_contact(frame)
+        log.other_ground_contact[i] = bool(set(sim.ground_contacts()) - allowed)
         tau_prev = tau
         if config.timeout_s is not None and (i & 255) == 0 and time.perf_counter() - wall0 > config.timeout_s:
             log.failure = f"timeout: wall-clock budget of {config.timeout_s:.0f} s exceeded at t = {t:.2f} s"
