@@ -51,7 +51,7 @@ def test_tiny_matrix_table_report_and_plots_agree(tiny):
     curve = push_recovery(table)
     for ctrl in ("analytic", "qp"):
         stand = [r for r in table if r["task"] == "stand" and r["controller"] == ctrl][0]
-        assert curve[ctrl][50.0] == (stand["success"] == "True")
+        assert curve[ctrl][50.0] == (stand["success"] == "True")  # Talos rows: keyed by the controller alone
 
 
 def test_report_rebuilds_from_the_table(tiny):

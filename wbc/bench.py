@@ -83,6 +83,8 @@ def default_conditions(task: str, quick: bool) -> list[Condition]:
     return out
 
 
+#: behaviour -> {robot: conditions} run by --quick beside the behaviour's default robot
+QUICK_ROBOTS = {"stand": {"g1": ("push=0", "push=50")}}
 QUICK_TASKS = ("stand", "walk", "one_foot", "jump", "climb_ladder", "wipe_window")
 
 
@@ -264,8 +266,14 @@ def build_matrix(cfg: BenchConfig) -> list[Cell]:
             raise UnknownNameError("robot", r, robots_known)
     conds_given = [parse_condition(c) for c in cfg.conditions] if cfg.conditions else None
     cells = []
+    extra = QUICK_ROBOTS if (cfg.quick and not cfg.robots and not cfg.conditions) else {}
     for task in tasks:
         robots = cfg.robots or [known_tasks[task].default_robot]
+        for robot, conds in extra.get(task, {}).items():  # the robot axis of the quick matrix
+            for cond in conds:
+                for ctrl in controllers:
+                    for seed in cfg.seeds:
+                        cells.append(Cell(task, ctrl, robot, parse_condition(cond), seed))
         for robot in robots:
             for cond in conds_given or default_conditions(task, cfg.quick):
                 for ctrl in controllers:

@@ -87,13 +87,15 @@ def _num(x, fmt="{:.2f}") -> str:
 def summary_table(rows: list[dict]) -> str:
     """One Markdown table of every row: the README's results table."""
     lines = [
-        "| behaviour | condition | controller | result | CoM RMS [mm] | max friction ratio | min CoP margin [mm] "
-        "| slip [mm] | step median / p99 [µs] |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| behaviour | robot | condition | controller | result | CoM RMS [mm] | max friction ratio "
+        "| min CoP margin [mm] | slip [mm] | step median / p99 [µs] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in sorted(rows, key=lambda r: (r["task"], _cond_order(r["condition"]), r["controller"], r["seed"])):
+    for r in sorted(rows, key=lambda r: (r["task"], r["robot"], _cond_order(r["condition"]), r["controller"],
+                                         r["seed"])):
         lines.append(
-            f"| {r['task']} | {r['condition']} | {r['controller']} | {_cell(r)} | {_mm(r['com_rms_m'])} "
+            f"| {r['task']} | {r['robot']} | {r['condition']} | {r['controller']} | {_cell(r)} "
+            f"| {_mm(r['com_rms_m'])} "
             f"| {_num(r['friction_ratio_max'])} | {_mm(r['cop_margin_min_m'])} | {_num(r['slip_mm_max'], '{:.1f}')} "
             f"| {_num(r['step_us_median'], '{:.0f}')} / {_num(r['step_us_p99'], '{:.0f}')} |"
         )
@@ -101,7 +103,7 @@ def summary_table(rows: list[dict]) -> str:
 
 
 def push_recovery(rows: list[dict]) -> dict[str, dict[float, bool]]:
-    """controller -> {push [N]: survived} over the ``stand`` rows with a push condition."""
+    """controller (``controller@robot`` off Talos) -> {push [N]: survived}, over the ``stand`` rows."""
     out: dict[str, dict[float, bool]] = defaultdict(dict)
     for r in rows:
         if r["task"] != "stand":
@@ -111,7 +113,8 @@ def push_recovery(rows: list[dict]) -> dict[str, dict[float, bool]]:
         if p is None:
             continue
         ok = r["success"] == "True"
-        out[r["controller"]][p] = out[r["controller"]].get(p, True) and ok
+        key = r["controller"] if r["robot"] == "talos" else f"{r['controller']}@{r['robot']}"
+        out[key][p] = out[key].get(p, True) and ok
     return dict(out)
 
 
@@ -194,10 +197,11 @@ def write_report(out_dir: str) -> str:
         L += [f"## {task}", ""]
         L.append("| condition | " + " | ".join(ctrls) + " |")
         L.append("|---|" + "---|" * len(ctrls))
-        for cond in sorted({r["condition"] for r in rs}, key=_cond_order):
+        conds = sorted({(r["robot"], r["condition"]) for r in rs}, key=lambda x: (x[0], _cond_order(x[1])))
+        for robot, cond in conds:
             cells = []
             for c in ctrls:
-                rc = [r for r in rs if r["condition"] == cond and r["controller"] == c]
+                rc = [r for r in rs if r["condition"] == cond and r["controller"] == c and r["robot"] == robot]
                 if not rc:
                     cells.append("–")
                     continue
@@ -206,7 +210,8 @@ def write_report(out_dir: str) -> str:
                           f"CoP {_mm(r['cop_margin_min_m'])} mm, slip {_num(r['slip_mm_max'], '{:.1f}')} mm, "
                           f"{_num(r['step_us_median'], '{:.0f}')}/{_num(r['step_us_p99'], '{:.0f}')} µs")
                 cells.append(f"{_cell(r)} ({detail})")
-            L.append(f"| {cond} | " + " | ".join(cells) + " |")
+            label = cond if robot == "talos" else f"{cond} ({robot})"
+            L.append(f"| {label} | " + " | ".join(cells) + " |")
         L.append("")
     # push recovery
     curve = push_recovery(rows)
