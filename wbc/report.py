@@ -290,7 +290,9 @@ def make_plots(out_dir: str, rows: list[dict]) -> list[str]:
             if len(parts) < 4 or parts[0] != task or np.load(p)["t"].size == 0:
                 continue
             success, order = ok.get(slug, (False, (9, "", 0.0)))
-            rank = (success, order if success else tuple(-x if isinstance(x, float) else x for x in order))
+            # Talos first (the behaviours' robot), then the hardest condition survived
+            rank = (parts[2] == "talos", success,
+                    order if success else tuple(-x if isinstance(x, float) else x for x in order))
             if parts[1] not in best or rank > best[parts[1]][0]:
                 best[parts[1]] = (rank, p)
         return {c: p for c, (_, p) in best.items()}
