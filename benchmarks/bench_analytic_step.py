@@ -30,6 +30,7 @@ from threadpoolctl import threadpool_info, threadpool_limits
 
 import wbc  # imported before anything is timed; the BLAS limit is (re)applied in main()
 from wbc.controllers.analytic import AnalyticController
+from wbc.report import cpu_name
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -43,15 +44,6 @@ def _stats(samples_s: list[float]) -> dict[str, float]:
         "max_us": float(a.max()),
     }
 
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def run(steps: int, warmup: int, noise: float, seed: int) -> dict:
@@ -112,7 +104,7 @@ def run(steps: int, warmup: int, noise: float, seed: int) -> dict:
         "statuses": dict(statuses),
         "clamped_rows_total": clamped_rows,
         "machine": {
-            "cpu": _cpu(),
+            "cpu": cpu_name(),
             "cpu_count": os.cpu_count(),
             "load_average_1_5_15": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
             "python": platform.python_version(),

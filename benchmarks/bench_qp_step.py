@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 import wbc  # noqa: F401  (sets the BLAS thread limit before anything is timed)
+from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -51,15 +52,6 @@ def _stats(a_s: np.ndarray) -> dict[str, float]:
     return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)), "mean_us": float(a.mean()),
             "n": int(a.size)}
 
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def measure(support: str, options: dict, steps: int, warmup: int) -> dict:
@@ -144,7 +136,7 @@ def main() -> None:
                    "variant": names[0], "measured_us": default, "met": bool(default <= TARGET_US)},
         "variants": results,
         "machine": {
-            "cpu": _cpu(), "cpu_count": os.cpu_count(),
+            "cpu": cpu_name(), "cpu_count": os.cpu_count(),
             "load_average_before": list(load0), "load_average_after": list(os.getloadavg()),
             "python": platform.python_version(), "numpy": np.__version__, "pinocchio": pin.__version__,
             "blas_threads": os.environ.get("WBC_BLAS_THREADS", "1"),

@@ -31,6 +31,7 @@ import numpy as np
 import wbc
 from wbc.controllers.base import register
 from wbc.controllers.qp import QpController
+from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
 from wbc.solvers import QpProblem, available_solvers, make_solver
 
@@ -169,7 +170,7 @@ def main() -> None:
         "reference": {"solver": "quadprog", "cross_check": "daqp-native/tight",
                       "cross_check_max_abs_dx": max(cross) if cross else None},
         "results": rows,
-        "machine": {"cpu": platform.processor() or _cpu(), "cpu_count": os.cpu_count(),
+        "machine": {"cpu": platform.processor() or cpu_name(), "cpu_count": os.cpu_count(),
                     "load_average_before": list(load0), "load_average_after": list(os.getloadavg()),
                     "python": platform.python_version(), "numpy": np.__version__},
     }
@@ -177,15 +178,6 @@ def main() -> None:
     args.out.write_text(json.dumps(doc, indent=2))
     print(f"wrote {args.out}")
 
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown"
 
 
 if __name__ == "__main__":

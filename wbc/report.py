@@ -24,7 +24,8 @@ def _f(x) -> float:
     return v
 
 
-def _cpu() -> str:
+def cpu_name() -> str:
+    """The CPU model and core count, for benchmark headers."""
     try:
         with open("/proc/cpuinfo") as fh:
             for line in fh:
@@ -177,7 +178,7 @@ def write_report(out_dir: str) -> str:
     v = _versions()
     L = ["# wbc benchmark report", ""]
     L.append(f"- wbc {v['wbc']}, generated {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}")
-    L.append(f"- CPU: {_cpu()}; Python {v['python']}")
+    L.append(f"- CPU: {cpu_name()}; Python {v['python']}")
     L.append("- dependencies: " + ", ".join(f"{k} {val}" for k, val in v.items() if k not in ("wbc", "python")))
     if settings:
         cmds = settings.get("commands") or [settings.get("command", "")]
