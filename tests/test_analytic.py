@@ -705,3 +705,33 @@ def test_registry_builds_the_analytic_controller():
     from wbc.controllers import make_controller
 
     assert isinstance(make_controller("analytic", reaction_force_control=False), AnalyticController)
+
+
+def test_clamp_margin_drives_violated_rows_inside_their_boundary(unlimited):
+    """clamp_margin = 0 targets the boundary (the paper); > 0 leaves a margin inside it."""
+    r = unlimited
+    q, v = _state(r, 0)
+    r.update(q, v)
+    contacts, tasks = _scenario(r, "lateral_low_mu")
+    raw = AnalyticController(reaction_force_control=False).compute(r, contacts, tasks)
+    was_violated = [c.inequalities()[0] @ f > c.inequalities()[1] + 1e-6 for c, f in zip(contacts, raw.wrenches,
+                                                                                        strict=True)]
+
+    def slack(margin):
+        """C f - d over f_z (at least 1 N) on the rows the unclamped torque violated."""
+        r.update(q, v)
+        cmd = AnalyticController(clamp_margin=margin).compute(r, contacts, tasks)
+        assert cmd.status == "clamped"
+        out = [(c.inequalities()[0] @ f - c.inequalities()[1])[m] / max(f[2], 1.0)
+               for c, f, m in zip(contacts, cmd.wrenches, was_violated, strict=True)]
+        return np.concatenate(out)
+
+    at_boundary, inside = slack(0.0), slack(0.05)
+    assert at_boundary.size > 0
+    np.testing.assert_allclose(at_boundary, 0.0, atol=1e-8)
+    # no clamped row outside, and the rows of contacts that carried load are pulled inside
+    # (the inset is relative to the pre-clamp normal force: zero for a contact that was pulled)
+    assert np.all(inside <= 1e-8), inside
+    assert inside.sum() < at_boundary.sum() - 1e-3
+    with pytest.raises(wbc.ConfigError):
+        AnalyticController(clamp_margin=-0.1)

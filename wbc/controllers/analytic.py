@@ -97,7 +97,9 @@ class AnalyticController(Controller):
         internal_forces: the section V.A internal-force choice in multi-contact.
         rank_tol: relative eigenvalue threshold of W's pseudo-inverse.
         clamp_iterations: active-set passes of the reaction-force control.
-        clamp_margin: the boundary targeted by the clamp, as a fraction inside it [N per N of fz].
+        clamp_margin: where the clamp drives a violated row c·f <= d: to c·f = d − margin·|c_fz|·f_z
+            (f_z: the contact's normal force before the clamp, 0 if it pulled) [-]. 0, the default,
+            is the paper's choice: the boundary itself.
         regularisation: weight of the 2-norm of torque beside the acceleration energy in the
             clamp's inverse (relative to W's largest eigenvalue).
         task_rcond: relative singular-value threshold of each level's (X W⁺ Xᵀ) inverse.
@@ -112,7 +114,7 @@ class AnalyticController(Controller):
         internal_forces: bool = True,
         rank_tol: float = 1e-8,
         clamp_iterations: int = 8,
-        clamp_margin: float = 0.02,
+        clamp_margin: float = 0.0,
         regularisation: float = 1e-6,
         task_rcond: float = 1e-6,
         degraded_tol: float = 1e-6,
@@ -127,6 +129,8 @@ class AnalyticController(Controller):
         self.internal_forces = internal_forces
         self.rank_tol = rank_tol
         self.clamp_iterations = int(clamp_iterations)
+        if not 0.0 <= clamp_margin < 1.0:
+            raise ConfigError(f"clamp_margin must be in [0, 1), got {clamp_margin}")
         self.clamp_margin = float(clamp_margin)
         self.regularisation = float(regularisation)
         self.task_rcond = float(task_rcond)
@@ -276,14 +280,18 @@ class AnalyticController(Controller):
         m = G.shape[0]
         C = np.zeros((sum(b[0].shape[0] for b in blocks), m))
         d = np.concatenate([b[1] for b in blocks])
+        fz_col = np.zeros(C.shape[0], dtype=int)  # each row's contact normal-force column
         r0 = c0 = 0
         for (Ci, _), c in zip(blocks, contacts, strict=True):
             C[r0 : r0 + Ci.shape[0], c0 : c0 + c.dim] = Ci
+            fz_col[r0 : r0 + Ci.shape[0]] = c0 + 2
             r0 += Ci.shape[0]
             c0 += c.dim
-        # boundary targets slightly inside: the margin scales with the normal force bound
         CG = C @ G
         f = G @ tau + f0
+        # the clamp drives a row to its boundary, or clamp_margin × its normal-force term inside
+        rows = np.arange(C.shape[0])
+        inset = self.clamp_margin * np.abs(C[rows, fz_col]) * np.maximum(f[fz_col], 0.0)
         viol = C @ f - d
         active = viol > 1e-9
         if not active.any():
@@ -296,8 +304,7 @@ class AnalyticController(Controller):
         tau_task = tau
         for _ in range(self.clamp_iterations):
             A = CG[active]
-            target = d[active] - self.clamp_margin * np.abs(d[active] - 0) * 0  # boundary
-            # keep an inner margin on rows that bound fz from below (avoid chatter at fz = f_min)
+            target = d[active] - inset[active]
             resid = target - C[active] @ (G @ tau_task + f0)
             A_s = _weighted_inverse(A, Qinv)  # (39)
             dtau = A_s @ resid  # (40)
