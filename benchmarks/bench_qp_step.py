@@ -40,8 +40,8 @@ RESULTS = Path(__file__).resolve().parent / "results"
 TARGET_US = 100.0
 
 VARIANTS = {  # the first is the controller's default (the target is judged on it)
-    "proxsuite/reduced": {"solver": "proxsuite"},
     "daqp-native/reduced": {"solver": "daqp-native"},
+    "proxsuite/reduced": {"solver": "proxsuite"},
     "daqp-native/full": {"solver": "daqp-native", "formulation": "full"},
     "proxsuite/full": {"solver": "proxsuite", "formulation": "full"},
 }

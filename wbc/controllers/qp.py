@@ -64,11 +64,16 @@ optimum (the optimal task accelerations of a least-squares level are unique even
 is not) by rows |R (x − x*)| <= ``hierarchy_tol``, R an independent set of the kept task
 rows within the contact constraints (redundant rows make the next level degenerate).
 
-Back-ends (``solver``): ``"proxsuite"`` (default: native dense ProxQP, warm-started, one
-object per problem size reused across steps; sizes change only with the contact set),
-``"daqp-native"`` (native DAQP, exact active set, about as fast), or any qpsolvers name
+Back-ends (``solver``): ``"daqp-native"`` (the default: native DAQP, an exact dual active
+set method, warm-started from the previous active set), ``"proxsuite"`` (native dense ProxQP,
+warm-started, one object per problem size reused across steps; sizes change only with the
+contact set), or any qpsolvers name
 (``daqp``, ``osqp``, ``quadprog``, ``clarabel``, ``proxqp``, ``qpsolvers:<name>``);
-tolerances as a named group of ``wbc.solvers.SETTINGS``.
+tolerances as a named group of ``wbc.solvers.SETTINGS``. Why DAQP by default, measured on
+6,500 QPs of a closed loop (benchmarks/results/solvers.json): as fast as proxsuite (median
+69 vs 71 µs), exact (4e-12 N from the reference against 6e-4 N), and bit-for-bit repeatable
+over long runs (two 12 s ladder climbs with proxsuite drift apart by 2.5e-7 in q; with DAQP,
+and with the analytic controller, they are identical).
 
 Failures are data. ``compute`` never raises. When a solve fails or is infeasible, the
 command has status ``"infeasible"`` or ``"failed"``, ``controller.failures`` counts it, and τ
@@ -273,7 +278,7 @@ class QpController(Controller):
     def __init__(
         self,
         *,
-        solver: str = "proxsuite",
+        solver: str = "daqp-native",
         settings: str | dict = "default",
         solver_options: dict | None = None,
         formulation: str = "reduced",
