@@ -141,13 +141,7 @@ class Walk(HumanoidBehaviour):
             self.set_swing(side, True)
         p, v, a = self._swing(t)
         s = (t - ph.t_start) / (ph.t_end - ph.t_start)
-        s0 = 1.0 - self.approach_fraction
-        if s <= s0:
-            kp = self.foot_kp
-        else:  # compliant approach: the position gain falls smoothly to approach_kp at touch-down
-            w = min(1.0, (s - s0) / max(self.approach_fraction, 1e-9))
-            w = w * w * (3.0 - 2.0 * w)
-            kp = (1.0 - w) * self.foot_kp + w * self.approach_kp
+        kp = self.swing_position_kp(s)  # compliant approach (section IV)
         task.set_gains(np.array([kp, kp, kp, self.foot_rot_kp, self.foot_rot_kp, self.foot_rot_kp]))
         task.set_reference(position=p, rotation=self.flat, velocity=np.r_[v, 0.0, 0.0, 0.0],
                            acceleration=np.r_[a, 0.0, 0.0, 0.0])

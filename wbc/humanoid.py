@@ -25,6 +25,8 @@ class HumanoidBehaviour(Behaviour):
     torso_kp = 100.0
     foot_kp = 400.0
     posture_kp = 10.0
+    approach_fraction = 0.3  # last fraction of a swing with the lowered position gain (section IV)
+    approach_kp = 40.0  # the swing foot's position gain at touch-down [1/s²]
     contact_kp = 100.0
     contact_kd = 20.0
     transition = 0.1
@@ -82,6 +84,17 @@ class HumanoidBehaviour(Behaviour):
             for k, (t0, t1) in enumerate(windows[side]):
                 self.schedule.add(self.feet[side], t0, t1, ramp_in=k > 0)
         return windows
+
+    def swing_position_kp(self, s: float) -> float:
+        """The swing foot's position gain at swing phase s in [0, 1]: ``foot_kp``, falling
+        smoothly (smoothstep) to ``approach_kp`` over the last ``approach_fraction`` of the
+        swing, so the foot approaches the ground compliantly (section IV)."""
+        s0 = 1.0 - self.approach_fraction
+        if s <= s0:
+            return self.foot_kp
+        w = min(1.0, (s - s0) / max(self.approach_fraction, 1e-9))
+        w = w * w * (3.0 - 2.0 * w)
+        return (1.0 - w) * self.foot_kp + w * self.approach_kp
 
     def set_swing(self, side: str, active: bool) -> None:
         self.foot_tasks[side].active = active
