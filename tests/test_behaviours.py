@@ -24,7 +24,8 @@ def test_first_second_is_deterministic(task, controller):
     a = run(RunConfig(**cfg))
     b = run(RunConfig(**cfg))
     assert a.log.failure is None, a.log.failure
-    assert a.log.n == b.log.n > 0
+    assert a.log.n == b.log.n == 1000
+    assert not a.log.fell
     np.testing.assert_allclose(a.log.q, b.log.q, rtol=0, atol=1e-9)
     np.testing.assert_allclose(a.log.tau, b.log.tau, rtol=0, atol=1e-9)
     assert np.all(np.isfinite(a.log.tau))

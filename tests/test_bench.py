@@ -11,7 +11,7 @@ from concurrent.futures import ThreadPoolExecutor
 import pytest
 
 from wbc.bench import COLUMNS, BenchConfig, build_matrix, parse_condition, read_table, run_bench
-from wbc.controllers.base import Command, Controller, register
+from wbc.controllers.base import _REGISTRY, Command, Controller, register
 from wbc.errors import ConfigError, UnknownNameError
 from wbc.report import push_recovery, shifted_geometric_mean
 
@@ -89,7 +89,6 @@ def test_killed_sweep_resumes_without_redoing_finished_rows(tmp_path):
     assert len(read_table(path)) == 3
 
 
-@register("raises_test")
 class RaisingController(Controller):
     """A controller that raises from compute: a bug in a user's controller."""
 
@@ -97,7 +96,15 @@ class RaisingController(Controller):
         raise RuntimeError("boom inside the controller")
 
 
-def test_a_controller_that_raises_is_a_failed_row_and_the_sweep_goes_on(tmp_path):
+@pytest.fixture
+def raising_controller():
+    """Register RaisingController for one test only (other modules parametrize over the registry)."""
+    register("raises_test")(RaisingController)
+    yield "raises_test"
+    _REGISTRY.pop("raises_test", None)
+
+
+def test_a_controller_that_raises_is_a_failed_row_and_the_sweep_goes_on(tmp_path, raising_controller):
     cfg = BenchConfig(tasks=["stand"], controllers=["raises_test", "analytic"], conditions=["nominal"],
                       duration=0.2, out=str(tmp_path), workers=1, progress=False)
     with ThreadPoolExecutor(1) as ex:  # in-process, so the test's registration is visible

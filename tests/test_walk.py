@@ -53,13 +53,3 @@ def test_walk_succeeds(controller):
     assert m["stance_slip_max_m"] <= 0.01
     assert m["step_length_min_m"] >= 0.15
     assert res.controller_failures == 0
-
-
-@pytest.mark.parametrize("controller", CONTROLLERS)
-def test_first_second_is_deterministic(controller):
-    a = run(RunConfig(task="walk", controller=controller, duration=1.0, seed=3))
-    b = run(RunConfig(task="walk", controller=controller, duration=1.0, seed=3))
-    assert a.log.failure is None and b.log.failure is None
-    assert a.log.n == b.log.n == 1000
-    assert np.max(np.abs(a.log.q - b.log.q)) <= 1e-9
-    assert not a.log.fell

@@ -272,6 +272,12 @@ def make_plots(out_dir: str, rows: list[dict]) -> list[str]:
     traces = {os.path.basename(p)[:-4]: p for p in glob.glob(os.path.join(out_dir, "traces", "*.npz"))}
     made = []
 
+    def save(fig, name: str) -> None:
+        fig.tight_layout()
+        fig.savefig(os.path.join(pdir, name), dpi=90)
+        plt.close(fig)
+        made.append(name)
+
     from .bench import Cell
     from .bench import parse_condition as _pc
 
@@ -317,11 +323,7 @@ def make_plots(out_dir: str, rows: list[dict]) -> list[str]:
         runs = ", ".join(os.path.basename(v)[:-4] for v in chosen.values())
         fig.suptitle(f"{task}: CoM against its reference ({runs})",
                      fontsize=8)
-        name = f"com_{task}.png"
-        fig.tight_layout()
-        fig.savefig(os.path.join(pdir, name), dpi=90)
-        plt.close(fig)
-        made.append(name)
+        save(fig, f"com_{task}.png")
     # contact forces, friction ratio and CoP against their bounds
     chosen = pick("stand") or pick("walk")
     if chosen:
@@ -355,11 +357,7 @@ def make_plots(out_dir: str, rows: list[dict]) -> list[str]:
             if axes[0, j].get_legend_handles_labels()[0]:
                 axes[0, j].legend(fontsize=7)
                 axes[2, j].legend(fontsize=6)
-        fig.tight_layout()
-        name = "contact_forces.png"
-        fig.savefig(os.path.join(pdir, name), dpi=90)
-        plt.close(fig)
-        made.append(name)
+        save(fig, "contact_forces.png")
     # success against push size
     curve = push_recovery(rows)
     if curve:
@@ -372,11 +370,7 @@ def make_plots(out_dir: str, rows: list[dict]) -> list[str]:
         ax.set_xlabel("lateral push on the torso, 0.1 s [N]")
         ax.set_title("stand: success against push size")
         ax.legend()
-        fig.tight_layout()
-        name = "push_recovery.png"
-        fig.savefig(os.path.join(pdir, name), dpi=90)
-        plt.close(fig)
-        made.append(name)
+        save(fig, "push_recovery.png")
     # compute-time histograms
     times = defaultdict(list)
     for slug, p in traces.items():
@@ -397,9 +391,5 @@ def make_plots(out_dir: str, rows: list[dict]) -> list[str]:
         ax.set_xlabel("control step (model update + build + solve) [µs]")
         ax.set_ylabel("steps")
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        name = "compute_time.png"
-        fig.savefig(os.path.join(pdir, name), dpi=90)
-        plt.close(fig)
-        made.append(name)
+        save(fig, "compute_time.png")
     return made
