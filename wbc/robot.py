@@ -12,6 +12,8 @@ its drift.
 
 from __future__ import annotations
 
+import math
+
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import replace
@@ -90,8 +92,8 @@ class RobotModel:
         # per-step state
         self._zero_v = np.zeros(self.nv)
         il = np.tril_indices(self.nv, -1)
-        self._lower = np.ravel_multi_index(il, (self.nv, self.nv))
-        self._upper = np.ravel_multi_index((il[1], il[0]), (self.nv, self.nv))
+        self._strict_lower = np.zeros((self.nv, self.nv), dtype=bool)
+        self._strict_lower[il] = True
         self.q = self.q_nominal.copy()
         self.v = np.zeros(self.nv)
         self._jac_cache: dict[tuple[int, int], np.ndarray] = {}
@@ -164,7 +166,7 @@ class RobotModel:
         q = np.asarray(q, dtype=float)
         if q.shape != (self.nq,):
             raise ConfigError(f"q must have shape ({self.nq},) for {self.name!r}, got {q.shape}")
-        if not np.all(np.isfinite(q)):
+        if not math.isfinite(q.sum()):  # a NaN or an infinity anywhere makes the sum non-finite
             raise ConfigError("q is not finite")
         return q
 
@@ -172,7 +174,7 @@ class RobotModel:
         v = np.asarray(v, dtype=float)
         if v.shape != (self.nv,):
             raise ConfigError(f"v must have shape ({self.nv},) for {self.name!r}, got {v.shape}")
-        if not np.all(np.isfinite(v)):
+        if not math.isfinite(v.sum()):
             raise ConfigError("v is not finite")
         return v
 
@@ -183,19 +185,29 @@ class RobotModel:
         v = self.check_v(v)
         m, d = self.model, self.data
         self.q, self.v = q, v
-        pin.computeAllTerms(m, d, q, v)  # M (upper), nle, joint Jacobians, com, Jcom
-        A = d.M.copy()  # crba fills the upper triangle: mirror it (np.triu costs 3× more)
-        A.flat[self._lower] = A.flat[self._upper]
+        # one pass for M (upper triangle), nle, g, the joint Jacobians, com, vcom and Jcom;
+        # it also leaves in data.a the bias accelerations (q̈ = 0) that give every frame's
+        # drift J̇v (measured equal to forwardKinematics(q, v, 0) to the last bit)
+        pin.computeAllTerms(m, d, q, v)
+        A = d.M.copy()  # the strict lower triangle holds scratch values: mirror the upper one
+        np.copyto(A, A.T, where=self._strict_lower)
         self.A = A
         self.nle = d.nle.copy()
-        self.g = pin.computeGeneralizedGravity(m, d, q).copy()
+        self.g = d.g.copy()
         self.b = self.nle - self.g
         self.Jcom = d.Jcom.copy()
-        # forward pass with zero acceleration: data.a holds the bias accelerations
-        # that give every frame's drift J̇ v, and acom the CoM drift.
-        pin.centerOfMass(m, d, q, v, self._zero_v, False)
         self.com = d.com[0].copy()
-        self.com_drift = d.acom[0].copy()
+        if self.floating:
+            # CoM drift J̇com v from the free-flyer rows of nle: they are the whole robot's
+            # momentum rate at q̈ = 0 plus its weight, in the base frame, so
+            # m (c̈₀ − g) = R_base nle[:3]  (equal to centerOfMass(q, v, 0) within 1e-14)
+            self.com_drift = d.oMi[1].rotation @ self.nle[:3]
+            self.com_drift *= 1.0 / d.mass[0]
+            self.com_drift += m.gravity.linear
+        else:
+            pin.centerOfMass(m, d, q, v, self._zero_v, False)
+            self.com_drift = d.acom[0].copy()
+            pin.computeAllTerms(m, d, q, v)  # restore data.a, which that pass overwrote
         pin.updateFramePlacements(m, d)
         self._jac_cache.clear()
         self._drift_cache.clear()
