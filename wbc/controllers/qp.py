@@ -100,15 +100,17 @@ import numpy as np
 
 from ..contacts import Contact, PlaneContact
 from ..errors import ConfigError, UnknownNameError
-from ..solvers import QpProblem, Solution, make_solver
+from ..solvers import EqualityElimination, QpProblem, Solution, make_solver
 from ..tasks import split_tasks
 from .base import Command, Controller, register
 
-FORMULATIONS = ("reduced", "full")
+FORMULATIONS = ("eliminated", "reduced", "full")
 CONES = ("pyramid", "cwc")
 ENERGIES = ("paper", "plain")
 FORCE_REFERENCES = (None, "split")
 GRAVITY = 9.81
+_EYE3 = np.eye(3)
+_SQRT_HALF = math.sqrt(0.5)
 
 
 def _nonneg(name: str, value: float) -> float:
@@ -233,6 +235,9 @@ class _Layout:
         self.Hp = np.zeros((n, n))
         self.gp = np.zeros(n)
         self.Jc = np.zeros((m, nv))
+        # the null-space form over z, x = x0 + Z z (``formulation="eliminated"``, one level)
+        self.elim = EqualityElimination(n, self.n_eq) if ctrl.formulation == "eliminated" and not ctrl.hierarchy \
+            else None
         self.Nc: np.ndarray | None = None  # null-space basis of Jc (hierarchy only)
         self._kept_f: list = []
 
@@ -281,7 +286,7 @@ class QpController(Controller):
         solver: str = "daqp-native",
         settings: str | dict = "default",
         solver_options: dict | None = None,
-        formulation: str = "reduced",
+        formulation: str = "auto",
         hierarchy: bool = False,
         hierarchy_tol: float = 1e-6,
         hard_tasks: tuple[str, ...] | list[str] = (),
@@ -301,7 +306,9 @@ class QpController(Controller):
         joint_limit_horizon: float = 0.05,
         hold_steps: int = 20,
     ) -> None:
-        for name, val, valid in (("formulation", formulation, FORMULATIONS), ("cone", cone, CONES),
+        if formulation == "auto":
+            formulation = "reduced" if solver in self.KEEP_EQUALITIES else "eliminated"
+        for name, val, valid in (("formulation", formulation, ("auto", *FORMULATIONS)), ("cone", cone, CONES),
                                  ("energy", energy, ENERGIES)):
             if val not in valid:
                 raise UnknownNameError(name, str(val), valid)
@@ -352,15 +359,26 @@ class QpController(Controller):
     #: infeasibility test at the default eps_primal_inf (1e-4): measured false positives
     #: max_iter 200: a solve takes 1-15 iterations here; an infeasible one runs to the cap
     #: (proxsuite rarely certifies infeasibility), so the cap bounds a failed step's time
+    #: back-ends that ``formulation="auto"`` gives the equalities, not the eliminated problem:
+    #: OSQP (ADMM) misses the weakly determined internal forces of the eliminated problem by
+    #: up to 192 N (1 of 9 test problems, at any tolerance); with the equalities, by 6e-4 N
+    KEEP_EQUALITIES = frozenset({"osqp", "qpsolvers:osqp"})
+
+    #: proxqp through qpsolvers keeps its own ρ on the eliminated problem: with ρ = 1e-9 and
+    #: no way to pass eps_primal_inf, it reports false infeasibilities there (measured: 1 of
+    #: 9 test problems; with its default ρ, none, within 0.02 N of the reference)
     DEFAULT_OPTIONS = {"proxsuite": {"default_rho": 1e-9, "eps_primal_inf": 1e-8, "max_iter": 200},
                        "proxqp": {"rho": 1e-9}}  # (qpsolvers passes no eps_primal_inf)
+    DEFAULT_OPTIONS_ELIMINATED = {"proxsuite": DEFAULT_OPTIONS["proxsuite"]}
 
     #: back-end constructor arguments: proxsuite without its Ruiz equilibration (measured
     #: 30 % faster per update at the same accuracy on these problems)
     DEFAULT_KW = {"proxsuite": {"precondition": False}}
 
     def _new_solver(self):
-        opts = {**self.DEFAULT_OPTIONS.get(self.solver_name, {}), **self.solver_options}
+        table = self.DEFAULT_OPTIONS_ELIMINATED if self.formulation == "eliminated" and not self.hierarchy \
+            else self.DEFAULT_OPTIONS
+        opts = {**table.get(self.solver_name, {}), **self.solver_options}
         return make_solver(self.solver_name, self.settings, options=opts or None,
                            **self.DEFAULT_KW.get(self.solver_name, {}))
 
@@ -469,10 +487,23 @@ class QpController(Controller):
             prob = QpProblem.unchecked(H, g, lay.A, lay.b, lay.C[:n_in], lay.l[:n_in], lay.u[:n_in])
             if len(self._solvers) <= k:
                 self._solvers.append(self._new_solver())
+            elim = lay.elim
+            if elim is not None:
+                if elim.update(lay.A, lay.b):
+                    prob = elim.reduce(prob)
+                else:  # dependent equality rows: solve with them kept, as "reduced" does
+                    elim = None
+                    self._penalty(lay)
+                    H += lay.Hp
+                    g += lay.gp
             ts = time.perf_counter()
             t_build += ts - tb
             s = self._solvers[k].solve(prob)
             t_solve += time.perf_counter() - ts
+            if elim is not None and s.found:
+                tb = time.perf_counter()
+                s.x = elim.expand(s.x)
+                t_build += time.perf_counter() - tb
             iterations += max(s.iterations, 0)
             if not s.found:
                 if k == 0:
@@ -609,17 +640,24 @@ class QpController(Controller):
             q, v = robot.q[robot.nq - na :], robot.v[nb:]
             lay.l[lay.r_jl : lay.r_jl + na] = (2.0 / (T * T)) * (robot.q_min - q - v * T)
             lay.u[lay.r_jl : lay.r_jl + na] = (2.0 / (T * T)) * (robot.q_max - q - v * T)
-        # the equality penalty ρ‖A x − b‖² (zero on the feasible set, so it changes no
-        # solution) makes H positive definite where only the equalities fix x (the contact
-        # wrenches' base resultant)
-        Hp, gp = lay.Hp, lay.gp
-        rho = self.equality_penalty
-        Ad = Aeq[:nd] * math.sqrt(rho)  # the dynamics rows suffice: εA already covers q̈
-        np.dot(Ad.T, Ad, out=Hp)
-        np.dot(beq[:nd], Ad, out=gp)
-        gp *= -math.sqrt(rho)
+        if lay.elim is None:
+            self._penalty(lay)
         lay.Jc = Jc
         return k0
+
+    def _penalty(self, lay: _Layout) -> None:
+        """lay.Hp, lay.gp: the equality penalty ρ‖A x − b‖² of the dynamics rows.
+
+        Zero on the feasible set, so it changes no solution; it makes H positive definite
+        where only the equalities fix x (the contact wrenches' base resultant), which a
+        solver that keeps the equalities needs. The eliminated form has no use for it.
+        """
+        nd = lay.n_dyn
+        rho = self.equality_penalty
+        Ad = lay.A[:nd] * math.sqrt(rho)  # the dynamics rows suffice: εA already covers q̈
+        np.dot(Ad.T, Ad, out=lay.Hp)
+        np.dot(lay.b[:nd], Ad, out=lay.gp)
+        lay.gp *= -math.sqrt(rho)
 
     def _regularise(self, lay: _Layout, robot, contacts, k0) -> None:
         """lay.H, lay.g = the equality penalty plus the regularisers of the module docstring."""
@@ -643,7 +681,9 @@ class QpController(Controller):
         if self.energy == "paper":
             g[:nv] += ea * robot.nle
         if m and len(lay.part) >= 2 and self.internal_forces:
-            self._internal(lay, robot, contacts, H, g, lay.Jc, k0)
+            if not (lay.two_planes and not lay.full
+                    and self._internal_two_planes(lay, robot, contacts, H, g, lay.Jc, k0)):
+                self._internal(lay, robot, contacts, H, g, lay.Jc, k0)
         if m and len(contacts) >= 2 and self.force_reference == "split" and self.force_reference_weight > 0:
             # w_ref ‖Nᵀ(f − f_ref)‖², N an orthonormal basis of the internal forces (no base
             # wrench): the reference picks the internal forces only, never the motion, so
@@ -658,6 +698,45 @@ class QpController(Controller):
                 fs = slice(nv, nv + m)
                 H[fs, fs] += wr * (N.T @ N)
                 g[fs] -= wr * (N.T @ (N @ f_ref))
+
+    def _internal_two_planes(self, lay: _Layout, robot, contacts, H, g, Jc, k0) -> bool:
+        """:meth:`_internal` for two plane contacts (double support), term for term, with
+        the fewest array operations; False (nothing added) if their centres coincide."""
+        oMf = robot.data.oMf
+        M0, M1 = oMf[contacts[0].fid(robot)], oMf[contacts[1].fid(robot)]
+        axis = M1.translation - M0.translation
+        nrm = math.sqrt(float(axis @ axis))
+        if nrm <= 1e-6:
+            return False
+        axis *= 1.0 / nrm
+        u0 = M0.rotation.T @ axis  # the axis in each contact's frame
+        u1 = M1.rotation.T @ axis
+        nv, nb = lay.nv, lay.nb
+        w = self.internal_weight
+        if w > 0:  # w ‖P f_m‖², P = I − u uᵀ: the moments perpendicular to the axis
+            s0, s1 = lay.moment_blocks[0][1], lay.moment_blocks[1][1]
+            H[s0, s0] += w * (_EYE3 - np.multiply.outer(u0, u0))
+            H[s1, s1] += w * (_EYE3 - np.multiply.outer(u1, u1))
+        wt = self.tie_break_weight
+        if wt <= 0:
+            return True
+        # N2: the squeeze along the axis and the twist about it, orthonormal columns
+        u0 *= _SQRT_HALF
+        u1 *= -_SQRT_HALF
+        N2 = lay.N2
+        N2[0:3, 0] = u0
+        N2[6:9, 0] = u1
+        N2[3:6, 1] = u0
+        N2[9:12, 1] = u1
+        T = N2.T @ Jc[:, nb:]  # (2, na): ∂τ/∂f on them, up to sign
+        R = T @ lay.K  # (2, n)
+        sw = math.sqrt(wt)
+        R *= sw
+        H += R.T @ R
+        r0 = T @ k0
+        r0 *= sw
+        g += r0 @ R
+        return True
 
     def _internal(self, lay: _Layout, robot, contacts, H, g, Jc, k0) -> None:
         """The internal-force terms (see the module docstring).
