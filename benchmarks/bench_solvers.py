@@ -63,6 +63,8 @@ class _Recorder:
                                          p.u.copy()),
                 "nv": lay.nv, "m": lay.m, "r_tau": lay.r_tau, "na": lay.na,
             })
+            if lay.elim is not None and p.n != lay.n:  # the eliminated problem: x = x0 + Z z
+                self.store[-1]["Z"], self.store[-1]["x0"] = lay.elim.Z.copy(), lay.elim.x0.copy()
         self.calls += 1
         return self.inner.solve(p, x0)
 
@@ -84,6 +86,12 @@ def _torque(rec, x, tau_max):
     return p.C[r : r + na] @ x + k0
 
 
+def _x(rec, y):
+    """(q̈, f, ...) from a recorded problem's solution (its z for an eliminated problem; the
+    torque rows of C hold τ either way, C Z z + k0 with k0 shifted by C x0)."""
+    return rec["x0"] + rec["Z"] @ y if "Z" in rec else y
+
+
 def _stats(a) -> dict:
     a = np.asarray(a, float)
     if a.size == 0:
@@ -96,6 +104,8 @@ def main() -> None:
     ap.add_argument("--task", default="one_foot")
     ap.add_argument("--mu", type=float, default=0.7)
     ap.add_argument("--every", type=int, default=1, help="record every k-th problem")
+    ap.add_argument("--formulation", default="eliminated", choices=("eliminated", "reduced"),
+                    help="the problems to record: the default eliminated ones, or with the equalities kept")
     ap.add_argument("--solvers", default="all", help="'all' or a comma list of name[/settings]")
     ap.add_argument("--out", type=Path, default=RESULTS / "solvers.json")
     args = ap.parse_args()
@@ -105,7 +115,7 @@ def main() -> None:
     load0 = os.getloadavg()
     t0 = time.time()
     res = run(RunConfig(task=args.task, controller="qp_recorded", mu=args.mu,
-                        controller_options={"solver": "daqp-native"}))
+                        controller_options={"solver": "daqp-native", "formulation": args.formulation}))
     tau_max = wbc.load_robot(res.config.robot).tau_max
     recs = RECORDED
     print(f"recorded {len(recs)} problems from {args.task} (success {res.outcome.success}) in {time.time() - t0:.0f} s")
@@ -128,7 +138,9 @@ def main() -> None:
             rows.append({"solver": name, "settings": settings, "skipped": "not installed"})
             continue
         # the back-end as the QP controller builds it (its default options and arguments)
-        opts = {**QpController.DEFAULT_OPTIONS.get(name, {})}
+        table = QpController.DEFAULT_OPTIONS_ELIMINATED if args.formulation == "eliminated" \
+            else QpController.DEFAULT_OPTIONS
+        opts = {**table.get(name, {})}
         solver = make_solver(name, settings, options=opts or None, **QpController.DEFAULT_KW.get(name, {}))
         times, iters, fails, df, dt_ = [], [], 0, [], []
         t_start = time.time()
@@ -143,7 +155,8 @@ def main() -> None:
                 iters.append(sol.iterations)
             if xr is not None:
                 nv, m = rec["nv"], rec["m"]
-                df.append(float(np.max(np.abs(sol.x[nv : nv + m] - xr[nv : nv + m]), initial=0.0)))
+                xs, xq = _x(rec, sol.x), _x(rec, xr)
+                df.append(float(np.max(np.abs(xs[nv : nv + m] - xq[nv : nv + m]), initial=0.0)))
                 dt_.append(float(np.max(np.abs(_torque(rec, sol.x, tau_max) - _torque(rec, xr, tau_max)))))
         tu = np.asarray(times) * 1e6
         row = {
@@ -164,7 +177,7 @@ def main() -> None:
     doc = {
         "benchmark": "QP back-ends on the problems of a closed-loop run",
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "task": args.task, "mu": args.mu, "problems": len(recs), "every": args.every,
+        "task": args.task, "mu": args.mu, "formulation": args.formulation, "problems": len(recs), "every": args.every,
         "recording_run_success": bool(res.outcome.success),
         "problem_sizes": sorted({(r["p"].n, r["p"].n_eq, r["p"].n_in) for r in recs}),
         "reference": {"solver": "quadprog", "cross_check": "daqp-native/tight",

@@ -596,3 +596,23 @@ def test_a_contact_out_of_the_internal_force_choice(talos):
         nv = talos.nv
         np.testing.assert_allclose(qp.layout.H[nv:, nv:], C.T @ C, atol=1e-12)
         out.internal_force_choice = True
+
+
+@pytest.mark.parametrize("support", ("double", "single"))
+def test_eliminated_and_equality_forms_give_the_same_command(talos, support):
+    """The default eliminated problem (x = x0 + Z z, inequalities only) against the same QP
+    with the equalities kept, on seeded states with and without active contact rows."""
+    worst = 0.0
+    for seed in range(3):
+        for make in (lambda s: _state(talos, s, support), lambda s: _hard_request(talos, s, support, mu=0.5)):
+            contacts, tasks = make(seed)
+            kept = QpController(formulation="reduced", solver="quadprog").compute(talos, contacts, tasks)
+            ctrl = QpController()
+            elim = ctrl.compute(talos, contacts, tasks)
+            assert ctrl.layout.elim is not None and ctrl.layout.elim.picks >= 1
+            assert kept.ok and elim.ok, (kept.info, elim.info)
+            worst = max(worst, float(np.max(np.abs(elim.tau - kept.tau))),
+                        float(np.max(np.abs(np.concatenate(elim.wrenches) - np.concatenate(kept.wrenches)))))
+            assert _dynamics_residual(talos, contacts, elim) < 1e-6
+    print(f"{support}: eliminated vs equalities kept, max |Δτ|, |Δf| = {worst:.2e}")
+    assert worst < 1e-4

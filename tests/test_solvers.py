@@ -156,3 +156,63 @@ def test_problem_shapes_are_checked():
         QpProblem(np.eye(2), np.zeros(2), C=np.ones((2, 2)), l=np.zeros(1), u=np.zeros(2))
     p = QpProblem(np.eye(2), np.zeros(2))
     assert (p.n, p.n_eq, p.n_in) == (2, 0, 0)
+
+
+# --------------------------------------------------------------------------- elimination
+def _random_eq_qp(n=14, ne=5, n_in=6, seed=0):
+    rng = np.random.default_rng(seed)
+    L = rng.standard_normal((n, n))
+    H = L @ L.T + 0.1 * np.eye(n)
+    g = rng.standard_normal(n)
+    A = rng.standard_normal((ne, n))
+    b = rng.standard_normal(ne)
+    C = rng.standard_normal((n_in, n))
+    return H, g, A, b, C
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_elimination_spans_the_equalities_and_gives_the_kkt_solution(seed):
+    H, g, A, b, C = _random_eq_qp(seed=seed)
+    n, ne = H.shape[0], A.shape[0]
+    e = solvers.EqualityElimination(n, ne)
+    assert e.update(A, b)
+    assert np.max(np.abs(A @ e.Z)) < 1e-12 and np.max(np.abs(A @ e.x0 - b)) < 1e-12
+    assert np.linalg.matrix_rank(e.Z) == n - ne  # a basis, not just inside the null space
+    # no inequality: the reduced minimiser is the KKT solution (numpy's dense solve)
+    K = np.block([[H, A.T], [A, np.zeros((ne, ne))]])
+    x_kkt = np.linalg.solve(K, np.concatenate([-g, b]))[:n]
+    red = e.reduce(QpProblem(H, g, A, b))
+    z = np.linalg.solve(red.H, -red.g)
+    assert np.max(np.abs(e.expand(z) - x_kkt)) < 1e-9
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_eliminated_problem_with_inequalities_matches_the_equality_form(seed):
+    H, g, A, b, C = _random_eq_qp(seed=seed)
+    n, ne = H.shape[0], A.shape[0]
+    x_free = np.linalg.lstsq(A, b, rcond=None)[0]
+    u = C @ x_free + 0.05  # feasible, and tight enough that some rows bind
+    lo = np.full(C.shape[0], -np.inf)
+    p = QpProblem(H, g, A, b, C, lo, u)
+    ref = solve_qp(p, "quadprog")
+    e = solvers.EqualityElimination(n, ne)
+    assert e.update(A, b)
+    sol = solve_qp(e.reduce(p), "daqp-native")
+    assert ref.found and sol.found
+    assert np.max(np.abs(e.expand(sol.x) - ref.x)) < 1e-8
+    assert np.max(C @ ref.x - u) > -1e-9  # at least one row active: the test exercises them
+
+
+def test_elimination_refuses_dependent_rows_and_recovers():
+    H, g, A, b, C = _random_eq_qp(seed=7)
+    n, ne = H.shape[0], A.shape[0]
+    A_dep = A.copy()
+    A_dep[-1] = A_dep[0] + A_dep[1]  # a dependent row
+    e = solvers.EqualityElimination(n, ne)
+    assert not e.update(A_dep, b)
+    assert e.update(A, b) and np.max(np.abs(A @ e.Z)) < 1e-12
+    # other basic variables when the rows change: the identity rows follow
+    picks = e.picks
+    A2 = A[:, ::-1].copy()
+    assert e.update(A2, b) and np.max(np.abs(A2 @ e.Z)) < 1e-12 and np.max(np.abs(A2 @ e.x0 - b)) < 1e-12
+    assert e.picks >= picks

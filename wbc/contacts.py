@@ -31,6 +31,8 @@ from .errors import ConfigError
 LOCAL = pin.ReferenceFrame.LOCAL
 
 _ROWS = {"point": np.array([0, 1, 2]), "line": np.array([0, 1, 2, 3, 5]), "plane": np.arange(6)}
+#: the same rows as index expressions that give views where they are contiguous
+_SELECT = {"point": slice(0, 3), "line": _ROWS["line"], "plane": slice(0, 6)}
 _NAMES = {
     "point": ("fx", "fy", "fz"),
     "line": ("fx", "fy", "fz", "mx", "mz"),
@@ -161,29 +163,32 @@ class Contact:
     # ------------------------------------------------------------------ per step
     def terms(self, robot) -> ContactTerms:
         """Jacobian rows (dim, nv) and drift (dim,) of the constrained DOF, contact frame axes."""
-        fid = self.fid(robot)
-        J = robot.jacobian(fid, LOCAL)[self.rows]
-        drift = robot.drift(fid, LOCAL)[self.rows]
+        fid = self._fid if self._fid is not None else self.fid(robot)
+        sel = _SELECT[self.kind]  # a slice where the rows are contiguous: views, no copies
+        J = robot.jacobian(fid, LOCAL)[sel]
+        drift = robot.drift(fid, LOCAL)[sel]
         if self.kp > 0 or self.kd > 0 or self.ref_acceleration is not None:
             drift = drift + self.stabilisation(robot, J)
         return ContactTerms(J, drift)
 
     def stabilisation(self, robot, J: np.ndarray) -> np.ndarray:
         """kp e + kd ė of the contact's drift from its anchor (so Jc q̈ + drift' = -kp e - kd ė)."""
-        e = np.zeros(self.dim)
+        de = J @ robot.v
+        sel = _SELECT[self.kind]
         if self.oMc_ref is not None and self.kp > 0:
             oMc = robot.data.oMf[self.fid(robot)]
-            e = pin.log6(self.oMc_ref.actInv(oMc)).vector[self.rows]
-        de = J @ robot.v
-        if self.ref_velocity is None and self.ref_acceleration is None:
-            return self.kp * e + self.kd * de
-        R = robot.data.oMf[self.fid(robot)].rotation
-        out = self.kp * e
-        if self.ref_velocity is not None:
-            de = de - _local(R, self.ref_velocity)[self.rows]
-        if self.ref_acceleration is not None:
-            out = out - _local(R, self.ref_acceleration)[self.rows]
-        return out + self.kd * de
+            out = pin.log6(self.oMc_ref.actInv(oMc)).vector[sel] * self.kp
+        else:
+            out = np.zeros(self.dim)
+        if self.ref_velocity is not None or self.ref_acceleration is not None:
+            R = robot.data.oMf[self.fid(robot)].rotation
+            if self.ref_velocity is not None:
+                de -= _local(R, self.ref_velocity)[sel]
+            if self.ref_acceleration is not None:
+                out -= _local(R, self.ref_acceleration)[sel]
+        de *= self.kd
+        out += de
+        return out
 
     # ------------------------------------------------------------------ conditions
     def fz_upper(self) -> float:

@@ -158,6 +158,8 @@ class FrameTask(Task):
             self.rows = sub
         else:
             self.rows = sub + 3
+        r = self.rows  # as a slice where contiguous (views, no copies)
+        self._sel = slice(int(r[0]), int(r[-1]) + 1) if np.all(np.diff(r) == 1) else r
         kw.setdefault("name", f"{frame}:{mode}")
         super().__init__(len(self.rows), **kw)
         self.ref = pin.SE3.Identity()
@@ -187,6 +189,29 @@ class FrameTask(Task):
 
     def drift(self, robot) -> np.ndarray:
         return robot.drift(self.fid(robot), LWA)[self.rows]
+
+    def terms(self, robot) -> TaskTerms:
+        """The same terms as :meth:`Task.terms`, in fewer array operations (a subclass that
+        overrides one of the protocol's methods gets the general path)."""
+        cls = type(self)
+        if cls.error is not FrameTask.error or cls.jacobian is not FrameTask.jacobian \
+                or cls.drift is not FrameTask.drift:
+            return super().terms(robot)
+        fid = self._fid if self._fid is not None else self.fid(robot)
+        sel = self._sel
+        J6 = robot.jacobian(fid, LWA)
+        oMf = robot.data.oMf[fid]
+        e = np.empty(6)
+        if self.mode != "orientation":
+            e[:3] = self.ref.translation - oMf.translation
+        if self.mode != "position":
+            R = oMf.rotation
+            e[3:] = R @ pin.log3(R.T @ self.ref.rotation)
+        de = self.ref_twist - J6 @ robot.v
+        f = self.kp * e[sel]
+        f += self.kd * de[sel]
+        f += self.ref_acc
+        return TaskTerms(J6[sel], robot.drift(fid, LWA)[sel], f, self.weight)
 
     def error(self, robot):
         oMf = robot.data.oMf[self.fid(robot)]

@@ -1,6 +1,6 @@
 """The QP whole-body controller: one quadratic program per step over (q̈, f).
 
-Variables and constraints (``formulation="reduced"``, the default; n = nv + m):
+Variables and constraints (n = nv + m):
 
     x = (q̈ [nv], f [m])                      f: stacked contact wrenches, environment on robot
     A_u q̈ + nle_u − Jc,uᵀ f = 0               the 6 floating-base rows of A q̈ + nle = Sᵀτ + Jcᵀ f
@@ -10,9 +10,23 @@ Variables and constraints (``formulation="reduced"``, the default; n = nv + m):
     q̈_min(q, v) <= q̈_j <= q̈_max(q, v)        optional joint position limits
 
 τ is eliminated: the actuated rows of the dynamics define it, so the returned τ, q̈ and f
-satisfy them exactly. ``formulation="full"`` keeps τ as a variable, x = (q̈, f, τ), with all
-nv dynamics rows as equalities and the torque limits as bounds on τ: the same solutions,
-measured 1.5-2× slower per step (benchmarks/bench_qp_step.py), hence not the default.
+satisfy them exactly. Three formulations of this one problem (``formulation``):
+
+* ``"eliminated"`` (what ``"auto"``, the default, picks for every back-end but OSQP): the
+  equalities are eliminated too. Variable reduction (``wbc.solvers.EqualityElimination``:
+  LU with partial pivoting of the equality rows picks one basic variable per row, usually
+  the base and leg accelerations) writes every (q̈, f) that satisfies them as x = x₀ + Z z,
+  and the back-end solves a QP over z (n − 6 − m = nv − 6 variables: 32 for Talos in double
+  support instead of 50) with inequalities only. Same solutions (the tests compare them),
+  a better conditioned problem (2.6e5 against 1.5e8 for H on a standing state), and
+  measured 2-5× less solve time with DAQP. Where the equality rows are dependent (a
+  redundant contact set), a step falls back to keeping them.
+* ``"reduced"``: the equalities kept as the back-end's equality rows (the ``"auto"`` choice
+  for OSQP, whose ADMM misses the weakly determined internal forces of the eliminated
+  problem; also what ``hierarchy=True`` solves, whichever formulation is set).
+* ``"full"`` keeps τ as a variable, x = (q̈, f, τ), with all nv dynamics rows as
+  equalities and the torque limits as bounds on τ: the same solutions, measured 1.5-2×
+  slower per step (benchmarks/bench_qp_step.py).
 
 Contact conditions (``cone="pyramid"``, the default) are each contact's own rows
 (``Contact.inequalities``): the friction pyramid of ``n_facets`` facets, the CoP inside the
@@ -32,6 +46,7 @@ Objective, ½ xᵀHx + gᵀx, of weighted squares:
     + w_tb ‖Tᵀ τ(x)‖²                               least-norm torque among what C_int leaves
     + w_ref ‖Nᵀ (f − f_split)‖²                     optional: ``force_reference="split"``
     + ρ ‖A_u q̈ + nle_u − Jc,uᵀ f‖²                 zero on the feasible set: definiteness only
+                                                      (not in the eliminated form: no use there)
 
 * Acceleration energy: on the constraint set Jc q̈ = −J̇c v, the paper's criterion
   ΓᵀA⁻¹(I − Pc)Γ (the energy of the acceleration the torques cause, (24)-(27)) equals
@@ -250,7 +265,9 @@ class QpController(Controller):
         solver: back-end name (``wbc.solvers.available_solvers()``).
         settings: tolerance group of ``wbc.solvers.SETTINGS`` or a dict of its keys.
         solver_options: raw options passed to the back-end.
-        formulation: ``"reduced"`` (τ eliminated) or ``"full"`` (τ a variable).
+        formulation: ``"auto"`` (``"eliminated"``, or ``"reduced"`` for OSQP),
+            ``"eliminated"`` (τ and the equalities eliminated), ``"reduced"`` (τ
+            eliminated, the equalities kept) or ``"full"`` (τ a variable).
         hierarchy: strict priorities by a hierarchy of QPs (one per priority level).
         hierarchy_tol: slack of the rows that keep a level's task accelerations [task units/s²].
         hard_tasks: names of motion tasks enforced exactly as equality constraints.
@@ -589,27 +606,20 @@ class QpController(Controller):
         """Write this step's constraint rows and the equality penalty; return k0 = τ(0)."""
         nv, nb, na, m = lay.nv, lay.nb, lay.na, lay.m
         A_rb, nle = robot.A, robot.nle
-        # contact Jacobians (m, nv) and drifts (m,)
-        if len(contacts) == 1:
-            ct = contacts[0].terms(robot)
-            Jc, dc = ct.J, ct.drift
-        elif contacts:
-            cts = [c.terms(robot) for c in contacts]
-            Jc = np.vstack([t.J for t in cts])
-            dc = np.concatenate([t.drift for t in cts])
-        else:
-            Jc, dc = np.zeros((0, nv)), np.zeros(0)
-        JcT = Jc.T
-        # equalities: dynamics rows, then contacts, then hard tasks
+        # equalities: dynamics rows, then contacts (Jc q̈ = −drift), then hard tasks
         Aeq, beq = lay.A, lay.b
         nd = lay.n_dyn
+        r = nd
+        for c in contacts:
+            ct = c.terms(robot)
+            d = ct.J.shape[0]
+            Aeq[r : r + d, :nv] = ct.J
+            np.negative(ct.drift, out=beq[r : r + d])
+            r += d
+        Jc = Aeq[nd : nd + m, :nv]  # the stacked contact Jacobians (m, nv), a view
         Aeq[:nd, :nv] = A_rb[:nd]
-        Aeq[:nd, nv : nv + m] = JcT[:nd]
-        Aeq[:nd, nv : nv + m] *= -1.0
+        np.negative(Jc[:, :nd].T, out=Aeq[:nd, nv : nv + m])
         np.negative(nle[:nd], out=beq[:nd])
-        Aeq[nd : nd + m, :nv] = Jc
-        np.negative(dc, out=beq[nd : nd + m])
-        r = nd + m
         for tt in hard_terms:
             d = tt.J.shape[0]
             Aeq[r : r + d, :nv] = tt.J
@@ -619,8 +629,7 @@ class QpController(Controller):
         K = lay.K
         if not lay.full:
             K[:, :nv] = A_rb[nb:]
-            K[:, nv:] = JcT[nb:]
-            K[:, nv:] *= -1.0
+            np.negative(Jc[:, nb:].T, out=K[:, nv:])
             k0 = nle[nb:]
             if lay.n_tau:  # −τ_max <= K x + k0 <= τ_max
                 np.subtract(-robot.tau_max, k0, out=lay.l[lay.r_tau : lay.r_tau + na])
