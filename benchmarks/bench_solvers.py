@@ -104,8 +104,8 @@ def main() -> None:
     ap.add_argument("--task", default="one_foot")
     ap.add_argument("--mu", type=float, default=0.7)
     ap.add_argument("--every", type=int, default=1, help="record every k-th problem")
-    ap.add_argument("--formulation", default="eliminated", choices=("eliminated", "reduced"),
-                    help="the problems to record: the default eliminated ones, or with the equalities kept")
+    ap.add_argument("--formulation", default="reduced", choices=("reduced", "eliminated"),
+                    help="the problems to record: the default ones (equalities kept), or the eliminated ones")
     ap.add_argument("--solvers", default="all", help="'all' or a comma list of name[/settings]")
     ap.add_argument("--out", type=Path, default=RESULTS / "solvers.json")
     args = ap.parse_args()

@@ -607,7 +607,7 @@ def test_eliminated_and_equality_forms_give_the_same_command(talos, support):
         for make in (lambda s: _state(talos, s, support), lambda s: _hard_request(talos, s, support, mu=0.5)):
             contacts, tasks = make(seed)
             kept = QpController(formulation="reduced", solver="quadprog").compute(talos, contacts, tasks)
-            ctrl = QpController()
+            ctrl = QpController(formulation="eliminated")
             elim = ctrl.compute(talos, contacts, tasks)
             assert ctrl.layout.elim is not None and ctrl.layout.elim.picks >= 1
             assert kept.ok and elim.ok, (kept.info, elim.info)

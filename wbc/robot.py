@@ -13,7 +13,6 @@ its drift.
 from __future__ import annotations
 
 import math
-
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import replace

@@ -32,7 +32,6 @@ ones and how to install the missing one.
 from __future__ import annotations
 
 import math
-
 import time
 import warnings
 from dataclasses import dataclass, field

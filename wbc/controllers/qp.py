@@ -12,21 +12,24 @@ Variables and constraints (n = nv + m):
 τ is eliminated: the actuated rows of the dynamics define it, so the returned τ, q̈ and f
 satisfy them exactly. Three formulations of this one problem (``formulation``):
 
-* ``"eliminated"`` (what ``"auto"``, the default, picks for every back-end but OSQP): the
-  equalities are eliminated too. Variable reduction (``wbc.solvers.EqualityElimination``:
-  LU with partial pivoting of the equality rows picks one basic variable per row, usually
-  the base and leg accelerations) writes every (q̈, f) that satisfies them as x = x₀ + Z z,
-  and the back-end solves a QP over z (n − 6 − m = nv − 6 variables: 32 for Talos in double
-  support instead of 50) with inequalities only. Same solutions (the tests compare them),
-  a better conditioned problem (2.6e5 against 1.5e8 for H on a standing state), and
-  measured 2-5× less solve time with DAQP. Where the equality rows are dependent (a
-  redundant contact set), a step falls back to keeping them.
-* ``"reduced"``: the equalities kept as the back-end's equality rows (the ``"auto"`` choice
-  for OSQP, whose ADMM misses the weakly determined internal forces of the eliminated
-  problem; also what ``hierarchy=True`` solves, whichever formulation is set).
+* ``"reduced"`` (the default): the equalities go to the back-end as equality rows.
+* ``"eliminated"``: the equalities are eliminated too. Variable reduction
+  (``wbc.solvers.EqualityElimination``: LU with partial pivoting of the equality rows picks
+  one basic variable per row, usually the base and leg accelerations) writes every (q̈, f)
+  that satisfies them as x = x₀ + Z z, and the back-end solves a QP over z (nv − 6
+  variables: 32 for Talos in double support instead of 50) with inequalities only. The same
+  solutions (a test compares them to 1e-9), a better conditioned H (2.6e5 against 1.5e8 on
+  a standing state) and 2× less solve time with DAQP (45 against 97 µs in the closed loop),
+  but the elimination's own LAPACK and matrix products cost more than that in the closed
+  loop: a whole step measured 400 against 356 µs (benchmarks/results/qp_step.json), hence
+  not the default. Where the equality rows are dependent (a redundant contact set), a step
+  falls back to keeping them. ``hierarchy=True`` always keeps them. OSQP (ADMM) misses the
+  weakly determined internal forces of the eliminated problem (by up to 192 N on 1 of 9 test
+  problems, at any tolerance; 6e-4 N with the equalities kept); the exact and interior-point
+  back-ends agree with the reference on both.
 * ``"full"`` keeps τ as a variable, x = (q̈, f, τ), with all nv dynamics rows as
-  equalities and the torque limits as bounds on τ: the same solutions, measured 1.5-2×
-  slower per step (benchmarks/bench_qp_step.py).
+  equalities and the torque limits as bounds on τ: the same solutions, measured 1.5× slower
+  per step (benchmarks/bench_qp_step.py).
 
 Contact conditions (``cone="pyramid"``, the default) are each contact's own rows
 (``Contact.inequalities``): the friction pyramid of ``n_facets`` facets, the CoP inside the
@@ -265,9 +268,8 @@ class QpController(Controller):
         solver: back-end name (``wbc.solvers.available_solvers()``).
         settings: tolerance group of ``wbc.solvers.SETTINGS`` or a dict of its keys.
         solver_options: raw options passed to the back-end.
-        formulation: ``"auto"`` (``"eliminated"``, or ``"reduced"`` for OSQP),
-            ``"eliminated"`` (τ and the equalities eliminated), ``"reduced"`` (τ
-            eliminated, the equalities kept) or ``"full"`` (τ a variable).
+        formulation: ``"reduced"`` (τ eliminated, the equalities kept; the default),
+            ``"eliminated"`` (τ and the equalities eliminated) or ``"full"`` (τ a variable).
         hierarchy: strict priorities by a hierarchy of QPs (one per priority level).
         hierarchy_tol: slack of the rows that keep a level's task accelerations [task units/s²].
         hard_tasks: names of motion tasks enforced exactly as equality constraints.
@@ -303,7 +305,7 @@ class QpController(Controller):
         solver: str = "daqp-native",
         settings: str | dict = "default",
         solver_options: dict | None = None,
-        formulation: str = "auto",
+        formulation: str = "reduced",
         hierarchy: bool = False,
         hierarchy_tol: float = 1e-6,
         hard_tasks: tuple[str, ...] | list[str] = (),
@@ -323,9 +325,7 @@ class QpController(Controller):
         joint_limit_horizon: float = 0.05,
         hold_steps: int = 20,
     ) -> None:
-        if formulation == "auto":
-            formulation = "reduced" if solver in self.KEEP_EQUALITIES else "eliminated"
-        for name, val, valid in (("formulation", formulation, ("auto", *FORMULATIONS)), ("cone", cone, CONES),
+        for name, val, valid in (("formulation", formulation, FORMULATIONS), ("cone", cone, CONES),
                                  ("energy", energy, ENERGIES)):
             if val not in valid:
                 raise UnknownNameError(name, str(val), valid)
@@ -376,11 +376,6 @@ class QpController(Controller):
     #: infeasibility test at the default eps_primal_inf (1e-4): measured false positives
     #: max_iter 200: a solve takes 1-15 iterations here; an infeasible one runs to the cap
     #: (proxsuite rarely certifies infeasibility), so the cap bounds a failed step's time
-    #: back-ends that ``formulation="auto"`` gives the equalities, not the eliminated problem:
-    #: OSQP (ADMM) misses the weakly determined internal forces of the eliminated problem by
-    #: up to 192 N (1 of 9 test problems, at any tolerance); with the equalities, by 6e-4 N
-    KEEP_EQUALITIES = frozenset({"osqp", "qpsolvers:osqp"})
-
     #: proxqp through qpsolvers keeps its own ρ on the eliminated problem: with ρ = 1e-9 and
     #: no way to pass eps_primal_inf, it reports false infeasibilities there (measured: 1 of
     #: 9 test problems; with its default ρ, none, within 0.02 N of the reference)
@@ -720,7 +715,7 @@ class QpController(Controller):
         axis *= 1.0 / nrm
         u0 = M0.rotation.T @ axis  # the axis in each contact's frame
         u1 = M1.rotation.T @ axis
-        nv, nb = lay.nv, lay.nb
+        nb = lay.nb
         w = self.internal_weight
         if w > 0:  # w ‖P f_m‖², P = I − u uᵀ: the moments perpendicular to the axis
             s0, s1 = lay.moment_blocks[0][1], lay.moment_blocks[1][1]
