@@ -13,7 +13,10 @@ back-end object that a controller keeps between control steps:
   warm-started from the previous result, and builds a new object only for a size it has
   not seen (with a controller, that is when the contact set changes).
 * ``"daqp-native"``: DAQP (a dual active-set method, exact up to rounding) called natively,
-  one ``daqp.Model`` per size, each solve starting from the previous active set.
+  one ``daqp.solve`` per problem, each starting from the previous active set of its size.
+
+``EqualityElimination`` turns an equality-constrained QP into one over the null space of its
+equalities (variable reduction), for any back-end.
 * ``"daqp"``, ``"osqp"``, ``"quadprog"``, ``"clarabel"``, ``"proxqp"``, or
   ``"qpsolvers:<name>"`` for any solver qpsolvers knows: through
   ``qpsolvers.solve_problem``, warm-started by the previous x where the solver accepts it.
