@@ -401,3 +401,29 @@ def test_profile_that_does_not_fit_the_model_fails_early(talos):
     bad = replace(profile_for("talos"), nominal={"knee_joint": 0.3})
     with pytest.raises(ModelError, match="knee_joint"):
         wbc.from_urdf(talos.urdf_path, talos.srdf_path, bad)
+
+
+def test_fixed_base_terms_match_finite_differences(talos, random_state, fd):
+    """A fixed-base model takes the other branch of update (its CoM drift by its own pass):
+    the CoM and frame drifts still match finite differences, and M and nle pinocchio's."""
+    fixed = wbc.from_urdf(talos.urdf_path, floating=False)
+    m = fixed.model
+    d = m.createData()
+    frame = fixed.frame_id(talos.foot("left"))
+    for seed in SEEDS:
+        q, v, _ = random_state(fixed, seed)
+        fixed.update(q, v)
+
+        def com(t, q=q, v=v):
+            return pin.centerOfMass(m, d, pin.integrate(m, q, v * t)).copy()
+
+        def Jv(t, q=q, v=v):
+            pin.computeJointJacobians(m, d, pin.integrate(m, q, v * t))
+            pin.updateFramePlacements(m, d)
+            return pin.getFrameJacobian(m, d, frame, LWA) @ v
+
+        _close(fixed.com_drift, fd.d2(com, 1e-3), rtol=1e-7, atol=1e-6)
+        _close(fixed.drift(frame, LWA), fd.d1(Jv, 1e-3), rtol=1e-7, atol=1e-7)
+        M = np.triu(pin.crba(m, d, q))
+        np.testing.assert_allclose(fixed.A, M + np.triu(M, 1).T, atol=1e-12)
+        np.testing.assert_allclose(fixed.nle, pin.nonLinearEffects(m, d, q, v), atol=1e-9)

@@ -187,6 +187,11 @@ class RobotModel:
         # one pass for M (upper triangle), nle, g, the joint Jacobians, com, vcom and Jcom;
         # it also leaves in data.a the bias accelerations (q̈ = 0) that give every frame's
         # drift J̇v (measured equal to forwardKinematics(q, v, 0) to the last bit)
+        if not self.floating:
+            # CoM drift J̇com v by its own pass at q̈ = 0, before the one below (which
+            # overwrites what this pass leaves in data.a)
+            pin.centerOfMass(m, d, q, v, self._zero_v, False)
+            com_drift = d.acom[0].copy()
         pin.computeAllTerms(m, d, q, v)
         A = d.M.copy()  # the strict lower triangle holds scratch values: mirror the upper one
         np.copyto(A, A.T, where=self._strict_lower)
@@ -204,9 +209,7 @@ class RobotModel:
             self.com_drift *= 1.0 / d.mass[0]
             self.com_drift += m.gravity.linear
         else:
-            pin.centerOfMass(m, d, q, v, self._zero_v, False)
-            self.com_drift = d.acom[0].copy()
-            pin.computeAllTerms(m, d, q, v)  # restore data.a, which that pass overwrote
+            self.com_drift = com_drift
         pin.updateFramePlacements(m, d)
         self._jac_cache.clear()
         self._drift_cache.clear()
