@@ -549,17 +549,21 @@ def test_bad_options_fail_at_construction(kw):
         QpController(**kw)
 
 
-def test_closed_form_free_internal_forces_span_the_svd_null_space(talos):
+@pytest.mark.parametrize("formulation", ("reduced", "full"))
+def test_closed_form_free_internal_forces_span_the_svd_null_space(talos, formulation):
     """Two soles: the squeeze and twist of the closed form span null([Jc,bᵀ; C_int]), so the
-    tie-break is the same as with the generic SVD basis."""
+    tie-break is the same as with the generic SVD basis: the same objective, term for term."""
     contacts, tasks = _state(talos, 4, "double")
-    qp = QpController()
+    qp = QpController(formulation=formulation)
     cmd = qp.compute(talos, contacts, tasks)
     lay = qp.layout
     assert lay.two_planes
     N2 = lay.N2.copy()
+    H, g = lay.H.copy(), lay.g.copy()
     lay.two_planes = False  # the SVD path on the same layout (it fills [Jc,bᵀ; C_int])
     generic = qp.compute(talos, contacts, tasks)
+    assert np.max(np.abs(lay.H - H)) <= 1e-9 * np.max(np.abs(H))
+    assert np.max(np.abs(lay.g - g)) <= 1e-9 * np.max(np.abs(g))
     M = lay.M_stack
     assert np.max(np.abs(M @ N2)) < 1e-12
     _, sv, Vt = np.linalg.svd(M)

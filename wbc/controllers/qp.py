@@ -685,8 +685,7 @@ class QpController(Controller):
         if self.energy == "paper":
             g[:nv] += ea * robot.nle
         if m and len(lay.part) >= 2 and self.internal_forces:
-            if not (lay.two_planes and not lay.full
-                    and self._internal_two_planes(lay, robot, contacts, H, g, lay.Jc, k0)):
+            if not (lay.two_planes and self._internal_two_planes(lay, robot, contacts, H, g, lay.Jc, k0)):
                 self._internal(lay, robot, contacts, H, g, lay.Jc, k0)
         if m and len(contacts) >= 2 and self.force_reference == "split" and self.force_reference_weight > 0:
             # w_ref ‖Nᵀ(f − f_ref)‖², N an orthonormal basis of the internal forces (no base
@@ -705,7 +704,13 @@ class QpController(Controller):
 
     def _internal_two_planes(self, lay: _Layout, robot, contacts, H, g, Jc, k0) -> bool:
         """:meth:`_internal` for two plane contacts (double support), term for term, with
-        the fewest array operations; False (nothing added) if their centres coincide."""
+        the fewest array operations; False (nothing added) if their centres coincide.
+
+        The internal forces C_int leaves free have a closed form here: the squeeze along the
+        axis u joining the centres (f₁ = u, f₂ = −u) and the twist about it (m₁ = u, m₂ = −u),
+        each in its contact's axes. Both make no wrench at the base and no moment
+        perpendicular to u; scaled by 1/√2 they are orthonormal, so they span the same space
+        as the generic path's SVD basis and give the same cost."""
         oMf = robot.data.oMf
         M0, M1 = oMf[contacts[0].fid(robot)], oMf[contacts[1].fid(robot)]
         axis = M1.translation - M0.translation
@@ -733,6 +738,10 @@ class QpController(Controller):
         N2[3:6, 1] = u0
         N2[9:12, 1] = u1
         T = N2.T @ Jc[:, nb:]  # (2, na): ∂τ/∂f on them, up to sign
+        if lay.full:
+            ii = lay.tau_diag
+            H[np.ix_(ii, ii)] += wt * (T.T @ T)
+            return True
         R = T @ lay.K  # (2, n)
         sw = math.sqrt(wt)
         R *= sw
@@ -763,7 +772,7 @@ class QpController(Controller):
         k = len(lay.part)
         total = sum((pos[i] for i in lay.part[1:]), pos[lay.part[0]]) if k else None
         wt = self.tie_break_weight
-        generic = wt > 0 and not lay.two_planes  # the SVD path needs [Jc,bᵀ; C_int]
+        generic = wt > 0  # the tie-break needs the stack [Jc,bᵀ; C_int]
         Mst = lay.M_stack
         nb, nv = lay.nb, lay.nv
         if generic:
@@ -789,16 +798,11 @@ class QpController(Controller):
             r += nm
         if wt <= 0:
             return
-        N2 = self._free_internal(lay, contacts, Ms, pos) if lay.two_planes else None
-        if N2 is None:
-            if not generic:  # coincident centres: fill the stack after all
-                lay.two_planes = False
-                return self._internal(lay, robot, contacts, H, g, Jc, k0)
-            _, sv, Vt = np.linalg.svd(Mst)
-            rank = int(np.count_nonzero(sv > 1e-9 * max(sv[0], 1e-300)))
-            if rank >= lay.m:
-                return
-            N2 = Vt[rank:].T  # (m, r): the internal forces left free
+        _, sv, Vt = np.linalg.svd(Mst)
+        rank = int(np.count_nonzero(sv > 1e-9 * max(sv[0], 1e-300)))
+        if rank >= lay.m:
+            return
+        N2 = Vt[rank:].T  # (m, r): the internal forces left free
         T = Jc[:, nb:].T @ N2  # (na, r), sign dropped: only its span matters
         if lay.full:
             ii = lay.tau_diag
@@ -808,27 +812,6 @@ class QpController(Controller):
             R *= math.sqrt(wt)
             H += R.T @ R
             g += (T.T @ k0) @ (R * math.sqrt(wt))
-
-    @staticmethod
-    def _free_internal(lay: _Layout, contacts, Ms, pos) -> np.ndarray | None:
-        """Closed form of the internal forces C_int leaves free for two plane contacts: the
-        squeeze along the axis u joining their centres (f₁ = u, f₂ = −u) and the twist about
-        it (m₁ = u, m₂ = −u), each in its contact's axes; (12, 2). Both make no wrench at the
-        base (equal and opposite along the line through the centres) and no moment
-        perpendicular to u. Orthonormal columns; None if the centres coincide."""
-        axis = pos[1] - pos[0]
-        nrm = math.sqrt(float(axis @ axis))
-        if nrm <= 1e-6:
-            return None
-        u = axis / (nrm * math.sqrt(2.0))  # orthonormal columns: the same cost as the SVD basis
-        N2 = lay.N2
-        u1 = Ms[0].rotation.T @ u
-        u2 = Ms[1].rotation.T @ u
-        N2[0:3, 0] = u1
-        N2[6:9, 0] = -u2
-        N2[3:6, 1] = u1
-        N2[9:12, 1] = -u2
-        return N2
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
