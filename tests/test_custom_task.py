@@ -279,3 +279,31 @@ def test_docs_example_runs_as_written(capsys):
     exec(compile("\n".join(blocks), str(DOCS), "exec"), {"__name__": "docs_custom_tasks"})
     out = capsys.readouterr().out
     assert "hands-midpoint error" in out
+
+
+@pytest.mark.parametrize(("mode", "axes"), [("pose", None), ("position", None), ("position", "xz"),
+                                            ("orientation", None), ("orientation", "y")])
+def test_frame_task_terms_equal_the_protocol_path(talos, mode, axes):
+    """FrameTask.terms (its own lean path) gives what the generic Task.terms builds from
+    jacobian, drift and error; and the error is independent of both: the position error is
+    the offset, and exp of the world-aligned rotation error carries R onto R_ref."""
+    robot = talos
+    rng = np.random.default_rng(5)
+    q = pin.integrate(robot.model, robot.q_nominal, 0.1 * rng.standard_normal(robot.nv))
+    robot.update(q, 0.3 * rng.standard_normal(robot.nv))
+    frame = robot.hand("left")
+    task = wbc.FrameTask(frame, mode, axes=axes, kp=40.0, kd=9.0)
+    M = robot.placement(frame)
+    ref = pin.SE3(M.rotation @ pin.exp3(0.4 * rng.standard_normal(3)), M.translation + 0.1 * rng.standard_normal(3))
+    task.set_reference(ref, velocity=rng.standard_normal(6), acceleration=rng.standard_normal(6))
+    lean, general = task.terms(robot), wbc.Task.terms(task, robot)
+    for a, b in ((lean.J, general.J), (lean.drift, general.drift), (lean.f_star, general.f_star)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    e, de = task.error(robot)
+    e6 = np.zeros(6)
+    e6[:3] = ref.translation - M.translation
+    e6[3:] = pin.log3(ref.rotation @ M.rotation.T)  # world-aligned: exp(e) R = R_ref
+    np.testing.assert_allclose(pin.exp3(e6[3:]) @ M.rotation, ref.rotation, atol=1e-12)
+    np.testing.assert_allclose(e, e6[task.rows], atol=1e-12)
+    v6 = robot.frame_velocity(frame, LWA)
+    np.testing.assert_allclose(de, (task.ref_twist - v6)[task.rows], atol=1e-12)

@@ -200,26 +200,29 @@ class FrameTask(Task):
         fid = self._fid if self._fid is not None else self.fid(robot)
         sel = self._sel
         J6 = robot.jacobian(fid, LWA)
-        oMf = robot.data.oMf[fid]
-        e = np.empty(6)
-        if self.mode != "orientation":
-            e[:3] = self.ref.translation - oMf.translation
-        if self.mode != "position":
-            R = oMf.rotation
-            e[3:] = R @ pin.log3(R.T @ self.ref.rotation)
-        de = self.ref_twist - J6 @ robot.v
+        e, de = self._errors6(robot, fid, J6)
         f = self.kp * e[sel]
         f += self.kd * de[sel]
         f += self.ref_acc
         return TaskTerms(J6[sel], robot.drift(fid, LWA)[sel], f, self.weight)
 
     def error(self, robot):
-        oMf = robot.data.oMf[self.fid(robot)]
-        e = np.empty(6)
-        e[:3] = self.ref.translation - oMf.translation
-        e[3:] = oMf.rotation @ pin.log3(oMf.rotation.T @ self.ref.rotation)
-        de = self.ref_twist - robot.jacobian(self.fid(robot), LWA) @ robot.v
+        fid = self.fid(robot)
+        e, de = self._errors6(robot, fid, robot.jacobian(fid, LWA))
         return e[self.rows], de[self.rows]
+
+    def _errors6(self, robot, fid: int, J6: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(e, ė) as 6-vectors [position; orientation], world-aligned: the position error,
+        the rotation error R log₃(Rᵀ R_ref), and the twist error (the half the mode does not
+        use is left zero)."""
+        oMf = robot.data.oMf[fid]
+        e = np.zeros(6)
+        if self.mode != "orientation":
+            e[:3] = self.ref.translation - oMf.translation
+        if self.mode != "position":
+            R = oMf.rotation
+            e[3:] = R @ pin.log3(R.T @ self.ref.rotation)
+        return e, self.ref_twist - J6 @ robot.v
 
 
 class PostureTask(Task):
