@@ -138,10 +138,7 @@ def main() -> None:
             rows.append({"solver": name, "settings": settings, "skipped": "not installed"})
             continue
         # the back-end as the QP controller builds it (its default options and arguments)
-        table = QpController.DEFAULT_OPTIONS_ELIMINATED if args.formulation == "eliminated" \
-            else QpController.DEFAULT_OPTIONS
-        opts = {**table.get(name, {})}
-        solver = make_solver(name, settings, options=opts or None, **QpController.DEFAULT_KW.get(name, {}))
+        solver = QpController.new_solver(name, settings, eliminated=args.formulation == "eliminated")
         times, iters, fails, df, dt_ = [], [], 0, [], []
         t_start = time.time()
         for rec, xr in zip(recs, refs, strict=True):

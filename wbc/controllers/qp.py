@@ -387,12 +387,19 @@ class QpController(Controller):
     #: 30 % faster per update at the same accuracy on these problems)
     DEFAULT_KW = {"proxsuite": {"precondition": False}}
 
+    @classmethod
+    def new_solver(cls, name: str, settings: str | dict | None = "default", *, eliminated: bool = False,
+                   options: dict | None = None):
+        """The back-end ``name`` as this controller builds it: its default options for the
+        problem form (equality rows kept, or ``eliminated``), updated by ``options``, and
+        its constructor arguments. Benchmarks that replay recorded problems use it too."""
+        table = cls.DEFAULT_OPTIONS_ELIMINATED if eliminated else cls.DEFAULT_OPTIONS
+        opts = {**table.get(name, {}), **(options or {})}
+        return make_solver(name, settings, options=opts or None, **cls.DEFAULT_KW.get(name, {}))
+
     def _new_solver(self):
-        table = self.DEFAULT_OPTIONS_ELIMINATED if self.formulation == "eliminated" and not self.hierarchy \
-            else self.DEFAULT_OPTIONS
-        opts = {**table.get(self.solver_name, {}), **self.solver_options}
-        return make_solver(self.solver_name, self.settings, options=opts or None,
-                           **self.DEFAULT_KW.get(self.solver_name, {}))
+        return self.new_solver(self.solver_name, self.settings, options=self.solver_options,
+                               eliminated=self.formulation == "eliminated" and not self.hierarchy)
 
     def reset(self) -> None:
         for s in self._solvers:
