@@ -161,3 +161,25 @@ def fd():
         d1=_first_derivative,
         d2=_second_derivative,
     )
+
+
+FIRST_SECOND_SEED = 3
+
+
+@pytest.fixture(scope="session")
+def first_second():
+    """``first_second(task, controller)``: the first simulated second of a behaviour (seed 3),
+    run once per session and shared by the tests that read it (the determinism test of
+    every behaviour and the behaviour-specific checks)."""
+    from wbc.runner import RunConfig, run
+
+    cache: dict = {}
+
+    def get(task: str, controller: str):
+        key = (task, controller)
+        if key not in cache:
+            cache[key] = run(RunConfig(task=task, controller=controller, duration=1.0, seed=get.seed))
+        return cache[key]
+
+    get.seed = FIRST_SECOND_SEED
+    return get

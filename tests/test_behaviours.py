@@ -19,10 +19,9 @@ def test_the_five_behaviours_exist():
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
 @pytest.mark.parametrize("task", BEHAVIOURS)
-def test_first_second_is_deterministic(task, controller):
-    cfg = dict(task=task, controller=controller, duration=1.0, seed=3)
-    a = run(RunConfig(**cfg))
-    b = run(RunConfig(**cfg))
+def test_first_second_is_deterministic(task, controller, first_second):
+    a = first_second(task, controller)  # shared with the behaviour-specific tests
+    b = run(RunConfig(task=task, controller=controller, duration=1.0, seed=first_second.seed))
     assert a.log.failure is None, a.log.failure
     assert a.log.n == b.log.n == 1000
     assert not a.log.fell

@@ -9,8 +9,8 @@ The full jump (4.6 s simulated) runs in the benchmarks, not here.
 * The take-off is feasible within the Talos leg torque limits (quasi-static estimate).
 * The trunk lean that cancels the take-off spin leans forward in the squat.
 * The metrics read a log as documented (synthetic log).
-* The first second is deterministic for both controllers, and a run cut before the flight is a
-  clean failure with the reason.
+* In the first second (both controllers) the robot squats on both feet, and a run cut
+  before the flight is a clean failure with the reason.
 """
 
 from __future__ import annotations
@@ -23,7 +23,6 @@ import pytest
 
 from wbc.behaviour import load_behaviour
 from wbc.robot import load_robot
-from wbc.runner import RunConfig, run
 
 CONTROLLERS = ("analytic", "qp")
 
@@ -111,12 +110,10 @@ def test_metrics_on_a_synthetic_log(jump):
 
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
-def test_first_second_is_deterministic(controller):
-    a = run(RunConfig(task="jump", controller=controller, duration=1.0, seed=0))
-    b = run(RunConfig(task="jump", controller=controller, duration=1.0, seed=0))
-    assert a.log.failure is None and b.log.failure is None
-    assert a.log.n == b.log.n == 1000
-    assert np.max(np.abs(a.log.q - b.log.q)) <= 1e-9
+def test_first_second_squats_and_a_cut_run_says_why(controller, first_second):
+    """(Its determinism is tests/test_behaviours.py's, on the same run.)"""
+    a = first_second("jump", controller)
+    assert a.log.failure is None and a.log.n == 1000
     assert not a.log.fell
     # squatting, both feet down; cut before the flight, the verdict says so
     assert a.log.com[-1, 2] < a.log.com[0, 2] - 0.03

@@ -6,8 +6,8 @@
 * A moving contact reference (``Contact.set_reference``) turns the contact constraint into
   Jc q̈ + J̇c v = a_ref − kp e − kd (ė − v_ref); ``anchor`` returns to a fixed contact.
 * ``internal_force_choice = False`` takes a contact out of the section V.A rows.
-* The runner logs the hand at the behaviour's frame (``log_hand_frames``), and the first
-  second is deterministic with both controllers. The full run (17 s simulated) is a benchmark.
+* The runner logs the hand at the behaviour's frame (``log_hand_frames``) in the first
+  second, with both controllers, before the hand reaches the wall. The full run (17 s simulated) is a benchmark.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ from wbc.behaviour import load_behaviour
 from wbc.contacts import PlaneContact, PointContact
 from wbc.internal_forces import internal_force_rows
 from wbc.robot import load_robot
-from wbc.runner import RunConfig, run
 from wbc.sim.props import Wall
 
 CONTROLLERS = ("analytic", "qp")
@@ -140,12 +139,10 @@ def test_internal_force_choice_flag(talos):
 
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
-def test_first_second_is_deterministic(controller):
-    a = run(RunConfig(task="wipe_window", controller=controller, duration=1.0, seed=3))
-    b = run(RunConfig(task="wipe_window", controller=controller, duration=1.0, seed=3))
-    assert a.log.failure is None and b.log.failure is None
-    assert a.log.n == b.log.n == 1000
-    assert np.max(np.abs(a.log.q - b.log.q)) <= 1e-9
+def test_first_second_logs_the_fingertip_before_the_wall(controller, first_second):
+    """(Its determinism is tests/test_behaviours.py's, on the same run.)"""
+    a = first_second("wipe_window", controller)
+    assert a.log.failure is None and a.log.n == 1000
     assert not a.log.fell
     # the hand is logged at the fingertip frame, and the wall is in the scene but not touched yet
     assert a.log.frames["hand_right"] == "gripper_right_fingertips"
