@@ -139,12 +139,8 @@ class Walk(HumanoidBehaviour):
             self._swing = swing_trajectory(p0, target, st.t_start, st.duration, self.swing_height)
             self._swing_index = i
             self.set_swing(side, True)
-        p, v, a = self._swing(t)
-        s = (t - ph.t_start) / (ph.t_end - ph.t_start)
-        kp = self.swing_position_kp(s)  # compliant approach (section IV)
-        task.set_gains(np.array([kp, kp, kp, self.foot_rot_kp, self.foot_rot_kp, self.foot_rot_kp]))
-        task.set_reference(position=p, rotation=self.flat, velocity=np.r_[v, 0.0, 0.0, 0.0],
-                           acceleration=np.r_[a, 0.0, 0.0, 0.0])
+        # compliant approach (section IV)
+        self.track_swing(task, self._swing, t, ph.t_start, ph.t_end, self.flat, rot_kp=self.foot_rot_kp)
 
     def _split(self, t: float, acc2: np.ndarray) -> None:
         """Tangential-force target in double support: the less loaded foot carries the share of

@@ -407,12 +407,7 @@ class WipeWindow(HumanoidBehaviour):
                                            self.swing_height)
             self._swing_key = (k, i)
             self.set_swing(side, True)
-        p, v, a = self._swing(t)
-        s = (t - ph.t_start) / (ph.t_end - ph.t_start)
-        kp = self.swing_position_kp(s)  # compliant approach (section IV)
-        task.set_gains(np.array([kp, kp, kp, self.foot_kp, self.foot_kp, self.foot_kp]))
-        task.set_reference(position=p, rotation=self.flat, velocity=np.r_[v, 0.0, 0.0, 0.0],
-                           acceleration=np.r_[a, 0.0, 0.0, 0.0])
+        self.track_swing(task, self._swing, t, ph.t_start, ph.t_end, self.flat)  # compliant approach (section IV)
 
     def _hand(self, t: float) -> None:
         r = self.robot

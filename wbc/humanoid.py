@@ -96,6 +96,19 @@ class HumanoidBehaviour(Behaviour):
         w = w * w * (3.0 - 2.0 * w)
         return (1.0 - w) * self.foot_kp + w * self.approach_kp
 
+    def track_swing(self, task, trajectory, t: float, t_start: float, t_end: float, rotation,
+                    rot_kp: float | None = None) -> None:
+        """Point the swing foot's pose task along ``trajectory`` (t -> position, velocity,
+        acceleration) at time t, holding ``rotation``: the position gain follows
+        :meth:`swing_position_kp` over [t_start, t_end] (compliant approach), the rotation
+        gain is ``rot_kp`` (default ``foot_kp``)."""
+        p, v, a = trajectory(t)
+        kp = self.swing_position_kp((t - t_start) / (t_end - t_start))
+        kr = self.foot_kp if rot_kp is None else rot_kp
+        task.set_gains(np.array([kp, kp, kp, kr, kr, kr]))
+        task.set_reference(position=p, rotation=rotation, velocity=np.r_[v, 0.0, 0.0, 0.0],
+                           acceleration=np.r_[a, 0.0, 0.0, 0.0])
+
     def set_swing(self, side: str, active: bool) -> None:
         self.foot_tasks[side].active = active
 
