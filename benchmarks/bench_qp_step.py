@@ -12,7 +12,14 @@ assembly; solve = the back-end call), their sum (the step), and, in the same run
 same states, pinocchio's ``computeAllTerms`` (the floor of any model update): the step's
 ratio to it is reported. The first ``--warmup`` steps of each run are dropped.
 
+Runs one after the other differ by up to 2× on a shared machine, so the variants are also
+compared on the same states, interleaved (``same_states``): in one double-support loop,
+every variant and the analytic controller compute a command at each state, in an order
+that rotates step by step (the first variant's command is applied); per variant, the
+compute time (build + solve) and its step-by-step ratio to the first variant's.
+
     python benchmarks/bench_qp_step.py [--steps 5000] [--warmup 200] [--variants all|default]
+                                       [--same-states-steps 3000]
 
 Writes JSON (median, p99, mean per part, in µs) to benchmarks/results/qp_step.json. The load
 average and the CPU are recorded beside the numbers: on the shared machines these were
@@ -33,6 +40,8 @@ import numpy as np
 import pinocchio as pin
 
 import wbc  # noqa: F401  (sets the BLAS thread limit before anything is timed)
+from wbc.controllers import make_controller
+from wbc.controllers.base import Controller, register
 from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
 
@@ -102,11 +111,67 @@ def measure(support: str, options: dict, steps: int, warmup: int) -> dict:
     return out
 
 
+@register("bench-same-states")
+class SameStates(Controller):
+    """Every variant computes a command at each state of one closed loop; the first one's
+    command is applied. The order rotates step by step, so no variant always runs first
+    after the model update (with the caches the simulator step left cold)."""
+
+    last: SameStates | None = None
+
+    def __init__(self, variants: dict[str, dict]) -> None:
+        self.names = list(variants)
+        self.ctrls = [make_controller(o.get("controller", "qp"), **{k: v for k, v in o.items() if k != "controller"})
+                      for o in variants.values()]
+        self.times: dict[str, list[tuple[float, float, float]]] = {n: [] for n in self.names}
+        self.statuses: dict[str, list[str]] = {n: [] for n in self.names}
+        self._k = 0
+        SameStates.last = self  # the runner builds it: the benchmark reads it back here
+
+    def compute(self, robot, contacts, tasks):
+        n = len(self.ctrls)
+        out = None
+        for j in range(n):
+            i = (self._k + j) % n
+            t0 = time.perf_counter()
+            cmd = self.ctrls[i].compute(robot, contacts, tasks)
+            wall = time.perf_counter() - t0
+            self.times[self.names[i]].append((wall, cmd.timings.get("build", 0.0), cmd.timings.get("solve", 0.0)))
+            self.statuses[self.names[i]].append(cmd.status)
+            if i == 0:
+                out = cmd
+        self._k += 1
+        return out
+
+
+def measure_same_states(names: list[str], steps: int, warmup: int) -> dict:
+    """Double support (stand): every variant (and the analytic controller) on the same
+    states, interleaved; per variant the compute time (build + solve, and its wall time) and
+    its ratio to the first variant's, step by step."""
+    variants = {n: VARIANTS[n] for n in names} | {"analytic": {"controller": "analytic"}}
+    cfg = RunConfig(task="stand", controller="bench-same-states", duration=(steps + warmup) * 1e-3,
+                    controller_options={"variants": variants})
+    res = run(cfg)
+    ctrl = SameStates.last
+    base = np.asarray(ctrl.times[names[0]])[warmup:, 0]
+    out = {"task": "stand", "success": bool(res.outcome.success), "steps": int(base.size), "variants": {}}
+    for name in ctrl.names:
+        t = np.asarray(ctrl.times[name])[warmup:]
+        ok = sum(s in ("ok", "clamped") for s in ctrl.statuses[name][warmup:])
+        out["variants"][name] = {
+            "compute": _stats(t[:, 0]), "build": _stats(t[:, 1]), "solve": _stats(t[:, 2]),
+            "ratio_to_first_median": float(np.median(t[:, 0] / base)), "ok_steps": int(ok),
+        }
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--variants", default="all", help="'all', 'default' or a comma list of " + ", ".join(VARIANTS))
+    ap.add_argument("--same-states-steps", type=int, default=3000,
+                    help="steps of the interleaved comparison on the same states (0: skip it)")
     ap.add_argument("--out", type=Path, default=RESULTS / "qp_step.json")
     args = ap.parse_args()
     if args.variants == "all":
@@ -128,6 +193,15 @@ def main() -> None:
                   f" | update {tm['model_update']['median_us']:6.1f} build {tm['build']['median_us']:6.1f}"
                   f" solve {tm['solve']['median_us']:6.1f} | CAT {tm['pinocchio_computeAllTerms']['median_us']:5.1f}"
                   f" ratio {r['step_over_computeAllTerms_median']:5.1f} | ok={r['success']} ({time.time() - t0:.0f} s)")
+    same = None
+    if args.same_states_steps > 0:
+        t0 = time.time()
+        same = measure_same_states(names, args.same_states_steps, args.warmup)
+        print(f"same states, interleaved (stand, {same['steps']} steps, {time.time() - t0:.0f} s):")
+        for name, r in same["variants"].items():
+            print(f"  {name:22s} compute median {r['compute']['median_us']:7.1f} µs p99 {r['compute']['p99_us']:8.1f}"
+                  f" | build {r['build']['median_us']:6.1f} solve {r['solve']['median_us']:6.1f}"
+                  f" | ratio to {names[0]} {r['ratio_to_first_median']:5.2f} | ok steps {r['ok_steps']}")
     default = results[names[0]]["double"]["timings"]["step"]["median_us"]
     doc = {
         "benchmark": "QP controller step in the closed loop (MuJoCo, 1 kHz), Talos",
@@ -137,6 +211,7 @@ def main() -> None:
         "target": {"what": "double support, model update + build + solve, median", "target_us": TARGET_US,
                    "variant": names[0], "measured_us": default, "met": bool(default <= TARGET_US)},
         "variants": results,
+        "same_states": same,
         "machine": {
             "cpu": cpu_name(), "cpu_count": os.cpu_count(),
             "load_average_before": list(load0), "load_average_after": list(os.getloadavg()),
