@@ -49,10 +49,10 @@ RESULTS = Path(__file__).resolve().parent / "results"
 TARGET_US = 100.0
 
 VARIANTS = {  # the first is the controller's default (the target is judged on it)
-    "daqp-native/reduced": {"solver": "daqp-native"},
-    "proxsuite/reduced": {"solver": "proxsuite"},
-    "daqp-native/eliminated": {"solver": "daqp-native", "formulation": "eliminated"},
-    "proxsuite/eliminated": {"solver": "proxsuite", "formulation": "eliminated"},
+    "daqp-native/eliminated": {"solver": "daqp-native"},  # formulation "auto": eliminated here
+    "proxsuite/eliminated": {"solver": "proxsuite"},
+    "daqp-native/reduced": {"solver": "daqp-native", "formulation": "reduced"},
+    "proxsuite/reduced": {"solver": "proxsuite", "formulation": "reduced"},
     "daqp-native/full": {"solver": "daqp-native", "formulation": "full"},
     "proxsuite/full": {"solver": "proxsuite", "formulation": "full"},
 }

@@ -12,8 +12,11 @@
    wrenches [N, N·m] and torques [N·m], max and p99 over the solved problems.
 
     python benchmarks/bench_solvers.py [--task one_foot] [--every 1] [--solvers all]
+                                       [--formulation reduced|eliminated] [--out FILE]
 
-Writes JSON to benchmarks/results/solvers.json.
+Writes JSON to benchmarks/results/solvers.json (problems with the equalities kept; with
+``--formulation eliminated --out benchmarks/results/solvers_eliminated.json``, the
+eliminated problems that the controller's default form hands to every back-end but OSQP).
 """
 
 from __future__ import annotations
@@ -105,7 +108,9 @@ def main() -> None:
     ap.add_argument("--mu", type=float, default=0.7)
     ap.add_argument("--every", type=int, default=1, help="record every k-th problem")
     ap.add_argument("--formulation", default="reduced", choices=("reduced", "eliminated"),
-                    help="the problems to record: the default ones (equalities kept), or the eliminated ones")
+                    help="the problems to record: equalities kept ('reduced': OSQP's default form; "
+                         "solvers.json) or eliminated (the other back-ends' default form; "
+                         "solvers_eliminated.json)")
     ap.add_argument("--solvers", default="all", help="'all' or a comma list of name[/settings]")
     ap.add_argument("--out", type=Path, default=RESULTS / "solvers.json")
     args = ap.parse_args()

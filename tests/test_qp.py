@@ -602,6 +602,20 @@ def test_a_contact_out_of_the_internal_force_choice(talos):
         out.internal_force_choice = True
 
 
+def test_auto_formulation_picks_the_eliminated_form_where_it_suits(talos):
+    """'auto' (the default): eliminated, but the equalities kept for OSQP and a hierarchy."""
+    contacts, tasks = _state(talos, 1, "double")
+    for kw, form in (({}, "eliminated"), ({"solver": "proxsuite"}, "eliminated"), ({"solver": "osqp"}, "reduced"),
+                     ({"hierarchy": True}, "reduced"), ({"formulation": "eliminated", "hierarchy": True}, "reduced"),
+                     ({"formulation": "reduced"}, "reduced"), ({"formulation": "full"}, "full")):
+        if kw.get("solver", "daqp-native") not in available_solvers():
+            continue
+        ctrl = QpController(**kw)
+        assert ctrl.form == form, kw
+        assert ctrl.compute(talos, contacts, tasks).ok
+        assert (ctrl.layout.elim is not None) == (form == "eliminated"), kw
+
+
 @pytest.mark.parametrize("support", ("double", "single"))
 def test_eliminated_and_equality_forms_give_the_same_command(talos, support):
     """The default eliminated problem (x = x0 + Z z, inequalities only) against the same QP

@@ -12,24 +12,27 @@ Variables and constraints (n = nv + m):
 τ is eliminated: the actuated rows of the dynamics define it, so the returned τ, q̈ and f
 satisfy them exactly. Three formulations of this one problem (``formulation``):
 
-* ``"reduced"`` (the default): the equalities go to the back-end as equality rows.
 * ``"eliminated"``: the equalities are eliminated too. Variable reduction
   (``wbc.solvers.EqualityElimination``: LU with partial pivoting of the equality rows picks
   one basic variable per row, usually the base and leg accelerations) writes every (q̈, f)
   that satisfies them as x = x₀ + Z z, and the back-end solves a QP over z (nv − 6
   variables: 32 for Talos in double support instead of 50) with inequalities only. The same
-  solutions (a test compares them to 1e-9), a better conditioned H (2.6e5 against 1.5e8 on
-  a standing state) and 2× less solve time with DAQP (45 against 97 µs in the closed loop),
-  but the elimination's own LAPACK and matrix products cost more than that in the closed
-  loop: a whole step measured 400 against 356 µs (benchmarks/results/qp_step.json), hence
-  not the default. Where the equality rows are dependent (a redundant contact set), a step
-  falls back to keeping them. ``hierarchy=True`` always keeps them. OSQP (ADMM) misses the
-  weakly determined internal forces of the eliminated problem (by up to 192 N on 1 of 9 test
-  problems, at any tolerance; 6e-4 N with the equalities kept); the exact and interior-point
-  back-ends agree with the reference on both.
+  solutions (a test compares them to 1e-9) and a better conditioned H (2.6e5 against 1.5e8
+  on a standing state). The elimination's own LAPACK and matrix products cost less than the
+  solve time it saves: on the same states, interleaved in one closed loop, a step's compute
+  (build + solve) takes 0.90× the reduced form's with DAQP and with proxsuite (3,000 steps;
+  ``same_states`` in benchmarks/results/qp_step.json). Where the equality rows are dependent
+  (a redundant contact set), a step falls back to keeping them. ``hierarchy=True`` always
+  keeps them.
+* ``"reduced"``: the equalities go to the back-end as equality rows.
 * ``"full"`` keeps τ as a variable, x = (q̈, f, τ), with all nv dynamics rows as
-  equalities and the torque limits as bounds on τ: the same solutions, measured 1.5× slower
-  per step (benchmarks/bench_qp_step.py).
+  equalities and the torque limits as bounds on τ: the same solutions, measured 1.25×
+  the reduced form's compute time (same states).
+* ``"auto"`` (the default): ``"eliminated"``, except ``"reduced"`` with ``hierarchy=True``
+  (the levels' rows are kept as equalities of one problem form) and with OSQP: an ADMM
+  misses the weakly determined internal forces of the eliminated problem (by up to 192 N
+  on 1 of 9 test problems, at any tolerance; 6e-4 N with the equalities kept), where the
+  exact and interior-point back-ends agree with the reference on both.
 
 Contact conditions (``cone="pyramid"``, the default) are each contact's own rows
 (``Contact.inequalities``): the friction pyramid of ``n_facets`` facets, the CoP inside the
@@ -122,7 +125,7 @@ from ..solvers import EqualityElimination, QpProblem, Solution, make_solver
 from ..tasks import split_tasks
 from .base import Command, Controller, register
 
-FORMULATIONS = ("eliminated", "reduced", "full")
+FORMULATIONS = ("auto", "eliminated", "reduced", "full")
 CONES = ("pyramid", "cwc")
 ENERGIES = ("paper", "plain")
 FORCE_REFERENCES = (None, "split")
@@ -187,7 +190,7 @@ class _Layout:
         self.dims = [c.dim for c in contacts]
         self.m = m = int(sum(self.dims))
         self.offsets = np.concatenate([[0], np.cumsum(self.dims)]).astype(int)
-        self.full = ctrl.formulation == "full"
+        self.full = ctrl.form == "full"
         self.n = n = nv + m + (na if self.full else 0)
         self.rows = [_contact_rows(c, ctrl.cone, ctrl.friction_margin) for c in contacts]
         n_c = int(sum(r.C.shape[0] for r in self.rows))
@@ -254,8 +257,7 @@ class _Layout:
         self.gp = np.zeros(n)
         self.Jc = np.zeros((m, nv))
         # the null-space form over z, x = x0 + Z z (``formulation="eliminated"``, one level)
-        self.elim = EqualityElimination(n, self.n_eq) if ctrl.formulation == "eliminated" and not ctrl.hierarchy \
-            else None
+        self.elim = EqualityElimination(n, self.n_eq) if ctrl.form == "eliminated" else None
         self.Nc: np.ndarray | None = None  # null-space basis of Jc (hierarchy only)
         self._kept_f: list = []
 
@@ -268,8 +270,10 @@ class QpController(Controller):
         solver: back-end name (``wbc.solvers.available_solvers()``).
         settings: tolerance group of ``wbc.solvers.SETTINGS`` or a dict of its keys.
         solver_options: raw options passed to the back-end.
-        formulation: ``"reduced"`` (τ eliminated, the equalities kept; the default),
-            ``"eliminated"`` (τ and the equalities eliminated) or ``"full"`` (τ a variable).
+        formulation: ``"auto"`` (the default: ``"eliminated"`` but where it does not suit,
+            see the module docstring), ``"eliminated"`` (τ and the equalities eliminated),
+            ``"reduced"`` (τ eliminated, the equalities kept) or ``"full"`` (τ a variable).
+            The one in use is ``form``.
         hierarchy: strict priorities by a hierarchy of QPs (one per priority level).
         hierarchy_tol: slack of the rows that keep a level's task accelerations [task units/s²].
         hard_tasks: names of motion tasks enforced exactly as equality constraints.
@@ -305,7 +309,7 @@ class QpController(Controller):
         solver: str = "daqp-native",
         settings: str | dict = "default",
         solver_options: dict | None = None,
-        formulation: str = "reduced",
+        formulation: str = "auto",
         hierarchy: bool = False,
         hierarchy_tol: float = 1e-6,
         hard_tasks: tuple[str, ...] | list[str] = (),
@@ -336,6 +340,13 @@ class QpController(Controller):
         self.solver_options = dict(solver_options or {})
         self.formulation = formulation
         self.hierarchy = bool(hierarchy)
+        #: the formulation in use: a hierarchy keeps the equalities (as "reduced" or "full")
+        if formulation == "full":
+            self.form = "full"
+        elif self.hierarchy or (formulation == "auto" and solver in ("osqp", "qpsolvers:osqp")):
+            self.form = "reduced"
+        else:
+            self.form = "eliminated" if formulation == "auto" else formulation
         self.hierarchy_tol = _nonneg("hierarchy_tol", hierarchy_tol)
         if isinstance(hard_tasks, str):
             hard_tasks = (hard_tasks,)
@@ -399,7 +410,7 @@ class QpController(Controller):
 
     def _new_solver(self):
         return self.new_solver(self.solver_name, self.settings, options=self.solver_options,
-                               eliminated=self.formulation == "eliminated" and not self.hierarchy)
+                               eliminated=self.form == "eliminated")
 
     def reset(self) -> None:
         for s in self._solvers:
@@ -410,7 +421,7 @@ class QpController(Controller):
 
     def __repr__(self) -> str:
         return (f"QpController(solver={self.solver_name!r}, settings={self.settings!r}, "
-                f"formulation={self.formulation!r}, hierarchy={self.hierarchy})")
+                f"formulation={self.formulation!r} ({self.form}), hierarchy={self.hierarchy})")
 
     # ------------------------------------------------------------------ public
     def compute(self, robot, contacts, tasks) -> Command:
