@@ -15,7 +15,7 @@ ratio to it is reported. The first ``--warmup`` steps of each run are dropped.
 Runs one after the other differ by up to 2× on a shared machine, so the variants are also
 compared on the same states, interleaved (``same_states``): in one double-support loop,
 every variant and the analytic controller compute a command at each state, in an order
-that rotates step by step (the first variant's command is applied); per variant, the
+drawn afresh at each step (the first variant's command is applied); per variant, the
 compute time (build + solve) and its step-by-step ratio to the first variant's.
 
     python benchmarks/bench_qp_step.py [--steps 5000] [--warmup 200] [--variants all|default]
@@ -114,8 +114,9 @@ def measure(support: str, options: dict, steps: int, warmup: int) -> dict:
 @register("bench-same-states")
 class SameStates(Controller):
     """Every variant computes a command at each state of one closed loop; the first one's
-    command is applied. The order rotates step by step, so no variant always runs first
-    after the model update (with the caches the simulator step left cold)."""
+    command is applied. The order is drawn afresh at each step (seeded): a variant's time
+    depends on what ran just before it (the simulator step, or the analytic controller,
+    leave the caches cold), and a rotation would keep each variant's predecessor fixed."""
 
     last: SameStates | None = None
 
@@ -125,14 +126,12 @@ class SameStates(Controller):
                       for o in variants.values()]
         self.times: dict[str, list[tuple[float, float, float]]] = {n: [] for n in self.names}
         self.statuses: dict[str, list[str]] = {n: [] for n in self.names}
-        self._k = 0
+        self._rng = np.random.default_rng(0)
         SameStates.last = self  # the runner builds it: the benchmark reads it back here
 
     def compute(self, robot, contacts, tasks):
-        n = len(self.ctrls)
         out = None
-        for j in range(n):
-            i = (self._k + j) % n
+        for i in self._rng.permutation(len(self.ctrls)):
             t0 = time.perf_counter()
             cmd = self.ctrls[i].compute(robot, contacts, tasks)
             wall = time.perf_counter() - t0
@@ -140,7 +139,6 @@ class SameStates(Controller):
             self.statuses[self.names[i]].append(cmd.status)
             if i == 0:
                 out = cmd
-        self._k += 1
         return out
 
 

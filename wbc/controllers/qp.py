@@ -18,16 +18,17 @@ satisfy them exactly. Three formulations of this one problem (``formulation``):
   that satisfies them as x = x₀ + Z z, and the back-end solves a QP over z (nv − 6
   variables: 32 for Talos in double support instead of 50) with inequalities only. The same
   solutions (a test compares them to 1e-9) and a better conditioned H (2.6e5 against 1.5e8
-  on a standing state). The elimination's own LAPACK and matrix products cost less than the
-  solve time it saves: on the same states, interleaved in one closed loop, a step's compute
-  (build + solve) takes 0.90× the reduced form's with DAQP and with proxsuite (3,000 steps;
-  ``same_states`` in benchmarks/results/qp_step.json). Where the equality rows are dependent
+  on a standing state). The elimination's own LAPACK and matrix products (≈ 50 µs more
+  build) cost a little less than the solve time it saves (≈ 60 µs with DAQP): on the same
+  states, in one closed loop, in an order drawn afresh at each step, a step's compute
+  (build + solve) takes 0.96× the reduced form's, with DAQP and with proxsuite (two runs of
+  4,000 steps; ``same_states`` in benchmarks/results/qp_step.json). Where the equality rows are dependent
   (a redundant contact set), a step falls back to keeping them. ``hierarchy=True`` always
   keeps them.
 * ``"reduced"``: the equalities go to the back-end as equality rows.
 * ``"full"`` keeps τ as a variable, x = (q̈, f, τ), with all nv dynamics rows as
-  equalities and the torque limits as bounds on τ: the same solutions, measured 1.25×
-  the reduced form's compute time (same states).
+  equalities and the torque limits as bounds on τ: the same solutions, measured 1.3× the
+  eliminated form's compute time (same states).
 * ``"auto"`` (the default): ``"eliminated"``, except ``"reduced"`` with ``hierarchy=True``
   (the levels' rows are kept as equalities of one problem form) and with OSQP: an ADMM
   misses the weakly determined internal forces of the eliminated problem (by up to 192 N
