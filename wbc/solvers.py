@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from ctypes import c_int
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -200,6 +201,9 @@ class EqualityElimination:
         self.free: np.ndarray | None = None
         self.picks = 0  # how many times the basic variables were (re)picked
         self._A0, self._b0 = np.zeros((0, self.k)), np.zeros(0)  # the reduced QP's (no) equalities
+        from scipy.linalg import lapack
+
+        self._getrf, self._trtrs = lapack.dgetrf, lapack.dtrtrs
 
     def update(self, A: np.ndarray, b: np.ndarray) -> bool:
         """Z and x₀ for this A x = b; False if the rows of A are (numerically) dependent.
@@ -214,9 +218,7 @@ class EqualityElimination:
                 self.basic, self.free = np.zeros(0, int), np.arange(n)
                 self.Z[:] = np.eye(n)
             return True
-        from scipy.linalg import lapack
-
-        lu, piv, info = lapack.dgetrf(A.T)
+        lu, piv, info = self._getrf(A.T)
         if info != 0:
             return False
         d = np.abs(lu.diagonal())
@@ -234,9 +236,10 @@ class EqualityElimination:
             self._key = key
             self.picks += 1
         L1 = np.asfortranarray(lu[:ne])
-        W = lapack.dtrtrs(L1, lu[ne:].T, lower=1, trans=1, unitdiag=1)[0]  # L₁⁻ᵀ L₂ᵀ
-        c = lapack.dtrtrs(L1, b, lower=0, trans=1)[0]  # U⁻ᵀ b
-        y1 = lapack.dtrtrs(L1, c, lower=1, trans=1, unitdiag=1)[0]
+        trtrs = self._trtrs
+        W = trtrs(L1, lu[ne:].T, lower=1, trans=1, unitdiag=1)[0]  # L₁⁻ᵀ L₂ᵀ
+        c = trtrs(L1, b, lower=0, trans=1)[0]  # U⁻ᵀ b
+        y1 = trtrs(L1, c, lower=1, trans=1, unitdiag=1)[0]
         np.negative(W, out=W)
         self.Z[self.basic] = W
         self.x0[self.basic] = y1
@@ -443,8 +446,6 @@ class DaqpSolver:
         self._entries.clear()
 
     def solve(self, p: QpProblem, x0: np.ndarray | None = None) -> Solution:
-        from ctypes import c_int
-
         key = (p.n, p.n_eq, p.n_in)
         t0 = time.perf_counter()
         ne, m = p.n_eq, p.n_eq + p.n_in
