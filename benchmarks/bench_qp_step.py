@@ -16,7 +16,10 @@ Runs one after the other differ by up to 2× on a shared machine, so the variant
 compared on the same states, interleaved (``same_states``): in one double-support loop,
 every variant and the analytic controller compute a command at each state, in an order
 drawn afresh at each step (the first variant's command is applied); per variant, the
-compute time (build + solve) and its step-by-step ratio to the first variant's.
+compute time (build + solve) and its step-by-step ratio to the first variant's. And the
+states of a double-support loop are recorded and replayed in order with no simulator step
+in between (``replay``): against the closed-loop step, what the simulator's use of the
+caches between control steps costs.
 
     python benchmarks/bench_qp_step.py [--steps 5000] [--warmup 200] [--variants all|default]
                                        [--same-states-steps 3000]
@@ -29,6 +32,7 @@ measured on, other jobs change them more than anything in the code does.
 from __future__ import annotations
 
 import argparse
+import copy
 import datetime as _dt
 import json
 import os
@@ -163,13 +167,53 @@ def measure_same_states(names: list[str], steps: int, warmup: int) -> dict:
     return out
 
 
+@register("bench-recorder")
+class Recorder(Controller):
+    """The QP controller (``options``), keeping a copy of every state it is asked about:
+    (q, v) and the contacts and tasks as they were at that step."""
+
+    last: Recorder | None = None
+
+    def __init__(self, options: dict) -> None:
+        self.ctrl = make_controller("qp", **options)
+        self.states: list = []
+        Recorder.last = self
+
+    def compute(self, robot, contacts, tasks):
+        self.states.append((robot.q.copy(), robot.v.copy(), copy.deepcopy((contacts, tasks))))
+        return self.ctrl.compute(robot, contacts, tasks)
+
+
+def measure_replay(options: dict, steps: int, warmup: int) -> dict:
+    """Double support (stand): the states of a closed loop, recorded, then replayed in order
+    (model update + compute) with no simulator step in between. Against the closed-loop
+    step, it tells what the simulator's use of the caches between control steps costs."""
+    cfg = RunConfig(task="stand", controller="bench-recorder", duration=(steps + warmup) * 1e-3,
+                    controller_options={"options": options})
+    run(cfg)
+    states = Recorder.last.states
+    robot = wbc.load_robot("talos")
+    ctrl = make_controller("qp", **options)
+    tu, tc = [], []
+    for q, v, (contacts, tasks) in states:
+        t0 = time.perf_counter()
+        robot.update(q, v)
+        t1 = time.perf_counter()
+        ctrl.compute(robot, contacts, tasks)
+        tc.append(time.perf_counter() - t1)
+        tu.append(t1 - t0)
+    tu, tc = np.asarray(tu[warmup:]), np.asarray(tc[warmup:])
+    return {"task": "stand", "steps": int(tu.size), "model_update": _stats(tu), "compute": _stats(tc),
+            "step": _stats(tu + tc)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--variants", default="all", help="'all', 'default' or a comma list of " + ", ".join(VARIANTS))
     ap.add_argument("--same-states-steps", type=int, default=3000,
-                    help="steps of the interleaved comparison on the same states (0: skip it)")
+                    help="steps of the interleaved comparison on the same states and of the replay (0: skip both)")
     ap.add_argument("--out", type=Path, default=RESULTS / "qp_step.json")
     args = ap.parse_args()
     if args.variants == "all":
@@ -200,6 +244,13 @@ def main() -> None:
             print(f"  {name:22s} compute median {r['compute']['median_us']:7.1f} µs p99 {r['compute']['p99_us']:8.1f}"
                   f" | build {r['build']['median_us']:6.1f} solve {r['solve']['median_us']:6.1f}"
                   f" | ratio to {names[0]} {r['ratio_to_first_median']:5.2f} | ok steps {r['ok_steps']}")
+    replay = None
+    if args.same_states_steps > 0:
+        replay = measure_replay(VARIANTS[names[0]], args.same_states_steps, args.warmup)
+        st = replay["step"]
+        print(f"replay of the recorded states, no simulator between ({names[0]}): step median "
+              f"{st['median_us']:.1f} µs p99 {st['p99_us']:.1f} | update {replay['model_update']['median_us']:.1f}"
+              f" compute {replay['compute']['median_us']:.1f}")
     default = results[names[0]]["double"]["timings"]["step"]["median_us"]
     doc = {
         "benchmark": "QP controller step in the closed loop (MuJoCo, 1 kHz), Talos",
@@ -210,6 +261,7 @@ def main() -> None:
                    "variant": names[0], "measured_us": default, "met": bool(default <= TARGET_US)},
         "variants": results,
         "same_states": same,
+        "replay": replay,
         "machine": {
             "cpu": cpu_name(), "cpu_count": os.cpu_count(),
             "load_average_before": list(load0), "load_average_after": list(os.getloadavg()),
