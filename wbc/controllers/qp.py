@@ -18,7 +18,7 @@ satisfy them exactly. Three formulations of this one problem (``formulation``):
   that satisfies them as x = x₀ + Z z, and the back-end solves a QP over z (nv − 6
   variables: 32 for Talos in double support instead of 50) with inequalities only. The same
   solutions (a test compares them to 1e-9) and a better conditioned H (2.6e5 against 1.5e8
-  on a standing state). The elimination's own LAPACK and matrix products (≈ 50 µs more
+  on a standing state). The elimination's own LAPACK and matrix products (≈ 40 µs more
   build) cost a little less than the solve time it saves (≈ 60 µs with DAQP): on the same
   states, in one closed loop, in an order drawn afresh at each step, a step's compute
   (build + solve) takes 0.96× the reduced form's, with DAQP and with proxsuite (two runs of
