@@ -45,8 +45,9 @@ Largest push survived (stand, 0.1 s lateral push on the torso): {pushes}.
 
 Step times are wall-clock Python times of one control step (model update + build + solve) on a
 shared, noisy machine: compare ratios within the table. The per-part splits are in
-`benchmarks/results/analytic_step.json` and `qp_step.json`, the solver comparison in
-`solvers.json`, the full behaviour runs in `behaviours.json`.
+`benchmarks/results/analytic_step.json` and `qp_step.json` (with the QP variants timed on the
+same states), the solver comparisons in `solvers_eliminated.json` (the default problem form)
+and `solvers.json` (equalities kept), the full behaviour runs in `behaviours.json`.
 {END}"""
 
 
