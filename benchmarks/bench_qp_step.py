@@ -177,11 +177,14 @@ class Recorder(Controller):
     def __init__(self, options: dict) -> None:
         self.ctrl = make_controller("qp", **options)
         self.states: list = []
+        self.taus: list[np.ndarray] = []
         Recorder.last = self
 
     def compute(self, robot, contacts, tasks):
         self.states.append((robot.q.copy(), robot.v.copy(), copy.deepcopy((contacts, tasks))))
-        return self.ctrl.compute(robot, contacts, tasks)
+        cmd = self.ctrl.compute(robot, contacts, tasks)
+        self.taus.append(cmd.tau.copy())
+        return cmd
 
 
 def measure_replay(options: dict, steps: int, warmup: int) -> dict:
@@ -191,20 +194,23 @@ def measure_replay(options: dict, steps: int, warmup: int) -> dict:
     cfg = RunConfig(task="stand", controller="bench-recorder", duration=(steps + warmup) * 1e-3,
                     controller_options={"options": options})
     run(cfg)
-    states = Recorder.last.states
+    rec = Recorder.last
     robot = wbc.load_robot("talos")
     ctrl = make_controller("qp", **options)
     tu, tc = [], []
-    for q, v, (contacts, tasks) in states:
+    dtau = 0.0
+    for (q, v, (contacts, tasks)), tau in zip(rec.states, rec.taus, strict=True):
         t0 = time.perf_counter()
         robot.update(q, v)
         t1 = time.perf_counter()
-        ctrl.compute(robot, contacts, tasks)
+        cmd = ctrl.compute(robot, contacts, tasks)
         tc.append(time.perf_counter() - t1)
         tu.append(t1 - t0)
+        dtau = max(dtau, float(np.max(np.abs(cmd.tau - tau))))
     tu, tc = np.asarray(tu[warmup:]), np.asarray(tc[warmup:])
+    # the replay must compute what the loop computed: its torques are the closed loop's
     return {"task": "stand", "steps": int(tu.size), "model_update": _stats(tu), "compute": _stats(tc),
-            "step": _stats(tu + tc)}
+            "step": _stats(tu + tc), "tau_max_diff_to_closed_loop": dtau}
 
 
 def main() -> None:

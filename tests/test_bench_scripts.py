@@ -1,0 +1,46 @@
+"""The timing scripts of benchmarks/ measure what they say, on a few steps.
+
+bench_qp_step's same-states comparison runs every variant on each state and applies the
+first one's command; its replay recomputes the recorded closed-loop states with a fresh
+controller, which must give the closed loop's torques: it times the same computation.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@pytest.fixture(scope="module")
+def bench_qp_step():
+    spec = importlib.util.spec_from_file_location("bench_qp_step", BENCH / "bench_qp_step.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_same_states_times_every_variant_on_every_state(bench_qp_step):
+    names = ["daqp-native/eliminated", "daqp-native/reduced"]
+    out = bench_qp_step.measure_same_states(names, steps=30, warmup=5)
+    assert out["success"] and out["steps"] == 30
+    assert list(out["variants"]) == [*names, "analytic"]
+    for r in out["variants"].values():
+        assert r["ok_steps"] == 30
+        assert r["compute"]["n"] == 30 and r["compute"]["median_us"] > 0
+        assert r["compute"]["median_us"] >= r["solve"]["median_us"]
+    assert out["variants"][names[0]]["ratio_to_first_median"] == 1.0
+    # every variant was asked at every state (warm-up included)
+    ctrl = bench_qp_step.SameStates.last
+    assert len(ctrl.times[names[0]]) == len(ctrl.times[names[1]]) == 35
+
+
+def test_replay_reproduces_the_closed_loop(bench_qp_step):
+    out = bench_qp_step.measure_replay({"solver": "daqp-native"}, steps=40, warmup=5)
+    assert out["steps"] == 40
+    assert out["tau_max_diff_to_closed_loop"] <= 1e-9
+    assert np.isfinite(out["step"]["median_us"]) and out["step"]["median_us"] > out["compute"]["median_us"]
