@@ -241,7 +241,7 @@ def main() -> None:
                   f" | update {tm['model_update']['median_us']:6.1f} build {tm['build']['median_us']:6.1f}"
                   f" solve {tm['solve']['median_us']:6.1f} | CAT {tm['pinocchio_computeAllTerms']['median_us']:5.1f}"
                   f" ratio {r['step_over_computeAllTerms_median']:5.1f} | ok={r['success']} ({time.time() - t0:.0f} s)")
-    same = None
+    same = replay = None
     if args.same_states_steps > 0:
         t0 = time.time()
         same = measure_same_states(names, args.same_states_steps, args.warmup)
@@ -250,8 +250,6 @@ def main() -> None:
             print(f"  {name:22s} compute median {r['compute']['median_us']:7.1f} µs p99 {r['compute']['p99_us']:8.1f}"
                   f" | build {r['build']['median_us']:6.1f} solve {r['solve']['median_us']:6.1f}"
                   f" | ratio to {names[0]} {r['ratio_to_first_median']:5.2f} | ok steps {r['ok_steps']}")
-    replay = None
-    if args.same_states_steps > 0:
         replay = measure_replay(VARIANTS[names[0]], args.same_states_steps, args.warmup)
         st = replay["step"]
         print(f"replay of the recorded states, no simulator between ({names[0]}): step median "

@@ -21,13 +21,13 @@ satisfy them exactly. Three formulations of this one problem (``formulation``):
   on a standing state). The elimination's own LAPACK and matrix products (≈ 40 µs more
   build) cost a little less than the solve time it saves (≈ 60 µs with DAQP): on the same
   states, in one closed loop, in an order drawn afresh at each step, a step's compute
-  (build + solve) takes 0.96× the reduced form's, with DAQP and with proxsuite (two runs of
-  4,000 steps; ``same_states`` in benchmarks/results/qp_step.json). Where the equality rows are dependent
-  (a redundant contact set), a step falls back to keeping them. ``hierarchy=True`` always
-  keeps them.
+  (build + solve) takes 0.96–0.98× the reduced form's, with DAQP and with proxsuite (runs
+  of 3,000-4,000 steps; ``same_states`` in benchmarks/results/qp_step.json). Where the
+  equality rows are dependent (a redundant contact set), a step falls back to keeping them.
+  ``hierarchy=True`` always keeps them.
 * ``"reduced"``: the equalities go to the back-end as equality rows.
 * ``"full"`` keeps τ as a variable, x = (q̈, f, τ), with all nv dynamics rows as
-  equalities and the torque limits as bounds on τ: the same solutions, measured 1.3× the
+  equalities and the torque limits as bounds on τ: the same solutions, measured 1.4× the
   eliminated form's compute time (same states).
 * ``"auto"`` (the default): ``"eliminated"``, except ``"reduced"`` with ``hierarchy=True``
   (the levels' rows are kept as equalities of one problem form) and with OSQP: an ADMM
@@ -792,10 +792,10 @@ class QpController(Controller):
         k = len(lay.part)
         total = sum((pos[i] for i in lay.part[1:]), pos[lay.part[0]]) if k else None
         wt = self.tie_break_weight
-        generic = wt > 0  # the tie-break needs the stack [Jc,bᵀ; C_int]
+        tie_break = wt > 0  # it needs the stack [Jc,bᵀ; C_int]
         Mst = lay.M_stack
         nb, nv = lay.nb, lay.nv
-        if generic:
+        if tie_break:
             Mst.fill(0.0)
             Mst[:nb] = Jc[:, :nb].T
         r = nb
@@ -813,10 +813,10 @@ class QpController(Controller):
                 Pb = P[ax, ax]
                 if w > 0:
                     H[sl, sl] += w * Pb
-                if generic:
+                if tie_break:
                     Mst[r : r + nm, sl.start - nv : sl.stop - nv] = Pb
             r += nm
-        if wt <= 0:
+        if not tie_break:
             return
         _, sv, Vt = np.linalg.svd(Mst)
         rank = int(np.count_nonzero(sv > 1e-9 * max(sv[0], 1e-300)))
