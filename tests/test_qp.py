@@ -616,18 +616,21 @@ def test_auto_formulation_picks_the_eliminated_form_where_it_suits(talos):
         assert (ctrl.layout.elim is not None) == (form == "eliminated"), kw
 
 
+@pytest.mark.parametrize("compiled", (True, False), ids=("compiled", "numpy"))
 @pytest.mark.parametrize("support", ("double", "single"))
-def test_eliminated_and_equality_forms_give_the_same_command(talos, support):
-    """The default eliminated problem (x = x0 + Z z, inequalities only) against the same QP
-    with the equalities kept, on seeded states with and without active contact rows."""
+def test_eliminated_and_equality_forms_give_the_same_command(talos, support, compiled):
+    """The default eliminated problem (x = x0 + Z z, inequalities only), built compiled or
+    with numpy, against the same QP with the equalities kept, on seeded states with and
+    without active contact rows."""
     worst = 0.0
     for seed in range(3):
         for make in (lambda s: _state(talos, s, support), lambda s: _hard_request(talos, s, support, mu=0.5)):
             contacts, tasks = make(seed)
             kept = QpController(formulation="reduced", solver="quadprog").compute(talos, contacts, tasks)
-            ctrl = QpController(formulation="eliminated")
+            ctrl = QpController(formulation="eliminated", compiled=compiled)
             elim = ctrl.compute(talos, contacts, tasks)
-            assert ctrl.layout.elim is not None and ctrl.layout.elim.picks >= 1
+            assert ctrl.layout.elim is not None
+            assert (ctrl.layout.kernel is not None) if compiled else ctrl.layout.elim.picks >= 1
             assert kept.ok and elim.ok, (kept.info, elim.info)
             worst = max(worst, float(np.max(np.abs(elim.tau - kept.tau))),
                         float(np.max(np.abs(np.concatenate(elim.wrenches) - np.concatenate(kept.wrenches)))))

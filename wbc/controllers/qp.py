@@ -125,6 +125,7 @@ from ..contacts import Contact, PlaneContact
 from ..errors import ConfigError, UnknownNameError
 from ..solvers import EqualityElimination, QpProblem, Solution, make_solver
 from ..tasks import split_tasks
+from . import qp_kernel
 from .base import Command, Controller, register
 
 FORMULATIONS = ("auto", "eliminated", "reduced", "full")
@@ -262,6 +263,47 @@ class _Layout:
         self.elim = EqualityElimination(n, self.n_eq) if ctrl.form == "eliminated" else None
         self.Nc: np.ndarray | None = None  # null-space basis of Jc (hierarchy only)
         self._kept_f: list = []
+        # the compiled build (``qp_kernel``) serves this layout where it has the terms the
+        # layout needs: no internal-force choice, or the two-sole closed form of it
+        self.kernel_fits = self.elim is not None and n_hard == 0 and n_hier == 0 and (
+            not ctrl.internal_forces or len(self.part) < 2 or self.two_planes)
+        self.kernel: _KernelBuffers | None = None
+
+
+class _KernelBuffers:
+    """Per-layout inputs and outputs of ``qp_kernel.build_eliminated`` (Z and x₀ are the
+    layout's ``elim`` arrays, so that readers of ``layout.elim`` see this step's)."""
+
+    def __init__(self, ctrl: QpController, lay: _Layout, robot) -> None:
+        nv, na, m, n = lay.nv, lay.na, lay.m, lay.n
+        k = n - lay.n_eq
+        self.Jc = np.zeros((m, nv))
+        self.drift = np.zeros(m)
+        self.Jt = np.zeros((0, nv))
+        self.rt = np.zeros(0)
+        self.wt = np.zeros(0)
+        self.geo = np.zeros((2, 4, 3))  # the two soles' centres and rotations
+        self.K = np.zeros((na, n))
+        self.P = np.zeros((lay.n_eq, n))  # A_eq, factorised in place
+        self.perm = np.zeros(n, dtype=np.int64)
+        self.Hz, self.gz = np.zeros((k, k)), np.zeros(k)
+        self.Cz, self.lz, self.uz = np.zeros((lay.n_in, k)), np.zeros(lay.n_in), np.zeros(lay.n_in)
+        self.A0, self.b0 = np.zeros((0, k)), np.zeros(0)
+        self.two_planes = bool(ctrl.internal_forces and lay.two_planes)
+        s0 = s1 = o1 = 0
+        if self.two_planes:
+            s0, s1 = lay.moment_blocks[0][1].start, lay.moment_blocks[1][1].start
+            o1 = int(lay.offsets[1])
+        self.prm = np.array([ctrl.acceleration_energy, float(ctrl.energy == "paper"), ctrl.internal_weight,
+                             ctrl.tie_break_weight, float(self.two_planes), lay.elim.pivot_tol])
+        self.iprm = np.array([lay.nb, lay.r_tau, int(lay.n_tau > 0), s0, s1, o1], dtype=np.int64)
+        self.tau_max = np.ascontiguousarray(robot.tau_max, dtype=float)
+
+    def task_rows(self, rows: int) -> None:
+        """Room for ``rows`` stacked task rows."""
+        if rows > self.Jt.shape[0]:
+            self.Jt = np.zeros((rows, self.Jt.shape[1]))
+            self.rt, self.wt = np.zeros(rows), np.zeros(rows)
 
 
 @register("qp")
@@ -303,6 +345,9 @@ class QpController(Controller):
         joint_limit_horizon: T [s].
         hold_steps: failures in a row during which the previous τ is held (then gravity
             compensation); see the module docstring.
+        compiled: build the eliminated problem in compiled code where it applies (the
+            default configuration: see ``wbc.controllers.qp_kernel``); False builds every
+            step with numpy (the same problem, ~4× slower).
     """
 
     def __init__(
@@ -330,6 +375,7 @@ class QpController(Controller):
         joint_limits: bool = False,
         joint_limit_horizon: float = 0.05,
         hold_steps: int = 20,
+        compiled: bool = True,
     ) -> None:
         for name, val, valid in (("formulation", formulation, FORMULATIONS), ("cone", cone, CONES),
                                  ("energy", energy, ENERGIES)):
@@ -374,6 +420,10 @@ class QpController(Controller):
         if int(hold_steps) != hold_steps or hold_steps < 0:
             raise ConfigError(f"hold_steps must be an integer >= 0, got {hold_steps}")
         self.hold_steps = int(hold_steps)
+        #: the default configuration's step runs the compiled build (``qp_kernel``);
+        #: ``compiled=False`` keeps every step on the general path (the reference)
+        self._kernel = bool(compiled) and self.form == "eliminated" and not self.hierarchy and not self.hard_tasks \
+            and self.force_reference is None and self.torque_weight == 0
         # fails here, at construction, on an unknown or uninstalled back-end
         self._solvers = [self._new_solver()]
         self.failures = 0
@@ -452,6 +502,10 @@ class QpController(Controller):
 
     def _compute(self, robot, contacts, tasks, t0: float) -> Command:
         motion, force = split_tasks(tasks)
+        if self._kernel and not force:
+            cmd = self._compute_kernel(robot, contacts, motion, t0)
+            if cmd is not None:
+                return cmd
         hard = [t for t in motion if t.name in self.hard_tasks]
         soft = [t for t in motion if t.name not in self.hard_tasks] if hard else motion
         terms = [t.terms(robot) for t in soft]
@@ -465,13 +519,7 @@ class QpController(Controller):
         for lt, lf, is_reg in levels:
             if not is_reg:
                 n_hier += int(sum(terms[i].J.shape[0] for i in lt) + sum(len(ft.components) for ft in lf))
-        key = (tuple(_contact_key(c, self.cone, self.friction_margin) for c in contacts), robot.nv, n_hard, n_hier)
-        lay = self._layouts.get(key)
-        if lay is None:
-            if len(self._layouts) > 16:
-                self._layouts.clear()
-            lay = self._layouts[key] = _Layout(self, robot, contacts, n_hard, n_hier)
-        self.layout = lay  # the current problem's arrays (diagnostics, benchmarks)
+        lay = self._layout(robot, contacts, n_hard, n_hier)
         k0 = self._fill_common(lay, robot, contacts, hard_terms)
         nv = lay.nv
         t_build = time.perf_counter() - t0
@@ -553,24 +601,99 @@ class QpController(Controller):
                 tb = time.perf_counter()
                 n_in = lay.n_in0 + self._keep_rows(lay, kept, lt, lf, index, x)
                 t_build += time.perf_counter() - tb
-        # unpack
-        qdd = x[:nv].copy()
-        f = x[nv : nv + lay.m]
         tau = lay.K @ x
         if not lay.full:
             tau += k0
+        extra = {"levels_solved": done, "level_failure": failed_level} if status == "degraded" else None
+        return self._command(lay, contacts, x, tau, sol, iterations, n_levels, status, t_build, t_solve, extra)
+
+    def _command(self, lay: _Layout, contacts, x, tau, sol: Solution, iterations: int, n_levels: int, status: str,
+                 t_build: float, t_solve: float, extra: dict | None = None) -> Command:
+        """The command of a solved step (x = (q̈, f, ...), τ), its diagnostics in ``info``."""
+        nv = lay.nv
+        f = x[nv : nv + lay.m]
         wrenches = [f[lay.offsets[i] : lay.offsets[i + 1]].copy() for i in range(len(contacts))]
         z = sol.z
         active = int(np.count_nonzero(np.abs(z[: lay.n_in0]) > 1e-9)) if z is not None else -1
         info = {"solver": self._solvers[0].name, "iterations": iterations, "solve_status": sol.status,
                 "levels": n_levels, "active_rows": active, "failures": self.failures}
-        if status == "degraded":
-            info["levels_solved"] = done
-            info["level_failure"] = failed_level
-        cmd = Command(tau, qdd, wrenches, status, {"build": t_build, "solve": t_solve}, info)
+        if extra:
+            info.update(extra)
+        cmd = Command(tau, x[:nv].copy(), wrenches, status, {"build": t_build, "solve": t_solve}, info)
         self._streak = 0
         self._last = (self._contact_ids(contacts), cmd)
         return cmd
+
+    def _layout(self, robot, contacts, n_hard: int, n_hier: int) -> _Layout:
+        """The preallocated arrays of this problem structure (made on first use)."""
+        key = (tuple(_contact_key(c, self.cone, self.friction_margin) for c in contacts), robot.nv, n_hard, n_hier)
+        lay = self._layouts.get(key)
+        if lay is None:
+            if len(self._layouts) > 16:
+                self._layouts.clear()
+            lay = self._layouts[key] = _Layout(self, robot, contacts, n_hard, n_hier)
+        self.layout = lay  # the current problem's arrays (diagnostics, benchmarks)
+        return lay
+
+    def _compute_kernel(self, robot, contacts, motion, t0: float) -> Command | None:
+        """The default configuration's step with the build compiled (``qp_kernel``): the
+        same problem as the general path's (see the kernel's docstring). None where the
+        kernel does not serve this step (a layout it does not fit, dependent equality rows,
+        coincident contacts): the general path then takes the step."""
+        lay = self._layout(robot, contacts, 0, 0)
+        if not lay.kernel_fits:
+            return None
+        kb = lay.kernel
+        if kb is None:
+            kb = lay.kernel = _KernelBuffers(self, lay, robot)
+        terms = [t.terms(robot) for t in motion]
+        kb.task_rows(sum(tt.J.shape[0] for tt in terms))
+        Jt, rt, wt = kb.Jt, kb.rt, kb.wt
+        r = 0
+        for tt in terms:
+            d = tt.J.shape[0]
+            Jt[r : r + d] = tt.J
+            np.subtract(tt.f_star, tt.drift, out=rt[r : r + d])
+            wt[r : r + d] = tt.weight
+            r += d
+        o = 0
+        for c, rz in zip(contacts, lay.fz_rows, strict=True):
+            ct = c.terms(robot)
+            d = ct.J.shape[0]
+            kb.Jc[o : o + d] = ct.J
+            kb.drift[o : o + d] = ct.drift
+            o += d
+            if rz >= 0:
+                lay.l[rz] = c.fz_lower()
+                lay.u[rz] = c.fz_upper()
+        if lay.n_jl:
+            self._joint_limit_bounds(lay, robot)
+        if kb.two_planes:
+            oMf = robot.data.oMf
+            for i, c in enumerate(contacts):
+                M = oMf[c.fid(robot)]
+                kb.geo[i, 0] = M.translation
+                kb.geo[i, 1:] = M.rotation
+        elim = lay.elim
+        status = qp_kernel.build_eliminated(
+            robot.A, robot.nle, kb.Jc, kb.drift, Jt[:r], rt[:r], wt[:r], kb.geo, kb.tau_max, kb.prm, kb.iprm,
+            lay.C, lay.l, lay.u, lay.H, lay.g, kb.K, kb.P, kb.perm, elim.Z, elim.x0, kb.Hz, kb.gz, kb.Cz, kb.lz, kb.uz)
+        if status != qp_kernel.OK:
+            return None
+        prob = QpProblem.unchecked(kb.Hz, kb.gz, kb.A0, kb.b0, kb.Cz, kb.lz, kb.uz)
+        ts = time.perf_counter()
+        s = self._solvers[0].solve(prob)
+        t_solve = time.perf_counter() - ts
+        if not s.found:
+            fail = "infeasible" if s.status == "infeasible" else "failed"
+            return self._fail(robot, contacts, fail, ts - t0, t_solve,
+                              {"solve_status": s.status, "iterations": s.iterations, "solver": self._solvers[0].name})
+        tb = time.perf_counter()
+        x = elim.expand(s.x)
+        tau = kb.K @ x
+        tau += robot.nle[lay.nb :]
+        t_build = ts - t0 + time.perf_counter() - tb
+        return self._command(lay, contacts, x, tau, s, max(s.iterations, 0), 1, "ok", t_build, t_solve)
 
     def _keep_rows(self, lay: _Layout, kept: list, lt, lf, index, x) -> int:
         """Rows that keep every solved level at its optimum; their count (written after the
@@ -660,14 +783,18 @@ class QpController(Controller):
                 lay.l[rz] = c.fz_lower()
                 lay.u[rz] = c.fz_upper()
         if lay.n_jl:
-            T = self.joint_limit_horizon
-            q, v = robot.q[robot.nq - na :], robot.v[nb:]
-            lay.l[lay.r_jl : lay.r_jl + na] = (2.0 / (T * T)) * (robot.q_min - q - v * T)
-            lay.u[lay.r_jl : lay.r_jl + na] = (2.0 / (T * T)) * (robot.q_max - q - v * T)
+            self._joint_limit_bounds(lay, robot)
         if lay.elim is None:
             self._penalty(lay)
         lay.Jc = Jc
         return k0
+
+    def _joint_limit_bounds(self, lay: _Layout, robot) -> None:
+        """The joint position limits as acceleration bounds over the horizon T."""
+        T, na, r = self.joint_limit_horizon, lay.na, lay.r_jl
+        q, v = robot.q[robot.nq - na :], robot.v[lay.nb :]
+        lay.l[r : r + na] = (2.0 / (T * T)) * (robot.q_min - q - v * T)
+        lay.u[r : r + na] = (2.0 / (T * T)) * (robot.q_max - q - v * T)
 
     def _penalty(self, lay: _Layout) -> None:
         """lay.Hp, lay.gp: the equality penalty ρ‖A x − b‖² of the dynamics rows.
