@@ -424,6 +424,8 @@ class QpController(Controller):
         #: ``compiled=False`` keeps every step on the general path (the reference)
         self._kernel = bool(compiled) and self.form == "eliminated" and not self.hierarchy and not self.hard_tasks \
             and self.force_reference is None and self.torque_weight == 0
+        if self._kernel:
+            qp_kernel.warm_up()
         # fails here, at construction, on an unknown or uninstalled back-end
         self._solvers = [self._new_solver()]
         self.failures = 0

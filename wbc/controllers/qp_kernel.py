@@ -230,3 +230,24 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, geo, tau_max, prm, iprm,
         lz[i] = lo[i] - Cx[i]
         uz[i] = up[i] - Cx[i]
     return OK
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) :func:`build_eliminated` for the argument types
+    the controller passes, outside any control loop: a first call in the loop would take
+    the compile time (seconds) as one step. The controller calls it at construction."""
+    global _warm
+    if _warm:
+        return
+    nv, m, n_in = 7, 6, 3
+    n, ne = nv + m, 6 + m
+    rng = np.random.default_rng(0)
+    f = np.zeros
+    build_eliminated(np.eye(nv), f(nv), rng.standard_normal((m, nv)), f(m), f((1, nv)), f(1), f(1), f((2, 4, 3)),
+                     f(1), np.array([1e-7, 1.0, 0.0, 0.0, 0.0, 1e-10]), np.array([6, 0, 0, 0, 0, 0], dtype=np.int64),
+                     f((n_in, n)), f(n_in), f(n_in), f((n, n)), f(n), f((1, n)), f((ne, n)), f(n, dtype=np.int64),
+                     f((n, n - ne)), f(n), f((n - ne, n - ne)), f(n - ne), f((n_in, n - ne)), f(n_in), f(n_in))
+    _warm = True
+
+
+_warm = False
