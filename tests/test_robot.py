@@ -242,6 +242,7 @@ def test_update_terms_match_pinocchio(robot, random_state):
         M = pin.crba(m, d, q)
         M = np.triu(M) + np.triu(M, 1).T
         np.testing.assert_array_equal(robot.A, robot.A.T)
+        assert robot.A.flags.c_contiguous and robot.A.flags.owndata  # a copy, not a view of data.M
         np.testing.assert_allclose(robot.A, M, rtol=0, atol=1e-12 * np.abs(M).max())
         assert np.linalg.eigvalsh(robot.A).min() > 0
         g = pin.rnea(m, d, q, np.zeros(robot.nv), np.zeros(robot.nv))
@@ -345,6 +346,17 @@ def test_update_caches_are_per_step(robot, random_state):
     robot.update(q0, v0)
     np.testing.assert_array_equal(robot.jacobian(f), J0)
     np.testing.assert_array_equal(robot.drift(f), a0)
+    # a step's terms, held uncopied, keep their values through later steps (and through the
+    # churn of pinocchio temporaries): they are the step's own arrays, not views of buffers
+    # that pinocchio reuses or frees
+    held = {"drift": robot.drift(f), "A": robot.A, "nle": robot.nle, "g": robot.g, "com": robot.com,
+            "Jcom": robot.Jcom, "com_drift": robot.com_drift}
+    values = {k: x.copy() for k, x in held.items()}
+    robot.update(q1, v1)
+    robot.drift(f)
+    _ = [pin.Motion.Random() for _ in range(1000)]
+    for k, x in held.items():
+        np.testing.assert_array_equal(x, values[k], err_msg=k)
 
 
 # --------------------------------------------------------------------------- errors

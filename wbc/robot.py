@@ -83,6 +83,13 @@ class RobotModel:
         self.q_max = np.array(model.upperPositionLimit[iq:], dtype=float)
         self.v_max = np.array(model.velocityLimit[self.n_base :], dtype=float)
         self.mass = float(pin.computeTotalMass(model))
+        # for the CoM drift of update(), read once like the limits above (the model is taken
+        # as fixed once built): the gravity, and the total mass data.mass[0] as computeAllTerms
+        # accumulates it (computeSubtreeMasses sums in the same order; computeTotalMass does
+        # not, and may differ in the last bit)
+        self._gravity = np.array(model.gravity.linear, dtype=float)
+        pin.computeSubtreeMasses(model, self.data)
+        self._inv_mass = 1.0 / float(self.data.mass[0])
         self.profile = profile
         if profile is not None:
             for f in (*profile.feet.values(), *profile.hands.values(), profile.torso):
@@ -193,9 +200,10 @@ class RobotModel:
             pin.centerOfMass(m, d, q, v, self._zero_v, False)
             com_drift = d.acom[0].copy()
         pin.computeAllTerms(m, d, q, v)
-        A = d.M.copy()  # the strict lower triangle holds scratch values: mirror the upper one
-        np.copyto(A, A.T, where=self._strict_lower)
-        self.A = A
+        # a copy of M (data.M is overwritten at the next pass) in one operation: its strict
+        # lower triangle holds scratch values, so take that part from the upper one
+        M = d.M
+        self.A = np.where(self._strict_lower, M.T, M)
         self.nle = d.nle.copy()
         self.g = d.g.copy()
         self.b = self.nle - self.g
@@ -206,8 +214,8 @@ class RobotModel:
             # momentum rate at q̈ = 0 plus its weight, in the base frame, so
             # m (c̈₀ − g) = R_base nle[:3]  (equal to centerOfMass(q, v, 0) within 1e-14)
             self.com_drift = d.oMi[1].rotation @ self.nle[:3]
-            self.com_drift *= 1.0 / d.mass[0]
-            self.com_drift += m.gravity.linear
+            self.com_drift *= self._inv_mass
+            self.com_drift += self._gravity
         else:
             self.com_drift = com_drift
         pin.updateFramePlacements(m, d)
@@ -240,7 +248,9 @@ class RobotModel:
         key = (fid, int(ref))
         a = self._drift_cache.get(key)
         if a is None:
-            a = pin.getFrameClassicalAcceleration(self.model, self.data, fid, ref).vector.copy()
+            # no copy needed: the array views the fresh Motion that pinocchio returns, which
+            # it keeps alive (boost.python's return_internal_reference) and nothing else holds
+            a = pin.getFrameClassicalAcceleration(self.model, self.data, fid, ref).vector
             self._drift_cache[key] = a
         return a
 

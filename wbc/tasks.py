@@ -89,13 +89,26 @@ class Task(ABC):
     # ---- built on it
     def desired_acceleration(self, robot) -> np.ndarray:
         e, de = self.error(robot)
-        return self.ref_acc + self.kd * de + self.kp * e
+        # ẍ_ref + Kd ė + Kp e, summed in place in that order (the same rounding as the
+        # expression, one temporary fewer)
+        f = self.kd * de
+        f += self.ref_acc
+        f += self.kp * e
+        return f
 
     def terms(self, robot) -> TaskTerms:
         return TaskTerms(self.jacobian(robot), self.drift(robot), self.desired_acceleration(robot), self.weight)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, kp={self.kp[0]:g}, priority={self.priority})"
+
+
+def _selector(idx: np.ndarray) -> slice | np.ndarray:
+    """``idx`` as an index expression: a slice where the indices are contiguous and
+    increasing (indexing with it gives views, no copies), else the index array itself."""
+    if len(idx) and np.all(np.diff(idx) == 1):
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
 
 
 def _axes_mask(axes: str | None, dim: int = 3) -> np.ndarray:
@@ -112,6 +125,7 @@ class ComTask(Task):
 
     def __init__(self, *, axes: str | None = None, **kw) -> None:
         self.idx = _axes_mask(axes)
+        self._sel = _selector(self.idx)  # views of the robot's terms where contiguous
         kw.setdefault("name", "com")
         super().__init__(len(self.idx), **kw)
         self.ref_pos = np.zeros(3)
@@ -124,13 +138,13 @@ class ComTask(Task):
         self.ref_acc = np.zeros(self.dim) if acc is None else np.asarray(acc, dtype=float).reshape(3)[self.idx]
 
     def jacobian(self, robot) -> np.ndarray:
-        return robot.Jcom[self.idx]
+        return robot.Jcom[self._sel]
 
     def drift(self, robot) -> np.ndarray:
-        return robot.com_drift[self.idx]
+        return robot.com_drift[self._sel]
 
     def error(self, robot):
-        return (self.ref_pos - robot.com)[self.idx], (self.ref_vel - robot.Jcom @ robot.v)[self.idx]
+        return (self.ref_pos - robot.com)[self._sel], (self.ref_vel - robot.Jcom @ robot.v)[self._sel]
 
 
 class FrameTask(Task):
@@ -154,12 +168,15 @@ class FrameTask(Task):
             if axes is not None:
                 raise ConfigError("axes applies to mode 'position' or 'orientation', not 'pose'")
             self.rows = np.arange(6)
+            sub = self.rows
         elif mode == "position":
             self.rows = sub
         else:
             self.rows = sub + 3
-        r = self.rows  # as a slice where contiguous (views, no copies)
-        self._sel = slice(int(r[0]), int(r[-1]) + 1) if np.all(np.diff(r) == 1) else r
+        # the task's rows of 6-vectors [linear; angular], and of the mode's own error vector
+        # (3 or 6, see _errors); views, no copies, where contiguous
+        self._sel = _selector(self.rows)
+        self._esel = _selector(sub)
         kw.setdefault("name", f"{frame}:{mode}")
         super().__init__(len(self.rows), **kw)
         self.ref = pin.SE3.Identity()
@@ -200,29 +217,30 @@ class FrameTask(Task):
         fid = self._fid if self._fid is not None else self.fid(robot)
         sel = self._sel
         J6 = robot.jacobian(fid, LWA)
-        e, de = self._errors6(robot, fid, J6)
-        f = self.kp * e[sel]
-        f += self.kd * de[sel]
+        e, de = self._errors(robot, fid, J6)
+        f = self.kp * e
+        f += self.kd * de
         f += self.ref_acc
         return TaskTerms(J6[sel], robot.drift(fid, LWA)[sel], f, self.weight)
 
     def error(self, robot):
         fid = self.fid(robot)
-        e, de = self._errors6(robot, fid, robot.jacobian(fid, LWA))
-        return e[self.rows], de[self.rows]
+        return self._errors(robot, fid, robot.jacobian(fid, LWA))
 
-    def _errors6(self, robot, fid: int, J6: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(e, ė) as 6-vectors [position; orientation], world-aligned: the position error,
-        the rotation error R log₃(Rᵀ R_ref), and the twist error (the half the mode does not
-        use is left zero)."""
+    def _errors(self, robot, fid: int, J6: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(e, ė) of the task's rows, world-aligned: the position error, the rotation error
+        R log₃(Rᵀ R_ref), and the twist error. Only the mode's own half of the pose error is
+        computed: e is built as a 3-vector (position or orientation) or a 6-vector (pose)."""
         oMf = robot.data.oMf[fid]
-        e = np.zeros(6)
-        if self.mode != "orientation":
-            e[:3] = self.ref.translation - oMf.translation
-        if self.mode != "position":
+        if self.mode == "position":
+            e = self.ref.translation - oMf.translation
+        else:
             R = oMf.rotation
-            e[3:] = R @ pin.log3(R.T @ self.ref.rotation)
-        return e, self.ref_twist - J6 @ robot.v
+            e = R @ pin.log3(R.T @ self.ref.rotation)
+            if self.mode == "pose":
+                e = np.concatenate((self.ref.translation - oMf.translation, e))
+        de = self.ref_twist - J6 @ robot.v
+        return e[self._esel], de[self._sel]
 
 
 class PostureTask(Task):
@@ -246,7 +264,10 @@ class PostureTask(Task):
         super().__init__(len(self.joint_idx), **kw)
         self.iq = robot.nq - robot.na + self.joint_idx
         self.iv = robot.n_base + self.joint_idx
+        self._q_sel, self._v_sel = _selector(self.iq), _selector(self.iv)  # views where contiguous
         self._J = robot.S[self.joint_idx].copy()
+        self._drift = np.zeros(self.dim)
+        self._drift.setflags(write=False)  # shared by every step's terms: J̇ v = 0 always
         self.ref_pos = robot.q_nominal[self.iq].copy()
         self.ref_vel = np.zeros(self.dim)
 
@@ -259,10 +280,10 @@ class PostureTask(Task):
         return self._J
 
     def drift(self, robot) -> np.ndarray:
-        return np.zeros(self.dim)
+        return self._drift
 
     def error(self, robot):
-        return self.ref_pos - robot.q[self.iq], self.ref_vel - robot.v[self.iv]
+        return self.ref_pos - robot.q[self._q_sel], self.ref_vel - robot.v[self._v_sel]
 
 
 class ContactForceTask:

@@ -1,0 +1,68 @@
+"""The built-in tasks' terms against their definitions, written out independently.
+
+ComTask and PostureTask take the robot's terms through views where their coordinates are
+contiguous and through index arrays elsewhere; both give, to the last bit, the definition
+f* = ẍ_ref + Kd ė + Kp e with J and J̇v the selected rows. FrameTask's own lean path is
+checked against the protocol path in test_custom_task.py.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import wbc
+
+
+@pytest.fixture(scope="module")
+def state(talos):
+    rng = np.random.default_rng(3)
+    q = pin.integrate(talos.model, talos.q_nominal, 0.1 * rng.standard_normal(talos.nv))
+    talos.update(q, 0.3 * rng.standard_normal(talos.nv))
+    return talos, rng
+
+
+@pytest.mark.parametrize("axes", [None, "xy", "z", "xz"])
+def test_com_task_terms_equal_the_definition(state, axes):
+    robot, rng = state
+    task = wbc.ComTask(axes=axes, kp=30.0, kd=7.0)
+    task.set_reference(robot.com + 0.05 * rng.standard_normal(3), rng.standard_normal(3), rng.standard_normal(3))
+    idx = [0, 1, 2] if axes is None else ["xyz".index(a) for a in axes]
+    tt = task.terms(robot)
+    e = (task.ref_pos - robot.com)[idx]
+    de = (task.ref_vel - robot.Jcom @ robot.v)[idx]
+    np.testing.assert_array_equal(tt.J, robot.Jcom[idx])
+    np.testing.assert_array_equal(tt.drift, robot.com_drift[idx])
+    np.testing.assert_array_equal(tt.f_star, task.ref_acc + task.kd * de + task.kp * e)
+    assert tt.f_star.shape == (len(idx),)
+
+
+@pytest.mark.parametrize("joints", [None, ["arm_left_4_joint", "arm_left_5_joint"],
+                                    ["head_1_joint", "arm_left_4_joint", "arm_right_4_joint"]])
+def test_posture_task_terms_equal_the_definition(state, joints):
+    robot, rng = state
+    task = wbc.PostureTask(robot, joints=joints, kp=20.0, kd=3.0)
+    task.set_reference(task.ref_pos + 0.1 * rng.standard_normal(task.dim), rng.standard_normal(task.dim),
+                       rng.standard_normal(task.dim))
+    names = robot.joint_names if joints is None else joints
+    ja = np.array([robot.joint_names.index(j) for j in names])
+    iq, iv = robot.nq - robot.na + ja, robot.n_base + ja
+    tt = task.terms(robot)
+    e, de = task.ref_pos - robot.q[iq], task.ref_vel - robot.v[iv]
+    np.testing.assert_array_equal(tt.J, robot.S[ja])
+    np.testing.assert_array_equal(tt.f_star, task.ref_acc + task.kd * de + task.kp * e)
+    # the drift is a shared zero: read-only, so that no caller can change it for the next steps
+    np.testing.assert_array_equal(tt.drift, np.zeros(task.dim))
+    assert task.terms(robot).drift is tt.drift and not tt.drift.flags.writeable
+    with pytest.raises(ValueError):
+        tt.drift[0] = 1.0
+
+
+def test_terms_are_fresh_each_step(state):
+    """f* is a new array each call (callers may keep it), not a buffer reused by the task."""
+    robot, _ = state
+    for task in (wbc.ComTask(), wbc.PostureTask(robot), wbc.FrameTask(robot.profile.torso, "orientation")):
+        a, b = task.terms(robot).f_star, task.terms(robot).f_star
+        assert a is not b and not np.shares_memory(a, b)
+        np.testing.assert_array_equal(a, b)
