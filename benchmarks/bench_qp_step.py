@@ -1,6 +1,7 @@
 """Per-step cost of the QP controller in a closed loop: Talos in double and single support.
 
-Each variant (back-end × formulation) runs the closed loop of ``wbc.runner`` (MuJoCo, 1 kHz):
+Each variant (back-end × formulation; the default's build compiled, as it runs, or with numpy,
+``compiled=False``) runs the closed loop of ``wbc.runner`` (MuJoCo, 1 kHz):
 
 * double support: the ``stand`` behaviour, ``--steps`` steps;
 * single support: the ``one_foot`` behaviour, lengthened so that its single-support phase
@@ -54,6 +55,7 @@ TARGET_US = 100.0
 
 VARIANTS = {  # the first is the controller's default (the target is judged on it)
     "daqp-native/eliminated": {"solver": "daqp-native"},  # formulation "auto": eliminated here
+    "daqp-native/eliminated/numpy": {"solver": "daqp-native", "compiled": False},  # the same, built with numpy
     "proxsuite/eliminated": {"solver": "proxsuite"},
     "daqp-native/reduced": {"solver": "daqp-native", "formulation": "reduced"},
     "proxsuite/reduced": {"solver": "proxsuite", "formulation": "reduced"},
