@@ -35,6 +35,16 @@ satisfy them exactly. Three formulations of this one problem (``formulation``):
   on 1 of 9 test problems, at any tolerance; 6e-4 N with the equalities kept), where the
   exact and interior-point back-ends agree with the reference on both.
 
+Compiled build. In the default configuration (the eliminated form, one weighted level, no
+hard tasks, no force reference, no plain torque weight) a step's problem is built by
+``wbc.controllers.qp_kernel`` in compiled code (numba), from the same terms, with the same
+LAPACK factorisation: the same reduced problem (a test compares it to the numpy path's to
+1e-15 relative, and the commands to 1e-10, on seeded states for every option it serves).
+Any other configuration, and a step the kernel declines (dependent equality rows), is
+built by the numpy path, which ``compiled=False`` keeps for every
+step (the reference). The kernel is compiled, or loaded from numba's on-disk cache, when
+the controller is constructed (seconds the first time, ~0.2 s after), never in the loop.
+
 Contact conditions (``cone="pyramid"``, the default) are each contact's own rows
 (``Contact.inequalities``): the friction pyramid of ``n_facets`` facets, the CoP inside the
 line or sole, torsional friction, and f_min <= f_z <= f_max with f_max scaled by the
@@ -263,10 +273,8 @@ class _Layout:
         self.elim = EqualityElimination(n, self.n_eq) if ctrl.form == "eliminated" else None
         self.Nc: np.ndarray | None = None  # null-space basis of Jc (hierarchy only)
         self._kept_f: list = []
-        # the compiled build (``qp_kernel``) serves this layout where it has the terms the
-        # layout needs: no internal-force choice, or the two-sole closed form of it
-        self.kernel_fits = self.elim is not None and n_hard == 0 and n_hier == 0 and (
-            not ctrl.internal_forces or len(self.part) < 2 or self.two_planes)
+        # the compiled build (``qp_kernel``) serves the single-level eliminated problem
+        self.kernel_fits = self.elim is not None and n_hard == 0 and n_hier == 0
         self.kernel: _KernelBuffers | None = None
 
 
@@ -282,21 +290,33 @@ class _KernelBuffers:
         self.Jt = np.zeros((0, nv))
         self.rt = np.zeros(0)
         self.wt = np.zeros(0)
-        self.geo = np.zeros((2, 4, 3))  # the two soles' centres and rotations
+        n_c = len(lay.dims)
+        self.geo = np.zeros((n_c, 4, 3))  # each contact's centre and rotation (internal forces)
+        self.mblk = np.zeros((n_c, 4), dtype=np.int64)  # its moments' block (qp_kernel._internal_forces)
+        for i, blk in enumerate(lay.moment_blocks):
+            self.mblk[i, 3] = i in lay.part  # a point contact takes part with no moments
+            if blk is not None:
+                sl, ax = blk[1], blk[2]
+                self.mblk[i, :3] = (sl.start, sl.stop - sl.start, ax.step)
         self.K = np.zeros((na, n))
         self.P = np.zeros((lay.n_eq, n))  # A_eq, factorised in place
         self.perm = np.zeros(n, dtype=np.int64)
         self.Hz, self.gz = np.zeros((k, k)), np.zeros(k)
         self.Cz, self.lz, self.uz = np.zeros((lay.n_in, k)), np.zeros(lay.n_in), np.zeros(lay.n_in)
         self.A0, self.b0 = np.zeros((0, k)), np.zeros(0)
-        self.two_planes = bool(ctrl.internal_forces and lay.two_planes)
+        self.no_force = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))  # no contact-force task
         s0 = s1 = o1 = 0
-        if self.two_planes:
+        if not (ctrl.internal_forces and m and len(lay.part) >= 2):
+            self.mode = qp_kernel.NO_CHOICE
+        elif lay.two_planes:
+            self.mode = qp_kernel.TWO_SOLES
             s0, s1 = lay.moment_blocks[0][1].start, lay.moment_blocks[1][1].start
             o1 = int(lay.offsets[1])
+        else:
+            self.mode = qp_kernel.GENERIC
         self.prm = np.array([ctrl.acceleration_energy, float(ctrl.energy == "paper"), ctrl.internal_weight,
-                             ctrl.tie_break_weight, float(self.two_planes), lay.elim.pivot_tol])
-        self.iprm = np.array([lay.nb, lay.r_tau, int(lay.n_tau > 0), s0, s1, o1], dtype=np.int64)
+                             ctrl.tie_break_weight, lay.elim.pivot_tol])
+        self.iprm = np.array([lay.nb, lay.r_tau, int(lay.n_tau > 0), self.mode, s0, s1, o1], dtype=np.int64)
         self.tau_max = np.ascontiguousarray(robot.tau_max, dtype=float)
 
     def task_rows(self, rows: int) -> None:
@@ -504,8 +524,8 @@ class QpController(Controller):
 
     def _compute(self, robot, contacts, tasks, t0: float) -> Command:
         motion, force = split_tasks(tasks)
-        if self._kernel and not force:
-            cmd = self._compute_kernel(robot, contacts, motion, t0)
+        if self._kernel:
+            cmd = self._compute_kernel(robot, contacts, motion, force, t0)
             if cmd is not None:
                 return cmd
         hard = [t for t in motion if t.name in self.hard_tasks]
@@ -637,11 +657,11 @@ class QpController(Controller):
         self.layout = lay  # the current problem's arrays (diagnostics, benchmarks)
         return lay
 
-    def _compute_kernel(self, robot, contacts, motion, t0: float) -> Command | None:
+    def _compute_kernel(self, robot, contacts, motion, force, t0: float) -> Command | None:
         """The default configuration's step with the build compiled (``qp_kernel``): the
         same problem as the general path's (see the kernel's docstring). None where the
-        kernel does not serve this step (a layout it does not fit, dependent equality rows,
-        coincident contacts): the general path then takes the step."""
+        kernel does not serve this step (a layout it does not fit, dependent equality rows):
+        the general path then takes the step."""
         lay = self._layout(robot, contacts, 0, 0)
         if not lay.kernel_fits:
             return None
@@ -670,15 +690,24 @@ class QpController(Controller):
                 lay.u[rz] = c.fz_upper()
         if lay.n_jl:
             self._joint_limit_bounds(lay, robot)
-        if kb.two_planes:
+        if kb.mode != qp_kernel.NO_CHOICE:
             oMf = robot.data.oMf
             for i, c in enumerate(contacts):
                 M = oMf[c.fid(robot)]
                 kb.geo[i, 0] = M.translation
                 kb.geo[i, 1:] = M.rotation
+        fidx, fw, fref = kb.no_force
+        if force:  # the contact-force tasks of active contacts: indices of x, weights, targets
+            index = {id(c): i for i, c in enumerate(contacts)}
+            force = [ft for ft in force if id(ft.contact) in index]
+            if force:
+                fidx = np.concatenate([lay.nv + lay.offsets[index[id(ft.contact)]] + ft.components for ft in force])
+                fw = np.concatenate([np.full(len(ft.components), ft.weight) for ft in force])
+                fref = np.concatenate([ft.target for ft in force]).astype(float)
         elim = lay.elim
         status = qp_kernel.build_eliminated(
-            robot.A, robot.nle, kb.Jc, kb.drift, Jt[:r], rt[:r], wt[:r], kb.geo, kb.tau_max, kb.prm, kb.iprm,
+            robot.A, robot.nle, kb.Jc, kb.drift, Jt[:r], rt[:r], wt[:r], fidx.astype(np.int64, copy=False), fw, fref,
+            kb.geo, kb.mblk, kb.tau_max, kb.prm, kb.iprm,
             lay.C, lay.l, lay.u, lay.H, lay.g, kb.K, kb.P, kb.perm, elim.Z, elim.x0, kb.Hz, kb.gz, kb.Cz, kb.lz, kb.uz)
         if status != qp_kernel.OK:
             return None

@@ -2,7 +2,7 @@
 
 ``build_eliminated`` writes, from one step's model terms, the inequality-only QP over z that
 ``QpController`` solves in its default configuration (``formulation="eliminated"``, one
-weighted level, no hard or force tasks, no force reference, no plain torque weight). It is
+weighted level, no hard tasks, no force reference, no plain torque weight). It is
 the same problem, term for term, as the general path's ``_fill_common`` + ``_regularise`` +
 task costs + ``EqualityElimination.update``/``reduce`` (tests/test_qp_kernel.py compares the
 two to 1e-9); what it saves is the interpreter: the general path spends ~200 numpy calls of
@@ -25,7 +25,9 @@ from numba import njit, types
 from numba.extending import get_cython_function_address
 
 #: status codes of :func:`build_eliminated`
-OK, DEPENDENT_ROWS, COINCIDENT_CONTACTS = 0, 1, 2
+OK, DEPENDENT_ROWS = 0, 1
+#: internal-force modes (``iprm[3]``): none, the two soles' closed form, the generic SVD path
+NO_CHOICE, TWO_SOLES, GENERIC = 0, 1, 2
 
 _SQRT_HALF = np.sqrt(0.5)
 
@@ -112,18 +114,119 @@ def _times_z(X, perm, ne, Zb, x0b, XZ, Xx):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, geo, tau_max, prm, iprm,
+def _two_soles(H, g, K, Jc, nle, geo, prm, iprm):  # pragma: no cover - compiled
+    """The internal-force terms of two plane contacts (``QpController._internal_two_planes``,
+    term for term); False, with nothing added, if their centres coincide."""
+    nv = K.shape[1] - Jc.shape[0]
+    nb = iprm[0]
+    na = nv - nb
+    axis = geo[1, 0] - geo[0, 0]
+    nrm = np.sqrt(axis @ axis)
+    if nrm <= 1e-6:
+        return False
+    axis = axis / nrm
+    u0 = geo[0, 1:].T @ axis
+    u1 = geo[1, 1:].T @ axis
+    s0, s1, o1 = iprm[4], iprm[5], iprm[6]
+    w = prm[2]
+    if w > 0:
+        for a in range(3):
+            for c in range(3):
+                e = 1.0 if a == c else 0.0
+                H[s0 + a, s0 + c] += w * (e - u0[a] * u0[c])
+                H[s1 + a, s1 + c] += w * (e - u1[a] * u1[c])
+    wtb = prm[3]
+    if wtb > 0:
+        # T = N2ᵀ Jc,u (2, na), N2 the squeeze along the axis and the twist about it
+        T = np.zeros((2, na))
+        for a in range(3):
+            for i in range(na):
+                T[0, i] += _SQRT_HALF * (u0[a] * Jc[a, nb + i] - u1[a] * Jc[o1 + a, nb + i])
+                T[1, i] += _SQRT_HALF * (u0[a] * Jc[3 + a, nb + i] - u1[a] * Jc[o1 + 3 + a, nb + i])
+        _tie_break(H, g, K, nle, T, wtb, nb)
+    return True
+
+
+@njit(cache=True)
+def _tie_break(H, g, K, nle, T, wtb, nb):  # pragma: no cover - compiled
+    """H, g += the cost w_tb ‖T τ(x)‖², τ(x) = K x + nle_u, T (r, na)."""
+    R = (T @ K) * np.sqrt(wtb)
+    H += R.T @ R
+    r0 = (T @ nle[nb:]) * np.sqrt(wtb)
+    g += r0 @ R
+
+
+@njit(cache=True)
+def _internal_forces(H, g, K, Jc, nle, geo, mblk, prm, nb):  # pragma: no cover - compiled
+    """The internal-force terms of any contact set (``QpController._internal``, term for
+    term). ``mblk[i]`` = (start of contact i's moments in x, their count (0: none), the step
+    of their axes among (x, y, z), whether contact i takes part in the choice)."""
+    m = Jc.shape[0]
+    nv = K.shape[1] - m
+    n_c = geo.shape[0]
+    k = 0
+    total = np.zeros(3)
+    for i in range(n_c):
+        if mblk[i, 3]:
+            k += 1
+            total += geo[i, 0]
+    w, wtb = prm[2], prm[3]
+    n_mom = 0
+    for i in range(n_c):
+        n_mom += mblk[i, 1]
+    # [Jc,bᵀ; C_int]: its null space is the internal forces the tie-break chooses among
+    Mst = np.zeros((nb + n_mom, m))
+    for i in range(nb):
+        for j in range(m):
+            Mst[i, j] = Jc[j, i]
+    r = nb
+    for i in range(n_c):
+        nm = mblk[i, 1]
+        if nm == 0:
+            continue
+        s0, step = mblk[i, 0], mblk[i, 2]
+        axis = (total - geo[i, 0]) / (k - 1) - geo[i, 0]
+        nrm2 = axis @ axis
+        if nrm2 > 1e-12:
+            u = geo[i, 1:].T @ axis
+            for a in range(nm):
+                for c in range(nm):
+                    pa, pc = a * step, c * step
+                    pb = (1.0 if pa == pc else 0.0) - u[pa] * u[pc] / nrm2
+                    if w > 0:
+                        H[s0 + a, s0 + c] += w * pb
+                    Mst[r + a, s0 - nv + c] = pb
+        r += nm
+    if not wtb > 0:
+        return
+    _, sv, Vt = np.linalg.svd(Mst)
+    rank = 0
+    for v in sv:
+        if v > 1e-9 * max(sv[0], 1e-300):
+            rank += 1
+    if rank >= m:
+        return
+    N2 = np.ascontiguousarray(Vt[rank:].T)  # (m, r): the internal forces left free
+    Jcu = np.ascontiguousarray(Jc[:, nb:])
+    T = np.ascontiguousarray((Jcu.T @ N2).T)  # (r, na), sign dropped: only its span matters
+    _tie_break(H, g, K, nle, T, wtb, nb)
+
+
+@njit(cache=True)
+def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk, tau_max, prm, iprm,
                      C, lo, up, H, g, K, P, perm, Z, x0, Hz, gz, Cz, lz, uz):  # pragma: no cover - compiled
-    """The eliminated QP of one step; returns a status (``OK``, ``DEPENDENT_ROWS``,
-    ``COINCIDENT_CONTACTS``; on the last two nothing downstream of it is valid).
+    """The eliminated QP of one step; returns a status (``OK``, or ``DEPENDENT_ROWS``: then
+    nothing downstream of it is valid).
 
     Inputs: the rigid-body terms ``A_rb`` (nv, nv) and ``nle``; the stacked contact
     Jacobians ``Jc`` (m, nv) and drifts; the stacked task rows ``Jt`` (r, nv), their
-    residuals ``rt`` = f* − J̇v and weights ``wt``; ``geo`` (2, 4, 3): for the two-sole
-    internal-force choice, each contact's centre (row 0) and rotation (rows 1-3);
-    ``prm`` = (ε_a, paper energy 0/1, w_int, w_tb, two-sole choice 0/1, pivot tolerance);
-    ``iprm`` = (n_base, first torque row of C, torque limits 0/1, start of contact 0's
-    moments in x, of contact 1's, offset in f of contact 1).
+    residuals ``rt`` = f* − J̇v and weights ``wt``; the contact-force tasks' components as
+    indices of x ``fidx``, weights ``fw`` and targets ``fref``; for the internal-force
+    choice, each contact's centre and rotation ``geo`` (n_c, 4, 3) and its moment block
+    ``mblk`` (n_c, 4) (see :func:`_internal_forces`); ``prm`` = (ε_a, paper energy 0/1,
+    w_int, w_tb, pivot tolerance); ``iprm`` = (n_base, first torque row of C, torque limits
+    0/1, internal-force mode, then for ``TWO_SOLES`` the start of each contact's moments in
+    x and the offset in f of the second contact).
     In/out: ``C``, ``lo``, ``up`` the layout's inequality rows (constant contact rows, f_z
     and joint-limit bounds written by the caller; the torque rows are written here).
     Out: H, g (n), K (na, n) the torque map τ = K x + nle_u, Z, x₀ and the reduced QP
@@ -152,7 +255,7 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, geo, tau_max, prm, iprm,
     k = n - ne
     Zb, x0b = np.empty((ne, k)), np.empty(ne)
     ipiv = np.empty(ne, dtype=np.int32)
-    if not _lu_reduce(P, b, prm[5], ipiv, perm, Z, x0, Zb, x0b):
+    if not _lu_reduce(P, b, prm[4], ipiv, perm, Z, x0, Zb, x0b):
         return DEPENDENT_ROWS
     # the torque map: K = [A_u, −Jc,uᵀ], τ = K x + nle_u
     for i in range(na):
@@ -178,35 +281,15 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, geo, tau_max, prm, iprm,
         for j in range(nv):
             H[i, j] = Hq[i, j] + ea * A_rb[i, j]
         g[i] = ea * nle[i] - gq[i] if paper else -gq[i]
-    if prm[4] != 0.0:
-        # the two soles' internal forces (QpController._internal_two_planes, term for term)
-        axis = geo[1, 0] - geo[0, 0]
-        nrm = np.sqrt(axis @ axis)
-        if nrm <= 1e-6:
-            return COINCIDENT_CONTACTS
-        axis = axis / nrm
-        u0 = geo[0, 1:].T @ axis
-        u1 = geo[1, 1:].T @ axis
-        s0, s1, o1 = iprm[3], iprm[4], iprm[5]
-        w = prm[2]
-        if w > 0:
-            for a in range(3):
-                for c in range(3):
-                    e = 1.0 if a == c else 0.0
-                    H[s0 + a, s0 + c] += w * (e - u0[a] * u0[c])
-                    H[s1 + a, s1 + c] += w * (e - u1[a] * u1[c])
-        wtb = prm[3]
-        if wtb > 0:
-            # T = N2ᵀ Jc,u (2, na), N2 the squeeze along the axis and the twist about it
-            T = np.zeros((2, na))
-            for a in range(3):
-                for i in range(na):
-                    T[0, i] += _SQRT_HALF * (u0[a] * Jc[a, nb + i] - u1[a] * Jc[o1 + a, nb + i])
-                    T[1, i] += _SQRT_HALF * (u0[a] * Jc[3 + a, nb + i] - u1[a] * Jc[o1 + 3 + a, nb + i])
-            R = (T @ K) * np.sqrt(wtb)
-            H += R.T @ R
-            r0 = (T @ nle[nb:]) * np.sqrt(wtb)
-            g += r0 @ R
+    for i in range(fidx.shape[0]):  # Σ w ‖f_sel − f_target‖²
+        j = fidx[i]
+        H[j, j] += fw[i]
+        g[j] -= fw[i] * fref[i]
+    mode = iprm[3]
+    if mode == TWO_SOLES and not _two_soles(H, g, K, Jc, nle, geo, prm, iprm):
+        mode = GENERIC  # coincident centres: the generic path, as the numpy build does
+    if mode == GENERIC:
+        _internal_forces(H, g, K, Jc, nle, geo, mblk, prm, nb)
     # the reduced problem over z, x = x₀ + Z z: Hz = Zᵀ H Z, gz = Zᵀ (g + H x₀), C Z, C x₀
     HZ, Hx = np.empty((n, k)), np.empty(n)
     _times_z(H, perm, ne, Zb, x0b, HZ, Hx)
@@ -243,8 +326,9 @@ def warm_up() -> None:
     n, ne = nv + m, 6 + m
     rng = np.random.default_rng(0)
     f = np.zeros
-    build_eliminated(np.eye(nv), f(nv), rng.standard_normal((m, nv)), f(m), f((1, nv)), f(1), f(1), f((2, 4, 3)),
-                     f(1), np.array([1e-7, 1.0, 0.0, 0.0, 0.0, 1e-10]), np.array([6, 0, 0, 0, 0, 0], dtype=np.int64),
+    build_eliminated(np.eye(nv), f(nv), rng.standard_normal((m, nv)), f(m), f((1, nv)), f(1), f(1),
+                     f(0, dtype=np.int64), f(0), f(0), f((1, 4, 3)), f((1, 4), dtype=np.int64),
+                     f(1), np.array([1e-7, 1.0, 0.0, 0.0, 1e-10]), np.array([6, 0, 0, 0, 0, 0, 0], dtype=np.int64),
                      f((n_in, n)), f(n_in), f(n_in), f((n, n)), f(n), f((1, n)), f((ne, n)), f(n, dtype=np.int64),
                      f((n, n - ne)), f(n), f((n - ne, n - ne)), f(n - ne), f((n_in, n - ne)), f(n_in), f(n_in))
     _warm = True
