@@ -18,17 +18,18 @@ satisfy them exactly. Three formulations of this one problem (``formulation``):
   that satisfies them as x = x₀ + Z z, and the back-end solves a QP over z (nv − 6
   variables: 32 for Talos in double support instead of 50) with inequalities only. The same
   solutions (a test compares them to 1e-9) and a better conditioned H (2.6e5 against 1.5e8
-  on a standing state). The elimination's own LAPACK and matrix products (≈ 40 µs more
-  build) cost a little less than the solve time it saves (≈ 60 µs with DAQP): on the same
-  states, in one closed loop, in an order drawn afresh at each step, a step's compute
-  (build + solve) takes 0.96–0.98× the reduced form's, with DAQP and with proxsuite (runs
-  of 3,000-4,000 steps; ``same_states`` in benchmarks/results/qp_step.json). Where the
-  equality rows are dependent (a redundant contact set), a step falls back to keeping them.
-  ``hierarchy=True`` always keeps them.
+  on a standing state). Both built with numpy, the elimination's own LAPACK and matrix
+  products (≈ 40 µs more build) cost a little less than the solve time it saves (≈ 60 µs
+  with DAQP): a step's compute (build + solve) took 0.96–0.98× the reduced form's, on the
+  same states, in one closed loop, in an order drawn afresh at each step. It is also the
+  form the compiled build (below) serves: the reduced form takes 1.45× the default's
+  compute, the default built with numpy 1.42× (3,000 steps; ``same_states`` in
+  benchmarks/results/qp_step.json). Where the equality rows are dependent (a redundant
+  contact set), a step falls back to keeping them. ``hierarchy=True`` always keeps them.
 * ``"reduced"``: the equalities go to the back-end as equality rows.
 * ``"full"`` keeps τ as a variable, x = (q̈, f, τ), with all nv dynamics rows as
-  equalities and the torque limits as bounds on τ: the same solutions, measured 1.4× the
-  eliminated form's compute time (same states).
+  equalities and the torque limits as bounds on τ: the same solutions, measured 2.0× the
+  default's compute time (1.4× the numpy-built eliminated form's; same states).
 * ``"auto"`` (the default): ``"eliminated"``, except ``"reduced"`` with ``hierarchy=True``
   (the levels' rows are kept as equalities of one problem form) and with OSQP: an ADMM
   misses the weakly determined internal forces of the eliminated problem (by up to 192 N
@@ -367,7 +368,7 @@ class QpController(Controller):
             compensation); see the module docstring.
         compiled: build the eliminated problem in compiled code where it applies (the
             default configuration: see ``wbc.controllers.qp_kernel``); False builds every
-            step with numpy (the same problem, ~4× slower).
+            step with numpy (the same problem; measured 1.4× the compiled compute time).
     """
 
     def __init__(
@@ -679,7 +680,8 @@ class QpController(Controller):
             wt[r : r + d] = tt.weight
             r += d
         o = 0
-        for c, rz in zip(contacts, lay.fz_rows, strict=True):
+        oMf = robot.data.oMf if kb.mode != qp_kernel.NO_CHOICE else None
+        for i, (c, rz) in enumerate(zip(contacts, lay.fz_rows, strict=True)):
             ct = c.terms(robot)
             d = ct.J.shape[0]
             kb.Jc[o : o + d] = ct.J
@@ -688,14 +690,12 @@ class QpController(Controller):
             if rz >= 0:
                 lay.l[rz] = c.fz_lower()
                 lay.u[rz] = c.fz_upper()
-        if lay.n_jl:
-            self._joint_limit_bounds(lay, robot)
-        if kb.mode != qp_kernel.NO_CHOICE:
-            oMf = robot.data.oMf
-            for i, c in enumerate(contacts):
+            if oMf is not None:  # centre and rotation, for the internal-force choice
                 M = oMf[c.fid(robot)]
                 kb.geo[i, 0] = M.translation
                 kb.geo[i, 1:] = M.rotation
+        if lay.n_jl:
+            self._joint_limit_bounds(lay, robot)
         fidx, fw, fref = kb.no_force
         if force:  # the contact-force tasks of active contacts: indices of x, weights, targets
             index = {id(c): i for i, c in enumerate(contacts)}
