@@ -24,6 +24,13 @@ def section(out: str) -> str:
     with open(os.path.join(out, "settings.json")) as fh:
         settings = json.load(fh)
     cmds = settings.get("commands") or [settings.get("command", "")]
+    made = []  # the commands in order, a repeated one once with its count
+    for c in cmds:
+        if made and made[-1][0] == c:
+            made[-1][1] += 1
+        else:
+            made.append([c, 1])
+    made_by = "; then ".join(f"`{c}`" + (f" ({k} times)" if k > 1 else "") for c, k in made)
     curve = push_recovery(rows)
     pushes = ", ".join(f"{c} {largest_push(v):g} N" for c, v in sorted(curve.items()))
     n_ok = sum(r["success"] == "True" for r in rows)
@@ -31,7 +38,7 @@ def section(out: str) -> str:
     return f"""{START}
 ## Results (`--quick`, this machine)
 
-Made by {"; then ".join(f"`{c}`" for c in cmds)}: {len(rows)} runs, {n_ok} succeeded
+Made by {made_by}: {len(rows)} runs, {n_ok} succeeded
 ({wall:.0f} s of run time over {settings.get("workers")} workers). Full report:
 [{rel}/report.md]({rel}/report.md). Every number is measured from MuJoCo (true contact wrenches
 and placements). `analytic_plain` is the paper's controller without reaction-force control

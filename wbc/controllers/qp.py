@@ -104,7 +104,7 @@ contact set), or any qpsolvers name
 (``daqp``, ``osqp``, ``quadprog``, ``clarabel``, ``proxqp``, ``qpsolvers:<name>``);
 tolerances as a named group of ``wbc.solvers.SETTINGS``. Why DAQP by default, measured on
 6,500 QPs of a closed loop (benchmarks/results/solvers_eliminated.json, and solvers.json with
-the equalities kept): faster than proxsuite (median 20 vs 34 µs; 53 vs 70 µs), exact (7e-10 N
+the equalities kept): faster than proxsuite (median 20 vs 34 µs; 53 vs 65 µs), exact (1e-9 N
 from the reference against 1e-2 N; 4e-10 against 2e-3 N), and bit-for-bit repeatable
 over long runs (two 12 s ladder climbs with proxsuite drift apart by 2.5e-7 in q; with DAQP,
 and with the analytic controller, they are identical).
