@@ -300,7 +300,7 @@ class _KernelBuffers:
                 sl, ax = blk[1], blk[2]
                 self.mblk[i, :3] = (sl.start, sl.stop - sl.start, ax.step)
         self.K = np.zeros((na, n))
-        self.P = np.zeros((lay.n_eq, n))  # A_eq, factorised in place
+        self.Aeq = np.zeros((lay.n_eq, n))  # the equality rows, factorised in place
         self.perm = np.zeros(n, dtype=np.int64)
         self.Hz, self.gz = np.zeros((k, k)), np.zeros(k)
         self.Cz, self.lz, self.uz = np.zeros((lay.n_in, k)), np.zeros(lay.n_in), np.zeros(lay.n_in)
@@ -708,7 +708,8 @@ class QpController(Controller):
         status = qp_kernel.build_eliminated(
             robot.A, robot.nle, kb.Jc, kb.drift, Jt[:r], rt[:r], wt[:r], fidx.astype(np.int64, copy=False), fw, fref,
             kb.geo, kb.mblk, kb.tau_max, kb.prm, kb.iprm,
-            lay.C, lay.l, lay.u, lay.H, lay.g, kb.K, kb.P, kb.perm, elim.Z, elim.x0, kb.Hz, kb.gz, kb.Cz, kb.lz, kb.uz)
+            lay.C, lay.l, lay.u, lay.H, lay.g, kb.K, kb.Aeq, kb.perm, elim.Z, elim.x0,
+            kb.Hz, kb.gz, kb.Cz, kb.lz, kb.uz)
         if status != qp_kernel.OK:
             return None
         prob = QpProblem.unchecked(kb.Hz, kb.gz, kb.A0, kb.b0, kb.Cz, kb.lz, kb.uz)

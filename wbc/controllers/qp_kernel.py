@@ -5,8 +5,9 @@
 weighted level, no hard tasks, no force reference, no plain torque weight). It is
 the same problem, term for term, as the general path's ``_fill_common`` + ``_regularise`` +
 task costs + ``EqualityElimination.update``/``reduce`` (tests/test_qp_kernel.py compares the
-two to 1e-9); what it saves is the interpreter: the general path spends ~200 numpy calls of
-~1 µs each on arrays of 12-50 rows, where the arithmetic itself takes a few µs.
+reduced problems, equal to rounding, and the commands); what it saves is the interpreter:
+the general path spends ~200 numpy calls of ~1 µs each on arrays of 12-50 rows, where the
+arithmetic itself takes a few µs.
 
 The variable reduction is the general path's, in the same LAPACK calls (scipy's, reached from
 compiled code through ``scipy.linalg.cython_lapack``): ``getrf`` of A_eqᵀ picks one basic
@@ -214,7 +215,7 @@ def _internal_forces(H, g, K, Jc, nle, geo, mblk, prm, nb):  # pragma: no cover 
 
 @njit(cache=True)
 def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk, tau_max, prm, iprm,
-                     C, lo, up, H, g, K, P, perm, Z, x0, Hz, gz, Cz, lz, uz):  # pragma: no cover - compiled
+                     C, lo, up, H, g, K, Aeq, perm, Z, x0, Hz, gz, Cz, lz, uz):  # pragma: no cover - compiled
     """The eliminated QP of one step; returns a status (``OK``, or ``DEPENDENT_ROWS``: then
     nothing downstream of it is valid).
 
@@ -229,8 +230,8 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk
     x and the offset in f of the second contact).
     In/out: ``C``, ``lo``, ``up`` the layout's inequality rows (constant contact rows, f_z
     and joint-limit bounds written by the caller; the torque rows are written here).
-    Out: H, g (n), K (na, n) the torque map τ = K x + nle_u, Z, x₀ and the reduced QP
-    Hz, gz, Cz, lz, uz.
+    Out: ``Aeq`` the equality rows (factorised), H, g (n), K (na, n) the torque map
+    τ = K x + nle_u, Z, x₀ and the reduced QP Hz, gz, Cz, lz, uz.
     """
     nv = A_rb.shape[0]
     m = Jc.shape[0]
@@ -242,20 +243,20 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk
     b = np.empty(ne)
     for j in range(nb):
         for i in range(nv):
-            P[j, i] = A_rb[j, i]
+            Aeq[j, i] = A_rb[j, i]
         for i in range(m):
-            P[j, nv + i] = -Jc[i, j]
+            Aeq[j, nv + i] = -Jc[i, j]
         b[j] = -nle[j]
     for j in range(m):
         for i in range(nv):
-            P[nb + j, i] = Jc[j, i]
+            Aeq[nb + j, i] = Jc[j, i]
         for i in range(m):
-            P[nb + j, nv + i] = 0.0
+            Aeq[nb + j, nv + i] = 0.0
         b[nb + j] = -drift[j]
     k = n - ne
     Zb, x0b = np.empty((ne, k)), np.empty(ne)
     ipiv = np.empty(ne, dtype=np.int32)
-    if not _lu_reduce(P, b, prm[4], ipiv, perm, Z, x0, Zb, x0b):
+    if not _lu_reduce(Aeq, b, prm[4], ipiv, perm, Z, x0, Zb, x0b):
         return DEPENDENT_ROWS
     # the torque map: K = [A_u, −Jc,uᵀ], τ = K x + nle_u
     for i in range(na):
