@@ -278,6 +278,11 @@ class _Layout:
         self.kernel_fits = self.elim is not None and n_hard == 0 and n_hier == 0
         self.kernel: _KernelBuffers | None = None
 
+    def force_columns(self, ft, index: dict) -> np.ndarray:
+        """The indices in x of a contact-force task's components (``index``: contact id ->
+        its position in this layout's contact set)."""
+        return self.nv + self.offsets[index[id(ft.contact)]] + ft.components
+
 
 class _KernelBuffers:
     """Per-layout inputs and outputs of ``qp_kernel.build_eliminated`` (Z and x₀ are the
@@ -525,16 +530,16 @@ class QpController(Controller):
 
     def _compute(self, robot, contacts, tasks, t0: float) -> Command:
         motion, force = split_tasks(tasks)
+        index = {id(c): i for i, c in enumerate(contacts)}
+        force = [ft for ft in force if id(ft.contact) in index]  # those of active contacts
         if self._kernel:
-            cmd = self._compute_kernel(robot, contacts, motion, force, t0)
+            cmd = self._compute_kernel(robot, contacts, motion, force, index, t0)
             if cmd is not None:
                 return cmd
         hard = [t for t in motion if t.name in self.hard_tasks]
         soft = [t for t in motion if t.name not in self.hard_tasks] if hard else motion
         terms = [t.terms(robot) for t in soft]
         hard_terms = [t.terms(robot) for t in hard]
-        index = {id(c): i for i, c in enumerate(contacts)}
-        force = [ft for ft in force if id(ft.contact) in index]
         levels = self._levels(soft, force)
         n_hard = int(sum(tt.J.shape[0] for tt in hard_terms))
         # rows by which the hierarchy keeps the levels above: every task level but the last
@@ -584,7 +589,7 @@ class QpController(Controller):
                 H[:nv, :nv] += J.T @ WJ
                 g[:nv] -= r @ WJ
             for ft in lf:
-                idx = nv + lay.offsets[index[id(ft.contact)]] + ft.components
+                idx = lay.force_columns(ft, index)
                 H[idx, idx] += ft.weight
                 g[idx] -= ft.weight * ft.target
             prob = QpProblem.unchecked(H, g, lay.A, lay.b, lay.C[:n_in], lay.l[:n_in], lay.u[:n_in])
@@ -610,10 +615,7 @@ class QpController(Controller):
             iterations += max(s.iterations, 0)
             if not s.found:
                 if k == 0:
-                    fail = "infeasible" if s.status == "infeasible" else "failed"
-                    return self._fail(robot, contacts, fail, t_build, t_solve,
-                                      {"solve_status": s.status, "iterations": iterations,
-                                       "solver": self._solvers[0].name})
+                    return self._solve_failed(robot, contacts, s, iterations, t_build, t_solve)
                 status = "degraded"
                 failed_level = (k, s.status)
                 break
@@ -647,6 +649,12 @@ class QpController(Controller):
         self._last = (self._contact_ids(contacts), cmd)
         return cmd
 
+    def _solve_failed(self, robot, contacts, s: Solution, iterations: int, t_build: float,
+                      t_solve: float) -> Command:
+        """The failure command of a step whose (first) solve found no solution."""
+        fail = "infeasible" if s.status == "infeasible" else "failed"
+        return self._fail(robot, contacts, fail, t_build, t_solve, {"solve_status": s.status, "iterations": iterations})
+
     def _layout(self, robot, contacts, n_hard: int, n_hier: int) -> _Layout:
         """The preallocated arrays of this problem structure (made on first use)."""
         key = (tuple(_contact_key(c, self.cone, self.friction_margin) for c in contacts), robot.nv, n_hard, n_hier)
@@ -658,7 +666,7 @@ class QpController(Controller):
         self.layout = lay  # the current problem's arrays (diagnostics, benchmarks)
         return lay
 
-    def _compute_kernel(self, robot, contacts, motion, force, t0: float) -> Command | None:
+    def _compute_kernel(self, robot, contacts, motion, force, index, t0: float) -> Command | None:
         """The default configuration's step with the build compiled (``qp_kernel``): the
         same problem as the general path's (see the kernel's docstring). None where the
         kernel does not serve this step (a layout it does not fit, dependent equality rows):
@@ -697,13 +705,10 @@ class QpController(Controller):
         if lay.n_jl:
             self._joint_limit_bounds(lay, robot)
         fidx, fw, fref = kb.no_force
-        if force:  # the contact-force tasks of active contacts: indices of x, weights, targets
-            index = {id(c): i for i, c in enumerate(contacts)}
-            force = [ft for ft in force if id(ft.contact) in index]
-            if force:
-                fidx = np.concatenate([lay.nv + lay.offsets[index[id(ft.contact)]] + ft.components for ft in force])
-                fw = np.concatenate([np.full(len(ft.components), ft.weight) for ft in force])
-                fref = np.concatenate([ft.target for ft in force]).astype(float)
+        if force:  # the contact-force tasks: indices of x, weights, targets
+            fidx = np.concatenate([lay.force_columns(ft, index) for ft in force])
+            fw = np.concatenate([np.full(len(ft.components), ft.weight) for ft in force])
+            fref = np.concatenate([ft.target for ft in force]).astype(float)
         elim = lay.elim
         status = qp_kernel.build_eliminated(
             robot.A, robot.nle, kb.Jc, kb.drift, Jt[:r], rt[:r], wt[:r], fidx.astype(np.int64, copy=False), fw, fref,
@@ -717,9 +722,7 @@ class QpController(Controller):
         s = self._solvers[0].solve(prob)
         t_solve = time.perf_counter() - ts
         if not s.found:
-            fail = "infeasible" if s.status == "infeasible" else "failed"
-            return self._fail(robot, contacts, fail, ts - t0, t_solve,
-                              {"solve_status": s.status, "iterations": s.iterations, "solver": self._solvers[0].name})
+            return self._solve_failed(robot, contacts, s, s.iterations, ts - t0, t_solve)
         tb = time.perf_counter()
         x = elim.expand(s.x)
         tau = kb.K @ x
@@ -764,7 +767,7 @@ class QpController(Controller):
         lay._kept_f = kept_f
         for ft in kept_f:
             d = len(ft.components)
-            idx = nv + lay.offsets[index[id(ft.contact)]] + ft.components
+            idx = lay.force_columns(ft, index)
             lay.C[r : r + d] = 0.0
             lay.C[np.arange(r, r + d), idx] = 1.0
             lay.l[r : r + d] = x[idx] - tol
