@@ -1,45 +1,65 @@
-"""The QP controller's step beside PlaCo's, on the same problem, states and machine, in one run.
+"""The QP controller's step beside PlaCo's or TSID's, on the same problem, states and machine, in one run.
 
 Issue #4 sets the step target (≤ 100 µs) against figures of other whole-body QP controllers
-"measured here": TSID about 175 µs, PlaCo about 115 µs. This script measures PlaCo's step in
-the same run as ours, so that the two are compared as ratios and not against a remembered
-figure. PlaCo (https://github.com/Rhoban/placo, C++ with Python bindings) solves the same
-kind of problem: an inverse-dynamics QP over (q̈, f, τ) with eiquadprog.
+"measured here": TSID about 175 µs, PlaCo about 115 µs. This script measures a reference
+controller's step in the same run as ours, so that the two are compared as ratios and not
+against a remembered figure. Both references are C++ with Python bindings and solve the same
+kind of problem, an inverse-dynamics QP with eiquadprog:
 
-The problem given to PlaCo is the ``stand`` behaviour's, mirrored task by task
-(:class:`PlacoMirror`): the CoM task, the torso and pelvis orientation tasks, the posture
-task, with our gains and weights; both soles as unilateral plane contacts held by hard frame
-tasks with our contact gains; friction μ shrunk by our friction margin (0.2); torque limits.
-PlaCo's torque regularisation is set to 1e-7 (our acceleration energy's weight): its default
-(1e-3) competes with the tasks and, measured, lets the CoM sag 0.43 m in 3 s of standing.
+* PlaCo (https://github.com/Rhoban/placo; ``--reference placo``, the default), over (q̈, f, τ);
+* TSID (https://github.com/stack-of-tasks/tsid; ``--reference tsid``), over (q̈, f) with
+  four point forces per sole, its task-space inverse dynamics ``InverseDynamicsFormulationAccForce``
+  solved by ``SolverHQuadProgFast``.
+
+The problem given to either is the ``stand`` behaviour's, mirrored task by task
+(:class:`PlacoMirror`, :class:`TsidMirror`): the CoM task, the torso and pelvis orientation
+tasks, the posture task, with our gains and weights; both soles as unilateral rectangular
+contacts held with our contact gains; friction μ shrunk by our friction margin (0.2); torque
+limits. Neither can take our acceleration energy or internal-force choice, so each gets its own
+regulariser at the weight of our acceleration energy (1e-7): PlaCo's torque cost (its default,
+1e-3, competes with the tasks and, measured, lets the CoM sag 0.43 m in 3 s of standing), and
+TSID's force regularisation toward the weight shared equally by the sole corners (at TSID's
+usual 1e-5 it biases the CoM acceleration by 7e-3 m/s², at 1e-7 by 1.4e-4). The torques then
+differ by what the internal forces' choice changes, and the CoM accelerations agree.
 
 Parts:
 
 * ``same_states``: in one closed loop (our default QP's command applied), at every state,
-  our whole step (``robot.update`` on a model of its own + ``compute``) and PlaCo's whole
-  step (state, ``update_kinematics``, ``solve``: its own model and data) run in an order
-  drawn afresh at each step (seeded), each timed whole; per step the ratio ours / PlaCo's.
+  our whole step (``robot.update`` on a model of its own + ``compute``) and the reference's
+  whole step (its own model update and solve, on its own model and data) run in an order
+  drawn afresh at each step (seeded), each timed whole; per step the ratio ours / reference.
   Also their agreement: the largest torque difference and the CoM acceleration difference;
   and pinocchio's ``computeAllTerms`` at the same states, the unit that travels between
   pinocchio builds (3.8.0's takes 1.8× 4.1.0's here: 23.7 against 13.1 µs, side by side).
 * ``replay``: the states of one closed loop, recorded and replayed in order with no
-  simulator step in between, all of ours, then all of PlaCo's: warm caches.
+  simulator step in between, all of ours, then all of the reference's: warm caches.
 * ``closed_loop``: each controller applied in its own ``stand`` run, its step as the log
-  records it (ours: update + build + solve; PlaCo's: its compute, which does its own model
-  update; the runner's update of our model, which PlaCo does not use, is not counted).
+  records it (ours: update + build + solve; the reference's: its compute, which does its own
+  model update; the runner's update of our model, which the reference does not use, is not
+  counted).
 
-PlaCo 0.10.2 requires pinocchio 3.8.0 exactly, so this runs in an environment of its own
-(the project allows pinocchio 3.4 to 4.x; on 3.8.0 its tests pass but two, whose reference,
-example-robot-data's own loader 5.0.0, fails there on ``pin.WITH_COLLISION``)::
+Each reference needs an environment of its own:
 
-    python3 -m venv .venv-reference && . .venv-reference/bin/activate
-    pip install -e ".[reference]"
-    python benchmarks/bench_reference.py [--steps 3000] [--warmup 200]
+* PlaCo 0.10.2 requires pinocchio 3.8.0 exactly (the project allows pinocchio 3.4 to 4.x; on
+  3.8.0 its tests pass but two, whose reference, example-robot-data's own loader 5.0.0, fails
+  there on ``pin.WITH_COLLISION``)::
 
-Writes benchmarks/results/reference_step.json. TSID is not measured: tsid 1.10.0 (the only
-release whose libtsid has a wheel on PyPI) crashes in ``RobotWrapper``'s constructor
-(MemoryError, then heap corruption) with pinocchio 4.0.0 and 4.1.0, and requires cmeel-boost
-1.90, which pinocchio 3.9.0's wheels do not use (1.89; tried 2026-12-15).
+      python3 -m venv .venv-reference && . .venv-reference/bin/activate
+      pip install -e ".[reference]"
+      python benchmarks/bench_reference.py [--steps 3000] [--warmup 200]
+
+  Writes benchmarks/results/reference_step.json.
+* TSID runs on the project's own pinocchio (4.1.0), but not from its PyPI wheels: tsid 1.10.0's
+  bindings crash in ``RobotWrapper``'s constructor with pinocchio 4.0.0 and 4.1.0 (MemoryError,
+  then heap corruption), and libtsid 1.10.0 has wheels for CPython 3.14 only.
+  ``benchmarks/build_tsid.py`` builds TSID 1.10.0 from its source distribution, with its Python
+  bindings, against the pinocchio and eigenpy installed (about 3 minutes on 2 cores)::
+
+      python3 -m venv .venv-tsid && . .venv-tsid/bin/activate
+      pip install -e ".[dev]" && python benchmarks/build_tsid.py
+      python benchmarks/bench_reference.py --reference tsid
+
+  Writes benchmarks/results/reference_step_tsid.json.
 """
 
 from __future__ import annotations
@@ -49,6 +69,7 @@ import datetime as _dt
 import importlib.metadata
 import inspect
 import json
+import math
 import os
 import platform
 import sys
@@ -68,28 +89,46 @@ from wbc.controllers.qp import QpController
 from wbc.errors import ConfigError
 from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
-from wbc.tasks import ComTask, FrameTask, PostureTask
+from wbc.tasks import ComTask, FrameTask, PostureTask, split_tasks
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_qp_step import TARGET_US, Recorder, _stats  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 _QP_DEFAULTS = inspect.signature(QpController.__init__).parameters
-#: PlaCo's torque regularisation weight: our acceleration energy's (see the module docstring)
-PLACO_TORQUE_COST = _QP_DEFAULTS["acceleration_energy"].default
-#: the QP's default friction margin, applied to PlaCo's μ too
+#: the references' regularisation weight (PlaCo's torque cost, TSID's force regularisation):
+#: our acceleration energy's (see the module docstring)
+REGULARISATION = _QP_DEFAULTS["acceleration_energy"].default
+#: the QP's default friction margin, applied to the references' μ too
 FRICTION_MARGIN = _QP_DEFAULTS["friction_margin"].default
 
-INSTALL_HINT = ('PlaCo is not installed. It requires pinocchio 3.8.0, so give it an environment of its own: '
-                'python3 -m venv .venv-reference && . .venv-reference/bin/activate && pip install -e ".[reference]"')
+PLACO_HINT = ('PlaCo is not installed. It requires pinocchio 3.8.0, so give it an environment of its own: '
+              'python3 -m venv .venv-reference && . .venv-reference/bin/activate && pip install -e ".[reference]"')
+TSID_HINT = ("TSID is not installed (or not usable: its PyPI wheels crash with pinocchio 4). Build it from source, "
+             "with its Python bindings, against this environment's pinocchio: python benchmarks/build_tsid.py")
 
 
 def _import_placo():
     try:
         import placo
     except ImportError as exc:
-        raise ConfigError(INSTALL_HINT) from exc
+        raise ConfigError(PLACO_HINT) from exc
     return placo
+
+
+def _import_tsid():
+    try:
+        import tsid
+    except ImportError as exc:
+        raise ConfigError(TSID_HINT) from exc
+    return tsid
+
+
+def _one_gain(t, what: str) -> tuple[float, float, float]:
+    """(kp, kd, weight) of a task whose coordinates share them (the mirrors take one each)."""
+    if np.ptp(t.kp) > 0 or np.ptp(t.kd) > 0 or np.ptp(t.weight) > 0:
+        raise ConfigError(f"{what} needs one gain and one weight per task; task {t.name!r} has several")
+    return float(t.kp[0]), float(t.kd[0]), float(t.weight[0])
 
 
 def _placo_robot(placo, urdf_path: str):
@@ -107,18 +146,44 @@ def _placo_robot(placo, urdf_path: str):
         return placo.RobotWrapper(path, placo.Flags.ignore_collisions)
 
 
-class PlacoMirror:
-    """A PlaCo ``DynamicsSolver`` holding the same tasks and contacts as a wbc step.
+class Mirror:
+    """A reference controller holding the same tasks and contacts as a wbc step.
 
-    Built from the first step's tasks and contacts; later steps copy the task references.
-    Serves what ``stand`` uses: ComTask, FrameTask (orientation), PostureTask (all joints),
-    PlaneContact; anything else is a ConfigError naming these.
+    Built from the first step's (active) tasks and contacts; later steps copy the task
+    references. Serves what ``stand`` uses: ComTask, FrameTask (orientation), PostureTask
+    (all joints), PlaneContact; anything else is a ConfigError naming these.
+
+    :meth:`step` is the reference's whole step at (q, v): references, its own model update,
+    its solve. After it, ``tau`` (na,), ``qdd`` (nv,) and ``ok`` read the result.
     """
 
+    name = ""
     SUPPORTED = "ComTask (all axes), FrameTask (orientation), PostureTask (all joints), PlaneContact"
+
+    def _unsupported(self, what) -> ConfigError:
+        return ConfigError(f"{type(self).__name__} serves {self.SUPPORTED}; got {what!r}")
+
+    def step(self, q: np.ndarray, v: np.ndarray, tasks=None) -> None:
+        raise NotImplementedError
+
+    tau: np.ndarray
+    qdd: np.ndarray
+    ok: bool
+
+    def wrenches(self) -> list[np.ndarray]:
+        """The contact wrenches of the last step, as ours: environment on robot, contact frame."""
+        raise NotImplementedError
+
+
+class PlacoMirror(Mirror):
+    """A PlaCo ``DynamicsSolver``: contacts as unilateral planar contacts held by hard frame
+    tasks, the tasks soft with our weights, torque cost = our acceleration energy's weight."""
+
+    name = "placo"
 
     def __init__(self, robot, contacts, tasks) -> None:
         placo = _import_placo()
+        self.n_base = robot.n_base
         self.pr = pr = _placo_robot(placo, robot.urdf_path)
         if list(pr.model.names) != list(robot.model.names):
             raise ConfigError("PlaCo's model orders the joints differently from wbc's")
@@ -129,11 +194,11 @@ class PlacoMirror:
         s.dt = 1e-3
         s.mask_fbase(False)
         s.enable_torque_limits(True)
-        s.torque_cost = PLACO_TORQUE_COST
+        s.torque_cost = REGULARISATION
         self.contacts = []
         for c in contacts:
             if not isinstance(c, PlaneContact) or c.bilateral:
-                raise ConfigError(f"PlacoMirror serves {self.SUPPORTED}; got contact {c!r}")
+                raise self._unsupported(c)
             ft = s.add_frame_task(c.frame, pr.get_T_world_frame(c.frame))
             ft.configure(c.name, "hard", 1.0, 1.0)
             for part in (ft.position(), ft.orientation()):
@@ -153,16 +218,13 @@ class PlacoMirror:
                 pt = s.add_joints_task()
                 pt.set_joints({n: float(x) for n, x in zip(robot.joint_names, t.ref_pos, strict=True)})
             else:
-                raise ConfigError(f"PlacoMirror serves {self.SUPPORTED}; got task {t!r}")
-            if np.ptp(t.kp) > 0 or np.ptp(t.kd) > 0 or np.ptp(t.weight) > 0:
-                raise ConfigError(f"PlacoMirror needs one gain and one weight per task; task {t.name!r} has several")
-            pt.configure(t.name, "soft", float(t.weight[0]))
-            pt.kp, pt.kd = float(t.kp[0]), float(t.kd[0])
+                raise self._unsupported(t)
+            kp, kd, w = _one_gain(t, type(self).__name__)
+            pt.configure(t.name, "soft", w)
+            pt.kp, pt.kd = kp, kd
             self.tasks.append((t, pt))
 
-    def step(self, q: np.ndarray, v: np.ndarray, tasks=None):
-        """PlaCo's whole step at (q, v): references (of ``tasks``, in the order the mirror
-        was built with; default: the tasks it was built from), state, model update, solve."""
+    def step(self, q: np.ndarray, v: np.ndarray, tasks=None) -> None:
         pairs = self.tasks if tasks is None else zip(tasks, (pt for _, pt in self.tasks), strict=True)
         for t, pt in pairs:
             if isinstance(t, ComTask):
@@ -173,56 +235,185 @@ class PlacoMirror:
         st.q = q
         st.qd = v
         self.pr.update_kinematics()
-        return self.solver.solve(False)
+        res = self.solver.solve(False)
+        self.tau = np.asarray(res.tau)[self.n_base :]
+        self.qdd = np.asarray(res.qdd)
+        self.ok = bool(res.success)
+
+    def wrenches(self) -> list[np.ndarray]:
+        return [np.asarray(c.wrench, dtype=float).copy() for c in self.contacts]
 
 
-@register("bench-placo")
-class PlacoController(Controller):
-    """PlaCo's step as a wbc controller (for the closed-loop run)."""
+class TsidMirror(Mirror):
+    """TSID's ``InverseDynamicsFormulationAccForce`` on our model (armature included), solved by
+    ``SolverHQuadProgFast``: each sole a ``Contact6d`` (four corner forces, each in a
+    four-sided pyramid, the total normal force within our f_min, f_max; the contact's motion
+    held at priority 0 with our contact gains; force regularisation toward the equal split of
+    the weight, at our acceleration energy's weight); the tasks at priority 1 with our gains and
+    weights, orientation tasks with world-aligned errors as ours; the torque limits as TSID's
+    actuation bounds.
 
-    def __init__(self) -> None:
-        self.mirror: PlacoMirror | None = None
+    TSID's formulation keeps C++ references to its tasks, contacts and trajectory samples, so
+    the mirror holds every one of them for as long as it lives.
+    """
+
+    name = "tsid"
+
+    def __init__(self, robot, contacts, tasks) -> None:
+        tsid = _import_tsid()
+        self.rw = rw = tsid.RobotWrapper(robot.model, False)  # free-flyer root (nv - 6 actuated)
+        self.inv = inv = tsid.InverseDynamicsFormulationAccForce("wbc-mirror", rw, False)
+        inv.computeProblemData(0.0, robot.q, robot.v)
+        share = robot.mass * float(np.linalg.norm(robot.model.gravity.linear)) / max(len(contacts), 1)
+        self.contacts = []
+        for c in contacts:
+            if not isinstance(c, PlaneContact) or c.bilateral:
+                raise self._unsupported(c)
+            X, Y = c.lx / 2, c.ly / 2
+            corners = np.array([[X, X, -X, -X], [Y, -Y, Y, -Y], [0.0, 0.0, 0.0, 0.0]])
+            f_max = c.f_max if math.isfinite(c.f_max) else 1e6
+            tc = tsid.Contact6d(c.name, rw, c.frame, corners, np.array([0.0, 0.0, 1.0]),
+                                c.mu * (1.0 - FRICTION_MARGIN), c.f_min, f_max)
+            tc.setKp(float(c.kp) * np.ones(6))
+            tc.setKd(float(c.kd) * np.ones(6))
+            tc.setReference(c.oMc_ref if c.oMc_ref is not None else robot.placement(c.frame))
+            tc.setForceReference(np.array([0.0, 0.0, share, 0.0, 0.0, 0.0]))  # a wrench, contact frame
+            inv.addRigidContact(tc, REGULARISATION)
+            self.contacts.append(tc)
+        self.tasks = []
+        for t in tasks:
+            if isinstance(t, ComTask) and len(t.idx) == 3:
+                tt, sample, n = tsid.TaskComEquality(t.name, rw), tsid.TrajectorySample(3), 3
+            elif isinstance(t, FrameTask) and t.mode == "orientation" and len(t.rows) == 3:
+                tt, sample, n = tsid.TaskSE3Equality(t.name, rw, t.frame), tsid.TrajectorySample(12, 6), 6
+                tt.setMask(np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0]))
+                tt.useLocalFrame(False)
+            elif isinstance(t, PostureTask) and t.dim == robot.na:
+                tt, sample, n = tsid.TaskJointPosture(t.name, rw), tsid.TrajectorySample(t.dim), t.dim
+            else:
+                raise self._unsupported(t)
+            kp, kd, w = _one_gain(t, type(self).__name__)
+            tt.setKp(kp * np.ones(n))
+            tt.setKd(kd * np.ones(n))
+            inv.addMotionTask(tt, w, 1, 0.0)
+            self.tasks.append((t, tt, sample))
+        self.bounds = tsid.TaskActuationBounds("torque-limits", rw)
+        self.bounds.setBounds(-robot.tau_max, robot.tau_max)
+        inv.addActuationTask(self.bounds, 1.0, 0, 0.0)
+        self.solver = tsid.SolverHQuadProgFast("eiquadprog-fast")
+        self.solver.resize(inv.nVar, inv.nEq, inv.nIn)
+        self._references([t for t, _, _ in self.tasks])
+
+    def _references(self, tasks) -> None:
+        for t, (_, tt, s) in zip(tasks, self.tasks, strict=True):
+            if isinstance(t, ComTask):
+                s.value(t.ref_pos)
+                s.derivative(t.ref_vel)
+                s.second_derivative(np.broadcast_to(t.ref_acc, (3,)).astype(float))
+            elif isinstance(t, FrameTask):
+                s.value(t.ref)
+                s.derivative(t.ref_twist)
+                acc = np.zeros(6)
+                acc[t.rows] = t.ref_acc
+                s.second_derivative(acc)
+            else:
+                s.value(t.ref_pos)
+                s.derivative(t.ref_vel)
+                s.second_derivative(t.ref_acc)
+            tt.setReference(s)
+
+    def step(self, q: np.ndarray, v: np.ndarray, tasks=None) -> None:
+        if tasks is not None:
+            self._references(tasks)
+        inv = self.inv
+        self.sol = sol = self.solver.solve(inv.computeProblemData(0.0, q, v))
+        self.tau = inv.getActuatorForces(sol)
+        self.qdd = inv.getAccelerations(sol)
+        self.ok = sol.status == 0
+
+    def wrenches(self) -> list[np.ndarray]:
+        return [np.asarray(c.getForceGeneratorMatrix @ self.inv.getContactForce(c.name, self.sol), dtype=float)
+                for c in self.contacts]
+
+
+MIRRORS: dict[str, type[Mirror]] = {"placo": PlacoMirror, "tsid": TsidMirror}
+_IMPORTS = {"placo": _import_placo, "tsid": _import_tsid}
+#: the default output file of each reference
+#: our QP with the internal forces regularised toward the weight split, as the references do
+SPLIT = {"force_reference": "split", "internal_forces": False}
+OUTPUTS = {"placo": RESULTS / "reference_step.json", "tsid": RESULTS / "reference_step_tsid.json"}
+
+
+def mirror_class(reference: str) -> type[Mirror]:
+    if reference not in MIRRORS:
+        raise ConfigError(f"unknown reference {reference!r}; valid references: {', '.join(MIRRORS)}")
+    return MIRRORS[reference]
+
+
+def _version(reference: str) -> str:
+    for dist in (reference, f"{reference}-local"):  # build_tsid.py names its build tsid-local
+        try:
+            return importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            continue
+    return "unknown"
+
+
+def _active(tasks) -> list:
+    return split_tasks(tasks)[0]
+
+
+@register("bench-reference")
+class ReferenceController(Controller):
+    """A reference's step as a wbc controller (for the closed-loop run)."""
+
+    def __init__(self, reference: str = "placo") -> None:
+        self.cls = mirror_class(reference)
+        self.mirror: Mirror | None = None
 
     def compute(self, robot, contacts, tasks) -> Command:
         t0 = time.perf_counter()
+        tasks = _active(tasks)
         if self.mirror is None:
-            self.mirror = PlacoMirror(robot, list(contacts), list(tasks))
+            self.mirror = self.cls(robot, list(contacts), tasks)
             t0 = time.perf_counter()  # construction is not a step
-        res = self.mirror.step(robot.q, robot.v)
+        m = self.mirror
+        m.step(robot.q, robot.v, tasks)
         t1 = time.perf_counter()
-        tau = np.asarray(res.tau)[robot.n_base :].copy()
-        wrenches = [np.asarray(c.wrench, dtype=float).copy() for c in self.mirror.contacts]
-        return Command(tau, np.asarray(res.qdd, dtype=float).copy(), wrenches, "ok" if res.success else "failed",
-                       {"build": 0.0, "solve": t1 - t0}, {"solver": "placo"})
+        return Command(np.array(m.tau, dtype=float), np.array(m.qdd, dtype=float), m.wrenches(),
+                       "ok" if m.ok else "failed", {"build": 0.0, "solve": t1 - t0}, {"solver": m.name})
 
 
-@register("bench-wbc-and-placo")
-class WbcAndPlaco(Controller):
-    """At each state, our default QP's whole step and PlaCo's, in a seeded random order, each
-    on a model of its own; our command is applied."""
+@register("bench-wbc-and-reference")
+class WbcAndReference(Controller):
+    """At each state, our default QP's whole step and the reference's, in a seeded random
+    order, each on a model of its own; our command is applied."""
 
-    last: WbcAndPlaco | None = None
+    last: WbcAndReference | None = None
 
-    def __init__(self) -> None:
+    def __init__(self, reference: str = "placo") -> None:
+        self.cls = mirror_class(reference)
         self.qp = make_controller("qp")
         self.own = wbc.load_robot("talos")
-        self.mirror: PlacoMirror | None = None
+        self.mirror: Mirror | None = None
         self.rng = np.random.default_rng(0)
         self.t_wbc: list[float] = []
-        self.t_placo: list[float] = []
+        self.t_ref: list[float] = []
         self.t_cat: list[float] = []  # pinocchio's computeAllTerms at the same states (a data of its own)
         self.cat_data = self.own.model.createData()
         self.dtau: list[float] = []
         self.dcom_acc: list[float] = []
         self.ok: list[bool] = []
-        WbcAndPlaco.last = self
+        WbcAndReference.last = self
 
     def compute(self, robot, contacts, tasks) -> Command:
         contacts, tasks = list(contacts), list(tasks)
+        active = _active(tasks)
         if self.mirror is None:
-            self.mirror = PlacoMirror(robot, contacts, tasks)
+            self.mirror = self.cls(robot, contacts, active)
+        m = self.mirror
         q, v = robot.q, robot.v
-        cmd = res = None
+        cmd = None
         for who in self.rng.permutation(3):
             t0 = time.perf_counter()
             if who == 0:
@@ -230,31 +421,30 @@ class WbcAndPlaco(Controller):
                 cmd = self.qp.compute(self.own, contacts, tasks)
                 self.t_wbc.append(time.perf_counter() - t0)
             elif who == 1:
-                res = self.mirror.step(q, v)
-                self.t_placo.append(time.perf_counter() - t0)
+                m.step(q, v, active)
+                self.t_ref.append(time.perf_counter() - t0)
             else:
                 pin.computeAllTerms(self.own.model, self.cat_data, q, v)
                 self.t_cat.append(time.perf_counter() - t0)
-        tau_p = np.asarray(res.tau)[robot.n_base :]
-        qdd_p = np.asarray(res.qdd)
-        self.ok.append(bool(res.success) and cmd.ok)
-        self.dtau.append(float(np.max(np.abs(cmd.tau - tau_p))))
-        self.dcom_acc.append(float(np.linalg.norm(robot.Jcom @ (cmd.qdd - qdd_p))))
+        self.ok.append(m.ok and cmd.ok)
+        self.dtau.append(float(np.max(np.abs(cmd.tau - m.tau))))
+        self.dcom_acc.append(float(np.linalg.norm(robot.Jcom @ (cmd.qdd - m.qdd))))
         return cmd
 
 
-def measure_same_states(steps: int, warmup: int) -> dict:
-    cfg = RunConfig(task="stand", controller="bench-wbc-and-placo", duration=(steps + warmup) * 1e-3)
+def measure_same_states(steps: int, warmup: int, reference: str = "placo") -> dict:
+    cfg = RunConfig(task="stand", controller="bench-wbc-and-reference", duration=(steps + warmup) * 1e-3,
+                    controller_options={"reference": reference})
     res = run(cfg)
-    c = WbcAndPlaco.last
-    tw, tp, tc = (np.asarray(a[warmup:]) for a in (c.t_wbc, c.t_placo, c.t_cat))
-    ratio = tw / tp
+    c = WbcAndReference.last
+    tw, tr, tc = (np.asarray(a[warmup:]) for a in (c.t_wbc, c.t_ref, c.t_cat))
+    ratio = tw / tr
     return {
         "task": "stand", "success": bool(res.outcome.success), "failure": res.outcome.failure, "steps": int(tw.size),
-        "wbc_step": _stats(tw), "placo_step": _stats(tp), "pinocchio_computeAllTerms": _stats(tc),
+        "wbc_step": _stats(tw), f"{reference}_step": _stats(tr), "pinocchio_computeAllTerms": _stats(tc),
         "over_computeAllTerms_median": {"wbc": float(np.median(tw) / np.median(tc)),
-                                        "placo": float(np.median(tp) / np.median(tc))},
-        "ratio_wbc_over_placo": {"median": float(np.median(ratio)), "p99": float(np.percentile(ratio, 99))},
+                                        reference: float(np.median(tr) / np.median(tc))},
+        f"ratio_wbc_over_{reference}": {"median": float(np.median(ratio)), "p99": float(np.percentile(ratio, 99))},
         "both_ok_steps": int(np.count_nonzero(c.ok[warmup:])),
         "agreement": {
             "tau_max_abs_diff_Nm": {"median": float(np.median(c.dtau[warmup:])), "max": float(np.max(c.dtau[warmup:]))},
@@ -264,17 +454,18 @@ def measure_same_states(steps: int, warmup: int) -> dict:
     }
 
 
-def measure_replay(steps: int, warmup: int) -> dict:
+def measure_replay(steps: int, warmup: int, reference: str = "placo") -> dict:
     """The states of one closed loop (our default QP applied), recorded, then replayed in
-    order with no simulator step in between: all of ours, then all of PlaCo's, each on a
-    model of its own. Warm caches: what each step costs when nothing else runs between."""
+    order with no simulator step in between: all of ours, then all of the reference's, each
+    on a model of its own. Warm caches: what each step costs when nothing else runs between."""
+    cls = mirror_class(reference)
     cfg = RunConfig(task="stand", controller="bench-recorder", duration=(steps + warmup) * 1e-3,
                     controller_options={"options": {}})
     run(cfg)
     states = Recorder.last.states
     robot = wbc.load_robot("talos")
     qp = make_controller("qp")
-    tw, tp = [], []
+    tw, tr = [], []
     for q, v, (contacts, tasks) in states:
         t0 = time.perf_counter()
         robot.update(q, v)
@@ -282,29 +473,63 @@ def measure_replay(steps: int, warmup: int) -> dict:
         tw.append(time.perf_counter() - t0)
     q, v, (contacts, tasks) = states[0]
     robot.update(q, v)
-    mirror = PlacoMirror(robot, contacts, tasks)
+    mirror = cls(robot, contacts, _active(tasks))
     ok = 0
     for q, v, (_contacts, tasks) in states:
+        active = _active(tasks)
         t0 = time.perf_counter()
-        res = mirror.step(q, v, tasks)
-        tp.append(time.perf_counter() - t0)
-        ok += bool(res.success)
+        mirror.step(q, v, active)
+        tr.append(time.perf_counter() - t0)
+        ok += mirror.ok
     data = robot.model.createData()
     tc = []
     for q, v, _ in states:
         t0 = time.perf_counter()
         pin.computeAllTerms(robot.model, data, q, v)
         tc.append(time.perf_counter() - t0)
-    tw, tp, tc = (np.asarray(a[warmup:]) for a in (tw, tp, tc))
-    return {"task": "stand", "steps": int(tw.size), "wbc_step": _stats(tw), "placo_step": _stats(tp),
+    tw, tr, tc = (np.asarray(a[warmup:]) for a in (tw, tr, tc))
+    return {"task": "stand", "steps": int(tw.size), "wbc_step": _stats(tw), f"{reference}_step": _stats(tr),
             "pinocchio_computeAllTerms": _stats(tc),
             "over_computeAllTerms_median": {"wbc": float(np.median(tw) / np.median(tc)),
-                                            "placo": float(np.median(tp) / np.median(tc))},
-            "ratio_of_medians_wbc_over_placo": float(np.median(tw) / np.median(tp)), "placo_ok_steps": ok}
+                                            reference: float(np.median(tr) / np.median(tc))},
+            f"ratio_of_medians_wbc_over_{reference}": float(np.median(tw) / np.median(tr)),
+            f"{reference}_ok_steps": int(ok)}
 
 
-def measure_closed_loop(controller: str, steps: int, warmup: int) -> dict:
-    cfg = RunConfig(task="stand", controller=controller, duration=(steps + warmup) * 1e-3)
+def measure_agreement(steps: int, reference: str = "placo", options: dict | None = None, every: int = 10) -> dict:
+    """How far the reference's command is from our QP's (``options``) at every ``every``-th
+    state of a closed loop of ``steps`` steps (our default QP applied): the largest torque,
+    wrench and CoM acceleration differences. With ``force_reference="split"`` (and
+    ``internal_forces=False``) our QP regularises the internal forces toward the same split
+    as TSID's mirror does, so the two solve the same problem."""
+    cls = mirror_class(reference)
+    cfg = RunConfig(task="stand", controller="bench-recorder", duration=steps * 1e-3,
+                    controller_options={"options": {}})
+    run(cfg)
+    states = Recorder.last.states[::every]
+    robot = wbc.load_robot("talos")
+    qp = make_controller("qp", **(options or {}))
+    q, v, (contacts, tasks) = states[0]
+    robot.update(q, v)
+    mirror = cls(robot, contacts, _active(tasks))
+    dtau = dwrench = dcom = 0.0
+    ok = 0
+    for q, v, (contacts, tasks) in states:
+        robot.update(q, v)
+        cmd = qp.compute(robot, contacts, tasks)
+        mirror.step(q, v, _active(tasks))
+        ok += bool(mirror.ok and cmd.ok)
+        dtau = max(dtau, float(np.max(np.abs(cmd.tau - mirror.tau))))
+        dwrench = max(dwrench, max(float(np.max(np.abs(a - b))) for a, b in zip(cmd.wrenches, mirror.wrenches(),
+                                                                                  strict=True)))
+        dcom = max(dcom, float(np.linalg.norm(robot.Jcom @ (cmd.qdd - mirror.qdd))))
+    return {"options": options or {}, "states": len(states), "both_ok": ok, "tau_max_abs_diff_Nm": dtau,
+            "wrench_max_abs_diff": dwrench, "com_acceleration_diff_m_s2": dcom}
+
+
+def measure_closed_loop(controller: str, steps: int, warmup: int, options: dict | None = None) -> dict:
+    cfg = RunConfig(task="stand", controller=controller, duration=(steps + warmup) * 1e-3,
+                    controller_options=options or {})
     res = run(cfg)
     log = res.log
     keep = slice(warmup, log.n)
@@ -316,58 +541,81 @@ def measure_closed_loop(controller: str, steps: int, warmup: int) -> dict:
             "step": _stats(step[keep])}
 
 
+def _settings(reference: str) -> dict:
+    common = {"friction_margin": FRICTION_MARGIN, "torque_limits": True}
+    if reference == "placo":
+        return {"torque_cost": REGULARISATION, "contacts": "unilateral planar, hard frame tasks", **common}
+    return {"force_regularisation": REGULARISATION, "force_reference": "weight shared equally by the sole corners",
+            "contacts": "Contact6d, four corner forces, motion at priority 0", "solver": "SolverHQuadProgFast",
+            **common}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--reference", choices=sorted(MIRRORS), default="placo",
+                    help="the controller measured beside ours (default: placo)")
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--warmup", type=int, default=200)
-    ap.add_argument("--out", type=Path, default=RESULTS / "reference_step.json")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="output JSON (default: benchmarks/results/reference_step.json for PlaCo, "
+                         "reference_step_tsid.json for TSID)")
     args = ap.parse_args()
+    ref = args.reference
+    out_path = args.out or OUTPUTS[ref]
     try:
-        _import_placo()
+        _IMPORTS[ref]()
     except ConfigError as exc:
         print(f"bench_reference: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
+    label = {"placo": "PlaCo", "tsid": "TSID"}[ref]
     load0 = os.getloadavg()
     t0 = time.time()
-    same = measure_same_states(args.steps, args.warmup)
-    r = same["ratio_wbc_over_placo"]
+    same = measure_same_states(args.steps, args.warmup, ref)
+    r = same[f"ratio_wbc_over_{ref}"]
     print(f"same states (stand, {same['steps']} steps, {time.time() - t0:.0f} s): wbc step median "
-          f"{same['wbc_step']['median_us']:.1f} µs p99 {same['wbc_step']['p99_us']:.1f} | PlaCo median "
-          f"{same['placo_step']['median_us']:.1f} µs p99 {same['placo_step']['p99_us']:.1f} | ratio median "
+          f"{same['wbc_step']['median_us']:.1f} µs p99 {same['wbc_step']['p99_us']:.1f} | {label} median "
+          f"{same[f'{ref}_step']['median_us']:.1f} µs p99 {same[f'{ref}_step']['p99_us']:.1f} | ratio median "
           f"{r['median']:.2f} p99 {r['p99']:.2f} | computeAllTerms "
           f"{same['pinocchio_computeAllTerms']['median_us']:.1f} µs"
           f" | torque difference median "
-          f"{same['agreement']['tau_max_abs_diff_Nm']['median']:.2f} N·m, both ok {same['both_ok_steps']}")
+          f"{same['agreement']['tau_max_abs_diff_Nm']['median']:.2f} N·m, CoM acceleration difference max "
+          f"{same['agreement']['com_acceleration_diff_m_s2']['max']:.2e} m/s², both ok {same['both_ok_steps']}")
     t0 = time.time()
-    replay = measure_replay(args.steps, args.warmup)
+    replay = measure_replay(args.steps, args.warmup, ref)
     print(f"replay (no simulator between, {replay['steps']} steps, {time.time() - t0:.0f} s): wbc step median "
-          f"{replay['wbc_step']['median_us']:.1f} µs p99 {replay['wbc_step']['p99_us']:.1f} | PlaCo median "
-          f"{replay['placo_step']['median_us']:.1f} µs p99 {replay['placo_step']['p99_us']:.1f} | ratio of medians "
-          f"{replay['ratio_of_medians_wbc_over_placo']:.2f} | computeAllTerms "
+          f"{replay['wbc_step']['median_us']:.1f} µs p99 {replay['wbc_step']['p99_us']:.1f} | {label} median "
+          f"{replay[f'{ref}_step']['median_us']:.1f} µs p99 {replay[f'{ref}_step']['p99_us']:.1f} | ratio of medians "
+          f"{replay[f'ratio_of_medians_wbc_over_{ref}']:.2f} | computeAllTerms "
           f"{replay['pinocchio_computeAllTerms']['median_us']:.1f} µs")
+    agreement = {"default": measure_agreement(min(args.steps, 1000), ref),
+                 "split": measure_agreement(min(args.steps, 1000), ref, SPLIT)}
+    for k, a in agreement.items():
+        print(f"agreement with our QP ({k}, {a['states']} states): torques within {a['tau_max_abs_diff_Nm']:.2f} N·m, "
+              f"wrenches within {a['wrench_max_abs_diff']:.2f}, CoM accelerations within "
+              f"{a['com_acceleration_diff_m_s2']:.2e} m/s², both ok {a['both_ok']}")
     loops = {}
-    for name, ctrl in (("wbc", "qp"), ("placo", "bench-placo")):
+    for name, ctrl, options in (("wbc", "qp", None), (ref, "bench-reference", {"reference": ref})):
         t0 = time.time()
-        loops[name] = out = measure_closed_loop(ctrl, args.steps, args.warmup)
+        loops[name] = out = measure_closed_loop(ctrl, args.steps, args.warmup, options)
         print(f"closed loop {name:5s}: step median {out['step']['median_us']:.1f} µs p99 {out['step']['p99_us']:.1f}"
               f" | success {out['success']} ({time.time() - t0:.0f} s)")
     doc = {
-        "benchmark": "the QP controller's step beside PlaCo's on the same problem (stand, Talos, MuJoCo 1 kHz)",
+        "benchmark": f"the QP controller's step beside {label}'s on the same problem (stand, Talos, MuJoCo 1 kHz)",
+        "reference": ref,
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "steps": args.steps, "warmup": args.warmup, "target_us": TARGET_US,
-        "placo_settings": {"torque_cost": PLACO_TORQUE_COST, "friction_margin": FRICTION_MARGIN,
-                           "contacts": "unilateral planar, hard frame tasks", "torque_limits": True},
-        "same_states": same, "replay": replay, "closed_loop": loops,
+        f"{ref}_settings": _settings(ref),
+        "same_states": same, "replay": replay, "closed_loop": loops, "agreement": agreement,
         "machine": {
             "cpu": cpu_name(), "cpu_count": os.cpu_count(),
             "load_average_before": list(load0), "load_average_after": list(os.getloadavg()),
             "python": platform.python_version(), "numpy": np.__version__, "pinocchio": pin.__version__,
-            "placo": importlib.metadata.version("placo"),
+            ref: _version(ref),
         },
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(doc, indent=2))
-    print(f"wrote {args.out}")
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path.write_text(json.dumps(doc, indent=2))
+    print(f"wrote {out_path}")
 
 
 if __name__ == "__main__":

@@ -46,48 +46,116 @@ def test_replay_reproduces_the_closed_loop(bench_qp_step):
     assert np.isfinite(out["step"]["median_us"]) and out["step"]["median_us"] > out["compute"]["median_us"]
 
 
-def _placo_installed() -> bool:
-    return importlib.util.find_spec("placo") is not None
+def _installed(module: str) -> bool:
+    return importlib.util.find_spec(module) is not None
 
 
-def test_reference_script_without_placo_says_how_to_install_it(tmp_path):
-    """Where PlaCo is missing (the project's own environment), the script exits with status 2
-    and the command that makes its environment; where it is installed, it runs (below)."""
+def _module(name: str):
+    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize(("reference", "module", "hint"), [
+    ("placo", "placo", ('pip install -e ".[reference]"', "pinocchio 3.8.0")),
+    ("tsid", "tsid", ("benchmarks/build_tsid.py", "pinocchio 4")),
+])
+def test_reference_script_without_the_reference_says_how_to_install_it(tmp_path, reference, module, hint):
+    """Where the reference is missing (the project's own environment), the script exits with
+    status 2 and the command that installs it; where it is installed, it runs and writes."""
     import subprocess
     import sys
 
-    res = subprocess.run([sys.executable, str(BENCH / "bench_reference.py"), "--steps", "20", "--warmup", "5",
-                          "--out", str(tmp_path / "reference.json")],
+    res = subprocess.run([sys.executable, str(BENCH / "bench_reference.py"), "--reference", reference,
+                          "--steps", "20", "--warmup", "5", "--out", str(tmp_path / "reference.json")],
                          capture_output=True, text=True, timeout=600)
-    if _placo_installed():
+    if _installed(module):
         assert res.returncode == 0, res.stderr
         assert (tmp_path / "reference.json").exists()
     else:
         assert res.returncode == 2
-        assert 'pip install -e ".[reference]"' in res.stderr and "pinocchio 3.8.0" in res.stderr
+        for h in hint:
+            assert h in res.stderr
         assert not (tmp_path / "reference.json").exists()
 
 
-@pytest.mark.skipif(not _placo_installed(), reason="PlaCo is not installed (it needs an environment of its own: "
+def test_reference_names_are_checked():
+    from wbc.errors import ConfigError
+
+    mod = _module("bench_reference")
+    with pytest.raises(ConfigError, match="valid references: placo, tsid"):
+        mod.mirror_class("tsdi")
+
+
+@pytest.mark.skipif(not _installed("placo"), reason="PlaCo is not installed (it needs an environment of its own: "
                     "pip install -e '.[reference]')")
 def test_placo_mirror_solves_the_same_problem():
     """PlaCo, given the stand behaviour's tasks and contacts, commands what our QP commands
     to within the internal-force choice: the same CoM acceleration, close torques."""
-    spec = importlib.util.spec_from_file_location("bench_reference", BENCH / "bench_reference.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    out = mod.measure_same_states(steps=50, warmup=5)
+    out = _module("bench_reference").measure_same_states(steps=50, warmup=5)
     assert out["success"] and out["both_ok_steps"] == 50
     assert out["agreement"]["com_acceleration_diff_m_s2"]["max"] < 1e-2
     assert out["agreement"]["tau_max_abs_diff_Nm"]["max"] < 10.0
 
 
+@pytest.mark.skipif(not _installed("tsid"), reason="TSID is not installed (build it from source against this "
+                    "pinocchio: python benchmarks/build_tsid.py)")
+def test_tsid_mirror_solves_the_same_problem():
+    """TSID, given the stand behaviour's tasks and contacts, solves our problem: with our
+    internal forces regularised toward the same split as its force regularisation, the same
+    torques to 2 N·m and wrenches to 5 N; with our paper's internal-force choice, the same
+    CoM acceleration (the tasks), and torques apart by what the choice changes."""
+    mod = _module("bench_reference")
+    same = mod.measure_agreement(300, "tsid", mod.SPLIT)
+    assert same["both_ok"] == same["states"] == 30
+    assert same["tau_max_abs_diff_Nm"] < 2.0 and same["wrench_max_abs_diff"] < 5.0
+    assert same["com_acceleration_diff_m_s2"] < 1e-3
+    paper = mod.measure_agreement(300, "tsid")
+    assert paper["both_ok"] == 30 and paper["com_acceleration_diff_m_s2"] < 1e-3
+    assert paper["tau_max_abs_diff_Nm"] < 20.0
+
+
+_LIBTSID_PYPROJECT = """[build-system]
+build-backend = "cmeel"
+requires = [
+  "cmeel-boost ~= 1.90.0",
+  "cmeel[build]",
+  "eiquadprog[build]",
+  "libpinocchio[build]"
+]
+
+[project]
+name = "libtsid"
+version = "1.10.0"
+
+[tool.cmeel]
+configure-args = [
+  "-DBUILD_PYTHON_INTERFACE=OFF",
+  "-DSUFFIX_SO_VERSION=OFF"
+]
+"""
+
+
+def test_build_tsid_switches_the_bindings_on():
+    """build_tsid's change to libtsid's pyproject (as libtsid 1.10.0 lays it out): the bindings
+    on, their build requirements added, its own name; a layout it does not know is refused."""
+    import tomllib
+
+    mod = _module("build_tsid")
+    cfg = tomllib.loads(mod.patch_pyproject(_LIBTSID_PYPROJECT))
+    assert cfg["project"]["name"] == "tsid-local"
+    assert "-DBUILD_PYTHON_INTERFACE=ON" in cfg["tool"]["cmeel"]["configure-args"]
+    assert "-DBUILD_PYTHON_INTERFACE=OFF" not in cfg["tool"]["cmeel"]["configure-args"]
+    assert cfg["build-system"]["requires"][-3:] == ["libpinocchio[build]", "eigenpy[build]", "pin[build]"]
+    with pytest.raises(mod.BuildError, match="not laid out"):
+        mod.patch_pyproject(_LIBTSID_PYPROJECT.replace('name = "libtsid"', 'name = "tsid"'))
+
+
 def test_update_readme_leaves_the_readme_whole_when_it_fails(monkeypatch, tmp_path):
     """A folder that is no bench output, or one with no rows, is refused; a failure while
     making the section (the table, here) leaves README.md as it was."""
-    spec = importlib.util.spec_from_file_location("update_readme", BENCH / "update_readme.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = _module("update_readme")
     readme = Path(mod.ROOT) / "README.md"
     before = readme.read_bytes()
     monkeypatch.setattr("sys.argv", ["update_readme.py", str(tmp_path)])
