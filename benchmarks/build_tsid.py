@@ -11,7 +11,9 @@ Steps:
 
 1. install the build requirements at the versions installed here (``libpinocchio[build]``,
    ``pin[build]``, ``eigenpy[build]``, ``cmeel[build]``, ``eiquadprog[build]``);
-2. download libtsid's source distribution from PyPI (``--version``, default 1.10.0);
+2. download libtsid's source distribution from PyPI's simple index (``--version``, default
+   1.10.0), checked against the index's sha256 (``pip download`` would prepare its metadata,
+   which with cmeel builds the whole library once more: 2.5 minutes here);
 3. switch its Python bindings on (that package builds them off) and name the build
    ``tsid-local``, so that pip does not mistake it for PyPI's tsid;
 4. build a wheel without build isolation, so that it compiles against what is installed;
@@ -27,6 +29,7 @@ in the environment that runs the benchmark::
 from __future__ import annotations
 
 import argparse
+import hashlib
 import importlib.metadata
 import re
 import shutil
@@ -34,7 +37,10 @@ import subprocess
 import sys
 import tarfile
 import tempfile
+import urllib.request
 from pathlib import Path
+
+SIMPLE_INDEX = "https://pypi.org/simple/libtsid/"
 
 SMOKE = """
 import pinocchio as pin, tsid, wbc
@@ -83,6 +89,26 @@ def patch_pyproject(text: str) -> str:
     return text
 
 
+def download_sdist(version: str, dest: Path) -> Path:
+    """libtsid ``version``'s source distribution from PyPI, its sha256 checked against the index's."""
+    print(f"build_tsid: downloading libtsid {version}'s source distribution", flush=True)
+    try:
+        with urllib.request.urlopen(SIMPLE_INDEX, timeout=60) as r:
+            page = r.read().decode()
+        m = re.search(r'href="([^"#]*/libtsid-' + re.escape(version) + r'\.tar\.gz)#sha256=([0-9a-f]{64})"', page)
+        if m is None:
+            raise BuildError(f"PyPI lists no source distribution of libtsid {version} ({SIMPLE_INDEX})")
+        with urllib.request.urlopen(m.group(1), timeout=600) as r:
+            data = r.read()
+    except OSError as exc:
+        raise BuildError(f"downloading from PyPI failed: {exc}") from exc
+    if hashlib.sha256(data).hexdigest() != m.group(2):
+        raise BuildError(f"the downloaded libtsid-{version}.tar.gz does not match the sha256 PyPI gives")
+    path = dest / f"libtsid-{version}.tar.gz"
+    path.write_bytes(data)
+    return path
+
+
 def build(version: str, keep_wheel: Path | None) -> None:
     pins = {d: _installed(d) for d in ("pin", "libpinocchio", "eigenpy", "cmeel-boost")}
     if not pins["cmeel-boost"].startswith("1.90"):
@@ -94,12 +120,8 @@ def build(version: str, keep_wheel: Path | None) -> None:
               f"cmeel-boost=={pins['cmeel-boost']}"))
     with tempfile.TemporaryDirectory(prefix="wbc-tsid-") as tmp:
         tmp = Path(tmp)
-        _run(f"downloading libtsid {version}'s source distribution",
-             _pip("download", "-q", "--no-deps", "--no-binary", ":all:", f"libtsid=={version}", "-d", str(tmp)))
-        sdists = list(tmp.glob("libtsid-*.tar.gz"))
-        if len(sdists) != 1:
-            raise BuildError(f"expected one libtsid source distribution, found {[p.name for p in sdists]}")
-        with tarfile.open(sdists[0]) as tar:
+        sdist = download_sdist(version, tmp)
+        with tarfile.open(sdist) as tar:
             tar.extractall(tmp, filter="data")
         src = tmp / f"libtsid-{version}"
         pyproject = src / "pyproject.toml"

@@ -56,9 +56,11 @@ Step times are wall-clock Python times of one control step (model update + build
 shared, noisy machine: compare ratios within the table. The per-part splits are in
 `benchmarks/results/analytic_step.json` and `qp_step.json` (with the QP variants timed on the
 same states), the solver comparisons in `solvers_eliminated.json` (the default problem form)
-and `solvers.json` (equalities kept), the full behaviour runs in `behaviours.json`, and PlaCo's
-step beside ours on the same problem in `reference_step.json` (`benchmarks/bench_reference.py`,
-run in an environment of its own: `pip install -e ".[reference]"`, since PlaCo pins pinocchio).
+and `solvers.json` (equalities kept), the full behaviour runs in `behaviours.json`, and the
+steps of PlaCo and TSID beside ours on the same problem in `reference_step.json` and
+`reference_step_tsid.json` (`benchmarks/bench_reference.py`, each reference in an environment of
+its own: `pip install -e ".[reference]"` for PlaCo, which pins pinocchio 3.8.0;
+`python benchmarks/build_tsid.py` for TSID, built from source against pinocchio 4.1.0).
 {END}"""
 
 
