@@ -18,9 +18,11 @@ contacts held with our contact gains; friction μ shrunk by our friction margin 
 limits. Neither can take our acceleration energy or internal-force choice, so each gets its own
 regulariser at the weight of our acceleration energy (1e-7): PlaCo's torque cost (its default,
 1e-3, competes with the tasks and, measured, lets the CoM sag 0.43 m in 3 s of standing), and
-TSID's force regularisation toward the weight shared equally by the sole corners (at TSID's
-usual 1e-5 it biases the CoM acceleration by 7e-3 m/s², at 1e-7 by 1.4e-4). The torques then
-differ by what the internal forces' choice changes, and the CoM accelerations agree.
+TSID's force regularisation toward the weight shared equally by the two soles (at TSID's
+usual 1e-5 it biases the CoM acceleration by 7.7e-3 m/s², at 1e-7 by 1.5e-4). The torques then
+differ by what the internal forces' choice changes (TSID: 5.9 N·m; PlaCo: 1.5 N·m), and the CoM
+accelerations agree. Against our QP with the internal forces regularised toward the same split
+(``SPLIT``), TSID's torques agree to 0.4 N·m (``agreement`` in the JSON).
 
 Parts:
 
@@ -245,11 +247,12 @@ class PlacoMirror(Mirror):
 
 
 class TsidMirror(Mirror):
-    """TSID's ``InverseDynamicsFormulationAccForce`` on our model (armature included), solved by
-    ``SolverHQuadProgFast``: each sole a ``Contact6d`` (four corner forces, each in a
-    four-sided pyramid, the total normal force within our f_min, f_max; the contact's motion
-    held at priority 0 with our contact gains; force regularisation toward the equal split of
-    the weight, at our acceleration energy's weight); the tasks at priority 1 with our gains and
+    """TSID's ``InverseDynamicsFormulationAccForce`` on our pinocchio model itself (the same
+    inertias), solved by ``SolverHQuadProgFast``: each sole a ``Contact6d`` (four corner forces,
+    each in a four-sided pyramid, the total normal force within our f_min, f_max; the contact's
+    motion held at priority 0 with our contact gains; its wrench regularised toward the equal
+    split of the weight, with TSID's per-component weights scaled by our acceleration energy's
+    weight); the tasks at priority 1 with our gains and
     weights, orientation tasks with world-aligned errors as ours; the torque limits as TSID's
     actuation bounds.
 
@@ -545,7 +548,8 @@ def _settings(reference: str) -> dict:
     common = {"friction_margin": FRICTION_MARGIN, "torque_limits": True}
     if reference == "placo":
         return {"torque_cost": REGULARISATION, "contacts": "unilateral planar, hard frame tasks", **common}
-    return {"force_regularisation": REGULARISATION, "force_reference": "weight shared equally by the sole corners",
+    return {"force_regularisation": REGULARISATION,
+            "force_reference": "weight shared equally by the soles (a wrench per sole)",
             "contacts": "Contact6d, four corner forces, motion at priority 0", "solver": "SolverHQuadProgFast",
             **common}
 
