@@ -40,7 +40,7 @@ Parts:
   model update; the runner's update of our model, which the reference does not use, is not
   counted).
 
-Each reference needs an environment of its own:
+Each reference is installed apart from the project's dependencies:
 
 * PlaCo 0.10.2 requires pinocchio 3.8.0 exactly (the project allows pinocchio 3.4 to 4.x; on
   3.8.0 its tests pass but two, whose reference, example-robot-data's own loader 5.0.0, fails
@@ -118,11 +118,22 @@ def _import_placo():
     return placo
 
 
+def _dist_version(dist: str) -> str | None:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
 def _import_tsid():
     try:
         import tsid
     except ImportError as exc:
         raise ConfigError(TSID_HINT) from exc
+    if _dist_version("tsid-local") is None and int(pin.__version__.split(".")[0]) >= 4:
+        # PyPI's wheels import, then crash in RobotWrapper's constructor: refuse them first
+        raise ConfigError(f"TSID {_dist_version('tsid') or '?'} from PyPI crashes with pinocchio {pin.__version__}. "
+                          + TSID_HINT)
     return tsid
 
 
@@ -354,12 +365,8 @@ def mirror_class(reference: str) -> type[Mirror]:
 
 
 def _version(reference: str) -> str:
-    for dist in (reference, f"{reference}-local"):  # build_tsid.py names its build tsid-local
-        try:
-            return importlib.metadata.version(dist)
-        except importlib.metadata.PackageNotFoundError:
-            continue
-    return "unknown"
+    # build_tsid.py names its build tsid-local
+    return _dist_version(f"{reference}-local") or _dist_version(reference) or "unknown"
 
 
 def _active(tasks) -> list:

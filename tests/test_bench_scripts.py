@@ -88,6 +88,24 @@ def test_reference_names_are_checked():
         mod.mirror_class("tsdi")
 
 
+def test_pypi_tsid_is_refused_on_pinocchio_4(monkeypatch):
+    """PyPI's tsid wheels import, then crash in RobotWrapper with pinocchio 4: the script
+    refuses them with the build command instead (a fake tsid module stands for them here)."""
+    import sys
+    import types
+
+    from wbc.errors import ConfigError
+
+    mod = _module("bench_reference")
+    monkeypatch.setitem(sys.modules, "tsid", types.ModuleType("tsid"))
+    monkeypatch.setattr(mod.pin, "__version__", "4.1.0")
+    monkeypatch.setattr(mod, "_dist_version", lambda dist: "1.10.0" if dist == "tsid" else None)
+    with pytest.raises(ConfigError, match=r"TSID 1.10.0 from PyPI crashes with pinocchio 4.1.0.*build_tsid.py"):
+        mod._import_tsid()
+    monkeypatch.setattr(mod, "_dist_version", lambda dist: "1.10.0")  # the build of build_tsid.py
+    assert mod._import_tsid() is sys.modules["tsid"]
+
+
 @pytest.mark.skipif(not _installed("placo"), reason="PlaCo is not installed (it needs an environment of its own: "
                     "pip install -e '.[reference]')")
 def test_placo_mirror_solves_the_same_problem():
