@@ -189,14 +189,19 @@ class Recorder(Controller):
         return cmd
 
 
+def record_stand(steps: int, options: dict | None = None) -> Recorder:
+    """A ``stand`` closed loop of ``steps`` steps under the QP controller (``options``), every
+    state it was asked about recorded (:class:`Recorder`)."""
+    run(RunConfig(task="stand", controller="bench-recorder", duration=steps * 1e-3,
+                  controller_options={"options": options or {}}))
+    return Recorder.last
+
+
 def measure_replay(options: dict, steps: int, warmup: int) -> dict:
     """Double support (stand): the states of a closed loop, recorded, then replayed in order
     (model update + compute) with no simulator step in between. Against the closed-loop
     step, it tells what the simulator's use of the caches between control steps costs."""
-    cfg = RunConfig(task="stand", controller="bench-recorder", duration=(steps + warmup) * 1e-3,
-                    controller_options={"options": options})
-    run(cfg)
-    rec = Recorder.last
+    rec = record_stand(steps + warmup, options)
     robot = wbc.load_robot("talos")
     ctrl = make_controller("qp", **options)
     tu, tc = [], []

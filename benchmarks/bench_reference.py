@@ -94,7 +94,7 @@ from wbc.runner import RunConfig, run
 from wbc.tasks import ComTask, FrameTask, PostureTask, split_tasks
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_qp_step import TARGET_US, Recorder, _stats  # noqa: E402
+from bench_qp_step import TARGET_US, _stats, record_stand  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 _QP_DEFAULTS = inspect.signature(QpController.__init__).parameters
@@ -373,6 +373,13 @@ def _active(tasks) -> list:
     return split_tasks(tasks)[0]
 
 
+def _mirror_at(cls: type[Mirror], robot, state) -> Mirror:
+    """A mirror built at a recorded state (q, v, (contacts, tasks)); ``robot`` is updated there."""
+    q, v, (contacts, tasks) = state
+    robot.update(q, v)
+    return cls(robot, contacts, _active(tasks))
+
+
 @register("bench-reference")
 class ReferenceController(Controller):
     """A reference's step as a wbc controller (for the closed-loop run)."""
@@ -469,10 +476,7 @@ def measure_replay(steps: int, warmup: int, reference: str = "placo") -> dict:
     order with no simulator step in between: all of ours, then all of the reference's, each
     on a model of its own. Warm caches: what each step costs when nothing else runs between."""
     cls = mirror_class(reference)
-    cfg = RunConfig(task="stand", controller="bench-recorder", duration=(steps + warmup) * 1e-3,
-                    controller_options={"options": {}})
-    run(cfg)
-    states = Recorder.last.states
+    states = record_stand(steps + warmup).states
     robot = wbc.load_robot("talos")
     qp = make_controller("qp")
     tw, tr = [], []
@@ -481,9 +485,7 @@ def measure_replay(steps: int, warmup: int, reference: str = "placo") -> dict:
         robot.update(q, v)
         qp.compute(robot, contacts, tasks)
         tw.append(time.perf_counter() - t0)
-    q, v, (contacts, tasks) = states[0]
-    robot.update(q, v)
-    mirror = cls(robot, contacts, _active(tasks))
+    mirror = _mirror_at(cls, robot, states[0])
     ok = 0
     for q, v, (_contacts, tasks) in states:
         active = _active(tasks)
@@ -512,16 +514,10 @@ def measure_agreement(steps: int, reference: str = "placo", options: dict | None
     wrench and CoM acceleration differences. With ``force_reference="split"`` (and
     ``internal_forces=False``) our QP regularises the internal forces toward the same split
     as TSID's mirror does, so the two solve the same problem."""
-    cls = mirror_class(reference)
-    cfg = RunConfig(task="stand", controller="bench-recorder", duration=steps * 1e-3,
-                    controller_options={"options": {}})
-    run(cfg)
-    states = Recorder.last.states[::every]
+    states = record_stand(steps).states[::every]
     robot = wbc.load_robot("talos")
     qp = make_controller("qp", **(options or {}))
-    q, v, (contacts, tasks) = states[0]
-    robot.update(q, v)
-    mirror = cls(robot, contacts, _active(tasks))
+    mirror = _mirror_at(mirror_class(reference), robot, states[0])
     dtau = dwrench = dcom = 0.0
     ok = 0
     for q, v, (contacts, tasks) in states:

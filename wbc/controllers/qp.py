@@ -689,19 +689,17 @@ class QpController(Controller):
             r += d
         o = 0
         oMf = robot.data.oMf if kb.mode != qp_kernel.NO_CHOICE else None
-        for i, (c, rz) in enumerate(zip(contacts, lay.fz_rows, strict=True)):
+        for i, c in enumerate(contacts):
             ct = c.terms(robot)
             d = ct.J.shape[0]
             kb.Jc[o : o + d] = ct.J
             kb.drift[o : o + d] = ct.drift
             o += d
-            if rz >= 0:
-                lay.l[rz] = c.fz_lower()
-                lay.u[rz] = c.fz_upper()
             if oMf is not None:  # centre and rotation, for the internal-force choice
                 M = oMf[c.fid(robot)]
                 kb.geo[i, 0] = M.translation
                 kb.geo[i, 1:] = M.rotation
+        self._fz_bounds(lay, contacts)
         if lay.n_jl:
             self._joint_limit_bounds(lay, robot)
         fidx, fw, fref = kb.no_force
@@ -812,17 +810,21 @@ class QpController(Controller):
             if lay.n_tau:
                 np.negative(robot.tau_max, out=lay.l[lay.r_tau : lay.r_tau + na])
                 lay.u[lay.r_tau : lay.r_tau + na] = robot.tau_max
-        # contact f_z bounds (ramped)
-        for c, rz in zip(contacts, lay.fz_rows, strict=True):
-            if rz >= 0:
-                lay.l[rz] = c.fz_lower()
-                lay.u[rz] = c.fz_upper()
+        self._fz_bounds(lay, contacts)
         if lay.n_jl:
             self._joint_limit_bounds(lay, robot)
         if lay.elim is None:
             self._penalty(lay)
         lay.Jc = Jc
         return k0
+
+    @staticmethod
+    def _fz_bounds(lay: _Layout, contacts) -> None:
+        """The contacts' f_z bounds, f_max ramped during transitions."""
+        for c, rz in zip(contacts, lay.fz_rows, strict=True):
+            if rz >= 0:
+                lay.l[rz] = c.fz_lower()
+                lay.u[rz] = c.fz_upper()
 
     def _joint_limit_bounds(self, lay: _Layout, robot) -> None:
         """The joint position limits as acceleration bounds over the horizon T."""
