@@ -31,11 +31,13 @@ def test_a_table_equals_itself(tmp_path):
 
 
 @pytest.mark.parametrize(("col", "value", "expected"), [
-    ("success", "False", "success"),
+    ("success", "flip", "success"),
     ("com_rms_m", None, "com_rms_m"),  # None: scaled by 1 + 1e-5
 ])
 def test_a_changed_cell_is_reported(tmp_path, col, value, expected, capsys):
     rows = _rows()
+    if value == "flip":
+        value = "False" if rows[3][col] == "True" else "True"
     rows[3][col] = value if value is not None else repr(float(rows[3][col]) * (1 + 1e-5))
     _write(tmp_path / "new.csv", rows)
     assert cr.main([str(QUICK), str(tmp_path / "new.csv")]) == 1
