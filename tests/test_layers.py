@@ -21,6 +21,7 @@ LAYERS: list[tuple[str, str]] = [
     ("wbc.errors", "base"),
     ("wbc.linalg", "base"),
     ("wbc.robot", "model"),
+    ("wbc.frames", "model"),
     ("wbc.robots", "model"),
     ("wbc.model", "model"),
     ("wbc.contacts", "terms"),

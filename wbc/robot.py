@@ -8,6 +8,16 @@ One call to :meth:`RobotModel.update` per control step computes, once, every ter
 controller needs: A, b, g, frame placements, joint Jacobians (frame Jacobians and
 drifts are read from them on demand and cached for the step), CoM, its Jacobian and
 its drift.
+
+Two paths give the frame terms, selected by :meth:`RobotModel.use_compiled_frames`:
+
+- default: ``updateFramePlacements`` for every frame at each update; a frame's Jacobian and
+  drift by pinocchio's ``getFrameJacobian`` / ``getFrameClassicalAcceleration`` on demand,
+  cached for the step;
+- compiled (``wbc.frames``): the frames in use are registered at their first request, and
+  one compiled call per update composes exactly those from what ``computeAllTerms`` leaves
+  (placements into ``data.oMf``, Jacobians and drifts into preallocated buffers), with the
+  CoM drift; no pinocchio frame function and no allocation in the step.
 """
 
 from __future__ import annotations
@@ -21,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import ConfigError, ModelError, UnknownNameError
+from .frames import FrameKernel
 from .robots import PROFILES, RobotProfile, profile_for
 
 LOCAL = pin.ReferenceFrame.LOCAL
@@ -47,6 +58,11 @@ class RobotModel:
     Constant attributes:
         S: (na, nv) actuated selection (19)-(20); tau_max (na,) [N·m];
         q_min, q_max (na,) joint position limits [rad]; v_max (na,) [rad/s].
+
+    ``compiled_frames=True`` selects the compiled frame path (:meth:`use_compiled_frames`).
+    On both paths, the arrays :meth:`jacobian` and :meth:`drift` return are the step's: read
+    them within the step (the compiled path overwrites them in place at the next update, the
+    default path drops them from its cache), copy what must outlive it.
     """
 
     def __init__(
@@ -58,6 +74,7 @@ class RobotModel:
         srdf_path: str | None = None,
         package_dirs: list[str] | None = None,
         q_nominal: np.ndarray | None = None,
+        compiled_frames: bool = False,
     ) -> None:
         self.model = model
         self.urdf_path = urdf_path
@@ -104,7 +121,10 @@ class RobotModel:
         self.v = np.zeros(self.nv)
         self._jac_cache: dict[tuple[int, int], np.ndarray] = {}
         self._drift_cache: dict[tuple[int, int], np.ndarray] = {}
+        self._frames: FrameKernel | None = None
         self.update(self.q, self.v)
+        if compiled_frames:
+            self.use_compiled_frames(True)
 
     # ------------------------------------------------------------------ construction
     def _add_frame(self, name: str, parent: str, xyz, rpy) -> None:
@@ -184,6 +204,49 @@ class RobotModel:
             raise ConfigError("v is not finite")
         return v
 
+    # ------------------------------------------------------------------ frame path
+    def use_compiled_frames(self, on: bool = True) -> None:
+        """Select the compiled frame path (``on``) or the default one, and update the terms at
+        the current (q, v) with it.
+
+        The compiled path composes, in one compiled call per :meth:`update`, the placement
+        (written into ``data.oMf``), Jacobians and drifts of the frames in use, and the CoM
+        drift, from ``computeAllTerms``'s results (``wbc.frames``); it is compiled, or loaded
+        from numba's disk cache, here. A frame is registered when :meth:`jacobian`,
+        :meth:`drift` or :meth:`placement` first asks for it (or by :meth:`register_frame`),
+        and composed at every update from then on. ``data.oMf`` is then current for the
+        registered frames only: read placements through :meth:`placement` or register the
+        frame. Returned arrays are views of the kernel's buffers, overwritten at the next
+        update (and ``com_drift`` too).
+        """
+        if on and self._frames is None:
+            self._frames = FrameKernel(self.model, self.data, floating=self.floating, inv_mass=self._inv_mass)
+        elif not on:
+            self._frames = None
+        self._jac_cache.clear()
+        self._drift_cache.clear()
+        self.update(self.q, self.v)
+
+    @property
+    def compiled_frames(self) -> bool:
+        """Whether the compiled frame path is selected (:meth:`use_compiled_frames`)."""
+        return self._frames is not None
+
+    def register_frame(self, frame: str | int, ref: pin.ReferenceFrame | None = None) -> None:
+        """Compose ``frame`` (its placement, and its Jacobian and drift in ``ref`` if given) at
+        every update of the compiled path from now on; nothing on the default path. Registering
+        in advance (e.g. at setup) keeps even the first request out of the control loop."""
+        if self._frames is None:
+            return
+        fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        self._register(fid, None if ref is None else int(ref))
+
+    def _register(self, fid: int, ref: int | None) -> int:
+        """Register (fid, ref) with the kernel (which composes it at once for this step)."""
+        slot = self._frames.register(fid, ref)
+        self.com_drift = self._frames.com_drift  # the buffer is new
+        return slot
+
     # ------------------------------------------------------------------ per step
     def update(self, q, v) -> None:
         """Compute every model term at (q, v), once for this control step."""
@@ -194,7 +257,8 @@ class RobotModel:
         # one pass for M (upper triangle), nle, g, the joint Jacobians, com, vcom and Jcom;
         # it also leaves in data.a the bias accelerations (q̈ = 0) that give every frame's
         # drift J̇v (measured equal to forwardKinematics(q, v, 0) to the last bit)
-        if not self.floating:
+        fk = self._frames
+        if not self.floating and fk is None:
             # CoM drift J̇com v by its own pass at q̈ = 0, before the one below (which
             # overwrites what this pass leaves in data.a)
             pin.centerOfMass(m, d, q, v, self._zero_v, False)
@@ -209,6 +273,12 @@ class RobotModel:
         self.b = self.nle - self.g
         self.Jcom = d.Jcom.copy()
         self.com = d.com[0].copy()
+        if fk is not None:
+            # the registered frames' placements, Jacobians and drifts, and the CoM drift:
+            # one compiled call (wbc.frames), into buffers that these views follow
+            fk.compose()
+            self.com_drift = fk.com_drift
+            return
         if self.floating:
             # CoM drift J̇com v from the free-flyer rows of nle: they are the whole robot's
             # momentum rate at q̈ = 0 plus its weight, in the base frame, so
@@ -225,11 +295,22 @@ class RobotModel:
     def placement(self, frame: str | int) -> pin.SE3:
         """oMf: placement of the frame in the world (a copy)."""
         fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        fk = self._frames
+        if fk is not None and not fk.has_frame(fid):
+            self._register(fid, None)
         return pin.SE3(self.data.oMf[fid])
 
     def jacobian(self, frame: str | int, ref: pin.ReferenceFrame = LOCAL) -> np.ndarray:
-        """(6, nv) frame Jacobian [linear; angular] in reference frame ``ref``. Cached per step."""
+        """(6, nv) frame Jacobian [linear; angular] in reference frame ``ref``. Cached per step
+        (the compiled path: a view of its buffer, overwritten at the next update)."""
         fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        fk = self._frames
+        if fk is not None:
+            r = int(ref)
+            s = fk.slot(fid, r)
+            if s < 0:
+                s = self._register(fid, r)  # first use: a new buffer
+            return fk.jacobians[s]
         key = (fid, int(ref))
         J = self._jac_cache.get(key)
         if J is None:
@@ -243,8 +324,16 @@ class RobotModel:
 
         With this drift, the classical acceleration of the frame origin is
         ``J[:3] q̈ + drift[:3]`` and its angular acceleration ``J[3:] q̈ + drift[3:]``.
+        Cached per step (the compiled path: a view of its buffer, overwritten at the next update).
         """
         fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        fk = self._frames
+        if fk is not None:
+            r = int(ref)
+            s = fk.slot(fid, r)
+            if s < 0:
+                s = self._register(fid, r)  # first use: a new buffer
+            return fk.drifts[s]
         key = (fid, int(ref))
         a = self._drift_cache.get(key)
         if a is None:
@@ -289,10 +378,12 @@ def from_urdf(
     package_dirs: list[str] | None = None,
     floating: bool = True,
     q_nominal: np.ndarray | None = None,
+    compiled_frames: bool = False,
 ) -> RobotModel:
     """Load a user's URDF (with an optional SRDF) as a RobotModel.
 
-    ``floating`` adds a free-flyer root joint: the paper's six virtual joints.
+    ``floating`` adds a free-flyer root joint: the paper's six virtual joints;
+    ``compiled_frames`` selects the compiled frame path (:meth:`RobotModel.use_compiled_frames`).
     """
     if not os.path.exists(urdf_path):
         raise ModelError(f"URDF file not found: {urdf_path}")
@@ -322,12 +413,14 @@ def from_urdf(
         if sole is not None:
             profile = replace(profile, sole_size=sole)
     return RobotModel(
-        model, profile, urdf_path=urdf_path, srdf_path=srdf_path, package_dirs=package_dirs, q_nominal=q_nominal
+        model, profile, urdf_path=urdf_path, srdf_path=srdf_path, package_dirs=package_dirs, q_nominal=q_nominal,
+        compiled_frames=compiled_frames,
     )
 
 
-def load_robot(name: str = "talos") -> RobotModel:
-    """Load robot ``name`` of example-robot-data; floating-base robots get a free-flyer."""
+def load_robot(name: str = "talos", *, compiled_frames: bool = False) -> RobotModel:
+    """Load robot ``name`` of example-robot-data; floating-base robots get a free-flyer.
+    ``compiled_frames`` selects the compiled frame path (:meth:`RobotModel.use_compiled_frames`)."""
     from example_robot_data.robots_loader import ROBOTS
 
     if not isinstance(name, str) or name not in ROBOTS:
@@ -351,4 +444,5 @@ def load_robot(name: str = "talos") -> RobotModel:
         profile_for(name),
         package_dirs=[os.path.join(model_path, "../..")],
         floating=bool(loader_cls.free_flyer),
+        compiled_frames=compiled_frames,
     )
