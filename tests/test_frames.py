@@ -11,6 +11,8 @@ follow the buffer, and no allocation in the compiled code.
 
 from __future__ import annotations
 
+import copy
+import pickle
 from types import SimpleNamespace
 
 import numpy as np
@@ -227,3 +229,26 @@ def test_base_velocity_changes_the_drift_as_pinocchio_says(pair):
     expected = np.cross(omega, np.cross(omega, rel))
     assert np.abs(r.drift(sole, pin.LOCAL_WORLD_ALIGNED)[:3] - expected).max() <= 1e-12
     assert np.abs(r.drift(sole, pin.LOCAL_WORLD_ALIGNED)[3:]).max() <= 1e-12
+
+
+def test_a_copied_robot_reads_its_own_data(random_state):
+    """A deep copy (or a pickle) of a compiled-path robot gets a kernel on its own data,
+    with the same registrations, not the addresses of the original's."""
+    r = wbc.load_robot("g1", compiled_frames=True)
+    sole = r.foot("left")
+    r.jacobian(sole, pin.LOCAL)
+    r.placement(r.hand("left"))
+    c = copy.deepcopy(r)
+    assert c._frames is not r._frames and c._frames.data is c.data
+    assert c._frames.frames == r._frames.frames and c._frames.slots == r._frames.slots
+    q0, v0, _ = random_state(r, 0)
+    q1, v1, _ = random_state(r, 1)
+    r.update(q0, v0)
+    c.update(q1, v1)
+    ref = r.model.createData()
+    pin.computeAllTerms(r.model, ref, q1, v1)
+    J1 = pin.getFrameJacobian(r.model, ref, r.frame_id(sole), pin.LOCAL)
+    assert np.abs(c.jacobian(sole, pin.LOCAL) - J1).max() <= TOL
+    assert not np.allclose(r.jacobian(sole, pin.LOCAL), J1)  # the original keeps its own state
+    p = pickle.loads(pickle.dumps(r._frames))
+    assert p.frames == r._frames.frames and p.slots == r._frames.slots

@@ -287,6 +287,12 @@ class FrameKernel:
         self._rebuild()
         self.compose()  # compile, or load from numba's cache, now
 
+    def __reduce__(self):
+        """Copies and pickles rebuild the kernel on the copied (model, data), with the same
+        registrations: the addresses it holds belong to its own ``data``."""
+        return _rebuilt, (self.model, self.data, self._com_mode == COM_FLOATING, float(self._fhead[0]),
+                          list(self.frames), list(self.slots))
+
     # ------------------------------------------------------------------ registration
     def _columns(self, joint: int) -> list[int]:
         """The velocity indices of joint ``joint``'s support (the joints from the root to it)."""
@@ -357,3 +363,13 @@ class FrameKernel:
         """Compose every registered frame's terms and the CoM drift from ``data`` (one call;
         ``computeAllTerms`` must have run at this step's (q, v))."""
         compose(*self._at)
+
+
+def _rebuilt(model, data, floating, inv_mass, frames, slots) -> FrameKernel:
+    """A kernel on (model, data) with the registrations ``frames`` and ``slots`` (in order)."""
+    fk = FrameKernel(model, data, floating=floating, inv_mass=inv_mass)
+    for fid in frames:
+        fk.register(fid)
+    for fid, ref in slots:
+        fk.register(fid, ref)
+    return fk
