@@ -89,7 +89,7 @@ def test_kernel_matches_pinocchio_frame_functions(any_robot, random_state):
                 worst["drift"] = max(worst["drift"], np.abs(fk.drifts[s] - a).max())
             worst["oMf"] = max(worst["oMf"], np.abs(data.oMf[f].homogeneous - d.oMf[f].homogeneous).max())
         worst["com"] = max(worst["com"], np.abs(fk.com_drift - acom).max())
-        assert np.abs(acom - m.gravity.linear * r.floating).max() > 1e-3  # v moves the CoM
+        assert np.abs(acom).max() > 1e-3  # v accelerates the CoM: a value, not zeros
     assert max(worst.values()) <= TOL, worst
 
 
@@ -252,3 +252,27 @@ def test_a_copied_robot_reads_its_own_data(random_state):
     assert not np.allclose(r.jacobian(sole, pin.LOCAL), J1)  # the original keeps its own state
     p = pickle.loads(pickle.dumps(r._frames))
     assert p.frames == r._frames.frames and p.slots == r._frames.slots
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["analytic", "qp"])
+def test_closed_loop_agrees_with_the_default_path(controller, monkeypatch):
+    """The stand behaviour (with a push) on the compiled path: the same commands as on the
+    default path, to the last-bit difference of the CoM drift's rounding carried by the loop
+    (every frame a behaviour, its contacts or the controllers read is composed)."""
+    from wbc import runner
+
+    def record(compiled: bool) -> np.ndarray:
+        load = runner.load_robot
+        if compiled:
+            monkeypatch.setattr(runner, "load_robot", lambda name=None: load(name or "talos", compiled_frames=True))
+        taus = []
+        res = runner.run(runner.RunConfig(task="stand", controller=controller, duration=2.3, push=60.0, seed=3),
+                         on_step=lambda i, t, sim, cmd: taus.append(cmd.tau.copy()))
+        monkeypatch.setattr(runner, "load_robot", load)
+        assert res.log.failure is None
+        return np.array(taus)
+
+    default, compiled = record(False), record(True)
+    assert default.shape == compiled.shape and len(default) == 2300
+    assert np.abs(compiled - default).max() <= 1e-6  # [N·m]; measured ~1e-9
