@@ -276,3 +276,28 @@ def test_closed_loop_agrees_with_the_default_path(controller, monkeypatch):
     default, compiled = record(False), record(True)
     assert default.shape == compiled.shape and len(default) == 2300
     assert np.abs(compiled - default).max() <= 1e-6  # [N·m]; measured ~1e-9
+
+
+def test_model_update_benchmark_measures_what_it_says(tmp_path):
+    """benchmarks/bench_model_update.py on a few samples: every variant timed on every sample,
+    the ratios of the same run, the two paths' agreement, the CPU and the load recorded."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_model_update.py"
+    spec = importlib.util.spec_from_file_location("bench_model_update", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path / "model_update.json"
+    assert mod.main(["--samples", "30", "--warmup", "3", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert set(res["timings"]) == set(mod.VARIANTS)
+    assert all(t["median_us"] > 0 and t["p99_us"] >= t["median_us"] for t in res["timings"].values())
+    r = res["ratios"]["update_default_over_compiled"]
+    assert r["median"] == pytest.approx(res["timings"]["update_default"]["median_us"]
+                                        / res["timings"]["update_compiled"]["median_us"])
+    assert [f["frame"] for f in res["frames"]] == ["left_sole_link", "right_sole_link", "torso_2_link", "base_link"]
+    diff = res["max_abs_difference"]
+    assert max(diff["jacobian"], diff["drift"], diff["placement"], diff["com_drift"]) <= TOL and diff["states"] > 50
+    assert "cpu" in res["machine"] and len(res["machine"]["load_average_before"]) == 3
