@@ -302,7 +302,7 @@ class ClimbLadder(HumanoidBehaviour):
             self.grasp_orient_tasks[s].set_reference(r.placement(r.hand(s)))
             self.hand_tasks[s].set_reference(r.placement(r.hand(s)))
             self.hand_tasks[s].active = False
-            self.pitch_tasks[s].set_reference(rotation=np.eye(3))
+            self.pitch_tasks[s].set_reference(np.eye(3))
             self.pitch_tasks[s].active = False
         self.tasks = [*self.tasks[:-1], *self.hand_tasks.values(), *self.grasp_orient_tasks.values(),
                       *self.pitch_tasks.values(), self.tasks[-1],
@@ -417,7 +417,7 @@ class ClimbLadder(HumanoidBehaviour):
             if sw is not None:
                 p, v, a = sw[3](t)
                 task.set_gains(self._approach_gains if t >= sw[2] else self.foot_kp)
-                task.set_reference(position=p, rotation=self.foot_rot0[s], velocity=np.r_[v, 0, 0, 0],
+                task.set_reference(pin.SE3(self.foot_rot0[s], p), velocity=np.r_[v, 0, 0, 0],
                                    acceleration=np.r_[a, 0, 0, 0])
             h = self._holding(self.foot_holds[s], t)
             self.pitch_tasks[s].active = h is not None and h.index >= 0
@@ -429,7 +429,7 @@ class ClimbLadder(HumanoidBehaviour):
             if sw is not None:
                 p, v, a = sw[3](t)
                 task.set_gains(self._approach_gains if t >= sw[2] else self.hand_kp)
-                task.set_reference(position=p, rotation=self.hand_rot0[s], velocity=np.r_[v, 0, 0, 0],
+                task.set_reference(pin.SE3(self.hand_rot0[s], p), velocity=np.r_[v, 0, 0, 0],
                                    acceleration=np.r_[a, 0, 0, 0])
 
     def update(self, t: float):

@@ -53,6 +53,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pinocchio as pin
 
 from wbc.behaviour import ContactSchedule, Outcome
 from wbc.errors import ConfigError
@@ -168,8 +169,8 @@ class Jump(HumanoidBehaviour):
             th, dth, ddth = _lean_at(self.lean, z - self.profile.z_stand, vz, az)
             Ry = _rot_y(th)
             w, dw = np.array([0.0, 0.0, 0.0, 0.0, dth, 0.0]), np.array([0.0, 0.0, 0.0, 0.0, ddth, 0.0])
-            self.torso_task.set_reference(rotation=Ry @ self.torso_R0, velocity=w, acceleration=dw)
-            self.pelvis_task.set_reference(rotation=Ry @ self.pelvis_R0, velocity=w, acceleration=dw)
+            self.torso_task.set_reference(Ry @ self.torso_R0, velocity=w, acceleration=dw)
+            self.pelvis_task.set_reference(Ry @ self.pelvis_R0, velocity=w, acceleration=dw)
         flight = self.t_takeoff <= t < self.t_touchdown
         self.com_task.active = not flight
         self.torso_task.active = self.pelvis_task.active = self.flight_orientation or not flight
@@ -179,7 +180,8 @@ class Jump(HumanoidBehaviour):
             c.ramp_force = self.break_force if t < self.t_takeoff else self.land_force
             if flight:
                 pos, vel, acc = self.swing[s](t)
-                self.foot_tasks[s].set_reference(self.sole0[s], position=pos, velocity=np.r_[vel, 0.0, 0.0, 0.0],
+                self.foot_tasks[s].set_reference(pin.SE3(self.sole0[s].rotation, pos),
+                                                 velocity=np.r_[vel, 0.0, 0.0, 0.0],
                                                  acceleration=np.r_[acc, 0.0, 0.0, 0.0])
         # landing compliance: low gains at touch-down, min-jerk back to standing
         if t >= self.t_touchdown:

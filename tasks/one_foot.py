@@ -42,7 +42,7 @@ class OneFoot(HumanoidBehaviour):
         if swing:
             p, v, a = self.lift_traj(t)
             task = self.foot_tasks["right"]
-            task.set_reference(position=p, velocity=np.r_[v, 0, 0, 0], acceleration=np.r_[a, 0, 0, 0])
+            task.set_reference(p, velocity=np.r_[v, 0, 0, 0], acceleration=np.r_[a, 0, 0, 0])
 
     def evaluate(self, log) -> Outcome:
         out = super().evaluate(log)

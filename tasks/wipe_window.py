@@ -436,14 +436,14 @@ class WipeWindow(HumanoidBehaviour):
                     p, R, v, a = self._approach(t)
                     kp = self.approach_kp_hand
                 task.set_gains(np.array([kp, kp, kp, self.hand_rot_kp, self.hand_rot_kp, self.hand_rot_kp]))
-                task.set_reference(position=p, rotation=R, velocity=v, acceleration=a)
+                task.set_reference(pin.SE3(R, p), velocity=v, acceleration=a)
                 return
         # in contact: moving contact reference, force targets (a point contact leaves the
         # rotations free: an orientation task holds them)
         self.hand_pose.active = False
         point = self.hand.kind == "point"
         self.hand_rot.active = point
-        self.hand_rot.set_reference(rotation=self.R_hand)
+        self.hand_rot.set_reference(self.R_hand)
         p0 = self.p_touch
         dy_w, vy_w, ay_w = self.wipe(t)
         dy_s, vy_s, ay_s = self.slide(t)

@@ -93,11 +93,12 @@ def _tasks(robot, seed: int, *, swing: str | None = None) -> list[wbc.Task]:
     rng = np.random.default_rng(2000 + seed)
     com = wbc.ComTask()
     com.set_reference(
-        robot.com + 0.01 * rng.standard_normal(3), vel=0.02 * rng.standard_normal(3), acc=0.1 * rng.standard_normal(3)
+        robot.com + 0.01 * rng.standard_normal(3), velocity=0.02 * rng.standard_normal(3),
+        acceleration=0.1 * rng.standard_normal(3),
     )
     torso = wbc.FrameTask(robot.profile.torso, "orientation", kp=50.0)
     oMt = robot.placement(robot.profile.torso)
-    torso.set_reference(rotation=oMt.rotation @ pin.exp3(0.02 * rng.standard_normal(3)))
+    torso.set_reference(oMt.rotation @ pin.exp3(0.02 * rng.standard_normal(3)))
     tasks: list[wbc.Task] = [com, torso]
     if swing is not None:
         foot = wbc.FrameTask(robot.foot(swing), "pose")

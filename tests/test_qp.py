@@ -78,7 +78,7 @@ def _state(robot, seed, support="double", *, full=True, mu=0.7, mu_torsion=0.05,
     com.set_reference(robot.com + scale * 0.005 * rng.standard_normal(3))
     base = wbc.FrameTask(robot.base_frame, "orientation", kp=50.0)
     R = robot.placement(robot.base_frame).rotation
-    base.set_reference(rotation=R @ pin.exp3(scale * 0.01 * rng.standard_normal(3)))
+    base.set_reference(R @ pin.exp3(scale * 0.01 * rng.standard_normal(3)))
     tasks = [com, base]
     if full:
         upper = [n for n in robot.joint_names if not n.startswith("leg")]

@@ -160,6 +160,17 @@ class Contact:
         self.ref_velocity = None if velocity is None else np.asarray(velocity, dtype=float).reshape(6)
         self.ref_acceleration = None if acceleration is None else np.asarray(acceleration, dtype=float).reshape(6)
 
+    def validate(self, robot) -> None:
+        """Check the contact against ``robot`` once: its frame exists (else
+        :class:`~wbc.errors.UnknownNameError` with the closest frame names) and its rows have
+        the shapes J (dim, nv), J̇v (dim,) (else :class:`~wbc.errors.ConfigError`)."""
+        self._fid = robot.frame_id(self.frame)  # raises UnknownNameError for a frame the robot lacks
+        t = self.terms(robot)
+        for what, value, shape in (("Jacobian", t.J, (self.dim, robot.nv)), ("drift", t.drift, (self.dim,))):
+            if np.shape(value) != shape:
+                raise ConfigError(f"contact {self.name!r} ({type(self).__name__}): its {what} has shape "
+                                  f"{np.shape(value)}, expected {shape}")
+
     # ------------------------------------------------------------------ per step
     def terms(self, robot) -> ContactTerms:
         """Jacobian rows (dim, nv) and drift (dim,) of the constrained DOF, contact frame axes."""

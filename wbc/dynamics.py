@@ -24,45 +24,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
 from .contacts import Contact, split, stack_terms
 from .errors import ConfigError
-
-
-def _chol(M: np.ndarray):
-    return cho_factor(M, lower=True, check_finite=False)
-
-
-def _spd_inverse_solve(
-    M: np.ndarray, B: np.ndarray, rcond: float = 1e-10, scale: float | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """(M⁺ B, M⁺) for a symmetric positive semi-definite M.
-
-    By Cholesky when M is well conditioned; when it is singular or nearly so (redundant
-    contact constraints, a stacked task whose rows conflict), by an eigen-decomposition
-    pseudo-inverse that drops eigenvalues below ``rcond`` times the largest. A Cholesky
-    factorisation that merely succeeds is not enough: on a singular M it returns a tiny
-    pivot and an enormous, meaningless inverse.
-
-    ``scale`` (optional) is an absolute magnitude the eigenvalues are also measured against:
-    when every eigenvalue of M is rounding noise (a task wholly blocked by the contacts), a
-    threshold relative to M's own largest eigenvalue would keep that noise.
-    """
-    n = M.shape[0]
-    ref = 0.0 if scale is None else float(scale)
-    try:
-        c = _chol(M)
-        d = np.abs(np.diag(c[0]))
-        if d.min() ** 2 > rcond * max(d.max() ** 2, ref) * 1e2:
-            Minv = cho_solve(c, np.eye(n), check_finite=False)
-            return Minv @ B, Minv
-    except LinAlgError:
-        pass
-    w, V = np.linalg.eigh(M)
-    keep = w > rcond * max(w.max(), ref, 1e-300)
-    Minv = (V[:, keep] / w[keep]) @ V[:, keep].T
-    return Minv @ B, Minv
+from .linalg import TASK_LAMBDA_RCOND, chol, chol_solve, spd_inverse_solve
 
 
 @dataclass
@@ -100,26 +65,26 @@ def contact_dynamics(robot, contacts: list[Contact]) -> ContactDynamics:
     """Λc, J̄c, μc, pc, Pc, hc (5)-(12) at the robot's current state (after ``robot.update``)."""
     A, b, g = robot.A, robot.b, robot.g
     nv = robot.nv
-    Ac = _chol(A)
-    Ainv_bg = cho_solve(Ac, np.column_stack([b, g]), check_finite=False)
+    Ac = chol(A)
+    Ainv_bg = chol_solve(Ac, np.column_stack([b, g]))
     Jc, dJc = stack_terms(robot, contacts)
     m = Jc.shape[0]
     if m == 0:
-        Ainv = cho_solve(Ac, np.eye(nv), check_finite=False)
+        Ainv = chol_solve(Ac, np.eye(nv))
         z = np.zeros(0)
         return ContactDynamics(
             list(contacts), Jc, dJc, Ac, np.zeros((nv, 0)), np.zeros((0, 0)), np.zeros((0, nv)),
             z, z, np.zeros((nv, nv)), np.zeros(nv), Ainv, -(Ainv_bg[:, 0] + Ainv_bg[:, 1]),
         )
-    AinvJcT = cho_solve(Ac, Jc.T, check_finite=False)  # (nv, m)
+    AinvJcT = chol_solve(Ac, Jc.T)  # (nv, m)
     Lc_inv = Jc @ AinvJcT
     Lc_inv = 0.5 * (Lc_inv + Lc_inv.T)
-    JcbarT, Lambda_c = _spd_inverse_solve(Lc_inv, AinvJcT.T)  # Λc Jc A⁻¹ = J̄cᵀ
+    JcbarT, Lambda_c = spd_inverse_solve(Lc_inv, AinvJcT.T)  # Λc Jc A⁻¹ = J̄cᵀ
     mu_c = JcbarT @ b - Lambda_c @ dJc
     p_c = JcbarT @ g
     Pc = Jc.T @ JcbarT
     h_c = -Jc.T @ (mu_c + p_c)
-    Ainv = cho_solve(Ac, np.eye(nv), check_finite=False)
+    Ainv = chol_solve(Ac, np.eye(nv))
     Phi = Ainv - AinvJcT @ JcbarT
     Phi = 0.5 * (Phi + Phi.T)
     qdd_0 = -Phi @ (b + g) - AinvJcT @ (Lambda_c @ dJc)
@@ -137,7 +102,7 @@ class TaskDynamics:
 
 
 def task_dynamics(
-    cd: ContactDynamics, robot, J: np.ndarray, dJ: np.ndarray, rcond: float = 1e-8
+    cd: ContactDynamics, robot, J: np.ndarray, dJ: np.ndarray, rcond: float = TASK_LAMBDA_RCOND
 ) -> TaskDynamics:
     """Λ, J̄ᵀ, μ, p (15)-(18) of a task (J (nx, nv), J̇v (nx,)) under the contacts ``cd``.
 
@@ -157,7 +122,7 @@ def task_dynamics(
     if cd.m:
         JAJc = J @ cd.AinvJcT
         free = free + np.einsum("ij,jk,ik->i", JAJc, cd.Lambda_c, JAJc)
-    JbarT, Lam = _spd_inverse_solve(Linv, JPhi, rcond, scale=float(free.max()))
+    JbarT, Lam = spd_inverse_solve(Linv, JPhi, rcond, scale=float(free.max()))
     mu = JbarT @ robot.b - Lam @ dJ
     if cd.m:
         mu = mu + Lam @ (J @ (cd.AinvJcT @ (cd.Lambda_c @ cd.dJc)))

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pinocchio as pin
 
 from .behaviour import Behaviour, Outcome
 from .contacts import PlaneContact
@@ -106,7 +107,7 @@ class HumanoidBehaviour(Behaviour):
         kp = self.swing_position_kp((t - t_start) / (t_end - t_start))
         kr = self.foot_kp if rot_kp is None else rot_kp
         task.set_gains(np.array([kp, kp, kp, kr, kr, kr]))
-        task.set_reference(position=p, rotation=rotation, velocity=np.r_[v, 0.0, 0.0, 0.0],
+        task.set_reference(pin.SE3(rotation, p), velocity=np.r_[v, 0.0, 0.0, 0.0],
                            acceleration=np.r_[a, 0.0, 0.0, 0.0])
 
     def set_swing(self, side: str, active: bool) -> None:
@@ -123,8 +124,6 @@ class HumanoidBehaviour(Behaviour):
 
 def pin_se3_identity_like(M):
     """An upright (yaw-only) copy of placement M: the pelvis reference keeps its heading."""
-    import pinocchio as pin
-
     R = M.rotation
     yaw = np.arctan2(R[1, 0], R[0, 0])
     return pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, yaw), M.translation.copy())

@@ -13,18 +13,34 @@ To plug in a task of your own, subclass :class:`Task` and implement three method
 The base class turns them into :class:`TaskTerms` (J, J̇v, f*, weight), which is all a
 controller reads: the analytic controller builds F = Λ f* + μ + p (21) from them, the QP
 the cost w ‖J q̈ + J̇v - f*‖². See docs/custom_tasks.md for a worked example.
+
+Every task means the same to every controller:
+
+* ``role`` says what a task constrains: ``"motion"`` (an acceleration, the three methods
+  above) or ``"force"`` (:class:`ContactForceTask`, a contact wrench). Controllers split
+  the tasks by role, never by type.
+* ``priority`` alone decides strict levels (0 highest, equal priorities stacked); ``weight``
+  weighs the rows of a weighted combination. docs/priorities.md says how each controller
+  reads them.
+* One reference type, :class:`Reference` (position, velocity, acceleration, as a trajectory
+  sample), and one signature ``set_reference(position, velocity=None, acceleration=None)``,
+  which also takes a :class:`Reference`. What "position" is depends on the task: a point
+  [m], joint angles [rad], a frame pose (``pin.SE3``), a wrench.
+* ``validate(robot)`` checks the task against a robot once (the controllers call it the
+  first time they see the task): the default evaluates the three methods and checks their
+  shapes against (dim, nv).
 """
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from .errors import ConfigError
+from .contacts import Contact
+from .errors import ConfigError, UnknownNameError
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -39,6 +55,32 @@ class TaskTerms:
     weight: np.ndarray  # (dim,) per-row weight (QP cost); >= 0
 
 
+@dataclass(frozen=True)
+class Reference:
+    """One sample of a task's reference trajectory.
+
+    Attributes:
+        position: the task's reference value: (dim,) or the task's own form (a ``pin.SE3``
+            placement or a (3,) position or (3, 3) rotation for a frame, a wrench for a
+            contact-force task).
+        velocity: its rate, or None for zero.
+        acceleration: its second rate (the feed-forward ẍ_ref), or None for zero.
+    """
+
+    position: object
+    velocity: object = None
+    acceleration: object = None
+
+
+def _vector(task: Task, what: str, value, n: int) -> np.ndarray:
+    """``value`` as a float (n,) array, or a ConfigError naming the task and the shape."""
+    a = np.asarray(value, dtype=float)
+    if a.size != n:
+        raise ConfigError(f"task {task.name!r} ({type(task).__name__}): {what} must have {n} values, "
+                          f"got shape {a.shape}")
+    return a.reshape(n)
+
+
 def _gain(name: str, value, dim: int) -> np.ndarray:
     g = np.broadcast_to(np.asarray(value, dtype=float), (dim,)).copy()
     if not np.all(np.isfinite(g)) or np.any(g < 0):
@@ -47,7 +89,11 @@ def _gain(name: str, value, dim: int) -> np.ndarray:
 
 
 class Task(ABC):
-    """Base of every motion task.
+    """Base of every task (see the module docstring for the protocol).
+
+    Attributes:
+        role: ``"motion"`` (the default) or ``"force"``: what a controller reads of the task.
+        active: an inactive task is ignored by every controller.
 
     Args:
         dim: number of task coordinates.
@@ -57,6 +103,8 @@ class Task(ABC):
         priority: 0 is the highest; tasks of equal priority are stacked.
         name: label used in logs and errors.
     """
+
+    role = "motion"
 
     def __init__(self, dim: int, *, kp=100.0, kd=None, weight=1.0, priority: int = 0, name: str = "task") -> None:
         self.dim = int(dim)
@@ -72,6 +120,43 @@ class Task(ABC):
     def set_gains(self, kp, kd=None) -> None:
         self.kp = _gain("kp", kp, self.dim)
         self.kd = np.sqrt(self.kp) * 2.0 if kd is None else _gain("kd", kd, self.dim)
+
+    def set_reference(self, position, velocity=None, acceleration=None) -> None:
+        """Set the reference: ``position``, ``velocity``, ``acceleration`` (None: zero), or
+        one :class:`Reference` as ``position``. The task's :meth:`apply_reference` reads it."""
+        if isinstance(position, Reference):
+            if velocity is not None or acceleration is not None:
+                raise ConfigError(f"task {self.name!r}: pass either a Reference or position, velocity, "
+                                  "acceleration, not both")
+            ref = position
+        else:
+            ref = Reference(position, velocity, acceleration)
+        self.apply_reference(ref)
+
+    def apply_reference(self, ref: Reference) -> None:
+        """Store ``ref``. The default is a vector task's: ``ref_pos``, ``ref_vel``,
+        ``ref_acc`` each (dim,), which a task's :meth:`error` reads."""
+        n = self.dim
+        self.ref_pos = _vector(self, "the reference position", ref.position, n)
+        self.ref_vel = np.zeros(n) if ref.velocity is None else _vector(self, "the reference velocity", ref.velocity, n)
+        self.ref_acc = np.zeros(n) if ref.acceleration is None else \
+            _vector(self, "the reference acceleration", ref.acceleration, n)
+
+    def validate(self, robot) -> None:
+        """Raise a :class:`~wbc.errors.ConfigError` naming the task if its methods do not give
+        J (dim, nv), J̇v (dim,) and (e, ė) each (dim,) for ``robot`` (evaluated once)."""
+        dim, nv = self.dim, robot.nv
+        checks = (("jacobian(robot)", self.jacobian(robot), (dim, nv)), ("drift(robot)", self.drift(robot), (dim,)))
+        err = self.error(robot)
+        if not isinstance(err, tuple) or len(err) != 2:
+            raise ConfigError(f"task {self.name!r} ({type(self).__name__}): error(robot) must return (e, ė), "
+                              f"got {type(err).__name__}")
+        checks += (("error(robot)[0]", err[0], (dim,)), ("error(robot)[1]", err[1], (dim,)))
+        for what, value, shape in checks:
+            got = np.shape(value)
+            if got != shape:
+                raise ConfigError(f"task {self.name!r} ({type(self).__name__}): {what} has shape {got}, "
+                                  f"expected {shape} (dim={dim}, nv={nv})")
 
     # ---- the protocol a user implements
     @abstractmethod
@@ -131,11 +216,14 @@ class ComTask(Task):
         self.ref_pos = np.zeros(3)
         self.ref_vel = np.zeros(3)
 
-    def set_reference(self, pos, vel=None, acc=None) -> None:
-        """CoM reference: pos, vel, acc each (3,) in the world [m, m/s, m/s²]."""
-        self.ref_pos = np.asarray(pos, dtype=float).reshape(3)
-        self.ref_vel = np.zeros(3) if vel is None else np.asarray(vel, dtype=float).reshape(3)
-        self.ref_acc = np.zeros(self.dim) if acc is None else np.asarray(acc, dtype=float).reshape(3)[self.idx]
+    def apply_reference(self, ref: Reference) -> None:
+        """CoM reference: position, velocity, acceleration each (3,) in the world [m, m/s, m/s²]
+        (all three axes, whichever ``axes`` the task controls)."""
+        self.ref_pos = _vector(self, "the CoM reference position", ref.position, 3)
+        self.ref_vel = np.zeros(3) if ref.velocity is None else \
+            _vector(self, "the CoM reference velocity", ref.velocity, 3)
+        self.ref_acc = np.zeros(self.dim) if ref.acceleration is None else \
+            _vector(self, "the CoM reference acceleration", ref.acceleration, 3)[self.idx]
 
     def jacobian(self, robot) -> np.ndarray:
         return robot.Jcom[self._sel]
@@ -188,17 +276,26 @@ class FrameTask(Task):
             self._fid = robot.frame_id(self.frame)
         return self._fid
 
-    def set_reference(self, placement: pin.SE3 | None = None, *, position=None, rotation=None,
-                      velocity=None, acceleration=None) -> None:
-        """Reference placement (or position/rotation), twist and acceleration (6,) world-aligned."""
-        if placement is not None:
-            self.ref = pin.SE3(placement)
-        if position is not None:
-            self.ref.translation = np.asarray(position, dtype=float).reshape(3)
-        if rotation is not None:
-            self.ref.rotation = np.asarray(rotation, dtype=float).reshape(3, 3)
-        self.ref_twist = np.zeros(6) if velocity is None else np.asarray(velocity, dtype=float).reshape(6)
-        acc = np.zeros(6) if acceleration is None else np.asarray(acceleration, dtype=float).reshape(6)
+    def apply_reference(self, ref: Reference) -> None:
+        """The frame's reference. ``position``: a placement ``pin.SE3`` (world), or a (3,)
+        position [m] (the reference rotation is kept), or a (3, 3) rotation (the reference
+        position is kept). ``velocity``: the twist, ``acceleration``: the classical
+        acceleration of the frame origin, each (6,) [linear; angular] world-aligned."""
+        pos = ref.position
+        if isinstance(pos, pin.SE3):
+            self.ref = pin.SE3(pos)
+        else:
+            a = np.asarray(pos, dtype=float)
+            if a.shape == (3,):
+                self.ref.translation = a
+            elif a.shape == (3, 3):
+                self.ref.rotation = a
+            else:
+                raise ConfigError(f"task {self.name!r} (FrameTask): the reference position must be a pin.SE3, "
+                                  f"a (3,) position or a (3, 3) rotation, got shape {a.shape}")
+        self.ref_twist = np.zeros(6) if ref.velocity is None else _vector(self, "the reference twist", ref.velocity, 6)
+        acc = np.zeros(6) if ref.acceleration is None else _vector(self, "the reference acceleration",
+                                                                   ref.acceleration, 6)
         self.ref_acc = acc[self.rows]
 
     def jacobian(self, robot) -> np.ndarray:
@@ -251,8 +348,6 @@ class PostureTask(Task):
         if joints is None:
             self.joint_idx = np.arange(robot.na)
         else:
-            from .errors import UnknownNameError
-
             for j in joints:
                 if j not in names:
                     raise UnknownNameError("joint", j, names)
@@ -271,11 +366,6 @@ class PostureTask(Task):
         self.ref_pos = robot.q_nominal[self.iq].copy()
         self.ref_vel = np.zeros(self.dim)
 
-    def set_reference(self, q_joints, vel=None, acc=None) -> None:
-        self.ref_pos = np.asarray(q_joints, dtype=float).reshape(self.dim)
-        self.ref_vel = np.zeros(self.dim) if vel is None else np.asarray(vel, dtype=float).reshape(self.dim)
-        self.ref_acc = np.zeros(self.dim) if acc is None else np.asarray(acc, dtype=float).reshape(self.dim)
-
     def jacobian(self, robot) -> np.ndarray:
         return self._J
 
@@ -286,46 +376,73 @@ class PostureTask(Task):
         return self.ref_pos - robot.q[self._q_sel], self.ref_vel - robot.v[self._v_sel]
 
 
-class ContactForceTask:
+class ContactForceTask(Task):
     """A desired wrench at a contact (hybrid motion/force control, the paper's section V.E).
+
+    A task of role ``"force"``: controllers read ``contact``, ``components``, ``target`` and
+    ``weight``, not an acceleration. Its :meth:`jacobian` and :meth:`drift` are the contact's
+    rows of the controlled components (the directions along which the wrench acts); it has
+    no motion error.
 
     Args:
         contact: the contact whose wrench is controlled.
-        wrench: desired wrench of the environment on the robot, (contact.dim,), contact frame.
+        wrench: desired wrench of the environment on the robot, (contact.dim,), contact frame
+            [N, N·m] (default zero).
         components: indices of the wrench components to control (default: all).
-        weight: weight in the QP cost [1/N²].
+        weight: weight in a weighted combination [1/N²] (scalar or per component).
+        priority: strict level, as for every task (0 highest).
+        name: label (default ``"<contact>:force"``).
     """
 
-    def __init__(self, contact, wrench=None, *, components=None, weight: float = 1e-2, name: str | None = None) -> None:
+    role = "force"
+
+    def __init__(self, contact: Contact, wrench=None, *, components=None, weight=1e-2, priority: int = 0,
+                 name: str | None = None) -> None:
+        if not isinstance(contact, Contact):
+            raise ConfigError(f"a ContactForceTask needs a wbc Contact, got {type(contact).__name__} ({contact!r})")
         self.contact = contact
         self.components = np.arange(contact.dim) if components is None else np.asarray(components, dtype=int)
-        if np.any(self.components < 0) or np.any(self.components >= contact.dim):
+        if self.components.ndim != 1 or np.any(self.components < 0) or np.any(self.components >= contact.dim):
             raise ConfigError(f"components must index a {contact.dim}-vector, got {components}")
-        if not (weight >= 0 and math.isfinite(weight)):
-            raise ConfigError(f"weight must be >= 0, got {weight}")
-        self.weight = float(weight)
-        self.name = name or f"{contact.name}:force"
-        self.priority = 0
-        self.active = True
+        super().__init__(len(self.components), kp=0.0, weight=weight, priority=priority,
+                         name=name or f"{contact.name}:force")
         self.set_reference(np.zeros(contact.dim) if wrench is None else wrench)
 
-    def set_reference(self, wrench) -> None:
-        w = np.asarray(wrench, dtype=float).reshape(-1)
-        if w.shape != (self.contact.dim,):
-            raise ConfigError(f"wrench must have shape ({self.contact.dim},), got {w.shape}")
-        self.wrench = w
+    def apply_reference(self, ref: Reference) -> None:
+        """``position`` is the desired wrench (contact.dim,); a wrench has no rates here."""
+        if ref.velocity is not None or ref.acceleration is not None:
+            raise ConfigError(f"task {self.name!r} (ContactForceTask): the reference is a wrench; "
+                              "velocity and acceleration must be None")
+        self.wrench = _vector(self, "the wrench", ref.position, self.contact.dim)
 
     @property
     def target(self) -> np.ndarray:
-        """The controlled components' desired values."""
+        """The controlled components' desired values [N, N·m]."""
         return self.wrench[self.components]
 
+    def jacobian(self, robot) -> np.ndarray:
+        """The contact's Jacobian rows of the controlled components (dim, nv)."""
+        return self.contact.terms(robot).J[self.components]
+
+    def drift(self, robot) -> np.ndarray:
+        """The contact's J̇v rows of the controlled components (dim,)."""
+        return self.contact.terms(robot).drift[self.components]
+
+    def error(self, robot):
+        raise ConfigError(f"task {self.name!r} is a force task: it has no motion error (controllers read "
+                          "its target)")
+
+    def validate(self, robot) -> None:
+        """The contact is valid for ``robot`` (its frame exists, its rows have the right shapes)."""
+        self.contact.validate(robot)
+
     def __repr__(self) -> str:
-        return f"ContactForceTask({self.contact.name!r}, target={self.target})"
+        return f"ContactForceTask({self.contact.name!r}, target={self.target}, priority={self.priority})"
 
 
 def split_tasks(tasks) -> tuple[list[Task], list[ContactForceTask]]:
-    """Separate motion tasks and contact-force tasks, keeping only the active ones."""
-    motion = [t for t in tasks if isinstance(t, Task) and t.active]
-    force = [t for t in tasks if isinstance(t, ContactForceTask) and t.active]
+    """Deprecated (``Controller.compute`` splits the tasks by role): the active tasks of role
+    ``"motion"`` and those of role ``"force"``."""
+    motion = [t for t in tasks if t.active and t.role == "motion"]
+    force = [t for t in tasks if t.active and t.role == "force"]
     return motion, force

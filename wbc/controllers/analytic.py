@@ -4,16 +4,20 @@ Park & Khatib (2006), equations (19)-(40), in this project's sign (f: environmen
 
 One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.dynamics``:
 
-1. Tasks, grouped by priority. For a level with stacked Jacobian J: Λ, J̄ᵀ, μ, p from
-   (15)-(18); F = Λ f* + μ + p (21); X = J̄ᵀ Sᵀ (23).
+1. Levels, by ``priority`` only (no task is special-cased by its type): tasks of equal
+   priority are stacked. With two or more levels, the lowest one is the null-space posture
+   level of step 3; the others are strict levels. For a strict level with stacked Jacobian
+   J: Λ, J̄ᵀ, μ, p from (15)-(18); F = Λ f* + μ + p (21); X = J̄ᵀ Sᵀ (23).
 2. The torque minimising the acceleration energy ½ τᵀ W τ, W = S A⁻¹ (I − Pc) Sᵀ (27),
    subject to X τ = F: τ = X# F with X# = W⁺ Xᵀ (X W⁺ Xᵀ)⁻¹ (29)-(30). W⁺, not W: the
    W-weighted form is not the minimiser. W is rank deficient in multi-contact; its
    pseudo-inverse (rank threshold ``rank_tol``) returns the minimiser of least 2-norm.
    Lower levels act in the null space of the levels above: τ += Nᵀ z with
    Nᵀ = I − X# X (32), solved level by level (recursive null-space projection).
-3. Posture in the null space (32)-(34): Γ0 asks the joints for the posture task's
-   acceleration; τ += Nᵀ Γ0.
+3. Posture in the null space (32)-(34): Γ0 asks the lowest level's rows for their f* from
+   the zero-torque acceleration, as if alone (for a posture of every actuated joint,
+   Γ0 = W⁺ r); τ += Nᵀ Γ0. It is projected, not compensated for the levels above, so it
+   meets its f* only where they leave it room (docs/priorities.md).
 4. Internal forces (section V.A): torques in the null space of W change only the contact
    wrenches. With two or more contacts they set the contact-force tasks' targets, then
    zero the foot moments except about the axis joining the feet (``wbc.internal_forces``).
@@ -23,6 +27,11 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
    disturbance to the tasks is compensated in the null space of the contact-force
    control. Rows that the correction pushes out are added and the step repeats.
 6. Torques are clipped to the actuator limits.
+
+Failures: a failed factorisation or decomposition (``LinAlgError``, from non-finite terms)
+and a non-finite torque raise :class:`~wbc.controllers.base.NumericalFailure`, which the
+base's template turns into the shared fallback command. Rank and conditioning thresholds
+are those of ``wbc.linalg``.
 
 Contact transitions (section IV) are the contacts' ramps: the normal-force upper bound
 ``contact.fz_upper()`` grows from 0 after a contact is made and shrinks to 0 before it is
@@ -40,52 +49,23 @@ from ..contacts import split
 from ..dynamics import contact_dynamics, task_dynamics
 from ..errors import ConfigError
 from ..internal_forces import internal_force_rows
-from ..tasks import PostureTask, split_tasks
-from .base import Command, Controller, register
+from ..linalg import (
+    INTERNAL_RCOND,
+    POSTURE_RCOND,
+    TASK_RCOND,
+    W_RANK_RTOL,
+    WEIGHTED_RCOND,
+    pinv,
+    pinv_sym,
+    top_eig,
+    weighted_inverse,
+)
+from .base import Command, Controller, FallbackPolicy, NumericalFailure, register
 
-
-def _pinv_sym(M: np.ndarray, rtol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pseudo-inverse of a symmetric PSD matrix, its range basis and its null-space basis."""
-    w, V = np.linalg.eigh(M)
-    keep = w > rtol * max(w[-1], 1e-300)
-    Vr = V[:, keep]
-    return (Vr / w[keep]) @ Vr.T, Vr, V[:, ~keep]
-
-
-def _weighted_inverse(X: np.ndarray, Minv: np.ndarray, rcond: float = 1e-9, ref: float | None = None) -> np.ndarray:
-    """X# = M⁻¹ Xᵀ (X M⁻¹ Xᵀ)⁺: the inverse of X minimising τᵀ M τ (Minv may be a pseudo-inverse).
-
-    Eigenvalues of X M⁻¹ Xᵀ below ``rcond · ref`` are dropped; ``ref`` defaults to the largest
-    one. For a projected X (a lower priority level X Nᵀ) pass the largest eigenvalue of the
-    UNprojected X M⁻¹ Xᵀ: a level that the levels above leave no room for then gets a zero
-    inverse, not the inverse of round-off.
-    """
-    MX = Minv @ X.T
-    if MX.shape[1] == 0:
-        return MX
-    G = X @ MX
-    w, V = np.linalg.eigh(0.5 * (G + G.T))
-    top = w[-1] if ref is None else ref
-    keep = w > rcond * max(top, 1e-300)
-    Vk = V[:, keep]
-    return (MX @ Vk / w[keep]) @ Vk.T
-
-
-def _top_eig(X: np.ndarray, Minv: np.ndarray) -> float:
-    """Largest eigenvalue of X M⁻¹ Xᵀ (0 for an empty X)."""
-    if X.shape[0] == 0:
-        return 0.0
-    return float(np.linalg.eigvalsh(X @ Minv @ X.T)[-1])
-
-
-def _pinv_ref(M: np.ndarray, rcond: float, ref: float | None = None) -> np.ndarray:
-    """Pseudo-inverse of M dropping singular values below ``rcond · ref`` (ref: the largest by default)."""
-    if M.size == 0:
-        return np.zeros((M.shape[1], M.shape[0]))
-    U, s, Vt = np.linalg.svd(M, full_matrices=False)
-    top = s[0] if ref is None else ref
-    keep = s > rcond * max(top, 1e-300)
-    return (Vt[keep].T / s[keep]) @ U[:, keep].T
+#: a contact condition row c·f <= d counts as violated above this [N, N·m]
+VIOLATION_TOL = 1e-9
+#: a row the clamp's correction pushes out is added to the active set above this [N, N·m]
+NEW_VIOLATION_TOL = 1e-6
 
 
 @register("analytic")
@@ -112,13 +92,15 @@ class AnalyticController(Controller):
         *,
         reaction_force_control: bool = True,
         internal_forces: bool = True,
-        rank_tol: float = 1e-8,
+        rank_tol: float = W_RANK_RTOL,
         clamp_iterations: int = 8,
         clamp_margin: float = 0.0,
         regularisation: float = 1e-6,
-        task_rcond: float = 1e-6,
+        task_rcond: float = TASK_RCOND,
         degraded_tol: float = 1e-6,
+        fallback: FallbackPolicy | None = None,
     ) -> None:
+        super().__init__(fallback=fallback)
         if rank_tol <= 0 or rank_tol >= 1:
             raise ConfigError(f"rank_tol must be in (0, 1), got {rank_tol}")
         if not degraded_tol > 0:
@@ -135,45 +117,47 @@ class AnalyticController(Controller):
         self.regularisation = float(regularisation)
         self.task_rcond = float(task_rcond)
         self.degraded_tol = float(degraded_tol)
-        self.failures = 0
-        self._last_tau: np.ndarray | None = None
-
-    def reset(self) -> None:
-        self.failures = 0
-        self._last_tau = None
-
-    # ------------------------------------------------------------------ public
-    def compute(self, robot, contacts, tasks) -> Command:
-        t0 = time.perf_counter()
-        try:
-            return self._compute(robot, list(contacts), list(tasks), t0)
-        except (np.linalg.LinAlgError, ValueError, FloatingPointError, ZeroDivisionError) as exc:
-            self.failures += 1
-            tau = self._last_tau if self._last_tau is not None else np.zeros(robot.na)
-            return Command(
-                tau.copy(), np.zeros(robot.nv), [np.zeros(c.dim) for c in contacts], "failed",
-                {"build": time.perf_counter() - t0, "solve": 0.0}, {"error": repr(exc), "failures": self.failures},
-            )
 
     # ------------------------------------------------------------------ the step
-    def _compute(self, robot, contacts, tasks, t0: float) -> Command:
+    @staticmethod
+    def levels(motion: list) -> tuple[list[list], list]:
+        """(the strict levels, the null-space posture level) of the motion tasks, by priority only.
+
+        Tasks of equal priority form one level; levels run from the highest priority (lowest
+        number) down. With two or more levels, the lowest one is the null-space posture level
+        of (32)-(34): its Γ0 asks for its own accelerations as if alone and is then projected
+        into the null space of the levels above (not compensated for them). Every other level
+        is solved exactly in the null space of the levels above (29)-(32). With one level,
+        it is a strict level and the posture level is empty.
+        """
+        by_prio: dict[int, list] = {}
+        for t in motion:
+            by_prio.setdefault(t.priority, []).append(t)
+        ordered = [by_prio[p] for p in sorted(by_prio)]
+        if len(ordered) >= 2:
+            return ordered[:-1], ordered[-1]
+        return ordered, []
+
+    def _step(self, robot, contacts: list, motion: list, force: list) -> Command:
+        try:
+            return self._solve(robot, contacts, motion, force)
+        except np.linalg.LinAlgError as exc:  # a factorisation or decomposition failed (non-finite terms)
+            raise NumericalFailure(f"analytic step: {exc}", info={"exception": "LinAlgError"}) from exc
+
+    def _solve(self, robot, contacts: list, motion: list, force_tasks: list) -> Command:
+        t0 = time.perf_counter()
         S = robot.S
         cd = contact_dynamics(robot, contacts)
-        motion, force_tasks = split_tasks(tasks)
-        postures = [t for t in motion if isinstance(t, PostureTask)]
-        levels: dict[int, list] = {}
-        for t in motion:
-            if not isinstance(t, PostureTask):
-                levels.setdefault(t.priority, []).append(t)
+        strict, posture = self.levels(motion)
         PhiS = cd.Phi @ S.T  # (nv, k): q̈ per unit τ
         W = S @ PhiS  # (27)
         W = 0.5 * (W + W.T)
-        Wp, Vr, Z = _pinv_sym(W, self.rank_tol)
+        Wp, Vr, Z = pinv_sym(W, self.rank_tol)
         qdd0 = cd.qdd_0
-        # task levels: (X, F)
+        # strict levels: (J, J̇v, f*, X, F)
         stack = []
-        for prio in sorted(levels):
-            terms = [t.terms(robot) for t in levels[prio]]
+        for level in strict:
+            terms = [t.terms(robot) for t in level]
             J = np.vstack([tt.J for tt in terms])
             dJ = np.concatenate([tt.drift for tt in terms])
             fs = np.concatenate([tt.f_star for tt in terms])
@@ -188,20 +172,12 @@ class AnalyticController(Controller):
         NT = np.eye(k)  # Nᵀ of the levels so far
         for i, (_, _, _, X, F) in enumerate(stack):
             Xh = X if i == 0 else X @ NT
-            # lower levels: the threshold is relative to the unprojected level (see _weighted_inverse)
-            Xs = _weighted_inverse(Xh, Wp, self.task_rcond, None if i == 0 else _top_eig(X, Wp))  # (29)
+            # lower levels: the threshold is relative to the unprojected level (see weighted_inverse)
+            Xs = weighted_inverse(Xh, Wp, self.task_rcond, None if i == 0 else top_eig(X, Wp))  # (29)
             tau += (Xs @ (F - X @ tau)) if i == 0 else NT @ (Xs @ (F - X @ tau))
             NT = NT - (Xs @ Xh if i == 0 else NT @ Xs @ Xh)  # (32)
-        # posture Γ0 in the null space (32)-(34)
-        for post in postures:
-            tt = post.terms(robot)
-            Y = tt.J @ PhiS  # joint accelerations per unit τ
-            r = tt.f_star - tt.J @ qdd0 - tt.drift
-            if Y.shape[0] == robot.na and np.array_equal(tt.J, S):
-                tau0 = Wp @ r  # a full posture: Y = S Φ Sᵀ = W, whose pseudo-inverse we have
-            else:
-                tau0 = np.linalg.pinv(Y, rcond=1e-8) @ r
-            tau += NT @ tau0
+        if posture:
+            tau += NT @ self._posture_torque(robot, posture, PhiS, Wp, qdd0)  # (34): Γ = Σ J̄ᵀF + Nᵀ Γ0
         # keep the motion part only: torques in null(W) are spent on internal forces below
         if Z.shape[1]:
             tau -= Z @ (Z.T @ tau)
@@ -213,14 +189,15 @@ class AnalyticController(Controller):
             tau += self._internal(robot, contacts, force_tasks, G, Z, G @ tau + f0)
         status = "ok"
         if self.reaction_force_control and contacts:
-            tau, n_active, task_err = self._clamp(contacts, G, f0, W, tau, [s[3] for s in stack], force_tasks)
+            tau, n_active, task_err = self._clamp(contacts, G, f0, W, tau, [s[3] for s in stack])
             info["clamped_rows"] = n_active
             if n_active:
                 status = "clamped"
                 info["clamp_task_force_error"] = task_err
         if not np.all(np.isfinite(tau)):
-            # a NaN/inf in a reference or a model term: a failure status, not NaN torques
-            raise FloatingPointError("non-finite torque (check the task references and gains)")
+            # a NaN/inf in a reference, a gain or a model term: a failure status, not NaN torques
+            raise NumericalFailure("non-finite torque (check the task references and gains)",
+                                   timings={"build": t_build - t0})
         info["w_rank"] = int(Vr.shape[1])
         tau_c = np.clip(tau, -robot.tau_max, robot.tau_max)
         info["saturated"] = int(np.count_nonzero(tau_c != tau))
@@ -229,7 +206,6 @@ class AnalyticController(Controller):
         qdd = cd.qdd(Gamma)
         wrenches = split(contacts, cd.wrenches(Gamma))
         t_end = time.perf_counter()
-        self._last_tau = tau
         info["task_acc_error"] = float(
             max((np.max(np.abs(J @ qdd + dJ - fs)) for J, dJ, fs, _, _ in stack), default=0.0)
         )
@@ -239,6 +215,23 @@ class AnalyticController(Controller):
         if status == "ok" and info["task_acc_error"] > self.degraded_tol * (1.0 + f_scale):
             status = "degraded"
         return Command(tau, qdd, wrenches, status, {"build": t_build - t0, "solve": t_end - t_build}, info)
+
+    @staticmethod
+    def _posture_torque(robot, level: list, PhiS: np.ndarray, Wp: np.ndarray, qdd0: np.ndarray) -> np.ndarray:
+        """Γ0 (k,) of the null-space posture level (33): the least-norm torque giving the level's
+        stacked rows their f* from the zero-torque acceleration q̈0, J Φ Sᵀ Γ0 = f* − J q̈0 − J̇v."""
+        terms = [t.terms(robot) for t in level]
+        if len(terms) == 1:
+            J, dJ, fs = terms[0].J, terms[0].drift, terms[0].f_star
+        else:
+            J = np.vstack([tt.J for tt in terms])
+            dJ = np.concatenate([tt.drift for tt in terms])
+            fs = np.concatenate([tt.f_star for tt in terms])
+        Y = J @ PhiS  # (rows, k): the rows' accelerations per unit τ
+        r = fs - J @ qdd0 - dJ
+        if Y.shape[0] == robot.na and np.array_equal(J, robot.S):
+            return Wp @ r  # every actuated joint: Y = S Φ Sᵀ = W, whose pseudo-inverse we have
+        return np.linalg.pinv(Y, rcond=POSTURE_RCOND) @ r
 
     # ------------------------------------------------------------------ pieces
     def _internal(self, robot, contacts, force_tasks, G, Z, f_task) -> np.ndarray:
@@ -261,7 +254,7 @@ class AnalyticController(Controller):
         if rows:
             C = np.array(rows)
             M = C @ GZ
-            Mp = _pinv_ref(M, 1e-8)
+            Mp = pinv(M, INTERNAL_RCOND)
             z = Mp @ (np.array(targets) - C @ f_task)
             N = N - Mp @ M
         if self.internal_forces:
@@ -271,10 +264,10 @@ class AnalyticController(Controller):
                 M = CGZ @ N
                 # threshold relative to the unprojected rows: rows the force tasks already fix get no inverse
                 ref = float(np.linalg.norm(CGZ, 2)) if rows else None
-                z = z + N @ (_pinv_ref(M, 1e-8, ref) @ (-(C @ (f_task + GZ @ z))))
+                z = z + N @ (pinv(M, INTERNAL_RCOND, ref) @ (-(C @ (f_task + GZ @ z))))
         return Z @ z
 
-    def _clamp(self, contacts, G, f0, W, tau, Xs, force_tasks):
+    def _clamp(self, contacts, G, f0, W, tau, Xs):
         """Reaction-force control (35)-(40) by an active set over the condition rows."""
         blocks = [c.inequalities() for c in contacts]
         m = G.shape[0]
@@ -293,30 +286,30 @@ class AnalyticController(Controller):
         rows = np.arange(C.shape[0])
         inset = self.clamp_margin * np.abs(C[rows, fz_col]) * np.maximum(f[fz_col], 0.0)
         viol = C @ f - d
-        active = viol > 1e-9
+        active = viol > VIOLATION_TOL
         if not active.any():
             return tau, 0, 0.0
         k = W.shape[0]
         Q = W + self.regularisation * max(np.trace(W) / k, 1e-12) * np.eye(k)
         Qinv = np.linalg.inv(Q)
         X = np.vstack(Xs) if Xs else np.zeros((0, k))
-        X_top = _top_eig(X, Qinv)
+        X_top = top_eig(X, Qinv)
         tau_task = tau
         for _ in range(self.clamp_iterations):
             A = CG[active]
             target = d[active] - inset[active]
             resid = target - C[active] @ (G @ tau_task + f0)
-            A_s = _weighted_inverse(A, Qinv)  # (39)
+            A_s = weighted_inverse(A, Qinv)  # (39)
             dtau = A_s @ resid  # (40)
             if X.shape[0]:
                 N1 = np.eye(k) - A_s @ A
                 XN = X @ N1
                 # relative to the unprojected tasks: a task the clamp leaves no room for is not
                 # "compensated" by inverting round-off
-                dtau = dtau + N1 @ (_weighted_inverse(XN, Qinv, 1e-9, X_top) @ (-(X @ dtau)))
+                dtau = dtau + N1 @ (weighted_inverse(XN, Qinv, WEIGHTED_RCOND, X_top) @ (-(X @ dtau)))
             tau_new = tau_task + dtau
             viol = C @ (G @ tau_new + f0) - d
-            newly = (viol > 1e-6) & ~active
+            newly = (viol > NEW_VIOLATION_TOL) & ~active
             if not newly.any():
                 break
             active |= newly

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import time
 import weakref
-from abc import ABC
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -163,7 +162,7 @@ class FallbackPolicy:
             raise ConfigError(f"hold_steps must be an integer >= 0, got {self.hold_steps}")
 
 
-class Controller(ABC):
+class Controller:
     """A whole-body controller: ``compute(robot, contacts, tasks) -> Command``.
 
     ``robot`` has been updated at the current state; ``contacts`` are the active contacts
