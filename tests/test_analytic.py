@@ -23,8 +23,9 @@ import pytest
 import scipy.linalg
 
 import wbc
-from wbc.controllers.analytic import AnalyticController, _pinv_sym, _weighted_inverse
-from wbc.controllers.base import STATUSES
+from wbc.controllers.analytic import AnalyticController
+from wbc.controllers.base import STATUSES, gravity_command
+from wbc.linalg import pinv_sym, weighted_inverse
 
 LOCAL = pin.ReferenceFrame.LOCAL
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -296,7 +297,7 @@ def test_generalised_inverse(robots, seed, support, record_property):
     P = Xs @ X
     np.testing.assert_allclose(P @ P, P, atol=1e-9)
     # the module's helper is the same inverse
-    np.testing.assert_allclose(_weighted_inverse(X, _pinv_sym(W, 1e-8)[0], 1e-9), Xs, atol=1e-9 * np.abs(Xs).max())
+    np.testing.assert_allclose(weighted_inverse(X, pinv_sym(W, 1e-8)[0], 1e-9), Xs, atol=1e-9 * np.abs(Xs).max())
     # and the controller (no posture, no internal forces, no clamp) commands exactly X# F
     F = td.Lambda @ fs + td.mu + td.p
     cmd = AnalyticController(reaction_force_control=False, internal_forces=False).compute(r, contacts, tasks)
@@ -356,7 +357,7 @@ def test_least_acceleration_energy(robots, seed, support, record_property):
     scale = np.linalg.norm(tau)
     np.testing.assert_allclose(tau, tau_kkt, atol=1e-7 * scale)
     np.testing.assert_allclose(tau, tau_ns, atol=1e-7 * scale)
-    _, _, Z = _pinv_sym(W, 1e-8)
+    _, _, Z = pinv_sym(W, 1e-8)
     if support == "double":
         assert Z.shape[1] == 6
         # every minimiser is τ + z, z ∈ null(W): same F, same energy, larger norm
@@ -386,7 +387,7 @@ def test_rank_of_W_and_its_eigenvalue_gap(unlimited, record_property):
                 _report(record_property, f"W_gap[{r.name},{seed}]", (null_max, float(kept_min)))
                 assert null_max < 1e-13
             assert kept_min > 1e-6
-            Wp, Vr, Z = _pinv_sym(0.5 * (W + W.T), 1e-8)
+            Wp, Vr, Z = pinv_sym(0.5 * (W + W.T), 1e-8)
             assert Vr.shape[1] == r.na - null and Z.shape[1] == null
             if r.name == "talos" and null:
                 assert (Vr.shape[1], r.na) == (26, 32)
@@ -651,8 +652,10 @@ def test_nan_reference_gives_failed_status_and_finite_torque(talos):
     assert ctl.compute(r, contacts, [com]).status == "ok"
 
 
-@pytest.mark.parametrize("bad", ["nan_posture", "inf_acc", "nan_jacobian", "wrong_shape"])
-def test_bad_task_input_is_a_status_not_an_exception(talos, bad):
+@pytest.mark.parametrize("bad", ["nan_posture", "inf_acc", "nan_jacobian"])
+def test_bad_task_values_are_a_status_not_an_exception(talos, bad):
+    """Non-finite task values are a numerical failure: status ``failed`` and, with no good step
+    yet, the base's fallback: gravity compensation of the static contact solution."""
     r = talos
     r.update(r.q_nominal, np.zeros(r.nv))
     contacts = _feet(r)
@@ -671,18 +674,34 @@ def test_bad_task_input_is_a_status_not_an_exception(talos, bad):
         class Broken(wbc.ComTask):
             def jacobian(self, robot):
                 J = super().jacobian(robot).copy()
-                if bad == "nan_jacobian":
-                    J[0, 0] = np.nan
-                    return J
-                return J[:, :-1]
+                J[0, 0] = np.nan
+                return J
 
         tasks = [Broken()]
     ctl = AnalyticController()
     cmd = ctl.compute(r, contacts, tasks)
     assert cmd.status == "failed"
     assert cmd.status in STATUSES
-    np.testing.assert_array_equal(cmd.tau, np.zeros(r.na))  # no good step yet: zero torque
+    tau_g, wr_g = gravity_command(r, contacts)
+    assert np.all(np.isfinite(cmd.tau)) and np.linalg.norm(cmd.tau) > 1.0  # not zero torques
+    np.testing.assert_array_equal(cmd.tau, tau_g)  # no good step yet: the gravity fallback
+    assert cmd.info["fallback"] == "gravity"
     assert len(cmd.wrenches) == len(contacts)
+    np.testing.assert_array_equal(np.concatenate(cmd.wrenches), np.concatenate(wr_g))
+
+
+def test_wrong_shaped_jacobian_raises(talos):
+    """A programming error (a Jacobian one column short) raises, naming the task and the shapes:
+    it is never turned into a failure status with zero or gravity torques."""
+    r = talos
+    r.update(r.q_nominal, np.zeros(r.nv))
+
+    class Broken(wbc.ComTask):
+        def jacobian(self, robot):
+            return super().jacobian(robot)[:, :-1]
+
+    with pytest.raises(wbc.ConfigError, match=rf"'com'.*jacobian.*\(3, {r.nv - 1}\).*\(3, {r.nv}\)"):
+        AnalyticController().compute(r, _feet(r), [Broken()])
 
 
 def test_every_status_is_a_known_one(talos):

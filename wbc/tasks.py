@@ -43,6 +43,10 @@ from .contacts import Contact
 from .errors import ConfigError, UnknownNameError
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: ``PostureTask``'s default priority. The analytic controller treats priorities from this
+#: one on as null-space posture levels (the paper's (32)-(34)), all lower numbers as strict
+#: levels; for the QP's hierarchy it is one more level (docs/priorities.md).
+POSTURE_PRIORITY = 100
 
 
 @dataclass
@@ -341,7 +345,10 @@ class FrameTask(Task):
 
 
 class PostureTask(Task):
-    """Joint-space posture of the actuated joints (or a subset, by name) [rad]."""
+    """Joint-space posture of the actuated joints (or a subset, by name) [rad].
+
+    Defaults: kp 10, weight 1e-3, priority :data:`POSTURE_PRIORITY` (below every task at a
+    smaller number; the analytic controller's null-space posture)."""
 
     def __init__(self, robot, *, joints: list[str] | None = None, **kw) -> None:
         names = robot.joint_names
@@ -355,7 +362,7 @@ class PostureTask(Task):
         kw.setdefault("name", "posture")
         kw.setdefault("kp", 10.0)
         kw.setdefault("weight", 1e-3)
-        kw.setdefault("priority", 1)
+        kw.setdefault("priority", POSTURE_PRIORITY)
         super().__init__(len(self.joint_idx), **kw)
         self.iq = robot.nq - robot.na + self.joint_idx
         self.iv = robot.n_base + self.joint_idx

@@ -5,8 +5,8 @@ Park & Khatib (2006), equations (19)-(40), in this project's sign (f: environmen
 One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.dynamics``:
 
 1. Levels, by ``priority`` only (no task is special-cased by its type): tasks of equal
-   priority are stacked. With two or more levels, the lowest one is the null-space posture
-   level of step 3; the others are strict levels. For a strict level with stacked Jacobian
+   priority are stacked. Priorities below ``wbc.tasks.POSTURE_PRIORITY`` are strict levels;
+   from it on (``PostureTask``'s default) they are null-space posture levels (step 3). For a strict level with stacked Jacobian
    J: Λ, J̄ᵀ, μ, p from (15)-(18); F = Λ f* + μ + p (21); X = J̄ᵀ Sᵀ (23).
 2. The torque minimising the acceleration energy ½ τᵀ W τ, W = S A⁻¹ (I − Pc) Sᵀ (27),
    subject to X τ = F: τ = X# F with X# = W⁺ Xᵀ (X W⁺ Xᵀ)⁻¹ (29)-(30). W⁺, not W: the
@@ -14,7 +14,7 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
    pseudo-inverse (rank threshold ``rank_tol``) returns the minimiser of least 2-norm.
    Lower levels act in the null space of the levels above: τ += Nᵀ z with
    Nᵀ = I − X# X (32), solved level by level (recursive null-space projection).
-3. Posture in the null space (32)-(34): Γ0 asks the lowest level's rows for their f* from
+3. Posture in the null space (32)-(34): Γ0 asks a posture level's rows for their f* from
    the zero-torque acceleration, as if alone (for a posture of every actuated joint,
    Γ0 = W⁺ r); τ += Nᵀ Γ0. It is projected, not compensated for the levels above, so it
    meets its f* only where they leave it room (docs/priorities.md).
@@ -60,6 +60,7 @@ from ..linalg import (
     top_eig,
     weighted_inverse,
 )
+from ..tasks import POSTURE_PRIORITY
 from .base import Command, Controller, FallbackPolicy, NumericalFailure, register
 
 #: a contact condition row c·f <= d counts as violated above this [N, N·m]
@@ -120,23 +121,23 @@ class AnalyticController(Controller):
 
     # ------------------------------------------------------------------ the step
     @staticmethod
-    def levels(motion: list) -> tuple[list[list], list]:
-        """(the strict levels, the null-space posture level) of the motion tasks, by priority only.
+    def levels(motion: list) -> tuple[list[list], list[list]]:
+        """(the strict levels, the null-space posture levels) of the motion tasks, by priority only.
 
-        Tasks of equal priority form one level; levels run from the highest priority (lowest
-        number) down. With two or more levels, the lowest one is the null-space posture level
-        of (32)-(34): its Γ0 asks for its own accelerations as if alone and is then projected
-        into the null space of the levels above (not compensated for them). Every other level
-        is solved exactly in the null space of the levels above (29)-(32). With one level,
-        it is a strict level and the posture level is empty.
+        Tasks of equal priority form one level (stacked), highest priority (lowest number)
+        first. Priorities below :data:`~wbc.tasks.POSTURE_PRIORITY` are strict levels, each
+        solved exactly in the null space of the levels above (29)-(32). Priorities from
+        ``POSTURE_PRIORITY`` on (``PostureTask``'s default) are null-space posture levels
+        (32)-(34): each one's Γ0 asks for its own accelerations as if alone and is then
+        projected into the null space of the strict levels (not compensated for them, and
+        not ordered among themselves: their torques add).
         """
         by_prio: dict[int, list] = {}
         for t in motion:
             by_prio.setdefault(t.priority, []).append(t)
-        ordered = [by_prio[p] for p in sorted(by_prio)]
-        if len(ordered) >= 2:
-            return ordered[:-1], ordered[-1]
-        return ordered, []
+        strict = [by_prio[p] for p in sorted(by_prio) if p < POSTURE_PRIORITY]
+        posture = [by_prio[p] for p in sorted(by_prio) if p >= POSTURE_PRIORITY]
+        return strict, posture
 
     def _step(self, robot, contacts: list, motion: list, force: list) -> Command:
         try:
@@ -176,8 +177,8 @@ class AnalyticController(Controller):
             Xs = weighted_inverse(Xh, Wp, self.task_rcond, None if i == 0 else top_eig(X, Wp))  # (29)
             tau += (Xs @ (F - X @ tau)) if i == 0 else NT @ (Xs @ (F - X @ tau))
             NT = NT - (Xs @ Xh if i == 0 else NT @ Xs @ Xh)  # (32)
-        if posture:
-            tau += NT @ self._posture_torque(robot, posture, PhiS, Wp, qdd0)  # (34): Γ = Σ J̄ᵀF + Nᵀ Γ0
+        for level in posture:
+            tau += NT @ self._posture_torque(robot, level, PhiS, Wp, qdd0)  # (34): Γ = Σ J̄ᵀF + Nᵀ Γ0
         # keep the motion part only: torques in null(W) are spent on internal forces below
         if Z.shape[1]:
             tau -= Z @ (Z.T @ tau)
