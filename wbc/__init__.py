@@ -14,13 +14,13 @@ from .contacts import Contact, LineContact, PlaneContact, PointContact
 from .dynamics import ContactDynamics, TaskDynamics, constrained_dynamics, contact_dynamics, task_dynamics
 from .errors import ConfigError, ModelError, SolverNotFound, UnknownNameError, WbcError
 from .robot import RobotModel, available_robots, from_urdf, load_robot
-from .tasks import ComTask, ContactForceTask, FrameTask, PostureTask, Task, TaskTerms
+from .tasks import ComTask, ContactForceTask, FrameTask, PostureTask, Reference, Task, TaskTerms
 
 __version__ = "0.1.0"
 
 __all__ = [
     "ComTask", "ConfigError", "Contact", "ContactDynamics", "ContactForceTask", "FrameTask", "LineContact",
-    "ModelError", "PlaneContact", "PointContact", "PostureTask", "RobotModel", "SolverNotFound", "Task",
+    "ModelError", "PlaneContact", "PointContact", "PostureTask", "Reference", "RobotModel", "SolverNotFound", "Task",
     "TaskDynamics", "TaskTerms", "UnknownNameError", "WbcError", "available_robots", "constrained_dynamics",
     "contact_dynamics", "from_urdf", "load_robot", "task_dynamics",
 ]

@@ -1,4 +1,11 @@
-"""The exception tree of wbc: every error the toolbox raises derives from :class:`WbcError`."""
+"""The exception tree of wbc: every error the toolbox raises derives from :class:`WbcError`.
+
+Each class here is raised somewhere: a bad argument or a programming error (:class:`ConfigError`,
+:class:`UnknownNameError` with the closest valid names), a model or a scene that cannot be built.
+Inside the control loop only a documented numerical failure is raised,
+``wbc.controllers.base.NumericalFailure``, and ``Controller.compute`` turns it into a status
+with the safe fallback command.
+"""
 
 from __future__ import annotations
 
@@ -46,13 +53,5 @@ class SolverNotFound(UnknownNameError):
     """A QP back-end that is unknown or not installed; says how to install it."""
 
 
-class ControllerError(WbcError):
-    """Raised outside the control loop only (inside it, failures are a Command status)."""
-
-
 class SimulationError(WbcError):
     """The MuJoCo scene cannot be built or stepped."""
-
-
-class FallDetected(WbcError):
-    """The robot fell (raised only where a caller asks for it; the runner records it as data)."""

@@ -6,8 +6,9 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
 
 1. Levels, by ``priority`` only (no task is special-cased by its type): tasks of equal
    priority are stacked. Priorities below ``wbc.tasks.POSTURE_PRIORITY`` are strict levels;
-   from it on (``PostureTask``'s default) they are null-space posture levels (step 3). For a strict level with stacked Jacobian
-   J: Λ, J̄ᵀ, μ, p from (15)-(18); F = Λ f* + μ + p (21); X = J̄ᵀ Sᵀ (23).
+   from it on (``PostureTask``'s default) they are null-space posture levels (step 3). For
+   a strict level with stacked Jacobian J: Λ, J̄ᵀ, μ, p from (15)-(18); F = Λ f* + μ + p
+   (21); X = J̄ᵀ Sᵀ (23).
 2. The torque minimising the acceleration energy ½ τᵀ W τ, W = S A⁻¹ (I − Pc) Sᵀ (27),
    subject to X τ = F: τ = X# F with X# = W⁺ Xᵀ (X W⁺ Xᵀ)⁻¹ (29)-(30). W⁺, not W: the
    W-weighted form is not the minimiser. W is rank deficient in multi-contact; its
