@@ -19,6 +19,11 @@ are expected to fail for it (xfail, not strict).
 
 from __future__ import annotations
 
+import contextlib
+import io
+import re
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -345,3 +350,22 @@ def test_contact_force_task_is_a_task_of_role_force(talos):
         wbc.ContactForceTask("left_sole")
     with pytest.raises(wbc.ConfigError, match="no motion error"):
         ft.error(r)
+
+
+# --------------------------------------------------------------------------- docs/priorities.md
+def test_priorities_doc_example_prints_its_recorded_output():
+    """The measured example of docs/priorities.md, run as written, prints the recorded output
+    (numbers to 1e-3 absolute, or both below 1e-8; the same words and statuses)."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "priorities.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    recorded = re.search(r"```text\n(.*?)```", text, re.S).group(1).strip().splitlines()
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, "docs/priorities.md", "exec"), {"__name__": "priorities_doc"})
+    printed = out.getvalue().strip().splitlines()
+    assert len(printed) == len(recorded)
+    num = r"[-+]?\d+\.?\d*(?:e[-+]?\d+)?"
+    for got, want in zip(printed, recorded, strict=True):
+        assert re.sub(num, "#", got) == re.sub(num, "#", want), (got, want)
+        for g, w in zip(map(float, re.findall(num, got)), map(float, re.findall(num, want)), strict=True):
+            assert abs(g - w) <= 1e-3 or max(abs(g), abs(w)) < 1e-8, (got, want)
