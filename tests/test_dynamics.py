@@ -342,3 +342,68 @@ def test_constrained_dynamics_rejects_bad_tau(robot, contact_sets):
         wbc.constrained_dynamics(robot, contacts, q, v, bad)
     with pytest.raises(ConfigError, match=r"q must have shape"):
         wbc.constrained_dynamics(robot, contacts, q[:-1], v, np.zeros(robot.na))
+
+
+# --------------------------------------------------------------------------- wbc.linalg
+def _psd(rng, n: int, rank: int) -> np.ndarray:
+    B = rng.standard_normal((n, rank))
+    return B @ B.T
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_linalg_pseudo_inverses_against_numpy(seed):
+    """pinv_sym, pinv and spd_inverse_solve against numpy's SVD pseudo-inverse; the range and
+    null-space bases of pinv_sym against M itself."""
+    from wbc import linalg
+
+    rng = np.random.default_rng(seed)
+    M = _psd(rng, 9, 6)
+    Mp, Vr, Z = linalg.pinv_sym(M, linalg.W_RANK_RTOL)
+    ref = np.linalg.pinv(M, rcond=1e-8, hermitian=True)
+    np.testing.assert_allclose(Mp, ref, atol=1e-10 * np.abs(ref).max())
+    assert Vr.shape == (9, 6) and Z.shape == (9, 3)
+    np.testing.assert_allclose(M @ Z, 0.0, atol=1e-10 * np.abs(M).max())
+    np.testing.assert_allclose(Vr.T @ Vr, np.eye(6), atol=1e-12)
+    R = rng.standard_normal((5, 7)) @ np.diag([1, 1, 1, 1, 1, 1e-12, 0])  # rank 5
+    np.testing.assert_allclose(linalg.pinv(R, 1e-8), np.linalg.pinv(R, rcond=1e-8), atol=1e-10)
+    # a threshold against a larger reference drops everything
+    np.testing.assert_array_equal(linalg.pinv(R, 1e-8, ref=1e12 * np.linalg.norm(R, 2)), np.zeros((7, 5)))
+    assert linalg.pinv(np.zeros((0, 4)), 1e-8).shape == (4, 0)
+    # SPD: the Cholesky path is the inverse; singular: the pseudo-inverse
+    B = rng.standard_normal((9, 2))
+    P = _psd(rng, 9, 9) + np.eye(9)
+    X, Pinv = linalg.spd_inverse_solve(P, B)
+    np.testing.assert_allclose(Pinv, np.linalg.inv(P), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(X, np.linalg.solve(P, B), rtol=1e-10, atol=1e-12)
+    X, Minv = linalg.spd_inverse_solve(M, B)
+    np.testing.assert_allclose(Minv, ref, atol=1e-9 * np.abs(ref).max())
+    # every eigenvalue below the absolute scale: a zero inverse, not the inverse of round-off
+    _, tiny = linalg.spd_inverse_solve(1e-20 * P, B, scale=1.0)
+    np.testing.assert_array_equal(tiny, np.zeros((9, 9)))
+    with pytest.raises(np.linalg.LinAlgError):
+        linalg.chol(-P)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_weighted_inverse_is_the_energy_minimiser(seed):
+    """X# = M⁻¹Xᵀ(XM⁻¹Xᵀ)⁺ gives, for any F in X's range, the τ with Xτ = F of least τᵀMτ: the KKT
+    solution of min ½τᵀMτ s.t. Xτ = F, solved densely; top_eig against numpy's eigenvalues."""
+    from wbc import linalg
+
+    rng = np.random.default_rng(10 + seed)
+    k, r = 8, 3
+    M = _psd(rng, k, k) + 0.1 * np.eye(k)
+    X = rng.standard_normal((r, k))
+    F = rng.standard_normal(r)
+    Xs = linalg.weighted_inverse(X, np.linalg.inv(M))
+    kkt = np.block([[M, X.T], [X, np.zeros((r, r))]])
+    tau_ref = np.linalg.solve(kkt, np.concatenate([np.zeros(k), F]))[:k]
+    np.testing.assert_allclose(Xs @ F, tau_ref, atol=1e-10 * np.abs(tau_ref).max())
+    np.testing.assert_allclose(X @ Xs, np.eye(r), atol=1e-10)
+    Minv = np.linalg.inv(M)
+    assert linalg.top_eig(X, Minv) == pytest.approx(np.linalg.eigvalsh(X @ Minv @ X.T)[-1], rel=1e-12)
+    assert linalg.top_eig(np.zeros((0, k)), Minv) == 0.0
+    # a projected level with no room left (X Nᵀ ≈ 0): zero inverse against the unprojected size
+    N = np.eye(k) - np.linalg.pinv(X) @ X
+    XN = X @ N
+    np.testing.assert_array_equal(linalg.weighted_inverse(XN, Minv, 1e-9, linalg.top_eig(X, Minv)), np.zeros((k, r)))
