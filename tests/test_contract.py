@@ -237,7 +237,8 @@ def test_forced_failure_gives_the_documented_fallback(talos, name, monkeypatch):
     com = wbc.ComTask()
     com.set_reference(r.com)
     tasks = [com, wbc.PostureTask(r)]
-    ctl = make_controller(name, fallback=FallbackPolicy(hold_steps=2))
+    ctl = make_controller(name)
+    ctl.fallback = FallbackPolicy(hold_steps=2)  # the base's policy, the same attribute in every controller
     good = ctl.compute(r, contacts, tasks)
     assert good.status == "ok"
 

@@ -12,7 +12,7 @@
    active ``"force"`` tasks of the active contacts.
 3. **fallback**: only a documented numerical failure, raised in the step as
    :class:`NumericalFailure` (a failed or infeasible solve, a singular factorisation, a
-   non-finite torque), becomes a failure status with the safe command of :class:`Fallback`,
+   non-finite torque), becomes a failure status with the safe command of :class:`FallbackPolicy`,
    the same policy for every controller. Any other exception propagates: a programming error is
    never turned into zero or gravity torques.
 """
