@@ -124,6 +124,8 @@ class Contact:
         self.ref_velocity: np.ndarray | None = None
         self.ref_acceleration: np.ndarray | None = None
         self._fid: int | None = None
+        #: (key, C, d) of the latest :meth:`inequalities`
+        self._ineq_cache: tuple | None = None
 
     # ------------------------------------------------------------------ geometry
     def _pyramid(self) -> np.ndarray:
@@ -218,8 +220,8 @@ class Contact:
         Rebuilt only when a parameter changes (the ramp changes only the bounds on fz).
         """
         key = (self.fz_lower(), self.fz_upper(), self.mu, self.n_facets, self.inner, self.bilateral, self.f_max,
-               getattr(self, "mu_torsion", None), getattr(self, "lx", None), getattr(self, "ly", None))
-        cached = getattr(self, "_ineq_cache", None)
+               *self._geometry())
+        cached = self._ineq_cache
         if cached is not None and cached[0] == key:
             return cached[1], cached[2]
         C, d = self._build_inequalities()
@@ -227,6 +229,10 @@ class Contact:
         d.setflags(write=False)
         self._ineq_cache = (key, C, d)
         return C, d
+
+    def _geometry(self) -> tuple[float, ...]:
+        """The type's own parameters of its conditions (sole size, torsional friction)."""
+        return ()
 
     def _build_inequalities(self) -> tuple[np.ndarray, np.ndarray]:
         rows: list[np.ndarray] = []
@@ -324,6 +330,9 @@ class LineContact(Contact):
         self.mu_torsion = _positive("mu_torsion", mu_torsion)
         super().__init__(frame, mu, **kw)
 
+    def _geometry(self) -> tuple[float, ...]:
+        return (self.mu_torsion, self.ly)
+
     def _moment_rows(self) -> list[np.ndarray]:
         rows = []
         imx, imz = 3, self.dim - 1
@@ -362,6 +371,9 @@ class PlaneContact(LineContact):
     def __init__(self, frame: str, lx: float, ly: float, mu: float = 0.7, *, mu_torsion: float = 0.01, **kw) -> None:
         self.lx = _positive("lx", lx)
         super().__init__(frame, ly, mu, mu_torsion=mu_torsion, **kw)
+
+    def _geometry(self) -> tuple[float, ...]:
+        return (self.mu_torsion, self.lx, self.ly)
 
     def _moment_rows(self) -> list[np.ndarray]:
         rows = super()._moment_rows()
