@@ -236,6 +236,9 @@ class WipeWindow(HumanoidBehaviour):
     def contact_frames(self) -> list[str]:
         return [*super().contact_frames(), self.hand_frame]
 
+    def logged_frames(self) -> dict[str, str]:
+        return {**super().logged_frames(), **{f"hand_{k}": f for k, f in self.log_hand_frames.items()}}
+
     # ------------------------------------------------------------------ build
     def build(self) -> None:
         r = self.robot

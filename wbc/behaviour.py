@@ -3,7 +3,7 @@
 A behaviour declares its robot, scene props, initial state, a timeline of phases
 (which contacts are active, with make/break ramps, and the task references and gains
 over time), its disturbances and its success criteria. The runner
-(:func:`wbc.runner.run`) plays it identically for every controller: each step it calls
+(:func:`wbc.runner.run`) plays it identically for every controller and world: each step it calls
 :meth:`Behaviour.update` with the time and the controller's robot model, and hands the
 returned contacts and tasks to the controller.
 
@@ -92,7 +92,14 @@ class ContactSchedule:
 class Behaviour:
     """Base class of benchmark behaviours. Subclasses set ``name`` and override the hooks.
 
-    Constructor arguments are the run's conditions; a behaviour reads what it needs.
+    Constructor arguments are the run's conditions; a behaviour reads what it needs. Every hook
+    the runner calls is declared here with its default, so a behaviour overrides only what it
+    changes: the scene (:meth:`props`, :meth:`initial_state`), the timeline (:meth:`setup`,
+    :meth:`references`, :meth:`update`), the disturbances (:meth:`disturbances`, and
+    :attr:`default_push` for the CLI), the scene actions (:meth:`on_step`), what is logged
+    (:meth:`logged_frames`, :meth:`com_reference`, :meth:`frame_references`), which bodies may
+    touch the environment (:meth:`contact_frames`, :meth:`allowed_contact_bodies`) and the
+    verdict (:meth:`evaluate`).
 
     Args:
         robot: the controller's RobotModel.
@@ -106,6 +113,8 @@ class Behaviour:
     default_robot = "talos"
     duration = 10.0
     tags: tuple[str, ...] = ()
+    #: push size [N] the CLI uses when none is given
+    default_push: float = 0.0
 
     def __init__(self, robot, *, push: float = 0.0, mu: float = 0.7, seed: int = 0) -> None:
         self.robot = robot
@@ -115,6 +124,10 @@ class Behaviour:
         self.rng = np.random.default_rng(seed)
         self.schedule = ContactSchedule()
         self.tasks: list = []
+        #: the centre-of-mass task whose reference is logged (None: no CoM reference)
+        self.com_task = None
+        #: log key (e.g. ``"foot_left"``) -> frame task whose reference position is logged
+        self.frame_refs: dict = {}
         self.setup()
 
     # ---- hooks
@@ -140,8 +153,9 @@ class Behaviour:
     def disturbances(self) -> list[Push]:
         return []
 
-    def on_step(self, t: float, sim) -> None:
-        """Act on the simulator at time t (grasp equality constraints and the like)."""
+    def on_step(self, t: float, world) -> None:
+        """Act on the world (a :class:`wbc.sim.World`) at time t: grasp equality constraints
+        and the like (MuJoCo's :class:`wbc.sim.Simulator` only)."""
 
     def evaluate(self, log) -> Outcome:
         """Success criteria, from the simulator's measurements in ``log``."""
@@ -151,6 +165,27 @@ class Behaviour:
         """Frames whose bodies may touch the environment without it counting as a fall."""
         prof = self.robot.profile
         return list(prof.feet.values()) if prof else []
+
+    def allowed_contact_bodies(self) -> tuple[str, ...]:
+        """Further world bodies (as :meth:`wbc.sim.World.body_of` names them) that may touch."""
+        return ()
+
+    def logged_frames(self) -> dict[str, str]:
+        """Log key -> frame: the frames whose placement, true wrench and planned contact the
+        runner records. Default: the profile's feet as ``foot_<side>``, then its hands as
+        ``hand_<side>``; a behaviour may log a hand at another frame (a fingertip)."""
+        prof = self.robot.profile
+        out = {f"foot_{k}": f for k, f in (prof.feet.items() if prof else ())}
+        out.update({f"hand_{k}": f for k, f in (prof.hands.items() if prof else ())})
+        return out
+
+    def com_reference(self) -> np.ndarray | None:
+        """(3,) the CoM reference [m] logged beside the true CoM, or None (not logged)."""
+        return None if self.com_task is None else self.com_task.ref_pos
+
+    def frame_references(self) -> dict[str, np.ndarray]:
+        """Log key -> (3,) reference position [m] of the frame tasks in :attr:`frame_refs`."""
+        return {key: task.ref.translation for key, task in self.frame_refs.items()}
 
 
 # ---------------------------------------------------------------------- discovery

@@ -1,7 +1,8 @@
-"""Scores of a run, measured from the simulator (true contact wrenches, true placements).
+"""Scores of a run, measured from the world (true contact wrenches, true placements).
 
 Every metric is computed from a :class:`wbc.runner.Log`; none reads the controller's
-belief except where named ``expected``.
+belief except where named ``expected``. The fall rule (:func:`fallen`) lives here too: the
+runner applies it to each state as the run goes, and :func:`fall_time` to a log.
 """
 
 from __future__ import annotations
@@ -10,8 +11,27 @@ import math
 
 import numpy as np
 
+FALL_HEIGHT_FRACTION = 0.7  # a base below this fraction of its nominal height has fallen
 SAT_FRACTION = 0.99  # |τ| at or above this fraction of its limit counts as saturated
 MIN_FZ = 5.0  # [N] a true normal force below this is "not loaded": no friction/CoP verdict
+
+
+def fallen_states(q: np.ndarray, nominal_height: float) -> np.ndarray:
+    """The one fall rule, per state: (k,) True where q (k, nq) is not finite or its base origin
+    is below :data:`FALL_HEIGHT_FRACTION` of the nominal height [m] (pinocchio order)."""
+    q = np.atleast_2d(q)
+    return ~(np.all(np.isfinite(q), axis=1) & (q[:, 2] >= FALL_HEIGHT_FRACTION * nominal_height))
+
+
+def fallen(q: np.ndarray, nominal_height: float) -> bool:
+    """:func:`fallen_states` of one state q (nq,)."""
+    return bool(fallen_states(q, nominal_height)[0])
+
+
+def fall_time(log) -> float | None:
+    """Time [s] of the first logged state that the fall rule judges fallen, or None."""
+    bad = fallen_states(log.q[: log.n], log.nominal_height) if log.n else np.zeros(0, bool)
+    return float(log.t[int(np.argmax(bad))]) if bad.any() else None
 
 
 def _rms(x: np.ndarray) -> float:
@@ -96,7 +116,7 @@ def compute_metrics(log) -> dict:
     m["tilt_deg_max"] = max(tilt) if tilt else math.nan
     tau = log.tau
     m["torque_rms"] = _rms(tau)
-    tmax = getattr(log, "tau_max", None)
+    tmax = log.tau_max
     if tmax is not None and tau.size:
         m["saturated_fraction"] = float(np.mean(np.any(np.abs(tau) >= SAT_FRACTION * tmax, axis=1)))
     # largest torque jump at contact switches (±20 steps around a change of the planned set)

@@ -1,4 +1,11 @@
-"""MuJoCo bridge of wbc: the world the controllers are tested in.
+"""The worlds the controllers are tested in: MuJoCo, and the robot model itself.
+
+Both implement :class:`World` (:mod:`wbc.sim.world`), the protocol the closed loop talks to.
+:class:`ModelWorld` integrates the model's rigid-contact dynamics and needs no MuJoCo; the
+MuJoCo names below (:class:`Simulator`, :func:`build_scene`, ...) are imported on first use,
+so that a model-world run never imports MuJoCo.
+
+MuJoCo bridge:
 
 The scene is built from the SAME URDF as the pinocchio model (:func:`build_scene`), the
 :class:`Simulator` steps it with joint torques and reports state and contact wrenches in
@@ -30,19 +37,37 @@ Choices, measured on Talos standing under joint PD + pinocchio's static feed-for
   ≈ 5 µs per :meth:`Simulator.contact_wrench`.
 """
 
+from importlib import import_module
+
 from .props import Box, GeomDesc, Ladder, Prop, Wall
-from .scene import GROUND, Scene, SolverSettings, build_scene
-from .simulator import Simulator
+from .world import World
+
+# name -> submodule, imported on first access (PEP 562): MuJoCo loads only when asked for
+_LAZY = {
+    "GROUND": "scene", "Scene": "scene", "SolverSettings": "scene", "build_scene": "scene",
+    "Simulator": "simulator", "ModelWorld": "model_world",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "GROUND",
     "Box",
     "GeomDesc",
     "Ladder",
+    "ModelWorld",
     "Prop",
     "Scene",
     "Simulator",
     "SolverSettings",
     "Wall",
+    "World",
     "build_scene",
 ]

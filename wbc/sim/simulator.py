@@ -1,4 +1,4 @@
-"""The simulator: a MuJoCo scene stepped with torques, read in pinocchio conventions."""
+"""The MuJoCo world: a scene stepped with torques, read in pinocchio conventions (:class:`World`)."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import numpy as np
 
 from ..errors import ConfigError, SimulationError, UnknownNameError
 from .scene import Scene, build_scene
+from .world import World
 
 _BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
 _CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
@@ -30,8 +31,8 @@ class _Push:
     force: np.ndarray
 
 
-class Simulator:
-    """A robot in a MuJoCo scene, driven by joint torques.
+class Simulator(World):
+    """A robot in a MuJoCo scene, driven by joint torques: the :class:`World` with true contact physics.
 
     All inputs and outputs use pinocchio's conventions (see ``DESIGN.md``): q with the base
     quaternion (x, y, z, w), v with the base linear and angular velocity in the base frame,
@@ -409,6 +410,13 @@ class Simulator:
         if not mask.any():
             return False
         return min_force <= 0.0 or bool(self._con_fn[mask].sum() > min_force)
+
+    def body_of(self, frame: str) -> str:
+        """Name of the MuJoCo body that carries ``frame`` (after static links were fused)."""
+        fb = self.scene.frame_body
+        if frame not in fb:
+            raise UnknownNameError("frame with a site", frame, list(fb))
+        return self.scene.body_name(fb[frame])
 
     def ground_contacts(self) -> list[str]:
         """Sorted names of the robot bodies that touched the ground or a prop in the last step."""

@@ -1,0 +1,90 @@
+"""What a run is asked (:class:`RunConfig`) and what it returns (:class:`RunResult`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..errors import ConfigError, UnknownNameError
+
+#: the log's integer code of each command status
+STATUS_CODES = {"ok": 0, "clamped": 1, "degraded": 2, "infeasible": 3, "failed": 4}
+#: the worlds a run can play in: MuJoCo's contact physics, or the model's own rigid-contact dynamics
+WORLDS = ("mujoco", "model")
+
+
+@dataclass
+class RunConfig:
+    """One cell of a comparison: what to run and under which conditions.
+
+    ``world``: ``"mujoco"`` (:class:`wbc.sim.Simulator`, the default) or ``"model"``
+    (:class:`wbc.sim.ModelWorld`, no MuJoCo; behaviours with props are refused).
+    """
+
+    task: str = "stand"
+    controller: str = "analytic"
+    robot: str | None = None
+    duration: float | None = None
+    push: float = 0.0
+    mu: float = 0.7
+    seed: int = 0
+    dt: float = 1e-3
+    mass_scale: float = 1.0  # controller-model link masses and inertias × this
+    velocity_noise: float = 0.0  # std of joint-velocity noise [rad/s]
+    latency_steps: int = 0  # whole control steps between measurement and actuation
+    controller_options: dict = field(default_factory=dict)
+    stop_on_fall: bool = True
+    timeout_s: float | None = None  # wall-clock budget; past it the run ends as a failure
+    world: str = "mujoco"
+
+    def validate(self) -> None:
+        if self.duration is not None and not (self.duration > 0 and math.isfinite(self.duration)):
+            raise ConfigError(f"duration must be a positive number of seconds, got {self.duration}")
+        if not (self.mu > 0 and math.isfinite(self.mu)):
+            raise ConfigError(f"mu must be positive, got {self.mu}")
+        if not (self.push >= 0 and math.isfinite(self.push)):
+            raise ConfigError(f"push must be >= 0 [N], got {self.push}")
+        if not (self.dt > 0):
+            raise ConfigError(f"dt must be positive, got {self.dt}")
+        if not (0.1 < self.mass_scale < 10):
+            raise ConfigError(f"mass_scale must be in (0.1, 10), got {self.mass_scale}")
+        if self.velocity_noise < 0:
+            raise ConfigError(f"velocity_noise must be >= 0, got {self.velocity_noise}")
+        if int(self.latency_steps) != self.latency_steps or self.latency_steps < 0:
+            raise ConfigError(f"latency_steps must be an integer >= 0, got {self.latency_steps}")
+        if self.world not in WORLDS:
+            raise UnknownNameError("world", self.world, WORLDS)
+
+
+@dataclass
+class RunResult:
+    """A finished run: its configuration, its :class:`~wbc.runner.Log`, the behaviour's
+    :class:`~wbc.behaviour.Outcome`, and the controller's count of failed steps."""
+
+    config: RunConfig
+    log: object
+    outcome: object
+    controller_failures: int
+
+    def summary(self) -> dict:
+        from ..metrics import compute_metrics
+
+        st = self.log.step_time * 1e6
+        m = compute_metrics(self.log)
+        m.update(self.outcome.metrics)
+        return {
+            "task": self.config.task,
+            "controller": self.config.controller,
+            "robot": self.config.robot,
+            "success": bool(self.outcome.success),
+            "fell": bool(self.log.fell),
+            "failure": self.outcome.failure,
+            "metrics": m,
+            "step_time_us": {
+                "median": float(np.median(st)) if st.size else None,
+                "p99": float(np.percentile(st, 99)) if st.size else None,
+            },
+            "conditions": {k: v for k, v in asdict(self.config).items() if k not in ("task", "controller", "robot")},
+        }

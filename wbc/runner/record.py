@@ -1,0 +1,150 @@
+"""What a run records: the :class:`Log`, filled each step by a :class:`Recorder`.
+
+The log keeps the world's measurements (true CoM, frame placements, true contact wrenches,
+which bodies touched) beside the controller's belief (planned contact set, expected wrenches,
+references), so that metrics judge a run by the world. Arrays are preallocated for the whole
+run and trimmed by :meth:`Log.finish`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ..contacts import Contact, LineContact, PlaneContact
+from ..robot import RobotModel
+from .config import STATUS_CODES
+
+
+class Log:
+    """Per-step records of a run, preallocated for ``n`` steps.
+
+    Args:
+        n: steps to allocate.
+        robot: the true robot model (sizes).
+        frames: log key -> frame (``foot_<side>``, ``hand_<side>``, ...).
+        tau_max: (na,) torque limits [N·m] for the saturation metric (None: not measured).
+    """
+
+    def __init__(self, n: int, robot: RobotModel, frames: dict[str, str], tau_max: np.ndarray | None = None) -> None:
+        self.n = 0
+        self.dt = 0.0
+        self.tau_max = tau_max
+        self.t = np.zeros(n)
+        self.q = np.zeros((n, robot.nq))
+        self.v = np.zeros((n, robot.nv))
+        self.tau = np.zeros((n, robot.na))
+        self.status = np.zeros(n, dtype=np.int8)
+        self.com = np.zeros((n, 3))
+        self.com_ref = np.full((n, 3), np.nan)
+        self.frames = dict(frames)
+        self.pos = {k: np.zeros((n, 3)) for k in self.frames}
+        self.rot = {k: np.zeros((n, 3, 3)) for k in self.frames}
+        self.pos_ref = {k: np.full((n, 3), np.nan) for k in self.frames}
+        self.wrench = {k: np.zeros((n, 6)) for k in self.frames}  # true, from the world
+        self.touch = {k: np.zeros(n, dtype=bool) for k in self.frames}  # in contact (the world)
+        self.planned = {k: np.zeros(n, dtype=bool) for k in self.frames}  # controller's contact set
+        self.expected = {k: np.full((n, 6), np.nan) for k in self.frames}  # controller's wrench
+        self.other_ground_contact = np.zeros(n, dtype=bool)
+        self.base_height = np.zeros(n)
+        self.time_update = np.zeros(n)
+        self.time_build = np.zeros(n)
+        self.time_solve = np.zeros(n)
+        self.extra: dict[str, np.ndarray] = {}
+        self.contact_params: dict[str, dict] = {}
+        self.fell = False
+        self.t_fall: float | None = None
+        self.failure: str | None = None
+        self.nominal_height = 0.0
+        self.wall_time = 0.0
+
+    def finish(self) -> None:
+        """Trim every per-step array to the ``n`` steps recorded."""
+        n = self.n
+        for name, val in list(vars(self).items()):
+            if isinstance(val, np.ndarray) and val.ndim >= 1 and val.shape[0] >= n and name not in ("extra", "tau_max"):
+                setattr(self, name, val[:n])
+            elif isinstance(val, dict):
+                for k, a in val.items():
+                    if isinstance(a, np.ndarray) and a.ndim >= 1 and a.shape[0] >= n:
+                        val[k] = a[:n]
+
+    @property
+    def step_time(self) -> np.ndarray:
+        """(n,) controller time per step [s]: model update + build + solve."""
+        return self.time_update + self.time_build + self.time_solve
+
+
+class Recorder:
+    """Fills a :class:`Log` from a world, a behaviour and the commands, one step at a time.
+
+    :meth:`command` records the state and the command before the world steps;
+    :meth:`contacts` records what the world measured during the step.
+
+    Args:
+        log: the log to fill.
+        world: the :class:`wbc.sim.World`.
+        behaviour: the behaviour (its CoM and frame references are logged).
+        robot_true: the world's robot model: the true CoM of each state.
+        allowed: world body names that may touch the environment.
+    """
+
+    def __init__(self, log: Log, world, behaviour, robot_true: RobotModel, allowed: set[str]) -> None:
+        self.log = log
+        self.world = world
+        self.behaviour = behaviour
+        self._model = robot_true.model
+        self._data = robot_true.model.createData()
+        self._allowed = set(allowed)
+
+    def command(self, i: int, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray, cmd, contacts,
+                t_update: float) -> None:
+        """Record step i: state (t, q, v), applied ``tau``, the command's status, timings and
+        expected wrenches, the true CoM and the frames' placements and references."""
+        log, world = self.log, self.world
+        log.t[i] = t
+        log.q[i] = q
+        log.v[i] = v
+        log.tau[i] = tau
+        log.status[i] = STATUS_CODES.get(cmd.status, 4)
+        log.time_update[i] = t_update
+        log.time_build[i] = cmd.timings.get("build", 0.0)
+        log.time_solve[i] = cmd.timings.get("solve", 0.0)
+        log.com[i] = pin.centerOfMass(self._model, self._data, q)  # the true CoM of the world's state
+        com_ref = self.behaviour.com_reference()
+        if com_ref is not None:
+            log.com_ref[i] = com_ref
+        active = {c.frame: (c, w) for c, w in zip(contacts, cmd.wrenches, strict=False)}
+        for key, frame in log.frames.items():
+            R, p = world.frame_placement(frame)
+            log.pos[key][i] = p
+            log.rot[key][i] = R
+            if frame in active:
+                c, w = active[frame]
+                log.planned[key][i] = True
+                log.expected[key][i] = c.wrench6(w)
+                if key not in log.contact_params:
+                    log.contact_params[key] = contact_params(c)
+        for key, ref in self.behaviour.frame_references().items():
+            log.pos_ref[key][i] = ref
+        log.base_height[i] = q[2]
+        log.n = i + 1
+
+    def contacts(self, i: int) -> None:
+        """Record the contact wrenches and touches of the world's last step as step i's."""
+        log, world = self.log, self.world
+        for key, frame in log.frames.items():
+            log.wrench[key][i] = world.contact_wrench(frame)
+            log.touch[key][i] = world.in_contact(frame)
+        log.other_ground_contact[i] = bool(set(world.ground_contacts()) - self._allowed)
+
+
+def contact_params(c: Contact) -> dict:
+    """The parameters of contact ``c`` that the contact-condition metrics need."""
+    return {
+        "kind": c.kind, "mu": c.mu,
+        "lx": c.lx if isinstance(c, PlaneContact) else 0.0,
+        "ly": c.ly if isinstance(c, LineContact) else 0.0,
+        "mu_torsion": c.mu_torsion if isinstance(c, LineContact) else 0.0,
+        "bilateral": c.bilateral,
+    }

@@ -1,0 +1,90 @@
+"""The world protocol: what the closed loop needs from whatever plays the robot's physics.
+
+The runner (:mod:`wbc.runner`) talks only to a :class:`World`: it resets it to the behaviour's
+initial state, schedules the behaviour's pushes, reads the state each control step, applies the
+controller's torques for one step, and reads back what the world measured (true contact
+wrenches, frame placements, which bodies touched the environment). Two implementations:
+
+- :class:`wbc.sim.Simulator`: MuJoCo, the true contact physics (unilateral, frictional,
+  compliant), props and grasps;
+- :class:`wbc.sim.model_world.ModelWorld`: the robot model's own rigid-contact dynamics
+  (the paper's (9)-(10)) of the contacts the behaviour's schedule makes active, integrated
+  with semi-implicit Euler on the configuration manifold. No MuJoCo needed: loop tests run on it.
+
+Conventions (both): pinocchio's q = [p_base, quat (x, y, z, w), joints] and v = [v_base,
+ω_base in the base frame, joint rates]; torques in ``robot.joint_names`` order; wrenches
+[f (N), m (N·m)] applied BY the environment ON the robot, about a frame's origin, in the
+frame's axes. Contact quantities read after :meth:`World.step` are those that acted during
+that step.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+
+import numpy as np
+
+
+class World(ABC):
+    """A robot's world, stepped with joint torques at a fixed period :attr:`dt` [s]."""
+
+    dt: float  # one step [s]
+
+    # ------------------------------------------------------------------ state
+    @property
+    @abstractmethod
+    def time(self) -> float:
+        """Simulated time [s]."""
+
+    @abstractmethod
+    def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None, t: float = 0.0) -> None:
+        """Put the robot at (q (nq,), v (nv,)) at time t [s]; clears pending pushes.
+
+        ``q`` defaults to the robot's nominal posture, ``v`` to zero."""
+
+    @abstractmethod
+    def state(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """(t [s], q (nq,), v (nv,)) in pinocchio conventions, new arrays."""
+
+    # ------------------------------------------------------------------ stepping
+    @abstractmethod
+    def step(self, tau: np.ndarray) -> None:
+        """Apply actuated torques ``tau`` (na,) [N·m] for one step of :attr:`dt`.
+
+        Raises:
+            ConfigError: tau of the wrong shape or not finite.
+            SimulationError: the integration diverged.
+        """
+
+    def set_contacts(self, contacts: Sequence) -> None:
+        """The contacts (:class:`wbc.contacts.Contact`) the behaviour's schedule makes active
+        for the next step. A world with its own contact physics ignores them (the default);
+        a world without (the model world) constrains exactly these frames."""
+
+    @abstractmethod
+    def schedule_push(self, t0: float, body: str, force, duration: float) -> None:
+        """Push ``body`` (a body or frame name) with ``force`` (3,) [N] in world axes during
+        [t0, t0 + duration) [s]."""
+
+    # ------------------------------------------------------------------ measurements
+    @abstractmethod
+    def frame_placement(self, frame: str) -> tuple[np.ndarray, np.ndarray]:
+        """(R (3, 3), p (3,) [m]) of ``frame`` in the world at the current state."""
+
+    @abstractmethod
+    def contact_wrench(self, frame: str) -> np.ndarray:
+        """(6,) [f, m] of the environment on the body of ``frame`` during the last step,
+        about the frame's origin, in the frame's axes (zero when it touched nothing)."""
+
+    @abstractmethod
+    def in_contact(self, frame: str) -> bool:
+        """Whether the body of ``frame`` touched the environment during the last step."""
+
+    @abstractmethod
+    def body_of(self, frame: str) -> str:
+        """Name of the body that carries ``frame`` (as :meth:`ground_contacts` names it)."""
+
+    @abstractmethod
+    def ground_contacts(self) -> list[str]:
+        """Sorted names of the robot bodies that touched the environment in the last step."""
