@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from wbc.behaviour import discover, load_behaviour
+from wbc.behaviour import Behaviour, discover, load_behaviour
 from wbc.controllers import available_controllers
 from wbc.errors import ConfigError, UnknownNameError
+from wbc.robot import load_robot
 from wbc.runner import RunConfig, run
 
 BEHAVIOURS = sorted(discover())
@@ -39,7 +40,8 @@ def test_unknown_behaviour_lists_the_known_ones():
     assert "stand" in str(e.value)
 
 
-def test_behaviour_by_file_path(tmp_path):
+@pytest.mark.parametrize("world", ["mujoco", "model"])
+def test_behaviour_by_file_path(tmp_path, world):
     f = tmp_path / "my_behaviour.py"
     f.write_text(
         "from wbc.humanoid import HumanoidBehaviour\n"
@@ -54,7 +56,7 @@ def test_behaviour_by_file_path(tmp_path):
     )
     cls = load_behaviour(str(f))
     assert cls.name == "lean"
-    res = run(RunConfig(task=str(f), controller="analytic"), behaviour_cls=cls)
+    res = run(RunConfig(task=str(f), controller="analytic", world=world), behaviour_cls=cls)
     assert res.outcome.success, res.outcome.failure
     assert res.log.n == 300
 
@@ -63,3 +65,26 @@ def test_bad_run_conditions_fail_clearly():
     for bad in (dict(mu=0.0), dict(push=-1.0), dict(duration=-1.0), dict(latency_steps=-1)):
         with pytest.raises(ConfigError):
             run(RunConfig(task="stand", controller="analytic", **bad))
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+@pytest.mark.parametrize("task", BEHAVIOURS)
+def test_model_world_plays_every_behaviour_without_props(task, controller):
+    """On the model world a behaviour without props plays (deterministically); one with props
+    is refused with a one-line ConfigError naming them."""
+    cls = load_behaviour(task)
+    cfg = dict(task=task, controller=controller, duration=0.1, world="model")
+    if cls.props is not Behaviour.props:  # it declares a scene
+        with pytest.raises(ConfigError, match="model world has no props") as e:
+            run(RunConfig(**cfg))
+        assert "\n" not in str(e.value)
+        return
+    a, b = run(RunConfig(**cfg)), run(RunConfig(**cfg))
+    assert a.log.failure is None and a.log.n == 100 and not a.log.fell
+    np.testing.assert_array_equal(a.log.tau, b.log.tau)
+    # the world is the controller's model: the true wrenches are the ones the controller expected
+    log, weight = a.log, 9.81 * load_robot(a.config.robot).mass
+    for k in log.frames:
+        if log.planned[k][-1]:
+            np.testing.assert_allclose(log.wrench[k][-1], log.expected[k][-1], rtol=0, atol=0.02 * weight)
+    assert sum(log.wrench[k][-1, 2] for k in log.frames) > 0.5 * weight

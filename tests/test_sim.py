@@ -532,3 +532,22 @@ def test_grasp_by_body_name(talos):
     assert list(sim.grasps) == [hands[0]]
     sim.reset(q)
     assert not sim.grasps and not sim.data.eq_active.any()
+
+
+# ---------------------------------------------------------------------- the World protocol
+def test_simulator_is_a_world(talos):
+    """The MuJoCo simulator implements wbc.sim.World; ``body_of`` names the bodies that
+    ``ground_contacts`` reports: standing, the soles' bodies and nothing else."""
+    from wbc.sim import World
+
+    sim = Simulator(talos)
+    assert isinstance(sim, World)
+    ctl = stand(sim, talos, 0.2)
+    _, q, v = sim.state()
+    sim.set_contacts([])  # the protocol's default: MuJoCo has its own contact physics
+    sim.step(ctl(q, v))
+    feet = sorted({sim.body_of(f) for f in sim.foot_frames})
+    assert feet == sorted(sim.scene.body_name(sim.scene.frame_body[f]) for f in sim.foot_frames)
+    assert sim.ground_contacts() == feet
+    with pytest.raises(UnknownNameError, match="left_sole_link"):
+        sim.body_of("left_sole")
