@@ -4,6 +4,7 @@ The QP controller's own closed-loop checks (200 N push, one foot at μ = 0.3) ar
 test_qp_closed_loop.py; the walk in test_walk.py.
 """
 
+import numpy as np
 import pytest
 
 from wbc.runner import RunConfig, run
@@ -33,3 +34,18 @@ def test_analytic_one_foot_sequence():
     log = res.log
     after = log.t > 2.4
     assert log.wrench["foot_right"][after, 2].max() < 1.0
+
+
+@pytest.mark.slow
+def test_one_foot_sequence_on_the_model_world():
+    """The same sequence on the model's own rigid-contact dynamics (no MuJoCo): the broken
+    contact is released by the world as the schedule says, and the foot rises."""
+    res = run(RunConfig(task="one_foot", controller="analytic", world="model"))
+    s = res.summary()
+    assert s["success"], s["failure"]
+    assert s["metrics"]["right_foot_lift_m"] > 0.045
+    assert s["metrics"]["left_foot_slip_m"] < 1e-6  # a rigid contact does not slip
+    log = res.log
+    after = log.t > 2.4  # the right contact is broken at 2.3 s
+    assert not log.touch["foot_right"][after].any()
+    assert np.abs(log.wrench["foot_right"][after]).max() == 0.0

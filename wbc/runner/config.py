@@ -4,10 +4,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import ConfigError, UnknownNameError
+
+if TYPE_CHECKING:
+    from ..behaviour import Outcome
+    from .record import Log
 
 #: the log's integer code of each command status
 STATUS_CODES = {"ok": 0, "clamped": 1, "degraded": 2, "infeasible": 3, "failed": 4}
@@ -64,8 +69,8 @@ class RunResult:
     :class:`~wbc.behaviour.Outcome`, and the controller's count of failed steps."""
 
     config: RunConfig
-    log: object
-    outcome: object
+    log: Log
+    outcome: Outcome
     controller_failures: int
 
     def summary(self) -> dict:

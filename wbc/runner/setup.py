@@ -17,6 +17,7 @@ from ..behaviour import Behaviour, load_behaviour
 from ..controllers import Controller, make_controller
 from ..errors import ConfigError
 from ..robot import RobotModel, load_robot
+from ..sim.world import World
 from .config import RunConfig
 from .record import Log, Recorder
 
@@ -30,7 +31,7 @@ class Setup:
     controller: Controller
     robot: RobotModel  # the controller's model
     robot_true: RobotModel  # the world's
-    world: object  # a wbc.sim.World
+    world: World
     log: Log
     recorder: Recorder
     n: int  # steps to run
@@ -49,7 +50,8 @@ def scaled_model(robot: RobotModel, scale: float) -> RobotModel:
                       package_dirs=robot.package_dirs, q_nominal=robot.q_nominal)
 
 
-def make_world(kind: str, robot_true: RobotModel, behaviour: Behaviour, config: RunConfig, frames: dict[str, str]):
+def make_world(kind: str, robot_true: RobotModel, behaviour: Behaviour, config: RunConfig,
+               frames: dict[str, str]) -> World:
     """The world ``kind`` ("mujoco" | "model") for ``behaviour``, with MuJoCo sites for the
     logged ``frames`` that the robot's profile does not already carry.
 
