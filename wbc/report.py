@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import glob
 import json
 import math
 import os
@@ -261,135 +260,7 @@ def write_report(out_dir: str) -> str:
 
 
 def make_plots(out_dir: str, rows: list[dict]) -> list[str]:
-    """The report's PNG plots; returns their file names (in ``out_dir/plots``)."""
-    import matplotlib
+    """The report's PNG plots; returns their file names (in ``out_dir/plots``): see :mod:`wbc.plots`."""
+    from .plots import make_plots as _make_plots
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    pdir = os.path.join(out_dir, "plots")
-    os.makedirs(pdir, exist_ok=True)
-    traces = {os.path.basename(p)[:-4]: p for p in glob.glob(os.path.join(out_dir, "traces", "*.npz"))}
-    made = []
-
-    def save(fig, name: str) -> None:
-        fig.tight_layout()
-        fig.savefig(os.path.join(pdir, name), dpi=90)
-        plt.close(fig)
-        made.append(name)
-
-    from .bench import Cell
-    from .bench import parse_condition as _pc
-
-    ok = {}
-    for r in rows:
-        try:
-            slug = Cell(r["task"], r["controller"], r["robot"], _pc(r["condition"]), int(r["seed"])).slug
-        except Exception:  # a condition this version cannot parse: no trace preference
-            continue
-        ok[slug] = (r["success"] == "True", _cond_order(r["condition"]))
-
-    def pick(task: str) -> dict[str, str]:
-        """One trace per controller for ``task``: its hardest condition survived, else its first."""
-        best: dict[str, tuple] = {}
-        for slug, p in sorted(traces.items()):
-            parts = slug.split("__")
-            if len(parts) < 4 or parts[0] != task or np.load(p)["t"].size == 0:
-                continue
-            success, order = ok.get(slug, (False, (9, "", 0.0)))
-            # Talos first (the behaviours' robot), then the hardest condition survived
-            rank = (parts[2] == "talos", success,
-                    order if success else tuple(-x if isinstance(x, float) else x for x in order))
-            if parts[1] not in best or rank > best[parts[1]][0]:
-                best[parts[1]] = (rank, p)
-        return {c: p for c, (_, p) in best.items()}
-
-    # CoM against its reference
-    for task in ("stand", "walk"):
-        chosen = pick(task)
-        if not chosen:
-            continue
-        fig, axes = plt.subplots(3, 1, figsize=(8, 6.5), sharex=True)
-        for ctrl, p in sorted(chosen.items()):
-            d = np.load(p)
-            for k, ax in enumerate(axes):
-                ax.plot(d["t"], d["com"][:, k], label=f"{ctrl}")
-                if k == 0:
-                    pass
-                ax.plot(d["t"], d["com_ref"][:, k], "k--", lw=0.8, label="reference" if ctrl == min(chosen) else None)
-                ax.set_ylabel(f"CoM {'xyz'[k]} [m]")
-        axes[0].legend(fontsize=8)
-        axes[-1].set_xlabel("t [s]")
-        runs = ", ".join(os.path.basename(v)[:-4] for v in chosen.values())
-        fig.suptitle(f"{task}: CoM against its reference ({runs})",
-                     fontsize=8)
-        save(fig, f"com_{task}.png")
-    # contact forces, friction ratio and CoP against their bounds
-    chosen = pick("stand") or pick("walk")
-    if chosen:
-        fig, axes = plt.subplots(3, len(chosen), figsize=(5 * len(chosen), 7), sharex=True, squeeze=False)
-        for j, (ctrl, p) in enumerate(sorted(chosen.items())):
-            d = np.load(p)
-            for key in [k[len("wrench_"):] for k in d.files if k.startswith("wrench_")]:
-                w = d[f"wrench_{key}"]
-                mu, lx, ly = d[f"params_{key}"]
-                fz = w[:, 2]
-                ok = fz > 5.0
-                axes[0, j].plot(d["t"], fz, label=key)
-                ratio = np.where(ok, np.hypot(w[:, 0], w[:, 1]) / (mu * np.maximum(fz, 1e-9)), np.nan)
-                axes[1, j].plot(d["t"], ratio, label=key)
-                copy = np.where(ok, w[:, 3] / np.maximum(fz, 1e-9), np.nan)
-                copx = np.where(ok, -w[:, 4] / np.maximum(fz, 1e-9), np.nan)
-                axes[2, j].plot(d["t"], copx, label=f"{key} x")
-                axes[2, j].plot(d["t"], copy, ":", label=f"{key} y")
-                if lx > 0:
-                    for b in (lx / 2, -lx / 2):
-                        axes[2, j].axhline(b, color="k", lw=0.6)
-                if ly > 0:
-                    for b in (ly / 2, -ly / 2):
-                        axes[2, j].axhline(b, color="gray", lw=0.6, ls="--")
-            axes[1, j].axhline(1.0, color="r", lw=0.8)
-            axes[0, j].set_title(f"{ctrl}: {os.path.basename(p)[:-4]}", fontsize=8)
-            axes[0, j].set_ylabel("true f_z [N]")
-            axes[1, j].set_ylabel("|f_t| / (μ f_z)")
-            axes[2, j].set_ylabel("CoP [m] (bounds: sole)")
-            axes[2, j].set_xlabel("t [s]")
-            if axes[0, j].get_legend_handles_labels()[0]:
-                axes[0, j].legend(fontsize=7)
-                axes[2, j].legend(fontsize=6)
-        save(fig, "contact_forces.png")
-    # success against push size
-    curve = push_recovery(rows)
-    if curve:
-        fig, ax = plt.subplots(figsize=(6, 3.2))
-        for k, (ctrl, cv) in enumerate(sorted(curve.items())):
-            ps = sorted(cv)
-            ax.plot(ps, [1.0 * cv[p] + 0.03 * k for p in ps], "o-", label=ctrl)
-        ax.set_yticks([0, 1])
-        ax.set_yticklabels(["fell", "survived"])
-        ax.set_xlabel("lateral push on the torso, 0.1 s [N]")
-        ax.set_title("stand: success against push size")
-        ax.legend()
-        save(fig, "push_recovery.png")
-    # compute-time histograms
-    times = defaultdict(list)
-    for slug, p in traces.items():
-        parts = slug.split("__")
-        if len(parts) >= 2:
-            st = np.load(p)["step_time"]
-            if st.size:
-                times[parts[1]].append(st * 1e6)
-    if times:
-        fig, ax = plt.subplots(figsize=(6, 3.2))
-        allv = np.concatenate([np.concatenate(v) for v in times.values()])
-        hi = np.percentile(allv, 99.5) if allv.size else 1.0
-        bins = np.linspace(0, hi, 80)
-        for ctrl, vs in sorted(times.items()):
-            v = np.concatenate(vs)
-            lab = f"{ctrl} (median {np.median(v):.0f} µs, p99 {np.percentile(v, 99):.0f})"
-            ax.hist(v, bins=bins, alpha=0.6, label=lab)
-        ax.set_xlabel("control step (model update + build + solve) [µs]")
-        ax.set_ylabel("steps")
-        ax.legend(fontsize=8)
-        save(fig, "compute_time.png")
-    return made
+    return _make_plots(out_dir, rows)

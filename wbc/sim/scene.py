@@ -23,6 +23,8 @@ What :func:`build_scene` does to the URDF, and why:
   ``(μ, torsional, rolling)`` is the friction of every contact with it.
 - Sites at every profile foot and hand frame (and any extra frame asked for), so the
   frame pose can be read and the contact wrench expressed there.
+- Looks (sky, checker floor, lights, offscreen size): :func:`wbc.sim.appearance.dress`, which
+  touches no physical parameter.
 - Grasps: per hand frame one weld and one connect equality constraint to the world,
   inactive; :meth:`~wbc.sim.Simulator.grasp` fills in the pose and activates one.
 
@@ -43,6 +45,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ConfigError, SimulationError, UnknownNameError
+from .appearance import FLOOR_MATERIAL, dress
 from .props import GeomDesc, Prop
 
 if TYPE_CHECKING:
@@ -280,18 +283,11 @@ def _frame_joint_name(robot: RobotModel, frame: str) -> tuple[str, pin.SE3]:
 
 def _static_subtree(body: mujoco.MjsBody) -> list[mujoco.MjsBody]:
     """The body and its descendants that have no joint (fused into it at compile time)."""
-    out = [body]
-    for child in body.bodies:
-        if not child.joints:
-            out.extend(_static_subtree(child))
-    return out
+    return [body] + [b for child in body.bodies if not child.joints for b in _static_subtree(child)]
 
 
 def _subtree(body: mujoco.MjsBody) -> list[mujoco.MjsBody]:
-    out = [body]
-    for child in body.bodies:
-        out.extend(_subtree(child))
-    return out
+    return [body] + [b for child in body.bodies for b in _subtree(child)]
 
 
 def build_scene(
@@ -493,7 +489,7 @@ def build_scene(
             friction=list(friction),
             solref=list(settings.solref),
             solimp=list(settings.solimp),
-            rgba=[0.85, 0.85, 0.85, 1.0],
+            material=FLOOR_MATERIAL,
         )
     descs: list[GeomDesc] = []
     for p in props:
@@ -536,6 +532,7 @@ def build_scene(
             eq.active = False
             eq.solref = np.array(grasp_solref, dtype=float)
 
+    dress(spec, root)  # sky, floor, lights: nothing that touches the physics
     try:
         m = spec.compile()
     except Exception as exc:

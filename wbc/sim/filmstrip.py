@@ -1,0 +1,129 @@
+"""Filmstrips: key frames of runs, side by side in one PNG.
+
+:class:`KeyFrames` is an ``on_step`` hook of :func:`wbc.runner.run` that renders the scene
+at given simulated times (and, when the run ends before the last of them, its final state,
+so a fall is shown as it ended). :func:`compose` lays out strips of frames as one image:
+one row per strip (e.g. one per controller), one column per key time, each frame stamped
+with its time, each row headed by its label, the whole under a title. Used by
+``benchmarks/make_filmstrips.py`` for the README and the benchmark report.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigError
+from .video import OffscreenRenderer
+
+
+def key_times(duration: float, n: int = 6) -> tuple[float, ...]:
+    """``n`` evenly spaced times over ``[0, duration]`` [s], both ends included."""
+    if not (duration > 0 and np.isfinite(duration)):
+        raise ConfigError(f"duration must be positive [s], got {duration!r}")
+    if int(n) < 2:
+        raise ConfigError(f"a filmstrip needs at least 2 key frames, got {n!r}")
+    return tuple(float(t) for t in np.linspace(0.0, duration, int(n)))
+
+
+@dataclass
+class Frame:
+    """One key frame: the image (h, w, 3) uint8 and its simulated time t [s]; ``last`` marks a run's end."""
+
+    image: np.ndarray
+    t: float
+    last: bool = False
+
+
+class KeyFrames:
+    """An ``on_step`` hook that renders the scene at ``times`` [s] (sorted, ascending).
+
+    Args:
+        times: simulated times of the key frames [s]; a frame is taken at the first step
+            at or after each time.
+        width, height: frame size [px].
+        renderer: an :class:`~wbc.sim.video.OffscreenRenderer` to share (one per process
+            is enough); by default one of its own, freed by :meth:`close`.
+    """
+
+    def __init__(self, times: Sequence[float], width: int = 320, height: int = 240,
+                 renderer: OffscreenRenderer | None = None) -> None:
+        self.times = sorted(float(t) for t in times)
+        if not self.times:
+            raise ConfigError("KeyFrames needs at least one time")
+        self._own = renderer is None
+        self.renderer = renderer or OffscreenRenderer(width, height)
+        self.frames: list[Frame] = []
+        self._k = 0
+        self._sim = None
+        self._t = 0.0
+
+    def __call__(self, i: int, t: float, sim, cmd) -> None:
+        self._sim, self._t = sim, t
+        if self._k < len(self.times) and t + 1e-9 >= self.times[self._k]:
+            self.frames.append(Frame(self.renderer.render(sim.model, sim.data), t))
+            while self._k < len(self.times) and t + 1e-9 >= self.times[self._k]:
+                self._k += 1
+
+    def close(self) -> list[Frame]:
+        """Render the final state if the run stopped before the last key time; free the renderer."""
+        if self._k < len(self.times) and self._sim is not None:
+            sim = self._sim
+            self.frames.append(Frame(self.renderer.render(sim.model, sim.data), self._t, last=True))
+        if self._own:
+            self.renderer.close()
+        return self.frames
+
+
+def _font(size: int):
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1: one bitmap size
+        return ImageFont.load_default()
+
+
+def compose(strips: Sequence[tuple[str, Sequence[Frame]]], path: str, title: str = "") -> str:
+    """Write strips of frames as one PNG: a row per (label, frames), a column per key frame.
+
+    Rows shorter than the longest (a run that ended early) leave their last cells empty.
+    Returns ``path``.
+    """
+    from PIL import Image, ImageDraw
+
+    strips = [(label, list(frames)) for label, frames in strips if frames]
+    if not strips:
+        raise ConfigError("compose needs at least one strip with frames")
+    if not path.lower().endswith(".png"):
+        raise ConfigError(f"a filmstrip is a .png file, got {path!r}")
+    h, w = strips[0][1][0].image.shape[:2]
+    ncol = max(len(f) for _, f in strips)
+    label_w, title_h, gap = 150, 34 if title else 0, 4
+    W = label_w + ncol * (w + gap)
+    H = title_h + len(strips) * (h + gap)
+    sheet = Image.new("RGB", (W, H), (255, 255, 255))
+    draw = ImageDraw.Draw(sheet)
+    big, small = _font(20), _font(15)
+    if title:
+        draw.text((8, 6), title, fill=(20, 20, 20), font=big)
+    for r, (label, frames) in enumerate(strips):
+        y = title_h + r * (h + gap)
+        for k, line in enumerate(label.split("\n")):
+            draw.text((8, y + h // 2 - 12 + 20 * k), line, fill=(20, 20, 20), font=small if k else big)
+        for c, fr in enumerate(frames):
+            if fr.image.shape[:2] != (h, w):
+                raise ConfigError(f"frames differ in size: {fr.image.shape[:2]} and {(h, w)}")
+            x = label_w + c * (w + gap)
+            sheet.paste(Image.fromarray(fr.image), (x, y))
+            stamp = f"t = {fr.t:.1f} s" + (" (end)" if fr.last else "")
+            box = draw.textbbox((x + 6, y + 4), stamp, font=small)
+            draw.rectangle((box[0] - 3, box[1] - 2, box[2] + 3, box[3] + 2), fill=(255, 255, 255))
+            draw.text((x + 6, y + 4), stamp, fill=(20, 20, 20), font=small)
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    sheet.save(path, optimize=True)
+    return path
