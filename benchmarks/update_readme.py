@@ -8,6 +8,7 @@ The section lies between the ``<!-- results:start -->`` and ``<!-- results:end -
 from __future__ import annotations
 
 import argparse
+import glob
 import json
 import os
 
@@ -37,6 +38,8 @@ def section(out: str) -> str:
     pushes = ", ".join(f"{c} {largest_push(v):g} N" for c, v in sorted(curve.items()))
     n_ok = sum(r["success"] == "True" for r in rows)
     wall = sum(float(r["wall_time_s"] or 0) for r in rows)
+    strips = sorted(os.path.basename(p) for p in glob.glob(os.path.join(out, "plots", "filmstrip_*.png")))
+    films = "".join(f"\n![{n[len('filmstrip_'):-4]}: key frames with each controller]({rel}/plots/{n})" for n in strips)
     return f"""{START}
 ## Results (`--quick`, this machine)
 
@@ -50,7 +53,7 @@ Largest push survived (stand, 0.1 s lateral push on the torso): {pushes}.
 {summary_table(rows)}
 
 ![success against push size]({rel}/plots/push_recovery.png)
-![contact forces, friction ratio and CoP against their bounds]({rel}/plots/contact_forces.png)
+![contact forces, friction ratio and CoP against their bounds]({rel}/plots/contact_forces.png){films}
 
 Step times are wall-clock Python times of one control step (model update + build + solve) on a
 shared, noisy machine: compare ratios within the table. The per-part splits are in
