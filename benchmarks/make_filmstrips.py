@@ -5,7 +5,8 @@
 
 Each behaviour runs once per controller on its default robot, in its nominal condition (stand
 with a 150 N push, so that something happens), for its full duration; the frames are taken at
-evenly spaced times (stand: around its push). The PNGs are written as ``filmstrip_<task>.png``
+evenly spaced times (stand: around its push), seen from the front left (from the side where
+a ladder or a wall stands in front of the robot). The PNGs are written as ``filmstrip_<task>.png``
 into ``--out``; ``wbc report`` lists the filmstrips it finds in a report's ``plots/`` folder.
 """
 
@@ -25,6 +26,8 @@ from wbc.sim.video import OffscreenRenderer
 HERE = os.path.dirname(os.path.abspath(__file__))
 TASKS = ("stand", "walk", "one_foot", "jump", "climb_ladder", "wipe_window")
 PUSH = {"stand": 150.0}
+#: tracking-camera overrides per behaviour: a side view where a prop stands in front of the robot
+CAMERA = {"climb_ladder": {"azimuth": 60.0, "distance": 3.8}, "wipe_window": {"azimuth": 40.0, "distance": 3.0}}
 
 
 def frame_times(task: str, bcls, n: int) -> tuple[float, ...]:
@@ -49,6 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     os.makedirs(args.out, exist_ok=True)
     for task in args.tasks:
         bcls = known[task]
+        view = {"azimuth": 135.0, "distance": 3.2, **CAMERA.get(task, {})}
+        renderer.azimuth, renderer.distance = view["azimuth"], view["distance"]
         strips = []
         for ctrl in controllers:
             t0 = time.perf_counter()

@@ -62,7 +62,9 @@ class OffscreenRenderer:
     Args:
         width, height: image size [px]; at most the model's offscreen buffer
             (``model.vis.global_.offwidth`` × ``offheight``; wbc scenes: 1920 × 1080).
-        distance, azimuth, elevation: the tracking camera [m, deg, deg].
+        distance, azimuth, elevation: the tracking camera [m, deg, deg] (attributes of the
+            same names, read at each frame); azimuth 135: from the robot's front left
+            (MuJoCo's azimuth is the direction the camera looks in, from +x towards +y).
     """
 
     def __init__(self, width: int = WIDTH, height: int = HEIGHT, *, distance: float = 3.2,
@@ -90,7 +92,6 @@ class OffscreenRenderer:
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
         cam.trackbodyid = 1  # the robot's root body (the world is body 0)
-        cam.distance, cam.azimuth, cam.elevation = self.distance, self.azimuth, self.elevation
         self.camera = cam
         self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
         self._model = model
@@ -102,6 +103,8 @@ class OffscreenRenderer:
         if self._model is not model:
             self._setup(model)
         self._ctx.make_current()
+        cam = self.camera  # the view may be changed between frames through the attributes
+        cam.distance, cam.azimuth, cam.elevation = self.distance, self.azimuth, self.elevation
         mujoco.mjv_updateScene(model, data, self._opt, self._pert, self.camera, mujoco.mjtCatBit.mjCAT_ALL,
                                self._scene)
         mujoco.mjr_render(self._rect, self._scene, self._mjr)
@@ -152,9 +155,11 @@ class VideoRecorder:
         path: output file (``.gif`` or ``.mp4``); its folder must exist.
         fps: frames per second of simulated time.
         width, height: image size [px] (default 640 × 480; even numbers for ``.mp4``).
+        camera: keyword arguments of :class:`OffscreenRenderer` (``distance``, ``azimuth``,
+            ``elevation``).
     """
 
-    def __init__(self, path: str, fps: float = 30.0, width: int = WIDTH, height: int = HEIGHT) -> None:
+    def __init__(self, path: str, fps: float = 30.0, width: int = WIDTH, height: int = HEIGHT, **camera) -> None:
         self.ext = check_output_path(path, FORMATS)
         if not (fps > 0 and np.isfinite(fps)):
             raise ConfigError(f"fps must be positive, got {fps!r}")
@@ -163,7 +168,7 @@ class VideoRecorder:
                 raise ConfigError(f"an .mp4 video needs an even width and height, got {width} × {height}")
             self._imageio = _mp4_writer()
         self.path, self.fps = path, float(fps)
-        self.renderer = OffscreenRenderer(width, height)
+        self.renderer = OffscreenRenderer(width, height, **camera)
         self.frames: list[np.ndarray] = []
         self._next_t = 0.0
 
