@@ -2,6 +2,7 @@
 text inside the picture, a log axis for compute times, distinct styles for curves that coincide."""
 
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from wbc.plots import (  # noqa: E402
     contact_figure,
     make_plots,
     push_figure,
+    runs_by_condition,
     style,
     traced_runs,
 )
@@ -90,7 +92,7 @@ def _legends_off_the_axes(fig) -> None:
             assert not lb.overlaps(ab), (lg, ax)
 
 
-def test_one_condition_per_figure_the_hardest_that_all_survived(bench_dir):
+def test_the_contact_figure_condition_is_the_hardest_two_survived(bench_dir):
     out, rows = bench_dir
     runs = traced_runs(out, rows)
     assert len(runs) == 8
@@ -98,25 +100,39 @@ def test_one_condition_per_figure_the_hardest_that_all_survived(bench_dir):
     assert (robot, cond) == ("talos", "push=200")  # analytic survived 300, qp only 200
     assert [r.controller for r in chosen] == ["analytic", "qp"]
     assert {r.condition for r in chosen} == {"push=200"}
-    # nobody survived everything: the easiest condition that every controller ran
+    # nobody survived anything: the easiest condition that every controller ran
     failed = [dict(r, success="False") for r in rows]
     assert choose_condition(traced_runs(out, failed), "stand")[1] == "push=0"
+    # a third controller that fails from 100 N on does not pin the choice to the easiest push
+    extra = [dict(r, controller="baseline", success=str(r["condition"] == "push=0")) for r in rows
+             if r["controller"] == "qp"]
+    for r in extra:
+        src = Cell("stand", "qp", "talos", parse_condition(r["condition"]), 0).slug
+        dst = Cell("stand", "baseline", "talos", parse_condition(r["condition"]), 0).slug
+        shutil.copy(os.path.join(out, "traces", src + ".npz"), os.path.join(out, "traces", dst + ".npz"))
+    robot, cond, chosen = choose_condition(traced_runs(out, rows + extra), "stand")
+    assert cond == "push=200" and [(r.controller, r.success) for r in chosen] == [
+        ("analytic", True), ("baseline", False), ("qp", True)]
     assert choose_condition(runs, "walk") is None
 
 
-def test_com_figure_names_its_condition_and_every_curve(bench_dir):
+def test_com_figure_one_panel_per_condition(bench_dir):
     out, rows = bench_dir
-    robot, cond, chosen = choose_condition(traced_runs(out, rows), "stand")
-    fig = com_figure("stand", robot, cond, chosen)
-    assert "push=200" in fig.get_suptitle()
+    robot, by = runs_by_condition(traced_runs(out, rows), "stand")
+    assert robot == "talos" and list(by) == [f"push={p}" for p in PUSHES]
+    fig = com_figure("stand", robot, by)
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_title() for ax in panels] == ["push=0", "push=100", "push=200", "push=300 (failed: qp)"]
     (legend,) = fig.legends
-    labels = {t.get_text() for t in legend.get_texts()}
-    assert labels == {"analytic", "qp", "reference (of the first run)"}
+    assert {t.get_text() for t in legend.get_texts()} == {"analytic", "qp"}
+    for ax in panels:
+        assert ax.get_yscale() == "log"
+        assert {line.get_label() for line in ax.get_lines()} == {"analytic", "qp"}
     _inside(fig)
     _legends_off_the_axes(fig)
-    # the error panels show mm: the synthetic push deviates by 2 mm in y at its peak
-    ys = [line.get_ydata() for line in fig.axes[3].get_lines() if line.get_label() == "analytic"]
-    assert max(np.max(np.abs(y)) for y in ys) == pytest.approx(2.0, rel=0.05)
+    # the curves are the distance in mm: the synthetic 200 N push peaks at 2 mm · |(0.2, 1, 0.1)|
+    (line,) = [ln for ln in panels[2].get_lines() if ln.get_label() == "analytic"]
+    assert np.max(line.get_ydata()) == pytest.approx(2.0 * np.linalg.norm([0.2, 1.0, 0.1]), rel=0.02)
     plt.close(fig)
 
 
@@ -149,8 +165,8 @@ def test_push_figure_marks_each_push(bench_dir):
     ax = fig.axes[0]
     marks = {(int(line.get_xdata()[0]), int(line.get_ydata()[0])): line.get_label() for line in ax.get_lines()}
     # rows: analytic (0), qp (1); columns: the pushes in order
-    assert marks == {**{(j, 0): "survived" for j in range(4)}, **{(j, 1): "survived" for j in range(3)},
-                     (3, 1): "fell"}
+    ok, bad = "succeeded", "failed (fell or broke a criterion)"
+    assert marks == {**{(j, 0): ok for j in range(4)}, **{(j, 1): ok for j in range(3)}, (3, 1): bad}
     _inside(fig)
     _legends_off_the_axes(fig)
     plt.close(fig)

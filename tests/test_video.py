@@ -163,10 +163,13 @@ def test_key_frames_and_filmstrip(standing, tmp_path):
     from PIL import Image
 
     hook = KeyFrames(key_times(0.1, 3), width=96, height=72)
-    _play(hook, standing, n=80, dt=0.001)  # the run "ends" at 0.079 s, before the last key time 0.1 s
+    _play(hook, standing, n=70, dt=0.001)  # the run "ends" at 0.069 s, before the last key time 0.1 s
     frames = hook.close()
-    assert [round(f.t, 3) for f in frames] == [0.0, 0.05, 0.079]
+    assert [round(f.t, 3) for f in frames] == [0.0, 0.05, 0.069]
     assert [f.last for f in frames] == [False, False, True]
+    full = KeyFrames(key_times(0.1, 3), width=96, height=72)
+    _play(full, standing, n=100, dt=0.001)  # to 0.099 s: one step short of 0.1 s is the end, not a stop
+    assert [(round(f.t, 3), f.last) for f in full.close()] == [(0.0, False), (0.05, False), (0.099, False)]
     path = compose([("analytic\nsuccess", frames), ("qp", frames[:2])], str(tmp_path / "strip.png"), title="t")
     with Image.open(path) as im:
         sheet = np.asarray(im.convert("RGB"))

@@ -2,11 +2,11 @@
 
 :func:`make_plots` writes into ``<out>/plots``:
 
-- ``com_<task>.png`` (stand, walk): the CoM and its reference per axis [m], and the tracking
-  error [mm] beside it, one curve per controller;
+- ``com_<task>.png`` (stand, walk): the CoM's distance from its reference [mm] on a log axis,
+  one panel per condition, one curve per controller;
 - ``contact_forces.png``: per controller (a column each), the true normal force of each foot,
   its friction ratio against the limit 1, its CoP in x and in y against the sole's edges;
-- ``push_recovery.png``: survived / fell per controller and push size;
+- ``push_recovery.png``: the verdict per controller and push size;
 - ``compute_time.png``: histograms of the control step's wall time per controller;
 
 and lists beside them the filmstrips (``filmstrip_*.png``) that ``benchmarks/make_filmstrips.py``
@@ -14,14 +14,15 @@ left in the folder.
 
 What every plot does so that it can be trusted:
 
-- One condition per figure. The runs compared in a figure ran the same behaviour, robot and
-  condition, named in its title: the hardest condition that every controller survived, else
-  the easiest one that every controller ran (:func:`choose_condition`). A run that failed is
-  marked so in the legend.
+- One condition per panel. The runs compared in a panel ran the same behaviour, robot and
+  condition, named in its title. The CoM figure has a panel per condition; the contact figure
+  shows one condition, the hardest that at least two controllers survived
+  (:func:`choose_condition`), with every controller that ran it. A failed run is marked so.
 - Every curve is named in a legend, and the legend sits outside the axes, never on the data.
 - Curves that can coincide (two controllers tracking the same reference) are drawn with
-  different dash patterns, the first widest and below, so that none hides another; the
-  reference is a wide pale band under them.
+  different dash patterns, the first widest and below, so that none hides another.
+- Axes that a failed run would squash are fitted to the runs that succeeded (and say so), or
+  logarithmic (the CoM error: a µm at rest and a fall's decimetres in one panel).
 - Constrained layout and a tight bounding box on save: no title, label or legend is clipped.
 - Compute times on a logarithmic axis with logarithmic bins: the controllers' step times
   differ by multiples, and a linear axis squashes the slower one's distribution.
@@ -30,6 +31,7 @@ What every plot does so that it can be trusted:
 from __future__ import annotations
 
 import glob
+import math
 import os
 from collections import defaultdict
 from dataclasses import dataclass
@@ -39,7 +41,9 @@ import numpy as np
 from .report import _cond_order, push_recovery
 
 DPI = 100
-LOAD_THRESHOLD_N = 5.0  # a foot with less normal force is not judged (friction ratio, CoP)
+FLOOR_MM = 1e-3  # the CoM plots' lower limit [mm]: 1 µm, below which errors are numerical noise
+LOAD_THRESHOLD_N = 5.0  # a foot with less normal force [N] is not judged (friction ratio, CoP)
+RATIO_TOP = 1.5  # the friction-ratio axis ends here: the limit is 1
 _FOOT_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd")
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf", "#7f7f7f")
 _DASHES = ("-", "--", "-.", ":")
@@ -100,34 +104,48 @@ def traced_runs(out_dir: str, rows: list[dict]) -> list[TracedRun]:
     return runs
 
 
-def choose_condition(runs: list[TracedRun], task: str) -> tuple[str, str, list[TracedRun]] | None:
-    """(robot, condition, one run per controller) to compare for ``task``, or None without runs.
+def runs_by_condition(runs: list[TracedRun], task: str) -> tuple[str, dict[str, list[TracedRun]]] | None:
+    """(robot, {condition: one run per controller, by name}) of ``task``, conditions in the report's order.
 
-    Robot: Talos if it ran the task, else the robot with most runs. Condition: the hardest
-    (by the report's condition order) that every controller ran and survived; else the
-    easiest that every controller ran; else the one most controllers ran. The lowest seed.
+    Robot: Talos if it ran the task, else the robot with most runs; the lowest seed of each cell.
+    None when ``task`` has no traced run.
     """
     rs = [r for r in runs if r.task == task]
     if not rs:
         return None
-    count = defaultdict(int)
+    count: dict[str, int] = defaultdict(int)
     for r in rs:
         count[r.robot] += 1
     robot = "talos" if "talos" in count else max(sorted(count), key=lambda k: count[k])
-    rs = [r for r in rs if r.robot == robot]
-    ctrls = {r.controller for r in rs}
     by: dict[str, dict[str, TracedRun]] = defaultdict(dict)
-    for r in sorted(rs, key=lambda r: -r.seed):  # the lowest seed wins
+    for r in sorted((r for r in rs if r.robot == robot), key=lambda r: -r.seed):  # the lowest seed wins
         by[r.condition][r.controller] = r
-    full = [c for c in by if set(by[c]) == ctrls]
-    survived = [c for c in full if all(r.success for r in by[c].values())]
-    if survived:
-        cond = max(survived, key=_cond_order)
+    return robot, {c: [by[c][k] for k in sorted(by[c])] for c in sorted(by, key=_cond_order)}
+
+
+def choose_condition(runs: list[TracedRun], task: str) -> tuple[str, str, list[TracedRun]] | None:
+    """(robot, condition, one run per controller) to compare in one figure, or None without runs.
+
+    The hardest condition (by the report's order) that every controller ran and at least two
+    survived (one, when one controller ran): every controller that ran it is shown, a failed
+    run marked so; else the easiest condition that every controller ran; else the one most
+    controllers ran.
+    """
+    found = runs_by_condition(runs, task)
+    if found is None:
+        return None
+    robot, by = found
+    ctrls = {r.controller for rs in by.values() for r in rs}
+    full = [c for c in by if {r.controller for r in by[c]} == ctrls]
+    need = min(2, len(ctrls))
+    good = [c for c in full if sum(r.success for r in by[c]) >= need]
+    if good:
+        cond = good[-1]
     elif full:
-        cond = min(full, key=_cond_order)
+        cond = full[0]
     else:
-        cond = min(by, key=lambda c: (-len(by[c]), _cond_order(c)))
-    return robot, cond, [by[cond][c] for c in sorted(by[cond])]
+        cond = max(by, key=lambda c: len(by[c]))  # the first (easiest) of the most complete
+    return robot, cond, by[cond]
 
 
 def _figure(nrows: int, ncols: int, size: tuple[float, float], **kw):
@@ -150,34 +168,41 @@ def _legend_below(fig, axes, ncols: int | None = None) -> None:
                    fontsize=9, frameon=False)
 
 
-def com_figure(task: str, robot: str, cond: str, runs: list[TracedRun]):
-    """CoM and reference [m] per axis (left), error [mm] (right), one curve per controller."""
-    fig, axes = _figure(3, 2, (11, 7.5), sharex=True)
-    st = style(r.controller for r in runs)
-    ref_drawn = False
-    for r in runs:
-        with np.load(r.path) as d:
-            t, com, ref = d["t"], d["com"], d["com_ref"]
-        s = st[r.controller]
-        for k in range(3):
-            if not ref_drawn:
-                axes[k, 0].plot(t, ref[:, k], color="0.6", lw=6, alpha=0.45, solid_capstyle="butt", zorder=2,
-                                label="reference (of the first run)")
-            axes[k, 0].plot(t, com[:, k], color=s["color"], ls=s["ls"], lw=s["lw"], zorder=s["zorder"],
-                            label=r.label)
-            axes[k, 1].plot(t, (com[:, k] - ref[:, k]) * 1e3, color=s["color"], ls=s["ls"], lw=s["lw"],
-                            zorder=s["zorder"], label=r.label)
-        ref_drawn = True
-    for k in range(3):
-        axes[k, 0].set_ylabel(f"CoM {'xyz'[k]} [m]")
-        axes[k, 1].set_ylabel(f"CoM {'xyz'[k]} − reference [mm]")
-        axes[k, 1].axhline(0.0, color="k", lw=0.6, zorder=1)
-        for ax in axes[k]:
-            ax.grid(alpha=0.3)
-            ax.ticklabel_format(axis="y", useOffset=False)
+def com_figure(task: str, robot: str, by: dict[str, list[TracedRun]], max_panels: int = 12):
+    """‖CoM − reference‖ [mm] on a log axis, one panel per condition, one curve per controller.
+
+    The log axis shows a µm offset at rest and a fall's decimetres in one panel, so a failed run
+    stays beside the others without squashing them. At most ``max_panels`` conditions (the
+    first in the report's order).
+    """
+    conds = list(by)[:max_panels]
+    ncols = min(4, len(conds))
+    nrows = math.ceil(len(conds) / ncols)
+    fig, axes = _figure(nrows, ncols, (3.6 * ncols + 0.6, 2.9 * nrows + 1.0), sharex=True, sharey=True)
+    st = style(r.controller for rs in by.values() for r in rs)
+    for ax in axes.ravel()[len(conds):]:
+        ax.set_visible(False)
+    for ax, cond in zip(axes.ravel(), conds, strict=False):
+        failed = []
+        for r in by[cond]:
+            with np.load(r.path) as d:
+                err_mm = np.linalg.norm(d["com"] - d["com_ref"], axis=1) * 1e3
+                t = d["t"]
+            s = st[r.controller]
+            ax.plot(t, np.maximum(err_mm, FLOOR_MM), color=s["color"], ls=s["ls"], lw=s["lw"], zorder=s["zorder"],
+                    label=r.controller)
+            if not r.success:
+                failed.append(r.controller)
+        ax.set_yscale("log")
+        ax.set_title(cond + (f" (failed: {', '.join(failed)})" if failed else ""), fontsize=10)
+        ax.grid(alpha=0.3, which="major")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("‖CoM − ref‖ [mm]")
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
-    fig.suptitle(f"{task}, {cond} ({robot}): centre of mass against its reference")
+    axes[0, 0].set_ylim(bottom=FLOOR_MM)
+    fig.suptitle(f"{task} ({robot}): distance of the centre of mass from its reference, per condition "
+                 f"(log scale, floored at {FLOOR_MM:g} mm)")
     _legend_below(fig, axes)
     return fig
 
@@ -186,7 +211,8 @@ def contact_figure(task: str, robot: str, cond: str, runs: list[TracedRun]):
     """Per controller (columns): true f_z, friction ratio, CoP x and CoP y per foot, with their bounds."""
     n = len(runs)
     fig, axes = _figure(4, n, (max(4.3 * n + 0.8, 7.0), 9.5), sharex=True, sharey="row")
-    foot_colors = {}
+    foot_colors: dict[str, str] = {}
+    fz_top = 0.0  # the f_z axis is fitted to the runs that succeeded (a fall's impacts would squash it)
     for j, r in enumerate(runs):
         with np.load(r.path) as d:
             t = d["t"]
@@ -197,6 +223,8 @@ def contact_figure(task: str, robot: str, cond: str, runs: list[TracedRun]):
                 w = d[f"wrench_{key}"]
                 mu, lx, ly = d[f"params_{key}"]
                 fz = w[:, 2]
+                if r.success or not any(x.success for x in runs):
+                    fz_top = max(fz_top, float(np.max(fz)))
                 loaded = fz > LOAD_THRESHOLD_N
                 safe = np.maximum(fz, 1e-9)
                 axes[0, j].plot(t, fz, color=c, ls=ls, label=key)
@@ -213,18 +241,21 @@ def contact_figure(task: str, robot: str, cond: str, runs: list[TracedRun]):
         axes[-1, j].set_xlabel("t [s]")
         for ax in axes[:, j]:
             ax.grid(alpha=0.3)
+    axes[0, 0].set_ylim(-0.05 * fz_top, 1.15 * fz_top)
+    axes[1, 0].set_ylim(0.0, RATIO_TOP)
     axes[0, 0].set_ylabel("true f_z [N]")
-    axes[1, 0].set_ylabel("|f_t| / (μ f_z)")
+    axes[1, 0].set_ylabel(f"|f_t| / (μ f_z), to {RATIO_TOP:g}")
     axes[2, 0].set_ylabel("CoP x in the sole frame [m]")
     axes[3, 0].set_ylabel("CoP y in the sole frame [m]")
     fig.suptitle(f"{task}, {cond} ({robot}): true contact wrenches (MuJoCo) against their bounds\n"
-                 f"(friction ratio and CoP where f_z > {LOAD_THRESHOLD_N:g} N)")
+                 f"(friction ratio and CoP where f_z > {LOAD_THRESHOLD_N:g} N; f_z axis fitted to the runs "
+                 "that succeeded)")
     _legend_below(fig, axes)
     return fig
 
 
 def push_figure(curve: dict[str, dict[float, bool]]):
-    """Survived (green disc) / fell (red cross) per controller (rows) and push size (columns)."""
+    """Succeeded (green disc) / failed (red cross) per controller (rows) and push size (columns)."""
     pushes = sorted({p for cv in curve.values() for p in cv})
     ctrls = sorted(curve)
     fig, axes = _figure(1, 1, (1.0 + 0.9 * len(pushes) + 1.5, 0.7 + 0.55 * len(ctrls) + 0.9))
@@ -234,16 +265,16 @@ def push_figure(curve: dict[str, dict[float, bool]]):
             if p not in curve[c]:
                 continue
             if curve[c][p]:
-                ax.plot(j, i, "o", color="#2ca02c", ms=12, label="survived")
+                ax.plot(j, i, "o", color="#2ca02c", ms=12, label="succeeded")
             else:
-                ax.plot(j, i, "X", color="#d62728", ms=12, label="fell")
+                ax.plot(j, i, "X", color="#d62728", ms=12, label="failed (fell or broke a criterion)")
     ax.set_xticks(range(len(pushes)), [f"{p:g}" for p in pushes])
     ax.set_yticks(range(len(ctrls)), ctrls)
     ax.set_xlim(-0.6, len(pushes) - 0.4)
     ax.set_ylim(-0.6, len(ctrls) - 0.4)
     ax.invert_yaxis()
     ax.set_xlabel("lateral push on the torso for 0.1 s [N]")
-    ax.set_title("stand: survived or fell, per push size")
+    ax.set_title("stand: the run's verdict per push size")
     seen: dict[str, object] = {}
     for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
         seen.setdefault(lab, h)
@@ -290,9 +321,9 @@ def make_plots(out_dir: str, rows: list[dict]) -> list[str]:
         made.append(name)
 
     for task in ("stand", "walk"):
-        chosen = choose_condition(runs, task)
-        if chosen:
-            save(com_figure(task, *chosen), f"com_{task}.png")
+        found = runs_by_condition(runs, task)
+        if found:
+            save(com_figure(task, *found), f"com_{task}.png")
     task = "stand" if any(r.task == "stand" for r in runs) else "walk"
     chosen = choose_condition(runs, task)
     if chosen:

@@ -19,6 +19,8 @@ import numpy as np
 from ..errors import ConfigError
 from .video import OffscreenRenderer
 
+END_TOLERANCE = 0.02  # [s] a run that ends closer than this to the last key time ran to its end
+
 
 def key_times(duration: float, n: int = 6) -> tuple[float, ...]:
     """``n`` evenly spaced times over ``[0, duration]`` [s], both ends included."""
@@ -40,6 +42,9 @@ class Frame:
 
 class KeyFrames:
     """An ``on_step`` hook that renders the scene at ``times`` [s] (sorted, ascending).
+
+    A final frame taken because the run stopped more than :data:`END_TOLERANCE` before the
+    last key time is marked ``last`` (stamped "(end)" by :func:`compose`).
 
     Args:
         times: simulated times of the key frames [s]; a frame is taken at the first step
@@ -72,7 +77,8 @@ class KeyFrames:
         """Render the final state if the run stopped before the last key time; free the renderer."""
         if self._k < len(self.times) and self._sim is not None:
             sim = self._sim
-            self.frames.append(Frame(self.renderer.render(sim.model, sim.data), self._t, last=True))
+            early = self.times[-1] - self._t > END_TOLERANCE  # not just the last step short of the end
+            self.frames.append(Frame(self.renderer.render(sim.model, sim.data), self._t, last=early))
         if self._own:
             self.renderer.close()
         return self.frames
@@ -90,8 +96,8 @@ def _font(size: int):
 def compose(strips: Sequence[tuple[str, Sequence[Frame]]], path: str, title: str = "") -> str:
     """Write strips of frames as one PNG: a row per (label, frames), a column per key frame.
 
-    Rows shorter than the longest (a run that ended early) leave their last cells empty.
-    Returns ``path``.
+    Rows shorter than the longest (a run that ended early) leave their last cells empty. The
+    label column is as wide as the widest label line (at least 150 px). Returns ``path``.
     """
     from PIL import Image, ImageDraw
 
@@ -102,12 +108,15 @@ def compose(strips: Sequence[tuple[str, Sequence[Frame]]], path: str, title: str
         raise ConfigError(f"a filmstrip is a .png file, got {path!r}")
     h, w = strips[0][1][0].image.shape[:2]
     ncol = max(len(f) for _, f in strips)
-    label_w, title_h, gap = 150, 34 if title else 0, 4
+    big, small = _font(20), _font(15)
+    measure = ImageDraw.Draw(Image.new("RGB", (1, 1)))
+    widths = [measure.textbbox((0, 0), line, font=small if k else big)[2]
+              for label, _ in strips for k, line in enumerate(label.split("\n"))]
+    label_w, title_h, gap = max(150, max(widths) + 16), 34 if title else 0, 4
     W = label_w + ncol * (w + gap)
     H = title_h + len(strips) * (h + gap)
     sheet = Image.new("RGB", (W, H), (255, 255, 255))
     draw = ImageDraw.Draw(sheet)
-    big, small = _font(20), _font(15)
     if title:
         draw.text((8, 6), title, fill=(20, 20, 20), font=big)
     for r, (label, frames) in enumerate(strips):
