@@ -4,10 +4,11 @@
         [--tasks stand walk ...] [--controllers analytic qp ...] [--frames 6]
 
 Each behaviour runs once per controller on its default robot, in its nominal condition (stand
-with a 150 N push, so that something happens), for its full duration; the frames are taken at
-evenly spaced times (stand: around its push), seen from the front left (from the side where
-a ladder or a wall stands in front of the robot). The PNGs are written as ``filmstrip_<task>.png``
-into ``--out``; ``wbc report`` lists the filmstrips it finds in a report's ``plots/`` folder.
+with a 150 N push, so that something happens), for its full duration. The frames are taken at
+evenly spaced times (stand: around its push; jump: squat, take-off, apex, touch-down, landing,
+end), seen from the front left (from the side where a ladder or a wall stands in front of the
+robot). The PNGs are written as ``filmstrip_<task>.png`` into ``--out``; ``wbc report`` lists
+the filmstrips it finds in a report's ``plots/`` folder.
 """
 
 from __future__ import annotations
@@ -31,9 +32,15 @@ CAMERA = {"climb_ladder": {"azimuth": 60.0, "distance": 3.8}, "wipe_window": {"a
 
 
 def frame_times(task: str, bcls, n: int) -> tuple[float, ...]:
-    if task == "stand":  # the push is what there is to see
+    """Key times [s]: evenly spaced, but around the events of stand (the push) and jump (the flight)."""
+    if n == 6 and task == "stand":
         t0 = bcls.push_time
-        return (0.0, t0, t0 + 0.15, t0 + 0.35, t0 + 0.8, bcls.duration)[:n] if n <= 6 else key_times(bcls.duration, n)
+        return (0.0, t0, t0 + 0.15, t0 + 0.35, t0 + 0.8, bcls.duration)
+    if n == 6 and task == "jump":
+        takeoff = bcls.t_start + bcls.t_squat + bcls.t_push
+        flight = 2.0 * bcls.takeoff_velocity / 9.81
+        return (bcls.t_start + bcls.t_squat, takeoff, takeoff + flight / 2, takeoff + flight,
+                takeoff + flight + bcls.t_land_absorb, bcls.duration)
     return key_times(bcls.duration, n)
 
 
