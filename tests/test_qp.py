@@ -25,7 +25,7 @@ import wbc
 from wbc.contacts import split
 from wbc.controllers import make_controller
 from wbc.controllers.analytic import AnalyticController
-from wbc.controllers.base import STATUSES
+from wbc.controllers.base import STATUSES, reference_split
 from wbc.controllers.qp import QpController
 from wbc.dynamics import contact_dynamics
 from wbc.errors import SolverNotFound
@@ -514,7 +514,7 @@ def test_split_reference_shares_the_weight_without_sagging(talos):
     qp = QpController(internal_forces=False, force_reference="split")
     cmd = qp.compute(talos, contacts, tasks)
     assert cmd.ok
-    ref = qp.reference_split(talos, contacts)
+    ref = reference_split(talos, contacts)
     fz = [w[2] for w in cmd.wrenches]
     assert abs(sum(fz) - talos.mass * 9.81) < 0.05 * talos.mass * 9.81  # no sag
     np.testing.assert_allclose(fz, [ref[2], ref[8]], atol=30.0)

@@ -1,4 +1,4 @@
-"""The QP controller's compiled build (wbc.controllers.qp_kernel) against the general path.
+"""The QP controller's compiled build (wbc.controllers.qp.kernel) against the general path.
 
 The kernel builds, in compiled code, the problem the general (numpy) path builds for the
 default configuration; the two must give the same reduced problem (to rounding) and the
@@ -137,7 +137,7 @@ def test_steps_the_kernel_declines_fall_back_to_the_general_path(talos):
 def test_the_kernel_is_compiled_at_construction_for_the_types_a_step_passes(talos):
     """The warm-up at construction compiles the very specialisation the steps call: a step
     adds no signature (a new one would be compiled inside the control loop)."""
-    from wbc.controllers import qp_kernel
+    from wbc.controllers.qp import kernel as qp_kernel
 
     QpController()
     before = list(qp_kernel.build_eliminated.signatures)

@@ -110,7 +110,7 @@ def test_unknown_solver_lists_the_available_ones_and_how_to_install():
 
 
 def test_known_but_missing_solver_says_which_extra_to_install():
-    missing = [s for s in solvers.QPSOLVERS_KNOWN if s not in solvers._qpsolvers_installed()]
+    missing = [s for s in solvers.QPSOLVERS_KNOWN if s not in solvers.qpsolvers_installed()]
     if not missing:
         pytest.skip("every qpsolvers back-end is installed")
     with pytest.raises(SolverNotFound, match=rf"pip install qpsolvers\[{missing[0]}\]"):

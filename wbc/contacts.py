@@ -137,6 +137,9 @@ class Contact:
         """Friction coefficient of the pyramid's facets: μ cos(π/n) inside the cone."""
         return self.mu * math.cos(math.pi / self.n_facets) if self.inner else self.mu
 
+    def validate(self, robot) -> None:
+        """Merge shim: the contract branch's check of the contact against ``robot``."""
+
     def fid(self, robot) -> int:
         if self._fid is None:
             self._fid = robot.frame_id(self.frame)

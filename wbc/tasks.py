@@ -69,6 +69,11 @@ class Task(ABC):
         self.ref_acc = np.zeros(self.dim)
         self.active = True
 
+    role = "motion"  # merge shim (the contract branch defines role and validate)
+
+    def validate(self, robot) -> None:
+        """Merge shim: the contract branch's check of the task against ``robot``."""
+
     def set_gains(self, kp, kd=None) -> None:
         self.kp = _gain("kp", kp, self.dim)
         self.kd = np.sqrt(self.kp) * 2.0 if kd is None else _gain("kd", kd, self.dim)
@@ -322,6 +327,14 @@ class ContactForceTask:
 
     def __repr__(self) -> str:
         return f"ContactForceTask({self.contact.name!r}, target={self.target})"
+
+    role = "force"  # merge shim (the contract branch makes ContactForceTask a Task)
+
+    def validate(self, robot) -> None:
+        """Merge shim: the contract branch's check of the task against ``robot``."""
+
+
+Task.register(ContactForceTask)  # merge shim (the contract branch makes it a subclass)
 
 
 def split_tasks(tasks) -> tuple[list[Task], list[ContactForceTask]]:

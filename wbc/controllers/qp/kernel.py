@@ -20,10 +20,11 @@ The first call compiles (a few seconds, then cached on disk by numba beside this
 
 from __future__ import annotations
 
-import llvmlite.binding as llvm
 import numpy as np
-from numba import njit, types
-from numba.extending import get_cython_function_address
+from numba import njit
+
+from ...solvers.elimination import lu_reduce
+from .config import COINCIDENT, COINCIDENT_SQ, RANK_TOL
 
 #: status codes of :func:`build_eliminated`
 OK, DEPENDENT_ROWS = 0, 1
@@ -31,72 +32,6 @@ OK, DEPENDENT_ROWS = 0, 1
 NO_CHOICE, TWO_SOLES, GENERIC = 0, 1, 2
 
 _SQRT_HALF = np.sqrt(0.5)
-
-
-def _lapack(name: str, n_args: int):
-    """A LAPACK routine of scipy's build (``scipy.linalg.cython_lapack``), callable from
-    compiled code (and cacheable: the symbol is bound by name at each import): the
-    factorisation is the one ``EqualityElimination`` uses. Every argument is a pointer."""
-    llvm.add_symbol(f"wbc_{name}", get_cython_function_address("scipy.linalg.cython_lapack", name))
-    return types.ExternalFunction(f"wbc_{name}", types.void(*([types.voidptr] * n_args)))
-
-
-_getrf = _lapack("dgetrf", 6)  # m n A lda ipiv info
-_trtrs = _lapack("dtrtrs", 10)  # uplo trans diag n nrhs A lda B ldb info
-# LAPACK's character arguments
-_LOWER, _UPPER, _TRANS, _UNIT, _NONUNIT = (
-    np.frombuffer(c, dtype=np.uint8).copy() for c in (b"L", b"U", b"T", b"U", b"N")
-)
-
-
-@njit(cache=True)
-def _lu_reduce(Aeq, b, pivot_tol, ipiv, perm, Z, x0, Zb, x0b):  # pragma: no cover - compiled
-    """Z, x₀ of {x : A x = b}, A = ``Aeq`` (ne, n) factorised in place (as Aᵀ in LAPACK's
-    column-major order); False if A's rows are (numerically) dependent. Also Zb = Z[basic]
-    (ne, k) and x0b = x₀[basic], the basic variables being perm[:ne] and the free ones
-    perm[ne:] (Z[free] = I). ``EqualityElimination.update``, in the same LAPACK calls."""
-    ne, n = Aeq.shape
-    k = n - ne
-    dims = np.array([n, ne, 0, k, 1], dtype=np.int32)  # n, ne, info, k, 1
-    _getrf(dims[0:].ctypes, dims[1:].ctypes, Aeq.ctypes, dims[0:].ctypes, ipiv.ctypes, dims[2:].ctypes)
-    if dims[2] != 0:
-        return False
-    dmax, dmin = 0.0, np.inf
-    for j in range(ne):
-        d = abs(Aeq[j, j])
-        dmax, dmin = max(dmax, d), min(dmin, d)
-    if not dmin > pivot_tol * dmax:  # also NaN
-        return False
-    for i in range(n):
-        perm[i] = i
-    for i in range(ne):  # getrf's row interchanges, in order (1-based)
-        p = ipiv[i] - 1
-        perm[i], perm[p] = perm[p], perm[i]
-    # Zb = −L₁⁻ᵀ L₂ᵀ: L₂ᵀ (ne, k) column-major is Bt (k, ne) row-major
-    Bt = np.empty((k, ne))
-    for c in range(k):
-        for i in range(ne):
-            Bt[c, i] = Aeq[i, ne + c]
-    _trtrs(_LOWER.ctypes, _TRANS.ctypes, _UNIT.ctypes, dims[1:].ctypes, dims[3:].ctypes, Aeq.ctypes,
-           dims[0:].ctypes, Bt.ctypes, dims[1:].ctypes, dims[2:].ctypes)
-    for i in range(ne):
-        x0b[i] = b[i]
-    # x0b = L₁⁻ᵀ U⁻ᵀ b
-    _trtrs(_UPPER.ctypes, _TRANS.ctypes, _NONUNIT.ctypes, dims[1:].ctypes, dims[4:].ctypes, Aeq.ctypes,
-           dims[0:].ctypes, x0b.ctypes, dims[1:].ctypes, dims[2:].ctypes)
-    _trtrs(_LOWER.ctypes, _TRANS.ctypes, _UNIT.ctypes, dims[1:].ctypes, dims[4:].ctypes, Aeq.ctypes,
-           dims[0:].ctypes, x0b.ctypes, dims[1:].ctypes, dims[2:].ctypes)
-    Z[:] = 0.0
-    x0[:] = 0.0
-    for c in range(k):
-        Z[perm[ne + c], c] = 1.0
-    for i in range(ne):
-        r = perm[i]
-        for c in range(k):
-            Zb[i, c] = -Bt[c, i]
-            Z[r, c] = Zb[i, c]
-        x0[r] = x0b[i]
-    return True
 
 
 @njit(cache=True)
@@ -115,22 +50,29 @@ def _times_z(X, perm, ne, Zb, x0b, XZ, Xx):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _two_soles(H, g, K, Jc, nle, geo, prm, iprm):  # pragma: no cover - compiled
-    """The internal-force terms of two plane contacts (``QpController._internal_two_planes``,
-    term for term); False, with nothing added, if their centres coincide."""
-    nv = K.shape[1] - Jc.shape[0]
+def two_soles(H, g, K, Jc, k0, geo, prm, iprm, N2):  # pragma: no cover - compiled
+    """The internal-force terms of two plane contacts, in closed form; False, with nothing
+    added, if their centres coincide. The one implementation: both builds call it.
+
+    The internal forces C_int leaves free are the squeeze along the axis u joining the
+    centres (f₁ = u, f₂ = −u) and the twist about it (m₁ = u, m₂ = −u), each in its contact's
+    axes: scaled by 1/√2 they are orthonormal and span null([Jc,bᵀ; C_int]), the generic
+    path's SVD basis. ``N2`` (12, 2) receives them. w_int ‖(I − u uᵀ) m_i‖² per sole, then the
+    tie-break w_tb ‖T τ(x)‖², T = N2ᵀ Jc,u (the sign dropped: only its span matters).
+    ``iprm[0]`` = n_base; ``iprm[4:7]`` the start of each sole's moments in x and the second
+    sole's offset in f; ``prm[2:4]`` = (w_int, w_tb)."""
     nb = iprm[0]
-    na = nv - nb
+    na = Jc.shape[1] - nb
     axis = geo[1, 0] - geo[0, 0]
     nrm = np.sqrt(axis @ axis)
-    if nrm <= 1e-6:
+    if nrm <= COINCIDENT:
         return False
     axis = axis / nrm
-    u0 = geo[0, 1:].T @ axis
+    u0 = geo[0, 1:].T @ axis  # the axis in each contact's frame
     u1 = geo[1, 1:].T @ axis
     s0, s1, o1 = iprm[4], iprm[5], iprm[6]
     w = prm[2]
-    if w > 0:
+    if w > 0:  # w ‖P m‖², P = I − u uᵀ: the moments perpendicular to the axis
         for a in range(3):
             for c in range(3):
                 e = 1.0 if a == c else 0.0
@@ -138,32 +80,49 @@ def _two_soles(H, g, K, Jc, nle, geo, prm, iprm):  # pragma: no cover - compiled
                 H[s1 + a, s1 + c] += w * (e - u1[a] * u1[c])
     wtb = prm[3]
     if wtb > 0:
-        # T = N2ᵀ Jc,u (2, na), N2 the squeeze along the axis and the twist about it
+        N2[:] = 0.0
+        for a in range(3):
+            N2[a, 0] = _SQRT_HALF * u0[a]
+            N2[o1 + a, 0] = -_SQRT_HALF * u1[a]
+            N2[3 + a, 1] = _SQRT_HALF * u0[a]
+            N2[o1 + 3 + a, 1] = -_SQRT_HALF * u1[a]
+        # T = N2ᵀ Jc,u (2, na)
         T = np.zeros((2, na))
         for a in range(3):
             for i in range(na):
                 T[0, i] += _SQRT_HALF * (u0[a] * Jc[a, nb + i] - u1[a] * Jc[o1 + a, nb + i])
                 T[1, i] += _SQRT_HALF * (u0[a] * Jc[3 + a, nb + i] - u1[a] * Jc[o1 + 3 + a, nb + i])
-        _tie_break(H, g, K, nle, T, wtb, nb)
+        tie_break(H, g, K, k0, T, wtb)
     return True
 
 
 @njit(cache=True)
-def _tie_break(H, g, K, nle, T, wtb, nb):  # pragma: no cover - compiled
-    """H, g += the cost w_tb ‖T τ(x)‖², τ(x) = K x + nle_u, T (r, na)."""
+def tie_break(H, g, K, k0, T, wtb):  # pragma: no cover - compiled
+    """H, g += the cost w_tb ‖T τ(x)‖², τ(x) = K x + k0, T (r, na): Tᵀτ = 0 is the optimality
+    condition of min ‖τ‖² over the internal forces T's rows stand for."""
     R = (T @ K) * np.sqrt(wtb)
     H += R.T @ R
-    r0 = (T @ nle[nb:]) * np.sqrt(wtb)
+    r0 = (T @ k0) * np.sqrt(wtb)
     g += r0 @ R
 
 
 @njit(cache=True)
-def _internal_forces(H, g, K, Jc, nle, geo, mblk, prm, nb):  # pragma: no cover - compiled
-    """The internal-force terms of any contact set (``QpController._internal``, term for
-    term). ``mblk[i]`` = (start of contact i's moments in x, their count (0: none), the step
-    of their axes among (x, y, z), whether contact i takes part in the choice)."""
+def internal_forces(H, g, K, Jc, k0, geo, mblk, prm, nb, Mst):  # pragma: no cover - compiled
+    """The internal-force terms of any contact set (the paper's V.A choice, generalised); the
+    one implementation: both builds call it.
+
+    1. w_int ‖C_int f‖²: per contact, the projector P on the moments perpendicular to the
+       axis from its centre to the centroid of the other contacts (``internal_force_rows``
+       gives the same rows up to an orthonormal change of basis, hence the same C_intᵀC_int).
+    2. The tie-break among the internal forces that remain free: with N2 a basis of
+       {f : Jc,bᵀ f = 0, C_int f = 0} and T = ∂τ/∂f N2 = −Jc,uᵀ N2, the cost w_tb ‖Tᵀ τ(x)‖²
+       (:func:`tie_break`): it picks the least-norm torque without biasing any task.
+
+    ``geo[i]`` = (centre, rotation rows) of contact i; ``mblk[i]`` = (start of its moments in
+    x, their count (0: none), the step of their axes among (x, y, z), whether it takes part
+    in the choice); ``Mst`` (nb + Σ moments, m) receives [Jc,bᵀ; C_int]; k0 (na,) = τ(0)."""
     m = Jc.shape[0]
-    nv = K.shape[1] - m
+    nv = Jc.shape[1]
     n_c = geo.shape[0]
     k = 0
     total = np.zeros(3)
@@ -172,11 +131,8 @@ def _internal_forces(H, g, K, Jc, nle, geo, mblk, prm, nb):  # pragma: no cover 
             k += 1
             total += geo[i, 0]
     w, wtb = prm[2], prm[3]
-    n_mom = 0
-    for i in range(n_c):
-        n_mom += mblk[i, 1]
     # [Jc,bᵀ; C_int]: its null space is the internal forces the tie-break chooses among
-    Mst = np.zeros((nb + n_mom, m))
+    Mst[:] = 0.0
     for i in range(nb):
         for j in range(m):
             Mst[i, j] = Jc[j, i]
@@ -188,7 +144,7 @@ def _internal_forces(H, g, K, Jc, nle, geo, mblk, prm, nb):  # pragma: no cover 
         s0, step = mblk[i, 0], mblk[i, 2]
         axis = (total - geo[i, 0]) / (k - 1) - geo[i, 0]
         nrm2 = axis @ axis
-        if nrm2 > 1e-12:
+        if nrm2 > COINCIDENT_SQ:
             u = geo[i, 1:].T @ axis
             for a in range(nm):
                 for c in range(nm):
@@ -203,18 +159,62 @@ def _internal_forces(H, g, K, Jc, nle, geo, mblk, prm, nb):  # pragma: no cover 
     _, sv, Vt = np.linalg.svd(Mst)
     rank = 0
     for v in sv:
-        if v > 1e-9 * max(sv[0], 1e-300):
+        if v > RANK_TOL * max(sv[0], 1e-300):
             rank += 1
     if rank >= m:
         return
     N2 = np.ascontiguousarray(Vt[rank:].T)  # (m, r): the internal forces left free
     Jcu = np.ascontiguousarray(Jc[:, nb:])
     T = np.ascontiguousarray((Jcu.T @ N2).T)  # (r, na), sign dropped: only its span matters
-    _tie_break(H, g, K, nle, T, wtb, nb)
+    tie_break(H, g, K, k0, T, wtb)
 
 
 @njit(cache=True)
-def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk, tau_max, prm, iprm,
+def assemble_equalities(A_rb, nle, Jc, drift, nd, Aeq, b):  # pragma: no cover - compiled
+    """The equality rows of both builds, written into ``Aeq`` (>= nd + m rows, >= nv + m
+    columns) and ``b``: the first ``nd`` rows of the dynamics A q̈ + nle = Sᵀτ + Jcᵀ f with τ
+    eliminated, [A_d, −Jc,dᵀ] x = −nle_d (nd = n_base; all nv rows in the full form, whose τ
+    columns the caller keeps), then the rigid contacts [Jc, 0] x = −drift. Columns beyond
+    nv + m are not touched."""
+    nv = A_rb.shape[0]
+    m = Jc.shape[0]
+    for j in range(nd):
+        for i in range(nv):
+            Aeq[j, i] = A_rb[j, i]
+        for i in range(m):
+            Aeq[j, nv + i] = -Jc[i, j]
+        b[j] = -nle[j]
+    for j in range(m):
+        for i in range(nv):
+            Aeq[nd + j, i] = Jc[j, i]
+        for i in range(m):
+            Aeq[nd + j, nv + i] = 0.0
+        b[nd + j] = -drift[j]
+
+
+@njit(cache=True)
+def torque_map(A_rb, Jc, nb, K):  # pragma: no cover - compiled
+    """The torque map of both builds: τ = K x + nle_u, K = [A_u, −Jc,uᵀ] (na, nv + m), the
+    actuated rows of the dynamics solved for τ."""
+    nv = A_rb.shape[0]
+    m = Jc.shape[0]
+    for i in range(nv - nb):
+        for j in range(nv):
+            K[i, j] = A_rb[nb + i, j]
+        for j in range(m):
+            K[i, nv + j] = -Jc[j, nb + i]
+
+
+@njit(cache=True)
+def torque_bounds(tau_max, k0, lo, up):  # pragma: no cover - compiled
+    """−τ_max <= K x + k0 <= τ_max as bounds on K x: lo = −τ_max − k0, up = τ_max − k0."""
+    for i in range(tau_max.shape[0]):
+        lo[i] = -tau_max[i] - k0[i]
+        up[i] = tau_max[i] - k0[i]
+
+
+@njit(cache=True)
+def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk, tau_max, prm, iprm, N2, Mst,
                      C, lo, up, H, g, K, Aeq, perm, Z, x0, Hz, gz, Cz, lz, uz):  # pragma: no cover - compiled
     """The eliminated QP of one step; returns a status (``OK``, or ``DEPENDENT_ROWS``: then
     nothing downstream of it is valid).
@@ -224,9 +224,9 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk
     residuals ``rt`` = f* − J̇v and weights ``wt``; the contact-force tasks' components as
     indices of x ``fidx``, weights ``fw`` and targets ``fref``; for the internal-force
     choice, each contact's centre and rotation ``geo`` (n_c, 4, 3) and its moment block
-    ``mblk`` (n_c, 4) (see :func:`_internal_forces`); ``prm`` = (ε_a, paper energy 0/1,
-    w_int, w_tb, pivot tolerance); ``iprm`` = (n_base, first torque row of C, torque limits
-    0/1, internal-force mode, then for ``TWO_SOLES`` the start of each contact's moments in
+    ``mblk`` (n_c, 4) (see :func:`internal_forces`), and their work arrays ``N2``, ``Mst``;
+    ``prm`` = (ε_a, paper energy 0/1, w_int, w_tb, pivot tolerance); ``iprm`` = (n_base,
+    first torque row of C, torque limits 0/1, internal-force mode, then for ``TWO_SOLES`` the start of each contact's moments in
     x and the offset in f of the second contact).
     In/out: ``C``, ``lo``, ``up`` the layout's inequality rows (constant contact rows, f_z
     and joint-limit bounds written by the caller; the torque rows are written here).
@@ -241,35 +241,19 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk
     ne = nb + m
     # A_eq (ne, n): the base dynamics rows [A_b, −Jc,bᵀ] and the contact rows [Jc, 0]
     b = np.empty(ne)
-    for j in range(nb):
-        for i in range(nv):
-            Aeq[j, i] = A_rb[j, i]
-        for i in range(m):
-            Aeq[j, nv + i] = -Jc[i, j]
-        b[j] = -nle[j]
-    for j in range(m):
-        for i in range(nv):
-            Aeq[nb + j, i] = Jc[j, i]
-        for i in range(m):
-            Aeq[nb + j, nv + i] = 0.0
-        b[nb + j] = -drift[j]
+    assemble_equalities(A_rb, nle, Jc, drift, nb, Aeq, b)
     k = n - ne
     Zb, x0b = np.empty((ne, k)), np.empty(ne)
     ipiv = np.empty(ne, dtype=np.int32)
-    if not _lu_reduce(Aeq, b, prm[4], ipiv, perm, Z, x0, Zb, x0b):
+    if not lu_reduce(Aeq, b, prm[4], ipiv, perm, Z, x0, Zb, x0b):
         return DEPENDENT_ROWS
-    # the torque map: K = [A_u, −Jc,uᵀ], τ = K x + nle_u
-    for i in range(na):
-        for j in range(nv):
-            K[i, j] = A_rb[nb + i, j]
-        for j in range(m):
-            K[i, nv + j] = -Jc[j, nb + i]
+    torque_map(A_rb, Jc, nb, K)  # τ = K x + nle_u
+    k0 = nle[nb:]
     r_tau = iprm[1]
     if iprm[2]:
         for i in range(na):
             C[r_tau + i, :] = K[i]
-            lo[r_tau + i] = -tau_max[i] - nle[nb + i]
-            up[r_tau + i] = tau_max[i] - nle[nb + i]
+        torque_bounds(tau_max, k0, lo[r_tau : r_tau + na], up[r_tau : r_tau + na])
     # costs: Σ w ‖J q̈ + J̇v − f*‖² + ε_a (q̈ᵀ A q̈ + 2 nleᵀ q̈)
     WJ = Jt * wt.reshape(-1, 1)
     Hq = Jt.T @ WJ
@@ -287,10 +271,10 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk
         H[j, j] += fw[i]
         g[j] -= fw[i] * fref[i]
     mode = iprm[3]
-    if mode == TWO_SOLES and not _two_soles(H, g, K, Jc, nle, geo, prm, iprm):
+    if mode == TWO_SOLES and not two_soles(H, g, K, Jc, k0, geo, prm, iprm, N2):
         mode = GENERIC  # coincident centres: the generic path, as the numpy build does
     if mode == GENERIC:
-        _internal_forces(H, g, K, Jc, nle, geo, mblk, prm, nb)
+        internal_forces(H, g, K, Jc, k0, geo, mblk, prm, nb, Mst)
     # the reduced problem over z, x = x₀ + Z z: Hz = Zᵀ H Z, gz = Zᵀ (g + H x₀), C Z, C x₀
     HZ, Hx = np.empty((n, k)), np.empty(n)
     _times_z(H, perm, ne, Zb, x0b, HZ, Hx)
@@ -317,9 +301,10 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) :func:`build_eliminated` for the argument types
-    the controller passes, outside any control loop: a first call in the loop would take
-    the compile time (seconds) as one step. The controller calls it at construction."""
+    """Compile (or load from numba's cache) :func:`build_eliminated` and the pieces plain
+    Python calls too (the general build, ``EqualityElimination``) for the argument types
+    they are passed, outside any control loop: a first call in the loop would take the
+    compile time (seconds) as one step. The controller calls it at construction."""
     global _warm
     if _warm:
         return
@@ -327,11 +312,23 @@ def warm_up() -> None:
     n, ne = nv + m, 6 + m
     rng = np.random.default_rng(0)
     f = np.zeros
-    build_eliminated(np.eye(nv), f(nv), rng.standard_normal((m, nv)), f(m), f((1, nv)), f(1), f(1),
-                     f(0, dtype=np.int64), f(0), f(0), f((1, 4, 3)), f((1, 4), dtype=np.int64),
-                     f(1), np.array([1e-7, 1.0, 0.0, 0.0, 1e-10]), np.array([6, 0, 0, 0, 0, 0, 0], dtype=np.int64),
+    prm = np.array([1e-7, 1.0, 0.0, 0.0, 1e-10])
+    iprm = np.array([6, 0, 0, 0, 0, 0, 0], dtype=np.int64)
+    geo, mblk = f((1, 4, 3)), f((1, 4), dtype=np.int64)
+    A_rb, Jc = np.eye(nv), rng.standard_normal((m, nv))
+    build_eliminated(A_rb, f(nv), Jc, f(m), f((1, nv)), f(1), f(1),
+                     f(0, dtype=np.int64), f(0), f(0), geo, mblk, f(1), prm, iprm, f((m, 2)), f((6, m)),
                      f((n_in, n)), f(n_in), f(n_in), f((n, n)), f(n), f((1, n)), f((ne, n)), f(n, dtype=np.int64),
                      f((n, n - ne)), f(n), f((n - ne, n - ne)), f(n - ne), f((n_in, n - ne)), f(n_in), f(n_in))
+    # the pieces the general build calls from Python, with its types
+    H, g, K = f((n, n)), f(n), f((1, n))
+    assemble_equalities(A_rb, f(nv), Jc, f(m), 6, f((ne, n)), f(ne))
+    torque_map(A_rb, Jc, 6, K)
+    torque_bounds(f(1), f(1), f(1), f(1))
+    two_soles(H, g, K, Jc, f(1), f((2, 4, 3)), prm, iprm, f((m, 2)))
+    internal_forces(H, g, K, Jc, f(1), geo, mblk, prm, 6, f((6, m)))
+    lu_reduce(rng.standard_normal((ne, n)), f(ne), 1e-10, f(ne, dtype=np.int32), f(n, dtype=np.int64),
+              f((n, n - ne)), f(n), f((ne, n - ne)), f(ne))
     _warm = True
 
 

@@ -1,0 +1,416 @@
+"""The QP controller: a build (:class:`Builder`), a solve, a command.
+
+:class:`Builder` turns one step's model terms into the QP of :mod:`wbc.controllers.qp`
+(its layout, rows, costs, the hierarchy's levels): by the compiled build (``kernel``) where
+the configuration and the step allow, else by the general (numpy) build. The public
+:func:`build` returns the first level's problem and its :class:`~.layout.VariableMap`.
+
+:class:`QpController` is the base template's ``_step``: build, solve with the configured
+back-end (one object per level, warm-started), expand, command. A failed or infeasible
+solve, a singular factorisation or a floating-point error of the step raises
+:class:`~wbc.controllers.base.NumericalFailure`, which the base turns into the shared
+fallback (hold, then gravity compensation); a failed lower level of a hierarchy keeps the
+levels above (status ``"degraded"``). ``cmd.info["path"]`` names the build that made the
+step: ``"compiled"``, ``"numpy"``, or ``"numpy:declined-dependent-rows"`` (the compiled
+build declined a step whose equality rows are dependent; the general build keeps them).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...contacts import Contact
+from ...errors import ConfigError
+from ...solvers import QpProblem, Solution, make_solver
+from ..base import Command, Controller, NumericalFailure, register
+from . import kernel
+from .config import ACTIVE_TOL, LEVEL_TIKHONOV, QpConfig
+from .costs import add_tasks, regularise
+from .hierarchy import keep_rows, levels
+from .layout import KernelBuffers, Layout, VariableMap, contact_key
+from .rows import fill_common, fz_bounds, joint_limit_bounds, penalty
+
+#: back-end options the controller's problems need unless the user sets them: the
+#: regularisation weights (1e-7) are far below proxsuite's default proximal ρ (1e-6),
+#: which then dominates the weak directions and takes thousands of iterations; and the
+#: hierarchy's thin feasible sets (rows ± 1e-6 beside active contact rows) trip its
+#: infeasibility test at the default eps_primal_inf (1e-4): measured false positives.
+#: max_iter 200: a solve takes 1-15 iterations here; an infeasible one runs to the cap
+#: (proxsuite rarely certifies infeasibility), so the cap bounds a failed step's time.
+#: proxqp through qpsolvers keeps its own ρ on the eliminated problem: with ρ = 1e-9 and
+#: no way to pass eps_primal_inf, it reports false infeasibilities there (measured: 1 of
+#: 9 test problems; with its default ρ, none, within 0.02 N of the reference)
+DEFAULT_OPTIONS = {"proxsuite": {"default_rho": 1e-9, "eps_primal_inf": 1e-8, "max_iter": 200},
+                   "proxqp": {"rho": 1e-9}}  # (qpsolvers passes no eps_primal_inf)
+DEFAULT_OPTIONS_ELIMINATED = {"proxsuite": DEFAULT_OPTIONS["proxsuite"]}
+#: back-end constructor arguments: proxsuite without its Ruiz equilibration (measured
+#: 30 % faster per update at the same accuracy on these problems)
+DEFAULT_KW = {"proxsuite": {"precondition": False}}
+
+
+def new_solver(name: str, settings: str | dict | None = "default", *, eliminated: bool = False,
+               options: dict | None = None):
+    """The back-end ``name`` as the controller builds it: its default options for the
+    problem form (equality rows kept, or ``eliminated``), updated by ``options``, and its
+    constructor arguments. Benchmarks that replay recorded problems use it too."""
+    table = DEFAULT_OPTIONS_ELIMINATED if eliminated else DEFAULT_OPTIONS
+    opts = {**table.get(name, {}), **(options or {})}
+    return make_solver(name, settings, options=opts or None, **DEFAULT_KW.get(name, {}))
+
+
+@dataclass
+class Level:
+    """One level's problem: ``problem`` over z (``eliminated``) or x; ``H``, ``g`` its
+    objective over x (a hierarchy's kept rows are added to the layout after its solve)."""
+
+    problem: QpProblem
+    eliminated: bool
+
+
+class Builder:
+    """The QP of a step, for one configuration; keeps a layout per problem structure.
+
+    Attributes:
+        layout: the layout of the latest step (its arrays hold that step's problem).
+    """
+
+    def __init__(self, config: QpConfig) -> None:
+        self.config = config
+        self.compiled = config.compiled_build
+        self._layouts: dict[tuple, Layout] = {}
+        self.layout: Layout | None = None
+
+    def get_layout(self, robot, contacts, n_hard: int, n_hier: int) -> Layout:
+        """The preallocated arrays of this problem structure (made on first use)."""
+        lim = self.config.limits
+        key = (tuple(contact_key(c, lim.cone, lim.friction_margin) for c in contacts), robot.nv, n_hard, n_hier)
+        lay = self._layouts.get(key)
+        if lay is None:
+            if len(self._layouts) > 16:
+                self._layouts.clear()
+            lay = self._layouts[key] = Layout(self.config, robot, contacts, n_hard, n_hier)
+        self.layout = lay  # the current problem's arrays (diagnostics, benchmarks)
+        return lay
+
+    # ------------------------------------------------------------------ compiled
+    def build_compiled(self, robot, contacts, motion, force, index) -> QpProblem | None:
+        """The default configuration's problem over z, built by :func:`kernel.build_eliminated`;
+        None where the compiled build does not serve this step (a layout it does not fit:
+        ``lay.path`` stays empty; dependent equality rows: ``"numpy:declined-dependent-rows"``)."""
+        lay = self.get_layout(robot, contacts, 0, 0)
+        lay.path = ""
+        if not lay.kernel_fits:
+            return None
+        kb = lay.kernel
+        if kb is None:
+            kb = lay.kernel = KernelBuffers(lay, robot)
+        terms = [t.terms(robot) for t in motion]
+        kb.task_rows(sum(tt.J.shape[0] for tt in terms))
+        Jt, rt, wt = kb.Jt, kb.rt, kb.wt
+        r = 0
+        for tt in terms:
+            d = tt.J.shape[0]
+            Jt[r : r + d] = tt.J
+            np.subtract(tt.f_star, tt.drift, out=rt[r : r + d])
+            wt[r : r + d] = tt.weight
+            r += d
+        lay.contact_terms(robot, contacts)
+        fz_bounds(lay, contacts)
+        if lay.n_jl:
+            joint_limit_bounds(self.config, lay, robot)
+        fidx, fw, fref = kb.no_force
+        if force:  # the contact-force tasks: indices of x, weights, targets
+            fidx = np.concatenate([lay.force_columns(ft, index) for ft in force])
+            fw = np.concatenate([np.full(len(ft.components), ft.weight) for ft in force])
+            fref = np.concatenate([ft.target for ft in force]).astype(float)
+        elim = lay.elim
+        status = kernel.build_eliminated(
+            robot.A, robot.nle, lay.Jc, lay.drift, Jt[:r], rt[:r], wt[:r], fidx.astype(np.int64, copy=False), fw,
+            fref, lay.geo, lay.mblk, kb.tau_max, lay.prm, lay.iprm, lay.N2, lay.M_stack,
+            lay.C, lay.l, lay.u, lay.H, lay.g, kb.K, kb.Aeq, kb.perm, elim.Z, elim.x0,
+            kb.Hz, kb.gz, kb.Cz, kb.lz, kb.uz)
+        if status != kernel.OK:
+            lay.path = "numpy:declined-dependent-rows"
+            return None
+        lay.path = "compiled"
+        lay.eliminated = True
+        return QpProblem.unchecked(kb.Hz, kb.gz, kb.A0, kb.b0, kb.Cz, kb.lz, kb.uz)
+
+    # ------------------------------------------------------------------ general
+    def prepare(self, robot, contacts, motion, force):
+        """The general build's common part: the levels, the soft tasks' terms, the layout
+        with this step's constraint rows; returns (layout, levels, terms, k0)."""
+        hard_names = self.config.formulation.hard_tasks
+        hard = [t for t in motion if t.name in hard_names]
+        soft = [t for t in motion if t.name not in hard_names] if hard else motion
+        terms = [t.terms(robot) for t in soft]
+        hard_terms = [t.terms(robot) for t in hard]
+        lv = levels(self.config, soft, force)
+        n_hard = int(sum(tt.J.shape[0] for tt in hard_terms))
+        # rows by which the hierarchy keeps the levels above: every task level but the last
+        n_hier = 0
+        for lt, lf, is_reg in lv:
+            if not is_reg:
+                n_hier += int(sum(terms[i].J.shape[0] for i in lt) + sum(len(ft.components) for ft in lf))
+        path = self.layout.path if self.compiled and self.layout is not None else ""
+        lay = self.get_layout(robot, contacts, n_hard, n_hier)
+        lay.path = path or "numpy"
+        k0 = fill_common(self.config, lay, robot, contacts, hard_terms)
+        lay.Nc = None
+        lay.kept_f = []
+        return lay, lv, terms, k0
+
+    def level(self, lay: Layout, robot, contacts, level, terms, k0, index, n_in: int) -> Level:
+        """One level's problem (the general build): its objective in lay.H, lay.g (the
+        regularisation level) or a fresh H, g (a hierarchy's task level), the rows of the
+        layout up to ``n_in``, reduced to z where the equalities are eliminated."""
+        w = self.config.weights
+        lt_idx, lf, is_reg = level
+        if is_reg:
+            regularise(self.config, lay, robot, contacts, k0)
+            H, g = lay.H, lay.g
+            if self.config.formulation.hierarchy and w.acceleration_energy > 0:
+                # alone in its level, the regularisation's scale is free: bring its
+                # weights to O(1) so that absolute solver tolerances mean the same
+                H *= 1.0 / w.acceleration_energy
+                g *= 1.0 / w.acceleration_energy
+        else:
+            # a pure task level; a Tikhonov term keeps it strictly convex (it would
+            # bias the regularisation level's tiny weights, so that level has none)
+            H, g = lay.Hp.copy(), lay.gp.copy()
+            H.flat[:: lay.n + 1] += LEVEL_TIKHONOV
+        add_tasks(lay, H, g, [terms[i] for i in lt_idx], lf, index)
+        prob = QpProblem.unchecked(H, g, lay.A, lay.b, lay.C[:n_in], lay.l[:n_in], lay.u[:n_in])
+        elim = lay.elim
+        if elim is not None:
+            if elim.update(lay.A, lay.b):
+                lay.eliminated = True
+                return Level(elim.reduce(prob), True)
+            # dependent equality rows: solve with them kept, as "reduced" does
+            penalty(self.config, lay)
+            H += lay.Hp
+            g += lay.gp
+        lay.eliminated = False
+        return Level(prob, False)
+
+
+def _split(contacts, tasks) -> tuple[list, list, dict]:
+    """The active motion tasks, the active force tasks of active contacts, and the contacts'
+    index (contact id -> position), as the base template splits them."""
+    index = {id(c): i for i, c in enumerate(contacts)}
+    motion = [t for t in tasks if t.active and t.role == "motion"]
+    force = [t for t in tasks if t.active and t.role == "force" and id(t.contact) in index]
+    return motion, force, index
+
+
+def build(robot, contacts, tasks, config: QpConfig | None = None) -> tuple[QpProblem, VariableMap]:
+    """The QP of the robot's current state (its first level, for a hierarchy), as the
+    controller would solve it, and the map of its variables.
+
+    Args:
+        robot: updated at the current state.
+        contacts: the active contacts.
+        tasks: tasks of either role (the active ones are used).
+        config: the configuration (default ``QpConfig()``).
+
+    Returns:
+        (problem, variables): ``problem`` over z for the eliminated form (then
+        ``variables.expand(z)`` is x = (q̈, f[, τ])), else over x.
+    """
+    config = QpConfig() if config is None else config
+    if not isinstance(config, QpConfig):
+        raise ConfigError(f"config must be a QpConfig, got {type(config).__name__}")
+    contacts = list(contacts)
+    for c in contacts:
+        if not isinstance(c, Contact):
+            raise ConfigError(f"a contact must be a wbc Contact, got {type(c).__name__} ({c!r})")
+    motion, force, index = _split(contacts, list(tasks))
+    if config.compiled_build:
+        kernel.warm_up()
+    b = Builder(config)
+    prob = b.build_compiled(robot, contacts, motion, force, index) if b.compiled else None
+    if prob is None:
+        lay, lv, terms, k0 = b.prepare(robot, contacts, motion, force)
+        prob = b.level(lay, robot, contacts, lv[0], terms, k0, index, lay.n_in0).problem
+    return prob, b.layout.variables()
+
+
+@register("qp")
+class QpController(Controller):
+    """QP whole-body controller over (q̈, f); see :mod:`wbc.controllers.qp` for the problem.
+
+    Args:
+        config: the configuration (:class:`QpConfig`); or, instead, flat keyword options,
+            each a field of one of its groups (``QpConfig.from_options``: ``solver``,
+            ``settings``, ``solver_options``; ``formulation``, ``hierarchy``,
+            ``hierarchy_tol``, ``hard_tasks``, ``compiled``; ``acceleration_energy``,
+            ``energy``, ``internal_forces``, ``internal_weight``, ``tie_break_weight``,
+            ``torque_weight``, ``equality_penalty``, ``force_reference``,
+            ``force_reference_weight``; ``cone``, ``friction_margin``, ``torque_limits``,
+            ``joint_limits``, ``joint_limit_horizon``; ``hold_steps``).
+
+    Attributes:
+        config: the configuration; ``form`` the formulation in use.
+        layout: the arrays of the latest step's problem.
+        failures: failed steps (the base's count).
+    """
+
+    def __init__(self, config: QpConfig | None = None, **options) -> None:
+        if config is not None and options:
+            raise ConfigError("give either a QpConfig or flat options, not both")
+        if config is None:
+            config = QpConfig.from_options(**options)
+        elif not isinstance(config, QpConfig):
+            raise ConfigError(f"config must be a QpConfig, got {type(config).__name__}")
+        super().__init__(fallback=config.fallback)
+        self.config = config
+        #: the formulation in use: a hierarchy keeps the equalities (as "reduced" or "full")
+        self.form = config.form
+        # the compiled pieces (the build, and those the general build and the variable
+        # reduction call) are compiled, or loaded from numba's cache, here: never in the loop
+        kernel.warm_up()
+        self._builder = Builder(config)
+        # fails here, at construction, on an unknown or uninstalled back-end
+        self._solvers = [self._new_solver()]
+
+    @classmethod
+    def from_options(cls, **options) -> QpController:
+        """The controller of flat keyword options (see :meth:`QpConfig.from_options`)."""
+        return cls(QpConfig.from_options(**options))
+
+    @property
+    def layout(self) -> Layout | None:
+        return self._builder.layout
+
+    @property
+    def _layouts(self) -> dict[tuple, Layout]:
+        return self._builder._layouts
+
+    def _new_solver(self):
+        s = self.config.solver
+        return new_solver(s.solver, s.settings, options=s.solver_options, eliminated=self.form == "eliminated")
+
+    def build(self, robot, contacts, tasks) -> tuple[QpProblem, VariableMap]:
+        """:func:`build` with this controller's configuration and layouts."""
+        contacts = list(contacts)
+        motion, force, index = _split(contacts, list(tasks))
+        b = self._builder
+        prob = b.build_compiled(robot, contacts, motion, force, index) if b.compiled else None
+        if prob is None:
+            lay, lv, terms, k0 = b.prepare(robot, contacts, motion, force)
+            prob = b.level(lay, robot, contacts, lv[0], terms, k0, index, lay.n_in0).problem
+        return prob, b.layout.variables()
+
+    def reset(self) -> None:
+        for s in self._solvers:
+            s.reset()
+        super().reset()
+
+    def __repr__(self) -> str:
+        f = self.config.formulation
+        return (f"QpController(solver={self.config.solver.solver!r}, settings={self.config.solver.settings!r}, "
+                f"formulation={f.formulation!r} ({self.form}), hierarchy={f.hierarchy})")
+
+    # ------------------------------------------------------------------ the step
+    def _step(self, robot, contacts, motion, force) -> Command:
+        t0 = time.perf_counter()
+        try:
+            return self._solve_step(robot, contacts, motion, force, t0)
+        except (np.linalg.LinAlgError, FloatingPointError) as exc:  # a singular factorisation
+            raise NumericalFailure(f"numerical error in the QP step: {exc!r}", status="failed",
+                                   info={"solver": self._solvers[0].name}) from exc
+
+    def _solve_step(self, robot, contacts, motion, force, t0: float) -> Command:
+        index = {id(c): i for i, c in enumerate(contacts)}
+        b = self._builder
+        if b.compiled:
+            prob = b.build_compiled(robot, contacts, motion, force, index)
+            if prob is not None:
+                return self._solve_compiled(robot, contacts, prob, t0)
+        lay, lv, terms, k0 = b.prepare(robot, contacts, motion, force)
+        t_build = time.perf_counter() - t0
+        t_solve = 0.0
+        iterations = 0
+        sol: Solution | None = None
+        x = None
+        status = "ok"
+        n_in = lay.n_in0
+        kept: list[np.ndarray] = []
+        done = 0
+        extra = None
+        for k, level in enumerate(lv):
+            tb = time.perf_counter()
+            lvl = b.level(lay, robot, contacts, level, terms, k0, index, n_in)
+            if len(self._solvers) <= k:
+                self._solvers.append(self._new_solver())
+            ts = time.perf_counter()
+            t_build += ts - tb
+            s = self._solvers[k].solve(lvl.problem)
+            t_solve += time.perf_counter() - ts
+            if lvl.eliminated and s.found:
+                tb = time.perf_counter()
+                s.x = lay.elim.expand(s.x)
+                t_build += time.perf_counter() - tb
+            iterations += max(s.iterations, 0)
+            if not s.found:
+                if k == 0:
+                    self._solve_failed(s, iterations, t_build, t_solve, lay.path)
+                status = "degraded"
+                extra = {"levels_solved": done, "level_failure": (k, s.status)}
+                break
+            sol, x = s, s.x
+            done = k + 1
+            if not level[2]:
+                # keep this level's task accelerations (and forces) at their optimum below
+                tb = time.perf_counter()
+                n_in = lay.n_in0 + keep_rows(self.config, lay, kept, [terms[i] for i in level[0]], level[1],
+                                             index, x)
+                t_build += time.perf_counter() - tb
+        tau = lay.K @ x
+        if not lay.full:
+            tau += k0
+        return self._command(lay, contacts, x, tau, sol, iterations, len(lv), status, t_build, t_solve, extra)
+
+    def _solve_compiled(self, robot, contacts, prob: QpProblem, t0: float) -> Command:
+        """Solve and expand the compiled build's problem."""
+        lay = self._builder.layout
+        ts = time.perf_counter()
+        s = self._solvers[0].solve(prob)
+        t_solve = time.perf_counter() - ts
+        if not s.found:
+            self._solve_failed(s, s.iterations, ts - t0, t_solve, lay.path)
+        tb = time.perf_counter()
+        x = lay.elim.expand(s.x)
+        tau = lay.kernel.K @ x
+        tau += robot.nle[lay.nb :]
+        t_build = ts - t0 + time.perf_counter() - tb
+        return self._command(lay, contacts, x, tau, s, max(s.iterations, 0), 1, "ok", t_build, t_solve)
+
+    def _command(self, lay: Layout, contacts, x, tau, sol: Solution, iterations: int, n_levels: int, status: str,
+                 t_build: float, t_solve: float, extra: dict | None = None) -> Command:
+        """The command of a solved step (x = (q̈, f, ...), τ), its diagnostics in ``info``."""
+        nv = lay.nv
+        f = x[nv : nv + lay.m]
+        wrenches = [f[lay.offsets[i] : lay.offsets[i + 1]].copy() for i in range(len(contacts))]
+        z = sol.z
+        active = int(np.count_nonzero(np.abs(z[: lay.n_in0]) > ACTIVE_TOL)) if z is not None else -1
+        info = {"solver": self._solvers[0].name, "iterations": iterations, "solve_status": sol.status,
+                "levels": n_levels, "active_rows": active, "failures": self.failures, "path": lay.path}
+        if extra:
+            info.update(extra)
+        return Command(tau, x[:nv].copy(), wrenches, status, {"build": t_build, "solve": t_solve}, info)
+
+    def _solve_failed(self, s: Solution, iterations: int, t_build: float, t_solve: float, path: str) -> None:
+        """Raise the failure of a step whose (first) solve found no solution."""
+        status = "infeasible" if s.status == "infeasible" else "failed"
+        raise NumericalFailure(f"the QP solve found no solution ({s.status})", status=status,
+                               info={"solver": self._solvers[0].name, "solve_status": s.status,
+                                     "iterations": iterations, "path": path},
+                               timings={"build": t_build, "solve": t_solve})
+
+
+__all__ = ["DEFAULT_KW", "DEFAULT_OPTIONS", "DEFAULT_OPTIONS_ELIMINATED", "Builder", "QpController", "build",
+           "new_solver"]
