@@ -69,7 +69,6 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import importlib.metadata
-import inspect
 import json
 import math
 import os
@@ -87,7 +86,7 @@ import wbc
 from wbc.contacts import PlaneContact
 from wbc.controllers import make_controller
 from wbc.controllers.base import Command, Controller, register
-from wbc.controllers.qp import QpController
+from wbc.controllers.qp import Limits, Weights
 from wbc.errors import ConfigError
 from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
@@ -97,12 +96,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_qp_step import TARGET_US, _stats, record_stand  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
-_QP_DEFAULTS = inspect.signature(QpController.__init__).parameters
 #: the references' regularisation weight (PlaCo's torque cost, TSID's force regularisation):
 #: our acceleration energy's (see the module docstring)
-REGULARISATION = _QP_DEFAULTS["acceleration_energy"].default
+REGULARISATION = Weights().acceleration_energy
 #: the QP's default friction margin, applied to the references' μ too
-FRICTION_MARGIN = _QP_DEFAULTS["friction_margin"].default
+FRICTION_MARGIN = Limits().friction_margin
 
 PLACO_HINT = ('PlaCo is not installed. It requires pinocchio 3.8.0, so give it an environment of its own: '
               'python3 -m venv .venv-reference && . .venv-reference/bin/activate && pip install -e ".[reference]"')

@@ -31,9 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-import wbc
-from wbc.controllers.base import register
-from wbc.controllers.qp import QpController
+import wbc  # noqa: F401  (sets the BLAS thread limit before anything is timed)
+from wbc.controllers.base import Controller, register
+from wbc.controllers.qp import QpController, new_solver
 from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
 from wbc.solvers import QpProblem, available_solvers, make_solver
@@ -46,53 +46,40 @@ ENTRANTS = [
 ]
 
 
-class _Recorder:
-    """A back-end that passes problems through and keeps a copy of every ``every``-th."""
+@register("qp_recorded")
+class RecordingQp(Controller):
+    """The QP controller, which also hands every ``EVERY``-th step's problem (and the map of
+    its variables) to ``RECORDED``, through the public ``QpController.build``."""
 
-    def __init__(self, inner, every: int, store: list, ctrl) -> None:
-        self.inner, self.every, self.store, self.ctrl = inner, every, store, ctrl
-        self.name = inner.name
-        self.created = 0
+    def __init__(self, **options) -> None:
+        super().__init__()
+        self.qp = QpController(**options)
         self.calls = 0
 
-    def reset(self) -> None:
-        self.inner.reset()
-
-    def solve(self, p: QpProblem, x0=None):
-        if self.calls % self.every == 0:
-            lay = self.ctrl.layout
-            self.store.append({
-                "p": QpProblem.unchecked(p.H.copy(), p.g.copy(), p.A.copy(), p.b.copy(), p.C.copy(), p.l.copy(),
-                                         p.u.copy()),
-                "nv": lay.nv, "m": lay.m, "r_tau": lay.r_tau, "na": lay.na,
-            })
-            if lay.elim is not None and p.n != lay.n:  # the eliminated problem: x = x0 + Z z
-                self.store[-1]["Z"], self.store[-1]["x0"] = lay.elim.Z.copy(), lay.elim.x0.copy()
+    def _step(self, robot, contacts, motion, force):
+        if self.calls % EVERY[0] == 0:
+            p, var = self.qp.build(robot, contacts, [*motion, *force])
+            RECORDED.append({"p": QpProblem.unchecked(p.H.copy(), p.g.copy(), p.A.copy(), p.b.copy(), p.C.copy(),
+                                                      p.l.copy(), p.u.copy()), "var": var})
         self.calls += 1
-        return self.inner.solve(p, x0)
+        return self.qp.compute(robot, contacts, [*motion, *force])
 
 
 RECORDED: list = []
 EVERY = [1]
 
 
-@register("qp_recorded")
-class RecordingQp(QpController):
-    def _new_solver(self):
-        return _Recorder(super()._new_solver(), EVERY[0], RECORDED, self)
+def _torque(rec, y):
+    """τ of a recorded problem's solution y (z for an eliminated problem)."""
+    var = rec["var"]
+    return var.torque(var.expand(y))
 
 
-def _torque(rec, x, tau_max):
-    r, na = rec["r_tau"], rec["na"]
-    p = rec["p"]
-    k0 = -tau_max - p.l[r : r + na]  # l = −τ_max − k0 on the torque rows
-    return p.C[r : r + na] @ x + k0
-
-
-def _x(rec, y):
-    """(q̈, f, ...) from a recorded problem's solution (its z for an eliminated problem; the
-    torque rows of C hold τ either way, C Z z + k0 with k0 shifted by C x0)."""
-    return rec["x0"] + rec["Z"] @ y if "Z" in rec else y
+def _forces(rec, y):
+    """The stacked contact wrenches of a recorded problem's solution y."""
+    var = rec["var"]
+    x = var.expand(y)
+    return np.concatenate([x[s] for s in var.forces]) if var.forces else np.zeros(0)
 
 
 def _stats(a) -> dict:
@@ -121,7 +108,6 @@ def main() -> None:
     t0 = time.time()
     res = run(RunConfig(task=args.task, controller="qp_recorded", mu=args.mu,
                         controller_options={"solver": "daqp-native", "formulation": args.formulation}))
-    tau_max = wbc.load_robot(res.config.robot).tau_max
     recs = RECORDED
     print(f"recorded {len(recs)} problems from {args.task} (success {res.outcome.success}) in {time.time() - t0:.0f} s")
     # reference
@@ -143,7 +129,7 @@ def main() -> None:
             rows.append({"solver": name, "settings": settings, "skipped": "not installed"})
             continue
         # the back-end as the QP controller builds it (its default options and arguments)
-        solver = QpController.new_solver(name, settings, eliminated=args.formulation == "eliminated")
+        solver = new_solver(name, settings, eliminated=args.formulation == "eliminated")
         times, iters, fails, df, dt_ = [], [], 0, [], []
         t_start = time.time()
         for rec, xr in zip(recs, refs, strict=True):
@@ -156,10 +142,8 @@ def main() -> None:
             if sol.iterations >= 0:
                 iters.append(sol.iterations)
             if xr is not None:
-                nv, m = rec["nv"], rec["m"]
-                xs, xq = _x(rec, sol.x), _x(rec, xr)
-                df.append(float(np.max(np.abs(xs[nv : nv + m] - xq[nv : nv + m]), initial=0.0)))
-                dt_.append(float(np.max(np.abs(_torque(rec, sol.x, tau_max) - _torque(rec, xr, tau_max)))))
+                df.append(float(np.max(np.abs(_forces(rec, sol.x) - _forces(rec, xr)), initial=0.0)))
+                dt_.append(float(np.max(np.abs(_torque(rec, sol.x) - _torque(rec, xr)))))
         tu = np.asarray(times) * 1e6
         row = {
             "solver": name, "settings": settings, "problems": len(recs),

@@ -46,6 +46,30 @@ def test_replay_reproduces_the_closed_loop(bench_qp_step):
     assert np.isfinite(out["step"]["median_us"]) and out["step"]["median_us"] > out["compute"]["median_us"]
 
 
+def test_solver_recording_replays_the_controllers_commands():
+    """bench_solvers records each step's problem through the public ``build``: solved again
+    by the controller's back-end and expanded by the variable map, a recorded problem gives
+    the torque the controller commanded at that step."""
+    from wbc.runner import RunConfig, run
+
+    mod = _module("bench_solvers")
+    mod.RECORDED.clear()
+    taus = []
+    run(RunConfig(task="stand", controller="qp_recorded", duration=0.03,
+                  controller_options={"solver": "daqp-native", "formulation": "eliminated"}),
+        on_step=lambda i, t, sim, cmd: taus.append(cmd.tau.copy()))
+    recs = mod.RECORDED
+    assert len(recs) == len(taus) >= 30
+    solver = mod.new_solver("daqp-native", eliminated=True)
+    worst = 0.0
+    for rec, tau in zip(recs, taus, strict=True):
+        sol = solver.solve(rec["p"])
+        assert sol.found
+        assert rec["var"].Z is not None and rec["p"].n == rec["var"].Z.shape[1]
+        worst = max(worst, float(np.max(np.abs(mod._torque(rec, sol.x) - tau))))
+    assert worst < 1e-9, worst
+
+
 def _installed(module: str) -> bool:
     return importlib.util.find_spec(module) is not None
 

@@ -137,6 +137,7 @@ class Builder:
             return None
         lay.path = "compiled"
         lay.eliminated = True
+        lay.k0 = robot.nle[lay.nb :]
         return QpProblem.unchecked(kb.Hz, kb.gz, kb.A0, kb.b0, kb.Cz, kb.lz, kb.uz)
 
     # ------------------------------------------------------------------ general

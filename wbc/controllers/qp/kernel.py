@@ -3,13 +3,19 @@
 ``build_eliminated`` writes, from one step's model terms, the inequality-only QP over z that
 ``QpController`` solves in its default configuration (``formulation="eliminated"``, one
 weighted level, no hard tasks, no force reference, no plain torque weight). It is
-the same problem, term for term, as the general path's ``_fill_common`` + ``_regularise`` +
-task costs + ``EqualityElimination.update``/``reduce`` (tests/test_qp_kernel.py compares the
-reduced problems, equal to rounding, and the commands); what it saves is the interpreter:
-the general path spends ~200 numpy calls of ~1 µs each on arrays of 12-50 rows, where the
-arithmetic itself takes a few µs.
+the same problem, term for term, as the general build's ``rows.fill_common`` +
+``costs.regularise`` + task costs + ``EqualityElimination.update``/``reduce``
+(tests/test_qp_kernel.py compares the reduced problems, equal to rounding, and the
+commands); what it saves is the interpreter: the general build makes some 200 numpy calls
+of ~1 µs each on arrays of 12-50 rows, where the arithmetic itself takes a few µs.
 
-The variable reduction is the general path's, in the same LAPACK calls (scipy's, reached from
+Each formula once: the equality assembly (:func:`assemble_equalities`), the torque map
+(:func:`torque_map`, :func:`torque_bounds`), the V.A internal-force terms (:func:`two_soles`,
+:func:`internal_forces`, :func:`tie_break`) and the LU variable reduction
+(``wbc.solvers.elimination.lu_reduce``) are small compiled functions that this build and
+the general (numpy) build both call; :func:`warm_up` compiles them for both callers.
+
+The variable reduction is the general build's, in the same LAPACK calls (scipy's, reached from
 compiled code through ``scipy.linalg.cython_lapack``): ``getrf`` of A_eqᵀ picks one basic
 variable per equality row, and Z = [−B⁻¹N; I], x₀ = [B⁻¹b; 0] in the order (basic, free)
 (Nocedal & Wright, Numerical Optimization, section 15.3). Z's identity rows make the
@@ -226,8 +232,8 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk
     choice, each contact's centre and rotation ``geo`` (n_c, 4, 3) and its moment block
     ``mblk`` (n_c, 4) (see :func:`internal_forces`), and their work arrays ``N2``, ``Mst``;
     ``prm`` = (ε_a, paper energy 0/1, w_int, w_tb, pivot tolerance); ``iprm`` = (n_base,
-    first torque row of C, torque limits 0/1, internal-force mode, then for ``TWO_SOLES`` the start of each contact's moments in
-    x and the offset in f of the second contact).
+    first torque row of C, torque limits 0/1, internal-force mode, then for ``TWO_SOLES``
+    the start of each contact's moments in x and the offset in f of the second contact).
     In/out: ``C``, ``lo``, ``up`` the layout's inequality rows (constant contact rows, f_z
     and joint-limit bounds written by the caller; the torque rows are written here).
     Out: ``Aeq`` the equality rows (factorised), H, g (n), K (na, n) the torque map

@@ -78,6 +78,7 @@ class VariableMap:
         tau: slice of τ (the full form), or None where τ = K x + k0 is eliminated.
         Z, x0: for the eliminated form, x = x0 + Z z (the problem's variables are z); None
             where the problem's variables are x itself.
+        K, k0: the torque map τ = K x + k0 (na, n) and (na,) [N·m].
     """
 
     n: int
@@ -86,12 +87,18 @@ class VariableMap:
     tau: slice | None = None
     Z: np.ndarray | None = None
     x0: np.ndarray | None = None
+    K: np.ndarray | None = None
+    k0: np.ndarray | None = None
 
     def expand(self, y: np.ndarray) -> np.ndarray:
         """x from a solution y of the problem (z of the eliminated form, else x itself)."""
         if self.Z is None:
             return np.asarray(y, float)
         return self.x0 + self.Z @ y
+
+    def torque(self, x: np.ndarray) -> np.ndarray:
+        """τ (na,) [N·m] of x = (q̈, f[, τ])."""
+        return self.K @ x + self.k0
 
 
 class Layout:
@@ -173,8 +180,11 @@ class Layout:
         # the compiled build (``kernel``) serves the single-level eliminated problem
         self.kernel_fits = self.elim is not None and n_hard == 0 and n_hier == 0
         self.kernel: KernelBuffers | None = None
-        #: which path built the layout's latest step (``cmd.info["path"]``)
+        #: which path built the layout's latest step (``cmd.info["path"]``), whether its
+        #: problem is over z (the equalities eliminated), and its τ(0) = k0
         self.path = ""
+        self.eliminated = False
+        self.k0: np.ndarray = self.k0_zero
 
     def _internal_blocks(self, config: QpConfig, contacts: list[Contact]) -> None:
         """The V.A internal-force choice's inputs for :func:`kernel.two_soles` and
@@ -248,9 +258,10 @@ class Layout:
         forces = tuple(slice(nv + int(a), nv + int(b)) for a, b in zip(self.offsets[:-1], self.offsets[1:],
                                                                         strict=True))
         tau = slice(nv + m, self.n) if self.full else None
-        use_z = self.elim is not None and self.path != "numpy:declined-dependent-rows"
+        use_z = self.elim is not None and self.eliminated
+        K = self.kernel.K if self.path == "compiled" else self.K
         return VariableMap(self.n, slice(0, nv), forces, tau, self.elim.Z.copy() if use_z else None,
-                           self.elim.x0.copy() if use_z else None)
+                           self.elim.x0.copy() if use_z else None, K.copy(), np.array(self.k0, dtype=float))
 
 
 class KernelBuffers:

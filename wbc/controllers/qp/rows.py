@@ -52,6 +52,7 @@ def fill_common(config: QpConfig, lay: Layout, robot, contacts, hard_terms) -> n
         joint_limit_bounds(config, lay, robot)
     if lay.elim is None:
         penalty(config, lay)
+    lay.k0 = k0
     return k0
 
 
