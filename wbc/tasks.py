@@ -339,6 +339,6 @@ Task.register(ContactForceTask)  # merge shim (the contract branch makes it a su
 
 def split_tasks(tasks) -> tuple[list[Task], list[ContactForceTask]]:
     """Separate motion tasks and contact-force tasks, keeping only the active ones."""
-    motion = [t for t in tasks if isinstance(t, Task) and t.active]
-    force = [t for t in tasks if isinstance(t, ContactForceTask) and t.active]
+    motion = [t for t in tasks if t.active and t.role == "motion"]  # merge shim: the contract's split
+    force = [t for t in tasks if t.active and t.role == "force"]
     return motion, force

@@ -63,8 +63,7 @@ def new_solver(name: str, settings: str | dict | None = "default", *, eliminated
 
 @dataclass
 class Level:
-    """One level's problem: ``problem`` over z (``eliminated``) or x; ``H``, ``g`` its
-    objective over x (a hierarchy's kept rows are added to the layout after its solve)."""
+    """One level's problem: ``problem`` over z (``eliminated``: x = x₀ + Z z) or over x."""
 
     problem: QpProblem
     eliminated: bool
@@ -139,6 +138,14 @@ class Builder:
         lay.eliminated = True
         lay.k0 = robot.nle[lay.nb :]
         return QpProblem.unchecked(kb.Hz, kb.gz, kb.A0, kb.b0, kb.Cz, kb.lz, kb.uz)
+
+    def problem(self, robot, contacts, motion, force, index) -> tuple[QpProblem, VariableMap]:
+        """The step's (first level's) problem by the build that serves it, and its variables."""
+        prob = self.build_compiled(robot, contacts, motion, force, index) if self.compiled else None
+        if prob is None:
+            lay, lv, terms, k0 = self.prepare(robot, contacts, motion, force)
+            prob = self.level(lay, robot, contacts, lv[0], terms, k0, index, lay.n_in0).problem
+        return prob, self.layout.variables()
 
     # ------------------------------------------------------------------ general
     def prepare(self, robot, contacts, motion, force):
@@ -229,14 +236,8 @@ def build(robot, contacts, tasks, config: QpConfig | None = None) -> tuple[QpPro
         if not isinstance(c, Contact):
             raise ConfigError(f"a contact must be a wbc Contact, got {type(c).__name__} ({c!r})")
     motion, force, index = _split(contacts, list(tasks))
-    if config.compiled_build:
-        kernel.warm_up()
-    b = Builder(config)
-    prob = b.build_compiled(robot, contacts, motion, force, index) if b.compiled else None
-    if prob is None:
-        lay, lv, terms, k0 = b.prepare(robot, contacts, motion, force)
-        prob = b.level(lay, robot, contacts, lv[0], terms, k0, index, lay.n_in0).problem
-    return prob, b.layout.variables()
+    kernel.warm_up()
+    return Builder(config).problem(robot, contacts, motion, force, index)
 
 
 @register("qp")
@@ -298,12 +299,7 @@ class QpController(Controller):
         """:func:`build` with this controller's configuration and layouts."""
         contacts = list(contacts)
         motion, force, index = _split(contacts, list(tasks))
-        b = self._builder
-        prob = b.build_compiled(robot, contacts, motion, force, index) if b.compiled else None
-        if prob is None:
-            lay, lv, terms, k0 = b.prepare(robot, contacts, motion, force)
-            prob = b.level(lay, robot, contacts, lv[0], terms, k0, index, lay.n_in0).problem
-        return prob, b.layout.variables()
+        return self._builder.problem(robot, contacts, motion, force, index)
 
     def reset(self) -> None:
         for s in self._solvers:

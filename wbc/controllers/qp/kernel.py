@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ...internal_forces import va_axes
 from ...solvers.elimination import lu_reduce
 from .config import COINCIDENT, COINCIDENT_SQ, RANK_TOL
 
@@ -130,12 +131,8 @@ def internal_forces(H, g, K, Jc, k0, geo, mblk, prm, nb, Mst):  # pragma: no cov
     m = Jc.shape[0]
     nv = Jc.shape[1]
     n_c = geo.shape[0]
-    k = 0
-    total = np.zeros(3)
-    for i in range(n_c):
-        if mblk[i, 3]:
-            k += 1
-            total += geo[i, 0]
+    axes = np.zeros((n_c, 3))
+    va_axes(geo[:, 0], mblk[:, 3], axes)  # the V.A choice: each contact's axis
     w, wtb = prm[2], prm[3]
     # [Jc,bᵀ; C_int]: its null space is the internal forces the tie-break chooses among
     Mst[:] = 0.0
@@ -148,7 +145,7 @@ def internal_forces(H, g, K, Jc, k0, geo, mblk, prm, nb, Mst):  # pragma: no cov
         if nm == 0:
             continue
         s0, step = mblk[i, 0], mblk[i, 2]
-        axis = (total - geo[i, 0]) / (k - 1) - geo[i, 0]
+        axis = axes[i]
         nrm2 = axis @ axis
         if nrm2 > COINCIDENT_SQ:
             u = geo[i, 1:].T @ axis
