@@ -145,7 +145,7 @@ def internal_forces(H, g, K, Jc, k0, geo, mblk, prm, nb, Mst):  # pragma: no cov
         if nm == 0:
             continue
         s0, step = mblk[i, 0], mblk[i, 2]
-        axis = axes[i]
+        axis = axes[i].copy()  # a fresh (aligned) vector: BLAS's dot sums it in one order
         nrm2 = axis @ axis
         if nrm2 > COINCIDENT_SQ:
             u = geo[i, 1:].T @ axis
