@@ -25,6 +25,8 @@ import math
 from dataclasses import dataclass, field, fields
 
 from ...errors import ConfigError, UnknownNameError
+from ...internal_forces import COINCIDENT
+from ...solvers.elimination import PIVOT_TOL
 from ..base import FallbackPolicy
 
 FORMULATIONS = ("auto", "eliminated", "reduced", "full")
@@ -32,18 +34,17 @@ CONES = ("pyramid", "cwc")
 ENERGIES = ("paper", "plain")
 FORCE_REFERENCES = (None, "split")
 
-#: LU pivot threshold of the variable reduction: rows whose smallest pivot is below this
-#: fraction of the largest are dependent (then the equalities are kept)
-PIVOT_TOL = 1e-10
+#: PIVOT_TOL (``wbc.solvers.elimination``): the LU pivot threshold of the variable reduction,
+#: rows whose smallest pivot is below this fraction of the largest are dependent (then the
+#: equalities are kept)
 #: relative singular-value threshold of the rank of the internal-force stack [Jc,bᵀ; C_int],
 #: of the base rows (split reference) and of a hierarchy level's kept task rows
 RANK_TOL = 1e-9
 #: relative singular-value threshold of the contact Jacobian's rank (hierarchy's null space)
 JACOBIAN_RANK_TOL = 1e-10
-#: [m²] squared distance below which two contact centres coincide (no V.A axis)
+#: [m²] squared distance below which two contact centres coincide (no V.A axis); COINCIDENT
+#: (``wbc.internal_forces``, 1e-6 m) the same as a distance (the two soles' closed form)
 COINCIDENT_SQ = 1e-12
-#: [m] the same, as a distance (the two soles' closed form)
-COINCIDENT = 1e-6
 #: multiplier magnitude above which an inequality row counts as active (``info["active_rows"]``)
 ACTIVE_TOL = 1e-9
 #: Tikhonov term of a hierarchy's pure task level (keeps it strictly convex)
@@ -246,5 +247,5 @@ class QpConfig:
                 and w.force_reference is None and w.torque_weight == 0)
 
 
-__all__ = ["CONES", "ENERGIES", "FORCE_REFERENCES", "FORMULATIONS", "OPTION_GROUPS", "Formulation", "Limits",
-           "QpConfig", "SolverConfig", "Weights"]
+__all__ = ["COINCIDENT", "CONES", "ENERGIES", "FORCE_REFERENCES", "FORMULATIONS", "OPTION_GROUPS", "PIVOT_TOL",
+           "Formulation", "Limits", "QpConfig", "SolverConfig", "Weights"]
