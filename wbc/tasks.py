@@ -445,11 +445,3 @@ class ContactForceTask(Task):
 
     def __repr__(self) -> str:
         return f"ContactForceTask({self.contact.name!r}, target={self.target}, priority={self.priority})"
-
-
-def split_tasks(tasks) -> tuple[list[Task], list[ContactForceTask]]:
-    """Deprecated (``Controller.compute`` splits the tasks by role): the active tasks of role
-    ``"motion"`` and those of role ``"force"``."""
-    motion = [t for t in tasks if t.active and t.role == "motion"]
-    force = [t for t in tasks if t.active and t.role == "force"]
-    return motion, force
