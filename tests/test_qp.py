@@ -451,10 +451,16 @@ def test_hard_tasks_are_met_exactly_when_feasible(talos):
 
 
 class _Broken(Task):
+    """Valid when the controller first checks it, singular from the next evaluation on."""
+
     def __init__(self):
         super().__init__(3, name="broken")
+        self.calls = 0
 
     def jacobian(self, robot):
+        self.calls += 1
+        if self.calls == 1:
+            return np.zeros((3, robot.nv))
         raise FloatingPointError("singular")
 
     def drift(self, robot):
