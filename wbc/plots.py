@@ -258,7 +258,7 @@ def push_figure(curve: dict[str, dict[float, bool]]):
     """Succeeded (green disc) / failed (red cross) per controller (rows) and push size (columns)."""
     pushes = sorted({p for cv in curve.values() for p in cv})
     ctrls = sorted(curve)
-    fig, axes = _figure(1, 1, (1.0 + 0.9 * len(pushes) + 1.5, 0.7 + 0.55 * len(ctrls) + 0.9))
+    fig, axes = _figure(1, 1, (max(6.0, 4.5 + 0.8 * len(pushes)), 1.4 + 0.5 * len(ctrls)))
     ax = axes[0, 0]
     for i, c in enumerate(ctrls):
         for j, p in enumerate(pushes):
@@ -278,7 +278,8 @@ def push_figure(curve: dict[str, dict[float, bool]]):
     seen: dict[str, object] = {}
     for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
         seen.setdefault(lab, h)
-    ax.legend(list(seen.values()), list(seen), loc="center left", bbox_to_anchor=(1.02, 0.5), frameon=False)
+    labels = sorted(seen, key=lambda lab: lab != "succeeded")
+    ax.legend([seen[k] for k in labels], labels, loc="center left", bbox_to_anchor=(1.02, 0.5), frameon=False)
     return fig
 
 
