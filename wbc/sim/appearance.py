@@ -9,8 +9,11 @@ friction and solver parameters are untouched, so a run is bit-identical with or 
 - Floor: a checker of 0.5 m squares in two greys (``texuniform``: the same whatever the plane's
   size) with a faint reflectance; its material is :data:`FLOOR_MATERIAL`, applied by
   :func:`wbc.sim.build_scene` to the ground plane.
-- Lights: a directional key light from above and to the side that casts shadows, a soft fill
-  light without shadows, a dimmed headlight (so the side away from the key is not black).
+- Lights: a key spot light high above and to the side, aimed at the robot's centre of mass
+  wherever it walks or climbs, that casts shadows (a directional light's fixed shadow map
+  leaves speckles on the floor once the robot has walked away from the origin); a soft
+  directional fill light without shadows; a dimmed headlight (the side away from the key is
+  not black).
 - Robot: the URDF's collision meshes are what is drawn (MuJoCo drops its visual meshes); a
   light warm grey makes their shading readable against the floor.
 - Offscreen buffer: :data:`MAX_IMAGE` (width, height) [px], the largest image a
@@ -51,9 +54,12 @@ def dress(spec: mujoco.MjSpec, robot_root: mujoco.MjsBody | None = None) -> None
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "wbc_floor"
 
     wb = spec.worldbody
-    wb.add_light(name="wbc_key", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[2.0, -2.0, 6.0],
-                 dir=[-0.35, 0.35, -1.0], diffuse=[0.75, 0.75, 0.72], specular=[0.2, 0.2, 0.2],
-                 ambient=[0.0, 0.0, 0.0], castshadow=True)
+    key = wb.add_light(name="wbc_key", type=mujoco.mjtLightType.mjLIGHT_SPOT, pos=[3.0, -3.0, 8.0],
+                       dir=[-0.35, 0.35, -1.0], diffuse=[0.75, 0.75, 0.72], specular=[0.2, 0.2, 0.2],
+                       ambient=[0.0, 0.0, 0.0], castshadow=True, cutoff=60.0, exponent=0.0)
+    if robot_root is not None:  # aimed at the robot wherever it goes: its shadow map follows it
+        key.mode = mujoco.mjtCamLight.mjCAMLIGHT_TARGETBODYCOM
+        key.targetbody = robot_root.name
     wb.add_light(name="wbc_fill", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[-3.0, 3.0, 4.0],
                  dir=[0.5, -0.5, -0.6], diffuse=[0.25, 0.26, 0.30], specular=[0.0, 0.0, 0.0],
                  ambient=[0.0, 0.0, 0.0], castshadow=False)
