@@ -3,167 +3,196 @@
 ``wbc bench`` runs the matrix controller × behaviour × robot × condition × seed, one
 MuJoCo run per cell, and writes into ``--out``:
 
-- ``results.csv``: a flat table, one row per run, appended as runs finish. It is
-  resumable: a cell whose row exists is skipped unless ``--rerun``. A run that raises,
-  crashes its worker or exceeds its time budget is a row with its ``failure``.
+- ``results.csv`` (:mod:`wbc.results`): a flat table, one row per run, appended as runs
+  finish, each row carrying the settings that made it. A resume reuses a row only if its
+  settings match today's; rows made under other settings make the sweep refuse with a
+  one-line message (``--rerun`` runs them again). A run that raises or crashes its worker
+  is a failed row; a run past its wall-clock budget is a ``timeout`` row, retried on resume.
 - ``traces/``: a small ``.npz`` per run (CoM, contact wrenches, step times) for the plots.
-- ``report.md`` and ``plots/*.png``, rebuilt from the table by ``wbc report DIR``.
+- ``settings.json``, ``report.md`` and ``plots/*.png``, rebuilt from the table by ``wbc report DIR``.
+
+The whole matrix is validated before anything is written (names, conditions, durations,
+budgets): a bad value is a :class:`~wbc.errors.ConfigError`. The default wall-clock budget
+of a run scales with its simulated time and with the machine's speed measured at the
+start of the sweep (:func:`machine_slowness`), so a slow machine does not turn slowness
+into failures.
 
 Runs go to local worker processes (``--workers``) or to a Dask cluster
 (``--scheduler tcp://…``), both through the ``concurrent.futures`` executor interface.
+SIGINT and SIGTERM stop a sweep: the local workers are terminated, the runs in flight
+are discarded, finished rows stay, and :class:`SweepInterrupted` says how to resume.
 """
 
 from __future__ import annotations
 
-import csv
+import inspect
 import json
-import math
 import os
+import signal
 import sys
+import threading
 import time
-from collections.abc import Iterable
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
-from dataclasses import dataclass, field
+from dataclasses import asdict
 
 import numpy as np
 
-from .errors import ConfigError, UnknownNameError
+from .errors import ConfigError, WbcError
+from .matrix import (
+    CONDITION_KEYS,
+    QUICK_TASKS,
+    BenchConfig,
+    Cell,
+    Condition,
+    behaviour_load_error,
+    build_matrix,
+    default_conditions,
+    discover_behaviours,
+    parse_condition,
+    select_tasks,
+)
+from .results import (
+    COLUMNS,
+    KEY_COLUMNS,
+    Table,
+    is_timeout,
+    make_row,
+    read_table,
+    row_key,
+    row_settings,
+    settings_difference,
+    settings_id,
+)
 
-# ---------------------------------------------------------------------- conditions
+__all__ = [
+    "COLUMNS", "CONDITION_KEYS", "KEY_COLUMNS", "QUICK_TASKS", "BenchConfig", "Cell", "Condition", "SweepInterrupted",
+    "behaviour_load_error", "build_matrix", "default_budget", "default_conditions", "machine_slowness",
+    "parse_condition", "plan", "read_table", "run_bench", "run_cell", "select_tasks",
+]
 
+# ---------------------------------------------------------------------- settings and budgets
 
-@dataclass(frozen=True)
-class Condition:
-    """A named set of run conditions (keyword arguments of :class:`wbc.runner.RunConfig`)."""
-
-    name: str
-    params: tuple[tuple[str, float], ...] = ()
-
-    @property
-    def kwargs(self) -> dict:
-        return dict(self.params)
-
-
-def parse_condition(text: str) -> Condition:
-    """``nominal``, ``mu=0.3``, ``push=150``, ``mass=+10%``, ``vnoise=0.05``, ``latency=1``."""
-    if text == "nominal":
-        return Condition("nominal")
-    key, sep, val = text.partition("=")
-    keys = {"mu": "mu", "push": "push", "mass": "mass_scale", "vnoise": "velocity_noise", "latency": "latency_steps"}
-    if not sep or key not in keys:
-        raise ConfigError(f"unknown condition {text!r}; valid forms: nominal, " + ", ".join(f"{k}=VALUE" for k in keys))
-    try:
-        if key == "mass":
-            x = 1.0 + float(val.rstrip("%")) / 100.0 if val.endswith("%") else float(val)
-        elif key == "latency":
-            x = int(val)
-        else:
-            x = float(val)
-    except ValueError:
-        raise ConfigError(f"condition {text!r}: {val!r} is not a number") from None
-    return Condition(text, ((keys[key], x),))
-
-
-FRICTIONS = (1.0, 0.5, 0.3)
-PUSHES = (0, 50, 100, 150, 200, 300)
+#: RunConfig fields that name the cell or are recorded apart, not among its run settings
+_CELL_FIELDS = ("task", "controller", "robot", "seed", "duration", "timeout_s")
 
 
-def default_conditions(task: str, quick: bool) -> list[Condition]:
-    """The conditions of a behaviour in the full matrix, or in ``--quick``."""
-    if quick:
-        if task == "stand":
-            return [parse_condition(f"push={p}") for p in (0, 100, 200, 300)]
-        return [Condition("nominal")]
-    out = [Condition("nominal")]
-    out += [parse_condition(f"mu={m}") for m in FRICTIONS]
-    if task == "stand":
-        out += [parse_condition(f"push={p}") for p in PUSHES]
-    out += [parse_condition("mass=+10%"), parse_condition("mass=-10%"),
-            parse_condition("vnoise=0.05"), parse_condition("latency=1")]
-    return out
+def cell_settings(cell: Cell, cfg: BenchConfig, bcls) -> dict:
+    """What shapes the row of ``cell`` (see :mod:`wbc.results`); ``timeout_s`` is added when it runs."""
+    from . import __version__
+    from .runner import RunConfig
+
+    run = {k: v for k, v in asdict(RunConfig(**cell.condition.kwargs)).items() if k not in _CELL_FIELDS}
+    return {
+        "wbc": __version__,
+        "behaviour_sha": _file_sha(inspect.getfile(bcls)),
+        "duration_s": float(cfg.duration if cfg.duration is not None else bcls.duration),
+        "run": json.loads(json.dumps(run, default=str)),
+    }
 
 
-#: behaviour -> {robot: conditions} run by --quick beside the behaviour's default robot
-QUICK_ROBOTS = {"stand": {"g1": ("push=0", "push=50")}}
-QUICK_TASKS = ("stand", "walk", "one_foot", "jump", "climb_ladder", "wipe_window")
+_SHA: dict[str, str] = {}
 
 
-@dataclass(frozen=True)
-class Cell:
-    task: str
-    controller: str
-    robot: str
-    condition: Condition
-    seed: int = 0
+def _file_sha(path: str) -> str:
+    import hashlib
 
-    @property
-    def key(self) -> tuple[str, str, str, str, str]:
-        return (self.task, self.controller, self.robot, self.condition.name, str(self.seed))
+    if path not in _SHA:
+        with open(path, "rb") as fh:
+            _SHA[path] = hashlib.sha256(fh.read()).hexdigest()[:12]
+    return _SHA[path]
 
-    @property
-    def slug(self) -> str:
-        c = self.condition.name.replace("=", "").replace("%", "pc").replace("+", "p").replace("-", "m")
-        return f"{self.task}__{self.controller}__{self.robot}__{c}__s{self.seed}"
+
+#: machine_slowness's workload takes about this long on one idle core of the reference machine [s]
+REFERENCE_S = 0.05
+
+
+def machine_slowness(reps: int = 3) -> float:
+    """How much slower than the reference machine this one runs now (>= 1).
+
+    Times a small control-loop-like workload (40 × 40 solves and Python arithmetic) and
+    takes the median of ``reps``; load from other processes counts as slowness.
+    """
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((40, 40))
+    A = A @ A.T + 40.0 * np.eye(40)
+    times = []
+    for _ in range(reps):
+        b, s = np.ones(40), 0.0
+        t0 = time.perf_counter()
+        for _ in range(500):
+            x = np.linalg.solve(A, b)
+            b = b + 1e-3 * x
+            for j in range(20):
+                s += j * 0.5
+        times.append(time.perf_counter() - t0)
+    return max(1.0, float(np.median(times)) / REFERENCE_S)
+
+
+def default_budget(sim_s: float, slowness: float, workers: int = 1) -> float:
+    """A run's wall-clock budget [s]: 120 s + 30 × simulated seconds × slowness × oversubscription."""
+    over = max(1.0, workers / (os.cpu_count() or 1))
+    return round(120.0 + 30.0 * sim_s * slowness * over)
+
+
+# ---------------------------------------------------------------------- the plan
+
+
+def plan(cells: list[Cell], rows: list[dict], settings: dict[Cell, dict], rerun: bool, path: str = "results.csv"):
+    """Which cells to run and which rows to drop first: ``(todo, drop_keys)``.
+
+    A cell runs when it has no row, when ``rerun``, or when its row is a timeout made under
+    the same settings. A row made under other settings makes the plan refuse.
+
+    Raises:
+        ConfigError: some rows were made under other settings; the message names the
+            difference and ``--rerun``.
+    """
+    by_key = {row_key(r): r for r in rows}
+    todo, drop, stale = [], set(), {}
+    for c in cells:
+        r = by_key.get(c.key)
+        if r is None:
+            todo.append(c)
+        elif rerun or (r["settings_id"] == settings_id(settings[c]) and is_timeout(r)):
+            todo.append(c)
+            drop.add(c.key)
+        elif r["settings_id"] != settings_id(settings[c]):
+            stale.setdefault(settings_difference(row_settings(r), settings[c]), []).append(c)
+    if stale:
+        n = sum(len(v) for v in stale.values())
+        diff, cs = next(iter(stale.items()))
+        more = f" (and {len(stale) - 1} other difference{'s' * (len(stale) > 2)})" if len(stale) > 1 else ""
+        raise ConfigError(f"{n} row{'s' * (n > 1)} of {path} were made under other settings, e.g. "
+                          f"{cs[0].task} × {cs[0].controller} × {cs[0].condition.name}: {diff}{more}; "
+                          "pass --rerun to run them again under these settings, or choose another --out")
+    return todo, drop
 
 
 # ---------------------------------------------------------------------- one run
 
-COLUMNS = [
-    "task", "controller", "robot", "condition", "seed", "success", "fell", "failure", "time_to_fall_s",
-    "duration_s", "com_rms_m", "com_max_m", "feet_rms_m", "feet_max_m", "hands_rms_m", "hands_max_m",
-    "friction_ratio_max", "cop_margin_min_m", "violation_fraction", "slip_mm_max", "tilt_deg_max",
-    "force_rms_error_n", "torque_rms", "saturated_fraction", "dtau_switch_max", "step_us_median", "step_us_p99",
-    "controller_failures", "wall_time_s", "extra",
-]
-KEY_COLUMNS = COLUMNS[:5]
 
+def run_cell(cell: Cell, settings: dict, trace_dir: str | None = None) -> dict:
+    """Run one cell under ``settings`` (:func:`cell_settings` with ``timeout_s``); return its row.
 
-def _row(cell: Cell, summary: dict | None, failure: str | None, wall: float) -> dict:
-    row = dict(zip(KEY_COLUMNS, cell.key, strict=True))
-    m = dict(summary["metrics"]) if summary else {}
-    row["success"] = bool(summary["success"]) if summary else False
-    row["fell"] = bool(summary["fell"]) if summary else False
-    row["failure"] = (summary["failure"] if summary else failure) or ""
-    for key, group in (("feet", "foot_"), ("hands", "hand_")):
-        rms = [v for k, v in m.items() if k.startswith(group) and k.endswith("_rms_m") and _finite(v)]
-        mx = [v for k, v in m.items() if k.startswith(group) and k.endswith("_max_m") and _finite(v)]
-        row[f"{key}_rms_m"] = max(rms) if rms else ""
-        row[f"{key}_max_m"] = max(mx) if mx else ""
-    row["force_rms_error_n"] = m.get("normal_force_rms_error_n", "")
-    for c in COLUMNS[8:-1]:
-        if c not in row:
-            v = m.get(c, "")
-            row[c] = "" if v is None else v
-    row["wall_time_s"] = round(wall, 3)
-    extra = {k: v for k, v in m.items() if k not in row and _jsonable(v)}
-    row["extra"] = json.dumps(extra, sort_keys=True)
-    return row
-
-
-def _finite(v) -> bool:
-    return isinstance(v, (int, float)) and math.isfinite(v)
-
-
-def _jsonable(v) -> bool:
-    return v is None or isinstance(v, (bool, int, str)) or (isinstance(v, float) and math.isfinite(v))
-
-
-def run_cell(cell: Cell, trace_dir: str | None = None, timeout_s: float | None = None,
-             duration: float | None = None) -> dict:
-    """Run one cell and return its table row. Never raises: a failure is a row."""
+    Never raises: a failure is a row.
+    """
     t0 = time.perf_counter()
     try:
+        from . import set_thread_limits
         from .runner import RunConfig, run
 
+        set_thread_limits()
         cfg = RunConfig(task=cell.task, controller=cell.controller, robot=cell.robot, seed=cell.seed,
-                        timeout_s=timeout_s, duration=duration, **cell.condition.kwargs)
+                        timeout_s=settings.get("timeout_s"), duration=settings["duration_s"],
+                        **cell.condition.kwargs)
         res = run(cfg)
         summary = res.summary()
         if trace_dir:
             save_trace(os.path.join(trace_dir, cell.slug + ".npz"), res.log)
-        return _row(cell, summary, None, time.perf_counter() - t0)
+        return make_row(cell.key, settings, summary, None, time.perf_counter() - t0)
     except Exception as exc:  # the sweep goes on: this cell is a failed row
-        return _row(cell, None, f"exception: {type(exc).__name__}: {exc}", time.perf_counter() - t0)
+        return make_row(cell.key, settings, None, f"exception: {type(exc).__name__}: {exc}",
+                        time.perf_counter() - t0)
 
 
 def save_trace(path: str, log, every: int = 10) -> None:
@@ -179,107 +208,101 @@ def save_trace(path: str, log, every: int = 10) -> None:
     np.savez_compressed(path, **data)
 
 
-# ---------------------------------------------------------------------- the table
+# ---------------------------------------------------------------------- progress
 
 
-def read_table(path: str) -> list[dict]:
-    if not os.path.exists(path):
-        return []
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+class Progress:
+    """A progress bar with an ETA on stderr, redrawn each second from the start.
 
+    Off a terminal it prints one line per finished run instead of redrawing.
+    """
 
-class Table:
-    """The flat, resumable results table: rows appended and flushed as runs finish."""
+    def __init__(self, total: int, enabled: bool = True, stream=None) -> None:
+        self.stream = stream or sys.stderr
+        self.total, self.done, self.t0 = total, 0, time.perf_counter()
+        self.enabled = enabled and total > 0
+        self.tty = self.stream.isatty()
+        self.label = "starting the workers"
+        self._last = 0.0
 
-    def __init__(self, path: str) -> None:
-        self.path = path
-        self.rows = read_table(path)
-        new = not self.rows and not os.path.exists(path)
-        self._fh = open(path, "a", newline="")  # noqa: SIM115  (kept open for the sweep)
-        self._writer = csv.DictWriter(self._fh, fieldnames=COLUMNS, extrasaction="ignore")
-        if new or os.path.getsize(path) == 0:
-            self._writer.writeheader()
-            self._fh.flush()
+    def say(self, text: str) -> None:
+        if self.enabled:
+            self.stream.write(text + "\n")
+            self.stream.flush()
 
-    def done(self) -> set[tuple]:
-        return {tuple(r[k] for k in KEY_COLUMNS) for r in self.rows}
+    def update(self, label: str) -> None:
+        self.done += 1
+        self.label = label
+        if self.enabled and not self.tty:
+            self.say(f"[{self.done}/{self.total}] {label} ({time.perf_counter() - self.t0:.0f} s)")
+        self.draw(force=True)
 
-    def append(self, row: dict) -> None:
-        self._writer.writerow(row)
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
-        self.rows.append({k: str(row.get(k, "")) for k in COLUMNS})
-
-    def drop(self, keys: set[tuple]) -> None:
-        """Remove rows (for ``--rerun``): rewrite the file without them."""
-        self._fh.close()
-        self.rows = [r for r in self.rows if tuple(r[k] for k in KEY_COLUMNS) not in keys]
-        with open(self.path, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
-            w.writeheader()
-            w.writerows(self.rows)
-        self._fh = open(self.path, "a", newline="")  # noqa: SIM115
-        self._writer = csv.DictWriter(self._fh, fieldnames=COLUMNS, extrasaction="ignore")
+    def draw(self, force: bool = False) -> None:
+        now = time.perf_counter()
+        if not (self.enabled and self.tty) or (not force and now - self._last < 1.0):
+            return
+        self._last = now
+        el = now - self.t0
+        eta = f"{el / self.done * (self.total - self.done):5.0f} s" if self.done else "    ? s"
+        n = 30
+        fill = int(n * self.done / self.total)
+        self.stream.write(f"\r[{'#' * fill}{'.' * (n - fill)}] {self.done}/{self.total} "
+                          f"elapsed {el:5.0f} s, ETA {eta}  {self.label[:60]:60s}")
+        if self.done == self.total:
+            self.stream.write("\n")
+        self.stream.flush()
 
     def close(self) -> None:
-        self._fh.close()
+        if self.enabled and self.tty and self.done < self.total:
+            self.stream.write("\n")
+            self.stream.flush()
 
 
 # ---------------------------------------------------------------------- the sweep
 
 
-@dataclass
-class BenchConfig:
-    tasks: list[str] | None = None
-    controllers: list[str] | None = None
-    robots: list[str] | None = None
-    conditions: list[str] | None = None
-    seeds: list[int] = field(default_factory=lambda: [0])
-    quick: bool = False
-    out: str = "bench-out"
-    workers: int = 1
-    scheduler: str | None = None
-    rerun: bool = False
-    timeout_s: float = 900.0
-    duration: float | None = None  # cap every run's simulated time [s] (smoke tests)
-    progress: bool = True
+class SweepInterrupted(WbcError):
+    """A sweep stopped by SIGINT or SIGTERM; finished rows are in the table.
+
+    Attributes:
+        signum: the signal.
+        kept: rows in the table; new: of them, rows from this sweep; dropped: runs in flight discarded.
+    """
+
+    def __init__(self, signum: int, kept: int, new: int, dropped: int, path: str) -> None:
+        self.signum, self.kept, self.new, self.dropped = signum, kept, new, dropped
+        super().__init__(f"interrupted by {signal.Signals(signum).name}: {kept} rows kept in {path} "
+                         f"({new} from this sweep; {dropped} runs in flight discarded); "
+                         "run the same command again to resume")
 
 
-def build_matrix(cfg: BenchConfig) -> list[Cell]:
-    from .behaviour import discover
-    from .controllers import available_controllers
-    from .robot import available_robots
+class _Stop:
+    """SIGINT/SIGTERM handler of a sweep: records the signal; the sweep loop acts on it."""
 
-    known_tasks = discover()
-    tasks = cfg.tasks or [t for t in (QUICK_TASKS if cfg.quick else sorted(known_tasks)) if t in known_tasks]
-    for t in tasks:
-        if t not in known_tasks:
-            raise UnknownNameError("behaviour", t, known_tasks)
-    controllers = cfg.controllers or available_controllers()
-    for c in controllers:
-        if c not in available_controllers():
-            raise UnknownNameError("controller", c, available_controllers())
-    robots_known = available_robots()
-    for r in cfg.robots or []:
-        if r not in robots_known:
-            raise UnknownNameError("robot", r, robots_known)
-    conds_given = [parse_condition(c) for c in cfg.conditions] if cfg.conditions else None
-    cells = []
-    extra = QUICK_ROBOTS if (cfg.quick and not cfg.robots and not cfg.conditions) else {}
-    for task in tasks:
-        robots = cfg.robots or [known_tasks[task].default_robot]
-        for robot, conds in extra.get(task, {}).items():  # the robot axis of the quick matrix
-            for cond in conds:
-                for ctrl in controllers:
-                    for seed in cfg.seeds:
-                        cells.append(Cell(task, ctrl, robot, parse_condition(cond), seed))
-        for robot in robots:
-            for cond in conds_given or default_conditions(task, cfg.quick):
-                for ctrl in controllers:
-                    for seed in cfg.seeds:
-                        cells.append(Cell(task, ctrl, robot, cond, seed))
-    return cells
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._old: dict = {}
+
+    def __call__(self, signum, frame) -> None:
+        self.signum = signum
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._old[s] = signal.signal(s, self)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def _init_worker() -> None:
+    """Local worker start: Ctrl-C is the parent's to handle (it stops us); one BLAS/OpenMP thread."""
+    from . import set_thread_limits
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    set_thread_limits()
 
 
 def _executor(cfg: BenchConfig) -> tuple[Executor, object]:
@@ -292,161 +315,146 @@ def _executor(cfg: BenchConfig) -> tuple[Executor, object]:
         return client.get_executor(pure=False), client
     import multiprocessing as mp
 
-    return ProcessPoolExecutor(max_workers=max(1, cfg.workers), mp_context=mp.get_context("spawn")), None
+    return ProcessPoolExecutor(max_workers=max(1, cfg.workers), mp_context=mp.get_context("spawn"),
+                               initializer=_init_worker), None
 
 
-class Progress:
-    """A one-line progress bar with an ETA, on stderr."""
+def _stop_executor(executor: Executor, client, interrupted: bool) -> None:
+    """Shut the sweep's executor down; when interrupted, terminate the local workers first."""
+    if client is not None:  # Dask's executor has no cancel_futures
+        executor.shutdown(wait=not interrupted)
+        client.close()
+        return
+    procs = list((executor._processes or {}).values()) if interrupted else []  # the pool's only handle on them
+    for p in procs:
+        p.terminate()
+    executor.shutdown(wait=not interrupted, cancel_futures=True)
+    for p in procs:
+        p.join(3.0)
+        if p.is_alive():
+            p.kill()
+            p.join(1.0)
 
-    def __init__(self, total: int, enabled: bool = True) -> None:
-        self.total, self.done, self.t0 = total, 0, time.perf_counter()
-        self.enabled = enabled and total > 0
 
-    def update(self, label: str) -> None:
-        self.done += 1
-        if not self.enabled:
-            return
-        el = time.perf_counter() - self.t0
-        eta = el / self.done * (self.total - self.done)
-        n = 30
-        fill = int(n * self.done / self.total)
-        sys.stderr.write(f"\r[{'#' * fill}{'.' * (n - fill)}] {self.done}/{self.total} "
-                         f"elapsed {el:5.0f} s, ETA {eta:5.0f} s  {label[:60]:60s}")
-        sys.stderr.flush()
-        if self.done == self.total:
-            sys.stderr.write("\n")
+def prepare(cfg: BenchConfig) -> tuple[list[Cell], list[Cell], set, dict]:
+    """Validate the sweep and plan it without writing anything: ``(cells, todo, drop, settings)``."""
+    cells = build_matrix(cfg)
+    if os.path.exists(cfg.out) and not os.path.isdir(cfg.out):
+        raise ConfigError(f"--out {cfg.out} is a file; --out names a folder for results.csv, traces and the report")
+    known = discover_behaviours()
+    settings = {c: cell_settings(c, cfg, known[c.task]) for c in cells}
+    path = os.path.join(cfg.out, "results.csv")
+    rows = read_table(path)
+    todo, drop = plan(cells, rows, settings, cfg.rerun, path)
+    return cells, todo, drop, settings
 
 
 def run_bench(cfg: BenchConfig, executor: Executor | None = None) -> list[dict]:
-    """Run the matrix, append rows to ``<out>/results.csv``, then write the report."""
-    os.makedirs(cfg.out, exist_ok=True)
+    """Run the matrix, append rows to ``<out>/results.csv``, then write the report.
+
+    Raises:
+        ConfigError: a bad value anywhere in the matrix, or rows of the table made under
+            other settings (nothing is written then).
+        SweepInterrupted: SIGINT or SIGTERM arrived; finished rows are kept.
+    """
+    cells, todo, drop, settings = prepare(cfg)
+    try:
+        os.makedirs(cfg.out, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out {cfg.out}: cannot create the folder: {exc.strerror}") from None
     trace_dir = os.path.join(cfg.out, "traces")
     os.makedirs(trace_dir, exist_ok=True)
-    cells = build_matrix(cfg)
     table = Table(os.path.join(cfg.out, "results.csv"))
-    if cfg.rerun:
-        table.drop({c.key for c in cells})
-    done = table.done()
-    todo = [c for c in cells if c.key not in done]
-    _write_settings(cfg, cells)
+    table.drop(drop)
+    slowness = machine_slowness() if (todo and cfg.timeout_s is None) else 1.0
+    for c in todo:
+        budget = cfg.timeout_s or default_budget(settings[c]["duration_s"], slowness, cfg.workers)
+        settings[c] = {**settings[c], "timeout_s": float(budget)}
+    _write_settings(cfg, cells, slowness)
     prog = Progress(len(todo), cfg.progress)
+    where = f"a Dask cluster at {cfg.scheduler}" if cfg.scheduler else f"{cfg.workers} worker{'s' * (cfg.workers > 1)}"
+    budget = (f"{cfg.timeout_s:g} s" if cfg.timeout_s else
+              f"120 s + 30 × simulated s × {slowness:.1f} (this machine's measured slowness)")
+    prog.say(f"wbc bench: {len(todo)} runs to do ({len(cells) - len(todo)} of {len(cells)} already in the table) "
+             f"on {where}; results in {table.path}, per-run budget {budget}")
+    n_before = len(table.rows)
     own = executor is None
     client = None
-    if todo:
-        if own:
-            executor, client = _executor(cfg)
-        try:
-            _sweep(executor, todo, table, trace_dir, cfg, prog)
-        finally:
+    with _Stop() as stop:
+        if todo and not stop.signum:
             if own:
-                if client is None:
-                    executor.shutdown(wait=True, cancel_futures=True)
-                else:  # Dask's executor has no cancel_futures
-                    executor.shutdown(wait=True)
-                if client is not None:
-                    client.close()
-    table.close()
+                executor, client = _executor(cfg)
+            try:
+                dropped = _sweep(executor, todo, table, trace_dir, cfg, prog, settings, stop)
+            finally:
+                if own:
+                    _stop_executor(executor, client, interrupted=stop.signum is not None)
+                table.close()
+                prog.close()
+            if stop.signum:
+                raise SweepInterrupted(stop.signum, len(table.rows), len(table.rows) - n_before, dropped, table.path)
+        table.close()
     from .report import write_report
 
     write_report(cfg.out)
     return table.rows
 
 
-def _sweep(executor, todo, table, trace_dir, cfg, prog) -> None:
+def _sweep(executor, todo, table, trace_dir, cfg, prog, settings, stop) -> int:
+    """Submit ``todo`` and append rows as they come; return how many runs were in flight at a stop."""
     from concurrent.futures.process import BrokenProcessPool
 
     pending = {}
     queue = list(todo)
     limit = max(1, cfg.workers) * 2 if not cfg.scheduler else len(queue)
-    while queue or pending:
+    prog.draw(force=True)
+    while (queue or pending) and stop.signum is None:
         while queue and len(pending) < limit:
             cell = queue.pop(0)
             try:
-                fut = executor.submit(run_cell, cell, trace_dir, cfg.timeout_s, cfg.duration)
+                fut = executor.submit(run_cell, cell, settings[cell], trace_dir)
             except BrokenProcessPool:
-                table.append(_row(cell, None, "crash: worker pool broken", 0.0))
+                table.append(make_row(cell.key, settings[cell], None, "crash: worker pool broken", 0.0))
                 prog.update(cell.slug)
                 continue
             pending[fut] = (cell, time.perf_counter())
-        finished, _ = wait(list(pending), timeout=5.0, return_when=FIRST_COMPLETED)
+        finished, _ = wait(list(pending), timeout=0.5, return_when=FIRST_COMPLETED)
+        if stop.signum is not None:
+            break
         for fut in finished:
             cell, t0 = pending.pop(fut)
             try:
                 row = fut.result()
             except Exception as exc:  # the worker died (segfault, OOM) or Dask lost it
-                row = _row(cell, None, f"crash: {type(exc).__name__}: {exc}", time.perf_counter() - t0)
+                row = make_row(cell.key, settings[cell], None, f"crash: {type(exc).__name__}: {exc}",
+                               time.perf_counter() - t0)
             table.append(row)
-            prog.update(f"{cell.slug}: {'ok' if str(row['success']) == 'True' else row['failure'] or 'failed'}")
+            verdict = "ok" if str(row["success"]) == "True" else row["failure"] or "failed"
+            prog.update(f"{cell.slug}: {verdict}")
+        prog.draw()
+    for fut in pending:
+        fut.cancel()
+    return len(pending)
 
 
-def _write_settings(cfg: BenchConfig, cells: Iterable[Cell]) -> None:
+def _write_settings(cfg: BenchConfig, cells: list[Cell], slowness: float) -> None:
     path = os.path.join(cfg.out, "settings.json")
-    cells = list(cells)
     info = {
         "quick": cfg.quick, "duration": cfg.duration, "workers": cfg.workers, "scheduler": cfg.scheduler,
-        "timeout_s": cfg.timeout_s,
+        "timeout_s": cfg.timeout_s, "machine_slowness": round(slowness, 2),
         "tasks": sorted({c.task for c in cells}), "controllers": sorted({c.controller for c in cells}),
         "robots": sorted({c.robot for c in cells}), "conditions": sorted({c.condition.name for c in cells}),
         "seeds": sorted({c.seed for c in cells}), "command": " ".join(["wbc", *sys.argv[1:]]) if sys.argv else "",
     }
     old = {}
     if os.path.exists(path):
-        with open(path) as fh:
-            old = json.load(fh)
+        try:
+            with open(path) as fh:
+                old = json.load(fh)
+        except (OSError, json.JSONDecodeError):
+            old = {}
     for k in ("tasks", "controllers", "robots", "conditions", "seeds"):  # resumed sweeps accumulate
         info[k] = sorted(set(info[k]) | set(old.get(k, [])), key=str)
     info["commands"] = [*old.get("commands", []), info["command"]]
     with open(path, "w") as fh:
         json.dump(info, fh, indent=2)
-
-
-# ---------------------------------------------------------------------- CLI
-
-
-def add_bench_parsers(sub) -> None:
-    p = sub.add_parser("bench", help="run the controller comparison matrix")
-    p.add_argument("--quick", action="store_true", help="a subset that runs in a few minutes")
-    p.add_argument("--tasks", nargs="+", default=None, metavar="TASK")
-    p.add_argument("--controllers", nargs="+", default=None, metavar="NAME")
-    p.add_argument("--robots", nargs="+", default=None, metavar="NAME")
-    p.add_argument("--conditions", nargs="+", default=None, metavar="COND",
-                   help="nominal, mu=0.3, push=150, mass=+10%%, vnoise=0.05, latency=1")
-    p.add_argument("--seeds", nargs="+", type=int, default=[0])
-    p.add_argument("--out", default="bench-out")
-    p.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)))
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a Dask scheduler, tcp://host:port")
-    p.add_argument("--rerun", action="store_true", help="redo cells already in the table")
-    p.add_argument("--timeout", type=float, default=900.0, help="wall-clock budget per run [s]")
-    p.add_argument("--duration", type=float, default=None, help="cap each run's simulated time [s]")
-    p.set_defaults(func=cmd_bench)
-    p = sub.add_parser("report", help="rebuild report.md and the plots from a results table")
-    p.add_argument("dir")
-    p.set_defaults(func=cmd_report)
-
-
-def cmd_bench(args) -> int:
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
-    cfg = BenchConfig(tasks=args.tasks, controllers=args.controllers, robots=args.robots,
-                      conditions=args.conditions, seeds=args.seeds, quick=args.quick, out=args.out,
-                      workers=args.workers, scheduler=args.scheduler, rerun=args.rerun, timeout_s=args.timeout,
-                      duration=args.duration)
-    t0 = time.perf_counter()
-    rows = run_bench(cfg)
-    n_ok = sum(1 for r in rows if r["success"] == "True")
-    print(f"{len(rows)} runs in the table ({n_ok} succeeded); this sweep took {time.perf_counter() - t0:.0f} s")
-    print(f"report: {os.path.join(cfg.out, 'report.md')}")
-    from .report import summary_table
-
-    print(summary_table(rows))
-    return 0
-
-
-def cmd_report(args) -> int:
-    from .report import write_report
-
-    if not os.path.exists(os.path.join(args.dir, "results.csv")):
-        raise ConfigError(f"no results.csv in {args.dir}")
-    path = write_report(args.dir)
-    print(f"report: {path}")
-    return 0

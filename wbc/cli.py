@@ -1,13 +1,23 @@
-"""The ``wbc`` command: list behaviours, run one in MuJoCo, run the benchmark matrix."""
+"""The ``wbc`` command: list behaviours, run one in MuJoCo, run the benchmark matrix, rebuild a report.
+
+Every parser lives here. A bad input (an unknown name, a value out of range, a behaviour
+file that does not load, an output path that cannot be written) is one line on stderr
+and exit status 2, before anything runs; Ctrl-C is one line and status 130.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
+import signal
 import sys
+import time
 
-from .errors import WbcError
+from .errors import ConfigError, UnknownNameError, WbcError
+
+# ---------------------------------------------------------------------- argument types
 
 
 def _positive_float(name):
@@ -36,58 +46,214 @@ def _nonneg_float(name):
     return parse
 
 
+def _positive_int(name):
+    def parse(text: str) -> int:
+        try:
+            x = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if x < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {text}")
+        return x
+
+    return parse
+
+
+# ---------------------------------------------------------------------- wbc list
+
+
 def cmd_list(args) -> int:
-    from .behaviour import discover
     from .controllers import available_controllers
+    from .matrix import discover_behaviours
 
     print("behaviours:")
-    for name, cls in sorted(discover().items()):
-        print(f"  {name:14s} {cls.description}")
+    for name, cls in sorted(discover_behaviours().items()):
+        tags = f"  [{', '.join(cls.tags)}]" if cls.tags else ""
+        print(f"  {name:14s} {cls.description}{tags}")
     print("controllers: " + ", ".join(available_controllers()))
     return 0
 
 
-def cmd_run(args) -> int:
-    from .behaviour import load_behaviour
-    from .controllers import available_controllers
-    from .errors import UnknownNameError
-    from .robot import available_robots
-    from .runner import RunConfig, run
+# ---------------------------------------------------------------------- wbc run
 
-    bcls = load_behaviour(args.task)
+
+def _load_behaviour(name: str):
+    from .behaviour import load_behaviour
+    from .matrix import behaviour_load_error
+
+    try:
+        return load_behaviour(name)
+    except WbcError:
+        raise
+    except Exception as exc:  # the user's file raised while loading: one line, not a traceback
+        raise behaviour_load_error(exc, f"behaviour {name!r}") from None
+
+
+def check_video(path: str) -> None:
+    """Refuse a ``--video`` that cannot be written, before anything is simulated.
+
+    Checks the extension, the folder, imageio for ``.mp4``, and that MuJoCo renders
+    offscreen (``MUJOCO_GL``, ``egl`` when unset). Must run before MuJoCo is imported.
+    """
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in (".gif", ".mp4"):
+        raise ConfigError(f"--video {path}: the file must end in .gif or .mp4")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise ConfigError(f"--video {path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise ConfigError(f"--video {path}: the folder {folder} is not writable")
+    if ext == ".mp4":
+        try:
+            import imageio  # noqa: F401
+        except ImportError:
+            raise ConfigError('an .mp4 video needs imageio: pip install "wbc[video]" (or write a .gif)') from None
+    was_set = "MUJOCO_GL" in os.environ
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    gl = os.environ["MUJOCO_GL"]
+    try:
+        import mujoco
+
+        renderer = mujoco.Renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8)
+        renderer.close()
+    except Exception as exc:  # no GL platform: say which was tried and what to set
+        tried = f"MUJOCO_GL={gl}" if was_set else f"MUJOCO_GL unset, tried {gl}"
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ConfigError(f"--video renders offscreen, which fails here ({tried}): {first}; "
+                          "set MUJOCO_GL=egl (EGL driver) or MUJOCO_GL=osmesa (OSMesa installed)") from None
+
+
+class RunProgress:
+    """An ``on_step`` hook drawing a progress bar of simulated time on stderr (a terminal only)."""
+
+    def __init__(self, duration: float, stream=None) -> None:
+        self.duration = float(duration)
+        self.stream = stream or sys.stderr
+        self.t0 = time.perf_counter()
+        self._last = -1.0
+        self._drawn = False
+
+    def __call__(self, i: int, t: float, sim, cmd) -> None:
+        if i & 63:
+            return
+        now = time.perf_counter()
+        if now - self._last < 0.2:
+            return
+        self._last = now
+        n = 30
+        fill = min(n, int(n * t / self.duration)) if self.duration > 0 else n
+        self.stream.write(f"\r[{'#' * fill}{'.' * (n - fill)}] t = {t:6.2f} / {self.duration:.2f} s "
+                          f"simulated, {now - self.t0:5.0f} s elapsed")
+        self.stream.flush()
+        self._drawn = True
+
+    def close(self) -> None:
+        if self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+class Hooks:
+    """Several ``on_step`` hooks as one."""
+
+    def __init__(self, hooks: list) -> None:
+        self.hooks = hooks
+
+    def __call__(self, i: int, t: float, sim, cmd) -> None:
+        for h in self.hooks:
+            h(i, t, sim, cmd)
+
+    def close(self) -> None:
+        for h in self.hooks:
+            h.close()
+
+
+#: metric name suffix -> (scale, unit, format) for the text summary of ``wbc run``
+_UNITS = [
+    ("_mm_max", 1.0, "mm", "{:.1f}"), ("_mm", 1.0, "mm", "{:.1f}"), ("_m", 1e3, "mm", "{:.1f}"),
+    ("_s", 1.0, "s", "{:.2f}"), ("_deg_max", 1.0, "°", "{:.1f}"), ("_deg", 1.0, "°", "{:.1f}"),
+    ("_n", 1.0, "N", "{:.1f}"), ("fraction", 100.0, "%", "{:.1f}"), ("torque_rms", 1.0, "N·m", "{:.1f}"),
+    ("ratio_max", 1.0, "(of μ)", "{:.2f}"),
+]
+_RUN_METRICS = ("duration_s", "time_to_fall_s", "com_rms_m", "com_max_m", "friction_ratio_max",
+                "cop_margin_min_m", "slip_mm_max", "tilt_deg_max", "violation_fraction", "torque_rms",
+                "saturated_fraction", "controller_failures")
+
+
+def format_metric(key: str, value) -> str:
+    """A metric with its unit and a sensible precision: ``com_rms_m`` 0.00123 -> ``1.2 mm``."""
+    if value is None or isinstance(value, str):
+        return "–" if value is None else value
+    if isinstance(value, (bool, int)):
+        return str(value)
+    v = float(value)
+    if not math.isfinite(v):
+        return "–"
+    for suffix, scale, unit, fmt in _UNITS:
+        if key.endswith(suffix):
+            return f"{fmt.format(v * scale)} {unit}"
+    return f"{v:.4g}"
+
+
+def _label(key: str) -> str:
+    for suffix in ("_mm_max", "_deg_max", "_m", "_s", "_n"):
+        if key.endswith(suffix):
+            return key[: -len(suffix)] + ("_max" if suffix.endswith("_max") else "")
+    return key
+
+
+def cmd_run(args) -> int:
+    from .controllers import available_controllers
+    from .robot import available_robots
+
+    if args.video:
+        check_video(args.video)  # before anything imports MuJoCo or simulates
+    if args.viewer and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise ConfigError("--viewer needs a display (DISPLAY is not set); use --video FILE to render offscreen")
+    bcls = _load_behaviour(args.task)
     if args.controller not in available_controllers():
         raise UnknownNameError("controller", args.controller, available_controllers())
     if args.robot is not None and args.robot not in available_robots():
         raise UnknownNameError("robot", args.robot, available_robots())
+    from .runner import RunConfig, run
+
     cfg = RunConfig(task=bcls.name if ":" not in args.task and not args.task.endswith(".py") else args.task,
                     controller=args.controller, robot=args.robot, duration=args.duration,
                     push=args.push if args.push is not None else getattr(bcls, "default_push", 0.0),
                     mu=args.mu, seed=args.seed)
-    hooks = None
+    cfg.validate()
+    hooks = []
     if args.video:
         from .sim.video import VideoRecorder
 
-        hooks = VideoRecorder(args.video)
+        hooks.append(VideoRecorder(args.video))
     if args.viewer:
         from .sim.viewer import PassiveViewer
 
-        hooks = PassiveViewer()
-    res = run(cfg, behaviour_cls=bcls, on_step=hooks)
-    if hooks is not None and hasattr(hooks, "close"):
-        hooks.close()
+        hooks.append(PassiveViewer())
+    if not args.json and sys.stderr.isatty():
+        hooks.append(RunProgress(cfg.duration or bcls.duration))
+    on_step = Hooks(hooks) if hooks else None
+    try:
+        res = run(cfg, behaviour_cls=bcls, on_step=on_step)
+    finally:
+        if on_step is not None:
+            on_step.close()
     summary = res.summary()
     if args.json:
         print(json.dumps(summary, default=_json_default))
-    else:
-        verdict = "SUCCESS" if summary["success"] else f"FAILURE ({summary['failure']})"
-        print(f"{summary['task']} × {summary['controller']} on {summary['robot']}: {verdict}")
-        m = summary["metrics"]
-        for k in ("duration_s", "com_rms_m", "com_max_m", "friction_ratio_max", "cop_margin_min_m",
-                  "slip_mm_max", "torque_rms", "controller_failures"):
-            if k in m:
-                print(f"  {k:22s} {m[k]}")
-        st = summary["step_time_us"]
-        print(f"  step time [us]         median {st['median']:.0f}, p99 {st['p99']:.0f}")
+        return 0
+    verdict = "SUCCESS" if summary["success"] else f"FAILURE ({summary['failure']})"
+    print(f"{summary['task']} × {summary['controller']} on {summary['robot']}: {verdict}")
+    m = summary["metrics"]
+    for k in _RUN_METRICS:
+        if k in m and m[k] is not None:
+            print(f"  {_label(k):22s} {format_metric(k, m[k])}")
+    st = summary["step_time_us"]
+    if st["median"] is not None:
+        print(f"  {'step time':22s} median {st['median']:.0f} µs, p99 {st['p99']:.0f} µs")
+    if args.video:
+        print(f"  video: {args.video}")
     return 0
 
 
@@ -99,6 +265,65 @@ def _json_default(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
     return str(o)
+
+
+# ---------------------------------------------------------------------- wbc bench / report
+
+
+def add_bench_parsers(sub) -> None:
+    p = sub.add_parser("bench", help="run the controller comparison matrix")
+    p.add_argument("--quick", action="store_true", help="the behaviours tagged 'quick': a few minutes")
+    p.add_argument("--tags", nargs="+", default=None, metavar="TAG", help="the behaviours with one of these tags")
+    p.add_argument("--tasks", nargs="+", default=None, metavar="TASK")
+    p.add_argument("--controllers", nargs="+", default=None, metavar="NAME")
+    p.add_argument("--robots", nargs="+", default=None, metavar="NAME")
+    p.add_argument("--conditions", nargs="+", default=None, metavar="COND",
+                   help="nominal, mu=0.3, push=150, mass=+10%%, vnoise=0.05, latency=1")
+    p.add_argument("--seeds", nargs="+", type=int, default=[0])
+    p.add_argument("--out", default="bench-out", help="results folder (resumed when it holds a table)")
+    p.add_argument("--workers", type=_positive_int("--workers"), default=max(1, (os.cpu_count() or 1)))
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a Dask scheduler, tcp://host:port")
+    p.add_argument("--rerun", action="store_true", help="redo the cells of this matrix already in the table")
+    p.add_argument("--timeout", type=_positive_float("--timeout"), default=None,
+                   help="wall-clock budget per run [s] (default: scaled with simulated time and machine speed)")
+    p.add_argument("--duration", type=_positive_float("--duration"), default=None,
+                   help="cap each run's simulated time [s]")
+    p.set_defaults(func=cmd_bench)
+    p = sub.add_parser("report", help="rebuild report.md and the plots from a results table")
+    p.add_argument("dir")
+    p.set_defaults(func=cmd_report)
+
+
+def cmd_bench(args) -> int:
+    from .bench import BenchConfig, run_bench
+    from .report import summary_table
+
+    cfg = BenchConfig(tasks=args.tasks, controllers=args.controllers, robots=args.robots,
+                      conditions=args.conditions, seeds=args.seeds, quick=args.quick, tags=args.tags, out=args.out,
+                      workers=args.workers, scheduler=args.scheduler, rerun=args.rerun, timeout_s=args.timeout,
+                      duration=args.duration)
+    t0 = time.perf_counter()
+    rows = run_bench(cfg)
+    n_ok = sum(1 for r in rows if r["success"] == "True")
+    print(f"{len(rows)} runs in the table ({n_ok} succeeded); this sweep took {time.perf_counter() - t0:.0f} s")
+    print(f"report: {os.path.join(cfg.out, 'report.md')}")
+    print(summary_table(rows))
+    return 0
+
+
+def cmd_report(args) -> int:
+    from .report import write_report
+    from .results import read_table
+
+    path = os.path.join(args.dir, "results.csv")
+    if not os.path.isfile(path):
+        raise ConfigError(f"no results.csv in {args.dir}")
+    read_table(path)  # a damaged table: one line, before the plots start
+    print(f"report: {write_report(args.dir)}")
+    return 0
+
+
+# ---------------------------------------------------------------------- main
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -116,25 +341,35 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     sp.add_argument("--viewer", action="store_true", help="MuJoCo's passive viewer (needs a display)")
-    sp.add_argument("--video", default=None, metavar="FILE", help="render offscreen to FILE (MUJOCO_GL=egl)")
+    sp.add_argument("--video", default=None, metavar="FILE",
+                    help="render offscreen to FILE.gif or FILE.mp4 (MUJOCO_GL=egl by default)")
     sp.set_defaults(func=cmd_run)
-    try:
-        from .bench import add_bench_parsers
-
-        add_bench_parsers(sub)
-    except ImportError:
-        pass
+    add_bench_parsers(sub)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
+    from . import set_thread_limits
+    from .bench import SweepInterrupted
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    set_thread_limits()
     try:
         return args.func(args)
+    except SweepInterrupted as exc:
+        print(f"wbc: {exc}", file=sys.stderr)
+        return 128 + exc.signum
     except WbcError as exc:
         print(f"wbc: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("\nwbc: interrupted", file=sys.stderr)
+        return 128 + signal.SIGINT
+    except BrokenPipeError:  # `wbc list | head`: the reader left; stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

@@ -24,7 +24,8 @@ class UnknownNameError(WbcError, KeyError):
         self.kind = kind
         self.name = name
         self.choices = sorted(choices)
-        close = difflib.get_close_matches(name, self.choices, n=5, cutoff=0.4)
+        folded = [c for c in self.choices if c.lower() == str(name).lower()]  # 'QP' -> 'qp' first
+        close = folded + [c for c in difflib.get_close_matches(name, self.choices, n=5, cutoff=0.4) if c not in folded]
         msg = f"unknown {kind} {name!r}"
         if close:
             msg += f"; did you mean {', '.join(map(repr, close))}?"

@@ -166,7 +166,7 @@ KNOWN_LIMITATIONS = [
 
 def write_report(out_dir: str) -> str:
     """Write ``report.md`` and the plots of ``out_dir/results.csv``; return the report's path."""
-    from .bench import read_table
+    from .results import read_table
 
     rows = read_table(os.path.join(out_dir, "results.csv"))
     settings = {}
@@ -278,8 +278,8 @@ def make_plots(out_dir: str, rows: list[dict]) -> list[str]:
         plt.close(fig)
         made.append(name)
 
-    from .bench import Cell
-    from .bench import parse_condition as _pc
+    from .matrix import Cell
+    from .matrix import parse_condition as _pc
 
     ok = {}
     for r in rows:
