@@ -129,9 +129,12 @@ def machine_slowness(reps: int = 3) -> float:
 
 
 def default_budget(sim_s: float, slowness: float, workers: int = 1) -> float:
-    """A run's wall-clock budget [s]: 120 s + 30 × simulated seconds × slowness × oversubscription."""
+    """A run's wall-clock budget [s]: 300 s + 30 × simulated seconds × slowness × oversubscription.
+
+    The 300 s cover a first compilation of the QP kernel (numba, cached after) on a slow machine.
+    """
     over = max(1.0, workers / (os.cpu_count() or 1))
-    return round(120.0 + 30.0 * sim_s * slowness * over)
+    return round(300.0 + 30.0 * sim_s * slowness * over)
 
 
 # ---------------------------------------------------------------------- the plan
@@ -374,7 +377,7 @@ def run_bench(cfg: BenchConfig, executor: Executor | None = None) -> list[dict]:
     prog = Progress(len(todo), cfg.progress)
     where = f"a Dask cluster at {cfg.scheduler}" if cfg.scheduler else f"{cfg.workers} worker{'s' * (cfg.workers > 1)}"
     budget = (f"{cfg.timeout_s:g} s" if cfg.timeout_s else
-              f"120 s + 30 × simulated s × {slowness:.1f} (this machine's measured slowness)")
+              f"300 s + 30 × simulated s × {slowness:.1f} (this machine's measured slowness)")
     prog.say(f"wbc bench: {len(todo)} runs to do ({len(cells) - len(todo)} of {len(cells)} already in the table) "
              f"on {where}; results in {table.path}, per-run budget {budget}")
     n_before = len(table.rows)

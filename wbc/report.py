@@ -13,6 +13,8 @@ from datetime import UTC, datetime
 
 import numpy as np
 
+from .results import is_timeout, row_settings
+
 SHIFT = 10.0  # shifted geometric mean shift (qpbenchmark's convention)
 
 
@@ -64,10 +66,10 @@ def _cond_order(name: str) -> tuple:
 
 def _cell(r: dict) -> str:
     if r["success"] == "True":
-        s = "✓"
-    else:
-        s = "✗ " + _short(r["failure"])
-    return s
+        return "✓"
+    if is_timeout(r):
+        return "⏱ timeout (not judged)"
+    return "✗ " + _short(r["failure"])
 
 
 def _short(text: str, n: int = 48) -> str:
@@ -130,16 +132,26 @@ def largest_push(curve: dict[float, bool]) -> float:
 
 
 def aggregate(rows: list[dict]) -> list[dict]:
-    """Per controller: success rate and shifted geometric means (normalised to the best)."""
+    """Per controller: success rate and shifted geometric means (normalised to the best).
+
+    Timeout rows are counted apart (``timeouts``) and left out of ``runs`` and every mean.
+    """
     by = defaultdict(list)
+    timeouts: dict[str, int] = defaultdict(int)
     for r in rows:
-        by[r["controller"]].append(r)
+        if is_timeout(r):  # past its wall-clock budget: not a verdict on the controller
+            timeouts[r["controller"]] += 1
+        else:
+            by[r["controller"]].append(r)
+    for ctrl in timeouts:
+        by.setdefault(ctrl, [])
     agg = []
     for ctrl, rs in sorted(by.items()):
         agg.append({
             "controller": ctrl,
             "runs": len(rs),
-            "success_rate": sum(r["success"] == "True" for r in rs) / len(rs),
+            "timeouts": timeouts.get(ctrl, 0),
+            "success_rate": sum(r["success"] == "True" for r in rs) / len(rs) if rs else math.nan,
             "step_us": shifted_geometric_mean([_f(r["step_us_median"]) for r in rs]),
             "com_rms_mm": shifted_geometric_mean([_f(r["com_rms_m"]) * 1e3 for r in rs], shift=1.0),
             "violation_pct": shifted_geometric_mean([_f(r["violation_fraction"]) * 100 for r in rs]),
@@ -164,6 +176,32 @@ KNOWN_LIMITATIONS = [
 ]
 
 
+def settings_section(rows: list[dict]) -> list[str]:
+    """The report's ``## Settings`` lines: what made the rows, one table line per distinct setting.
+
+    Rows are grouped by behaviour and by the settings recorded with them (package
+    version, behaviour file hash, simulated time, control period, controller options,
+    wall-clock budget); every row of the table belongs to exactly one line.
+    """
+    groups: dict[tuple, int] = defaultdict(int)
+    for r in rows:
+        st = row_settings(r)
+        run = st.get("run", {})
+        key = (r["task"], st.get("wbc", "unrecorded"), st.get("behaviour_sha", "–"),
+               _num(st.get("duration_s"), "{:g}"), _num(run.get("dt", math.nan) * 1e3 if run else math.nan, "{:g}"),
+               json.dumps(run.get("controller_options", {}), sort_keys=True) if run else "–",
+               _num(st.get("timeout_s"), "{:.0f}"))
+        groups[key] += 1
+    if not groups:
+        return []
+    L = ["## Settings", "", "| behaviour | rows | wbc | behaviour file sha256 | simulated [s] | dt [ms] "
+         "| controller options | wall-clock budget [s] |", "|---|---|---|---|---|---|---|---|"]
+    for key, n in sorted(groups.items()):
+        task, *rest = key
+        L.append(f"| {task} | {n} | " + " | ".join(rest) + " |")
+    return [*L, ""]
+
+
 def write_report(out_dir: str) -> str:
     """Write ``report.md`` and the plots of ``out_dir/results.csv``; return the report's path."""
     from .results import read_table
@@ -183,13 +221,16 @@ def write_report(out_dir: str) -> str:
     if settings:
         cmds = settings.get("commands") or [settings.get("command", "")]
         L.append("- made by: " + "; then ".join(f"`{c}`" for c in cmds))
-        L.append(f"- settings: tasks {', '.join(settings.get('tasks', []))}; "
+        L.append(f"- matrix: tasks {', '.join(settings.get('tasks', []))}; "
                  f"controllers {', '.join(settings.get('controllers', []))}; "
                  f"conditions {', '.join(settings.get('conditions', []))}; seeds {settings.get('seeds')}; "
-                 f"workers {settings.get('workers')}; per-run budget {settings.get('timeout_s')} s")
+                 f"workers {settings.get('workers')}")
     n_ok = sum(r["success"] == "True" for r in rows)
-    L += ["", f"{len(rows)} runs, {n_ok} succeeded. Every metric is measured from MuJoCo (true contact wrenches, "
-          "true placements), not from the controllers' belief.", ""]
+    n_to = sum(is_timeout(r) for r in rows)
+    timeouts = f", {n_to} past their wall-clock budget (not judged; a resume retries them)" if n_to else ""
+    L += ["", f"{len(rows)} runs, {n_ok} succeeded{timeouts}. Every metric is measured from MuJoCo (true contact "
+          "wrenches, true placements), not from the controllers' belief.", ""]
+    L += settings_section(rows)
     # per behaviour
     tasks = sorted({r["task"] for r in rows})
     for task in tasks:
@@ -227,11 +268,12 @@ def write_report(out_dir: str) -> str:
     agg = aggregate(rows)
     if agg:
         L += ["## Aggregate (shifted geometric mean; ratio to the best in brackets)", "",
-              "| controller | runs | success rate | step time [µs] | CoM RMS [mm] | violation [%] | torque RMS [N·m] |",
-              "|---|---|---|---|---|---|---|"]
+              "| controller | runs | timeouts (not judged) | success rate | step time [µs] | CoM RMS [mm] "
+              "| violation [%] | torque RMS [N·m] |",
+              "|---|---|---|---|---|---|---|---|"]
         for a in agg:
             L.append(
-                f"| {a['controller']} | {a['runs']} | {a['success_rate'] * 100:.0f} % "
+                f"| {a['controller']} | {a['runs']} | {a['timeouts']} | {_num(a['success_rate'] * 100, '{:.0f}')} % "
                 f"| {_num(a['step_us'], '{:.0f}')} ({_num(a['step_us_rel'])}) "
                 f"| {_num(a['com_rms_mm'])} ({_num(a['com_rms_mm_rel'])}) "
                 f"| {_num(a['violation_pct'])} ({_num(a['violation_pct_rel'])}) "
