@@ -184,8 +184,10 @@ def test_run_progress_bar_draws_simulated_time():
 
 def test_import_wbc_leaves_thread_limits_alone_and_set_thread_limits_sets_them():
     code = ("from threadpoolctl import threadpool_info as i; import numpy, scipy.linalg; "
-            "a = [p['num_threads'] for p in i()]; import wbc; b = [p['num_threads'] for p in i()]; "
-            "wbc.set_thread_limits(); c = [p['num_threads'] for p in i()]; print(a == b, set(c))")
+            "n = lambda: {p['filepath']: p['num_threads'] for p in i()}; "
+            "a = n(); import wbc; b = n(); "
+            "wbc.set_thread_limits(); c = n(); print(set(b.values()) == {2} and b.items() >= a.items(), "
+            "set(c.values()))")
     env = {**os.environ, "OMP_NUM_THREADS": "2", "OPENBLAS_NUM_THREADS": "2"}
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert p.stdout.split() == ["True", "{1}"], p.stderr
