@@ -44,11 +44,13 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-import wbc  # noqa: F401  (sets the BLAS thread limit before anything is timed)
+import wbc
 from wbc.controllers import make_controller
 from wbc.controllers.base import Controller, register
 from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
+
+wbc.set_thread_limits()  # one BLAS and OpenMP thread, before anything is timed
 
 RESULTS = Path(__file__).resolve().parent / "results"
 TARGET_US = 100.0

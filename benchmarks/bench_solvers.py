@@ -38,6 +38,8 @@ from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
 from wbc.solvers import QpProblem, available_solvers, make_solver
 
+wbc.set_thread_limits()  # one BLAS and OpenMP thread, before anything is timed
+
 RESULTS = Path(__file__).resolve().parent / "results"
 ENTRANTS = [
     ("daqp-native", "default"), ("proxsuite", "default"), ("proxsuite", "tight"), ("proxsuite", "loose"),

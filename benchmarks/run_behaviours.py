@@ -19,6 +19,8 @@ from wbc.behaviour import discover
 from wbc.controllers import available_controllers
 from wbc.runner import RunConfig, run
 
+wbc.set_thread_limits()  # one BLAS and OpenMP thread, before anything is timed
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 

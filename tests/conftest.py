@@ -16,6 +16,8 @@ import pytest
 
 import wbc
 
+wbc.set_thread_limits()  # as the wbc command and the runner's workers do: one BLAS and OpenMP thread
+
 ROBOTS = ("talos", "g1")
 BASE_BOX = 0.5  # [m] half-size of the box the free-flyer translation is drawn in
 TAU_STD = 10.0  # [N·m] standard deviation of random torques
