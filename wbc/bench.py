@@ -165,7 +165,8 @@ def plan(cells: list[Cell], rows: list[dict], settings: dict[Cell, dict], rerun:
         n = sum(len(v) for v in stale.values())
         diff, cs = next(iter(stale.items()))
         more = f" (and {len(stale) - 1} other difference{'s' * (len(stale) > 2)})" if len(stale) > 1 else ""
-        raise ConfigError(f"{n} row{'s' * (n > 1)} of {path} {'were' if n > 1 else 'was'} made under other settings, e.g. "
+        were = "rows were" if n > 1 else "row was"
+        raise ConfigError(f"{n} {were} made under other settings in {path}, e.g. "
                           f"{cs[0].task} × {cs[0].controller} × {cs[0].condition.name}: {diff}{more}; "
                           "pass --rerun to run them again under these settings, or choose another --out")
     return todo, drop
