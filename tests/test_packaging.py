@@ -32,6 +32,8 @@ def test_wheel_ships_behaviours_and_no_top_level_tasks_package(tmp_path):
                     str(tmp_path / wheel)], check=True, capture_output=True)
     code = ("import wbc, os; from wbc.behaviour import discover; "
             "assert 'site-packages' in wbc.__file__, wbc.__file__; print(sorted(discover()))")
-    out = subprocess.run([str(py), "-c", code], cwd=str(tmp_path), check=True, capture_output=True, text=True)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}  # the installed wheel, not a checkout
+    out = subprocess.run([str(py), "-c", code], cwd=str(tmp_path), check=True, capture_output=True, text=True,
+                         env=env)
     for name in ("stand", "walk", "jump", "climb_ladder", "wipe_window"):
         assert name in out.stdout, out.stdout
