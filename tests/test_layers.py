@@ -40,6 +40,8 @@ LAYERS: list[tuple[str, str]] = [
     ("wbc.loop", "bench"),
     ("wbc.metrics", "bench"),
     ("wbc.bench", "bench"),
+    ("wbc.matrix", "bench"),
+    ("wbc.results", "bench"),
     ("wbc.report", "bench"),
     ("wbc.plots", "bench"),
     ("wbc.cli", "cli"),
