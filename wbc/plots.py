@@ -84,8 +84,8 @@ def style(controllers) -> dict[str, dict]:
 
 def traced_runs(out_dir: str, rows: list[dict]) -> list[TracedRun]:
     """The rows of ``rows`` whose trace ``<out_dir>/traces/<slug>.npz`` exists and holds steps."""
-    from .matrix import Cell, parse_condition
     from .errors import ConfigError
+    from .matrix import Cell, parse_condition
 
     runs = []
     for r in rows:

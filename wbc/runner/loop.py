@@ -95,7 +95,11 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
     """Play ``config.task`` with ``config.controller`` in ``config.world`` and measure it.
 
     ``behaviour_cls`` overrides the lookup of ``config.task``; ``on_step(i, t, world, cmd)`` is
-    called every step (see :class:`Loop`)."""
+    called every step (see :class:`Loop`). Limits this process's BLAS and OpenMP threads to
+    one each (``wbc.set_thread_limits``), as a single-threaded control loop wants."""
+    from .. import set_thread_limits
+
+    set_thread_limits()
     s = setup(config, behaviour_cls)
     loop = Loop(s, on_step)
     for i in range(s.n):
