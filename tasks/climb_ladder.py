@@ -57,8 +57,6 @@ the cause of a failure.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pinocchio as pin
 
@@ -66,25 +64,20 @@ from wbc.behaviour import Outcome
 from wbc.contacts import LineContact, PointContact
 from wbc.errors import ConfigError, SimulationError
 from wbc.humanoid import HumanoidBehaviour
+from wbc.motion.forces import least_torque_wrenches, stepped_bound
+from wbc.motion.ik import add_frame, multi_contact_posture
+from wbc.motion.ladder import ClimbPlan, LadderGeometry
+from wbc.motion.measure import longest_run
 from wbc.sim.props import Ladder
 from wbc.tasks import ContactForceTask, FrameTask
-from wbc.trajectories import PiecewiseMinJerk
 
 _SIDES = ("left", "right")
-_SIGN = {"left": 1.0, "right": -1.0}
-
-
-class _Hold:
-    """A limb's contact window at a ladder place: ``index`` = rung (-1: the ground)."""
-
-    def __init__(self, contact, index: int, make: float, brk: float) -> None:
-        self.contact, self.index, self.make, self.brk = contact, index, make, brk
 
 
 class ClimbLadder(HumanoidBehaviour):
     name = "climb_ladder"
     description = "grasp the rungs of a 61° ladder and climb: both feet from the ground to rung 2, one limb at a time"
-    tags = ("multi-contact", "grasp")
+    tags = ("quick", "multi-contact", "grasp")
 
     # ---- ladder
     incline = 0.5  # from the vertical [rad] (28.6°: 61.4° from the ground)
@@ -135,26 +128,17 @@ class ClimbLadder(HumanoidBehaviour):
             (self.ladder_x, 0.0, 0.0), self.n_rungs, rung_spacing=self.rung_spacing, rung_radius=self.rung_radius,
             width=self.ladder_width, incline=self.incline, name="ladder",
         )
-        self.rung_frames = {s: self._add_frame(f"{s}_rung_contact", r.foot(s), (self.ball, 0.0, 0.0)) for s in _SIDES}
+        self.geometry = LadderGeometry(self.ladder, self.rung_radius, self.ball, self.foot_y, self.hand_y, self.com_dx)
+        self.rung_frames = {s: add_frame(r, f"{s}_rung_contact", r.foot(s), (self.ball, 0.0, 0.0)) for s in _SIDES}
         self.q0 = self._initial_posture()
         r.update(self.q0, np.zeros(r.nv))
         # grasp contact frames: at the wrist centre (the arm_*_7 link origin), world-aligned at q0
         R0 = {s: r.placement(f"arm_{s}_7_link").rotation.copy() for s in _SIDES}
         self.grasp_frames = {
-            s: self._add_frame(f"{s}_grasp_wrist", f"arm_{s}_7_link", (0.0, 0.0, 0.0), R0[s].T) for s in _SIDES
+            s: add_frame(r, f"{s}_grasp_wrist", f"arm_{s}_7_link", (0.0, 0.0, 0.0), R0[s].T) for s in _SIDES
         }
         r.update(self.q0, np.zeros(r.nv))
         super().setup()  # feet, CoM/torso/pelvis/foot/posture tasks at the initial posture; calls build()
-
-    def _add_frame(self, name: str, parent: str, xyz, R=None) -> str:
-        m = self.robot.model
-        if not m.existFrame(name):
-            pid = m.getFrameId(parent)
-            pf = m.frames[pid]
-            X = pf.placement * pin.SE3(np.eye(3) if R is None else np.asarray(R, float), np.asarray(xyz, float))
-            m.addFrame(pin.Frame(name, pf.parentJoint, pid, X, pin.FrameType.OP_FRAME))
-            self.robot.data = m.createData()
-        return name
 
     def props(self) -> list:
         return [self.ladder]
@@ -169,25 +153,14 @@ class ClimbLadder(HumanoidBehaviour):
     # ------------------------------------------------------------------ geometry
     def rung_top(self, i: int) -> np.ndarray:
         """Top line centre of rung i (the sole frame's height on it) [m]."""
-        return self.ladder.rung_position(i) + np.array([0.0, 0.0, self.rung_radius])
+        return self.geometry.rung_top(i)
 
     def sole_target(self, side: str, level: int) -> np.ndarray:
         """Sole-centre position of ``side`` at ``level`` (-1: the ground)."""
-        y = _SIGN[side] * self.foot_y
-        if level < 0:
-            return np.array([0.0, y, 0.0])
-        p = self.rung_top(level)
-        return np.array([p[0] - self.ball, y, p[2]])
-
-    def support_x(self, level: int) -> float:
-        """x of the feet's sagittal support at ``level``: the rung line, or the sole centres on the ground."""
-        return 0.0 if level < 0 else float(self.ladder.rung_position(level)[0]) + self.com_dx
-
-    def level_z(self, level: int) -> float:
-        return 0.0 if level < 0 else float(self.rung_top(level)[2])
+        return self.geometry.sole_target(side, level)
 
     def hand_target(self, side: str, rung: int) -> np.ndarray:
-        return self.ladder.rung_position(rung) + np.array([0.0, _SIGN[side] * self.hand_y, 0.0])
+        return self.geometry.hand_target(side, rung)
 
     def _initial_posture(self) -> np.ndarray:
         """Standing on the ground, soles flat at x = 0, hands on ``hand_rung0``."""
@@ -202,64 +175,21 @@ class ClimbLadder(HumanoidBehaviour):
         ``self.ik_residual`` is the largest level-1 error [m or rad].
         """
         r = self.robot
-        m = r.model
-        d = m.createData()
         if q_start is None:  # arms reaching forward (a seed away from the sideways nominal arms)
             q_start = r.q_nominal.copy()
             for s, sg in (("left", 1.0), ("right", -1.0)):
                 for j, a in ((1, -0.9), (2, 0.5), (3, 0.1), (4, -1.0)):
                     q_start[7 + r.joint_names.index(f"arm_{s}_{j}_joint")] = a * (sg if j < 4 else 1.0)
-        q = q_start.copy()
-        q_reg = q_start[7:].copy()
         hard = []
         for s in _SIDES:
             lev = level[s] if isinstance(level, dict) else level
-            hard.append((m.getFrameId(r.foot(s)), pin.SE3(np.eye(3), self.sole_target(s, lev)), True))
-            hard.append((m.getFrameId(r.hand(s)), pin.SE3(np.eye(3), self.hand_target(s, hand_rung)), False))
+            hard.append((r.foot(s), pin.SE3(np.eye(3), self.sole_target(s, lev)), True))
+            hard.append((r.hand(s), pin.SE3(np.eye(3), self.hand_target(s, hand_rung)), False))
         soft = [
-            (m.getFrameId(f), pin.rpy.rpyToMatrix(0.0, pitch, 0.0))
+            (f, pin.rpy.rpyToMatrix(0.0, pitch, 0.0))
             for f, pitch in ((r.base_frame, self.ik_base_pitch), (r.profile.torso, self.ik_torso_pitch))
         ]
-        nv = m.nv
-        P = np.zeros((nv - 6, nv))
-        P[:, 6:] = np.eye(nv - 6)
-        for _ in range(500):
-            pin.forwardKinematics(m, d, q)
-            pin.updateFramePlacements(m, d)
-            pin.computeJointJacobians(m, d, q)
-            J1, e1 = [], []
-            for fid, M, full in hard:
-                J = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
-                oMf = d.oMf[fid]
-                J1.append(J[:3])
-                e1.append(M.translation - oMf.translation)
-                if full:
-                    J1.append(J[3:])
-                    e1.append(oMf.rotation @ pin.log3(oMf.rotation.T @ M.rotation))
-            J1.append(pin.jacobianCenterOfMass(m, d, q))
-            e1.append(com_ref - pin.centerOfMass(m, d, q))
-            J2, e2 = [], []
-            for fid, R in soft:
-                oMf = d.oMf[fid]
-                J2.append(0.3 * pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)[3:])
-                e2.append(0.3 * (oMf.rotation @ pin.log3(oMf.rotation.T @ R)))
-            J2.append(0.05 * P)
-            e2.append(0.05 * (q_reg - q[7:]))
-            J1, e1, J2, e2 = np.vstack(J1), np.concatenate(e1), np.vstack(J2), np.concatenate(e2)
-            J1p = J1.T @ np.linalg.inv(J1 @ J1.T + 1e-8 * np.eye(J1.shape[0]))
-            dq1 = J1p @ e1
-            N1 = np.eye(nv) - J1p @ J1
-            JN = J2 @ N1
-            dq = dq1 + N1 @ (JN.T @ np.linalg.solve(JN @ JN.T + 1e-6 * np.eye(JN.shape[0]), e2 - J2 @ dq1))
-            n = float(np.linalg.norm(dq))
-            if n > 0.2:
-                dq *= 0.2 / n
-            q = pin.integrate(m, q, dq)
-            q[7:] = np.clip(q[7:], m.lowerPositionLimit[7:], m.upperPositionLimit[7:])
-            if n < 1e-10:
-                break
-        q[3:7] /= np.linalg.norm(q[3:7])
-        self.ik_residual = float(np.max(np.abs(e1)))
+        q, self.ik_residual = multi_contact_posture(r, hard, com_ref, soft, q_start)
         return q
 
     # ------------------------------------------------------------------ the plan
@@ -316,119 +246,54 @@ class ClimbLadder(HumanoidBehaviour):
         self._approach_gains = np.r_[np.full(3, self.approach_kp), np.full(3, self.foot_kp)]
         self.posture_task.set_reference(self.q0[7:])
 
-        # timeline
-        self.foot_holds = {s: [_Hold(self.feet[s], -1, 0.0, math.inf)] for s in _SIDES}
-        self.hand_holds = {s: [_Hold(self.hand_contacts[s], self.hand_rung0, 0.0, math.inf)] for s in _SIDES}
-        self.foot_swings: dict[str, list] = {s: [] for s in _SIDES}  # (t0, t1, t_approach, traj)
-        self.hand_swings: dict[str, list] = {s: [] for s in _SIDES}
-        c0 = self.com0.copy()
-        self._com_t = [0.0, self.t_settle]
-        self._com_p = [c0, np.array([self.support_x(-1), 0.0, self.com_height])]
-        t = self.t_settle
-        level = -1
-        hand_rung = self.hand_rung0
-        while level < self.target_rung:
-            new = level + 1
-            # 1. CoM over the left foot, right foot up
-            z = self.level_z(level) + self.com_height
-            t = self._com_to(t, self.t_com_shift, self.support_x(level), +self.com_side, z)
-            t = self._foot_move(t, "right", level, new)
-            # 2. CoM over the right foot and partly up; left foot up while the CoM keeps rising
-            xm = 0.5 * (self.support_x(level) + self.support_x(new))
-            z_ds = self.level_z(level) + self.com_height + self.com_rise_ds
-            t = self._com_to(t, self.t_com_shift, xm, -self.com_side, z_ds)
-            t_end = self._foot_move(t, "left", level, new)
-            self._com_t.append(t_end - self.transition)
-            self._com_p.append(np.array([self.support_x(new), -self.com_side, self.level_z(new) + self.com_height]))
-            t = t_end
-            # 3. CoM to the middle, then the hands one rung up, one at a time
-            t = self._com_to(t, self.t_com_centre, self.support_x(new), 0.0, self.level_z(new) + self.com_height)
-            for s in ("right", "left"):
-                t = self._hand_move(t, s, hand_rung, hand_rung + 1)
-            hand_rung += 1
-            level = new
-        self._com_t.append(t + 0.01)
-        self._com_p.append(self._com_p[-1].copy())
-        self.t_end_plan = t
-        self.t_check = t + self.t_final
-        self.final_hand_rung = hand_rung
+        # timeline: the climbing cycle per rung level (wbc.motion.ladder)
+        plan = ClimbPlan(
+            self.geometry, self.com0, com_height=self.com_height, com_side=self.com_side,
+            com_rise_ds=self.com_rise_ds, hand_rung0=self.hand_rung0, target_rung=self.target_rung,
+            t_settle=self.t_settle, transition=self.transition, t_com_shift=self.t_com_shift,
+            t_com_centre=self.t_com_centre, t_swing=self.t_swing, t_hand=self.t_hand,
+        )
+        self.plan = plan
+        self.foot_holds, self.hand_holds = plan.foot_holds, plan.hand_holds
+        self.foot_swings, self.hand_swings = plan.foot_swings, plan.hand_swings
+        self.t_end_plan = plan.t_end
+        self.t_check = plan.t_end + self.t_final
+        self.final_hand_rung = plan.final_hand_rung
         if self.t_check > self.duration + 1e-9:
             raise ConfigError(f"climb_ladder plan lasts {self.t_check:.2f} s > duration {self.duration} s")
-        self.com_traj = PiecewiseMinJerk(self._com_t, self._com_p)
-        for holds in (*self.foot_holds.values(), *self.hand_holds.values()):
-            for h in holds:
-                self.schedule.add(h.contact, h.make, h.brk, ramp_in=h.make > 0.0)
-
-    def _com_to(self, t: float, T: float, x: float, y: float, z: float) -> float:
-        if t > self._com_t[-1] + 1e-9:  # hold the last point until t
-            self._com_t.append(t)
-            self._com_p.append(self._com_p[-1].copy())
-        self._com_t.append(t + T)
-        self._com_p.append(np.array([x, y, z]))
-        return t + T
-
-    def _foot_move(self, t: float, side: str, level: int, new: int) -> float:
-        """Break ``side``'s contact at ``level`` (ramp), swing to rung ``new``, make it (ramp). Returns the end."""
-        T = self.transition
-        t_brk = t + T
-        self.foot_holds[side][-1].brk = t_brk
-        p0, p1 = self.sole_target(side, level), self.sole_target(side, new)
-        back = 0.05 if level >= 0 else 0.0
-        w = [
-            p0,
-            p0 + np.array([-back, 0.0, 0.06]),
-            np.array([p1[0] - 0.06, p1[1], p1[2] + 0.06]),
-            p1 + np.array([0.0, 0.0, 0.012]),
-            p1 + np.array([0.0, 0.0, -0.004]),
-        ]
-        ts = np.cumsum([t_brk, *self.t_swing])
-        self.foot_swings[side].append((t_brk, ts[-1], ts[-2], PiecewiseMinJerk(ts, w)))
-        t_make = ts[-1]
-        self.foot_holds[side].append(_Hold(self.rung_contacts[side], new, t_make, math.inf))
-        return t_make + T
-
-    def _hand_move(self, t: float, side: str, rung: int, new: int) -> float:
-        T = self.transition
-        t_brk = t + T
-        self.hand_holds[side][-1].brk = t_brk
-        p0, p1 = self.hand_target(side, rung), self.hand_target(side, new)
-        away = -0.08 * np.array([math.cos(self.incline), 0.0, -math.sin(self.incline)])  # off the ladder plane
-        w = [p0, p0 + away + 0.3 * (p1 - p0), p1 + away, p1]
-        ts = np.cumsum([t_brk, *self.t_hand])
-        self.hand_swings[side].append((t_brk, ts[-1], ts[-2], PiecewiseMinJerk(ts, w)))
-        self.hand_holds[side].append(_Hold(self.hand_contacts[side], new, ts[-1], math.inf))
-        return ts[-1] + T
+        self.com_traj = plan.com_traj
+        for s in _SIDES:  # a foot on the ground (index -1) or on a rung; a hand on a rung
+            for h in self.foot_holds[s]:
+                self.schedule.add(self.feet[s] if h.index < 0 else self.rung_contacts[s], h.make, h.brk,
+                                  ramp_in=h.make > 0.0)
+        for s in _SIDES:
+            for h in self.hand_holds[s]:
+                self.schedule.add(self.hand_contacts[s], h.make, h.brk, ramp_in=h.make > 0.0)
 
     # ------------------------------------------------------------------ per step
-    def _holding(self, holds, t: float):
-        for h in holds:
-            if h.make <= t < h.brk:
-                return h
-        return None
-
     def references(self, t: float) -> None:
         p, v, a = self.com_traj(t)
         self.com_task.set_reference(p, v, a)
         for s in _SIDES:
             # feet
             task = self.foot_tasks[s]
-            sw = next((x for x in self.foot_swings[s] if x[0] <= t < x[1]), None)
+            sw = ClimbPlan.moving(self.foot_swings[s], t)
             self.set_swing(s, sw is not None)
             if sw is not None:
-                p, v, a = sw[3](t)
-                task.set_gains(self._approach_gains if t >= sw[2] else self.foot_kp)
+                p, v, a = sw.traj(t)
+                task.set_gains(self._approach_gains if t >= sw.t_approach else self.foot_kp)
                 task.set_reference(position=p, rotation=self.foot_rot0[s], velocity=np.r_[v, 0, 0, 0],
                                    acceleration=np.r_[a, 0, 0, 0])
-            h = self._holding(self.foot_holds[s], t)
+            h = ClimbPlan.holding(self.foot_holds[s], t)
             self.pitch_tasks[s].active = h is not None and h.index >= 0
             # hands
             task = self.hand_tasks[s]
-            sw = next((x for x in self.hand_swings[s] if x[0] <= t < x[1]), None)
+            sw = ClimbPlan.moving(self.hand_swings[s], t)
             task.active = sw is not None
-            self.grasp_orient_tasks[s].active = self._holding(self.hand_holds[s], t) is not None
+            self.grasp_orient_tasks[s].active = ClimbPlan.holding(self.hand_holds[s], t) is not None
             if sw is not None:
-                p, v, a = sw[3](t)
-                task.set_gains(self._approach_gains if t >= sw[2] else self.hand_kp)
+                p, v, a = sw.traj(t)
+                task.set_gains(self._approach_gains if t >= sw.t_approach else self.hand_kp)
                 task.set_reference(position=p, rotation=self.hand_rot0[s], velocity=np.r_[v, 0, 0, 0],
                                    acceleration=np.r_[a, 0, 0, 0])
 
@@ -438,49 +303,22 @@ class ClimbLadder(HumanoidBehaviour):
         n = self.ramp_levels
         for c in contacts:
             if c.bilateral:  # the schedule's ramp scales a grasp's force bound, in n steps
-                c.f_max = self.hand_f_max * max(math.ceil(c.ramp * n - 1e-9), 0.2) / n
+                c.f_max = stepped_bound(self.hand_f_max, c.ramp, n)
         self.contact_wrench_targets(contacts)
         return contacts, [tk for tk in self.tasks if tk.active]
 
     def contact_wrench_targets(self, contacts) -> None:
         """Targets of the contact wrenches: the static distribution that holds the robot against
-        gravity with the least torque relative to each joint's limit.
-
-        Minimise ‖(g_a − J_aᵀ f) / τ_max‖² + Σ_c ε_c ‖f_c‖² subject to the floating-base
-        equilibrium J_uᵀ f = g_u; ε_c grows as contact c's transition ramp goes to zero, so a
-        contact being made or broken takes little load. The controllers meet these targets
+        gravity with the least torque relative to each joint's limit
+        (:func:`wbc.motion.forces.least_torque_wrenches`). The controllers meet these targets
         with the internal forces (the analytic controller exactly where the null space of W
         allows, the QP as a weighted cost); the controller's own least-norm choice would treat
         a 3 N·m wrist like a 300 N·m knee and load the hands.
         """
-        r = self.robot
         if not contacts:
             return
-        J = np.vstack([c.terms(r).J for c in contacts])
-        nb = r.n_base
-        Ju, Ja = J[:, :nb], J[:, nb:]
-        g = r.g
-        w2 = r.tau_max ** -2.0
-        H = (Ja * w2) @ Ja.T
-        reg = []
-        for c in contacts:
-            e = np.full(c.dim, 1e-7 + 1e-3 * (1.0 - min(max(c.ramp, 0.0), 1.0)))
-            if c.kind == "line":  # a rung: roll moment (CoP along the rung) and yaw moment are scarce
-                e[3:] += 1e-3
-            elif c.kind == "plane" and not c.bilateral:  # a sole: keep the CoP off the edges
-                e[3:] += 3e-4
-            reg.append(e)
-        H[np.diag_indices_from(H)] += np.concatenate(reg)
-        m = J.shape[0]
-        K = np.zeros((m + nb, m + nb))
-        K[:m, :m] = H
-        K[:m, m:] = Ju
-        K[m:, :m] = Ju.T
-        sol = np.linalg.solve(K, np.concatenate([Ja @ (w2 * g[nb:]), g[:nb]]))
-        o = 0
-        for c in contacts:
-            self.force_tasks[id(c)].set_reference(sol[o : o + c.dim])
-            o += c.dim
+        for c, w in zip(contacts, least_torque_wrenches(self.robot, contacts), strict=True):
+            self.force_tasks[id(c)].set_reference(w)
 
     def on_step(self, t: float, sim) -> None:
         if not hasattr(self, "_grasped"):
@@ -497,7 +335,7 @@ class ClimbLadder(HumanoidBehaviour):
             self._other_contacts = []  # (t, robot body, environment geom) of unplanned touches
         for s in _SIDES:
             hand = self.robot.hand(s)
-            h = self._holding(self.hand_holds[s], t)
+            h = ClimbPlan.holding(self.hand_holds[s], t)
             want = None if h is None else self.ladder.rung_name(h.index)
             if self._grasped.get(s) != want:
                 if self._grasped.get(s) is not None:
@@ -536,7 +374,7 @@ class ClimbLadder(HumanoidBehaviour):
             best = -1
             for i in range(self.n_rungs):
                 on = rr >= i
-                if _longest_run(on) * 0.01 >= 0.3:
+                if longest_run(on) * 0.01 >= 0.3:
                     best = i
             reached[s] = best
             tail = rr[rec_t >= t_end - 0.5] if rr.size else rr
@@ -603,10 +441,3 @@ class ClimbLadder(HumanoidBehaviour):
             out.success, out.failure = False, f"the hands do not both grasp a rung at the end: {m['final_grasps']}"
         return out
 
-
-def _longest_run(mask: np.ndarray) -> int:
-    best = cur = 0
-    for v in mask:
-        cur = cur + 1 if v else 0
-        best = max(best, cur)
-    return best

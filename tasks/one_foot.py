@@ -17,7 +17,7 @@ class OneFoot(HumanoidBehaviour):
     name = "one_foot"
     description = "CoM over the left foot in 1.5 s, right contact broken with a ramp, right foot lifted 5 cm, 3 s hold"
     duration = 6.5
-    tags = ("balance",)
+    tags = ("quick", "balance")
     t_shift, shift_time = 0.5, 1.5
     t_break = 2.3
     lift, lift_time = 0.05, 0.7

@@ -14,7 +14,7 @@ class Stand(HumanoidBehaviour):
     name = "stand"
     description = "double support for 10 s; a lateral push (--push N) on the torso at 2 s for 0.1 s"
     duration = 10.0
-    tags = ("benchmarking", "push")
+    tags = ("quick", "benchmarking", "push")
     push_time = 2.0
     push_duration = 0.1
 

@@ -40,6 +40,7 @@ import numpy as np
 
 from wbc.behaviour import Outcome
 from wbc.humanoid import HumanoidBehaviour
+from wbc.motion.forces import double_support_split
 from wbc.tasks import ContactForceTask
 from wbc.trajectories import FootstepPlan, ZmpPreviewCoM, swing_trajectory
 
@@ -49,7 +50,7 @@ MIN_FZ = 5.0  # [N] a true normal force above this counts as loaded (as wbc.metr
 class Walk(HumanoidBehaviour):
     name = "walk"
     description = "10 forward steps of 0.16 m (1.6 m) on flat ground; CoM by ZMP preview; ramped contact changes"
-    tags = ("locomotion",)
+    tags = ("quick", "locomotion")
 
     # gait (seconds, metres)
     n_steps = 10
@@ -145,19 +146,10 @@ class Walk(HumanoidBehaviour):
     def _split(self, t: float, acc2: np.ndarray) -> None:
         """Tangential-force target in double support: the less loaded foot carries the share of
         m c̈ that its planned share of the load (the planned ZMP between the soles) gives it; the
-        other foot takes the rest. One foot only: the two feet's targets together would also
-        ask for the total, which is not an internal force."""
-        r = self.robot
-        zmp = self.com_plan.zmp_at(t)
-        cl = r.placement(r.foot("left")).translation[:2]
-        cr = r.placement(r.foot("right")).translation[:2]
-        d = cr - cl
-        share_r = float(np.clip(np.dot(zmp - cl, d) / max(float(d @ d), 1e-9), 0.0, 1.0))
-        side, share = ("right", share_r) if share_r <= 0.5 else ("left", 1.0 - share_r)
+        other foot takes the rest (:func:`wbc.motion.forces.double_support_split`)."""
         f = self.mass * np.array([acc2[0], acc2[1], 9.81])
+        side, w = double_support_split(self.robot, self.com_plan.zmp_at(t), f)
         ft = self.split_tasks[side]
-        w = np.zeros(6)
-        w[:3] = r.placement(r.foot(side)).rotation.T @ (share * f)
         ft.set_reference(w)
         ft.active = True
         self.split_tasks["left" if side == "right" else "right"].active = False

@@ -84,6 +84,10 @@ import pinocchio as pin
 from wbc.behaviour import Outcome
 from wbc.contacts import PlaneContact, PointContact
 from wbc.humanoid import HumanoidBehaviour
+from wbc.motion.forces import double_support_split, sliding_friction
+from wbc.motion.ik import arm_joints, reach_ik
+from wbc.motion.measure import longest_run, path_length
+from wbc.motion.pose import PoseMinJerk
 from wbc.sim.props import Wall
 from wbc.tasks import ContactForceTask, FrameTask
 from wbc.trajectories import Footstep, FootstepPlan, MinJerk, PiecewiseMinJerk, ZmpPreviewCoM, swing_trajectory
@@ -91,60 +95,11 @@ from wbc.trajectories import Footstep, FootstepPlan, MinJerk, PiecewiseMinJerk, 
 GRAVITY = 9.81
 
 
-def _arm_ik(robot, q0: np.ndarray, frame: str, p: np.ndarray, normal: np.ndarray, joints: list[str],
-            iterations: int = 300) -> tuple[np.ndarray, np.ndarray]:
-    """Arm joint angles putting ``frame`` at ``p`` with its z axis along ``normal`` (base fixed).
-
-    Damped least squares on the named joints, within their limits; returns (q, rotation of
-    the frame). Deterministic; used once, to pick the posture reference of the wiping pose.
-    """
-    m = robot.model
-    d = m.createData()
-    fid = m.getFrameId(frame)
-    iq = np.array([m.joints[m.getJointId(j)].idx_q for j in joints])
-    iv = np.array([m.joints[m.getJointId(j)].idx_v for j in joints])
-    lo, hi = m.lowerPositionLimit[iq], m.upperPositionLimit[iq]
-    q = q0.copy()
-    for _ in range(iterations):
-        pin.forwardKinematics(m, d, q)
-        pin.updateFramePlacements(m, d)
-        M = d.oMf[fid]
-        e = np.r_[p - M.translation, np.cross(M.rotation[:, 2], normal)]
-        if np.linalg.norm(e) < 1e-9:
-            break
-        J = pin.computeFrameJacobian(m, d, q, fid, pin.LOCAL_WORLD_ALIGNED)[:, iv]
-        dq = np.linalg.solve(J.T @ J + 1e-4 * np.eye(len(iv)), J.T @ e)
-        q[iq] = np.clip(q[iq] + 0.5 * dq, lo, hi)
-    pin.forwardKinematics(m, d, q)
-    pin.updateFramePlacements(m, d)
-    return q, d.oMf[fid].rotation.copy()
-
-
-class _PoseMinJerk:
-    """Min-jerk position and min-jerk slerp of the rotation, R0 -> R1 about a fixed axis.
-
-    ``traj(t)`` returns (p, R, twist (6,), acceleration (6,)), [linear; angular] in the world.
-    """
-
-    def __init__(self, p0, R0, p1, R1, t0: float, T: float) -> None:
-        self.pos = MinJerk(p0, p1, t0, T)
-        self.s = MinJerk(0.0, 1.0, t0, T)
-        self.R0 = np.array(R0)
-        self.w = pin.log3(self.R0.T @ np.asarray(R1))  # body axis × angle
-        self.axis = self.R0 @ self.w  # the same axis in the world
-
-    def __call__(self, t: float):
-        p, v, a = self.pos(t)
-        s, ds, dds = self.s(t)
-        R = self.R0 @ pin.exp3(self.w * float(s))
-        return p, R, np.r_[v, self.axis * float(ds)], np.r_[a, self.axis * float(dds)]
-
-
 class WipeWindow(HumanoidBehaviour):
     name = "wipe_window"
     description = ("walk 2 steps to a wall, press the right fingertips on the window with 20 N while tracing 0.4 m "
                    "of strokes, then side-step 2 steps along the wall keeping the sliding contact")
-    tags = ("manipulation", "locomotion", "force")
+    tags = ("quick", "manipulation", "locomotion", "force")
 
     # scene
     wall_x = 0.78  # front face of the wall [m]
@@ -307,9 +262,9 @@ class WipeWindow(HumanoidBehaviour):
         q_stand = r.q_nominal.copy()
         q_stand[:2] += 0.5 * (fl[:2] + fr[:2]) - 0.5 * (sl[:2] + sr[:2])
         self.p_center = np.array([self.wall_x, self.hand_y, self.hand_z])
-        arm = [f"arm_{self.hand_side}_{i}_joint" for i in range(1, 8)]
-        q_ik, self.R_hand = _arm_ik(r, q_stand, self.hand_frame, self.p_center, self.normal, arm)
         names = r.joint_names
+        arm = [names[i] for i in arm_joints(r, self.hand_side, self.hand_frame)]
+        q_ik, self.R_hand = reach_ik(r, q_stand, self.hand_frame, self.p_center, self.normal, arm)
         self.arm_idx = np.array([names.index(j) for j in arm])
         self.arm_nominal = self.posture_task.ref_pos[self.arm_idx].copy()
         iq = np.array([r.model.joints[r.model.getJointId(j)].idx_q for j in arm])
@@ -322,7 +277,7 @@ class WipeWindow(HumanoidBehaviour):
         self.p_pre = self.p_center + self.pre_gap * self.normal
         self.p_in = self.p_center - self.approach_depth * self.normal
         self.t_approach = self.t_raise + self.raise_time
-        self._approach = _PoseMinJerk(self.p_pre, self.R_hand, self.p_in, self.R_hand, self.t_approach,
+        self._approach = PoseMinJerk(self.p_pre, self.R_hand, self.p_in, self.R_hand, self.t_approach,
                                       self.approach_time)
         self._raise = None  # built at t_raise from where the hand is
         self.t_contact: float | None = None
@@ -374,16 +329,10 @@ class WipeWindow(HumanoidBehaviour):
             return
         r = self.robot
         zmp = (self.com_a if k == 0 else self.com_b).zmp_at(t)
-        cl = r.placement(r.foot("left")).translation[:2]
-        cr = r.placement(r.foot("right")).translation[:2]
-        d = cr - cl
-        share_r = float(np.clip(np.dot(zmp - cl, d) / max(float(d @ d), 1e-9), 0.0, 1.0))
-        side, share = ("right", share_r) if share_r <= 0.5 else ("left", 1.0 - share_r)
         f = self.mass * (np.asarray(com_acc, float) + np.array([0.0, 0.0, GRAVITY]))
         if self.hand_force.active:
             f = f - r.placement(self.hand_frame).rotation @ self.hand_force.wrench[:3]
-        w = np.zeros(6)
-        w[:3] = r.placement(r.foot(side)).rotation.T @ (share * f)
+        side, w = double_support_split(r, zmp, f)
         ft = self.split_tasks[side]
         ft.set_reference(w)
         ft.active = True
@@ -421,7 +370,7 @@ class WipeWindow(HumanoidBehaviour):
         M = r.placement(self.hand_frame)
         if self.t_contact is None:
             if self._raise is None:
-                self._raise = _PoseMinJerk(M.translation, M.rotation, self.p_pre, self.R_hand, self.t_raise,
+                self._raise = PoseMinJerk(M.translation, M.rotation, self.p_pre, self.R_hand, self.t_raise,
                                            self.raise_time)
             reached = M.translation @ -self.normal >= self.wall_x - self.contact_tol
             if t >= self.t_approach and (reached or t >= self.t_make_latest):
@@ -457,8 +406,7 @@ class WipeWindow(HumanoidBehaviour):
         f = np.zeros(self.hand.dim)
         f[2] = fn
         if self.friction_feedforward:
-            vt = v_ref - self.normal * float(v_ref @ self.normal)
-            ft_world = -self.window_friction * fn * vt / math.sqrt(float(vt @ vt) + self.friction_v0 ** 2)
+            ft_world = sliding_friction(v_ref, self.normal, self.window_friction, fn, self.friction_v0)
             f[:2] = (M.rotation.T @ ft_world)[:2]
         self.hand_force.set_reference(f)
         self.hand_force.active = True
@@ -500,18 +448,18 @@ class WipeWindow(HumanoidBehaviour):
             m["normal_force_max_error_n"] = float(np.max(np.abs(err)))
             m["normal_force_rms_error_raw_n"] = float(np.sqrt(np.mean((fn_raw[wiping] - self.normal_force) ** 2)))
             m["normal_force_mean_n"] = float(np.mean(fn_raw[wiping]))
-            m["traced_distance_m"] = _path_length(log.pos[key][wiping][:, 1:], 10)
+            m["traced_distance_m"] = path_length(log.pos[key][wiping][:, 1:], 10)
         else:
             m["normal_force_rms_error_n"] = math.nan
             m["traced_distance_m"] = 0.0
         if side.any():
             m["normal_force_rms_error_side_n"] = float(np.sqrt(np.mean((fn[side] - self.normal_force) ** 2)))
-            m["slide_distance_m"] = _path_length(log.pos[key][side][:, 1:], 10)
+            m["slide_distance_m"] = path_length(log.pos[key][side][:, 1:], 10)
         if kept.any():
             m["normal_force_min_n"] = float(fn[kept].min())
             m["contact_lost_steps"] = int(np.count_nonzero(~(fn[kept] > 0)))
             m["raw_zero_force_fraction"] = float(np.mean(~(fn_raw[kept] > 0)))
-            m["raw_zero_force_longest_s"] = _longest_run(~(fn_raw[kept] > 0)) * log.dt
+            m["raw_zero_force_longest_s"] = longest_run(~(fn_raw[kept] > 0)) * log.dt
             expected_steps = int(round((tl["side_end"] - tl["wipe"]) / log.dt))
             m["contact_phase_complete"] = bool(np.count_nonzero(kept) >= expected_steps - 1)
         lateral = {s: float(log.pos[f"foot_{s}"][-1, 1] - log.pos[f"foot_{s}"][0, 1]) for s in ("left", "right")}
@@ -538,23 +486,6 @@ class WipeWindow(HumanoidBehaviour):
             out.success, out.failure = False, "; ".join(fails)
         return out
 
-
-def _longest_run(mask: np.ndarray) -> int:
-    """Length of the longest run of True in a boolean array."""
-    if not mask.any():
-        return 0
-    edges = np.diff(np.r_[0, mask.astype(np.int8), 0])
-    return int(np.max(np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)))
-
-
-def _path_length(p: np.ndarray, every: int) -> float:
-    """Length [m] of a sampled path, subsampled every ``every`` samples (ignores vibration)."""
-    if len(p) < 2:
-        return 0.0
-    q = p[::every]
-    if (len(p) - 1) % every:
-        q = np.vstack([q, p[-1]])
-    return float(np.sum(np.linalg.norm(np.diff(q, axis=0), axis=1)))
 
 
 WipeWindow.duration = WipeWindow.timeline()["end"]

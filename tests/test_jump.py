@@ -1,4 +1,4 @@
-"""The jump behaviour (tasks/jump.py, the paper's V.C): its plan, and the first second in closed loop.
+"""The jump behaviour (tasks/jump.py, the paper's V.C): its plan, its helpers (wbc.motion), and the first second.
 
 The full jump (4.6 s simulated) runs in the benchmarks, not here.
 
@@ -22,6 +22,8 @@ import numpy as np
 import pytest
 
 from wbc.behaviour import load_behaviour
+from wbc.motion.jump import lean_at, push_feasibility
+from wbc.motion.measure import jump_metrics
 from wbc.robot import load_robot
 
 CONTROLLERS = ("analytic", "qp")
@@ -68,21 +70,21 @@ def test_plan_meets_the_issue(jump):
 
 
 def test_takeoff_is_within_the_torque_limits(jump):
-    _, mod, b = jump
-    f = mod.push_feasibility(b.robot, b.profile, n=12)
+    _, _, b = jump
+    f = push_feasibility(b.robot, b.profile, n=12)
     assert f["peak_ratio"] < 0.8, f
     assert f["v_max"] > 2.0 * b.takeoff_velocity, f
 
 
 def test_lean_leans_forward_in_the_squat(jump):
-    _, mod, b = jump
-    th = mod._lean_at(b.lean, -b.squat_depth, 0.0, 0.0)[0]
+    _, _, b = jump
+    th = lean_at(b.lean, -b.squat_depth, 0.0, 0.0)[0]
     assert 0.05 < th < 0.2
-    assert mod._lean_at(b.lean, 0.0, 0.0, 0.0)[0] == 0.0
+    assert lean_at(b.lean, 0.0, 0.0, 0.0)[0] == 0.0
 
 
 def test_metrics_on_a_synthetic_log(jump):
-    _, mod, _ = jump
+    _, _, _ = jump
     n, dt, mass = 1000, 1e-3, 90.0
     t = np.arange(n) * dt
     air = (t >= 0.4) & (t < 0.48)  # an 80 ms flight
@@ -99,7 +101,7 @@ def test_metrics_on_a_synthetic_log(jump):
     log = SimpleNamespace(n=n, dt=dt, t=t, q=q, com=com, base_height=com[:, 2] + 0.14,
                           touch={"foot_left": ~air, "foot_right": ~air},
                           wrench={"foot_left": wrench, "foot_right": right})
-    m = mod.jump_metrics(log, mass)
+    m = jump_metrics(log, mass)
     assert m["flight_time_s"] == pytest.approx(0.08)
     assert m["takeoff_s"] == pytest.approx(0.4) and m["touchdown_s"] == pytest.approx(0.48)
     assert m["rebound_air_s"] == pytest.approx(0.005)

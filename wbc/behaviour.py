@@ -194,6 +194,16 @@ def discover() -> dict[str, type[Behaviour]]:
     return out
 
 
+def behaviours_tagged(tag: str) -> list[str]:
+    """Names (sorted) of the built-in behaviours whose ``tags`` hold ``tag`` (e.g. ``"quick"``);
+    a tag no behaviour carries raises UnknownNameError listing the tags there are."""
+    known = discover()
+    names = sorted(n for n, cls in known.items() if tag in cls.tags)
+    if not names:
+        raise UnknownNameError("behaviour tag", tag, {t for cls in known.values() for t in cls.tags})
+    return names
+
+
 def load_behaviour(name_or_path: str) -> type[Behaviour]:
     """A behaviour class by built-in name, or from a file path (``path.py`` or ``path.py:Name``)."""
     target, _, cls_name = name_or_path.partition(":")

@@ -1,0 +1,95 @@
+"""Contact-force targets a behaviour hands to :class:`~wbc.tasks.ContactForceTask` s.
+
+* :func:`double_support_split`: in double support, the wrench of the less loaded foot that gives
+  it its planned share of the feet's total force (no squeeze, no twist between the feet).
+* :func:`least_torque_wrenches`: the static wrench distribution over a contact set that holds the
+  robot against gravity with the least torque relative to each joint's limit.
+* :func:`sliding_friction`: the kinetic friction a sliding contact drags along its path.
+* :func:`stepped_bound`: a contact's force bound ramped in whole steps.
+
+Forces in N, moments in N·m; a contact's wrench in its own frame, [f; m] as the contact orders it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def lighter_foot_share(zmp: np.ndarray, p_left: np.ndarray, p_right: np.ndarray) -> tuple[str, float]:
+    """The less loaded foot and its share in [0, 0.5] of the load, from the ZMP (2,) [m] between the
+    sole centres ``p_left``, ``p_right`` (2,) [m]: the ZMP's projection on the segment joining them,
+    clipped to it (share of the right foot 0 at the left sole, 1 at the right one)."""
+    d = p_right - p_left
+    share_r = float(np.clip(np.dot(zmp - p_left, d) / max(float(d @ d), 1e-9), 0.0, 1.0))
+    return ("right", share_r) if share_r <= 0.5 else ("left", 1.0 - share_r)
+
+
+def double_support_split(robot, zmp: np.ndarray, force: np.ndarray) -> tuple[str, np.ndarray]:
+    """The target of the less loaded foot in double support: (side, wrench (6,) in its sole frame).
+
+    The foot (``robot.foot(side)`` at the robot model's current state) carries ``share × force``
+    (``force`` (3,) [N]: the total the feet exert, world frame, e.g. m (c̈ + g)) and no moment about
+    its centre; the other foot takes the rest. Asked of one foot only: targets on both feet would
+    also fix the total, which is not an internal force.
+    """
+    cl = robot.placement(robot.foot("left")).translation[:2]
+    cr = robot.placement(robot.foot("right")).translation[:2]
+    side, share = lighter_foot_share(zmp, cl, cr)
+    w = np.zeros(6)
+    w[:3] = robot.placement(robot.foot(side)).rotation.T @ (share * force)
+    return side, w
+
+
+def least_torque_wrenches(robot, contacts) -> list[np.ndarray]:
+    """Static contact wrenches (one (c.dim,) array per contact) holding the robot against gravity
+    with the least torque relative to each joint's limit.
+
+    Minimises ‖(g_a − J_aᵀ f) / τ_max‖² + Σ_c ε_c ‖f_c‖² subject to the floating-base equilibrium
+    J_uᵀ f = g_u (a KKT system), at the robot model's current state. ε_c = 1e-7 + 1e-3 (1 − ramp)
+    grows as contact c's transition ramp goes to zero, so a contact being made or broken takes
+    little load; a line contact's moments (roll along the line, yaw) get 1e-3 more and a
+    unilateral plane contact's moments 3e-4 more (keep the CoP off the edges).
+    """
+    r = robot
+    J = np.vstack([c.terms(r).J for c in contacts])
+    nb = r.n_base
+    Ju, Ja = J[:, :nb], J[:, nb:]
+    g = r.g
+    w2 = r.tau_max ** -2.0
+    H = (Ja * w2) @ Ja.T
+    reg = []
+    for c in contacts:
+        e = np.full(c.dim, 1e-7 + 1e-3 * (1.0 - min(max(c.ramp, 0.0), 1.0)))
+        if c.kind == "line":
+            e[3:] += 1e-3
+        elif c.kind == "plane" and not c.bilateral:
+            e[3:] += 3e-4
+        reg.append(e)
+    H[np.diag_indices_from(H)] += np.concatenate(reg)
+    m = J.shape[0]
+    K = np.zeros((m + nb, m + nb))
+    K[:m, :m] = H
+    K[:m, m:] = Ju
+    K[m:, :m] = Ju.T
+    sol = np.linalg.solve(K, np.concatenate([Ja @ (w2 * g[nb:]), g[:nb]]))
+    out, o = [], 0
+    for c in contacts:
+        out.append(sol[o : o + c.dim])
+        o += c.dim
+    return out
+
+
+def sliding_friction(v_ref: np.ndarray, normal: np.ndarray, mu: float, fn: float, v0: float) -> np.ndarray:
+    """Kinetic friction (3,) [N, world] on a contact sliding at ``v_ref`` (3,) [m/s] on a surface of
+    unit ``normal`` (3,): −μ f_n v̂ with v̂ the tangential direction, smoothed near rest as
+    v_t / √(|v_t|² + v0²) (``v0`` [m/s]); ``fn`` [N] the normal force."""
+    vt = v_ref - normal * float(v_ref @ normal)
+    return -mu * fn * vt / math.sqrt(float(vt @ vt) + v0 ** 2)
+
+
+def stepped_bound(f_max: float, ramp: float, levels: int) -> float:
+    """A force bound [N] ramped in ``levels`` whole steps: f_max ⌈ramp · levels⌉ / levels, at least
+    0.2 / levels of f_max (so that a bound kept by value changes ``levels`` times, not every step)."""
+    return f_max * max(math.ceil(ramp * levels - 1e-9), 0.2) / levels

@@ -1,0 +1,222 @@
+"""Postures by inverse kinematics, and the joint chains of a robot's limbs.
+
+These solve for a configuration once (a behaviour's initial posture, a posture reference, a
+quasi-static analysis), not in the control loop. All are deterministic Newton / damped
+least-squares iterations on pinocchio's kinematics; each states its error measure and stopping
+rule. Configurations are pinocchio's ``q`` (nq,) with a free-flyer base ``[x, y, z, qx, qy, qz,
+qw, joints]``; velocity-space steps ``dv`` (nv,) are integrated with ``pin.integrate``.
+
+The limbs are found from the robot's description, not from joint names: the joints of a leg are
+those that move its sole frame (:func:`chain_joints` on ``robot.foot(side)``), the joints of an
+arm those that move its hand frame but not the torso frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ConfigError
+
+SIDES = ("left", "right")
+
+
+def chain_joints(robot, frame: str, *, after: str | None = None) -> list[int]:
+    """Indices into ``robot.joint_names`` of the joints that move ``frame``, in tree order.
+
+    ``after``: leave out the joints that also move this frame (an arm: the hand's chain after
+    the torso). The free-flyer base is never included. Raises ``UnknownNameError`` for a frame
+    not in the model.
+    """
+    m = robot.model
+    chain = set(m.supports[m.frames[robot.frame_id(frame)].parentJoint])
+    if after is not None:
+        chain -= set(m.supports[m.frames[robot.frame_id(after)].parentJoint])
+    first = m.njoints - len(robot.joint_names)  # model joint index of joint_names[0]
+    return sorted(j - first for j in chain if j >= first)
+
+
+def leg_joints(robot) -> list[int]:
+    """Indices into ``robot.joint_names`` of both legs' joints (those moving a sole), in tree order."""
+    return sorted(set(chain_joints(robot, robot.foot("left"))) | set(chain_joints(robot, robot.foot("right"))))
+
+
+def arm_joints(robot, side: str, frame: str | None = None) -> list[int]:
+    """Indices into ``robot.joint_names`` of one arm (the joints moving ``frame``, default the
+    side's hand frame, that do not move the torso frame), in tree order."""
+    if side not in SIDES:
+        raise ConfigError(f"side must be one of {SIDES}, got {side!r}")
+    return chain_joints(robot, frame or robot.hand(side), after=robot.profile.torso)
+
+
+def add_frame(robot, name: str, parent: str, xyz, R=None) -> str:
+    """Add an operational frame ``name`` fixed to frame ``parent`` at ``xyz`` (3,) [m] with rotation
+    ``R`` (3, 3) (default identity) in the parent frame, unless the model has it; renews
+    ``robot.data``. Returns ``name``."""
+    m = robot.model
+    if not m.existFrame(name):
+        pid = robot.frame_id(parent)
+        pf = m.frames[pid]
+        X = pf.placement * pin.SE3(np.eye(3) if R is None else np.asarray(R, float), np.asarray(xyz, float))
+        m.addFrame(pin.Frame(name, pf.parentJoint, pid, X, pin.FrameType.OP_FRAME))
+        robot.data = m.createData()
+    return name
+
+
+def stance_ik(model, data, q: np.ndarray, cols: np.ndarray, feet: Sequence[int], targets: Sequence[pin.SE3],
+              com_target: np.ndarray, R_base: np.ndarray, iters: int = 30) -> np.ndarray:
+    """Configuration with the soles on ``targets``, the CoM on ``com_target`` and the base rotation
+    ``R_base``, moving only the velocity columns ``cols`` (Newton with least squares).
+
+    Args:
+        model, data: pinocchio model and a data of it (overwritten).
+        q: (nq,) start configuration (not modified).
+        cols: velocity indices that may move (the base and the legs: 6 + 12 for a humanoid,
+            so that the 6 per sole + 3 CoM + 3 base-rotation equations are square).
+        feet: frame ids of the soles; targets: their placements (world).
+        com_target: (3,) [m]; R_base: (3, 3) base rotation in the world.
+        iters: Newton iterations at most; stops once the error norm is below 1e-11.
+
+    Errors (in this order): ``log6(oMf⁻¹ T)`` per sole (LOCAL frame), ``c* − c``, ``log3(R_bᵀ R*)``.
+    """
+    for _ in range(iters):
+        pin.computeJointJacobians(model, data, q)
+        pin.framesForwardKinematics(model, data, q)
+        c = pin.centerOfMass(model, data, q)
+        Rb = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+        e = np.concatenate([pin.log6(data.oMf[f].actInv(T)).vector for f, T in zip(feet, targets, strict=True)]
+                           + [com_target - c, pin.log3(Rb.T @ R_base)])
+        J = np.vstack([pin.getFrameJacobian(model, data, f, pin.ReferenceFrame.LOCAL) for f in feet]
+                      + [pin.jacobianCenterOfMass(model, data, q), np.eye(3, model.nv, 3)])
+        dv = np.zeros(model.nv)
+        dv[cols] = np.linalg.lstsq(J[:, cols], e, rcond=None)[0]
+        q = pin.integrate(model, q, dv)
+        if np.linalg.norm(e) < 1e-11:
+            break
+    return q
+
+
+def squat_posture(robot, com_drop: float, iters: int = 60) -> np.ndarray:
+    """The nominal posture with the base lowered (orientation kept) so that the CoM drops by
+    ``com_drop`` [m], the soles kept on their nominal placements by the legs.
+
+    Alternates a Newton step on the base height (dz_com/dz_base ≈ 1) with three least-squares
+    steps of the leg joints on the soles' ``log6`` errors; stops when the CoM height is within
+    1e-6 m of its target and the sole error below 1e-9. Returns q (nq,).
+    """
+    m, d = robot.model, robot.model.createData()
+    q0 = robot.q_nominal.copy()
+    feet = [robot.frame_id(robot.foot(s)) for s in SIDES]
+    pin.framesForwardKinematics(m, d, q0)
+    targets = [pin.SE3(d.oMf[f]) for f in feet]
+    z_com0 = pin.centerOfMass(m, d, q0)[2]
+    q = q0.copy()
+    for _ in range(iters):
+        q[2] -= pin.centerOfMass(m, d, q)[2] - (z_com0 - com_drop)
+        for _ in range(3):
+            pin.computeJointJacobians(m, d, q)
+            pin.framesForwardKinematics(m, d, q)
+            e = np.concatenate([pin.log6(d.oMf[f].actInv(T)).vector for f, T in zip(feet, targets, strict=True)])
+            J = np.vstack([pin.getFrameJacobian(m, d, f, pin.ReferenceFrame.LOCAL) for f in feet])
+            J[:, :6] = 0.0  # move the legs only
+            q = pin.integrate(m, q, np.linalg.lstsq(J, e, rcond=None)[0])
+        if abs(pin.centerOfMass(m, d, q)[2] - (z_com0 - com_drop)) < 1e-6 and np.linalg.norm(e) < 1e-9:
+            break
+    return q
+
+
+def reach_ik(robot, q0: np.ndarray, frame: str, p: np.ndarray, axis: np.ndarray, joints: Sequence[str],
+             iterations: int = 300) -> tuple[np.ndarray, np.ndarray]:
+    """Joint angles putting ``frame`` at ``p`` (3,) [m] with its z axis along ``axis`` (3,, unit),
+    moving only ``joints`` (names; the base and the other joints keep ``q0``).
+
+    Damped least squares (damping 1e-4, step 0.5) on the error [p − p_f; z_f × axis] (6,) with the
+    LOCAL_WORLD_ALIGNED Jacobian, each step clamped to the joint limits; stops when the error
+    norm is below 1e-9. Returns (q (nq,), rotation (3, 3) of the frame reached).
+    """
+    m = robot.model
+    d = m.createData()
+    fid = robot.frame_id(frame)
+    iq = np.array([m.joints[m.getJointId(j)].idx_q for j in joints])
+    iv = np.array([m.joints[m.getJointId(j)].idx_v for j in joints])
+    lo, hi = m.lowerPositionLimit[iq], m.upperPositionLimit[iq]
+    q = q0.copy()
+    for _ in range(iterations):
+        pin.forwardKinematics(m, d, q)
+        pin.updateFramePlacements(m, d)
+        M = d.oMf[fid]
+        e = np.r_[p - M.translation, np.cross(M.rotation[:, 2], axis)]
+        if np.linalg.norm(e) < 1e-9:
+            break
+        J = pin.computeFrameJacobian(m, d, q, fid, pin.LOCAL_WORLD_ALIGNED)[:, iv]
+        dq = np.linalg.solve(J.T @ J + 1e-4 * np.eye(len(iv)), J.T @ e)
+        q[iq] = np.clip(q[iq] + 0.5 * dq, lo, hi)
+    pin.forwardKinematics(m, d, q)
+    pin.updateFramePlacements(m, d)
+    return q, d.oMf[fid].rotation.copy()
+
+
+def multi_contact_posture(robot, hard: Sequence[tuple[str, pin.SE3, bool]], com_ref: np.ndarray,
+                          soft: Sequence[tuple[str, np.ndarray]], q_start: np.ndarray,
+                          iterations: int = 500) -> tuple[np.ndarray, float]:
+    """A static posture by two-level inverse kinematics (damped, joint limits by clamping).
+
+    Level 1 (exact up to damping 1e-8): each ``hard`` entry (frame, placement, full) puts the
+    frame's origin on the placement's translation and, when ``full``, its rotation on the
+    placement's rotation; the CoM on ``com_ref`` (3,) [m]. Level 2, in level 1's null space
+    (damping 1e-6): each ``soft`` entry (frame, R) turns the frame toward R (weight 0.3), and the
+    joints stay near ``q_start`` (weight 0.05). Errors in the world (LOCAL_WORLD_ALIGNED); a step
+    is cut to norm 0.2; stops when the step norm is below 1e-10.
+
+    Returns (q (nq,), the largest level-1 error of the last iteration [m or rad]). For a
+    free-flyer robot (the base quaternion is renormalised at the end).
+    """
+    m = robot.model
+    d = m.createData()
+    nb = robot.nq - robot.na  # configuration entries of the base
+    q = q_start.copy()
+    q_reg = q_start[nb:].copy()
+    hard = [(robot.frame_id(f), M, full) for f, M, full in hard]
+    soft = [(robot.frame_id(f), R) for f, R in soft]
+    nv, nbv = m.nv, robot.n_base
+    P = np.zeros((nv - nbv, nv))  # the joints' velocity columns
+    P[:, nbv:] = np.eye(nv - nbv)
+    for _ in range(iterations):
+        pin.forwardKinematics(m, d, q)
+        pin.updateFramePlacements(m, d)
+        pin.computeJointJacobians(m, d, q)
+        J1, e1 = [], []
+        for fid, M, full in hard:
+            J = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
+            oMf = d.oMf[fid]
+            J1.append(J[:3])
+            e1.append(M.translation - oMf.translation)
+            if full:
+                J1.append(J[3:])
+                e1.append(oMf.rotation @ pin.log3(oMf.rotation.T @ M.rotation))
+        J1.append(pin.jacobianCenterOfMass(m, d, q))
+        e1.append(com_ref - pin.centerOfMass(m, d, q))
+        J2, e2 = [], []
+        for fid, R in soft:
+            oMf = d.oMf[fid]
+            J2.append(0.3 * pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)[3:])
+            e2.append(0.3 * (oMf.rotation @ pin.log3(oMf.rotation.T @ R)))
+        J2.append(0.05 * P)
+        e2.append(0.05 * (q_reg - q[nb:]))
+        J1, e1, J2, e2 = np.vstack(J1), np.concatenate(e1), np.vstack(J2), np.concatenate(e2)
+        J1p = J1.T @ np.linalg.inv(J1 @ J1.T + 1e-8 * np.eye(J1.shape[0]))
+        dq1 = J1p @ e1
+        N1 = np.eye(nv) - J1p @ J1
+        JN = J2 @ N1
+        dq = dq1 + N1 @ (JN.T @ np.linalg.solve(JN @ JN.T + 1e-6 * np.eye(JN.shape[0]), e2 - J2 @ dq1))
+        n = float(np.linalg.norm(dq))
+        if n > 0.2:
+            dq *= 0.2 / n
+        q = pin.integrate(m, q, dq)
+        q[nb:] = np.clip(q[nb:], m.lowerPositionLimit[nb:], m.upperPositionLimit[nb:])
+        if n < 1e-10:
+            break
+    q[3:7] /= np.linalg.norm(q[3:7])
+    return q, float(np.max(np.abs(e1)))
