@@ -1,0 +1,212 @@
+"""wbc.motion's planners, force targets and measurements on their own, against independent checks.
+
+* forces: the lighter foot's share at its boundary values, the split wrench back in the world,
+  the least-torque distribution in floating-base equilibrium (against pinocchio's gravity), the
+  sliding friction's direction and size, the stepped bound.
+* ladder: the geometry on the rungs; the plan's continuity (each swing from one hold's place to
+  the next, windows contiguous in time), the CoM path through its waypoints.
+* jump: the lean polynomial's time derivatives by finite differences; rot_y against pinocchio.
+* pose: PoseMinJerk's ends and its twist by finite differences of the rotation.
+* measure: runs, longest run, path length on hand-made signals.
+* tags: the behaviours tagged "quick" are the six of the quick benchmark; an unknown tag lists them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from wbc.behaviour import behaviours_tagged
+from wbc.contacts import PlaneContact
+from wbc.errors import UnknownNameError
+from wbc.motion.forces import (
+    double_support_split,
+    least_torque_wrenches,
+    lighter_foot_share,
+    sliding_friction,
+    stepped_bound,
+)
+from wbc.motion.jump import lean_at, rot_y
+from wbc.motion.ladder import ClimbPlan, LadderGeometry
+from wbc.motion.measure import longest_run, path_length, runs
+from wbc.motion.pose import PoseMinJerk
+from wbc.robot import load_robot
+from wbc.sim.props import Ladder
+
+
+@pytest.fixture(scope="module")
+def talos():
+    return load_robot("talos")
+
+
+# ---------------------------------------------------------------------- forces
+def test_lighter_foot_share_boundaries():
+    pl, pr = np.array([0.0, 0.1]), np.array([0.0, -0.1])
+    assert lighter_foot_share(pl, pl, pr) == ("right", 0.0)
+    assert lighter_foot_share(pr, pl, pr) == ("left", 0.0)
+    assert lighter_foot_share(np.array([0.3, 0.05]), pl, pr) == ("right", pytest.approx(0.25))
+    assert lighter_foot_share(np.array([0.0, -0.05]), pl, pr) == ("left", pytest.approx(0.25))
+    assert lighter_foot_share(np.array([0.0, 0.5]), pl, pr) == ("right", 0.0)  # clipped to the segment
+
+
+def test_double_support_split_in_the_world(talos):
+    r = talos
+    r.update(r.q_nominal, np.zeros(r.nv))
+    cl = r.placement(r.foot("left")).translation[:2]
+    cr = r.placement(r.foot("right")).translation[:2]
+    zmp = cl + 0.3 * (cr - cl)
+    f = np.array([10.0, -5.0, 900.0])
+    side, w = double_support_split(r, zmp, f)
+    assert side == "right"
+    np.testing.assert_allclose(r.placement(r.foot(side)).rotation @ w[:3], 0.3 * f, atol=1e-9)
+    np.testing.assert_array_equal(w[3:], 0.0)
+
+
+def test_least_torque_wrenches_hold_the_robot(talos):
+    r = talos
+    r.update(r.q_nominal, np.zeros(r.nv))
+    feet = [PlaneContact(r.foot(s), *r.sole_size, mu=0.7) for s in ("left", "right")]
+    for c in feet:
+        c.anchor(r)
+    ws = least_torque_wrenches(r, feet)
+    J = np.vstack([c.terms(r).J for c in feet])
+    f = np.concatenate(ws)
+    g = pin.computeGeneralizedGravity(r.model, r.model.createData(), r.q_nominal)
+    np.testing.assert_allclose(J[:, :6].T @ f, g[:6], atol=1e-6)  # floating-base equilibrium
+    # the soles carry the weight, shared by the symmetric feet
+    fz = [r.placement(c.frame).rotation[2] @ w[:3] for c, w in zip(feet, ws, strict=True)]
+    assert sum(fz) == pytest.approx(r.mass * 9.81, rel=1e-3)
+    assert fz[0] == pytest.approx(fz[1], rel=0.05)
+
+
+def test_sliding_friction():
+    n = np.array([-1.0, 0.0, 0.0])
+    f = sliding_friction(np.array([0.0, 10.0, 0.0]), n, 0.2, 20.0, 0.02)
+    assert f[1] < 0 and f[0] == 0 and f[2] == 0
+    assert np.linalg.norm(f) == pytest.approx(0.2 * 20.0, rel=1e-5)  # fast: the full μ f_n
+    f = sliding_friction(np.array([0.3, 0.02, 0.0]), n, 0.2, 20.0, 0.02)  # the normal part is ignored
+    assert np.linalg.norm(f) == pytest.approx(0.2 * 20.0 / math.sqrt(2.0))
+    np.testing.assert_array_equal(sliding_friction(np.zeros(3), n, 0.2, 20.0, 0.02), 0.0)
+
+
+def test_stepped_bound():
+    assert stepped_bound(80.0, 1.0, 10) == 80.0
+    assert stepped_bound(80.0, 0.55, 10) == pytest.approx(48.0)
+    assert stepped_bound(80.0, 0.5, 10) == pytest.approx(40.0)  # on a level: not the next one
+    assert stepped_bound(80.0, 0.0, 10) == pytest.approx(80.0 * 0.2 / 10)
+
+
+# ---------------------------------------------------------------------- ladder
+@pytest.fixture(scope="module")
+def ladder_plan():
+    ladder = Ladder((0.05, 0.0, 0.0), 10, rung_spacing=0.22, rung_radius=0.02, width=0.6, incline=0.5)
+    geo = LadderGeometry(ladder, 0.02, 0.08, 0.085, 0.2, -0.03)
+    plan = ClimbPlan(geo, np.array([0.01, 0.0, 0.87]), com_height=0.88, com_side=0.085, com_rise_ds=0.05,
+                     hand_rung0=5, target_rung=2, t_settle=0.5, transition=0.3, t_com_shift=1.0, t_com_centre=0.8,
+                     t_swing=(0.35, 0.6, 0.35, 0.3), t_hand=(0.5, 0.4, 0.3))
+    return ladder, geo, plan
+
+
+def test_ladder_geometry(ladder_plan):
+    ladder, geo, _ = ladder_plan
+    top = geo.rung_top(2)
+    np.testing.assert_allclose(top, ladder.rung_position(2) + [0.0, 0.0, 0.02])
+    np.testing.assert_allclose(geo.sole_target("left", 2), [top[0] - 0.08, 0.085, top[2]])
+    np.testing.assert_allclose(geo.sole_target("right", -1), [0.0, -0.085, 0.0])
+    np.testing.assert_allclose(geo.hand_target("right", 5), ladder.rung_position(5) + [0.0, -0.2, 0.0])
+    assert geo.level_z(-1) == 0.0 and geo.level_z(1) == pytest.approx(geo.rung_top(1)[2])
+    assert geo.support_x(1) == pytest.approx(ladder.rung_position(1)[0] - 0.03)
+
+
+def test_climb_plan_continuity(ladder_plan):
+    _, geo, plan = ladder_plan
+    T = plan.transition
+    for s in ("left", "right"):
+        holds, swings = plan.foot_holds[s], plan.foot_swings[s]
+        assert [h.index for h in holds] == [-1, 0, 1, 2]
+        for h0, h1, sw in zip(holds[:-1], holds[1:], swings, strict=True):
+            # the swing starts where the old hold ends, ends where the new one is made
+            assert sw.t0 == h0.brk and sw.t1 == pytest.approx(h1.make) and sw.t0 < sw.t_approach < sw.t1
+            p0, v0, _ = sw.traj(sw.t0)
+            p1, v1, _ = sw.traj(sw.t1)
+            np.testing.assert_allclose(p0, geo.sole_target(s, h0.index))
+            np.testing.assert_allclose(p1, geo.sole_target(s, h1.index) - [0.0, 0.0, 0.004])
+            assert np.allclose(v0, 0.0) and np.allclose(v1, 0.0)
+            # continuous inside: no jump between neighbouring samples
+            ts = np.linspace(sw.t0, sw.t1, 400)
+            ps = np.array([sw.traj(t)[0] for t in ts])
+            assert np.max(np.linalg.norm(np.diff(ps, axis=0), axis=1)) < 0.005
+        hh = plan.hand_holds[s]
+        assert [h.index for h in hh] == [5, 6, 7, 8]
+        for h0, h1, sw in zip(hh[:-1], hh[1:], plan.hand_swings[s], strict=True):
+            np.testing.assert_allclose(sw.traj(sw.t0)[0], geo.hand_target(s, h0.index))
+            np.testing.assert_allclose(sw.traj(sw.t1)[0], geo.hand_target(s, h1.index))
+            assert h1.make == sw.t1 and sw.t0 == h0.brk
+    assert ClimbPlan.holding(plan.foot_holds["left"], 0.0).index == -1
+    sw = plan.foot_swings["right"][0]
+    assert ClimbPlan.holding(plan.foot_holds["right"], 0.5 * (sw.t0 + sw.t1)) is None
+    assert ClimbPlan.moving(plan.foot_swings["right"], 0.5 * (sw.t0 + sw.t1)) is sw
+    # the CoM: from com0, ends over the final rung line at the CoM height, at rest
+    c = plan.com_traj
+    np.testing.assert_allclose(c(0.0)[0], [0.01, 0.0, 0.87])
+    p, v, _ = c(plan.t_end + 1.0)
+    np.testing.assert_allclose(p, [geo.support_x(2), 0.0, geo.level_z(2) + 0.88], atol=1e-12)
+    assert np.allclose(v, 0.0)
+    assert plan.final_hand_rung == 8 and plan.t_end > plan.hand_holds["left"][-1].make + T - 1e-9
+
+
+# ---------------------------------------------------------------------- jump, pose
+def test_lean_polynomial_derivatives():
+    coef = np.array([-1.2, 3.0, -20.0])
+    th = lambda dz: lean_at(coef, dz, 0.0, 0.0)[0]  # noqa: E731
+    dz = lambda t: -0.05 * math.sin(3.0 * t)  # noqa: E731
+    t, h = 0.4, 1e-5
+    vz, az = -0.15 * math.cos(3.0 * t), 0.45 * math.sin(3.0 * t)
+    th0, dth, ddth = lean_at(coef, dz(t), vz, az)
+    assert th0 == pytest.approx(th(dz(t)))
+    assert dth == pytest.approx((th(dz(t + h)) - th(dz(t - h))) / (2 * h), rel=1e-6)
+    assert ddth == pytest.approx((th(dz(t + h)) - 2 * th0 + th(dz(t - h))) / h**2, rel=1e-4)
+    np.testing.assert_allclose(rot_y(0.3), pin.rpy.rpyToMatrix(0.0, 0.3, 0.0), atol=1e-15)
+
+
+def test_pose_min_jerk_ends_and_twist():
+    R0, R1 = np.eye(3), pin.rpy.rpyToMatrix(0.2, -0.4, 0.5)
+    traj = PoseMinJerk(np.zeros(3), R0, np.array([0.1, 0.2, 0.3]), R1, 1.0, 2.0)
+    p, R, v, a = traj(1.0)
+    np.testing.assert_allclose(R, R0, atol=1e-15)
+    assert np.allclose(v, 0.0) and np.allclose(a, 0.0)
+    p, R, v, _ = traj(3.0)
+    np.testing.assert_allclose(p, [0.1, 0.2, 0.3], atol=1e-15)
+    np.testing.assert_allclose(R, R1, atol=1e-12)
+    t, h = 1.7, 1e-6
+    _, R, v, a = traj(t)
+    w_fd = pin.log3(traj(t + h)[1] @ traj(t - h)[1].T) / (2 * h)  # world angular velocity
+    np.testing.assert_allclose(v[3:], w_fd, atol=1e-6)
+    np.testing.assert_allclose(v[:3], (traj(t + h)[0] - traj(t - h)[0]) / (2 * h), atol=1e-6)
+    np.testing.assert_allclose(a[3:], (traj(t + h)[2][3:] - traj(t - h)[2][3:]) / (2 * h), atol=1e-5)
+
+
+# ---------------------------------------------------------------------- measure
+def test_runs_and_path_length():
+    m = np.array([0, 1, 1, 0, 1, 1, 1, 0, 0, 1], dtype=bool)
+    assert runs(m) == [(1, 3), (4, 7), (9, 10)]
+    assert longest_run(m) == 3 and longest_run(np.zeros(4, bool)) == 0 and runs(np.zeros(0, bool)) == []
+    s = np.linspace(0.0, 1.0, 101)
+    line = np.column_stack([s, 2.0 * s])
+    assert path_length(line, 10) == pytest.approx(math.sqrt(5.0))
+    assert path_length(line[:96], 10) == pytest.approx(0.95 * math.sqrt(5.0))  # the last sample kept
+    wiggle = line + np.column_stack([np.zeros(101), 1e-3 * (-1.0) ** np.arange(101)])
+    assert path_length(wiggle, 10) == pytest.approx(math.sqrt(5.0), abs=1e-3)  # vibration ignored
+    assert path_length(line[:1], 10) == 0.0
+
+
+# ---------------------------------------------------------------------- tags
+def test_quick_tag_names_the_quick_benchmark():
+    assert behaviours_tagged("quick") == sorted(
+        ["stand", "walk", "one_foot", "jump", "climb_ladder", "wipe_window"])
+    assert behaviours_tagged("locomotion") == ["walk", "wipe_window"]
+    with pytest.raises(UnknownNameError, match="quick"):
+        behaviours_tagged("quik")
