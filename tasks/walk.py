@@ -42,7 +42,7 @@ from wbc.behaviour import Outcome
 from wbc.humanoid import HumanoidBehaviour
 from wbc.motion.forces import double_support_split
 from wbc.tasks import ContactForceTask
-from wbc.trajectories import FootstepPlan, ZmpPreviewCoM, swing_trajectory
+from wbc.trajectories import FootstepPlan, ZmpPreviewCoM
 
 MIN_FZ = 5.0  # [N] a true normal force above this counts as loaded (as wbc.metrics)
 
@@ -98,8 +98,6 @@ class Walk(HumanoidBehaviour):
         self.windows = self.schedule_footsteps(self.plan)
         # swing: the foot lands flat, heading +x
         self.flat = np.eye(3)
-        self._swing_index: int | None = None
-        self._swing = None
         self.base0 = r.q_nominal[:3].copy()
         self.mass = float(sum(I.mass for I in r.model.inertias))
         self.split_tasks = {
@@ -119,29 +117,15 @@ class Walk(HumanoidBehaviour):
         self.com_task.set_reference(
             np.array([p2[0], p2[1], self.com0[2]]), np.array([v2[0], v2[1], 0.0]), np.array([a2[0], a2[1], 0.0])
         )
-        ph = self.plan.phase(t)
-        for side in ("left", "right"):
-            if side != ph.swing:
-                self.set_swing(side, False)
+        # the swing foot: from where it lifts off to the planned foothold, compliant approach (section IV)
+        ph = self.follow_footsteps(self.plan, t, self.flat, height=self.swing_height, rot_kp=self.foot_rot_kp,
+                                   depth=self.touchdown_depth)
         if ph.swing is None:
-            self._swing_index = None
             if self.tangential_split:
                 self._split(t, a2)
-            return
-        for ft in self.split_tasks.values():
-            ft.active = False
-        side, i = ph.swing, ph.step_index
-        task = self.foot_tasks[side]
-        if i != self._swing_index:  # lift-off: swing from where the foot is to the planned foothold
-            st = self.plan.steps[i]
-            p0 = self.robot.placement(self.robot.foot(side)).translation.copy()
-            target = np.array(st.position, dtype=float)
-            target[2] -= self.touchdown_depth
-            self._swing = swing_trajectory(p0, target, st.t_start, st.duration, self.swing_height)
-            self._swing_index = i
-            self.set_swing(side, True)
-        # compliant approach (section IV)
-        self.track_swing(task, self._swing, t, ph.t_start, ph.t_end, self.flat, rot_kp=self.foot_rot_kp)
+        else:
+            for ft in self.split_tasks.values():
+                ft.active = False
 
     def _split(self, t: float, acc2: np.ndarray) -> None:
         """Tangential-force target in double support: the less loaded foot carries the share of

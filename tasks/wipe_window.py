@@ -85,12 +85,13 @@ from wbc.behaviour import Outcome
 from wbc.contacts import PlaneContact, PointContact
 from wbc.humanoid import HumanoidBehaviour
 from wbc.motion.forces import double_support_split, sliding_friction
+from wbc.motion.gait import side_step_plan
 from wbc.motion.ik import arm_joints, reach_ik
 from wbc.motion.measure import longest_run, path_length
 from wbc.motion.pose import PoseMinJerk
 from wbc.sim.props import Wall
 from wbc.tasks import ContactForceTask, FrameTask
-from wbc.trajectories import Footstep, FootstepPlan, MinJerk, PiecewiseMinJerk, ZmpPreviewCoM, swing_trajectory
+from wbc.trajectories import FootstepPlan, MinJerk, PiecewiseMinJerk, ZmpPreviewCoM
 
 GRAVITY = 9.81
 
@@ -211,14 +212,8 @@ class WipeWindow(HumanoidBehaviour):
         self.com_a = ZmpPreviewCoM(self.plan_a, self.com_height, 1e-3, com0=self.com0[:2])
         # side steps along +y: left leads, right follows, n_side times
         fl, fr = self.plan_a.final_left.copy(), self.plan_a.final_right.copy()
-        steps, t = [], tl["side"] + self.side_t_ds_initial
-        pos = {"left": fl.copy(), "right": fr.copy()}
-        for _ in range(self.n_side):
-            for side in ("left", "right"):
-                pos[side] = pos[side] + np.array([0.0, self.side_step, 0.0])
-                steps.append(Footstep(side, pos[side].copy(), 0.0, t, t + self.side_t_ss))
-                t += self.side_t_ss + self.side_t_ds
-        self.plan_b = FootstepPlan(steps, fl, fr, t_begin=tl["side"], t_final=steps[-1].t_end + self.side_t_ds_final)
+        self.plan_b = side_step_plan(self.n_side, self.side_step, self.side_t_ss, self.side_t_ds, fl, fr, tl["side"],
+                                     self.side_t_ds_initial, self.side_t_ds_final, lead="left")
         com_a_end = np.asarray(self.com_a(tl["side"])[0]).copy()
         self.com_b = ZmpPreviewCoM(self.plan_b, self.com_height, 1e-3, com0=com_a_end)
         self.plans = (self.plan_a, self.plan_b)
@@ -236,8 +231,6 @@ class WipeWindow(HumanoidBehaviour):
         for ft in self.split_tasks.values():
             ft.active = False
             self.tasks.append(ft)
-        self._swing_key = None
-        self._swing = None
         # hand: contact, tasks, force task
         gains = dict(kp=self.hand_contact_kp, kd=self.hand_contact_kd, name="right_hand")
         if self.hand_contact == "plane":
@@ -339,24 +332,7 @@ class WipeWindow(HumanoidBehaviour):
 
     def _feet(self, t: float) -> None:
         k = 0 if t < self.tl["side"] else 1
-        plan = self.plans[k]
-        ph = plan.phase(t)
-        for side in ("left", "right"):
-            if side != ph.swing:
-                self.set_swing(side, False)
-        if ph.swing is None:
-            self._swing_key = None
-            return
-        side, i = ph.swing, ph.step_index
-        task = self.foot_tasks[side]
-        if (k, i) != self._swing_key:
-            st = plan.steps[i]
-            p0 = self.robot.placement(self.robot.foot(side)).translation.copy()
-            self._swing = swing_trajectory(p0, np.array(st.position, dtype=float), st.t_start, st.duration,
-                                           self.swing_height)
-            self._swing_key = (k, i)
-            self.set_swing(side, True)
-        self.track_swing(task, self._swing, t, ph.t_start, ph.t_end, self.flat)  # compliant approach (section IV)
+        self.follow_footsteps(self.plans[k], t, self.flat, height=self.swing_height, key=k)  # compliant approach
 
     def _hand(self, t: float) -> None:
         r = self.robot

@@ -13,6 +13,7 @@ import numpy as np
 from .behaviour import Behaviour, Outcome
 from .contacts import PlaneContact
 from .tasks import ComTask, FrameTask, PostureTask
+from .trajectories import swing_trajectory
 
 
 class HumanoidBehaviour(Behaviour):
@@ -61,6 +62,7 @@ class HumanoidBehaviour(Behaviour):
         self.frame_refs = {f"foot_{s}": t for s, t in self.foot_tasks.items()}
         self.com0 = r.com.copy()
         self.sole0 = {s: r.placement(r.foot(s)) for s in ("left", "right")}
+        self._swing_key, self._swing = None, None  # the swing under way (follow_footsteps)
         self.build()
 
     def build(self) -> None:
@@ -108,6 +110,35 @@ class HumanoidBehaviour(Behaviour):
         task.set_gains(np.array([kp, kp, kp, kr, kr, kr]))
         task.set_reference(position=p, rotation=rotation, velocity=np.r_[v, 0.0, 0.0, 0.0],
                            acceleration=np.r_[a, 0.0, 0.0, 0.0])
+
+    def follow_footsteps(self, plan, t: float, rotation, *, height: float, key=0, rot_kp: float | None = None,
+                         depth: float = 0.0):
+        """Drive the swing foot of footstep ``plan`` at time t; returns the plan's contact phase.
+
+        At each lift-off (a new step of the plan, ``key`` telling plans apart) the swing runs
+        from where the foot is (the robot model's sole placement) to the planned foothold,
+        ``depth`` [m] below it, with apex ``height`` [m] (:func:`wbc.trajectories.swing_trajectory`);
+        :meth:`track_swing` points the foot's pose task along it, holding ``rotation``. Feet
+        not swinging have their pose task off.
+        """
+        ph = plan.phase(t)
+        for side in ("left", "right"):
+            if side != ph.swing:
+                self.set_swing(side, False)
+        if ph.swing is None:
+            self._swing_key = None
+            return ph
+        side, i = ph.swing, ph.step_index
+        if (key, i) != self._swing_key:
+            st = plan.steps[i]
+            p0 = self.robot.placement(self.robot.foot(side)).translation.copy()
+            target = np.array(st.position, dtype=float)
+            target[2] -= depth
+            self._swing = swing_trajectory(p0, target, st.t_start, st.duration, height)
+            self._swing_key = (key, i)
+            self.set_swing(side, True)
+        self.track_swing(self.foot_tasks[side], self._swing, t, ph.t_start, ph.t_end, rotation, rot_kp=rot_kp)
+        return ph
 
     def set_swing(self, side: str, active: bool) -> None:
         self.foot_tasks[side].active = active
