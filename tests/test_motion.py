@@ -5,6 +5,7 @@
   sliding friction's direction and size, the stepped bound.
 * ladder: the geometry on the rungs; the plan's continuity (each swing from one hold's place to
   the next, windows contiguous in time), the CoM path through its waypoints.
+* gait: side steps (positions, alternation, timing); a humanoid's swing foot following a plan.
 * jump: the lean polynomial's time derivatives by finite differences; rot_y against pinocchio.
 * pose: PoseMinJerk's ends and its twist by finite differences of the rotation.
 * measure: runs, longest run, path length on hand-made signals.
@@ -21,7 +22,8 @@ import pytest
 
 from wbc.behaviour import behaviours_tagged
 from wbc.contacts import PlaneContact
-from wbc.errors import UnknownNameError
+from wbc.errors import ConfigError, UnknownNameError
+from wbc.humanoid import HumanoidBehaviour
 from wbc.motion.forces import (
     double_support_split,
     least_torque_wrenches,
@@ -29,12 +31,14 @@ from wbc.motion.forces import (
     sliding_friction,
     stepped_bound,
 )
+from wbc.motion.gait import side_step_plan
 from wbc.motion.jump import lean_at, rot_y
 from wbc.motion.ladder import ClimbPlan, LadderGeometry
 from wbc.motion.measure import longest_run, path_length, runs
 from wbc.motion.pose import PoseMinJerk
 from wbc.robot import load_robot
 from wbc.sim.props import Ladder
+from wbc.trajectories import FootstepPlan, swing_trajectory
 
 
 @pytest.fixture(scope="module")
@@ -156,6 +160,49 @@ def test_climb_plan_continuity(ladder_plan):
     np.testing.assert_allclose(p, [geo.support_x(2), 0.0, geo.level_z(2) + 0.88], atol=1e-12)
     assert np.allclose(v, 0.0)
     assert plan.final_hand_rung == 8 and plan.t_end > plan.hand_holds["left"][-1].make + T - 1e-9
+
+
+# ---------------------------------------------------------------------- gait
+def test_side_step_plan():
+    fl, fr = np.array([0.3, 0.1, 0.0]), np.array([0.3, -0.1, 0.0])
+    plan = side_step_plan(2, 0.1, 0.7, 0.3, fl, fr, 10.0, 0.8, 0.7, lead="left")
+    assert [st.side for st in plan.steps] == ["left", "right", "left", "right"]
+    np.testing.assert_allclose(plan.steps[-2].position, fl + [0.0, 0.2, 0.0])
+    np.testing.assert_allclose(plan.final_right, fr + [0.0, 0.2, 0.0])
+    assert plan.t_begin == 10.0 and plan.steps[0].t_start == pytest.approx(10.8)
+    assert [st.t_end - st.t_start for st in plan.steps] == pytest.approx([0.7] * 4)
+    gaps = [b.t_start - a.t_end for a, b in zip(plan.steps[:-1], plan.steps[1:], strict=True)]
+    assert gaps == pytest.approx([0.3] * 3) and plan.t_final == pytest.approx(plan.steps[-1].t_end + 0.7)
+    right_first = side_step_plan(1, -0.1, 0.7, 0.3, fl, fr, 0.0, 0.8, 0.7, lead="right")
+    assert [st.side for st in right_first.steps] == ["right", "left"]
+    with pytest.raises(ConfigError, match="left"):
+        side_step_plan(1, 0.1, 0.7, 0.3, fl, fr, 0.0, 0.8, 0.7, lead="up")
+
+
+def test_follow_footsteps_swings_to_the_foothold(talos):
+    talos.update(talos.q_nominal, np.zeros(talos.nv))
+    b = HumanoidBehaviour(talos)
+    sl, sr = b.sole0["left"].translation, b.sole0["right"].translation
+    plan = FootstepPlan.straight(2, 0.1, float(sl[1] - sr[1]), 0.6, 0.2, start_left=sl, start_right=sr,
+                                 t_ds_initial=0.5, t_ds_final=0.5)
+    st = plan.steps[0]
+    ph = b.follow_footsteps(plan, 0.2, np.eye(3), height=0.05)
+    assert ph.swing is None and not any(t.active for t in b.foot_tasks.values())
+    t = st.t_start + 0.25
+    ph = b.follow_footsteps(plan, t, np.eye(3), height=0.05, depth=0.01)
+    task = b.foot_tasks[st.side]
+    assert ph.swing == st.side and task.active and not b.foot_tasks["left"].active
+    target = np.array(st.position) - [0.0, 0.0, 0.01]
+    ref = swing_trajectory(sr, target, st.t_start, st.duration, 0.05)
+    np.testing.assert_allclose(task.ref.translation, ref(t)[0], atol=1e-12)
+    np.testing.assert_allclose(task.ref_twist[:3], ref(t)[1], atol=1e-12)
+    np.testing.assert_allclose(task.ref.rotation, np.eye(3))
+    # the same swing is kept over the step (lift-off place read once), then released
+    b.follow_footsteps(plan, st.t_end - 1e-6, np.eye(3), height=0.05, depth=0.01)
+    np.testing.assert_allclose(task.ref.translation, target, atol=1e-6)
+    assert task.kp[0] == pytest.approx(b.approach_kp, rel=1e-3)  # compliant at touch-down
+    b.follow_footsteps(plan, st.t_end + 0.05, np.eye(3), height=0.05)
+    assert not task.active
 
 
 # ---------------------------------------------------------------------- jump, pose
