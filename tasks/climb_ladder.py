@@ -3,10 +3,11 @@
 The scene is a stair-ladder (:class:`wbc.sim.props.Ladder`) inclined 0.5 rad (28.6°) from the
 vertical, i.e. 61° from the ground, with rungs every 0.22 m along the rails (0.19 m rise). The
 robot starts on the ground at the ladder's foot, leaning toward it, with both hands already
-on rung 5 (grasped at t = 0; the initial posture is solved by inverse kinematics). The
-climbing cycle is designed from the foot and hand positions at the ladder contacts (the
-paper: "the climbing cycle is produced by designing the foot and hand positions at the
-ladder contacts") and repeats per rung level, one limb moving at a time:
+on rung 5 (grasped at t = 0; the initial posture is solved by two-level inverse kinematics,
+:func:`wbc.motion.ik.multi_contact_posture`). The climbing cycle is designed from the foot and
+hand positions at the ladder contacts (the paper: "the climbing cycle is produced by designing
+the foot and hand positions at the ladder contacts"; :class:`wbc.motion.ladder.ClimbPlan`) and
+repeats per rung level, one limb moving at a time:
 
 1. CoM over the left sole; the right foot's contact is broken with a force ramp, the foot
    swings (up and back, over the rung, onto it: the rung under the ball of the foot) and the
@@ -43,7 +44,7 @@ Contact models:
   about the rung is a stiff orientation task (light DOF: a few N·m of CoP error would tip it).
 * Internal forces: every contact's wrench gets a target (:class:`ContactForceTask`): the static
   wrench distribution that holds the robot with the least torque relative to each joint's
-  limit (:meth:`contact_wrench_targets`). The controllers' own least-2-norm choice weighs a
+  limit (:meth:`contact_wrench_targets`, :func:`wbc.motion.forces.least_torque_wrenches`). The controllers' own least-2-norm choice weighs a
   3 N·m wrist like a 300 N·m knee and loads the arms; with the targets the feet carry the
   weight and the hands balance (about 45 N each on the ground, pitch balance on the rungs).
 

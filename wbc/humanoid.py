@@ -1,7 +1,11 @@
-"""Building blocks shared by the humanoid behaviours: foot contacts and the usual tasks.
+"""Building blocks shared by the humanoid behaviours: foot contacts, the usual tasks, the swing foot.
 
 The paper's walking set (section V.B): the centre of mass, the orientation of the torso
-(chest) and pelvis (hip), the swing foot, with a low-gain posture in the null space.
+(chest) and pelvis (hip), the swing foot, with a low-gain posture in the null space. The feet
+and frames come from the robot's profile (``robot.foot(side)``, ``robot.profile.torso``). A
+footstep plan is scheduled as contact windows (:meth:`HumanoidBehaviour.schedule_footsteps`) and
+its swings followed by the feet's pose tasks (:meth:`HumanoidBehaviour.follow_footsteps`), with
+the compliant approach of section IV (:meth:`HumanoidBehaviour.swing_position_kp`).
 """
 
 from __future__ import annotations
