@@ -44,9 +44,10 @@ Contact models:
   about the rung is a stiff orientation task (light DOF: a few N·m of CoP error would tip it).
 * Internal forces: every contact's wrench gets a target (:class:`ContactForceTask`): the static
   wrench distribution that holds the robot with the least torque relative to each joint's
-  limit (:meth:`contact_wrench_targets`, :func:`wbc.motion.forces.least_torque_wrenches`). The controllers' own least-2-norm choice weighs a
-  3 N·m wrist like a 300 N·m knee and loads the arms; with the targets the feet carry the
-  weight and the hands balance (about 45 N each on the ground, pitch balance on the rungs).
+  limit (:meth:`contact_wrench_targets`, :func:`wbc.motion.forces.least_torque_wrenches`). The
+  controllers' own least-2-norm choice weighs a 3 N·m wrist like a 300 N·m knee and loads the
+  arms; with the targets the feet carry the weight and the hands balance (about 45 N each on
+  the ground, pitch balance on the rungs).
 
 Success (from MuJoCo): no fall; at the end both soles touch rung 2 or higher (sole-rung geom
 contacts) and rest on it (sole height within 3 cm of the rung top), both hands grasp; no grasp
@@ -66,7 +67,7 @@ from wbc.contacts import LineContact, PointContact
 from wbc.errors import ConfigError, SimulationError
 from wbc.humanoid import HumanoidBehaviour
 from wbc.motion.forces import least_torque_wrenches, stepped_bound
-from wbc.motion.ik import add_frame, multi_contact_posture
+from wbc.motion.ik import add_frame, arm_joints, multi_contact_posture
 from wbc.motion.ladder import ClimbPlan, LadderGeometry
 from wbc.motion.measure import longest_run
 from wbc.sim.props import Ladder
@@ -178,9 +179,11 @@ class ClimbLadder(HumanoidBehaviour):
         r = self.robot
         if q_start is None:  # arms reaching forward (a seed away from the sideways nominal arms)
             q_start = r.q_nominal.copy()
+            nb = r.nq - r.na
             for s, sg in (("left", 1.0), ("right", -1.0)):
+                arm = arm_joints(r, s)  # shoulder (3 joints), elbow, ...
                 for j, a in ((1, -0.9), (2, 0.5), (3, 0.1), (4, -1.0)):
-                    q_start[7 + r.joint_names.index(f"arm_{s}_{j}_joint")] = a * (sg if j < 4 else 1.0)
+                    q_start[nb + arm[j - 1]] = a * (sg if j < 4 else 1.0)
         hard = []
         for s in _SIDES:
             lev = level[s] if isinstance(level, dict) else level
@@ -407,7 +410,7 @@ class ClimbLadder(HumanoidBehaviour):
                     p = log.pos[f"foot_{s}"][sel]
                     slip = max(slip, float(np.max(np.linalg.norm(p - p[0], axis=1))))
         m["rung_slip_max_mm"] = 1e3 * slip
-        arms = [j for j, n in enumerate(self.robot.joint_names) if n.startswith("arm_")]
+        arms = sorted(arm_joints(self.robot, "left") + arm_joints(self.robot, "right"))
         if log.n:
             sat = np.abs(log.tau[:, arms]) >= self.robot.tau_max[arms] - 1e-6
             m["arm_saturated_fraction"] = float(np.mean(sat.any(axis=1)))
