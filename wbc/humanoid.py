@@ -1,7 +1,11 @@
-"""Building blocks shared by the humanoid behaviours: foot contacts and the usual tasks.
+"""Building blocks shared by the humanoid behaviours: foot contacts, the usual tasks, the swing foot.
 
 The paper's walking set (section V.B): the centre of mass, the orientation of the torso
-(chest) and pelvis (hip), the swing foot, with a low-gain posture in the null space.
+(chest) and pelvis (hip), the swing foot, with a low-gain posture in the null space. The feet
+and frames come from the robot's profile (``robot.foot(side)``, ``robot.profile.torso``). A
+footstep plan is scheduled as contact windows (:meth:`HumanoidBehaviour.schedule_footsteps`) and
+its swings followed by the feet's pose tasks (:meth:`HumanoidBehaviour.follow_footsteps`), with
+the compliant approach of section IV (:meth:`HumanoidBehaviour.swing_position_kp`).
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import pinocchio as pin
 from .behaviour import Behaviour, Outcome
 from .contacts import PlaneContact
 from .tasks import ComTask, FrameTask, PostureTask
+from .trajectories import swing_trajectory
 
 
 class HumanoidBehaviour(Behaviour):
@@ -62,6 +67,7 @@ class HumanoidBehaviour(Behaviour):
         self.frame_refs = {f"foot_{s}": t for s, t in self.foot_tasks.items()}
         self.com0 = r.com.copy()
         self.sole0 = {s: r.placement(r.foot(s)) for s in ("left", "right")}
+        self._swing_key, self._swing = None, None  # the swing under way (follow_footsteps)
         self.build()
 
     def build(self) -> None:
@@ -109,6 +115,35 @@ class HumanoidBehaviour(Behaviour):
         task.set_gains(np.array([kp, kp, kp, kr, kr, kr]))
         task.set_reference(pin.SE3(rotation, p), velocity=np.r_[v, 0.0, 0.0, 0.0],
                            acceleration=np.r_[a, 0.0, 0.0, 0.0])
+
+    def follow_footsteps(self, plan, t: float, rotation, *, height: float, key=0, rot_kp: float | None = None,
+                         depth: float = 0.0):
+        """Drive the swing foot of footstep ``plan`` at time t; returns the plan's contact phase.
+
+        At each lift-off (a new step of the plan, ``key`` telling plans apart) the swing runs
+        from where the foot is (the robot model's sole placement) to the planned foothold,
+        ``depth`` [m] below it, with apex ``height`` [m] (:func:`wbc.trajectories.swing_trajectory`);
+        :meth:`track_swing` points the foot's pose task along it, holding ``rotation``. Feet
+        not swinging have their pose task off.
+        """
+        ph = plan.phase(t)
+        for side in ("left", "right"):
+            if side != ph.swing:
+                self.set_swing(side, False)
+        if ph.swing is None:
+            self._swing_key = None
+            return ph
+        side, i = ph.swing, ph.step_index
+        if (key, i) != self._swing_key:
+            st = plan.steps[i]
+            p0 = self.robot.placement(self.robot.foot(side)).translation.copy()
+            target = np.array(st.position, dtype=float)
+            target[2] -= depth
+            self._swing = swing_trajectory(p0, target, st.t_start, st.duration, height)
+            self._swing_key = (key, i)
+            self.set_swing(side, True)
+        self.track_swing(self.foot_tasks[side], self._swing, t, ph.t_start, ph.t_end, rotation, rot_kp=rot_kp)
+        return ph
 
     def set_swing(self, side: str, active: bool) -> None:
         self.foot_tasks[side].active = active
