@@ -129,6 +129,7 @@ class SameStates(Controller):
     last: SameStates | None = None
 
     def __init__(self, variants: dict[str, dict]) -> None:
+        super().__init__()
         self.names = list(variants)
         self.ctrls = [make_controller(o.get("controller", "qp"), **{k: v for k, v in o.items() if k != "controller"})
                       for o in variants.values()]
@@ -179,6 +180,7 @@ class Recorder(Controller):
     last: Recorder | None = None
 
     def __init__(self, options: dict) -> None:
+        super().__init__()
         self.ctrl = make_controller("qp", **options)
         self.states: list = []
         self.taus: list[np.ndarray] = []

@@ -383,6 +383,7 @@ class ReferenceController(Controller):
     """A reference's step as a wbc controller (for the closed-loop run)."""
 
     def __init__(self, reference: str = "placo") -> None:
+        super().__init__()
         self.cls = mirror_class(reference)
         self.mirror: Mirror | None = None
 
@@ -407,6 +408,7 @@ class WbcAndReference(Controller):
     last: WbcAndReference | None = None
 
     def __init__(self, reference: str = "placo") -> None:
+        super().__init__()
         self.cls = mirror_class(reference)
         self.qp = make_controller("qp")
         self.own = wbc.load_robot("talos")

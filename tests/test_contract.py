@@ -11,10 +11,6 @@
   ``gravity_command``.
 * One reference type (``Reference``) and one ``set_reference(position, velocity,
   acceleration)`` for every task; ``ContactForceTask`` is a Task of role "force".
-
-The QP cases run against ``make_controller("qp")``; until the QP controller is on the base's
-template (``QpController.compute`` is ``Controller.compute``) the validation and fallback cases
-are expected to fail for it (xfail, not strict).
 """
 
 from __future__ import annotations
@@ -31,25 +27,10 @@ import pytest
 import wbc
 from wbc.controllers import make_controller
 from wbc.controllers.analytic import AnalyticController
-from wbc.controllers.base import Controller, FallbackPolicy, NumericalFailure, gravity_command
+from wbc.controllers.base import FallbackPolicy, NumericalFailure, gravity_command
 from wbc.tasks import POSTURE_PRIORITY, Reference
 
 CONTROLLERS = ("analytic", "analytic_plain", "qp")
-
-
-def _on_template(name: str) -> bool:
-    return type(make_controller(name)).compute is Controller.compute
-
-
-def _controllers():
-    """Each controller name, the QP ones marked xfail while QpController has its own compute."""
-    out = []
-    for name in CONTROLLERS:
-        marks = []
-        if not _on_template(name):
-            marks = [pytest.mark.xfail(reason=f"{name} is not on the Controller template yet", strict=False)]
-        out.append(pytest.param(name, marks=marks))
-    return out
 
 
 class JointTask(wbc.Task):
@@ -148,7 +129,7 @@ def test_analytic_levels_depend_on_priority_only(talos):
 
 
 # --------------------------------------------------------------------------- validation
-@pytest.mark.parametrize("name", _controllers())
+@pytest.mark.parametrize("name", CONTROLLERS)
 def test_contact_on_a_misspelled_frame_raises(talos, name):
     r = talos
     r.update(r.q_nominal, np.zeros(r.nv))
@@ -158,7 +139,7 @@ def test_contact_on_a_misspelled_frame_raises(talos, name):
         make_controller(name).compute(r, [bad, _feet(r, ("right",))[0]], [wbc.ComTask()])
 
 
-@pytest.mark.parametrize("name", _controllers())
+@pytest.mark.parametrize("name", CONTROLLERS)
 def test_wrong_shaped_jacobian_raises(talos, name):
     r = talos
     r.update(r.q_nominal, np.zeros(r.nv))
@@ -172,7 +153,7 @@ def test_wrong_shaped_jacobian_raises(talos, name):
         make_controller(name).compute(r, _feet(r), [Short()])
 
 
-@pytest.mark.parametrize("name", _controllers())
+@pytest.mark.parametrize("name", CONTROLLERS)
 def test_a_string_where_a_task_belongs_raises(talos, name):
     r = talos
     r.update(r.q_nominal, np.zeros(r.nv))
@@ -227,7 +208,7 @@ def test_task_validate_names_the_task_and_the_shapes(talos):
 
 
 # --------------------------------------------------------------------------- fallback
-@pytest.mark.parametrize("name", _controllers())
+@pytest.mark.parametrize("name", CONTROLLERS)
 def test_forced_failure_gives_the_documented_fallback(talos, name, monkeypatch):
     """hold_steps = 2: a good step, then failures: the good command twice (``hold``), then the
     gravity compensation of the static contact solution (``gravity``); a good step recovers."""
