@@ -135,14 +135,11 @@ def test_video_into_a_missing_folder_or_without_a_renderer_fails_before_simulati
     assert len(p.stderr.strip().splitlines()) == 1
 
 
-def test_mp4_without_imageio_names_the_extra(tmp_path, capsys):
-    try:
-        import imageio  # noqa: F401
-    except ImportError:
-        code, _, err = main_(["run", "stand", "--video", str(tmp_path / "v.mp4")], capsys)
-        assert code == 2 and "wbc[video]" in err, err
-    else:
-        pytest.skip("imageio is installed")
+def test_mp4_without_imageio_names_the_install(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "imageio", None)  # `import imageio` now raises ImportError
+    code, _, err = main_(["run", "stand", "--video", str(tmp_path / "v.mp4")], capsys)
+    assert code == 2 and 'pip install "imageio[ffmpeg]"' in err, err
+    assert not (tmp_path / "v.mp4").exists()
 
 
 def test_list_into_a_pipe_closed_early_is_quiet():

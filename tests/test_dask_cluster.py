@@ -102,5 +102,6 @@ def test_bench_with_an_unreachable_scheduler_fails_with_an_error(tmp_path):
                         "--duration", "0.1", "--out", str(tmp_path)],
                        capture_output=True, text=True, timeout=300,
                        env=dict(os.environ, DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT="3s"))
-    assert p.returncode != 0
+    assert p.returncode == 2 and "cannot reach the Dask scheduler" in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr
     assert not read_table(str(tmp_path / "results.csv"))  # nothing ran elsewhere instead

@@ -315,7 +315,11 @@ def _executor(cfg: BenchConfig) -> tuple[Executor, object]:
             from dask.distributed import Client
         except ImportError as exc:
             raise ConfigError("--scheduler needs dask: pip install 'wbc[dask]'") from exc
-        client = Client(cfg.scheduler)
+        try:
+            client = Client(cfg.scheduler)
+        except OSError as exc:
+            raise ConfigError(f"cannot reach the Dask scheduler at {cfg.scheduler}: {exc}; start one with "
+                              "`dask scheduler` and workers with `dask worker ADDRESS --nthreads 1`") from None
         return client.get_executor(pure=False), client
     import multiprocessing as mp
 

@@ -107,7 +107,8 @@ def check_video(path: str) -> None:
         try:
             import imageio  # noqa: F401
         except ImportError:
-            raise ConfigError('an .mp4 video needs imageio: pip install "wbc[video]" (or write a .gif)') from None
+            raise ConfigError('an .mp4 video needs imageio, a dependency of wbc that is missing here: '
+                              'pip install "imageio[ffmpeg]" (or write a .gif)') from None
     was_set = "MUJOCO_GL" in os.environ
     os.environ.setdefault("MUJOCO_GL", "egl")
     gl = os.environ["MUJOCO_GL"]

@@ -37,6 +37,16 @@ TASK_LAMBDA_RCOND = 1e-8
 #: a Cholesky factor is trusted when its smallest squared pivot exceeds
 #: ``rcond · CHOL_PIVOT_MARGIN`` times its largest (else the eigen-decomposition is used)
 CHOL_PIVOT_MARGIN = 1e2
+#: the QP's relative singular-value threshold of the rank of the internal-force stack
+#: [Jc,bᵀ; C_int], of the base rows (split reference) and of a hierarchy level's kept task rows
+QP_RANK_RTOL = 1e-9
+#: the QP's relative singular-value threshold of the contact Jacobian's rank (hierarchy's null space)
+JACOBIAN_RANK_RTOL = 1e-10
+#: Tikhonov term of a QP hierarchy's pure task level (keeps it strictly convex)
+LEVEL_TIKHONOV = 1e-10
+#: the LU pivot threshold of the QP's variable reduction: rows whose smallest pivot is below this
+#: fraction of the largest are (numerically) dependent, and the equalities are kept
+PIVOT_RTOL = 1e-10
 
 
 def chol(M: np.ndarray):

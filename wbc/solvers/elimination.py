@@ -14,11 +14,11 @@ from numba import njit, types
 from numba.extending import get_cython_function_address
 
 from ..errors import ConfigError
+from ..linalg import PIVOT_RTOL
 from .problem import QpProblem
 
-#: default pivot threshold: rows whose smallest LU pivot is below this fraction of the
-#: largest are (numerically) dependent
-PIVOT_TOL = 1e-10
+#: default pivot threshold (``wbc.linalg.PIVOT_RTOL``)
+PIVOT_TOL = PIVOT_RTOL
 
 
 def _lapack(name: str, n_args: int):

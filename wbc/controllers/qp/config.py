@@ -26,6 +26,7 @@ from dataclasses import dataclass, field, fields
 
 from ...errors import ConfigError, UnknownNameError
 from ...internal_forces import COINCIDENT
+from ...linalg import JACOBIAN_RANK_RTOL, QP_RANK_RTOL
 from ...solvers.elimination import PIVOT_TOL
 from ..base import FallbackPolicy
 
@@ -34,21 +35,15 @@ CONES = ("pyramid", "cwc")
 ENERGIES = ("paper", "plain")
 FORCE_REFERENCES = (None, "split")
 
-#: PIVOT_TOL (``wbc.solvers.elimination``): the LU pivot threshold of the variable reduction,
-#: rows whose smallest pivot is below this fraction of the largest are dependent (then the
-#: equalities are kept)
-#: relative singular-value threshold of the rank of the internal-force stack [Jc,bᵀ; C_int],
-#: of the base rows (split reference) and of a hierarchy level's kept task rows
-RANK_TOL = 1e-9
-#: relative singular-value threshold of the contact Jacobian's rank (hierarchy's null space)
-JACOBIAN_RANK_TOL = 1e-10
+#: the QP's rank thresholds (``RANK_TOL``, ``JACOBIAN_RANK_TOL``, ``LEVEL_TIKHONOV``, and the LU
+#: pivot threshold of ``wbc.solvers.elimination``) live with every other one in ``wbc.linalg``
+RANK_TOL = QP_RANK_RTOL
+JACOBIAN_RANK_TOL = JACOBIAN_RANK_RTOL
 #: [m²] squared distance below which two contact centres coincide (no V.A axis); COINCIDENT
 #: (``wbc.internal_forces``, 1e-6 m) the same as a distance (the two soles' closed form)
 COINCIDENT_SQ = 1e-12
 #: multiplier magnitude above which an inequality row counts as active (``info["active_rows"]``)
 ACTIVE_TOL = 1e-9
-#: Tikhonov term of a hierarchy's pure task level (keeps it strictly convex)
-LEVEL_TIKHONOV = 1e-10
 
 
 def _nonneg(name: str, value: float) -> float:
