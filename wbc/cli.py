@@ -220,7 +220,7 @@ def cmd_run(args) -> int:
 
     cfg = RunConfig(task=bcls.name if ":" not in args.task and not args.task.endswith(".py") else args.task,
                     controller=args.controller, robot=args.robot, duration=args.duration,
-                    push=args.push if args.push is not None else getattr(bcls, "default_push", 0.0),
+                    push=args.push if args.push is not None else bcls.default_push,
                     mu=args.mu, seed=args.seed)
     cfg.validate()
     hooks = []

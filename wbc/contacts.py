@@ -220,7 +220,7 @@ class Contact:
         Rebuilt only when a parameter changes (the ramp changes only the bounds on fz).
         """
         key = (self.fz_lower(), self.fz_upper(), self.mu, self.n_facets, self.inner, self.bilateral, self.f_max,
-               *self._geometry())
+               *self.geometry())
         cached = self._ineq_cache
         if cached is not None and cached[0] == key:
             return cached[1], cached[2]
@@ -230,8 +230,10 @@ class Contact:
         self._ineq_cache = (key, C, d)
         return C, d
 
-    def _geometry(self) -> tuple[float, ...]:
-        """The type's own parameters of its conditions (sole size, torsional friction)."""
+    def geometry(self) -> tuple[float, ...]:
+        """The type's own parameters of its conditions, in a fixed order: () for a point,
+        (μ', l_y) for a line, (μ', l_x, l_y) for a plane [-, m, m]. Controllers key their
+        problem structure on it."""
         return ()
 
     def _build_inequalities(self) -> tuple[np.ndarray, np.ndarray]:
@@ -330,7 +332,7 @@ class LineContact(Contact):
         self.mu_torsion = _positive("mu_torsion", mu_torsion)
         super().__init__(frame, mu, **kw)
 
-    def _geometry(self) -> tuple[float, ...]:
+    def geometry(self) -> tuple[float, ...]:
         return (self.mu_torsion, self.ly)
 
     def _moment_rows(self) -> list[np.ndarray]:
@@ -372,7 +374,7 @@ class PlaneContact(LineContact):
         self.lx = _positive("lx", lx)
         super().__init__(frame, ly, mu, mu_torsion=mu_torsion, **kw)
 
-    def _geometry(self) -> tuple[float, ...]:
+    def geometry(self) -> tuple[float, ...]:
         return (self.mu_torsion, self.lx, self.ly)
 
     def _moment_rows(self) -> list[np.ndarray]:

@@ -37,8 +37,8 @@ def contact_key(c: Contact, cone: str, margin: float) -> tuple:
     """What a contact's constant rows depend on (the layout cache's key). The geometry
     attributes exist on some contact types only (``lx``/``ly`` of soles and lines,
     ``mu_torsion``): a declared ``Contact`` key method would replace these probes."""
-    return (type(c), c.kind, c.mu, c.n_facets, c.inner, c.bilateral, getattr(c, "lx", 0.0), getattr(c, "ly", 0.0),
-            getattr(c, "mu_torsion", 0.0), c.f_max, cone, margin, c.internal_force_choice)
+    return (type(c), c.kind, c.mu, c.n_facets, c.inner, c.bilateral, c.geometry(), c.f_max, cone, margin,
+            c.internal_force_choice)
 
 
 def contact_rows(c: Contact, cone: str, margin: float = 0.0) -> ContactRows:
