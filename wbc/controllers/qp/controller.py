@@ -24,10 +24,11 @@ import numpy as np
 
 from ...contacts import Contact
 from ...errors import ConfigError
+from ...linalg import LEVEL_TIKHONOV
 from ...solvers import QpProblem, Solution, make_solver
 from ..base import Command, Controller, NumericalFailure, register
 from . import kernel
-from .config import ACTIVE_TOL, LEVEL_TIKHONOV, QpConfig
+from .config import ACTIVE_TOL, QpConfig
 from .costs import add_tasks, regularise
 from .hierarchy import keep_rows, levels
 from .layout import KernelBuffers, Layout, VariableMap, contact_key
