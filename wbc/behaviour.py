@@ -20,11 +20,15 @@ import os
 import sys
 import sysconfig
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .contacts import Contact
 from .errors import ConfigError, UnknownNameError
+
+if TYPE_CHECKING:
+    from .tasks import ComTask
 
 
 @dataclass
@@ -59,7 +63,7 @@ class ContactSchedule:
         if not transition >= 0:
             raise ConfigError(f"transition must be >= 0 [s], got {transition}")
         self.transition = float(transition)
-        self._windows: list[tuple[Contact, float, float]] = []
+        self._windows: list[tuple[Contact, float, float, bool]] = []  # (contact, make, break, ramp_in)
         self._active: set[int] = set()
 
     def add(self, contact: Contact, make: float = 0.0, brk: float = math.inf, *, ramp_in: bool = True) -> None:
@@ -125,7 +129,7 @@ class Behaviour:
         self.schedule = ContactSchedule()
         self.tasks: list = []
         #: the centre-of-mass task whose reference is logged (None: no CoM reference)
-        self.com_task = None
+        self.com_task: ComTask | None = None
         #: log key (e.g. ``"foot_left"``) -> frame task whose reference position is logged
         self.frame_refs: dict = {}
         self.setup()

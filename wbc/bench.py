@@ -32,8 +32,9 @@ import signal
 import sys
 import threading
 import time
-from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict
+from typing import Any
 
 import numpy as np
 
@@ -151,7 +152,8 @@ def plan(cells: list[Cell], rows: list[dict], settings: dict[Cell, dict], rerun:
             difference and ``--rerun``.
     """
     by_key = {row_key(r): r for r in rows}
-    todo, drop, stale = [], set(), {}
+    todo, drop = [], set()
+    stale: dict[str, list[Cell]] = {}  # settings difference -> the cells made under it
     for c in cells:
         r = by_key.get(c.key)
         if r is None:
@@ -333,6 +335,7 @@ def _stop_executor(executor: Executor, client, interrupted: bool) -> None:
         executor.shutdown(wait=not interrupted)
         client.close()
         return
+    assert isinstance(executor, ProcessPoolExecutor)  # without a client: _executor's local pool
     procs = list((executor._processes or {}).values()) if interrupted else []  # the pool's only handle on them
     for p in procs:
         p.terminate()
@@ -381,10 +384,10 @@ def run_bench(cfg: BenchConfig, executor: Executor | None = None) -> list[dict]:
     _write_settings(cfg, cells, slowness)
     prog = Progress(len(todo), cfg.progress)
     where = f"a Dask cluster at {cfg.scheduler}" if cfg.scheduler else f"{cfg.workers} worker{'s' * (cfg.workers > 1)}"
-    budget = (f"{cfg.timeout_s:g} s" if cfg.timeout_s else
-              f"300 s + 30 × simulated s × {slowness:.1f} (this machine's measured slowness)")
+    budget_text = (f"{cfg.timeout_s:g} s" if cfg.timeout_s else
+                   f"300 s + 30 × simulated s × {slowness:.1f} (this machine's measured slowness)")
     prog.say(f"wbc bench: {len(todo)} runs to do ({len(cells) - len(todo)} of {len(cells)} already in the table) "
-             f"on {where}; results in {table.path}, per-run budget {budget}")
+             f"on {where}; results in {table.path}, per-run budget {budget_text}")
     n_before = len(table.rows)
     own = executor is None
     client = None
@@ -392,6 +395,7 @@ def run_bench(cfg: BenchConfig, executor: Executor | None = None) -> list[dict]:
         if todo and not stop.signum:
             if own:
                 executor, client = _executor(cfg)
+            assert executor is not None  # given, or made just above
             try:
                 dropped = _sweep(executor, todo, table, trace_dir, cfg, prog, settings, stop)
             finally:
@@ -412,7 +416,7 @@ def _sweep(executor, todo, table, trace_dir, cfg, prog, settings, stop) -> int:
     """Submit ``todo`` and append rows as they come; return how many runs were in flight at a stop."""
     from concurrent.futures.process import BrokenProcessPool
 
-    pending = {}
+    pending: dict[Future, tuple[Cell, float]] = {}  # future -> (its cell, submit time [s])
     queue = list(todo)
     limit = max(1, cfg.workers) * 2 if not cfg.scheduler else len(queue)
     prog.draw(force=True)
@@ -447,14 +451,14 @@ def _sweep(executor, todo, table, trace_dir, cfg, prog, settings, stop) -> int:
 
 def _write_settings(cfg: BenchConfig, cells: list[Cell], slowness: float) -> None:
     path = os.path.join(cfg.out, "settings.json")
-    info = {
+    info: dict[str, Any] = {
         "quick": cfg.quick, "duration": cfg.duration, "workers": cfg.workers, "scheduler": cfg.scheduler,
         "timeout_s": cfg.timeout_s, "machine_slowness": round(slowness, 2),
         "tasks": sorted({c.task for c in cells}), "controllers": sorted({c.controller for c in cells}),
         "robots": sorted({c.robot for c in cells}), "conditions": sorted({c.condition.name for c in cells}),
         "seeds": sorted({c.seed for c in cells}), "command": " ".join(["wbc", *sys.argv[1:]]) if sys.argv else "",
     }
-    old = {}
+    old: dict[str, Any] = {}
     if os.path.exists(path):
         try:
             with open(path) as fh:

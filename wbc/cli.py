@@ -14,6 +14,7 @@ import os
 import signal
 import sys
 import time
+from typing import Protocol
 
 from .errors import ConfigError, UnknownNameError, WbcError
 
@@ -124,6 +125,14 @@ def check_video(path: str) -> None:
                           "set MUJOCO_GL=egl (EGL driver) or MUJOCO_GL=osmesa (OSMesa installed)") from None
 
 
+class StepHook(Protocol):
+    """An ``on_step(i, t, world, cmd)`` hook of ``wbc run`` that holds something to release at the end."""
+
+    def __call__(self, i: int, t: float, sim, cmd) -> None: ...
+
+    def close(self) -> None: ...
+
+
 class RunProgress:
     """An ``on_step`` hook drawing a progress bar of simulated time on stderr (a terminal only)."""
 
@@ -157,7 +166,7 @@ class RunProgress:
 class Hooks:
     """Several ``on_step`` hooks as one."""
 
-    def __init__(self, hooks: list) -> None:
+    def __init__(self, hooks: list[StepHook]) -> None:
         self.hooks = hooks
 
     def __call__(self, i: int, t: float, sim, cmd) -> None:
@@ -223,7 +232,7 @@ def cmd_run(args) -> int:
                     push=args.push if args.push is not None else getattr(bcls, "default_push", 0.0),
                     mu=args.mu, seed=args.seed)
     cfg.validate()
-    hooks = []
+    hooks: list[StepHook] = []
     if args.video:
         from .sim.video import VideoRecorder
 

@@ -32,7 +32,7 @@ LOCAL = pin.ReferenceFrame.LOCAL
 
 _ROWS = {"point": np.array([0, 1, 2]), "line": np.array([0, 1, 2, 3, 5]), "plane": np.arange(6)}
 #: the same rows as index expressions that give views where they are contiguous
-_SELECT = {"point": slice(0, 3), "line": _ROWS["line"], "plane": slice(0, 6)}
+_SELECT: dict[str, slice | np.ndarray] = {"point": slice(0, 3), "line": _ROWS["line"], "plane": slice(0, 6)}
 _NAMES = {
     "point": ("fx", "fy", "fz"),
     "line": ("fx", "fy", "fz", "mx", "mz"),

@@ -18,7 +18,7 @@ import pinocchio as pin
 from .behaviour import Behaviour, Outcome
 from .contacts import PlaneContact
 from .tasks import ComTask, FrameTask, PostureTask
-from .trajectories import swing_trajectory
+from .trajectories import SwingTrajectory, swing_trajectory
 
 
 class HumanoidBehaviour(Behaviour):
@@ -67,7 +67,9 @@ class HumanoidBehaviour(Behaviour):
         self.frame_refs = {f"foot_{s}": t for s, t in self.foot_tasks.items()}
         self.com0 = r.com.copy()
         self.sole0 = {s: r.placement(r.foot(s)) for s in ("left", "right")}
-        self._swing_key, self._swing = None, None  # the swing under way (follow_footsteps)
+        # the swing under way (follow_footsteps): its (plan key, step index) and trajectory
+        self._swing_key: tuple[object, int] | None = None
+        self._swing: SwingTrajectory | None = None
         self.build()
 
     def build(self) -> None:

@@ -207,10 +207,10 @@ def build_matrix(cfg: BenchConfig) -> list[Cell]:
     for task in tasks:
         robots = cfg.robots or [known_tasks[task].default_robot]
         for robot, conds in extra.get(task, {}).items():  # the robot axis of the quick matrix
-            for cond in conds:
+            for spec in conds:
                 for ctrl in controllers:
                     for seed in cfg.seeds:
-                        cells.append(Cell(task, ctrl, robot, parse_condition(cond), seed))
+                        cells.append(Cell(task, ctrl, robot, parse_condition(spec), seed))
         for robot in robots:
             for cond in conds_given or default_conditions(task, cfg.quick):
                 for ctrl in controllers:

@@ -243,8 +243,10 @@ class RobotModel:
 
     def _register(self, fid: int, ref: int | None) -> int:
         """Register (fid, ref) with the kernel (which composes it at once for this step)."""
-        slot = self._frames.register(fid, ref)
-        self.com_drift = self._frames.com_drift  # the buffer is new
+        fk = self._frames
+        assert fk is not None  # every caller is on the compiled path
+        slot = fk.register(fid, ref)
+        self.com_drift = fk.com_drift  # the buffer is new
         return slot
 
     # ------------------------------------------------------------------ per step
@@ -367,7 +369,10 @@ def _read_srdf_sole_size(srdf_path: str | None) -> tuple[float, float] | None:
     size = root.find("./specificities/feet/left/size")
     if size is None:
         return None
-    return float(size.get("width")), float(size.get("height"))
+    width, height = size.get("width"), size.get("height")
+    if width is None or height is None:  # an entry without both sizes: none
+        return None
+    return float(width), float(height)
 
 
 def from_urdf(

@@ -150,7 +150,8 @@ class Task(ABC):
         """Raise a :class:`~wbc.errors.ConfigError` naming the task if its methods do not give
         J (dim, nv), J̇v (dim,) and (e, ė) each (dim,) for ``robot`` (evaluated once)."""
         dim, nv = self.dim, robot.nv
-        checks = (("jacobian(robot)", self.jacobian(robot), (dim, nv)), ("drift(robot)", self.drift(robot), (dim,)))
+        checks: tuple[tuple[str, np.ndarray, tuple[int, ...]], ...] = (
+            ("jacobian(robot)", self.jacobian(robot), (dim, nv)), ("drift(robot)", self.drift(robot), (dim,)))
         err = self.error(robot)
         if not isinstance(err, tuple) or len(err) != 2:
             raise ConfigError(f"task {self.name!r} ({type(self).__name__}): error(robot) must return (e, ė), "

@@ -187,25 +187,28 @@ def multi_contact_posture(robot, hard: Sequence[tuple[str, pin.SE3, bool]], com_
         pin.forwardKinematics(m, d, q)
         pin.updateFramePlacements(m, d)
         pin.computeJointJacobians(m, d, q)
-        J1, e1 = [], []
+        J1_rows: list[np.ndarray] = []
+        e1_rows: list[np.ndarray] = []
         for fid, M, full in hard:
             J = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
             oMf = d.oMf[fid]
-            J1.append(J[:3])
-            e1.append(M.translation - oMf.translation)
+            J1_rows.append(J[:3])
+            e1_rows.append(M.translation - oMf.translation)
             if full:
-                J1.append(J[3:])
-                e1.append(oMf.rotation @ pin.log3(oMf.rotation.T @ M.rotation))
-        J1.append(pin.jacobianCenterOfMass(m, d, q))
-        e1.append(com_ref - pin.centerOfMass(m, d, q))
-        J2, e2 = [], []
+                J1_rows.append(J[3:])
+                e1_rows.append(oMf.rotation @ pin.log3(oMf.rotation.T @ M.rotation))
+        J1_rows.append(pin.jacobianCenterOfMass(m, d, q))
+        e1_rows.append(com_ref - pin.centerOfMass(m, d, q))
+        J2_rows: list[np.ndarray] = []
+        e2_rows: list[np.ndarray] = []
         for fid, R in soft:
             oMf = d.oMf[fid]
-            J2.append(0.3 * pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)[3:])
-            e2.append(0.3 * (oMf.rotation @ pin.log3(oMf.rotation.T @ R)))
-        J2.append(0.05 * P)
-        e2.append(0.05 * (q_reg - q[nb:]))
-        J1, e1, J2, e2 = np.vstack(J1), np.concatenate(e1), np.vstack(J2), np.concatenate(e2)
+            J2_rows.append(0.3 * pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)[3:])
+            e2_rows.append(0.3 * (oMf.rotation @ pin.log3(oMf.rotation.T @ R)))
+        J2_rows.append(0.05 * P)
+        e2_rows.append(0.05 * (q_reg - q[nb:]))
+        J1, e1 = np.vstack(J1_rows), np.concatenate(e1_rows)
+        J2, e2 = np.vstack(J2_rows), np.concatenate(e2_rows)
         J1p = J1.T @ np.linalg.inv(J1 @ J1.T + 1e-8 * np.eye(J1.shape[0]))
         dq1 = J1p @ e1
         N1 = np.eye(nv) - J1p @ J1

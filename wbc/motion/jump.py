@@ -13,6 +13,7 @@ soles, :func:`wbc.motion.ik.leg_joints`), its limits and mass. Gravity g = 9.81 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -109,7 +110,7 @@ def push_feasibility(robot, profile, n: int = 40, g: float = G) -> dict:
         return gq, a  # τ_legs(F) = g − a F, F the total vertical force
 
     ts = np.linspace(profile.t0, profile.t_takeoff, n)
-    best = {"peak_ratio": 0.0, "joint": "", "t": 0.0, "peak_foot_force_N": 0.0}
+    best: dict[str, Any] = {"peak_ratio": 0.0, "joint": "", "t": 0.0, "peak_foot_force_N": 0.0}
     for t in ts:
         z, _, az = profile(t)
         F = mass * (g + az)
@@ -120,7 +121,7 @@ def push_feasibility(robot, profile, n: int = 40, g: float = G) -> dict:
         if ratio[k] > best["peak_ratio"]:
             best.update(peak_ratio=float(ratio[k]), joint=robot.joint_names[legs[k]], t=float(t))
     zs = np.linspace(profile.z_stand - profile.squat_depth, profile.z_takeoff, n)
-    acc = []
+    acc: list[float] = []
     for z in zs:
         gq, a = lever(squat_posture(robot, profile.z_stand - z))
         lo, hi = 0.0, 20.0 * mass * g  # bisection on the total force within the torque limits
@@ -128,7 +129,7 @@ def push_feasibility(robot, profile, n: int = 40, g: float = G) -> dict:
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if np.all(np.abs(gq - a * mid) <= tmax) else (lo, mid)
         acc.append(lo / mass - g)
-    acc = np.maximum(acc, 0.0)
-    v2 = float(np.sum((acc[1:] + acc[:-1]) * np.diff(zs)))  # 2 ∫ z̈ dz by the trapezoid rule
+    up = np.maximum(acc, 0.0)  # z̈ ≥ 0 at each height
+    v2 = float(np.sum((up[1:] + up[:-1]) * np.diff(zs)))  # 2 ∫ z̈ dz by the trapezoid rule
     best["v_max"] = float(math.sqrt(max(v2, 0.0)))
     return best

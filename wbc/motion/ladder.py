@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -28,6 +28,19 @@ from ..trajectories import PiecewiseMinJerk
 
 SIDES = ("left", "right")
 SIGN = {"left": 1.0, "right": -1.0}
+
+
+class LadderProp(Protocol):
+    """What the geometry reads of a ladder prop (``wbc.sim.Ladder`` is one)."""
+
+    @property
+    def incline(self) -> float:
+        """Angle of the rails from the vertical [rad]."""
+        ...
+
+    def rung_position(self, i: int) -> np.ndarray:
+        """Centre (3,) of rung i's axis in the world [m]."""
+        ...
 
 
 @dataclass
@@ -42,7 +55,7 @@ class LadderGeometry:
         stand on [m] (negative: behind it).
     """
 
-    ladder: object
+    ladder: LadderProp
     rung_radius: float
     ball: float
     foot_y: float

@@ -125,13 +125,12 @@ class ModelWorld(World):
 
     def _contact_like(self, c: Contact) -> Contact:
         self.robot.frame_id(c.frame)  # an unknown frame fails here, by name
-        gains = {"kp": self.kp, "kd": self.kd}
         if isinstance(c, PlaneContact):
-            return PlaneContact(c.frame, c.lx, c.ly, **gains)
+            return PlaneContact(c.frame, c.lx, c.ly, kp=self.kp, kd=self.kd)
         if isinstance(c, LineContact):
-            return LineContact(c.frame, c.ly, **gains)
+            return LineContact(c.frame, c.ly, kp=self.kp, kd=self.kd)
         if isinstance(c, PointContact):
-            return PointContact(c.frame, **gains)
+            return PointContact(c.frame, kp=self.kp, kd=self.kd)
         raise ConfigError(f"the model world represents point, line and plane contacts, not {type(c).__name__}")
 
     def schedule_push(self, t0: float, body: str, force, duration: float) -> None:

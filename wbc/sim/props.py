@@ -131,7 +131,7 @@ class Box:
                 self.name,
                 "box",
                 half,
-                tuple(float(x) for x in self.pos),
+                (float(self.pos[0]), float(self.pos[1]), float(self.pos[2])),  # validated: 3 entries
                 _quat_xyzw_to_wxyz(self.quat),
                 self.friction,
                 graspable=self.graspable,

@@ -254,9 +254,9 @@ class Simulator(World):
         """
         d = self.data
         a = np.empty(self._nv_pin)
-        R = np.empty(9)
-        mujoco.mju_quat2Mat(R, self._quat_prev)
-        R = R.reshape(3, 3)
+        R9 = np.empty(9)
+        mujoco.mju_quat2Mat(R9, self._quat_prev)
+        R = R9.reshape(3, 3)
         qv = self._qvel_prev
         v_lin = qv[0:3] @ R
         w = qv[3:6]
@@ -371,7 +371,7 @@ class Simulator(World):
             return self._con_body == fb, sid
         return np.array([self._in_subtree(b, fb) for b in self._con_body], dtype=bool), sid
 
-    def _in_subtree(self, b: int, root: int) -> bool:
+    def _in_subtree(self, b: int | np.integer, root: int) -> bool:
         while b > 0:
             if b == root:
                 return True

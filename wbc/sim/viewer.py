@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import os
 import time
+from typing import TYPE_CHECKING
 
 from ..errors import SimulationError
+
+if TYPE_CHECKING:
+    import mujoco.viewer
 
 
 class PassiveViewer:
@@ -15,8 +19,8 @@ class PassiveViewer:
         if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
             raise SimulationError("--viewer needs a display (DISPLAY is not set); use --video FILE to render offscreen")
         self.realtime = realtime
-        self._viewer = None
-        self._wall0 = None
+        self._viewer: mujoco.viewer.Handle | None = None
+        self._wall0 = 0.0  # wall-clock time of simulated t = 0 [s], set with the viewer
 
     def __call__(self, i: int, t: float, sim, cmd) -> None:
         import mujoco.viewer

@@ -9,37 +9,40 @@ import numpy as np
 from ..errors import ConfigError
 
 
-@dataclass
+@dataclass(init=False)
 class QpProblem:
     """min ½ xᵀHx + gᵀx  s.t.  A x = b,  l <= C x <= u.
 
     Shapes: H (n, n) symmetric PSD, g (n,), A (n_eq, n), b (n_eq,), C (n_in, n), l, u (n_in,).
-    ``l``/``u`` may hold -inf/+inf for one-sided rows.
+    ``l``/``u`` may hold -inf/+inf for one-sided rows. ``A``/``b`` and ``C``/``l``/``u`` may be
+    left out (None) at construction: they become empty (0 rows), so every field is an array.
     """
 
     H: np.ndarray
     g: np.ndarray
-    A: np.ndarray | None = None
-    b: np.ndarray | None = None
-    C: np.ndarray | None = None
-    l: np.ndarray | None = None
-    u: np.ndarray | None = None
+    A: np.ndarray
+    b: np.ndarray
+    C: np.ndarray
+    l: np.ndarray
+    u: np.ndarray
 
-    def __post_init__(self) -> None:
-        n = self.g.shape[0]
-        if self.H.shape != (n, n):
-            raise ConfigError(f"H must have shape ({n}, {n}), got {self.H.shape}")
-        if self.A is None:
-            self.A, self.b = np.zeros((0, n)), np.zeros(0)
-        if self.C is None:
-            self.C, self.l, self.u = np.zeros((0, n)), np.zeros(0), np.zeros(0)
-        if self.A.shape[1] != n or self.b is None or self.b.shape != (self.A.shape[0],):
-            raise ConfigError(f"A must be (n_eq, {n}) with b (n_eq,), got {self.A.shape} and "
-                              f"{None if self.b is None else self.b.shape}")
-        n_in = self.C.shape[0]
-        if self.C.shape[1] != n or self.l is None or self.u is None or self.l.shape != (n_in,) \
-                or self.u.shape != (n_in,):
-            raise ConfigError(f"C must be (n_in, {n}) with l, u (n_in,), got {self.C.shape}")
+    def __init__(self, H: np.ndarray, g: np.ndarray, A: np.ndarray | None = None, b: np.ndarray | None = None,
+                 C: np.ndarray | None = None, l: np.ndarray | None = None, u: np.ndarray | None = None) -> None:
+        n = g.shape[0]
+        if H.shape != (n, n):
+            raise ConfigError(f"H must have shape ({n}, {n}), got {H.shape}")
+        if A is None:
+            A, b = np.zeros((0, n)), np.zeros(0)
+        if C is None:
+            C, l, u = np.zeros((0, n)), np.zeros(0), np.zeros(0)
+        if A.shape[1] != n or b is None or b.shape != (A.shape[0],):
+            raise ConfigError(f"A must be (n_eq, {n}) with b (n_eq,), got {A.shape} and "
+                              f"{None if b is None else b.shape}")
+        n_in = C.shape[0]
+        if C.shape[1] != n or l is None or u is None or l.shape != (n_in,) \
+                or u.shape != (n_in,):
+            raise ConfigError(f"C must be (n_in, {n}) with l, u (n_in,), got {C.shape}")
+        self.H, self.g, self.A, self.b, self.C, self.l, self.u = H, g, A, b, C, l, u
 
     @classmethod
     def unchecked(cls, H, g, A, b, C, l, u) -> QpProblem:

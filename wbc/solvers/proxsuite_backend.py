@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -49,7 +50,7 @@ class ProxsuiteSolver:
             raise UnknownNameError("proxsuite dense backend", backend, backends)
         self._backend = backends[backend]
         self.cache_size = int(cache_size)
-        self._qps: dict[tuple[int, int, int], object] = {}
+        self._qps: dict[tuple[int, int, int], Any] = {}  # proxqp.dense.QP objects (untyped module)
         self._cold: set[tuple[int, int, int]] = set()
         #: objects created so far (a test and the benchmark read it)
         self.created = 0
