@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import NoReturn
 
 import numpy as np
 
@@ -127,6 +128,7 @@ class Builder:
             fw = np.concatenate([np.full(len(ft.components), ft.weight) for ft in force])
             fref = np.concatenate([ft.target for ft in force]).astype(float)
         elim = lay.elim
+        assert elim is not None  # kernel_fits: the eliminated form
         status = kernel.build_eliminated(
             robot.A, robot.nle, lay.Jc, lay.drift, Jt[:r], rt[:r], wt[:r], fidx.astype(np.int64, copy=False), fw,
             fref, lay.geo, lay.mblk, kb.tau_max, lay.prm, lay.iprm, lay.N2, lay.M_stack,
@@ -146,6 +148,7 @@ class Builder:
         if prob is None:
             lay, lv, terms, k0 = self.prepare(robot, contacts, motion, force)
             prob = self.level(lay, robot, contacts, lv[0], terms, k0, index, lay.n_in0).problem
+        assert self.layout is not None  # either build set it
         return prob, self.layout.variables()
 
     # ------------------------------------------------------------------ general
@@ -367,6 +370,7 @@ class QpController(Controller):
                 n_in = lay.n_in0 + keep_rows(self.config, lay, kept, [terms[i] for i in level[0]], level[1],
                                              index, x)
                 t_build += time.perf_counter() - tb
+        assert sol is not None  # level 0 was solved (else _solve_failed raised)
         tau = lay.K @ x
         if not lay.full:
             tau += k0
@@ -375,6 +379,8 @@ class QpController(Controller):
     def _solve_compiled(self, robot, contacts, prob: QpProblem, t0: float) -> Command:
         """Solve and expand the compiled build's problem."""
         lay = self._builder.layout
+        # build_compiled made this step's problem in it, over the eliminated form's z
+        assert lay is not None and lay.elim is not None and lay.kernel is not None
         ts = time.perf_counter()
         s = self._solvers[0].solve(prob)
         t_solve = time.perf_counter() - ts
@@ -401,7 +407,7 @@ class QpController(Controller):
             info.update(extra)
         return Command(tau, x[:nv].copy(), wrenches, status, {"build": t_build, "solve": t_solve}, info)
 
-    def _solve_failed(self, s: Solution, iterations: int, t_build: float, t_solve: float, path: str) -> None:
+    def _solve_failed(self, s: Solution, iterations: int, t_build: float, t_solve: float, path: str) -> NoReturn:
         """Raise the failure of a step whose (first) solve found no solution."""
         status = "infeasible" if s.status == "infeasible" else "failed"
         raise NumericalFailure(f"the QP solve found no solution ({s.status})", status=status,

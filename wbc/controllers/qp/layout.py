@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...contacts import Contact
+from ...contacts import Contact, PlaneContact
 from ...solvers import EqualityElimination
 from . import kernel
 from .config import PIVOT_TOL, QpConfig
@@ -54,6 +54,7 @@ def contact_rows(c: Contact, cone: str, margin: float = 0.0) -> ContactRows:
     pure_fz = (np.count_nonzero(C, axis=1) == 1) & (C[:, 2] != 0)
     rest_C, rest_d = C[~pure_fz].copy(), d[~pure_fz]
     if cone == "cwc" and c.kind == "plane":
+        assert isinstance(c, PlaneContact)  # the plane kind's class
         rest_C = c.wrench_cone(c.mu * math.cos(math.pi / 4) * (1.0 - margin))
         rest_d = np.zeros(rest_C.shape[0])
     elif margin > 0:
@@ -222,7 +223,9 @@ class Layout:
             self.mode = kernel.NO_CHOICE
         elif self.two_planes:
             self.mode = kernel.TWO_SOLES
-            s0, s1 = self.moment_blocks[0][1].start, self.moment_blocks[1][1].start
+            b0, b1 = self.moment_blocks[0], self.moment_blocks[1]
+            assert b0 is not None and b1 is not None  # both soles take part (two_planes)
+            s0, s1 = b0[1].start, b1[1].start
             o1 = int(self.offsets[1])
         else:
             self.mode = kernel.GENERIC
@@ -258,10 +261,14 @@ class Layout:
         forces = tuple(slice(nv + int(a), nv + int(b)) for a, b in zip(self.offsets[:-1], self.offsets[1:],
                                                                         strict=True))
         tau = slice(nv + m, self.n) if self.full else None
-        use_z = self.elim is not None and self.eliminated
-        K = self.kernel.K if self.path == "compiled" else self.K
-        return VariableMap(self.n, slice(0, nv), forces, tau, self.elim.Z.copy() if use_z else None,
-                           self.elim.x0.copy() if use_z else None, K.copy(), np.array(self.k0, dtype=float))
+        elim = self.elim if self.eliminated else None  # the problem is over z
+        if self.path == "compiled":
+            assert self.kernel is not None  # the compiled path builds into it
+            K = self.kernel.K
+        else:
+            K = self.K
+        return VariableMap(self.n, slice(0, nv), forces, tau, elim.Z.copy() if elim is not None else None,
+                           elim.x0.copy() if elim is not None else None, K.copy(), np.array(self.k0, dtype=float))
 
 
 class KernelBuffers:
