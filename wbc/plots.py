@@ -38,7 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .report import _cond_order, push_recovery
+from .results import condition_order as _cond_order
+from .results import push_recovery
 
 DPI = 100
 FLOOR_MM = 1e-3  # the CoM plots' lower limit [mm]: 1 µm, below which errors are numerical noise

@@ -6,13 +6,13 @@ import json
 import math
 import os
 import platform
-import re
 from collections import defaultdict
 from datetime import UTC, datetime
 
 import numpy as np
 
-from .results import is_timeout, row_settings
+from .results import condition_order as _cond_order
+from .results import is_timeout, push_recovery, row_settings
 
 SHIFT = 10.0  # shifted geometric mean shift (qpbenchmark's convention)
 
@@ -58,11 +58,6 @@ def shifted_geometric_mean(values, shift: float = SHIFT) -> float:
     return float(np.exp(np.mean(np.log(np.maximum(x, 0.0) + shift))) - shift)
 
 
-def _cond_order(name: str) -> tuple:
-    m = re.match(r"([a-z]+)=([-+0-9.]+)", name)
-    return (0, "", 0.0) if name == "nominal" else ((1, m.group(1), float(m.group(2))) if m else (2, name, 0.0))
-
-
 def _cell(r: dict) -> str:
     if r["success"] == "True":
         return "✓"
@@ -102,22 +97,6 @@ def summary_table(rows: list[dict]) -> str:
             f"| {_num(r['step_us_median'], '{:.0f}')} / {_num(r['step_us_p99'], '{:.0f}')} |"
         )
     return "\n".join(lines)
-
-
-def push_recovery(rows: list[dict]) -> dict[str, dict[float, bool]]:
-    """controller (``controller@robot`` off Talos) -> {push [N]: survived}, over the ``stand`` rows."""
-    out: dict[str, dict[float, bool]] = defaultdict(dict)
-    for r in rows:
-        if r["task"] != "stand":
-            continue
-        m = re.fullmatch(r"push=([0-9.]+)", r["condition"])
-        p = float(m.group(1)) if m else (0.0 if r["condition"] == "nominal" else None)
-        if p is None:
-            continue
-        ok = r["success"] == "True"
-        key = r["controller"] if r["robot"] == "talos" else f"{r['controller']}@{r['robot']}"
-        out[key][p] = out[key].get(p, True) and ok
-    return dict(out)
 
 
 def largest_push(curve: dict[float, bool]) -> float:

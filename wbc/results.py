@@ -22,6 +22,8 @@ import hashlib
 import json
 import math
 import os
+import re
+from collections import defaultdict
 
 from .errors import ConfigError
 
@@ -213,3 +215,25 @@ def _header(path: str) -> list[str] | None:
         return None
     with open(path, newline="") as fh:
         return next(csv.reader(fh), None)
+
+
+def condition_order(name: str) -> tuple:
+    """Sort key of a condition name: nominal first, then by kind and value (push=50 before push=100)."""
+    m = re.match(r"([a-z]+)=([-+0-9.]+)", name)
+    return (0, "", 0.0) if name == "nominal" else ((1, m.group(1), float(m.group(2))) if m else (2, name, 0.0))
+
+
+def push_recovery(rows: list[dict]) -> dict[str, dict[float, bool]]:
+    """controller (``controller@robot`` off Talos) -> {push [N]: survived}, over the ``stand`` rows."""
+    out: dict[str, dict[float, bool]] = defaultdict(dict)
+    for r in rows:
+        if r["task"] != "stand":
+            continue
+        m = re.fullmatch(r"push=([0-9.]+)", r["condition"])
+        p = float(m.group(1)) if m else (0.0 if r["condition"] == "nominal" else None)
+        if p is None:
+            continue
+        ok = r["success"] == "True"
+        key = r["controller"] if r["robot"] == "talos" else f"{r['controller']}@{r['robot']}"
+        out[key][p] = out[key].get(p, True) and ok
+    return dict(out)
