@@ -9,6 +9,9 @@ MuJoCo run per cell, and writes into ``--out``:
   one-line message (``--rerun`` runs them again). A run that raises or crashes its worker
   is a failed row; a run past its wall-clock budget is a ``timeout`` row, retried on resume.
 - ``traces/``: a small ``.npz`` per run (CoM, contact wrenches, step times) for the plots.
+- ``frames/``: the key frames of each run (:class:`~wbc.sim.filmstrip.RunFrames`, six
+  320 × 240 renders), which the report composes into one filmstrip per behaviour; off with
+  ``--no-filmstrips``. A by-product: not among a row's settings, never a failed row.
 - ``settings.json``, ``report.md`` and ``plots/*.png``, rebuilt from the table by ``wbc report DIR``.
 
 The whole matrix is validated before anything is written (names, conditions, durations,
@@ -175,28 +178,62 @@ def plan(cells: list[Cell], rows: list[dict], settings: dict[Cell, dict], rerun:
 # ---------------------------------------------------------------------- one run
 
 
-def run_cell(cell: Cell, settings: dict, trace_dir: str | None = None) -> dict:
+def run_cell(cell: Cell, settings: dict, trace_dir: str | None = None, frame_dir: str | None = None) -> dict:
     """Run one cell under ``settings`` (:func:`cell_settings` with ``timeout_s``); return its row.
 
-    Never raises: a failure is a row.
+    With ``frame_dir``, the run's key frames go to ``<frame_dir>/<slug>.npz``, or, when
+    they cannot be rendered, the reason to ``<frame_dir>/<slug>.error``; pictures never
+    change the row. Never raises: a failure is a row.
     """
     t0 = time.perf_counter()
     try:
         from . import set_thread_limits
+        from .behaviour import load_behaviour
         from .runner import RunConfig, run
 
         set_thread_limits()
         cfg = RunConfig(task=cell.task, controller=cell.controller, robot=cell.robot, seed=cell.seed,
                         timeout_s=settings.get("timeout_s"), duration=settings["duration_s"],
                         **cell.condition.kwargs)
-        res = run(cfg)
+        bcls = load_behaviour(cell.task)
+        film = _start_frames(cell, bcls, settings["duration_s"], frame_dir) if frame_dir else None
+        res = run(cfg, behaviour_cls=bcls, on_step=film)
         summary = res.summary()
         if trace_dir:
             save_trace(os.path.join(trace_dir, cell.slug + ".npz"), res.log)
+        if film is not None and frame_dir:
+            _save_frames(film, os.path.join(frame_dir, cell.slug))
         return make_row(cell.key, settings, summary, None, time.perf_counter() - t0)
     except Exception as exc:  # the sweep goes on: this cell is a failed row
         return make_row(cell.key, settings, None, f"exception: {type(exc).__name__}: {exc}",
                         time.perf_counter() - t0)
+
+
+def _start_frames(cell: Cell, bcls, duration: float, frame_dir: str):
+    """The key-frame hook of a run (:class:`~wbc.sim.filmstrip.RunFrames`), last run's files removed."""
+    from .sim.filmstrip import RunFrames
+
+    for ext in (".npz", ".error"):
+        path = os.path.join(frame_dir, cell.slug + ext)
+        if os.path.exists(path):
+            os.remove(path)
+    return RunFrames(cell.task, bcls, duration)
+
+
+def _save_frames(film, stem: str) -> None:
+    """``stem.npz`` with the frames of ``film``, or ``stem.error`` with why there are none."""
+    from .sim.filmstrip import save_frames
+
+    frames = film.frames()
+    try:
+        if frames:
+            save_frames(stem + ".npz", frames)
+            return
+    except OSError as exc:
+        film.error = f"{type(exc).__name__}: {exc}"
+    with open(stem + ".error.tmp", "w") as fh:
+        fh.write((film.error or "no frame was rendered") + "\n")
+    os.replace(stem + ".error.tmp", stem + ".error")
 
 
 def save_trace(path: str, log, every: int = 10) -> None:
@@ -372,6 +409,9 @@ def run_bench(cfg: BenchConfig, executor: Executor | None = None) -> list[dict]:
         raise ConfigError(f"--out {cfg.out}: cannot create the folder: {exc.strerror}") from None
     trace_dir = os.path.join(cfg.out, "traces")
     os.makedirs(trace_dir, exist_ok=True)
+    frame_dir = os.path.join(cfg.out, "frames") if cfg.filmstrips else None
+    if frame_dir:
+        os.makedirs(frame_dir, exist_ok=True)
     table = Table(os.path.join(cfg.out, "results.csv"))
     table.drop(drop)
     slowness = machine_slowness() if (todo and cfg.timeout_s is None) else 1.0
@@ -393,7 +433,7 @@ def run_bench(cfg: BenchConfig, executor: Executor | None = None) -> list[dict]:
             if own:
                 executor, client = _executor(cfg)
             try:
-                dropped = _sweep(executor, todo, table, trace_dir, cfg, prog, settings, stop)
+                dropped = _sweep(executor, todo, table, (trace_dir, frame_dir), cfg, prog, settings, stop)
             finally:
                 if own:
                     _stop_executor(executor, client, interrupted=stop.signum is not None)
@@ -408,8 +448,10 @@ def run_bench(cfg: BenchConfig, executor: Executor | None = None) -> list[dict]:
     return table.rows
 
 
-def _sweep(executor, todo, table, trace_dir, cfg, prog, settings, stop) -> int:
-    """Submit ``todo`` and append rows as they come; return how many runs were in flight at a stop."""
+def _sweep(executor, todo, table, dirs, cfg, prog, settings, stop) -> int:
+    """Submit ``todo`` and append rows as they come; return how many runs were in flight at a stop.
+
+    ``dirs``: the folders of the traces and of the key frames (None: no frames)."""
     from concurrent.futures.process import BrokenProcessPool
 
     pending = {}
@@ -420,7 +462,7 @@ def _sweep(executor, todo, table, trace_dir, cfg, prog, settings, stop) -> int:
         while queue and len(pending) < limit:
             cell = queue.pop(0)
             try:
-                fut = executor.submit(run_cell, cell, settings[cell], trace_dir)
+                fut = executor.submit(run_cell, cell, settings[cell], *dirs)
             except BrokenProcessPool:
                 table.append(make_row(cell.key, settings[cell], None, "crash: worker pool broken", 0.0))
                 prog.update(cell.slug)

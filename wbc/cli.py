@@ -289,6 +289,8 @@ def add_bench_parsers(sub) -> None:
                    help="wall-clock budget per run [s] (default: scaled with simulated time and machine speed)")
     p.add_argument("--duration", type=_positive_float("--duration"), default=None,
                    help="cap each run's simulated time [s]")
+    p.add_argument("--no-filmstrips", dest="filmstrips", action="store_false",
+                   help="record no key frames (the report then composes no filmstrips)")
     p.set_defaults(func=cmd_bench)
     p = sub.add_parser("report", help="rebuild report.md and the plots from a results table")
     p.add_argument("dir")
@@ -302,7 +304,7 @@ def cmd_bench(args) -> int:
     cfg = BenchConfig(tasks=args.tasks, controllers=args.controllers, robots=args.robots,
                       conditions=args.conditions, seeds=args.seeds, quick=args.quick, tags=args.tags, out=args.out,
                       workers=args.workers, scheduler=args.scheduler, rerun=args.rerun, timeout_s=args.timeout,
-                      duration=args.duration)
+                      duration=args.duration, filmstrips=args.filmstrips)
     t0 = time.perf_counter()
     rows = run_bench(cfg)
     n_ok = sum(1 for r in rows if r["success"] == "True")

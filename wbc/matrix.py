@@ -129,6 +129,7 @@ class BenchConfig:
     timeout_s: float | None = None
     duration: float | None = None
     progress: bool = True
+    filmstrips: bool = True  # record each run's key frames; the report composes them (wbc.sim.filmstrip)
 
     def validate(self) -> None:
         for name, x in (("duration", self.duration), ("timeout", self.timeout_s)):

@@ -9,8 +9,9 @@
 - ``push_recovery.png``: the verdict per controller and push size;
 - ``compute_time.png``: histograms of the control step's wall time per controller;
 
-and lists beside them the filmstrips (``filmstrip_*.png``) that ``benchmarks/make_filmstrips.py``
-left in the folder.
+and lists beside them the filmstrips (``filmstrip_*.png``) that the report composed from the
+runs' key frames (:func:`wbc.report.compose_filmstrips`) or ``benchmarks/make_filmstrips.py`` left
+in the folder.
 
 What every plot does so that it can be trusted:
 
@@ -82,16 +83,23 @@ def style(controllers) -> dict[str, dict]:
     return out
 
 
-def traced_runs(out_dir: str, rows: list[dict]) -> list[TracedRun]:
-    """The rows of ``rows`` whose trace ``<out_dir>/traces/<slug>.npz`` exists and holds steps."""
+def row_slug(r: dict) -> str | None:
+    """The file stem of a row's trace and key frames (its cell's slug); None: a condition this version cannot parse."""
     from .errors import ConfigError
     from .matrix import Cell, parse_condition
 
+    try:
+        return Cell(r["task"], r["controller"], r["robot"], parse_condition(r["condition"]), int(r["seed"])).slug
+    except (ConfigError, ValueError):
+        return None
+
+
+def traced_runs(out_dir: str, rows: list[dict]) -> list[TracedRun]:
+    """The rows of ``rows`` whose trace ``<out_dir>/traces/<slug>.npz`` exists and holds steps."""
     runs = []
     for r in rows:
-        try:
-            slug = Cell(r["task"], r["controller"], r["robot"], parse_condition(r["condition"]), int(r["seed"])).slug
-        except (ConfigError, ValueError):  # a condition this version cannot parse: no trace to find
+        slug = row_slug(r)
+        if slug is None:  # no trace to find
             continue
         path = os.path.join(out_dir, "traces", slug + ".npz")
         if not os.path.exists(path):

@@ -211,6 +211,7 @@ def write_report(out_dir: str) -> str:
     if os.path.exists(sp):
         with open(sp) as fh:
             settings = json.load(fh)
+    film_notes = compose_filmstrips(out_dir, rows)
     plots = make_plots(out_dir, rows)
     v = _versions()
     L = ["# wbc benchmark report", ""]
@@ -279,11 +280,11 @@ def write_report(out_dir: str) -> str:
                 f"| {_num(a['torque_rms'])} ({_num(a['torque_rms_rel'])}) |"
             )
         L.append("")
-    if plots:
+    if plots or film_notes:
         L += ["## Plots", ""]
         for name in plots:
             L.append(f"![{name}](plots/{name})")
-        L.append("")
+        L += [*film_notes, ""]
     L += ["## Known limitations", ""]
     failed = [r for r in rows if r["success"] != "True"]
     for r in failed:
@@ -299,6 +300,61 @@ def write_report(out_dir: str) -> str:
 
 
 # ---------------------------------------------------------------------- plots
+
+
+def _film_condition(task: str, by_cond: dict[str, list[dict]]) -> str:
+    """The condition a behaviour's filmstrip shows: the one make_filmstrips shows, else nominal,
+    else the one most controllers survived (the hardest of those, last in the report's order)."""
+    from .sim.filmstrip import SHOWN_CONDITION
+
+    for name in (SHOWN_CONDITION.get(task, "nominal"), "nominal"):
+        if name in by_cond:
+            return name
+    latest_first = sorted(by_cond, key=_cond_order, reverse=True)
+    return max(latest_first, key=lambda c: sum(r["success"] == "True" for r in by_cond[c]))
+
+
+def compose_filmstrips(out_dir: str, rows: list[dict]) -> list[str]:
+    """Compose ``plots/filmstrip_<task>.png`` from the runs' key frames (``frames/<slug>.npz``).
+
+    Per behaviour: one robot (Talos when it ran), one condition (:func:`_film_condition`),
+    a row per controller (its lowest seed), labelled with its verdict. Returns the report's
+    lines about runs whose key frames could not be rendered (the first reason given).
+    """
+    from .plots import row_slug
+    from .sim.filmstrip import compose, load_frames, strip_label, strip_title
+
+    fdir = os.path.join(out_dir, "frames")
+    if not os.path.isdir(fdir):
+        return []
+    filmed: dict[str, list[tuple[dict, str]]] = defaultdict(list)
+    errors = []
+    for r in rows:
+        stem = os.path.join(fdir, row_slug(r) or "-")
+        if os.path.exists(stem + ".npz"):
+            filmed[r["task"]].append((r, stem + ".npz"))
+        elif os.path.exists(stem + ".error"):
+            with open(stem + ".error") as fh:
+                errors.append(fh.read().strip())
+    for task, runs in sorted(filmed.items()):
+        robots = sorted({r["robot"] for r, _ in runs}, key=lambda x: (x != "talos", x))
+        runs = [(r, p) for r, p in runs if r["robot"] == robots[0]]
+        by_cond: dict[str, list[dict]] = defaultdict(list)
+        for r, _ in runs:
+            by_cond[r["condition"]].append(r)
+        cond = _film_condition(task, by_cond)
+        chosen: dict[str, tuple[dict, str]] = {}
+        for r, p in sorted(runs, key=lambda x: int(x[0]["seed"])):
+            if r["condition"] == cond:
+                chosen.setdefault(r["controller"], (r, p))
+        strips = [(strip_label(c, r["success"] == "True", r["failure"]), load_frames(p))
+                  for c, (r, p) in sorted(chosen.items())]
+        compose(strips, os.path.join(out_dir, "plots", f"filmstrip_{task}.png"),
+                title=strip_title(task, robots[0], cond))
+    if not errors:
+        return []
+    return [f"No filmstrip from {len(errors)} run{'s' * (len(errors) > 1)}: their key frames could not be "
+            f"rendered on this machine ({_short(errors[0], 200)})."]
 
 
 def make_plots(out_dir: str, rows: list[dict]) -> list[str]:

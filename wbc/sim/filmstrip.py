@@ -4,8 +4,16 @@
 at given simulated times (and, when the run ends before the last of them, its final state,
 so a fall is shown as it ended). :func:`compose` lays out strips of frames as one image:
 one row per strip (e.g. one per controller), one column per key time, each frame stamped
-with its time, each row headed by its label, the whole under a title. Used by
-``benchmarks/make_filmstrips.py`` for the README and the benchmark report.
+with its time, each row headed by its label, the whole under a title.
+
+The choices of a behaviour's filmstrip live here once, for ``wbc bench`` (which records
+the key frames of every run as it runs, :class:`RunFrames`, and whose report composes
+them) and for ``benchmarks/make_filmstrips.py``: the key times (:func:`frame_times`:
+around the push of stand, through the flight of jump, else evenly spaced), the camera
+(:func:`camera`: from the front left, or from the side where a prop stands in front of
+the robot), the condition shown (:data:`SHOWN_CONDITION`), the row labels and the title.
+A picture is a by-product: :class:`RunFrames` never fails the run it films; a rendering
+that cannot be done (no OpenGL) is recorded as its reason instead of frames.
 """
 
 from __future__ import annotations
@@ -20,6 +28,12 @@ from ..errors import ConfigError
 from .video import OffscreenRenderer
 
 END_TOLERANCE = 0.02  # [s] a run that ends closer than this to the last key time ran to its end
+N_FRAMES = 6  # key frames per run
+FRAME_SIZE = (320, 240)  # width, height of a key frame [px]
+#: the condition a behaviour's filmstrip shows when it ran (stand: a push, so that something happens)
+SHOWN_CONDITION = {"stand": "push=150"}
+#: tracking-camera overrides per behaviour: a side view where a prop stands in front of the robot
+CAMERA = {"climb_ladder": {"azimuth": 60.0, "distance": 3.8}, "wipe_window": {"azimuth": 40.0, "distance": 3.0}}
 
 
 def key_times(duration: float, n: int = 6) -> tuple[float, ...]:
@@ -29,6 +43,42 @@ def key_times(duration: float, n: int = 6) -> tuple[float, ...]:
     if int(n) < 2:
         raise ConfigError(f"a filmstrip needs at least 2 key frames, got {n!r}")
     return tuple(float(t) for t in np.linspace(0.0, duration, int(n)))
+
+
+def frame_times(task: str, bcls, n: int = N_FRAMES, duration: float | None = None) -> tuple[float, ...]:
+    """Key times [s] of a run of ``task`` (behaviour class ``bcls``) lasting ``duration`` [s].
+
+    Evenly spaced over the run, but with 6 frames of a full-length run around its events:
+    stand around its push (``bcls.push_time``), jump at squat, take-off, apex, touch-down,
+    landing and end. ``duration`` defaults to the behaviour's own.
+    """
+    full = float(bcls.duration)
+    duration = full if duration is None else float(duration)
+    if n == 6 and duration >= full - 1e-9 and task == "stand":
+        t0 = bcls.push_time
+        return (0.0, t0, t0 + 0.15, t0 + 0.35, t0 + 0.8, full)
+    if n == 6 and duration >= full - 1e-9 and task == "jump":
+        takeoff = bcls.t_start + bcls.t_squat + bcls.t_push
+        flight = 2.0 * bcls.takeoff_velocity / 9.81  # ballistic flight time [s] of the take-off velocity
+        return (bcls.t_start + bcls.t_squat, takeoff, takeoff + flight / 2, takeoff + flight,
+                takeoff + flight + bcls.t_land_absorb, full)
+    return key_times(duration, n)
+
+
+def camera(task: str) -> dict[str, float]:
+    """The tracking camera of ``task``'s filmstrip: ``azimuth`` [deg] and ``distance`` [m]."""
+    return {"azimuth": 135.0, "distance": 3.2, **CAMERA.get(task, {})}
+
+
+def strip_label(controller: str, success: bool, failure: str | None) -> str:
+    """A filmstrip row's label: the controller, then its verdict."""
+    verdict = "success" if success else "failed: " + (failure or "criteria not met")[:22]
+    return f"{controller}\n{verdict}"
+
+
+def strip_title(task: str, robot: str, condition: str) -> str:
+    """A filmstrip's title: the behaviour, its robot and condition."""
+    return f"{task} ({robot}, {condition}): key frames with each controller"
 
 
 @dataclass
@@ -136,3 +186,74 @@ def compose(strips: Sequence[tuple[str, Sequence[Frame]]], path: str, title: str
     os.makedirs(folder, exist_ok=True)
     sheet.save(path, optimize=True)
     return path
+
+
+_RENDERERS: dict[tuple[int, int], OffscreenRenderer] = {}
+
+
+def shared_renderer(width: int, height: int) -> OffscreenRenderer:
+    """One offscreen renderer per image size and process, kept open for the process's next runs."""
+    if (width, height) not in _RENDERERS:
+        _RENDERERS[(width, height)] = OffscreenRenderer(width, height)
+    return _RENDERERS[(width, height)]
+
+
+class RunFrames:
+    """An ``on_step`` hook recording a run's key frames (:class:`KeyFrames`) that never fails the run.
+
+    A renderer that cannot be made (no OpenGL context) or a frame that cannot be rendered
+    stops the recording; :attr:`error` then says why, and :meth:`save` writes no frames.
+
+    Args:
+        task, bcls: the behaviour's name and class (for :func:`frame_times` and :func:`camera`).
+        duration: the run's simulated time [s].
+        n, size: key frames per run and their (width, height) [px].
+    """
+
+    def __init__(self, task: str, bcls, duration: float, n: int = N_FRAMES,
+                 size: tuple[int, int] = FRAME_SIZE) -> None:
+        self.error: str | None = None
+        self.hook: KeyFrames | None = None
+        try:
+            renderer = shared_renderer(*size)
+            view = camera(task)
+            renderer.azimuth, renderer.distance = view["azimuth"], view["distance"]
+            self.hook = KeyFrames(frame_times(task, bcls, n, duration), renderer=renderer)
+        except Exception as exc:  # no OpenGL here: the run goes on without pictures
+            self._stop(exc)
+
+    def _stop(self, exc: Exception) -> None:
+        self.error = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+        self.hook = None
+
+    def __call__(self, i: int, t: float, sim, cmd) -> None:
+        if self.hook is not None:
+            try:
+                self.hook(i, t, sim, cmd)
+            except Exception as exc:
+                self._stop(exc)
+
+    def frames(self) -> list[Frame]:
+        """The key frames, the final state's included ([] after an error)."""
+        if self.hook is None:
+            return []
+        try:
+            return self.hook.close()
+        except Exception as exc:
+            self._stop(exc)
+            return []
+
+
+def save_frames(path: str, frames: Sequence[Frame]) -> None:
+    """Write ``frames`` to ``path`` (``.npz``) atomically: a reader sees all of them or no file."""
+    tmp = path + ".tmp"
+    with open(tmp, "wb") as fh:
+        np.savez_compressed(fh, images=np.stack([f.image for f in frames]),
+                            t=np.array([f.t for f in frames]), last=np.array([f.last for f in frames]))
+    os.replace(tmp, path)
+
+
+def load_frames(path: str) -> list[Frame]:
+    """The frames :func:`save_frames` wrote to ``path``."""
+    with np.load(path) as d:
+        return [Frame(img, float(t), bool(last)) for img, t, last in zip(d["images"], d["t"], d["last"], strict=True)]
