@@ -35,7 +35,7 @@ from wbc.results import is_timeout, row_settings, settings_id
 def tiny(tmp_path_factory):
     out = str(tmp_path_factory.mktemp("bench"))
     cfg = BenchConfig(tasks=["stand", "one_foot"], controllers=["analytic", "qp"], conditions=["push=50"],
-                      duration=0.6, out=out, workers=2, progress=False)
+                      duration=0.6, out=out, workers=2, progress=False, filmstrips=False)
     rows = run_bench(cfg)
     return out, rows
 
@@ -121,7 +121,8 @@ def raising_controller():
 
 def test_a_controller_that_raises_is_a_failed_row_and_the_sweep_goes_on(tmp_path, raising_controller):
     cfg = BenchConfig(tasks=["stand"], controllers=["raises_test", "analytic"], conditions=["nominal"],
-                      duration=0.2, out=str(tmp_path), workers=1, progress=False)
+                      duration=0.2, out=str(tmp_path), workers=1, progress=False,
+                      filmstrips=False)
     with ThreadPoolExecutor(1) as ex:  # in-process, so the test's registration is visible
         rows = run_bench(cfg, executor=ex)
     by = {r["controller"]: r for r in rows}
@@ -134,7 +135,8 @@ def test_dask_local_cluster_runs_a_tiny_matrix(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
         cfg = BenchConfig(tasks=["stand"], controllers=["analytic"], conditions=["nominal"], duration=0.2,
-                          out=str(tmp_path), scheduler=cl.scheduler_address, progress=False)
+                          out=str(tmp_path), scheduler=cl.scheduler_address, progress=False,
+                          filmstrips=False)
         rows = run_bench(cfg)
     assert len(rows) == 1 and rows[0]["success"] == "True"
 
@@ -164,7 +166,7 @@ def test_shifted_geometric_mean():
 def _one_stand(out, **kw):
     """A one-cell sweep, in-process (a thread), of ``stand × analytic × push=0``."""
     base = dict(tasks=["stand"], controllers=["analytic"], conditions=["push=0"], duration=0.2, out=str(out),
-                workers=1, progress=False)
+                workers=1, progress=False, filmstrips=False)
     base.update(kw)
     with ThreadPoolExecutor(1) as ex:
         return run_bench(BenchConfig(**base), executor=ex)
@@ -294,7 +296,7 @@ def test_bad_values_are_refused_before_anything_is_written(tmp_path, cfg, needle
 def _sweep_cmd(out, n=4):
     return [sys.executable, "-m", "wbc.cli", "bench", "--tasks", "stand", "--controllers", "analytic",
             "--conditions", *[f"push={10 * i}" for i in range(n)], "--duration", "0.3", "--workers", "2",
-            "--out", str(out)]
+            "--no-filmstrips", "--out", str(out)]
 
 
 def _group_gone(pgid, within=20.0) -> bool:

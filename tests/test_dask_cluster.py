@@ -81,7 +81,7 @@ def test_bench_sweeps_a_small_matrix_on_a_dask_cluster(cluster, tmp_path):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "wbc.cli", "bench", "--scheduler", address, "--tasks", "stand",
            "--controllers", "analytic", "qp", "--conditions", "nominal", "push=50", "--duration", "0.2",
-           "--out", str(out)]
+           "--no-filmstrips", "--out", str(out)]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([ROOT, *filter(None, [os.environ.get("PYTHONPATH")])]))
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
     assert p.returncode == 0, p.stderr

@@ -114,3 +114,18 @@ def test_a_frame_that_fails_to_render_mid_run_fails_no_row(tmp_path, monkeypatch
     assert rows[0]["success"] == "True"
     assert "lost the GL context" in (tmp_path / "frames" / "stand__analytic__talos__nominal__s0.error").read_text()
     assert "could not be rendered" in (tmp_path / "report.md").read_text()
+
+
+def test_only_the_cells_a_filmstrip_can_show_are_filmed():
+    from wbc.bench import build_matrix, filmed_cells
+
+    def filmed(**kw):
+        cells = build_matrix(BenchConfig(tasks=["stand", "walk"], controllers=CONTROLLERS, **kw))
+        return sorted((c.task, c.controller, c.robot, c.condition.name, c.seed) for c in filmed_cells(cells))
+
+    assert filmed(conditions=["nominal", "push=150", "mu=0.3"], seeds=[1, 0]) == [
+        ("stand", c, "talos", "push=150", 0) for c in CONTROLLERS] + [
+        ("walk", c, "talos", "nominal", 0) for c in CONTROLLERS]
+    only_pushes = filmed(conditions=["push=50", "push=300"], robots=["g1", "talos"])
+    assert {x[3] for x in only_pushes} == {"push=50", "push=300"}  # the report picks among them
+    assert {x[2] for x in only_pushes} == {"talos"} and len(only_pushes) == 8

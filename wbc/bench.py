@@ -9,9 +9,10 @@ MuJoCo run per cell, and writes into ``--out``:
   one-line message (``--rerun`` runs them again). A run that raises or crashes its worker
   is a failed row; a run past its wall-clock budget is a ``timeout`` row, retried on resume.
 - ``traces/``: a small ``.npz`` per run (CoM, contact wrenches, step times) for the plots.
-- ``frames/``: the key frames of each run (:class:`~wbc.sim.filmstrip.RunFrames`, six
-  320 × 240 renders), which the report composes into one filmstrip per behaviour; off with
-  ``--no-filmstrips``. A by-product: not among a row's settings, never a failed row.
+- ``frames/``: the key frames of the runs a filmstrip can show (:func:`filmed_cells`;
+  :class:`~wbc.sim.filmstrip.RunFrames`, six 320 × 240 renders each), which the report
+  composes into one filmstrip per behaviour; off with ``--no-filmstrips``. A by-product:
+  not among a row's settings, never a failed row.
 - ``settings.json``, ``report.md`` and ``plots/*.png``, rebuilt from the table by ``wbc report DIR``.
 
 The whole matrix is validated before anything is written (names, conditions, durations,
@@ -207,6 +208,27 @@ def run_cell(cell: Cell, settings: dict, trace_dir: str | None = None, frame_dir
     except Exception as exc:  # the sweep goes on: this cell is a failed row
         return make_row(cell.key, settings, None, f"exception: {type(exc).__name__}: {exc}",
                         time.perf_counter() - t0)
+
+
+def filmed_cells(cells: list[Cell]) -> set[Cell]:
+    """The cells whose key frames a filmstrip can show, the only ones a sweep films.
+
+    Per behaviour: one robot (Talos when it is in the matrix), the lowest seed, and the
+    condition a filmstrip shows (:data:`~wbc.sim.filmstrip.SHOWN_CONDITION`, else nominal)
+    when it is in the matrix, else every condition (the report picks among them).
+    """
+    from .sim.filmstrip import SHOWN_CONDITION
+
+    out = set()
+    for task in {c.task for c in cells}:
+        cs = [c for c in cells if c.task == task]
+        robot = min({c.robot for c in cs}, key=lambda r: (r != "talos", r))
+        seed = min(c.seed for c in cs)
+        cs = [c for c in cs if c.robot == robot and c.seed == seed]
+        names = {c.condition.name for c in cs}
+        shown = next((n for n in (SHOWN_CONDITION.get(task, "nominal"), "nominal") if n in names), None)
+        out |= {c for c in cs if shown is None or c.condition.name == shown}
+    return out
 
 
 def _start_frames(cell: Cell, bcls, duration: float, frame_dir: str):
@@ -412,6 +434,7 @@ def run_bench(cfg: BenchConfig, executor: Executor | None = None) -> list[dict]:
     frame_dir = os.path.join(cfg.out, "frames") if cfg.filmstrips else None
     if frame_dir:
         os.makedirs(frame_dir, exist_ok=True)
+    filmed = filmed_cells(cells) if frame_dir else set()
     table = Table(os.path.join(cfg.out, "results.csv"))
     table.drop(drop)
     slowness = machine_slowness() if (todo and cfg.timeout_s is None) else 1.0
@@ -433,7 +456,7 @@ def run_bench(cfg: BenchConfig, executor: Executor | None = None) -> list[dict]:
             if own:
                 executor, client = _executor(cfg)
             try:
-                dropped = _sweep(executor, todo, table, (trace_dir, frame_dir), cfg, prog, settings, stop)
+                dropped = _sweep(executor, todo, table, (trace_dir, frame_dir, filmed), cfg, prog, settings, stop)
             finally:
                 if own:
                     _stop_executor(executor, client, interrupted=stop.signum is not None)
@@ -451,7 +474,8 @@ def run_bench(cfg: BenchConfig, executor: Executor | None = None) -> list[dict]:
 def _sweep(executor, todo, table, dirs, cfg, prog, settings, stop) -> int:
     """Submit ``todo`` and append rows as they come; return how many runs were in flight at a stop.
 
-    ``dirs``: the folders of the traces and of the key frames (None: no frames)."""
+    ``dirs``: the folders of the traces and of the key frames (None: no frames), and the cells filmed."""
+    trace_dir, frame_dir, filmed = dirs
     from concurrent.futures.process import BrokenProcessPool
 
     pending = {}
@@ -462,7 +486,8 @@ def _sweep(executor, todo, table, dirs, cfg, prog, settings, stop) -> int:
         while queue and len(pending) < limit:
             cell = queue.pop(0)
             try:
-                fut = executor.submit(run_cell, cell, settings[cell], *dirs)
+                fut = executor.submit(run_cell, cell, settings[cell], trace_dir,
+                                      frame_dir if cell in filmed else None)
             except BrokenProcessPool:
                 table.append(make_row(cell.key, settings[cell], None, "crash: worker pool broken", 0.0))
                 prog.update(cell.slug)
