@@ -80,7 +80,8 @@ def test_report_rebuilds_from_the_table(tiny):
 def test_killed_sweep_resumes_without_redoing_finished_rows(tmp_path):
     out = str(tmp_path)
     cmd = [sys.executable, "-m", "wbc.cli", "bench", "--tasks", "stand", "--controllers", "analytic",
-           "--conditions", "push=0", "push=10", "push=20", "--duration", "0.3", "--workers", "1", "--out", out]
+           "--conditions", "push=0", "push=10", "push=20", "--duration", "0.3", "--workers", "1", "--no-filmstrips",
+           "--out", out]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     path = os.path.join(out, "results.csv")
     t0 = time.time()
