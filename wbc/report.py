@@ -1,4 +1,9 @@
-"""The benchmark report: ``report.md`` and PNG plots rebuilt from ``results.csv``."""
+"""The benchmark report: ``report.md`` and PNG plots rebuilt from ``results.csv``.
+
+The filmstrips (``plots/filmstrip_<task>.png``) are composed from the key frames the sweep
+recorded (``frames/``, :func:`compose_filmstrips`); runs whose frames could not be rendered
+are one line of the report, never a change to their rows.
+"""
 
 from __future__ import annotations
 
