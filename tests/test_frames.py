@@ -260,20 +260,33 @@ def test_closed_loop_agrees_with_the_default_path(controller, monkeypatch):
     """The stand behaviour (with a push) on the compiled path: the same commands as on the
     default path, to the last-bit difference of the CoM drift's rounding carried by the loop
     (every frame a behaviour, its contacts or the controllers read is composed)."""
+    import importlib
+
     from wbc import runner
 
+    setup_module = importlib.import_module("wbc.runner.setup")  # where the runner loads its robots
+
+    loaded = []
+
     def record(compiled: bool) -> np.ndarray:
-        load = runner.load_robot
+        load = setup_module.load_robot
+
+        def load_compiled(name=None):
+            robot = load(name or "talos", compiled_frames=True)
+            loaded.append(robot.compiled_frames)
+            return robot
+
         if compiled:
-            monkeypatch.setattr(runner, "load_robot", lambda name=None: load(name or "talos", compiled_frames=True))
+            monkeypatch.setattr(setup_module, "load_robot", load_compiled)
         taus = []
         res = runner.run(runner.RunConfig(task="stand", controller=controller, duration=2.3, push=60.0, seed=3),
                          on_step=lambda i, t, sim, cmd: taus.append(cmd.tau.copy()))
-        monkeypatch.setattr(runner, "load_robot", load)
+        monkeypatch.setattr(setup_module, "load_robot", load)
         assert res.log.failure is None
         return np.array(taus)
 
     default, compiled = record(False), record(True)
+    assert loaded and all(loaded)  # the second run's robots were on the compiled path
     assert default.shape == compiled.shape and len(default) == 2300
     assert np.abs(compiled - default).max() <= 1e-6  # [N·m]; measured ~1e-9
 
