@@ -96,20 +96,16 @@ def check_video(path: str) -> None:
     Checks the extension, the folder, imageio for ``.mp4``, and that MuJoCo renders
     offscreen (``MUJOCO_GL``, ``egl`` when unset). Must run before MuJoCo is imported.
     """
-    ext = os.path.splitext(path)[1].lower()
-    if ext not in (".gif", ".mp4"):
-        raise ConfigError(f"--video {path}: the file must end in .gif or .mp4")
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise ConfigError(f"--video {path}: the folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise ConfigError(f"--video {path}: the folder {folder} is not writable")
-    if ext == ".mp4":
-        try:
-            import imageio  # noqa: F401
-        except ImportError:
-            raise ConfigError('an .mp4 video needs imageio, a dependency of wbc that is missing here: '
-                              'pip install "imageio[ffmpeg]" (or write a .gif)') from None
+    from .sim.video import FORMATS, check_output_path, mp4_writer  # imports no MuJoCo
+
+    if os.path.splitext(path)[1].lower() not in FORMATS:
+        raise ConfigError(f"--video {path}: the file must end in {' or '.join(FORMATS)}")
+    try:
+        ext = check_output_path(path, FORMATS)
+        if ext == ".mp4":
+            mp4_writer()
+    except ConfigError as exc:
+        raise ConfigError(f"--video {path}: {exc}") from None
     was_set = "MUJOCO_GL" in os.environ
     os.environ.setdefault("MUJOCO_GL", "egl")
     gl = os.environ["MUJOCO_GL"]

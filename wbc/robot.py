@@ -302,17 +302,20 @@ class RobotModel:
             self._register(fid, None)
         return pin.SE3(self.data.oMf[fid])
 
+    def _slot(self, fid: int, ref: pin.ReferenceFrame) -> int:
+        """The compiled path's buffer slot of (frame, ref), registered on first use."""
+        assert self._frames is not None
+        r = int(ref)
+        s = self._frames.slot(fid, r)
+        return s if s >= 0 else self._register(fid, r)
+
     def jacobian(self, frame: str | int, ref: pin.ReferenceFrame = LOCAL) -> np.ndarray:
         """(6, nv) frame Jacobian [linear; angular] in reference frame ``ref``. Cached per step
         (the compiled path: a view of its buffer, overwritten at the next update)."""
         fid = frame if isinstance(frame, int) else self.frame_id(frame)
-        fk = self._frames
-        if fk is not None:
-            r = int(ref)
-            s = fk.slot(fid, r)
-            if s < 0:
-                s = self._register(fid, r)  # first use: a new buffer
-            return fk.jacobians[s]
+        if self._frames is not None:
+            slot = self._slot(fid, ref)  # first: registering replaces the buffers
+            return self._frames.jacobians[slot]
         key = (fid, int(ref))
         J = self._jac_cache.get(key)
         if J is None:
@@ -329,13 +332,9 @@ class RobotModel:
         Cached per step (the compiled path: a view of its buffer, overwritten at the next update).
         """
         fid = frame if isinstance(frame, int) else self.frame_id(frame)
-        fk = self._frames
-        if fk is not None:
-            r = int(ref)
-            s = fk.slot(fid, r)
-            if s < 0:
-                s = self._register(fid, r)  # first use: a new buffer
-            return fk.drifts[s]
+        if self._frames is not None:
+            slot = self._slot(fid, ref)  # first: registering replaces the buffers
+            return self._frames.drifts[slot]
         key = (fid, int(ref))
         a = self._drift_cache.get(key)
         if a is None:

@@ -135,12 +135,8 @@ class ModelWorld(World):
 
     def schedule_push(self, t0: float, body: str, force, duration: float) -> None:
         """Push the origin of frame ``body`` with world ``force`` (3,) [N] during [t0, t0 + duration)."""
-        f = np.asarray(force, dtype=float)
-        if f.shape != (3,) or not np.all(np.isfinite(f)):
-            raise ConfigError(f"force must be 3 finite numbers [N], got {force!r}")
-        if not (duration > 0 and np.isfinite(duration)):
-            raise ConfigError(f"duration must be positive [s], got {duration!r}")
-        self._pushes.append(_Push(float(t0), float(t0) + float(duration), self.robot.frame_id(body), f.copy()))
+        f = self.check_push(force, duration)
+        self._pushes.append(_Push(float(t0), float(t0) + float(duration), self.robot.frame_id(body), f))
 
     def step(self, tau: np.ndarray) -> None:
         r = self.robot

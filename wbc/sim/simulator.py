@@ -277,13 +277,9 @@ class Simulator(World):
 
     def schedule_push(self, t0: float, body: str, force, duration: float) -> None:
         """Push ``body`` with world ``force`` (3,) [N] at its CoM during [t0, t0 + duration) [s]."""
-        f = np.asarray(force, dtype=float)
-        if f.shape != (3,) or not np.all(np.isfinite(f)):
-            raise ConfigError(f"force must be 3 finite numbers [N], got {force!r}")
-        if not (duration > 0 and np.isfinite(duration)):
-            raise ConfigError(f"duration must be positive [s], got {duration!r}")
+        f = self.check_push(force, duration)
         bid = self.scene.body_id(body)
-        self._pushes.append(_Push(float(t0), float(t0) + float(duration), bid, f.copy()))
+        self._pushes.append(_Push(float(t0), float(t0) + float(duration), bid, f))
 
     def _apply_pushes(self) -> None:
         d = self.data

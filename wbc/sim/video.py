@@ -134,7 +134,8 @@ def check_output_path(path: str, formats: tuple[str, ...]) -> str:
     return ext
 
 
-def _mp4_writer():
+def mp4_writer():
+    """imageio, checked able to write H.264 (imageio-ffmpeg and its ffmpeg binary present)."""
     try:
         import imageio.v2 as imageio
         import imageio_ffmpeg
@@ -166,7 +167,7 @@ class VideoRecorder:
         if self.ext == ".mp4":
             if int(width) % 2 or int(height) % 2:
                 raise ConfigError(f"an .mp4 video needs an even width and height, got {width} × {height}")
-            self._imageio = _mp4_writer()
+            self._imageio = mp4_writer()
         self.path, self.fps = path, float(fps)
         self.renderer = OffscreenRenderer(width, height, **camera)
         self.frames: list[np.ndarray] = []

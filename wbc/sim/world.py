@@ -25,6 +25,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ..errors import ConfigError
+
 
 class World(ABC):
     """A robot's world, stepped with joint torques at a fixed period :attr:`dt` [s]."""
@@ -66,6 +68,17 @@ class World(ABC):
     def schedule_push(self, t0: float, body: str, force, duration: float) -> None:
         """Push ``body`` (a body or frame name) with ``force`` (3,) [N] in world axes during
         [t0, t0 + duration) [s]."""
+
+    @staticmethod
+    def check_push(force, duration: float) -> np.ndarray:
+        """``force`` as a (3,) array [N], after checking it and ``duration`` [s] > 0; every
+        world's :meth:`schedule_push` calls it."""
+        f = np.asarray(force, dtype=float)
+        if f.shape != (3,) or not np.all(np.isfinite(f)):
+            raise ConfigError(f"force must be 3 finite numbers [N], got {force!r}")
+        if not (duration > 0 and np.isfinite(duration)):
+            raise ConfigError(f"duration must be positive [s], got {duration!r}")
+        return f.copy()
 
     # ------------------------------------------------------------------ measurements
     @abstractmethod
