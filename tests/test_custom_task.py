@@ -11,6 +11,8 @@ executed as written.
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -279,6 +281,23 @@ def test_docs_example_runs_as_written(capsys):
     exec(compile("\n".join(blocks), str(DOCS), "exec"), {"__name__": "docs_custom_tasks"})
     out = capsys.readouterr().out
     assert "hands-midpoint error" in out
+
+
+def test_docs_example_needs_no_mujoco_and_drives_the_qp_too():
+    """The docs' loop, run in a fresh interpreter with the QP controller in place of the analytic
+    one: it imports no MuJoCo (the model is the world) and the QP brings the error below a tenth
+    too. The one-step ẍ = f* check is the analytic controller's (strict levels): dropped here."""
+    blocks = re.findall(r"```python\n(.*?)```", DOCS.read_text(encoding="utf-8"), flags=re.S)
+    code = "\n".join(blocks)
+    assert "controller = AnalyticController()" in code and "assert np.allclose(hands" in code
+    code = code.replace("controller = AnalyticController()", 'controller = wbc.controllers.make_controller("qp")')
+    code = re.sub(r"^assert np\.allclose\(hands.*$", "", code, flags=re.M)
+    code += "\nimport sys\nprint('mujoco imported:', 'mujoco' in sys.modules)\n"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "mujoco imported: False" in out.stdout
+    e0, e1 = (float(x) for x in re.search(r"error: ([\d.]+) mm -> ([\d.]+) mm", out.stdout).groups())
+    assert e1 < 0.1 * e0
 
 
 @pytest.mark.parametrize(("mode", "axes"), [("pose", None), ("position", None), ("position", "xz"),

@@ -279,7 +279,8 @@ def test_closed_loop_agrees_with_the_default_path(controller, monkeypatch):
         if compiled:
             monkeypatch.setattr(setup_module, "load_robot", load_compiled)
         taus = []
-        res = runner.run(runner.RunConfig(task="stand", controller=controller, duration=2.3, push=60.0, seed=3),
+        res = runner.run(runner.RunConfig(task="stand", controller=controller, duration=2.3, push=60.0, seed=3,
+                                          world="model"),
                          on_step=lambda i, t, sim, cmd: taus.append(cmd.tau.copy()))
         monkeypatch.setattr(setup_module, "load_robot", load)
         assert res.log.failure is None

@@ -97,10 +97,12 @@ def _rel(a, b) -> float:
 
 def test_a_closed_loop_second_is_the_same_with_either_build():
     """One simulated second of standing, compiled build against the general path: the same
-    torques at every step up to rounding (they are solutions of the same QPs)."""
+    torques at every step up to rounding (they are solutions of the same QPs). The model is the
+    world: the subject is the controller's two paths, not the contact physics."""
     from wbc.runner import RunConfig, run
 
-    logs = [run(RunConfig(task="stand", controller="qp", duration=1.0, controller_options={"compiled": c}))
+    logs = [run(RunConfig(task="stand", controller="qp", duration=1.0, controller_options={"compiled": c},
+                          world="model"))
             for c in (True, False)]
     ta, tb = (r.log.tau for r in logs)
     assert ta.shape == tb.shape and ta.shape[0] >= 1000
