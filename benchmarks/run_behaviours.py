@@ -17,6 +17,7 @@ from datetime import UTC, datetime
 import wbc
 from wbc.behaviour import discover
 from wbc.controllers import available_controllers
+from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
 
 wbc.set_thread_limits()  # one BLAS and OpenMP thread, before anything is timed
@@ -32,6 +33,7 @@ def main() -> None:
     args = p.parse_args()
     tasks = args.tasks or sorted(discover())
     controllers = args.controllers or available_controllers()
+    load0 = os.getloadavg()
     results = []
     if os.path.exists(args.out):  # keep the other cells of an earlier run
         with open(args.out) as fh:
@@ -51,6 +53,7 @@ def main() -> None:
     doc = {
         "generated": datetime.now(UTC).isoformat(timespec="seconds"),
         "wbc": wbc.__version__, "python": platform.python_version(), "machine": platform.machine(),
+        "cpu": cpu_name(), "load_average_before": list(load0), "load_average_after": list(os.getloadavg()),
         "runs": results,
     }
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
