@@ -30,6 +30,7 @@ LAYERS: list[tuple[str, str]] = [
     ("wbc.dynamics", "terms"),
     ("wbc.ik", "terms"),
     ("wbc.motion", "terms"),
+    ("wbc.body_size", "terms"),
     ("wbc.trajectories", "terms"),
     ("wbc.solvers", "solvers"),
     ("wbc.controllers", "controllers"),
