@@ -55,6 +55,16 @@ was missed (hand farther than ``grasp_distance`` from its rung); no robot body o
 the soles and hands touched the ladder or the ground. Measured: the highest rung each foot
 reached and held (0.3 s), the grasps, the hands' largest force, the feet's slip on the rungs,
 the cause of a failure.
+
+Relative to the robot (``scaled``; the numbers written are Talos's): the rung spacing and the
+ladder's distance scale with the leg length, the other lengths (CoM height and offsets, limb
+spacing on the rungs, swing clearances, the ladder's width) with the CoM height, every duration
+with the pendulum time √(h/g), the grasp force bound with the body weight. The grasp frames sit
+at the wrist centre, the origin of the hand chain's last joint. A robot for which the initial
+posture's inverse kinematics (standing on the ground, hands on ``hand_rung0``) misses its targets
+by more than ``reach_tol`` (out of reach, or not found from the seed) is refused at setup,
+before any simulation. The IK seed's arm angles are Talos's (a known weakness: on g1 the IK
+does not converge, so g1 is refused).
 """
 
 from __future__ import annotations
@@ -64,7 +74,7 @@ import pinocchio as pin
 
 from wbc.behaviour import Outcome
 from wbc.contacts import LineContact, PointContact
-from wbc.errors import ConfigError, SimulationError
+from wbc.errors import BehaviourRefused, ConfigError, SimulationError
 from wbc.humanoid import HumanoidBehaviour
 from wbc.motion.forces import least_torque_wrenches, stepped_bound
 from wbc.motion.ik import add_frame, arm_joints, multi_contact_posture
@@ -81,7 +91,16 @@ class ClimbLadder(HumanoidBehaviour):
     description = "grasp the rungs of a 61° ladder and climb: both feet from the ground to rung 2, one limb at a time"
     tags = ("quick", "multi-contact", "grasp")
 
-    # ---- ladder
+    scaled = {
+        **{k: "time" for k in ("t_settle", "transition", "t_com_shift", "t_com_centre", "t_swing", "t_hand",
+                               "t_final", "duration")},
+        "rung_spacing": "leg", "ladder_x": "leg",
+        **{k: "length" for k in ("rung_radius", "ladder_width", "hand_y", "foot_y", "ball", "com_height",
+                                 "com_side", "com_dx", "com_rise_ds", "grasp_distance", "rung_torsion",
+                                 "foot_clearance", "foot_back", "hover", "press", "hand_clearance", "reach_tol")},
+        "hand_f_max": "force",
+    }
+    # ---- ladder (Talos's numbers, scaled to the robot by ``scaled``)
     incline = 0.5  # from the vertical [rad] (28.6°: 61.4° from the ground)
     rung_spacing = 0.22
     rung_radius = 0.02
@@ -100,6 +119,10 @@ class ClimbLadder(HumanoidBehaviour):
     com_rise_ds = 0.05  # part of the ascent done in double support (upper foot bent, lower leg extended)
     com_side = 0.085  # lateral CoM shift toward the support foot [m]: over its sole
     com_dx = -0.03  # CoM behind the rung line the feet stand on (the hands pull) [m]
+    # swing waypoints (wbc.motion.ladder.ClimbPlan) [m]
+    foot_clearance, foot_back, hover, press = 0.06, 0.05, 0.012, 0.004
+    hand_clearance = 0.08
+    reach_tol = 0.005  # refused when the initial posture misses a hand or foot target by more [m]
     # ---- timing [s]
     t_settle = 0.5
     transition = 0.3  # contact make/break force ramps
@@ -133,11 +156,18 @@ class ClimbLadder(HumanoidBehaviour):
         self.geometry = LadderGeometry(self.ladder, self.rung_radius, self.ball, self.foot_y, self.hand_y, self.com_dx)
         self.rung_frames = {s: add_frame(r, f"{s}_rung_contact", r.foot(s), (self.ball, 0.0, 0.0)) for s in _SIDES}
         self.q0 = self._initial_posture()
+        if self.ik_residual > self.reach_tol:
+            raise BehaviourRefused(
+                f"climb_ladder: no posture of {r.name} standing at the ladder's foot with its hands on rung "
+                f"{self.hand_rung0} (inverse kinematics misses by {self.ik_residual * 1e3:.0f} mm > "
+                f"{self.reach_tol * 1e3:.0f} mm: out of reach, or not found from the seed)")
         r.update(self.q0, np.zeros(r.nv))
-        # grasp contact frames: at the wrist centre (the arm_*_7 link origin), world-aligned at q0
-        R0 = {s: r.placement(f"arm_{s}_7_link").rotation.copy() for s in _SIDES}
+        # grasp contact frames: at the wrist centre (the origin of the hand chain's last joint: its
+        # joint frame), world-aligned at q0
+        wrist = {s: r.joint_names[arm_joints(r, s)[-1]] for s in _SIDES}
+        R0 = {s: r.placement(wrist[s]).rotation.copy() for s in _SIDES}
         self.grasp_frames = {
-            s: add_frame(r, f"{s}_grasp_wrist", f"arm_{s}_7_link", (0.0, 0.0, 0.0), R0[s].T) for s in _SIDES
+            s: add_frame(r, f"{s}_grasp_wrist", wrist[s], (0.0, 0.0, 0.0), R0[s].T) for s in _SIDES
         }
         r.update(self.q0, np.zeros(r.nv))
         super().setup()  # feet, CoM/torso/pelvis/foot/posture tasks at the initial posture; calls build()
@@ -256,6 +286,8 @@ class ClimbLadder(HumanoidBehaviour):
             com_rise_ds=self.com_rise_ds, hand_rung0=self.hand_rung0, target_rung=self.target_rung,
             t_settle=self.t_settle, transition=self.transition, t_com_shift=self.t_com_shift,
             t_com_centre=self.t_com_centre, t_swing=self.t_swing, t_hand=self.t_hand,
+            foot_clearance=self.foot_clearance, foot_back=self.foot_back, hover=self.hover, press=self.press,
+            hand_clearance=self.hand_clearance,
         )
         self.plan = plan
         self.foot_holds, self.hand_holds = plan.foot_holds, plan.hand_holds

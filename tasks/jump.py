@@ -46,6 +46,12 @@ push (vertical sole forces m (g + z̈) / 2 through the sole centres, the legs' g
 posture by inverse kinematics) stay inside the Talos limits (knee 300 N·m, hip/ankle
 100–160 N·m): the knee, the binding joint, needs ≈ 140 N·m at the push's peak (0.47 of its
 limit), and a push at the torque limits over the same 8 cm squat would reach ≈ 2.1 m/s.
+
+Relative to the robot (``scaled``; the numbers written are Talos's): depths, the foot clearance
+and the settle band scale with the CoM height, every duration with the pendulum time √(h/g), the
+take-off velocity and the settle speed with √(g h), the contact ramps' forces with the body
+weight. A robot whose legs cannot push it off (the quasi-static push torques above
+``max_torque_ratio`` of a leg joint's limit) is refused at setup, before any simulation.
 """
 
 from __future__ import annotations
@@ -54,9 +60,9 @@ import numpy as np
 import pinocchio as pin
 
 from wbc.behaviour import ContactSchedule, Outcome
-from wbc.errors import ConfigError
+from wbc.errors import BehaviourRefused, ConfigError
 from wbc.humanoid import HumanoidBehaviour
-from wbc.motion.jump import lean_at, lean_map, rot_y
+from wbc.motion.jump import lean_at, lean_map, push_feasibility, rot_y
 from wbc.motion.measure import jump_metrics
 from wbc.trajectories import JumpProfile, min_jerk, swing_trajectory
 
@@ -69,7 +75,13 @@ class Jump(HumanoidBehaviour):
                    "compliant landing with ramped contacts and low gains, 2 s stand")
     tags = ("quick", "dynamic", "contact_transitions")
 
-    # ---- CoM profile
+    scaled = {
+        **{k: "time" for k in ("t_start", "t_squat", "t_push", "t_land_absorb", "t_recover", "t_final",
+                               "takeoff_transition", "landing_transition", "gain_recover", "min_flight")},
+        **{k: "length" for k in ("squat_depth", "landing_depth", "foot_clearance", "settle_band")},
+        "takeoff_velocity": "speed", "settle_speed": "speed", "break_force": "force", "land_force": "force",
+    }
+    # ---- CoM profile (Talos's numbers, scaled to the robot by ``scaled``)
     t_start = 0.5  # stand before the squat [s]
     squat_depth = 0.08  # [m]
     t_squat = 0.6  # [s]
@@ -98,22 +110,30 @@ class Jump(HumanoidBehaviour):
     min_flight = 0.06  # [s]
     settle_band = 0.005  # [m] CoM height band of "settled"
     settle_speed = 0.02  # [m/s] CoM speed of "settled"
+    # ---- refusal
+    max_torque_ratio = 1.0  # the push's quasi-static leg torque may reach this fraction of a limit
 
-    @classmethod
-    def timeline(cls) -> float:
-        """The run's duration [s]: profile end (for the class parameters) plus ``t_final``."""
-        flight = 2.0 * cls.takeoff_velocity / G
-        return (cls.t_start + cls.t_squat + cls.t_push + flight + cls.t_land_absorb + cls.t_recover
-                + cls.t_final)
+    def timeline(self) -> float:
+        """The run's duration [s]: profile end plus ``t_final`` (of the class: Talos's)."""
+        flight = 2.0 * self.takeoff_velocity / G
+        return (self.t_start + self.t_squat + self.t_push + flight + self.t_land_absorb + self.t_recover
+                + self.t_final)
 
     def build(self) -> None:
         r = self.robot
         z0 = float(self.com0[2])
+        self.duration = round(self.timeline(), 3)
         self.profile = JumpProfile(
             z0, self.squat_depth, self.t_squat, self.t_push, self.takeoff_velocity, t0=self.t_start, g=G,
             landing_depth=self.landing_depth, t_land_absorb=self.t_land_absorb, t_recover=self.t_recover,
         )
         p = self.profile
+        self.feasibility = push_feasibility(r, p)
+        if self.feasibility["peak_ratio"] > self.max_torque_ratio:
+            f = self.feasibility
+            raise BehaviourRefused(
+                f"jump: {r.name}'s legs are too weak to push off: the push needs {f['peak_ratio']:.2f}× the torque "
+                f"limit of {f['joint']} (quasi-static, at t = {f['t']:.2f} s)")
         self.t_takeoff, self.t_touchdown = p.t_takeoff, p.t_touchdown
         self.mass = float(r.mass)
         self._check_ramps()
@@ -218,4 +238,4 @@ class Jump(HumanoidBehaviour):
         return out
 
 
-Jump.duration = round(Jump.timeline(), 3)
+Jump.duration = round(Jump.timeline(Jump), 3)  # type: ignore[arg-type]  # Talos's timeline

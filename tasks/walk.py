@@ -23,9 +23,13 @@ analytic controller, 6 mm with the QP). A contact-force task (the paper's V.E fo
 control, ``ContactForceTask``, in the internal-force space) therefore asks the less
 loaded foot for the share of m c̈ that matches its planned share of the load.
 
-Timing: 0.7 s initial double support, 11 swings of 0.6 s, 10 double supports of 0.25 s,
-0.6 s final double support: 10.4 s at 1 kHz. Change the gait attributes in a subclass and
-recompute ``duration`` there.
+Timing (Talos): 0.7 s initial double support, 11 swings of 0.6 s, 10 double supports of
+0.25 s, 0.6 s final double support: 10.4 s at 1 kHz. Change the gait attributes in a subclass;
+the instance's ``duration`` follows them (:meth:`Walk.gait_duration`).
+
+Relative to the robot (``scaled``): the numbers below are Talos's; on another robot the step
+length, swing height, touch-down depth and the distance thresholds scale with the CoM height,
+the gait's timing with the pendulum time √(h/g), the contact ramp's force with the body weight.
 
 Success (measured in MuJoCo): no fall (base above 70 % of its nominal height, no body but
 the feet on the ground), every planned step completed (foot on the ground, within
@@ -52,7 +56,12 @@ class Walk(HumanoidBehaviour):
     description = "10 forward steps of 0.16 m (1.6 m) on flat ground; CoM by ZMP preview; ramped contact changes"
     tags = ("quick", "locomotion")
 
-    # gait (seconds, metres)
+    scaled = {
+        "step_length": "length", "swing_height": "length", "touchdown_depth": "length", "min_distance": "length",
+        "path_tol": "length", "slip_limit": "length", "foothold_tol": "length",
+        "t_ss": "time", "t_ds": "time", "t_ds_initial": "time", "t_ds_final": "time", "ramp_force": "force",
+    }
+    # gait (seconds, metres; Talos's numbers, scaled to the robot by ``scaled``)
     n_steps = 10
     step_length = 0.16
     t_ss = 0.6
@@ -79,10 +88,13 @@ class Walk(HumanoidBehaviour):
     slip_limit = 0.01
     foothold_tol = 0.05
 
-    duration = t_ds_initial + (n_steps + 1) * t_ss + n_steps * t_ds + t_ds_final
+    def gait_duration(self) -> float:
+        """The run's length [s]: the gait's double supports and swings (of the class: Talos's)."""
+        return self.t_ds_initial + (self.n_steps + 1) * self.t_ss + self.n_steps * self.t_ds + self.t_ds_final
 
     def build(self) -> None:
         r = self.robot
+        self.duration = self.gait_duration()
         self.schedule.transition = self.transition
         for c in self.feet.values():
             c.ramp_force = self.ramp_force
@@ -203,3 +215,6 @@ class Walk(HumanoidBehaviour):
         if fails:
             out.success, out.failure = False, "; ".join(fails)
         return out
+
+
+Walk.duration = Walk.gait_duration(Walk)  # type: ignore[arg-type]  # Talos: 10.4 s

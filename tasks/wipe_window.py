@@ -11,10 +11,12 @@ hand pressing and sliding along with it, 0.2 m.
 Design
 ------
 * Hand contact: a :class:`~wbc.contacts.PlaneContact` (``hand_contact = "point"``: a
-  :class:`~wbc.contacts.PointContact` plus an orientation task) on
-  ``gripper_right_fingertips``, a Talos profile frame on the plane of the three fingertip
-  pads, centred between them, z axis from the tips back into the hand: with the fingers
-  pointing at the wall (+x) its z is the pane's normal into the robot (−x). The patch
+  :class:`~wbc.contacts.PointContact` plus an orientation task) on the hand's tip frame
+  (:func:`wbc.motion.ik.hand_tip_frame`): on Talos ``gripper_right_fingertips``, a profile
+  frame on the plane of the three fingertip pads, centred between them, z axis from the tips
+  back into the hand: with the fingers pointing at the wall (+x) its z is the pane's normal
+  into the robot (−x); on a robot without such a frame, one at the hand frame's origin with its
+  z axis back toward the wrist. The patch
   (``hand_patch``, 3 × 6 cm) lies inside the pads' support. The runner logs the hand at
   that frame (``log_hand_frames``): ``log.wrench['hand_right']`` is the true MuJoCo wrench of
   the pane on the hand, at the fingertips, in the contact frame, and
@@ -67,6 +69,14 @@ see it: its mean over the last ``force_window`` = 20 ms (the impulse over 20 ste
 raw per-step figures are reported beside (``normal_force_rms_error_raw_n``,
 ``raw_zero_force_fraction``, ``raw_zero_force_longest_s``).
 
+Relative to the robot (``scaled``; the numbers written are Talos's): the wall's distance is the
+walked distance plus ``wall_gap``, which scales with the arm reach, as do the hand's lateral
+place, the window's width and the wiping strokes; the hand's and the window's heights scale with
+the shoulder height; the steps with the CoM height; every duration with the pendulum time
+√(h/g); the forces (contact ramps, the pressing force, its RMS limit) with the body weight. A
+robot without a right hand, or whose hand cannot reach the wiping point from the planned stance
+(inverse kinematics missing it by more than ``reach_tol``), is refused at setup.
+
 Success (MuJoCo): no fall and no body but the feet and the right hand touching anything;
 normal-force RMS error ≤ 5 N while wiping (``normal_force_rms_error_n``); the normal force >
 0 at every step of the wiping and side-stepping phases (the contact kept); ≥ 0.3 m traced by
@@ -83,10 +93,11 @@ import pinocchio as pin
 
 from wbc.behaviour import Outcome
 from wbc.contacts import PlaneContact, PointContact
+from wbc.errors import BehaviourRefused
 from wbc.humanoid import HumanoidBehaviour
 from wbc.motion.forces import double_support_split, sliding_friction
 from wbc.motion.gait import side_step_plan
-from wbc.motion.ik import arm_joints, reach_ik
+from wbc.motion.ik import arm_joints, hand_tip_frame, reach_ik
 from wbc.motion.measure import longest_run, path_length
 from wbc.motion.pose import PoseMinJerk
 from wbc.sim.props import Wall
@@ -102,10 +113,21 @@ class WipeWindow(HumanoidBehaviour):
                    "of strokes, then side-step 2 steps along the wall keeping the sliding contact")
     tags = ("quick", "manipulation", "locomotion", "force")
 
-    # scene
-    wall_x = 0.78  # front face of the wall [m]
-    window_center = (-0.15, 1.05)  # (y, z) [m]
-    window_size = (1.1, 0.5)
+    scaled = {
+        **{k: "time" for k in ("t_ss", "t_ds", "t_ds_initial", "t_ds_final", "t_raise", "raise_time",
+                               "approach_time", "t_make_latest", "force_delay", "force_ramp", "t_wipe", "wipe_times",
+                               "side_pause", "side_t_ss", "side_t_ds", "side_t_ds_initial", "side_t_ds_final",
+                               "t_hold")},
+        **{k: "length" for k in ("step_length", "swing_height", "side_step")},
+        **{k: "reach" for k in ("wall_gap", "window_y", "window_width", "hand_y", "pre_gap", "approach_depth",
+                                "contact_tol", "wipe_offsets", "min_trace", "reach_tol")},
+        **{k: "shoulder" for k in ("window_z", "window_height", "hand_z")},
+        **{k: "force" for k in ("ramp_force", "hand_ramp_force", "normal_force", "force_rms_limit")},
+    }
+    # scene (Talos's numbers, scaled to the robot by ``scaled``)
+    wall_gap = 0.48  # the wall's front face this far ahead of the walked distance [m] (Talos: x = 0.78 m)
+    window_y, window_z = -0.15, 1.05  # window centre [m]
+    window_width, window_height = 1.1, 0.5  # [m]
     window_friction = 0.2
     # forward walk
     n_steps = 2
@@ -121,8 +143,7 @@ class WipeWindow(HumanoidBehaviour):
     approach_fraction = 0.3
     approach_kp = 40.0
     # hand
-    hand_side = "right"  # the frame names below and ``log_hand_frames`` are the right hand's
-    hand_frame = "gripper_right_fingertips"
+    hand_side = "right"  # the hand whose tip frame (``hand_frame``, set at setup) wipes
     hand_y = -0.25  # wiping centre on the pane [m]
     hand_z = 1.05
     t_raise, raise_time = 3.0, 1.5  # to the pre-contact pose
@@ -166,23 +187,39 @@ class WipeWindow(HumanoidBehaviour):
     force_window = 0.02  # [s] averaging window of the measured normal force (see evaluate)
     min_trace = 0.3
     side_fraction = 0.8
-
-    log_hand_frames = {"right": "gripper_right_fingertips"}
+    reach_tol = 0.005  # refused when the wiping pose's inverse kinematics misses by more [m]
 
     def __init_subclass__(cls, **kw) -> None:
         super().__init_subclass__(**kw)
         if "duration" not in cls.__dict__:  # a variant's timeline sets its duration
-            cls.duration = cls.timeline()["end"]
+            cls.duration = cls.timeline(cls)["end"]  # type: ignore[arg-type]
 
     # ------------------------------------------------------------------ timeline
-    @classmethod
-    def timeline(cls) -> dict[str, float]:
-        t_wipe_end = cls.t_wipe + cls.wipe_times[-1]
-        t_side = t_wipe_end + cls.side_pause
-        n = 2 * cls.n_side
-        t_side_end = t_side + cls.side_t_ds_initial + n * cls.side_t_ss + (n - 1) * cls.side_t_ds + cls.side_t_ds_final
-        return {"wipe": cls.t_wipe, "wipe_end": t_wipe_end, "side": t_side, "side_end": t_side_end,
-                "end": t_side_end + cls.t_hold}
+    def timeline(self) -> dict[str, float]:
+        """The phases' start and end times [s] (of the class: Talos's)."""
+        t_wipe_end = self.t_wipe + self.wipe_times[-1]
+        t_side = t_wipe_end + self.side_pause
+        n = 2 * self.n_side
+        t_side_end = (t_side + self.side_t_ds_initial + n * self.side_t_ss + (n - 1) * self.side_t_ds
+                      + self.side_t_ds_final)
+        return {"wipe": self.t_wipe, "wipe_end": t_wipe_end, "side": t_side, "side_end": t_side_end,
+                "end": t_side_end + self.t_hold}
+
+    # ------------------------------------------------------------------ the robot
+    def fit_to_robot(self) -> None:
+        """The scaled constants (``scaled``), the wall's place, and the wiping hand's tip frame;
+        a robot without that hand is refused."""
+        super().fit_to_robot()
+        r = self.robot
+        if self.hand_side not in (r.profile.hands if r.profile else {}):
+            raise BehaviourRefused(f"wipe_window: {r.name} has no {self.hand_side} hand")
+        self.wall_x = self.n_steps * self.step_length + self.wall_gap  # front face of the wall [m]
+        self.window_center = (self.window_y, self.window_z)
+        self.window_size = (self.window_width, self.window_height)
+        self.hand_frame = hand_tip_frame(r, self.hand_side)
+        r.update(r.q, r.v)  # a frame added renews the model's data
+        self.log_hand_frames = {self.hand_side: self.hand_frame}
+        self.duration = self.timeline()["end"]
 
     # ------------------------------------------------------------------ scene
     def props(self) -> list:
@@ -261,6 +298,11 @@ class WipeWindow(HumanoidBehaviour):
         names = r.joint_names
         arm = [names[i] for i in arm_joints(r, self.hand_side, self.hand_frame)]
         q_ik, self.R_hand = reach_ik(r, q_stand, self.hand_frame, self.p_center, self.normal, arm)
+        miss = float(np.linalg.norm(_frame_position(r, q_ik, self.hand_frame) - self.p_center))
+        if miss > self.reach_tol:
+            raise BehaviourRefused(
+                f"wipe_window: {r.name}'s {self.hand_side} hand cannot reach the window from the planned stance "
+                f"(misses by {miss * 1e3:.0f} mm > {self.reach_tol * 1e3:.0f} mm)")
         self.arm_idx = np.array([names.index(j) for j in arm])
         self.arm_nominal = self.posture_task.ref_pos[self.arm_idx].copy()
         iq = np.array([r.model.joints[r.model.getJointId(j)].idx_q for j in arm])
@@ -467,4 +509,11 @@ class WipeWindow(HumanoidBehaviour):
 
 
 
-WipeWindow.duration = WipeWindow.timeline()["end"]
+def _frame_position(robot, q: np.ndarray, frame: str) -> np.ndarray:
+    """(3,) world position [m] of ``frame`` at configuration q (the robot model's state untouched)."""
+    d = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, d, q)
+    return d.oMf[robot.frame_id(frame)].translation.copy()
+
+
+WipeWindow.duration = WipeWindow.timeline(WipeWindow)["end"]  # type: ignore[arg-type]  # Talos's timeline

@@ -93,7 +93,7 @@ def test_arm_reach_is_the_chain_length_at_any_posture(robot, measured, random_q)
         for s in SIDES:
             arm = [j + first for j in arm_joints(robot, s)]
             pts = [d.oMi[j].translation for j in arm] + [d.oMf[robot.frame_id(robot.hand(s))].translation]
-            length = sum(np.linalg.norm(b - a) for a, b in zip(pts, pts[1:]))
+            length = sum(np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:], strict=True))
             assert length == pytest.approx(size.arm_reach, abs=1e-9)
             assert np.linalg.norm(pts[-1] - pts[0]) <= size.arm_reach + 1e-12
 

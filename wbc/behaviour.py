@@ -105,6 +105,11 @@ class Behaviour:
     touch the environment (:meth:`contact_frames`, :meth:`allowed_contact_bodies`) and the
     verdict (:meth:`evaluate`).
 
+    A behaviour that the robot cannot do raises :class:`~wbc.errors.BehaviourRefused` with a
+    one-line reason from its construction (:meth:`fit_to_robot` or :meth:`setup`), before any
+    simulation. ``duration`` is the class's default run length [s]; an instance may set its
+    own (a timeline scaled to its robot), which the runner plays.
+
     Args:
         robot: the controller's RobotModel.
         push: push size [N] for behaviours that take one.
@@ -132,9 +137,14 @@ class Behaviour:
         self.com_task: ComTask | None = None
         #: log key (e.g. ``"foot_left"``) -> frame task whose reference position is logged
         self.frame_refs: dict = {}
+        self.fit_to_robot()
         self.setup()
 
     # ---- hooks
+    def fit_to_robot(self) -> None:
+        """Adapt the behaviour's constants to ``self.robot`` before :meth:`setup` (default: none);
+        raise :class:`~wbc.errors.BehaviourRefused` for a robot that cannot do it."""
+
     def setup(self) -> None:
         """Create contacts (add them to ``self.schedule``) and tasks (``self.tasks``)."""
 

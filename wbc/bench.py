@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError, WbcError
+from .errors import BehaviourRefused, ConfigError, WbcError
 from .matrix import (
     CONDITION_KEYS,
     QUICK_TASKS,
@@ -207,6 +207,8 @@ def run_cell(cell: Cell, settings: dict, trace_dir: str | None = None, frame_dir
         if film is not None and frame_dir:
             _save_frames(film, os.path.join(frame_dir, cell.slug))
         return make_row(cell.key, settings, summary, None, time.perf_counter() - t0)
+    except BehaviourRefused as exc:  # the robot cannot do the behaviour: a failed row with the reason
+        return make_row(cell.key, settings, None, f"refused: {exc}", time.perf_counter() - t0)
     except Exception as exc:  # the sweep goes on: this cell is a failed row
         return make_row(cell.key, settings, None, f"exception: {type(exc).__name__}: {exc}",
                         time.perf_counter() - t0)

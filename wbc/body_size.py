@@ -138,7 +138,8 @@ def body_size(robot) -> BodySize:
             continue
         arm = [j + first for j in arm_joints(robot, s)]
         fid = robot.frame_id(hand)
-        if m.frames[fid].parentJoint != arm[-1] or any(m.parents[b] != a for a, b in zip(arm, arm[1:])):
+        serial = all(m.parents[b] == a for a, b in zip(arm[:-1], arm[1:], strict=True))
+        if m.frames[fid].parentJoint != arm[-1] or not serial:
             raise ModelError(f"the {s} arm of {robot.name!r} is not a serial chain from the shoulder to {hand!r}")
         shoulders.append(float(d.oMi[arm[0]].translation[2] - ground))
         # link lengths: each joint's placement in its parent joint's frame (the chain is serial

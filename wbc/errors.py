@@ -54,5 +54,10 @@ class SolverNotFound(UnknownNameError):
     """A QP back-end that is unknown or not installed; says how to install it."""
 
 
+class BehaviourRefused(WbcError):
+    """A behaviour that this robot cannot do (no hands, a reach too short, legs too weak), found
+    at the behaviour's setup, before anything is simulated; the message is the one-line reason."""
+
+
 class SimulationError(WbcError):
     """The MuJoCo scene cannot be built or stepped."""

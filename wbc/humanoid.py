@@ -2,7 +2,12 @@
 
 The paper's walking set (section V.B): the centre of mass, the orientation of the torso
 (chest) and pelvis (hip), the swing foot, with a low-gain posture in the null space. The feet
-and frames come from the robot's profile (``robot.foot(side)``, ``robot.profile.torso``). A
+and frames come from the robot's profile (``robot.foot(side)``, ``robot.profile.torso``).
+
+Written relative to the robot: a behaviour's class constants are Talos's numbers, and those it
+names in ``scaled`` (attribute -> kind of :data:`wbc.body_size.SCALES`) are scaled, on the
+instance, to the robot's size (:class:`wbc.body_size.BodySize`, ``self.size``) before
+:meth:`~wbc.behaviour.Behaviour.setup`: on Talos each stays the number written. A
 footstep plan is scheduled as contact windows (:meth:`HumanoidBehaviour.schedule_footsteps`) and
 its swings followed by the feet's pose tasks (:meth:`HumanoidBehaviour.follow_footsteps`), with
 the compliant approach of section IV (:meth:`HumanoidBehaviour.swing_position_kp`).
@@ -16,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from .behaviour import Behaviour, Outcome
+from .body_size import BodySize, body_size
 from .contacts import PlaneContact
 from .tasks import ComTask, FrameTask, PostureTask
 from .trajectories import SwingTrajectory, swing_trajectory
@@ -24,8 +30,13 @@ from .trajectories import SwingTrajectory, swing_trajectory
 class HumanoidBehaviour(Behaviour):
     """A behaviour on two feet: sole plane contacts, CoM, torso/pelvis orientation, feet, posture.
 
-    Class attributes set the gains; subclasses schedule contacts and references.
+    Class attributes set the gains; subclasses schedule contacts and references. ``scaled``
+    names the class constants (Talos's values) that :meth:`fit_to_robot` scales to the robot;
+    a subclass's table adds to its bases'.
     """
+
+    #: attribute -> scaling kind (wbc.body_size.SCALES); merged along the class hierarchy
+    scaled: dict[str, str] = {"transition": "time", "sole_torsion": "length"}
 
     com_kp = 100.0
     torso_kp = 100.0
@@ -35,7 +46,23 @@ class HumanoidBehaviour(Behaviour):
     approach_kp = 40.0  # the swing foot's position gain at touch-down [1/s²]
     contact_kp = 100.0
     contact_kd = 20.0
-    transition = 0.1
+    transition = 0.1  # contact make/break ramps [s]
+    sole_torsion = 0.01  # the soles' torsional friction μ' [m]
+
+    def fit_to_robot(self) -> None:
+        """``self.size`` (the robot's :class:`~wbc.body_size.BodySize`), and every constant named
+        in the ``scaled`` tables set on the instance to its class value (Talos's) scaled to it."""
+        self.size: BodySize = body_size(self.robot)
+        for name, kind in self.scaled_constants().items():
+            setattr(self, name, self.size.scale(getattr(type(self), name), kind))
+
+    @classmethod
+    def scaled_constants(cls) -> dict[str, str]:
+        """The ``scaled`` tables of the class and its bases merged (the subclass's entries win)."""
+        out: dict[str, str] = {}
+        for c in reversed(cls.__mro__):
+            out.update(c.__dict__.get("scaled", {}))
+        return out
 
     def setup(self) -> None:
         r = self.robot
@@ -43,7 +70,7 @@ class HumanoidBehaviour(Behaviour):
         self.schedule.transition = self.transition
         self.feet = {
             side: PlaneContact(
-                r.foot(side), lx, ly, mu=self.mu, mu_torsion=0.01, kp=self.contact_kp, kd=self.contact_kd,
+                r.foot(side), lx, ly, mu=self.mu, mu_torsion=self.sole_torsion, kp=self.contact_kp, kd=self.contact_kd,
                 name=f"{side}_foot",
             )
             for side in ("left", "right")

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 
 from .errors import ConfigError, UnknownNameError, WbcError
+from .runner.config import parse_push
 
 # ---------------------------------------------------------------------- conditions
 
@@ -33,7 +34,8 @@ class Condition:
 
 
 def parse_condition(text: str) -> Condition:
-    """``nominal``, ``mu=0.3``, ``push=150``, ``mass=+10%``, ``vnoise=0.05``, ``latency=1``.
+    """``nominal``, ``mu=0.3``, ``push=150``, ``push=0.3bw`` (body weights), ``mass=+10%``,
+    ``vnoise=0.05``, ``latency=1``.
 
     Only the form is checked here; the value's range is checked by :func:`build_matrix`
     (through :meth:`wbc.runner.RunConfig.validate`).
@@ -44,6 +46,13 @@ def parse_condition(text: str) -> Condition:
     if not sep or key not in CONDITION_KEYS:
         raise ConfigError(f"unknown condition {text!r}; valid forms: nominal, "
                           + ", ".join(f"{k}=VALUE" for k in CONDITION_KEYS))
+    if key == "push" and val.strip().lower().endswith("bw"):
+        try:
+            _, bw = parse_push(val)
+        except ConfigError as exc:
+            raise ConfigError(f"condition {text!r}: {exc}") from None
+        assert bw is not None  # a value ending in 'bw'
+        return Condition(text, (("push_bw", bw),))
     try:
         if key == "mass":
             x = 1.0 + float(val.rstrip("%")) / 100.0 if val.endswith("%") else float(val)

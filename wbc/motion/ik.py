@@ -65,6 +65,40 @@ def add_frame(robot, name: str, parent: str, xyz, R=None) -> str:
     return name
 
 
+def hand_tip_frame(robot, side: str) -> str:
+    """The frame a hand presses a surface with: its z axis the contact normal into the hand.
+
+    A frame the robot's profile fixes on the hand frame (Talos's ``gripper_*_fingertips``, on the
+    fingertip pads) when there is one; else ``f"{side}_hand_tip"`` is added (:func:`add_frame`)
+    at the hand frame's origin, with its z axis pointing from there back to the nearest arm
+    joint origin more than 1 cm away at the nominal posture (the wrist, into the hand).
+    Returns the frame's name.
+    """
+    hand = robot.hand(side)
+    prof = robot.profile
+    for fr in prof.extra_frames if prof is not None else ():
+        if fr.parent == hand:
+            return fr.name
+    name = f"{side}_hand_tip"
+    if robot.model.existFrame(name):
+        return name
+    m, d = robot.model, robot.model.createData()
+    pin.framesForwardKinematics(m, d, robot.q_nominal)
+    oMh = d.oMf[robot.frame_id(hand)]
+    first = m.njoints - len(robot.joint_names)
+    back = None
+    for j in reversed(arm_joints(robot, side)):
+        back = d.oMi[j + first].translation - oMh.translation
+        if np.linalg.norm(back) > 0.01:
+            break
+    if back is None or np.linalg.norm(back) <= 0.01:
+        raise ConfigError(f"the {side} hand frame {hand!r} has no arm joint 1 cm or more from it")
+    z = oMh.rotation.T @ (back / np.linalg.norm(back))  # in the hand frame
+    x = np.cross([0.0, 1.0, 0.0] if abs(z[1]) < 0.9 else [1.0, 0.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    return add_frame(robot, name, hand, (0.0, 0.0, 0.0), np.column_stack([x, np.cross(z, x), z]))
+
+
 def stance_ik(model, data, q: np.ndarray, cols: np.ndarray, feet: Sequence[int], targets: Sequence[pin.SE3],
               com_target: np.ndarray, R_base: np.ndarray, iters: int = 30) -> np.ndarray:
     """Configuration with the soles on ``targets``, the CoM on ``com_target`` and the base rotation

@@ -16,11 +16,11 @@ inertias scaled in the controller's model only), joint-velocity sensor noise, an
 latency of whole steps.
 """
 
-from .config import STATUS_CODES, WORLDS, RunConfig, RunResult
+from .config import STATUS_CODES, WORLDS, RunConfig, RunResult, parse_push, push_newtons
 from .judge import judge
 from .loop import Loop, run
 from .record import Log, Recorder, contact_params
-from .setup import Setup, make_world, scaled_model, setup
+from .setup import Setup, make_world, scaled_model, setup, share_frames
 
 __all__ = [
     "STATUS_CODES",
@@ -34,7 +34,10 @@ __all__ = [
     "contact_params",
     "judge",
     "make_world",
+    "parse_push",
+    "push_newtons",
     "run",
     "scaled_model",
     "setup",
+    "share_frames",
 ]

@@ -32,7 +32,8 @@ class RunConfig:
     controller: str = "analytic"
     robot: str | None = None
     duration: float | None = None
-    push: float = 0.0
+    push: float = 0.0  # [N]
+    push_bw: float | None = None  # the push in body weights of the robot (then ``push`` must be 0)
     mu: float = 0.7
     seed: int = 0
     dt: float = 1e-3
@@ -51,6 +52,12 @@ class RunConfig:
             raise ConfigError(f"mu must be positive, got {self.mu}")
         if not (self.push >= 0 and math.isfinite(self.push)):
             raise ConfigError(f"push must be >= 0 [N], got {self.push}")
+        if self.push_bw is not None:
+            if not (self.push_bw >= 0 and math.isfinite(self.push_bw)):
+                raise ConfigError(f"push_bw must be >= 0 [body weights], got {self.push_bw}")
+            if self.push:
+                raise ConfigError(f"give the push in newtons or in body weights, not both (push={self.push} N, "
+                                  f"push_bw={self.push_bw})")
         if not (self.dt > 0):
             raise ConfigError(f"dt must be positive, got {self.dt}")
         if not (0.1 < self.mass_scale < 10):
@@ -61,6 +68,26 @@ class RunConfig:
             raise ConfigError(f"latency_steps must be an integer >= 0, got {self.latency_steps}")
         if self.world not in WORLDS:
             raise UnknownNameError("world", self.world, WORLDS)
+
+
+def parse_push(text: str) -> tuple[float, float | None]:
+    """A push as the CLI and the bench conditions spell it: ``"150"`` (newtons) or ``"0.3bw"``
+    (body weights). Returns ``(push [N], push_bw)`` for :class:`RunConfig` (one of them unused:
+    0 N or None)."""
+    s = str(text).strip().lower()
+    bw = s.endswith("bw")
+    try:
+        x = float(s[:-2] if bw else s)
+    except ValueError:
+        raise ConfigError(f"a push is a force in newtons (150) or in body weights (0.3bw), got {text!r}") from None
+    if not (x >= 0 and math.isfinite(x)):
+        raise ConfigError(f"a push must be >= 0, got {text!r}")
+    return (0.0, x) if bw else (x, None)
+
+
+def push_newtons(config: RunConfig, weight: float) -> float:
+    """The run's push [N]: ``push_bw`` × ``weight`` [N] (the robot's) when given, else ``push``."""
+    return config.push if config.push_bw is None else config.push_bw * weight
 
 
 @dataclass

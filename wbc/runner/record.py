@@ -58,16 +58,21 @@ class Log:
         self.nominal_height = 0.0
         self.wall_time = 0.0
 
+    #: the per-step arrays (one row a step) and dicts of them: what :meth:`finish` trims
+    PER_STEP = ("t", "q", "v", "tau", "status", "com", "com_ref", "other_ground_contact", "base_height",
+                "time_update", "time_build", "time_solve")
+    PER_STEP_DICTS = ("pos", "rot", "pos_ref", "wrench", "touch", "planned", "expected")
+
     def finish(self) -> None:
-        """Trim every per-step array to the ``n`` steps recorded."""
+        """Trim every per-step array (:attr:`PER_STEP`, :attr:`PER_STEP_DICTS`) to the ``n`` steps
+        recorded; nothing else (``tau_max``, ``extra``) is touched, whatever its length."""
         n = self.n
-        for name, val in list(vars(self).items()):
-            if isinstance(val, np.ndarray) and val.ndim >= 1 and val.shape[0] >= n and name not in ("extra", "tau_max"):
-                setattr(self, name, val[:n])
-            elif isinstance(val, dict):
-                for k, a in val.items():
-                    if isinstance(a, np.ndarray) and a.ndim >= 1 and a.shape[0] >= n:
-                        val[k] = a[:n]
+        for name in self.PER_STEP:
+            setattr(self, name, getattr(self, name)[:n])
+        for name in self.PER_STEP_DICTS:
+            table = getattr(self, name)
+            for k in table:
+                table[k] = table[k][:n]
 
     @property
     def step_time(self) -> np.ndarray:

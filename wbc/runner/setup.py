@@ -18,7 +18,7 @@ from ..controllers import Controller, make_controller
 from ..errors import ConfigError
 from ..robot import RobotModel, load_robot
 from ..sim.world import World
-from .config import RunConfig
+from .config import RunConfig, push_newtons
 from .record import Log, Recorder
 
 
@@ -48,6 +48,22 @@ def scaled_model(robot: RobotModel, scale: float) -> RobotModel:
         prof = replace(prof, extra_frames=())
     return RobotModel(model, prof, urdf_path=robot.urdf_path, srdf_path=robot.srdf_path,
                       package_dirs=robot.package_dirs, q_nominal=robot.q_nominal)
+
+
+def share_frames(robot: RobotModel, robot_true: RobotModel, frames) -> None:
+    """Add to the world's model the ``frames`` that the behaviour added to the controller's model
+    (a derived hand tip, say) and that the world must place: same parent joint, parent frame and
+    placement (both models are built alike, so their joint and frame indices agree)."""
+    m = robot_true.model
+    added = False
+    for name in frames:
+        if not m.existFrame(name) and robot.model.existFrame(name):
+            f = robot.model.frames[robot.frame_id(name)]
+            m.addFrame(pin.Frame(f.name, f.parentJoint, f.parentFrame, f.placement, f.type))
+            added = True
+    if added:
+        robot_true.data = m.createData()
+        robot_true.update(robot_true.q, robot_true.v)
 
 
 def make_world(kind: str, robot_true: RobotModel, behaviour: Behaviour, config: RunConfig,
@@ -84,14 +100,16 @@ def setup(config: RunConfig, behaviour_cls: type[Behaviour] | None = None) -> Se
     controller = make_controller(config.controller, **config.controller_options)
     robot_true = load_robot(config.robot)
     robot = scaled_model(robot_true, config.mass_scale) if config.mass_scale != 1.0 else load_robot(config.robot)
-    behaviour = bcls(robot, push=config.push, mu=config.mu, seed=config.seed)
+    weight = robot_true.mass * float(np.linalg.norm(robot_true.model.gravity.linear))
+    behaviour = bcls(robot, push=push_newtons(config, weight), mu=config.mu, seed=config.seed)
     frames = behaviour.logged_frames()
+    share_frames(robot, robot_true, frames.values())
     world = make_world(config.world, robot_true, behaviour, config, frames)
     q0, v0 = behaviour.initial_state()
     world.reset(q0, v0)
     for p in behaviour.disturbances():
         world.schedule_push(p.t, p.body, np.asarray(p.force, float), p.duration)
-    n = int(round((config.duration or bcls.duration) / config.dt))
+    n = int(round((config.duration or behaviour.duration) / config.dt))
     log = Log(n, robot_true, frames, tau_max=robot_true.tau_max)
     log.dt = config.dt
     log.nominal_height = float(q0[2])
