@@ -209,10 +209,10 @@ class WipeWindow(HumanoidBehaviour):
     def fit_to_robot(self) -> None:
         """The scaled constants (``scaled``), the wall's place, and the wiping hand's tip frame;
         a robot without that hand is refused."""
-        super().fit_to_robot()
         r = self.robot
         if self.hand_side not in (r.profile.hands if r.profile else {}):
             raise BehaviourRefused(f"wipe_window: {r.name} has no {self.hand_side} hand")
+        super().fit_to_robot()
         self.wall_x = self.n_steps * self.step_length + self.wall_gap  # front face of the wall [m]
         self.window_center = (self.window_y, self.window_z)
         self.window_size = (self.window_width, self.window_height)

@@ -23,6 +23,7 @@ import pinocchio as pin
 from .behaviour import Behaviour, Outcome
 from .body_size import BodySize, body_size
 from .contacts import PlaneContact
+from .errors import BehaviourRefused
 from .tasks import ComTask, FrameTask, PostureTask
 from .trajectories import SwingTrajectory, swing_trajectory
 
@@ -51,9 +52,13 @@ class HumanoidBehaviour(Behaviour):
 
     def fit_to_robot(self) -> None:
         """``self.size`` (the robot's :class:`~wbc.body_size.BodySize`), and every constant named
-        in the ``scaled`` tables set on the instance to its class value (Talos's) scaled to it."""
+        in the ``scaled`` tables set on the instance to its class value (Talos's) scaled to it.
+        A robot without hands is refused by a behaviour whose constants scale with the reach."""
         self.size: BodySize = body_size(self.robot)
-        for name, kind in self.scaled_constants().items():
+        table = self.scaled_constants()
+        if not self.size.has_arms and {"reach", "shoulder"} & set(table.values()):
+            raise BehaviourRefused(f"{self.name}: {self.robot.name} has no hands (its constants scale with the reach)")
+        for name, kind in table.items():
             setattr(self, name, self.size.scale(getattr(type(self), name), kind))
 
     @classmethod
