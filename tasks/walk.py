@@ -207,7 +207,7 @@ class Walk(HumanoidBehaviour):
         if done < len(self.plan.steps):
             fails.append(f"{done} of {len(self.plan.steps)} steps completed")
         if m["distance_m"] < self.min_distance:
-            fails.append(f"travelled {m['distance_m']:.3f} m < {self.min_distance} m")
+            fails.append(f"travelled {m['distance_m']:.3f} m < {round(self.min_distance, 3)} m")
         if m["path_deviation_m"] > self.path_tol:
             fails.append(f"base {m['path_deviation_m']:.3f} m from the planned path")
         if slip > self.slip_limit:

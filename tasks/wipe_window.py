@@ -495,12 +495,13 @@ class WipeWindow(HumanoidBehaviour):
             fails.append("the hand contact phase was not completed")
         else:
             if not m["normal_force_rms_error_n"] <= self.force_rms_limit:
-                fails.append(f"normal-force RMS error {m['normal_force_rms_error_n']:.2f} N > {self.force_rms_limit} N")
+                fails.append(f"normal-force RMS error {m['normal_force_rms_error_n']:.2f} N > "
+                             f"{round(self.force_rms_limit, 3)} N")
             if m["contact_lost_steps"]:
                 i = int(np.flatnonzero(kept & ~(fn > 0))[0])
                 fails.append(f"hand contact lost ({m['contact_lost_steps']} steps, first at t = {t[i]:.3f} s)")
             if m["traced_distance_m"] < self.min_trace:
-                fails.append(f"traced {m['traced_distance_m']:.3f} m < {self.min_trace} m")
+                fails.append(f"traced {m['traced_distance_m']:.3f} m < {round(self.min_trace, 3)} m")
         if m["side_step_min_m"] < self.side_fraction * m["side_step_planned_m"]:
             fails.append(f"side-stepped only {m['side_step_min_m']:.3f} m of {m['side_step_planned_m']:.2f} m")
         if fails:
