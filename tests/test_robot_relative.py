@@ -171,3 +171,16 @@ def test_log_finish_trims_only_the_per_step_arrays():
     log.finish()
     assert log.t.shape == (0,) and log.q.shape == (0, r.nq) and log.wrench["foot_left"].shape == (0, 6)
     assert log.tau_max.shape == (32,) and log.extra["traceback"].shape == (1,) and log.extra["per_run"].shape == (40,)
+
+
+def test_a_model_mismatch_does_not_rescale_the_behaviour():
+    """The runner scales the behaviour to the world's robot: with the controller's link masses
+    × 1.1 the walk's ramp force stays Talos's 1000 N (scaled to the controller's model it would be
+    1100 N)."""
+    from wbc.runner import scaled_model
+
+    s = setup(RunConfig(task="walk", robot="talos", mass_scale=1.1, world="model", duration=0.01))
+    assert s.robot.mass == pytest.approx(1.1 * TALOS.mass, rel=1e-12)
+    assert s.behaviour.ramp_force == pytest.approx(1000.0, abs=1e-9)
+    direct = load_behaviour("walk")(scaled_model(wbc.load_robot("talos"), 1.1))
+    assert direct.ramp_force == pytest.approx(1100.0, rel=1e-12)

@@ -115,6 +115,9 @@ class Behaviour:
         push: push size [N] for behaviours that take one.
         mu: ground friction, also given to the contacts.
         seed: seed of any randomness in the behaviour.
+        size_of: the robot model whose size (:func:`wbc.body_size.body_size`) the constants scale
+            to (None: ``robot``). The runner gives the world's robot, so that a model mismatch in
+            the controller's model does not rescale the behaviour.
     """
 
     name = ""
@@ -125,8 +128,9 @@ class Behaviour:
     #: push size [N] the CLI uses when none is given
     default_push: float = 0.0
 
-    def __init__(self, robot, *, push: float = 0.0, mu: float = 0.7, seed: int = 0) -> None:
+    def __init__(self, robot, *, push: float = 0.0, mu: float = 0.7, seed: int = 0, size_of=None) -> None:
         self.robot = robot
+        self.size_of = robot if size_of is None else size_of
         self.push = float(push)
         self.mu = float(mu)
         self.seed = int(seed)

@@ -51,10 +51,11 @@ class HumanoidBehaviour(Behaviour):
     sole_torsion = 0.01  # the soles' torsional friction μ' [m]
 
     def fit_to_robot(self) -> None:
-        """``self.size`` (the robot's :class:`~wbc.body_size.BodySize`), and every constant named
-        in the ``scaled`` tables set on the instance to its class value (Talos's) scaled to it.
-        A robot without hands is refused by a behaviour whose constants scale with the reach."""
-        self.size: BodySize = body_size(self.robot)
+        """``self.size`` (the :class:`~wbc.body_size.BodySize` of ``self.size_of``, the robot by
+        default), and every constant named in the ``scaled`` tables set on the instance to its
+        class value (Talos's) scaled to it. A robot without hands is refused by a behaviour whose
+        constants scale with the reach."""
+        self.size: BodySize = body_size(self.size_of)
         table = self.scaled_constants()
         if not self.size.has_arms and {"reach", "shoulder"} & set(table.values()):
             raise BehaviourRefused(f"{self.name}: {self.robot.name} has no hands (its constants scale with the reach)")

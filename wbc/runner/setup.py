@@ -100,8 +100,10 @@ def setup(config: RunConfig, behaviour_cls: type[Behaviour] | None = None) -> Se
     controller = make_controller(config.controller, **config.controller_options)
     robot_true = load_robot(config.robot)
     robot = scaled_model(robot_true, config.mass_scale) if config.mass_scale != 1.0 else load_robot(config.robot)
+    # the behaviour is scaled to the true robot's size (a mass mismatch leaves it as it is), and
+    # a push in body weights is of the true robot's weight
     weight = robot_true.mass * float(np.linalg.norm(robot_true.model.gravity.linear))
-    behaviour = bcls(robot, push=push_newtons(config, weight), mu=config.mu, seed=config.seed)
+    behaviour = bcls(robot, push=push_newtons(config, weight), mu=config.mu, seed=config.seed, size_of=robot_true)
     frames = behaviour.logged_frames()
     share_frames(robot, robot_true, frames.values())
     world = make_world(config.world, robot_true, behaviour, config, frames)
