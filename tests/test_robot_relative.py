@@ -184,3 +184,17 @@ def test_a_model_mismatch_does_not_rescale_the_behaviour():
     assert s.behaviour.ramp_force == pytest.approx(1000.0, abs=1e-9)
     direct = load_behaviour("walk")(scaled_model(wbc.load_robot("talos"), 1.1))
     assert direct.ramp_force == pytest.approx(1100.0, rel=1e-12)
+
+
+def test_a_derived_frame_the_behaviour_logs_is_placed_by_the_world():
+    """g1's derived hand tip is added to the controller's model by wipe_window; the runner adds it
+    to the world's model too, and MuJoCo places it where pinocchio does."""
+    s = setup(RunConfig(task="wipe_window", robot="g1", controller="qp", duration=0.01))
+    assert s.log.frames["hand_right"] == "right_hand_tip"
+    assert s.robot_true.model.existFrame("right_hand_tip")
+    q0, _ = s.behaviour.initial_state()
+    s.robot_true.update(q0, np.zeros(s.robot_true.nv))
+    R, p = s.world.frame_placement("right_hand_tip")
+    M = s.robot_true.placement("right_hand_tip")
+    np.testing.assert_allclose(p, M.translation, atol=1e-6)
+    np.testing.assert_allclose(R, M.rotation, atol=1e-6)
