@@ -105,11 +105,19 @@ class Behaviour:
     touch the environment (:meth:`contact_frames`, :meth:`allowed_contact_bodies`) and the
     verdict (:meth:`evaluate`).
 
+    A behaviour that the robot cannot do raises :class:`~wbc.errors.BehaviourRefused` with a
+    one-line reason from its construction (:meth:`fit_to_robot` or :meth:`setup`), before any
+    simulation. ``duration`` is the class's default run length [s]; an instance may set its
+    own (a timeline scaled to its robot), which the runner plays.
+
     Args:
         robot: the controller's RobotModel.
         push: push size [N] for behaviours that take one.
         mu: ground friction, also given to the contacts.
         seed: seed of any randomness in the behaviour.
+        size_of: the robot model whose size (:func:`wbc.body_size.body_size`) the constants scale
+            to (None: ``robot``). The runner gives the world's robot, so that a model mismatch in
+            the controller's model does not rescale the behaviour.
     """
 
     name = ""
@@ -120,8 +128,9 @@ class Behaviour:
     #: push size [N] the CLI uses when none is given
     default_push: float = 0.0
 
-    def __init__(self, robot, *, push: float = 0.0, mu: float = 0.7, seed: int = 0) -> None:
+    def __init__(self, robot, *, push: float = 0.0, mu: float = 0.7, seed: int = 0, size_of=None) -> None:
         self.robot = robot
+        self.size_of = robot if size_of is None else size_of
         self.push = float(push)
         self.mu = float(mu)
         self.seed = int(seed)
@@ -132,9 +141,14 @@ class Behaviour:
         self.com_task: ComTask | None = None
         #: log key (e.g. ``"foot_left"``) -> frame task whose reference position is logged
         self.frame_refs: dict = {}
+        self.fit_to_robot()
         self.setup()
 
     # ---- hooks
+    def fit_to_robot(self) -> None:
+        """Adapt the behaviour's constants to ``self.robot`` before :meth:`setup` (default: none);
+        raise :class:`~wbc.errors.BehaviourRefused` for a robot that cannot do it."""
+
     def setup(self) -> None:
         """Create contacts (add them to ``self.schedule``) and tasks (``self.tasks``)."""
 
