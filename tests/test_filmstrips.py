@@ -129,3 +129,18 @@ def test_only_the_cells_a_filmstrip_can_show_are_filmed():
     only_pushes = filmed(conditions=["push=50", "push=300"], robots=["g1", "talos"])
     assert {x[3] for x in only_pushes} == {"push=50", "push=300"}  # the report picks among them
     assert {x[2] for x in only_pushes} == {"talos"} and len(only_pushes) == 8
+
+
+def test_a_failure_label_is_wrapped_not_cut():
+    """The verdict of a failed row keeps its reason (wrapped at LABEL_WIDTH characters); only a
+    reason longer than LABEL_LINES lines ends in an ellipsis."""
+    from wbc.sim.filmstrip import LABEL_LINES, LABEL_WIDTH
+
+    reason = "fell at t = 5.35 s; feet reached rungs L-1 / R0"
+    lines = strip_label("analytic_plain", False, reason).split("\n")
+    assert lines[0] == "analytic_plain"
+    assert " ".join(lines[1:]) == "failed: " + reason
+    assert all(len(line) <= LABEL_WIDTH for line in lines[1:])
+    long = strip_label("qp", False, "word " * 60).split("\n")
+    assert len(long) == 1 + LABEL_LINES and long[-1].endswith("…")
+    assert strip_label("qp", True, None) == "qp\nsuccess"

@@ -19,6 +19,7 @@ that cannot be done (no OpenGL) is recorded as its reason instead of frames.
 from __future__ import annotations
 
 import os
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -70,10 +71,18 @@ def camera(task: str) -> dict[str, float]:
     return {"azimuth": 135.0, "distance": 3.2, **CAMERA.get(task, {})}
 
 
+#: a filmstrip label's verdict is wrapped at this many characters, on at most LABEL_LINES lines
+LABEL_WIDTH, LABEL_LINES = 24, 4
+
+
 def strip_label(controller: str, success: bool, failure: str | None) -> str:
-    """A filmstrip row's label: the controller, then its verdict."""
-    verdict = "success" if success else "failed: " + (failure or "criteria not met")[:22]
-    return f"{controller}\n{verdict}"
+    """A filmstrip row's label: the controller, then its verdict, wrapped (a longer failure
+    reason ends in an ellipsis on the last line; the report's table has it whole)."""
+    if success:
+        return f"{controller}\nsuccess"
+    lines = textwrap.wrap("failed: " + (failure or "criteria not met"), LABEL_WIDTH,
+                          max_lines=LABEL_LINES, placeholder=" …")
+    return "\n".join([controller, *lines])
 
 
 def strip_title(task: str, robot: str, condition: str) -> str:
