@@ -43,6 +43,7 @@ contact's ``kp``/``kd`` turn the constraint Jc q̈ + J̇c v = 0 into = −kp e �
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -70,6 +71,77 @@ VIOLATION_TOL = 1e-9
 NEW_VIOLATION_TOL = 1e-6
 
 
+@dataclass(frozen=True)
+class _Terms:
+    """What steps 2-5 need at one state, over k actuated joints (all, or the free ones).
+
+    W (k, k) (27); PhiS (nv, k) q̈ per unit τ; G (m, k) contact wrench per unit τ (9); f0 (m,)
+    the wrenches at τ = 0; qdd0 (nv,) q̈ at τ = 0; X (r_i, k) (23) and F (r_i,) (21) per strict
+    level; posture: (J, J̇v, f*, every actuated joint?) per null-space posture level.
+    """
+
+    W: np.ndarray
+    PhiS: np.ndarray
+    G: np.ndarray
+    f0: np.ndarray
+    qdd0: np.ndarray
+    X: list
+    F: list
+    posture: list
+
+    def restricted(self, free: np.ndarray, tau_fixed: np.ndarray) -> _Terms:
+        """The terms over the free joints (bool mask (k,)), the others' torque fixed at
+        ``tau_fixed`` (k,) (its free entries are ignored): τ = E_s τ_s + E_f τ_f, the fixed
+        joints' torque moved into the known terms."""
+        s = ~free
+        ts = tau_fixed[s]
+        return _Terms(
+            self.W[np.ix_(free, free)],  # (27) over the free joints: E_fᵀ W E_f
+            self.PhiS[:, free],
+            self.G[:, free],
+            self.f0 + self.G[:, s] @ ts,  # (9) with the fixed torques
+            self.qdd0 + self.PhiS[:, s] @ ts,  # (10) with the fixed torques
+            [X[:, free] for X in self.X],  # (23) over the free joints: X E_f
+            [F - X[:, s] @ ts for X, F in zip(self.X, self.F, strict=True)],  # X E_f τ_f = F − X E_s τ_s
+            self.posture,
+        )
+
+
+def _stacked_terms(robot, level: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(J, J̇v, f*) of a level's tasks, stacked."""
+    terms = [t.terms(robot) for t in level]
+    if len(terms) == 1:
+        return terms[0].J, terms[0].drift, terms[0].f_star
+    return (np.vstack([tt.J for tt in terms]), np.concatenate([tt.drift for tt in terms]),
+            np.concatenate([tt.f_star for tt in terms]))
+
+
+def _condition_rows(contacts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The contact conditions C f <= d of the stacked wrenches f (m,): C (n, m), d (n,), and
+    each row's contact normal-force column (n,) (int)."""
+    blocks = [c.inequalities() for c in contacts]
+    m = sum(c.dim for c in contacts)
+    C = np.zeros((sum(b[0].shape[0] for b in blocks), m))
+    d = np.concatenate([b[1] for b in blocks])
+    fz_col = np.zeros(C.shape[0], dtype=int)
+    r0 = c0 = 0
+    for (Ci, _), c in zip(blocks, contacts, strict=True):
+        C[r0 : r0 + Ci.shape[0], c0 : c0 + c.dim] = Ci
+        fz_col[r0 : r0 + Ci.shape[0]] = c0 + 2
+        r0 += Ci.shape[0]
+        c0 += c.dim
+    return C, d, fz_col
+
+
+def _better(a: list[float], b: list[float]) -> bool:
+    """Whether the scores a, b (errors in priority order, 0 within tolerance) order a first:
+    lexicographically, the first differing entry decides."""
+    for x, y in zip(a, b, strict=True):
+        if x != y:
+            return x < y
+    return False
+
+
 @register("analytic")
 class AnalyticController(Controller):
     """Park & Khatib (2006) contact-consistent control.
@@ -79,6 +151,8 @@ class AnalyticController(Controller):
         internal_forces: the section V.A internal-force choice in multi-contact.
         rank_tol: relative eigenvalue threshold of W's pseudo-inverse.
         clamp_iterations: active-set passes of the reaction-force control.
+        saturation_iterations: passes of the torque-limit re-solve (step 6) before the final
+            clip; each pass fixes at least one more joint at its limit.
         clamp_margin: where the clamp drives a violated row c·f <= d: to c·f = d − margin·|c_fz|·f_z
             (f_z: the contact's normal force before the clamp, 0 if it pulled) [-]. 0, the default,
             is the paper's choice: the boundary itself.
@@ -96,6 +170,7 @@ class AnalyticController(Controller):
         internal_forces: bool = True,
         rank_tol: float = W_RANK_RTOL,
         clamp_iterations: int = 8,
+        saturation_iterations: int = 8,
         clamp_margin: float = 0.0,
         regularisation: float = 1e-6,
         task_rcond: float = TASK_RCOND,
@@ -113,6 +188,9 @@ class AnalyticController(Controller):
         self.internal_forces = internal_forces
         self.rank_tol = rank_tol
         self.clamp_iterations = int(clamp_iterations)
+        if int(saturation_iterations) != saturation_iterations or saturation_iterations < 0:
+            raise ConfigError(f"saturation_iterations must be an integer >= 0, got {saturation_iterations}")
+        self.saturation_iterations = int(saturation_iterations)
         if not 0.0 <= clamp_margin < 1.0:
             raise ConfigError(f"clamp_margin must be in [0, 1), got {clamp_margin}")
         self.clamp_margin = float(clamp_margin)
@@ -154,56 +232,29 @@ class AnalyticController(Controller):
         PhiS = cd.Phi @ S.T  # (nv, k): q̈ per unit τ
         W = S @ PhiS  # (27)
         W = 0.5 * (W + W.T)
-        Wp, Vr, Z = pinv_sym(W, self.rank_tol)
-        qdd0 = cd.qdd_0
         # strict levels: (J, J̇v, f*, X, F)
         stack = []
         for level in strict:
-            terms = [t.terms(robot) for t in level]
-            J = np.vstack([tt.J for tt in terms])
-            dJ = np.concatenate([tt.drift for tt in terms])
-            fs = np.concatenate([tt.f_star for tt in terms])
+            J, dJ, fs = _stacked_terms(robot, level)
             td = task_dynamics(cd, robot, J, dJ)
             F = td.Lambda @ fs + td.mu + td.p  # (21)
             X = td.JbarT @ S.T  # (23)
             stack.append((J, dJ, fs, X, F))
-        t_build = time.perf_counter()
-
-        k = robot.na
-        tau = np.zeros(k)
-        NT = np.eye(k)  # Nᵀ of the levels so far
-        for i, (_, _, _, X, F) in enumerate(stack):
-            Xh = X if i == 0 else X @ NT
-            # lower levels: the threshold is relative to the unprojected level (see weighted_inverse)
-            Xs = weighted_inverse(Xh, Wp, self.task_rcond, None if i == 0 else top_eig(X, Wp))  # (29)
-            tau += (Xs @ (F - X @ tau)) if i == 0 else NT @ (Xs @ (F - X @ tau))
-            NT = NT - (Xs @ Xh if i == 0 else NT @ Xs @ Xh)  # (32)
+        rows = []  # null-space posture levels: (J, J̇v, f*, J is every actuated joint)
         for level in posture:
-            tau += NT @ self._posture_torque(robot, level, PhiS, Wp, qdd0)  # (34): Γ = Σ J̄ᵀF + Nᵀ Γ0
-        # keep the motion part only: torques in null(W) are spent on internal forces below
-        if Z.shape[1]:
-            tau -= Z @ (Z.T @ tau)
+            J, dJ, fs = _stacked_terms(robot, level)
+            rows.append((J, dJ, fs, J.shape[0] == robot.na and bool(np.array_equal(J, S))))
         G = -cd.JcbarT @ S.T  # (m, k): wrench per unit τ, from (9)
         f0 = cd.mu_c + cd.p_c
-        info: dict = {}
-        # internal forces (section V.A) and contact-force tasks, in null(W)
-        if Z.shape[1] and (self.internal_forces or force_tasks):
-            tau += self._internal(robot, contacts, force_tasks, G, Z, G @ tau + f0)
-        status = "ok"
-        if self.reaction_force_control and contacts:
-            tau, n_active, task_err = self._clamp(contacts, G, f0, W, tau, [s[3] for s in stack])
-            info["clamped_rows"] = n_active
-            if n_active:
-                status = "clamped"
-                info["clamp_task_force_error"] = task_err
-        if not np.all(np.isfinite(tau)):
+        terms = _Terms(W, PhiS, G, f0, cd.qdd_0, [s[3] for s in stack], [s[4] for s in stack], rows)
+        t_build = time.perf_counter()
+
+        first = self._torque(robot, contacts, force_tasks, terms)
+        if not np.all(np.isfinite(first[0])):
             # a NaN/inf in a reference, a gain or a model term: a failure status, not NaN torques
             raise NumericalFailure("non-finite torque (check the task references and gains)",
                                    timings={"build": t_build - t0})
-        info["w_rank"] = int(Vr.shape[1])
-        tau_c = np.clip(tau, -robot.tau_max, robot.tau_max)
-        info["saturated"] = int(np.count_nonzero(tau_c != tau))
-        tau = tau_c
+        tau, info, status = self._saturate(robot, contacts, force_tasks, terms, [s[:3] for s in stack], first)
         Gamma = S.T @ tau
         qdd = cd.qdd(Gamma)
         wrenches = split(contacts, cd.wrenches(Gamma))
@@ -212,27 +263,110 @@ class AnalyticController(Controller):
             max((np.max(np.abs(J @ qdd + dJ - fs)) for J, dJ, fs, _, _ in stack), default=0.0)
         )
         # the tasks were not all met (saturation, a conflicting lower level, a singular
-        # task): say so, as base.STATUSES documents, unless the clamp already did
+        # task): say so, as base.STATUSES documents; a clamp alone is "clamped", a clamp at
+        # saturated actuators that misses the tasks is "degraded"
         f_scale = max((float(np.max(np.abs(fs), initial=0.0)) for _, _, fs, _, _ in stack), default=0.0)
-        if status == "ok" and info["task_acc_error"] > self.degraded_tol * (1.0 + f_scale):
+        missed = info["task_acc_error"] > self.degraded_tol * (1.0 + f_scale)
+        if missed and (status == "ok" or info["saturated"]):
             status = "degraded"
         return Command(tau, qdd, wrenches, status, {"build": t_build - t0, "solve": t_end - t_build}, info)
 
+    def _torque(self, robot, contacts: list, force_tasks: list, t: _Terms) -> tuple[np.ndarray, dict, str]:
+        """Steps 2-5 over the actuated joints of ``t`` (all, or the free ones of a saturation pass):
+        (τ (k,), info, status)."""
+        k = t.W.shape[0]
+        info: dict = {}
+        tau = np.zeros(k)
+        if k == 0:  # every joint saturated: nothing left to solve
+            info["w_rank"] = 0
+            return tau, info, "ok"
+        Wp, Vr, Z = pinv_sym(t.W, self.rank_tol)
+        NT = np.eye(k)  # Nᵀ of the levels so far
+        for i, (X, F) in enumerate(zip(t.X, t.F, strict=True)):
+            Xh = X if i == 0 else X @ NT
+            # lower levels: the threshold is relative to the unprojected level (see weighted_inverse)
+            Xs = weighted_inverse(Xh, Wp, self.task_rcond, None if i == 0 else top_eig(X, Wp))  # (29)
+            tau += (Xs @ (F - X @ tau)) if i == 0 else NT @ (Xs @ (F - X @ tau))
+            NT = NT - (Xs @ Xh if i == 0 else NT @ Xs @ Xh)  # (32)
+        for rows in t.posture:
+            tau += NT @ self._posture_torque(rows, t, Wp)  # (34): Γ = Σ J̄ᵀF + Nᵀ Γ0
+        # keep the motion part only: torques in null(W) are spent on internal forces below
+        if Z.shape[1]:
+            tau -= Z @ (Z.T @ tau)
+        # internal forces (section V.A) and contact-force tasks, in null(W)
+        if Z.shape[1] and (self.internal_forces or force_tasks):
+            tau += self._internal(robot, contacts, force_tasks, t.G, Z, t.G @ tau + t.f0)
+        status = "ok"
+        if self.reaction_force_control and contacts:
+            tau, n_active, task_err = self._clamp(contacts, t.G, t.f0, t.W, tau, t.X)
+            info["clamped_rows"] = n_active
+            if n_active:
+                status = "clamped"
+                info["clamp_task_force_error"] = task_err
+        info["w_rank"] = int(Vr.shape[1])
+        return tau, info, status
+
+    def _saturate(self, robot, contacts: list, force_tasks: list, t: _Terms, levels: list,
+                  first: tuple[np.ndarray, dict, str]) -> tuple[np.ndarray, dict, str]:
+        """Step 6, the torque limits (module docstring): (τ (k,), info, status) of the best of the
+        clip and the saturation passes. ``levels``: (J, J̇v, f*) per strict level; ``first``: the
+        unsaturated pass's (τ, info, status)."""
+        tmax = robot.tau_max
+        tau, info, status = first
+        over = np.abs(tau) > tmax
+        if not over.any():
+            info.update(saturated=0, saturation_passes=0, saturation_clipped=0)
+            return tau, info, status
+        conditions = _condition_rows(contacts) if self.reaction_force_control and contacts else None
+        fixed = np.zeros(tau.shape[0], dtype=bool)
+        tau_fixed = np.zeros(tau.shape[0])
+        best = None
+        for n_pass in range(self.saturation_iterations + 1):
+            if n_pass:  # fix the joints over their limit at it, re-solve steps 2-5 over the others
+                fixed |= over
+                tau_fixed[over] = np.copysign(tmax[over], tau[over])
+                free = ~fixed
+                tau_free, info, status = self._torque(robot, contacts, force_tasks, t.restricted(free, tau_fixed))
+                tau = tau_fixed.copy()
+                tau[free] = tau_free
+                over = np.abs(tau) > tmax
+            cand = np.clip(tau, -tmax, tmax)  # pass 0: the plain clip; later: the joints still over
+            score = self._score(t, levels, conditions, cand)
+            if best is None or _better(score, best[0]):
+                n_over = int(np.count_nonzero(over))
+                best = (score, cand, info, status, n_pass, n_over, int(np.count_nonzero(fixed | over)))
+            if not over.any():
+                break
+        assert best is not None
+        _, cand, info, status, n_pass, n_clipped, n_sat = best
+        info.update(saturated=n_sat, saturation_passes=n_pass, saturation_clipped=n_clipped)
+        return cand, info, status
+
+    def _score(self, t: _Terms, levels: list, conditions, tau: np.ndarray) -> list[float]:
+        """The candidate's errors in priority order: the contact conditions' largest violation
+        (reaction-force control on), then each strict level's max |J q̈ + J̇v − f*|, each
+        rounded down to 0 within its tolerance."""
+        qdd = t.PhiS @ tau + t.qdd0  # (10)
+        score = []
+        if conditions is not None:
+            C, d, _ = conditions
+            viol = float(np.max(C @ (t.G @ tau + t.f0) - d, initial=0.0))  # (9), Fig. 2
+            score.append(viol if viol > NEW_VIOLATION_TOL else 0.0)
+        for J, dJ, fs in levels:
+            err = float(np.max(np.abs(J @ qdd + dJ - fs), initial=0.0))
+            score.append(err if err > self.degraded_tol * (1.0 + float(np.max(np.abs(fs), initial=0.0))) else 0.0)
+        return score
+
     @staticmethod
-    def _posture_torque(robot, level: list, PhiS: np.ndarray, Wp: np.ndarray, qdd0: np.ndarray) -> np.ndarray:
+    def _posture_torque(rows: tuple, t: _Terms, Wp: np.ndarray) -> np.ndarray:
         """Γ0 (k,) of the null-space posture level (33): the least-norm torque giving the level's
-        stacked rows their f* from the zero-torque acceleration q̈0, J Φ Sᵀ Γ0 = f* − J q̈0 − J̇v."""
-        terms = [t.terms(robot) for t in level]
-        if len(terms) == 1:
-            J, dJ, fs = terms[0].J, terms[0].drift, terms[0].f_star
-        else:
-            J = np.vstack([tt.J for tt in terms])
-            dJ = np.concatenate([tt.drift for tt in terms])
-            fs = np.concatenate([tt.f_star for tt in terms])
-        Y = J @ PhiS  # (rows, k): the rows' accelerations per unit τ
-        r = fs - J @ qdd0 - dJ
-        if Y.shape[0] == robot.na and np.array_equal(J, robot.S):
-            return Wp @ r  # every actuated joint: Y = S Φ Sᵀ = W, whose pseudo-inverse we have
+        stacked rows (J, J̇v, f*) their f* from the zero-torque acceleration q̈0,
+        J Φ Sᵀ Γ0 = f* − J q̈0 − J̇v."""
+        J, dJ, fs, all_joints = rows
+        Y = J @ t.PhiS  # (rows, k): the rows' accelerations per unit τ
+        r = fs - J @ t.qdd0 - dJ
+        if all_joints and Y.shape[1] == Y.shape[0]:
+            return Wp @ r  # every actuated joint, all free: Y = S Φ Sᵀ = W, whose pseudo-inverse we have
         return np.linalg.pinv(Y, rcond=POSTURE_RCOND) @ r
 
     # ------------------------------------------------------------------ pieces
@@ -271,17 +405,7 @@ class AnalyticController(Controller):
 
     def _clamp(self, contacts, G, f0, W, tau, Xs):
         """Reaction-force control (35)-(40) by an active set over the condition rows."""
-        blocks = [c.inequalities() for c in contacts]
-        m = G.shape[0]
-        C = np.zeros((sum(b[0].shape[0] for b in blocks), m))
-        d = np.concatenate([b[1] for b in blocks])
-        fz_col = np.zeros(C.shape[0], dtype=int)  # each row's contact normal-force column
-        r0 = c0 = 0
-        for (Ci, _), c in zip(blocks, contacts, strict=True):
-            C[r0 : r0 + Ci.shape[0], c0 : c0 + c.dim] = Ci
-            fz_col[r0 : r0 + Ci.shape[0]] = c0 + 2
-            r0 += Ci.shape[0]
-            c0 += c.dim
+        C, d, fz_col = _condition_rows(contacts)
         CG = C @ G
         f = G @ tau + f0
         # the clamp drives a row to its boundary, or clamp_margin × its normal-force term inside

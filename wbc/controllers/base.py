@@ -33,7 +33,8 @@ from ..tasks import Task
 #: Command statuses. ``ok``: solved as asked. ``clamped``: solved with contact
 #: conditions enforced at a cost to the tasks (analytic reaction-force control).
 #: ``degraded``: the tasks could not all be met (a lower level failed, a hierarchy
-#: level was dropped). ``infeasible`` / ``failed``: no solution; the command is the
+#: level was dropped, torque limits bound: the analytic controller says ``degraded`` then,
+#: also when it clamped). ``infeasible`` / ``failed``: no solution; the command is the
 #: controller's documented safe fallback.
 STATUSES = ("ok", "clamped", "degraded", "infeasible", "failed")
 GRAVITY = 9.81  # [m/s²], the weight the reference split shares between the contacts
