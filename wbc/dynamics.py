@@ -15,7 +15,10 @@ and for a task x with Jacobian J and drift J̇v:
     μ = J̄ᵀ b - Λ J̇ v + Λ J A⁻¹ Jcᵀ Λc J̇c v   (17)   p = J̄ᵀ g        (18)
 
 Everything is computed from a Cholesky factorisation of A and of Λc⁻¹; no explicit
-inverse of A is formed. ``Phi = A⁻¹ (I - Pc)`` is symmetric positive semi-definite: the
+inverse of A is formed. A near-singular A (links of zero inertia and no armature: iCub, romeo)
+is factorised with a rotor-inertia floor on its joint diagonal (``wbc.linalg.inertia_chol``;
+``ContactDynamics.inertia_floor`` says which δ), the same in the controller and in the model world.
+``Phi = A⁻¹ (I - Pc)`` is symmetric positive semi-definite: the
 constrained inverse inertia.
 """
 
@@ -27,7 +30,7 @@ import numpy as np
 
 from .contacts import Contact, split, stack_terms
 from .errors import ConfigError
-from .linalg import TASK_LAMBDA_RCOND, chol, chol_solve, spd_inverse_solve
+from .linalg import TASK_LAMBDA_RCOND, chol_solve, inertia_chol, spd_inverse_solve
 
 
 @dataclass
@@ -47,6 +50,7 @@ class ContactDynamics:
     h_c: np.ndarray  # (nv,) (12)
     Phi: np.ndarray  # (nv, nv) A⁻¹ (I - Pc), symmetric
     qdd_0: np.ndarray  # (nv,) q̈ at Γ = 0: -Phi (b + g) - A⁻¹ Jcᵀ Λc J̇c v
+    inertia_floor: float = 0.0  # δ [kg·m²] added to A's joint diagonal (a near-singular A), else 0
 
     @property
     def m(self) -> int:
@@ -65,7 +69,7 @@ def contact_dynamics(robot, contacts: list[Contact]) -> ContactDynamics:
     """Λc, J̄c, μc, pc, Pc, hc (5)-(12) at the robot's current state (after ``robot.update``)."""
     A, b, g = robot.A, robot.b, robot.g
     nv = robot.nv
-    Ac = chol(A)
+    Ac, floor = inertia_chol(A, robot.n_base)  # A, or A + δ I on the joints if near-singular
     Ainv_bg = chol_solve(Ac, np.column_stack([b, g]))
     Jc, dJc = stack_terms(robot, contacts)
     m = Jc.shape[0]
@@ -74,7 +78,7 @@ def contact_dynamics(robot, contacts: list[Contact]) -> ContactDynamics:
         z = np.zeros(0)
         return ContactDynamics(
             list(contacts), Jc, dJc, Ac, np.zeros((nv, 0)), np.zeros((0, 0)), np.zeros((0, nv)),
-            z, z, np.zeros((nv, nv)), np.zeros(nv), Ainv, -(Ainv_bg[:, 0] + Ainv_bg[:, 1]),
+            z, z, np.zeros((nv, nv)), np.zeros(nv), Ainv, -(Ainv_bg[:, 0] + Ainv_bg[:, 1]), floor,
         )
     AinvJcT = chol_solve(Ac, Jc.T)  # (nv, m)
     Lc_inv = Jc @ AinvJcT
@@ -88,7 +92,8 @@ def contact_dynamics(robot, contacts: list[Contact]) -> ContactDynamics:
     Phi = Ainv - AinvJcT @ JcbarT
     Phi = 0.5 * (Phi + Phi.T)
     qdd_0 = -Phi @ (b + g) - AinvJcT @ (Lambda_c @ dJc)
-    return ContactDynamics(list(contacts), Jc, dJc, Ac, AinvJcT, Lambda_c, JcbarT, mu_c, p_c, Pc, h_c, Phi, qdd_0)
+    return ContactDynamics(list(contacts), Jc, dJc, Ac, AinvJcT, Lambda_c, JcbarT, mu_c, p_c, Pc, h_c, Phi, qdd_0,
+                           floor)
 
 
 @dataclass

@@ -37,6 +37,12 @@ TASK_LAMBDA_RCOND = 1e-8
 #: a Cholesky factor is trusted when its smallest squared pivot exceeds
 #: ``rcond · CHOL_PIVOT_MARGIN`` times its largest (else the eigen-decomposition is used)
 CHOL_PIVOT_MARGIN = 1e2
+#: the joint-space inertia A is near-singular (links of zero inertia and no armature) when its
+#: smallest squared Cholesky pivot is at or below this fraction of the largest (:func:`inertia_chol`)
+INERTIA_RCOND = 1e-12
+#: then every actuated joint gets a rotor inertia of this fraction of A's largest joint diagonal
+#: entry added to its diagonal before the factorisation (:func:`inertia_chol`)
+INERTIA_FLOOR_RTOL = 1e-4
 #: the QP's relative singular-value threshold of the rank of the internal-force stack
 #: [Jc,bᵀ; C_int], of the base rows (split reference) and of a hierarchy level's kept task rows
 QP_RANK_RTOL = 1e-9
@@ -59,6 +65,30 @@ def chol(M: np.ndarray):
 def chol_solve(factor, B: np.ndarray) -> np.ndarray:
     """M⁻¹ B (n,) or (n, k) from the factor of :func:`chol`."""
     return cho_solve(factor, B, check_finite=False)
+
+
+def inertia_chol(A: np.ndarray, n_base: int = 0) -> tuple[tuple, float]:
+    """(Cholesky factor for :func:`chol_solve`, floor δ [kg·m²]) of a joint-space inertia A (n, n).
+
+    A as it is (δ = 0) when its smallest squared pivot exceeds ``INERTIA_RCOND`` times its
+    largest; otherwise (a link of zero inertia without armature leaves a joint with no inertia,
+    and the factorisation fails or returns a meaningless pivot) A + δ I on the joint rows
+    (n_base: the floating base's rows, left as they are), δ = ``INERTIA_FLOOR_RTOL`` times the
+    largest joint diagonal entry: a rotor inertia on every joint. Raises
+    ``numpy.linalg.LinAlgError`` when even that is not positive definite; a non-finite A gives a
+    non-finite factor (the callers check their results for that)."""
+    try:
+        c = chol(A)
+        d = np.abs(np.diag(c[0]))
+        if d.min() ** 2 > INERTIA_RCOND * d.max() ** 2:
+            return c, 0.0
+    except LinAlgError:
+        pass
+    diag = np.diag(A)
+    delta = INERTIA_FLOOR_RTOL * max(float(np.max(diag[n_base:], initial=0.0)), float(np.max(diag)) * 1e-3, TINY)
+    Af = A.copy()
+    Af[np.arange(n_base, A.shape[0]), np.arange(n_base, A.shape[0])] += delta
+    return chol(Af), delta
 
 
 def pinv_sym(M: np.ndarray, rtol: float = W_RANK_RTOL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

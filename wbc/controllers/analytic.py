@@ -27,7 +27,45 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
    Γ_contact (38)-(40) using the acceleration-energy (+ small 2-norm) inverse, and the
    disturbance to the tasks is compensated in the null space of the contact-force
    control. Rows that the correction pushes out are added and the step repeats.
-6. Torques are clipped to the actuator limits.
+6. Torque limits, by the same device as the reaction-force control: a selection of the
+   saturated rows. When some |τ_j| > τ_max,j, those joints are fixed at their limit,
+   τ = E_s τ_s + E_f τ_f (E: columns of the identity), and steps 2-5 are solved again over
+   the free joints τ_f with the fixed torques moved into the known terms: W_f = E_fᵀ W E_f
+   (27), X_f = X E_f (23), each level's X_f τ_f = F − X E_s τ_s (21), the wrenches
+   f = G E_f τ_f + (f₀ + G E_s τ_s) (9), q̈₀ + Φ Sᵀ E_s τ_s (10) for the posture (33). So the
+   levels are met as well as the free joints can, in priority order and in the same
+   acceleration-energy metric, and the reaction-force control runs again on the re-solved
+   torque: the contact conditions are enforced after the re-solve as they are before it.
+   Joints the re-solve pushes over their limit are fixed too and the pass repeats, at most
+   ``saturation_iterations`` passes (a fixed joint is never released). The candidates: the
+   plain clip of step 5's τ; the clip followed by the reaction-force control (35)-(40) over
+   the joints it left free (which restores the contact conditions the clip broke and keeps
+   the task forces the clip left); each pass's τ (with any joint still over clipped: the last
+   safety). Each is scored in priority order, the contact conditions' violation first, then
+   each strict level's max |J q̈ + J̇v − f*| (errors within tolerance count as 0), and the
+   first best is kept: the command is never worse, in that order, than the clip it replaces.
+   Guarantees: |τ| <= τ_max always; the contact conditions hold to the clamp's accuracy
+   when the kept candidate needed no clip (``info["saturation_clipped"] == 0``); when no
+   joint is over its limit step 6 does nothing (bit-identical to the step without limits).
+   ``info``: ``saturated`` (joints at their limit), ``saturation_kept`` (``clip``,
+   ``clip+clamp`` or ``re-solve``), ``saturation_passes`` (of the kept candidate),
+   ``saturation_clipped``, ``task_acc_error`` (after step 6). The status is ``degraded`` when
+   the limits bound and the tasks are missed (also when the clamp acted), ``clamped`` when
+   they are met with the clamp active.
+   What it does not do: in double support a leg joint fixed at its limit takes away
+   internal-force freedom (null(W_f) shrinks), so the re-solve may meet the tasks only with
+   wrenches far outside the contact conditions; the clamp then costs the tasks more than
+   the clip did, and the clip+clamp candidate is kept (the tasks missed as much as by the
+   clip). A joint once fixed is not released, and no joint is fixed below its limit: this is
+   not the bounded least-squares optimum that the QP controller computes.
+
+Near-singular mass matrices (links of zero inertia and no armature: iCub's A has condition
+≈ 4e18, romeo's is singular): ``wbc.dynamics`` factorises A + δ I on the joint rows, δ a
+rotor inertia of ``wbc.linalg.INERTIA_FLOOR_RTOL`` times A's largest joint diagonal entry,
+whenever A's Cholesky pivots say it is near-singular (``INERTIA_RCOND``); ``info["inertia_floor"]``
+reports δ. A well-conditioned A (Talos, G1) is factorised as it is. The controller's model is
+then the robot with that rotor inertia: on a real robot with no rotor inertia the joint without
+inertia accelerates more than the controller expects.
 
 Failures: a failed factorisation or decomposition (``LinAlgError``, from non-finite terms)
 and a non-finite torque raise :class:`~wbc.controllers.base.NumericalFailure`, which the
@@ -152,7 +190,8 @@ class AnalyticController(Controller):
         rank_tol: relative eigenvalue threshold of W's pseudo-inverse.
         clamp_iterations: active-set passes of the reaction-force control.
         saturation_iterations: passes of the torque-limit re-solve (step 6) before the final
-            clip; each pass fixes at least one more joint at its limit.
+            clip; each pass fixes at least one more joint at its limit. 0: the plain clip (the
+            path before step 6 existed), no other candidate.
         clamp_margin: where the clamp drives a violated row c·f <= d: to c·f = d − margin·|c_fz|·f_z
             (f_z: the contact's normal force before the clamp, 0 if it pulled) [-]. 0, the default,
             is the paper's choice: the boundary itself.
@@ -255,6 +294,8 @@ class AnalyticController(Controller):
             raise NumericalFailure("non-finite torque (check the task references and gains)",
                                    timings={"build": t_build - t0})
         tau, info, status = self._saturate(robot, contacts, force_tasks, terms, [s[:3] for s in stack], first)
+        if cd.inertia_floor:  # a near-singular A, factorised with a rotor-inertia floor (wbc.linalg)
+            info["inertia_floor"] = cd.inertia_floor
         Gamma = S.T @ tau
         qdd = cd.qdd(Gamma)
         wrenches = split(contacts, cd.wrenches(Gamma))
@@ -308,9 +349,8 @@ class AnalyticController(Controller):
 
     def _saturate(self, robot, contacts: list, force_tasks: list, t: _Terms, levels: list,
                   first: tuple[np.ndarray, dict, str]) -> tuple[np.ndarray, dict, str]:
-        """Step 6, the torque limits (module docstring): (τ (k,), info, status) of the best of the
-        clip and the saturation passes. ``levels``: (J, J̇v, f*) per strict level; ``first``: the
-        unsaturated pass's (τ, info, status)."""
+        """Step 6, the torque limits (module docstring): (τ (k,), info, status) of the best
+        candidate. ``levels``: (J, J̇v, f*) per strict level; ``first``: steps 2-5's (τ, info, status)."""
         tmax = robot.tau_max
         tau, info, status = first
         over = np.abs(tau) > tmax
@@ -318,29 +358,43 @@ class AnalyticController(Controller):
             info.update(saturated=0, saturation_passes=0, saturation_clipped=0)
             return tau, info, status
         conditions = _condition_rows(contacts) if self.reaction_force_control and contacts else None
+        n_over = int(np.count_nonzero(over))
+        clipped = np.clip(tau, -tmax, tmax)
+        # candidates: (τ, info, status, kept: what it is, passes, joints clipped, joints at the limit)
+        cands = [(clipped, info, status, "clip", 0, n_over, n_over)]
+        if conditions is not None and self.saturation_iterations and not over.all():
+            # the clip, and the reaction-force control (35)-(40) run again over the joints it left free
+            tr = t.restricted(~over, clipped)
+            tau_free, n_active, err = self._clamp(contacts, tr.G, tr.f0, tr.W, clipped[~over], tr.X)
+            cand = clipped.copy()
+            cand[~over] = tau_free
+            still = np.abs(cand) > tmax
+            info_c = {**info, "clamped_rows": n_active, "clamp_task_force_error": err}
+            cands.append((np.clip(cand, -tmax, tmax), info_c, "clamped" if n_active else status, "clip+clamp", 0,
+                          int(np.count_nonzero(still)), int(np.count_nonzero(over | still))))
         fixed = np.zeros(tau.shape[0], dtype=bool)
         tau_fixed = np.zeros(tau.shape[0])
-        best = None
-        for n_pass in range(self.saturation_iterations + 1):
-            if n_pass:  # fix the joints over their limit at it, re-solve steps 2-5 over the others
-                fixed |= over
-                tau_fixed[over] = np.copysign(tmax[over], tau[over])
-                free = ~fixed
-                tau_free, info, status = self._torque(robot, contacts, force_tasks, t.restricted(free, tau_fixed))
-                tau = tau_fixed.copy()
-                tau[free] = tau_free
-                over = np.abs(tau) > tmax
-            cand = np.clip(tau, -tmax, tmax)  # pass 0: the plain clip; later: the joints still over
-            score = self._score(t, levels, conditions, cand)
-            if best is None or _better(score, best[0]):
-                n_over = int(np.count_nonzero(over))
-                best = (score, cand, info, status, n_pass, n_over, int(np.count_nonzero(fixed | over)))
+        for n_pass in range(1, self.saturation_iterations + 1):
+            # fix the joints over their limit at it, re-solve steps 2-5 over the others
+            fixed |= over
+            tau_fixed[over] = np.copysign(tmax[over], tau[over])
+            free = ~fixed
+            tau_free, info_p, status_p = self._torque(robot, contacts, force_tasks, t.restricted(free, tau_fixed))
+            tau = tau_fixed.copy()
+            tau[free] = tau_free
+            over = np.abs(tau) > tmax  # the fixed joints are at their limit, not over it
+            cands.append((np.clip(tau, -tmax, tmax), info_p, status_p, "re-solve", n_pass,
+                          int(np.count_nonzero(over)), int(np.count_nonzero(fixed | over))))
             if not over.any():
                 break
-        assert best is not None
-        _, cand, info, status, n_pass, n_clipped, n_sat = best
-        info.update(saturated=n_sat, saturation_passes=n_pass, saturation_clipped=n_clipped)
-        return cand, info, status
+        scores = [self._score(t, levels, conditions, c[0]) for c in cands]
+        i_best = 0
+        for i in range(1, len(cands)):
+            if _better(scores[i], scores[i_best]):
+                i_best = i
+        tau, info, status, kept, n_pass, n_clipped, n_sat = cands[i_best]
+        info.update(saturated=n_sat, saturation_passes=n_pass, saturation_clipped=n_clipped, saturation_kept=kept)
+        return tau, info, status
 
     def _score(self, t: _Terms, levels: list, conditions, tau: np.ndarray) -> list[float]:
         """The candidate's errors in priority order: the contact conditions' largest violation
