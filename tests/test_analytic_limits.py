@@ -157,17 +157,18 @@ def test_without_binding_limits_step_6_changes_nothing(robot):
             assert cmd.status == free.status and cmd.info["saturated"] == 0
 
 
-def test_zero_passes_is_the_plain_clip(talos):
-    """``saturation_iterations=0`` keeps the old path, the clip, bit for bit."""
+@pytest.mark.parametrize("name, options", [("analytic", {"saturation_iterations": 0}), ("analytic_plain", {})])
+def test_zero_passes_is_the_plain_clip(talos, name, options):
+    """``saturation_iterations=0`` (analytic_plain's default) keeps the old path, the clip, bit for bit."""
     r = talos
     real = r.tau_max.copy()
     q, v, contacts, tasks = _case(r, "double", 0)
     try:
         r.tau_max = np.full(r.na, np.inf)
-        tau_free = AnalyticController().compute(r, contacts, tasks).tau
+        tau_free = make_controller(name, **options).compute(r, contacts, tasks).tau
         r.tau_max = _limits(r, tau_free, 3, 0.5)
         r.update(q, v)
-        cmd = AnalyticController(saturation_iterations=0).compute(r, contacts, tasks)
+        cmd = make_controller(name, **options).compute(r, contacts, tasks)
         tmax = r.tau_max.copy()
     finally:
         r.tau_max = real
@@ -191,6 +192,33 @@ def test_joints_without_torque_are_left_out(talos, record_property):
     viol, err = _errors(r, contacts, tasks, q, v, cmd.tau)
     _report(record_property, "task_acc_error[arms at 0]", err)
     assert err < 1e-6 and viol <= 1e-6
+
+
+def test_g1_on_one_foot_at_its_real_limits(record_property):
+    """G1 on its left foot at the nominal posture (v = 0, the tasks holding the current state), no
+    reaction-force control: the 35 N·m ankle-roll limit binds (the CoM is 0.12 m beside the foot).
+    The re-solve meets the tasks within the real limits; the clip, computed here, does not."""
+    r = wbc.load_robot("g1")
+    q, v = r.q_nominal.copy(), np.zeros(r.nv)
+    r.update(q, v)
+    contacts, tasks = _feet(r, ("left",)), _tasks(r, 0, swing="right")
+    for t in tasks:
+        t.ref_acc = np.zeros(t.dim)
+    tasks[0].set_reference(r.com)
+    real = r.tau_max.copy()
+    try:
+        r.tau_max = np.full(r.na, np.inf)
+        tau_free = AnalyticController(reaction_force_control=False).compute(r, contacts, tasks).tau
+    finally:
+        r.tau_max = real
+    r.update(q, v)
+    cmd = AnalyticController(reaction_force_control=False).compute(r, contacts, tasks)
+    assert np.any(np.abs(tau_free) > real) and np.all(np.abs(cmd.tau) <= real)
+    _, err = _errors(r, contacts, tasks, q, v, cmd.tau)
+    _, clip_err = _errors(r, contacts, tasks, q, v, np.clip(tau_free, -real, real))
+    _report(record_property, "task_acc_error[g1 one foot, re-solve, clip]", (err, clip_err))
+    assert cmd.status == "ok" and cmd.info["saturation_kept"] == "re-solve" and cmd.info["saturated"] >= 1
+    assert err < 1e-8 and clip_err > 1.0
 
 
 @pytest.mark.parametrize("n", [-1, 1.5])

@@ -499,10 +499,12 @@ class AnalyticController(Controller):
 
 @register("analytic_plain")
 class PlainAnalyticController(AnalyticController):
-    """The analytic controller without reaction-force control (35)-(40) and without the
-    section V.A internal-force choice: the baseline that shows what those two recover."""
+    """The analytic controller without reaction-force control (35)-(40), without the section V.A
+    internal-force choice and without the torque-limit re-solve (step 6: its torques are clipped,
+    ``saturation_iterations=0``): the baseline that shows what those recover."""
 
     def __init__(self, **kw) -> None:
         kw.setdefault("reaction_force_control", False)
         kw.setdefault("internal_forces", False)
+        kw.setdefault("saturation_iterations", 0)
         super().__init__(**kw)
