@@ -294,11 +294,14 @@ def test_both_controllers_finite_on_a_near_singular_model(name, record_property)
 
 
 @pytest.mark.parametrize("ctrl", ["analytic", "qp"])
-def test_near_singular_model_stands_for_a_second(ctrl, record_property):
-    """G1 with zero-inertia leaf links stands 1 s in the model world (the same model, the same
-    floor): finite, no failed step, the CoM within 1 mm of where it started."""
-    r, wr = _weak("g1"), _weak("g1")
+@pytest.mark.parametrize("name", ROBOTS)
+def test_near_singular_model_stands_for_a_second(name, ctrl, record_property):
+    """The robot with zero-inertia leaf links stands 1 s in the model world (the same model, the
+    same floor), pushed sideways on the torso with 10 % of its weight for 0.1 s at 0.2 s: finite,
+    no failed step, the CoM moved by the push and back within 1 mm of where it started."""
+    r, wr = _weak(name), _weak(name)
     world = ModelWorld(wr)
+    world.schedule_push(0.2, r.profile.torso, [0.0, 0.1 * r.mass * 9.81, 0.0], 0.1)
     contacts = _feet(r)
     com = wbc.ComTask()
     com.set_reference(r.com.copy())
@@ -308,9 +311,11 @@ def test_near_singular_model_stands_for_a_second(ctrl, record_property):
     c0 = r.com.copy()
     controller = make_controller(ctrl)
     statuses = set()
+    excursion = 0.0
     for _ in range(1000):
         _, q, v = world.state()
         r.update(q, v)
+        excursion = max(excursion, float(np.linalg.norm(r.com - c0)))
         cmd = controller.compute(r, contacts, tasks)
         statuses.add(cmd.status)
         world.set_contacts(contacts)
@@ -318,7 +323,7 @@ def test_near_singular_model_stands_for_a_second(ctrl, record_property):
     _, q, v = world.state()
     r.update(q, v)
     drift = float(np.linalg.norm(r.com - c0))
-    _report(record_property, f"com_drift_m[{ctrl}]", drift)
+    _report(record_property, f"com_excursion_m,com_drift_m[{name},{ctrl}]", (excursion, drift))
     assert np.all(np.isfinite(q)) and np.all(np.isfinite(v))
     assert statuses <= {"ok", "clamped", "degraded"} and controller.failures == 0, statuses
-    assert drift < 1e-3
+    assert excursion > 1e-3 and drift < 1e-3

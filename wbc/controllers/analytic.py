@@ -365,7 +365,7 @@ class AnalyticController(Controller):
         if conditions is not None and self.saturation_iterations and not over.all():
             # the clip, and the reaction-force control (35)-(40) run again over the joints it left free
             tr = t.restricted(~over, clipped)
-            tau_free, n_active, err = self._clamp(contacts, tr.G, tr.f0, tr.W, clipped[~over], tr.X)
+            tau_free, n_active, err = self._clamp(contacts, tr.G, tr.f0, tr.W, clipped[~over], tr.X)  # (35)-(40)
             cand = clipped.copy()
             cand[~over] = tau_free
             still = np.abs(cand) > tmax
@@ -379,6 +379,7 @@ class AnalyticController(Controller):
             fixed |= over
             tau_fixed[over] = np.copysign(tmax[over], tau[over])
             free = ~fixed
+            # (21)-(40) over the free joints, the fixed torques in the known terms
             tau_free, info_p, status_p = self._torque(robot, contacts, force_tasks, t.restricted(free, tau_fixed))
             tau = tau_fixed.copy()
             tau[free] = tau_free
