@@ -81,7 +81,6 @@ contact's ``kp``/``kd`` turn the constraint Jc q̈ + J̇c v = 0 into = −kp e �
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -101,48 +100,13 @@ from ..linalg import (
     weighted_inverse,
 )
 from ..tasks import POSTURE_PRIORITY
+from .analytic_limits import StepTerms, better, condition_rows, level_errors, score
 from .base import Command, Controller, FallbackPolicy, NumericalFailure, register
 
 #: a contact condition row c·f <= d counts as violated above this [N, N·m]
 VIOLATION_TOL = 1e-9
 #: a row the clamp's correction pushes out is added to the active set above this [N, N·m]
 NEW_VIOLATION_TOL = 1e-6
-
-
-@dataclass(frozen=True)
-class _Terms:
-    """What steps 2-5 need at one state, over k actuated joints (all, or the free ones).
-
-    W (k, k) (27); PhiS (nv, k) q̈ per unit τ; G (m, k) contact wrench per unit τ (9); f0 (m,)
-    the wrenches at τ = 0; qdd0 (nv,) q̈ at τ = 0; X (r_i, k) (23) and F (r_i,) (21) per strict
-    level; posture: (J, J̇v, f*, every actuated joint?) per null-space posture level.
-    """
-
-    W: np.ndarray
-    PhiS: np.ndarray
-    G: np.ndarray
-    f0: np.ndarray
-    qdd0: np.ndarray
-    X: list
-    F: list
-    posture: list
-
-    def restricted(self, free: np.ndarray, tau_fixed: np.ndarray) -> _Terms:
-        """The terms over the free joints (bool mask (k,)), the others' torque fixed at
-        ``tau_fixed`` (k,) (its free entries are ignored): τ = E_s τ_s + E_f τ_f, the fixed
-        joints' torque moved into the known terms."""
-        s = ~free
-        ts = tau_fixed[s]
-        return _Terms(
-            self.W[np.ix_(free, free)],  # (27) over the free joints: E_fᵀ W E_f
-            self.PhiS[:, free],
-            self.G[:, free],
-            self.f0 + self.G[:, s] @ ts,  # (9) with the fixed torques
-            self.qdd0 + self.PhiS[:, s] @ ts,  # (10) with the fixed torques
-            [X[:, free] for X in self.X],  # (23) over the free joints: X E_f
-            [F - X[:, s] @ ts for X, F in zip(self.X, self.F, strict=True)],  # X E_f τ_f = F − X E_s τ_s
-            self.posture,
-        )
 
 
 def _stacked_terms(robot, level: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -152,32 +116,6 @@ def _stacked_terms(robot, level: list) -> tuple[np.ndarray, np.ndarray, np.ndarr
         return terms[0].J, terms[0].drift, terms[0].f_star
     return (np.vstack([tt.J for tt in terms]), np.concatenate([tt.drift for tt in terms]),
             np.concatenate([tt.f_star for tt in terms]))
-
-
-def _condition_rows(contacts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The contact conditions C f <= d of the stacked wrenches f (m,): C (n, m), d (n,), and
-    each row's contact normal-force column (n,) (int)."""
-    blocks = [c.inequalities() for c in contacts]
-    m = sum(c.dim for c in contacts)
-    C = np.zeros((sum(b[0].shape[0] for b in blocks), m))
-    d = np.concatenate([b[1] for b in blocks])
-    fz_col = np.zeros(C.shape[0], dtype=int)
-    r0 = c0 = 0
-    for (Ci, _), c in zip(blocks, contacts, strict=True):
-        C[r0 : r0 + Ci.shape[0], c0 : c0 + c.dim] = Ci
-        fz_col[r0 : r0 + Ci.shape[0]] = c0 + 2
-        r0 += Ci.shape[0]
-        c0 += c.dim
-    return C, d, fz_col
-
-
-def _better(a: list[float], b: list[float]) -> bool:
-    """Whether the scores a, b (errors in priority order, 0 within tolerance) order a first:
-    lexicographically, the first differing entry decides."""
-    for x, y in zip(a, b, strict=True):
-        if x != y:
-            return x < y
-    return False
 
 
 @register("analytic")
@@ -285,7 +223,7 @@ class AnalyticController(Controller):
             rows.append((J, dJ, fs, J.shape[0] == robot.na and bool(np.array_equal(J, S))))
         G = -cd.JcbarT @ S.T  # (m, k): wrench per unit τ, from (9)
         f0 = cd.mu_c + cd.p_c
-        terms = _Terms(W, PhiS, G, f0, cd.qdd_0, [s[3] for s in stack], [s[4] for s in stack], rows)
+        terms = StepTerms(W, PhiS, G, f0, cd.qdd_0, [s[3] for s in stack], [s[4] for s in stack], rows)
         t_build = time.perf_counter()
 
         first = self._torque(robot, contacts, force_tasks, terms)
@@ -300,9 +238,7 @@ class AnalyticController(Controller):
         qdd = cd.qdd(Gamma)
         wrenches = split(contacts, cd.wrenches(Gamma))
         t_end = time.perf_counter()
-        info["task_acc_error"] = float(
-            max((np.max(np.abs(J @ qdd + dJ - fs)) for J, dJ, fs, _, _ in stack), default=0.0)
-        )
+        info["task_acc_error"] = max(level_errors([s[:3] for s in stack], qdd), default=0.0)
         # the tasks were not all met (saturation, a conflicting lower level, a singular
         # task): say so, as base.STATUSES documents; a clamp alone is "clamped", a clamp at
         # saturated actuators that misses the tasks is "degraded"
@@ -312,7 +248,7 @@ class AnalyticController(Controller):
             status = "degraded"
         return Command(tau, qdd, wrenches, status, {"build": t_build - t0, "solve": t_end - t_build}, info)
 
-    def _torque(self, robot, contacts: list, force_tasks: list, t: _Terms) -> tuple[np.ndarray, dict, str]:
+    def _torque(self, robot, contacts: list, force_tasks: list, t: StepTerms) -> tuple[np.ndarray, dict, str]:
         """Steps 2-5 over the actuated joints of ``t`` (all, or the free ones of a saturation pass):
         (τ (k,), info, status)."""
         k = t.W.shape[0]
@@ -347,7 +283,7 @@ class AnalyticController(Controller):
         info["w_rank"] = int(Vr.shape[1])
         return tau, info, status
 
-    def _saturate(self, robot, contacts: list, force_tasks: list, t: _Terms, levels: list,
+    def _saturate(self, robot, contacts: list, force_tasks: list, t: StepTerms, levels: list,
                   first: tuple[np.ndarray, dict, str]) -> tuple[np.ndarray, dict, str]:
         """Step 6, the torque limits (module docstring): (τ (k,), info, status) of the best
         candidate. ``levels``: (J, J̇v, f*) per strict level; ``first``: steps 2-5's (τ, info, status)."""
@@ -357,7 +293,7 @@ class AnalyticController(Controller):
         if not over.any():
             info.update(saturated=0, saturation_passes=0, saturation_clipped=0)
             return tau, info, status
-        conditions = _condition_rows(contacts) if self.reaction_force_control and contacts else None
+        conditions = condition_rows(contacts) if self.reaction_force_control and contacts else None
         n_over = int(np.count_nonzero(over))
         clipped = np.clip(tau, -tmax, tmax)
         # candidates: (τ, info, status, kept: what it is, passes, joints clipped, joints at the limit)
@@ -388,32 +324,17 @@ class AnalyticController(Controller):
                           int(np.count_nonzero(over)), int(np.count_nonzero(fixed | over))))
             if not over.any():
                 break
-        scores = [self._score(t, levels, conditions, c[0]) for c in cands]
+        scores = [score(t, levels, conditions, c[0], self.degraded_tol, NEW_VIOLATION_TOL) for c in cands]
         i_best = 0
         for i in range(1, len(cands)):
-            if _better(scores[i], scores[i_best]):
+            if better(scores[i], scores[i_best]):
                 i_best = i
         tau, info, status, kept, n_pass, n_clipped, n_sat = cands[i_best]
         info.update(saturated=n_sat, saturation_passes=n_pass, saturation_clipped=n_clipped, saturation_kept=kept)
         return tau, info, status
 
-    def _score(self, t: _Terms, levels: list, conditions, tau: np.ndarray) -> list[float]:
-        """The candidate's errors in priority order: the contact conditions' largest violation
-        (reaction-force control on), then each strict level's max |J q̈ + J̇v − f*|, each
-        rounded down to 0 within its tolerance."""
-        qdd = t.PhiS @ tau + t.qdd0  # (10)
-        score = []
-        if conditions is not None:
-            C, d, _ = conditions
-            viol = float(np.max(C @ (t.G @ tau + t.f0) - d, initial=0.0))  # (9), Fig. 2
-            score.append(viol if viol > NEW_VIOLATION_TOL else 0.0)
-        for J, dJ, fs in levels:
-            err = float(np.max(np.abs(J @ qdd + dJ - fs), initial=0.0))
-            score.append(err if err > self.degraded_tol * (1.0 + float(np.max(np.abs(fs), initial=0.0))) else 0.0)
-        return score
-
     @staticmethod
-    def _posture_torque(rows: tuple, t: _Terms, Wp: np.ndarray) -> np.ndarray:
+    def _posture_torque(rows: tuple, t: StepTerms, Wp: np.ndarray) -> np.ndarray:
         """Γ0 (k,) of the null-space posture level (33): the least-norm torque giving the level's
         stacked rows (J, J̇v, f*) their f* from the zero-torque acceleration q̈0,
         J Φ Sᵀ Γ0 = f* − J q̈0 − J̇v."""
@@ -460,7 +381,7 @@ class AnalyticController(Controller):
 
     def _clamp(self, contacts, G, f0, W, tau, Xs):
         """Reaction-force control (35)-(40) by an active set over the condition rows."""
-        C, d, fz_col = _condition_rows(contacts)
+        C, d, fz_col = condition_rows(contacts)
         CG = C @ G
         f = G @ tau + f0
         # the clamp drives a row to its boundary, or clamp_margin × its normal-force term inside

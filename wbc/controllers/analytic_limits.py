@@ -1,0 +1,99 @@
+"""The pieces of the analytic controller's step 6, the torque limits (``wbc.controllers.analytic``'s
+module docstring describes the step, its order and its guarantees).
+
+:class:`StepTerms` holds what steps 2-5 need over the actuated joints and gives the same terms
+over the free joints of a saturation pass (:meth:`StepTerms.restricted`); :func:`score` and
+:func:`better` order the torque candidates (the contact conditions first, then the levels in
+priority order). Shapes: k actuated joints (all, or the free ones), m stacked contact rows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class StepTerms:
+    """What steps 2-5 need at one state, over k actuated joints (all, or the free ones).
+
+    W (k, k) (27); PhiS (nv, k) q̈ per unit τ; G (m, k) contact wrench per unit τ (9); f0 (m,)
+    the wrenches at τ = 0; qdd0 (nv,) q̈ at τ = 0; X (r_i, k) (23) and F (r_i,) (21) per strict
+    level; posture: (J, J̇v, f*, every actuated joint?) per null-space posture level.
+    """
+
+    W: np.ndarray
+    PhiS: np.ndarray
+    G: np.ndarray
+    f0: np.ndarray
+    qdd0: np.ndarray
+    X: list
+    F: list
+    posture: list
+
+    def restricted(self, free: np.ndarray, tau_fixed: np.ndarray) -> StepTerms:
+        """The terms over the free joints (bool mask (k,)), the others' torque fixed at
+        ``tau_fixed`` (k,) (its free entries are ignored): τ = E_s τ_s + E_f τ_f, the fixed
+        joints' torque moved into the known terms."""
+        s = ~free
+        ts = tau_fixed[s]
+        return StepTerms(
+            self.W[np.ix_(free, free)],  # (27) over the free joints: E_fᵀ W E_f
+            self.PhiS[:, free],
+            self.G[:, free],
+            self.f0 + self.G[:, s] @ ts,  # (9) with the fixed torques
+            self.qdd0 + self.PhiS[:, s] @ ts,  # (10) with the fixed torques
+            [X[:, free] for X in self.X],  # (23) over the free joints: X E_f
+            [F - X[:, s] @ ts for X, F in zip(self.X, self.F, strict=True)],  # X E_f τ_f = F − X E_s τ_s
+            self.posture,
+        )
+
+
+def condition_rows(contacts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The contact conditions C f <= d of the stacked wrenches f (m,): C (n, m), d (n,), and
+    each row's contact normal-force column (n,) (int)."""
+    blocks = [c.inequalities() for c in contacts]
+    m = sum(c.dim for c in contacts)
+    C = np.zeros((sum(b[0].shape[0] for b in blocks), m))
+    d = np.concatenate([b[1] for b in blocks])
+    fz_col = np.zeros(C.shape[0], dtype=int)
+    r0 = c0 = 0
+    for (Ci, _), c in zip(blocks, contacts, strict=True):
+        C[r0 : r0 + Ci.shape[0], c0 : c0 + c.dim] = Ci
+        fz_col[r0 : r0 + Ci.shape[0]] = c0 + 2
+        r0 += Ci.shape[0]
+        c0 += c.dim
+    return C, d, fz_col
+
+
+def level_errors(levels: list, qdd: np.ndarray) -> list[float]:
+    """max |J q̈ + J̇v − f*| [m/s², rad/s²] of each level (J, J̇v, f*) at q̈ (nv,)."""
+    return [float(np.max(np.abs(J @ qdd + dJ - fs), initial=0.0)) for J, dJ, fs in levels]
+
+
+def better(a: list[float], b: list[float]) -> bool:
+    """Whether the scores a, b (errors in priority order, 0 within tolerance) order a first:
+    lexicographically, the first differing entry decides."""
+    for x, y in zip(a, b, strict=True):
+        if x != y:
+            return x < y
+    return False
+
+
+def score(t: StepTerms, levels: list, conditions, tau: np.ndarray, degraded_tol: float,
+          violation_tol: float) -> list[float]:
+    """A torque candidate's errors in priority order, for :func:`better`: the contact conditions'
+    largest violation max(C f − d) [N, N·m] (``conditions``: :func:`condition_rows`' output, or
+    None without reaction-force control), then each strict level's max |J q̈ + J̇v − f*|
+    (``levels``: (J, J̇v, f*) each); an entry within its tolerance (``violation_tol``; for a
+    level ``degraded_tol · (1 + max|f*|)``) is 0."""
+    qdd = t.PhiS @ tau + t.qdd0  # (10)
+    out = []
+    if conditions is not None:
+        C, d, _ = conditions
+        viol = float(np.max(C @ (t.G @ tau + t.f0) - d, initial=0.0))  # (9), Fig. 2
+        out.append(viol if viol > violation_tol else 0.0)
+    for (_, _, fs), err in zip(levels, level_errors(levels, qdd), strict=True):
+        out.append(err if err > degraded_tol * (1.0 + float(np.max(np.abs(fs), initial=0.0))) else 0.0)
+    return out
