@@ -214,7 +214,8 @@ def test_nominal_state_within_the_real_limits(humanoid, support, record_property
     and ẍ = f*."""
     r = humanoid
     if r.name == "g1" and support == "single":
-        pytest.skip("G1 at its nominal posture: the CoM is 0.12 m beside the stance foot, ~39 N·m > 35 N·m ankle roll")
+        pytest.skip("G1 at its nominal posture: the CoM is 0.12 m beside the stance foot, ~39 N·m > 35 N·m ankle "
+                    "roll (the binding limit: test_analytic_limits.py::test_g1_on_one_foot_at_its_real_limits)")
     q, v = r.q_nominal.copy(), np.zeros(r.nv)
     r.update(q, v)
     if support == "double":
