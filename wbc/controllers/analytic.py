@@ -37,7 +37,8 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
    acceleration-energy metric, and the reaction-force control runs again on the re-solved
    torque: the contact conditions are enforced after the re-solve as they are before it.
    Joints the re-solve pushes over their limit are fixed too and the pass repeats, at most
-   ``saturation_iterations`` passes (a fixed joint is never released). The candidates: the
+   ``saturation_iterations`` passes (a fixed joint is never released; a pass whose solve fails
+   or is not finite ends the passes, the candidates so far kept). The candidates: the
    plain clip of step 5's τ; the clip followed by the reaction-force control (35)-(40) over
    the joints it left free (which restores the contact conditions the clip broke and keeps
    the task forces the clip left); each pass's τ (with any joint still over clipped: the last
@@ -316,7 +317,12 @@ class AnalyticController(Controller):
             tau_fixed[over] = np.copysign(tmax[over], tau[over])
             free = ~fixed
             # (21)-(40) over the free joints, the fixed torques in the known terms
-            tau_free, info_p, status_p = self._torque(robot, contacts, force_tasks, t.restricted(free, tau_fixed))
+            try:
+                tau_free, info_p, status_p = self._torque(robot, contacts, force_tasks, t.restricted(free, tau_fixed))
+            except np.linalg.LinAlgError:  # a decomposition failed: keep the candidates so far
+                break
+            if not np.all(np.isfinite(tau_free)):
+                break
             tau = tau_fixed.copy()
             tau[free] = tau_free
             over = np.abs(tau) > tmax  # the fixed joints are at their limit, not over it
