@@ -27,7 +27,46 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
    Γ_contact (38)-(40) using the acceleration-energy (+ small 2-norm) inverse, and the
    disturbance to the tasks is compensated in the null space of the contact-force
    control. Rows that the correction pushes out are added and the step repeats.
-6. Torques are clipped to the actuator limits.
+6. Torque limits, by the same device as the reaction-force control: a selection of the
+   saturated rows. When some |τ_j| > τ_max,j, those joints are fixed at their limit,
+   τ = E_s τ_s + E_f τ_f (E: columns of the identity), and steps 2-5 are solved again over
+   the free joints τ_f with the fixed torques moved into the known terms: W_f = E_fᵀ W E_f
+   (27), X_f = X E_f (23), each level's X_f τ_f = F − X E_s τ_s (21), the wrenches
+   f = G E_f τ_f + (f₀ + G E_s τ_s) (9), q̈₀ + Φ Sᵀ E_s τ_s (10) for the posture (33). So the
+   levels are met as well as the free joints can, in priority order and in the same
+   acceleration-energy metric, and the reaction-force control runs again on the re-solved
+   torque: the contact conditions are enforced after the re-solve as they are before it.
+   Joints the re-solve pushes over their limit are fixed too and the pass repeats, at most
+   ``saturation_iterations`` passes (a fixed joint is never released; a pass whose solve fails
+   or is not finite ends the passes, the candidates so far kept). The candidates: the
+   plain clip of step 5's τ; the clip followed by the reaction-force control (35)-(40) over
+   the joints it left free (which restores the contact conditions the clip broke and keeps
+   the task forces the clip left); each pass's τ (with any joint still over clipped: the last
+   safety). Each is scored in priority order, the contact conditions' violation first, then
+   each strict level's max |J q̈ + J̇v − f*| (errors within tolerance count as 0), and the
+   first best is kept: the command is never worse, in that order, than the clip it replaces.
+   Guarantees: |τ| <= τ_max always; the contact conditions hold to the clamp's accuracy
+   when the kept candidate needed no clip (``info["saturation_clipped"] == 0``); when no
+   joint is over its limit step 6 does nothing (bit-identical to the step without limits).
+   ``info``: ``saturated`` (joints at their limit), ``saturation_kept`` (``clip``,
+   ``clip+clamp`` or ``re-solve``), ``saturation_passes`` (of the kept candidate),
+   ``saturation_clipped``, ``task_acc_error`` (after step 6). The status is ``degraded`` when
+   the limits bound and the tasks are missed (also when the clamp acted), ``clamped`` when
+   they are met with the clamp active.
+   What it does not do: in double support a leg joint fixed at its limit takes away
+   internal-force freedom (null(W_f) shrinks), so the re-solve may meet the tasks only with
+   wrenches far outside the contact conditions; the clamp then costs the tasks more than
+   the clip did, and the clip+clamp candidate is kept (the tasks missed as much as by the
+   clip). A joint once fixed is not released, and no joint is fixed below its limit: this is
+   not the bounded least-squares optimum that the QP controller computes.
+
+Near-singular mass matrices (links of zero inertia and no armature: iCub's A has condition
+≈ 4e18, romeo's is singular): ``wbc.dynamics`` factorises A + δ I on the joint rows, δ a
+rotor inertia of ``wbc.linalg.INERTIA_FLOOR_RTOL`` times A's largest joint diagonal entry,
+whenever A's Cholesky pivots say it is near-singular (``INERTIA_RCOND``); ``info["inertia_floor"]``
+reports δ. A well-conditioned A (Talos, G1) is factorised as it is. The controller's model is
+then the robot with that rotor inertia: on a real robot with no rotor inertia the joint without
+inertia accelerates more than the controller expects.
 
 Failures: a failed factorisation or decomposition (``LinAlgError``, from non-finite terms)
 and a non-finite torque raise :class:`~wbc.controllers.base.NumericalFailure`, which the
@@ -62,12 +101,22 @@ from ..linalg import (
     weighted_inverse,
 )
 from ..tasks import POSTURE_PRIORITY
+from .analytic_limits import StepTerms, better, condition_rows, level_errors, score
 from .base import Command, Controller, FallbackPolicy, NumericalFailure, register
 
 #: a contact condition row c·f <= d counts as violated above this [N, N·m]
 VIOLATION_TOL = 1e-9
 #: a row the clamp's correction pushes out is added to the active set above this [N, N·m]
 NEW_VIOLATION_TOL = 1e-6
+
+
+def _stacked_terms(robot, level: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(J, J̇v, f*) of a level's tasks, stacked."""
+    terms = [t.terms(robot) for t in level]
+    if len(terms) == 1:
+        return terms[0].J, terms[0].drift, terms[0].f_star
+    return (np.vstack([tt.J for tt in terms]), np.concatenate([tt.drift for tt in terms]),
+            np.concatenate([tt.f_star for tt in terms]))
 
 
 @register("analytic")
@@ -79,6 +128,9 @@ class AnalyticController(Controller):
         internal_forces: the section V.A internal-force choice in multi-contact.
         rank_tol: relative eigenvalue threshold of W's pseudo-inverse.
         clamp_iterations: active-set passes of the reaction-force control.
+        saturation_iterations: passes of the torque-limit re-solve (step 6) before the final
+            clip; each pass fixes at least one more joint at its limit. 0: the plain clip (the
+            path before step 6 existed), no other candidate.
         clamp_margin: where the clamp drives a violated row c·f <= d: to c·f = d − margin·|c_fz|·f_z
             (f_z: the contact's normal force before the clamp, 0 if it pulled) [-]. 0, the default,
             is the paper's choice: the boundary itself.
@@ -96,6 +148,7 @@ class AnalyticController(Controller):
         internal_forces: bool = True,
         rank_tol: float = W_RANK_RTOL,
         clamp_iterations: int = 8,
+        saturation_iterations: int = 8,
         clamp_margin: float = 0.0,
         regularisation: float = 1e-6,
         task_rcond: float = TASK_RCOND,
@@ -113,6 +166,9 @@ class AnalyticController(Controller):
         self.internal_forces = internal_forces
         self.rank_tol = rank_tol
         self.clamp_iterations = int(clamp_iterations)
+        if int(saturation_iterations) != saturation_iterations or saturation_iterations < 0:
+            raise ConfigError(f"saturation_iterations must be an integer >= 0, got {saturation_iterations}")
+        self.saturation_iterations = int(saturation_iterations)
         if not 0.0 <= clamp_margin < 1.0:
             raise ConfigError(f"clamp_margin must be in [0, 1), got {clamp_margin}")
         self.clamp_margin = float(clamp_margin)
@@ -154,85 +210,145 @@ class AnalyticController(Controller):
         PhiS = cd.Phi @ S.T  # (nv, k): q̈ per unit τ
         W = S @ PhiS  # (27)
         W = 0.5 * (W + W.T)
-        Wp, Vr, Z = pinv_sym(W, self.rank_tol)
-        qdd0 = cd.qdd_0
         # strict levels: (J, J̇v, f*, X, F)
         stack = []
         for level in strict:
-            terms = [t.terms(robot) for t in level]
-            J = np.vstack([tt.J for tt in terms])
-            dJ = np.concatenate([tt.drift for tt in terms])
-            fs = np.concatenate([tt.f_star for tt in terms])
+            J, dJ, fs = _stacked_terms(robot, level)
             td = task_dynamics(cd, robot, J, dJ)
             F = td.Lambda @ fs + td.mu + td.p  # (21)
             X = td.JbarT @ S.T  # (23)
             stack.append((J, dJ, fs, X, F))
+        rows = []  # null-space posture levels: (J, J̇v, f*, J is every actuated joint)
+        for level in posture:
+            J, dJ, fs = _stacked_terms(robot, level)
+            rows.append((J, dJ, fs, J.shape[0] == robot.na and bool(np.array_equal(J, S))))
+        G = -cd.JcbarT @ S.T  # (m, k): wrench per unit τ, from (9)
+        f0 = cd.mu_c + cd.p_c
+        terms = StepTerms(W, PhiS, G, f0, cd.qdd_0, [s[3] for s in stack], [s[4] for s in stack], rows)
         t_build = time.perf_counter()
 
-        k = robot.na
+        first = self._torque(robot, contacts, force_tasks, terms)
+        if not np.all(np.isfinite(first[0])):
+            # a NaN/inf in a reference, a gain or a model term: a failure status, not NaN torques
+            raise NumericalFailure("non-finite torque (check the task references and gains)",
+                                   timings={"build": t_build - t0})
+        tau, info, status = self._saturate(robot, contacts, force_tasks, terms, [s[:3] for s in stack], first)
+        if cd.inertia_floor:  # a near-singular A, factorised with a rotor-inertia floor (wbc.linalg)
+            info["inertia_floor"] = cd.inertia_floor
+        Gamma = S.T @ tau
+        qdd = cd.qdd(Gamma)
+        wrenches = split(contacts, cd.wrenches(Gamma))
+        t_end = time.perf_counter()
+        info["task_acc_error"] = max(level_errors([s[:3] for s in stack], qdd), default=0.0)
+        # the tasks were not all met (saturation, a conflicting lower level, a singular
+        # task): say so, as base.STATUSES documents; a clamp alone is "clamped", a clamp at
+        # saturated actuators that misses the tasks is "degraded"
+        f_scale = max((float(np.max(np.abs(fs), initial=0.0)) for _, _, fs, _, _ in stack), default=0.0)
+        missed = info["task_acc_error"] > self.degraded_tol * (1.0 + f_scale)
+        if missed and (status == "ok" or info["saturated"]):
+            status = "degraded"
+        return Command(tau, qdd, wrenches, status, {"build": t_build - t0, "solve": t_end - t_build}, info)
+
+    def _torque(self, robot, contacts: list, force_tasks: list, t: StepTerms) -> tuple[np.ndarray, dict, str]:
+        """Steps 2-5 over the actuated joints of ``t`` (all, or the free ones of a saturation pass):
+        (τ (k,), info, status)."""
+        k = t.W.shape[0]
+        info: dict = {}
         tau = np.zeros(k)
+        if k == 0:  # every joint saturated: nothing left to solve
+            info["w_rank"] = 0
+            return tau, info, "ok"
+        Wp, Vr, Z = pinv_sym(t.W, self.rank_tol)
         NT = np.eye(k)  # Nᵀ of the levels so far
-        for i, (_, _, _, X, F) in enumerate(stack):
+        for i, (X, F) in enumerate(zip(t.X, t.F, strict=True)):
             Xh = X if i == 0 else X @ NT
             # lower levels: the threshold is relative to the unprojected level (see weighted_inverse)
             Xs = weighted_inverse(Xh, Wp, self.task_rcond, None if i == 0 else top_eig(X, Wp))  # (29)
             tau += (Xs @ (F - X @ tau)) if i == 0 else NT @ (Xs @ (F - X @ tau))
             NT = NT - (Xs @ Xh if i == 0 else NT @ Xs @ Xh)  # (32)
-        for level in posture:
-            tau += NT @ self._posture_torque(robot, level, PhiS, Wp, qdd0)  # (34): Γ = Σ J̄ᵀF + Nᵀ Γ0
+        for rows in t.posture:
+            tau += NT @ self._posture_torque(rows, t, Wp)  # (34): Γ = Σ J̄ᵀF + Nᵀ Γ0
         # keep the motion part only: torques in null(W) are spent on internal forces below
         if Z.shape[1]:
             tau -= Z @ (Z.T @ tau)
-        G = -cd.JcbarT @ S.T  # (m, k): wrench per unit τ, from (9)
-        f0 = cd.mu_c + cd.p_c
-        info: dict = {}
         # internal forces (section V.A) and contact-force tasks, in null(W)
         if Z.shape[1] and (self.internal_forces or force_tasks):
-            tau += self._internal(robot, contacts, force_tasks, G, Z, G @ tau + f0)
+            tau += self._internal(robot, contacts, force_tasks, t.G, Z, t.G @ tau + t.f0)
         status = "ok"
         if self.reaction_force_control and contacts:
-            tau, n_active, task_err = self._clamp(contacts, G, f0, W, tau, [s[3] for s in stack])
+            tau, n_active, task_err = self._clamp(contacts, t.G, t.f0, t.W, tau, t.X)
             info["clamped_rows"] = n_active
             if n_active:
                 status = "clamped"
                 info["clamp_task_force_error"] = task_err
-        if not np.all(np.isfinite(tau)):
-            # a NaN/inf in a reference, a gain or a model term: a failure status, not NaN torques
-            raise NumericalFailure("non-finite torque (check the task references and gains)",
-                                   timings={"build": t_build - t0})
         info["w_rank"] = int(Vr.shape[1])
-        tau_c = np.clip(tau, -robot.tau_max, robot.tau_max)
-        info["saturated"] = int(np.count_nonzero(tau_c != tau))
-        tau = tau_c
-        Gamma = S.T @ tau
-        qdd = cd.qdd(Gamma)
-        wrenches = split(contacts, cd.wrenches(Gamma))
-        t_end = time.perf_counter()
-        info["task_acc_error"] = float(
-            max((np.max(np.abs(J @ qdd + dJ - fs)) for J, dJ, fs, _, _ in stack), default=0.0)
-        )
-        # the tasks were not all met (saturation, a conflicting lower level, a singular
-        # task): say so, as base.STATUSES documents, unless the clamp already did
-        f_scale = max((float(np.max(np.abs(fs), initial=0.0)) for _, _, fs, _, _ in stack), default=0.0)
-        if status == "ok" and info["task_acc_error"] > self.degraded_tol * (1.0 + f_scale):
-            status = "degraded"
-        return Command(tau, qdd, wrenches, status, {"build": t_build - t0, "solve": t_end - t_build}, info)
+        return tau, info, status
+
+    def _saturate(self, robot, contacts: list, force_tasks: list, t: StepTerms, levels: list,
+                  first: tuple[np.ndarray, dict, str]) -> tuple[np.ndarray, dict, str]:
+        """Step 6, the torque limits (module docstring): (τ (k,), info, status) of the best
+        candidate. ``levels``: (J, J̇v, f*) per strict level; ``first``: steps 2-5's (τ, info, status)."""
+        tmax = robot.tau_max
+        tau, info, status = first
+        over = np.abs(tau) > tmax
+        if not over.any():
+            info.update(saturated=0, saturation_passes=0, saturation_clipped=0)
+            return tau, info, status
+        conditions = condition_rows(contacts) if self.reaction_force_control and contacts else None
+        n_over = int(np.count_nonzero(over))
+        clipped = np.clip(tau, -tmax, tmax)
+        # candidates: (τ, info, status, kept: what it is, passes, joints clipped, joints at the limit)
+        cands = [(clipped, info, status, "clip", 0, n_over, n_over)]
+        if conditions is not None and self.saturation_iterations and not over.all():
+            # the clip, and the reaction-force control (35)-(40) run again over the joints it left free
+            tr = t.restricted(~over, clipped)
+            tau_free, n_active, err = self._clamp(contacts, tr.G, tr.f0, tr.W, clipped[~over], tr.X)  # (35)-(40)
+            cand = clipped.copy()
+            cand[~over] = tau_free
+            still = np.abs(cand) > tmax
+            info_c = {**info, "clamped_rows": n_active, "clamp_task_force_error": err}
+            cands.append((np.clip(cand, -tmax, tmax), info_c, "clamped" if n_active else status, "clip+clamp", 0,
+                          int(np.count_nonzero(still)), int(np.count_nonzero(over | still))))
+        fixed = np.zeros(tau.shape[0], dtype=bool)
+        tau_fixed = np.zeros(tau.shape[0])
+        for n_pass in range(1, self.saturation_iterations + 1):
+            # fix the joints over their limit at it, re-solve steps 2-5 over the others
+            fixed |= over
+            tau_fixed[over] = np.copysign(tmax[over], tau[over])
+            free = ~fixed
+            # (21)-(40) over the free joints, the fixed torques in the known terms
+            try:
+                tau_free, info_p, status_p = self._torque(robot, contacts, force_tasks, t.restricted(free, tau_fixed))
+            except np.linalg.LinAlgError:  # a decomposition failed: keep the candidates so far
+                break
+            if not np.all(np.isfinite(tau_free)):
+                break
+            tau = tau_fixed.copy()
+            tau[free] = tau_free
+            over = np.abs(tau) > tmax  # the fixed joints are at their limit, not over it
+            cands.append((np.clip(tau, -tmax, tmax), info_p, status_p, "re-solve", n_pass,
+                          int(np.count_nonzero(over)), int(np.count_nonzero(fixed | over))))
+            if not over.any():
+                break
+        scores = [score(t, levels, conditions, c[0], self.degraded_tol, NEW_VIOLATION_TOL) for c in cands]
+        i_best = 0
+        for i in range(1, len(cands)):
+            if better(scores[i], scores[i_best]):
+                i_best = i
+        tau, info, status, kept, n_pass, n_clipped, n_sat = cands[i_best]
+        info.update(saturated=n_sat, saturation_passes=n_pass, saturation_clipped=n_clipped, saturation_kept=kept)
+        return tau, info, status
 
     @staticmethod
-    def _posture_torque(robot, level: list, PhiS: np.ndarray, Wp: np.ndarray, qdd0: np.ndarray) -> np.ndarray:
+    def _posture_torque(rows: tuple, t: StepTerms, Wp: np.ndarray) -> np.ndarray:
         """Γ0 (k,) of the null-space posture level (33): the least-norm torque giving the level's
-        stacked rows their f* from the zero-torque acceleration q̈0, J Φ Sᵀ Γ0 = f* − J q̈0 − J̇v."""
-        terms = [t.terms(robot) for t in level]
-        if len(terms) == 1:
-            J, dJ, fs = terms[0].J, terms[0].drift, terms[0].f_star
-        else:
-            J = np.vstack([tt.J for tt in terms])
-            dJ = np.concatenate([tt.drift for tt in terms])
-            fs = np.concatenate([tt.f_star for tt in terms])
-        Y = J @ PhiS  # (rows, k): the rows' accelerations per unit τ
-        r = fs - J @ qdd0 - dJ
-        if Y.shape[0] == robot.na and np.array_equal(J, robot.S):
-            return Wp @ r  # every actuated joint: Y = S Φ Sᵀ = W, whose pseudo-inverse we have
+        stacked rows (J, J̇v, f*) their f* from the zero-torque acceleration q̈0,
+        J Φ Sᵀ Γ0 = f* − J q̈0 − J̇v."""
+        J, dJ, fs, all_joints = rows
+        Y = J @ t.PhiS  # (rows, k): the rows' accelerations per unit τ
+        r = fs - J @ t.qdd0 - dJ
+        if all_joints and Y.shape[1] == Y.shape[0]:
+            return Wp @ r  # every actuated joint, all free: Y = S Φ Sᵀ = W, whose pseudo-inverse we have
         return np.linalg.pinv(Y, rcond=POSTURE_RCOND) @ r
 
     # ------------------------------------------------------------------ pieces
@@ -271,17 +387,7 @@ class AnalyticController(Controller):
 
     def _clamp(self, contacts, G, f0, W, tau, Xs):
         """Reaction-force control (35)-(40) by an active set over the condition rows."""
-        blocks = [c.inequalities() for c in contacts]
-        m = G.shape[0]
-        C = np.zeros((sum(b[0].shape[0] for b in blocks), m))
-        d = np.concatenate([b[1] for b in blocks])
-        fz_col = np.zeros(C.shape[0], dtype=int)  # each row's contact normal-force column
-        r0 = c0 = 0
-        for (Ci, _), c in zip(blocks, contacts, strict=True):
-            C[r0 : r0 + Ci.shape[0], c0 : c0 + c.dim] = Ci
-            fz_col[r0 : r0 + Ci.shape[0]] = c0 + 2
-            r0 += Ci.shape[0]
-            c0 += c.dim
+        C, d, fz_col = condition_rows(contacts)
         CG = C @ G
         f = G @ tau + f0
         # the clamp drives a row to its boundary, or clamp_margin × its normal-force term inside
@@ -321,10 +427,12 @@ class AnalyticController(Controller):
 
 @register("analytic_plain")
 class PlainAnalyticController(AnalyticController):
-    """The analytic controller without reaction-force control (35)-(40) and without the
-    section V.A internal-force choice: the baseline that shows what those two recover."""
+    """The analytic controller without reaction-force control (35)-(40), without the section V.A
+    internal-force choice and without the torque-limit re-solve (step 6: its torques are clipped,
+    ``saturation_iterations=0``): the baseline that shows what those recover."""
 
     def __init__(self, **kw) -> None:
         kw.setdefault("reaction_force_control", False)
         kw.setdefault("internal_forces", False)
+        kw.setdefault("saturation_iterations", 0)
         super().__init__(**kw)
