@@ -23,27 +23,18 @@ Two paths give the frame terms, selected by :meth:`RobotModel.use_compiled_frame
 from __future__ import annotations
 
 import math
-import os
-import xml.etree.ElementTree as ET
-from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
 
 from .errors import ConfigError, ModelError, UnknownNameError
 from .frames import FrameKernel
-from .robots import PROFILES, RobotProfile, profile_for
+from .robots import Description, RobotProfile
+from .robots.loading import available_robots, from_urdf, load_robot  # noqa: F401  (re-exported)
 
 LOCAL = pin.ReferenceFrame.LOCAL
 WORLD = pin.ReferenceFrame.WORLD
 LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
-
-def available_robots() -> list[str]:
-    """Names of every robot of example-robot-data."""
-    from example_robot_data.robots_loader import ROBOTS
-
-    return sorted(ROBOTS)
 
 
 class RobotModel:
@@ -75,8 +66,11 @@ class RobotModel:
         package_dirs: list[str] | None = None,
         q_nominal: np.ndarray | None = None,
         compiled_frames: bool = False,
+        description: Description | None = None,
     ) -> None:
         self.model = model
+        #: how the robot was described and what was changed in its model (wbc.robots.Description)
+        self.description = description or Description("profile" if profile is not None else "none")
         self.urdf_path = urdf_path
         self.srdf_path = srdf_path
         self.package_dirs = package_dirs or []
@@ -154,6 +148,11 @@ class RobotModel:
                 z = min(self.data.oMf[self.frame_id(f)].translation[2] for f in prof.feet.values())
                 q[2] -= z
         return q
+
+    def set_nominal(self, q) -> None:
+        """Make ``q`` (nq,) the nominal posture (and the current state, at rest)."""
+        self.q_nominal = self.check_q(q).copy()
+        self.update(self.q_nominal.copy(), np.zeros(self.nv))
 
     # ------------------------------------------------------------------ lookup
     def frame_id(self, name: str) -> int:
@@ -356,97 +355,3 @@ class RobotModel:
         return f"RobotModel({self.name!r}, nq={self.nq}, nv={self.nv}, na={self.na}, mass={self.mass:.2f} kg)"
 
 
-# ---------------------------------------------------------------------- loaders
-def _read_srdf_sole_size(srdf_path: str | None) -> tuple[float, float] | None:
-    """The sole size (l_x, l_y) from an SRDF's ``specificities/feet`` entry, if any."""
-    if not srdf_path or not os.path.exists(srdf_path):
-        return None
-    try:
-        root = ET.parse(srdf_path).getroot()
-    except ET.ParseError:
-        return None
-    size = root.find("./specificities/feet/left/size")
-    if size is None:
-        return None
-    width, height = size.get("width"), size.get("height")
-    if width is None or height is None:  # an entry without both sizes: none
-        return None
-    return float(width), float(height)
-
-
-def from_urdf(
-    urdf_path: str,
-    srdf_path: str | None = None,
-    profile: RobotProfile | None = None,
-    *,
-    package_dirs: list[str] | None = None,
-    floating: bool = True,
-    q_nominal: np.ndarray | None = None,
-    compiled_frames: bool = False,
-) -> RobotModel:
-    """Load a user's URDF (with an optional SRDF) as a RobotModel.
-
-    ``floating`` adds a free-flyer root joint: the paper's six virtual joints;
-    ``compiled_frames`` selects the compiled frame path (:meth:`RobotModel.use_compiled_frames`).
-    """
-    if not os.path.exists(urdf_path):
-        raise ModelError(f"URDF file not found: {urdf_path}")
-    try:
-        if floating:
-            model = pin.buildModelFromUrdf(urdf_path, pin.JointModelFreeFlyer())
-        else:
-            model = pin.buildModelFromUrdf(urdf_path)
-    except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
-        raise ModelError(f"pinocchio cannot parse {urdf_path}: {exc}") from exc
-    if srdf_path is not None:
-        if not os.path.exists(srdf_path):
-            raise ModelError(f"SRDF file not found: {srdf_path}")
-        try:
-            pin.loadRotorParameters(model, srdf_path, False)
-            model.armature = np.multiply(model.rotorInertia.flat, np.square(model.rotorGearRatio.flat))
-        except Exception:  # an SRDF without rotor parameters
-            pass
-    if floating:
-        # the free-flyer has infinite limits in pinocchio's default; keep them finite
-        ub = model.upperPositionLimit.copy()
-        lb = model.lowerPositionLimit.copy()
-        ub[:7], lb[:7] = 1e3, -1e3
-        model.upperPositionLimit, model.lowerPositionLimit = ub, lb
-    if profile is not None and srdf_path is not None:
-        sole = _read_srdf_sole_size(srdf_path)
-        if sole is not None:
-            profile = replace(profile, sole_size=sole)
-    return RobotModel(
-        model, profile, urdf_path=urdf_path, srdf_path=srdf_path, package_dirs=package_dirs, q_nominal=q_nominal,
-        compiled_frames=compiled_frames,
-    )
-
-
-def load_robot(name: str = "talos", *, compiled_frames: bool = False) -> RobotModel:
-    """Load robot ``name`` of example-robot-data; floating-base robots get a free-flyer.
-    ``compiled_frames`` selects the compiled frame path (:meth:`RobotModel.use_compiled_frames`)."""
-    from example_robot_data.robots_loader import ROBOTS
-
-    if not isinstance(name, str) or name not in ROBOTS:
-        raise UnknownNameError("robot", str(name), ROBOTS, hint=f"Robots with a wbc profile: {', '.join(PROFILES)}.")
-    loader_cls = ROBOTS[name]
-    loader = loader_cls.__new__(loader_cls)  # only its paths: we build the model ourselves
-    from example_robot_data.robots_loader import getModelPath
-
-    rel = os.path.join(loader_cls.path, loader_cls.urdf_subpath, loader_cls.urdf_filename or "")
-    if not loader_cls.urdf_filename:
-        raise ModelError(f"robot {name!r} has no URDF in example-robot-data (SDF only)")
-    model_path = getModelPath(rel)
-    urdf = os.path.join(model_path, rel)
-    srdf = None
-    if loader_cls.srdf_filename:
-        srdf = os.path.join(model_path, loader_cls.path, loader_cls.srdf_subpath, loader_cls.srdf_filename)
-    del loader
-    return from_urdf(
-        urdf,
-        srdf,
-        profile_for(name),
-        package_dirs=[os.path.join(model_path, "../..")],
-        floating=bool(loader_cls.free_flyer),
-        compiled_frames=compiled_frames,
-    )

@@ -1,0 +1,298 @@
+"""Loading a robot: example-robot-data's humanoids by name, or a user's URDF by path.
+
+:func:`from_urdf` builds the pinocchio model, makes it simulable (:mod:`wbc.robots.cleanup`),
+describes it (a profile, a profile file, or derived from the model: :mod:`wbc.robots.derive`),
+finds a standing posture when the description has none (:mod:`wbc.robots.posture`) and reports
+each kind of model change once. :func:`load_robot` finds an example-robot-data robot's files and
+builds its loader variant as example-robot-data does (:data:`VARIANTS`).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, fields, replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ConfigError, ModelError, UnknownNameError
+from . import cleanup
+from .derive import derive_profile
+from .description import Description, ModelChange, ModelEdits, report
+from .posture import standing_posture
+from .profiles import PROFILES, REQUIRED, RobotProfile, complete, profile_for, read_profile_file
+
+if TYPE_CHECKING:
+    from ..robot import RobotModel
+
+#: humanoids (and bipeds) of example-robot-data that wbc runs: name -> what is special about it
+HUMANOIDS: dict[str, str] = {
+    "talos": "PAL Talos (talos_reduced.urdf, grippers fixed), built-in profile",
+    "talos_full": "Talos with its gripper joints (talos_full_v2.urdf), the talos profile",
+    "talos_legs": "Talos's free-flyer and legs only, the rest dropped as example-robot-data does",
+    "g1": "Unitree G1 29 DoF, built-in profile",
+    "g1_with_hands": "G1 with its dexterous hands, the g1 profile",
+    "icub": "IIT iCub (COLLADA meshes, zero inertias)",
+    "icub_reduced": "iCub with fewer joints (icub_reduced.urdf)",
+    "romeo": "Aldebaran Romeo (COLLADA meshes, 24 hand joints without motors), romeo.srdf",
+    "simple_humanoid": "a simple humanoid (no foot geometry: soles from its SRDF)",
+    "bolt": "ODRI Bolt, a small biped with point feet",
+    "alexander": "Alexander, lower body only",
+}
+
+#: SRDFs of the robot's package that its example-robot-data loader does not name
+EXTRA_SRDF: dict[str, str] = {"romeo": "romeo.srdf"}
+
+
+@dataclass(frozen=True)
+class Files:
+    """Where a robot's files are: URDF, SRDF (or None), package dirs, free-flyer, reference posture."""
+
+    urdf: str
+    srdf: str | None
+    package_dirs: list[str]
+    floating: bool
+    ref_posture: str | None
+
+
+def available_robots() -> list[str]:
+    """Names of every robot of example-robot-data."""
+    from example_robot_data.robots_loader import ROBOTS
+
+    return sorted(ROBOTS)
+
+
+def robot_files(name: str) -> Files:
+    """The files of example-robot-data robot ``name``."""
+    from example_robot_data.robots_loader import ROBOTS, getModelPath
+
+    if not isinstance(name, str) or name not in ROBOTS:
+        raise UnknownNameError("robot", str(name), ROBOTS, hint=f"Humanoids wbc runs: {', '.join(HUMANOIDS)}; "
+                               "or give the path of a URDF file.")
+    L = ROBOTS[name]
+    if not L.urdf_filename:
+        raise ModelError(f"robot {name!r} has no URDF in example-robot-data (SDF only)")
+    rel = os.path.join(L.path, L.urdf_subpath, L.urdf_filename)
+    model_path = getModelPath(rel)
+    srdf = None
+    srdf_name = L.srdf_filename or EXTRA_SRDF.get(name)
+    if srdf_name:
+        srdf = os.path.join(model_path, L.path, L.srdf_subpath, srdf_name)
+    return Files(os.path.join(model_path, rel), srdf, [os.path.join(model_path, "../..")], bool(L.free_flyer),
+                 L.ref_posture if srdf else None)
+
+
+def _legs_of(profile: RobotProfile | None):
+    """The ``keep`` rule of a legs-only variant: the joints supporting the profile's feet."""
+    def keep(model: pin.Model) -> set[int]:
+        assert profile is not None
+        return {model.frames[model.getFrameId(f)].parentJoint for f in profile.feet.values()}
+    return keep
+
+
+def load_robot(name: str = "talos", *, compiled_frames: bool = False, profile: Any = None,
+               srdf: str | None = None) -> RobotModel:
+    """Load robot ``name`` of example-robot-data (or the URDF at path ``name``).
+
+    ``profile``: None (the robot's built-in or family profile, else derived from the model),
+    ``"derived"`` (derived even when there is a built-in one), a :class:`RobotProfile`, or the
+    path of a TOML profile file. ``srdf``: an SRDF for a URDF path. ``compiled_frames`` selects
+    the compiled frame path (:meth:`RobotModel.use_compiled_frames`).
+    """
+    if isinstance(name, str) and (name.endswith(".urdf") or os.sep in name):
+        return from_urdf(name, srdf, profile, compiled_frames=compiled_frames)
+    files = robot_files(name)
+    given = profile if profile is not None else (profile_for(name) or "derived")
+    keep = _legs_of(profile_for(name)) if name == "talos_legs" else None
+    return from_urdf(files.urdf, files.srdf, given, package_dirs=files.package_dirs, floating=files.floating,
+                     compiled_frames=compiled_frames, name=name, keep=keep, ref_posture=files.ref_posture,
+                     profile_label=f"profile {PROFILES[name].name}" if name in PROFILES and profile is None else
+                     (f"family profile {profile_for(name).name}" if profile is None and profile_for(name) else None))  # type: ignore[union-attr]
+
+
+def _profile_fields(p: RobotProfile) -> dict[str, Any]:
+    return {f.name: getattr(p, f.name) for f in fields(RobotProfile)}
+
+
+def _fitting(model: pin.Model, over: dict[str, Any]) -> tuple[dict[str, Any], list[str]]:
+    """The overrides whose frames the model has (with their extra frames); the names of the others."""
+    extra = tuple(f for f in over.get("extra_frames", ()) if model.existFrame(f.parent))
+    known = {f.name for f in model.frames} | {f.name for f in extra}
+    out = dict(over)
+    if "extra_frames" in over:
+        out["extra_frames"] = extra
+    dropped = []
+    for key in ("feet", "hands"):
+        if key in out and not all(f in known for f in out[key].values()):
+            dropped.append(key)
+            del out[key]
+    if "torso" in out and out["torso"] not in known:
+        dropped.append("torso")
+        del out["torso"]
+    if "feet" not in out and "sole_size" in out:
+        del out["sole_size"]  # the size of soles the model does not have
+        dropped.append("sole_size")
+    for key in ("nominal", "armature"):
+        if key in out:
+            out[key] = {j: a for j, a in out[key].items() if model.existJointName(j)}
+    return out, dropped
+
+
+def _reference_posture(model: pin.Model, srdf_path: str | None, name: str | None) -> np.ndarray | None:
+    """The SRDF's group state ``name`` (nq,), or None."""
+    if not (srdf_path and name):
+        return None
+    try:
+        pin.loadReferenceConfigurations(model, srdf_path, False)
+    except Exception:  # an SRDF pinocchio cannot read the states of
+        return None
+    if not model.referenceConfigurations.__contains__(name):
+        return None
+    return np.array(model.referenceConfigurations[name])
+
+
+def from_urdf(
+    urdf_path: str,
+    srdf_path: str | None = None,
+    profile: Any = None,
+    *,
+    package_dirs: list[str] | None = None,
+    floating: bool = True,
+    q_nominal: np.ndarray | None = None,
+    compiled_frames: bool = False,
+    name: str | None = None,
+    keep=None,
+    ref_posture: str | None = None,
+    profile_label: str | None = None,
+) -> RobotModel:
+    """Load a URDF (with an optional SRDF) as a RobotModel, made simulable and described.
+
+    Args:
+        urdf_path, srdf_path: the files; meshes are looked for in ``package_dirs`` (default: the
+            folders above the URDF's, so that ``package://<pkg>/...`` next to it resolves).
+        profile: a :class:`RobotProfile`, the path of a TOML profile file (partial: the rest is
+            derived), ``"derived"`` (from the model, an error if it cannot be), ``"none"`` (no
+            profile: a bare model) or None (derived when the robot is floating, bare when that
+            fails, with the reason in ``robot.description.notes``).
+        floating: add a free-flyer root joint: the paper's six virtual joints.
+        q_nominal: (nq,) nominal posture (default: the profile's, or a standing posture by IK).
+        compiled_frames: the compiled frame path (:meth:`RobotModel.use_compiled_frames`).
+        name: the robot's name (default: the profile's, else the URDF's).
+        keep: ``keep(model) -> set of joint ids``: a model of those joints only (a legs-only variant).
+        ref_posture: the SRDF group state a derived posture starts from.
+        profile_label: how to name the given profile in the description.
+    """
+    from ..robot import RobotModel
+
+    if not os.path.exists(urdf_path):
+        raise ModelError(f"URDF file not found: {urdf_path}")
+    if srdf_path is not None and not os.path.exists(srdf_path):
+        raise ModelError(f"SRDF file not found: {srdf_path}")
+    if package_dirs is None:
+        here = os.path.dirname(os.path.abspath(urdf_path))
+        package_dirs = [here, os.path.dirname(here), os.path.dirname(os.path.dirname(here))]
+    try:
+        if floating:
+            model = pin.buildModelFromUrdf(urdf_path, pin.JointModelFreeFlyer())
+        else:
+            model = pin.buildModelFromUrdf(urdf_path)
+    except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
+        raise ModelError(f"pinocchio cannot parse {urdf_path}: {exc}") from exc
+    full = model
+    # ---- what the profile gives
+    over: dict[str, Any] = {}
+    source = "derived"
+    label = "derived"
+    if isinstance(profile, RobotProfile):
+        over, source, label = _profile_fields(profile), "profile", profile_label or f"profile {profile.name}"
+    elif isinstance(profile, str) and profile not in ("derived", "none"):
+        over, source, label = read_profile_file(profile), "file", f"file {os.path.basename(profile)}"
+    elif profile not in (None, "derived", "none"):
+        raise ConfigError(f"profile must be a RobotProfile, a TOML file path, 'derived', 'none' or None; got {profile!r}")
+    changes: list[ModelChange] = []
+    dropped: tuple[str, ...] = ()
+    if keep is not None:
+        model, ch, dropped = cleanup.keep_joints(model, keep(model))
+        changes += [ch] if ch else []
+    changes += cleanup.rotor_inertia(model, srdf_path, {j: a for j, a in over.get("armature", {}).items()
+                                                        if model.existJointName(j)})
+    inertia_change, inertias = cleanup.bound_inertias(model) if floating else (None, {})
+    changes += [inertia_change] if inertia_change else []
+    model, lock_change, locked = cleanup.lock_effortless(model) if floating else (model, None, {})
+    changes += [lock_change] if lock_change else []
+    if floating:
+        # the free-flyer has infinite limits in pinocchio's default; keep them finite
+        ub, lb = model.upperPositionLimit.copy(), model.lowerPositionLimit.copy()
+        ub[:7], lb[:7] = 1e3, -1e3
+        model.upperPositionLimit, model.lowerPositionLimit = ub, lb
+    # ---- the description
+    notes: list[str] = []
+    how: dict[str, str] = {}
+    over, unfit = _fitting(model, over)
+    if unfit:
+        notes.append(f"{label}: {', '.join(unfit)} name frames this model lacks: derived instead")
+    prof: RobotProfile | None = None
+    if profile == "none" or (not floating and not complete(over)):
+        source = "none"
+    elif complete(over):
+        prof = RobotProfile(**{"name": name or model.name, **over})
+        how = {k: label for k in over}
+    else:
+        try:
+            geom = pin.buildGeomFromUrdf(full, urdf_path, pin.GeometryType.COLLISION, package_dirs=package_dirs)
+        except Exception as exc:  # a mesh that cannot be read: derive without geometry
+            geom = None
+            notes.append(f"collision geometry not loaded ({exc}); soles from the SRDF")
+        q_ref = _reference_posture(model, srdf_path, ref_posture)
+        try:
+            derived, how, dnotes = derive_profile(name or model.name, model, geom, srdf_path, full, q_ref)
+        except ModelError as exc:
+            if profile == "derived" or source == "file":
+                raise
+            notes.append(f"not described: {exc}")
+            source = "none"
+        else:
+            notes += dnotes
+            fields_given = dict(over)
+            if "extra_frames" in fields_given:  # both: the derived sole frames and the given ones
+                fields_given["extra_frames"] = tuple(derived.extra_frames) + tuple(fields_given["extra_frames"])
+            prof = replace(derived, **{k: v for k, v in fields_given.items() if k != "name"},
+                           name=name or over.get("name") or model.name)
+            how.update({k: label for k in fields_given})
+            if source != "derived" or over:
+                source = source if source == "file" else ("profile" if over else "derived")
+    if prof is not None and srdf_path is not None and "sole_size" in over:
+        from .derive import checked_srdf_size, srdf_sole_size
+
+        srdf = srdf_sole_size(srdf_path)
+        if srdf is not None:
+            checked, note = checked_srdf_size(srdf, prof.sole_size)
+            if checked is None or max(abs(a - b) / b for a, b in zip(checked, prof.sole_size, strict=True)) > 0.1:
+                notes.append(f"{note}; the {label} size {prof.sole_size} kept")
+    if prof is not None and "srdf_posture" not in over and ref_posture and srdf_path:
+        prof = replace(prof, srdf_posture=ref_posture)
+    edits = ModelEdits(dropped=dropped, locked=locked, inertias=inertias)
+    derive_posture = prof is not None and floating and q_nominal is None and not (
+        "nominal" in over or "srdf_posture" in over)
+    desc = Description(source=source, fields=how, changes=tuple(changes), edits=edits, notes=tuple(notes))
+    robot = RobotModel(model, prof, urdf_path=urdf_path, srdf_path=srdf_path, package_dirs=package_dirs,
+                       q_nominal=q_nominal, compiled_frames=False, description=desc)
+    robot.name = name or robot.name
+    if derive_posture:
+        q_start = robot.q_nominal if (prof is not None and prof.srdf_posture and srdf_path) else None
+        if q_start is not None and np.allclose(q_start[7:], pin.neutral(model)[7:]):
+            q_start = None  # the SRDF has no such posture: the neutral one was used
+        q, pnotes = standing_posture(robot, q_start)
+        robot.set_nominal(q)
+        how["nominal"] = "stance IK from " + (f"the SRDF's {prof.srdf_posture}"  # type: ignore[union-attr]
+                                              if q_start is not None and "instead" not in pnotes[0]
+                                              else "the neutral posture, knees bent, arms out")
+        robot.description = replace(desc, notes=desc.notes + tuple(pnotes))
+    report(robot.name, changes)
+    if compiled_frames:
+        robot.use_compiled_frames(True)
+    return robot
+
+
+__all__ = ["HUMANOIDS", "REQUIRED", "available_robots", "from_urdf", "load_robot", "robot_files"]
