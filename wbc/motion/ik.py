@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ConfigError
+from ..robots.posture import stance_ik  # noqa: F401  (one implementation, offered here too)
 
 SIDES = ("left", "right")
 
@@ -63,39 +64,6 @@ def add_frame(robot, name: str, parent: str, xyz, R=None) -> str:
         m.addFrame(pin.Frame(name, pf.parentJoint, pid, X, pin.FrameType.OP_FRAME))
         robot.data = m.createData()
     return name
-
-
-def stance_ik(model, data, q: np.ndarray, cols: np.ndarray, feet: Sequence[int], targets: Sequence[pin.SE3],
-              com_target: np.ndarray, R_base: np.ndarray, iters: int = 30) -> np.ndarray:
-    """Configuration with the soles on ``targets``, the CoM on ``com_target`` and the base rotation
-    ``R_base``, moving only the velocity columns ``cols`` (Newton with least squares).
-
-    Args:
-        model, data: pinocchio model and a data of it (overwritten).
-        q: (nq,) start configuration (not modified).
-        cols: velocity indices that may move (the base and the legs: 6 + 12 for a humanoid,
-            so that the 6 per sole + 3 CoM + 3 base-rotation equations are square).
-        feet: frame ids of the soles; targets: their placements (world).
-        com_target: (3,) [m]; R_base: (3, 3) base rotation in the world.
-        iters: Newton iterations at most; stops once the error norm is below 1e-11.
-
-    Errors (in this order): ``log6(oMf⁻¹ T)`` per sole (LOCAL frame), ``c* − c``, ``log3(R_bᵀ R*)``.
-    """
-    for _ in range(iters):
-        pin.computeJointJacobians(model, data, q)
-        pin.framesForwardKinematics(model, data, q)
-        c = pin.centerOfMass(model, data, q)
-        Rb = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
-        e = np.concatenate([pin.log6(data.oMf[f].actInv(T)).vector for f, T in zip(feet, targets, strict=True)]
-                           + [com_target - c, pin.log3(Rb.T @ R_base)])
-        J = np.vstack([pin.getFrameJacobian(model, data, f, pin.ReferenceFrame.LOCAL) for f in feet]
-                      + [pin.jacobianCenterOfMass(model, data, q), np.eye(3, model.nv, 3)])
-        dv = np.zeros(model.nv)
-        dv[cols] = np.linalg.lstsq(J[:, cols], e, rcond=None)[0]
-        q = pin.integrate(model, q, dv)
-        if np.linalg.norm(e) < 1e-11:
-            break
-    return q
 
 
 def squat_posture(robot, com_drop: float, iters: int = 60) -> np.ndarray:
