@@ -207,7 +207,7 @@ def test_from_urdf_without_srdf(talos):
     for side in ("left", "right"):
         assert abs(r.placement(r.foot(side)).translation[2]) < 1e-9
     # no profile at all: still a usable model, but no sole size and no feet
-    bare = wbc.from_urdf(talos.urdf_path)
+    bare = wbc.from_urdf(talos.urdf_path, profile="none")
     assert bare.profile is None and bare.nv == talos.nv
     with pytest.raises(ModelError):
         _ = bare.sole_size

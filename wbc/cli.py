@@ -63,15 +63,33 @@ def _positive_int(name):
 # ---------------------------------------------------------------------- wbc list
 
 
+LISTS = ("behaviours", "controllers", "robots")
+
+
 def cmd_list(args) -> int:
     from .controllers import available_controllers
     from .matrix import discover_behaviours
 
+    if args.what is not None and args.what not in LISTS:
+        raise UnknownNameError("list", args.what, LISTS)
+    if args.what == "robots":
+        from .robots.loading import HUMANOIDS, describe_robots
+
+        print("robots (example-robot-data humanoids; or give a URDF path: --robot my.urdf [--srdf F] [--profile F]):")
+        for name, how, changes in describe_robots():
+            print(f"  {name:16s} {how:24s} {changes}")
+            print(f"  {'':16s} {HUMANOIDS[name]}")
+        return 0
+    if args.what == "controllers":
+        print("controllers: " + ", ".join(available_controllers()))
+        return 0
     print("behaviours:")
     for name, cls in sorted(discover_behaviours().items()):
         tags = f"  [{', '.join(cls.tags)}]" if cls.tags else ""
         print(f"  {name:14s} {cls.description}{tags}")
-    print("controllers: " + ", ".join(available_controllers()))
+    if args.what is None:
+        print("controllers: " + ", ".join(available_controllers()))
+        print("robots: `wbc list robots`")
     return 0
 
 
@@ -210,7 +228,7 @@ def _label(key: str) -> str:
 
 def cmd_run(args) -> int:
     from .controllers import available_controllers
-    from .robot import available_robots
+    from .robots.loading import check_robot
 
     if args.video:
         check_video(args.video)  # before anything imports MuJoCo or simulates
@@ -219,14 +237,16 @@ def cmd_run(args) -> int:
     bcls = _load_behaviour(args.task)
     if args.controller not in available_controllers():
         raise UnknownNameError("controller", args.controller, available_controllers())
-    if args.robot is not None and args.robot not in available_robots():
-        raise UnknownNameError("robot", args.robot, available_robots())
+    if args.robot is None and (args.srdf or args.profile):
+        raise ConfigError("--srdf and --profile go with --robot")
+    if args.robot is not None:
+        check_robot(args.robot, args.srdf, args.profile)
     from .runner import RunConfig, run
 
     cfg = RunConfig(task=bcls.name if ":" not in args.task and not args.task.endswith(".py") else args.task,
                     controller=args.controller, robot=args.robot, duration=args.duration,
                     push=args.push if args.push is not None else bcls.default_push,
-                    mu=args.mu, seed=args.seed)
+                    mu=args.mu, seed=args.seed, robot_srdf=args.srdf, robot_profile=args.profile)
     cfg.validate()
     hooks: list[StepHook] = []
     if args.video:
@@ -282,7 +302,8 @@ def add_bench_parsers(sub) -> None:
     p.add_argument("--tags", nargs="+", default=None, metavar="TAG", help="the behaviours with one of these tags")
     p.add_argument("--tasks", nargs="+", default=None, metavar="TASK")
     p.add_argument("--controllers", nargs="+", default=None, metavar="NAME")
-    p.add_argument("--robots", nargs="+", default=None, metavar="NAME")
+    p.add_argument("--robots", nargs="+", default=None, metavar="NAME",
+                   help="example-robot-data names (`wbc list robots`) or URDF paths")
     p.add_argument("--conditions", nargs="+", default=None, metavar="COND",
                    help="nominal, mu=0.3, push=150, mass=+10%%, vnoise=0.05, latency=1")
     p.add_argument("--seeds", nargs="+", type=int, default=[0])
@@ -337,12 +358,16 @@ def cmd_report(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="wbc", description="Whole-body control: Park & Khatib 2006 and a QP controller.")
     sub = p.add_subparsers(dest="command", required=True)
-    sp = sub.add_parser("list", help="list behaviours and controllers")
+    sp = sub.add_parser("list", help="list behaviours and controllers, or `wbc list robots`")
+    sp.add_argument("what", nargs="?", default=None, help="behaviours, controllers or robots")
     sp.set_defaults(func=cmd_list)
     sp = sub.add_parser("run", help="play a behaviour in MuJoCo")
     sp.add_argument("task", help="behaviour name (see `wbc list`) or path to a behaviour file")
     sp.add_argument("--controller", default="analytic")
-    sp.add_argument("--robot", default=None)
+    sp.add_argument("--robot", default=None, help="example-robot-data name (`wbc list robots`) or a URDF path")
+    sp.add_argument("--srdf", default=None, metavar="FILE", help="an SRDF for a URDF path")
+    sp.add_argument("--profile", default=None, metavar="FILE",
+                    help="a TOML profile file (fields not given are derived), or 'derived'")
     sp.add_argument("--duration", type=_positive_float("--duration"), default=None, help="[s]")
     sp.add_argument("--push", type=_nonneg_float("--push"), default=None, help="push size [N]")
     sp.add_argument("--mu", type=_positive_float("--mu"), default=0.7, help="ground friction")

@@ -188,7 +188,6 @@ def select_tasks(cfg: BenchConfig, known: dict) -> list[str]:
 def build_matrix(cfg: BenchConfig) -> list[Cell]:
     """Every cell of the sweep, each validated (names and the run's values) before anything runs."""
     from .controllers import available_controllers
-    from .robot import available_robots
     from .runner import RunConfig
 
     cfg.validate()
@@ -198,10 +197,10 @@ def build_matrix(cfg: BenchConfig) -> list[Cell]:
     for c in controllers:
         if c not in available_controllers():
             raise UnknownNameError("controller", c, available_controllers())
-    robots_known = available_robots()
+    from .robots.loading import check_robot
+
     for r in cfg.robots or []:
-        if r not in robots_known:
-            raise UnknownNameError("robot", r, robots_known)
+        check_robot(r)
     conds_given = [parse_condition(c) for c in cfg.conditions] if cfg.conditions else None
     cells = []
     extra = QUICK_ROBOTS if (cfg.quick and not cfg.robots and not cfg.conditions) else {}

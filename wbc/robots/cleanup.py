@@ -19,6 +19,7 @@ it made (None when nothing was needed) with what the MuJoCo scene must repeat
 from __future__ import annotations
 
 import os
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pinocchio as pin
@@ -170,3 +171,41 @@ def rotor_inertia(model: pin.Model, srdf_path: str | None, armature: dict[str, f
         model.armature = arm
         changes.append(ModelChange("rotor inertia from the profile", len(armature), names_line(armature)))
     return changes
+
+
+#: mesh formats MuJoCo reads (STL in binary form only)
+MUJOCO_MESHES = (".stl", ".obj", ".msh")
+
+
+def ascii_stl(path: str) -> bool:
+    with open(path, "rb") as fh:
+        head = fh.read(512)
+    return head.lstrip().startswith(b"solid") and b"facet" in head
+
+
+def mesh_changes(urdf_path: str, package_dirs: list[str]) -> list[ModelChange]:
+    """What the MuJoCo scene will do to the URDF's collision meshes (:mod:`wbc.sim.scene` does
+    it): meshes it cannot read converted to binary STL, ``package:///`` paths resolved."""
+    try:
+        root = ET.parse(urdf_path).getroot()
+    except ET.ParseError:
+        return []
+    files = [m.get("filename", "") for m in root.findall("./link/collision/geometry/mesh")]
+    triple = [f for f in files if f.startswith("package:///")]
+    unread: list[str] = []
+    for f in dict.fromkeys(files):
+        rel = f.split("://", 1)[1].lstrip("/") if "://" in f else f
+        path = next((os.path.join(b, rel) for b in [os.path.dirname(urdf_path), *package_dirs]
+                     if os.path.isfile(os.path.join(b, rel))), None)
+        ext = os.path.splitext(rel)[1].lower()
+        if ext not in MUJOCO_MESHES or (path is not None and ext == ".stl" and ascii_stl(path)):
+            unread.append(os.path.basename(rel))
+    out = []
+    if unread:
+        kinds = sorted({"ASCII .stl" if u.lower().endswith(".stl") else (os.path.splitext(u)[1].lower() or "?")
+                        for u in unread})
+        out.append(ModelChange("meshes converted for MuJoCo", len(unread), f"{'/'.join(kinds)} collision meshes "
+                               f"({names_line(unread, 3)}) that MuJoCo cannot read, to binary STL"))
+    if triple:
+        out.append(ModelChange("package:/// paths", len(triple), "mesh paths package:///pkg/... read as package://pkg/..."))
+    return out

@@ -78,8 +78,9 @@ def srdf_chains(srdf_path: str | None, word: str) -> list[str]:
     for g in root.findall("group"):
         if word in g.get("name", "").lower():
             for c in g.findall("chain"):
-                if c.get("tip_link"):
-                    tips.append(c.get("tip_link"))
+                tip = c.get("tip_link")
+                if tip:
+                    tips.append(tip)
     return tips
 
 
@@ -221,7 +222,7 @@ def _knee(model: pin.Model, data, chain: list[int], lateral: np.ndarray | None =
         n = np.linalg.norm(a)
         if n < 0.5 or abs(a[2]) > 0.3 * n or (lateral is not None and abs(a @ lateral) < 0.9 * n):
             continue
-        d = min(np.linalg.norm(data.oMi[j].translation - e) for e in ends)
+        d = min(float(np.linalg.norm(data.oMi[j].translation - e)) for e in ends)
         if d > far:
             best, far = j, d
     return best
@@ -261,7 +262,7 @@ def limbs(model: pin.Model, srdf_path: str | None, geom=None, geom_owner: pin.Mo
         if q_ref is not None and abs(q_ref[jm.idx_q]) > 0.1:
             flex = float(np.sign(q_ref[jm.idx_q]))  # the side the reference posture bends it to
         Jf = pin.getJointJacobian(model, data, pair[0], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3, jm.idx_v]
-        sign = -np.sign(flex * (Jf @ e))
+        sign = -float(np.sign(flex * (Jf @ e)))
     if sign == 0.0:
         axis = _foot_axis(model, data, geom, geom_owner, pair[0])
         e = axis if axis is not None else np.r_[base_x[:2], 0.0] / max(np.linalg.norm(base_x[:2]), 1e-9)

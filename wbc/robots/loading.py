@@ -21,7 +21,7 @@ from . import cleanup
 from .derive import derive_profile
 from .description import Description, ModelChange, ModelEdits, report
 from .posture import standing_posture
-from .profiles import PROFILES, REQUIRED, RobotProfile, complete, profile_for, read_profile_file
+from .profiles import FAMILY, PROFILES, REQUIRED, RobotProfile, complete, profile_for, read_profile_file
 
 if TYPE_CHECKING:
     from ..robot import RobotModel
@@ -63,6 +63,29 @@ def available_robots() -> list[str]:
     return sorted(ROBOTS)
 
 
+def is_urdf_path(name: str) -> bool:
+    """Whether ``name`` names a URDF file rather than an example-robot-data robot."""
+    return name.endswith(".urdf") or os.sep in name
+
+
+def check_robot(name: str, srdf: str | None = None, profile: str | None = None) -> None:
+    """Refuse, before anything loads, a robot that is neither an example-robot-data name nor an
+    existing URDF file, an SRDF or profile file that does not exist, or an SRDF with a robot name."""
+    if not isinstance(name, str):
+        raise ConfigError(f"robot must be a name or a URDF path, got {name!r}")
+    if is_urdf_path(name):
+        if not os.path.isfile(name):
+            raise ConfigError(f"URDF file not found: {name}")
+    else:
+        robot_files(name)
+        if srdf is not None:
+            raise ConfigError(f"--srdf goes with a URDF path; robot {name!r} has its own SRDF")
+    if srdf is not None and not os.path.isfile(srdf):
+        raise ConfigError(f"SRDF file not found: {srdf}")
+    if profile not in (None, "derived") and not os.path.isfile(profile):  # type: ignore[arg-type]
+        raise ConfigError(f"profile file not found: {profile}")
+
+
 def robot_files(name: str) -> Files:
     """The files of example-robot-data robot ``name``."""
     from example_robot_data.robots_loader import ROBOTS, getModelPath
@@ -100,15 +123,16 @@ def load_robot(name: str = "talos", *, compiled_frames: bool = False, profile: A
     path of a TOML profile file. ``srdf``: an SRDF for a URDF path. ``compiled_frames`` selects
     the compiled frame path (:meth:`RobotModel.use_compiled_frames`).
     """
-    if isinstance(name, str) and (name.endswith(".urdf") or os.sep in name):
+    if isinstance(name, str) and is_urdf_path(name):
         return from_urdf(name, srdf, profile, compiled_frames=compiled_frames)
     files = robot_files(name)
     given = profile if profile is not None else (profile_for(name) or "derived")
     keep = _legs_of(profile_for(name)) if name == "talos_legs" else None
+    family = profile is None and name not in PROFILES and profile_for(name) is not None
+    label = f"family profile {FAMILY.get(name)}" if family else None
     return from_urdf(files.urdf, files.srdf, given, package_dirs=files.package_dirs, floating=files.floating,
                      compiled_frames=compiled_frames, name=name, keep=keep, ref_posture=files.ref_posture,
-                     profile_label=f"profile {PROFILES[name].name}" if name in PROFILES and profile is None else
-                     (f"family profile {profile_for(name).name}" if profile is None and profile_for(name) else None))  # type: ignore[union-attr]
+                     profile_label=label, family=family)
 
 
 def _profile_fields(p: RobotProfile) -> dict[str, Any]:
@@ -122,7 +146,7 @@ def _fitting(model: pin.Model, over: dict[str, Any]) -> tuple[dict[str, Any], li
     out = dict(over)
     if "extra_frames" in over:
         out["extra_frames"] = extra
-    dropped = []
+    dropped: list[str] = []
     for key in ("feet", "hands"):
         if key in out and not all(f in known for f in out[key].values()):
             dropped.append(key)
@@ -165,6 +189,7 @@ def from_urdf(
     keep=None,
     ref_posture: str | None = None,
     profile_label: str | None = None,
+    family: bool = False,
 ) -> RobotModel:
     """Load a URDF (with an optional SRDF) as a RobotModel, made simulable and described.
 
@@ -182,6 +207,8 @@ def from_urdf(
         keep: ``keep(model) -> set of joint ids``: a model of those joints only (a legs-only variant).
         ref_posture: the SRDF group state a derived posture starts from.
         profile_label: how to name the given profile in the description.
+        family: the profile is the robot's family's (a loader variant): the fields naming frames
+            the variant lacks are derived instead (otherwise such a field is an error).
     """
     from ..robot import RobotModel
 
@@ -209,7 +236,8 @@ def from_urdf(
     elif isinstance(profile, str) and profile not in ("derived", "none"):
         over, source, label = read_profile_file(profile), "file", f"file {os.path.basename(profile)}"
     elif profile not in (None, "derived", "none"):
-        raise ConfigError(f"profile must be a RobotProfile, a TOML file path, 'derived', 'none' or None; got {profile!r}")
+        raise ConfigError("profile must be a RobotProfile, a TOML file path, 'derived', 'none' or None; "
+                          f"got {profile!r}")
     changes: list[ModelChange] = []
     dropped: tuple[str, ...] = ()
     if keep is not None:
@@ -221,6 +249,7 @@ def from_urdf(
     changes += [inertia_change] if inertia_change else []
     model, lock_change, locked = cleanup.lock_effortless(model) if floating else (model, None, {})
     changes += [lock_change] if lock_change else []
+    changes += cleanup.mesh_changes(urdf_path, package_dirs)
     if floating:
         # the free-flyer has infinite limits in pinocchio's default; keep them finite
         ub, lb = model.upperPositionLimit.copy(), model.lowerPositionLimit.copy()
@@ -229,7 +258,7 @@ def from_urdf(
     # ---- the description
     notes: list[str] = []
     how: dict[str, str] = {}
-    over, unfit = _fitting(model, over)
+    over, unfit = _fitting(model, over) if family else (over, [])
     if unfit:
         notes.append(f"{label}: {', '.join(unfit)} name frames this model lacks: derived instead")
     prof: RobotProfile | None = None
@@ -295,4 +324,24 @@ def from_urdf(
     return robot
 
 
-__all__ = ["HUMANOIDS", "REQUIRED", "available_robots", "from_urdf", "load_robot", "robot_files"]
+def describe_robots(names=None) -> list[tuple[str, str, str]]:
+    """(name, how it is described, what its model needed) for each robot of ``names`` (default:
+    :data:`HUMANOIDS`), loading each; a robot that fails to load says why."""
+    out = []
+    for n in names or HUMANOIDS:
+        try:
+            r = load_robot(n)
+        except Exception as exc:  # a robot that cannot be loaded: its row says why
+            out.append((n, "fails to load", f"{type(exc).__name__}: {exc}"))
+            continue
+        d = r.description
+        how = {"profile": "profile", "file": "profile file", "derived": "derived from the model",
+               "none": "not described"}[d.source]
+        if d.source == "profile" and any("derived" in n_ for n_ in d.notes):
+            how += " + derived"
+        out.append((n, how, ", ".join(f"{c.kind} {c.count}" for c in d.changes) or "-"))
+    return out
+
+
+__all__ = ["HUMANOIDS", "REQUIRED", "available_robots", "check_robot", "describe_robots", "from_urdf", "load_robot",
+           "robot_files"]

@@ -147,7 +147,7 @@ def _stand(robot, q_start: np.ndarray | None) -> tuple[np.ndarray, list[str]]:
     cols = np.r_[np.arange(6), legs].astype(int)
     q = stance_ik(m, d, q, cols, feet, targets, com, R_base, iters=100)
     pin.framesForwardKinematics(m, d, q)
-    err = max(np.linalg.norm(pin.log6(d.oMf[f].actInv(T)).vector) for f, T in zip(feet, targets, strict=True))
+    err = max(float(np.linalg.norm(pin.log6(d.oMf[f].actInv(T)).vector)) for f, T in zip(feet, targets, strict=True))
     err = max(err, float(np.linalg.norm(pin.centerOfMass(m, d, q) - com)))
     iq = np.arange(7, m.nq)
     out = int(np.sum((q[iq] < m.lowerPositionLimit[iq] - 1e-9) | (q[iq] > m.upperPositionLimit[iq] + 1e-9)))

@@ -26,6 +26,8 @@ class RunConfig:
 
     ``world``: ``"mujoco"`` (:class:`wbc.sim.Simulator`, the default) or ``"model"``
     (:class:`wbc.sim.ModelWorld`, no MuJoCo; behaviours with props are refused).
+    ``robot``: an example-robot-data name or the path of a URDF file, with ``robot_srdf`` (an SRDF
+    path) and ``robot_profile`` (a TOML profile file, or ``"derived"``) if given.
     """
 
     task: str = "stand"
@@ -43,6 +45,8 @@ class RunConfig:
     stop_on_fall: bool = True
     timeout_s: float | None = None  # wall-clock budget; past it the run ends as a failure
     world: str = "mujoco"
+    robot_srdf: str | None = None
+    robot_profile: str | None = None
 
     def validate(self) -> None:
         if self.duration is not None and not (self.duration > 0 and math.isfinite(self.duration)):
@@ -61,6 +65,10 @@ class RunConfig:
             raise ConfigError(f"latency_steps must be an integer >= 0, got {self.latency_steps}")
         if self.world not in WORLDS:
             raise UnknownNameError("world", self.world, WORLDS)
+        if self.robot is not None:
+            from ..robots.loading import check_robot
+
+            check_robot(self.robot, self.robot_srdf, self.robot_profile)
 
 
 @dataclass

@@ -46,8 +46,10 @@ def scaled_model(robot: RobotModel, scale: float) -> RobotModel:
     prof = robot.profile
     if prof is not None:  # extra frames already exist in the copied model
         prof = replace(prof, extra_frames=())
-    return RobotModel(model, prof, urdf_path=robot.urdf_path, srdf_path=robot.srdf_path,
-                      package_dirs=robot.package_dirs, q_nominal=robot.q_nominal)
+    scaled = RobotModel(model, prof, urdf_path=robot.urdf_path, srdf_path=robot.srdf_path,
+                        package_dirs=robot.package_dirs, q_nominal=robot.q_nominal, description=robot.description)
+    scaled.name = robot.name
+    return scaled
 
 
 def make_world(kind: str, robot_true: RobotModel, behaviour: Behaviour, config: RunConfig,
@@ -82,8 +84,13 @@ def setup(config: RunConfig, behaviour_cls: type[Behaviour] | None = None) -> Se
     bcls = behaviour_cls or load_behaviour(config.task)
     config.robot = config.robot or bcls.default_robot
     controller = make_controller(config.controller, **config.controller_options)
-    robot_true = load_robot(config.robot)
-    robot = scaled_model(robot_true, config.mass_scale) if config.mass_scale != 1.0 else load_robot(config.robot)
+    name: str = config.robot
+
+    def load() -> RobotModel:
+        return load_robot(name, srdf=config.robot_srdf, profile=config.robot_profile)
+
+    robot_true = load()
+    robot = scaled_model(robot_true, config.mass_scale) if config.mass_scale != 1.0 else load()
     behaviour = bcls(robot, push=config.push, mu=config.mu, seed=config.seed)
     frames = behaviour.logged_frames()
     world = make_world(config.world, robot_true, behaviour, config, frames)
@@ -95,7 +102,7 @@ def setup(config: RunConfig, behaviour_cls: type[Behaviour] | None = None) -> Se
     log = Log(n, robot_true, frames, tau_max=robot_true.tau_max)
     log.dt = config.dt
     log.nominal_height = float(q0[2])
-    allowed = {world.body_of(f) for f in behaviour.contact_frames()}
+    allowed = {b for f in behaviour.contact_frames() for b in world.contact_bodies(f)}
     allowed |= set(behaviour.allowed_contact_bodies())
     recorder = Recorder(log, world, behaviour, robot_true, allowed)
     return Setup(config, behaviour, controller, robot, robot_true, world, log, recorder, n)

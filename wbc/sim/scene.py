@@ -45,6 +45,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ConfigError, SimulationError, UnknownNameError
+from ..robots.cleanup import MUJOCO_MESHES, ascii_stl
 from .appearance import FLOOR_MATERIAL, dress
 from .props import GeomDesc, Prop
 
@@ -124,6 +125,10 @@ class Scene:
             other that touched the ground in the nominal posture).
         settings: the solver settings used.
         mu: (sliding, torsional, rolling) friction of the ground.
+        contact_bodies: foot or hand frame -> MuJoCo body ids of every link of that foot or
+            hand (the frame's body and its subtree: toes, fingers), whose contacts are that
+            frame's contact.
+        converted_meshes: mesh files MuJoCo could not read, converted (:func:`convert_mesh`).
     """
 
     model: mujoco.MjModel
@@ -141,6 +146,8 @@ class Scene:
     removed_geoms: tuple[str, ...]
     settings: SolverSettings
     mu: tuple[float, float, float]
+    contact_bodies: dict[str, tuple[int, ...]] = field(default_factory=dict)
+    converted_meshes: tuple[str, ...] = ()
     _spec: mujoco.MjSpec | None = field(repr=False, default=None)
 
     @property
@@ -256,20 +263,10 @@ def _mat_to_wxyz(R: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- building
-#: mesh files MuJoCo reads (binary STL only: an ASCII STL is converted)
-_MUJOCO_MESHES = (".stl", ".obj", ".msh")
-
-
 def mesh_cache_dir() -> str:
     """Folder of the meshes converted for MuJoCo (``$XDG_CACHE_HOME/wbc/meshes``)."""
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return os.path.join(base, "wbc", "meshes")
-
-
-def _ascii_stl(path: str) -> bool:
-    with open(path, "rb") as fh:
-        head = fh.read(512)
-    return head.lstrip().startswith(b"solid") and b"facet" in head
 
 
 def convert_mesh(path: str) -> str:
@@ -328,7 +325,7 @@ def _resolve_mesh_paths(spec: mujoco.MjSpec, package_dirs: Sequence[str], urdf_d
         elif not os.path.isabs(f):
             mesh.file = os.path.realpath(os.path.join(urdf_dir, f))
         ext = os.path.splitext(mesh.file)[1].lower()
-        if ext not in _MUJOCO_MESHES or (ext == ".stl" and _ascii_stl(mesh.file)):
+        if ext not in MUJOCO_MESHES or (ext == ".stl" and ascii_stl(mesh.file)):
             converted.append(mesh.file)
             mesh.file = convert_mesh(mesh.file)
     return converted
@@ -693,6 +690,14 @@ def build_scene(
                 spec.geom(name).contype = 0
                 removed.append(name)
 
+    children: dict[int, list[int]] = {}
+    for b in range(1, m.nbody):
+        children.setdefault(int(m.body_parentid[b]), []).append(b)
+
+    def below(b: int) -> list[int]:
+        return [b] + [c for k in children.get(b, []) for c in below(k)]
+
+    contact_bodies = {f: tuple(below(frame_body[f])) for f in (*prof.feet.values(), *hand_frames)}
     return Scene(
         model=m,
         robot=robot,
@@ -709,5 +714,7 @@ def build_scene(
         removed_geoms=tuple(removed),
         settings=settings,
         mu=friction,
+        contact_bodies=contact_bodies,
+        converted_meshes=tuple(converted),
         _spec=spec,
     )

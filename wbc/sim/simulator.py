@@ -363,6 +363,9 @@ class Simulator(World):
         sid = self.scene.site_id(frame)
         fb = self.scene.frame_body[frame]
         self._contacts()
+        group = self.scene.contact_bodies.get(frame)
+        if group is not None and not subtree:  # a foot or a hand: every link of it
+            return np.isin(self._con_body, group), sid
         if not subtree:
             return self._con_body == fb, sid
         return np.array([self._in_subtree(b, fb) for b in self._con_body], dtype=bool), sid
@@ -413,6 +416,14 @@ class Simulator(World):
         if frame not in fb:
             raise UnknownNameError("frame with a site", frame, list(fb))
         return self.scene.body_name(fb[frame])
+
+    def contact_bodies(self, frame: str) -> list[str]:
+        """Names of the MuJoCo bodies whose contacts are ``frame``'s: every link of a foot or a
+        hand (the frame's body and its subtree), else the frame's body."""
+        group = self.scene.contact_bodies.get(frame)
+        if group is None:
+            return [self.body_of(frame)]
+        return [self.scene.body_name(b) for b in group]
 
     def ground_contacts(self) -> list[str]:
         """Sorted names of the robot bodies that touched the ground or a prop in the last step."""

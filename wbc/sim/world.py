@@ -98,6 +98,11 @@ class World(ABC):
     def body_of(self, frame: str) -> str:
         """Name of the body that carries ``frame`` (as :meth:`ground_contacts` names it)."""
 
+    def contact_bodies(self, frame: str) -> list[str]:
+        """Names of the bodies whose contacts count as ``frame``'s (every link of a foot or a
+        hand where the world tells them apart); by default the frame's body."""
+        return [self.body_of(frame)]
+
     @abstractmethod
     def ground_contacts(self) -> list[str]:
         """Sorted names of the robot bodies that touched the environment in the last step."""
