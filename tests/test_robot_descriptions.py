@@ -17,11 +17,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import wbc
 from wbc.cli import main
 from wbc.errors import ConfigError, UnknownNameError
-from wbc.robots import description as desc_mod
 from wbc.robots import RobotProfile, profile_for
+from wbc.robots import description as desc_mod
 from wbc.robots.derive import checked_srdf_size
 from wbc.robots.loading import HUMANOIDS, from_urdf, load_robot, robot_files
 from wbc.sim import Simulator, build_scene
