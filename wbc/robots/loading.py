@@ -37,7 +37,6 @@ HUMANOIDS: dict[str, str] = {
     "icub_reduced": "iCub with fewer joints (icub_reduced.urdf)",
     "romeo": "Aldebaran Romeo (COLLADA meshes, 24 hand joints without motors), romeo.srdf",
     "simple_humanoid": "a simple humanoid (no foot geometry: soles from its SRDF)",
-    "bolt": "ODRI Bolt, a small biped with point feet",
     "alexander": "Alexander, lower body only",
 }
 
@@ -164,7 +163,7 @@ def _fitting(model: pin.Model, over: dict[str, Any]) -> tuple[dict[str, Any], li
 
 
 def _reference_posture(model: pin.Model, srdf_path: str | None, name: str | None) -> np.ndarray | None:
-    """The SRDF's group state ``name`` (nq,), or None."""
+    """The SRDF's group state ``name`` (nq,), or None (none, or one beyond the joint limits)."""
     if not (srdf_path and name):
         return None
     try:
@@ -173,7 +172,11 @@ def _reference_posture(model: pin.Model, srdf_path: str | None, name: str | None
         return None
     if not model.referenceConfigurations.__contains__(name):
         return None
-    return np.array(model.referenceConfigurations[name])
+    q = np.array(model.referenceConfigurations[name])
+    lo, hi = model.lowerPositionLimit[7:], model.upperPositionLimit[7:]
+    if np.any(q[7:] < lo - 1e-6) or np.any(q[7:] > hi + 1e-6):
+        return None  # a posture beyond the joint limits (the simulator's hard stops) is no reference
+    return q
 
 
 def from_urdf(
@@ -309,9 +312,7 @@ def from_urdf(
                        q_nominal=q_nominal, compiled_frames=False, description=desc)
     robot.name = name or robot.name
     if derive_posture:
-        q_start = robot.q_nominal if (prof is not None and prof.srdf_posture and srdf_path) else None
-        if q_start is not None and np.allclose(q_start[7:], pin.neutral(model)[7:]):
-            q_start = None  # the SRDF has no such posture: the neutral one was used
+        q_start = _reference_posture(model, srdf_path, prof.srdf_posture) if prof is not None else None
         q, pnotes = standing_posture(robot, q_start)
         robot.set_nominal(q)
         how["nominal"] = "stance IK from " + (f"the SRDF's {prof.srdf_posture}"  # type: ignore[union-attr]
