@@ -400,3 +400,18 @@ def test_bad_robots_are_one_line_errors(capsys, args, needle):
 
 def test_the_supported_list_covers_issue_16():
     assert set(EXAMPLE_HUMANOIDS) <= set(HUMANOIDS)
+
+
+def test_the_harness_runs_a_user_urdf(tmp_path, capsys):
+    """`wbc run` on a URDF path: the box biped stands; `wbc bench` names its cells by the file."""
+    import json
+
+    from wbc.matrix import BenchConfig, build_matrix
+
+    path = write_biped(str(tmp_path))
+    assert main(["run", "stand", "--robot", path, "--controller", "qp", "--duration", "0.5", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["robot"] == path and out["success"] and out["metrics"]["duration_s"] == pytest.approx(0.5)
+    cells = build_matrix(BenchConfig(tasks=["stand"], controllers=["qp"], robots=[path, "icub"]))
+    assert {c.robot for c in cells} == {path, "icub"}
+    assert all("/" not in c.slug for c in cells) and any("box_biped" in c.slug for c in cells)

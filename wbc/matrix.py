@@ -10,6 +10,7 @@ chosen by name, by tag (``--tags``), or by the ``"quick"`` tag for ``--quick``.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 from .errors import ConfigError, UnknownNameError, WbcError
@@ -100,7 +101,8 @@ class Cell:
     @property
     def slug(self) -> str:
         c = self.condition.name.replace("=", "").replace("%", "pc").replace("+", "p").replace("-", "m")
-        return f"{self.task}__{self.controller}__{self.robot}__{c}__s{self.seed}"
+        robot = os.path.splitext(os.path.basename(self.robot))[0]  # a URDF path: its file's name
+        return f"{self.task}__{self.controller}__{robot}__{c}__s{self.seed}"
 
 
 # ---------------------------------------------------------------------- the sweep's matrix
