@@ -24,7 +24,7 @@ from wbc.robots import description as desc_mod
 from wbc.robots.derive import checked_srdf_size
 from wbc.robots.loading import HUMANOIDS, from_urdf, load_robot, robot_files
 from wbc.sim import Simulator, build_scene
-from wbc.sim.scene import mesh_cache_dir
+from wbc.sim.scene_edits import mesh_cache_dir
 
 #: the humanoids of example-robot-data (issue 16's list)
 EXAMPLE_HUMANOIDS = ("talos", "talos_full", "talos_legs", "g1", "g1_with_hands", "icub", "icub_reduced", "romeo",
