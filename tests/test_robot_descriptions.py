@@ -22,7 +22,7 @@ from wbc.errors import ConfigError, UnknownNameError
 from wbc.robots import RobotProfile, profile_for
 from wbc.robots import description as desc_mod
 from wbc.robots.derive import checked_srdf_size
-from wbc.robots.loading import HUMANOIDS, from_urdf, load_robot, robot_files
+from wbc.robots.loading import HUMANOIDS, Variant, from_urdf, load_robot, robot_files
 from wbc.sim import Simulator, build_scene
 from wbc.sim.scene_edits import mesh_cache_dir
 
@@ -88,7 +88,7 @@ def test_derived_talos_matches_its_profile(robots):
 def test_sole_fit_from_geometry_alone_is_close_to_talos_profile(robots):
     """Without the SRDF (geometry only): the fitted sole is still within 1 cm and 15 % of the profile."""
     files = robot_files("talos")
-    r = from_urdf(files.urdf, None, "derived", package_dirs=files.package_dirs, name="talos")
+    r = from_urdf(files.urdf, None, "derived", package_dirs=files.package_dirs, variant=Variant(name="talos"))
     prof = robots("talos")
     for side in ("left", "right"):
         Md = r.model.frames[r.frame_id(r.foot(side))].placement
@@ -164,11 +164,11 @@ def test_a_correct_profile_size_is_never_overridden_by_the_srdf(robots):
     files = robot_files("romeo")
     prof = RobotProfile("romeo", feet=romeo.profile.feet, hands={}, sole_size=(0.19, 0.12),
                             torso=romeo.profile.torso, extra_frames=romeo.profile.extra_frames)
-    r = from_urdf(files.urdf, files.srdf, prof, package_dirs=files.package_dirs, name="romeo")
+    r = from_urdf(files.urdf, files.srdf, prof, package_dirs=files.package_dirs, variant=Variant(name="romeo"))
     assert r.sole_size == (0.19, 0.12)
     # a profile size the SRDF contradicts stays too, with a note
     bad = replace(prof, sole_size=(0.3, 0.2))
-    r = from_urdf(files.urdf, files.srdf, bad, package_dirs=files.package_dirs, name="romeo")
+    r = from_urdf(files.urdf, files.srdf, bad, package_dirs=files.package_dirs, variant=Variant(name="romeo"))
     assert r.sole_size == (0.3, 0.2)
     assert any("kept" in n for n in r.description.notes)
 

@@ -58,10 +58,12 @@ def keep_joints(model: pin.Model, keep: set[int]) -> tuple[pin.Model, ModelChang
         jn = m2.joints[jid]
         m2.upperPositionLimit[jn.idx_q:jn.idx_q + jm.nq] = model.upperPositionLimit[jm.idx_q:jm.idx_q + jm.nq]
         m2.lowerPositionLimit[jn.idx_q:jn.idx_q + jm.nq] = model.lowerPositionLimit[jm.idx_q:jm.idx_q + jm.nq]
-        for name in ("velocityLimit", "effortLimit", "armature", "rotorInertia", "rotorGearRatio"):
-            arr = getattr(m2, name)
-            arr[jn.idx_v:jn.idx_v + jm.nv] = getattr(model, name)[jm.idx_v:jm.idx_v + jm.nv]
-            setattr(m2, name, arr)
+        src, dst = slice(jm.idx_v, jm.idx_v + jm.nv), slice(jn.idx_v, jn.idx_v + jm.nv)
+        vel, eff, arm = m2.velocityLimit, m2.effortLimit, m2.armature
+        rot, gear = m2.rotorInertia, m2.rotorGearRatio
+        vel[dst], eff[dst], arm[dst] = model.velocityLimit[src], model.effortLimit[src], model.armature[src]
+        rot[dst], gear[dst] = model.rotorInertia[src], model.rotorGearRatio[src]
+        m2.velocityLimit, m2.effortLimit, m2.armature, m2.rotorInertia, m2.rotorGearRatio = vel, eff, arm, rot, gear
         m2.appendBodyToJoint(jid, model.inertias[j], pin.SE3.Identity())
     # frames: those on kept joints, in order, their parent frames renumbered
     fmap: dict[int, int] = {}

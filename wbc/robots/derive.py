@@ -337,7 +337,7 @@ def _geometry_points(go, up: np.ndarray, *, world: bool = False, data=None, mode
             pts = np.vstack([ring + e for e in ends])
         else:
             pts = np.vstack([e - g.radius * up_l for e in ends])
-    elif hasattr(g, "vertices") and callable(g.vertices):
+    elif isinstance(g, coal.BVHModelBase):
         pts = np.asarray(g.vertices(), float).reshape(-1, 3)
     elif isinstance(g, coal.ConvexBase):
         pts = np.asarray(g.points(), float).reshape(-1, 3)

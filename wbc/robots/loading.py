@@ -10,6 +10,7 @@ builds its loader variant as example-robot-data does (:data:`VARIANTS`).
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 from typing import TYPE_CHECKING, Any
 
@@ -105,6 +106,28 @@ def robot_files(name: str) -> Files:
                  L.ref_posture if srdf else None)
 
 
+@dataclass(frozen=True)
+class Variant:
+    """How a loader variant of example-robot-data is built from its URDF (:func:`from_urdf`).
+
+    Attributes:
+        name: the robot's name (default: the profile's, else the URDF's).
+        keep: ``keep(model) -> set of joint ids``: a model of those joints only (a legs-only variant).
+        ref_posture: the SRDF group state a derived posture starts from.
+        family: the name of the family whose profile the variant shares: the profile's fields
+            naming frames the variant lacks are derived instead (otherwise such a field is an error).
+    """
+
+    name: str | None = None
+    keep: Callable[[pin.Model], set[int]] | None = None
+    ref_posture: str | None = None
+    family: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.family is not None and self.family not in PROFILES:
+            raise UnknownNameError("robot family", self.family, PROFILES)
+
+
 def _legs_of(profile: RobotProfile | None):
     """The ``keep`` rule of a legs-only variant: the joints supporting the profile's feet."""
     def keep(model: pin.Model) -> set[int]:
@@ -126,12 +149,11 @@ def load_robot(name: str = "talos", *, compiled_frames: bool = False, profile: A
         return from_urdf(name, srdf, profile, compiled_frames=compiled_frames)
     files = robot_files(name)
     given = profile if profile is not None else (profile_for(name) or "derived")
-    keep = _legs_of(profile_for(name)) if name == "talos_legs" else None
-    family = profile is None and name not in PROFILES and profile_for(name) is not None
-    label = f"family profile {FAMILY.get(name)}" if family else None
+    shared = profile is None and name not in PROFILES and profile_for(name) is not None
+    variant = Variant(name=name, keep=_legs_of(profile_for(name)) if name == "talos_legs" else None,
+                      ref_posture=files.ref_posture, family=FAMILY[name] if shared else None)
     return from_urdf(files.urdf, files.srdf, given, package_dirs=files.package_dirs, floating=files.floating,
-                     compiled_frames=compiled_frames, name=name, keep=keep, ref_posture=files.ref_posture,
-                     profile_label=label, family=family)
+                     compiled_frames=compiled_frames, variant=variant)
 
 
 def _profile_fields(p: RobotProfile) -> dict[str, Any]:
@@ -188,11 +210,7 @@ def from_urdf(
     floating: bool = True,
     q_nominal: np.ndarray | None = None,
     compiled_frames: bool = False,
-    name: str | None = None,
-    keep=None,
-    ref_posture: str | None = None,
-    profile_label: str | None = None,
-    family: bool = False,
+    variant: Variant | None = None,
 ) -> RobotModel:
     """Load a URDF (with an optional SRDF) as a RobotModel, made simulable and described.
 
@@ -206,15 +224,14 @@ def from_urdf(
         floating: add a free-flyer root joint: the paper's six virtual joints.
         q_nominal: (nq,) nominal posture (default: the profile's, or a standing posture by IK).
         compiled_frames: the compiled frame path (:meth:`RobotModel.use_compiled_frames`).
-        name: the robot's name (default: the profile's, else the URDF's).
-        keep: ``keep(model) -> set of joint ids``: a model of those joints only (a legs-only variant).
-        ref_posture: the SRDF group state a derived posture starts from.
-        profile_label: how to name the given profile in the description.
-        family: the profile is the robot's family's (a loader variant): the fields naming frames
-            the variant lacks are derived instead (otherwise such a field is an error).
+        variant: how a loader variant is built (:class:`Variant`: its name, the joints it keeps,
+            its reference posture, the family whose profile it shares).
     """
     from ..robot import RobotModel
 
+    variant = variant or Variant()
+    name, keep, ref_posture, family = variant.name, variant.keep, variant.ref_posture, variant.family is not None
+    profile_label = f"family profile {variant.family}" if family else None
     if not os.path.exists(urdf_path):
         raise ModelError(f"URDF file not found: {urdf_path}")
     if srdf_path is not None and not os.path.exists(srdf_path):
@@ -344,5 +361,5 @@ def describe_robots(names=None) -> list[tuple[str, str, str]]:
     return out
 
 
-__all__ = ["HUMANOIDS", "REQUIRED", "available_robots", "check_robot", "describe_robots", "from_urdf", "load_robot",
-           "robot_files"]
+__all__ = ["HUMANOIDS", "REQUIRED", "Variant", "available_robots", "check_robot", "describe_robots", "from_urdf",
+           "load_robot", "robot_files"]
