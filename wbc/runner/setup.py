@@ -9,6 +9,7 @@ behaviour's initial state with the behaviour's pushes scheduled.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -85,9 +86,11 @@ def setup(config: RunConfig, behaviour_cls: type[Behaviour] | None = None) -> Se
     config.robot = config.robot or bcls.default_robot
     controller = make_controller(config.controller, **config.controller_options)
     name: str = config.robot
+    given: dict[str, Any] = {k: v for k, v in (("srdf", config.robot_srdf), ("profile", config.robot_profile))
+                             if v is not None}  # only what was given: a patched loader may take the name alone
 
     def load() -> RobotModel:
-        return load_robot(name, srdf=config.robot_srdf, profile=config.robot_profile)
+        return load_robot(name, **given)
 
     robot_true = load()
     robot = scaled_model(robot_true, config.mass_scale) if config.mass_scale != 1.0 else load()
