@@ -10,6 +10,7 @@ chosen by name, by tag (``--tags``), or by the ``"quick"`` tag for ``--quick``.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 from .errors import ConfigError, UnknownNameError, WbcError
@@ -109,7 +110,8 @@ class Cell:
     @property
     def slug(self) -> str:
         c = self.condition.name.replace("=", "").replace("%", "pc").replace("+", "p").replace("-", "m")
-        return f"{self.task}__{self.controller}__{self.robot}__{c}__s{self.seed}"
+        robot = os.path.splitext(os.path.basename(self.robot))[0]  # a URDF path: its file's name
+        return f"{self.task}__{self.controller}__{robot}__{c}__s{self.seed}"
 
 
 # ---------------------------------------------------------------------- the sweep's matrix
@@ -197,7 +199,6 @@ def select_tasks(cfg: BenchConfig, known: dict) -> list[str]:
 def build_matrix(cfg: BenchConfig) -> list[Cell]:
     """Every cell of the sweep, each validated (names and the run's values) before anything runs."""
     from .controllers import available_controllers
-    from .robot import available_robots
     from .runner import RunConfig
 
     cfg.validate()
@@ -207,10 +208,10 @@ def build_matrix(cfg: BenchConfig) -> list[Cell]:
     for c in controllers:
         if c not in available_controllers():
             raise UnknownNameError("controller", c, available_controllers())
-    robots_known = available_robots()
+    from .robots.loading import check_robot
+
     for r in cfg.robots or []:
-        if r not in robots_known:
-            raise UnknownNameError("robot", r, robots_known)
+        check_robot(r)
     conds_given = [parse_condition(c) for c in cfg.conditions] if cfg.conditions else None
     cells = []
     extra = QUICK_ROBOTS if (cfg.quick and not cfg.robots and not cfg.conditions) else {}

@@ -4,7 +4,10 @@ What :func:`build_scene` does to the URDF, and why:
 
 - Parse it with ``mujoco.MjSpec.from_file``; visual geoms are dropped (MuJoCo's URDF
   default ``discardvisual``); collision meshes are kept (their ``package://`` paths are
-  rewritten to the robot's package directories) so every link can still touch the world.
+  rewritten to the robot's package directories; meshes MuJoCo cannot read, COLLADA or ASCII
+  STL, are converted to binary STL) so every link can still touch the world.
+- Repeat the model clean-up done to the pinocchio model (``robot.description.edits``: joints
+  dropped or locked, inertias bounded; :mod:`wbc.sim.scene_edits`), so both see the same robot.
 - Add a free joint on the root link (the pinocchio free-flyer) and one torque motor per
   actuated joint, in pinocchio's joint order, with ``ctrlrange = forcerange = ±`` the
   URDF effort limit [N·m].
@@ -22,7 +25,8 @@ What :func:`build_scene` does to the URDF, and why:
 - Friction: environment geoms have priority, so the ground's / prop's friction
   ``(μ, torsional, rolling)`` is the friction of every contact with it.
 - Sites at every profile foot and hand frame (and any extra frame asked for), so the
-  frame pose can be read and the contact wrench expressed there.
+  frame pose can be read and the contact wrench expressed there; every link of a foot or a
+  hand (its subtree: toes, fingers) counts as that frame's contact (``Scene.contact_bodies``).
 - Looks (sky, checker floor, lights, offscreen size): :func:`wbc.sim.appearance.dress`, which
   touches no physical parameter.
 - Grasps: per hand frame one weld and one connect equality constraint to the world,
@@ -36,7 +40,7 @@ integrator, elliptic friction cone, Newton solver with tight tolerance.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -47,6 +51,7 @@ import pinocchio as pin
 from ..errors import ConfigError, SimulationError, UnknownNameError
 from .appearance import FLOOR_MATERIAL, dress
 from .props import GeomDesc, Prop
+from .scene_edits import apply_model_edits, resolve_mesh_paths, static_subtree, subtree
 
 if TYPE_CHECKING:
     from ..robot import RobotModel
@@ -124,6 +129,10 @@ class Scene:
             other that touched the ground in the nominal posture).
         settings: the solver settings used.
         mu: (sliding, torsional, rolling) friction of the ground.
+        contact_bodies: foot or hand frame -> MuJoCo body ids of every link of that foot or
+            hand (the frame's body and its subtree: toes, fingers), whose contacts are that
+            frame's contact.
+        converted_meshes: mesh files MuJoCo could not read, converted (:func:`convert_mesh`).
     """
 
     model: mujoco.MjModel
@@ -141,6 +150,8 @@ class Scene:
     removed_geoms: tuple[str, ...]
     settings: SolverSettings
     mu: tuple[float, float, float]
+    contact_bodies: dict[str, tuple[int, ...]] = field(default_factory=dict)
+    converted_meshes: tuple[str, ...] = ()
     _spec: mujoco.MjSpec | None = field(repr=False, default=None)
 
     @property
@@ -256,38 +267,10 @@ def _mat_to_wxyz(R: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- building
-def _resolve_mesh_paths(spec: mujoco.MjSpec, package_dirs: Sequence[str], urdf_dir: str) -> None:
-    """Rewrite ``package://pkg/rest`` mesh files to absolute paths under the package dirs."""
-    for mesh in spec.meshes:
-        f = mesh.file
-        if f.startswith("package://"):
-            rel = f[len("package://") :]
-            for base in package_dirs:
-                cand = os.path.realpath(os.path.join(base, rel))
-                if os.path.exists(cand):
-                    mesh.file = cand
-                    break
-            else:
-                raise SimulationError(f"mesh {f!r} not found under the package directories {list(package_dirs)}")
-        elif f.startswith("file://"):
-            mesh.file = f[len("file://") :]
-        elif not os.path.isabs(f):
-            mesh.file = os.path.realpath(os.path.join(urdf_dir, f))
-
-
 def _frame_joint_name(robot: RobotModel, frame: str) -> tuple[str, pin.SE3]:
     """(pinocchio parent joint name, placement of the frame in that joint's frame)."""
     fr = robot.model.frames[robot.frame_id(frame)]
     return robot.model.names[fr.parentJoint], fr.placement
-
-
-def _static_subtree(body: mujoco.MjsBody) -> list[mujoco.MjsBody]:
-    """The body and its descendants that have no joint (fused into it at compile time)."""
-    return [body] + [b for child in body.bodies if not child.joints for b in _static_subtree(child)]
-
-
-def _subtree(body: mujoco.MjsBody) -> list[mujoco.MjsBody]:
-    return [body] + [b for child in body.bodies for b in _subtree(child)]
 
 
 def build_scene(
@@ -364,7 +347,8 @@ def build_scene(
         spec = mujoco.MjSpec.from_file(robot.urdf_path)
     except Exception as exc:
         raise SimulationError(f"MuJoCo cannot parse {robot.urdf_path}: {exc}") from exc
-    _resolve_mesh_paths(spec, robot.package_dirs, os.path.dirname(robot.urdf_path))
+    converted = resolve_mesh_paths(spec, robot.package_dirs, os.path.dirname(robot.urdf_path))
+    apply_model_edits(spec, robot)
 
     # ---- options
     opt = spec.option
@@ -414,7 +398,7 @@ def build_scene(
         act.forcerange = np.array([-tmax, tmax])
 
     # ---- name URDF collision geoms after their link; collision bits
-    for b in _subtree(root):
+    for b in subtree(root):
         for k, g in enumerate(b.geoms):
             if not g.name:
                 g.name = f"{b.name}_collision{k}"
@@ -438,7 +422,7 @@ def build_scene(
             if parent is None or parent.name in ("world", root.name):
                 break
             body = parent
-        for b in _subtree(body):
+        for b in subtree(body):
             for g in b.geoms:
                 g.contype = _BIT_HAND
 
@@ -448,7 +432,7 @@ def build_scene(
     sole_names: dict[str, str] = {}
     for side, ff in prof.feet.items():
         body, X = spec_body_of(ff)
-        for b in _static_subtree(body):
+        for b in static_subtree(body):
             for g in list(b.geoms):
                 removed.append(g.name)
                 spec.delete(g)
@@ -578,6 +562,14 @@ def build_scene(
                 spec.geom(name).contype = 0
                 removed.append(name)
 
+    children: dict[int, list[int]] = {}
+    for b in range(1, m.nbody):
+        children.setdefault(int(m.body_parentid[b]), []).append(b)
+
+    def below(b: int) -> list[int]:
+        return [b] + [c for k in children.get(b, []) for c in below(k)]
+
+    contact_bodies = {f: tuple(below(frame_body[f])) for f in (*prof.feet.values(), *hand_frames)}
     return Scene(
         model=m,
         robot=robot,
@@ -594,5 +586,7 @@ def build_scene(
         removed_geoms=tuple(removed),
         settings=settings,
         mu=friction,
+        contact_bodies=contact_bodies,
+        converted_meshes=tuple(converted),
         _spec=spec,
     )
