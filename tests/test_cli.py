@@ -41,6 +41,7 @@ def test_run_json_prints_one_object():
         (("run", "stand", "--robot", "tlaos"), "talos"),
         (("run", "stand", "--mu", "-1"), "--mu"),
         (("run", "stand", "--push", "abc"), "--push"),
+        (("run", "stand", "--push", "-0.1bw"), "--push"),
         (("run", "stand", "--duration", "0"), "--duration"),
         (("report", "/nonexistent/dir"), "results.csv"),
     ],
@@ -188,3 +189,20 @@ def test_import_wbc_leaves_thread_limits_alone_and_set_thread_limits_sets_them()
     env = {**os.environ, "OMP_NUM_THREADS": "2", "OPENBLAS_NUM_THREADS": "2"}
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert p.stdout.split() == ["True", "{1}"], p.stderr
+
+
+def test_run_push_in_body_weights(monkeypatch, capsys):
+    """``--push 0.05bw`` reaches the run as body weights (push_bw), and ``--push 150`` as newtons."""
+    from wbc import runner
+
+    seen = []
+
+    def fake_run(cfg, **kw):
+        seen.append(cfg)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(runner, "run", fake_run)
+    for arg in ("0.05bw", "150"):
+        main_(("run", "stand", "--push", arg, "--duration", "0.01", "--json"), capsys)
+    assert (seen[0].push, seen[0].push_bw) == (0.0, 0.05)
+    assert (seen[1].push, seen[1].push_bw) == (150.0, None)

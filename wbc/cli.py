@@ -34,17 +34,14 @@ def _positive_float(name):
     return parse
 
 
-def _nonneg_float(name):
-    def parse(text: str) -> float:
-        try:
-            x = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (x >= 0 and math.isfinite(x)):
-            raise argparse.ArgumentTypeError(f"{name} must be >= 0 and finite, got {text}")
-        return x
+def _push_arg(text: str) -> tuple[float, float | None]:
+    """``--push``: newtons (``150``) or body weights (``0.3bw``), as :func:`wbc.runner.config.parse_push`."""
+    from .runner.config import parse_push
 
-    return parse
+    try:
+        return parse_push(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(f"--push: {exc}") from None
 
 
 def _positive_int(name):
@@ -245,7 +242,8 @@ def cmd_run(args) -> int:
 
     cfg = RunConfig(task=bcls.name if ":" not in args.task and not args.task.endswith(".py") else args.task,
                     controller=args.controller, robot=args.robot, duration=args.duration,
-                    push=args.push if args.push is not None else bcls.default_push,
+                    push=args.push[0] if args.push is not None else bcls.default_push,
+                    push_bw=args.push[1] if args.push is not None else None,
                     mu=args.mu, seed=args.seed, robot_srdf=args.srdf, robot_profile=args.profile)
     cfg.validate()
     hooks: list[StepHook] = []
@@ -369,7 +367,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--profile", default=None, metavar="FILE",
                     help="a TOML profile file (fields not given are derived), or 'derived'")
     sp.add_argument("--duration", type=_positive_float("--duration"), default=None, help="[s]")
-    sp.add_argument("--push", type=_nonneg_float("--push"), default=None, help="push size [N]")
+    sp.add_argument("--push", type=_push_arg, default=None, metavar="PUSH",
+                    help="push size: newtons (150) or body weights (0.3bw); default the behaviour's")
     sp.add_argument("--mu", type=_positive_float("--mu"), default=0.7, help="ground friction")
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
