@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -53,6 +54,35 @@ class ContactTerms:
 
     J: np.ndarray  # (dim, nv) Jacobian rows of the constrained DOF
     drift: np.ndarray  # (dim,) J̇ v minus the stabilisation's desired acceleration
+
+
+#: kinds of :class:`CompiledTerms` (the records of ``wbc.controllers.qp.terms``)
+TERM_COM, TERM_FRAME, TERM_POSTURE, TERM_CONTACT, TERM_FORCE = 1, 2, 3, 4, 5
+
+
+class CompiledTerms(NamedTuple):
+    """What compiled code reads to make a built-in task's or contact's terms at each step
+    (``compiled_terms(robot)``; ``wbc.controllers.qp.terms`` evaluates them).
+
+    Attributes:
+        kind: ``TERM_COM``, ``TERM_FRAME``, ``TERM_POSTURE``, ``TERM_CONTACT`` or ``TERM_FORCE``.
+        frame: the frame id whose Jacobian and drift the terms read (-1: none).
+        ref: their reference frame (``int(pin.ReferenceFrame)``; -1: none).
+        mode: the kind's variant (a frame task: 0 pose, 1 position, 2 orientation).
+        ints: index arrays (int64), in the kind's order (rows of the terms, joints, ...).
+        arrays: what the terms read, in the kind's order: float arrays, placements
+            (``pin.SE3``) or None; read in place, so the declaration must name the objects
+            the task itself holds (a new object is re-pointed at the next step).
+        scalars: floats (a contact's gains).
+    """
+
+    kind: int
+    frame: int
+    ref: int
+    mode: int
+    ints: tuple
+    arrays: tuple
+    scalars: tuple = ()
 
 
 class Contact:
@@ -183,6 +213,18 @@ class Contact:
         if self.kp > 0 or self.kd > 0 or self.ref_acceleration is not None:
             drift = drift + self.stabilisation(robot, J)
         return ContactTerms(J, drift)
+
+    def compiled_terms(self, robot) -> CompiledTerms | None:
+        """The declaration of :meth:`terms` for compiled code (the constrained rows of the
+        frame's LOCAL Jacobian and drift, and :meth:`stabilisation`'s inputs); None for a
+        contact whose class overrides :meth:`terms` or :meth:`stabilisation` (its own
+        :meth:`terms` is then used)."""
+        cls = type(self)
+        if cls.terms is not Contact.terms or cls.stabilisation is not Contact.stabilisation:
+            return None
+        fid = self._fid if self._fid is not None else self.fid(robot)
+        return CompiledTerms(TERM_CONTACT, fid, int(LOCAL), 0, (self.rows,),
+                             (self.oMc_ref, self.ref_velocity, self.ref_acceleration), (self.kp, self.kd))
 
     def stabilisation(self, robot, J: np.ndarray) -> np.ndarray:
         """kp e + kd ė of the contact's drift from its anchor (so Jc q̈ + drift' = -kp e - kd ė)."""

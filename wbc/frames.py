@@ -200,8 +200,11 @@ def compose(iprm_at, fprm_at, out_at):  # pragma: no cover - compiled
             out[o + 3], out[o + 4], out[o + 5] = ba0, ba1, ba2
     # the CoM drift J̇com v
     inv_m = fprm[0]
-    if com_mode == COM_FLOATING:  # c̈ = R_base nle[:3] / m + g
-        x0, x1, x2 = _rot(oMi, _SE3, nle[0], nle[1], nle[2])
+    if com_mode == COM_FLOATING:  # c̈ = R_base nle[:3] / m + g, each row summed left to right
+        R, n0, n1, n2 = _SE3, nle[0], nle[1], nle[2]  # (as RobotModel's default path does)
+        x0 = oMi[R] * n0 + oMi[R + 3] * n1 + oMi[R + 6] * n2
+        x1 = oMi[R + 1] * n0 + oMi[R + 4] * n1 + oMi[R + 7] * n2
+        x2 = oMi[R + 2] * n0 + oMi[R + 5] * n1 + oMi[R + 8] * n2
         out[0], out[1], out[2] = x0 * inv_m + fprm[1], x1 * inv_m + fprm[2], x2 * inv_m + fprm[3]
     elif com_mode == COM_FIXED:  # Σ m_i R_oi (a_i + α_i × c_i + ω_i × (v_i + ω_i × c_i)) / m
         s0, s1, s2 = 0.0, 0.0, 0.0
@@ -284,6 +287,8 @@ class FrameKernel:
         self.slots: list[tuple[int, int]] = []  # (fid, ref) per slot
         self.jacobians: list[np.ndarray] = []  # per slot, (6, nv) views of the output buffer
         self.drifts: list[np.ndarray] = []  # per slot, (6,) views
+        #: counts the rebuilds of the output buffer (a reader of its address follows it)
+        self.generation = 0
         self._rebuild()
         self.compose()  # compile, or load from numba's cache, now
 
@@ -351,12 +356,19 @@ class FrameKernel:
             fp[o + 9: o + 12] = frame.placement.translation
         self._iprm, self._fprm = ip, fp
         self._out = np.zeros(3 + 6 * nslot + 6 * nv * nslot)
+        self.generation += 1
         # the kernel's arguments: the three buffers' addresses (held alive by the attributes)
         self._at = (_address(ip), _address(fp), _address(self._out))
         self.com_drift = self._out[:3]
         self.drifts = [self._out[3 + 6 * s: 9 + 6 * s] for s in range(nslot)]
         j0 = 3 + 6 * nslot
         self.jacobians = [self._out[j0 + 6 * nv * s: j0 + 6 * nv * (s + 1)].reshape(6, nv) for s in range(nslot)]
+
+    @property
+    def out(self) -> np.ndarray:
+        """The output buffer: [CoM drift (3) | drifts (nslot, 6) | Jacobians (nslot, 6, nv)],
+        replaced when a frame is registered (``generation``)."""
+        return self._out
 
     # ------------------------------------------------------------------ per step
     def compose(self) -> None:

@@ -285,7 +285,11 @@ class RobotModel:
             # CoM drift J̇com v from the free-flyer rows of nle: they are the whole robot's
             # momentum rate at q̈ = 0 plus its weight, in the base frame, so
             # m (c̈₀ − g) = R_base nle[:3]  (equal to centerOfMass(q, v, 0) within 1e-14)
-            self.com_drift = d.oMi[1].rotation @ self.nle[:3]
+            # (R n summed column by column, in the compiled path's order: the two agree to the bit)
+            R, n = d.oMi[1].rotation, self.nle
+            self.com_drift = R[:, 0] * n[0]
+            self.com_drift += R[:, 1] * n[1]
+            self.com_drift += R[:, 2] * n[2]
             self.com_drift *= self._inv_mass
             self.com_drift += self._gravity
         else:
@@ -302,7 +306,17 @@ class RobotModel:
             self._register(fid, None)
         return pin.SE3(self.data.oMf[fid])
 
-    def _slot(self, fid: int, ref: pin.ReferenceFrame) -> int:
+    @property
+    def frame_kernel(self) -> FrameKernel | None:
+        """The compiled path's frame kernel (None on the default path)."""
+        return self._frames
+
+    def frame_slot(self, fid: int, ref: pin.ReferenceFrame | int) -> int:
+        """The compiled path's slot of (frame ``fid``, ``ref``) in ``frame_kernel.out``,
+        registered on first use (compiled code reads the Jacobian and drift there)."""
+        return self._slot(fid, ref)
+
+    def _slot(self, fid: int, ref: pin.ReferenceFrame | int) -> int:
         """The compiled path's buffer slot of (frame, ref), registered on first use."""
         assert self._frames is not None
         r = int(ref)

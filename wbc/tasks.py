@@ -39,10 +39,11 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .contacts import Contact
+from .contacts import TERM_COM, TERM_FORCE, TERM_FRAME, TERM_POSTURE, CompiledTerms, Contact
 from .errors import ConfigError, UnknownNameError
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_PROTOCOL = ("jacobian", "drift", "error", "desired_acceleration", "terms")
 #: ``PostureTask``'s default priority. The analytic controller treats priorities from this
 #: one on as null-space posture levels (the paper's (32)-(34)), all lower numbers as strict
 #: levels; for the QP's hierarchy it is one more level (docs/priorities.md).
@@ -189,8 +190,21 @@ class Task(ABC):
     def terms(self, robot) -> TaskTerms:
         return TaskTerms(self.jacobian(robot), self.drift(robot), self.desired_acceleration(robot), self.weight)
 
+    def compiled_terms(self, robot) -> CompiledTerms | None:
+        """What compiled code reads to make this task's terms (``wbc.contacts.CompiledTerms``),
+        or None (the default, a user's task): the controller then calls :meth:`terms`, and its
+        arrays join the compiled problem as they are."""
+        return None
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, kp={self.kp[0]:g}, priority={self.priority})"
+
+
+def _keeps_protocol(task: Task, cls: type) -> bool:
+    """Whether ``task``'s class keeps ``cls``'s protocol methods: a subclass that overrides one
+    of them declares no compiled terms (its own methods are then used)."""
+    t = type(task)
+    return all(getattr(t, name) is getattr(cls, name) for name in _PROTOCOL)
 
 
 def _selector(idx: np.ndarray) -> slice | np.ndarray:
@@ -239,6 +253,13 @@ class ComTask(Task):
     def error(self, robot):
         return (self.ref_pos - robot.com)[self._sel], (self.ref_vel - robot.Jcom @ robot.v)[self._sel]
 
+    def compiled_terms(self, robot) -> CompiledTerms | None:
+        """J = Jcom[axes], J̇v = the CoM drift[axes], e = (c_ref − c)[axes], ė = (ċ_ref − Jcom v)[axes]."""
+        if not _keeps_protocol(self, ComTask):
+            return None
+        return CompiledTerms(TERM_COM, -1, -1, 0, (self.idx,),
+                             (self.ref_pos, self.ref_vel, self.ref_acc, self.kp, self.kd, self.weight))
+
 
 class FrameTask(Task):
     """Position, orientation or full pose of a frame, in world-aligned axes.
@@ -270,6 +291,7 @@ class FrameTask(Task):
         # (3 or 6, see _errors); views, no copies, where contiguous
         self._sel = _selector(self.rows)
         self._esel = _selector(sub)
+        self._esub = sub  # the error vector's rows, as indices (compiled_terms)
         kw.setdefault("name", f"{frame}:{mode}")
         super().__init__(len(self.rows), **kw)
         self.ref = pin.SE3.Identity()
@@ -329,6 +351,14 @@ class FrameTask(Task):
         fid = self.fid(robot)
         return self._errors(robot, fid, robot.jacobian(fid, LWA))
 
+    def compiled_terms(self, robot) -> CompiledTerms | None:
+        """The rows of the frame's world-aligned Jacobian and drift, and :meth:`_errors`' inputs."""
+        if not _keeps_protocol(self, FrameTask):
+            return None
+        fid = self._fid if self._fid is not None else self.fid(robot)
+        return CompiledTerms(TERM_FRAME, fid, int(LWA), self.MODES.index(self.mode), (self.rows, self._esub),
+                             (self.ref, self.ref_twist, self.ref_acc, self.kp, self.kd, self.weight))
+
     def _errors(self, robot, fid: int, J6: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(e, ė) of the task's rows, world-aligned: the position error, the rotation error
         R log₃(Rᵀ R_ref), and the twist error. Only the mode's own half of the pose error is
@@ -382,6 +412,13 @@ class PostureTask(Task):
 
     def error(self, robot):
         return self.ref_pos - robot.q[self._q_sel], self.ref_vel - robot.v[self._v_sel]
+
+    def compiled_terms(self, robot) -> CompiledTerms | None:
+        """J = S[joints] (identity rows), J̇v = 0, e = q_ref − q[joints], ė = v_ref − v[joints]."""
+        if not _keeps_protocol(self, PostureTask):
+            return None
+        return CompiledTerms(TERM_POSTURE, -1, -1, 0, (self.iq, self.iv),
+                             (self.ref_pos, self.ref_vel, self.ref_acc, self.kp, self.kd, self.weight))
 
 
 class ContactForceTask(Task):
@@ -439,6 +476,13 @@ class ContactForceTask(Task):
     def error(self, robot):
         raise ConfigError(f"task {self.name!r} is a force task: it has no motion error (controllers read "
                           "its target)")
+
+    def compiled_terms(self, robot) -> CompiledTerms | None:
+        """The components, weights and wrench a controller reads (``target`` is
+        ``wrench[components]``); None for a subclass that redefines ``target``."""
+        if type(self).target is not ContactForceTask.target:
+            return None
+        return CompiledTerms(TERM_FORCE, -1, -1, 0, (self.components,), (self.weight, self.wrench))
 
     def validate(self, robot) -> None:
         """The contact is valid for ``robot`` (its frame exists, its rows have the right shapes)."""

@@ -88,6 +88,9 @@ class Formulation:
         hierarchy_tol: slack of the rows that keep a level's task accelerations [task units/s²].
         hard_tasks: names of motion tasks enforced exactly as equality constraints.
         compiled: build the default configuration's problem in compiled code (``kernel``).
+        compiled_terms: in that build, the built-in tasks' and contacts' terms by compiled code
+            too (``terms``; a robot on the compiled frame path), a user's task by its own
+            Python terms; off: every task's and contact's Python terms.
     """
 
     formulation: str = "auto"
@@ -95,6 +98,7 @@ class Formulation:
     hierarchy_tol: float = 1e-6
     hard_tasks: tuple[str, ...] = ()
     compiled: bool = True
+    compiled_terms: bool = True
 
     def __post_init__(self) -> None:
         _choice("formulation", self.formulation, FORMULATIONS)
@@ -103,6 +107,7 @@ class Formulation:
         hard = (self.hard_tasks,) if isinstance(self.hard_tasks, str) else tuple(self.hard_tasks)
         object.__setattr__(self, "hard_tasks", hard)
         object.__setattr__(self, "compiled", bool(self.compiled))
+        object.__setattr__(self, "compiled_terms", bool(self.compiled_terms))
 
 
 @dataclass(frozen=True)

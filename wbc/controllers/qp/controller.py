@@ -29,11 +29,13 @@ from ...linalg import LEVEL_TIKHONOV
 from ...solvers import QpProblem, Solution, make_solver
 from ..base import Command, Controller, NumericalFailure, register
 from . import kernel
+from . import terms as terms_kernel
 from .config import ACTIVE_TOL, QpConfig
 from .costs import add_tasks, regularise
 from .hierarchy import keep_rows, levels
 from .layout import KernelBuffers, Layout, VariableMap, contact_key
 from .rows import fill_common, fz_bounds, joint_limit_bounds, penalty
+from .terms import TermsTable
 
 #: back-end options the controller's problems need unless the user sets them: the
 #: regularisation weights (1e-7) are far below proxsuite's default proximal ρ (1e-6),
@@ -81,6 +83,7 @@ class Builder:
     def __init__(self, config: QpConfig) -> None:
         self.config = config
         self.compiled = config.compiled_build
+        self.compiled_terms = config.formulation.compiled_terms
         self._layouts: dict[tuple, Layout] = {}
         self.layout: Layout | None = None
 
@@ -108,6 +111,32 @@ class Builder:
         kb = lay.kernel
         if kb is None:
             kb = lay.kernel = KernelBuffers(lay, robot)
+        if self.compiled_terms and robot.frame_kernel is not None:
+            # the compiled terms (``terms``): every built-in task's and contact's rows and the
+            # problem in one compiled call; a user's task or contact joins by its Python terms
+            tab = kb.table
+            if tab is None or not tab.matches(motion, force, contacts):
+                tab = kb.table = TermsTable(lay, kb, robot, motion, force, contacts, index)
+            tab.refresh(robot)
+            fz_bounds(lay, contacts)
+            if lay.n_jl:
+                joint_limit_bounds(self.config, lay, robot)
+            status = tab.build(robot)
+            lay.terms = "compiled"
+        else:
+            status = self._build_python_terms(robot, contacts, motion, force, index, lay, kb)
+            lay.terms = "python"
+        if status != kernel.OK:
+            lay.path = "numpy:declined-dependent-rows"
+            return None
+        lay.path = "compiled"
+        lay.eliminated = True
+        lay.k0 = robot.nle[lay.nb :]
+        return QpProblem.unchecked(kb.Hz, kb.gz, kb.A0, kb.b0, kb.Cz, kb.lz, kb.uz)
+
+    def _build_python_terms(self, robot, contacts, motion, force, index, lay: Layout, kb: KernelBuffers) -> int:
+        """The compiled build on the tasks' and contacts' Python terms (a robot on the default
+        frame path); its status."""
         terms = [t.terms(robot) for t in motion]
         kb.task_rows(sum(tt.J.shape[0] for tt in terms))
         Jt, rt, wt = kb.Jt, kb.rt, kb.wt
@@ -129,18 +158,11 @@ class Builder:
             fref = np.concatenate([ft.target for ft in force]).astype(float)
         elim = lay.elim
         assert elim is not None  # kernel_fits: the eliminated form
-        status = kernel.build_eliminated(
+        return kernel.build_eliminated(
             robot.A, robot.nle, lay.Jc, lay.drift, Jt[:r], rt[:r], wt[:r], fidx.astype(np.int64, copy=False), fw,
             fref, lay.geo, lay.mblk, kb.tau_max, lay.prm, lay.iprm, lay.N2, lay.M_stack,
             lay.C, lay.l, lay.u, lay.H, lay.g, kb.K, kb.Aeq, kb.perm, elim.Z, elim.x0,
             kb.Hz, kb.gz, kb.Cz, kb.lz, kb.uz)
-        if status != kernel.OK:
-            lay.path = "numpy:declined-dependent-rows"
-            return None
-        lay.path = "compiled"
-        lay.eliminated = True
-        lay.k0 = robot.nle[lay.nb :]
-        return QpProblem.unchecked(kb.Hz, kb.gz, kb.A0, kb.b0, kb.Cz, kb.lz, kb.uz)
 
     def problem(self, robot, contacts, motion, force, index) -> tuple[QpProblem, VariableMap]:
         """The step's (first level's) problem by the build that serves it, and its variables."""
@@ -278,6 +300,7 @@ class QpController(Controller):
         # the compiled pieces (the build, and those the general build and the variable
         # reduction call) are compiled, or loaded from numba's cache, here: never in the loop
         kernel.warm_up()
+        terms_kernel.warm_up()
         self._builder = Builder(config)
         # fails here, at construction, on an unknown or uninstalled back-end
         self._solvers = [self._new_solver()]
@@ -332,6 +355,7 @@ class QpController(Controller):
             if prob is not None:
                 return self._solve_compiled(robot, contacts, prob, t0)
         lay, lv, terms, k0 = b.prepare(robot, contacts, motion, force)
+        lay.terms = "python"
         t_build = time.perf_counter() - t0
         t_solve = 0.0
         iterations = 0
@@ -402,7 +426,8 @@ class QpController(Controller):
         z = sol.z
         active = int(np.count_nonzero(np.abs(z[: lay.n_in0]) > ACTIVE_TOL)) if z is not None else -1
         info = {"solver": self._solvers[0].name, "iterations": iterations, "solve_status": sol.status,
-                "levels": n_levels, "active_rows": active, "failures": self.failures, "path": lay.path}
+                "levels": n_levels, "active_rows": active, "failures": self.failures, "path": lay.path,
+                "terms": lay.terms}
         if extra:
             info.update(extra)
         return Command(tau, x[:nv].copy(), wrenches, status, {"build": t_build, "solve": t_solve}, info)

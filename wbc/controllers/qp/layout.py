@@ -14,12 +14,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ...contacts import Contact, PlaneContact
 from ...solvers import EqualityElimination
 from . import kernel
+
+if TYPE_CHECKING:
+    from .terms import TermsTable
 from .config import PIVOT_TOL, QpConfig
 
 
@@ -184,6 +188,7 @@ class Layout:
         #: which path built the layout's latest step (``cmd.info["path"]``), whether its
         #: problem is over z (the equalities eliminated), and its τ(0) = k0
         self.path = ""
+        self.terms = "python"  # which code made the tasks' and contacts' terms ("compiled", "python")
         self.eliminated = False
         self.k0: np.ndarray = self.k0_zero
 
@@ -290,6 +295,7 @@ class KernelBuffers:
         self.no_force = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))  # no contact-force task
         self.mode = lay.mode
         self.tau_max = lay.tau_max
+        self.table: TermsTable | None = None  # the compiled terms' tables (``terms.TermsTable``) of the latest task set
 
     def task_rows(self, rows: int) -> None:
         """Room for ``rows`` stacked task rows."""

@@ -1,0 +1,566 @@
+"""The built-in tasks' and contacts' terms in compiled code, written straight into the build.
+
+A built-in task or contact declares what its terms are made of by
+``compiled_terms(robot)`` (a :class:`~wbc.contacts.CompiledTerms`: a kind, the frame, row
+indices and the arrays and scalars it reads); a task of a user's (the default method returns
+None) keeps the Python protocol, and its ``terms(robot)`` join the same buffers as arrays.
+:class:`TermsTable` turns the declarations into one integer table of addresses (pinocchio's
+data, the frame kernel's buffers, the tasks' own arrays, the layout's buffers) and one float
+table (the scalars); :func:`step` reads them, writes every compiled row (J, f* − J̇v and the
+weights of the tasks; Jc, J̇c v + stabilisation and each contact's centre and rotation; the
+contact-force tasks' columns, weights and targets) and builds the eliminated QP by
+:func:`.kernel.build_eliminated` in the same call. One call per step, with five array
+arguments, whatever the number of tasks.
+
+The formulas are those of ``wbc.tasks`` and ``wbc.contacts`` (their methods say which), on the
+frame terms of ``wbc.frames``; the rotation and rigid-motion logarithms are pinocchio's
+``log3``/``log6`` formulas (:func:`log3`, :func:`log6`). tests/test_qp_terms.py checks the
+command against the Python path's (1e-10) on seeded states of talos and g1.
+
+The table follows the declarations by identity: each step compares the objects a declaration
+names with those of the previous step (held, so that an id is never reused) and re-points only
+the records that changed (a task given a new reference array, a contact a new placement). An
+array that is not a contiguous float64 (or int64) one is copied into a buffer of the table at
+every step instead. The frame kernel's buffers move when a frame is registered: the table
+follows its ``generation``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import carray, njit
+
+from ...contacts import (
+    TERM_COM,
+    TERM_CONTACT,
+    TERM_FORCE,
+    TERM_FRAME,
+    TERM_POSTURE,
+)
+from ...frames import _doubles_at, _ints_at
+from . import kernel
+
+# the integer table: a header, the build's array records, then one record per task/contact
+_H_NTASK, _H_NCONT, _H_NFORCE, _H_NV, _H_NSLOT, _H_OUT, _H_OMF, _H_JCOM, _H_COM, _H_NFR = range(10)
+_HEAD = 10
+_NB = 32  # arrays of build_eliminated, each (address, rows, cols)
+_B0 = _HEAD  # first build record
+_R0 = _B0 + 3 * _NB  # first task/contact record
+_REC = 16  # ints per record: kind, row, dim, slot, fid, mode, nsel, flags, then 8 addresses
+# build array indices (the order of build_eliminated's arguments)
+(_A, _NLE, _JC, _DRIFT, _JT, _RT, _WT, _FIDX, _FW, _FREF, _GEO, _MBLK, _TAUMAX, _PRM, _IPRM, _N2, _MST,
+ _C, _LO, _UP, _HH, _G, _K, _AEQ, _PERM, _Z, _X0, _HZ, _GZ, _CZ, _LZ, _UZ) = range(_NB)
+_INT_ARRAYS = (_FIDX, _MBLK, _IPRM, _PERM)
+_SE3 = 12
+_LOG_PI_MARGIN = 1e-2  # [rad] below π: the general log3 formula; above, the one near π
+_WORK = 40  # doubles of scratch at the end of the float table
+_TAYLOR = 1e-4  # [rad] below it, θ / sin θ by its series (pinocchio's precision<3> for double)
+
+
+@njit(cache=True, inline="always")
+def log3(R, o):  # pragma: no cover - compiled
+    """ω = log₃(R) (3,) of the column-major rotation ``R[o:o + 9]``: θ = acos((tr R − 1)/2),
+    ω = θ / (2 sin θ) (R₂₁ − R₁₂, R₀₂ − R₂₀, R₁₀ − R₀₁) (its series below 1e-4 rad), and near
+    π the axis from the diagonal, signed by the antisymmetric part."""
+    r00, r10, r20 = R[o], R[o + 1], R[o + 2]
+    r01, r11, r21 = R[o + 3], R[o + 4], R[o + 5]
+    r02, r12, r22 = R[o + 6], R[o + 7], R[o + 8]
+    tr = r00 + r11 + r22
+    c = 0.5 * (tr - 1.0)
+    if c > 1.0:
+        c = 1.0
+    elif c < -1.0:
+        c = -1.0
+    theta = math.acos(c)
+    if theta < math.pi - _LOG_PI_MARGIN:
+        if theta > _TAYLOR:
+            t = theta / math.sin(theta)
+        else:
+            t = 1.0 + theta * theta / 6.0
+        h = 0.5 * t
+        return h * (r21 - r12), h * (r02 - r20), h * (r10 - r01)
+    # near π: R ≈ 2 a aᵀ − I + sin θ [a]×, so a_i² = (R_ii − cos θ) / (1 − cos θ)
+    s = 1.0 / (1.0 - c)
+    a0 = math.sqrt(max(r00 - c, 0.0) * s)
+    a1 = math.sqrt(max(r11 - c, 0.0) * s)
+    a2 = math.sqrt(max(r22 - c, 0.0) * s)
+    if r21 - r12 < 0.0:
+        a0 = -a0
+    if r02 - r20 < 0.0:
+        a1 = -a1
+    if r10 - r01 < 0.0:
+        a2 = -a2
+    return theta * a0, theta * a1, theta * a2
+
+
+@njit(cache=True, inline="always")
+def log6(R, o, p0, p1, p2):  # pragma: no cover - compiled
+    """(v, ω) = log₆ of the rigid motion (R = ``R[o:o + 9]`` column-major, p): ω = log₃ R and
+    v = α p − ½ ω × p + β (ω·p) ω with α = θ sin θ / (2 (1 − cos θ)),
+    β = 1/θ² − sin θ / (2 θ (1 − cos θ)) (their series 1 − θ²/12 − θ⁴/720, 1/12 + θ²/720 at
+    small θ)."""
+    w0, w1, w2 = log3(R, o)
+    t2 = w0 * w0 + w1 * w1 + w2 * w2
+    t = math.sqrt(t2)
+    if t < _TAYLOR:
+        alpha = 1.0 - t2 / 12.0 - t2 * t2 / 720.0
+        beta = 1.0 / 12.0 + t2 / 720.0
+    else:
+        st, ct = math.sin(t), math.cos(t)
+        alpha = t * st / (2.0 * (1.0 - ct))
+        beta = 1.0 / t2 - st / (2.0 * t * (1.0 - ct))
+    c0, c1, c2 = w1 * p2 - w2 * p1, w2 * p0 - w0 * p2, w0 * p1 - w1 * p0
+    d = beta * (w0 * p0 + w1 * p1 + w2 * p2)
+    return (alpha * p0 - 0.5 * c0 + d * w0, alpha * p1 - 0.5 * c1 + d * w1, alpha * p2 - 0.5 * c2 + d * w2,
+            w0, w1, w2)
+
+
+@njit(cache=True)
+def _vec(address, n):  # pragma: no cover - compiled
+    return carray(_doubles_at(address), (n,))
+
+
+@njit(cache=True)
+def _ivec(address, n):  # pragma: no cover - compiled
+    return carray(_ints_at(address), (n,))
+
+
+@njit(cache=True)
+def _a1(t, k):  # pragma: no cover - compiled
+    """Build array ``k`` of the table as a vector (its record: address, length, 1)."""
+    b = _B0 + 3 * k
+    return carray(_doubles_at(t[b]), (t[b + 1],))
+
+
+@njit(cache=True)
+def _a2(t, k):  # pragma: no cover - compiled
+    """Build array ``k`` of the table as a (rows, cols) C-ordered matrix."""
+    b = _B0 + 3 * k
+    return carray(_doubles_at(t[b]), (t[b + 1], t[b + 2]))
+
+
+@njit(cache=True)
+def _i1(t, k):  # pragma: no cover - compiled
+    b = _B0 + 3 * k
+    return carray(_ints_at(t[b]), (t[b + 1],))
+
+
+@njit(cache=True)
+def _i2(t, k):  # pragma: no cover - compiled
+    b = _B0 + 3 * k
+    return carray(_ints_at(t[b]), (t[b + 1], t[b + 2]))
+
+
+@njit(cache=True)
+def fill_terms(t, fv, q, v):  # pragma: no cover - compiled
+    """Every compiled record's rows into the build's buffers (see the module docstring)."""
+    nv, nslot = t[_H_NV], t[_H_NSLOT]
+    out = _vec(t[_H_OUT], 3 + 6 * nslot + 6 * nv * nslot)  # com drift | drifts | Jacobians
+    j0 = 3 + 6 * nslot
+    oMf = _vec(t[_H_OMF], _SE3 * t[_H_NFR])
+    Jcom = _vec(t[_H_JCOM], 3 * nv)  # column-major (3, nv)
+    com = _vec(t[_H_COM], 3)
+    Jt, rt, wt = _a2(t, _JT), _a1(t, _RT), _a1(t, _WT)
+    Jc, cd, geo = _a2(t, _JC), _a1(t, _DRIFT), _a2(t, _GEO)  # geo: (n_c, 12) centre, rotation rows
+    fidx, fw, fref = _i1(t, _FIDX), _a1(t, _FW), _a1(t, _FREF)
+    n_rec = t[_H_NTASK] + t[_H_NCONT] + t[_H_NFORCE]
+    work = fv[4 * n_rec: 4 * n_rec + _WORK]  # scratch (nothing is allocated in the step)
+    ev, Rt, e6, vr, ar = work[0:6], work[6:15], work[15:21], work[21:27], work[27:33]
+    for k in range(n_rec):
+        r = _R0 + _REC * k
+        kind, row, dim, slot, fid, mode, nsel, flags = (t[r], t[r + 1], t[r + 2], t[r + 3], t[r + 4], t[r + 5],
+                                                        t[r + 6], t[r + 7])
+        a = r + 8
+        f = fv[4 * k: 4 * k + 4]
+        if kind == TERM_COM:  # ComTask: J = Jcom[sel], J̇v = com drift[sel], e = (c_ref − c)[sel]
+            sel = _ivec(t[a], dim)
+            ref_pos, ref_vel = _vec(t[a + 1], 3), _vec(t[a + 2], 3)
+            ref_acc, kp, kd, w = _vec(t[a + 3], dim), _vec(t[a + 4], dim), _vec(t[a + 5], dim), _vec(t[a + 6], dim)
+            for i in range(dim):
+                s = sel[i]
+                jv = 0.0
+                for j in range(nv):
+                    x = Jcom[3 * j + s]
+                    Jt[row + i, j] = x
+                    jv += x * v[j]
+                e = ref_pos[s] - com[s]
+                de = ref_vel[s] - jv
+                fs = (kd[i] * de + ref_acc[i]) + kp[i] * e  # Task.desired_acceleration's order
+                rt[row + i] = fs - out[s]
+                wt[row + i] = w[i]
+        elif kind == TERM_POSTURE:  # PostureTask: J = S[joints], J̇v = 0, e = q_ref − q[joints]
+            iq, iv = _ivec(t[a], dim), _ivec(t[a + 1], dim)
+            ref_pos, ref_vel = _vec(t[a + 2], dim), _vec(t[a + 3], dim)
+            ref_acc, kp, kd, w = _vec(t[a + 4], dim), _vec(t[a + 5], dim), _vec(t[a + 6], dim), _vec(t[a + 7], dim)
+            for i in range(dim):
+                for j in range(nv):
+                    Jt[row + i, j] = 0.0
+                Jt[row + i, iv[i]] = 1.0
+                e = ref_pos[i] - q[iq[i]]
+                de = ref_vel[i] - v[iv[i]]
+                rt[row + i] = (kd[i] * de + ref_acc[i]) + kp[i] * e
+                wt[row + i] = w[i]
+        elif kind == TERM_FRAME:  # FrameTask, world-aligned: J = J_LWA[rows], e (FrameTask._errors)
+            rows, esel = _ivec(t[a], dim), _ivec(t[a + 1], dim)
+            ref = _vec(t[a + 2], _SE3)  # the reference placement: R (column-major), p
+            twist, ref_acc = _vec(t[a + 3], 6), _vec(t[a + 4], dim)
+            kp, kd, w = _vec(t[a + 5], dim), _vec(t[a + 6], dim), _vec(t[a + 7], dim)
+            J6 = j0 + 6 * nv * slot
+            d6 = 3 + 6 * slot
+            oo = _SE3 * fid
+            # e: [position; orientation] errors (the mode's half only)
+            if mode != 2:  # position (pose: the first half)
+                for i in range(3):
+                    ev[i] = ref[9 + i] - oMf[oo + 9 + i]
+            if mode != 1:  # orientation: R log₃(Rᵀ R_ref)
+                # Rt = Rᵀ R_ref, column-major
+                for c in range(3):
+                    for i in range(3):
+                        Rt[3 * c + i] = (oMf[oo + 3 * i] * ref[3 * c] + oMf[oo + 3 * i + 1] * ref[3 * c + 1]
+                                         + oMf[oo + 3 * i + 2] * ref[3 * c + 2])
+                w0, w1, w2 = log3(Rt, 0)
+                h = 0 if mode == 2 else 3
+                for i in range(3):
+                    ev[h + i] = oMf[oo + i] * w0 + oMf[oo + 3 + i] * w1 + oMf[oo + 6 + i] * w2
+            for i in range(dim):
+                s = rows[i]
+                jv = 0.0
+                for j in range(nv):
+                    x = out[J6 + s * nv + j]
+                    Jt[row + i, j] = x
+                    jv += x * v[j]
+                de = twist[s] - jv
+                fs = (kp[i] * ev[esel[i]] + kd[i] * de) + ref_acc[i]  # FrameTask.terms' order
+                rt[row + i] = fs - out[d6 + s]
+                wt[row + i] = w[i]
+        elif kind == TERM_CONTACT:  # Contact.terms: LOCAL rows, drift + stabilisation
+            sel = _ivec(t[a], dim)
+            J6 = j0 + 6 * nv * slot
+            d6 = 3 + 6 * slot
+            oo = _SE3 * fid
+            ckp, ckd = f[0], f[1]
+            stab = (flags & 1) != 0
+            e6[:] = 0.0
+            if stab and (flags & 2) != 0 and ckp > 0:  # log₆(oMc_ref⁻¹ oMc) kp
+                ref = _vec(t[a + 1], _SE3)
+                # oMc_ref⁻¹ oMc = (R_refᵀ R, R_refᵀ (p − p_ref))
+                for c in range(3):
+                    for i in range(3):
+                        Rt[3 * c + i] = (ref[3 * i] * oMf[oo + 3 * c] + ref[3 * i + 1] * oMf[oo + 3 * c + 1]
+                                         + ref[3 * i + 2] * oMf[oo + 3 * c + 2])
+                dp0, dp1, dp2 = oMf[oo + 9] - ref[9], oMf[oo + 10] - ref[10], oMf[oo + 11] - ref[11]
+                p0 = ref[0] * dp0 + ref[1] * dp1 + ref[2] * dp2
+                p1 = ref[3] * dp0 + ref[4] * dp1 + ref[5] * dp2
+                p2 = ref[6] * dp0 + ref[7] * dp1 + ref[8] * dp2
+                l6 = log6(Rt, 0, p0, p1, p2)
+                for i in range(6):
+                    e6[i] = l6[i] * ckp
+            vr[:] = 0.0  # the reference twist and acceleration in the contact's axes
+            ar[:] = 0.0
+            if (flags & 4) != 0:
+                xr = _vec(t[a + 2], 6)
+                for h in range(2):
+                    for i in range(3):
+                        vr[3 * h + i] = (oMf[oo + 3 * i] * xr[3 * h] + oMf[oo + 3 * i + 1] * xr[3 * h + 1]
+                                         + oMf[oo + 3 * i + 2] * xr[3 * h + 2])
+            if (flags & 8) != 0:
+                xa = _vec(t[a + 3], 6)
+                for h in range(2):
+                    for i in range(3):
+                        ar[3 * h + i] = (oMf[oo + 3 * i] * xa[3 * h] + oMf[oo + 3 * i + 1] * xa[3 * h + 1]
+                                         + oMf[oo + 3 * i + 2] * xa[3 * h + 2])
+            for i in range(dim):
+                s = sel[i]
+                jv = 0.0
+                for j in range(nv):
+                    x = out[J6 + s * nv + j]
+                    Jc[row + i, j] = x
+                    jv += x * v[j]
+                dr = out[d6 + s]
+                if stab:
+                    dr += (e6[s] - ar[s]) + ckd * (jv - vr[s])
+                cd[row + i] = dr
+            ci = mode  # the contact's index in the set (its geo row)
+            for i in range(3):
+                geo[ci, i] = oMf[oo + 9 + i]  # the centre, then the rotation's rows
+                for j in range(3):
+                    geo[ci, 3 + 3 * i + j] = oMf[oo + 3 * j + i]
+        elif kind == TERM_FORCE:  # ContactForceTask: its components' columns of x, weights, targets
+            comp = _ivec(t[a], dim)
+            w, wrench = _vec(t[a + 1], dim), _vec(t[a + 2], nsel)
+            for i in range(dim):
+                fidx[row + i] = fid + comp[i]
+                fw[row + i] = w[i]
+                fref[row + i] = wrench[comp[i]]
+
+
+@njit(cache=True)
+def step(table_at, fv, q, v, A_rb, nle):  # pragma: no cover - compiled
+    """One step's compiled terms and the eliminated QP (:func:`.kernel.build_eliminated`);
+    its status. ``table_at``: the integer table's address; ``fv``: the float table (4 per
+    record); q, v the state; A_rb, nle the step's rigid-body terms."""
+    h = _ivec(table_at, _HEAD)
+    t = _ivec(table_at, _R0 + _REC * (h[_H_NTASK] + h[_H_NCONT] + h[_H_NFORCE]))
+    fill_terms(t, fv, q, v)
+    b = _B0 + 3 * _GEO
+    geo = carray(_doubles_at(t[b]), (t[b + 1], 4, 3))
+    return kernel.build_eliminated(
+        A_rb, nle, _a2(t, _JC), _a1(t, _DRIFT), _a2(t, _JT), _a1(t, _RT), _a1(t, _WT), _i1(t, _FIDX),
+        _a1(t, _FW), _a1(t, _FREF), geo, _i2(t, _MBLK), _a1(t, _TAUMAX), _a1(t, _PRM), _i1(t, _IPRM),
+        _a2(t, _N2), _a2(t, _MST), _a2(t, _C), _a1(t, _LO), _a1(t, _UP), _a2(t, _HH), _a1(t, _G), _a2(t, _K),
+        _a2(t, _AEQ), _i1(t, _PERM), _a2(t, _Z), _a1(t, _X0), _a2(t, _HZ), _a1(t, _GZ), _a2(t, _CZ), _a1(t, _LZ),
+        _a1(t, _UZ))
+
+
+# ---------------------------------------------------------------------- the tables
+def _address(a: np.ndarray) -> int:
+    return int(a.__array_interface__["data"][0])
+
+
+def _se3_address(M) -> int | None:
+    """The address of a ``pin.SE3``'s 12 doubles (rotation column-major, then translation),
+    or None where they are not laid out so (then it is copied at every step)."""
+    R, p = M.rotation, M.translation
+    a = _address(R)
+    if R.strides == (8, 24) and _address(p) == a + 72:
+        return a
+    return None
+
+
+def _se3_copy(M, dst: np.ndarray) -> None:
+    dst[:9] = M.rotation.ravel(order="F")
+    dst[9:] = M.translation
+
+
+#: per kind: the sizes its arrays must have, as functions of (dim, contact dim); "se3" a placement
+_SIZES = {
+    TERM_COM: lambda d, c: (3, 3, d, d, d, d),
+    TERM_POSTURE: lambda d, c: (d, d, d, d, d, d),
+    TERM_FRAME: lambda d, c: ("se3", 6, d, d, d, d),
+    TERM_CONTACT: lambda d, c: ("se3", 6, 6),
+    TERM_FORCE: lambda d, c: (d, c),
+}
+
+
+def _point_build(t: np.ndarray, build: dict) -> None:
+    """The build arrays' records of table ``t`` (address, rows, columns) from ``build``
+    (index -> array; A_rb and nle are the step's arguments)."""
+    for k, a in build.items():
+        dtype = np.int64 if k in _INT_ARRAYS else np.float64
+        if a.dtype != dtype or not a.flags.c_contiguous:
+            raise TypeError(f"build array {k} must be a C-contiguous {dtype.__name__} array")
+        b = _B0 + 3 * k
+        t[b], t[b + 1], t[b + 2] = _address(a), a.shape[0], (a.shape[1] if a.ndim > 1 else 1)
+
+
+class TermsTable:
+    """The integer and float tables of one step's problem (a layout, its contacts, the motion
+    and force tasks), kept between steps and re-pointed where a declaration changes.
+
+    Args:
+        lay: the layout (its buffers receive the contact rows and the built problem).
+        kb: its :class:`~.layout.KernelBuffers`.
+        robot: on the compiled frame path (``robot.frame_kernel``).
+        motion, force, contacts: the step's motion tasks, force tasks and contacts.
+        index: contact id -> its position in ``contacts``.
+    """
+
+    def __init__(self, lay, kb, robot, motion: list, force: list, contacts: list, index: dict) -> None:
+        nv = lay.nv
+        self.lay, self.kb = lay, kb
+        self.motion, self.force, self.contacts = list(motion), list(force), list(contacts)
+        self.objs = [*self.motion, *self.contacts, *self.force]
+        self.rows: list[int] = []  # per record: its first row (tasks, contacts, force components)
+        r = 0
+        for t in self.motion:
+            self.rows.append(r)
+            r += t.dim
+        self.Jt, self.rt, self.wt = np.zeros((r, nv)), np.zeros(r), np.zeros(r)
+        self.rows += [int(o) for o in lay.offsets[:-1]]
+        nf = 0
+        for ft in self.force:
+            self.rows.append(nf)
+            nf += len(ft.components)
+        self.fidx, self.fw, self.fref = np.zeros(nf, dtype=np.int64), np.zeros(nf), np.zeros(nf)
+        self.columns = [nv + int(lay.offsets[index[id(ft.contact)]]) for ft in self.force]
+        n = len(self.objs)
+        self.t = np.zeros(_R0 + _REC * n, dtype=np.int64)
+        self.fv = np.zeros(4 * n + _WORK)
+        self.at = _address(self.t)
+        self._held: list = [None] * n  # per record: its declaration's objects (ids never reused)
+        self._ids: list = [None] * n
+        self._copies: list[list] = [[] for _ in range(n)]  # per record: (source, buffer) copied each step
+        self._python = [False] * n  # records whose terms Python computes
+        self._keep_copies: dict[int, list] = {}  # per record: the arrays its addresses point into
+        self._gen = -1
+        self._data = None
+        t = self.t
+        t[_H_NTASK], t[_H_NCONT], t[_H_NFORCE], t[_H_NV] = len(self.motion), len(self.contacts), len(self.force), nv
+        elim = lay.elim
+        build = {_JC: lay.Jc, _DRIFT: lay.drift, _JT: self.Jt, _RT: self.rt, _WT: self.wt, _FIDX: self.fidx,
+                 _FW: self.fw, _FREF: self.fref, _GEO: lay.geo.reshape(len(contacts), 12), _MBLK: lay.mblk,
+                 _TAUMAX: kb.tau_max, _PRM: lay.prm, _IPRM: lay.iprm, _N2: lay.N2, _MST: lay.M_stack, _C: lay.C,
+                 _LO: lay.l, _UP: lay.u, _HH: lay.H, _G: lay.g, _K: kb.K, _AEQ: kb.Aeq, _PERM: kb.perm,
+                 _Z: elim.Z, _X0: elim.x0, _HZ: kb.Hz, _GZ: kb.gz, _CZ: kb.Cz, _LZ: kb.lz, _UZ: kb.uz}
+        _point_build(t, build)
+        self._keep = build  # the arrays the addresses point into
+
+    def matches(self, motion: list, force: list, contacts: list) -> bool:
+        """Whether this table was made for these objects (compared by identity)."""
+        return self.motion == motion and self.force == force and self.contacts == contacts
+
+    # ------------------------------------------------------------------ per step
+    def refresh(self, robot) -> None:
+        """Follow the declarations (re-point what changed), compute the Python records' rows."""
+        fk = robot.frame_kernel
+        data = robot.data
+        for k, obj in enumerate(self.objs):
+            d = obj.compiled_terms(robot)
+            if d is None:
+                self._python[k] = True
+                self.t[_R0 + _REC * k] = 0
+                continue
+            vals = d.arrays + d.scalars + d.ints
+            ids = tuple(map(id, vals))
+            if ids != self._ids[k]:
+                self._pack(k, d, robot)
+                self._held[k], self._ids[k] = vals, ids
+            for src, buf in self._copies[k]:
+                if buf.shape == (12,):
+                    _se3_copy(src, buf)
+                else:
+                    np.copyto(buf, src)
+        if fk.generation != self._gen or data is not self._data:
+            t = self.t
+            t[_H_NSLOT], t[_H_OUT] = len(fk.slots), _address(fk.out)
+            t[_H_OMF], t[_H_NFR] = _address(data.oMf[0].rotation), robot.model.nframes
+            Jcom = data.Jcom
+            if Jcom.strides != (8, 24):
+                raise TypeError("pinocchio's data.Jcom is not column-major (3, nv)")
+            t[_H_JCOM], t[_H_COM] = _address(Jcom), _address(data.com[0])
+            self._gen, self._data = fk.generation, data
+            self._keep_data = (Jcom, data.com[0])
+        if any(self._python):
+            self._python_rows(robot)
+
+    def _pack(self, k: int, d, robot) -> None:
+        """Record ``k`` from its declaration ``d``."""
+        obj = self.objs[k]
+        t, r = self.t, _R0 + _REC * k
+        dim = len(d.ints[0])
+        n_motion, n_cont = len(self.motion), len(self.contacts)
+        cdim = obj.contact.dim if d.kind == TERM_FORCE else 0
+        sizes = _SIZES[d.kind](dim, cdim)
+        copies: list = []
+        addr = []
+        for a in d.ints:
+            a = np.asarray(a)
+            if a.dtype != np.int64 or not a.flags.c_contiguous or a.shape != (dim,):
+                a = np.ascontiguousarray(a, dtype=np.int64).reshape(dim)
+                copies.append((a, a))  # held (the indices of a task do not change in place)
+            addr.append(_address(a))
+        for a, size in zip(d.arrays, sizes, strict=True):
+            if a is None:
+                addr.append(0)
+            elif size == "se3":
+                at = _se3_address(a)
+                if at is None:
+                    buf = np.zeros(12)
+                    _se3_copy(a, buf)
+                    copies.append((a, buf))
+                    at = _address(buf)
+                addr.append(at)
+            else:
+                if a.size != size:
+                    raise TypeError(f"{obj!r}: a compiled term's array has {a.size} values, expected {size}")
+                if a.dtype != np.float64 or not a.flags.c_contiguous:
+                    buf = np.empty(size)
+                    np.copyto(buf, a.reshape(size))
+                    copies.append((a.reshape(size), buf))
+                    a = buf
+                addr.append(_address(a))
+        self._copies[k] = [(s, b) for s, b in copies if s is not b]
+        self._keep_copies[k] = copies
+        slot = robot.frame_slot(d.frame, d.ref) if d.frame >= 0 else -1
+        mode, fid, nsel, flags = d.mode, d.frame, 0, 0
+        if d.kind == TERM_CONTACT:
+            mode = k - n_motion  # its index in the contact set (its row of geo)
+            kp, kd = d.scalars
+            ref_pos, ref_vel, ref_acc = d.arrays
+            flags = ((kp > 0 or kd > 0 or ref_acc is not None) * 1 + (ref_pos is not None) * 2
+                     + (ref_vel is not None) * 4 + (ref_acc is not None) * 8)
+            self.fv[4 * k], self.fv[4 * k + 1] = kp, kd
+        elif d.kind == TERM_FORCE:
+            fid, nsel = self.columns[k - n_motion - n_cont], cdim
+        t[r: r + 8] = (d.kind, self.rows[k], dim, slot, fid, mode, nsel, flags)
+        t[r + 8: r + 16] = 0
+        t[r + 8: r + 8 + len(addr)] = addr
+        self._python[k] = False
+
+    def _python_rows(self, robot) -> None:
+        """The rows of the records without a declaration, by their own Python methods."""
+        n_motion, n_cont = len(self.motion), len(self.contacts)
+        lay = self.lay
+        for k, obj in enumerate(self.objs):
+            if not self._python[k]:
+                continue
+            r = self.rows[k]
+            if k < n_motion:
+                tt = obj.terms(robot)
+                d = tt.J.shape[0]
+                self.Jt[r: r + d] = tt.J
+                np.subtract(tt.f_star, tt.drift, out=self.rt[r: r + d])
+                self.wt[r: r + d] = tt.weight
+            elif k < n_motion + n_cont:
+                ct = obj.terms(robot)
+                d = ct.J.shape[0]
+                lay.Jc[r: r + d] = ct.J
+                lay.drift[r: r + d] = ct.drift
+                M = robot.data.oMf[obj.fid(robot)]
+                i = k - n_motion
+                lay.geo[i, 0] = M.translation
+                lay.geo[i, 1:] = M.rotation
+            else:
+                d = len(obj.components)
+                self.fidx[r: r + d] = self.columns[k - n_motion - n_cont] + obj.components
+                self.fw[r: r + d] = obj.weight
+                self.fref[r: r + d] = obj.target
+
+    def build(self, robot) -> int:
+        """This step's compiled terms and problem (:func:`step`); its status."""
+        q, v = robot.q, robot.v
+        if not (q.flags.c_contiguous and v.flags.c_contiguous):  # one specialisation only
+            q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)
+        return step(self.at, self.fv, q, v, robot.A, robot.nle)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) :func:`step` for the types the controller passes,
+    outside any control loop; on a table of no record over the small problem of
+    :func:`.kernel.warm_up` (which this calls first)."""
+    global _warm
+    if _warm:
+        return
+    kernel.warm_up()
+    nv, m, n_in = 7, 6, 3
+    n, ne = nv + m, 6 + m
+    k = n - ne
+    f = np.zeros
+    rng = np.random.default_rng(0)
+    build = {_JC: rng.standard_normal((m, nv)), _DRIFT: f(m), _JT: f((1, nv)), _RT: f(1), _WT: f(1),
+             _FIDX: f(0, dtype=np.int64), _FW: f(0), _FREF: f(0), _GEO: f((1, 12)), _MBLK: f((1, 4), dtype=np.int64),
+             _TAUMAX: f(1), _PRM: np.array([1e-7, 1.0, 0.0, 0.0, 1e-10]),
+             _IPRM: np.array([6, 0, 0, 0, 0, 0, 0], dtype=np.int64), _N2: f((m, 2)), _MST: f((6, m)),
+             _C: f((n_in, n)), _LO: f(n_in), _UP: f(n_in), _HH: f((n, n)), _G: f(n), _K: f((1, n)), _AEQ: f((ne, n)),
+             _PERM: f(n, dtype=np.int64), _Z: f((n, k)), _X0: f(n), _HZ: f((k, k)), _GZ: f(k), _CZ: f((n_in, k)),
+             _LZ: f(n_in), _UZ: f(n_in)}
+    t = np.zeros(_R0, dtype=np.int64)
+    t[_H_NV] = nv
+    _point_build(t, build)
+    step(_address(t), f(_WORK), f(nv + 1), f(nv), np.eye(nv), f(nv))
+    _warm = True
+
+
+_warm = False
