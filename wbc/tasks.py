@@ -202,9 +202,16 @@ class Task(ABC):
 
 def _keeps_protocol(task: Task, cls: type) -> bool:
     """Whether ``task``'s class keeps ``cls``'s protocol methods: a subclass that overrides one
-    of them declares no compiled terms (its own methods are then used)."""
+    of them declares no compiled terms (its own methods are then used). Cached per class."""
     t = type(task)
-    return all(getattr(t, name) is getattr(cls, name) for name in _PROTOCOL)
+    key = (t, cls)
+    keeps = _KEEPS.get(key)
+    if keeps is None:
+        keeps = _KEEPS[key] = all(getattr(t, name) is getattr(cls, name) for name in _PROTOCOL)
+    return keeps
+
+
+_KEEPS: dict[tuple[type, type], bool] = {}
 
 
 def _selector(idx: np.ndarray) -> slice | np.ndarray:

@@ -45,6 +45,15 @@ class DaqpSolver:
     def reset(self) -> None:
         self._entries.clear()
 
+    def solve_raw(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, bu: np.ndarray, bl: np.ndarray,
+                  sense: np.ndarray) -> tuple[np.ndarray, int, np.ndarray, int]:
+        """One ``daqp.solve`` of min ½ xᵀHx + gᵀx, bl <= C x <= bu on the caller's arrays,
+        nothing copied or checked: the bounds finite (±1e30 for none), ``sense`` (int32,
+        one per row) the warm start, kept by the caller (``reset`` counts in ``resets``, so
+        that a caller forgets its own). Returns (x, exit flag, multipliers, iterations)."""
+        x, _, flag, info = self._solve(H, g, C, bu, bl, sense, **self.options)
+        return x, flag, info["lam"], info["iterations"]
+
     def solve(self, p: QpProblem, x0: np.ndarray | None = None) -> Solution:
         key = (p.n, p.n_eq, p.n_in)
         t0 = time.perf_counter()

@@ -42,6 +42,9 @@ JACOBIAN_RANK_TOL = JACOBIAN_RANK_RTOL
 #: [m²] squared distance below which two contact centres coincide (no V.A axis); COINCIDENT
 #: (``wbc.internal_forces``, 1e-6 m) the same as a distance (the two soles' closed form)
 COINCIDENT_SQ = 1e-12
+#: the torque rows are left out of a step whose previous |τ_i| were all below this fraction of
+#: τ_max,i (``Limits.screen_torque_rows``)
+SCREEN_RATIO = 0.9
 #: multiplier magnitude above which an inequality row counts as active (``info["active_rows"]``)
 ACTIVE_TOL = 1e-9
 
@@ -66,16 +69,21 @@ class SolverConfig:
         solver: back-end name (``wbc.solvers.available_solvers()``).
         settings: tolerance group of ``wbc.solvers.SETTINGS`` or a dict of its keys.
         solver_options: raw options passed to the back-end.
+        raw: with ``"daqp-native"``, the compiled terms' problem goes to one raw ``daqp.solve``
+            on the build's own buffers (``DaqpSolver.solve_raw``), with the expansion and the
+            warm start compiled; off: through ``DaqpSolver.solve``.
     """
 
     solver: str = "daqp-native"
     settings: str | dict = "default"
     solver_options: dict = field(default_factory=dict)
+    raw: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.solver, str):
             raise ConfigError(f"solver must be a back-end name, got {self.solver!r}")
         object.__setattr__(self, "solver_options", dict(self.solver_options or {}))
+        object.__setattr__(self, "raw", bool(self.raw))
 
 
 @dataclass(frozen=True)
@@ -160,6 +168,10 @@ class Limits:
         joint_limits: joint position limits as acceleration bounds over ``joint_limit_horizon``:
             q̈ ∈ [2(q_min − q − v T)/T², 2(q_max − q − v T)/T²].
         joint_limit_horizon: T [s], > 0.
+        screen_torque_rows: in the raw DAQP solve, leave the torque rows out of a step whose
+            previous torques were all below ``SCREEN_RATIO`` of their limits; a solution that
+            then violates a limit is solved again with every row (leaving rows out relaxes
+            the problem: a relaxed optimum that satisfies them is the optimum).
     """
 
     cone: str = "pyramid"
@@ -167,6 +179,7 @@ class Limits:
     torque_limits: bool = True
     joint_limits: bool = False
     joint_limit_horizon: float = 0.05
+    screen_torque_rows: bool = True
 
     def __post_init__(self) -> None:
         _choice("cone", self.cone, CONES)
@@ -180,6 +193,7 @@ class Limits:
         if not (T > 0 and math.isfinite(T)):
             raise ConfigError(f"joint_limit_horizon must be > 0 [s], got {self.joint_limit_horizon}")
         object.__setattr__(self, "joint_limit_horizon", T)
+        object.__setattr__(self, "screen_torque_rows", bool(self.screen_torque_rows))
 
 
 #: flat option name -> the QpConfig group that holds it (``hold_steps``: the fallback)

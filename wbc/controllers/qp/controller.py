@@ -17,6 +17,7 @@ build declined a step whose equality rows are dependent; the general build keeps
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import NoReturn
@@ -30,7 +31,7 @@ from ...solvers import QpProblem, Solution, make_solver
 from ..base import Command, Controller, NumericalFailure, register
 from . import kernel
 from . import terms as terms_kernel
-from .config import ACTIVE_TOL, QpConfig
+from .config import ACTIVE_TOL, SCREEN_RATIO, QpConfig
 from .costs import add_tasks, regularise
 from .hierarchy import keep_rows, levels
 from .layout import KernelBuffers, Layout, VariableMap, contact_key
@@ -304,6 +305,9 @@ class QpController(Controller):
         self._builder = Builder(config)
         # fails here, at construction, on an unknown or uninstalled back-end
         self._solvers = [self._new_solver()]
+        #: the raw DAQP solve of the compiled terms' problems, and its torque-row screening
+        self._raw = config.solver.raw and config.solver.solver == "daqp-native"
+        self._screen = config.limits.screen_torque_rows
 
     @classmethod
     def from_options(cls, **options) -> QpController:
@@ -331,6 +335,12 @@ class QpController(Controller):
     def reset(self) -> None:
         for s in self._solvers:
             s.reset()
+        for lay in self._builder._layouts.values():  # the raw solve's warm starts
+            kb = lay.kernel
+            if kb is not None:
+                kb.sense[:] = 0
+                kb.sense_screened[:] = 0
+                kb.screen = False
         super().reset()
 
     def __repr__(self) -> str:
@@ -353,6 +363,8 @@ class QpController(Controller):
         if b.compiled:
             prob = b.build_compiled(robot, contacts, motion, force, index)
             if prob is not None:
+                if self._raw and b.layout is not None and b.layout.terms == "compiled":
+                    return self._solve_raw(robot, contacts, prob, t0)
                 return self._solve_compiled(robot, contacts, prob, t0)
         lay, lv, terms, k0 = b.prepare(robot, contacts, motion, force)
         lay.terms = "python"
@@ -399,6 +411,42 @@ class QpController(Controller):
         if not lay.full:
             tau += k0
         return self._command(lay, contacts, x, tau, sol, iterations, len(lv), status, t_build, t_solve, extra)
+
+    def _solve_raw(self, robot, contacts, prob: QpProblem, t0: float) -> Command:
+        """Solve the compiled terms' problem by raw DAQP calls on the layout's buffers (the
+        torque rows left out where the previous step's torques were far from their limits,
+        and solved again with every row if the solution violates one); a failed solve goes
+        the general way (:meth:`_solve_compiled`: every row, the solver's own statuses)."""
+        lay = self._builder.layout
+        assert lay is not None and lay.kernel is not None  # the compiled build made the step
+        kb, tab = lay.kernel, lay.kernel.table
+        assert tab is not None  # its compiled terms
+        solver = self._solvers[0]
+        ts = time.perf_counter()
+        screened = kb.screen
+        rows, sense = (lay.r_tau, kb.sense_screened) if screened else (lay.n_in, kb.sense)
+        z, flag, lam, iterations = solver.solve_raw(kb.Hz, kb.gz, kb.Cz[:rows], kb.bu[:rows], kb.bl[:rows], sense)
+        resolved = False
+        if flag == 1 or flag == 2:
+            ratio = terms_kernel.finish(tab.at, z, lam, robot.nle, kb.x, kb.tau, sense)
+            if screened and ratio > 1.0:  # the relaxed solution violates a torque limit
+                resolved = True
+                z, flag, lam, it = solver.solve_raw(kb.Hz, kb.gz, kb.Cz, kb.bu, kb.bl, kb.sense)
+                iterations += it
+                if flag == 1 or flag == 2:
+                    ratio = terms_kernel.finish(tab.at, z, lam, robot.nle, kb.x, kb.tau, kb.sense)
+        if not (flag == 1 or flag == 2) or not math.isfinite(ratio):
+            kb.sense[:] = 0
+            kb.sense_screened[:] = 0
+            kb.screen = False
+            return self._solve_compiled(robot, contacts, prob, t0)
+        kb.screen = self._screen and lay.n_tau > 0 and lay.n_jl == 0 and ratio < SCREEN_RATIO
+        t_solve = time.perf_counter() - ts
+        x = kb.x.copy()
+        sol = Solution(True, x, "solved", iterations, t_solve, solver.name, z=lam)
+        cmd = self._command(lay, contacts, x, kb.tau.copy(), sol, iterations, 1, "ok", ts - t0, t_solve)
+        cmd.info["torque_rows"] = "resolved" if resolved else ("screened" if screened else "all")
+        return cmd
 
     def _solve_compiled(self, robot, contacts, prob: QpProblem, t0: float) -> Command:
         """Solve and expand the compiled build's problem."""

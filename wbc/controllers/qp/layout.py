@@ -295,6 +295,14 @@ class KernelBuffers:
         self.no_force = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))  # no contact-force task
         self.mode = lay.mode
         self.tau_max = lay.tau_max
+        # the raw DAQP solve of the compiled terms' path: finite bounds, warm starts (all rows;
+        # without the torque rows), the solution's x and τ
+        self.bl, self.bu = np.zeros(lay.n_in), np.zeros(lay.n_in)
+        self.sense = np.zeros(lay.n_in, dtype=np.intc)
+        self.sense_screened = np.zeros(lay.r_tau, dtype=np.intc)
+        self.x, self.tau = np.zeros(n), np.zeros(lay.na)
+        #: whether the next step leaves the torque rows out (the latest torques far from the limits)
+        self.screen = False
         self.table: TermsTable | None = None  # the compiled terms' tables (``terms.TermsTable``) of the latest task set
 
     def task_rows(self, rows: int) -> None:

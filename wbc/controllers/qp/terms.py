@@ -45,15 +45,17 @@ from . import kernel
 # the integer table: a header, the build's array records, then one record per task/contact
 _H_NTASK, _H_NCONT, _H_NFORCE, _H_NV, _H_NSLOT, _H_OUT, _H_OMF, _H_JCOM, _H_COM, _H_NFR = range(10)
 _HEAD = 10
-_NB = 32  # arrays of build_eliminated, each (address, rows, cols)
+_NB = 34  # arrays of build_eliminated, then the bounds DAQP reads; each (address, rows, cols)
 _B0 = _HEAD  # first build record
 _R0 = _B0 + 3 * _NB  # first task/contact record
 _REC = 16  # ints per record: kind, row, dim, slot, fid, mode, nsel, flags, then 8 addresses
 # build array indices (the order of build_eliminated's arguments)
 (_A, _NLE, _JC, _DRIFT, _JT, _RT, _WT, _FIDX, _FW, _FREF, _GEO, _MBLK, _TAUMAX, _PRM, _IPRM, _N2, _MST,
- _C, _LO, _UP, _HH, _G, _K, _AEQ, _PERM, _Z, _X0, _HZ, _GZ, _CZ, _LZ, _UZ) = range(_NB)
+ _C, _LO, _UP, _HH, _G, _K, _AEQ, _PERM, _Z, _X0, _HZ, _GZ, _CZ, _LZ, _UZ, _BL, _BU) = range(_NB)
 _INT_ARRAYS = (_FIDX, _MBLK, _IPRM, _PERM)
 _SE3 = 12
+#: DAQP's infinity: infinite bounds become ±1e30 (as ``DaqpSolver`` passes them)
+BIG = 1e30
 _LOG_PI_MARGIN = 1e-2  # [rad] below π: the general log3 formula; above, the one near π
 _WORK = 40  # doubles of scratch at the end of the float table
 _TAYLOR = 1e-4  # [rad] below it, θ / sin θ by its series (pinocchio's precision<3> for double)
@@ -306,12 +308,49 @@ def step(table_at, fv, q, v, A_rb, nle):  # pragma: no cover - compiled
     fill_terms(t, fv, q, v)
     b = _B0 + 3 * _GEO
     geo = carray(_doubles_at(t[b]), (t[b + 1], 4, 3))
-    return kernel.build_eliminated(
+    lz, uz = _a1(t, _LZ), _a1(t, _UZ)
+    status = kernel.build_eliminated(
         A_rb, nle, _a2(t, _JC), _a1(t, _DRIFT), _a2(t, _JT), _a1(t, _RT), _a1(t, _WT), _i1(t, _FIDX),
         _a1(t, _FW), _a1(t, _FREF), geo, _i2(t, _MBLK), _a1(t, _TAUMAX), _a1(t, _PRM), _i1(t, _IPRM),
         _a2(t, _N2), _a2(t, _MST), _a2(t, _C), _a1(t, _LO), _a1(t, _UP), _a2(t, _HH), _a1(t, _G), _a2(t, _K),
-        _a2(t, _AEQ), _i1(t, _PERM), _a2(t, _Z), _a1(t, _X0), _a2(t, _HZ), _a1(t, _GZ), _a2(t, _CZ), _a1(t, _LZ),
-        _a1(t, _UZ))
+        _a2(t, _AEQ), _i1(t, _PERM), _a2(t, _Z), _a1(t, _X0), _a2(t, _HZ), _a1(t, _GZ), _a2(t, _CZ), lz, uz)
+    bl, bu = _a1(t, _BL), _a1(t, _BU)  # the bounds as DAQP takes them (finite)
+    for i in range(lz.shape[0]):
+        bl[i] = max(lz[i], -BIG)
+        bu[i] = min(uz[i], BIG)
+    return status
+
+
+@njit(cache=True)
+def finish(table_at, z, lam, nle, x, tau, sense):  # pragma: no cover - compiled
+    """After DAQP: x = x₀ + Z z, τ = K x + nle_u, DAQP's warm start (``sense``, one flag per
+    row solved: 1 upper bound active, 3 lower, from the multipliers ``lam``); returns
+    max_i |τ_i| / τ_max,i (> 1: a torque limit is violated; the caller re-solves with the
+    torque rows where it left them out)."""
+    h = _ivec(table_at, _HEAD)
+    t = _ivec(table_at, _R0 + _REC * (h[_H_NTASK] + h[_H_NCONT] + h[_H_NFORCE]))
+    Z, x0, K, tau_max = _a2(t, _Z), _a1(t, _X0), _a2(t, _K), _a1(t, _TAUMAX)
+    nb = _i1(t, _IPRM)[0]
+    n, k = Z.shape
+    for i in range(n):
+        s = x0[i]
+        for j in range(k):
+            s += Z[i, j] * z[j]
+        x[i] = s
+    worst = 0.0
+    for i in range(K.shape[0]):
+        s = 0.0
+        for j in range(n):
+            s += K[i, j] * x[j]
+        s += nle[nb + i]
+        tau[i] = s
+        a = abs(s)
+        if a > 0.0:
+            r = a / tau_max[i] if tau_max[i] > 0.0 else np.inf
+            worst = max(worst, r)
+    for i in range(sense.shape[0]):
+        sense[i] = 1 if lam[i] > 0.0 else (3 if lam[i] < 0.0 else 0)
+    return worst
 
 
 # ---------------------------------------------------------------------- the tables
@@ -403,7 +442,8 @@ class TermsTable:
                  _FW: self.fw, _FREF: self.fref, _GEO: lay.geo.reshape(len(contacts), 12), _MBLK: lay.mblk,
                  _TAUMAX: kb.tau_max, _PRM: lay.prm, _IPRM: lay.iprm, _N2: lay.N2, _MST: lay.M_stack, _C: lay.C,
                  _LO: lay.l, _UP: lay.u, _HH: lay.H, _G: lay.g, _K: kb.K, _AEQ: kb.Aeq, _PERM: kb.perm,
-                 _Z: elim.Z, _X0: elim.x0, _HZ: kb.Hz, _GZ: kb.gz, _CZ: kb.Cz, _LZ: kb.lz, _UZ: kb.uz}
+                 _Z: elim.Z, _X0: elim.x0, _HZ: kb.Hz, _GZ: kb.gz, _CZ: kb.Cz, _LZ: kb.lz, _UZ: kb.uz,
+                 _BL: kb.bl, _BU: kb.bu}
         _point_build(t, build)
         self._keep = build  # the arrays the addresses point into
 
@@ -427,8 +467,8 @@ class TermsTable:
             if ids != self._ids[k]:
                 self._pack(k, d, robot)
                 self._held[k], self._ids[k] = vals, ids
-            for src, buf in self._copies[k]:
-                if buf.shape == (12,):
+            for src, buf, se3 in self._copies[k]:
+                if se3:
                     _se3_copy(src, buf)
                 else:
                     np.copyto(buf, src)
@@ -459,7 +499,7 @@ class TermsTable:
             a = np.asarray(a)
             if a.dtype != np.int64 or not a.flags.c_contiguous or a.shape != (dim,):
                 a = np.ascontiguousarray(a, dtype=np.int64).reshape(dim)
-                copies.append((a, a))  # held (the indices of a task do not change in place)
+                copies.append((a, a, False))  # held (the indices of a task do not change in place)
             addr.append(_address(a))
         for a, size in zip(d.arrays, sizes, strict=True):
             if a is None:
@@ -469,7 +509,7 @@ class TermsTable:
                 if at is None:
                     buf = np.zeros(12)
                     _se3_copy(a, buf)
-                    copies.append((a, buf))
+                    copies.append((a, buf, True))
                     at = _address(buf)
                 addr.append(at)
             else:
@@ -478,10 +518,10 @@ class TermsTable:
                 if a.dtype != np.float64 or not a.flags.c_contiguous:
                     buf = np.empty(size)
                     np.copyto(buf, a.reshape(size))
-                    copies.append((a.reshape(size), buf))
+                    copies.append((a.reshape(size), buf, False))
                     a = buf
                 addr.append(_address(a))
-        self._copies[k] = [(s, b) for s, b in copies if s is not b]
+        self._copies[k] = [c for c in copies if c[0] is not c[1]]
         self._keep_copies[k] = copies
         slot = robot.frame_slot(d.frame, d.ref) if d.frame >= 0 else -1
         mode, fid, nsel, flags = d.mode, d.frame, 0, 0
@@ -555,11 +595,12 @@ def warm_up() -> None:
              _IPRM: np.array([6, 0, 0, 0, 0, 0, 0], dtype=np.int64), _N2: f((m, 2)), _MST: f((6, m)),
              _C: f((n_in, n)), _LO: f(n_in), _UP: f(n_in), _HH: f((n, n)), _G: f(n), _K: f((1, n)), _AEQ: f((ne, n)),
              _PERM: f(n, dtype=np.int64), _Z: f((n, k)), _X0: f(n), _HZ: f((k, k)), _GZ: f(k), _CZ: f((n_in, k)),
-             _LZ: f(n_in), _UZ: f(n_in)}
+             _LZ: f(n_in), _UZ: f(n_in), _BL: f(n_in), _BU: f(n_in)}
     t = np.zeros(_R0, dtype=np.int64)
     t[_H_NV] = nv
     _point_build(t, build)
     step(_address(t), f(_WORK), f(nv + 1), f(nv), np.eye(nv), f(nv))
+    finish(_address(t), f(k), f(n_in), f(nv), f(n), f(1), np.zeros(n_in, dtype=np.intc))
     _warm = True
 
 
