@@ -102,6 +102,14 @@ class Contact:
     """
 
     kind = "point"
+    #: counts the assignments to the contact's attributes: compiled code re-reads its
+    #: declaration (:meth:`compiled_terms`) when it changes, not at every step
+    revision = 0
+
+    def __setattr__(self, name: str, value) -> None:
+        object.__setattr__(self, name, value)
+        object.__setattr__(self, "revision", self.revision + 1)
+
     #: whether the contact takes part in the section V.A internal-force choice
     #: (:func:`wbc.internal_forces.internal_force_rows`); off for a contact whose whole
     #: wrench a ContactForceTask sets (a hand in hybrid force control)

@@ -110,6 +110,13 @@ class Task(ABC):
     """
 
     role = "motion"
+    #: counts the assignments to the task's attributes: compiled code re-reads a task's
+    #: declaration (:meth:`compiled_terms`) when it changes, not at every step
+    revision = 0
+
+    def __setattr__(self, name: str, value) -> None:
+        object.__setattr__(self, name, value)
+        object.__setattr__(self, "revision", self.revision + 1)
 
     def __init__(self, dim: int, *, kp=100.0, kd=None, weight=1.0, priority: int = 0, name: str = "task") -> None:
         self.dim = int(dim)
@@ -193,7 +200,8 @@ class Task(ABC):
     def compiled_terms(self, robot) -> CompiledTerms | None:
         """What compiled code reads to make this task's terms (``wbc.contacts.CompiledTerms``),
         or None (the default, a user's task): the controller then calls :meth:`terms`, and its
-        arrays join the compiled problem as they are."""
+        arrays join the compiled problem as they are. Compiled code reads the declared
+        objects in place and asks again when :attr:`revision` changes (an attribute replaced)."""
         return None
 
     def __repr__(self) -> str:

@@ -101,10 +101,12 @@ class Builder:
         return lay
 
     # ------------------------------------------------------------------ compiled
-    def build_compiled(self, robot, contacts, motion, force, index) -> QpProblem | None:
+    def build_compiled(self, robot, contacts, motion, force, index, screen: bool = False) -> QpProblem | None:
         """The default configuration's problem over z, built by :func:`kernel.build_eliminated`;
         None where the compiled build does not serve this step (a layout it does not fit:
-        ``lay.path`` stays empty; dependent equality rows: ``"numpy:declined-dependent-rows"``)."""
+        ``lay.path`` stays empty; dependent equality rows: ``"numpy:declined-dependent-rows"``).
+        ``screen``: the torque rows may be left unreduced where the layout's raw solve leaves
+        them out at this step (``kb.screened``; the controller's step only)."""
         lay = self.get_layout(robot, contacts, 0, 0)
         lay.path = ""
         if not lay.kernel_fits:
@@ -122,11 +124,14 @@ class Builder:
             fz_bounds(lay, contacts)
             if lay.n_jl:
                 joint_limit_bounds(self.config, lay, robot)
-            status = tab.build(robot)
+            # the torque rows left out of the reduction where the raw solve leaves them out
+            kb.screened = screen and kb.screen
+            status = tab.build(robot, lay.r_tau if kb.screened else -1)
             lay.terms = "compiled"
         else:
             status = self._build_python_terms(robot, contacts, motion, force, index, lay, kb)
             lay.terms = "python"
+            kb.screened = False
         if status != kernel.OK:
             lay.path = "numpy:declined-dependent-rows"
             return None
@@ -163,7 +168,7 @@ class Builder:
             robot.A, robot.nle, lay.Jc, lay.drift, Jt[:r], rt[:r], wt[:r], fidx.astype(np.int64, copy=False), fw,
             fref, lay.geo, lay.mblk, kb.tau_max, lay.prm, lay.iprm, lay.N2, lay.M_stack,
             lay.C, lay.l, lay.u, lay.H, lay.g, kb.K, kb.Aeq, kb.perm, elim.Z, elim.x0,
-            kb.Hz, kb.gz, kb.Cz, kb.lz, kb.uz)
+            kb.Hz, kb.gz, kb.Cz, kb.lz, kb.uz, -1)
 
     def problem(self, robot, contacts, motion, force, index) -> tuple[QpProblem, VariableMap]:
         """The step's (first level's) problem by the build that serves it, and its variables."""
@@ -361,7 +366,7 @@ class QpController(Controller):
         index = {id(c): i for i, c in enumerate(contacts)}
         b = self._builder
         if b.compiled:
-            prob = b.build_compiled(robot, contacts, motion, force, index)
+            prob = b.build_compiled(robot, contacts, motion, force, index, screen=True)
             if prob is not None:
                 if self._raw and b.layout is not None and b.layout.terms == "compiled":
                     return self._solve_raw(robot, contacts, prob, t0)
@@ -423,19 +428,23 @@ class QpController(Controller):
         assert tab is not None  # its compiled terms
         solver = self._solvers[0]
         ts = time.perf_counter()
-        screened = kb.screen
+        screened = kb.screened
         rows, sense = (lay.r_tau, kb.sense_screened) if screened else (lay.n_in, kb.sense)
         z, flag, lam, iterations = solver.solve_raw(kb.Hz, kb.gz, kb.Cz[:rows], kb.bu[:rows], kb.bl[:rows], sense)
         resolved = False
+        ratio = math.nan
         if flag == 1 or flag == 2:
             ratio = terms_kernel.finish(tab.at, z, lam, robot.nle, kb.x, kb.tau, sense)
             if screened and ratio > 1.0:  # the relaxed solution violates a torque limit
                 resolved = True
+                tab.complete(lay.r_tau, lay.n_in)
                 z, flag, lam, it = solver.solve_raw(kb.Hz, kb.gz, kb.Cz, kb.bu, kb.bl, kb.sense)
                 iterations += it
                 if flag == 1 or flag == 2:
                     ratio = terms_kernel.finish(tab.at, z, lam, robot.nle, kb.x, kb.tau, kb.sense)
         if not (flag == 1 or flag == 2) or not math.isfinite(ratio):
+            if screened and not resolved:
+                tab.complete(lay.r_tau, lay.n_in)  # the problem with every row, for the general way
             kb.sense[:] = 0
             kb.sense_screened[:] = 0
             kb.screen = False

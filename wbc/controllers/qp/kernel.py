@@ -218,7 +218,7 @@ def torque_bounds(tau_max, k0, lo, up):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk, tau_max, prm, iprm, N2, Mst,
-                     C, lo, up, H, g, K, Aeq, perm, Z, x0, Hz, gz, Cz, lz, uz):  # pragma: no cover - compiled
+                     C, lo, up, H, g, K, Aeq, perm, Z, x0, Hz, gz, Cz, lz, uz, n_red=-1):  # pragma: no cover - compiled
     """The eliminated QP of one step; returns a status (``OK``, or ``DEPENDENT_ROWS``: then
     nothing downstream of it is valid).
 
@@ -234,7 +234,9 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk
     In/out: ``C``, ``lo``, ``up`` the layout's inequality rows (constant contact rows, f_z
     and joint-limit bounds written by the caller; the torque rows are written here).
     Out: ``Aeq`` the equality rows (factorised), H, g (n), K (na, n) the torque map
-    τ = K x + nle_u, Z, x₀ and the reduced QP Hz, gz, Cz, lz, uz.
+    τ = K x + nle_u, Z, x₀ and the reduced QP Hz, gz, Cz, lz, uz: of the first ``n_red`` rows
+    of C only, where ``n_red`` >= 0 (the others are left as they were: a caller that leaves
+    rows out of the solve reduces them only when it needs them, :func:`reduce_rows`).
     """
     nv = A_rb.shape[0]
     m = Jc.shape[0]
@@ -295,12 +297,31 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk
         f = perm[ne + c]
         gz[c] = g[f] + Hx[f]
     gz += gb @ Zb
-    Cx = np.empty(C.shape[0])
-    _times_z(C, perm, ne, Zb, x0b, Cz, Cx)
-    for i in range(C.shape[0]):
+    nr = C.shape[0] if n_red < 0 else n_red
+    Cx = np.empty(nr)
+    _times_z(C[:nr], perm, ne, Zb, x0b, Cz[:nr], Cx)
+    for i in range(nr):
         lz[i] = lo[i] - Cx[i]
         uz[i] = up[i] - Cx[i]
     return OK
+
+
+@njit(cache=True)
+def reduce_rows(C, lo, up, Z, x0, Cz, lz, uz, r0, r1):  # pragma: no cover - compiled
+    """Rows r0:r1 of the reduced inequalities, C Z and the bounds less C x₀, from the step's Z
+    and x₀ (what :func:`build_eliminated` leaves out beyond ``n_red``)."""
+    n, k = Z.shape
+    for r in range(r0, r1):
+        cx = 0.0
+        for i in range(n):
+            cx += C[r, i] * x0[i]
+        for c in range(k):
+            s = 0.0
+            for i in range(n):
+                s += C[r, i] * Z[i, c]
+            Cz[r, c] = s
+        lz[r] = lo[r] - cx
+        uz[r] = up[r] - cx
 
 
 def warm_up() -> None:
@@ -322,7 +343,7 @@ def warm_up() -> None:
     build_eliminated(A_rb, f(nv), Jc, f(m), f((1, nv)), f(1), f(1),
                      f(0, dtype=np.int64), f(0), f(0), geo, mblk, f(1), prm, iprm, f((m, 2)), f((6, m)),
                      f((n_in, n)), f(n_in), f(n_in), f((n, n)), f(n), f((1, n)), f((ne, n)), f(n, dtype=np.int64),
-                     f((n, n - ne)), f(n), f((n - ne, n - ne)), f(n - ne), f((n_in, n - ne)), f(n_in), f(n_in))
+                     f((n, n - ne)), f(n), f((n - ne, n - ne)), f(n - ne), f((n_in, n - ne)), f(n_in), f(n_in), -1)
     # the pieces the general build calls from Python, with its types
     H, g, K = f((n, n)), f(n), f((1, n))
     assemble_equalities(A_rb, f(nv), Jc, f(m), 6, f((ne, n)), f(ne))

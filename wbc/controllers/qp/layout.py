@@ -303,6 +303,8 @@ class KernelBuffers:
         self.x, self.tau = np.zeros(n), np.zeros(lay.na)
         #: whether the next step leaves the torque rows out (the latest torques far from the limits)
         self.screen = False
+        #: whether this step's build left them out (their rows of Cz, lz, uz not reduced)
+        self.screened = False
         self.table: TermsTable | None = None  # the compiled terms' tables (``terms.TermsTable``) of the latest task set
 
     def task_rows(self, rows: int) -> None:

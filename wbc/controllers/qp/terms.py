@@ -17,9 +17,10 @@ frame terms of ``wbc.frames``; the rotation and rigid-motion logarithms are pino
 ``log3``/``log6`` formulas (:func:`log3`, :func:`log6`). tests/test_qp_terms.py checks the
 command against the Python path's (1e-10) on seeded states of talos and g1.
 
-The table follows the declarations by identity: each step compares the objects a declaration
-names with those of the previous step (held, so that an id is never reused) and re-points only
-the records that changed (a task given a new reference array, a contact a new placement). An
+The table follows the declarations by their objects' ``revision`` (a count of attribute
+assignments, kept by ``Task`` and ``Contact``): it asks for a declaration again, and re-points
+its record, only when the object has had an attribute replaced (a task given a new reference
+array, a contact a new placement); values changed in place are read as they are. An
 array that is not a contiguous float64 (or int64) one is copied into a buffer of the table at
 every step instead. The frame kernel's buffers move when a frame is registered: the table
 follows its ``generation``.
@@ -43,8 +44,8 @@ from ...frames import _doubles_at, _ints_at
 from . import kernel
 
 # the integer table: a header, the build's array records, then one record per task/contact
-_H_NTASK, _H_NCONT, _H_NFORCE, _H_NV, _H_NSLOT, _H_OUT, _H_OMF, _H_JCOM, _H_COM, _H_NFR = range(10)
-_HEAD = 10
+_H_NTASK, _H_NCONT, _H_NFORCE, _H_NV, _H_NSLOT, _H_OUT, _H_OMF, _H_JCOM, _H_COM, _H_NFR, _H_NRED = range(11)
+_HEAD = 11  # the last: the inequality rows the build reduces (-1: all)
 _NB = 34  # arrays of build_eliminated, then the bounds DAQP reads; each (address, rows, cols)
 _B0 = _HEAD  # first build record
 _R0 = _B0 + 3 * _NB  # first task/contact record
@@ -313,12 +314,30 @@ def step(table_at, fv, q, v, A_rb, nle):  # pragma: no cover - compiled
         A_rb, nle, _a2(t, _JC), _a1(t, _DRIFT), _a2(t, _JT), _a1(t, _RT), _a1(t, _WT), _i1(t, _FIDX),
         _a1(t, _FW), _a1(t, _FREF), geo, _i2(t, _MBLK), _a1(t, _TAUMAX), _a1(t, _PRM), _i1(t, _IPRM),
         _a2(t, _N2), _a2(t, _MST), _a2(t, _C), _a1(t, _LO), _a1(t, _UP), _a2(t, _HH), _a1(t, _G), _a2(t, _K),
-        _a2(t, _AEQ), _i1(t, _PERM), _a2(t, _Z), _a1(t, _X0), _a2(t, _HZ), _a1(t, _GZ), _a2(t, _CZ), lz, uz)
-    bl, bu = _a1(t, _BL), _a1(t, _BU)  # the bounds as DAQP takes them (finite)
-    for i in range(lz.shape[0]):
+        _a2(t, _AEQ), _i1(t, _PERM), _a2(t, _Z), _a1(t, _X0), _a2(t, _HZ), _a1(t, _GZ), _a2(t, _CZ), lz, uz,
+        t[_H_NRED])
+    _daqp_bounds(t, 0, lz.shape[0] if t[_H_NRED] < 0 else t[_H_NRED])
+    return status
+
+
+@njit(cache=True)
+def _daqp_bounds(t, r0, r1):  # pragma: no cover - compiled
+    """Rows r0:r1 of the bounds as DAQP takes them (finite: ±BIG for none)."""
+    lz, uz, bl, bu = _a1(t, _LZ), _a1(t, _UZ), _a1(t, _BL), _a1(t, _BU)
+    for i in range(r0, r1):
         bl[i] = max(lz[i], -BIG)
         bu[i] = min(uz[i], BIG)
-    return status
+
+
+@njit(cache=True)
+def complete(table_at, r0, r1):  # pragma: no cover - compiled
+    """Reduce rows r0:r1 of the inequalities, which :func:`step` left out (``_H_NRED``), and
+    their DAQP bounds (:func:`.kernel.reduce_rows`)."""
+    h = _ivec(table_at, _HEAD)
+    t = _ivec(table_at, _R0 + _REC * (h[_H_NTASK] + h[_H_NCONT] + h[_H_NFORCE]))
+    kernel.reduce_rows(_a2(t, _C), _a1(t, _LO), _a1(t, _UP), _a2(t, _Z), _a1(t, _X0), _a2(t, _CZ), _a1(t, _LZ),
+                       _a1(t, _UZ), r0, r1)
+    _daqp_bounds(t, r0, r1)
 
 
 @njit(cache=True)
@@ -428,8 +447,8 @@ class TermsTable:
         self.t = np.zeros(_R0 + _REC * n, dtype=np.int64)
         self.fv = np.zeros(4 * n + _WORK)
         self.at = _address(self.t)
-        self._held: list = [None] * n  # per record: its declaration's objects (ids never reused)
-        self._ids: list = [None] * n
+        self._held: list = [None] * n  # per record: its declaration (the objects it points into)
+        self._revs: list = [-1] * n  # per record: its object's revision when it was packed
         self._copies: list[list] = [[] for _ in range(n)]  # per record: (source, buffer) copied each step
         self._python = [False] * n  # records whose terms Python computes
         self._keep_copies: dict[int, list] = {}  # per record: the arrays its addresses point into
@@ -437,6 +456,7 @@ class TermsTable:
         self._data = None
         t = self.t
         t[_H_NTASK], t[_H_NCONT], t[_H_NFORCE], t[_H_NV] = len(self.motion), len(self.contacts), len(self.force), nv
+        t[_H_NRED] = -1
         elim = lay.elim
         build = {_JC: lay.Jc, _DRIFT: lay.drift, _JT: self.Jt, _RT: self.rt, _WT: self.wt, _FIDX: self.fidx,
                  _FW: self.fw, _FREF: self.fref, _GEO: lay.geo.reshape(len(contacts), 12), _MBLK: lay.mblk,
@@ -451,22 +471,27 @@ class TermsTable:
         """Whether this table was made for these objects (compared by identity)."""
         return self.motion == motion and self.force == force and self.contacts == contacts
 
+    def complete(self, r0: int, r1: int) -> None:
+        """Rows r0:r1 of the reduced inequalities, left out by :meth:`build`."""
+        complete(self.at, r0, r1)
+
     # ------------------------------------------------------------------ per step
     def refresh(self, robot) -> None:
         """Follow the declarations (re-point what changed), compute the Python records' rows."""
         fk = robot.frame_kernel
         data = robot.data
+        revs = self._revs
         for k, obj in enumerate(self.objs):
-            d = obj.compiled_terms(robot)
-            if d is None:
-                self._python[k] = True
-                self.t[_R0 + _REC * k] = 0
-                continue
-            vals = d.arrays + d.scalars + d.ints
-            ids = tuple(map(id, vals))
-            if ids != self._ids[k]:
-                self._pack(k, d, robot)
-                self._held[k], self._ids[k] = vals, ids
+            rev = obj.revision
+            if rev != revs[k]:  # an attribute was replaced (or the first step): the declaration again
+                d = obj.compiled_terms(robot)
+                if d is None:
+                    self._python[k] = True
+                    self.t[_R0 + _REC * k] = 0
+                else:
+                    self._pack(k, d, robot)
+                    self._held[k] = d
+                revs[k] = rev
             for src, buf, se3 in self._copies[k]:
                 if se3:
                     _se3_copy(src, buf)
@@ -568,8 +593,10 @@ class TermsTable:
                 self.fw[r: r + d] = obj.weight
                 self.fref[r: r + d] = obj.target
 
-    def build(self, robot) -> int:
-        """This step's compiled terms and problem (:func:`step`); its status."""
+    def build(self, robot, rows: int = -1) -> int:
+        """This step's compiled terms and problem (:func:`step`), of the first ``rows``
+        inequality rows (-1: all; the others by :meth:`complete`); its status."""
+        self.t[_H_NRED] = rows
         q, v = robot.q, robot.v
         if not (q.flags.c_contiguous and v.flags.c_contiguous):  # one specialisation only
             q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)
@@ -597,10 +624,11 @@ def warm_up() -> None:
              _PERM: f(n, dtype=np.int64), _Z: f((n, k)), _X0: f(n), _HZ: f((k, k)), _GZ: f(k), _CZ: f((n_in, k)),
              _LZ: f(n_in), _UZ: f(n_in), _BL: f(n_in), _BU: f(n_in)}
     t = np.zeros(_R0, dtype=np.int64)
-    t[_H_NV] = nv
+    t[_H_NV], t[_H_NRED] = nv, -1
     _point_build(t, build)
     step(_address(t), f(_WORK), f(nv + 1), f(nv), np.eye(nv), f(nv))
     finish(_address(t), f(k), f(n_in), f(nv), f(n), f(1), np.zeros(n_in, dtype=np.intc))
+    complete(_address(t), 0, n_in)
     _warm = True
 
 
