@@ -51,6 +51,7 @@ from numba import carray, njit, types
 from numba.extending import intrinsic
 
 from .errors import ModelError
+from .jit import warm
 
 #: reference frames, as pinocchio's enum values (WORLD 0, LOCAL 1, LOCAL_WORLD_ALIGNED 2)
 WORLD, LOCAL, LOCAL_WORLD_ALIGNED = int(pin.WORLD), int(pin.LOCAL), int(pin.LOCAL_WORLD_ALIGNED)
@@ -290,7 +291,7 @@ class FrameKernel:
         #: counts the rebuilds of the output buffer (a reader of its address follows it)
         self.generation = 0
         self._rebuild()
-        self.compose()  # compile, or load from numba's cache, now
+        warm("the compiled frame terms", self.compose, (compose,))  # compile, or load from numba's cache, now
 
     def __reduce__(self):
         """Copies and pickles rebuild the kernel on the copied (model, data), with the same

@@ -268,7 +268,7 @@ def build(robot, contacts, tasks, config: QpConfig | None = None) -> tuple[QpPro
         if not isinstance(c, Contact):
             raise ConfigError(f"a contact must be a wbc Contact, got {type(c).__name__} ({c!r})")
     motion, force, index = _split(contacts, list(tasks))
-    kernel.warm_up()
+    terms_kernel.warm_up()
     return Builder(config).problem(robot, contacts, motion, force, index)
 
 
@@ -305,8 +305,7 @@ class QpController(Controller):
         self.form = config.form
         # the compiled pieces (the build, and those the general build and the variable
         # reduction call) are compiled, or loaded from numba's cache, here: never in the loop
-        kernel.warm_up()
-        terms_kernel.warm_up()
+        terms_kernel.warm_up()  # the kernel's pieces and the compiled terms (a cold start says so)
         self._builder = Builder(config)
         # fails here, at construction, on an unknown or uninstalled back-end
         self._solvers = [self._new_solver()]

@@ -41,6 +41,7 @@ from ...contacts import (
     TERM_POSTURE,
 )
 from ...frames import _doubles_at, _ints_at
+from ...jit import warm
 from . import kernel
 
 # the integer table: a header, the build's array records, then one record per task/contact
@@ -59,6 +60,7 @@ _SE3 = 12
 BIG = 1e30
 _LOG_PI_MARGIN = 1e-2  # [rad] below π: the general log3 formula; above, the one near π
 _WORK = 40  # doubles of scratch at the end of the float table
+_LOG6_SERIES = 1e-2  # [rad] below it, log6's α, β by their series
 _TAYLOR = 1e-4  # [rad] below it, θ / sin θ by its series (pinocchio's precision<3> for double)
 
 
@@ -102,18 +104,21 @@ def log3(R, o):  # pragma: no cover - compiled
 def log6(R, o, p0, p1, p2):  # pragma: no cover - compiled
     """(v, ω) = log₆ of the rigid motion (R = ``R[o:o + 9]`` column-major, p): ω = log₃ R and
     v = α p − ½ ω × p + β (ω·p) ω with α = θ sin θ / (2 (1 − cos θ)),
-    β = 1/θ² − sin θ / (2 θ (1 − cos θ)) (their series 1 − θ²/12 − θ⁴/720, 1/12 + θ²/720 at
-    small θ)."""
+    β = 1/θ² − sin θ / (2 θ (1 − cos θ)): pinocchio's formula, with 1 − cos θ as 2 sin²(θ/2)
+    (no cancellation) and below 1e-2 rad the series 1 − θ²/12 − θ⁴/720, 1/12 + θ²/720 + θ⁴/30240
+    (β's closed form cancels there)."""
     w0, w1, w2 = log3(R, o)
     t2 = w0 * w0 + w1 * w1 + w2 * w2
     t = math.sqrt(t2)
-    if t < _TAYLOR:
+    if t < _LOG6_SERIES:
         alpha = 1.0 - t2 / 12.0 - t2 * t2 / 720.0
-        beta = 1.0 / 12.0 + t2 / 720.0
+        beta = 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
     else:
-        st, ct = math.sin(t), math.cos(t)
-        alpha = t * st / (2.0 * (1.0 - ct))
-        beta = 1.0 / t2 - st / (2.0 * t * (1.0 - ct))
+        st = math.sin(t)
+        sh = math.sin(0.5 * t)
+        inv = 1.0 / (4.0 * sh * sh)  # 1 / (2 (1 − cos θ))
+        alpha = t * st * inv
+        beta = 1.0 / t2 - st * inv / t
     c0, c1, c2 = w1 * p2 - w2 * p1, w2 * p0 - w0 * p2, w0 * p1 - w1 * p0
     d = beta * (w0 * p0 + w1 * p1 + w2 * p2)
     return (alpha * p0 - 0.5 * c0 + d * w0, alpha * p1 - 0.5 * c1 + d * w1, alpha * p2 - 0.5 * c2 + d * w2,
@@ -604,12 +609,21 @@ class TermsTable:
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) :func:`step` for the types the controller passes,
-    outside any control loop; on a table of no record over the small problem of
-    :func:`.kernel.warm_up` (which this calls first)."""
+    """Compile (or load from numba's cache) the QP's kernels (:func:`.kernel.warm_up`) and
+    :func:`step`, :func:`finish`, :func:`complete` for the types the controller passes, outside
+    any control loop (a cold start says so on the console: ``wbc.jit``)."""
     global _warm
     if _warm:
         return
+    from ...solvers.elimination import lu_reduce
+
+    compiled = (kernel.build_eliminated, kernel.assemble_equalities, kernel.torque_map, kernel.torque_bounds,
+                kernel.two_soles, kernel.internal_forces, kernel.reduce_rows, lu_reduce, step, finish, complete)
+    warm("the QP controller", _warm_up, compiled)
+    _warm = True
+
+
+def _warm_up() -> None:
     kernel.warm_up()
     nv, m, n_in = 7, 6, 3
     n, ne = nv + m, 6 + m
@@ -629,7 +643,6 @@ def warm_up() -> None:
     step(_address(t), f(_WORK), f(nv + 1), f(nv), np.eye(nv), f(nv))
     finish(_address(t), f(k), f(n_in), f(nv), f(n), f(1), np.zeros(n_in, dtype=np.intc))
     complete(_address(t), 0, n_in)
-    _warm = True
 
 
 _warm = False

@@ -1,0 +1,284 @@
+"""The compiled terms of the built-in tasks and contacts (wbc.controllers.qp.terms).
+
+The QP's default build on a robot of the compiled frame path makes every built-in task's and
+contact's terms in compiled code from their declarations (``compiled_terms``); with
+``compiled_terms=False`` it calls their Python ``terms``. Both must give the same command
+(τ, q̈, wrenches to 1e-10) on seeded states of Talos and G1, double and single support, with
+every built-in kind (CoM, frame pose, position and orientation with axes, posture, contact
+force; plane, line and point contacts with stabilisation and moving references) and a user's
+Python task and contact mixed in; also after references are replaced or changed in place
+between steps. The rotation and rigid-motion logarithms are checked against pinocchio's.
+The raw DAQP solve's torque-row screening must give the command of the unscreened solve, a
+violation included (the re-solve with every row).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from numba import njit
+
+import wbc
+from wbc.controllers.qp import QpController
+from wbc.controllers.qp import terms as qp_terms
+from wbc.tasks import ContactForceTask, Task
+
+TOL = 1e-10  # [N·m, rad/s², N]
+SEEDS = range(4)
+
+
+@njit
+def _log3(R):
+    return qp_terms.log3(R, 0)
+
+
+@njit
+def _log6(R, p):
+    return qp_terms.log6(R, 0, p[0], p[1], p[2])
+
+
+def test_the_logarithms_are_pinocchios():
+    """log₃ and log₆ on seeded rotations: small angles (the series), general ones, and within
+    1e-2 rad of π (the axis from the diagonal). log₃ against pin.log3; log₆ against pin.exp6
+    (exp₆ of it is the motion again, to 1e-12; 1e-9 near π) and against pin.log6 where pinocchio's closed
+    form is accurate (pinocchio's 1 − cos θ cancels below ~1e-2 rad: ~1e-16/θ² relative)."""
+    rng = np.random.default_rng(0)
+    worst = {"small": 0.0, "general": 0.0, "near_pi": 0.0}
+    for i in range(300):
+        axis = rng.standard_normal(3)
+        axis /= np.linalg.norm(axis)
+        kind = ("small", "general", "near_pi")[i % 3]
+        angle = {"small": 10 ** rng.uniform(-9, -1.5), "general": rng.uniform(0.03, np.pi - 0.02),
+                 "near_pi": np.pi - 10 ** rng.uniform(-6, -2.1)}[kind]
+        R = pin.exp3(angle * axis)
+        p = rng.standard_normal(3)
+        w = np.array(_log3(R.flatten(order="F")))
+        worst[kind] = max(worst[kind], np.abs(w - pin.log3(R)).max())
+        m = np.array(_log6(R.flatten(order="F"), p))
+        M = pin.exp6(pin.Motion(m))
+        tol = 1e-9 if kind == "near_pi" else 1e-12  # near π: the axis from the diagonal
+        assert np.abs(M.rotation - R).max() <= tol and np.abs(M.translation - p).max() <= tol, kind
+        if kind == "general":
+            assert np.abs(m - pin.log6(pin.SE3(R, p)).vector).max() <= 1e-12
+    assert worst["small"] <= 1e-15 and worst["general"] <= 1e-12 and worst["near_pi"] <= 1e-9, worst
+
+
+class Reach(Task):
+    """A user's task (docs/custom_tasks.md's kind): the left hand's height, by the Python protocol."""
+
+    def __init__(self, robot, z: float, **kw) -> None:
+        super().__init__(1, **kw)
+        self.frame, self.z = robot.hand("left"), z
+
+    def jacobian(self, robot):
+        return robot.jacobian(self.frame, pin.LOCAL_WORLD_ALIGNED)[2:3]
+
+    def drift(self, robot):
+        return robot.drift(self.frame, pin.LOCAL_WORLD_ALIGNED)[2:3]
+
+    def error(self, robot):
+        J = self.jacobian(robot)
+        return np.array([self.z - robot.placement(self.frame).translation[2]]), -(J @ robot.v)
+
+
+class SoftPlane(wbc.PlaneContact):
+    """A user's contact whose stabilisation is its own: it declares no compiled terms."""
+
+    def stabilisation(self, robot, J):
+        return 0.5 * super().stabilisation(robot, J)
+
+
+def _setup(robot, seed: int, support: str, *, user: bool):
+    """A seeded state and a task set with every built-in kind (and a user's task and contact)."""
+    rng = np.random.default_rng(seed)
+    q = robot.q_nominal.copy()
+    q[7:] += 0.03 * rng.standard_normal(robot.na)
+    v = 0.2 * rng.standard_normal(robot.nv)
+    robot.update(q, v)
+    lx, ly = robot.sole_size
+    sides = ("left", "right") if support == "double" else ("left",)
+    kind = SoftPlane if user else wbc.PlaneContact
+    contacts = [kind(robot.foot(sides[0]), lx, ly, kp=20.0, kd=8.0)]
+    if len(sides) == 2:
+        contacts.append(wbc.PlaneContact(robot.foot(sides[1]), lx, ly, kp=20.0, kd=8.0))
+    for c in contacts:
+        c.anchor(robot)
+    # the anchors a little off: the stabilisation's log6 is not zero
+    for c in contacts:
+        c.oMc_ref = c.oMc_ref * pin.exp6(0.002 * rng.standard_normal(6))
+    com = wbc.ComTask(kp=40.0)
+    com.set_reference(robot.com + 0.01 * rng.standard_normal(3), 0.02 * rng.standard_normal(3))
+    com_xy = wbc.ComTask(axes="xy", kp=10.0, weight=0.3)
+    com_xy.set_reference(robot.com + 0.01 * rng.standard_normal(3))
+    torso = wbc.FrameTask(robot.profile.torso, "orientation", kp=30.0, weight=0.1)
+    torso.set_reference(robot.placement(robot.profile.torso).rotation @ pin.exp3(0.2 * rng.standard_normal(3)))
+    base = wbc.FrameTask(robot.base_frame, "pose", kp=20.0, weight=0.1)
+    base.set_reference(robot.placement(robot.base_frame) * pin.exp6(0.02 * rng.standard_normal(6)),
+                       velocity=0.05 * rng.standard_normal(6), acceleration=0.1 * rng.standard_normal(6))
+    hand = wbc.FrameTask(robot.hand("right"), "position", axes="xz", kp=15.0)
+    hand.set_reference(robot.placement(robot.hand("right")).translation + 0.03 * rng.standard_normal(3))
+    wrist = wbc.FrameTask(robot.hand("left"), "orientation", axes="y", kp=15.0, weight=0.5)
+    wrist.set_reference(robot.placement(robot.hand("left")).rotation @ pin.exp3(0.1 * rng.standard_normal(3)))
+    posture = wbc.PostureTask(robot)
+    legs = wbc.PostureTask(robot, joints=robot.joint_names[:4], kp=5.0, weight=1e-2, name="legs")
+    legs.set_reference(legs.ref_pos + 0.05 * rng.standard_normal(4))
+    tasks = [com, com_xy, torso, base, hand, wrist, posture, legs]
+    if support == "single":
+        swing = wbc.FrameTask(robot.foot("right"), "pose", kp=30.0)
+        swing.set_reference(robot.placement(robot.foot("right")) * pin.exp6(0.02 * rng.standard_normal(6)))
+        tasks.append(swing)
+    force = ContactForceTask(contacts[-1], np.array([0.0, 0.0, 300.0, 0.0, 0.0, 0.0]), components=[2, 3],
+                             weight=1e-3)
+    tasks.append(force)
+    if user:
+        tasks.append(Reach(robot, robot.placement(robot.hand("left")).translation[2] + 0.05, kp=10.0))
+    return contacts, tasks
+
+
+def _assert_same(a, b, what):
+    assert a.status == b.status == "ok", (what, a.info, b.info)
+    assert a.info["terms"] == "compiled" and b.info["terms"] == "python", what
+    assert np.abs(a.tau - b.tau).max() <= TOL, (what, np.abs(a.tau - b.tau).max())
+    assert np.abs(a.qdd - b.qdd).max() <= TOL, what
+    for wa, wb in zip(a.wrenches, b.wrenches, strict=True):
+        assert np.abs(wa - wb).max() <= TOL, what
+
+
+@pytest.fixture(scope="module", params=["talos", "g1"])
+def compiled_robot(request):
+    return wbc.load_robot(request.param, compiled_frames=True)
+
+
+@pytest.mark.parametrize("user", [False, True], ids=["built-in", "with-user-task-and-contact"])
+@pytest.mark.parametrize("support", ["double", "single"])
+def test_compiled_and_python_terms_give_the_same_command(compiled_robot, support, user):
+    robot = compiled_robot
+    for seed in SEEDS:
+        contacts, tasks = _setup(robot, seed, support, user=user)
+        fast, ref = QpController(), QpController(compiled_terms=False)
+        a, b = fast.compute(robot, contacts, tasks), ref.compute(robot, contacts, tasks)
+        _assert_same(a, b, (robot.name, support, seed))
+        # the problem is not trivial: the tasks move the robot, the force task pulls f_z up
+        assert np.abs(a.qdd).max() > 1e-2
+
+
+def test_the_compiled_terms_follow_replaced_and_changed_references(compiled_robot):
+    """Between steps: references replaced (new arrays, a new placement for a contact) and
+    changed in place; gains reassigned; a contact given a moving reference; the commands
+    stay equal to the Python path's at every step."""
+    robot = compiled_robot
+    contacts, tasks = _setup(robot, 7, "double", user=False)
+    com, base, posture = tasks[0], tasks[3], tasks[6]
+    fast, ref = QpController(), QpController(compiled_terms=False)
+    rng = np.random.default_rng(7)
+    q0 = robot.q.copy()
+    for k in range(6):
+        q = q0.copy()
+        q[7:] += 0.01 * rng.standard_normal(robot.na)
+        robot.update(q, 0.1 * rng.standard_normal(robot.nv))
+        if k == 1:
+            com.set_reference(robot.com + [0.02, -0.01, 0.0])  # a new array
+        elif k == 2:
+            com.ref_pos[0] += 0.01  # in place
+            posture.ref_pos[3] += 0.1
+            base.ref.translation = base.ref.translation + 0.01  # in the placement, in place
+        elif k == 3:
+            posture.set_gains(20.0)  # new gain arrays
+            contacts[0].kp = 40.0
+        elif k == 4:
+            M = robot.placement(contacts[1].frame)
+            contacts[1].set_reference(M, velocity=0.01 * rng.standard_normal(6),
+                                      acceleration=0.1 * rng.standard_normal(6))
+        elif k == 5:
+            contacts[1].anchor(robot)  # back to a fixed contact
+        _assert_same(fast.compute(robot, contacts, tasks), ref.compute(robot, contacts, tasks), k)
+
+
+def test_line_and_point_contacts_and_the_generic_internal_forces(compiled_robot):
+    """Feet on lines and a hand on a point (the generic internal-force path reads the
+    contacts' centres and rotations that the compiled terms write)."""
+    robot = compiled_robot
+    for seed in SEEDS:
+        _, tasks = _setup(robot, seed, "double", user=False)
+        ly = robot.sole_size[1]
+        contacts = [wbc.LineContact(robot.foot(s), ly, kp=10.0, kd=4.0) for s in ("left", "right")]
+        contacts.append(wbc.PointContact(robot.hand("right"), mu=0.6, kd=3.0))
+        for c in contacts:
+            c.anchor(robot)
+        tasks = [t for t in tasks if t.role == "motion"]
+        a = QpController().compute(robot, contacts, tasks)
+        b = QpController(compiled_terms=False).compute(robot, contacts, tasks)
+        _assert_same(a, b, seed)
+
+
+def test_the_default_frame_path_keeps_the_python_terms(talos):
+    contacts, tasks = _setup(talos, 0, "double", user=False)
+    cmd = QpController().compute(talos, contacts, tasks)
+    assert cmd.ok and cmd.info["terms"] == "python" and cmd.info["path"] == "compiled"
+
+
+def test_torque_row_screening_gives_the_unscreened_command():
+    """A quiet step (torques far from the limits) leaves the torque rows out of the next one;
+    a next step that asks for more than the limits allow is solved again with every row.
+    Each step equals the solve with every row (``screen_torque_rows=False``)."""
+    robot = wbc.load_robot("talos", compiled_frames=True)
+    contacts, tasks = _setup(robot, 1, "double", user=False)
+    tasks = [t for t in tasks if t.role == "motion"]
+    screened, full = QpController(), QpController(screen_torque_rows=False)
+    seen = []
+    q0, com0 = robot.q.copy(), robot.com.copy()
+    for k, push in enumerate((0.0, 0.0, 0.0, 3.0, 0.0, 0.0)):
+        robot.update(q0, np.zeros(robot.nv))
+        tasks[0].set_reference(com0, acceleration=np.array([push * 9.81, 0.0, 0.0]))
+        tasks[0].set_gains(40.0 if not push else 4000.0)
+        a, b = screened.compute(robot, contacts, tasks), full.compute(robot, contacts, tasks)
+        assert a.status == b.status == "ok", (k, a.info)
+        assert np.abs(a.tau - b.tau).max() <= 1e-9, (k, a.info["torque_rows"])
+        seen.append(a.info["torque_rows"])
+        if push:
+            assert np.abs(b.tau).max() >= 0.999 * robot.tau_max[np.argmax(np.abs(b.tau) / robot.tau_max)]
+    assert seen[0] == "all" and "screened" in seen[1:3] and seen[3] == "resolved", seen
+
+
+def test_the_raw_solve_equals_the_solver_objects(compiled_robot):
+    robot = compiled_robot
+    for seed in SEEDS:
+        contacts, tasks = _setup(robot, seed, "single", user=False)
+        a = QpController().compute(robot, contacts, tasks)
+        b = QpController(raw=False).compute(robot, contacts, tasks)
+        assert "torque_rows" in a.info and "torque_rows" not in b.info
+        assert np.abs(a.tau - b.tau).max() <= TOL
+
+
+def test_the_compiled_terms_add_no_specialisation_in_the_loop(compiled_robot):
+    """Construction compiles (or loads) the one specialisation a step calls."""
+    QpController()
+    before = [list(f.signatures) for f in (qp_terms.step, qp_terms.finish, qp_terms.complete)]
+    robot = compiled_robot
+    for support in ("double", "single"):
+        contacts, tasks = _setup(robot, 2, support, user=True)
+        assert QpController().compute(robot, contacts, tasks).info["terms"] == "compiled"
+    assert [list(f.signatures) for f in (qp_terms.step, qp_terms.finish, qp_terms.complete)] == before
+
+
+@pytest.mark.slow
+def test_a_cold_start_compiles_once_and_says_so(tmp_path):
+    """In a fresh numba cache, building the QP controller and a compiled-frames robot compiles
+    their kernels and says so on stderr; a second process on that cache loads them silently."""
+    code = ("import wbc\nfrom wbc.controllers.qp import QpController\n"
+            "wbc.load_robot('g1', compiled_frames=True)\nQpController()\n")
+    env = {"NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": ":".join(sys.path)}
+    import os
+
+    env = {**os.environ, **env}
+    first = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=1800)
+    assert first.returncode == 0, first.stderr
+    assert "wbc: compiled" in first.stderr and "QP controller" in first.stderr, first.stderr
+    assert "compiled frame terms" in first.stderr
+    second = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=1800)
+    assert second.returncode == 0, second.stderr
+    assert "wbc: compiled" not in second.stderr, second.stderr
