@@ -1,7 +1,9 @@
 """Per-step cost of the QP controller in a closed loop: Talos in double and single support.
 
-Each variant (back-end × formulation; the default's build compiled, as it runs, or with numpy,
-``compiled=False``) runs the closed loop of ``wbc.runner`` (MuJoCo, 1 kHz):
+Each variant (back-end × formulation; the build compiled or with numpy, ``compiled=False``;
+and, for the default form, the trims of the compiled path: the built-in tasks' and contacts'
+terms compiled, ``wbc.controllers.qp.terms``, on a robot of the compiled frame path; the raw
+DAQP call; the torque rows screened) runs the closed loop of ``wbc.runner`` (MuJoCo, 1 kHz):
 
 * double support: the ``stand`` behaviour, ``--steps`` steps;
 * single support: the ``one_foot`` behaviour, lengthened so that its single-support phase
@@ -11,22 +13,24 @@ Per step it records the model update (``robot.update``, timed by the runner), th
 the solve (the controller's ``cmd.timings``: build = task and contact terms, problem
 assembly; solve = the back-end call), their sum (the step), and, in the same run and on the
 same states, pinocchio's ``computeAllTerms`` (the floor of any model update): the step's
-ratio to it is reported. The first ``--warmup`` steps of each run are dropped.
+ratio to it is reported. The first ``--warmup`` steps of each run are dropped. Medians, p99
+and maxima.
 
 Runs one after the other differ by up to 2× on a shared machine, so the variants are also
-compared on the same states, interleaved (``same_states``): in one double-support loop,
-every variant and the analytic controller compute a command at each state, in an order
-drawn afresh at each step (the first variant's command is applied); per variant, the
-compute time (build + solve) and its step-by-step ratio to the first variant's. And the
-states of a double-support loop are recorded and replayed in order with no simulator step
-in between (``replay``): against the closed-loop step, what the simulator's use of the
-caches between control steps costs.
+compared on the same states: interleaved in one double-support loop (``same_states``: every
+variant and the analytic controller compute a command at each state, in an order drawn
+afresh at each step; the first variant's command is applied; compute = build + solve), and
+replayed (``replay``, double and single support): the states of a closed loop recorded, then
+replayed in order with no simulator step in between, every variant of :data:`TRIMS` on the
+same states in blocks of 25 (warm, as in a replay), the order of the variants drawn afresh per
+block; the whole step (update + compute) on the wall clock and on the thread's CPU clock, and
+each variant's step-by-step ratio to the first's: what each trim buys, in the same run.
 
-    python benchmarks/bench_qp_step.py [--steps 5000] [--warmup 200] [--variants all|default]
+    python benchmarks/bench_qp_step.py [--steps 5000] [--warmup 200] [--variants all|default|a,b]
                                        [--same-states-steps 3000]
 
-Writes JSON (median, p99, mean per part, in µs) to benchmarks/results/qp_step.json. The load
-average and the CPU are recorded beside the numbers: on the shared machines these were
+Writes JSON (median, p99, max, mean per part, in µs) to benchmarks/results/qp_step.json. The
+load average and the CPU are recorded beside the numbers: on the shared machines these were
 measured on, other jobs change them more than anything in the code does.
 """
 
@@ -54,8 +58,15 @@ wbc.set_thread_limits()  # one BLAS and OpenMP thread, before anything is timed
 
 RESULTS = Path(__file__).resolve().parent / "results"
 TARGET_US = 100.0
+T_BREAK = 2.3  # [s] tasks/one_foot.py: the right contact is broken at 2.3 s
 
-VARIANTS = {  # the first is the controller's default (the target is judged on it)
+VARIANTS = {  # the first is the controller's default on a compiled-frames robot (the target is judged on it)
+    # the compiled terms (wbc.controllers.qp.terms) need the robot on the compiled frame path
+    "compiled-terms/raw-daqp/screened": {"compiled_frames": True},
+    "compiled-terms/raw-daqp": {"compiled_frames": True, "screen_torque_rows": False},  # every torque row
+    "compiled-terms/daqp-solver": {"compiled_frames": True, "raw": False},  # DaqpSolver.solve, not raw
+    "python-terms/compiled-frames": {"compiled_frames": True, "compiled_terms": False},
+    # the robot's default frame path: the tasks' Python terms (the default before the compiled terms)
     "daqp-native/eliminated": {"solver": "daqp-native"},  # formulation "auto": eliminated here
     "daqp-native/eliminated/numpy": {"solver": "daqp-native", "compiled": False},  # the same, built with numpy
     "proxsuite/eliminated": {"solver": "proxsuite"},
@@ -66,21 +77,49 @@ VARIANTS = {  # the first is the controller's default (the target is judged on i
 }
 
 
+#: the variants of the QP's default form whose replays compare the trims (the same run)
+TRIMS = ("compiled-terms/raw-daqp/screened", "compiled-terms/raw-daqp", "compiled-terms/daqp-solver",
+         "python-terms/compiled-frames", "daqp-native/eliminated", "daqp-native/eliminated/numpy")
+
+
 def _stats(a_s: np.ndarray) -> dict[str, float]:
     a = np.asarray(a_s) * 1e6
-    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)), "mean_us": float(a.mean()),
-            "n": int(a.size)}
+    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)), "max_us": float(a.max()),
+            "mean_us": float(a.mean()), "n": int(a.size)}
+
+
+def _split_options(options: dict) -> tuple[bool, dict]:
+    """(whether the robot takes the compiled frame path, the controller's options)."""
+    return bool(options.get("compiled_frames", False)), {k: v for k, v in options.items() if k != "compiled_frames"}
+
+
+def _behaviour(task: str, compiled_frames: bool):
+    """The behaviour class of ``task``; with ``compiled_frames``, a subclass that puts the
+    controller's robot on the compiled frame path before the behaviour builds its tasks."""
+    from wbc.behaviour import load_behaviour
+
+    bcls = load_behaviour(task)
+    if not compiled_frames:
+        return bcls
+
+    class Compiled(bcls):
+        def __init__(self, robot, **kw):
+            robot.use_compiled_frames(True)
+            super().__init__(robot, **kw)
+
+    Compiled.__name__ = bcls.__name__
+    return Compiled
 
 
 
 def measure(support: str, options: dict, steps: int, warmup: int) -> dict:
     """One closed-loop run; the timing statistics of its counted steps."""
+    cf, options = _split_options(options)
     if support == "double":
         cfg = RunConfig(task="stand", controller="qp", duration=(steps + warmup) * 1e-3, controller_options=options)
         t_from = warmup * 1e-3
     else:
-        t_break = 2.3  # tasks/one_foot.py: the right contact is broken at 2.3 s
-        t_from = t_break + 0.1 + warmup * 1e-3
+        t_from = T_BREAK + 0.1 + warmup * 1e-3
         cfg = RunConfig(task="one_foot", controller="qp", duration=t_from + steps * 1e-3, controller_options=options)
     robot = wbc.load_robot("talos")
     model, data = robot.model, robot.model.createData()
@@ -92,7 +131,7 @@ def measure(support: str, options: dict, steps: int, warmup: int) -> dict:
         pin.computeAllTerms(model, data, q, v)
         cat.append(time.perf_counter() - t0)
 
-    res = run(cfg, on_step=on_step)
+    res = run(cfg, behaviour_cls=_behaviour(cfg.task, cf), on_step=on_step)
     log = res.log
     keep = log.t >= t_from - 1e-9
     if support == "single":
@@ -131,8 +170,12 @@ class SameStates(Controller):
     def __init__(self, variants: dict[str, dict]) -> None:
         super().__init__()
         self.names = list(variants)
+        opts = [_split_options(o) for o in variants.values()]
         self.ctrls = [make_controller(o.get("controller", "qp"), **{k: v for k, v in o.items() if k != "controller"})
-                      for o in variants.values()]
+                      for _, o in opts]
+        # the compiled-frames variants compute on a robot of their own, updated at the loop's state
+        self.compiled = [cf for cf, _ in opts]
+        self._cf_robot = None
         self.times: dict[str, list[tuple[float, float, float]]] = {n: [] for n in self.names}
         self.statuses: dict[str, list[str]] = {n: [] for n in self.names}
         self._rng = np.random.default_rng(0)
@@ -140,9 +183,14 @@ class SameStates(Controller):
 
     def compute(self, robot, contacts, tasks):
         out = None
+        if any(self.compiled):
+            if self._cf_robot is None:
+                self._cf_robot = wbc.load_robot(robot.name, compiled_frames=True)
+            self._cf_robot.update(robot.q, robot.v)
         for i in self._rng.permutation(len(self.ctrls)):
+            r = self._cf_robot if self.compiled[i] else robot
             t0 = time.perf_counter()
-            cmd = self.ctrls[i].compute(robot, contacts, tasks)
+            cmd = self.ctrls[i].compute(r, contacts, tasks)
             wall = time.perf_counter() - t0
             self.times[self.names[i]].append((wall, cmd.timings.get("build", 0.0), cmd.timings.get("solve", 0.0)))
             self.statuses[self.names[i]].append(cmd.status)
@@ -181,7 +229,7 @@ class Recorder(Controller):
 
     def __init__(self, options: dict) -> None:
         super().__init__()
-        self.ctrl = make_controller("qp", **options)
+        self.ctrl = make_controller("qp", **_split_options(options)[1])
         self.states: list = []
         self.taus: list[np.ndarray] = []
         Recorder.last = self
@@ -196,21 +244,51 @@ class Recorder(Controller):
 def record_stand(steps: int, options: dict | None = None) -> Recorder:
     """A ``stand`` closed loop of ``steps`` steps under the QP controller (``options``), every
     state it was asked about recorded (:class:`Recorder`)."""
-    run(RunConfig(task="stand", controller="bench-recorder", duration=steps * 1e-3,
+    return record("double", steps, options)
+
+
+def record(support: str, steps: int, options: dict | None = None) -> Recorder:
+    """The states of a closed loop under the QP controller (``options``): ``stand`` (double
+    support, ``steps`` steps) or ``one_foot`` (single support: from 0.1 s after the break,
+    ``steps`` steps; the states before are dropped)."""
+    task, t0 = ("stand", 0.0) if support == "double" else ("one_foot", T_BREAK + 0.1)
+    run(RunConfig(task=task, controller="bench-recorder", duration=t0 + steps * 1e-3,
                   controller_options={"options": options or {}}))
-    return Recorder.last
+    rec = Recorder.last
+    n0 = len(rec.states) - steps
+    rec.states, rec.taus = rec.states[n0:], rec.taus[n0:]
+    return rec
 
 
-def measure_replay(options: dict, steps: int, warmup: int) -> dict:
-    """Double support (stand): the states of a closed loop, recorded, then replayed in order
-    (model update + compute) with no simulator step in between. Against the closed-loop
-    step, it tells what the simulator's use of the caches between control steps costs."""
-    rec = record_stand(steps + warmup, options)
-    robot = wbc.load_robot("talos")
-    ctrl = make_controller("qp", **options)
+def _live(states):
+    """One set of task and contact objects for a replay, as a closed loop keeps them (a
+    compiled-terms build follows its objects by revision): a copy of the first state's,
+    loaded with each state's attributes in turn (``load(i)``; the force tasks keep their
+    own contact)."""
+    contacts, tasks = copy.deepcopy(states[0][2])
+
+    def load(i):
+        rc, rt = states[i][2]
+        for live, rec in (*zip(contacts, rc, strict=True), *zip(tasks, rt, strict=True)):
+            live.__dict__.update({k: v for k, v in rec.__dict__.items() if k != "contact"})
+        return contacts, tasks
+
+    return load
+
+
+def measure_replay(options: dict, steps: int, warmup: int, support: str = "double") -> dict:
+    """The states of a closed loop, recorded, then replayed in order (model update + compute)
+    with no simulator step in between. Against the closed-loop step, it tells what the
+    simulator's use of the caches between control steps costs."""
+    rec = record(support, steps + warmup, options)
+    cf, opts = _split_options(options)
+    robot = wbc.load_robot("talos", compiled_frames=cf)
+    ctrl = make_controller("qp", **opts)
+    load = _live(rec.states)
     tu, tc = [], []
     dtau = 0.0
-    for (q, v, (contacts, tasks)), tau in zip(rec.states, rec.taus, strict=True):
+    for i, ((q, v, _), tau) in enumerate(zip(rec.states, rec.taus, strict=True)):
+        contacts, tasks = load(i)
         t0 = time.perf_counter()
         robot.update(q, v)
         t1 = time.perf_counter()
@@ -220,8 +298,50 @@ def measure_replay(options: dict, steps: int, warmup: int) -> dict:
         dtau = max(dtau, float(np.max(np.abs(cmd.tau - tau))))
     tu, tc = np.asarray(tu[warmup:]), np.asarray(tc[warmup:])
     # the replay must compute what the loop computed: its torques are the closed loop's
-    return {"task": "stand", "steps": int(tu.size), "model_update": _stats(tu), "compute": _stats(tc),
-            "step": _stats(tu + tc), "tau_max_diff_to_closed_loop": dtau}
+    return {"task": "stand" if support == "double" else "one_foot", "steps": int(tu.size),
+            "model_update": _stats(tu), "compute": _stats(tc), "step": _stats(tu + tc),
+            "tau_max_diff_to_closed_loop": dtau}
+
+
+def measure_replay_variants(names: list[str], support: str, steps: int, warmup: int, block: int = 25) -> dict:
+    """Every variant on the same recorded states (recorded under the first), in blocks of
+    ``block`` consecutive states (warm, as in a replay), the blocks' variant order drawn afresh
+    (seeded); each variant has its robot (its frame path) and its task objects. Per variant
+    the whole step (update + compute) on the wall clock and on this thread's CPU clock (time
+    preempted by other jobs not counted), and its step-by-step ratio to the first variant's."""
+    rec = record(support, steps + warmup, VARIANTS[names[0]])
+    per = {}
+    for n in names:
+        cf, opts = _split_options(VARIANTS[n])
+        per[n] = (wbc.load_robot("talos", compiled_frames=cf), make_controller("qp", **opts), _live(rec.states))
+    wall = {n: np.zeros(len(rec.states)) for n in names}
+    cpu = {n: np.zeros(len(rec.states)) for n in names}
+    dtau = {n: 0.0 for n in names}
+    rng = np.random.default_rng(0)
+    clock, tclock = time.perf_counter_ns, time.thread_time_ns
+    for b0 in range(0, len(rec.states), block):
+        for k in rng.permutation(len(names)):
+            n = names[k]
+            robot, ctrl, load = per[n]
+            for i in range(b0, min(b0 + block, len(rec.states))):
+                q, v, _ = rec.states[i]
+                contacts, tasks = load(i)
+                c0, t0 = tclock(), clock()
+                robot.update(q, v)
+                cmd = ctrl.compute(robot, contacts, tasks)
+                t1, c1 = clock(), tclock()
+                wall[n][i], cpu[n][i] = (t1 - t0) * 1e-9, (c1 - c0) * 1e-9
+                dtau[n] = max(dtau[n], float(np.max(np.abs(cmd.tau - rec.taus[i]))))
+    out = {"task": "stand" if support == "double" else "one_foot", "steps": len(rec.states) - warmup,
+           "block": block, "variants": {}}
+    w0, c0 = wall[names[0]][warmup:], cpu[names[0]][warmup:]
+    for n in names:
+        w, c = wall[n][warmup:], cpu[n][warmup:]
+        out["variants"][n] = {"step_wall": _stats(w), "step_cpu": _stats(c),
+                              "ratio_to_first_median_wall": float(np.median(w / w0)),
+                              "ratio_to_first_median_cpu": float(np.median(c / c0)),
+                              "tau_max_diff_to_recording": dtau[n]}
+    return out
 
 
 def main() -> None:
@@ -230,7 +350,7 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--variants", default="all", help="'all', 'default' or a comma list of " + ", ".join(VARIANTS))
     ap.add_argument("--same-states-steps", type=int, default=3000,
-                    help="steps of the interleaved comparison on the same states and of the replay (0: skip both)")
+                    help="steps of the interleaved comparison on the same states and of the replays (0: skip both)")
     ap.add_argument("--out", type=Path, default=RESULTS / "qp_step.json")
     args = ap.parse_args()
     if args.variants == "all":
@@ -261,11 +381,18 @@ def main() -> None:
             print(f"  {name:22s} compute median {r['compute']['median_us']:7.1f} µs p99 {r['compute']['p99_us']:8.1f}"
                   f" | build {r['build']['median_us']:6.1f} solve {r['solve']['median_us']:6.1f}"
                   f" | ratio to {names[0]} {r['ratio_to_first_median']:5.2f} | ok steps {r['ok_steps']}")
-        replay = measure_replay(VARIANTS[names[0]], args.same_states_steps, args.warmup)
-        st = replay["step"]
-        print(f"replay of the recorded states, no simulator between ({names[0]}): step median "
-              f"{st['median_us']:.1f} µs p99 {st['p99_us']:.1f} | update {replay['model_update']['median_us']:.1f}"
-              f" compute {replay['compute']['median_us']:.1f}")
+        replay = {}
+        trims = [n for n in names if n in TRIMS]
+        for support in ("double", "single"):
+            t0 = time.time()
+            replay[support] = r = measure_replay_variants(trims, support, args.same_states_steps, args.warmup)
+            print(f"replay, {support} support ({r['steps']} states, blocks of {r['block']}, {time.time() - t0:.0f} s):")
+            for name, v in r["variants"].items():
+                w, c = v["step_wall"], v["step_cpu"]
+                print(f"  {name:34s} step median {w['median_us']:6.1f} µs p99 {w['p99_us']:7.1f} max {w['max_us']:7.1f}"
+                      f" | CPU median {c['median_us']:6.1f} p99 {c['p99_us']:7.1f} | ratio to first"
+                      f" {v['ratio_to_first_median_wall']:4.2f} (CPU {v['ratio_to_first_median_cpu']:4.2f})"
+                      f" | Δτ {v['tau_max_diff_to_recording']:.1e}")
     default = results[names[0]]["double"]["timings"]["step"]["median_us"]
     doc = {
         "benchmark": "QP controller step in the closed loop (MuJoCo, 1 kHz), Talos",
