@@ -119,7 +119,10 @@ class Builder:
             # problem in one compiled call; a user's task or contact joins by its Python terms
             tab = kb.table
             if tab is None or not tab.matches(motion, force, contacts):
-                tab = kb.table = TermsTable(lay, kb, robot, motion, force, contacts, index)
+                tab = kb.find_table(motion, force, contacts)
+                if tab is None:  # a task set not seen with this layout: made once, then kept
+                    tab = kb.add_table(TermsTable(lay, kb, robot, motion, force, contacts, index))
+                kb.table = tab
             tab.refresh(robot)
             fz_bounds(lay, contacts)
             if lay.n_jl:

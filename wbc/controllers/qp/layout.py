@@ -305,7 +305,24 @@ class KernelBuffers:
         self.screen = False
         #: whether this step's build left them out (their rows of Cz, lz, uz not reduced)
         self.screened = False
-        self.table: TermsTable | None = None  # the compiled terms' tables (``terms.TermsTable``) of the latest task set
+        # the compiled terms' tables (``terms.TermsTable``): the latest task set's, and those of
+        # the sets seen (a behaviour switches between a few)
+        self.table: TermsTable | None = None
+        self.tables: list[TermsTable] = []
+
+    def find_table(self, motion: list, force: list, contacts: list) -> TermsTable | None:
+        """The kept table of these tasks and contacts (by identity), if any."""
+        for tab in self.tables:
+            if tab.matches(motion, force, contacts):
+                return tab
+        return None
+
+    def add_table(self, tab: TermsTable) -> TermsTable:
+        """Keep ``tab`` (at most 8 task sets: the oldest is dropped)."""
+        if len(self.tables) >= 8:
+            self.tables.pop(0)
+        self.tables.append(tab)
+        return tab
 
     def task_rows(self, rows: int) -> None:
         """Room for ``rows`` stacked task rows."""

@@ -40,6 +40,7 @@ from ...contacts import (
     TERM_FRAME,
     TERM_POSTURE,
 )
+from ...errors import ConfigError, ModelError
 from ...frames import _doubles_at, _ints_at
 from ...jit import warm
 from . import kernel
@@ -378,8 +379,20 @@ def finish(table_at, z, lam, nle, x, tau, sense):  # pragma: no cover - compiled
 
 
 # ---------------------------------------------------------------------- the tables
+@njit(["int64(float64[::1])", "int64(int64[::1])", "int64(float64[::1, :])", "int64(float64[:, ::1])"],
+      cache=True)
+def _data_at(a):  # pragma: no cover - compiled
+    """The address of ``a``'s data (compiled for these types only: no other is ever compiled)."""
+    return a.ctypes.data
+
+
 def _address(a: np.ndarray) -> int:
-    return int(a.__array_interface__["data"][0])
+    """The address of an array's data (~0.3 µs by :func:`_data_at`; numpy's interface, ~3 µs,
+    for the other types)."""
+    try:
+        return _data_at(a)
+    except TypeError:
+        return int(a.__array_interface__["data"][0])
 
 
 def _se3_address(M) -> int | None:
@@ -454,9 +467,11 @@ class TermsTable:
         self.at = _address(self.t)
         self._held: list = [None] * n  # per record: its declaration (the objects it points into)
         self._revs: list = [-1] * n  # per record: its object's revision when it was packed
-        self._copies: list[list] = [[] for _ in range(n)]  # per record: (source, buffer) copied each step
+        self._copies: list[list] = [[] for _ in range(n)]  # per record: (source, buffer, se3) copied each step
         self._python = [False] * n  # records whose terms Python computes
-        self._keep_copies: dict[int, list] = {}  # per record: the arrays its addresses point into
+        self._copy_at: list[dict] = [{} for _ in range(n)]  # per record: array position -> (source, buffer, se3)
+        self._keep_ints: list = [None] * n  # per record: the index arrays its addresses point into
+        self._sizes: list = [None] * n  # per record: the sizes of its arrays (``_SIZES``)
         self._gen = -1
         self._data = None
         t = self.t
@@ -508,7 +523,8 @@ class TermsTable:
             t[_H_OMF], t[_H_NFR] = _address(data.oMf[0].rotation), robot.model.nframes
             Jcom = data.Jcom
             if Jcom.strides != (8, 24):
-                raise TypeError("pinocchio's data.Jcom is not column-major (3, nv)")
+                raise ModelError("pinocchio's data.Jcom is not column-major (3, nv): the compiled terms "
+                                 "cannot read it (compiled_terms=False)")
             t[_H_JCOM], t[_H_COM] = _address(Jcom), _address(data.com[0])
             self._gen, self._data = fk.generation, data
             self._keep_data = (Jcom, data.com[0])
@@ -516,57 +532,89 @@ class TermsTable:
             self._python_rows(robot)
 
     def _pack(self, k: int, d, robot) -> None:
-        """Record ``k`` from its declaration ``d``."""
+        """Record ``k`` from its declaration ``d``: the whole record, or, where ``d`` differs
+        from the held declaration only by some arrays and scalars (a reference replaced), just
+        those addresses and values."""
+        held = self._held[k]
+        t, r = self.t, _R0 + _REC * k
+        n_int = len(d.ints)
+        sizes = self._sizes[k] if held is not None else None
+        if (held is None or held.kind != d.kind or held.frame != d.frame or held.ref != d.ref
+                or held.mode != d.mode or any(a is not b for a, b in zip(d.ints, held.ints, strict=True))):
+            self._pack_all(k, d, robot)
+            return
+        assert sizes is not None  # held: packed before
+        for j, (a, b) in enumerate(zip(d.arrays, held.arrays, strict=True)):
+            if a is not b:
+                t[r + 8 + n_int + j] = self._point(k, j, a, sizes[j])
+        if d.kind == TERM_CONTACT:
+            self._contact_flags(k, d)
+        self._copies[k] = [c for c in self._copy_at[k].values() if c[0] is not c[1]]
+
+    def _point(self, k: int, j: int, a, size) -> int:
+        """The address of array ``j`` of record ``k`` (0 for None): the array's own memory, or
+        a buffer that a copy fills at every step (``_copy_at``)."""
+        obj = self.objs[k]
+        self._copy_at[k].pop(j, None)
+        if a is None:
+            return 0
+        if size == "se3":
+            at = _se3_address(a)
+            if at is None:
+                buf = np.zeros(12)
+                _se3_copy(a, buf)
+                self._copy_at[k][j] = (a, buf, True)
+                at = _address(buf)
+            return at
+        if a.size != size:
+            raise ConfigError(f"{obj!r}: its compiled terms name an array of {a.size} values, expected {size}")
+        if a.dtype != np.float64 or not a.flags.c_contiguous:
+            buf = np.empty(size)
+            np.copyto(buf, a.reshape(size))
+            self._copy_at[k][j] = (a.reshape(size), buf, False)
+            a = buf
+        return _address(a)
+
+    def _contact_flags(self, k: int, d) -> None:
+        """A contact record's flags (stabilised; an anchor, a reference velocity, acceleration)
+        and its gains."""
+        kp, kd = d.scalars
+        ref_pos, ref_vel, ref_acc = d.arrays
+        flags = ((kp > 0 or kd > 0 or ref_acc is not None) * 1 + (ref_pos is not None) * 2
+                 + (ref_vel is not None) * 4 + (ref_acc is not None) * 8)
+        self.t[_R0 + _REC * k + 7] = flags
+        self.fv[4 * k], self.fv[4 * k + 1] = kp, kd
+
+    def _pack_all(self, k: int, d, robot) -> None:
         obj = self.objs[k]
         t, r = self.t, _R0 + _REC * k
         dim = len(d.ints[0])
         n_motion, n_cont = len(self.motion), len(self.contacts)
         cdim = obj.contact.dim if d.kind == TERM_FORCE else 0
-        sizes = _SIZES[d.kind](dim, cdim)
-        copies: list = []
+        sizes = self._sizes[k] = _SIZES[d.kind](dim, cdim)
+        self._copy_at[k] = {}
+        ints = []
         addr = []
         for a in d.ints:
             a = np.asarray(a)
             if a.dtype != np.int64 or not a.flags.c_contiguous or a.shape != (dim,):
-                a = np.ascontiguousarray(a, dtype=np.int64).reshape(dim)
-                copies.append((a, a, False))  # held (the indices of a task do not change in place)
+                a = np.ascontiguousarray(a, dtype=np.int64).reshape(dim)  # held below
+            ints.append(a)
             addr.append(_address(a))
-        for a, size in zip(d.arrays, sizes, strict=True):
-            if a is None:
-                addr.append(0)
-            elif size == "se3":
-                at = _se3_address(a)
-                if at is None:
-                    buf = np.zeros(12)
-                    _se3_copy(a, buf)
-                    copies.append((a, buf, True))
-                    at = _address(buf)
-                addr.append(at)
-            else:
-                if a.size != size:
-                    raise TypeError(f"{obj!r}: a compiled term's array has {a.size} values, expected {size}")
-                if a.dtype != np.float64 or not a.flags.c_contiguous:
-                    buf = np.empty(size)
-                    np.copyto(buf, a.reshape(size))
-                    copies.append((a.reshape(size), buf, False))
-                    a = buf
-                addr.append(_address(a))
-        self._copies[k] = [c for c in copies if c[0] is not c[1]]
-        self._keep_copies[k] = copies
+        self._keep_ints[k] = ints  # (a task's indices do not change in place)
+        addr += [self._point(k, j, a, size) for j, (a, size) in enumerate(zip(d.arrays, sizes, strict=True))]
         slot = robot.frame_slot(d.frame, d.ref) if d.frame >= 0 else -1
-        mode, fid, nsel, flags = d.mode, d.frame, 0, 0
+        mode, fid, nsel = d.mode, d.frame, 0
         if d.kind == TERM_CONTACT:
             mode = k - n_motion  # its index in the contact set (its row of geo)
-            kp, kd = d.scalars
-            ref_pos, ref_vel, ref_acc = d.arrays
-            flags = ((kp > 0 or kd > 0 or ref_acc is not None) * 1 + (ref_pos is not None) * 2
-                     + (ref_vel is not None) * 4 + (ref_acc is not None) * 8)
-            self.fv[4 * k], self.fv[4 * k + 1] = kp, kd
         elif d.kind == TERM_FORCE:
             fid, nsel = self.columns[k - n_motion - n_cont], cdim
-        t[r: r + 8] = (d.kind, self.rows[k], dim, slot, fid, mode, nsel, flags)
+        t[r: r + 8] = (d.kind, self.rows[k], dim, slot, fid, mode, nsel, 0)
         t[r + 8: r + 16] = 0
         t[r + 8: r + 8 + len(addr)] = addr
+        if d.kind == TERM_CONTACT:
+            self._contact_flags(k, d)
+        self._copies[k] = [c for c in self._copy_at[k].values() if c[0] is not c[1]]
         self._python[k] = False
 
     def _python_rows(self, robot) -> None:
