@@ -144,7 +144,7 @@ def test_compiled_path_is_opt_in_and_agrees_with_the_default(pair, random_state)
                 assert np.abs(compiled.jacobian(f, ref) - default.jacobian(f, ref)).max() <= TOL
                 assert np.abs(compiled.drift(f, ref) - default.drift(f, ref)).max() <= TOL
             assert np.abs(compiled.placement(f).homogeneous - default.placement(f).homogeneous).max() <= TOL
-        assert np.abs(compiled.com_drift - default.com_drift).max() <= TOL
+        assert np.array_equal(compiled.com_drift, default.com_drift)  # both sum R·x in one order
         for name in ("A", "nle", "g", "b", "Jcom", "com"):  # the rest of the update is unchanged
             assert np.array_equal(getattr(compiled, name), getattr(default, name)), name
 
@@ -314,3 +314,25 @@ def test_model_update_benchmark_measures_what_it_says(tmp_path):
     diff = res["max_abs_difference"]
     assert max(diff["jacobian"], diff["drift"], diff["placement"], diff["com_drift"]) <= TOL and diff["states"] > 50
     assert "cpu" in res["machine"] and len(res["machine"]["load_average_before"]) == 3
+
+
+def test_a_replaced_data_moves_the_kernel(random_state):
+    """``wbc.motion.ik.add_frame`` adds a frame and replaces ``robot.data``: the next update
+    moves the kernel onto the new data, with its registrations, and composes the new frame too."""
+    from wbc.motion.ik import add_frame
+
+    r = wbc.load_robot("g1", compiled_frames=True)
+    sole = r.foot("left")
+    r.jacobian(sole, pin.LOCAL)
+    old = r._frames
+    probe = add_frame(r, "probe", sole, (0.05, 0.0, 0.0))
+    q, v, _ = random_state(r, 3)
+    r.update(q, v)
+    assert r._frames is not old and r._frames.data is r.data and r._frames.frames[0] == r.frame_id(sole)
+    ref = r.model.createData()
+    pin.computeAllTerms(r.model, ref, q, v)
+    pin.updateFramePlacements(r.model, ref)
+    for f in (sole, probe):
+        fid = r.frame_id(f)
+        assert np.abs(r.jacobian(f, pin.LOCAL) - pin.getFrameJacobian(r.model, ref, fid, pin.LOCAL)).max() <= TOL
+        assert np.abs(r.placement(f).homogeneous - ref.oMf[fid].homogeneous).max() <= TOL

@@ -299,6 +299,12 @@ class FrameKernel:
         return _rebuilt, (self.model, self.data, self._com_mode == COM_FLOATING, float(self._fhead[0]),
                           list(self.frames), list(self.slots))
 
+    def moved_to(self, model: pin.Model, data: pin.Data) -> FrameKernel:
+        """A kernel on (model, data) with this one's registrations, in order (for a robot whose
+        ``data`` was replaced, e.g. after adding a frame to its model)."""
+        return _rebuilt(model, data, self._com_mode == COM_FLOATING, float(self._fhead[0]), list(self.frames),
+                        list(self.slots))
+
     # ------------------------------------------------------------------ registration
     def _columns(self, joint: int) -> list[int]:
         """The velocity indices of joint ``joint``'s support (the joints from the root to it)."""

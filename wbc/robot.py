@@ -260,6 +260,10 @@ class RobotModel:
         # it also leaves in data.a the bias accelerations (q̈ = 0) that give every frame's
         # drift J̇v (measured equal to forwardKinematics(q, v, 0) to the last bit)
         fk = self._frames
+        if fk is not None and fk.data is not d:
+            # robot.data was replaced (wbc.motion.ik.add_frame does, adding a frame): the kernel
+            # moves onto it with its registrations (its addresses belong to the old data)
+            fk = self._frames = fk.moved_to(m, d)
         if not self.floating and fk is None:
             # CoM drift J̇com v by its own pass at q̈ = 0, before the one below (which
             # overwrites what this pass leaves in data.a)
