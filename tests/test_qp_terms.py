@@ -282,3 +282,33 @@ def test_a_cold_start_compiles_once_and_says_so(tmp_path):
     second = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=1800)
     assert second.returncode == 0, second.stderr
     assert "wbc: compiled" not in second.stderr, second.stderr
+
+
+def test_the_compiled_terms_allocate_nothing(compiled_robot):
+    """The terms part of the compiled step (every record's rows) writes into the table's
+    buffers and its scratch: no allocation but the one wrapper numba makes per array argument
+    it unboxes (4 here), counted by numba's allocator (a control that does allocate shows the
+    counter works)."""
+    from numba.core.runtime import _nrt_python, rtsys
+
+    robot = compiled_robot
+    contacts, tasks = _setup(robot, 3, "double", user=False)
+    ctrl = QpController()
+    assert ctrl.compute(robot, contacts, tasks).info["terms"] == "compiled"
+    tab = ctrl.layout.kernel.table
+    _nrt_python.memsys_enable_stats()
+    try:
+        n0 = rtsys.get_allocation_stats().alloc
+        _allocates(3)
+        assert rtsys.get_allocation_stats().alloc == n0 + 1
+        n0 = rtsys.get_allocation_stats().alloc
+        for _ in range(3):
+            qp_terms.fill_terms(tab.t, tab.fv, robot.q, robot.v)
+        assert rtsys.get_allocation_stats().alloc == n0 + 3 * 4
+    finally:
+        _nrt_python.memsys_disable_stats()
+
+
+@njit
+def _allocates(n):
+    return np.empty(n)

@@ -175,14 +175,13 @@ def fill_terms(t, fv, q, v):  # pragma: no cover - compiled
     Jc, cd, geo = _a2(t, _JC), _a1(t, _DRIFT), _a2(t, _GEO)  # geo: (n_c, 12) centre, rotation rows
     fidx, fw, fref = _i1(t, _FIDX), _a1(t, _FW), _a1(t, _FREF)
     n_rec = t[_H_NTASK] + t[_H_NCONT] + t[_H_NFORCE]
-    work = fv[4 * n_rec: 4 * n_rec + _WORK]  # scratch (nothing is allocated in the step)
-    ev, Rt, e6, vr, ar = work[0:6], work[6:15], work[15:21], work[21:27], work[27:33]
+    wb = fv.ctypes.data + 8 * 4 * n_rec  # the scratch at the end of fv, as views (nothing is allocated)
+    ev, Rt, e6, vr, ar = _vec(wb, 6), _vec(wb + 48, 9), _vec(wb + 120, 6), _vec(wb + 168, 6), _vec(wb + 216, 6)
     for k in range(n_rec):
         r = _R0 + _REC * k
         kind, row, dim, slot, fid, mode, nsel, flags = (t[r], t[r + 1], t[r + 2], t[r + 3], t[r + 4], t[r + 5],
                                                         t[r + 6], t[r + 7])
         a = r + 8
-        f = fv[4 * k: 4 * k + 4]
         if kind == TERM_COM:  # ComTask: J = Jcom[sel], J̇v = com drift[sel], e = (c_ref − c)[sel]
             sel = _ivec(t[a], dim)
             ref_pos, ref_vel = _vec(t[a + 1], 3), _vec(t[a + 2], 3)
@@ -249,7 +248,7 @@ def fill_terms(t, fv, q, v):  # pragma: no cover - compiled
             J6 = j0 + 6 * nv * slot
             d6 = 3 + 6 * slot
             oo = _SE3 * fid
-            ckp, ckd = f[0], f[1]
+            ckp, ckd = fv[4 * k], fv[4 * k + 1]
             stab = (flags & 1) != 0
             e6[:] = 0.0
             if stab and (flags & 2) != 0 and ckp > 0:  # log₆(oMc_ref⁻¹ oMc) kp
