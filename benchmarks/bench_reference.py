@@ -93,7 +93,10 @@ from wbc.runner import RunConfig, run
 from wbc.tasks import ComTask, FrameTask, PostureTask
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_qp_step import TARGET_US, _stats, record_stand  # noqa: E402
+from bench_qp_step import TARGET_US, _live, _stats, record_stand  # noqa: E402
+
+#: our robots on the compiled frame path: the QP's compiled task and contact terms
+COMPILED_FRAMES = True
 
 RESULTS = Path(__file__).resolve().parent / "results"
 #: the references' regularisation weight (PlaCo's torque cost, TSID's force regularisation):
@@ -411,7 +414,7 @@ class WbcAndReference(Controller):
         super().__init__()
         self.cls = mirror_class(reference)
         self.qp = make_controller("qp")
-        self.own = wbc.load_robot("talos")
+        self.own = wbc.load_robot("talos", compiled_frames=COMPILED_FRAMES)
         self.mirror: Mirror | None = None
         self.rng = np.random.default_rng(0)
         self.t_wbc: list[float] = []
@@ -477,10 +480,12 @@ def measure_replay(steps: int, warmup: int, reference: str = "placo") -> dict:
     on a model of its own. Warm caches: what each step costs when nothing else runs between."""
     cls = mirror_class(reference)
     states = record_stand(steps + warmup).states
-    robot = wbc.load_robot("talos")
+    robot = wbc.load_robot("talos", compiled_frames=COMPILED_FRAMES)
     qp = make_controller("qp")
+    load = _live(states)  # one set of task objects, as the closed loop keeps them
     tw, tr = [], []
-    for q, v, (contacts, tasks) in states:
+    for i, (q, v, _) in enumerate(states):
+        contacts, tasks = load(i)
         t0 = time.perf_counter()
         robot.update(q, v)
         qp.compute(robot, contacts, tasks)
