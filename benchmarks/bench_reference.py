@@ -93,7 +93,7 @@ from wbc.runner import RunConfig, run
 from wbc.tasks import ComTask, FrameTask, PostureTask
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_qp_step import TARGET_US, _live, _stats, record_stand  # noqa: E402
+from bench_qp_step import TARGET_US, _behaviour, _live, _stats, record_stand  # noqa: E402
 
 #: our robots on the compiled frame path: the QP's compiled task and contact terms
 COMPILED_FRAMES = True
@@ -541,7 +541,8 @@ def measure_agreement(steps: int, reference: str = "placo", options: dict | None
 def measure_closed_loop(controller: str, steps: int, warmup: int, options: dict | None = None) -> dict:
     cfg = RunConfig(task="stand", controller=controller, duration=(steps + warmup) * 1e-3,
                     controller_options=options or {})
-    res = run(cfg)
+    # ours on the compiled frame path (the behaviour puts the controller's robot on it)
+    res = run(cfg, behaviour_cls=_behaviour("stand", COMPILED_FRAMES and controller == "qp"))
     log = res.log
     keep = slice(warmup, log.n)
     step = log.time_build + log.time_solve
