@@ -312,3 +312,36 @@ def test_the_compiled_terms_allocate_nothing(compiled_robot):
 @njit
 def _allocates(n):
     return np.empty(n)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task,duration", [("walk", 3.0), ("wipe_window", 4.0)])
+def test_closed_loops_agree_with_the_python_terms(task, duration):
+    """A walk (contacts made and broken, swing-foot references set every step) and the window
+    wipe (a hand contact with a moving reference and a contact-force task) in closed loop: the
+    compiled terms' torques follow the Python terms' (the robot on the compiled frame path in
+    both, ``compiled_terms`` on and off) to 1e-8 N·m at every step (measured ~4e-11)."""
+    from wbc.behaviour import load_behaviour
+    from wbc.runner import RunConfig, run
+
+    bcls = load_behaviour(task)
+
+    class Compiled(bcls):
+        def __init__(self, robot, **kw):
+            robot.use_compiled_frames(True)
+            super().__init__(robot, **kw)
+
+    taus, paths = {}, {}
+    for on in (True, False):
+        tau, path = [], set()
+
+        def record(i, t, sim, cmd, tau=tau, path=path):
+            tau.append(cmd.tau.copy())
+            path.add(cmd.info.get("terms"))
+
+        run(RunConfig(task=task, controller="qp", duration=duration, controller_options={"compiled_terms": on}),
+            behaviour_cls=Compiled, on_step=record)
+        taus[on], paths[on] = np.array(tau), path
+    assert paths[True] == {"compiled"} and paths[False] == {"python"}
+    assert taus[True].shape == taus[False].shape == (int(round(duration / 1e-3)), taus[True].shape[1])
+    assert np.abs(taus[True] - taus[False]).max() <= 1e-8
