@@ -36,7 +36,7 @@ from .costs import add_tasks, regularise
 from .hierarchy import keep_rows, levels
 from .layout import KernelBuffers, Layout, VariableMap, contact_key
 from .rows import fill_common, fz_bounds, joint_limit_bounds, penalty
-from .terms import TermsTable
+from .table import TermsTable
 
 #: back-end options the controller's problems need unless the user sets them: the
 #: regularisation weights (1e-7) are far below proxsuite's default proximal ρ (1e-6),

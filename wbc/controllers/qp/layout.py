@@ -23,7 +23,7 @@ from ...solvers import EqualityElimination
 from . import kernel
 
 if TYPE_CHECKING:
-    from .terms import TermsTable
+    from .table import TermsTable
 from .config import PIVOT_TOL, QpConfig
 
 
@@ -305,7 +305,7 @@ class KernelBuffers:
         self.screen = False
         #: whether this step's build left them out (their rows of Cz, lz, uz not reduced)
         self.screened = False
-        # the compiled terms' tables (``terms.TermsTable``): the latest task set's, and those of
+        # the compiled terms' tables (``table.TermsTable``): the latest task set's, and those of
         # the sets seen (a behaviour switches between a few)
         self.table: TermsTable | None = None
         self.tables: list[TermsTable] = []
