@@ -215,6 +215,28 @@ def test_line_and_point_contacts_and_the_generic_internal_forces(compiled_robot)
         _assert_same(a, b, seed)
 
 
+def test_a_derived_task_or_contact_that_overrides_the_protocol_declares_nothing(compiled_robot):
+    """A subclass of a built-in task that overrides one of the protocol's methods, or of a
+    contact that overrides its stabilisation, gets its own Python terms; one that overrides
+    nothing keeps the declaration."""
+
+    class Lazy(wbc.FrameTask):
+        def error(self, robot):
+            e, de = super().error(robot)
+            return 0.5 * e, de
+
+    class Same(wbc.FrameTask):
+        pass
+
+    robot = compiled_robot
+    f = robot.base_frame
+    assert Lazy(f, "orientation").compiled_terms(robot) is None
+    assert Same(f, "orientation").compiled_terms(robot) is not None
+    assert SoftPlane(robot.foot("left"), 0.2, 0.1).compiled_terms(robot) is None
+    assert wbc.PlaneContact(robot.foot("left"), 0.2, 0.1).compiled_terms(robot) is not None
+    assert Reach(robot, 0.5).compiled_terms(robot) is None
+
+
 def test_the_default_frame_path_keeps_the_python_terms(talos):
     contacts, tasks = _setup(talos, 0, "double", user=False)
     cmd = QpController().compute(talos, contacts, tasks)

@@ -43,7 +43,6 @@ from .contacts import TERM_COM, TERM_FORCE, TERM_FRAME, TERM_POSTURE, CompiledTe
 from .errors import ConfigError, UnknownNameError
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-_PROTOCOL = ("jacobian", "drift", "error", "desired_acceleration", "terms")
 #: ``PostureTask``'s default priority. The analytic controller treats priorities from this
 #: one on as null-space posture levels (the paper's (32)-(34)), all lower numbers as strict
 #: levels; for the QP's hierarchy it is one more level (docs/priorities.md).
@@ -208,18 +207,20 @@ class Task(ABC):
         return f"{type(self).__name__}({self.name!r}, kp={self.kp[0]:g}, priority={self.priority})"
 
 
-def _keeps_protocol(task: Task, cls: type) -> bool:
-    """Whether ``task``'s class keeps ``cls``'s protocol methods: a subclass that overrides one
-    of them declares no compiled terms (its own methods are then used). Cached per class."""
+def _keeps_protocol(task: Task, cls: type[Task]) -> bool:
+    """Whether ``task``'s class keeps ``cls``'s protocol methods (``jacobian``, ``drift``,
+    ``error``, ``desired_acceleration``, ``terms``): a subclass that overrides one of them
+    declares no compiled terms (its own methods are then used). Cached per class."""
     t = type(task)
     key = (t, cls)
     keeps = _KEEPS.get(key)
     if keeps is None:
-        keeps = _KEEPS[key] = all(getattr(t, name) is getattr(cls, name) for name in _PROTOCOL)
+        keeps = _KEEPS[key] = (t.jacobian is cls.jacobian and t.drift is cls.drift and t.error is cls.error
+                               and t.desired_acceleration is cls.desired_acceleration and t.terms is cls.terms)
     return keeps
 
 
-_KEEPS: dict[tuple[type, type], bool] = {}
+_KEEPS: dict[tuple[type[Task], type[Task]], bool] = {}
 
 
 def _selector(idx: np.ndarray) -> slice | np.ndarray:

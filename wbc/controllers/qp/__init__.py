@@ -31,6 +31,18 @@ the general build; any other configuration, and a step the kernel declines (depe
 equality rows), is built by the general (numpy) build, which ``compiled=False`` keeps for
 every step. ``cmd.info["path"]`` says which built the step.
 
+The compiled terms (:mod:`.terms`, :mod:`.table`). On a robot of the compiled frame path
+(``load_robot(..., compiled_frames=True)``), the compiled build also makes the built-in tasks'
+and contacts' terms, from their declarations (``compiled_terms``), in the same compiled call;
+a user's task (or a built-in one whose class overrides its protocol methods) joins by its
+Python ``terms``. The problem then goes to one raw ``daqp.solve`` on the build's buffers
+(``SolverConfig.raw``), and a step whose previous torques were far from their limits leaves
+the torque rows out, solving again with them if the solution violates one
+(``Limits.screen_torque_rows``). ``cmd.info["terms"]`` says which code made the terms
+(``"compiled"``, ``"python"``), ``cmd.info["torque_rows"]`` whether the raw solve kept the
+torque rows (``"all"``, ``"screened"``, ``"resolved"``). ``Formulation.compiled_terms=False``
+keeps the Python terms.
+
 Contact conditions (``Limits.cone="pyramid"``) are each contact's own rows
 (``Contact.inequalities``) with f_max scaled by the contact's transition ramp; ``"cwc"`` uses
 a plane contact's contact wrench cone. ``friction_margin`` shrinks μ and μ' in the QP's rows:
@@ -47,8 +59,8 @@ repeatable), and the fallback of a failed step (the base template's ``FallbackPo
 
 The package: :mod:`.config` (frozen, validated configuration), :mod:`.layout` (variables
 and preallocated arrays), :mod:`.rows` (constraints), :mod:`.costs`, :mod:`.hierarchy`,
-:mod:`.kernel` (the compiled build), :mod:`.controller` (``Builder``, :func:`build`,
-``QpController``).
+:mod:`.kernel` (the compiled build), :mod:`.terms` and :mod:`.table` (the compiled terms),
+:mod:`.controller` (``Builder``, :func:`build`, ``QpController``).
 """
 
 from ..base import FallbackPolicy

@@ -282,12 +282,12 @@ class QpController(Controller):
     Args:
         config: the configuration (:class:`QpConfig`); or, instead, flat keyword options,
             each a field of one of its groups (``QpConfig.from_options``: ``solver``,
-            ``settings``, ``solver_options``; ``formulation``, ``hierarchy``,
-            ``hierarchy_tol``, ``hard_tasks``, ``compiled``; ``acceleration_energy``,
+            ``settings``, ``solver_options``, ``raw``; ``formulation``, ``hierarchy``,
+            ``hierarchy_tol``, ``hard_tasks``, ``compiled``, ``compiled_terms``; ``acceleration_energy``,
             ``energy``, ``internal_forces``, ``internal_weight``, ``tie_break_weight``,
             ``torque_weight``, ``equality_penalty``, ``force_reference``,
             ``force_reference_weight``; ``cone``, ``friction_margin``, ``torque_limits``,
-            ``joint_limits``, ``joint_limit_horizon``; ``hold_steps``).
+            ``joint_limits``, ``joint_limit_horizon``, ``screen_torque_rows``; ``hold_steps``).
 
     Attributes:
         config: the configuration; ``form`` the formulation in use.
