@@ -17,6 +17,7 @@ build declined a step whose equality rows are dependent; the general build keeps
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import NoReturn
@@ -29,11 +30,13 @@ from ...linalg import LEVEL_TIKHONOV
 from ...solvers import QpProblem, Solution, make_solver
 from ..base import Command, Controller, NumericalFailure, register
 from . import kernel
-from .config import ACTIVE_TOL, QpConfig
+from . import terms as terms_kernel
+from .config import ACTIVE_TOL, SCREEN_RATIO, QpConfig
 from .costs import add_tasks, regularise
 from .hierarchy import keep_rows, levels
 from .layout import KernelBuffers, Layout, VariableMap, contact_key
 from .rows import fill_common, fz_bounds, joint_limit_bounds, penalty
+from .table import TermsTable
 
 #: back-end options the controller's problems need unless the user sets them: the
 #: regularisation weights (1e-7) are far below proxsuite's default proximal ρ (1e-6),
@@ -81,6 +84,7 @@ class Builder:
     def __init__(self, config: QpConfig) -> None:
         self.config = config
         self.compiled = config.compiled_build
+        self.compiled_terms = config.formulation.compiled_terms
         self._layouts: dict[tuple, Layout] = {}
         self.layout: Layout | None = None
 
@@ -97,10 +101,12 @@ class Builder:
         return lay
 
     # ------------------------------------------------------------------ compiled
-    def build_compiled(self, robot, contacts, motion, force, index) -> QpProblem | None:
+    def build_compiled(self, robot, contacts, motion, force, index, screen: bool = False) -> QpProblem | None:
         """The default configuration's problem over z, built by :func:`kernel.build_eliminated`;
         None where the compiled build does not serve this step (a layout it does not fit:
-        ``lay.path`` stays empty; dependent equality rows: ``"numpy:declined-dependent-rows"``)."""
+        ``lay.path`` stays empty; dependent equality rows: ``"numpy:declined-dependent-rows"``).
+        ``screen``: the torque rows may be left unreduced where the layout's raw solve leaves
+        them out at this step (``kb.screened``; the controller's step only)."""
         lay = self.get_layout(robot, contacts, 0, 0)
         lay.path = ""
         if not lay.kernel_fits:
@@ -108,6 +114,38 @@ class Builder:
         kb = lay.kernel
         if kb is None:
             kb = lay.kernel = KernelBuffers(lay, robot)
+        if self.compiled_terms and robot.frame_kernel is not None:
+            # the compiled terms (``terms``): every built-in task's and contact's rows and the
+            # problem in one compiled call; a user's task or contact joins by its Python terms
+            tab = kb.table
+            if tab is None or not tab.matches(motion, force, contacts):
+                tab = kb.find_table(motion, force, contacts)
+                if tab is None:  # a task set not seen with this layout: made once, then kept
+                    tab = kb.add_table(TermsTable(lay, kb, robot, motion, force, contacts, index))
+                kb.table = tab
+            tab.refresh(robot)
+            fz_bounds(lay, contacts)
+            if lay.n_jl:
+                joint_limit_bounds(self.config, lay, robot)
+            # the torque rows left out of the reduction where the raw solve leaves them out
+            kb.screened = screen and kb.screen
+            status = tab.build(robot, lay.r_tau if kb.screened else -1)
+            lay.terms = "compiled"
+        else:
+            status = self._build_python_terms(robot, contacts, motion, force, index, lay, kb)
+            lay.terms = "python"
+            kb.screened = False
+        if status != kernel.OK:
+            lay.path = "numpy:declined-dependent-rows"
+            return None
+        lay.path = "compiled"
+        lay.eliminated = True
+        lay.k0 = robot.nle[lay.nb :]
+        return QpProblem.unchecked(kb.Hz, kb.gz, kb.A0, kb.b0, kb.Cz, kb.lz, kb.uz)
+
+    def _build_python_terms(self, robot, contacts, motion, force, index, lay: Layout, kb: KernelBuffers) -> int:
+        """The compiled build on the tasks' and contacts' Python terms (a robot on the default
+        frame path); its status."""
         terms = [t.terms(robot) for t in motion]
         kb.task_rows(sum(tt.J.shape[0] for tt in terms))
         Jt, rt, wt = kb.Jt, kb.rt, kb.wt
@@ -129,18 +167,11 @@ class Builder:
             fref = np.concatenate([ft.target for ft in force]).astype(float)
         elim = lay.elim
         assert elim is not None  # kernel_fits: the eliminated form
-        status = kernel.build_eliminated(
+        return kernel.build_eliminated(
             robot.A, robot.nle, lay.Jc, lay.drift, Jt[:r], rt[:r], wt[:r], fidx.astype(np.int64, copy=False), fw,
             fref, lay.geo, lay.mblk, kb.tau_max, lay.prm, lay.iprm, lay.N2, lay.M_stack,
             lay.C, lay.l, lay.u, lay.H, lay.g, kb.K, kb.Aeq, kb.perm, elim.Z, elim.x0,
-            kb.Hz, kb.gz, kb.Cz, kb.lz, kb.uz)
-        if status != kernel.OK:
-            lay.path = "numpy:declined-dependent-rows"
-            return None
-        lay.path = "compiled"
-        lay.eliminated = True
-        lay.k0 = robot.nle[lay.nb :]
-        return QpProblem.unchecked(kb.Hz, kb.gz, kb.A0, kb.b0, kb.Cz, kb.lz, kb.uz)
+            kb.Hz, kb.gz, kb.Cz, kb.lz, kb.uz, -1)
 
     def problem(self, robot, contacts, motion, force, index) -> tuple[QpProblem, VariableMap]:
         """The step's (first level's) problem by the build that serves it, and its variables."""
@@ -240,7 +271,7 @@ def build(robot, contacts, tasks, config: QpConfig | None = None) -> tuple[QpPro
         if not isinstance(c, Contact):
             raise ConfigError(f"a contact must be a wbc Contact, got {type(c).__name__} ({c!r})")
     motion, force, index = _split(contacts, list(tasks))
-    kernel.warm_up()
+    terms_kernel.warm_up()
     return Builder(config).problem(robot, contacts, motion, force, index)
 
 
@@ -251,12 +282,12 @@ class QpController(Controller):
     Args:
         config: the configuration (:class:`QpConfig`); or, instead, flat keyword options,
             each a field of one of its groups (``QpConfig.from_options``: ``solver``,
-            ``settings``, ``solver_options``; ``formulation``, ``hierarchy``,
-            ``hierarchy_tol``, ``hard_tasks``, ``compiled``; ``acceleration_energy``,
+            ``settings``, ``solver_options``, ``raw``; ``formulation``, ``hierarchy``,
+            ``hierarchy_tol``, ``hard_tasks``, ``compiled``, ``compiled_terms``; ``acceleration_energy``,
             ``energy``, ``internal_forces``, ``internal_weight``, ``tie_break_weight``,
             ``torque_weight``, ``equality_penalty``, ``force_reference``,
             ``force_reference_weight``; ``cone``, ``friction_margin``, ``torque_limits``,
-            ``joint_limits``, ``joint_limit_horizon``; ``hold_steps``).
+            ``joint_limits``, ``joint_limit_horizon``, ``screen_torque_rows``; ``hold_steps``).
 
     Attributes:
         config: the configuration; ``form`` the formulation in use.
@@ -277,10 +308,13 @@ class QpController(Controller):
         self.form = config.form
         # the compiled pieces (the build, and those the general build and the variable
         # reduction call) are compiled, or loaded from numba's cache, here: never in the loop
-        kernel.warm_up()
+        terms_kernel.warm_up()  # the kernel's pieces and the compiled terms (a cold start says so)
         self._builder = Builder(config)
         # fails here, at construction, on an unknown or uninstalled back-end
         self._solvers = [self._new_solver()]
+        #: the raw DAQP solve of the compiled terms' problems, and its torque-row screening
+        self._raw = config.solver.raw and config.solver.solver == "daqp-native"
+        self._screen = config.limits.screen_torque_rows
 
     @classmethod
     def from_options(cls, **options) -> QpController:
@@ -308,6 +342,12 @@ class QpController(Controller):
     def reset(self) -> None:
         for s in self._solvers:
             s.reset()
+        for lay in self._builder._layouts.values():  # the raw solve's warm starts
+            kb = lay.kernel
+            if kb is not None:
+                kb.sense[:] = 0
+                kb.sense_screened[:] = 0
+                kb.screen = False
         super().reset()
 
     def __repr__(self) -> str:
@@ -328,10 +368,13 @@ class QpController(Controller):
         index = {id(c): i for i, c in enumerate(contacts)}
         b = self._builder
         if b.compiled:
-            prob = b.build_compiled(robot, contacts, motion, force, index)
+            prob = b.build_compiled(robot, contacts, motion, force, index, screen=True)
             if prob is not None:
+                if self._raw and b.layout is not None and b.layout.terms == "compiled":
+                    return self._solve_raw(robot, contacts, prob, t0)
                 return self._solve_compiled(robot, contacts, prob, t0)
         lay, lv, terms, k0 = b.prepare(robot, contacts, motion, force)
+        lay.terms = "python"
         t_build = time.perf_counter() - t0
         t_solve = 0.0
         iterations = 0
@@ -376,6 +419,46 @@ class QpController(Controller):
             tau += k0
         return self._command(lay, contacts, x, tau, sol, iterations, len(lv), status, t_build, t_solve, extra)
 
+    def _solve_raw(self, robot, contacts, prob: QpProblem, t0: float) -> Command:
+        """Solve the compiled terms' problem by raw DAQP calls on the layout's buffers (the
+        torque rows left out where the previous step's torques were far from their limits,
+        and solved again with every row if the solution violates one); a failed solve goes
+        the general way (:meth:`_solve_compiled`: every row, the solver's own statuses)."""
+        lay = self._builder.layout
+        assert lay is not None and lay.kernel is not None  # the compiled build made the step
+        kb, tab = lay.kernel, lay.kernel.table
+        assert tab is not None  # its compiled terms
+        solver = self._solvers[0]
+        ts = time.perf_counter()
+        screened = kb.screened
+        rows, sense = (lay.r_tau, kb.sense_screened) if screened else (lay.n_in, kb.sense)
+        z, flag, lam, iterations = solver.solve_raw(kb.Hz, kb.gz, kb.Cz[:rows], kb.bu[:rows], kb.bl[:rows], sense)
+        resolved = False
+        ratio = math.nan
+        if flag == 1 or flag == 2:
+            ratio = terms_kernel.finish(tab.at, z, lam, robot.nle, kb.x, kb.tau, sense)
+            if screened and ratio > 1.0:  # the relaxed solution violates a torque limit
+                resolved = True
+                tab.complete(lay.r_tau, lay.n_in)
+                z, flag, lam, it = solver.solve_raw(kb.Hz, kb.gz, kb.Cz, kb.bu, kb.bl, kb.sense)
+                iterations += it
+                if flag == 1 or flag == 2:
+                    ratio = terms_kernel.finish(tab.at, z, lam, robot.nle, kb.x, kb.tau, kb.sense)
+        if not (flag == 1 or flag == 2) or not math.isfinite(ratio):
+            if screened and not resolved:
+                tab.complete(lay.r_tau, lay.n_in)  # the problem with every row, for the general way
+            kb.sense[:] = 0
+            kb.sense_screened[:] = 0
+            kb.screen = False
+            return self._solve_compiled(robot, contacts, prob, t0)
+        kb.screen = self._screen and lay.n_tau > 0 and lay.n_jl == 0 and ratio < SCREEN_RATIO
+        t_solve = time.perf_counter() - ts
+        x = kb.x.copy()
+        sol = Solution(True, x, "solved", iterations, t_solve, solver.name, z=lam)
+        cmd = self._command(lay, contacts, x, kb.tau.copy(), sol, iterations, 1, "ok", ts - t0, t_solve)
+        cmd.info["torque_rows"] = "resolved" if resolved else ("screened" if screened else "all")
+        return cmd
+
     def _solve_compiled(self, robot, contacts, prob: QpProblem, t0: float) -> Command:
         """Solve and expand the compiled build's problem."""
         lay = self._builder.layout
@@ -402,7 +485,8 @@ class QpController(Controller):
         z = sol.z
         active = int(np.count_nonzero(np.abs(z[: lay.n_in0]) > ACTIVE_TOL)) if z is not None else -1
         info = {"solver": self._solvers[0].name, "iterations": iterations, "solve_status": sol.status,
-                "levels": n_levels, "active_rows": active, "failures": self.failures, "path": lay.path}
+                "levels": n_levels, "active_rows": active, "failures": self.failures, "path": lay.path,
+                "terms": lay.terms}
         if extra:
             info.update(extra)
         return Command(tau, x[:nv].copy(), wrenches, status, {"build": t_build, "solve": t_solve}, info)

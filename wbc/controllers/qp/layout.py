@@ -14,12 +14,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ...contacts import Contact, PlaneContact
 from ...solvers import EqualityElimination
 from . import kernel
+
+if TYPE_CHECKING:
+    from .table import TermsTable
 from .config import PIVOT_TOL, QpConfig
 
 
@@ -184,6 +188,7 @@ class Layout:
         #: which path built the layout's latest step (``cmd.info["path"]``), whether its
         #: problem is over z (the equalities eliminated), and its τ(0) = k0
         self.path = ""
+        self.terms = "python"  # which code made the tasks' and contacts' terms ("compiled", "python")
         self.eliminated = False
         self.k0: np.ndarray = self.k0_zero
 
@@ -290,6 +295,34 @@ class KernelBuffers:
         self.no_force = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))  # no contact-force task
         self.mode = lay.mode
         self.tau_max = lay.tau_max
+        # the raw DAQP solve of the compiled terms' path: finite bounds, warm starts (all rows;
+        # without the torque rows), the solution's x and τ
+        self.bl, self.bu = np.zeros(lay.n_in), np.zeros(lay.n_in)
+        self.sense = np.zeros(lay.n_in, dtype=np.intc)
+        self.sense_screened = np.zeros(lay.r_tau, dtype=np.intc)
+        self.x, self.tau = np.zeros(n), np.zeros(lay.na)
+        #: whether the next step leaves the torque rows out (the latest torques far from the limits)
+        self.screen = False
+        #: whether this step's build left them out (their rows of Cz, lz, uz not reduced)
+        self.screened = False
+        # the compiled terms' tables (``table.TermsTable``): the latest task set's, and those of
+        # the sets seen (a behaviour switches between a few)
+        self.table: TermsTable | None = None
+        self.tables: list[TermsTable] = []
+
+    def find_table(self, motion: list, force: list, contacts: list) -> TermsTable | None:
+        """The kept table of these tasks and contacts (by identity), if any."""
+        for tab in self.tables:
+            if tab.matches(motion, force, contacts):
+                return tab
+        return None
+
+    def add_table(self, tab: TermsTable) -> TermsTable:
+        """Keep ``tab`` (at most 8 task sets: the oldest is dropped)."""
+        if len(self.tables) >= 8:
+            self.tables.pop(0)
+        self.tables.append(tab)
+        return tab
 
     def task_rows(self, rows: int) -> None:
         """Room for ``rows`` stacked task rows."""
