@@ -33,6 +33,7 @@ LAYERS: list[tuple[str, str]] = [
     ("wbc.trajectories", "terms"),
     ("wbc.solvers", "solvers"),
     ("wbc.controllers", "controllers"),
+    ("wbc.controllers.peers", "controllers"),  # TSID and PlaCo as controllers (imported lazily)
     ("wbc.sim", "sim"),
     ("wbc.behaviour", "bench"),
     ("wbc.humanoid", "bench"),

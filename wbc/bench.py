@@ -83,16 +83,24 @@ _CELL_FIELDS = ("task", "controller", "robot", "seed", "duration", "timeout_s")
 
 def cell_settings(cell: Cell, cfg: BenchConfig, bcls) -> dict:
     """What shapes the row of ``cell`` (see :mod:`wbc.results`); ``timeout_s`` is added when it runs."""
+    import pinocchio as pin
+
     from . import __version__
+    from .controllers.peers import peer_version
     from .runner import RunConfig
 
     run = {k: v for k, v in asdict(RunConfig(**cell.condition.kwargs)).items() if k not in _CELL_FIELDS}
-    return {
+    out = {
         "wbc": __version__,
         "behaviour_sha": _file_sha(inspect.getfile(bcls)),
         "duration_s": float(cfg.duration if cfg.duration is not None else bcls.duration),
         "run": json.loads(json.dumps(run, default=str)),
+        "pinocchio": pin.__version__,  # recorded, not keyed (wbc.results.UNKEYED_SETTINGS)
     }
+    peer = peer_version(cell.controller)
+    if peer is not None:
+        out["peer"] = peer
+    return out
 
 
 _SHA: dict[str, str] = {}

@@ -209,7 +209,7 @@ def _label(key: str) -> str:
 
 
 def cmd_run(args) -> int:
-    from .controllers import available_controllers
+    from .controllers.base import check_controller
     from .robot import available_robots
 
     if args.video:
@@ -217,8 +217,7 @@ def cmd_run(args) -> int:
     if args.viewer and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise ConfigError("--viewer needs a display (DISPLAY is not set); use --video FILE to render offscreen")
     bcls = _load_behaviour(args.task)
-    if args.controller not in available_controllers():
-        raise UnknownNameError("controller", args.controller, available_controllers())
+    check_controller(args.controller)  # a peer not installed here: how to install it
     if args.robot is not None and args.robot not in available_robots():
         raise UnknownNameError("robot", args.robot, available_robots())
     from .runner import RunConfig, run
@@ -258,6 +257,8 @@ def cmd_run(args) -> int:
     st = summary["step_time_us"]
     if st["median"] is not None:
         print(f"  {'step time':22s} median {st['median']:.0f} µs, p99 {st['p99']:.0f} µs")
+    for note in res.approximations:  # what a peer library could not express
+        print(f"  {'approximation':22s} {note}")
     if args.video:
         print(f"  video: {args.video}")
     return 0
@@ -281,7 +282,8 @@ def add_bench_parsers(sub) -> None:
     p.add_argument("--quick", action="store_true", help="the behaviours tagged 'quick': a few minutes")
     p.add_argument("--tags", nargs="+", default=None, metavar="TAG", help="the behaviours with one of these tags")
     p.add_argument("--tasks", nargs="+", default=None, metavar="TASK")
-    p.add_argument("--controllers", nargs="+", default=None, metavar="NAME")
+    p.add_argument("--controllers", nargs="+", default=None, metavar="NAME",
+                   help="default: analytic qp; the peers by name (tsid, placo) where installed")
     p.add_argument("--robots", nargs="+", default=None, metavar="NAME")
     p.add_argument("--conditions", nargs="+", default=None, metavar="COND",
                    help="nominal, mu=0.3, push=150, mass=+10%%, vnoise=0.05, latency=1")

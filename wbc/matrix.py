@@ -187,17 +187,16 @@ def select_tasks(cfg: BenchConfig, known: dict) -> list[str]:
 
 def build_matrix(cfg: BenchConfig) -> list[Cell]:
     """Every cell of the sweep, each validated (names and the run's values) before anything runs."""
-    from .controllers import available_controllers
+    from .controllers.base import OWN, check_controller
     from .robot import available_robots
     from .runner import RunConfig
 
     cfg.validate()
     known_tasks = discover_behaviours()
     tasks = select_tasks(cfg, known_tasks)
-    controllers = cfg.controllers or available_controllers()
+    controllers = cfg.controllers or list(OWN)  # the peers are asked by name (--controllers tsid)
     for c in controllers:
-        if c not in available_controllers():
-            raise UnknownNameError("controller", c, available_controllers())
+        check_controller(c)  # a peer not installed here: how to install it
     robots_known = available_robots()
     for r in cfg.robots or []:
         if r not in robots_known:

@@ -10,7 +10,11 @@ when the cell *and* the ``settings_id`` match (see :func:`wbc.bench.plan`).
 
 The wall-clock budget ``timeout_s`` is recorded in the settings too but is not part of
 the hash: a run that finished within its budget is not shaped by it, and a run that
-exceeded it is a ``timeout`` row (:func:`is_timeout`), which a resume retries.
+exceeded it is a ``timeout`` row (:func:`is_timeout`), which a resume retries. Nor is the
+environment's pinocchio version (``pinocchio``): the peers run in environments of their
+own (PlaCo pins pinocchio 3.8.0), and their rows and ours share one table, so each row says
+which pinocchio made it without making the other environment's rows stale. A peer's own
+library version (``peer``, on its rows only) is part of the hash.
 
 This module imports nothing of the harness or of the report, so both import it.
 """
@@ -38,7 +42,7 @@ KEY_COLUMNS = COLUMNS[:5]
 #: columns a table must have to be read at all (older tables lack the settings ones)
 REQUIRED_COLUMNS = (*KEY_COLUMNS, "success", "failure")
 #: settings that are recorded but do not identify a row
-UNKEYED_SETTINGS = ("timeout_s",)
+UNKEYED_SETTINGS = ("timeout_s", "pinocchio")
 TIMEOUT_PREFIX = "timeout"
 
 

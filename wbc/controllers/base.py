@@ -253,6 +253,13 @@ class Controller:
             qdd = np.zeros(robot.nv)
         return Command(tau, qdd, wr, exc.status, timings, info)
 
+    def approximations(self) -> list[str]:
+        """What the controller approximated of the tasks and contacts it was given so far, one
+        sentence each ([] for our own controllers, which take every wbc task and contact as it
+        is; the peers' adapters list what their library cannot express). The runner stores it
+        with the run."""
+        return []
+
     def reset(self) -> None:
         """Forget any state kept between steps (warm starts, previous commands, failure counts)."""
         self.failures = 0
@@ -264,7 +271,13 @@ class Controller:
 
 
 _REGISTRY: dict[str, Callable[..., Controller]] = {}
-_BUILTIN = ("analytic", "qp")
+#: the modules whose import registers the built-in controllers; ``peers`` registers the other
+#: libraries' controllers that can run here (:mod:`wbc.controllers.peers`)
+_BUILTIN = ("analytic", "qp", "peers")
+#: our own controllers, the default set of a benchmark (the peers are asked by name)
+OWN = ("analytic", "qp")
+#: name -> how to install it, for a known controller that cannot run here
+_UNAVAILABLE: dict[str, str] = {}
 
 
 def register(name: str):
@@ -278,6 +291,11 @@ def register(name: str):
     return deco
 
 
+def unavailable(name: str, hint: str) -> None:
+    """Record ``name`` as a known controller that cannot run here, and how to install it."""
+    _UNAVAILABLE[name] = hint
+
+
 def available_controllers() -> list[str]:
     import importlib
 
@@ -286,9 +304,15 @@ def available_controllers() -> list[str]:
     return sorted(_REGISTRY)
 
 
-def make_controller(name: str, **options) -> Controller:
-    """The controller registered as ``name``, built with ``options``."""
+def check_controller(name: str) -> None:
+    """Raise :class:`~wbc.errors.UnknownNameError` unless ``name`` is a controller that can run
+    here; for a peer whose library is missing, the message ends with how to install it."""
     known = available_controllers()
     if name not in _REGISTRY:
-        raise UnknownNameError("controller", name, known)
+        raise UnknownNameError("controller", name, known, hint=_UNAVAILABLE.get(name, ""))
+
+
+def make_controller(name: str, **options) -> Controller:
+    """The controller registered as ``name``, built with ``options``."""
+    check_controller(name)
     return _REGISTRY[name](**options)

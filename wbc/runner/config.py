@@ -66,12 +66,15 @@ class RunConfig:
 @dataclass
 class RunResult:
     """A finished run: its configuration, its :class:`~wbc.runner.Log`, the behaviour's
-    :class:`~wbc.behaviour.Outcome`, and the controller's count of failed steps."""
+    :class:`~wbc.behaviour.Outcome`, the controller's count of failed steps, and what the
+    controller approximated of the behaviour's tasks and contacts
+    (:meth:`~wbc.controllers.Controller.approximations`: a peer library's limits; [] for ours)."""
 
     config: RunConfig
     log: Log
     outcome: Outcome
     controller_failures: int
+    approximations: list[str] = field(default_factory=list)
 
     def summary(self) -> dict:
         from ..metrics import compute_metrics
@@ -79,6 +82,8 @@ class RunResult:
         st = self.log.step_time * 1e6
         m = compute_metrics(self.log)
         m.update(self.outcome.metrics)
+        if self.approximations:  # one text, so that the results table keeps it (its extra column)
+            m["approximations"] = "; ".join(self.approximations)
         return {
             "task": self.config.task,
             "controller": self.config.controller,

@@ -109,4 +109,4 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
     log.wall_time = time.perf_counter() - loop.wall0
     log.finish()
     outcome = judge(log, s.behaviour)
-    return RunResult(config, log, outcome, s.controller.failures)
+    return RunResult(config, log, outcome, s.controller.failures, s.controller.approximations())
