@@ -11,17 +11,18 @@ kind of problem, an inverse-dynamics QP with eiquadprog:
   four point forces per sole, its task-space inverse dynamics ``InverseDynamicsFormulationAccForce``
   solved by ``SolverHQuadProgFast``.
 
-The problem given to either is the ``stand`` behaviour's, mirrored task by task
-(:class:`PlacoMirror`, :class:`TsidMirror`): the CoM task, the torso and pelvis orientation
+The problem given to either is the ``stand`` behaviour's, translated task by task by the
+library's adapters (``wbc.controllers.peers``, the ``tsid`` and ``placo`` controllers; here
+:class:`PlacoMirror`, :class:`TsidMirror` hold their formulations): the CoM task, the torso and pelvis orientation
 tasks, the posture task, with our gains and weights; both soles as unilateral rectangular
 contacts held with our contact gains; friction μ shrunk by our friction margin (0.2); torque
 limits. Neither can take our acceleration energy or internal-force choice, so each gets its own
 regulariser at the weight of our acceleration energy (1e-7): PlaCo's torque cost (its default,
 1e-3, competes with the tasks and, measured, lets the CoM sag 0.43 m in 3 s of standing), and
-TSID's force regularisation toward the weight shared equally by the two soles (at TSID's
+TSID's force regularisation toward our reference split of the weight (at TSID's
 usual 1e-5 it biases the CoM acceleration by 7.7e-3 m/s², at 1e-7 by 1.5e-4). The torques then
-differ by what the internal forces' choice changes (TSID: 5.9 N·m; PlaCo: 1.5 N·m), and the CoM
-accelerations agree. Against our QP with the internal forces regularised toward the same split
+differ by what the internal forces' choice changes (TSID: 5.9 N·m; PlaCo: 1.5 N·m, measured when
+TSID's reference was the equal share of the weight), and the CoM accelerations agree. Against our QP with the internal forces regularised toward the same split
 (``SPLIT``), TSID's torques agree to 0.4 N·m (``agreement`` in the JSON).
 
 Parts:
@@ -68,114 +69,60 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import importlib.metadata
 import json
-import math
 import os
 import platform
 import sys
-import tempfile
 import time
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 import wbc
-from wbc.contacts import PlaneContact
-from wbc.controllers import make_controller
+from wbc.controllers import make_controller, peers
 from wbc.controllers.base import Command, Controller, register
-from wbc.controllers.qp import Limits, Weights
+from wbc.controllers.peers import placo as peer_placo
+from wbc.controllers.peers import tsid as peer_tsid
 from wbc.errors import ConfigError
 from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
-from wbc.tasks import ComTask, FrameTask, PostureTask
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_qp_step import TARGET_US, _stats, record_stand  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
-#: the references' regularisation weight (PlaCo's torque cost, TSID's force regularisation):
-#: our acceleration energy's (see the module docstring)
-REGULARISATION = Weights().acceleration_energy
-#: the QP's default friction margin, applied to the references' μ too
-FRICTION_MARGIN = Limits().friction_margin
-
-PLACO_HINT = ('PlaCo is not installed. It requires pinocchio 3.8.0, so give it an environment of its own: '
-              'python3 -m venv .venv-reference && . .venv-reference/bin/activate && pip install -e ".[reference]"')
-TSID_HINT = ("TSID is not installed (or not usable: its PyPI wheels crash with pinocchio 4). Build it from source, "
-             "with its Python bindings, against this environment's pinocchio: python benchmarks/build_tsid.py")
-
-
-def _import_placo():
-    try:
-        import placo
-    except ImportError as exc:
-        raise ConfigError(PLACO_HINT) from exc
-    return placo
-
-
-def _dist_version(dist: str) -> str | None:
-    try:
-        return importlib.metadata.version(dist)
-    except importlib.metadata.PackageNotFoundError:
-        return None
-
-
-def _import_tsid():
-    try:
-        import tsid
-    except ImportError as exc:
-        raise ConfigError(TSID_HINT) from exc
-    if _dist_version("tsid-local") is None and int(pin.__version__.split(".")[0]) >= 4:
-        # PyPI's wheels import, then crash in RobotWrapper's constructor: refuse them first
-        raise ConfigError(f"TSID {_dist_version('tsid') or '?'} from PyPI crashes with pinocchio {pin.__version__}. "
-                          + TSID_HINT)
-    return tsid
-
-
-def _one_gain(t, what: str) -> tuple[float, float, float]:
-    """(kp, kd, weight) of a task whose coordinates share them (the mirrors take one each)."""
-    if np.ptp(t.kp) > 0 or np.ptp(t.kd) > 0 or np.ptp(t.weight) > 0:
-        raise ConfigError(f"{what} needs one gain and one weight per task; task {t.name!r} has several")
-    return float(t.kp[0]), float(t.kd[0]), float(t.weight[0])
-
-
-def _placo_robot(placo, urdf_path: str):
-    """PlaCo's RobotWrapper of the URDF without its visual and collision elements: PlaCo loads
-    their meshes without package directories, and the dynamics need none of them. The copy
-    lives only while PlaCo reads it."""
-    tree = ET.parse(urdf_path)
-    for link in tree.getroot().iter("link"):
-        for tag in ("visual", "collision"):
-            for e in link.findall(tag):
-                link.remove(e)
-    with tempfile.TemporaryDirectory(prefix="wbc-placo-") as d:
-        path = os.path.join(d, "robot.urdf")
-        tree.write(path)
-        return placo.RobotWrapper(path, placo.Flags.ignore_collisions)
+REGULARISATION = peers.REGULARISATION
+FRICTION_MARGIN = peers.FRICTION_MARGIN
+PLACO_HINT = peer_placo.HINT
+TSID_HINT = peer_tsid.HINT
+_import_placo = peer_placo.import_placo
+_import_tsid = peer_tsid.import_tsid
 
 
 class Mirror:
-    """A reference controller holding the same tasks and contacts as a wbc step.
-
-    Built from the first step's (active) tasks and contacts; later steps copy the task
-    references. Serves what ``stand`` uses: ComTask, FrameTask (orientation), PostureTask
-    (all joints), PlaneContact; anything else is a ConfigError naming these.
+    """A peer's formulation (:mod:`wbc.controllers.peers`) holding the same tasks and contacts
+    as a wbc step: built from the first step's (active) tasks and contacts; later steps copy
+    the task references into it.
 
     :meth:`step` is the reference's whole step at (q, v): references, its own model update,
     its solve. After it, ``tau`` (na,), ``qdd`` (nv,) and ``ok`` read the result.
     """
 
     name = ""
-    SUPPORTED = "ComTask (all axes), FrameTask (orientation), PostureTask (all joints), PlaneContact"
+    formulation: type[peers.Formulation] = peers.Formulation
 
-    def _unsupported(self, what) -> ConfigError:
-        return ConfigError(f"{type(self).__name__} serves {self.SUPPORTED}; got {what!r}")
+    def __init__(self, robot, contacts, tasks) -> None:
+        self.robot = robot
+        self.contacts = list(contacts)
+        self.f = self.formulation(robot, peers.PeerOptions())
+        self.f.update(robot, self.contacts, tasks)
 
     def step(self, q: np.ndarray, v: np.ndarray, tasks=None) -> None:
-        raise NotImplementedError
+        if tasks is not None:
+            self.f.update(self.robot, self.contacts, tasks)
+        self.ok = self.f.solve(q, v)
+        self.tau, self.qdd = self.f.tau, self.f.qdd
 
     tau: np.ndarray
     qdd: np.ndarray
@@ -183,169 +130,21 @@ class Mirror:
 
     def wrenches(self) -> list[np.ndarray]:
         """The contact wrenches of the last step, as ours: environment on robot, contact frame."""
-        raise NotImplementedError
+        return self.f.wrenches()
 
 
 class PlacoMirror(Mirror):
-    """A PlaCo ``DynamicsSolver``: contacts as unilateral planar contacts held by hard frame
-    tasks, the tasks soft with our weights, torque cost = our acceleration energy's weight."""
+    """PlaCo's ``DynamicsSolver`` (:class:`wbc.controllers.peers.placo.PlacoFormulation`)."""
 
     name = "placo"
-
-    def __init__(self, robot, contacts, tasks) -> None:
-        placo = _import_placo()
-        self.n_base = robot.n_base
-        self.pr = pr = _placo_robot(placo, robot.urdf_path)
-        if list(pr.model.names) != list(robot.model.names):
-            raise ConfigError("PlaCo's model orders the joints differently from wbc's")
-        pr.state.q = robot.q.copy()
-        pr.state.qd = robot.v.copy()
-        pr.update_kinematics()
-        self.solver = s = placo.DynamicsSolver(pr)
-        s.dt = 1e-3
-        s.mask_fbase(False)
-        s.enable_torque_limits(True)
-        s.torque_cost = REGULARISATION
-        self.contacts = []
-        for c in contacts:
-            if not isinstance(c, PlaneContact) or c.bilateral:
-                raise self._unsupported(c)
-            ft = s.add_frame_task(c.frame, pr.get_T_world_frame(c.frame))
-            ft.configure(c.name, "hard", 1.0, 1.0)
-            for part in (ft.position(), ft.orientation()):
-                part.kp, part.kd = float(c.kp), float(c.kd)
-            pc = s.add_planar_contact(ft)
-            pc.length, pc.width = c.lx, c.ly
-            pc.mu = c.mu * (1.0 - FRICTION_MARGIN)
-            pc.unilateral = True
-            self.contacts.append(pc)
-        self.tasks = []
-        for t in tasks:
-            if isinstance(t, ComTask) and len(t.idx) == 3:
-                pt = s.add_com_task(t.ref_pos.copy())
-            elif isinstance(t, FrameTask) and t.mode == "orientation" and len(t.rows) == 3:
-                pt = s.add_orientation_task(t.frame, t.ref.rotation.copy())
-            elif isinstance(t, PostureTask) and t.dim == robot.na:
-                pt = s.add_joints_task()
-                pt.set_joints({n: float(x) for n, x in zip(robot.joint_names, t.ref_pos, strict=True)})
-            else:
-                raise self._unsupported(t)
-            kp, kd, w = _one_gain(t, type(self).__name__)
-            pt.configure(t.name, "soft", w)
-            pt.kp, pt.kd = kp, kd
-            self.tasks.append((t, pt))
-
-    def step(self, q: np.ndarray, v: np.ndarray, tasks=None) -> None:
-        pairs = self.tasks if tasks is None else zip(tasks, (pt for _, pt in self.tasks), strict=True)
-        for t, pt in pairs:
-            if isinstance(t, ComTask):
-                pt.target_world = t.ref_pos
-            elif isinstance(t, FrameTask):
-                pt.R_world_frame = t.ref.rotation
-        st = self.pr.state
-        st.q = q
-        st.qd = v
-        self.pr.update_kinematics()
-        res = self.solver.solve(False)
-        self.tau = np.asarray(res.tau)[self.n_base :]
-        self.qdd = np.asarray(res.qdd)
-        self.ok = bool(res.success)
-
-    def wrenches(self) -> list[np.ndarray]:
-        return [np.asarray(c.wrench, dtype=float).copy() for c in self.contacts]
+    formulation = peer_placo.PlacoFormulation
 
 
 class TsidMirror(Mirror):
-    """TSID's ``InverseDynamicsFormulationAccForce`` on our pinocchio model itself (the same
-    inertias), solved by ``SolverHQuadProgFast``: each sole a ``Contact6d`` (four corner forces,
-    each in a four-sided pyramid, the total normal force within our f_min, f_max; the contact's
-    motion held at priority 0 with our contact gains; its wrench regularised toward the equal
-    split of the weight, with TSID's per-component weights scaled by our acceleration energy's
-    weight); the tasks at priority 1 with our gains and
-    weights, orientation tasks with world-aligned errors as ours; the torque limits as TSID's
-    actuation bounds.
-
-    TSID's formulation keeps C++ references to its tasks, contacts and trajectory samples, so
-    the mirror holds every one of them for as long as it lives.
-    """
+    """TSID's inverse dynamics (:class:`wbc.controllers.peers.tsid.TsidFormulation`)."""
 
     name = "tsid"
-
-    def __init__(self, robot, contacts, tasks) -> None:
-        tsid = _import_tsid()
-        self.rw = rw = tsid.RobotWrapper(robot.model, False)  # free-flyer root (nv - 6 actuated)
-        self.inv = inv = tsid.InverseDynamicsFormulationAccForce("wbc-mirror", rw, False)
-        inv.computeProblemData(0.0, robot.q, robot.v)
-        share = robot.mass * float(np.linalg.norm(robot.model.gravity.linear)) / max(len(contacts), 1)
-        self.contacts = []
-        for c in contacts:
-            if not isinstance(c, PlaneContact) or c.bilateral:
-                raise self._unsupported(c)
-            X, Y = c.lx / 2, c.ly / 2
-            corners = np.array([[X, X, -X, -X], [Y, -Y, Y, -Y], [0.0, 0.0, 0.0, 0.0]])
-            f_max = c.f_max if math.isfinite(c.f_max) else 1e6
-            tc = tsid.Contact6d(c.name, rw, c.frame, corners, np.array([0.0, 0.0, 1.0]),
-                                c.mu * (1.0 - FRICTION_MARGIN), c.f_min, f_max)
-            tc.setKp(float(c.kp) * np.ones(6))
-            tc.setKd(float(c.kd) * np.ones(6))
-            tc.setReference(c.oMc_ref if c.oMc_ref is not None else robot.placement(c.frame))
-            tc.setForceReference(np.array([0.0, 0.0, share, 0.0, 0.0, 0.0]))  # a wrench, contact frame
-            inv.addRigidContact(tc, REGULARISATION)
-            self.contacts.append(tc)
-        self.tasks = []
-        for t in tasks:
-            if isinstance(t, ComTask) and len(t.idx) == 3:
-                tt, sample, n = tsid.TaskComEquality(t.name, rw), tsid.TrajectorySample(3), 3
-            elif isinstance(t, FrameTask) and t.mode == "orientation" and len(t.rows) == 3:
-                tt, sample, n = tsid.TaskSE3Equality(t.name, rw, t.frame), tsid.TrajectorySample(12, 6), 6
-                tt.setMask(np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0]))
-                tt.useLocalFrame(False)
-            elif isinstance(t, PostureTask) and t.dim == robot.na:
-                tt, sample, n = tsid.TaskJointPosture(t.name, rw), tsid.TrajectorySample(t.dim), t.dim
-            else:
-                raise self._unsupported(t)
-            kp, kd, w = _one_gain(t, type(self).__name__)
-            tt.setKp(kp * np.ones(n))
-            tt.setKd(kd * np.ones(n))
-            inv.addMotionTask(tt, w, 1, 0.0)
-            self.tasks.append((t, tt, sample))
-        self.bounds = tsid.TaskActuationBounds("torque-limits", rw)
-        self.bounds.setBounds(-robot.tau_max, robot.tau_max)
-        inv.addActuationTask(self.bounds, 1.0, 0, 0.0)
-        self.solver = tsid.SolverHQuadProgFast("eiquadprog-fast")
-        self.solver.resize(inv.nVar, inv.nEq, inv.nIn)
-        self._references([t for t, _, _ in self.tasks])
-
-    def _references(self, tasks) -> None:
-        for t, (_, tt, s) in zip(tasks, self.tasks, strict=True):
-            if isinstance(t, ComTask):
-                s.value(t.ref_pos)
-                s.derivative(t.ref_vel)
-                s.second_derivative(np.broadcast_to(t.ref_acc, (3,)).astype(float))
-            elif isinstance(t, FrameTask):
-                s.value(t.ref)
-                s.derivative(t.ref_twist)
-                acc = np.zeros(6)
-                acc[t.rows] = t.ref_acc
-                s.second_derivative(acc)
-            else:
-                s.value(t.ref_pos)
-                s.derivative(t.ref_vel)
-                s.second_derivative(t.ref_acc)
-            tt.setReference(s)
-
-    def step(self, q: np.ndarray, v: np.ndarray, tasks=None) -> None:
-        if tasks is not None:
-            self._references(tasks)
-        inv = self.inv
-        self.sol = sol = self.solver.solve(inv.computeProblemData(0.0, q, v))
-        self.tau = inv.getActuatorForces(sol)
-        self.qdd = inv.getAccelerations(sol)
-        self.ok = sol.status == 0
-
-    def wrenches(self) -> list[np.ndarray]:
-        return [np.asarray(c.getForceGeneratorMatrix @ self.inv.getContactForce(c.name, self.sol), dtype=float)
-                for c in self.contacts]
+    formulation = peer_tsid.TsidFormulation
 
 
 MIRRORS: dict[str, type[Mirror]] = {"placo": PlacoMirror, "tsid": TsidMirror}
@@ -363,8 +162,7 @@ def mirror_class(reference: str) -> type[Mirror]:
 
 
 def _version(reference: str) -> str:
-    # build_tsid.py names its build tsid-local
-    return _dist_version(f"{reference}-local") or _dist_version(reference) or "unknown"
+    return peers.PEERS[reference][0].library_version() or "unknown"
 
 
 def _active(tasks) -> list:
@@ -552,7 +350,7 @@ def _settings(reference: str) -> dict:
     if reference == "placo":
         return {"torque_cost": REGULARISATION, "contacts": "unilateral planar, hard frame tasks", **common}
     return {"force_regularisation": REGULARISATION,
-            "force_reference": "weight shared equally by the soles (a wrench per sole)",
+            "force_reference": "our reference split of the weight (wbc.controllers.base.reference_split)",
             "contacts": "Contact6d, four corner forces, motion at priority 0", "solver": "SolverHQuadProgFast",
             **common}
 

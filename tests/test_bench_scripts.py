@@ -113,20 +113,23 @@ def test_reference_names_are_checked():
 
 
 def test_pypi_tsid_is_refused_on_pinocchio_4(monkeypatch):
-    """PyPI's tsid wheels import, then crash in RobotWrapper with pinocchio 4: the script
-    refuses them with the build command instead (a fake tsid module stands for them here)."""
+    """PyPI's tsid wheels import, then crash in RobotWrapper with pinocchio 4: the script (the
+    library's TSID adapter, which it imports) refuses them with the build command instead (a
+    fake tsid module stands for them here)."""
     import sys
     import types
 
+    from wbc.controllers.peers import tsid as adapter
     from wbc.errors import ConfigError
 
     mod = _module("bench_reference")
+    assert mod._import_tsid is adapter.import_tsid
     monkeypatch.setitem(sys.modules, "tsid", types.ModuleType("tsid"))
-    monkeypatch.setattr(mod.pin, "__version__", "4.1.0")
-    monkeypatch.setattr(mod, "_dist_version", lambda dist: "1.10.0" if dist == "tsid" else None)
+    monkeypatch.setattr(adapter.pin, "__version__", "4.1.0")
+    monkeypatch.setattr(adapter, "dist_version", lambda dist: "1.10.0" if dist == "tsid" else None)
     with pytest.raises(ConfigError, match=r"TSID 1.10.0 from PyPI crashes with pinocchio 4.1.0.*build_tsid.py"):
         mod._import_tsid()
-    monkeypatch.setattr(mod, "_dist_version", lambda dist: "1.10.0")  # the build of build_tsid.py
+    monkeypatch.setattr(adapter, "dist_version", lambda dist: "1.10.0")  # the build of build_tsid.py
     assert mod._import_tsid() is sys.modules["tsid"]
 
 
