@@ -22,8 +22,9 @@ regulariser at the weight of our acceleration energy (1e-7): PlaCo's torque cost
 TSID's force regularisation toward our reference split of the weight (at TSID's
 usual 1e-5 it biases the CoM acceleration by 7.7e-3 m/s², at 1e-7 by 1.5e-4). The torques then
 differ by what the internal forces' choice changes (TSID: 5.9 N·m; PlaCo: 1.5 N·m, measured when
-TSID's reference was the equal share of the weight), and the CoM accelerations agree. Against our QP with the internal forces regularised toward the same split
-(``SPLIT``), TSID's torques agree to 0.4 N·m (``agreement`` in the JSON).
+TSID's reference was the equal share of the weight), and the CoM accelerations agree. Against
+our QP with the internal forces regularised toward the same split (``SPLIT``), TSID's torques
+agree to 0.4 N·m (``agreement`` in the JSON).
 
 Parts:
 

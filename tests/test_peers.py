@@ -117,7 +117,8 @@ def test_peer_walks_through_a_contact_switch(peer):
 
 def test_tsid_task_targets_are_ours():
     """TSID's desired accelerations of our CoM, frame and posture tasks, at a state off the
-    references with velocities, are ours (TSID's own errors and gains, our references)."""
+    references with velocities, are ours (TSID's own errors and gains, our references). A pose
+    whose rotation is off too differs at second order (TSID's log6 couples the two errors)."""
     _need("tsid")
     robot = wbc.load_robot("talos")
     rng = np.random.default_rng(3)
@@ -132,7 +133,7 @@ def test_tsid_task_targets_are_ours():
     foot.set_reference(pin.SE3(M.rotation, M.translation + [0.01, 0.02, 0.03]),
                        [0.1, 0.0, 0.2, 0.0, 0.1, 0.0], [0.5, 0.0, 0.0, 0.0, 0.0, 0.3])
     torso = wbc.FrameTask(robot.profile.torso, "orientation", axes="xy", kp=100.0)
-    torso.set_reference(np.eye(3))
+    torso.set_reference(pin.rpy.rpyToMatrix(0.05, -0.03, 0.0))
     posture = wbc.PostureTask(robot)
     f = tsid.TsidFormulation(robot, make_controller("tsid").options)
     tasks = [com, foot, torso, posture]
@@ -143,7 +144,18 @@ def test_tsid_task_targets_are_ours():
         theirs = np.asarray(h.task.getDesiredAcceleration)
         rows = {"com": getattr(t, "idx", None), "frame": getattr(t, "rows", None),
                 "posture": getattr(t, "joint_idx", None)}[h.kind]
-        np.testing.assert_allclose(theirs[rows], t.desired_acceleration(robot), rtol=1e-6, atol=1e-6)
+        theirs = theirs if theirs.size == t.dim else theirs[rows]  # TSID gives the masked rows only, or all
+        np.testing.assert_allclose(theirs, t.desired_acceleration(robot), rtol=1e-6, atol=1e-6)
+    tilted = wbc.FrameTask(robot.foot("left"), "pose", kp=400.0)
+    M = robot.placement(robot.foot("left"))
+    tilted.set_reference(pin.SE3(M.rotation @ pin.rpy.rpyToMatrix(0.0, 0.05, 0.0), M.translation + [0.03, 0.0, 0.0]))
+    f.update(robot, [], [*tasks, tilted])
+    f.solve(q, v)
+    theirs = np.asarray(f._tasks.built[key_of(tilted)].task.getDesiredAcceleration)
+    ours = tilted.desired_acceleration(robot)
+    np.testing.assert_allclose(theirs[3:], ours[3:], rtol=1e-6, atol=1e-6)  # the rotation error: log3 in both
+    gap = np.linalg.norm(theirs[:3] - ours[:3])
+    assert 0 < gap < 0.05 * np.linalg.norm(ours[:3]), (theirs, ours)
 
 
 # ---------------------------------------------------------------------- everywhere

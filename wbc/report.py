@@ -46,7 +46,8 @@ def _versions() -> dict[str, str]:
     from importlib.metadata import PackageNotFoundError, version
 
     out = {}
-    for pkg in ("wbc", "pin", "mujoco", "proxsuite", "qpsolvers", "numpy", "scipy", "example-robot-data"):
+    for pkg in ("wbc", "pin", "mujoco", "proxsuite", "qpsolvers", "numpy", "scipy", "example-robot-data", "tsid-local",
+                "placo"):
         try:
             out[pkg] = version(pkg)
         except PackageNotFoundError:
@@ -159,26 +160,46 @@ KNOWN_LIMITATIONS = [
 ]
 
 
+def approximations_lines(rows: list[dict]) -> list[str]:
+    """What each peer controller approximated of a behaviour's tasks and contacts (its rows'
+    ``approximations``, :meth:`wbc.controllers.Controller.approximations`), one line a controller."""
+    by: dict[str, set[str]] = defaultdict(set)
+    for r in rows:
+        try:
+            extra = json.loads(r.get("extra") or "{}")
+        except json.JSONDecodeError:
+            continue
+        text = extra.get("approximations") if isinstance(extra, dict) else None
+        if text:
+            by[r["controller"]].update(text.split("; "))
+    if not by:
+        return []
+    L = ["What a library could not express here (the nearest equivalent was used):", ""]
+    for ctrl, notes in sorted(by.items()):
+        L.append(f"- {ctrl}: " + "; ".join(sorted(notes)))
+    return [*L, ""]
+
+
 def settings_section(rows: list[dict]) -> list[str]:
     """The report's ``## Settings`` lines: what made the rows, one table line per distinct setting.
 
     Rows are grouped by behaviour and by the settings recorded with them (package
-    version, behaviour file hash, simulated time, control period, controller options,
-    wall-clock budget); every row of the table belongs to exactly one line.
+    version, the pinocchio of the environment that ran them, behaviour file hash, simulated
+    time, control period, controller options, wall-clock budget); every row of the table belongs to exactly one line.
     """
     groups: dict[tuple, int] = defaultdict(int)
     for r in rows:
         st = row_settings(r)
         run = st.get("run", {})
-        key = (r["task"], st.get("wbc", "unrecorded"), st.get("behaviour_sha", "–"),
+        key = (r["task"], st.get("wbc", "unrecorded"), st.get("pinocchio", "–"), st.get("behaviour_sha", "–"),
                _num(st.get("duration_s"), "{:g}"), _num(run.get("dt", math.nan) * 1e3 if run else math.nan, "{:g}"),
                json.dumps(run.get("controller_options", {}), sort_keys=True) if run else "–",
                _num(st.get("timeout_s"), "{:.0f}"))
         groups[key] += 1
     if not groups:
         return []
-    L = ["## Settings", "", "| behaviour | rows | wbc | behaviour file sha256 | simulated [s] | dt [ms] "
-         "| controller options | wall-clock budget [s] |", "|---|---|---|---|---|---|---|---|"]
+    L = ["## Settings", "", "| behaviour | rows | wbc | pinocchio | behaviour file sha256 | simulated [s] | dt [ms] "
+         "| controller options | wall-clock budget [s] |", "|---|---|---|---|---|---|---|---|---|"]
     for key, n in sorted(groups.items()):
         task, *rest = key
         L.append(f"| {task} | {n} | " + " | ".join(rest) + " |")
@@ -239,6 +260,7 @@ def write_report(out_dir: str) -> str:
             label = cond if robot == "talos" else f"{cond} ({robot})"
             L.append(f"| {label} | " + " | ".join(cells) + " |")
         L.append("")
+        L += approximations_lines(rs)
     # push recovery
     curve = push_recovery(rows)
     if curve:

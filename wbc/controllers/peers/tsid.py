@@ -53,6 +53,8 @@ HINT = ("TSID is not installed (or not usable: its PyPI wheels crash with pinocc
         "with its Python bindings, against this environment's pinocchio: python benchmarks/build_tsid.py")
 #: half-width across a line contact of the thin rectangle that stands for it [m]
 LINE_HALF_WIDTH = 1e-3
+#: the smallest normal-force bound TSID's setters take (they refuse 0) [N]
+TINY_FORCE = 1e-6
 #: the μ of the unilateral point contact that stands for a bilateral one (TSID has none)
 BILATERAL_MU = 1.0
 
@@ -164,7 +166,7 @@ class TsidFormulation(Formulation):
         tc.setKp(c.kp * np.ones(n))
         tc.setKd(c.kd * np.ones(n))
         tc.setReference(c.oMc_ref if c.oMc_ref is not None else robot.placement(c.frame))
-        return _Contact(name, tc, c.rows if n == 6 else np.arange(3), reg)
+        return _Contact(name, tc, c.rows if n == 6 else np.arange(3), reg, {"bounds": (c.fz_lower(), f_max)})
 
     def _build_task(self, robot, t) -> _Task | None:
         tsid = self._tsid
@@ -219,13 +221,7 @@ class TsidFormulation(Formulation):
 
     def _update_contact(self, h: _Contact, c, force_tasks: list) -> None:
         tc, last = h.contact, h.last
-        lo = c.fz_lower()
-        up = c.fz_upper() if math.isfinite(c.fz_upper()) else UNBOUNDED_FORCE
-        if last.get("bounds") != (lo, up):
-            tc.setMinNormalForce(0.0)  # the order keeps min <= max at every call
-            tc.setMaxNormalForce(up)
-            tc.setMinNormalForce(lo)
-            last["bounds"] = (lo, up)
+        self._bounds(h, c)
         mu = self._mu(c)
         if last.get("mu") != mu:
             tc.setFrictionCoefficient(mu)
@@ -249,7 +245,30 @@ class TsidFormulation(Formulation):
         if last.get("reg") is None or not np.array_equal(last["reg"], w):
             tc.setRegularizationTaskWeightVector(w)
             last["reg"] = w
-        tc.setForceReference(w * ref)  # TSID's regularisation is ‖W (G f) − f_ref‖²: f_ref = W ref
+        tc.setForceReference(ref)  # TSID's regularisation: w_reg ‖W (G f − ref)‖², W = diag(w)
+
+    @staticmethod
+    def _bounds(h: _Contact, c) -> None:
+        """The normal-force bounds [f_lower, f_upper] of the contact's ramp. TSID's setters refuse
+        a zero bound (its constructor takes a zero f_min): :data:`TINY_FORCE` stands for it."""
+        tc, last = h.contact, h.last
+        up = c.fz_upper() if math.isfinite(c.fz_upper()) else UNBOUNDED_FORCE
+        up = max(up, TINY_FORCE)
+        lo = min(c.fz_lower(), up)
+        cur_lo, cur_up = last["bounds"]
+        if lo > 0.0 or cur_lo > 0.0:
+            lo = max(lo, TINY_FORCE)
+        if (lo, up) == (cur_lo, cur_up):
+            return
+        if up >= cur_up:  # the order keeps f_lower <= f_upper at every call
+            tc.setMaxNormalForce(up)
+            if lo != cur_lo:
+                tc.setMinNormalForce(lo)
+        else:
+            if lo != cur_lo:
+                tc.setMinNormalForce(lo)
+            tc.setMaxNormalForce(up)
+        last["bounds"] = (lo, up)
 
     def _update_task(self, h: _Task, t) -> None:
         tt, s = h.task, h.sample
