@@ -134,22 +134,30 @@ def placo_robot(placo, robot):
 
 @dataclass
 class _Contact:
+    name: str
     kind: str
     contact: Any  # PlaCo's contact
-    tasks: list  # the hard tasks that hold it (PlaCo tasks, for remove/add)
-    frame_task: Any  # the frame or position task (references)
+    frame_task: Any  # the hard frame (or position) task that holds it
     R: np.ndarray  # rotation from PlaCo's wrench axes to the contact frame's
     last: dict = field(default_factory=dict)
-    in_solver: bool = True  # PlaCo's add_* put its tasks in the problem
 
 
 @dataclass
 class _Task:
+    name: str
     kind: str
     task: Any  # PlaCo's task (a frame task for a pose)
-    parts: list  # its DynamicsTask parts (add_task takes these)
-    in_solver: bool = True  # PlaCo's add_* put it in the problem
+    hard: str  # "hard" or "soft"
+    config: tuple | None = None  # the (priority, weight) last configured
     last: np.ndarray | None = None  # the posture reference last set
+
+
+def _configure(task, name: str, pair: bool, priority: str, weight: float) -> None:
+    """``configure`` a PlaCo task; a frame task (``pair``) takes a weight for each of its parts."""
+    if pair:
+        task.configure(name, priority, weight, weight)
+    else:
+        task.configure(name, priority, weight)
 
 
 class PlacoFormulation(Formulation):
@@ -206,20 +214,19 @@ class PlacoFormulation(Formulation):
     # ------------------------------------------------------------------ building
     def _build_contact(self, robot, c) -> _Contact:
         s = self.solver
+        name = f"contact:{c.name}"
         M = c.oMc_ref if c.oMc_ref is not None else robot.placement(c.frame)
         R = np.eye(3)
         if c.kind == "point":
-            pt = s.add_position_task(c.frame, M.translation.copy())
-            pt.configure(f"contact:{c.name}", "hard", 1.0)
-            pc = s.add_point_contact(pt) if c.bilateral else s.add_unilateral_point_contact(pt)
+            ft = s.add_position_task(c.frame, M.translation.copy())
+            pc = s.add_point_contact(ft) if c.bilateral else s.add_unilateral_point_contact(ft)
             if not c.bilateral:
                 pc.R_world_surface = M.rotation.copy()
-            tasks, ft, R = [pt], pt, M.rotation.T  # PlaCo's point force is world-aligned
+            parts, R = [ft], M.rotation.T  # PlaCo's point force is world-aligned
         else:
             frame = c.frame + LINE_TWIN if c.kind == "line" else c.frame
             T = M.homogeneous if c.kind == "plane" else self._twin(M).homogeneous
             ft = s.add_frame_task(frame, T)
-            ft.configure(f"contact:{c.name}", "hard", 1.0, 1.0)
             if c.kind == "plane":
                 pc = s.add_fixed_contact(ft) if c.bilateral else s.add_planar_contact(ft)
                 if not c.bilateral:
@@ -230,10 +237,11 @@ class PlacoFormulation(Formulation):
                 pc.length = c.ly
                 pc.R_world_surface = T[:3, :3].copy()
                 R = M.rotation.T  # its force is world-aligned; its two moments in the twin's axes
-            tasks = [ft.position(), ft.orientation()]
-        for part in tasks:
+            parts = [ft.position(), ft.orientation()]
+        _configure(ft, name, c.kind != "point", "hard", 1.0)
+        for part in parts:
             part.kp, part.kd = c.kp, c.kd
-        return _Contact(c.kind, pc, tasks, ft, R)
+        return _Contact(name, c.kind, pc, ft, R)
 
     @staticmethod
     def _twin(M: pin.SE3) -> pin.SE3:
@@ -243,53 +251,44 @@ class PlacoFormulation(Formulation):
         s = self.solver
         kind = TASK_KINDS.get(type(t))
         hard = "hard" if self.options.is_hard(t) else "soft"
-        w = one_value(t.weight)
+        name = f"task:{t.name}"
         if kind == "com":
             pt = s.add_com_task(np.asarray(t.ref_pos, dtype=float).copy())
-            pt.configure(t.name, hard, w)
             if len(t.idx) < 3:
                 pt.mask.set_axises("".join("xyz"[i] for i in t.idx), "world")
-            return _Task("com", pt, [pt])
+            return _Task(name, "com", pt, hard)
         if kind == "frame":
-            axes = "".join("xyz"[i % 3] for i in t.rows)
             if t.mode == "pose":
-                ft = s.add_frame_task(t.frame, t.ref.homogeneous)
-                ft.configure(t.name, hard, w, w)
-                return _Task("pose", ft, [ft.position(), ft.orientation()])
+                return _Task(name, "pose", s.add_frame_task(t.frame, t.ref.homogeneous), hard)
             if t.mode == "position":
                 pt = s.add_position_task(t.frame, t.ref.translation.copy())
             else:
                 pt = s.add_orientation_task(t.frame, t.ref.rotation.copy())
-            pt.configure(t.name, hard, w)
             if len(t.rows) < 3:
-                pt.mask.set_axises(axes, "world")
-            return _Task(t.mode, pt, [pt])
+                pt.mask.set_axises("".join("xyz"[i % 3] for i in t.rows), "world")
+            return _Task(name, t.mode, pt, hard)
         if kind == "posture":
-            pt = s.add_joints_task()
-            pt.configure(t.name, hard, w)
-            return _Task("posture", pt, [pt])
+            return _Task(name, "posture", s.add_joints_task(), hard)
         return None
 
+    # PlaCo hangs in its next solve when a task removed from its problem is added back
+    # (remove_task, then add_task; PlaCo 0.10.2), so nothing is ever removed: a contact or task
+    # that becomes inactive stays in the problem as a soft task of weight 0 (and an inactive
+    # contact), and is configured back when it returns.
     def _add_contact(self, h: _Contact) -> None:
-        self._put(h, h.tasks, True)
+        _configure(h.frame_task, h.name, h.kind != "point", "hard", 1.0)
         h.contact.active = True
 
     def _remove_contact(self, h: _Contact) -> None:
         h.contact.active = False
-        self._put(h, h.tasks, False)
+        _configure(h.frame_task, h.name, h.kind != "point", "soft", 0.0)
 
     def _add_task(self, h: _Task) -> None:
-        self._put(h, h.parts, True)
+        h.config = None  # configured by the next update
 
     def _remove_task(self, h: _Task) -> None:
-        self._put(h, h.parts, False)
-
-    def _put(self, h, parts: list, into: bool) -> None:
-        """Add ``parts`` to the problem or remove them, unless they already are (or are not) there."""
-        if h.in_solver != into:
-            for part in parts:
-                (self.solver.add_task if into else self.solver.remove_task)(part)
-            h.in_solver = into
+        _configure(h.task, h.name, h.kind == "pose", "soft", 0.0)
+        h.config = ("soft", 0.0)
 
     # ------------------------------------------------------------------ every step
     def _update_contact(self, h: _Contact, c, force_tasks: list) -> None:
@@ -313,6 +312,10 @@ class PlacoFormulation(Formulation):
 
     def _update_task(self, h: _Task, t) -> None:
         pt = h.task
+        config = (h.hard, one_value(t.weight))
+        if config != h.config:
+            _configure(pt, h.name, h.kind == "pose", *config)
+            h.config = config
         if h.kind == "com":
             pt.target_world = np.asarray(t.ref_pos, dtype=float)
             pt.dtarget_world = np.asarray(t.ref_vel, dtype=float)
