@@ -115,6 +115,31 @@ def test_peer_walks_through_a_contact_switch(peer):
     assert res.summary()["metrics"]["approximations"] == "; ".join(res.approximations)
 
 
+@pytest.mark.parametrize("peer", ["tsid", "placo"])
+def test_a_contact_broken_and_made_again_is_solved(peer):
+    """A sole's contact broken, then made again with a ramp, and a task switched off and on: each
+    step solves (PlaCo 0.10.2 hangs when a task removed from its problem is added back, so its
+    adapter never removes one), and with the contact back the wrenches are the first step's."""
+    _need(peer)
+    robot = wbc.load_robot("talos")
+    b = load_behaviour("stand")(robot)
+    q, v = b.initial_state()
+    robot.update(q, v)
+    ctrl = make_controller(peer)
+    contacts, tasks = b.update(0.0)
+    first = ctrl.compute(robot, contacts, tasks)
+    assert first.status == "ok"
+    assert ctrl.compute(robot, contacts[:1], tasks[:1]).status == "ok"
+    contacts[1].ramp = 0.0
+    ramped = ctrl.compute(robot, contacts, tasks)
+    assert ramped.status == "ok" and abs(ramped.wrenches[1][2]) < 0.05 * abs(ramped.wrenches[0][2])
+    contacts[1].ramp = 1.0
+    again = ctrl.compute(robot, contacts, tasks)
+    assert again.status == "ok"
+    for a, b_ in zip(again.wrenches, first.wrenches, strict=True):
+        np.testing.assert_allclose(a, b_, atol=1e-6 * robot.mass * 9.81)
+
+
 def test_tsid_task_targets_are_ours():
     """TSID's desired accelerations of our CoM, frame and posture tasks, at a state off the
     references with velocities, are ours (TSID's own errors and gains, our references). A pose
