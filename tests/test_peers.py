@@ -294,3 +294,19 @@ def test_the_adapters_import_no_library_until_built():
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
     assert (importlib.util.find_spec("placo") is not None) == placo.usable()
+
+
+def test_the_report_states_each_peers_approximations_per_behaviour():
+    """The notes of a behaviour's rows, per controller, each once, split where a note begins
+    (a note may hold "; " itself)."""
+    import json
+
+    from wbc.report import approximations_lines
+
+    notes = ["contact 'a': one; two", "task 'b': three"]
+    rows = [{"task": "walk", "controller": "tsid", "extra": json.dumps({"approximations": "; ".join(notes)})},
+            {"task": "walk", "controller": "tsid", "extra": json.dumps({"approximations": notes[1]})},
+            {"task": "walk", "controller": "qp", "extra": "{}"}]
+    lines = approximations_lines(rows)
+    assert lines[2] == "- tsid: " + "; ".join(notes) and len(lines) == 4
+    assert approximations_lines(rows[2:]) == []

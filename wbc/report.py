@@ -11,6 +11,7 @@ import json
 import math
 import os
 import platform
+import re
 from collections import defaultdict
 from datetime import UTC, datetime
 
@@ -170,8 +171,8 @@ def approximations_lines(rows: list[dict]) -> list[str]:
         except json.JSONDecodeError:
             continue
         text = extra.get("approximations") if isinstance(extra, dict) else None
-        if text:
-            by[r["controller"]].update(text.split("; "))
+        if text:  # "; "-joined notes, each naming its object first ("contact '…'", "task '…'", …)
+            by[r["controller"]].update(re.split(r"; (?=(?:contact|task|force task) ')", text))
     if not by:
         return []
     L = ["What a library could not express here (the nearest equivalent was used):", ""]

@@ -82,7 +82,8 @@ class RunResult:
         st = self.log.step_time * 1e6
         m = compute_metrics(self.log)
         m.update(self.outcome.metrics)
-        if self.approximations:  # one text, so that the results table keeps it (its extra column)
+        if self.approximations:  # one text, so that the results table keeps it (its extra column);
+            # each note names its object first ("contact '…'", "task '…'"): wbc.report splits there
             m["approximations"] = "; ".join(self.approximations)
         return {
             "task": self.config.task,

@@ -143,7 +143,7 @@ class TsidFormulation(Formulation):
             return [f"task {obj.name!r} ({type(obj).__name__}): no TSID equivalent; left out"]
         notes = scalar_weight_note(obj)
         if kind == "frame" and obj.mode == "pose":
-            notes.append(f"task {obj.name!r}: pose error by TSID's log6 (ours: position and log3 apart; "
+            notes.append(f"task {obj.name!r}: pose error by TSID's log6 (ours: position and log3 apart, "
                          "equal to first order)")
         return notes
 
