@@ -194,6 +194,9 @@ class PlacoFormulation(Formulation):
                 notes.append(f"contact {c.name!r}: a four-sided friction pyramid (ours has {c.n_facets} facets)")
             notes.append(f"contact {c.name!r}: no normal-force bounds in PlaCo: f_min and f_max dropped, "
                          "the ramp a force-regularisation weight")
+        if c.kind == "line" and not c.bilateral:
+            notes.append(f"contact {c.name!r}: friction and CoP bounds in the world's axes (PlaCo 0.10.2 cannot "
+                         "set a line contact's surface)")
         if c.ref_velocity is not None or c.ref_acceleration is not None:
             notes.append(f"contact {c.name!r}: a moving reference without its acceleration")
         return notes
@@ -235,7 +238,8 @@ class PlacoFormulation(Formulation):
                 ft.orientation().mask.set_axises("yz", "local")  # the rotation about the line is free
                 pc = s.add_line_contact(ft) if c.bilateral else s.add_unilateral_line_contact(ft)
                 pc.length = c.ly
-                pc.R_world_surface = T[:3, :3].copy()
+                # PlaCo 0.10.2's binding of LineContact.R_world_surface takes a PointContact only:
+                # its surface stays the world's axes (stated)
                 R = M.rotation.T  # its force is world-aligned; its two moments in the twin's axes
             parts = [ft.position(), ft.orientation()]
         _configure(ft, name, c.kind != "point", "hard", 1.0)
