@@ -336,3 +336,33 @@ def test_a_signal_stops_the_sweep_keeps_rows_and_a_resume_completes(tmp_path, si
                                    "on 2 workers; results in")
         final = read_table(path)
         assert len(final) == 4 and final[: len(kept)] == kept
+
+
+def test_an_uncapped_cell_plays_the_behaviours_own_duration(monkeypatch):
+    """Without --duration a cell's run gets no duration, so the runner plays the behaviour's own,
+    scaled to the robot (wbc.humanoid.HumanoidBehaviour.fit_to_robot); with --duration it gets the
+    cap, and only then is the cap part of the row's key. Talos's keys stay as they were."""
+    import wbc.runner
+    from wbc.behaviour import load_behaviour
+    from wbc.bench import cell_settings, run_cell
+
+    played = []
+
+    def fake_run(cfg, **kw):
+        played.append(cfg.duration)
+        raise RuntimeError("stop here")  # a failed row; the duration was seen
+
+    monkeypatch.setattr(wbc.runner, "run", fake_run)
+    cell = Cell("walk", "qp", "g1", parse_condition("nominal"), 0)
+    bcls = load_behaviour("walk")
+    free = cell_settings(cell, BenchConfig(), bcls)
+    capped = cell_settings(cell, BenchConfig(duration=0.5), bcls)
+    assert "duration_capped" not in free and capped["duration_capped"] is True
+    assert free["duration_scaled_to"] == "g1" and "duration_scaled_to" not in capped
+    on_talos = cell_settings(Cell("walk", "qp", "talos", parse_condition("nominal"), 0), BenchConfig(), bcls)
+    assert "duration_capped" not in on_talos and "duration_scaled_to" not in on_talos  # keys as before
+    assert free["duration_s"] == bcls.duration and capped["duration_s"] == 0.5
+    for settings in (free, capped):
+        row = run_cell(cell, {**settings, "timeout_s": 60.0})
+        assert row["success"] is False or row["success"] == "False"
+    assert played == [None, 0.5]

@@ -90,6 +90,8 @@ def cell_settings(cell: Cell, cfg: BenchConfig, bcls) -> dict:
     from .runner import RunConfig
 
     run = {k: v for k, v in asdict(RunConfig(**cell.condition.kwargs)).items() if k not in _CELL_FIELDS}
+    # duration_s: the cap, or the behaviour's nominal duration (its default robot's); an uncapped run
+    # plays the behaviour's own, scaled to the robot, so a cap or another robot is part of the key
     out = {
         "wbc": __version__,
         "behaviour_sha": _file_sha(inspect.getfile(bcls)),
@@ -97,6 +99,10 @@ def cell_settings(cell: Cell, cfg: BenchConfig, bcls) -> dict:
         "run": json.loads(json.dumps(run, default=str)),
         "pinocchio": pin.__version__,  # recorded, not keyed (wbc.results.UNKEYED_SETTINGS)
     }
+    if cfg.duration is not None:
+        out["duration_capped"] = True
+    elif cell.robot != bcls.default_robot:  # a robot of another size plays another duration
+        out["duration_scaled_to"] = cell.robot
     peer = peer_version(cell.controller)
     if peer is not None:
         out["peer"] = peer
@@ -204,7 +210,8 @@ def run_cell(cell: Cell, settings: dict, trace_dir: str | None = None, frame_dir
 
         set_thread_limits()
         cfg = RunConfig(task=cell.task, controller=cell.controller, robot=cell.robot, seed=cell.seed,
-                        timeout_s=settings.get("timeout_s"), duration=settings["duration_s"],
+                        timeout_s=settings.get("timeout_s"),
+                        duration=settings["duration_s"] if settings.get("duration_capped") else None,
                         **cell.condition.kwargs)
         bcls = load_behaviour(cell.task)
         film = _start_frames(cell, bcls, settings["duration_s"], frame_dir) if frame_dir else None
