@@ -263,7 +263,7 @@ def test_the_benchmark_asks_for_the_peers_by_name():
     from wbc.matrix import BenchConfig, build_matrix
 
     cells = build_matrix(BenchConfig(tasks=["stand"], conditions=["nominal"]))
-    assert sorted({c.controller for c in cells}) == ["analytic", "qp"]
+    assert sorted({c.controller for c in cells}) == ["analytic", "analytic_plain", "qp"]
     missing = [p for p, (m, _) in PEERS.items() if not m.usable()]
     if missing:
         with pytest.raises(UnknownNameError, match="install|build_tsid"):
