@@ -415,3 +415,18 @@ def test_the_harness_runs_a_user_urdf(tmp_path, capsys):
     cells = build_matrix(BenchConfig(tasks=["stand"], controllers=["qp"], robots=[path, "icub"]))
     assert {c.robot for c in cells} == {path, "icub"}
     assert all("/" not in c.slug for c in cells) and any("box_biped" in c.slug for c in cells)
+
+
+def test_a_frame_on_a_hand_takes_the_hands_contact_bodies(robots):
+    """talos_full: the gripper's fingertip links move; a contact frame fixed on the hand (the
+    profile's fingertips frame, wipe_window's) counts their touches as its own, as the hand frame
+    does (it used to count only its own body, so the fingertips on the window read as a foreign
+    touch). A frame on another body keeps its own body."""
+    r = robots("talos_full")
+    sim = Simulator(build_scene(r, frames=["gripper_right_fingertips"]))
+    hand, tip = r.hand("right"), "gripper_right_fingertips"
+    assert sim.body_of(tip) == sim.body_of(hand)
+    names = sim.contact_bodies(tip)
+    assert names == sim.contact_bodies(hand) and len(names) > 1
+    assert any("fingertip" in n for n in names)
+    assert sim.contact_bodies(r.profile.torso) == [sim.body_of(r.profile.torso)]
