@@ -99,6 +99,16 @@ class _Task:
     weight: float = math.nan
 
 
+def _selected(kind: str, t):
+    """The rows of TSID's task that task ``t`` (of ``kind``) selects: the CoM's axes, a frame
+    task's rows of its 6-D error, a posture's joints."""
+    if kind == "com":
+        return t.idx
+    if kind == "frame":
+        return t.rows
+    return t.joint_idx
+
+
 @dataclass
 class _Contact:
     name: str
@@ -174,22 +184,16 @@ class TsidFormulation(Formulation):
         name = f"task:{t.name}"
         if kind == "com":
             tt, sample, n = tsid.TaskComEquality(name, self.rw), tsid.TrajectorySample(3), 3
-            mask = np.zeros(3)
-            mask[t.idx] = 1.0
-            tt.setMask(mask)
         elif kind == "frame":
             tt, sample, n = tsid.TaskSE3Equality(name, self.rw, t.frame), tsid.TrajectorySample(12, 6), 6
-            mask = np.zeros(6)
-            mask[t.rows] = 1.0
-            tt.setMask(mask)
             tt.useLocalFrame(False)  # world-aligned errors, as ours
         elif kind == "posture":
             tt, sample, n = tsid.TaskJointPosture(name, self.rw), tsid.TrajectorySample(robot.na), robot.na
-            mask = np.zeros(robot.na)
-            mask[t.joint_idx] = 1.0
-            tt.setMask(mask)
         else:
             return None
+        mask = np.zeros(n)
+        mask[_selected(kind, t)] = 1.0
+        tt.setMask(mask)
         return _Task(name, kind, tt, sample, n, 0 if self.options.is_hard(t) else 1)
 
     def _add_contact(self, h: _Contact) -> None:
@@ -273,27 +277,21 @@ class TsidFormulation(Formulation):
     def _update_task(self, h: _Task, t) -> None:
         tt, s = h.task, h.sample
         kp, kd = np.zeros(h.n), np.zeros(h.n)
+        acc = np.zeros(h.n)
+        # the rows the task selects, and its references: the CoM's and a frame's value and rate are
+        # whole (the sample holds them as they are), a posture's only on the joints it selects
+        sel = _selected(h.kind, t)
         if h.kind == "com":
-            kp[t.idx], kd[t.idx] = t.kp, t.kd
-            acc = np.zeros(3)
-            acc[t.idx] = t.ref_acc
-            s.value(t.ref_pos)
-            s.derivative(t.ref_vel)
-            s.second_derivative(acc)
+            pos, vel = t.ref_pos, t.ref_vel
         elif h.kind == "frame":
-            kp[t.rows], kd[t.rows] = t.kp, t.kd
-            acc = np.zeros(6)
-            acc[t.rows] = t.ref_acc
-            s.value(t.ref)
-            s.derivative(t.ref_twist)
-            s.second_derivative(acc)
+            pos, vel = t.ref, t.ref_twist
         else:
-            kp[t.joint_idx], kd[t.joint_idx] = t.kp, t.kd
-            pos, vel, acc = np.zeros(h.n), np.zeros(h.n), np.zeros(h.n)
-            pos[t.joint_idx], vel[t.joint_idx], acc[t.joint_idx] = t.ref_pos, t.ref_vel, t.ref_acc
-            s.value(pos)
-            s.derivative(vel)
-            s.second_derivative(acc)
+            pos, vel = np.zeros(h.n), np.zeros(h.n)
+            pos[sel], vel[sel] = t.ref_pos, t.ref_vel
+        kp[sel], kd[sel], acc[sel] = t.kp, t.kd, t.ref_acc
+        s.value(pos)
+        s.derivative(vel)
+        s.second_derivative(acc)
         tt.setKp(kp)
         tt.setKd(kd)
         tt.setReference(s)
