@@ -129,9 +129,9 @@ class Scene:
             other that touched the ground in the nominal posture).
         settings: the solver settings used.
         mu: (sliding, torsional, rolling) friction of the ground.
-        contact_bodies: foot or hand frame -> MuJoCo body ids of every link of that foot or
-            hand (the frame's body and its subtree: toes, fingers), whose contacts are that
-            frame's contact.
+        contact_bodies: every frame on a foot's or a hand's body (the foot or hand frame, a sole or
+            fingertip frame on it) -> MuJoCo body ids of every link of that foot or hand (its body and
+            subtree: toes, fingers), whose contacts are that frame's contact.
         converted_meshes: mesh files MuJoCo could not read, converted (:func:`convert_mesh`).
     """
 
@@ -569,7 +569,9 @@ def build_scene(
     def below(b: int) -> list[int]:
         return [b] + [c for k in children.get(b, []) for c in below(k)]
 
-    contact_bodies = {f: tuple(below(frame_body[f])) for f in (*prof.feet.values(), *hand_frames)}
+    # every frame on a foot's or a hand's body (the sole, a fingertip frame) takes all its links
+    limbs = {frame_body[f]: tuple(below(frame_body[f])) for f in (*prof.feet.values(), *hand_frames)}
+    contact_bodies = {f: limbs[b] for f, b in frame_body.items() if b in limbs}
     return Scene(
         model=m,
         robot=robot,

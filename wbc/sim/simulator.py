@@ -363,7 +363,7 @@ class Simulator(World):
         sid = self.scene.site_id(frame)
         fb = self.scene.frame_body[frame]
         self._contacts()
-        group = self._contact_group(frame)
+        group = self.scene.contact_bodies.get(frame)
         if group is not None and not subtree:  # on a foot or a hand: every link of it
             return np.isin(self._con_body, group), sid
         if not subtree:
@@ -421,19 +421,10 @@ class Simulator(World):
         """Names of the MuJoCo bodies whose contacts are ``frame``'s: every link of a foot or a
         hand (the frame's body and its subtree) — for the foot or hand frame itself and for any
         other frame on that body (a fingertip frame on the hand) —, else the frame's body."""
-        group = self._contact_group(frame)
+        group = self.scene.contact_bodies.get(frame)
         if group is None:
             return [self.body_of(frame)]
         return [self.scene.body_name(b) for b in group]
-
-    def _contact_group(self, frame: str) -> tuple[int, ...] | None:
-        """Body ids of the foot or hand ``frame`` is on (its body and subtree), or None."""
-        sc = self.scene
-        group = sc.contact_bodies.get(frame)
-        if group is None and frame in sc.frame_body:
-            body = sc.frame_body[frame]
-            group = next((g for g in sc.contact_bodies.values() if g[0] == body), None)
-        return group
 
     def ground_contacts(self) -> list[str]:
         """Sorted names of the robot bodies that touched the ground or a prop in the last step."""
