@@ -44,7 +44,7 @@ from .world import World
 
 # name -> submodule, imported on first access (PEP 562): MuJoCo loads only when asked for
 _LAZY = {
-    "GROUND": "scene", "Scene": "scene", "SolverSettings": "scene", "build_scene": "scene",
+    "GROUND": "scene_spec", "Scene": "scene", "SolverSettings": "scene", "build_scene": "scene",
     "Simulator": "simulator", "ModelWorld": "model_world",
 }
 

@@ -46,35 +46,16 @@ from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
-import pinocchio as pin
 
 from ..errors import ConfigError, SimulationError, UnknownNameError
-from .appearance import FLOOR_MATERIAL, dress
-from .props import GeomDesc, Prop
-from .scene_edits import apply_model_edits, resolve_mesh_paths, static_subtree, subtree
+from . import scene_spec as steps
+from .appearance import dress
+from .props import Prop
+from .scene_edits import apply_model_edits, resolve_mesh_paths
+from .scene_spec import CONES, INTEGRATORS, ROOT_JOINT
 
 if TYPE_CHECKING:
     from ..robot import RobotModel
-
-# contype / conaffinity bits
-_BIT_BODY = 1  # robot geoms other than the hands'
-_BIT_HAND = 2  # robot geoms of the hand bodies
-_ROOT_JOINT = "root"
-GROUND = "ground"
-
-_INTEGRATORS = {
-    "euler": mujoco.mjtIntegrator.mjINT_EULER,
-    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
-    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
-}
-_CONES = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
-_GEOM_TYPES = {
-    "box": mujoco.mjtGeom.mjGEOM_BOX,
-    "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
-    "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
-}
-
 
 @dataclass(frozen=True)
 class SolverSettings:
@@ -260,19 +241,7 @@ def _rot_wxyz(quat: np.ndarray) -> np.ndarray:
     return R.reshape(3, 3)
 
 
-def _mat_to_wxyz(R: np.ndarray) -> np.ndarray:
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).reshape(9))
-    return q
-
-
 # ---------------------------------------------------------------------- building
-def _frame_joint_name(robot: RobotModel, frame: str) -> tuple[str, pin.SE3]:
-    """(pinocchio parent joint name, placement of the frame in that joint's frame)."""
-    fr = robot.model.frames[robot.frame_id(frame)]
-    return robot.model.names[fr.parentJoint], fr.placement
-
-
 def build_scene(
     robot: RobotModel,
     *,
@@ -336,10 +305,10 @@ def build_scene(
     if not sole_thickness > 0:
         raise ConfigError(f"sole_thickness must be positive [m], got {sole_thickness!r}")
     settings = settings or SolverSettings()
-    if settings.integrator not in _INTEGRATORS:
-        raise UnknownNameError("integrator", settings.integrator, _INTEGRATORS)
-    if settings.cone not in _CONES:
-        raise UnknownNameError("friction cone", settings.cone, _CONES)
+    if settings.integrator not in INTEGRATORS:
+        raise UnknownNameError("integrator", settings.integrator, INTEGRATORS)
+    if settings.cone not in CONES:
+        raise UnknownNameError("friction cone", settings.cone, CONES)
     props = tuple(props)
     friction = (float(mu), float(torsional), float(rolling))
 
@@ -349,173 +318,21 @@ def build_scene(
         raise SimulationError(f"MuJoCo cannot parse {robot.urdf_path}: {exc}") from exc
     converted = resolve_mesh_paths(spec, robot.package_dirs, os.path.dirname(robot.urdf_path))
     apply_model_edits(spec, robot)
-
-    # ---- options
-    opt = spec.option
-    opt.timestep = float(timestep)
-    opt.integrator = _INTEGRATORS[settings.integrator]
-    opt.cone = _CONES[settings.cone]
-    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
-    opt.jacobian = mujoco.mjtJacobian.mjJAC_DENSE  # grasp wrenches read dense efc_J rows
-    opt.iterations = int(settings.iterations)
-    opt.tolerance = float(settings.tolerance)
-    opt.ls_iterations = int(settings.ls_iterations)
-    opt.ls_tolerance = float(settings.ls_tolerance)
-    opt.impratio = float(settings.impratio)
-    opt.noslip_iterations = int(settings.noslip_iterations)
-    opt.gravity = np.array([0.0, 0.0, -float(np.linalg.norm(robot.model.gravity.linear))])
-
-    # ---- root and joints
     root = spec.worldbody.first_body()
     if root is None:
         raise SimulationError(f"the URDF {robot.urdf_path} has no link")
-    root.add_freejoint(name=_ROOT_JOINT)
-    model = robot.model
-    for j in spec.joints:
-        if j.name == _ROOT_JOINT:
-            continue
-        if not model.existJointName(j.name):
-            raise SimulationError(f"MuJoCo joint {j.name!r} is not in the pinocchio model")
-        pj = model.joints[model.getJointId(j.name)]
-        j.damping = np.zeros_like(np.asarray(j.damping, dtype=float))
-        j.frictionloss = 0.0
-        j.armature = float(model.armature[pj.idx_v])
-    for jn in robot.joint_names:
-        if spec.joint(jn) is None:
-            raise SimulationError(f"pinocchio joint {jn!r} has no MuJoCo joint")
-
-    # ---- motors, in pinocchio's joint order
-    for jn, tmax in zip(robot.joint_names, robot.tau_max, strict=True):
-        tmax = float(tmax)
-        if not (tmax > 0 and np.isfinite(tmax)):
-            raise ConfigError(f"joint {jn!r} has no finite positive effort limit ({tmax}) to set its motor range")
-        act = spec.add_actuator(name=jn, target=jn)
-        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-        act.gainprm[0] = 1.0
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.ctrlrange = np.array([-tmax, tmax])
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = np.array([-tmax, tmax])
-
-    # ---- name URDF collision geoms after their link; collision bits
-    for b in subtree(root):
-        for k, g in enumerate(b.geoms):
-            if not g.name:
-                g.name = f"{b.name}_collision{k}"
-            g.contype, g.conaffinity = _BIT_BODY, 0
-            g.condim = 3
+    bodies = steps.SpecBodies(spec, robot, root)
     hand_frames = tuple(prof.hands.values())
     frame_names = list(dict.fromkeys([*prof.feet.values(), *hand_frames, prof.torso, *frames]))
 
-    def spec_body_of(frame: str) -> tuple[mujoco.MjsBody, pin.SE3]:
-        jname, placement = _frame_joint_name(robot, frame)
-        if model.joints[model.getJointId(jname)].shortname() == "JointModelFreeFlyer":
-            return root, placement
-        return spec.joint(jname).parent, placement
-
-    for hf in hand_frames:
-        body, _ = spec_body_of(hf)
-        for _ in range(hand_depth):  # up to the hand_depth-th moving ancestor, short of the root
-            parent = body.parent
-            while parent is not None and parent.name not in ("world", root.name) and not parent.joints:
-                parent = parent.parent  # a fixed link: fused into its parent
-            if parent is None or parent.name in ("world", root.name):
-                break
-            body = parent
-        for b in subtree(body):
-            for g in b.geoms:
-                g.contype = _BIT_HAND
-
-    # ---- feet: drop their URDF collision geoms, add the sole boxes
-    removed: list[str] = []
-    lx, ly = prof.sole_size
-    sole_names: dict[str, str] = {}
-    for side, ff in prof.feet.items():
-        body, X = spec_body_of(ff)
-        for b in static_subtree(body):
-            for g in list(b.geoms):
-                removed.append(g.name)
-                spec.delete(g)
-        center = X.act(np.array([0.0, 0.0, sole_thickness / 2]))
-        name = f"sole_{side}"
-        g = body.add_geom(
-            name=name,
-            type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=[lx / 2, ly / 2, sole_thickness / 2],
-            pos=center,
-            quat=_mat_to_wxyz(X.rotation),
-            contype=_BIT_BODY,
-            conaffinity=0,
-            condim=3,
-            rgba=[0.2, 0.6, 0.3, 1.0],
-        )
-        g.mass = 0.0
-        g.density = 0.0
-        sole_names[ff] = name
-
-    # ---- sites
-    for fname in frame_names:
-        body, X = spec_body_of(fname)
-        body.add_site(name=fname, pos=X.translation, quat=_mat_to_wxyz(X.rotation), size=[0.01, 0.01, 0.01])
-
-    # ---- environment
-    env_bits = _BIT_BODY | _BIT_HAND
-    wb = spec.worldbody
-    if ground:
-        wb.add_geom(
-            name=GROUND,
-            type=mujoco.mjtGeom.mjGEOM_PLANE,
-            size=[0.0, 0.0, 0.05],
-            contype=0,
-            conaffinity=env_bits,
-            condim=condim,
-            priority=1,
-            friction=list(friction),
-            solref=list(settings.solref),
-            solimp=list(settings.solimp),
-            material=FLOOR_MATERIAL,
-        )
-    descs: list[GeomDesc] = []
-    for p in props:
-        if not hasattr(p, "geoms"):
-            raise ConfigError(f"not a prop: {p!r} (use Box, Wall or Ladder)")
-        descs.extend(p.geoms())
-    seen = {GROUND} if ground else set()
-    for gd in descs:
-        if gd.name in seen:
-            raise ConfigError(f"two props define the geom {gd.name!r}: give the props distinct names")
-        seen.add(gd.name)
-        fr = list(friction)
-        if gd.friction is not None:
-            fr[0] = float(gd.friction)
-        wb.add_geom(
-            name=gd.name,
-            type=_GEOM_TYPES[gd.kind],
-            size=list(gd.size) + [0.0] * (3 - len(gd.size)),
-            pos=list(gd.pos),
-            quat=list(gd.quat_wxyz),
-            contype=0,
-            conaffinity=env_bits if gd.hand_collision else _BIT_BODY,
-            condim=condim,
-            priority=1,
-            friction=fr,
-            solref=list(settings.solref),
-            solimp=list(settings.solimp),
-            rgba=list(gd.rgba),
-        )
-
-    # ---- grasp constraints: hand body to the world, filled in and activated at grasp time
-    for hf in hand_frames:
-        body, _ = spec_body_of(hf)
-        for kind, eqtype in (("weld", mujoco.mjtEq.mjEQ_WELD), ("connect", mujoco.mjtEq.mjEQ_CONNECT)):
-            eq = spec.add_equality(name=f"grasp_{kind}:{hf}")
-            eq.type = eqtype
-            eq.objtype = mujoco.mjtObj.mjOBJ_BODY
-            eq.name1 = body.name
-            eq.name2 = "world"
-            eq.active = False
-            eq.solref = np.array(grasp_solref, dtype=float)
-
+    steps.set_options(spec, settings, timestep, float(np.linalg.norm(robot.model.gravity.linear)))
+    steps.prepare_joints(spec, robot, root)
+    steps.add_motors(spec, robot)
+    steps.set_collision_groups(bodies, hand_frames, hand_depth)
+    removed, sole_names = steps.add_soles(bodies, prof.feet, prof.sole_size, sole_thickness)
+    steps.add_sites(bodies, frame_names)
+    descs = steps.add_environment(spec, props, ground=ground, friction=friction, condim=condim, settings=settings)
+    steps.add_grasps(bodies, hand_frames, grasp_solref)
     dress(spec, root)  # sky, floor, lights: nothing that touches the physics
     try:
         m = spec.compile()
@@ -525,10 +342,9 @@ def build_scene(
     # ---- index maps
     qpos_adr = np.array([m.jnt_qposadr[m.joint(jn).id] for jn in robot.joint_names], dtype=np.intp)
     dof_adr = np.array([m.jnt_dofadr[m.joint(jn).id] for jn in robot.joint_names], dtype=np.intp)
-    rj = m.joint(_ROOT_JOINT).id
+    rj = m.joint(ROOT_JOINT).id
     if m.jnt_qposadr[rj] != 0 or m.jnt_dofadr[rj] != 0:
         raise SimulationError("the root free joint is not MuJoCo's first joint")
-    root_body = int(m.jnt_bodyid[rj])
     sites = {f: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f) for f in frame_names}
     frame_body = {f: int(m.site_bodyid[s]) for f, s in sites.items()}
     sole_geoms = {f: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for f, n in sole_names.items()}
@@ -538,46 +354,14 @@ def build_scene(
         for kind in ("weld", "connect")
     }
     graspable = {gd.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, gd.name) for gd in descs if gd.graspable}
-
-    # ---- disable robot geoms (other than soles) that touch the ground in the nominal posture
     if ground:
-        gid_ground = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, GROUND)
-        d = mujoco.MjData(m)
-        qpos = np.empty(m.nq)
-        qpos[0:3] = robot.q_nominal[0:3]
-        qpos[3], qpos[4:7] = robot.q_nominal[6], robot.q_nominal[3:6]
-        qpos[qpos_adr] = robot.q_nominal[7:]
-        d.qpos[:] = qpos
-        mujoco.mj_kinematics(m, d)
-        soles = set(sole_geoms.values())
-        fromto = np.zeros(6)
-        for gid in range(m.ngeom):
-            if m.geom_bodyid[gid] == 0 or gid in soles or m.geom_contype[gid] == 0:
-                continue
-            dist = mujoco.mj_geomDistance(m, d, gid, gid_ground, ground_clearance + 1.0, fromto)
-            if dist < ground_clearance:
-                m.geom_contype[gid] = 0
-                m.geom_conaffinity[gid] = 0
-                name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, gid)
-                spec.geom(name).contype = 0
-                removed.append(name)
-
-    children: dict[int, list[int]] = {}
-    for b in range(1, m.nbody):
-        children.setdefault(int(m.body_parentid[b]), []).append(b)
-
-    def below(b: int) -> list[int]:
-        return [b] + [c for k in children.get(b, []) for c in below(k)]
-
-    # every frame on a foot's or a hand's body (the sole, a fingertip frame) takes all its links
-    limbs = {frame_body[f]: tuple(below(frame_body[f])) for f in (*prof.feet.values(), *hand_frames)}
-    contact_bodies = {f: limbs[b] for f, b in frame_body.items() if b in limbs}
+        removed += steps.disable_ground_touching(m, spec, robot, qpos_adr, sole_geoms.values(), ground_clearance)
     return Scene(
         model=m,
         robot=robot,
         qpos_adr=qpos_adr,
         dof_adr=dof_adr,
-        root_body=root_body,
+        root_body=int(m.jnt_bodyid[rj]),
         sites=sites,
         frame_body=frame_body,
         sole_geoms=sole_geoms,
@@ -588,7 +372,7 @@ def build_scene(
         removed_geoms=tuple(removed),
         settings=settings,
         mu=friction,
-        contact_bodies=contact_bodies,
+        contact_bodies=steps.limb_contact_bodies(m, frame_body, (*prof.feet.values(), *hand_frames)),
         converted_meshes=tuple(converted),
         _spec=spec,
     )
