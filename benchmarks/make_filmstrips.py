@@ -20,7 +20,7 @@ import sys
 import time
 
 from wbc.behaviour import discover
-from wbc.controllers import available_controllers
+from wbc.controllers.base import OWN
 from wbc.matrix import parse_condition
 from wbc.runner import RunConfig, run
 from wbc.sim.filmstrip import (
@@ -44,13 +44,14 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default=os.path.join(HERE, "results", "quick", "plots"))
     p.add_argument("--tasks", nargs="+", default=list(TASKS))
-    p.add_argument("--controllers", nargs="+", default=None)
+    p.add_argument("--controllers", nargs="+", default=None,
+                   help="default: this project's controllers (analytic, analytic_plain, qp)")
     p.add_argument("--frames", type=int, default=N_FRAMES)
     p.add_argument("--width", type=int, default=FRAME_SIZE[0])
     p.add_argument("--height", type=int, default=FRAME_SIZE[1])
     args = p.parse_args(argv)
     known = discover()
-    controllers = args.controllers or available_controllers()
+    controllers = args.controllers or list(OWN)  # the peers (tsid, placo) only when asked for
     renderer = OffscreenRenderer(args.width, args.height)
     os.makedirs(args.out, exist_ok=True)
     for task in args.tasks:

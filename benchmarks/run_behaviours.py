@@ -16,7 +16,7 @@ from datetime import UTC, datetime
 
 import wbc
 from wbc.behaviour import discover
-from wbc.controllers import available_controllers
+from wbc.controllers.base import OWN
 from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
 
@@ -28,11 +28,12 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--tasks", nargs="+", default=None)
-    p.add_argument("--controllers", nargs="+", default=None)
+    p.add_argument("--controllers", nargs="+", default=None,
+                   help="default: this project's controllers (analytic, analytic_plain, qp)")
     p.add_argument("--out", default=os.path.join(HERE, "results", "behaviours.json"))
     args = p.parse_args()
     tasks = args.tasks or sorted(discover())
-    controllers = args.controllers or available_controllers()
+    controllers = args.controllers or list(OWN)  # the peers (tsid, placo) only when asked for
     load0 = os.getloadavg()
     results = []
     if os.path.exists(args.out):  # keep the other cells of an earlier run
