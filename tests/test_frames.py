@@ -127,13 +127,13 @@ def test_kernel_refuses_bad_input(talos):
 # --------------------------------------------------------------------------- RobotModel
 @pytest.fixture(scope="module")
 def pair():
-    """Talos twice: the default path and the compiled one."""
-    return wbc.load_robot("talos"), wbc.load_robot("talos", compiled_frames=True)
+    """Talos twice: pinocchio's frame path and the compiled one (the default)."""
+    return wbc.load_robot("talos", compiled_frames=False), wbc.load_robot("talos")
 
 
-def test_compiled_path_is_opt_in_and_agrees_with_the_default(pair, random_state):
+def test_compiled_path_is_the_default_and_agrees_with_pinocchios(pair, random_state):
     default, compiled = pair
-    assert not default.compiled_frames and compiled.compiled_frames
+    assert not default.compiled_frames and compiled.compiled_frames and compiled.compiled_frames_supported
     frames = [default.foot("left"), default.foot("right"), default.profile.torso, default.base_frame]
     for seed in SEEDS:
         q, v, _ = random_state(default, seed)

@@ -124,6 +124,26 @@ def test_step_matches_an_independent_kkt_solve(talos, seed):
     np.testing.assert_allclose(R, d.oMf[fid].rotation, atol=1e-12)
 
 
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled-frames", "pinocchio-frames"])
+def test_frame_placement_of_any_frame_is_current_on_both_frame_paths(compiled):
+    """Frames no contact uses (on the compiled path: composed from their first request on)."""
+    r = load_robot("talos", compiled_frames=compiled)
+    assert r.compiled_frames == compiled
+    world = ModelWorld(r)
+    world.set_contacts(soles(r))
+    frames = (r.hand("right"), r.profile.torso, "arm_left_7_link", r.base_frame)
+    d = r.model.createData()
+    for k in range(3):
+        world.step(np.zeros(r.na))  # the robot sags: every step moves the frames
+        _, q, _ = world.state()
+        pin.framesForwardKinematics(r.model, d, q)
+        for f in frames[k:]:  # a frame read at one step is read again at the next ones
+            R, p = world.frame_placement(f)
+            M = d.oMf[r.model.getFrameId(f)]
+            np.testing.assert_allclose(p, M.translation, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(R, M.rotation, rtol=0, atol=1e-12)
+
+
 def test_torques_are_clipped_to_the_limits(talos):
     world = ModelWorld(load_robot("talos"))
     big = 10.0 * talos.tau_max

@@ -239,12 +239,12 @@ class Contact:
         de = J @ robot.v
         sel = _SELECT[self.kind]
         if self.oMc_ref is not None and self.kp > 0:
-            oMc = robot.data.oMf[self.fid(robot)]
+            oMc = robot.world_placement(self.fid(robot))
             out = pin.log6(self.oMc_ref.actInv(oMc)).vector[sel] * self.kp
         else:
             out = np.zeros(self.dim)
         if self.ref_velocity is not None or self.ref_acceleration is not None:
-            R = robot.data.oMf[self.fid(robot)].rotation
+            R = robot.world_placement(self.fid(robot)).rotation
             if self.ref_velocity is not None:
                 de -= _local(R, self.ref_velocity)[sel]
             if self.ref_acceleration is not None:

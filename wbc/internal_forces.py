@@ -57,7 +57,7 @@ def internal_force_rows(robot, contacts) -> np.ndarray:
     part = np.flatnonzero(flags)
     if len(part) < 2:
         return np.zeros((0, m))
-    centres = np.array([robot.data.oMf[c.fid(robot)].translation for c in contacts])
+    centres = np.array([robot.world_placement(c.fid(robot)).translation for c in contacts])
     axes = np.zeros_like(centres)
     va_axes(centres, flags, axes)
     rows: list[np.ndarray] = []
@@ -69,7 +69,7 @@ def internal_force_rows(robot, contacts) -> np.ndarray:
             axis = axes[i]
             norm = np.linalg.norm(axis)
             if norm > COINCIDENT:
-                R = robot.data.oMf[c.fid(robot)].rotation
+                R = robot.world_placement(c.fid(robot)).rotation
                 u = R.T @ (axis / norm)  # axis in the contact frame
                 # two unit vectors perpendicular to u
                 a = np.eye(3)[np.argmin(np.abs(u))]

@@ -11,11 +11,11 @@ its drift.
 
 Two paths give the frame terms, selected by :meth:`RobotModel.use_compiled_frames`:
 
-- default: ``updateFramePlacements`` for every frame at each update; a frame's Jacobian and
+- pinocchio's: ``updateFramePlacements`` for every frame at each update; a frame's Jacobian and
   drift by pinocchio's ``getFrameJacobian`` / ``getFrameClassicalAcceleration`` on demand,
   cached for the step;
-- compiled (``wbc.frames``): the frames in use are registered at their first request, and
-  one compiled call per update composes exactly those from what ``computeAllTerms`` leaves
+- compiled (``wbc.frames``, the default where the model allows it): the frames in use are
+  registered at their first request, and one compiled call per update composes exactly those from what ``computeAllTerms`` leaves
   (placements into ``data.oMf``, Jacobians and drifts into preallocated buffers), with the
   CoM drift; no pinocchio frame function and no allocation in the step.
 """
@@ -50,7 +50,10 @@ class RobotModel:
         S: (na, nv) actuated selection (19)-(20); tau_max (na,) [N·m];
         q_min, q_max (na,) joint position limits [rad]; v_max (na,) [rad/s].
 
-    ``compiled_frames=True`` selects the compiled frame path (:meth:`use_compiled_frames`).
+    ``compiled_frames`` selects the frame path (:meth:`use_compiled_frames`): None (the
+    default) the compiled one where the model allows it (:attr:`compiled_frames_supported`),
+    else pinocchio's; True the compiled one (a ModelError where the model does not allow it);
+    False pinocchio's.
     On both paths, the arrays :meth:`jacobian` and :meth:`drift` return are the step's: read
     them within the step (the compiled path overwrites them in place at the next update, the
     default path drops them from its cache), copy what must outlive it.
@@ -65,7 +68,7 @@ class RobotModel:
         srdf_path: str | None = None,
         package_dirs: list[str] | None = None,
         q_nominal: np.ndarray | None = None,
-        compiled_frames: bool = False,
+        compiled_frames: bool | None = None,
         description: Description | None = None,
     ) -> None:
         self.model = model
@@ -117,7 +120,7 @@ class RobotModel:
         self._drift_cache: dict[tuple[int, int], np.ndarray] = {}
         self._frames: FrameKernel | None = None
         self.update(self.q, self.v)
-        if compiled_frames:
+        if compiled_frames or (compiled_frames is None and self.compiled_frames_supported):
             self.use_compiled_frames(True)
 
     # ------------------------------------------------------------------ construction
@@ -214,8 +217,8 @@ class RobotModel:
         from numba's disk cache, here. A frame is registered when :meth:`jacobian`,
         :meth:`drift` or :meth:`placement` first asks for it (or by :meth:`register_frame`),
         and composed at every update from then on. ``data.oMf`` is then current for the
-        registered frames only: read placements through :meth:`placement` or register the
-        frame. Returned arrays are views of the kernel's buffers, overwritten at the next
+        registered frames only: read placements through :meth:`world_placement` (or
+        :meth:`placement`, a copy), which registers the frame. Returned arrays are views of the kernel's buffers, overwritten at the next
         update (and ``com_drift`` too).
         """
         if on and self._frames is None:
@@ -225,6 +228,11 @@ class RobotModel:
         self._jac_cache.clear()
         self._drift_cache.clear()
         self.update(self.q, self.v)
+
+    @property
+    def compiled_frames_supported(self) -> bool:
+        """Whether the compiled frame path handles this model (no mimic joints)."""
+        return bool(self.model.nvExtended == self.model.nv)
 
     @property
     def compiled_frames(self) -> bool:
@@ -303,11 +311,17 @@ class RobotModel:
 
     def placement(self, frame: str | int) -> pin.SE3:
         """oMf: placement of the frame in the world (a copy)."""
+        return pin.SE3(self.world_placement(frame))
+
+    def world_placement(self, frame: str | int) -> pin.SE3:
+        """oMf: placement of the frame in the world, current on both paths (the compiled path
+        registers the frame at its first request). Pinocchio's own ``data.oMf[fid]``, not a
+        copy: read it within the step (:meth:`placement` copies)."""
         fid = frame if isinstance(frame, int) else self.frame_id(frame)
         fk = self._frames
         if fk is not None and not fk.has_frame(fid):
             self._register(fid, None)
-        return pin.SE3(self.data.oMf[fid])
+        return self.data.oMf[fid]
 
     @property
     def frame_kernel(self) -> FrameKernel | None:

@@ -379,7 +379,7 @@ class FrameTask(Task):
         """(e, ė) of the task's rows, world-aligned: the position error, the rotation error
         R log₃(Rᵀ R_ref), and the twist error. Only the mode's own half of the pose error is
         computed: e is built as a 3-vector (position or orientation) or a 6-vector (pose)."""
-        oMf = robot.data.oMf[fid]
+        oMf = robot.world_placement(fid)
         if self.mode == "position":
             e = self.ref.translation - oMf.translation
         else:

@@ -88,9 +88,9 @@ def reference_split(robot, contacts: Sequence) -> np.ndarray:
     """(m,) stacked reference wrenches: the robot's weight shared between the contacts by the
     CoM position (linear along the axis of two contacts, inverse squared horizontal distance
     for more), scaled by each contact's ramp; normal force in each contact frame, no moments."""
-    oMf = robot.data.oMf
+    oMf = [robot.world_placement(c.fid(robot)) for c in contacts]
     k = len(contacts)
-    pos = np.array([oMf[c.fid(robot)].translation for c in contacts])
+    pos = np.array([M.translation for M in oMf])
     com = robot.com
     if k == 1:
         share = np.ones(1)
@@ -111,7 +111,7 @@ def reference_split(robot, contacts: Sequence) -> np.ndarray:
     o = 0
     for i, c in enumerate(contacts):
         f_world = np.array([0.0, 0.0, share[i] * weight])
-        f_local = oMf[c.fid(robot)].rotation.T @ f_world
+        f_local = oMf[i].rotation.T @ f_world
         out[o : o + c.dim][:3] = f_local  # every contact type starts with (fx, fy, fz)
         o += c.dim
     return out

@@ -136,14 +136,14 @@ def _legs_of(profile: RobotProfile | None):
     return keep
 
 
-def load_robot(name: str = "talos", *, compiled_frames: bool = False, profile: Any = None,
+def load_robot(name: str = "talos", *, compiled_frames: bool | None = None, profile: Any = None,
                srdf: str | None = None) -> RobotModel:
     """Load robot ``name`` of example-robot-data (or the URDF at path ``name``).
 
     ``profile``: None (the robot's built-in or family profile, else derived from the model),
     ``"derived"`` (derived even when there is a built-in one), a :class:`RobotProfile`, or the
-    path of a TOML profile file. ``srdf``: an SRDF for a URDF path. ``compiled_frames`` selects
-    the compiled frame path (:meth:`RobotModel.use_compiled_frames`).
+    path of a TOML profile file. ``srdf``: an SRDF for a URDF path. ``compiled_frames``: the frame
+    path (None: compiled where the model allows it; see :class:`RobotModel`).
     """
     if isinstance(name, str) and is_urdf_path(name):
         return from_urdf(name, srdf, profile, compiled_frames=compiled_frames)
@@ -209,7 +209,7 @@ def from_urdf(
     package_dirs: list[str] | None = None,
     floating: bool = True,
     q_nominal: np.ndarray | None = None,
-    compiled_frames: bool = False,
+    compiled_frames: bool | None = None,
     variant: Variant | None = None,
 ) -> RobotModel:
     """Load a URDF (with an optional SRDF) as a RobotModel, made simulable and described.
@@ -223,7 +223,8 @@ def from_urdf(
             fails, with the reason in ``robot.description.notes``).
         floating: add a free-flyer root joint: the paper's six virtual joints.
         q_nominal: (nq,) nominal posture (default: the profile's, or a standing posture by IK).
-        compiled_frames: the compiled frame path (:meth:`RobotModel.use_compiled_frames`).
+        compiled_frames: the frame path (None: compiled where the model allows it, True: compiled,
+            False: pinocchio's; :class:`RobotModel`).
         variant: how a loader variant is built (:class:`Variant`: its name, the joints it keeps,
             its reference posture, the family whose profile it shares).
     """
@@ -337,7 +338,7 @@ def from_urdf(
                                               else "the neutral posture, knees bent, arms out")
         robot.description = replace(desc, notes=desc.notes + tuple(pnotes))
     report(robot.name, changes)
-    if compiled_frames:
+    if compiled_frames or (compiled_frames is None and robot.compiled_frames_supported):
         robot.use_compiled_frames(True)
     return robot
 

@@ -175,7 +175,7 @@ class ModelWorld(World):
 
     # ------------------------------------------------------------------ measurements
     def frame_placement(self, frame: str) -> tuple[np.ndarray, np.ndarray]:
-        M = self.robot.data.oMf[self.robot.frame_id(frame)]
+        M = self.robot.world_placement(frame)
         return M.rotation.copy(), M.translation.copy()
 
     def contact_wrench(self, frame: str) -> np.ndarray:

@@ -247,7 +247,7 @@ class Layout:
         """This step's stacked contact Jacobians and drifts (``Jc``, ``drift``) and, where
         the internal-force choice needs them, each contact's centre and rotation (``geo``)."""
         Jc, drift, geo = self.Jc, self.drift, self.geo
-        oMf = robot.data.oMf if self.choice else None
+        placed = robot.world_placement if self.choice else None
         o = 0
         for i, c in enumerate(contacts):
             ct = c.terms(robot)
@@ -255,8 +255,8 @@ class Layout:
             Jc[o : o + d] = ct.J
             drift[o : o + d] = ct.drift
             o += d
-            if oMf is not None:
-                M = oMf[c.fid(robot)]
+            if placed is not None:
+                M = placed(c.fid(robot))
                 geo[i, 0] = M.translation
                 geo[i, 1:] = M.rotation
 

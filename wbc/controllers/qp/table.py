@@ -329,7 +329,7 @@ class TermsTable:
                 d = ct.J.shape[0]
                 lay.Jc[r: r + d] = ct.J
                 lay.drift[r: r + d] = ct.drift
-                M = robot.data.oMf[obj.fid(robot)]
+                M = robot.world_placement(obj.fid(robot))
                 i = k - n_motion
                 lay.geo[i, 0] = M.translation
                 lay.geo[i, 1:] = M.rotation
