@@ -237,10 +237,18 @@ def test_a_derived_task_or_contact_that_overrides_the_protocol_declares_nothing(
     assert Reach(robot, 0.5).compiled_terms(robot) is None
 
 
-def test_the_default_frame_path_keeps_the_python_terms(talos):
+def test_pinocchios_frame_path_keeps_the_python_terms():
+    robot = wbc.load_robot("talos", compiled_frames=False)
+    contacts, tasks = _setup(robot, 0, "double", user=False)
+    cmd = QpController().compute(robot, contacts, tasks)
+    assert cmd.ok and cmd.info["terms"] == "python" and cmd.info["path"] == "compiled"
+
+
+def test_the_default_robot_takes_the_compiled_terms(talos):
+    assert talos.compiled_frames
     contacts, tasks = _setup(talos, 0, "double", user=False)
     cmd = QpController().compute(talos, contacts, tasks)
-    assert cmd.ok and cmd.info["terms"] == "python" and cmd.info["path"] == "compiled"
+    assert cmd.ok and cmd.info["terms"] == "compiled" and cmd.info["path"] == "compiled"
 
 
 def test_torque_row_screening_gives_the_unscreened_command():
@@ -367,3 +375,22 @@ def test_closed_loops_agree_with_the_python_terms(task, duration):
     assert paths[True] == {"compiled"} and paths[False] == {"python"}
     assert taus[True].shape == taus[False].shape == (int(round(duration / 1e-3)), taus[True].shape[1])
     assert np.abs(taus[True] - taus[False]).max() <= 1e-8
+
+
+def test_a_ramp_is_read_at_every_step_without_a_new_declaration(talos):
+    """A schedule assigns ``ramp`` at every step: it leaves the contact's revision (so the table
+    keeps its record) and still bounds f_z, as a fresh controller's first step has it."""
+    contacts, tasks = _setup(talos, 3, "double", user=False)
+    warm = QpController(screen_torque_rows=False)
+    before = warm.compute(talos, contacts, tasks)
+    c = contacts[0]
+    rev = c.revision
+    c.ramp = 0.3  # 0.3 × ramp_force (1000 N): below the ~450 N this sole carries
+    assert c.revision == rev
+    ramped = warm.compute(talos, contacts, tasks)
+    fresh = QpController(screen_torque_rows=False).compute(talos, contacts, tasks)
+    assert ramped.ok and fresh.ok
+    assert np.abs(ramped.tau - fresh.tau).max() <= 1e-10
+    assert ramped.wrenches[0][2] <= 0.3 * c.ramp_force + 1e-6 < before.wrenches[0][2]
+    c.kp = 25.0  # a declaration's value: a new revision
+    assert c.revision > rev

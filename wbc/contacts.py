@@ -105,10 +105,14 @@ class Contact:
     #: counts the assignments to the contact's attributes: compiled code re-reads its
     #: declaration (:meth:`compiled_terms`) when it changes, not at every step
     revision = 0
+    #: attributes read afresh at every step and not in :meth:`compiled_terms`' declaration (the
+    #: ramp, which a schedule assigns at every step): assigning them leaves :attr:`revision` alone
+    PER_STEP_ATTRIBUTES = frozenset({"ramp"})
 
     def __setattr__(self, name: str, value) -> None:
         object.__setattr__(self, name, value)
-        object.__setattr__(self, "revision", self.revision + 1)
+        if name not in self.PER_STEP_ATTRIBUTES:
+            object.__setattr__(self, "revision", self.revision + 1)
 
     #: whether the contact takes part in the section V.A internal-force choice
     #: (:func:`wbc.internal_forces.internal_force_rows`); off for a contact whose whole
