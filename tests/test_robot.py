@@ -242,7 +242,7 @@ def test_update_terms_match_pinocchio(robot, random_state):
         M = pin.crba(m, d, q)
         M = np.triu(M) + np.triu(M, 1).T
         np.testing.assert_array_equal(robot.A, robot.A.T)
-        assert robot.A.flags.c_contiguous and robot.A.flags.owndata  # a copy, not a view of data.M
+        assert robot.A.flags.c_contiguous and not np.shares_memory(robot.A, robot.data.M)  # a copy of data.M
         np.testing.assert_allclose(robot.A, M, rtol=0, atol=1e-12 * np.abs(M).max())
         assert np.linalg.eigvalsh(robot.A).min() > 0
         g = pin.rnea(m, d, q, np.zeros(robot.nv), np.zeros(robot.nv))
@@ -333,8 +333,10 @@ def test_com_jacobian_and_drift_match_finite_differences(robot, random_state, fd
     assert worst_J < 1e-7 and worst_a < 1e-6
 
 
-def test_update_caches_are_per_step(robot, random_state):
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled-frames", "pinocchio-frames"])
+def test_update_caches_are_per_step(robot, random_state, compiled):
     """Jacobians and drifts are cached for one step and recomputed after the next update."""
+    robot = wbc.load_robot(robot.name, compiled_frames=compiled)
     f = robot.foot("left")
     q0, v0, _ = random_state(robot, 0)
     q1, v1, _ = random_state(robot, 1)
@@ -346,17 +348,19 @@ def test_update_caches_are_per_step(robot, random_state):
     robot.update(q0, v0)
     np.testing.assert_array_equal(robot.jacobian(f), J0)
     np.testing.assert_array_equal(robot.drift(f), a0)
-    # a step's terms, held uncopied, keep their values through later steps (and through the
-    # churn of pinocchio temporaries): they are the step's own arrays, not views of buffers
-    # that pinocchio reuses or frees
-    held = {"drift": robot.drift(f), "A": robot.A, "nle": robot.nle, "g": robot.g, "com": robot.com,
-            "Jcom": robot.Jcom, "com_drift": robot.com_drift}
+    # a step's terms, held uncopied, through later steps (and the churn of pinocchio
+    # temporaries): on pinocchio's path the step's own arrays, which keep their values; on the
+    # compiled path views of the kernel's buffer, overwritten in place with the new step's
+    # values (never views of memory that pinocchio reuses or frees)
+    names = ("A", "nle", "g", "b", "com", "Jcom", "com_drift")
+    held = {"drift": robot.drift(f), **{k: getattr(robot, k) for k in names}}
     values = {k: x.copy() for k, x in held.items()}
     robot.update(q1, v1)
-    robot.drift(f)
+    now = {"drift": robot.drift(f).copy(), **{k: getattr(robot, k).copy() for k in names}}
     _ = [pin.Motion.Random() for _ in range(1000)]
     for k, x in held.items():
-        np.testing.assert_array_equal(x, values[k], err_msg=k)
+        assert not np.array_equal(values[k], now[k]), k
+        np.testing.assert_array_equal(x, now[k] if compiled else values[k], err_msg=k)
 
 
 # --------------------------------------------------------------------------- errors

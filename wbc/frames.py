@@ -35,8 +35,9 @@ nothing.
 Frames are registered as they are first asked for (frame id and reference frame); the kernel
 composes exactly the registered ones, writes each registered frame's oMf into ``data.oMf``
 (so ``data.oMf[f]`` holds for a registered frame as after ``updateFramePlacements``) and its
-Jacobians and drifts into preallocated slots. The arrays returned are views of the output
-buffer, overwritten at the next update.
+Jacobians and drifts into preallocated slots, and copies the model terms (the mass matrix made
+symmetric, nle, g, b = nle − g, Jcom, com) beside them. The arrays returned are views of the
+output buffer, overwritten at the next update.
 
 Models with mimic joints (``nvExtended != nv``) are refused: their Jacobian columns are sums.
 The first call compiles (a few seconds, then cached on disk by numba beside this module);
@@ -59,7 +60,8 @@ WORLD, LOCAL, LOCAL_WORLD_ALIGNED = int(pin.WORLD), int(pin.LOCAL), int(pin.LOCA
 COM_FLOATING, COM_FIXED = 1, 2
 
 # integer table: header, then one record per registered frame, then the support columns
-_HEAD = 13  # nf, nv, njoints, nframes, com mode, &J, &oMi, &v, &a, &oMf, &nle, nslot, table length
+# nf, nv, njoints, nframes, com mode, &J, &oMi, &v, &a, &oMf, &nle, nslot, table length, &M, &g, &Jcom, &com
+_HEAD = 17
 _REC = 8  # fid, joint, slot[WORLD], slot[LOCAL], slot[LWA], first column (in the table), ncols, -
 _SE3, _MOTION = 12, 6  # doubles per pinocchio SE3 and Motion
 
@@ -106,16 +108,18 @@ def _ints_at(typingctx, address):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def compose(iprm_at, fprm_at, out_at):  # pragma: no cover - compiled
-    """Every registered frame's oMf (into ``data.oMf``), Jacobians and drifts, and the CoM
-    drift, from pinocchio's data after ``computeAllTerms``. The arguments are the addresses
-    of the integer table, the float table and the output buffer (integers: no array to
-    unbox, nothing allocated); see the module docstring and :meth:`FrameKernel._rebuild`
-    for the tables; out = [com drift (3) | drifts (nslot, 6) | Jacobians (nslot, 6, nv)]."""
+    """Every registered frame's oMf (into ``data.oMf``), Jacobians and drifts, the CoM drift,
+    and copies of the model terms, from pinocchio's data after ``computeAllTerms``. The
+    arguments are the addresses of the integer table, the float table and the output buffer
+    (integers: no array to unbox, nothing allocated); see the module docstring and
+    :meth:`FrameKernel._rebuild` for the tables; out = [com drift (3) | drifts (nslot, 6) |
+    Jacobians (nslot, 6, nv) | A (nv, nv) | nle (nv) | g (nv) | b (nv) | Jcom (3, nv) | com (3)]."""
+    _model_terms(iprm_at, out_at)
     head = carray(_ints_at(iprm_at), (_HEAD,))
     nf, nv, nj, nfr, com_mode, nslot = head[0], head[1], head[2], head[3], head[4], head[11]
     iprm = carray(_ints_at(iprm_at), (head[12],))
     fprm = carray(_doubles_at(fprm_at), (4 + 4 * nj + _SE3 * nf,))
-    out = carray(_doubles_at(out_at), (3 + 6 * nslot + 6 * nv * nslot,))
+    out = carray(_doubles_at(out_at), (3 + 6 * nslot + 6 * nv * nslot + nv * nv + 3 * nv + 3 * nv + 3,))
     Jw = carray(_doubles_at(iprm[5]), (nv * 6,))  # column j of data.J at 6 j
     oMi = carray(_doubles_at(iprm[6]), (nj * _SE3,))
     vel = carray(_doubles_at(iprm[7]), (nj * _MOTION,))
@@ -224,6 +228,39 @@ def compose(iprm_at, fprm_at, out_at):  # pragma: no cover - compiled
         out[0], out[1], out[2] = s0 * inv_m, s1 * inv_m, s2 * inv_m
 
 
+@njit(cache=True)
+def _model_terms(iprm_at, out_at):  # pragma: no cover - compiled
+    """The copies of computeAllTerms' results into the output buffer (after the frame terms):
+    A = data.M with its strict lower triangle taken from the upper one (computeAllTerms leaves
+    scratch values there), nle, g, b = nle − g, Jcom (row-major here, column-major in data),
+    com."""
+    head = carray(_ints_at(iprm_at), (_HEAD,))
+    nv, nslot = head[1], head[11]
+    o = 3 + 6 * nslot + 6 * nv * nslot
+    out = carray(_doubles_at(out_at), (o + nv * nv + 3 * nv + 3 * nv + 3,))
+    M = carray(_doubles_at(head[13]), (nv * nv,))  # column-major: M[r, c] at r + nv c
+    nle = carray(_doubles_at(head[10]), (nv,))
+    g = carray(_doubles_at(head[14]), (nv,))
+    Jcom = carray(_doubles_at(head[15]), (3 * nv,))  # column-major (3, nv)
+    com = carray(_doubles_at(head[16]), (3,))
+    for c in range(nv):
+        for r in range(c + 1):
+            x = M[r + nv * c]
+            out[o + nv * r + c] = x
+            out[o + nv * c + r] = x
+    o += nv * nv
+    for i in range(nv):
+        out[o + i] = nle[i]
+        out[o + nv + i] = g[i]
+        out[o + 2 * nv + i] = nle[i] - g[i]
+    o += 3 * nv
+    for c in range(nv):
+        for r in range(3):
+            out[o + nv * r + c] = Jcom[r + 3 * c]
+    o += 3 * nv
+    out[o], out[o + 1], out[o + 2] = com[0], com[1], com[2]
+
+
 def _address(a: np.ndarray) -> int:
     return int(a.ctypes.data)
 
@@ -254,6 +291,14 @@ def _check_layout(model: pin.Model, data: pin.Data) -> None:
         fail("J")
     if data.nle.strides != (8,):
         fail("nle")
+    if data.g.strides != (8,):
+        fail("g")
+    if data.M.shape != (model.nv, model.nv) or data.M.strides != (8, 8 * model.nv):
+        fail("M")
+    if data.Jcom.shape != (3, model.nv) or data.Jcom.strides != (8, 24):
+        fail("Jcom")
+    if data.com[0].strides != (8,):
+        fail("com")
 
 
 class FrameKernel:
@@ -282,6 +327,7 @@ class FrameKernel:
         self._fhead = head
         self._ptrs = [_address(data.J), _address(data.oMi[0].rotation), _address(data.v[0].vector),
                       _address(data.a[0].vector), _address(data.oMf[0].rotation), _address(data.nle)]
+        self._ptrs_model = [_address(data.M), _address(data.g), _address(data.Jcom), _address(data.com[0])]
         self._support: dict[int, list[int]] = {}
         self.frames: list[int] = []  # registered frame ids, in registration order
         self._slot_of: dict[int, list[int]] = {}  # fid -> slot per reference frame (-1: none)
@@ -349,7 +395,8 @@ class FrameKernel:
         nf, nslot, nv = len(self.frames), len(self.slots), self.nv
         cols = [self._columns(self.model.frames[f].parentJoint) for f in self.frames]
         ip = np.zeros(_HEAD + _REC * nf + sum(len(c) for c in cols), dtype=np.int64)
-        ip[:_HEAD] = [nf, nv, self.nj, self.model.nframes, self._com_mode, *self._ptrs, nslot, len(ip)]
+        ip[:_HEAD] = [nf, nv, self.nj, self.model.nframes, self._com_mode, *self._ptrs, nslot, len(ip),
+                      *self._ptrs_model]
         fp = np.zeros(len(self._fhead) + _SE3 * nf)
         fp[: len(self._fhead)] = self._fhead
         at = _HEAD + _REC * nf
@@ -362,7 +409,8 @@ class FrameKernel:
             fp[o: o + 9] = frame.placement.rotation.flatten(order="F")
             fp[o + 9: o + 12] = frame.placement.translation
         self._iprm, self._fprm = ip, fp
-        self._out = np.zeros(3 + 6 * nslot + 6 * nv * nslot)
+        j1 = 3 + 6 * nslot + 6 * nv * nslot
+        self._out = np.zeros(j1 + nv * nv + 6 * nv + 3)
         self.generation += 1
         # the kernel's arguments: the three buffers' addresses (held alive by the attributes)
         self._at = (_address(ip), _address(fp), _address(self._out))
@@ -370,11 +418,20 @@ class FrameKernel:
         self.drifts = [self._out[3 + 6 * s: 9 + 6 * s] for s in range(nslot)]
         j0 = 3 + 6 * nslot
         self.jacobians = [self._out[j0 + 6 * nv * s: j0 + 6 * nv * (s + 1)].reshape(6, nv) for s in range(nslot)]
+        # the model terms' copies (RobotModel's A, nle, g, b, Jcom, com on this path)
+        out, o = self._out, j1
+        self.A = out[o: o + nv * nv].reshape(nv, nv)
+        o += nv * nv
+        self.nle, self.g, self.b = out[o: o + nv], out[o + nv: o + 2 * nv], out[o + 2 * nv: o + 3 * nv]
+        o += 3 * nv
+        self.Jcom = out[o: o + 3 * nv].reshape(3, nv)
+        self.com = out[o + 3 * nv: o + 3 * nv + 3]
 
     @property
     def out(self) -> np.ndarray:
-        """The output buffer: [CoM drift (3) | drifts (nslot, 6) | Jacobians (nslot, 6, nv)],
-        replaced when a frame is registered (``generation``)."""
+        """The output buffer: [CoM drift (3) | drifts (nslot, 6) | Jacobians (nslot, 6, nv) |
+        A (nv, nv) | nle, g, b (nv each) | Jcom (3, nv) | com (3)], replaced when a frame is
+        registered (``generation``)."""
         return self._out
 
     # ------------------------------------------------------------------ per step

@@ -46,6 +46,8 @@ class RobotModel:
         g: (nv,) gravity terms g(q).
         nle: (nv,) b + g.
         com: (3,) centre of mass in the world [m]; Jcom (3, nv); com_drift (3,) = J̇com v.
+        On the compiled frame path these are views of one buffer, overwritten in place by the
+        next update (pinocchio's path: fresh arrays at each update).
     Constant attributes:
         S: (na, nv) actuated selection (19)-(20); tau_max (na,) [N·m];
         q_min, q_max (na,) joint position limits [rad]; v_max (na,) [rad/s].
@@ -218,11 +220,13 @@ class RobotModel:
         :meth:`drift` or :meth:`placement` first asks for it (or by :meth:`register_frame`),
         and composed at every update from then on. ``data.oMf`` is then current for the
         registered frames only: read placements through :meth:`world_placement` (or
-        :meth:`placement`, a copy), which registers the frame. Returned arrays are views of the kernel's buffers, overwritten at the next
-        update (and ``com_drift`` too).
+        :meth:`placement`, a copy), which registers the frame. Returned arrays are views of the
+        kernel's buffer, overwritten at the next update, and so are ``A``, ``nle``, ``g``, ``b``,
+        ``Jcom``, ``com`` and ``com_drift``: copy what must outlive the step.
         """
         if on and self._frames is None:
             self._frames = FrameKernel(self.model, self.data, floating=self.floating, inv_mass=self._inv_mass)
+            self._follow(self._frames)
         elif not on:
             self._frames = None
         self._jac_cache.clear()
@@ -253,8 +257,21 @@ class RobotModel:
         fk = self._frames
         assert fk is not None  # every caller is on the compiled path
         slot = fk.register(fid, ref)
-        self.com_drift = fk.com_drift  # the buffer is new
+        self._follow(fk)  # the buffer is new
         return slot
+
+    def _follow(self, fk: FrameKernel) -> None:
+        """Point the model terms at the kernel's buffer (the compiled path's update writes them
+        there in place)."""
+        self.A, self.nle, self.g, self.b = fk.A, fk.nle, fk.g, fk.b
+        self.Jcom, self.com, self.com_drift = fk.Jcom, fk.com, fk.com_drift
+
+    def __setstate__(self, state: dict) -> None:
+        """A copy or an unpickled robot: its model terms follow its own kernel's buffer (the
+        kernel is rebuilt on the copied data, ``FrameKernel.__reduce__``)."""
+        self.__dict__.update(state)
+        if self._frames is not None:
+            self._follow(self._frames)
 
     # ------------------------------------------------------------------ per step
     def update(self, q, v) -> None:
@@ -267,11 +284,18 @@ class RobotModel:
         # it also leaves in data.a the bias accelerations (q̈ = 0) that give every frame's
         # drift J̇v (measured equal to forwardKinematics(q, v, 0) to the last bit)
         fk = self._frames
-        if fk is not None and fk.data is not d:
-            # robot.data was replaced (wbc.motion.ik.add_frame does, adding a frame): the kernel
-            # moves onto it with its registrations (its addresses belong to the old data)
-            fk = self._frames = fk.moved_to(m, d)
-        if not self.floating and fk is None:
+        if fk is not None:
+            if fk.data is not d:
+                # robot.data was replaced (wbc.motion.ik.add_frame does, adding a frame): the
+                # kernel moves onto it with its registrations (its addresses belong to the old data)
+                fk = self._frames = fk.moved_to(m, d)
+                self._follow(fk)
+            pin.computeAllTerms(m, d, q, v)
+            # the registered frames' placements, Jacobians and drifts, the CoM drift, and A, nle,
+            # g, b, Jcom, com: one compiled call (wbc.frames), into the buffer these views follow
+            fk.compose()
+            return
+        if not self.floating:
             # CoM drift J̇com v by its own pass at q̈ = 0, before the one below (which
             # overwrites what this pass leaves in data.a)
             pin.centerOfMass(m, d, q, v, self._zero_v, False)
@@ -286,12 +310,6 @@ class RobotModel:
         self.b = self.nle - self.g
         self.Jcom = d.Jcom.copy()
         self.com = d.com[0].copy()
-        if fk is not None:
-            # the registered frames' placements, Jacobians and drifts, and the CoM drift:
-            # one compiled call (wbc.frames), into buffers that these views follow
-            fk.compose()
-            self.com_drift = fk.com_drift
-            return
         if self.floating:
             # CoM drift J̇com v from the free-flyer rows of nle: they are the whole robot's
             # momentum rate at q̈ = 0 plus its weight, in the base frame, so
