@@ -37,8 +37,10 @@ measured on, other jobs change them more than anything in the code does.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import datetime as _dt
+import gc
 import json
 import os
 import platform
@@ -57,23 +59,26 @@ from wbc.runner import RunConfig, run
 wbc.set_thread_limits()  # one BLAS and OpenMP thread, before anything is timed
 
 RESULTS = Path(__file__).resolve().parent / "results"
-TARGET_US = 100.0
+TARGET_US = 100.0  # replayed
+CLOSED_LOOP_TARGET_US = 130.0
 T_BREAK = 2.3  # [s] tasks/one_foot.py: the right contact is broken at 2.3 s
 
-VARIANTS = {  # the first is the controller's default on a compiled-frames robot (the target is judged on it)
-    # the compiled terms (wbc.controllers.qp.terms) need the robot on the compiled frame path
-    "compiled-terms/raw-daqp/screened": {"compiled_frames": True},
-    "compiled-terms/raw-daqp": {"compiled_frames": True, "screen_torque_rows": False},  # every torque row
-    "compiled-terms/daqp-solver": {"compiled_frames": True, "raw": False},  # DaqpSolver.solve, not raw
-    "python-terms/compiled-frames": {"compiled_frames": True, "compiled_terms": False},
-    # the robot's default frame path: the tasks' Python terms (the default before the compiled terms)
-    "daqp-native/eliminated": {"solver": "daqp-native"},  # formulation "auto": eliminated here
-    "daqp-native/eliminated/numpy": {"solver": "daqp-native", "compiled": False},  # the same, built with numpy
-    "proxsuite/eliminated": {"solver": "proxsuite"},
-    "daqp-native/reduced": {"solver": "daqp-native", "formulation": "reduced"},
-    "proxsuite/reduced": {"solver": "proxsuite", "formulation": "reduced"},
-    "daqp-native/full": {"solver": "daqp-native", "formulation": "full"},
-    "proxsuite/full": {"solver": "proxsuite", "formulation": "full"},
+#: pinocchio's frame path (``compiled_frames=False``): the tasks' Python terms
+_PIN = {"compiled_frames": False}
+VARIANTS = {  # the first is the controller's default on the default robot (the target is judged on it)
+    # the compiled terms (wbc.controllers.qp.terms) need the robot on the compiled frame path (the default)
+    "compiled-terms/raw-daqp/screened": {},
+    "compiled-terms/raw-daqp": {"screen_torque_rows": False},  # every torque row
+    "compiled-terms/daqp-solver": {"raw": False},  # DaqpSolver.solve, not raw
+    "python-terms/compiled-frames": {"compiled_terms": False},
+    # pinocchio's frame path: the tasks' Python terms (the default before the compiled frames)
+    "daqp-native/eliminated": {"solver": "daqp-native", **_PIN},  # formulation "auto": eliminated here
+    "daqp-native/eliminated/numpy": {"solver": "daqp-native", "compiled": False, **_PIN},  # built with numpy
+    "proxsuite/eliminated": {"solver": "proxsuite", **_PIN},
+    "daqp-native/reduced": {"solver": "daqp-native", "formulation": "reduced", **_PIN},
+    "proxsuite/reduced": {"solver": "proxsuite", "formulation": "reduced", **_PIN},
+    "daqp-native/full": {"solver": "daqp-native", "formulation": "full", **_PIN},
+    "proxsuite/full": {"solver": "proxsuite", "formulation": "full", **_PIN},
 }
 
 
@@ -90,25 +95,23 @@ def _stats(a_s: np.ndarray) -> dict[str, float]:
 
 def _split_options(options: dict) -> tuple[bool, dict]:
     """(whether the robot takes the compiled frame path, the controller's options)."""
-    return bool(options.get("compiled_frames", False)), {k: v for k, v in options.items() if k != "compiled_frames"}
+    return bool(options.get("compiled_frames", True)), {k: v for k, v in options.items() if k != "compiled_frames"}
 
 
 def _behaviour(task: str, compiled_frames: bool):
-    """The behaviour class of ``task``; with ``compiled_frames``, a subclass that puts the
-    controller's robot on the compiled frame path before the behaviour builds its tasks."""
+    """The behaviour class of ``task``: a subclass that puts the controller's robot on the frame
+    path ``compiled_frames`` selects before the behaviour builds its tasks."""
     from wbc.behaviour import load_behaviour
 
     bcls = load_behaviour(task)
-    if not compiled_frames:
-        return bcls
 
-    class Compiled(bcls):
+    class OnPath(bcls):
         def __init__(self, robot, **kw):
-            robot.use_compiled_frames(True)
+            robot.use_compiled_frames(compiled_frames)
             super().__init__(robot, **kw)
 
-    Compiled.__name__ = bcls.__name__
-    return Compiled
+    OnPath.__name__ = bcls.__name__
+    return OnPath
 
 
 
@@ -173,9 +176,9 @@ class SameStates(Controller):
         opts = [_split_options(o) for o in variants.values()]
         self.ctrls = [make_controller(o.get("controller", "qp"), **{k: v for k, v in o.items() if k != "controller"})
                       for _, o in opts]
-        # the compiled-frames variants compute on a robot of their own, updated at the loop's state
+        # each variant computes on a robot of its frame path, updated at the loop's state
         self.compiled = [cf for cf, _ in opts]
-        self._cf_robot = None
+        self._robots: dict[bool, wbc.RobotModel] = {}
         self.times: dict[str, list[tuple[float, float, float]]] = {n: [] for n in self.names}
         self.statuses: dict[str, list[str]] = {n: [] for n in self.names}
         self._rng = np.random.default_rng(0)
@@ -183,12 +186,12 @@ class SameStates(Controller):
 
     def compute(self, robot, contacts, tasks):
         out = None
-        if any(self.compiled):
-            if self._cf_robot is None:
-                self._cf_robot = wbc.load_robot(robot.name, compiled_frames=True)
-            self._cf_robot.update(robot.q, robot.v)
+        for cf in set(self.compiled):
+            if cf not in self._robots:
+                self._robots[cf] = wbc.load_robot(robot.name, compiled_frames=cf)
+            self._robots[cf].update(robot.q, robot.v)
         for i in self._rng.permutation(len(self.ctrls)):
-            r = self._cf_robot if self.compiled[i] else robot
+            r = self._robots[self.compiled[i]]
             t0 = time.perf_counter()
             cmd = self.ctrls[i].compute(r, contacts, tasks)
             wall = time.perf_counter() - t0
@@ -316,6 +319,7 @@ def measure_replay_variants(names: list[str], support: str, steps: int, warmup: 
         per[n] = (wbc.load_robot("talos", compiled_frames=cf), make_controller("qp", **opts), _live(rec.states))
     wall = {n: np.zeros(len(rec.states)) for n in names}
     cpu = {n: np.zeros(len(rec.states)) for n in names}
+    parts = {n: np.zeros((len(rec.states), 3)) for n in names}  # model update, build, solve [s]
     dtau = {n: 0.0 for n in names}
     rng = np.random.default_rng(0)
     clock, tclock = time.perf_counter_ns, time.thread_time_ns
@@ -328,19 +332,97 @@ def measure_replay_variants(names: list[str], support: str, steps: int, warmup: 
                 contacts, tasks = load(i)
                 c0, t0 = tclock(), clock()
                 robot.update(q, v)
+                tu = clock()
                 cmd = ctrl.compute(robot, contacts, tasks)
                 t1, c1 = clock(), tclock()
                 wall[n][i], cpu[n][i] = (t1 - t0) * 1e-9, (c1 - c0) * 1e-9
+                parts[n][i] = (tu - t0) * 1e-9, cmd.timings["build"], cmd.timings["solve"]
                 dtau[n] = max(dtau[n], float(np.max(np.abs(cmd.tau - rec.taus[i]))))
     out = {"task": "stand" if support == "double" else "one_foot", "steps": len(rec.states) - warmup,
            "block": block, "variants": {}}
     w0, c0 = wall[names[0]][warmup:], cpu[names[0]][warmup:]
     for n in names:
         w, c = wall[n][warmup:], cpu[n][warmup:]
-        out["variants"][n] = {"step_wall": _stats(w), "step_cpu": _stats(c),
+        p = parts[n][warmup:]
+        out["variants"][n] = {"step_wall": _stats(w), "step_cpu": _stats(c), "model_update": _stats(p[:, 0]),
+                              "build": _stats(p[:, 1]), "solve": _stats(p[:, 2]),
                               "ratio_to_first_median_wall": float(np.median(w / w0)),
                               "ratio_to_first_median_cpu": float(np.median(c / c0)),
                               "tau_max_diff_to_recording": dtau[n]}
+    return out
+
+
+#: the garbage collector's modes a replay compares (:func:`gc_mode`)
+GC_MODES = ("default", "frozen", "disabled")
+
+
+@contextlib.contextmanager
+def gc_mode(mode: str):
+    """Python's collector during a control loop: ``default`` (as it is), ``frozen`` (everything
+    alive at the start moved out of the collector's reach, ``gc.freeze()``: a collection then
+    scans only what the loop allocated) or ``disabled`` (no automatic collection)."""
+    if mode not in GC_MODES:
+        raise ValueError(f"unknown gc mode {mode!r}: {', '.join(GC_MODES)}")
+    if mode == "frozen":
+        gc.freeze()
+    elif mode == "disabled":
+        gc.disable()
+    try:
+        yield
+    finally:
+        if mode == "frozen":
+            gc.unfreeze()
+        gc.enable()
+
+
+def measure_gc(support: str, steps: int, warmup: int, block: int = 100) -> dict:
+    """The default variant replayed on the same recorded states under each collector mode
+    (:data:`GC_MODES`), in blocks of ``block`` states, the modes' order drawn afresh per block;
+    the whole step on the wall clock and the thread's CPU clock: the tail (p99, max) is what
+    the collector changes."""
+    name = next(iter(VARIANTS))
+    rec = record(support, steps + warmup, VARIANTS[name])
+    cf, opts = _split_options(VARIANTS[name])
+    robot, ctrl, load = wbc.load_robot("talos", compiled_frames=cf), make_controller("qp", **opts), _live(rec.states)
+    wall = {m: [] for m in GC_MODES}
+    cpu = {m: [] for m in GC_MODES}
+    rng = np.random.default_rng(1)
+    clock, tclock = time.perf_counter_ns, time.thread_time_ns
+    gc.collect()
+    for b0 in range(0, len(rec.states), block):
+        for k in rng.permutation(len(GC_MODES)):
+            mode = GC_MODES[k]
+            with gc_mode(mode):
+                for i in range(b0, min(b0 + block, len(rec.states))):
+                    q, v, _ = rec.states[i]
+                    contacts, tasks = load(i)
+                    c0, t0 = tclock(), clock()
+                    robot.update(q, v)
+                    ctrl.compute(robot, contacts, tasks)
+                    t1, c1 = clock(), tclock()
+                    if i >= warmup:
+                        wall[mode].append((t1 - t0) * 1e-9)
+                        cpu[mode].append((c1 - c0) * 1e-9)
+    return {"task": "stand" if support == "double" else "one_foot", "variant": name, "block": block,
+            "modes": {m: {"step_wall": _stats(np.asarray(wall[m])), "step_cpu": _stats(np.asarray(cpu[m]))}
+                      for m in GC_MODES}}
+
+
+def _targets(closed: dict, replay_double: dict | None, replay_single: dict | None, name: str) -> dict:
+    """Issue #14's targets per support: the whole step's median <= 100 µs replayed and <= 130 µs
+    in the closed loop, its p99 <= 2x its median; met or not, with the numbers."""
+    out = {}
+    for support, rep in (("double", replay_double), ("single", replay_single)):
+        st = closed[support]["timings"]["step"]
+        row = {"closed_loop_median_us": st["median_us"], "closed_loop_p99_us": st["p99_us"],
+               "closed_loop_met": bool(st["median_us"] <= CLOSED_LOOP_TARGET_US
+                                       and st["p99_us"] <= 2 * st["median_us"])}
+        if rep is not None:
+            for clock in ("wall", "cpu"):
+                r = rep["variants"][name][f"step_{clock}"]
+                row[f"replay_{clock}_median_us"], row[f"replay_{clock}_p99_us"] = r["median_us"], r["p99_us"]
+                row[f"replay_{clock}_met"] = bool(r["median_us"] <= TARGET_US and r["p99_us"] <= 2 * r["median_us"])
+        out[support] = row
     return out
 
 
@@ -372,7 +454,7 @@ def main() -> None:
                   f" | update {tm['model_update']['median_us']:6.1f} build {tm['build']['median_us']:6.1f}"
                   f" solve {tm['solve']['median_us']:6.1f} | CAT {tm['pinocchio_computeAllTerms']['median_us']:5.1f}"
                   f" ratio {r['step_over_computeAllTerms_median']:5.1f} | ok={r['success']} ({time.time() - t0:.0f} s)")
-    same = replay = None
+    same = replay = gcs = None
     if args.same_states_steps > 0:
         t0 = time.time()
         same = measure_same_states(names, args.same_states_steps, args.warmup)
@@ -390,9 +472,20 @@ def main() -> None:
             for name, v in r["variants"].items():
                 w, c = v["step_wall"], v["step_cpu"]
                 print(f"  {name:34s} step median {w['median_us']:6.1f} µs p99 {w['p99_us']:7.1f} max {w['max_us']:7.1f}"
-                      f" | CPU median {c['median_us']:6.1f} p99 {c['p99_us']:7.1f} | ratio to first"
+                      f" | CPU median {c['median_us']:6.1f} p99 {c['p99_us']:7.1f} | update"
+                      f" {v['model_update']['median_us']:5.1f} build {v['build']['median_us']:5.1f} solve"
+                      f" {v['solve']['median_us']:5.1f} | ratio to first"
                       f" {v['ratio_to_first_median_wall']:4.2f} (CPU {v['ratio_to_first_median_cpu']:4.2f})"
                       f" | Δτ {v['tau_max_diff_to_recording']:.1e}")
+        gcs = {}
+        for support in ("double", "single"):
+            t0 = time.time()
+            gcs[support] = r = measure_gc(support, args.same_states_steps, args.warmup)
+            print(f"collector modes, {support} support ({time.time() - t0:.0f} s):")
+            for mode, v in r["modes"].items():
+                w, c = v["step_wall"], v["step_cpu"]
+                print(f"  {mode:10s} wall median {w['median_us']:6.1f} p99 {w['p99_us']:7.1f} max {w['max_us']:8.1f}"
+                      f" | CPU median {c['median_us']:6.1f} p99 {c['p99_us']:7.1f} max {c['max_us']:8.1f}")
     default = results[names[0]]["double"]["timings"]["step"]["median_us"]
     doc = {
         "benchmark": "QP controller step in the closed loop (MuJoCo, 1 kHz), Talos",
@@ -401,9 +494,12 @@ def main() -> None:
         "warmup": args.warmup,
         "target": {"what": "double support, model update + build + solve, median", "target_us": TARGET_US,
                    "variant": names[0], "measured_us": default, "met": bool(default <= TARGET_US)},
+        "targets": _targets(results[names[0]], replay and replay.get("double"), replay and replay.get("single"),
+                            names[0]),
         "variants": results,
         "same_states": same,
         "replay": replay,
+        "gc": gcs,
         "machine": {
             "cpu": cpu_name(), "cpu_count": os.cpu_count(),
             "load_average_before": list(load0), "load_average_after": list(os.getloadavg()),

@@ -145,7 +145,10 @@ def _assert_same(a, b, what):
     assert np.abs(a.tau - b.tau).max() <= TOL, (what, np.abs(a.tau - b.tau).max())
     assert np.abs(a.qdd - b.qdd).max() <= TOL, what
     for wa, wb in zip(a.wrenches, b.wrenches, strict=True):
-        assert np.abs(wa - wb).max() <= TOL, what
+        # relative to the wrench: the two soles' internal-force split is the problem's weakest
+        # direction (its weights 1e-4, 1e-7), where the order of the sums shows (measured up
+        # to 2e-10 N on talos's ~540 N, 4e-13 of it)
+        assert np.abs(wa - wb).max() <= TOL * max(1.0, float(np.abs(wb).max())), what
 
 
 @pytest.fixture(scope="module", params=["talos", "g1"])
@@ -394,3 +397,27 @@ def test_a_ramp_is_read_at_every_step_without_a_new_declaration(talos):
     assert ramped.wrenches[0][2] <= 0.3 * c.ramp_force + 1e-6 < before.wrenches[0][2]
     c.kp = 25.0  # a declaration's value: a new revision
     assert c.revision > rev
+
+
+def test_a_reference_set_at_every_step_is_written_in_place(talos):
+    """``set_reference`` stores a copy first, then writes into the task's own arrays and
+    placement: no new declaration at each step (the revision stays), the caller's arrays
+    never held, and the compiled terms read the new values (the command equals the Python
+    terms' one)."""
+    contacts, tasks = _setup(talos, 4, "double", user=False)
+    com, base = tasks[0], tasks[3]
+    fast, ref = QpController(), QpController(compiled_terms=False)
+    fast.compute(talos, contacts, tasks)
+    p = talos.com + 0.01
+    com.set_reference(p)
+    held, rev = (com.ref_pos, com.ref_vel, com.ref_acc), com.revision
+    p[0] += 1.0  # the caller's array: not the task's
+    assert com.ref_pos[0] == pytest.approx(p[0] - 1.0)
+    M = base.ref * pin.exp6(0.05 * np.ones(6))
+    place, brev = base.ref, base.revision
+    com.set_reference(talos.com - 0.02, np.full(3, 0.1), np.full(3, 0.2))
+    base.set_reference(M, velocity=0.1 * np.ones(6))
+    assert all(a is b for a, b in zip((com.ref_pos, com.ref_vel, com.ref_acc), held, strict=True))
+    assert com.revision == rev and base.ref is place and base.revision == brev
+    assert np.allclose(com.ref_pos, talos.com - 0.02) and np.allclose(base.ref.homogeneous, M.homogeneous)
+    _assert_same(fast.compute(talos, contacts, tasks), ref.compute(talos, contacts, tasks), "in place")

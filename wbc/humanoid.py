@@ -82,7 +82,7 @@ class HumanoidBehaviour(Behaviour):
             for side in ("left", "right")
         }
         self.com_task = ComTask(kp=self.com_kp, name="com")
-        self.com_task.set_reference(r.com)
+        self.com_task.set_reference(r.com.copy())  # (r.com is overwritten at each update)
         self.torso_task = FrameTask(r.profile.torso, "orientation", kp=self.torso_kp, weight=0.1, name="torso")
         self.torso_task.set_reference(r.placement(r.profile.torso))
         root = r.base_frame

@@ -15,9 +15,10 @@ Two paths give the frame terms, selected by :meth:`RobotModel.use_compiled_frame
   drift by pinocchio's ``getFrameJacobian`` / ``getFrameClassicalAcceleration`` on demand,
   cached for the step;
 - compiled (``wbc.frames``, the default where the model allows it): the frames in use are
-  registered at their first request, and one compiled call per update composes exactly those from what ``computeAllTerms`` leaves
-  (placements into ``data.oMf``, Jacobians and drifts into preallocated buffers), with the
-  CoM drift; no pinocchio frame function and no allocation in the step.
+  registered at their first request, and one compiled call per update composes exactly those
+  from what ``computeAllTerms`` leaves (placements into ``data.oMf``, Jacobians and drifts into
+  preallocated buffers), with the CoM drift, and copies A, nle, g, b, Jcom and com into the same
+  buffer; no pinocchio frame function and no allocation in the step.
 """
 
 from __future__ import annotations

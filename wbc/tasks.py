@@ -85,6 +85,18 @@ def _vector(task: Task, what: str, value, n: int) -> np.ndarray:
     return a.reshape(n)
 
 
+def _store(task: Task, name: str, value: np.ndarray) -> None:
+    """Set the reference array ``name`` of ``task`` to ``value``: written into the task's own
+    array in place where it holds one of that shape (no attribute replaced, so its
+    :attr:`~Task.revision` stays and compiled code keeps reading the same memory), else a copy
+    of ``value`` stored. Either way the task never holds the caller's array."""
+    held = task.__dict__.get(name)
+    if isinstance(held, np.ndarray) and held.shape == value.shape and held.dtype == np.float64:
+        held[...] = value
+    else:
+        setattr(task, name, np.array(value, dtype=float))
+
+
 def _gain(name: str, value, dim: int) -> np.ndarray:
     g = np.broadcast_to(np.asarray(value, dtype=float), (dim,)).copy()
     if not np.all(np.isfinite(g)) or np.any(g < 0):
@@ -148,10 +160,11 @@ class Task(ABC):
         """Store ``ref``. The default is a vector task's: ``ref_pos``, ``ref_vel``,
         ``ref_acc`` each (dim,), which a task's :meth:`error` reads."""
         n = self.dim
-        self.ref_pos = _vector(self, "the reference position", ref.position, n)
-        self.ref_vel = np.zeros(n) if ref.velocity is None else _vector(self, "the reference velocity", ref.velocity, n)
-        self.ref_acc = np.zeros(n) if ref.acceleration is None else \
-            _vector(self, "the reference acceleration", ref.acceleration, n)
+        _store(self, "ref_pos", _vector(self, "the reference position", ref.position, n))
+        _store(self, "ref_vel", np.zeros(n) if ref.velocity is None else
+               _vector(self, "the reference velocity", ref.velocity, n))
+        _store(self, "ref_acc", np.zeros(n) if ref.acceleration is None else
+               _vector(self, "the reference acceleration", ref.acceleration, n))
 
     def validate(self, robot) -> None:
         """Raise a :class:`~wbc.errors.ConfigError` naming the task if its methods do not give
@@ -254,11 +267,11 @@ class ComTask(Task):
     def apply_reference(self, ref: Reference) -> None:
         """CoM reference: position, velocity, acceleration each (3,) in the world [m, m/s, m/s²]
         (all three axes, whichever ``axes`` the task controls)."""
-        self.ref_pos = _vector(self, "the CoM reference position", ref.position, 3)
-        self.ref_vel = np.zeros(3) if ref.velocity is None else \
-            _vector(self, "the CoM reference velocity", ref.velocity, 3)
-        self.ref_acc = np.zeros(self.dim) if ref.acceleration is None else \
-            _vector(self, "the CoM reference acceleration", ref.acceleration, 3)[self.idx]
+        _store(self, "ref_pos", _vector(self, "the CoM reference position", ref.position, 3))
+        _store(self, "ref_vel", np.zeros(3) if ref.velocity is None else
+               _vector(self, "the CoM reference velocity", ref.velocity, 3))
+        _store(self, "ref_acc", np.zeros(self.dim) if ref.acceleration is None else
+               _vector(self, "the CoM reference acceleration", ref.acceleration, 3)[self.idx])
 
     def jacobian(self, robot) -> np.ndarray:
         return robot.Jcom[self._sel]
@@ -326,7 +339,11 @@ class FrameTask(Task):
         acceleration of the frame origin, each (6,) [linear; angular] world-aligned."""
         pos = ref.position
         if isinstance(pos, pin.SE3):
-            self.ref = pin.SE3(pos)
+            held = self.__dict__.get("ref")
+            if isinstance(held, pin.SE3):  # into the task's own placement, as _store does
+                held.rotation, held.translation = pos.rotation, pos.translation
+            else:
+                self.ref = pin.SE3(pos)
         else:
             a = np.asarray(pos, dtype=float)
             if a.shape == (3,):
@@ -336,10 +353,11 @@ class FrameTask(Task):
             else:
                 raise ConfigError(f"task {self.name!r} (FrameTask): the reference position must be a pin.SE3, "
                                   f"a (3,) position or a (3, 3) rotation, got shape {a.shape}")
-        self.ref_twist = np.zeros(6) if ref.velocity is None else _vector(self, "the reference twist", ref.velocity, 6)
+        _store(self, "ref_twist", np.zeros(6) if ref.velocity is None else
+               _vector(self, "the reference twist", ref.velocity, 6))
         acc = np.zeros(6) if ref.acceleration is None else _vector(self, "the reference acceleration",
                                                                    ref.acceleration, 6)
-        self.ref_acc = acc[self.rows]
+        _store(self, "ref_acc", acc[self.rows])
 
     def jacobian(self, robot) -> np.ndarray:
         return robot.jacobian(self.fid(robot), LWA)[self.rows]
@@ -474,7 +492,7 @@ class ContactForceTask(Task):
         if ref.velocity is not None or ref.acceleration is not None:
             raise ConfigError(f"task {self.name!r} (ContactForceTask): the reference is a wrench; "
                               "velocity and acceleration must be None")
-        self.wrench = _vector(self, "the wrench", ref.position, self.contact.dim)
+        _store(self, "wrench", _vector(self, "the wrench", ref.position, self.contact.dim))
 
     @property
     def target(self) -> np.ndarray:

@@ -31,8 +31,8 @@ the general build; any other configuration, and a step the kernel declines (depe
 equality rows), is built by the general (numpy) build, which ``compiled=False`` keeps for
 every step. ``cmd.info["path"]`` says which built the step.
 
-The compiled terms (:mod:`.terms`, :mod:`.table`). On a robot of the compiled frame path
-(``load_robot(..., compiled_frames=True)``), the compiled build also makes the built-in tasks'
+The compiled terms (:mod:`.terms`, :mod:`.table`). On a robot of the compiled frame path (the
+default; not ``load_robot(..., compiled_frames=False)``), the compiled build also makes the built-in tasks'
 and contacts' terms, from their declarations (``compiled_terms``), in the same compiled call;
 a user's task (or a built-in one whose class overrides its protocol methods) joins by its
 Python ``terms``. The problem then goes to one raw ``daqp.solve`` on the build's buffers

@@ -87,9 +87,18 @@ class Builder:
         self.compiled_terms = config.formulation.compiled_terms
         self._layouts: dict[tuple, Layout] = {}
         self.layout: Layout | None = None
+        #: the last step's (contacts, their revisions, sizes, layout): get_layout's fast path
+        self._last: tuple | None = None
 
     def get_layout(self, robot, contacts, n_hard: int, n_hier: int) -> Layout:
-        """The preallocated arrays of this problem structure (made on first use)."""
+        """The preallocated arrays of this problem structure (made on first use). The same
+        contact objects as the last step's, none of them changed since (their ``revision``),
+        with the same sizes, have the last step's layout without building its key."""
+        last = self._last
+        revs = [c.revision for c in contacts]
+        if last is not None and last[0] == contacts and last[1] == revs and last[2] == (robot.nv, n_hard, n_hier):
+            self.layout = last[3]
+            return last[3]
         lim = self.config.limits
         key = (tuple(contact_key(c, lim.cone, lim.friction_margin) for c in contacts), robot.nv, n_hard, n_hier)
         lay = self._layouts.get(key)
@@ -98,6 +107,7 @@ class Builder:
                 self._layouts.clear()
             lay = self._layouts[key] = Layout(self.config, robot, contacts, n_hard, n_hier)
         self.layout = lay  # the current problem's arrays (diagnostics, benchmarks)
+        self._last = (list(contacts), revs, (robot.nv, n_hard, n_hier), lay)
         return lay
 
     # ------------------------------------------------------------------ compiled
@@ -453,10 +463,9 @@ class QpController(Controller):
             return self._solve_compiled(robot, contacts, prob, t0)
         kb.screen = self._screen and lay.n_tau > 0 and lay.n_jl == 0 and ratio < SCREEN_RATIO
         t_solve = time.perf_counter() - ts
-        x = kb.x.copy()
-        sol = Solution(True, x, "solved", iterations, t_solve, solver.name, z=lam)
-        cmd = self._command(lay, contacts, x, kb.tau.copy(), sol, iterations, 1, "ok", ts - t0, t_solve)
-        cmd.info["torque_rows"] = "resolved" if resolved else ("screened" if screened else "all")
+        sol = Solution(True, kb.x, "solved", iterations, t_solve, solver.name, z=lam)
+        cmd = self._command(lay, contacts, kb.x, kb.tau.copy(), sol, iterations, 1, "ok", ts - t0, t_solve,
+                            {"torque_rows": "resolved" if resolved else ("screened" if screened else "all")})
         return cmd
 
     def _solve_compiled(self, robot, contacts, prob: QpProblem, t0: float) -> Command:
@@ -478,10 +487,10 @@ class QpController(Controller):
 
     def _command(self, lay: Layout, contacts, x, tau, sol: Solution, iterations: int, n_levels: int, status: str,
                  t_build: float, t_solve: float, extra: dict | None = None) -> Command:
-        """The command of a solved step (x = (q̈, f, ...), τ), its diagnostics in ``info``."""
-        nv = lay.nv
-        f = x[nv : nv + lay.m]
-        wrenches = [f[lay.offsets[i] : lay.offsets[i + 1]].copy() for i in range(len(contacts))]
+        """The command of a solved step (x = (q̈, f, ...), τ), its diagnostics in ``info``: q̈
+        and the wrenches are views of one copy of x (the command's own)."""
+        x = x.copy()
+        wrenches = [x[s] for s in lay.wrench_slices]
         z = sol.z
         active = int(np.count_nonzero(np.abs(z[: lay.n_in0]) > ACTIVE_TOL)) if z is not None else -1
         info = {"solver": self._solvers[0].name, "iterations": iterations, "solve_status": sol.status,
@@ -489,7 +498,7 @@ class QpController(Controller):
                 "terms": lay.terms}
         if extra:
             info.update(extra)
-        return Command(tau, x[:nv].copy(), wrenches, status, {"build": t_build, "solve": t_solve}, info)
+        return Command(tau, x[: lay.nv], wrenches, status, {"build": t_build, "solve": t_solve}, info)
 
     def _solve_failed(self, s: Solution, iterations: int, t_build: float, t_solve: float, path: str) -> NoReturn:
         """Raise the failure of a step whose (first) solve found no solution."""

@@ -57,6 +57,60 @@ def _times_z(X, perm, ne, Zb, x0b, XZ, Xx):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _times_z_sparse(X, perm, ne, Zb, x0b, XZ, Xx):  # pragma: no cover - compiled
+    """XZ = X Z and Xx = X x₀ as :func:`_times_z`, row by row over each row's nonzero basic
+    columns only (a contact row of C has one to three nonzeros: the rows of sparse X)."""
+    rows, n = X.shape
+    k = n - ne
+    for i in range(rows):
+        for c in range(k):
+            XZ[i, c] = X[i, perm[ne + c]]
+        s = 0.0
+        for j in range(ne):
+            a = X[i, perm[j]]
+            if a != 0.0:
+                for c in range(k):
+                    XZ[i, c] += a * Zb[j, c]
+                s += a * x0b[j]
+        Xx[i] = s
+
+
+@njit(cache=True)
+def task_costs(Jt, rt, wt, ea, paper, A_rb, nle, H, g):  # pragma: no cover - compiled
+    """H = Σ_r w_r J_rᵀ J_r + ε_a A and g = ε_a nle − Σ_r w_r r_r J_r (without ε_a nle unless
+    ``paper``) on the first nv rows and columns, zero elsewhere: the cost
+    Σ w ‖J q̈ + J̇v − f*‖² + ε_a (q̈ᵀ A q̈ + 2 nleᵀ q̈), each task row's outer product over its
+    nonzero columns only (a posture row has one, an orientation row a handful). Each product
+    is added to H[a, b] and H[b, a] alike: H stays exactly symmetric."""
+    nv = A_rb.shape[0]
+    H[:] = 0.0
+    g[:] = 0.0
+    for i in range(nv):
+        for j in range(nv):
+            H[i, j] = ea * A_rb[i, j]
+        g[i] = ea * nle[i] if paper else 0.0
+    nz = np.empty(nv, dtype=np.int64)
+    for r in range(Jt.shape[0]):
+        cnt = 0
+        for j in range(nv):
+            if Jt[r, j] != 0.0:
+                nz[cnt] = j
+                cnt += 1
+        w = wt[r]
+        wr = w * rt[r]
+        for a in range(cnt):
+            ja = nz[a]
+            x = w * Jt[r, ja]
+            H[ja, ja] += x * Jt[r, ja]
+            for b in range(a + 1, cnt):
+                jb = nz[b]
+                y = x * Jt[r, jb]
+                H[ja, jb] += y
+                H[jb, ja] += y
+            g[ja] -= wr * Jt[r, ja]
+
+
+@njit(cache=True)
 def two_soles(H, g, K, Jc, k0, geo, prm, iprm, N2):  # pragma: no cover - compiled
     """The internal-force terms of two plane contacts, in closed form; False, with nothing
     added, if their centres coincide. The one implementation: both builds call it.
@@ -260,17 +314,7 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk
             C[r_tau + i, :] = K[i]
         torque_bounds(tau_max, k0, lo[r_tau : r_tau + na], up[r_tau : r_tau + na])
     # costs: Σ w ‖J q̈ + J̇v − f*‖² + ε_a (q̈ᵀ A q̈ + 2 nleᵀ q̈)
-    WJ = Jt * wt.reshape(-1, 1)
-    Hq = Jt.T @ WJ
-    gq = rt @ WJ
-    ea = prm[0]
-    paper = prm[1] != 0.0
-    H[:] = 0.0
-    g[:] = 0.0
-    for i in range(nv):
-        for j in range(nv):
-            H[i, j] = Hq[i, j] + ea * A_rb[i, j]
-        g[i] = ea * nle[i] - gq[i] if paper else -gq[i]
+    task_costs(Jt, rt, wt, prm[0], prm[1] != 0.0, A_rb, nle, H, g)
     for i in range(fidx.shape[0]):  # Σ w ‖f_sel − f_target‖²
         j = fidx[i]
         H[j, j] += fw[i]
@@ -299,7 +343,11 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk
     gz += gb @ Zb
     nr = C.shape[0] if n_red < 0 else n_red
     Cx = np.empty(nr)
-    _times_z(C[:nr], perm, ne, Zb, x0b, Cz[:nr], Cx)
+    # the contact rows (before the torque rows, sparse) over their nonzeros, the rest by BLAS
+    ns = min(nr, r_tau) if iprm[2] else nr
+    _times_z_sparse(C[:ns], perm, ne, Zb, x0b, Cz[:ns], Cx[:ns])
+    if nr > ns:
+        _times_z(C[ns:nr], perm, ne, Zb, x0b, Cz[ns:nr], Cx[ns:])
     for i in range(nr):
         lz[i] = lo[i] - Cx[i]
         uz[i] = up[i] - Cx[i]

@@ -125,6 +125,9 @@ class Layout:
         self.dims = [c.dim for c in contacts]
         self.m = m = int(sum(self.dims))
         self.offsets = np.concatenate([[0], np.cumsum(self.dims)]).astype(int)
+        #: per contact, its wrench's slice of x (a command's wrenches are views of its x)
+        self.wrench_slices = [slice(nv + int(a), nv + int(b)) for a, b in zip(self.offsets[:-1], self.offsets[1:],
+                                                                             strict=True)]
         self.full = form == "full"
         self.n = n = nv + m + (na if self.full else 0)
         self.rows = [contact_rows(c, lim.cone, lim.friction_margin) for c in contacts]

@@ -18,6 +18,11 @@ frame terms of ``wbc.frames``; the rotation and rigid-motion logarithms are pino
 command against the Python path's (1e-10) on seeded states of talos and g1.
 
 The tables are made and kept by :class:`.table.TermsTable`.
+
+numba's disk cache keys a kernel by its own file's content only: :func:`step` compiles
+``kernel.build_eliminated`` into itself, so a change there (kernel.py) needs a change here too
+(this line counts), or the cached :func:`step` keeps the former build (revision: the sparse task
+costs and contact-row products).
 """
 
 from __future__ import annotations
@@ -343,17 +348,20 @@ def finish(table_at, z, lam, nle, x, tau, sense):  # pragma: no cover - compiled
     """After DAQP: x = x₀ + Z z, τ = K x + nle_u, DAQP's warm start (``sense``, one flag per
     row solved: 1 upper bound active, 3 lower, from the multipliers ``lam``); returns
     max_i |τ_i| / τ_max,i (> 1: a torque limit is violated; the caller re-solves with the
-    torque rows where it left them out)."""
+    torque rows where it left them out), NaN if x or τ is not finite (a NaN in the problem
+    that the solve passed through: the caller takes the general way, which reports it)."""
     h = _ivec(table_at, _HEAD)
     t = _ivec(table_at, _R0 + _REC * (h[_H_NTASK] + h[_H_NCONT] + h[_H_NFORCE]))
     Z, x0, K, tau_max = _a2(t, _Z), _a1(t, _X0), _a2(t, _K), _a1(t, _TAUMAX)
     nb = _i1(t, _IPRM)[0]
     n, k = Z.shape
+    finite = True
     for i in range(n):
         s = x0[i]
         for j in range(k):
             s += Z[i, j] * z[j]
         x[i] = s
+        finite &= abs(s) < np.inf  # False for a NaN too
     worst = 0.0
     for i in range(K.shape[0]):
         s = 0.0
@@ -362,12 +370,13 @@ def finish(table_at, z, lam, nle, x, tau, sense):  # pragma: no cover - compiled
         s += nle[nb + i]
         tau[i] = s
         a = abs(s)
+        finite &= a < np.inf
         if a > 0.0:
             r = a / tau_max[i] if tau_max[i] > 0.0 else np.inf
             worst = max(worst, r)
     for i in range(sense.shape[0]):
         sense[i] = 1 if lam[i] > 0.0 else (3 if lam[i] < 0.0 else 0)
-    return worst
+    return worst if finite else np.nan
 
 
 def warm_up() -> None:
