@@ -474,6 +474,7 @@ class ContactForceTask(Task):
     """
 
     role = "force"
+    wrench: np.ndarray  # (contact.dim,) the desired wrench (set by set_reference)
 
     def __init__(self, contact: Contact, wrench=None, *, components=None, weight=1e-2, priority: int = 0,
                  name: str | None = None) -> None:
