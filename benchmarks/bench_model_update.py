@@ -1,4 +1,5 @@
-"""The model update's cost: the default frame path against the compiled one (``wbc.frames``).
+"""The model update's cost: pinocchio's frame path against the compiled one (``wbc.frames``,
+the default).
 
 Talos, the stand problem's frames: both soles (plane contacts: LOCAL Jacobian and drift), the
 torso and the pelvis (orientation tasks: LOCAL_WORLD_ALIGNED Jacobian and drift). Each sample
@@ -8,9 +9,11 @@ reaches them alike:
 
 - ``bare``: ``pin.computeAllTerms`` alone, the floor of any update;
 - ``update_default`` / ``update_compiled``: ``robot.update(q, v)`` and the step's requests of
-  those frames' Jacobians and drifts, on the default path and on the compiled one;
+  those frames' Jacobians and drifts, on pinocchio's frame path (``compiled_frames=False``) and
+  on the compiled one;
 - ``frames_default`` / ``frames_compiled``: the frame part alone, after one ``computeAllTerms``:
-  ``updateFramePlacements`` and the pinocchio frame calls, against the compiled call.
+  ``updateFramePlacements`` and the pinocchio frame calls, against the compiled call (which also
+  copies A, nle, g, b, Jcom and com, as the update's own copies do on pinocchio's path).
 
 Also recorded: the largest difference between the two paths' Jacobians, drifts, placements
 and CoM drift over the sampled states (``max_abs_difference``).
@@ -57,7 +60,7 @@ def stand_frames(robot: wbc.RobotModel) -> list[tuple[int, pin.ReferenceFrame]]:
 
 
 def run(samples: int, warmup: int, noise: float, seed: int) -> dict:
-    default = wbc.load_robot("talos")
+    default = wbc.load_robot("talos", compiled_frames=False)
     compiled = wbc.load_robot("talos", compiled_frames=True)
     frames = stand_frames(default)
     for f, ref in frames:
