@@ -29,8 +29,9 @@ each variant's step-by-step ratio to the first's: what each trim buys, in the sa
 The replays also split the step (model update, build, solve), and compare Python's garbage
 collector modes on the default variant (``gc`` in the JSON, :func:`gc_mode`: as it is,
 ``gc.freeze()`` after the setup, disabled), blocks of 100 states, the order drawn afresh: a
-collection is what could cost a millisecond now and then. ``targets`` judges issue #14's per support: the whole step's median
-<= 100 µs replayed (wall and thread CPU) and <= 130 µs in the closed loop, p99 <= 2x the median.
+collection is what could cost a millisecond now and then. ``targets`` judges issue #14's per
+support: the whole step's median <= 100 µs replayed (wall and thread CPU) and <= 130 µs in the
+closed loop, p99 <= 2x the median.
 
     python benchmarks/bench_qp_step.py [--steps 5000] [--warmup 200] [--variants all|default|a,b]
                                        [--same-states-steps 3000]
