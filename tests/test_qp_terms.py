@@ -419,5 +419,7 @@ def test_a_reference_set_at_every_step_is_written_in_place(talos):
     base.set_reference(M, velocity=0.1 * np.ones(6))
     assert all(a is b for a, b in zip((com.ref_pos, com.ref_vel, com.ref_acc), held, strict=True))
     assert com.revision == rev and base.ref is place and base.revision == brev
+    base.active = True  # a behaviour may assign it at every step: read afresh, no new declaration
+    assert base.revision == brev
     assert np.allclose(com.ref_pos, talos.com - 0.02) and np.allclose(base.ref.homogeneous, M.homogeneous)
     _assert_same(fast.compute(talos, contacts, tasks), ref.compute(talos, contacts, tasks), "in place")

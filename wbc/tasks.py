@@ -124,10 +124,15 @@ class Task(ABC):
     #: counts the assignments to the task's attributes: compiled code re-reads a task's
     #: declaration (:meth:`compiled_terms`) when it changes, not at every step
     revision = 0
+    #: attributes read afresh at every step and not in :meth:`compiled_terms`' declaration
+    #: (``active``, which a behaviour may assign at every step, picks the task set itself):
+    #: assigning them leaves :attr:`revision` alone
+    PER_STEP_ATTRIBUTES = frozenset({"active"})
 
     def __setattr__(self, name: str, value) -> None:
         object.__setattr__(self, name, value)
-        object.__setattr__(self, "revision", self.revision + 1)
+        if name not in self.PER_STEP_ATTRIBUTES:
+            object.__setattr__(self, "revision", self.revision + 1)
 
     def __init__(self, dim: int, *, kp=100.0, kd=None, weight=1.0, priority: int = 0, name: str = "task") -> None:
         self.dim = int(dim)
