@@ -125,6 +125,9 @@ class Layout:
         self.dims = [c.dim for c in contacts]
         self.m = m = int(sum(self.dims))
         self.offsets = np.concatenate([[0], np.cumsum(self.dims)]).astype(int)
+        #: per contact, its wrench's slice of x (a command's wrenches are views of its x)
+        self.wrench_slices = [slice(nv + int(a), nv + int(b)) for a, b in zip(self.offsets[:-1], self.offsets[1:],
+                                                                             strict=True)]
         self.full = form == "full"
         self.n = n = nv + m + (na if self.full else 0)
         self.rows = [contact_rows(c, lim.cone, lim.friction_margin) for c in contacts]
@@ -247,7 +250,7 @@ class Layout:
         """This step's stacked contact Jacobians and drifts (``Jc``, ``drift``) and, where
         the internal-force choice needs them, each contact's centre and rotation (``geo``)."""
         Jc, drift, geo = self.Jc, self.drift, self.geo
-        oMf = robot.data.oMf if self.choice else None
+        placed = robot.world_placement if self.choice else None
         o = 0
         for i, c in enumerate(contacts):
             ct = c.terms(robot)
@@ -255,8 +258,8 @@ class Layout:
             Jc[o : o + d] = ct.J
             drift[o : o + d] = ct.drift
             o += d
-            if oMf is not None:
-                M = oMf[c.fid(robot)]
+            if placed is not None:
+                M = placed(c.fid(robot))
                 geo[i, 0] = M.translation
                 geo[i, 1:] = M.rotation
 
