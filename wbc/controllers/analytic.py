@@ -101,6 +101,7 @@ from ..linalg import (
     weighted_inverse,
 )
 from ..tasks import POSTURE_PRIORITY
+from .analytic_kernel import fast_terms
 from .analytic_limits import StepTerms, better, condition_rows, level_errors, score
 from .base import Command, Controller, FallbackPolicy, NumericalFailure, register
 
@@ -139,6 +140,9 @@ class AnalyticController(Controller):
         task_rcond: relative singular-value threshold of each level's (X W⁺ Xᵀ) inverse.
         degraded_tol: the status is ``degraded`` (not ``ok``) when the model's task
             acceleration misses f* by more than ``degraded_tol · (1 + max|f*|)`` [m/s², rad/s²].
+        fast: build the step's terms and W⁺ by the compiled kernel (``analytic_kernel``);
+            False: by ``wbc.dynamics`` and an eigen-decomposition (the reference path). Steps
+            2-6 are the same code on both; ``info["path"]`` says which built the step.
     """
 
     def __init__(
@@ -153,6 +157,7 @@ class AnalyticController(Controller):
         regularisation: float = 1e-6,
         task_rcond: float = TASK_RCOND,
         degraded_tol: float = 1e-6,
+        fast: bool = True,
         fallback: FallbackPolicy | None = None,
     ) -> None:
         super().__init__(fallback=fallback)
@@ -175,6 +180,7 @@ class AnalyticController(Controller):
         self.regularisation = float(regularisation)
         self.task_rcond = float(task_rcond)
         self.degraded_tol = float(degraded_tol)
+        self.fast = bool(fast)
 
     # ------------------------------------------------------------------ the step
     @staticmethod
@@ -204,61 +210,73 @@ class AnalyticController(Controller):
 
     def _solve(self, robot, contacts: list, motion: list, force_tasks: list) -> Command:
         t0 = time.perf_counter()
-        S = robot.S
-        cd = contact_dynamics(robot, contacts)
         strict, posture = self.levels(motion)
-        PhiS = cd.Phi @ S.T  # (nv, k): q̈ per unit τ
-        W = S @ PhiS  # (27)
-        W = 0.5 * (W + W.T)
-        # strict levels: (J, J̇v, f*, X, F)
-        stack = []
-        for level in strict:
-            J, dJ, fs = _stacked_terms(robot, level)
-            td = task_dynamics(cd, robot, J, dJ)
-            F = td.Lambda @ fs + td.mu + td.p  # (21)
-            X = td.JbarT @ S.T  # (23)
-            stack.append((J, dJ, fs, X, F))
+        levels = [_stacked_terms(robot, level) for level in strict]  # (J, J̇v, f*) per strict level
         rows = []  # null-space posture levels: (J, J̇v, f*, J is every actuated joint)
         for level in posture:
             J, dJ, fs = _stacked_terms(robot, level)
-            rows.append((J, dJ, fs, J.shape[0] == robot.na and bool(np.array_equal(J, S))))
-        G = -cd.JcbarT @ S.T  # (m, k): wrench per unit τ, from (9)
-        f0 = cd.mu_c + cd.p_c
-        terms = StepTerms(W, PhiS, G, f0, cd.qdd_0, [s[3] for s in stack], [s[4] for s in stack], rows)
+            rows.append((J, dJ, fs, J.shape[0] == robot.na and bool(np.array_equal(J, robot.S))))
+        path, floor, wpz = "reference", 0.0, None
+        built = fast_terms(robot, contacts, levels, rows, self.rank_tol) if self.fast else None
+        if isinstance(built, tuple):
+            terms, wpz = built
+            path = "fast"
+        else:
+            terms, floor = self._reference_terms(robot, contacts, levels, rows)
         t_build = time.perf_counter()
 
-        first = self._torque(robot, contacts, force_tasks, terms)
+        first = self._torque(robot, contacts, force_tasks, terms, wpz)
         if not np.all(np.isfinite(first[0])):
             # a NaN/inf in a reference, a gain or a model term: a failure status, not NaN torques
             raise NumericalFailure("non-finite torque (check the task references and gains)",
                                    timings={"build": t_build - t0})
-        tau, info, status = self._saturate(robot, contacts, force_tasks, terms, [s[:3] for s in stack], first)
-        if cd.inertia_floor:  # a near-singular A, factorised with a rotor-inertia floor (wbc.linalg)
-            info["inertia_floor"] = cd.inertia_floor
-        Gamma = S.T @ tau
-        qdd = cd.qdd(Gamma)
-        wrenches = split(contacts, cd.wrenches(Gamma))
+        tau, info, status = self._saturate(robot, contacts, force_tasks, terms, levels, first)
+        info["path"] = path
+        if built is not None and path == "reference":
+            info["fast_fallback"] = built  # why the compiled terms were not used
+        if floor:  # a near-singular A, factorised with a rotor-inertia floor (wbc.linalg)
+            info["inertia_floor"] = floor
+        qdd = terms.qdd(tau)
+        wrenches = split(contacts, terms.wrenches(tau))
         t_end = time.perf_counter()
-        info["task_acc_error"] = max(level_errors([s[:3] for s in stack], qdd), default=0.0)
+        info["task_acc_error"] = max(level_errors(levels, qdd), default=0.0)
         # the tasks were not all met (saturation, a conflicting lower level, a singular
         # task): say so, as base.STATUSES documents; a clamp alone is "clamped", a clamp at
         # saturated actuators that misses the tasks is "degraded"
-        f_scale = max((float(np.max(np.abs(fs), initial=0.0)) for _, _, fs, _, _ in stack), default=0.0)
+        f_scale = max((float(np.max(np.abs(fs), initial=0.0)) for _, _, fs in levels), default=0.0)
         missed = info["task_acc_error"] > self.degraded_tol * (1.0 + f_scale)
         if missed and (status == "ok" or info["saturated"]):
             status = "degraded"
         return Command(tau, qdd, wrenches, status, {"build": t_build - t0, "solve": t_end - t_build}, info)
 
-    def _torque(self, robot, contacts: list, force_tasks: list, t: StepTerms) -> tuple[np.ndarray, dict, str]:
+    @staticmethod
+    def _reference_terms(robot, contacts: list, levels: list, rows: list) -> tuple[StepTerms, float]:
+        """(the step's terms, the inertia floor δ) by ``wbc.dynamics`` (the reference path)."""
+        S = robot.S
+        cd = contact_dynamics(robot, contacts)
+        PhiS = cd.Phi @ S.T  # (nv, k): q̈ per unit τ
+        W = S @ PhiS  # (27)
+        W = 0.5 * (W + W.T)
+        X, F = [], []
+        for J, dJ, fs in levels:
+            td = task_dynamics(cd, robot, J, dJ)
+            F.append(td.Lambda @ fs + td.mu + td.p)  # (21)
+            X.append(td.JbarT @ S.T)  # (23)
+        G = -cd.JcbarT @ S.T  # (m, k): wrench per unit τ, from (9)
+        return StepTerms(W, PhiS, G, cd.mu_c + cd.p_c, cd.qdd_0, X, F, rows), cd.inertia_floor
+
+    def _torque(self, robot, contacts: list, force_tasks: list, t: StepTerms,
+                wpz: tuple | None = None) -> tuple[np.ndarray, dict, str]:
         """Steps 2-5 over the actuated joints of ``t`` (all, or the free ones of a saturation pass):
-        (τ (k,), info, status)."""
+        (τ (k,), info, status). ``wpz``: (W⁺, null(W) basis) if known (the compiled terms'),
+        else from ``pinv_sym``."""
         k = t.W.shape[0]
         info: dict = {}
         tau = np.zeros(k)
         if k == 0:  # every joint saturated: nothing left to solve
             info["w_rank"] = 0
             return tau, info, "ok"
-        Wp, Vr, Z = pinv_sym(t.W, self.rank_tol)
+        Wp, Z = pinv_sym(t.W, self.rank_tol)[::2] if wpz is None else wpz
         NT = np.eye(k)  # Nᵀ of the levels so far
         for i, (X, F) in enumerate(zip(t.X, t.F, strict=True)):
             Xh = X if i == 0 else X @ NT
@@ -281,7 +299,7 @@ class AnalyticController(Controller):
             if n_active:
                 status = "clamped"
                 info["clamp_task_force_error"] = task_err
-        info["w_rank"] = int(Vr.shape[1])
+        info["w_rank"] = k - int(Z.shape[1])
         return tau, info, status
 
     def _saturate(self, robot, contacts: list, force_tasks: list, t: StepTerms, levels: list,

@@ -32,6 +32,14 @@ class StepTerms:
     F: list
     posture: list
 
+    def qdd(self, tau: np.ndarray) -> np.ndarray:
+        """q̈ (nv,) at the torque τ (k,) (10)."""
+        return self.PhiS @ tau + self.qdd0
+
+    def wrenches(self, tau: np.ndarray) -> np.ndarray:
+        """The stacked contact wrenches (m,) at the torque τ (k,) (9)."""
+        return self.G @ tau + self.f0
+
     def restricted(self, free: np.ndarray, tau_fixed: np.ndarray) -> StepTerms:
         """The terms over the free joints (bool mask (k,)), the others' torque fixed at
         ``tau_fixed`` (k,) (its free entries are ignored): τ = E_s τ_s + E_f τ_f, the fixed
@@ -88,11 +96,11 @@ def score(t: StepTerms, levels: list, conditions, tau: np.ndarray, degraded_tol:
     None without reaction-force control), then each strict level's max |J q̈ + J̇v − f*|
     (``levels``: (J, J̇v, f*) each); an entry within its tolerance (``violation_tol``; for a
     level ``degraded_tol · (1 + max|f*|)``) is 0."""
-    qdd = t.PhiS @ tau + t.qdd0  # (10)
+    qdd = t.qdd(tau)  # (10)
     out = []
     if conditions is not None:
         C, d, _ = conditions
-        viol = float(np.max(C @ (t.G @ tau + t.f0) - d, initial=0.0))  # (9), Fig. 2
+        viol = float(np.max(C @ t.wrenches(tau) - d, initial=0.0))  # (9), Fig. 2
         out.append(viol if viol > violation_tol else 0.0)
     for (_, _, fs), err in zip(levels, level_errors(levels, qdd), strict=True):
         out.append(err if err > degraded_tol * (1.0 + float(np.max(np.abs(fs), initial=0.0))) else 0.0)

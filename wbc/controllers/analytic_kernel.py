@@ -1,0 +1,279 @@
+"""The analytic controller's compiled terms: the contact dynamics (5)-(12), each strict level's
+task dynamics (15)-(18), (21), (23), and W⁺ of (27) without an eigen-decomposition (numba).
+
+``AnalyticController(fast=True)`` (the default) builds its :class:`~.analytic_limits.StepTerms`
+here; steps 2-6 then run the same code as the reference path (``fast=False``, which builds the
+terms with ``wbc.dynamics`` and takes W⁺ from ``wbc.linalg.pinv_sym``). The two builds are
+pinned equal by ``tests/test_analytic_fast.py``.
+
+Factorisations, each done once per step: a Cholesky of A (nv) by compiled loops, with the
+triangular solves of [b g Jcᵀ] and A⁻¹ from its triangular inverse; a Cholesky of Λc⁻¹ (m);
+a Cholesky of each level's J Φ Jᵀ (an eigen-decomposition pseudo-inverse where its pivots say
+it is near-singular, as ``wbc.linalg.spd_inverse_solve`` decides); a Cholesky of W + Z Zᵀ.
+
+W⁺ by one Cholesky. With Γ = Sᵀτ and Φ = A⁻¹ (I − Pc) (10), Φ x = 0 exactly for x in range(Jcᵀ)
+(Φ Jcᵀ = A⁻¹Jcᵀ − A⁻¹Jcᵀ Λc Λc⁻¹ = 0, Jc of full row rank), and Φ is PSD, so W τ = 0 iff
+Sᵀτ = Jcᵀ y: the base rows say Jc,bᵀ y = 0 and then τ = Jc,uᵀ y (Jc = [Jc,b Jc,u], base and
+actuated columns). Hence null(W) = Jc,uᵀ null(Jc,bᵀ): the torques that change only the contact
+wrenches (the internal forces of section V.A). With Z an orthonormal basis of it (a QR of
+Jc,uᵀ N, N an orthonormal basis of null(Jc,bᵀ) from an SVD of the (m, n_base) Jc,b), W + Z Zᵀ is
+positive definite with W's eigenvalues on Z⊥ and 1 on Z, so W⁺ = (W + Z Zᵀ)⁻¹ − Z Zᵀ.
+
+The kernel says when its answer might differ from the reference's (``status`` ≠ 0, the caller
+then runs the reference path): A near-singular (the reference adds a rotor-inertia floor,
+``wbc.linalg.inertia_chol``), Λc⁻¹ near-singular (redundant contact rows), Jc,uᵀ N rank
+deficient, or W's spectrum not clearly split by ``rank_tol`` (a non-null eigenvalue within a
+factor 100 of the threshold, bounded below by 1/‖(W + ZZᵀ)⁻¹‖_F and above by trace(W); or
+‖W Z‖_F not far below it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..contacts import stack_terms
+from ..linalg import CHOL_PIVOT_MARGIN, CONTACT_RCOND, INERTIA_RCOND, TASK_LAMBDA_RCOND, TINY
+from .analytic_limits import StepTerms
+
+#: the kernel's statuses (``info["fast_fallback"]`` names them when the reference path runs instead)
+STATUS = {
+    0: "ok",
+    1: "mass matrix near-singular (the reference adds a rotor-inertia floor)",
+    2: "contact matrix Jc A⁻¹ Jcᵀ near-singular",
+    3: "null(W) basis rank deficient",
+    4: "W's spectrum too close to rank_tol",
+}
+#: the factor between W's spectrum and ``rank_tol`` that the kernel asks for (else status 4)
+RANK_MARGIN = 1e2
+
+
+@njit(cache=True)
+def _chol(M, L):  # pragma: no cover - compiled
+    """Lower Cholesky factor L (n, n) of M (n, n) in place (upper part zeroed); returns
+    (smallest, largest) pivot, the smallest 0 when M is not positive definite."""
+    n = M.shape[0]
+    dmin = np.inf
+    dmax = 0.0
+    for j in range(n):
+        for i in range(j):
+            L[i, j] = 0.0
+        s = M[j, j]
+        for p in range(j):
+            s -= L[j, p] * L[j, p]
+        if not s > 0.0:
+            return 0.0, dmax
+        d = np.sqrt(s)
+        L[j, j] = d
+        dmin = min(dmin, d)
+        dmax = max(dmax, d)
+        for i in range(j + 1, n):
+            s = M[i, j]
+            for p in range(j):
+                s -= L[i, p] * L[j, p]
+            L[i, j] = s / d
+    return dmin, dmax
+
+
+@njit(cache=True)
+def _chol_inverse(L):  # pragma: no cover - compiled
+    """M⁻¹ (n, n) from M's lower Cholesky factor L: (L⁻¹)ᵀ L⁻¹, symmetric."""
+    n = L.shape[0]
+    Li = np.zeros((n, n))
+    for j in range(n):
+        Li[j, j] = 1.0 / L[j, j]
+        for i in range(j + 1, n):
+            s = 0.0
+            for p in range(j, i):
+                s -= L[i, p] * Li[p, j]
+            Li[i, j] = s / L[i, i]
+    Minv = Li.T @ Li
+    return 0.5 * (Minv + Minv.T)
+
+
+@njit(cache=True)
+def _chol_solve(L, B):  # pragma: no cover - compiled
+    """M⁻¹ B (n, k) from M's lower Cholesky factor L (n, n), B (n, k)."""
+    n, k = B.shape
+    Y = np.empty((n, k))
+    for c in range(k):
+        for i in range(n):
+            s = B[i, c]
+            for p in range(i):
+                s -= L[i, p] * Y[p, c]
+            Y[i, c] = s / L[i, i]
+        for i in range(n - 1, -1, -1):
+            s = Y[i, c]
+            for p in range(i + 1, n):
+                s -= L[p, i] * Y[p, c]
+            Y[i, c] = s / L[i, i]
+    return Y
+
+
+@njit(cache=True)
+def _spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
+    """M⁺ (n, n) of a symmetric PSD M: by Cholesky when its pivots pass the test of
+    ``wbc.linalg.spd_inverse_solve`` (with ``scale`` its ``ref``), else by an eigen-decomposition
+    dropping eigenvalues at or below rcond · max(largest, scale)."""
+    n = M.shape[0]
+    L = np.empty((n, n))
+    dmin, dmax = _chol(M, L)
+    if dmin > 0.0 and dmin * dmin > rcond * max(dmax * dmax, scale) * CHOL_PIVOT_MARGIN:
+        return _chol_inverse(L)
+    w, V = np.linalg.eigh(M)
+    thr = rcond * max(w.max(), scale, TINY)
+    out = np.zeros((n, n))
+    for j in range(n):
+        if w[j] > thr:
+            v = V[:, j]
+            out += np.outer(v / w[j], v)
+    return out
+
+
+@njit(cache=True)
+def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
+    """(status, Phi (nv, nv), AinvJcT (nv, m), Lambda_c (m, m), JcbarT (m, nv), mu_c (m,), p_c (m,),
+    qdd0 (nv,)): the contact dynamics (5)-(10) of A (nv, nv), b, g (nv,), Jc (m, nv), J̇c v (m,);
+    ``nb`` base rows. ``status`` 1: A near-singular, 2: Λc⁻¹ near-singular (the other outputs are
+    then not meaningful)."""
+    nv = A.shape[0]
+    m = Jc.shape[0]
+    L = np.empty((nv, nv))
+    dmin, dmax = _chol(A, L)
+    if not (dmin > 0.0 and dmin * dmin > INERTIA_RCOND * dmax * dmax):
+        return 1, L, np.zeros((nv, m)), np.zeros((m, m)), np.zeros((m, nv)), np.zeros(m), np.zeros(m), b
+    Ainv = _chol_inverse(L)
+    bg = b + g
+    if m == 0:
+        return (0, Ainv, np.zeros((nv, 0)), np.zeros((0, 0)), np.zeros((0, nv)), np.zeros(0), np.zeros(0),
+                -(Ainv @ bg))
+    AinvJcT = _chol_solve(L, np.ascontiguousarray(Jc.T))  # (nv, m)
+    Lc_inv = Jc @ AinvJcT
+    Lc_inv = 0.5 * (Lc_inv + Lc_inv.T)
+    Lm = np.empty((m, m))
+    dmin, dmax = _chol(Lc_inv, Lm)
+    if not (dmin > 0.0 and dmin * dmin > CONTACT_RCOND * dmax * dmax * CHOL_PIVOT_MARGIN):
+        return 2, Ainv, AinvJcT, Lm, np.zeros((m, nv)), np.zeros(m), np.zeros(m), b
+    Lambda_c = _chol_inverse(Lm)  # (5)
+    JcbarT = Lambda_c @ AinvJcT.T  # (8)
+    mu_c = JcbarT @ b - Lambda_c @ dJc  # (6)
+    p_c = JcbarT @ g  # (7)
+    Phi = Ainv - AinvJcT @ JcbarT  # A⁻¹ (I − Pc), (10)-(11)
+    Phi = 0.5 * (Phi + Phi.T)
+    qdd0 = -(Phi @ bg) - AinvJcT @ (Lambda_c @ dJc)
+    return 0, Phi, AinvJcT, Lambda_c, JcbarT, mu_c, p_c, qdd0
+
+
+@njit(cache=True)
+def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no cover - compiled
+    """(X (r, k), F (r,)) of a strict level with stacked J (r, nv), J̇v, f* (r,): Λ, J̄ᵀ, μ, p
+    (15)-(18) as ``wbc.dynamics.task_dynamics`` computes them, F = Λ f* + μ + p (21), X = J̄ᵀ Sᵀ (23)."""
+    JPhi = J @ Phi  # J A⁻¹ (I − Pc)
+    Linv = JPhi @ J.T
+    Linv = 0.5 * (Linv + Linv.T)
+    r = J.shape[0]
+    free = np.empty(r)  # the contact-free J A⁻¹ Jᵀ's diagonal: the scale of a blocked direction
+    JAJc = J @ AinvJcT
+    JAJcL = JAJc @ Lambda_c
+    for i in range(r):
+        free[i] = Linv[i, i] + np.dot(JAJcL[i], JAJc[i])
+    Lam = _spd_inverse(Linv, TASK_LAMBDA_RCOND, free.max())  # (15)
+    JbarT = Lam @ JPhi  # (16)
+    mu = JbarT @ b - Lam @ dJ  # (17)
+    if AinvJcT.shape[1]:
+        mu = mu + Lam @ (JAJc @ (Lambda_c @ dJc))
+    p = JbarT @ g  # (18)
+    F = Lam @ fs + mu + p  # (21)
+    X = np.ascontiguousarray(JbarT[:, nb:])  # (23)
+    return X, F
+
+
+@njit(cache=True)
+def w_pinv(W, Jc, nb, rank_tol):  # pragma: no cover - compiled
+    """(status, W⁺ (k, k), Z (k, z)) of W (k, k) (27), Z an orthonormal basis of
+    null(W) = Jc,uᵀ null(Jc,bᵀ) (module docstring), W⁺ = (W + Z Zᵀ)⁻¹ − Z Zᵀ; status 3 or 4 when
+    the split of W's spectrum by ``rank_tol`` is not clear (then W⁺ is not meaningful)."""
+    k = W.shape[0]
+    m = Jc.shape[0]
+    Ju = np.ascontiguousarray(Jc[:, nb:].T)  # (k, m)
+    if m == 0:
+        N = np.zeros((0, 0))
+    elif nb == 0:
+        N = np.eye(m)
+    else:
+        U, s, _ = np.linalg.svd(np.ascontiguousarray(Jc[:, :nb]))  # Jc,b (m, nb)
+        rank = 0
+        for v in s:
+            if v > 1e-12 * max(s[0], TINY):
+                rank += 1
+        N = np.ascontiguousarray(U[:, rank:])  # (m, m − rank): null(Jc,bᵀ)
+    nz = N.shape[1]
+    if nz:
+        Q, R = np.linalg.qr(Ju @ N)
+        rmax = 0.0
+        rmin = np.inf
+        for i in range(nz):
+            rmax = max(rmax, abs(R[i, i]))
+            rmin = min(rmin, abs(R[i, i]))
+        if nz > k or not rmin > 1e-9 * max(rmax, TINY):
+            return 3, W, np.zeros((k, 0))
+        Z = np.ascontiguousarray(Q)
+    else:
+        Z = np.zeros((k, 0))
+    ZZ = Z @ Z.T
+    L = np.empty((k, k))
+    dmin, _ = _chol(W + ZZ, L)
+    if not dmin > 0.0:
+        return 4, W, Z
+    Minv = _chol_inverse(L)
+    trace = 0.0
+    for i in range(k):
+        trace += W[i, i]
+    lam_min = 1.0 / max(np.sqrt(np.sum(Minv * Minv)), TINY)  # <= W's smallest eigenvalue on Z⊥
+    null_size = np.sqrt(np.sum((W @ Z) ** 2)) if nz else 0.0  # >= |W's eigenvalues on Z|
+    if not (lam_min > RANK_MARGIN * rank_tol * trace and null_size * RANK_MARGIN < rank_tol * trace / k):
+        return 4, W, Z
+    Wp = Minv - ZZ
+    return 0, 0.5 * (Wp + Wp.T), Z
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernels for the types the controller passes."""
+    nv, m, nb = 8, 6, 6
+    rng = np.random.default_rng(0)
+    B = rng.standard_normal((nv, nv))
+    A = B @ B.T + nv * np.eye(nv)
+    Jc = rng.standard_normal((m, nv))
+    z = np.zeros(nv)
+    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, z, z, Jc, np.zeros(m), nb)
+    level_terms(Phi, AJ, Lc, np.zeros(m), z, z, np.ones((1, nv)), np.zeros(1), np.zeros(1), nb)
+    w_pinv(np.ascontiguousarray(Phi[nb:, nb:]), Jc, nb, 1e-8)
+
+
+def fast_terms(robot, contacts: list, levels: list, posture: list, rank_tol: float):
+    """(StepTerms, (W⁺ (k, k), Z (k, z))) of the step at the robot's state by the kernels, or the
+    reason (str, :data:`STATUS`) why the reference path must build them. ``levels``: (J, J̇v, f*)
+    per strict level; ``posture``: the null-space posture levels, as ``StepTerms`` holds them."""
+    nb = robot.n_base
+    Jc, dJc = stack_terms(robot, contacts)
+    b = np.ascontiguousarray(robot.b, dtype=float)
+    g = np.ascontiguousarray(robot.g, dtype=float)
+    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(np.ascontiguousarray(robot.A, dtype=float), b, g,
+                                                             np.ascontiguousarray(Jc), dJc, nb)
+    if st:
+        return STATUS[st]
+    W = np.ascontiguousarray(Phi[nb:, nb:])  # (27): S Φ Sᵀ, Φ symmetric
+    X, F = [], []
+    for J, dJ, fs in levels:
+        Xi, Fi = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(J, dtype=float),
+                             np.asarray(dJ, dtype=float), np.asarray(fs, dtype=float), nb)
+        X.append(Xi)
+        F.append(Fi)
+    st, Wp, Z = w_pinv(W, np.ascontiguousarray(Jc), nb, rank_tol)
+    if st:
+        return STATUS[st]
+    terms = StepTerms(W, Phi[:, nb:], -JcbarT[:, nb:], mu_c + p_c, qdd0, X, F, posture)  # G from (9)
+    return terms, (Wp, Z)
+
+
+warm_up()  # at import, never inside a control loop
