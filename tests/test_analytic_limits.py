@@ -67,7 +67,8 @@ def _limits(r, tau_free: np.ndarray, bind: int, fraction: float) -> np.ndarray:
 @pytest.mark.parametrize("support", ["double", "single"])
 def test_binding_limits_are_met_and_cost_less_than_the_clip(robot, support, seed, record_property):
     """Two joints' limits at 80 % of their unlimited torque: no limit exceeded, the contact conditions
-    met, the reported task error the measured one, and the tasks missed less than by the clip: in
+    met, the reported task error the measured one, at least one joint at its limit (the other may be
+    released), and the tasks missed less than by the clip: in
     single support met (the re-solve kept); in double support at most as much as by the clip (a fixed
     leg joint can leave the re-solve without the internal-force freedom it needs, see the module
     docstring of wbc.controllers.analytic: the clip followed by the clamp is then kept)."""
@@ -84,7 +85,9 @@ def test_binding_limits_are_met_and_cost_less_than_the_clip(robot, support, seed
     finally:
         r.tau_max = real
     assert np.all(np.abs(cmd.tau) <= tmax)
-    assert cmd.info["saturated"] >= 2
+    # >= 1, not 2: a joint fixed at its limit can be released when the re-solve no longer needs it
+    # there (step 6's release; talos-double-1 keeps one joint at its limit)
+    assert cmd.info["saturated"] >= 1
     viol, err = _errors(r, contacts, tasks, q, v, cmd.tau)
     clip_viol, clip_err = _errors(r, contacts, tasks, q, v, np.clip(tau_free, -tmax, tmax))
     name = f"[{r.name},{support},{seed}]"

@@ -93,6 +93,7 @@ from ..linalg import (
     INTERNAL_RCOND,
     POSTURE_RCOND,
     TASK_RCOND,
+    TINY,
     W_RANK_RTOL,
     WEIGHTED_RCOND,
     pinv,
@@ -130,8 +131,10 @@ class AnalyticController(Controller):
         rank_tol: relative eigenvalue threshold of W's pseudo-inverse.
         clamp_iterations: active-set passes of the reaction-force control.
         saturation_iterations: passes of the torque-limit re-solve (step 6) before the final
-            clip; each pass fixes at least one more joint at its limit. 0: the plain clip (the
-            path before step 6 existed), no other candidate.
+            clip; each pass fixes at least one more joint at its limit, or offers one fixed joint
+            release. 0: the plain clip (the path before step 6 existed), no other candidate.
+        saturation_release: offer the fixed joints release once the passes leave no joint over
+            its limit (step 6); False: a joint once fixed stays fixed.
         clamp_margin: where the clamp drives a violated row c·f <= d: to c·f = d − margin·|c_fz|·f_z
             (f_z: the contact's normal force before the clamp, 0 if it pulled) [-]. 0, the default,
             is the paper's choice: the boundary itself.
@@ -157,6 +160,7 @@ class AnalyticController(Controller):
         regularisation: float = 1e-6,
         task_rcond: float = TASK_RCOND,
         degraded_tol: float = 1e-6,
+        saturation_release: bool = True,
         fast: bool = True,
         fallback: FallbackPolicy | None = None,
     ) -> None:
@@ -180,6 +184,7 @@ class AnalyticController(Controller):
         self.regularisation = float(regularisation)
         self.task_rcond = float(task_rcond)
         self.degraded_tol = float(degraded_tol)
+        self.saturation_release = bool(saturation_release)
         self.fast = bool(fast)
 
     # ------------------------------------------------------------------ the step
@@ -329,23 +334,41 @@ class AnalyticController(Controller):
                           int(np.count_nonzero(still)), int(np.count_nonzero(over | still))))
         fixed = np.zeros(tau.shape[0], dtype=bool)
         tau_fixed = np.zeros(tau.shape[0])
-        for n_pass in range(1, self.saturation_iterations + 1):
+        # the order in which fixed joints are offered release: least over their limit in step 5 first
+        order = np.argsort(np.abs(first[0]) / np.maximum(tmax, TINY))
+        tried = np.zeros(tau.shape[0], dtype=bool)  # offered release (each joint once: no cycling)
+        n_pass, n_released = 0, 0
+        while n_pass < self.saturation_iterations:
+            n_pass += 1
             # fix the joints over their limit at it, re-solve steps 2-5 over the others
             fixed |= over
             tau_fixed[over] = np.copysign(tmax[over], tau[over])
-            free = ~fixed
-            # (21)-(40) over the free joints, the fixed torques in the known terms
-            try:
-                tau_free, info_p, status_p = self._torque(robot, contacts, force_tasks, t.restricted(free, tau_fixed))
-            except np.linalg.LinAlgError:  # a decomposition failed: keep the candidates so far
+            solved = self._resolve(robot, contacts, force_tasks, t, fixed, tau_fixed)
+            if solved is None:  # a decomposition failed or the torque is not finite: keep the candidates so far
                 break
-            if not np.all(np.isfinite(tau_free)):
-                break
-            tau = tau_fixed.copy()
-            tau[free] = tau_free
+            tau, info_p, status_p = solved
             over = np.abs(tau) > tmax  # the fixed joints are at their limit, not over it
-            cands.append((np.clip(tau, -tmax, tmax), info_p, status_p, "re-solve", n_pass,
-                          int(np.count_nonzero(over)), int(np.count_nonzero(fixed | over))))
+            cands.append((np.clip(tau, -tmax, tmax), {**info_p, "saturation_released": n_released}, status_p,
+                          "re-solve", n_pass, int(np.count_nonzero(over)), int(np.count_nonzero(fixed | over))))
+            # release (active-set style): a fixed joint whose re-solve with it free puts its torque
+            # inside its limit is freed; one trial per pass, each joint offered once
+            while not over.any() and self.saturation_release and n_pass < self.saturation_iterations:
+                offer = [j for j in order if fixed[j] and not tried[j]]
+                if not offer:
+                    break
+                j = offer[0]
+                tried[j] = True
+                n_pass += 1
+                fixed[j] = False
+                solved = self._resolve(robot, contacts, force_tasks, t, fixed, tau_fixed)
+                if solved is None or not abs(solved[0][j]) < tmax[j]:
+                    fixed[j] = True  # it stays at its limit
+                    continue
+                n_released += 1
+                tau, info_p, status_p = solved
+                over = np.abs(tau) > tmax
+                cands.append((np.clip(tau, -tmax, tmax), {**info_p, "saturation_released": n_released}, status_p,
+                              "re-solve", n_pass, int(np.count_nonzero(over)), int(np.count_nonzero(fixed | over))))
             if not over.any():
                 break
         scores = [score(t, levels, conditions, c[0], self.degraded_tol, NEW_VIOLATION_TOL) for c in cands]
@@ -355,6 +378,21 @@ class AnalyticController(Controller):
                 i_best = i
         tau, info, status, kept, n_pass, n_clipped, n_sat = cands[i_best]
         info.update(saturated=n_sat, saturation_passes=n_pass, saturation_clipped=n_clipped, saturation_kept=kept)
+        return tau, info, status
+
+    def _resolve(self, robot, contacts: list, force_tasks: list, t: StepTerms, fixed: np.ndarray,
+                 tau_fixed: np.ndarray) -> tuple[np.ndarray, dict, str] | None:
+        """Steps 2-5 over the joints not ``fixed`` (bool (k,)), the fixed ones at ``tau_fixed`` (k,)
+        (21)-(40): (τ (k,), info, status), or None when a decomposition failed or τ is not finite."""
+        free = ~fixed
+        try:
+            tau_free, info, status = self._torque(robot, contacts, force_tasks, t.restricted(free, tau_fixed))
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(tau_free)):
+            return None
+        tau = tau_fixed.copy()
+        tau[free] = tau_free
         return tau, info, status
 
     @staticmethod

@@ -1,0 +1,260 @@
+"""The analytic controller's compiled fast path (``wbc.controllers.analytic_kernel``) against the
+reference path (``AnalyticController(fast=False)``: ``wbc.dynamics`` and an eigen-decomposition
+W⁺), and step 6's release of fixed joints.
+
+Independent references: numpy's ``pinv`` (SVD) and an SVD null space for W⁺ and null(W) on random
+inertias and contact Jacobians; explicit inverses for the contact terms; pinocchio's KKT contact
+dynamics (``test_analytic._pin_dynamics``) for the achieved task accelerations and wrenches.
+
+Torque equality: |τ_fast − τ_ref| <= 1e-9 · (1 + max|τ_ref|) N·m. The reference's own W⁺ comes
+from eigh(W), whose null-space basis is accurate to ≈ ε·λmax/λmin (Talos in double support:
+λmax/λmin ≈ 4.6e4), and its reaction-force control inverts W + 1e-6·trace(W)/k·I (condition ≈ 3e7):
+at a state where that clamp acts and many joints then saturate, the reference itself moves by more
+than that bound when W is perturbed at round-off (``_perturbed_reference``); there the fast path
+is held to 10 times the reference's own move, and the number of such states is recorded.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from test_analytic import _feet, _report, _state, _tasks
+from test_analytic_limits import _errors, _limits
+
+import wbc
+from wbc.contacts import stack_terms
+from wbc.controllers import analytic as analytic_module
+from wbc.controllers.analytic import AnalyticController, PlainAnalyticController
+from wbc.controllers.analytic_kernel import RANK_MARGIN, STATUS, contact_terms, level_terms, w_pinv
+from wbc.dynamics import contact_dynamics, task_dynamics
+
+ROBOTS = ("talos", "g1")
+SEEDS = tuple(range(8))
+TOL = 1e-9  # relative to 1 + max|τ| [-]
+
+
+@pytest.fixture(scope="module", params=ROBOTS)
+def robot(request) -> wbc.RobotModel:
+    return wbc.load_robot(request.param)
+
+
+def _random_system(seed: int, nv: int = 20, m: int = 12, nb: int = 6):
+    """A random SPD inertia A (nv, nv), a contact Jacobian Jc (m, nv) and W = S Φ Sᵀ (27) with
+    Φ = A⁻¹ − A⁻¹Jcᵀ (Jc A⁻¹ Jcᵀ)⁻¹ Jc A⁻¹ by explicit inverses."""
+    rng = np.random.default_rng(seed)
+    B = rng.standard_normal((nv, nv))
+    A = B @ B.T / nv + np.eye(nv)
+    Jc = rng.standard_normal((m, nv))
+    Ai = np.linalg.inv(A)
+    Phi = Ai - Ai @ Jc.T @ np.linalg.inv(Jc @ Ai @ Jc.T) @ Jc @ Ai
+    W = np.ascontiguousarray(0.5 * (Phi[nb:, nb:] + Phi[nb:, nb:].T))
+    return A, Jc, Ai, Phi, W
+
+
+W_CASES = [(s, m) for m in (9, 12) for s in range(5)] + [(0, 6), (2, 6), (3, 6)]
+
+
+@pytest.mark.parametrize("seed, m", W_CASES)
+def test_w_pinv_equals_numpy_pinv_and_null_space(seed, m):
+    """W⁺ = (W + ZZᵀ)⁻¹ − ZZᵀ equals numpy's SVD pinv; Z spans null(W), of dimension m − 6 (the
+    null space of Jc,bᵀ mapped by Jc,uᵀ), orthonormal. (m = 6 with seeds 1 and 4: a random, nearly
+    singular 6×6 Jc,b leaves W with λmin/λmax ≈ 5e-7 and 3e-6, which the kernel's margin refers to
+    the reference: ``test_w_pinv_flags_a_spectrum_near_the_threshold``.)"""
+    nb = 6
+    _, Jc, _, _, W = _random_system(seed, m=m, nb=nb)
+    st, Wp, Z = w_pinv(W, np.ascontiguousarray(Jc), nb, 1e-8)
+    assert STATUS[st] == "ok"
+    assert Z.shape == (W.shape[0], m - nb)
+    np.testing.assert_allclose(Z.T @ Z, np.eye(m - nb), atol=1e-12)
+    ref = np.linalg.pinv(W, rcond=1e-8, hermitian=False)
+    np.testing.assert_allclose(Wp, ref, atol=1e-9 * np.abs(ref).max())
+    # null(W) from an SVD of W itself: the same subspace
+    U, s, _ = np.linalg.svd(W)
+    null = U[:, s <= 1e-10 * s[0]]
+    assert null.shape[1] == m - nb
+    np.testing.assert_allclose(Z @ Z.T, null @ null.T, atol=1e-9)
+
+
+def test_w_pinv_flags_a_spectrum_near_the_threshold():
+    """A rank_tol inside W's kept spectrum, or a W whose smallest kept eigenvalue is within the
+    kernel's margin of it: status 4 (the reference's eigh decides), not a wrong W⁺."""
+    _, Jc, _, _, W = _random_system(0)
+    w = np.linalg.eigvalsh(W)
+    st, _, _ = w_pinv(W, np.ascontiguousarray(Jc), 6, float(w[7] / w[-1]))  # w[6:] are kept
+    assert STATUS[st] == "W's spectrum too close to rank_tol"
+    for seed in (1, 4):
+        _, Jc, _, _, W = _random_system(seed, m=6)
+        w = np.linalg.eigvalsh(W)
+        assert w[0] / w[-1] < RANK_MARGIN * 1e-8 * np.trace(W) / w[-1] * W.shape[0]
+        assert STATUS[w_pinv(W, np.ascontiguousarray(Jc), 6, 1e-8)[0]] == "W's spectrum too close to rank_tol"
+
+
+@pytest.mark.parametrize("support", ["double", "single"])
+def test_kernel_terms_equal_wbc_dynamics(robot, support):
+    """contact_terms' Φ, Λc, J̄cᵀ, q̈0 and level_terms' X, F equal wbc.dynamics' (15)-(23) at seeded states."""
+    r = robot
+    for seed in SEEDS[:4]:
+        q, v = _state(r, seed)
+        r.update(q, v)
+        contacts = _feet(r) if support == "double" else _feet(r, ("left",))
+        cd = contact_dynamics(r, contacts)
+        Jc, dJc = stack_terms(r, contacts)
+        b, g = np.ascontiguousarray(r.b), np.ascontiguousarray(r.g)
+        st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(np.ascontiguousarray(r.A), b, g,
+                                                                 np.ascontiguousarray(Jc), dJc, r.n_base)
+        assert st == 0
+        for mine, ref in ((Phi, cd.Phi), (Lc, cd.Lambda_c), (JcbarT, cd.JcbarT), (qdd0, cd.qdd_0),
+                          (mu_c + p_c, cd.mu_c + cd.p_c)):
+            np.testing.assert_allclose(mine, ref, atol=1e-11 * np.abs(ref).max())
+        J, dJ, fs = analytic_module._stacked_terms(r, _tasks(r, seed))  # CoM + torso orientation
+        td = task_dynamics(cd, r, J, dJ)
+        X, F = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(J), dJ, fs, r.n_base)
+        np.testing.assert_allclose(X, td.JbarT @ r.S.T, atol=1e-11 * np.abs(X).max())
+        Fr = td.Lambda @ fs + td.mu + td.p
+        np.testing.assert_allclose(F, Fr, atol=1e-11 * np.abs(Fr).max())
+
+
+def _perturbed_reference(r, contacts, tasks, monkeypatch, seed: int) -> np.ndarray:
+    """The reference path with W (27) perturbed at round-off (a symmetric 1e-16 · max|W| · N(0, 1)):
+    the same math, other round-off (the reference's own floor at this state)."""
+    build = AnalyticController._reference_terms
+    rng = np.random.default_rng(seed)
+
+    def perturbed(robot, contacts, levels, rows):
+        terms, floor = build(robot, contacts, levels, rows)
+        E = rng.standard_normal(terms.W.shape)
+        W = terms.W + 1e-16 * np.abs(terms.W).max() * 0.5 * (E + E.T)
+        return dataclasses.replace(terms, W=W), floor
+
+    with monkeypatch.context() as mp:
+        mp.setattr(AnalyticController, "_reference_terms", staticmethod(perturbed))
+        return AnalyticController(fast=False).compute(r, contacts, tasks).tau
+
+
+@pytest.mark.parametrize("support", ["double", "single"])
+@pytest.mark.parametrize("limits", ["real", "binding"])
+def test_fast_path_equals_the_reference(robot, support, limits, monkeypatch, record_property):
+    """Seeded states with CoM + torso (+ swing foot) + posture, at the robot's real limits (clamped
+    and saturated steps among them, counted) and with three joints bound at 60 % of their unlimited
+    torque: the fast path's torques equal the reference's to TOL · (1 + max|τ|), its statuses and
+    info the same, ``info["path"] == "fast"``."""
+    r = robot
+    real = r.tau_max.copy()
+    worst, floor, clamped, saturated, beyond = 0.0, 0.0, 0, 0, 0
+    try:
+        for seed in SEEDS:
+            q, v = _state(r, seed)
+            r.update(q, v)
+            contacts = _feet(r) if support == "double" else _feet(r, ("left",))
+            tasks = _tasks(r, seed) if support == "double" else _tasks(r, seed, swing="right")
+            tasks.append(wbc.PostureTask(r))
+            if limits == "binding":
+                r.tau_max = np.full(r.na, np.inf)
+                free = AnalyticController(fast=False).compute(r, contacts, tasks).tau
+                r.tau_max = _limits(r, free, 3, 0.6)
+                r.update(q, v)
+            fast = AnalyticController().compute(r, contacts, tasks)
+            ref = AnalyticController(fast=False).compute(r, contacts, tasks)
+            assert fast.info["path"] == "fast" and ref.info["path"] == "reference"
+            scale = 1.0 + float(np.max(np.abs(ref.tau)))
+            diff = float(np.max(np.abs(fast.tau - ref.tau)))
+            worst = max(worst, diff / scale)
+            here = float(np.max(np.abs(_perturbed_reference(r, contacts, tasks, monkeypatch, seed) - ref.tau)))
+            floor = max(floor, here / scale)
+            # TOL, or where the reference itself moves more than TOL at round-off (a clamp on a
+            # near-singular W + regularisation, then many joints saturated), 10 times its own move
+            assert diff <= max(TOL * scale, 10 * here), (seed, diff, here)
+            beyond += diff > TOL * scale
+            assert fast.status == ref.status
+            for key in ("saturated", "saturation_kept", "clamped_rows", "w_rank"):
+                assert fast.info.get(key) == ref.info.get(key), key
+            np.testing.assert_allclose(fast.qdd, ref.qdd, atol=1e-8 * (1 + np.abs(ref.qdd).max()))
+            clamped += bool(ref.info.get("clamped_rows"))
+            saturated += bool(ref.info["saturated"])
+            r.tau_max = real.copy()
+    finally:
+        r.tau_max = real
+    _report(record_property, f"fast_vs_reference_rel[{r.name},{support},{limits}]", worst)
+    _report(record_property, f"reference_perturbed_rel[{r.name},{support},{limits}]", floor)
+    _report(record_property, f"states_beyond_TOL[{r.name},{support},{limits}]", beyond)
+    assert clamped >= 1 and saturated >= 1  # the seeded states include clamped and saturated steps
+
+
+def test_plain_controller_takes_the_fast_path_too(robot):
+    r = robot
+    q, v = _state(r, 0)
+    r.update(q, v)
+    contacts, tasks = _feet(r), _tasks(r, 0)
+    fast = PlainAnalyticController().compute(r, contacts, tasks)
+    ref = PlainAnalyticController(fast=False).compute(r, contacts, tasks)
+    assert fast.info["path"] == "fast"
+    assert np.max(np.abs(fast.tau - ref.tau)) <= TOL * (1 + np.abs(ref.tau).max())
+
+
+def test_fallback_is_visible_and_equals_the_reference(robot):
+    """Cases the kernel leaves to the reference: a redundant contact (the same sole twice: Λc⁻¹
+    singular) and a rank_tol inside W's kept spectrum. ``info["path"]`` says so, the torque is the
+    reference's."""
+    r = robot
+    q, v = _state(r, 1)
+    r.update(q, v)
+    lx, ly = r.sole_size
+    twice = _feet(r) + [wbc.PlaneContact(r.foot("left"), lx, ly)]
+    cases = [(twice, {}, STATUS[2]), (_feet(r), {"rank_tol": 1e-3}, STATUS[4])]
+    for contacts, kw, reason in cases:
+        tasks = _tasks(r, 1)
+        cmd = AnalyticController(**kw).compute(r, contacts, tasks)
+        ref = AnalyticController(fast=False, **kw).compute(r, contacts, tasks)
+        assert cmd.info["path"] == "reference"
+        assert cmd.info["fast_fallback"] == reason
+        np.testing.assert_array_equal(cmd.tau, ref.tau)
+
+
+# --------------------------------------------------------------------------- step 6: release
+RELEASE_CASES = [("talos", 5), ("g1", 0)]  # double support, three joints bound at 60 %
+
+
+@pytest.mark.parametrize("name, seed", RELEASE_CASES)
+def test_release_lowers_the_task_error(name, seed, record_property):
+    """A seeded double-support state with three joints' limits at 60 % of their unlimited torque:
+    with release a fixed joint is freed, no limit is exceeded, the contact conditions hold, the task
+    error reported is the one pinocchio's contact dynamics gives, and it is lower than without release."""
+    r = wbc.load_robot(name)
+    q, v = _state(r, seed)
+    r.update(q, v)
+    contacts, tasks = _feet(r), _tasks(r, seed)
+    r.tau_max = np.full(r.na, np.inf)
+    free = AnalyticController().compute(r, contacts, tasks).tau
+    r.tau_max = _limits(r, free, 3, 0.6)
+    r.update(q, v)
+    cmd = AnalyticController().compute(r, contacts, tasks)
+    stuck = AnalyticController(saturation_release=False).compute(r, contacts, tasks)
+    viol, err = _errors(r, contacts, tasks, q, v, cmd.tau)
+    viol0, err0 = _errors(r, contacts, tasks, q, v, stuck.tau)
+    _report(record_property, f"task_error_release,without[{name},{seed}]", (err, err0))
+    assert cmd.info["saturation_released"] >= 1
+    assert stuck.info.get("saturation_released", 0) == 0
+    assert np.all(np.abs(cmd.tau) <= r.tau_max)
+    assert viol <= 1e-6
+    assert err == pytest.approx(cmd.info["task_acc_error"], abs=1e-7)
+    assert err <= err0 and err0 > 1.0 > 1e3 * err  # measured: ~1e-11 against 4-12 m/s²
+
+
+def test_release_leaves_unsaturated_steps_bit_identical(robot):
+    """No joint over its limit: the same torque, bit for bit, with and without release."""
+    r = robot
+    for seed in SEEDS[:3]:
+        q, v = _state(r, seed)
+        r.update(q, v)
+        contacts, tasks = _feet(r), _tasks(r, seed)
+        real = r.tau_max.copy()
+        try:
+            r.tau_max = np.full(r.na, np.inf)
+            a = AnalyticController().compute(r, contacts, tasks)
+            b = AnalyticController(saturation_release=False).compute(r, contacts, tasks)
+        finally:
+            r.tau_max = real
+        assert a.info["saturated"] == 0
+        np.testing.assert_array_equal(a.tau, b.tau)
