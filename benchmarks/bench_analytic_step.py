@@ -1,16 +1,22 @@
-"""Per-step cost of the analytic controller: Talos standing in double support.
+"""Per-step cost of the analytic controller's fast path, its reference path and the QP step, on
+the same states, interleaved in one process: Talos standing in double support, and on its left
+foot in single support.
 
-Each step: a state near the nominal posture (nominal q, v = ``--noise`` · N(0, 1)), then
-``robot.update(q, v)`` (timed here: the model update), then ``controller.compute`` (its own
-``cmd.timings``: ``build`` = contact and task dynamics, ``solve`` = the torques, internal forces,
-reaction-force control). Tasks: CoM, torso orientation, posture; the default controller
-(reaction-force control and internal forces on).
+Each state: nominal q, v = ``--noise`` · N(0, 1) (seeded), then ``robot.update(q, v)`` (not timed
+here), then ``compute`` of each variant in an order drawn afresh per state:
 
-    python benchmarks/bench_analytic_step.py [--steps 5000] [--warmup 200] [--out PATH]
+* ``analytic_fast``: ``AnalyticController()`` (the compiled terms, ``fast=True``, the default);
+* ``analytic_reference``: ``AnalyticController(fast=False)`` (``wbc.dynamics`` and eigh W⁺);
+* ``qp``: ``make_controller("qp")``, as it is on this tree.
 
-Writes JSON (median, p99, mean, max per part, in µs) to benchmarks/results/analytic_step.json.
-The BLAS thread count, the load average and the CPU are recorded with the numbers: on the shared
-machines these were measured on, other jobs' load changes them more than anything in the code.
+Tasks: CoM, torso orientation, posture (+ the right foot's pose in single support). Each call is
+timed on the wall clock and on the thread's CPU clock (``time.thread_time``); medians and p99
+per variant, the medians' ratios to the QP's and the median of the per-state ratios. The torques
+of the two analytic paths are compared (max |Δτ| [N·m]). CPU and load average are recorded.
+
+    python benchmarks/bench_analytic_step.py [--steps 3000] [--warmup 200] [--out PATH]
+
+Writes JSON to benchmarks/results/analytic_step.json.
 """
 
 from __future__ import annotations
@@ -29,126 +35,134 @@ import pinocchio as pin
 from threadpoolctl import threadpool_info, threadpool_limits
 
 import wbc  # imported before anything is timed; the BLAS limit is (re)applied in main()
+from wbc.controllers import make_controller
 from wbc.controllers.analytic import AnalyticController
 from wbc.report import cpu_name
 
 RESULTS = Path(__file__).resolve().parent / "results"
+VARIANTS = ("analytic_fast", "analytic_reference", "qp")
 
 
-def _stats(samples_s: list[float]) -> dict[str, float]:
+def _stats(samples_s) -> dict[str, float]:
     a = np.asarray(samples_s) * 1e6
-    return {
-        "median_us": float(np.median(a)),
-        "p99_us": float(np.percentile(a, 99)),
-        "mean_us": float(a.mean()),
-        "max_us": float(a.max()),
-    }
+    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)),
+            "mean_us": float(a.mean()), "max_us": float(a.max())}
 
 
-
-def run(steps: int, warmup: int, noise: float, seed: int) -> dict:
-    robot = wbc.load_robot("talos")
+def _scene(robot, support: str) -> tuple[list, list]:
     lx, ly = robot.sole_size
-    q = robot.q_nominal.copy()
-    robot.update(q, np.zeros(robot.nv))
-    contacts = [wbc.PlaneContact(robot.foot(side), lx, ly) for side in ("left", "right")]
+    sides = ("left", "right") if support == "double" else ("left",)
+    contacts = [wbc.PlaneContact(robot.foot(side), lx, ly) for side in sides]
     com = wbc.ComTask()
     com.set_reference(robot.com)
     torso = wbc.FrameTask(robot.profile.torso, "orientation", kp=50.0)
     torso.set_reference(robot.placement(robot.profile.torso))
     tasks = [com, torso, wbc.PostureTask(robot)]
-    controller = AnalyticController()
-    rng = np.random.default_rng(seed)
-    vs = noise * rng.standard_normal((warmup + steps, robot.nv))
+    if support == "single":
+        foot = wbc.FrameTask(robot.foot("right"), "pose")
+        foot.set_reference(robot.placement(robot.foot("right")))
+        tasks.append(foot)
+    return contacts, tasks
 
-    t_update, t_build, t_solve, t_compute, t_step = [], [], [], [], []
-    statuses: Counter[str] = Counter()
-    clamped_rows = 0
+
+def run_support(support: str, steps: int, warmup: int, noise: float, seed: int) -> dict:
+    robot = wbc.load_robot("talos")
+    q = robot.q_nominal.copy()
+    robot.update(q, np.zeros(robot.nv))
+    contacts, tasks = _scene(robot, support)
+    ctrl = {"analytic_fast": AnalyticController(), "analytic_reference": AnalyticController(fast=False),
+            "qp": make_controller("qp")}
+    rng = np.random.default_rng(seed)
+    wall: dict[str, list[float]] = {k: [] for k in VARIANTS}
+    cpu: dict[str, list[float]] = {k: [] for k in VARIANTS}
+    statuses: dict[str, Counter] = {k: Counter() for k in VARIANTS}
+    paths: Counter[str] = Counter()
+    dtau = []
     for i in range(warmup + steps):
-        t0 = time.perf_counter()
-        robot.update(q, vs[i])
-        t1 = time.perf_counter()
-        cmd = controller.compute(robot, contacts, tasks)
-        t2 = time.perf_counter()
+        robot.update(q, noise * rng.standard_normal(robot.nv))
+        cmds = {}
+        for k in rng.permutation(VARIANTS):
+            c0, t0 = time.thread_time(), time.perf_counter()
+            cmds[k] = ctrl[k].compute(robot, contacts, tasks)
+            t1, c1 = time.perf_counter(), time.thread_time()
+            if i >= warmup:
+                wall[k].append(t1 - t0)
+                cpu[k].append(c1 - c0)
         if i < warmup:
             continue
-        t_update.append(t1 - t0)
-        t_compute.append(t2 - t1)
-        t_step.append(t2 - t0)
-        t_build.append(cmd.timings["build"])
-        t_solve.append(cmd.timings["solve"])
-        statuses[cmd.status] += 1
-        clamped_rows += cmd.info.get("clamped_rows", 0)
-
-    return {
-        "benchmark": "analytic controller step, Talos standing (double support)",
-        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "steps": steps,
-        "warmup": warmup,
-        "velocity_noise": noise,
-        "seed": seed,
-        "tasks": [t.name for t in tasks],
+        for k in VARIANTS:
+            statuses[k][cmds[k].status] += 1
+        paths[cmds["analytic_fast"].info.get("path", "?")] += 1
+        dtau.append(float(np.max(np.abs(cmds["analytic_fast"].tau - cmds["analytic_reference"].tau))))
+    qp_w, qp_c = np.asarray(wall["qp"]), np.asarray(cpu["qp"])
+    out = {
+        "support": support,
         "contacts": [c.name for c in contacts],
-        "controller": {
-            "reaction_force_control": controller.reaction_force_control,
-            "internal_forces": controller.internal_forces,
-            "rank_tol": controller.rank_tol,
-        },
-        "timings": {
-            "model_update": _stats(t_update),
-            "build": _stats(t_build),
-            "solve": _stats(t_solve),
-            "compute_wall": _stats(t_compute),
-            "step_total": _stats(t_step),
-        },
-        "statuses": dict(statuses),
-        "clamped_rows_total": clamped_rows,
-        "machine": {
-            "cpu": cpu_name(),
-            "cpu_count": os.cpu_count(),
-            "load_average_1_5_15": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
-            "python": platform.python_version(),
-            "numpy": np.__version__,
-            "pinocchio": pin.__version__,
-            "wbc": wbc.__version__,
-            "blas": [
-                {"api": i.get("internal_api"), "threads": i.get("num_threads"), "lib": Path(i.get("filepath", "")).name}
-                for i in threadpool_info()
-            ],
-        },
+        "tasks": [t.name for t in tasks],
+        "wall": {k: _stats(wall[k]) for k in VARIANTS},
+        "thread_time": {k: _stats(cpu[k]) for k in VARIANTS},
+        "ratio_to_qp": {},
+        "statuses": {k: dict(v) for k, v in statuses.items()},
+        "fast_paths": dict(paths),
+        "max_abs_dtau_fast_vs_reference_Nm": float(max(dtau)),
+        "median_abs_dtau_fast_vs_reference_Nm": float(np.median(dtau)),
     }
+    for k in ("analytic_fast", "analytic_reference"):
+        w, c = np.asarray(wall[k]), np.asarray(cpu[k])
+        out["ratio_to_qp"][k] = {
+            "median_wall": float(np.median(w) / np.median(qp_w)),
+            "median_thread_time": float(np.median(c) / np.median(qp_c)),
+            "per_state_median_wall": float(np.median(w / qp_w)),
+            "p99_over_own_median_wall": float(np.percentile(w, 99) / np.median(w)),
+        }
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=5000)
+    ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--noise", type=float, default=0.01, help="velocity noise std [m/s, rad/s]")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument(
-        "--blas-threads",
-        type=int,
-        default=int(os.environ.get("WBC_BLAS_THREADS", "1")),
-        help="BLAS threads for the run (applied again here, after numpy and scipy are loaded)",
-    )
+    ap.add_argument("--blas-threads", type=int, default=int(os.environ.get("WBC_BLAS_THREADS", "1")),
+                    help="BLAS threads for the run (applied again here, after numpy and scipy are loaded)")
     ap.add_argument("--out", type=Path, default=RESULTS / "analytic_step.json")
     args = ap.parse_args(argv)
     if args.steps < 1:
         ap.error("--steps must be >= 1")
-    # wbc's own limit is applied before numpy/scipy load their BLAS (a no-op then, as of this
-    # writing); applying it here, with every BLAS loaded, makes the run what the docstring says.
     import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS so that the limit reaches it)
 
+    load_before = list(os.getloadavg())
     with threadpool_limits(args.blas_threads, user_api="blas"):
-        result = run(args.steps, args.warmup, args.noise, args.seed)
-    result["blas_threads_requested"] = args.blas_threads
+        runs = [run_support(s, args.steps, args.warmup, args.noise, args.seed) for s in ("double", "single")]
+    result = {
+        "benchmark": "analytic controller step (fast and reference paths) and the QP step, Talos, same states",
+        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "steps": args.steps, "warmup": args.warmup, "velocity_noise": args.noise, "seed": args.seed,
+        "runs": runs,
+        "machine": {
+            "cpu": cpu_name(), "cpu_count": os.cpu_count(),
+            "load_average_1_5_15_before": load_before, "load_average_1_5_15_after": list(os.getloadavg()),
+            "python": platform.python_version(), "numpy": np.__version__, "pinocchio": pin.__version__,
+            "wbc": wbc.__version__, "blas_threads_requested": args.blas_threads,
+            "blas": [{"api": i.get("internal_api"), "threads": i.get("num_threads"),
+                      "lib": Path(i.get("filepath", "")).name} for i in threadpool_info()],
+        },
+    }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
-    tm = result["timings"]
-    print(f"{args.steps} steps -> {args.out}")
-    for part in ("model_update", "build", "solve", "compute_wall", "step_total"):
-        print(f"  {part:13s} median {tm[part]['median_us']:8.1f} µs   p99 {tm[part]['p99_us']:8.1f} µs")
-    print(f"  statuses {result['statuses']}; load average {result['machine']['load_average_1_5_15']}")
+    print(f"{args.steps} states per support -> {args.out}; load {result['machine']['load_average_1_5_15_after']}")
+    for r in runs:
+        for k in VARIANTS:
+            w, c = r["wall"][k], r["thread_time"][k]
+            print(f"  {r['support']:6s} {k:18s} wall median {w['median_us']:7.1f} p99 {w['p99_us']:7.1f} µs   "
+                  f"thread median {c['median_us']:7.1f} p99 {c['p99_us']:7.1f} µs")
+        for k, v in r["ratio_to_qp"].items():
+            print(f"  {r['support']:6s} {k:18s} / qp: median wall {v['median_wall']:.2f}, thread "
+                  f"{v['median_thread_time']:.2f}, per state {v['per_state_median_wall']:.2f}; "
+                  f"p99/median {v['p99_over_own_median_wall']:.2f}")
+        print(f"  {r['support']:6s} max |τ_fast − τ_ref| {r['max_abs_dtau_fast_vs_reference_Nm']:.2e} N·m; "
+              f"paths {r['fast_paths']}")
     return 0
 
 
