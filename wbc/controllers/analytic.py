@@ -102,7 +102,7 @@ from ..linalg import (
     weighted_inverse,
 )
 from ..tasks import POSTURE_PRIORITY
-from .analytic_kernel import fast_terms
+from .analytic_kernel import clamp, fast_terms, motion_torque
 from .analytic_limits import StepTerms, better, condition_rows, level_errors, score
 from .base import Command, Controller, FallbackPolicy, NumericalFailure, register
 
@@ -110,6 +110,23 @@ from .base import Command, Controller, FallbackPolicy, NumericalFailure, registe
 VIOLATION_TOL = 1e-9
 #: a row the clamp's correction pushes out is added to the active set above this [N, N·m]
 NEW_VIOLATION_TOL = 1e-6
+
+
+def _force_rows(contacts: list, force_tasks: list, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The contact-force tasks' rows C (nf, m) on the stacked wrench and their targets (nf,) [N, N·m]."""
+    offsets = np.cumsum([0] + [c.dim for c in contacts])
+    index = {id(c): i for i, c in enumerate(contacts)}
+    rows, targets = [], []
+    for ft in force_tasks:
+        if id(ft.contact) not in index:
+            continue
+        o = offsets[index[id(ft.contact)]]
+        for comp, val in zip(ft.components, ft.target, strict=True):
+            r = np.zeros(m)
+            r[o + comp] = 1.0
+            rows.append(r)
+            targets.append(val)
+    return (np.array(rows), np.array(targets, dtype=float)) if rows else (np.zeros((0, m)), np.zeros(0))
 
 
 def _stacked_terms(robot, level: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -281,7 +298,28 @@ class AnalyticController(Controller):
         if k == 0:  # every joint saturated: nothing left to solve
             info["w_rank"] = 0
             return tau, info, "ok"
-        Wp, Z = pinv_sym(t.W, self.rank_tol)[::2] if wpz is None else wpz
+        if wpz is not None:  # the fast path: W⁺ and null(W) from the kernel, steps 2-4 compiled
+            Wp, Z = wpz
+            tau = self._motion_compiled(robot, contacts, force_tasks, t, Wp, Z)
+        else:
+            Wp, Z = pinv_sym(t.W, self.rank_tol)[::2]
+            tau = self._motion(robot, contacts, force_tasks, t, Wp, Z)
+        status = "ok"
+        if self.reaction_force_control and contacts:
+            tau, n_active, task_err = self._clamp(contacts, t.G, t.f0, t.W, tau, t.X)
+            info["clamped_rows"] = n_active
+            if n_active:
+                status = "clamped"
+                info["clamp_task_force_error"] = task_err
+        info["w_rank"] = k - int(Z.shape[1])
+        return tau, info, status
+
+    def _motion(self, robot, contacts: list, force_tasks: list, t: StepTerms, Wp: np.ndarray,
+                Z: np.ndarray) -> np.ndarray:
+        """Steps 2-4 over the k joints of ``t``: τ (k,) of the strict levels, the posture and the
+        internal forces, with W⁺ (k, k) and null(W)'s basis Z (k, z)."""
+        k = t.W.shape[0]
+        tau = np.zeros(k)
         NT = np.eye(k)  # Nᵀ of the levels so far
         for i, (X, F) in enumerate(zip(t.X, t.F, strict=True)):
             Xh = X if i == 0 else X @ NT
@@ -297,15 +335,7 @@ class AnalyticController(Controller):
         # internal forces (section V.A) and contact-force tasks, in null(W)
         if Z.shape[1] and (self.internal_forces or force_tasks):
             tau += self._internal(robot, contacts, force_tasks, t.G, Z, t.G @ tau + t.f0)
-        status = "ok"
-        if self.reaction_force_control and contacts:
-            tau, n_active, task_err = self._clamp(contacts, t.G, t.f0, t.W, tau, t.X)
-            info["clamped_rows"] = n_active
-            if n_active:
-                status = "clamped"
-                info["clamp_task_force_error"] = task_err
-        info["w_rank"] = k - int(Z.shape[1])
-        return tau, info, status
+        return tau
 
     def _saturate(self, robot, contacts: list, force_tasks: list, t: StepTerms, levels: list,
                   first: tuple[np.ndarray, dict, str]) -> tuple[np.ndarray, dict, str]:
@@ -413,37 +443,56 @@ class AnalyticController(Controller):
         GZ = G @ Z  # internal wrench directions
         z = np.zeros(Z.shape[1])
         N = np.eye(Z.shape[1])
-        offsets = np.cumsum([0] + [c.dim for c in contacts])
-        index = {id(c): i for i, c in enumerate(contacts)}
-        rows, targets = [], []
-        for ft in force_tasks:
-            if id(ft.contact) not in index:
-                continue
-            o = offsets[index[id(ft.contact)]]
-            for comp, val in zip(ft.components, ft.target, strict=True):
-                r = np.zeros(G.shape[0])
-                r[o + comp] = 1.0
-                rows.append(r)
-                targets.append(val)
-        if rows:
-            C = np.array(rows)
+        C, targets = _force_rows(contacts, force_tasks, G.shape[0])
+        if C.shape[0]:
             M = C @ GZ
             Mp = pinv(M, INTERNAL_RCOND)
-            z = Mp @ (np.array(targets) - C @ f_task)
+            z = Mp @ (targets - C @ f_task)
             N = N - Mp @ M
         if self.internal_forces:
-            C = internal_force_rows(robot, contacts)
-            if C.shape[0]:
-                CGZ = C @ GZ
+            Ci = internal_force_rows(robot, contacts)
+            if Ci.shape[0]:
+                CGZ = Ci @ GZ
                 M = CGZ @ N
                 # threshold relative to the unprojected rows: rows the force tasks already fix get no inverse
-                ref = float(np.linalg.norm(CGZ, 2)) if rows else None
-                z = z + N @ (pinv(M, INTERNAL_RCOND, ref) @ (-(C @ (f_task + GZ @ z))))
+                ref = float(np.linalg.norm(CGZ, 2)) if C.shape[0] else None
+                z = z + N @ (pinv(M, INTERNAL_RCOND, ref) @ (-(Ci @ (f_task + GZ @ z))))
         return Z @ z
+
+    def _motion_compiled(self, robot, contacts, force_tasks, t: StepTerms, Wp, Z) -> np.ndarray:
+        """Steps 2-4 of :meth:`_torque` by the compiled ``motion_torque`` (the fast path's first solve)."""
+        k, m = t.W.shape[0], t.G.shape[0]
+        lev = np.cumsum([0] + [X.shape[0] for X in t.X])
+        X = np.vstack(t.X) if t.X else np.zeros((0, k))
+        F = np.concatenate(t.F) if t.F else np.zeros(0)
+        nv = t.PhiS.shape[0]
+        post = np.zeros((len(t.posture), 3), dtype=np.int64)
+        r0 = 0
+        for i, (J, _, _, every) in enumerate(t.posture):
+            post[i] = (r0, r0 + J.shape[0], int(every and J.shape[1] == nv and k == J.shape[0]))
+            r0 += J.shape[0]
+        if t.posture:
+            Jp = np.vstack([p[0] for p in t.posture])
+            dJp = np.concatenate([p[1] for p in t.posture])
+            fsp = np.concatenate([p[2] for p in t.posture])
+        else:
+            Jp, dJp, fsp = np.zeros((0, nv)), np.zeros(0), np.zeros(0)
+        Cf, tf = _force_rows(contacts, force_tasks, m)
+        use = Z.shape[1] and (self.internal_forces or force_tasks)
+        Ci = internal_force_rows(robot, contacts) if use and self.internal_forces else np.zeros((0, m))
+        if not use:
+            Cf, tf = np.zeros((0, m)), np.zeros(0)
+        return motion_torque(Wp, Z, X, F, lev, t.PhiS, t.qdd0, Jp, dJp, fsp, post, t.G, t.f0, Cf, tf,
+                             np.ascontiguousarray(Ci), self.task_rcond, POSTURE_RCOND, INTERNAL_RCOND)
 
     def _clamp(self, contacts, G, f0, W, tau, Xs):
         """Reaction-force control (35)-(40) by an active set over the condition rows."""
         C, d, fz_col = condition_rows(contacts)
+        if self.fast:  # the same active set, compiled
+            X = np.vstack(Xs) if Xs else np.zeros((0, W.shape[0]))
+            return clamp(C, d, fz_col, np.ascontiguousarray(G), f0, np.ascontiguousarray(W), tau, X,
+                         self.clamp_margin, self.regularisation, self.clamp_iterations, VIOLATION_TOL,
+                         NEW_VIOLATION_TOL, WEIGHTED_RCOND)
         CG = C @ G
         f = G @ tau + f0
         # the clamp drives a row to its boundary, or clamp_margin × its normal-force term inside

@@ -237,6 +237,142 @@ def w_pinv(W, Jc, nb, rank_tol):  # pragma: no cover - compiled
     return 0, 0.5 * (Wp + Wp.T), Z
 
 
+@njit(cache=True)
+def _pinv(M, rcond, ref):  # pragma: no cover - compiled
+    """``wbc.linalg.pinv``: the SVD pseudo-inverse (n, m) of M (m, n), singular values at or below
+    rcond · (ref, or the largest if ref < 0) dropped."""
+    if M.shape[0] == 0 or M.shape[1] == 0:
+        return np.zeros((M.shape[1], M.shape[0]))
+    U, s, Vt = np.linalg.svd(M, full_matrices=False)
+    top = s[0] if ref < 0 else ref
+    out = np.zeros((M.shape[1], M.shape[0]))
+    for j in range(s.shape[0]):
+        if s[j] > rcond * max(top, TINY):
+            out += np.outer(Vt[j] / s[j], U[:, j])
+    return out
+
+
+@njit(cache=True)
+def _weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
+    """``wbc.linalg.weighted_inverse``: X# = M⁻¹ Xᵀ (X M⁻¹ Xᵀ)⁺ (k, r) (29), eigenvalues at or below
+    rcond · (ref, or the largest if ref < 0) dropped."""
+    MX = Minv @ np.ascontiguousarray(X.T)
+    if MX.shape[1] == 0:
+        return MX
+    G = X @ MX
+    w, V = np.linalg.eigh(0.5 * (G + G.T))
+    top = w[-1] if ref < 0 else ref
+    out = np.zeros(MX.shape)
+    for j in range(w.shape[0]):
+        if w[j] > rcond * max(top, TINY):
+            v = np.ascontiguousarray(V[:, j])
+            out += np.outer(MX @ v / w[j], v)
+    return out
+
+
+@njit(cache=True)
+def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, tf, Ci, task_rcond,
+                  posture_rcond, internal_rcond):  # pragma: no cover - compiled
+    """Steps 2-4 of ``AnalyticController._torque`` (k joints): the strict levels (29)-(32), the
+    null-space posture levels (33)-(34), the motion part kept, and the internal forces in null(W)
+    (section V.A). X (r, k), F (r,): the strict levels stacked, level i rows lev[i]:lev[i+1]; Jp,
+    dJp, fsp: the posture levels stacked, level i rows post[i, 0]:post[i, 1], post[i, 2] = 1 when
+    it is every actuated joint; Cf (nf, m), tf (nf,): the contact-force tasks' rows and targets;
+    Ci (ni, m): the V.A rows (``internal_force_rows``). Returns τ (k,)."""
+    k = Wp.shape[0]
+    tau = np.zeros(k)
+    NT = np.eye(k)
+    for i in range(lev.shape[0] - 1):
+        Xi = np.ascontiguousarray(X[lev[i]:lev[i + 1]])
+        Fi = F[lev[i]:lev[i + 1]]
+        if i == 0:
+            Xs = _weighted_inverse(Xi, Wp, task_rcond, -1.0)  # (29)
+            tau += Xs @ (Fi - Xi @ tau)
+            NT = NT - Xs @ Xi  # (32)
+        else:
+            Xh = Xi @ NT
+            top = np.linalg.eigvalsh(Xi @ Wp @ Xi.T)[-1] if Xi.shape[0] else 0.0
+            Xs = _weighted_inverse(Xh, Wp, task_rcond, top)  # (29)
+            tau += NT @ (Xs @ (Fi - Xi @ tau))
+            NT = NT - NT @ Xs @ Xh  # (32)
+    for i in range(post.shape[0]):
+        J = np.ascontiguousarray(Jp[post[i, 0]:post[i, 1]])
+        r = fsp[post[i, 0]:post[i, 1]] - J @ qdd0 - dJp[post[i, 0]:post[i, 1]]
+        if post[i, 2] == 1:
+            g0 = Wp @ r  # (33) every actuated joint: Y = W
+        else:
+            g0 = np.linalg.pinv(J @ PhiS, rcond=posture_rcond) @ r  # (33)
+        tau += NT @ g0  # (34)
+    nz = Z.shape[1]
+    if nz == 0:
+        return tau
+    tau -= Z @ (Z.T @ tau)
+    if Cf.shape[0] == 0 and Ci.shape[0] == 0:
+        return tau
+    f_task = G @ tau + f0
+    GZ = G @ Z
+    z = np.zeros(nz)
+    N = np.eye(nz)
+    if Cf.shape[0]:
+        M = Cf @ GZ
+        Mp = _pinv(M, internal_rcond, -1.0)
+        z = Mp @ (tf - Cf @ f_task)
+        N = N - Mp @ M
+    if Ci.shape[0]:
+        CGZ = Ci @ GZ
+        ref = -1.0
+        if Cf.shape[0]:  # relative to the unprojected rows
+            ref = np.linalg.svd(CGZ)[1][0] if CGZ.size else 0.0
+        z = z + N @ (_pinv(CGZ @ N, internal_rcond, ref) @ (-(Ci @ (f_task + GZ @ z))))
+    return tau + Z @ z
+
+
+@njit(cache=True)
+def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol, rcond):  # pragma: no cover
+    """``AnalyticController._clamp`` compiled: the reaction-force control (35)-(40) by an active set
+    over the condition rows C f <= d (C (n, m), d (n,), fz_col (n,) each row's normal-force column)
+    of the wrenches f = G τ + f0 (9), with the strict levels X (r, k) compensated in the clamp's
+    null space; W (k, k) (27). Returns (τ (k,), active rows, max |X Δτ|)."""
+    f = G @ tau + f0
+    n = C.shape[0]
+    k = W.shape[0]
+    inset = np.empty(n)
+    active = np.zeros(n, dtype=np.bool_)
+    viol = C @ f - d
+    for i in range(n):
+        inset[i] = margin * abs(C[i, fz_col[i]]) * max(f[fz_col[i]], 0.0)
+        active[i] = viol[i] > viol_tol
+    if not active.any():
+        return tau, 0, 0.0
+    Q = W + reg * max(np.trace(W) / k, 1e-12) * np.eye(k)
+    Qinv = np.linalg.inv(Q)
+    X_top = np.linalg.eigvalsh(X @ Qinv @ X.T)[-1] if X.shape[0] else 0.0
+    CG = C @ G
+    f_task = G @ tau + f0
+    tau_new = tau
+    for _ in range(iters):
+        idx = np.flatnonzero(active)
+        A = np.ascontiguousarray(CG[idx])
+        resid = d[idx] - inset[idx] - C[idx] @ f_task
+        A_s = _weighted_inverse(A, Qinv, rcond, -1.0)  # (39)
+        dtau = A_s @ resid  # (40)
+        if X.shape[0]:
+            N1 = np.eye(k) - A_s @ A
+            XN = X @ N1
+            dtau = dtau + N1 @ (_weighted_inverse(XN, Qinv, rcond, X_top) @ (-(X @ dtau)))
+        tau_new = tau + dtau
+        viol = C @ (G @ tau_new + f0) - d
+        newly = False
+        for i in range(n):
+            if viol[i] > new_tol and not active[i]:
+                active[i] = True
+                newly = True
+        if not newly:
+            break
+    err = np.max(np.abs(X @ (tau_new - tau))) if X.shape[0] else 0.0
+    return tau_new, int(active.sum()), err
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernels for the types the controller passes."""
     nv, m, nb = 8, 6, 6
@@ -247,7 +383,19 @@ def warm_up() -> None:
     z = np.zeros(nv)
     st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, z, z, Jc, np.zeros(m), nb)
     level_terms(Phi, AJ, Lc, np.zeros(m), z, z, np.ones((1, nv)), np.zeros(1), np.zeros(1), nb)
-    w_pinv(np.ascontiguousarray(Phi[nb:, nb:]), Jc, nb, 1e-8)
+    W = np.ascontiguousarray(Phi[nb:, nb:])
+    k = nv - nb
+    _, Wp, Z = w_pinv(W, Jc, nb, 1e-8)
+    X, F, PhiS = np.ones((1, k)), np.ones(1), np.ascontiguousarray(Phi[:, nb:])
+    G, f0 = -np.ascontiguousarray(JcbarT[:, nb:]), mu_c + p_c
+    Cc = np.vstack([np.eye(m), -np.eye(m)])
+    for Xc in (X, np.zeros((0, k))):
+        clamp(Cc, -np.ones(2 * m), np.zeros(2 * m, dtype=np.int64), G, f0, W, np.zeros(k), Xc, 0.0, 1e-6, 8,
+              1e-9, 1e-6, 1e-9)
+    for npost in (0, 1):
+        motion_torque(Wp, Z, X, F, np.array([0, 1]), PhiS, qdd0, np.ones((npost, nv)), np.zeros(npost),
+                      np.zeros(npost), np.zeros((npost, 3), dtype=np.int64), G, f0, np.ones((npost, m)),
+                      np.zeros(npost), np.ones((npost, m)), 1e-6, 1e-8, 1e-8)
 
 
 def fast_terms(robot, contacts: list, levels: list, posture: list, rank_tol: float):
@@ -272,7 +420,9 @@ def fast_terms(robot, contacts: list, levels: list, posture: list, rank_tol: flo
     st, Wp, Z = w_pinv(W, np.ascontiguousarray(Jc), nb, rank_tol)
     if st:
         return STATUS[st]
-    terms = StepTerms(W, Phi[:, nb:], -JcbarT[:, nb:], mu_c + p_c, qdd0, X, F, posture)  # G from (9)
+    PhiS = np.ascontiguousarray(Phi[:, nb:])
+    G = -np.ascontiguousarray(JcbarT[:, nb:])  # (9)
+    terms = StepTerms(W, PhiS, G, mu_c + p_c, qdd0, X, F, posture)
     return terms, (Wp, Z)
 
 
