@@ -7,13 +7,13 @@ Generalised to any contact set: each contact's moment components perpendicular t
 axis from its centre to the centroid of the other contacts are asked to be zero.
 
 The choice itself, which axis each contact's condition is about, is one compiled function,
-:func:`va_axes` (numba), called from plain Python here and from the QP controller's compiled
-terms (``wbc.controllers.qp.kernel.internal_forces``). ``internal_force_rows`` returns the
-conditions as rows ``C_int f = 0`` on the stacked wrench. The analytic controller meets them
-exactly in the null space of W; the QP adds ``w ‖C_int f‖²`` to its objective (as the
-projector on the same moments), so both pick the same internal forces when no inequality is
-active. A contact whose ``internal_force_choice`` is off takes no part: neither its moments
-nor its centre.
+:func:`va_axes` (numba; the rows about it: :func:`va_rows`), called from plain Python here and
+from the QP controller's compiled terms (``wbc.controllers.qp.kernel.internal_forces``).
+``internal_force_rows`` returns the conditions as rows ``C_int f = 0`` on the stacked wrench.
+The analytic controller meets them exactly in the null space of W; the QP adds ``w ‖C_int f‖²``
+to its objective (as the projector on the same moments), so both pick the same internal forces
+when no inequality is active. A contact whose ``internal_force_choice`` is off takes no part:
+neither its moments nor its centre.
 """
 
 from __future__ import annotations
@@ -43,52 +43,83 @@ def va_axes(centres, part, axes):  # pragma: no cover - compiled
             axes[i] = (total - centres[i]) / (k - 1) - centres[i]
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b for 3-vectors (np.cross costs ~10 µs of argument handling per call)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+@njit(cache=True)
+def va_rows(axes, rotations, rowflag, offsets, mom, out):  # pragma: no cover - compiled
+    """The V.A rows into ``out`` (2n, m) (zeroed here); returns how many. For each contact i with
+    ``rowflag[i]`` and a V.A axis longer than :data:`COINCIDENT` (``axes`` (n, 3), world [m]): two rows,
+    the moments about two unit vectors e1, e2 perpendicular to the axis u in its frame
+    (``rotations[i]`` (3, 3), frame to world), e1 = u × (the unit axis of u's smallest component)
+    normalised, e2 = u × e1; the contact's wrench starts at column ``offsets[i]`` of the stack and
+    ``mom[i, a]`` is the column within it of its moment about axis a (−1: not constrained). A row
+    of norm <= 1e-9 (its moments not constrained) is dropped."""
+    out[:] = 0.0
+    n = axes.shape[0]
+    r = 0
+    for i in range(n):
+        if not rowflag[i]:
+            continue
+        axis = axes[i]
+        norm = np.sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2])
+        if not norm > COINCIDENT:
+            continue
+        u = rotations[i].T @ (axis / norm)  # the axis in the contact frame
+        j = 0
+        for c in range(1, 3):
+            if abs(u[c]) < abs(u[j]):
+                j = c
+        a = np.zeros(3)
+        a[j] = 1.0
+        e1 = np.array([u[1] * a[2] - u[2] * a[1], u[2] * a[0] - u[0] * a[2], u[0] * a[1] - u[1] * a[0]])
+        e1 /= np.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2])
+        e2 = np.array([u[1] * e1[2] - u[2] * e1[1], u[2] * e1[0] - u[0] * e1[2], u[0] * e1[1] - u[1] * e1[0]])
+        for e in (e1, e2):
+            s2 = 0.0
+            for c in range(3):
+                if mom[i, c] >= 0:
+                    out[r, offsets[i] + mom[i, c]] = e[c]
+                    s2 += e[c] * e[c]
+            if np.sqrt(s2) > 1e-9:
+                r += 1
+            else:
+                out[r] = 0.0
+    return r
 
 
 def internal_force_rows(robot, contacts) -> np.ndarray:
     """(r, m) rows on the stacked contact wrench (m = Σ dim). Empty with fewer than two contacts
     taking part. Per contact with moments (not bilateral): two rows, the moments about two unit
-    vectors perpendicular to its V.A axis (:func:`va_axes`), in its frame."""
-    m = sum(c.dim for c in contacts)
+    vectors perpendicular to its V.A axis (:func:`va_axes`), in its frame (:func:`va_rows`)."""
+    n = len(contacts)
     flags = np.array([c.internal_force_choice for c in contacts], dtype=np.int64)
-    part = np.flatnonzero(flags)
-    if len(part) < 2:
+    offsets = np.zeros(n, dtype=np.int64)
+    m = 0
+    for i, c in enumerate(contacts):
+        offsets[i] = m
+        m += c.dim
+    if np.count_nonzero(flags) < 2:
         return np.zeros((0, m))
-    centres = np.array([robot.data.oMf[c.fid(robot)].translation for c in contacts])
+    oMf = [robot.data.oMf[c.fid(robot)] for c in contacts]
+    centres = np.array([p.translation for p in oMf])
+    rotations = np.array([p.rotation for p in oMf])
     axes = np.zeros_like(centres)
     va_axes(centres, flags, axes)
-    rows: list[np.ndarray] = []
-    offsets = np.cumsum([0] + [c.dim for c in contacts])
-    for i in part:
-        c = contacts[i]
-        offset = int(offsets[i])
-        if c.dim > 3 and not c.bilateral:
-            axis = axes[i]
-            norm = np.linalg.norm(axis)
-            if norm > COINCIDENT:
-                R = robot.data.oMf[c.fid(robot)].rotation
-                u = R.T @ (axis / norm)  # axis in the contact frame
-                # two unit vectors perpendicular to u
-                a = np.eye(3)[np.argmin(np.abs(u))]
-                e1 = _cross(u, a)
-                e1 /= np.linalg.norm(e1)
-                e2 = _cross(u, e1)
-                moment_cols = [j for j, r in enumerate(c.rows) if r >= 3]  # reduced indices of moments
-                moment_axes = [c.rows[j] - 3 for j in moment_cols]
-                for e in (e1, e2):
-                    row = np.zeros(m)
-                    row[offset + np.array(moment_cols)] = e[moment_axes]
-                    if np.linalg.norm(row) > 1e-9:
-                        rows.append(row)
-    return np.array(rows) if rows else np.zeros((0, m))
+    mom = np.full((n, 3), -1, dtype=np.int64)
+    rowflag = np.zeros(n, dtype=np.int64)
+    for i, c in enumerate(contacts):
+        if flags[i] and c.dim > 3 and not c.bilateral:
+            rowflag[i] = 1
+            for j, row in enumerate(c.rows):
+                if row >= 3:  # a moment row: its column among the contact's, about axis row − 3
+                    mom[i, row - 3] = j
+    out = np.zeros((2 * n, m))
+    return out[: va_rows(axes, rotations, rowflag, offsets, mom, out)]
 
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) :func:`va_axes` for the types callers pass."""
     va_axes(np.zeros((2, 3)), np.ones(2, dtype=np.int64), np.zeros((2, 3)))
+    i2 = np.ones(2, dtype=np.int64)
+    va_rows(np.ones((2, 3)), np.array([np.eye(3)] * 2), i2, i2, np.zeros((2, 3), dtype=np.int64), np.zeros((4, 12)))
 
 
 warm_up()  # at import, never inside a control loop

@@ -102,7 +102,7 @@ from ..linalg import (
     weighted_inverse,
 )
 from ..tasks import POSTURE_PRIORITY
-from .analytic_kernel import clamp, fast_terms, motion_torque
+from .analytic_kernel import clamp, fast_terms, motion_torque, restricted_pinv
 from .analytic_limits import StepTerms, better, condition_rows, level_errors, score
 from .base import Command, Controller, FallbackPolicy, NumericalFailure, register
 
@@ -252,7 +252,8 @@ class AnalyticController(Controller):
             # a NaN/inf in a reference, a gain or a model term: a failure status, not NaN torques
             raise NumericalFailure("non-finite torque (check the task references and gains)",
                                    timings={"build": t_build - t0})
-        tau, info, status = self._saturate(robot, contacts, force_tasks, terms, levels, first)
+        tau, info, status = self._saturate(robot, contacts, force_tasks, terms, levels, first,
+                                           None if wpz is None else wpz[1])
         info["path"] = path
         if built is not None and path == "reference":
             info["fast_fallback"] = built  # why the compiled terms were not used
@@ -338,9 +339,10 @@ class AnalyticController(Controller):
         return tau
 
     def _saturate(self, robot, contacts: list, force_tasks: list, t: StepTerms, levels: list,
-                  first: tuple[np.ndarray, dict, str]) -> tuple[np.ndarray, dict, str]:
+                  first: tuple[np.ndarray, dict, str], Z: np.ndarray | None) -> tuple[np.ndarray, dict, str]:
         """Step 6, the torque limits (module docstring): (τ (k,), info, status) of the best
-        candidate. ``levels``: (J, J̇v, f*) per strict level; ``first``: steps 2-5's (τ, info, status)."""
+        candidate. ``levels``: (J, J̇v, f*) per strict level; ``first``: steps 2-5's (τ, info, status);
+        ``Z``: the fast path's basis of null(W) (k, z), None on the reference path."""
         tmax = robot.tau_max
         tau, info, status = first
         over = np.abs(tau) > tmax
@@ -373,7 +375,7 @@ class AnalyticController(Controller):
             # fix the joints over their limit at it, re-solve steps 2-5 over the others
             fixed |= over
             tau_fixed[over] = np.copysign(tmax[over], tau[over])
-            solved = self._resolve(robot, contacts, force_tasks, t, fixed, tau_fixed)
+            solved = self._resolve(robot, contacts, force_tasks, t, fixed, tau_fixed, Z)
             if solved is None:  # a decomposition failed or the torque is not finite: keep the candidates so far
                 break
             tau, info_p, status_p = solved
@@ -390,7 +392,7 @@ class AnalyticController(Controller):
                 tried[j] = True
                 n_pass += 1
                 fixed[j] = False
-                solved = self._resolve(robot, contacts, force_tasks, t, fixed, tau_fixed)
+                solved = self._resolve(robot, contacts, force_tasks, t, fixed, tau_fixed, Z)
                 if solved is None or not abs(solved[0][j]) < tmax[j]:
                     fixed[j] = True  # it stays at its limit
                     continue
@@ -411,12 +413,15 @@ class AnalyticController(Controller):
         return tau, info, status
 
     def _resolve(self, robot, contacts: list, force_tasks: list, t: StepTerms, fixed: np.ndarray,
-                 tau_fixed: np.ndarray) -> tuple[np.ndarray, dict, str] | None:
+                 tau_fixed: np.ndarray, Z: np.ndarray | None) -> tuple[np.ndarray, dict, str] | None:
         """Steps 2-5 over the joints not ``fixed`` (bool (k,)), the fixed ones at ``tau_fixed`` (k,)
-        (21)-(40): (τ (k,), info, status), or None when a decomposition failed or τ is not finite."""
+        (21)-(40): (τ (k,), info, status), or None when a decomposition failed or τ is not finite.
+        ``Z``: null(W)'s basis (the fast path: W_f⁺ from it, :func:`restricted_pinv`), or None."""
         free = ~fixed
+        tr = t.restricted(free, tau_fixed)
         try:
-            tau_free, info, status = self._torque(robot, contacts, force_tasks, t.restricted(free, tau_fixed))
+            wpz = None if Z is None else restricted_pinv(tr.W, Z, free, self.rank_tol)
+            tau_free, info, status = self._torque(robot, contacts, force_tasks, tr, wpz)
         except np.linalg.LinAlgError:
             return None
         if not np.all(np.isfinite(tau_free)):

@@ -189,16 +189,15 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no
 
 
 @njit(cache=True)
-def w_pinv(W, Jc, nb, rank_tol):  # pragma: no cover - compiled
-    """(status, W⁺ (k, k), Z (k, z)) of W (k, k) (27), Z an orthonormal basis of
-    null(W) = Jc,uᵀ null(Jc,bᵀ) (module docstring), W⁺ = (W + Z Zᵀ)⁻¹ − Z Zᵀ; status 3 or 4 when
-    the split of W's spectrum by ``rank_tol`` is not clear (then W⁺ is not meaningful)."""
-    k = W.shape[0]
-    m = Jc.shape[0]
+def null_basis(Jc, nb):  # pragma: no cover - compiled
+    """(status, Z (k, z)): an orthonormal basis of null(W) = Jc,uᵀ null(Jc,bᵀ) (module docstring),
+    k = nv − nb; status 3 when Jc,uᵀ N is rank deficient."""
+    m, nv = Jc.shape
+    k = nv - nb
     Ju = np.ascontiguousarray(Jc[:, nb:].T)  # (k, m)
     if m == 0:
-        N = np.zeros((0, 0))
-    elif nb == 0:
+        return 0, np.zeros((k, 0))
+    if nb == 0:
         N = np.eye(m)
     else:
         U, s, _ = np.linalg.svd(np.ascontiguousarray(Jc[:, :nb]))  # Jc,b (m, nb)
@@ -208,33 +207,80 @@ def w_pinv(W, Jc, nb, rank_tol):  # pragma: no cover - compiled
                 rank += 1
         N = np.ascontiguousarray(U[:, rank:])  # (m, m − rank): null(Jc,bᵀ)
     nz = N.shape[1]
-    if nz:
-        Q, R = np.linalg.qr(Ju @ N)
-        rmax = 0.0
-        rmin = np.inf
-        for i in range(nz):
-            rmax = max(rmax, abs(R[i, i]))
-            rmin = min(rmin, abs(R[i, i]))
-        if nz > k or not rmin > 1e-9 * max(rmax, TINY):
-            return 3, W, np.zeros((k, 0))
-        Z = np.ascontiguousarray(Q)
+    if nz == 0:
+        return 0, np.zeros((k, 0))
+    if nz > k:
+        return 3, np.zeros((k, 0))
+    Q, R = np.linalg.qr(Ju @ N)
+    rmax = 0.0
+    rmin = np.inf
+    for i in range(nz):
+        rmax = max(rmax, abs(R[i, i]))
+        rmin = min(rmin, abs(R[i, i]))
+    if not rmin > 1e-9 * max(rmax, TINY):
+        return 3, np.zeros((k, 0))
+    return 0, np.ascontiguousarray(Q)
+
+
+@njit(cache=True)
+def restricted_null(Z, free):  # pragma: no cover - compiled
+    """(status, Z_f (k_f, z_f)): an orthonormal basis of null(W_f), W_f = E_fᵀ W E_f over the free
+    joints (bool (k,)), from Z (k, z) of null(W): W_f τ_f = 0 iff E_f τ_f = Z c, i.e. c in
+    null(Z_s) (Z_s: Z's fixed rows), so Z_f = (Z N_s)'s free rows, orthonormal as Z and N_s are.
+    Status 3 when Z_s's rank is ambiguous."""
+    kf = 0
+    for j in range(free.shape[0]):
+        kf += free[j]
+    nz = Z.shape[1]
+    fixed = np.flatnonzero(~free)
+    if nz == 0:
+        return 0, np.zeros((kf, 0))
+    Zs = np.ascontiguousarray(Z[fixed])
+    if Zs.shape[0] == 0:
+        Ns = np.eye(nz)
     else:
-        Z = np.zeros((k, 0))
+        _, s, Vt = np.linalg.svd(Zs)
+        rank = 0
+        for v in s:
+            if v > 1e-6:  # Z_s's singular values are <= 1 (orthonormal Z)
+                rank += 1
+            elif v > 1e-10:
+                return 3, np.zeros((kf, 0))
+        Ns = np.ascontiguousarray(Vt[rank:].T)  # (z, z − rank)
+    return 0, np.ascontiguousarray((Z @ Ns)[np.flatnonzero(free)])
+
+
+@njit(cache=True)
+def pinv_null(W, Z, rank_tol):  # pragma: no cover - compiled
+    """(status, W⁺ (k, k)) = (W + Z Zᵀ)⁻¹ − Z Zᵀ of W (k, k) (27) with Z (k, z) an orthonormal basis
+    of null(W); status 4 when the split of W's spectrum by ``rank_tol`` is not clear (module
+    docstring; W⁺ is then not meaningful)."""
+    k = W.shape[0]
     ZZ = Z @ Z.T
     L = np.empty((k, k))
     dmin, _ = _chol(W + ZZ, L)
     if not dmin > 0.0:
-        return 4, W, Z
+        return 4, W
     Minv = _chol_inverse(L)
     trace = 0.0
     for i in range(k):
         trace += W[i, i]
     lam_min = 1.0 / max(np.sqrt(np.sum(Minv * Minv)), TINY)  # <= W's smallest eigenvalue on Z⊥
-    null_size = np.sqrt(np.sum((W @ Z) ** 2)) if nz else 0.0  # >= |W's eigenvalues on Z|
+    null_size = np.sqrt(np.sum((W @ Z) ** 2)) if Z.shape[1] else 0.0  # >= |W's eigenvalues on Z|
     if not (lam_min > RANK_MARGIN * rank_tol * trace and null_size * RANK_MARGIN < rank_tol * trace / k):
-        return 4, W, Z
+        return 4, W
     Wp = Minv - ZZ
-    return 0, 0.5 * (Wp + Wp.T), Z
+    return 0, 0.5 * (Wp + Wp.T)
+
+
+@njit(cache=True)
+def w_pinv(W, Jc, nb, rank_tol):  # pragma: no cover - compiled
+    """(status, W⁺ (k, k), Z (k, z)) of W (k, k) (27): :func:`null_basis` then :func:`pinv_null`."""
+    st, Z = null_basis(Jc, nb)
+    if st:
+        return st, W, Z
+    st, Wp = pinv_null(W, Z, rank_tol)
+    return st, Wp, Z
 
 
 @njit(cache=True)
@@ -386,6 +432,10 @@ def warm_up() -> None:
     W = np.ascontiguousarray(Phi[nb:, nb:])
     k = nv - nb
     _, Wp, Z = w_pinv(W, Jc, nb, 1e-8)
+    free = np.ones(k, dtype=np.bool_)
+    free[0] = False
+    for fr in (free, np.ones(k, dtype=np.bool_)):
+        restricted_null(Z, fr)
     X, F, PhiS = np.ones((1, k)), np.ones(1), np.ascontiguousarray(Phi[:, nb:])
     G, f0 = -np.ascontiguousarray(JcbarT[:, nb:]), mu_c + p_c
     Cc = np.vstack([np.eye(m), -np.eye(m)])
@@ -424,6 +474,18 @@ def fast_terms(robot, contacts: list, levels: list, posture: list, rank_tol: flo
     G = -np.ascontiguousarray(JcbarT[:, nb:])  # (9)
     terms = StepTerms(W, PhiS, G, mu_c + p_c, qdd0, X, F, posture)
     return terms, (Wp, Z)
+
+
+
+def restricted_pinv(W_f: np.ndarray, Z: np.ndarray, free: np.ndarray, rank_tol: float):
+    """(W_f⁺ (k_f, k_f), Z_f (k_f, z_f)) of a saturation pass's W_f over the ``free`` joints (bool
+    (k,)) from the full W's null basis Z (k, z) (:func:`restricted_null`, :func:`pinv_null`), or
+    None when the kernel leaves it to ``wbc.linalg.pinv_sym``."""
+    st, Zf = restricted_null(Z, free)
+    if st:
+        return None
+    st, Wp = pinv_null(np.ascontiguousarray(W_f), Zf, rank_tol)
+    return None if st else (Wp, Zf)
 
 
 warm_up()  # at import, never inside a control loop
