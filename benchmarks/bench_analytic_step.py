@@ -11,7 +11,8 @@ here), then ``compute`` of each variant in an order drawn afresh per state:
 
 Tasks: CoM, torso orientation, posture (+ the right foot's pose in single support). Each call is
 timed on the wall clock and on the thread's CPU clock (``time.thread_time``); medians and p99
-per variant, the medians' ratios to the QP's and the median of the per-state ratios. The torques
+per variant (and of each command's own ``build`` and ``solve`` timings), the medians' ratios to
+the QP's and the median of the per-state ratios. The torques
 of the two analytic paths are compared (max |Δτ| [N·m]). CPU and load average are recorded.
 
     python benchmarks/bench_analytic_step.py [--steps 3000] [--warmup 200] [--out PATH]
@@ -76,6 +77,7 @@ def run_support(support: str, steps: int, warmup: int, noise: float, seed: int) 
     wall: dict[str, list[float]] = {k: [] for k in VARIANTS}
     cpu: dict[str, list[float]] = {k: [] for k in VARIANTS}
     statuses: dict[str, Counter] = {k: Counter() for k in VARIANTS}
+    parts: dict[str, dict[str, list[float]]] = {k: {"build": [], "solve": []} for k in VARIANTS}
     paths: Counter[str] = Counter()
     dtau = []
     for i in range(warmup + steps):
@@ -92,6 +94,8 @@ def run_support(support: str, steps: int, warmup: int, noise: float, seed: int) 
             continue
         for k in VARIANTS:
             statuses[k][cmds[k].status] += 1
+            for part in ("build", "solve"):
+                parts[k][part].append(cmds[k].timings.get(part, np.nan))
         paths[cmds["analytic_fast"].info.get("path", "?")] += 1
         dtau.append(float(np.max(np.abs(cmds["analytic_fast"].tau - cmds["analytic_reference"].tau))))
     qp_w, qp_c = np.asarray(wall["qp"]), np.asarray(cpu["qp"])
@@ -101,6 +105,7 @@ def run_support(support: str, steps: int, warmup: int, noise: float, seed: int) 
         "tasks": [t.name for t in tasks],
         "wall": {k: _stats(wall[k]) for k in VARIANTS},
         "thread_time": {k: _stats(cpu[k]) for k in VARIANTS},
+        "parts_wall": {k: {p: _stats(v) for p, v in parts[k].items()} for k in VARIANTS},
         "ratio_to_qp": {},
         "statuses": {k: dict(v) for k, v in statuses.items()},
         "fast_paths": dict(paths),

@@ -247,7 +247,8 @@ def test_forced_failure_gives_the_documented_fallback(talos, name, monkeypatch):
 @pytest.mark.parametrize("name", ["analytic", "analytic_plain"])
 def test_a_failed_factorisation_is_a_failure_not_an_exception(talos, name, monkeypatch):
     """A LinAlgError inside the analytic step becomes NumericalFailure; any other exception (a
-    programming error) propagates."""
+    programming error) propagates. Both builds of the step's terms are patched: the reference's
+    (``contact_dynamics``) and the compiled fast path's (``fast_terms``, the default)."""
     import wbc.controllers.analytic as analytic
 
     r = talos
@@ -258,6 +259,7 @@ def test_a_failed_factorisation_is_a_failure_not_an_exception(talos, name, monke
         raise np.linalg.LinAlgError("forced singular matrix")
 
     monkeypatch.setattr(analytic, "contact_dynamics", singular)
+    monkeypatch.setattr(analytic, "fast_terms", singular)
     cmd = make_controller(name).compute(r, contacts, [wbc.ComTask()])
     assert cmd.status == "failed" and cmd.info["fallback"] == "gravity"
     assert "forced singular matrix" in cmd.info["error"]
@@ -266,6 +268,7 @@ def test_a_failed_factorisation_is_a_failure_not_an_exception(talos, name, monke
         raise ZeroDivisionError("a bug")
 
     monkeypatch.setattr(analytic, "contact_dynamics", bug)
+    monkeypatch.setattr(analytic, "fast_terms", bug)
     with pytest.raises(ZeroDivisionError):
         make_controller(name).compute(r, contacts, [wbc.ComTask()])
 

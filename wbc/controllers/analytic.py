@@ -36,9 +36,13 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
    levels are met as well as the free joints can, in priority order and in the same
    acceleration-energy metric, and the reaction-force control runs again on the re-solved
    torque: the contact conditions are enforced after the re-solve as they are before it.
-   Joints the re-solve pushes over their limit are fixed too and the pass repeats, at most
-   ``saturation_iterations`` passes (a fixed joint is never released; a pass whose solve fails
-   or is not finite ends the passes, the candidates so far kept). The candidates: the
+   Joints the re-solve pushes over their limit are fixed too and the pass repeats. Once no joint
+   is over, the fixed joints are offered release one at a time (as an active-set method drops a
+   constraint): the one least over its limit in step 5 first, each joint once (no cycling); a
+   joint whose re-solve with it free puts its torque inside its limit is freed, that re-solve
+   is a candidate and the passes go on from it (``saturation_release=False``: never released).
+   Every pass and release trial counts towards ``saturation_iterations``; a pass whose solve
+   fails or is not finite ends the passes, the candidates so far kept. The candidates: the
    plain clip of step 5's τ; the clip followed by the reaction-force control (35)-(40) over
    the joints it left free (which restores the contact conditions the clip broke and keeps
    the task forces the clip left); each pass's τ (with any joint still over clipped: the last
@@ -50,6 +54,7 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
    joint is over its limit step 6 does nothing (bit-identical to the step without limits).
    ``info``: ``saturated`` (joints at their limit), ``saturation_kept`` (``clip``,
    ``clip+clamp`` or ``re-solve``), ``saturation_passes`` (of the kept candidate),
+   ``saturation_released`` (joints freed before the kept re-solve),
    ``saturation_clipped``, ``task_acc_error`` (after step 6). The status is ``degraded`` when
    the limits bound and the tasks are missed (also when the clamp acted), ``clamped`` when
    they are met with the clamp active.
@@ -57,8 +62,20 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
    internal-force freedom (null(W_f) shrinks), so the re-solve may meet the tasks only with
    wrenches far outside the contact conditions; the clamp then costs the tasks more than
    the clip did, and the clip+clamp candidate is kept (the tasks missed as much as by the
-   clip). A joint once fixed is not released, and no joint is fixed below its limit: this is
-   not the bounded least-squares optimum that the QP controller computes.
+   clip). A release is tried only once no joint is over its limit and while passes remain, a
+   joint is offered it once, and no joint is fixed below its limit: this is not the bounded
+   least-squares optimum that the QP controller computes.
+
+Two paths build the same step (``fast``). The fast path (the default,
+``wbc.controllers.analytic_kernel``, numba) computes the contact dynamics, each strict level's
+X and F, and W⁺ from one Cholesky of W + ZZᵀ with Z an orthonormal basis of null(W) taken from
+the contact geometry (null(W) = Jc,uᵀ null(Jc,bᵀ): the torques that change only the contact
+wrenches), then steps 2-5 compiled; a saturation pass gets W_f⁺ from the same basis. The
+reference path (``fast=False``) computes them with ``wbc.dynamics``, an eigen-decomposition of W
+and numpy. Step 6's logic, the candidates' scores and the internal-force rows are one code for
+both. Where the kernel cannot vouch for the reference's answer (a near-singular A or Λc⁻¹, W's
+spectrum too close to ``rank_tol``) the step runs on the reference path and says why
+(``info["fast_fallback"]``); ``info["path"]`` is ``fast`` or ``reference``.
 
 Near-singular mass matrices (links of zero inertia and no armature: iCub's A has condition
 ≈ 4e18, romeo's is singular): ``wbc.dynamics`` factorises A + δ I on the joint rows, δ a
@@ -203,6 +220,7 @@ class AnalyticController(Controller):
         self.degraded_tol = float(degraded_tol)
         self.saturation_release = bool(saturation_release)
         self.fast = bool(fast)
+        self._compiled = False  # set per step: the path it runs on
 
     # ------------------------------------------------------------------ the step
     @staticmethod
@@ -246,7 +264,7 @@ class AnalyticController(Controller):
         else:
             terms, floor = self._reference_terms(robot, contacts, levels, rows)
         t_build = time.perf_counter()
-
+        self._compiled = path == "fast"  # this step's clamp: compiled, or numpy (a fallback is the whole reference)
         first = self._torque(robot, contacts, force_tasks, terms, wpz)
         if not np.all(np.isfinite(first[0])):
             # a NaN/inf in a reference, a gain or a model term: a failure status, not NaN torques
@@ -493,7 +511,7 @@ class AnalyticController(Controller):
     def _clamp(self, contacts, G, f0, W, tau, Xs):
         """Reaction-force control (35)-(40) by an active set over the condition rows."""
         C, d, fz_col = condition_rows(contacts)
-        if self.fast:  # the same active set, compiled
+        if self._compiled:  # the same active set, compiled
             X = np.vstack(Xs) if Xs else np.zeros((0, W.shape[0]))
             return clamp(C, d, fz_col, np.ascontiguousarray(G), f0, np.ascontiguousarray(W), tau, X,
                          self.clamp_margin, self.regularisation, self.clamp_iterations, VIOLATION_TOL,
