@@ -258,3 +258,23 @@ def test_release_leaves_unsaturated_steps_bit_identical(robot):
             r.tau_max = real
         assert a.info["saturated"] == 0
         np.testing.assert_array_equal(a.tau, b.tau)
+
+
+def test_every_joint_at_its_limit_is_a_command_not_an_exception(robot):
+    """Limits so low that step 6 fixes every joint (the saturation passes' W_f is empty): a finite
+    command within the limits, the same on both paths."""
+    r = robot
+    real = r.tau_max.copy()
+    q, v = _state(r, 0)
+    r.update(q, v)
+    contacts, tasks = _feet(r), _tasks(r, 0)
+    try:
+        r.tau_max = np.full(r.na, 1e-3)
+        fast = AnalyticController().compute(r, contacts, tasks)
+        ref = AnalyticController(fast=False).compute(r, contacts, tasks)
+    finally:
+        r.tau_max = real
+    assert fast.status != "failed" and np.all(np.isfinite(fast.tau))
+    assert np.all(np.abs(fast.tau) <= 1e-3)
+    assert fast.info["saturated"] == r.na
+    np.testing.assert_allclose(fast.tau, ref.tau, atol=1e-12)

@@ -43,7 +43,7 @@ def va_axes(centres, part, axes):  # pragma: no cover - compiled
             axes[i] = (total - centres[i]) / (k - 1) - centres[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def va_rows(axes, rotations, rowflag, offsets, mom, out):  # pragma: no cover - compiled
     """The V.A rows into ``out`` (2n, m) (zeroed here); returns how many. For each contact i with
     ``rowflag[i]`` and a V.A axis longer than :data:`COINCIDENT` (``axes`` (n, 3), world [m]): two rows,

@@ -36,6 +36,9 @@ from ..contacts import stack_terms
 from ..linalg import CHOL_PIVOT_MARGIN, CONTACT_RCOND, INERTIA_RCOND, TASK_LAMBDA_RCOND, TINY
 from .analytic_limits import StepTerms
 
+# Every kernel is compiled with error_model="numpy": a division by zero gives inf/NaN (caught as
+# a non-finite torque, a failure status), never a Python exception out of the control loop.
+
 #: the kernel's statuses (``info["fast_fallback"]`` names them when the reference path runs instead)
 STATUS = {
     0: "ok",
@@ -48,7 +51,7 @@ STATUS = {
 RANK_MARGIN = 1e2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _chol(M, L):  # pragma: no cover - compiled
     """Lower Cholesky factor L (n, n) of M (n, n) in place (upper part zeroed); returns
     (smallest, largest) pivot, the smallest 0 when M is not positive definite."""
@@ -75,7 +78,7 @@ def _chol(M, L):  # pragma: no cover - compiled
     return dmin, dmax
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _chol_inverse(L):  # pragma: no cover - compiled
     """M⁻¹ (n, n) from M's lower Cholesky factor L: (L⁻¹)ᵀ L⁻¹, symmetric."""
     n = L.shape[0]
@@ -91,7 +94,7 @@ def _chol_inverse(L):  # pragma: no cover - compiled
     return 0.5 * (Minv + Minv.T)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _chol_solve(L, B):  # pragma: no cover - compiled
     """M⁻¹ B (n, k) from M's lower Cholesky factor L (n, n), B (n, k)."""
     n, k = B.shape
@@ -110,7 +113,7 @@ def _chol_solve(L, B):  # pragma: no cover - compiled
     return Y
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
     """M⁺ (n, n) of a symmetric PSD M: by Cholesky when its pivots pass the test of
     ``wbc.linalg.spd_inverse_solve`` (with ``scale`` its ``ref``), else by an eigen-decomposition
@@ -130,7 +133,7 @@ def _spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
     """(status, Phi (nv, nv), AinvJcT (nv, m), Lambda_c (m, m), JcbarT (m, nv), mu_c (m,), p_c (m,),
     qdd0 (nv,)): the contact dynamics (5)-(10) of A (nv, nv), b, g (nv,), Jc (m, nv), J̇c v (m,);
@@ -164,7 +167,7 @@ def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
     return 0, Phi, AinvJcT, Lambda_c, JcbarT, mu_c, p_c, qdd0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no cover - compiled
     """(X (r, k), F (r,)) of a strict level with stacked J (r, nv), J̇v, f* (r,): Λ, J̄ᵀ, μ, p
     (15)-(18) as ``wbc.dynamics.task_dynamics`` computes them, F = Λ f* + μ + p (21), X = J̄ᵀ Sᵀ (23)."""
@@ -188,7 +191,7 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no
     return X, F
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def null_basis(Jc, nb):  # pragma: no cover - compiled
     """(status, Z (k, z)): an orthonormal basis of null(W) = Jc,uᵀ null(Jc,bᵀ) (module docstring),
     k = nv − nb; status 3 when Jc,uᵀ N is rank deficient."""
@@ -222,7 +225,7 @@ def null_basis(Jc, nb):  # pragma: no cover - compiled
     return 0, np.ascontiguousarray(Q)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def restricted_null(Z, free):  # pragma: no cover - compiled
     """(status, Z_f (k_f, z_f)): an orthonormal basis of null(W_f), W_f = E_fᵀ W E_f over the free
     joints (bool (k,)), from Z (k, z) of null(W): W_f τ_f = 0 iff E_f τ_f = Z c, i.e. c in
@@ -250,12 +253,14 @@ def restricted_null(Z, free):  # pragma: no cover - compiled
     return 0, np.ascontiguousarray((Z @ Ns)[np.flatnonzero(free)])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pinv_null(W, Z, rank_tol):  # pragma: no cover - compiled
     """(status, W⁺ (k, k)) = (W + Z Zᵀ)⁻¹ − Z Zᵀ of W (k, k) (27) with Z (k, z) an orthonormal basis
     of null(W); status 4 when the split of W's spectrum by ``rank_tol`` is not clear (module
     docstring; W⁺ is then not meaningful)."""
     k = W.shape[0]
+    if k == 0:  # every joint fixed
+        return 0, W
     ZZ = Z @ Z.T
     L = np.empty((k, k))
     dmin, _ = _chol(W + ZZ, L)
@@ -273,7 +278,7 @@ def pinv_null(W, Z, rank_tol):  # pragma: no cover - compiled
     return 0, 0.5 * (Wp + Wp.T)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def w_pinv(W, Jc, nb, rank_tol):  # pragma: no cover - compiled
     """(status, W⁺ (k, k), Z (k, z)) of W (k, k) (27): :func:`null_basis` then :func:`pinv_null`."""
     st, Z = null_basis(Jc, nb)
@@ -283,7 +288,7 @@ def w_pinv(W, Jc, nb, rank_tol):  # pragma: no cover - compiled
     return st, Wp, Z
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pinv(M, rcond, ref):  # pragma: no cover - compiled
     """``wbc.linalg.pinv``: the SVD pseudo-inverse (n, m) of M (m, n), singular values at or below
     rcond · (ref, or the largest if ref < 0) dropped."""
@@ -298,7 +303,7 @@ def _pinv(M, rcond, ref):  # pragma: no cover - compiled
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
     """``wbc.linalg.weighted_inverse``: X# = M⁻¹ Xᵀ (X M⁻¹ Xᵀ)⁺ (k, r) (29), eigenvalues at or below
     rcond · (ref, or the largest if ref < 0) dropped."""
@@ -316,7 +321,7 @@ def _weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, tf, Ci, task_rcond,
                   posture_rcond, internal_rcond):  # pragma: no cover - compiled
     """Steps 2-4 of ``AnalyticController._torque`` (k joints): the strict levels (29)-(32), the
@@ -373,7 +378,7 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
     return tau + Z @ z
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol, rcond):  # pragma: no cover
     """``AnalyticController._clamp`` compiled: the reaction-force control (35)-(40) by an active set
     over the condition rows C f <= d (C (n, m), d (n,), fz_col (n,) each row's normal-force column)
