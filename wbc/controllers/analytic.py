@@ -36,9 +36,13 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
    levels are met as well as the free joints can, in priority order and in the same
    acceleration-energy metric, and the reaction-force control runs again on the re-solved
    torque: the contact conditions are enforced after the re-solve as they are before it.
-   Joints the re-solve pushes over their limit are fixed too and the pass repeats, at most
-   ``saturation_iterations`` passes (a fixed joint is never released; a pass whose solve fails
-   or is not finite ends the passes, the candidates so far kept). The candidates: the
+   Joints the re-solve pushes over their limit are fixed too and the pass repeats. Once no joint
+   is over, the fixed joints are offered release one at a time (as an active-set method drops a
+   constraint): the one least over its limit in step 5 first, each joint once (no cycling); a
+   joint whose re-solve with it free puts its torque inside its limit is freed, that re-solve
+   is a candidate and the passes go on from it (``saturation_release=False``: never released).
+   Every pass and release trial counts towards ``saturation_iterations``; a pass whose solve
+   fails or is not finite ends the passes, the candidates so far kept. The candidates: the
    plain clip of step 5's τ; the clip followed by the reaction-force control (35)-(40) over
    the joints it left free (which restores the contact conditions the clip broke and keeps
    the task forces the clip left); each pass's τ (with any joint still over clipped: the last
@@ -50,6 +54,7 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
    joint is over its limit step 6 does nothing (bit-identical to the step without limits).
    ``info``: ``saturated`` (joints at their limit), ``saturation_kept`` (``clip``,
    ``clip+clamp`` or ``re-solve``), ``saturation_passes`` (of the kept candidate),
+   ``saturation_released`` (joints freed before the kept re-solve),
    ``saturation_clipped``, ``task_acc_error`` (after step 6). The status is ``degraded`` when
    the limits bound and the tasks are missed (also when the clamp acted), ``clamped`` when
    they are met with the clamp active.
@@ -57,8 +62,20 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
    internal-force freedom (null(W_f) shrinks), so the re-solve may meet the tasks only with
    wrenches far outside the contact conditions; the clamp then costs the tasks more than
    the clip did, and the clip+clamp candidate is kept (the tasks missed as much as by the
-   clip). A joint once fixed is not released, and no joint is fixed below its limit: this is
-   not the bounded least-squares optimum that the QP controller computes.
+   clip). A release is tried only once no joint is over its limit and while passes remain, a
+   joint is offered it once, and no joint is fixed below its limit: this is not the bounded
+   least-squares optimum that the QP controller computes.
+
+Two paths build the same step (``fast``). The fast path (the default,
+``wbc.controllers.analytic_kernel``, numba) computes the contact dynamics, each strict level's
+X and F, and W⁺ from one Cholesky of W + ZZᵀ with Z an orthonormal basis of null(W) taken from
+the contact geometry (null(W) = Jc,uᵀ null(Jc,bᵀ): the torques that change only the contact
+wrenches), then steps 2-5 compiled; a saturation pass gets W_f⁺ from the same basis. The
+reference path (``fast=False``) computes them with ``wbc.dynamics``, an eigen-decomposition of W
+and numpy. Step 6's logic, the candidates' scores and the internal-force rows are one code for
+both. Where the kernel cannot vouch for the reference's answer (a near-singular A or Λc⁻¹, W's
+spectrum too close to ``rank_tol``) the step runs on the reference path and says why
+(``info["fast_fallback"]``); ``info["path"]`` is ``fast`` or ``reference``.
 
 Near-singular mass matrices (links of zero inertia and no armature: iCub's A has condition
 ≈ 4e18, romeo's is singular): ``wbc.dynamics`` factorises A + δ I on the joint rows, δ a
@@ -93,6 +110,7 @@ from ..linalg import (
     INTERNAL_RCOND,
     POSTURE_RCOND,
     TASK_RCOND,
+    TINY,
     W_RANK_RTOL,
     WEIGHTED_RCOND,
     pinv,
@@ -101,6 +119,7 @@ from ..linalg import (
     weighted_inverse,
 )
 from ..tasks import POSTURE_PRIORITY
+from .analytic_kernel import clamp, fast_terms, motion_torque, restricted_pinv
 from .analytic_limits import StepTerms, better, condition_rows, level_errors, score
 from .base import Command, Controller, FallbackPolicy, NumericalFailure, register
 
@@ -108,6 +127,23 @@ from .base import Command, Controller, FallbackPolicy, NumericalFailure, registe
 VIOLATION_TOL = 1e-9
 #: a row the clamp's correction pushes out is added to the active set above this [N, N·m]
 NEW_VIOLATION_TOL = 1e-6
+
+
+def _force_rows(contacts: list, force_tasks: list, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The contact-force tasks' rows C (nf, m) on the stacked wrench and their targets (nf,) [N, N·m]."""
+    offsets = np.cumsum([0] + [c.dim for c in contacts])
+    index = {id(c): i for i, c in enumerate(contacts)}
+    rows, targets = [], []
+    for ft in force_tasks:
+        if id(ft.contact) not in index:
+            continue
+        o = offsets[index[id(ft.contact)]]
+        for comp, val in zip(ft.components, ft.target, strict=True):
+            r = np.zeros(m)
+            r[o + comp] = 1.0
+            rows.append(r)
+            targets.append(val)
+    return (np.array(rows), np.array(targets, dtype=float)) if rows else (np.zeros((0, m)), np.zeros(0))
 
 
 def _stacked_terms(robot, level: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -129,8 +165,10 @@ class AnalyticController(Controller):
         rank_tol: relative eigenvalue threshold of W's pseudo-inverse.
         clamp_iterations: active-set passes of the reaction-force control.
         saturation_iterations: passes of the torque-limit re-solve (step 6) before the final
-            clip; each pass fixes at least one more joint at its limit. 0: the plain clip (the
-            path before step 6 existed), no other candidate.
+            clip; each pass fixes at least one more joint at its limit, or offers one fixed joint
+            release. 0: the plain clip (the path before step 6 existed), no other candidate.
+        saturation_release: offer the fixed joints release once the passes leave no joint over
+            its limit (step 6); False: a joint once fixed stays fixed.
         clamp_margin: where the clamp drives a violated row c·f <= d: to c·f = d − margin·|c_fz|·f_z
             (f_z: the contact's normal force before the clamp, 0 if it pulled) [-]. 0, the default,
             is the paper's choice: the boundary itself.
@@ -139,6 +177,9 @@ class AnalyticController(Controller):
         task_rcond: relative singular-value threshold of each level's (X W⁺ Xᵀ) inverse.
         degraded_tol: the status is ``degraded`` (not ``ok``) when the model's task
             acceleration misses f* by more than ``degraded_tol · (1 + max|f*|)`` [m/s², rad/s²].
+        fast: build the step's terms and W⁺ by the compiled kernel (``analytic_kernel``);
+            False: by ``wbc.dynamics`` and an eigen-decomposition (the reference path). Steps
+            2-6 are the same code on both; ``info["path"]`` says which built the step.
     """
 
     def __init__(
@@ -153,6 +194,8 @@ class AnalyticController(Controller):
         regularisation: float = 1e-6,
         task_rcond: float = TASK_RCOND,
         degraded_tol: float = 1e-6,
+        saturation_release: bool = True,
+        fast: bool = True,
         fallback: FallbackPolicy | None = None,
     ) -> None:
         super().__init__(fallback=fallback)
@@ -175,6 +218,9 @@ class AnalyticController(Controller):
         self.regularisation = float(regularisation)
         self.task_rcond = float(task_rcond)
         self.degraded_tol = float(degraded_tol)
+        self.saturation_release = bool(saturation_release)
+        self.fast = bool(fast)
+        self._compiled = False  # set per step: the path it runs on
 
     # ------------------------------------------------------------------ the step
     @staticmethod
@@ -204,61 +250,95 @@ class AnalyticController(Controller):
 
     def _solve(self, robot, contacts: list, motion: list, force_tasks: list) -> Command:
         t0 = time.perf_counter()
-        S = robot.S
-        cd = contact_dynamics(robot, contacts)
         strict, posture = self.levels(motion)
-        PhiS = cd.Phi @ S.T  # (nv, k): q̈ per unit τ
-        W = S @ PhiS  # (27)
-        W = 0.5 * (W + W.T)
-        # strict levels: (J, J̇v, f*, X, F)
-        stack = []
-        for level in strict:
-            J, dJ, fs = _stacked_terms(robot, level)
-            td = task_dynamics(cd, robot, J, dJ)
-            F = td.Lambda @ fs + td.mu + td.p  # (21)
-            X = td.JbarT @ S.T  # (23)
-            stack.append((J, dJ, fs, X, F))
+        levels = [_stacked_terms(robot, level) for level in strict]  # (J, J̇v, f*) per strict level
         rows = []  # null-space posture levels: (J, J̇v, f*, J is every actuated joint)
         for level in posture:
             J, dJ, fs = _stacked_terms(robot, level)
-            rows.append((J, dJ, fs, J.shape[0] == robot.na and bool(np.array_equal(J, S))))
-        G = -cd.JcbarT @ S.T  # (m, k): wrench per unit τ, from (9)
-        f0 = cd.mu_c + cd.p_c
-        terms = StepTerms(W, PhiS, G, f0, cd.qdd_0, [s[3] for s in stack], [s[4] for s in stack], rows)
+            rows.append((J, dJ, fs, J.shape[0] == robot.na and bool(np.array_equal(J, robot.S))))
+        path, floor, wpz = "reference", 0.0, None
+        built = fast_terms(robot, contacts, levels, rows, self.rank_tol) if self.fast else None
+        if isinstance(built, tuple):
+            terms, wpz = built
+            path = "fast"
+        else:
+            terms, floor = self._reference_terms(robot, contacts, levels, rows)
         t_build = time.perf_counter()
-
-        first = self._torque(robot, contacts, force_tasks, terms)
+        self._compiled = path == "fast"  # this step's clamp: compiled, or numpy (a fallback is the whole reference)
+        first = self._torque(robot, contacts, force_tasks, terms, wpz)
         if not np.all(np.isfinite(first[0])):
             # a NaN/inf in a reference, a gain or a model term: a failure status, not NaN torques
             raise NumericalFailure("non-finite torque (check the task references and gains)",
                                    timings={"build": t_build - t0})
-        tau, info, status = self._saturate(robot, contacts, force_tasks, terms, [s[:3] for s in stack], first)
-        if cd.inertia_floor:  # a near-singular A, factorised with a rotor-inertia floor (wbc.linalg)
-            info["inertia_floor"] = cd.inertia_floor
-        Gamma = S.T @ tau
-        qdd = cd.qdd(Gamma)
-        wrenches = split(contacts, cd.wrenches(Gamma))
+        tau, info, status = self._saturate(robot, contacts, force_tasks, terms, levels, first,
+                                           None if wpz is None else wpz[1])
+        info["path"] = path
+        if built is not None and path == "reference":
+            info["fast_fallback"] = built  # why the compiled terms were not used
+        if floor:  # a near-singular A, factorised with a rotor-inertia floor (wbc.linalg)
+            info["inertia_floor"] = floor
+        qdd = terms.qdd(tau)
+        wrenches = split(contacts, terms.wrenches(tau))
         t_end = time.perf_counter()
-        info["task_acc_error"] = max(level_errors([s[:3] for s in stack], qdd), default=0.0)
+        info["task_acc_error"] = max(level_errors(levels, qdd), default=0.0)
         # the tasks were not all met (saturation, a conflicting lower level, a singular
         # task): say so, as base.STATUSES documents; a clamp alone is "clamped", a clamp at
         # saturated actuators that misses the tasks is "degraded"
-        f_scale = max((float(np.max(np.abs(fs), initial=0.0)) for _, _, fs, _, _ in stack), default=0.0)
+        f_scale = max((float(np.max(np.abs(fs), initial=0.0)) for _, _, fs in levels), default=0.0)
         missed = info["task_acc_error"] > self.degraded_tol * (1.0 + f_scale)
         if missed and (status == "ok" or info["saturated"]):
             status = "degraded"
         return Command(tau, qdd, wrenches, status, {"build": t_build - t0, "solve": t_end - t_build}, info)
 
-    def _torque(self, robot, contacts: list, force_tasks: list, t: StepTerms) -> tuple[np.ndarray, dict, str]:
+    @staticmethod
+    def _reference_terms(robot, contacts: list, levels: list, rows: list) -> tuple[StepTerms, float]:
+        """(the step's terms, the inertia floor δ) by ``wbc.dynamics`` (the reference path)."""
+        S = robot.S
+        cd = contact_dynamics(robot, contacts)
+        PhiS = cd.Phi @ S.T  # (nv, k): q̈ per unit τ
+        W = S @ PhiS  # (27)
+        W = 0.5 * (W + W.T)
+        X, F = [], []
+        for J, dJ, fs in levels:
+            td = task_dynamics(cd, robot, J, dJ)
+            F.append(td.Lambda @ fs + td.mu + td.p)  # (21)
+            X.append(td.JbarT @ S.T)  # (23)
+        G = -cd.JcbarT @ S.T  # (m, k): wrench per unit τ, from (9)
+        return StepTerms(W, PhiS, G, cd.mu_c + cd.p_c, cd.qdd_0, X, F, rows), cd.inertia_floor
+
+    def _torque(self, robot, contacts: list, force_tasks: list, t: StepTerms,
+                wpz: tuple | None = None) -> tuple[np.ndarray, dict, str]:
         """Steps 2-5 over the actuated joints of ``t`` (all, or the free ones of a saturation pass):
-        (τ (k,), info, status)."""
+        (τ (k,), info, status). ``wpz``: (W⁺, null(W) basis) if known (the compiled terms'),
+        else from ``pinv_sym``."""
         k = t.W.shape[0]
         info: dict = {}
         tau = np.zeros(k)
         if k == 0:  # every joint saturated: nothing left to solve
             info["w_rank"] = 0
             return tau, info, "ok"
-        Wp, Vr, Z = pinv_sym(t.W, self.rank_tol)
+        if wpz is not None:  # the fast path: W⁺ and null(W) from the kernel, steps 2-4 compiled
+            Wp, Z = wpz
+            tau = self._motion_compiled(robot, contacts, force_tasks, t, Wp, Z)
+        else:
+            Wp, Z = pinv_sym(t.W, self.rank_tol)[::2]
+            tau = self._motion(robot, contacts, force_tasks, t, Wp, Z)
+        status = "ok"
+        if self.reaction_force_control and contacts:
+            tau, n_active, task_err = self._clamp(contacts, t.G, t.f0, t.W, tau, t.X)
+            info["clamped_rows"] = n_active
+            if n_active:
+                status = "clamped"
+                info["clamp_task_force_error"] = task_err
+        info["w_rank"] = k - int(Z.shape[1])
+        return tau, info, status
+
+    def _motion(self, robot, contacts: list, force_tasks: list, t: StepTerms, Wp: np.ndarray,
+                Z: np.ndarray) -> np.ndarray:
+        """Steps 2-4 over the k joints of ``t``: τ (k,) of the strict levels, the posture and the
+        internal forces, with W⁺ (k, k) and null(W)'s basis Z (k, z)."""
+        k = t.W.shape[0]
+        tau = np.zeros(k)
         NT = np.eye(k)  # Nᵀ of the levels so far
         for i, (X, F) in enumerate(zip(t.X, t.F, strict=True)):
             Xh = X if i == 0 else X @ NT
@@ -274,20 +354,13 @@ class AnalyticController(Controller):
         # internal forces (section V.A) and contact-force tasks, in null(W)
         if Z.shape[1] and (self.internal_forces or force_tasks):
             tau += self._internal(robot, contacts, force_tasks, t.G, Z, t.G @ tau + t.f0)
-        status = "ok"
-        if self.reaction_force_control and contacts:
-            tau, n_active, task_err = self._clamp(contacts, t.G, t.f0, t.W, tau, t.X)
-            info["clamped_rows"] = n_active
-            if n_active:
-                status = "clamped"
-                info["clamp_task_force_error"] = task_err
-        info["w_rank"] = int(Vr.shape[1])
-        return tau, info, status
+        return tau
 
     def _saturate(self, robot, contacts: list, force_tasks: list, t: StepTerms, levels: list,
-                  first: tuple[np.ndarray, dict, str]) -> tuple[np.ndarray, dict, str]:
+                  first: tuple[np.ndarray, dict, str], Z: np.ndarray | None) -> tuple[np.ndarray, dict, str]:
         """Step 6, the torque limits (module docstring): (τ (k,), info, status) of the best
-        candidate. ``levels``: (J, J̇v, f*) per strict level; ``first``: steps 2-5's (τ, info, status)."""
+        candidate. ``levels``: (J, J̇v, f*) per strict level; ``first``: steps 2-5's (τ, info, status);
+        ``Z``: the fast path's basis of null(W) (k, z), None on the reference path."""
         tmax = robot.tau_max
         tau, info, status = first
         over = np.abs(tau) > tmax
@@ -311,23 +384,41 @@ class AnalyticController(Controller):
                           int(np.count_nonzero(still)), int(np.count_nonzero(over | still))))
         fixed = np.zeros(tau.shape[0], dtype=bool)
         tau_fixed = np.zeros(tau.shape[0])
-        for n_pass in range(1, self.saturation_iterations + 1):
+        # the order in which fixed joints are offered release: least over their limit in step 5 first
+        order = np.argsort(np.abs(first[0]) / np.maximum(tmax, TINY))
+        tried = np.zeros(tau.shape[0], dtype=bool)  # offered release (each joint once: no cycling)
+        n_pass, n_released = 0, 0
+        while n_pass < self.saturation_iterations:
+            n_pass += 1
             # fix the joints over their limit at it, re-solve steps 2-5 over the others
             fixed |= over
             tau_fixed[over] = np.copysign(tmax[over], tau[over])
-            free = ~fixed
-            # (21)-(40) over the free joints, the fixed torques in the known terms
-            try:
-                tau_free, info_p, status_p = self._torque(robot, contacts, force_tasks, t.restricted(free, tau_fixed))
-            except np.linalg.LinAlgError:  # a decomposition failed: keep the candidates so far
+            solved = self._resolve(robot, contacts, force_tasks, t, fixed, tau_fixed, Z)
+            if solved is None:  # a decomposition failed or the torque is not finite: keep the candidates so far
                 break
-            if not np.all(np.isfinite(tau_free)):
-                break
-            tau = tau_fixed.copy()
-            tau[free] = tau_free
+            tau, info_p, status_p = solved
             over = np.abs(tau) > tmax  # the fixed joints are at their limit, not over it
-            cands.append((np.clip(tau, -tmax, tmax), info_p, status_p, "re-solve", n_pass,
-                          int(np.count_nonzero(over)), int(np.count_nonzero(fixed | over))))
+            cands.append((np.clip(tau, -tmax, tmax), {**info_p, "saturation_released": n_released}, status_p,
+                          "re-solve", n_pass, int(np.count_nonzero(over)), int(np.count_nonzero(fixed | over))))
+            # release (active-set style): a fixed joint whose re-solve with it free puts its torque
+            # inside its limit is freed; one trial per pass, each joint offered once
+            while not over.any() and self.saturation_release and n_pass < self.saturation_iterations:
+                offer = [j for j in order if fixed[j] and not tried[j]]
+                if not offer:
+                    break
+                j = offer[0]
+                tried[j] = True
+                n_pass += 1
+                fixed[j] = False
+                solved = self._resolve(robot, contacts, force_tasks, t, fixed, tau_fixed, Z)
+                if solved is None or not abs(solved[0][j]) < tmax[j]:
+                    fixed[j] = True  # it stays at its limit
+                    continue
+                n_released += 1
+                tau, info_p, status_p = solved
+                over = np.abs(tau) > tmax
+                cands.append((np.clip(tau, -tmax, tmax), {**info_p, "saturation_released": n_released}, status_p,
+                              "re-solve", n_pass, int(np.count_nonzero(over)), int(np.count_nonzero(fixed | over))))
             if not over.any():
                 break
         scores = [score(t, levels, conditions, c[0], self.degraded_tol, NEW_VIOLATION_TOL) for c in cands]
@@ -337,6 +428,24 @@ class AnalyticController(Controller):
                 i_best = i
         tau, info, status, kept, n_pass, n_clipped, n_sat = cands[i_best]
         info.update(saturated=n_sat, saturation_passes=n_pass, saturation_clipped=n_clipped, saturation_kept=kept)
+        return tau, info, status
+
+    def _resolve(self, robot, contacts: list, force_tasks: list, t: StepTerms, fixed: np.ndarray,
+                 tau_fixed: np.ndarray, Z: np.ndarray | None) -> tuple[np.ndarray, dict, str] | None:
+        """Steps 2-5 over the joints not ``fixed`` (bool (k,)), the fixed ones at ``tau_fixed`` (k,)
+        (21)-(40): (τ (k,), info, status), or None when a decomposition failed or τ is not finite.
+        ``Z``: null(W)'s basis (the fast path: W_f⁺ from it, :func:`restricted_pinv`), or None."""
+        free = ~fixed
+        tr = t.restricted(free, tau_fixed)
+        try:
+            wpz = None if Z is None else restricted_pinv(tr.W, Z, free, self.rank_tol)
+            tau_free, info, status = self._torque(robot, contacts, force_tasks, tr, wpz)
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(tau_free)):
+            return None
+        tau = tau_fixed.copy()
+        tau[free] = tau_free
         return tau, info, status
 
     @staticmethod
@@ -357,37 +466,56 @@ class AnalyticController(Controller):
         GZ = G @ Z  # internal wrench directions
         z = np.zeros(Z.shape[1])
         N = np.eye(Z.shape[1])
-        offsets = np.cumsum([0] + [c.dim for c in contacts])
-        index = {id(c): i for i, c in enumerate(contacts)}
-        rows, targets = [], []
-        for ft in force_tasks:
-            if id(ft.contact) not in index:
-                continue
-            o = offsets[index[id(ft.contact)]]
-            for comp, val in zip(ft.components, ft.target, strict=True):
-                r = np.zeros(G.shape[0])
-                r[o + comp] = 1.0
-                rows.append(r)
-                targets.append(val)
-        if rows:
-            C = np.array(rows)
+        C, targets = _force_rows(contacts, force_tasks, G.shape[0])
+        if C.shape[0]:
             M = C @ GZ
             Mp = pinv(M, INTERNAL_RCOND)
-            z = Mp @ (np.array(targets) - C @ f_task)
+            z = Mp @ (targets - C @ f_task)
             N = N - Mp @ M
         if self.internal_forces:
-            C = internal_force_rows(robot, contacts)
-            if C.shape[0]:
-                CGZ = C @ GZ
+            Ci = internal_force_rows(robot, contacts)
+            if Ci.shape[0]:
+                CGZ = Ci @ GZ
                 M = CGZ @ N
                 # threshold relative to the unprojected rows: rows the force tasks already fix get no inverse
-                ref = float(np.linalg.norm(CGZ, 2)) if rows else None
-                z = z + N @ (pinv(M, INTERNAL_RCOND, ref) @ (-(C @ (f_task + GZ @ z))))
+                ref = float(np.linalg.norm(CGZ, 2)) if C.shape[0] else None
+                z = z + N @ (pinv(M, INTERNAL_RCOND, ref) @ (-(Ci @ (f_task + GZ @ z))))
         return Z @ z
+
+    def _motion_compiled(self, robot, contacts, force_tasks, t: StepTerms, Wp, Z) -> np.ndarray:
+        """Steps 2-4 of :meth:`_torque` by the compiled ``motion_torque`` (the fast path's first solve)."""
+        k, m = t.W.shape[0], t.G.shape[0]
+        lev = np.cumsum([0] + [X.shape[0] for X in t.X])
+        X = np.vstack(t.X) if t.X else np.zeros((0, k))
+        F = np.concatenate(t.F) if t.F else np.zeros(0)
+        nv = t.PhiS.shape[0]
+        post = np.zeros((len(t.posture), 3), dtype=np.int64)
+        r0 = 0
+        for i, (J, _, _, every) in enumerate(t.posture):
+            post[i] = (r0, r0 + J.shape[0], int(every and J.shape[1] == nv and k == J.shape[0]))
+            r0 += J.shape[0]
+        if t.posture:
+            Jp = np.vstack([p[0] for p in t.posture])
+            dJp = np.concatenate([p[1] for p in t.posture])
+            fsp = np.concatenate([p[2] for p in t.posture])
+        else:
+            Jp, dJp, fsp = np.zeros((0, nv)), np.zeros(0), np.zeros(0)
+        Cf, tf = _force_rows(contacts, force_tasks, m)
+        use = Z.shape[1] and (self.internal_forces or force_tasks)
+        Ci = internal_force_rows(robot, contacts) if use and self.internal_forces else np.zeros((0, m))
+        if not use:
+            Cf, tf = np.zeros((0, m)), np.zeros(0)
+        return motion_torque(Wp, Z, X, F, lev, t.PhiS, t.qdd0, Jp, dJp, fsp, post, t.G, t.f0, Cf, tf,
+                             np.ascontiguousarray(Ci), self.task_rcond, POSTURE_RCOND, INTERNAL_RCOND)
 
     def _clamp(self, contacts, G, f0, W, tau, Xs):
         """Reaction-force control (35)-(40) by an active set over the condition rows."""
         C, d, fz_col = condition_rows(contacts)
+        if self._compiled:  # the same active set, compiled
+            X = np.vstack(Xs) if Xs else np.zeros((0, W.shape[0]))
+            return clamp(C, d, fz_col, np.ascontiguousarray(G), f0, np.ascontiguousarray(W), tau, X,
+                         self.clamp_margin, self.regularisation, self.clamp_iterations, VIOLATION_TOL,
+                         NEW_VIOLATION_TOL, WEIGHTED_RCOND)
         CG = C @ G
         f = G @ tau + f0
         # the clamp drives a row to its boundary, or clamp_margin × its normal-force term inside

@@ -1,0 +1,496 @@
+"""The analytic controller's compiled terms: the contact dynamics (5)-(12), each strict level's
+task dynamics (15)-(18), (21), (23), and W⁺ of (27) without an eigen-decomposition (numba).
+
+``AnalyticController(fast=True)`` (the default) builds its :class:`~.analytic_limits.StepTerms`
+here; steps 2-6 then run the same code as the reference path (``fast=False``, which builds the
+terms with ``wbc.dynamics`` and takes W⁺ from ``wbc.linalg.pinv_sym``). The two builds are
+pinned equal by ``tests/test_analytic_fast.py``.
+
+Factorisations, each done once per step: a Cholesky of A (nv) by compiled loops, with the
+triangular solves of [b g Jcᵀ] and A⁻¹ from its triangular inverse; a Cholesky of Λc⁻¹ (m);
+a Cholesky of each level's J Φ Jᵀ (an eigen-decomposition pseudo-inverse where its pivots say
+it is near-singular, as ``wbc.linalg.spd_inverse_solve`` decides); a Cholesky of W + Z Zᵀ.
+
+W⁺ by one Cholesky. With Γ = Sᵀτ and Φ = A⁻¹ (I − Pc) (10), Φ x = 0 exactly for x in range(Jcᵀ)
+(Φ Jcᵀ = A⁻¹Jcᵀ − A⁻¹Jcᵀ Λc Λc⁻¹ = 0, Jc of full row rank), and Φ is PSD, so W τ = 0 iff
+Sᵀτ = Jcᵀ y: the base rows say Jc,bᵀ y = 0 and then τ = Jc,uᵀ y (Jc = [Jc,b Jc,u], base and
+actuated columns). Hence null(W) = Jc,uᵀ null(Jc,bᵀ): the torques that change only the contact
+wrenches (the internal forces of section V.A). With Z an orthonormal basis of it (a QR of
+Jc,uᵀ N, N an orthonormal basis of null(Jc,bᵀ) from an SVD of the (m, n_base) Jc,b), W + Z Zᵀ is
+positive definite with W's eigenvalues on Z⊥ and 1 on Z, so W⁺ = (W + Z Zᵀ)⁻¹ − Z Zᵀ.
+
+The kernel says when its answer might differ from the reference's (``status`` ≠ 0, the caller
+then runs the reference path): A near-singular (the reference adds a rotor-inertia floor,
+``wbc.linalg.inertia_chol``), Λc⁻¹ near-singular (redundant contact rows), Jc,uᵀ N rank
+deficient, or W's spectrum not clearly split by ``rank_tol`` (a non-null eigenvalue within a
+factor 100 of the threshold, bounded below by 1/‖(W + ZZᵀ)⁻¹‖_F and above by trace(W); or
+‖W Z‖_F not far below it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..contacts import stack_terms
+from ..linalg import CHOL_PIVOT_MARGIN, CONTACT_RCOND, INERTIA_RCOND, TASK_LAMBDA_RCOND, TINY
+from .analytic_limits import StepTerms
+
+# Every kernel is compiled with error_model="numpy": a division by zero gives inf/NaN (caught as
+# a non-finite torque, a failure status), never a Python exception out of the control loop.
+
+#: the kernel's statuses (``info["fast_fallback"]`` names them when the reference path runs instead)
+STATUS = {
+    0: "ok",
+    1: "mass matrix near-singular (the reference adds a rotor-inertia floor)",
+    2: "contact matrix Jc A⁻¹ Jcᵀ near-singular",
+    3: "null(W) basis rank deficient",
+    4: "W's spectrum too close to rank_tol",
+}
+#: the factor between W's spectrum and ``rank_tol`` that the kernel asks for (else status 4)
+RANK_MARGIN = 1e2
+
+
+@njit(cache=True, error_model="numpy")
+def _chol(M, L):  # pragma: no cover - compiled
+    """Lower Cholesky factor L (n, n) of M (n, n) in place (upper part zeroed); returns
+    (smallest, largest) pivot, the smallest 0 when M is not positive definite."""
+    n = M.shape[0]
+    dmin = np.inf
+    dmax = 0.0
+    for j in range(n):
+        for i in range(j):
+            L[i, j] = 0.0
+        s = M[j, j]
+        for p in range(j):
+            s -= L[j, p] * L[j, p]
+        if not s > 0.0:
+            return 0.0, dmax
+        d = np.sqrt(s)
+        L[j, j] = d
+        dmin = min(dmin, d)
+        dmax = max(dmax, d)
+        for i in range(j + 1, n):
+            s = M[i, j]
+            for p in range(j):
+                s -= L[i, p] * L[j, p]
+            L[i, j] = s / d
+    return dmin, dmax
+
+
+@njit(cache=True, error_model="numpy")
+def _chol_inverse(L):  # pragma: no cover - compiled
+    """M⁻¹ (n, n) from M's lower Cholesky factor L: (L⁻¹)ᵀ L⁻¹, symmetric."""
+    n = L.shape[0]
+    Li = np.zeros((n, n))
+    for j in range(n):
+        Li[j, j] = 1.0 / L[j, j]
+        for i in range(j + 1, n):
+            s = 0.0
+            for p in range(j, i):
+                s -= L[i, p] * Li[p, j]
+            Li[i, j] = s / L[i, i]
+    Minv = Li.T @ Li
+    return 0.5 * (Minv + Minv.T)
+
+
+@njit(cache=True, error_model="numpy")
+def _chol_solve(L, B):  # pragma: no cover - compiled
+    """M⁻¹ B (n, k) from M's lower Cholesky factor L (n, n), B (n, k)."""
+    n, k = B.shape
+    Y = np.empty((n, k))
+    for c in range(k):
+        for i in range(n):
+            s = B[i, c]
+            for p in range(i):
+                s -= L[i, p] * Y[p, c]
+            Y[i, c] = s / L[i, i]
+        for i in range(n - 1, -1, -1):
+            s = Y[i, c]
+            for p in range(i + 1, n):
+                s -= L[p, i] * Y[p, c]
+            Y[i, c] = s / L[i, i]
+    return Y
+
+
+@njit(cache=True, error_model="numpy")
+def _spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
+    """M⁺ (n, n) of a symmetric PSD M: by Cholesky when its pivots pass the test of
+    ``wbc.linalg.spd_inverse_solve`` (with ``scale`` its ``ref``), else by an eigen-decomposition
+    dropping eigenvalues at or below rcond · max(largest, scale)."""
+    n = M.shape[0]
+    L = np.empty((n, n))
+    dmin, dmax = _chol(M, L)
+    if dmin > 0.0 and dmin * dmin > rcond * max(dmax * dmax, scale) * CHOL_PIVOT_MARGIN:
+        return _chol_inverse(L)
+    w, V = np.linalg.eigh(M)
+    thr = rcond * max(w.max(), scale, TINY)
+    out = np.zeros((n, n))
+    for j in range(n):
+        if w[j] > thr:
+            v = V[:, j]
+            out += np.outer(v / w[j], v)
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
+    """(status, Phi (nv, nv), AinvJcT (nv, m), Lambda_c (m, m), JcbarT (m, nv), mu_c (m,), p_c (m,),
+    qdd0 (nv,)): the contact dynamics (5)-(10) of A (nv, nv), b, g (nv,), Jc (m, nv), J̇c v (m,);
+    ``nb`` base rows. ``status`` 1: A near-singular, 2: Λc⁻¹ near-singular (the other outputs are
+    then not meaningful)."""
+    nv = A.shape[0]
+    m = Jc.shape[0]
+    L = np.empty((nv, nv))
+    dmin, dmax = _chol(A, L)
+    if not (dmin > 0.0 and dmin * dmin > INERTIA_RCOND * dmax * dmax):
+        return 1, L, np.zeros((nv, m)), np.zeros((m, m)), np.zeros((m, nv)), np.zeros(m), np.zeros(m), b
+    Ainv = _chol_inverse(L)
+    bg = b + g
+    if m == 0:
+        return (0, Ainv, np.zeros((nv, 0)), np.zeros((0, 0)), np.zeros((0, nv)), np.zeros(0), np.zeros(0),
+                -(Ainv @ bg))
+    AinvJcT = _chol_solve(L, np.ascontiguousarray(Jc.T))  # (nv, m)
+    Lc_inv = Jc @ AinvJcT
+    Lc_inv = 0.5 * (Lc_inv + Lc_inv.T)
+    Lm = np.empty((m, m))
+    dmin, dmax = _chol(Lc_inv, Lm)
+    if not (dmin > 0.0 and dmin * dmin > CONTACT_RCOND * dmax * dmax * CHOL_PIVOT_MARGIN):
+        return 2, Ainv, AinvJcT, Lm, np.zeros((m, nv)), np.zeros(m), np.zeros(m), b
+    Lambda_c = _chol_inverse(Lm)  # (5)
+    JcbarT = Lambda_c @ AinvJcT.T  # (8)
+    mu_c = JcbarT @ b - Lambda_c @ dJc  # (6)
+    p_c = JcbarT @ g  # (7)
+    Phi = Ainv - AinvJcT @ JcbarT  # A⁻¹ (I − Pc), (10)-(11)
+    Phi = 0.5 * (Phi + Phi.T)
+    qdd0 = -(Phi @ bg) - AinvJcT @ (Lambda_c @ dJc)
+    return 0, Phi, AinvJcT, Lambda_c, JcbarT, mu_c, p_c, qdd0
+
+
+@njit(cache=True, error_model="numpy")
+def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no cover - compiled
+    """(X (r, k), F (r,)) of a strict level with stacked J (r, nv), J̇v, f* (r,): Λ, J̄ᵀ, μ, p
+    (15)-(18) as ``wbc.dynamics.task_dynamics`` computes them, F = Λ f* + μ + p (21), X = J̄ᵀ Sᵀ (23)."""
+    JPhi = J @ Phi  # J A⁻¹ (I − Pc)
+    Linv = JPhi @ J.T
+    Linv = 0.5 * (Linv + Linv.T)
+    r = J.shape[0]
+    free = np.empty(r)  # the contact-free J A⁻¹ Jᵀ's diagonal: the scale of a blocked direction
+    JAJc = J @ AinvJcT
+    JAJcL = JAJc @ Lambda_c
+    for i in range(r):
+        free[i] = Linv[i, i] + np.dot(JAJcL[i], JAJc[i])
+    Lam = _spd_inverse(Linv, TASK_LAMBDA_RCOND, free.max())  # (15)
+    JbarT = Lam @ JPhi  # (16)
+    mu = JbarT @ b - Lam @ dJ  # (17)
+    if AinvJcT.shape[1]:
+        mu = mu + Lam @ (JAJc @ (Lambda_c @ dJc))
+    p = JbarT @ g  # (18)
+    F = Lam @ fs + mu + p  # (21)
+    X = np.ascontiguousarray(JbarT[:, nb:])  # (23)
+    return X, F
+
+
+@njit(cache=True, error_model="numpy")
+def null_basis(Jc, nb):  # pragma: no cover - compiled
+    """(status, Z (k, z)): an orthonormal basis of null(W) = Jc,uᵀ null(Jc,bᵀ) (module docstring),
+    k = nv − nb; status 3 when Jc,uᵀ N is rank deficient."""
+    m, nv = Jc.shape
+    k = nv - nb
+    Ju = np.ascontiguousarray(Jc[:, nb:].T)  # (k, m)
+    if m == 0:
+        return 0, np.zeros((k, 0))
+    if nb == 0:
+        N = np.eye(m)
+    else:
+        U, s, _ = np.linalg.svd(np.ascontiguousarray(Jc[:, :nb]))  # Jc,b (m, nb)
+        rank = 0
+        for v in s:
+            if v > 1e-12 * max(s[0], TINY):
+                rank += 1
+        N = np.ascontiguousarray(U[:, rank:])  # (m, m − rank): null(Jc,bᵀ)
+    nz = N.shape[1]
+    if nz == 0:
+        return 0, np.zeros((k, 0))
+    if nz > k:
+        return 3, np.zeros((k, 0))
+    Q, R = np.linalg.qr(Ju @ N)
+    rmax = 0.0
+    rmin = np.inf
+    for i in range(nz):
+        rmax = max(rmax, abs(R[i, i]))
+        rmin = min(rmin, abs(R[i, i]))
+    if not rmin > 1e-9 * max(rmax, TINY):
+        return 3, np.zeros((k, 0))
+    return 0, np.ascontiguousarray(Q)
+
+
+@njit(cache=True, error_model="numpy")
+def restricted_null(Z, free):  # pragma: no cover - compiled
+    """(status, Z_f (k_f, z_f)): an orthonormal basis of null(W_f), W_f = E_fᵀ W E_f over the free
+    joints (bool (k,)), from Z (k, z) of null(W): W_f τ_f = 0 iff E_f τ_f = Z c, i.e. c in
+    null(Z_s) (Z_s: Z's fixed rows), so Z_f = (Z N_s)'s free rows, orthonormal as Z and N_s are.
+    Status 3 when Z_s's rank is ambiguous."""
+    kf = 0
+    for j in range(free.shape[0]):
+        kf += free[j]
+    nz = Z.shape[1]
+    fixed = np.flatnonzero(~free)
+    if nz == 0:
+        return 0, np.zeros((kf, 0))
+    Zs = np.ascontiguousarray(Z[fixed])
+    if Zs.shape[0] == 0:
+        Ns = np.eye(nz)
+    else:
+        _, s, Vt = np.linalg.svd(Zs)
+        rank = 0
+        for v in s:
+            if v > 1e-6:  # Z_s's singular values are <= 1 (orthonormal Z)
+                rank += 1
+            elif v > 1e-10:
+                return 3, np.zeros((kf, 0))
+        Ns = np.ascontiguousarray(Vt[rank:].T)  # (z, z − rank)
+    return 0, np.ascontiguousarray((Z @ Ns)[np.flatnonzero(free)])
+
+
+@njit(cache=True, error_model="numpy")
+def pinv_null(W, Z, rank_tol):  # pragma: no cover - compiled
+    """(status, W⁺ (k, k)) = (W + Z Zᵀ)⁻¹ − Z Zᵀ of W (k, k) (27) with Z (k, z) an orthonormal basis
+    of null(W); status 4 when the split of W's spectrum by ``rank_tol`` is not clear (module
+    docstring; W⁺ is then not meaningful)."""
+    k = W.shape[0]
+    if k == 0:  # every joint fixed
+        return 0, W
+    ZZ = Z @ Z.T
+    L = np.empty((k, k))
+    dmin, _ = _chol(W + ZZ, L)
+    if not dmin > 0.0:
+        return 4, W
+    Minv = _chol_inverse(L)
+    trace = 0.0
+    for i in range(k):
+        trace += W[i, i]
+    lam_min = 1.0 / max(np.sqrt(np.sum(Minv * Minv)), TINY)  # <= W's smallest eigenvalue on Z⊥
+    null_size = np.sqrt(np.sum((W @ Z) ** 2)) if Z.shape[1] else 0.0  # >= |W's eigenvalues on Z|
+    if not (lam_min > RANK_MARGIN * rank_tol * trace and null_size * RANK_MARGIN < rank_tol * trace / k):
+        return 4, W
+    Wp = Minv - ZZ
+    return 0, 0.5 * (Wp + Wp.T)
+
+
+@njit(cache=True, error_model="numpy")
+def w_pinv(W, Jc, nb, rank_tol):  # pragma: no cover - compiled
+    """(status, W⁺ (k, k), Z (k, z)) of W (k, k) (27): :func:`null_basis` then :func:`pinv_null`."""
+    st, Z = null_basis(Jc, nb)
+    if st:
+        return st, W, Z
+    st, Wp = pinv_null(W, Z, rank_tol)
+    return st, Wp, Z
+
+
+@njit(cache=True, error_model="numpy")
+def _pinv(M, rcond, ref):  # pragma: no cover - compiled
+    """``wbc.linalg.pinv``: the SVD pseudo-inverse (n, m) of M (m, n), singular values at or below
+    rcond · (ref, or the largest if ref < 0) dropped."""
+    if M.shape[0] == 0 or M.shape[1] == 0:
+        return np.zeros((M.shape[1], M.shape[0]))
+    U, s, Vt = np.linalg.svd(M, full_matrices=False)
+    top = s[0] if ref < 0 else ref
+    out = np.zeros((M.shape[1], M.shape[0]))
+    for j in range(s.shape[0]):
+        if s[j] > rcond * max(top, TINY):
+            out += np.outer(Vt[j] / s[j], U[:, j])
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
+    """``wbc.linalg.weighted_inverse``: X# = M⁻¹ Xᵀ (X M⁻¹ Xᵀ)⁺ (k, r) (29), eigenvalues at or below
+    rcond · (ref, or the largest if ref < 0) dropped."""
+    MX = Minv @ np.ascontiguousarray(X.T)
+    if MX.shape[1] == 0:
+        return MX
+    G = X @ MX
+    w, V = np.linalg.eigh(0.5 * (G + G.T))
+    top = w[-1] if ref < 0 else ref
+    out = np.zeros(MX.shape)
+    for j in range(w.shape[0]):
+        if w[j] > rcond * max(top, TINY):
+            v = np.ascontiguousarray(V[:, j])
+            out += np.outer(MX @ v / w[j], v)
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, tf, Ci, task_rcond,
+                  posture_rcond, internal_rcond):  # pragma: no cover - compiled
+    """Steps 2-4 of ``AnalyticController._torque`` (k joints): the strict levels (29)-(32), the
+    null-space posture levels (33)-(34), the motion part kept, and the internal forces in null(W)
+    (section V.A). X (r, k), F (r,): the strict levels stacked, level i rows lev[i]:lev[i+1]; Jp,
+    dJp, fsp: the posture levels stacked, level i rows post[i, 0]:post[i, 1], post[i, 2] = 1 when
+    it is every actuated joint; Cf (nf, m), tf (nf,): the contact-force tasks' rows and targets;
+    Ci (ni, m): the V.A rows (``internal_force_rows``). Returns τ (k,)."""
+    k = Wp.shape[0]
+    tau = np.zeros(k)
+    NT = np.eye(k)
+    for i in range(lev.shape[0] - 1):
+        Xi = np.ascontiguousarray(X[lev[i]:lev[i + 1]])
+        Fi = F[lev[i]:lev[i + 1]]
+        if i == 0:
+            Xs = _weighted_inverse(Xi, Wp, task_rcond, -1.0)  # (29)
+            tau += Xs @ (Fi - Xi @ tau)
+            NT = NT - Xs @ Xi  # (32)
+        else:
+            Xh = Xi @ NT
+            top = np.linalg.eigvalsh(Xi @ Wp @ Xi.T)[-1] if Xi.shape[0] else 0.0
+            Xs = _weighted_inverse(Xh, Wp, task_rcond, top)  # (29)
+            tau += NT @ (Xs @ (Fi - Xi @ tau))
+            NT = NT - NT @ Xs @ Xh  # (32)
+    for i in range(post.shape[0]):
+        J = np.ascontiguousarray(Jp[post[i, 0]:post[i, 1]])
+        r = fsp[post[i, 0]:post[i, 1]] - J @ qdd0 - dJp[post[i, 0]:post[i, 1]]
+        if post[i, 2] == 1:
+            g0 = Wp @ r  # (33) every actuated joint: Y = W
+        else:
+            g0 = np.linalg.pinv(J @ PhiS, rcond=posture_rcond) @ r  # (33)
+        tau += NT @ g0  # (34)
+    nz = Z.shape[1]
+    if nz == 0:
+        return tau
+    tau -= Z @ (Z.T @ tau)
+    if Cf.shape[0] == 0 and Ci.shape[0] == 0:
+        return tau
+    f_task = G @ tau + f0
+    GZ = G @ Z
+    z = np.zeros(nz)
+    N = np.eye(nz)
+    if Cf.shape[0]:
+        M = Cf @ GZ
+        Mp = _pinv(M, internal_rcond, -1.0)
+        z = Mp @ (tf - Cf @ f_task)
+        N = N - Mp @ M
+    if Ci.shape[0]:
+        CGZ = Ci @ GZ
+        ref = -1.0
+        if Cf.shape[0]:  # relative to the unprojected rows
+            ref = np.linalg.svd(CGZ)[1][0] if CGZ.size else 0.0
+        z = z + N @ (_pinv(CGZ @ N, internal_rcond, ref) @ (-(Ci @ (f_task + GZ @ z))))
+    return tau + Z @ z
+
+
+@njit(cache=True, error_model="numpy")
+def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol, rcond):  # pragma: no cover
+    """``AnalyticController._clamp`` compiled: the reaction-force control (35)-(40) by an active set
+    over the condition rows C f <= d (C (n, m), d (n,), fz_col (n,) each row's normal-force column)
+    of the wrenches f = G τ + f0 (9), with the strict levels X (r, k) compensated in the clamp's
+    null space; W (k, k) (27). Returns (τ (k,), active rows, max |X Δτ|)."""
+    f = G @ tau + f0
+    n = C.shape[0]
+    k = W.shape[0]
+    inset = np.empty(n)
+    active = np.zeros(n, dtype=np.bool_)
+    viol = C @ f - d
+    for i in range(n):
+        inset[i] = margin * abs(C[i, fz_col[i]]) * max(f[fz_col[i]], 0.0)
+        active[i] = viol[i] > viol_tol
+    if not active.any():
+        return tau, 0, 0.0
+    Q = W + reg * max(np.trace(W) / k, 1e-12) * np.eye(k)
+    Qinv = np.linalg.inv(Q)
+    X_top = np.linalg.eigvalsh(X @ Qinv @ X.T)[-1] if X.shape[0] else 0.0
+    CG = C @ G
+    f_task = G @ tau + f0
+    tau_new = tau
+    for _ in range(iters):
+        idx = np.flatnonzero(active)
+        A = np.ascontiguousarray(CG[idx])
+        resid = d[idx] - inset[idx] - C[idx] @ f_task
+        A_s = _weighted_inverse(A, Qinv, rcond, -1.0)  # (39)
+        dtau = A_s @ resid  # (40)
+        if X.shape[0]:
+            N1 = np.eye(k) - A_s @ A
+            XN = X @ N1
+            dtau = dtau + N1 @ (_weighted_inverse(XN, Qinv, rcond, X_top) @ (-(X @ dtau)))
+        tau_new = tau + dtau
+        viol = C @ (G @ tau_new + f0) - d
+        newly = False
+        for i in range(n):
+            if viol[i] > new_tol and not active[i]:
+                active[i] = True
+                newly = True
+        if not newly:
+            break
+    err = np.max(np.abs(X @ (tau_new - tau))) if X.shape[0] else 0.0
+    return tau_new, int(active.sum()), err
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernels for the types the controller passes."""
+    nv, m, nb = 8, 6, 6
+    rng = np.random.default_rng(0)
+    B = rng.standard_normal((nv, nv))
+    A = B @ B.T + nv * np.eye(nv)
+    Jc = rng.standard_normal((m, nv))
+    z = np.zeros(nv)
+    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, z, z, Jc, np.zeros(m), nb)
+    level_terms(Phi, AJ, Lc, np.zeros(m), z, z, np.ones((1, nv)), np.zeros(1), np.zeros(1), nb)
+    W = np.ascontiguousarray(Phi[nb:, nb:])
+    k = nv - nb
+    _, Wp, Z = w_pinv(W, Jc, nb, 1e-8)
+    free = np.ones(k, dtype=np.bool_)
+    free[0] = False
+    for fr in (free, np.ones(k, dtype=np.bool_)):
+        restricted_null(Z, fr)
+    X, F, PhiS = np.ones((1, k)), np.ones(1), np.ascontiguousarray(Phi[:, nb:])
+    G, f0 = -np.ascontiguousarray(JcbarT[:, nb:]), mu_c + p_c
+    Cc = np.vstack([np.eye(m), -np.eye(m)])
+    for Xc in (X, np.zeros((0, k))):
+        clamp(Cc, -np.ones(2 * m), np.zeros(2 * m, dtype=np.int64), G, f0, W, np.zeros(k), Xc, 0.0, 1e-6, 8,
+              1e-9, 1e-6, 1e-9)
+    for npost in (0, 1):
+        motion_torque(Wp, Z, X, F, np.array([0, 1]), PhiS, qdd0, np.ones((npost, nv)), np.zeros(npost),
+                      np.zeros(npost), np.zeros((npost, 3), dtype=np.int64), G, f0, np.ones((npost, m)),
+                      np.zeros(npost), np.ones((npost, m)), 1e-6, 1e-8, 1e-8)
+
+
+def fast_terms(robot, contacts: list, levels: list, posture: list, rank_tol: float):
+    """(StepTerms, (W⁺ (k, k), Z (k, z))) of the step at the robot's state by the kernels, or the
+    reason (str, :data:`STATUS`) why the reference path must build them. ``levels``: (J, J̇v, f*)
+    per strict level; ``posture``: the null-space posture levels, as ``StepTerms`` holds them."""
+    nb = robot.n_base
+    Jc, dJc = stack_terms(robot, contacts)
+    b = np.ascontiguousarray(robot.b, dtype=float)
+    g = np.ascontiguousarray(robot.g, dtype=float)
+    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(np.ascontiguousarray(robot.A, dtype=float), b, g,
+                                                             np.ascontiguousarray(Jc), dJc, nb)
+    if st:
+        return STATUS[st]
+    W = np.ascontiguousarray(Phi[nb:, nb:])  # (27): S Φ Sᵀ, Φ symmetric
+    X, F = [], []
+    for J, dJ, fs in levels:
+        Xi, Fi = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(J, dtype=float),
+                             np.asarray(dJ, dtype=float), np.asarray(fs, dtype=float), nb)
+        X.append(Xi)
+        F.append(Fi)
+    st, Wp, Z = w_pinv(W, np.ascontiguousarray(Jc), nb, rank_tol)
+    if st:
+        return STATUS[st]
+    PhiS = np.ascontiguousarray(Phi[:, nb:])
+    G = -np.ascontiguousarray(JcbarT[:, nb:])  # (9)
+    terms = StepTerms(W, PhiS, G, mu_c + p_c, qdd0, X, F, posture)
+    return terms, (Wp, Z)
+
+
+
+def restricted_pinv(W_f: np.ndarray, Z: np.ndarray, free: np.ndarray, rank_tol: float):
+    """(W_f⁺ (k_f, k_f), Z_f (k_f, z_f)) of a saturation pass's W_f over the ``free`` joints (bool
+    (k,)) from the full W's null basis Z (k, z) (:func:`restricted_null`, :func:`pinv_null`), or
+    None when the kernel leaves it to ``wbc.linalg.pinv_sym``."""
+    st, Zf = restricted_null(Z, free)
+    if st:
+        return None
+    st, Wp = pinv_null(np.ascontiguousarray(W_f), Zf, rank_tol)
+    return None if st else (Wp, Zf)
+
+
+warm_up()  # at import, never inside a control loop
