@@ -4,7 +4,7 @@
 
 Cells are matched by (task, controller, robot, condition, seed). A cell differs when its success
 or failure reason changed, or a metric differs by more than ``rtol`` relative (``atol`` absolute
-below it). Timing columns (step times, wall time) are never compared: they measure the machine.
+below it). Timing columns (step times, real-time factor, wall time) are never compared: they measure the machine.
 Prints one line per difference and a summary; exits 1 if any cell differs or is missing.
 """
 
@@ -16,7 +16,7 @@ import math
 import sys
 
 KEY = ("task", "controller", "robot", "condition", "seed")
-SKIP = {"step_us_median", "step_us_p99", "wall_time_s", "extra"}
+SKIP = {"step_us_median", "step_us_p99", "rtf", "wall_time_s", "extra"}
 OUTCOME = ("success", "fell", "failure")
 
 

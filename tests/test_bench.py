@@ -27,8 +27,9 @@ from wbc.bench import (
 )
 from wbc.controllers.base import _REGISTRY, Command, Controller, register
 from wbc.errors import ConfigError, UnknownNameError
-from wbc.report import aggregate, push_recovery, shifted_geometric_mean
-from wbc.results import is_timeout, row_settings, settings_id
+from wbc.metrics import real_time_factor
+from wbc.report import aggregate, push_recovery, shifted_geometric_mean, write_report
+from wbc.results import is_timeout, make_row, row_settings, settings_id
 
 
 @pytest.fixture(scope="module")
@@ -55,6 +56,8 @@ def test_tiny_matrix_table_report_and_plots_agree(tiny):
         assert f"## {r['task']}" in report
         assert float(r["step_us_median"]) > 0
         assert float(r["duration_s"]) == pytest.approx(0.6, abs=2e-3) or r["fell"] == "True"
+        # the loop's real-time factor: the loop is part of the run, so its wall time is at most the row's
+        assert float(r["rtf"]) >= float(r["duration_s"]) / (float(r["wall_time_s"]) + 1e-3)
     for section in ("# wbc benchmark report", "CPU:", "dependencies:", "## Push recovery", "## Aggregate",
                     "## Known limitations"):
         assert section in report
@@ -67,6 +70,43 @@ def test_tiny_matrix_table_report_and_plots_agree(tiny):
     for ctrl in ("analytic", "qp"):
         stand = [r for r in table if r["task"] == "stand" and r["controller"] == ctrl][0]
         assert curve[ctrl][50.0] == (stand["success"] == "True")  # Talos rows: keyed by the controller alone
+
+
+def _rtf_row(task, controller, robot, condition, seed, rtf):
+    summary = {"success": True, "fell": False, "failure": None,
+               "metrics": {"duration_s": 2.0, "wall_time_s": 2.0 / rtf if rtf else 0.0, "rtf": rtf}}
+    return make_row((task, controller, robot, condition, str(seed)), {"wbc": "test"}, summary, None, 9.0)
+
+
+def test_the_report_shows_each_behaviours_real_time_factor_per_controller(tmp_path):
+    rows = [_rtf_row("stand", "qp", "talos", "nominal", 0, 4.25), _rtf_row("stand", "analytic", "talos", "nominal",
+                                                                               0, 2.5),
+            _rtf_row("stand", "qp", "talos", "nominal", 1, 9.0),  # a later seed: the lowest is shown
+            _rtf_row("stand", "qp", "talos", "push=50", 0, 7.0),  # not nominal: not shown
+            _rtf_row("walk", "qp", "talos", "nominal", 0, 3.125), _rtf_row("stand", "qp", "g1", "nominal", 0, 6.0)]
+    with open(tmp_path / "results.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    assert float(read_table(str(tmp_path / "results.csv"))[0]["rtf"]) == 4.25
+    report = open(write_report(str(tmp_path))).read()
+    section = report.split("## Real-time factor (nominal condition)")[1].split("\n## ")[0]
+    lines = [ln for ln in section.splitlines() if ln.startswith("| ")]
+    assert lines == ["| behaviour | analytic | qp |", "| stand | 2.50× | 4.25× |", "| stand (g1) | – | 6.00× |",
+                     "| walk | – | 3.12× |"]
+    # a table written before the column existed: read with it empty, shown as –
+    legacy = [c for c in COLUMNS if c != "rtf"]
+    with open(tmp_path / "results.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=legacy, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows[:1])
+    assert read_table(str(tmp_path / "results.csv"))[0]["rtf"] == ""
+    assert "| stand | – |" in open(write_report(str(tmp_path))).read()
+
+
+def test_real_time_factor_is_simulated_over_loop_wall_time():
+    assert real_time_factor(3.0, 0.5) == 6.0
+    assert math.isnan(real_time_factor(3.0, 0.0))
 
 
 def test_report_rebuilds_from_the_table(tiny):

@@ -134,4 +134,12 @@ def compute_metrics(log) -> dict:
     m["step_us_p99"] = float(np.percentile(st, 99)) if st.size else math.nan
     m["controller_failures"] = int(np.count_nonzero(log.status >= 3))
     m["wall_time_s"] = float(log.wall_time)
+    m["rtf"] = real_time_factor(m["duration_s"], m["wall_time_s"])
     return m
+
+
+def real_time_factor(simulated_s: float, wall_s: float) -> float:
+    """Simulated time over the wall time of the loop that played it [-] (NaN without a wall
+    time). The loop's wall time (:attr:`wbc.runner.Log.wall_time`) counts every control step,
+    MuJoCo's steps and the per-step callbacks, not the setup (model loading, scene building)."""
+    return float(simulated_s / wall_s) if wall_s > 0 and math.isfinite(wall_s) else math.nan

@@ -106,6 +106,29 @@ def summary_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def rtf_section(rows: list[dict]) -> list[str]:
+    """The report's ``## Real-time factor`` lines: per behaviour (and robot, Talos first) and
+    controller, the simulated time over the loop's wall time of the nominal run (its lowest
+    seed; MuJoCo included, setup excluded), ``–`` where there is no such row or it has no
+    ``rtf`` (a table written before the column existed, a run that did not start)."""
+    nominal = [r for r in rows if r["condition"] == "nominal" and not is_timeout(r)]
+    if not nominal:
+        return []
+    ctrls = sorted({r["controller"] for r in nominal})
+    cells: dict[tuple[str, str], dict[str, float]] = defaultdict(dict)
+    for r in sorted(nominal, key=lambda r: -int(r["seed"] or 0)):  # the lowest seed written last
+        cells[(r["task"], r["robot"])][r["controller"]] = _f(r.get("rtf"))
+    L = ["## Real-time factor (nominal condition)", "",
+         "Simulated time over the wall time of the run's loop (MuJoCo included, setup excluded), one process "
+         "per run; on a shared machine it measures the machine as much as the controller.", "",
+         "| behaviour | " + " | ".join(ctrls) + " |", "|---|" + "---|" * len(ctrls)]
+    for task, robot in sorted(cells, key=lambda k: (k[0], k[1] != "talos", k[1])):
+        label = task if robot == "talos" else f"{task} ({robot})"
+        row = cells[(task, robot)]
+        L.append(f"| {label} | " + " | ".join(_num(row.get(c), "{:.2f}×") for c in ctrls) + " |")
+    return [*L, ""]
+
+
 def largest_push(curve: dict[float, bool]) -> float:
     """The largest push survived with every smaller push survived too."""
     best = math.nan
@@ -271,6 +294,7 @@ def write_report(out_dir: str) -> str:
             tried = ", ".join(f"{p:g}{'✓' if ok else '✗'}" for p, ok in sorted(cv.items()))
             L.append(f"| {ctrl} | {_num(largest_push(cv), '{:g}')} | {tried} |")
         L.append("")
+    L += rtf_section(rows)
     # aggregate
     agg = aggregate(rows)
     if agg:

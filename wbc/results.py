@@ -8,6 +8,11 @@ asked for [s], the control period [s], the run's parameters (push, μ, mass scal
 velocity noise, latency) and the controller options. A resumed sweep reuses a row only
 when the cell *and* the ``settings_id`` match (see :func:`wbc.bench.plan`).
 
+The real-time factor ``rtf`` is the run's simulated time over the wall time of its loop
+(setup excluded, MuJoCo included; :func:`wbc.metrics.real_time_factor`); ``wall_time_s`` is
+the whole run's, setup included. A table written before ``rtf`` existed reads with that
+column empty.
+
 The wall-clock budget ``timeout_s`` is recorded in the settings too but is not part of
 the hash: a run that finished within its budget is not shaped by it, and a run that
 exceeded it is a ``timeout`` row (:func:`is_timeout`), which a resume retries. Nor is the
@@ -36,7 +41,7 @@ COLUMNS = [
     "duration_s", "com_rms_m", "com_max_m", "feet_rms_m", "feet_max_m", "hands_rms_m", "hands_max_m",
     "friction_ratio_max", "cop_margin_min_m", "violation_fraction", "slip_mm_max", "tilt_deg_max",
     "force_rms_error_n", "torque_rms", "saturated_fraction", "dtau_switch_max", "step_us_median", "step_us_p99",
-    "controller_failures", "wall_time_s", "extra", "settings_id", "settings",
+    "controller_failures", "rtf", "wall_time_s", "extra", "settings_id", "settings",
 ]
 KEY_COLUMNS = COLUMNS[:5]
 #: columns a table must have to be read at all (older tables lack the settings ones)
