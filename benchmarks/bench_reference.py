@@ -71,8 +71,6 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -86,11 +84,11 @@ from wbc.controllers.base import Command, Controller, register
 from wbc.controllers.peers import placo as peer_placo
 from wbc.controllers.peers import tsid as peer_tsid
 from wbc.errors import ConfigError
-from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_qp_step import TARGET_US, _behaviour, _live, _stats, record_stand  # noqa: E402
+from _timing import interleave, load_average, machine, ratio, stats  # noqa: E402
+from bench_qp_step import T_BREAK, TARGET_US, _behaviour, _live, record, record_stand  # noqa: E402
 
 #: our robots on the compiled frame path: the QP's compiled task and contact terms
 COMPILED_FRAMES = True
@@ -106,8 +104,9 @@ _import_tsid = peer_tsid.import_tsid
 
 class Mirror:
     """A peer's formulation (:mod:`wbc.controllers.peers`) holding the same tasks and contacts
-    as a wbc step: built from the first step's (active) tasks and contacts; later steps copy
-    the task references into it.
+    as a wbc step: built at the first step; each step copies that step's contacts, motion and
+    force tasks into it (the formulation adds and removes what changed: the right foot's
+    contact of ``one_foot``).
 
     :meth:`step` is the reference's whole step at (q, v): references, its own model update,
     its solve. After it, ``tau`` (na,), ``qdd`` (nv,) and ``ok`` read the result.
@@ -118,13 +117,11 @@ class Mirror:
 
     def __init__(self, robot, contacts, tasks) -> None:
         self.robot = robot
-        self.contacts = list(contacts)
         self.f = self.formulation(robot, peers.PeerOptions())
-        self.f.update(robot, self.contacts, tasks)
+        self.f.update(robot, list(contacts), _active(tasks), _force(tasks))
 
-    def step(self, q: np.ndarray, v: np.ndarray, tasks=None) -> None:
-        if tasks is not None:
-            self.f.update(self.robot, self.contacts, tasks)
+    def step(self, q: np.ndarray, v: np.ndarray, contacts, tasks) -> None:
+        self.f.update(self.robot, contacts, _active(tasks), _force(tasks))
         self.ok = self.f.solve(q, v)
         self.tau, self.qdd = self.f.tau, self.f.qdd
 
@@ -153,10 +150,16 @@ class TsidMirror(Mirror):
 
 MIRRORS: dict[str, type[Mirror]] = {"placo": PlacoMirror, "tsid": TsidMirror}
 _IMPORTS = {"placo": _import_placo, "tsid": _import_tsid}
-#: the default output file of each reference
 #: our QP with the internal forces regularised toward the weight split, as the references do
 SPLIT = {"force_reference": "split", "internal_forces": False}
+#: the default output file of each reference
 OUTPUTS = {"placo": RESULTS / "reference_step.json", "tsid": RESULTS / "reference_step_tsid.json"}
+#: issue #14's bound on our step over the reference's (medians, same states, same run)
+TARGET_RATIO = {"placo": 0.75, "tsid": 0.55}
+#: the behaviour of each support and the time its counted steps start from [s]
+SUPPORTS = {"double": ("stand", 0.0), "single": ("one_foot", T_BREAK + 0.1)}
+#: the contacts in each support
+N_CONTACTS = {"double": 2, "single": 1}
 
 
 def mirror_class(reference: str) -> type[Mirror]:
@@ -173,11 +176,24 @@ def _active(tasks) -> list:
     return [t for t in tasks if t.active and t.role == "motion"]
 
 
+def _force(tasks) -> list:
+    return [t for t in tasks if t.active and t.role == "force"]
+
+
 def _mirror_at(cls: type[Mirror], robot, state) -> Mirror:
     """A mirror built at a recorded state (q, v, (contacts, tasks)); ``robot`` is updated there."""
     q, v, (contacts, tasks) = state
     robot.update(q, v)
-    return cls(robot, contacts, _active(tasks))
+    return cls(robot, contacts, tasks)
+
+
+def _config(support: str, controller: str, steps: int, warmup: int, options: dict | None = None) -> RunConfig:
+    """The run of ``support``: its behaviour, long enough for ``warmup + steps`` counted steps."""
+    if support not in SUPPORTS:
+        raise ConfigError(f"unknown support {support!r}; valid supports: {', '.join(SUPPORTS)}")
+    task, t_from = SUPPORTS[support]
+    return RunConfig(task=task, controller=controller, duration=t_from + (steps + warmup) * 1e-3,
+                     controller_options=options or {})
 
 
 @register("bench-reference")
@@ -191,12 +207,12 @@ class ReferenceController(Controller):
 
     def compute(self, robot, contacts, tasks) -> Command:
         t0 = time.perf_counter()
-        tasks = _active(tasks)
+        contacts = list(contacts)
         if self.mirror is None:
-            self.mirror = self.cls(robot, list(contacts), tasks)
+            self.mirror = self.cls(robot, contacts, tasks)
             t0 = time.perf_counter()  # construction is not a step
         m = self.mirror
-        m.step(robot.q, robot.v, tasks)
+        m.step(robot.q, robot.v, contacts, tasks)
         t1 = time.perf_counter()
         return Command(np.array(m.tau, dtype=float), np.array(m.qdd, dtype=float), m.wrenches(),
                        "ok" if m.ok else "failed", {"build": 0.0, "solve": t1 - t0}, {"solver": m.name})
@@ -204,8 +220,9 @@ class ReferenceController(Controller):
 
 @register("bench-wbc-and-reference")
 class WbcAndReference(Controller):
-    """At each state, our default QP's whole step and the reference's, in a seeded random
-    order, each on a model of its own; our command is applied."""
+    """At each state, our default QP's whole step, the reference's and pinocchio's
+    ``computeAllTerms``, in a seeded random order, each on a model of its own; our command is
+    applied. Each step's contact count is kept (the single-support steps are counted)."""
 
     last: WbcAndReference | None = None
 
@@ -216,10 +233,9 @@ class WbcAndReference(Controller):
         self.own = wbc.load_robot("talos", compiled_frames=COMPILED_FRAMES)
         self.mirror: Mirror | None = None
         self.rng = np.random.default_rng(0)
-        self.t_wbc: list[float] = []
-        self.t_ref: list[float] = []
-        self.t_cat: list[float] = []  # pinocchio's computeAllTerms at the same states (a data of its own)
+        self.times: list[tuple[float, float, float]] = []  # (ours, the reference's, computeAllTerms) [s]
         self.cat_data = self.own.model.createData()
+        self.n_contacts: list[int] = []
         self.dtau: list[float] = []
         self.dcom_acc: list[float] = []
         self.ok: list[bool] = []
@@ -227,89 +243,94 @@ class WbcAndReference(Controller):
 
     def compute(self, robot, contacts, tasks) -> Command:
         contacts, tasks = list(contacts), list(tasks)
-        active = _active(tasks)
         if self.mirror is None:
-            self.mirror = self.cls(robot, contacts, active)
+            self.mirror = self.cls(robot, contacts, tasks)
         m = self.mirror
         q, v = robot.q, robot.v
         cmd = None
+        t = [0.0, 0.0, 0.0]
         for who in self.rng.permutation(3):
             t0 = time.perf_counter()
             if who == 0:
                 self.own.update(q, v)
                 cmd = self.qp.compute(self.own, contacts, tasks)
-                self.t_wbc.append(time.perf_counter() - t0)
             elif who == 1:
-                m.step(q, v, active)
-                self.t_ref.append(time.perf_counter() - t0)
+                m.step(q, v, contacts, tasks)
             else:
                 pin.computeAllTerms(self.own.model, self.cat_data, q, v)
-                self.t_cat.append(time.perf_counter() - t0)
+            t[who] = time.perf_counter() - t0
+        self.times.append((t[0], t[1], t[2]))
+        self.n_contacts.append(len(contacts))
         self.ok.append(m.ok and cmd.ok)
         self.dtau.append(float(np.max(np.abs(cmd.tau - m.tau))))
         self.dcom_acc.append(float(np.linalg.norm(robot.Jcom @ (cmd.qdd - m.qdd))))
         return cmd
 
 
-def measure_same_states(steps: int, warmup: int, reference: str = "placo") -> dict:
-    cfg = RunConfig(task="stand", controller="bench-wbc-and-reference", duration=(steps + warmup) * 1e-3,
-                    controller_options={"reference": reference})
-    res = run(cfg)
+def _versus(reference: str, ours, theirs, cat) -> dict:
+    """The statistics of our step, the reference's and computeAllTerms on the same states, and
+    our step over the reference's (state by state, and of the medians) against its bound."""
+    r = ratio(ours, theirs)
+    return {"wbc_step": stats(ours), f"{reference}_step": stats(theirs), "pinocchio_computeAllTerms": stats(cat),
+            "over_computeAllTerms_median": {"wbc": float(np.median(ours) / np.median(cat)),
+                                            reference: float(np.median(theirs) / np.median(cat))},
+            f"ratio_wbc_over_{reference}": r, "target_ratio": TARGET_RATIO[reference],
+            "target_met": bool(r["of_medians"] <= TARGET_RATIO[reference])}
+
+
+def measure_same_states(steps: int, warmup: int, reference: str = "placo", support: str = "double") -> dict:
+    """In one closed loop of ``support`` (our default QP's command applied), at every state,
+    our whole step and the reference's (and computeAllTerms) in an order drawn afresh per step;
+    the first ``warmup`` steps of the support counted are dropped."""
+    res = run(_config(support, "bench-wbc-and-reference", steps, warmup, {"reference": reference}))
     c = WbcAndReference.last
-    tw, tr, tc = (np.asarray(a[warmup:]) for a in (c.t_wbc, c.t_ref, c.t_cat))
-    ratio = tw / tr
+    keep = np.flatnonzero(np.asarray(c.n_contacts) == N_CONTACTS[support])[warmup:]
+    t = np.asarray(c.times)[keep]
+    dtau, dcom = np.asarray(c.dtau)[keep], np.asarray(c.dcom_acc)[keep]
     return {
-        "task": "stand", "success": bool(res.outcome.success), "failure": res.outcome.failure, "steps": int(tw.size),
-        "wbc_step": _stats(tw), f"{reference}_step": _stats(tr), "pinocchio_computeAllTerms": _stats(tc),
-        "over_computeAllTerms_median": {"wbc": float(np.median(tw) / np.median(tc)),
-                                        reference: float(np.median(tr) / np.median(tc))},
-        f"ratio_wbc_over_{reference}": {"median": float(np.median(ratio)), "p99": float(np.percentile(ratio, 99))},
-        "both_ok_steps": int(np.count_nonzero(c.ok[warmup:])),
+        "task": SUPPORTS[support][0], "support": support, "success": bool(res.outcome.success),
+        "failure": res.outcome.failure, "steps": int(keep.size), **_versus(reference, t[:, 0], t[:, 1], t[:, 2]),
+        "both_ok_steps": int(np.count_nonzero(np.asarray(c.ok)[keep])),
         "agreement": {
-            "tau_max_abs_diff_Nm": {"median": float(np.median(c.dtau[warmup:])), "max": float(np.max(c.dtau[warmup:]))},
-            "com_acceleration_diff_m_s2": {"median": float(np.median(c.dcom_acc[warmup:])),
-                                           "max": float(np.max(c.dcom_acc[warmup:]))},
+            "tau_max_abs_diff_Nm": {"median": float(np.median(dtau)), "max": float(np.max(dtau))},
+            "com_acceleration_diff_m_s2": {"median": float(np.median(dcom)), "max": float(np.max(dcom))},
         },
     }
 
 
-def measure_replay(steps: int, warmup: int, reference: str = "placo") -> dict:
-    """The states of one closed loop (our default QP applied), recorded, then replayed in
-    order with no simulator step in between: all of ours, then all of the reference's, each
-    on a model of its own. Warm caches: what each step costs when nothing else runs between."""
-    cls = mirror_class(reference)
-    states = record_stand(steps + warmup).states
+def measure_replay(steps: int, warmup: int, reference: str = "placo", support: str = "double",
+                   block: int = 25) -> dict:
+    """The states of one closed loop of ``support`` (our default QP applied), recorded, then
+    replayed with no simulator step in between: ours, the reference's and computeAllTerms,
+    each on a model of its own, interleaved in blocks of ``block`` states (warm caches; the
+    order drawn afresh per block). Wall and thread CPU times."""
+    states = record(support, steps + warmup).states
     robot = wbc.load_robot("talos", compiled_frames=COMPILED_FRAMES)
     qp = make_controller("qp")
     load = _live(states)  # one set of task objects, as the closed loop keeps them
-    tw, tr = [], []
-    for i, (q, v, _) in enumerate(states):
-        contacts, tasks = load(i)
-        t0 = time.perf_counter()
-        robot.update(q, v)
-        qp.compute(robot, contacts, tasks)
-        tw.append(time.perf_counter() - t0)
-    mirror = _mirror_at(cls, robot, states[0])
-    ok = 0
-    for q, v, (_contacts, tasks) in states:
-        active = _active(tasks)
-        t0 = time.perf_counter()
-        mirror.step(q, v, active)
-        tr.append(time.perf_counter() - t0)
-        ok += mirror.ok
+    mirror = _mirror_at(mirror_class(reference), wbc.load_robot("talos"), states[0])
     data = robot.model.createData()
-    tc = []
-    for q, v, _ in states:
-        t0 = time.perf_counter()
-        pin.computeAllTerms(robot.model, data, q, v)
-        tc.append(time.perf_counter() - t0)
-    tw, tr, tc = (np.asarray(a[warmup:]) for a in (tw, tr, tc))
-    return {"task": "stand", "steps": int(tw.size), "wbc_step": _stats(tw), f"{reference}_step": _stats(tr),
-            "pinocchio_computeAllTerms": _stats(tc),
-            "over_computeAllTerms_median": {"wbc": float(np.median(tw) / np.median(tc)),
-                                            reference: float(np.median(tr) / np.median(tc))},
-            f"ratio_of_medians_wbc_over_{reference}": float(np.median(tw) / np.median(tr)),
-            f"{reference}_ok_steps": int(ok)}
+    ok = np.zeros(len(states), bool)
+
+    def ours(i):
+        q, v, _ = states[i]
+        robot.update(q, v)
+        qp.compute(robot, *load(i))
+
+    def theirs(i):
+        q, v, (contacts, tasks) = states[i]
+        mirror.step(q, v, contacts, tasks)
+        ok[i] = mirror.ok
+
+    def cat(i):
+        pin.computeAllTerms(robot.model, data, states[i][0], states[i][1])
+
+    t = interleave({"wbc": ours, reference: theirs, "cat": cat}, len(states), block)
+    out = {"task": SUPPORTS[support][0], "support": support, "steps": len(states) - warmup, "block": block}
+    for k, clock in enumerate(("wall", "cpu")):
+        out[clock] = _versus(reference, *(t[n][warmup:, k] for n in ("wbc", reference, "cat")))
+    out[f"{reference}_ok_steps"] = int(np.count_nonzero(ok[warmup:]))
+    return out
 
 
 def measure_agreement(steps: int, reference: str = "placo", options: dict | None = None, every: int = 10) -> dict:
@@ -327,7 +348,7 @@ def measure_agreement(steps: int, reference: str = "placo", options: dict | None
     for q, v, (contacts, tasks) in states:
         robot.update(q, v)
         cmd = qp.compute(robot, contacts, tasks)
-        mirror.step(q, v, _active(tasks))
+        mirror.step(q, v, contacts, tasks)
         ok += bool(mirror.ok and cmd.ok)
         dtau = max(dtau, float(np.max(np.abs(cmd.tau - mirror.tau))))
         dwrench = max(dwrench, max(float(np.max(np.abs(a - b))) for a, b in zip(cmd.wrenches, mirror.wrenches(),
@@ -337,19 +358,25 @@ def measure_agreement(steps: int, reference: str = "placo", options: dict | None
             "wrench_max_abs_diff": dwrench, "com_acceleration_diff_m_s2": dcom}
 
 
-def measure_closed_loop(controller: str, steps: int, warmup: int, options: dict | None = None) -> dict:
-    cfg = RunConfig(task="stand", controller=controller, duration=(steps + warmup) * 1e-3,
-                    controller_options=options or {})
+def measure_closed_loop(controller: str, steps: int, warmup: int, options: dict | None = None,
+                        support: str = "double") -> dict:
+    """``controller`` applied in its own run of ``support``: its step as the log records it
+    (ours: update + build + solve; the reference's: its compute, which does its own model
+    update) over the support's counted steps."""
+    cfg = _config(support, controller, steps, warmup, options)
     # ours on the compiled frame path (the behaviour puts the controller's robot on it)
-    res = run(cfg, behaviour_cls=_behaviour("stand", COMPILED_FRAMES and controller == "qp"))
+    res = run(cfg, behaviour_cls=_behaviour(cfg.task, COMPILED_FRAMES and controller == "qp"))
     log = res.log
-    keep = slice(warmup, log.n)
+    keep = log.t >= SUPPORTS[support][1] - 1e-9
+    if support == "single":
+        keep &= ~log.planned["foot_right"]
+    keep = np.flatnonzero(keep)[warmup:]
     step = log.time_build + log.time_solve
     if controller == "qp":
         step = step + log.time_update
-    return {"task": "stand", "success": bool(res.outcome.success), "failure": res.outcome.failure,
-            "controller_failures": int(res.controller_failures), "metrics": res.outcome.metrics,
-            "step": _stats(step[keep])}
+    return {"task": cfg.task, "support": support, "success": bool(res.outcome.success),
+            "failure": res.outcome.failure, "controller_failures": int(res.controller_failures),
+            "metrics": res.outcome.metrics, "step": stats(step[keep])}
 
 
 def _settings(reference: str) -> dict:
@@ -362,68 +389,81 @@ def _settings(reference: str) -> dict:
             **common}
 
 
+def _line(label: str, ref: str, r: dict) -> str:
+    a, b, q = r["wbc_step"], r[f"{ref}_step"], r[f"ratio_wbc_over_{ref}"]
+    return (f"wbc median {a['median_us']:.1f} µs p99 {a['p99_us']:.1f} | {label} median {b['median_us']:.1f} µs "
+            f"p99 {b['p99_us']:.1f} | ratio of medians {q['of_medians']:.2f} (step by step: median {q['median']:.2f}"
+            f" p99 {q['p99']:.2f}; bound {r['target_ratio']}) | computeAllTerms "
+            f"{r['pinocchio_computeAllTerms']['median_us']:.1f} µs")
+
+
+def measure_support(ref: str, support: str, steps: int, warmup: int) -> dict:
+    """Same states, replay and both closed loops of one support, printed as they finish."""
+    label = {"placo": "PlaCo", "tsid": "TSID"}[ref]
+    t0 = time.time()
+    same = measure_same_states(steps, warmup, ref, support)
+    print(f"{support} support, same states ({same['task']}, {same['steps']} steps, {time.time() - t0:.0f} s): "
+          f"{_line(label, ref, same)} | torque difference median "
+          f"{same['agreement']['tau_max_abs_diff_Nm']['median']:.2f} N·m, CoM acceleration difference max "
+          f"{same['agreement']['com_acceleration_diff_m_s2']['max']:.2e} m/s², both ok {same['both_ok_steps']}")
+    t0 = time.time()
+    replay = measure_replay(steps, warmup, ref, support)
+    for clock in ("wall", "cpu"):
+        print(f"{support} support, replay ({replay['steps']} states, blocks of {replay['block']}, {clock} clock, "
+              f"{time.time() - t0:.0f} s): {_line(label, ref, replay[clock])}")
+    loops = {}
+    for name, ctrl, options in (("wbc", "qp", None), (ref, "bench-reference", {"reference": ref})):
+        t0 = time.time()
+        loops[name] = out = measure_closed_loop(ctrl, steps, warmup, options, support)
+        print(f"{support} support, closed loop {name:5s}: step median {out['step']['median_us']:.1f} µs p99 "
+              f"{out['step']['p99_us']:.1f} | success {out['success']} ({time.time() - t0:.0f} s)")
+    loops["ratio_of_medians_wbc_over_reference"] = loops["wbc"]["step"]["median_us"] / loops[ref]["step"]["median_us"]
+    return {"same_states": same, "replay": replay, "closed_loop": loops}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--reference", choices=sorted(MIRRORS), default="placo",
                     help="the controller measured beside ours (default: placo)")
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--warmup", type=int, default=200)
+    ap.add_argument("--supports", default="double,single", help="comma list of: " + ", ".join(SUPPORTS))
+    ap.add_argument("--agreement-steps", type=int, default=1000,
+                    help="closed-loop steps whose every 10th state checks the agreement (0: skip)")
     ap.add_argument("--out", type=Path, default=None,
                     help="output JSON (default: benchmarks/results/reference_step.json for PlaCo, "
                          "reference_step_tsid.json for TSID)")
     args = ap.parse_args()
     ref = args.reference
     out_path = args.out or OUTPUTS[ref]
+    supports = args.supports.split(",")
     try:
         _IMPORTS[ref]()
+        for s in supports:
+            _config(s, "qp", 1, 0)
     except ConfigError as exc:
         print(f"bench_reference: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
-    label = {"placo": "PlaCo", "tsid": "TSID"}[ref]
-    load0 = os.getloadavg()
-    t0 = time.time()
-    same = measure_same_states(args.steps, args.warmup, ref)
-    r = same[f"ratio_wbc_over_{ref}"]
-    print(f"same states (stand, {same['steps']} steps, {time.time() - t0:.0f} s): wbc step median "
-          f"{same['wbc_step']['median_us']:.1f} µs p99 {same['wbc_step']['p99_us']:.1f} | {label} median "
-          f"{same[f'{ref}_step']['median_us']:.1f} µs p99 {same[f'{ref}_step']['p99_us']:.1f} | ratio median "
-          f"{r['median']:.2f} p99 {r['p99']:.2f} | computeAllTerms "
-          f"{same['pinocchio_computeAllTerms']['median_us']:.1f} µs"
-          f" | torque difference median "
-          f"{same['agreement']['tau_max_abs_diff_Nm']['median']:.2f} N·m, CoM acceleration difference max "
-          f"{same['agreement']['com_acceleration_diff_m_s2']['max']:.2e} m/s², both ok {same['both_ok_steps']}")
-    t0 = time.time()
-    replay = measure_replay(args.steps, args.warmup, ref)
-    print(f"replay (no simulator between, {replay['steps']} steps, {time.time() - t0:.0f} s): wbc step median "
-          f"{replay['wbc_step']['median_us']:.1f} µs p99 {replay['wbc_step']['p99_us']:.1f} | {label} median "
-          f"{replay[f'{ref}_step']['median_us']:.1f} µs p99 {replay[f'{ref}_step']['p99_us']:.1f} | ratio of medians "
-          f"{replay[f'ratio_of_medians_wbc_over_{ref}']:.2f} | computeAllTerms "
-          f"{replay['pinocchio_computeAllTerms']['median_us']:.1f} µs")
-    agreement = {"default": measure_agreement(min(args.steps, 1000), ref),
-                 "split": measure_agreement(min(args.steps, 1000), ref, SPLIT)}
+    load0 = load_average()
+    parts = {s: measure_support(ref, s, args.steps, args.warmup) for s in supports}
+    agreement = {}
+    if args.agreement_steps > 0:
+        agreement = {"default": measure_agreement(args.agreement_steps, ref),
+                     "split": measure_agreement(args.agreement_steps, ref, SPLIT)}
     for k, a in agreement.items():
         print(f"agreement with our QP ({k}, {a['states']} states): torques within {a['tau_max_abs_diff_Nm']:.2f} N·m, "
               f"wrenches within {a['wrench_max_abs_diff']:.2f}, CoM accelerations within "
               f"{a['com_acceleration_diff_m_s2']:.2e} m/s², both ok {a['both_ok']}")
-    loops = {}
-    for name, ctrl, options in (("wbc", "qp", None), (ref, "bench-reference", {"reference": ref})):
-        t0 = time.time()
-        loops[name] = out = measure_closed_loop(ctrl, args.steps, args.warmup, options)
-        print(f"closed loop {name:5s}: step median {out['step']['median_us']:.1f} µs p99 {out['step']['p99_us']:.1f}"
-              f" | success {out['success']} ({time.time() - t0:.0f} s)")
+    label = {"placo": "PlaCo", "tsid": "TSID"}[ref]
     doc = {
-        "benchmark": f"the QP controller's step beside {label}'s on the same problem (stand, Talos, MuJoCo 1 kHz)",
+        "benchmark": f"the QP controller's step beside {label}'s on the same problem (stand: double support; "
+                     "one_foot after the break: single support; Talos, MuJoCo 1 kHz)",
         "reference": ref,
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "steps": args.steps, "warmup": args.warmup, "target_us": TARGET_US,
+        "steps": args.steps, "warmup": args.warmup, "target_us": TARGET_US, "target_ratio": TARGET_RATIO[ref],
         f"{ref}_settings": _settings(ref),
-        "same_states": same, "replay": replay, "closed_loop": loops, "agreement": agreement,
-        "machine": {
-            "cpu": cpu_name(), "cpu_count": os.cpu_count(),
-            "load_average_before": list(load0), "load_average_after": list(os.getloadavg()),
-            "python": platform.python_version(), "numpy": np.__version__, "pinocchio": pin.__version__,
-            ref: _version(ref),
-        },
+        **parts, "agreement": agreement,
+        "machine": machine(load0, **{ref: _version(ref)}),
     }
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps(doc, indent=2))

@@ -24,8 +24,7 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import json
-import os
-import platform
+import sys
 import time
 from pathlib import Path
 
@@ -34,9 +33,11 @@ import numpy as np
 import wbc  # noqa: F401  (sets the BLAS thread limit before anything is timed)
 from wbc.controllers.base import Controller, register
 from wbc.controllers.qp import QpController, new_solver
-from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
 from wbc.solvers import QpProblem, available_solvers, make_solver
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _timing import load_average, machine, stats  # noqa: E402
 
 wbc.set_thread_limits()  # one BLAS and OpenMP thread, before anything is timed
 
@@ -85,10 +86,8 @@ def _forces(rec, y):
 
 
 def _stats(a) -> dict:
-    a = np.asarray(a, float)
-    if a.size == 0:
-        return {"median": None, "p99": None, "max": None}
-    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+    """A unitless sample's statistics (iterations, deviations)."""
+    return stats(a, scale=1.0, suffix="")
 
 
 def main() -> None:
@@ -106,7 +105,7 @@ def main() -> None:
     EVERY[0] = args.every
     entrants = ENTRANTS if args.solvers == "all" else [
         (s.split("/")[0], s.split("/")[1] if "/" in s else "default") for s in args.solvers.split(",")]
-    load0 = os.getloadavg()
+    load0 = load_average()
     t0 = time.time()
     res = run(RunConfig(task=args.task, controller="qp_recorded", mu=args.mu,
                         controller_options={"solver": "daqp-native", "formulation": args.formulation}))
@@ -146,10 +145,9 @@ def main() -> None:
             if xr is not None:
                 df.append(float(np.max(np.abs(_forces(rec, sol.x) - _forces(rec, xr)), initial=0.0)))
                 dt_.append(float(np.max(np.abs(_torque(rec, sol.x) - _torque(rec, xr)))))
-        tu = np.asarray(times) * 1e6
         row = {
             "solver": name, "settings": settings, "problems": len(recs),
-            "time_us": {"median": float(np.median(tu)), "p99": float(np.percentile(tu, 99)), "mean": float(tu.mean())},
+            "time_us": stats(times, suffix=""),
             "iterations": _stats(iters) if iters else "not reported",
             "failures": fails,
             "force_deviation_N": _stats(df),
@@ -171,9 +169,7 @@ def main() -> None:
         "reference": {"solver": "quadprog", "cross_check": "daqp-native/tight",
                       "cross_check_max_abs_dx": max(cross) if cross else None},
         "results": rows,
-        "machine": {"cpu": platform.processor() or cpu_name(), "cpu_count": os.cpu_count(),
-                    "load_average_before": list(load0), "load_average_after": list(os.getloadavg()),
-                    "python": platform.python_version(), "numpy": np.__version__},
+        "machine": machine(load0),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2))

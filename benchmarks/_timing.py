@@ -1,0 +1,121 @@
+"""What the benchmark scripts share: sample statistics, the machine's record, a clock pair, and
+the interleaving of variants over the same states.
+
+* :func:`stats`: median, p99, mean, min, max and count of a sample (seconds → µs by default).
+* :func:`machine`: the CPU (:func:`wbc.report.cpu_name`), cores, load average before and after,
+  Python, numpy, pinocchio and numba versions and the BLAS threads in use; a script takes
+  :func:`load_average` when it starts and passes it in.
+* :class:`Clocks`: the wall clock (``perf_counter_ns``) and this thread's CPU clock
+  (``thread_time_ns``) read together: the CPU clock does not count the time other jobs on a
+  shared machine preempt this one.
+* :func:`interleave`: every variant on the same states, in blocks of consecutive states (warm,
+  as in a replay), the variants' order drawn afresh for each block from a seeded generator, so
+  that no variant always follows the same one; per variant and state its wall and CPU time.
+* :func:`ratio`: variant A over variant B, state by state (median, p99) and of the medians.
+
+Imported by the scripts of this folder as ``from _timing import ...`` (each puts its own folder
+on ``sys.path``).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+
+def stats(samples, scale: float = 1e6, suffix: str = "_us") -> dict:
+    """``median``, ``p99``, ``mean``, ``min``, ``max`` (each times ``scale``, keys ending in
+    ``suffix``) and ``n`` of a sample; the values are None for an empty sample.
+
+    Args:
+        samples: the sample (k,), seconds by default.
+        scale: the factor to the reported unit (1e6: seconds to µs; 1: as given).
+        suffix: what the keys end with (``"_us"``; ``""`` for a unitless sample).
+    """
+    a = np.asarray(samples, dtype=float).ravel() * scale
+    keys = ("median", "p99", "mean", "min", "max")
+    if a.size == 0:
+        return {**{k + suffix: None for k in keys}, "n": 0}
+    vals = (np.median(a), np.percentile(a, 99), a.mean(), a.min(), a.max())
+    return {**{k + suffix: float(v) for k, v in zip(keys, vals, strict=True)}, "n": int(a.size)}
+
+
+def load_average() -> list[float]:
+    """The 1, 5 and 15 minute load averages now."""
+    return [float(x) for x in os.getloadavg()]
+
+
+def blas_threads() -> dict[str, int]:
+    """The thread count of each BLAS and OpenMP library loaded (threadpoolctl), by library name."""
+    from threadpoolctl import threadpool_info
+
+    return {f"{i['user_api']}:{i.get('internal_api', i.get('prefix', '?'))}": int(i["num_threads"])
+            for i in threadpool_info()}
+
+
+def machine(load_before: Sequence[float], **extra) -> dict:
+    """The record of the machine and software a benchmark ran on (``extra``: more entries,
+    e.g. a reference library's version)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    import pinocchio as pin
+
+    from wbc.report import cpu_name
+
+    try:
+        numba = version("numba")
+    except PackageNotFoundError:
+        numba = "-"
+    return {"cpu": cpu_name(), "cpu_count": os.cpu_count(), "load_average_before": list(load_before),
+            "load_average_after": load_average(), "python": platform.python_version(), "numpy": np.__version__,
+            "pinocchio": pin.__version__, "numba": numba, "blas_threads": blas_threads(), **extra}
+
+
+class Clocks:
+    """The wall clock and this thread's CPU clock read together.
+
+    ``c = Clocks(); ...; wall, cpu = c.lap()`` gives the seconds since the last read (or the
+    construction) on each clock."""
+
+    def __init__(self) -> None:
+        self._t, self._c = time.perf_counter_ns(), time.thread_time_ns()
+
+    def lap(self) -> tuple[float, float]:
+        c, t = time.thread_time_ns(), time.perf_counter_ns()
+        out = ((t - self._t) * 1e-9, (c - self._c) * 1e-9)
+        self._t, self._c = time.perf_counter_ns(), time.thread_time_ns()
+        return out
+
+
+def interleave(variants: dict[str, Callable[[int], object]], n: int, block: int = 25,
+               seed: int = 0) -> dict[str, np.ndarray]:
+    """Run ``variants[name](i)`` for every state i < n and every variant, in blocks of ``block``
+    consecutive states, the variants' order drawn afresh for each block (``seed``).
+
+    Returns:
+        name -> (n, 2) array: per state, the call's wall and CPU time [s].
+    """
+    out = {k: np.zeros((n, 2)) for k in variants}
+    names = list(variants)
+    rng = np.random.default_rng(seed)
+    for b0 in range(0, n, block):
+        for k in rng.permutation(len(names)):
+            step, times = variants[names[k]], out[names[k]]
+            for i in range(b0, min(b0 + block, n)):
+                clocks = Clocks()
+                step(i)
+                times[i] = clocks.lap()
+    return out
+
+
+def ratio(a, b) -> dict[str, float]:
+    """A over B on the same states: the state-by-state ratio's median and p99, and the ratio of
+    the medians."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    r = a / b
+    return {"median": float(np.median(r)), "p99": float(np.percentile(r, 99)),
+            "of_medians": float(np.median(a) / np.median(b))}
