@@ -11,7 +11,7 @@ kind of problem, an inverse-dynamics QP with eiquadprog:
   four point forces per sole, its task-space inverse dynamics ``InverseDynamicsFormulationAccForce``
   solved by ``SolverHQuadProgFast``.
 
-The problem given to either is the ``stand`` behaviour's, translated task by task by the
+The problem given to either is the ``stand`` (or ``one_foot``) behaviour's, translated task by task by the
 library's adapters (``wbc.controllers.peers``, the ``tsid`` and ``placo`` controllers; here
 :class:`PlacoMirror`, :class:`TsidMirror` hold their formulations): the CoM task, the torso and pelvis orientation
 tasks, the posture task, with our gains and weights; both soles as unilateral rectangular
@@ -26,21 +26,28 @@ TSID's reference was the equal share of the weight), and the CoM accelerations a
 our QP with the internal forces regularised toward the same split (``SPLIT``), TSID's torques
 agree to 0.4 N·m (``agreement`` in the JSON).
 
-Parts:
+Each part runs in double support (the ``stand`` behaviour) and in single support (``one_foot``
+from 0.1 s after the right contact is broken; the run is cut there, so its outcome judges the
+shortened behaviour, not the behaviour); the first ``--warmup`` counted steps are dropped:
 
 * ``same_states``: in one closed loop (our default QP's command applied), at every state,
-  our whole step (``robot.update`` on a model of its own + ``compute``) and the reference's
-  whole step (its own model update and solve, on its own model and data) run in an order
-  drawn afresh at each step (seeded), each timed whole; per step the ratio ours / reference.
-  Also their agreement: the largest torque difference and the CoM acceleration difference;
-  and pinocchio's ``computeAllTerms`` at the same states, the unit that travels between
-  pinocchio builds (3.8.0's takes 1.8× 4.1.0's here: 23.7 against 13.1 µs, side by side).
-* ``replay``: the states of one closed loop, recorded and replayed in order with no
-  simulator step in between, all of ours, then all of the reference's: warm caches.
-* ``closed_loop``: each controller applied in its own ``stand`` run, its step as the log
-  records it (ours: update + build + solve; the reference's: its compute, which does its own
-  model update; the runner's update of our model, which the reference does not use, is not
+  our whole step (``robot.update`` on a model of its own + ``compute``), the reference's whole
+  step (its own model update and solve, on its own model and data) and pinocchio's
+  ``computeAllTerms`` (the unit that travels between pinocchio builds: 3.8.0's takes 1.8×
+  4.1.0's here) run in an order drawn afresh at each step (seeded), each timed whole. Also
+  their agreement: the largest torque difference and the CoM acceleration difference.
+* ``replay``: the states of one closed loop, recorded and replayed with no simulator step in
+  between, the three interleaved in blocks of 25 states (the order drawn afresh per block:
+  warm caches), on the wall clock and on the thread's CPU clock (time preempted by other jobs
+  not counted).
+* ``closed_loop``: each controller applied in its own run, its step as the log records it
+  (ours: update + build + solve; the reference's: its compute, which does its own model
+  update; the runner's update of our model, which the reference does not use, is not
   counted).
+
+In ``same_states`` and ``replay``, ``ratio_wbc_over_<reference>`` is our step over the
+reference's: state by state (its median and p99) and of the medians (``of_medians``), against
+issue #14's bound (:data:`TARGET_RATIO`: ≤ 0.75 × PlaCo's, ≤ 0.55 × TSID's; ``target_met``).
 
 Each reference is installed apart from the project's dependencies:
 
@@ -50,7 +57,7 @@ Each reference is installed apart from the project's dependencies:
 
       python3 -m venv .venv-reference && . .venv-reference/bin/activate
       pip install -e ".[reference]"
-      python benchmarks/bench_reference.py [--steps 3000] [--warmup 200]
+      python benchmarks/bench_reference.py [--steps 3000] [--warmup 200] [--supports double,single]
 
   Writes benchmarks/results/reference_step.json.
 * TSID runs on the project's own pinocchio (4.1.0), but not from its PyPI wheels: tsid 1.10.0's
@@ -284,7 +291,9 @@ def measure_same_states(steps: int, warmup: int, reference: str = "placo", suppo
     the first ``warmup`` steps of the support counted are dropped."""
     res = run(_config(support, "bench-wbc-and-reference", steps, warmup, {"reference": reference}))
     c = WbcAndReference.last
-    keep = np.flatnonzero(np.asarray(c.n_contacts) == N_CONTACTS[support])[warmup:]
+    n = np.asarray(c.n_contacts)
+    t_step = np.arange(n.size) * res.config.dt  # the controller is asked once a step, from t = 0
+    keep = np.flatnonzero((n == N_CONTACTS[support]) & (t_step >= SUPPORTS[support][1] - 1e-9))[warmup:]
     t = np.asarray(c.times)[keep]
     dtau, dcom = np.asarray(c.dtau)[keep], np.asarray(c.dcom_acc)[keep]
     return {
@@ -429,7 +438,7 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--supports", default="double,single", help="comma list of: " + ", ".join(SUPPORTS))
     ap.add_argument("--agreement-steps", type=int, default=1000,
-                    help="closed-loop steps whose every 10th state checks the agreement (0: skip)")
+                    help="closed-loop steps (at most --steps) whose every 10th state checks the agreement (0: skip)")
     ap.add_argument("--out", type=Path, default=None,
                     help="output JSON (default: benchmarks/results/reference_step.json for PlaCo, "
                          "reference_step_tsid.json for TSID)")
@@ -448,8 +457,8 @@ def main() -> None:
     parts = {s: measure_support(ref, s, args.steps, args.warmup) for s in supports}
     agreement = {}
     if args.agreement_steps > 0:
-        agreement = {"default": measure_agreement(args.agreement_steps, ref),
-                     "split": measure_agreement(args.agreement_steps, ref, SPLIT)}
+        n = min(args.steps, args.agreement_steps)
+        agreement = {"default": measure_agreement(n, ref), "split": measure_agreement(n, ref, SPLIT)}
     for k, a in agreement.items():
         print(f"agreement with our QP ({k}, {a['states']} states): torques within {a['tau_max_abs_diff_Nm']:.2f} N·m, "
               f"wrenches within {a['wrench_max_abs_diff']:.2f}, CoM accelerations within "

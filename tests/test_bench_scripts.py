@@ -221,3 +221,103 @@ def test_update_readme_leaves_the_readme_whole_when_it_fails(monkeypatch, tmp_pa
         mod.main()
     assert readme.read_bytes() == before
     assert not Path(str(readme) + ".tmp").exists()
+
+
+# --------------------------------------------------------------------------- the shared timing helper
+def _timing():
+    import sys
+
+    sys.path.insert(0, str(BENCH))
+    return _module("_timing")
+
+
+def test_stats_are_numpys_in_microseconds_and_none_when_empty():
+    t = _timing()
+    a = np.random.default_rng(0).lognormal(-8.0, 0.5, 501)
+    s = t.stats(a)
+    assert s["n"] == 501
+    assert s["median_us"] == pytest.approx(np.median(a) * 1e6) and s["p99_us"] == pytest.approx(
+        np.percentile(a, 99) * 1e6)
+    assert s["min_us"] <= s["median_us"] <= s["p99_us"] <= s["max_us"] == pytest.approx(a.max() * 1e6)
+    assert t.stats([2.0, 4.0], scale=1.0, suffix="")["mean"] == 3.0
+    assert t.stats([])["median_us"] is None
+    r = t.ratio([2.0, 6.0, 4.0], [1.0, 2.0, 4.0])
+    assert r["median"] == 2.0 and r["of_medians"] == 2.0
+
+
+def test_interleave_runs_every_variant_once_per_state_in_blocks_of_fresh_order():
+    t = _timing()
+    calls: list[tuple[str, int]] = []
+    variants = {n: (lambda i, n=n: calls.append((n, i))) for n in "abc"}
+    out = t.interleave(variants, n=40, block=4, seed=1)
+    assert sorted(calls) == sorted((n, i) for n in "abc" for i in range(40))
+    # within a block a variant plays its states in order, then the next variant its block
+    orders = [tuple(n for n, _ in calls[k:k + 12:4]) for k in range(0, len(calls), 12)]
+    assert all(calls[k][1] == calls[k + 3][1] - 3 for k in range(0, len(calls), 4))
+    assert len(set(orders)) > 1  # the order is drawn afresh per block
+    assert set(out) == set("abc") and out["a"].shape == (40, 2) and np.all(out["a"] >= 0)
+    assert t.machine(t.load_average())["cpu"]
+
+
+# --------------------------------------------------------------------------- the new measurements
+def test_scaling_growth_recovers_a_power_law():
+    mod = _module("bench_scaling")
+    nv = {"g1": 35, "talos": 38, "talos_full": 50}
+    g = mod.growth(nv, {k: 2.0 * v ** 1.5 for k, v in nv.items()})
+    assert g["relative_to"] == "g1" and g["power_law_exponent"] == pytest.approx(1.5)
+    assert g["time_ratio"]["talos_full"] == pytest.approx((50 / 35) ** 1.5)
+
+
+def test_scaling_times_both_controllers_with_and_without_the_custom_task():
+    mod = _module("bench_scaling")
+    out = mod.measure_robot("talos", steps=20, warmup=5, block=5)
+    assert out["nv"] == 38 and out["steps"] == 20
+    assert set(out["variants"]) == {"qp", "analytic", "qp+custom", "analytic+custom"}
+    for v in out["variants"].values():
+        assert v["ok_steps"] == 20
+        for clock in ("step_wall", "step_cpu"):
+            s = v[clock]
+            assert s["n"] == 20 and 0 < s["min_us"] <= s["median_us"] <= s["max_us"]
+    for c in ("qp", "analytic"):
+        cost = out["custom_task_cost_us"][c]
+        assert cost["cpu"] == pytest.approx(out["variants"][f"{c}+custom"]["step_cpu"]["median_us"]
+                                            - out["variants"][c]["step_cpu"]["median_us"])
+
+
+def test_the_docs_custom_task_is_the_examples_module():
+    """docs/custom_tasks.md shows examples/hands_midpoint.py (its first code block is the file)."""
+    import re
+
+    doc = (BENCH.parent / "docs" / "custom_tasks.md").read_text(encoding="utf-8")
+    block = re.findall(r"```python\n(.*?)```", doc, flags=re.S)[0]
+    src = (BENCH.parent / "examples" / "hands_midpoint.py").read_text(encoding="utf-8")
+    assert src.endswith(block) and "class HandsMidpointTask(wbc.Task)" in block
+
+
+def test_loop_real_time_factor_is_simulated_over_loop_wall_time():
+    mod = _module("bench_loop")
+    out = mod.measure(["stand"], ["qp"], duration=0.05, repeats=2)
+    r = out["stand"]["qp"]
+    assert r["rtf"]["n"] == 2 and len(r["runs"]) == 2 and r["goal"] == 3.0
+    assert r["rtf"]["min"] <= r["rtf"]["median"] <= r["rtf"]["max"]
+    for run in r["runs"]:
+        assert run["simulated_s"] == pytest.approx(0.05, abs=1e-3)
+        assert run["rtf"] == pytest.approx(run["simulated_s"] / run["loop_wall_s"])
+        assert run["rtf_cpu"] > 0
+    assert r["met"] == (r["rtf"]["median"] >= 3.0)
+
+
+def test_reference_ratios_are_the_quotients_of_the_samples():
+    mod = _module("bench_reference")
+    rng = np.random.default_rng(0)
+    ours, theirs, cat = (rng.lognormal(m, 0.3, 200) for m in (-8.0, -7.5, -10.0))
+    r = mod._versus("tsid", ours, theirs, cat)
+    q = r["ratio_wbc_over_tsid"]
+    assert q["of_medians"] == pytest.approx(r["wbc_step"]["median_us"] / r["tsid_step"]["median_us"])
+    assert q["median"] == pytest.approx(np.median(ours / theirs)) and q["p99"] == pytest.approx(
+        np.percentile(ours / theirs, 99))
+    assert r["target_ratio"] == 0.55 and r["target_met"] == (q["of_medians"] <= 0.55)
+    from wbc.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="valid supports: double, single"):
+        mod._config("triple", "qp", 1, 0)
