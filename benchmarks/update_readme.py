@@ -13,7 +13,7 @@ import json
 import os
 
 from wbc.bench import read_table
-from wbc.report import largest_push, push_recovery, summary_table
+from wbc.report import largest_push, push_recovery, rtf_section, summary_table
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 START, END = "<!-- results:start -->", "<!-- results:end -->"
@@ -38,6 +38,7 @@ def section(out: str) -> str:
     pushes = ", ".join(f"{c} {largest_push(v):g} N" for c, v in sorted(curve.items()))
     n_ok = sum(r["success"] == "True" for r in rows)
     wall = sum(float(r["wall_time_s"] or 0) for r in rows)
+    rtf = "\n".join(rtf_section(rows, heading="###"))
     strips = sorted(os.path.basename(p) for p in glob.glob(os.path.join(out, "plots", "filmstrip_*.png")))
     films = "".join(f"\n![{n[len('filmstrip_'):-4]}: key frames with each controller]({rel}/plots/{n})" for n in strips)
     return f"""{START}
@@ -52,6 +53,7 @@ Largest push survived (stand, 0.1 s lateral push on the torso): {pushes}.
 
 {summary_table(rows)}
 
+{rtf}
 ![success against push size]({rel}/plots/push_recovery.png)
 ![contact forces, friction ratio and CoP against their bounds]({rel}/plots/contact_forces.png){films}
 
@@ -63,7 +65,10 @@ and `solvers.json` (equalities kept), the full behaviour runs in `behaviours.jso
 steps of PlaCo and TSID beside ours on the same problem in `reference_step.json` and
 `reference_step_tsid.json` (`benchmarks/bench_reference.py`, each reference in an environment of
 its own: `pip install -e ".[reference]"` for PlaCo, which pins pinocchio 3.8.0;
-`python benchmarks/build_tsid.py` for TSID, built from source against pinocchio 4.1.0).
+`python benchmarks/build_tsid.py` for TSID, built from source against pinocchio 4.1.0), the step
+against the model's size and a custom task's cost in `scaling.json`
+(`benchmarks/bench_scaling.py`), and each behaviour's real-time factor, both controllers, in
+`loop.json` (`benchmarks/bench_loop.py`).
 {END}"""
 
 

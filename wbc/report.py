@@ -106,7 +106,7 @@ def summary_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def rtf_section(rows: list[dict]) -> list[str]:
+def rtf_section(rows: list[dict], heading: str = "##") -> list[str]:
     """The report's ``## Real-time factor`` lines: per behaviour (and robot, Talos first) and
     controller, the simulated time over the loop's wall time of the nominal run (its lowest
     seed; MuJoCo included, setup excluded), ``–`` where there is no such row or it has no
@@ -118,7 +118,7 @@ def rtf_section(rows: list[dict]) -> list[str]:
     cells: dict[tuple[str, str], dict[str, float]] = defaultdict(dict)
     for r in sorted(nominal, key=lambda r: -int(r["seed"] or 0)):  # the lowest seed written last
         cells[(r["task"], r["robot"])][r["controller"]] = _f(r.get("rtf"))
-    L = ["## Real-time factor (nominal condition)", "",
+    L = [f"{heading} Real-time factor (nominal condition)", "",
          "Simulated time over the wall time of the run's loop (MuJoCo included, setup excluded), one process "
          "per run; on a shared machine it measures the machine as much as the controller.", "",
          "| behaviour | " + " | ".join(ctrls) + " |", "|---|" + "---|" * len(ctrls)]
