@@ -12,6 +12,7 @@ the interleaving of variants over the same states.
   as in a replay), the variants' order drawn afresh for each block from a seeded generator, so
   that no variant always follows the same one; per variant and state its wall and CPU time.
 * :func:`ratio`: variant A over variant B, state by state (median, p99) and of the medians.
+* :func:`write_json`: a result document, dated, to its file.
 
 Imported by the scripts of this folder as ``from _timing import ...`` (each puts its own folder
 on ``sys.path``).
@@ -19,10 +20,13 @@ on ``sys.path``).
 
 from __future__ import annotations
 
+import datetime as _dt
+import json
 import os
 import platform
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -119,3 +123,12 @@ def ratio(a, b) -> dict[str, float]:
     r = a / b
     return {"median": float(np.median(r)), "p99": float(np.percentile(r, 99)),
             "of_medians": float(np.median(a) / np.median(b))}
+
+
+def write_json(path: Path, doc: dict) -> None:
+    """Write ``doc`` (its ``date`` set to now, UTC, after ``benchmark`` when it has one) to ``path``."""
+    doc = {k: v for k, v in doc.items() if k == "benchmark"} | {
+        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")} | doc
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=2))
+    print(f"wrote {path}")

@@ -25,8 +25,6 @@ Writes benchmarks/results/loop.json (with the CPU and the load average).
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
-import json
 import sys
 import time
 from pathlib import Path
@@ -39,7 +37,7 @@ from wbc.metrics import real_time_factor
 from wbc.runner import RunConfig, run
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import load_average, machine, stats  # noqa: E402
+from _timing import load_average, machine, stats, write_json  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 CONTROLLERS = ("qp", "analytic")
@@ -120,13 +118,10 @@ def main() -> None:
     doc = {
         "benchmark": "the closed loop's real-time factor (simulated over the loop's wall time, MuJoCo included), "
                      "each behaviour × controller, Talos, nominal",
-        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "duration_s": "each behaviour's own" if duration is None else duration, "repeats": args.repeats,
         "goal": GOAL, "behaviours": res, "machine": machine(load0),
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(doc, indent=2))
-    print(f"wrote {args.out}")
+    write_json(args.out, doc)
 
 
 if __name__ == "__main__":

@@ -76,8 +76,6 @@ Each reference is installed apart from the project's dependencies:
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
-import json
 import sys
 import time
 from pathlib import Path
@@ -94,7 +92,7 @@ from wbc.errors import ConfigError
 from wbc.runner import RunConfig, run
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import interleave, load_average, machine, ratio, stats  # noqa: E402
+from _timing import interleave, load_average, machine, ratio, stats, write_json  # noqa: E402
 from bench_qp_step import T_BREAK, TARGET_US, _behaviour, _live, record, record_stand  # noqa: E402
 
 #: our robots on the compiled frame path: the QP's compiled task and contact terms
@@ -468,15 +466,12 @@ def main() -> None:
         "benchmark": f"the QP controller's step beside {label}'s on the same problem (stand: double support; "
                      "one_foot after the break: single support; Talos, MuJoCo 1 kHz)",
         "reference": ref,
-        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "steps": args.steps, "warmup": args.warmup, "target_us": TARGET_US, "target_ratio": TARGET_RATIO[ref],
         f"{ref}_settings": _settings(ref),
         **parts, "agreement": agreement,
         "machine": machine(load0, **{ref: _version(ref)}),
     }
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    out_path.write_text(json.dumps(doc, indent=2))
-    print(f"wrote {out_path}")
+    write_json(out_path, doc)
 
 
 if __name__ == "__main__":

@@ -29,8 +29,6 @@ Writes benchmarks/results/scaling.json (with the CPU and the load average).
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
-import json
 import sys
 import time
 from pathlib import Path
@@ -44,7 +42,7 @@ from wbc.runner import RunConfig, run
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent / "examples"))
-from _timing import interleave, load_average, machine, stats  # noqa: E402
+from _timing import interleave, load_average, machine, stats, write_json  # noqa: E402
 from bench_qp_step import Recorder, _live  # noqa: E402
 from hands_midpoint import HandsMidpointTask  # noqa: E402
 
@@ -146,14 +144,11 @@ def main() -> None:
     doc = {
         "benchmark": "the QP and analytic step against the model's size, and a custom task's cost "
                      "(stand, double support, recorded closed-loop states replayed)",
-        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "steps": args.steps, "warmup": args.warmup, "block": args.block,
         "compiled_frames": COMPILED_FRAMES, "custom_task": "examples/hands_midpoint.py: HandsMidpointTask",
         "robots": per, "growth": grow, "machine": machine(load0),
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(doc, indent=2))
-    print(f"wrote {args.out}")
+    write_json(args.out, doc)
 
 
 if __name__ == "__main__":

@@ -22,8 +22,6 @@ eliminated problems that the controller's default form hands to every back-end b
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
-import json
 import sys
 import time
 from pathlib import Path
@@ -37,7 +35,7 @@ from wbc.runner import RunConfig, run
 from wbc.solvers import QpProblem, available_solvers, make_solver
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import load_average, machine, stats  # noqa: E402
+from _timing import load_average, machine, stats, write_json  # noqa: E402
 
 wbc.set_thread_limits()  # one BLAS and OpenMP thread, before anything is timed
 
@@ -162,7 +160,6 @@ def main() -> None:
               f"  dτ max {row['torque_deviation_Nm']['max']:.2e} N·m")
     doc = {
         "benchmark": "QP back-ends on the problems of a closed-loop run",
-        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "task": args.task, "mu": args.mu, "formulation": args.formulation, "problems": len(recs), "every": args.every,
         "recording_run_success": bool(res.outcome.success),
         "problem_sizes": sorted({(r["p"].n, r["p"].n_eq, r["p"].n_in) for r in recs}),
@@ -171,9 +168,7 @@ def main() -> None:
         "results": rows,
         "machine": machine(load0),
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(doc, indent=2))
-    print(f"wrote {args.out}")
+    write_json(args.out, doc)
 
 
 

@@ -1,11 +1,11 @@
 """A user-defined task (the Task protocol: jacobian, drift, error) driving the analytic controller.
 
-Two custom tasks, written here as a user would: the midpoint of the two hands (3-D, the worked
-example of docs/custom_tasks.md) and the base height (1-D). Checked against independent
-computations: J and J̇v against finite differences of frame placements on the configuration
-manifold; ẍ = f* against pinocchio's own contact dynamics and forward kinematics; and an open-loop
-integration of the constrained dynamics in which the task error decreases. The docs' example is
-executed as written.
+Two custom tasks, written as a user would: the midpoint of the two hands (3-D, the worked
+example of docs/custom_tasks.md, examples/hands_midpoint.py) and the base height (1-D, here).
+Checked against independent computations: J and J̇v against finite differences of frame
+placements on the configuration manifold; ẍ = f* against pinocchio's own contact dynamics and
+forward kinematics; and an open-loop integration of the constrained dynamics in which the task
+error decreases. The docs' example is executed as written.
 """
 
 from __future__ import annotations
@@ -28,32 +28,11 @@ LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 ROBOTS = ("talos", "g1")
 SEEDS = (0, 1, 2)
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "custom_tasks.md"
+sys.path.insert(0, str(DOCS.parents[1] / "examples"))
+from hands_midpoint import HandsMidpointTask  # noqa: E402  (the docs' worked example, as the docs show it)
 
 
 # --------------------------------------------------------------------------- the user's tasks
-class HandsMidpointTask(wbc.Task):
-    """The midpoint of the two hands in the world [m] (the docs' worked example)."""
-
-    def __init__(self, robot, **kw):
-        kw.setdefault("name", "hands_midpoint")
-        super().__init__(3, **kw)
-        self.frames = (robot.hand("left"), robot.hand("right"))
-        self.ref_pos = self.position(robot)
-        self.ref_vel = np.zeros(3)
-
-    def position(self, robot):
-        return 0.5 * sum(robot.placement(f).translation for f in self.frames)
-
-    def jacobian(self, robot):
-        return 0.5 * sum(robot.jacobian(f, LWA)[:3] for f in self.frames)
-
-    def drift(self, robot):
-        return 0.5 * sum(robot.drift(f, LWA)[:3] for f in self.frames)
-
-    def error(self, robot):
-        return self.ref_pos - self.position(robot), self.ref_vel - self.jacobian(robot) @ robot.v
-
-
 class BaseHeightTask(wbc.Task):
     """Height of the floating base's origin above the ground [m]."""
 
