@@ -7,7 +7,8 @@ times, one after the other in this process; in each repeat the cells run in an o
 afresh (seeded), so that a slow phase of a shared machine does not fall on one cell. A cell's
 real-time factor is the simulated time over the loop's wall time
 (:func:`wbc.metrics.real_time_factor`: MuJoCo included, setup excluded); reported per cell: the
-median over the repeats, min and max, and the median control step. Beside it, ``rtf_cpu``: the
+median over the repeats, min and max, the median control step (model update + compute) and the
+loop's CPU time per step (MuJoCo, recording and the behaviour besides the step). Beside it, ``rtf_cpu``: the
 same on this thread's CPU clock, which other jobs' preemption does not inflate (``met`` judges
 the wall clock's). Before the repeats, each controller plays one short run (``--warmup`` s) so
 that compiled code is loaded and no cell pays for it.
@@ -64,6 +65,7 @@ def play(task: str, controller: str, duration: float | None) -> dict:
             "rtf": real_time_factor(simulated, log.wall_time),
             "rtf_cpu": real_time_factor(between, marks[-1][1] - marks[0][1]) if log.n > 1 else float("nan"),
             "step_us_median": float(np.median(log.step_time) * 1e6) if log.n else float("nan"),
+            "loop_cpu_us_per_step": (marks[-1][1] - marks[0][1]) / (log.n - 1) * 1e6 if log.n > 1 else float("nan"),
             "success": bool(res.outcome.success), "failure": res.outcome.failure}
 
 
@@ -85,6 +87,7 @@ def measure(tasks: list[str], controllers: list[str], duration: float | None, re
             "goal": GOAL.get(ctrl),
             "met": bool(np.median(rtf) >= GOAL[ctrl]) if ctrl in GOAL else None,
             "step_us_median": float(np.median([r["step_us_median"] for r in rs])),
+            "loop_cpu_us_per_step": float(np.median([r["loop_cpu_us_per_step"] for r in rs])),
             "simulated_s": rs[0]["simulated_s"], "runs": rs}
     return out
 
@@ -112,7 +115,8 @@ def main() -> None:
         print(f"{task:13s} " + " | ".join(
             f"{c} RTF {r['rtf']['median']:5.2f}× (min {r['rtf']['min']:5.2f}, max {r['rtf']['max']:5.2f}; "
             f"CPU clock {r['rtf_cpu']['median']:5.2f}×; "
-            f"step {r['step_us_median']:6.0f} µs; goal {r['goal']}× {'met' if r['met'] else 'not met'})"
+            f"step {r['step_us_median']:6.0f} µs of {r['loop_cpu_us_per_step']:6.0f} CPU; "
+            f"goal {r['goal']}× {'met' if r['met'] else 'not met'})"
             for c, r in per.items()))
     print(f"({time.time() - t0:.0f} s)")
     doc = {

@@ -83,7 +83,9 @@ def test_the_report_shows_each_behaviours_real_time_factor_per_controller(tmp_pa
                                                                                0, 2.5),
             _rtf_row("stand", "qp", "talos", "nominal", 1, 9.0),  # a later seed: the lowest is shown
             _rtf_row("stand", "qp", "talos", "push=50", 0, 7.0),  # not nominal: not shown
-            _rtf_row("walk", "qp", "talos", "nominal", 0, 3.125), _rtf_row("stand", "qp", "g1", "nominal", 0, 6.0)]
+            _rtf_row("walk", "qp", "talos", "nominal", 0, 3.125), _rtf_row("stand", "qp", "g1", "nominal", 0, 6.0),
+            _rtf_row("stand", "qp", "talos", "push=0", 0, 5.0),  # nominal is preferred where both are
+            _rtf_row("jump", "qp", "talos", "push=0", 0, 1.5)]  # push=0 where there is no nominal row
     with open(tmp_path / "results.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=COLUMNS)
         w.writeheader()
@@ -92,8 +94,8 @@ def test_the_report_shows_each_behaviours_real_time_factor_per_controller(tmp_pa
     report = open(write_report(str(tmp_path))).read()
     section = report.split("## Real-time factor (nominal condition)")[1].split("\n## ")[0]
     lines = [ln for ln in section.splitlines() if ln.startswith("| ")]
-    assert lines == ["| behaviour | analytic | qp |", "| stand | 2.50× | 4.25× |", "| stand (g1) | – | 6.00× |",
-                     "| walk | – | 3.12× |"]
+    assert lines == ["| behaviour | analytic | qp |", "| jump | – | 1.50× |", "| stand | 2.50× | 4.25× |",
+                     "| stand (g1) | – | 6.00× |", "| walk | – | 3.12× |"]
     # a table written before the column existed: read with it empty, shown as –
     legacy = [c for c in COLUMNS if c != "rtf"]
     with open(tmp_path / "results.csv", "w", newline="") as fh:

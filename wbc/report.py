@@ -106,21 +106,28 @@ def summary_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+#: the conditions that disturb nothing, the first preferred: a real-time factor's row
+UNDISTURBED = ("nominal", "push=0")
+
+
 def rtf_section(rows: list[dict], heading: str = "##") -> list[str]:
     """The report's ``## Real-time factor`` lines: per behaviour (and robot, Talos first) and
-    controller, the simulated time over the loop's wall time of the nominal run (its lowest
-    seed; MuJoCo included, setup excluded), ``–`` where there is no such row or it has no
-    ``rtf`` (a table written before the column existed, a run that did not start)."""
-    nominal = [r for r in rows if r["condition"] == "nominal" and not is_timeout(r)]
-    if not nominal:
+    controller, the simulated time over the loop's wall time of the undisturbed run (the
+    nominal condition, else ``push=0``; its lowest seed; MuJoCo included, setup excluded),
+    ``–`` where there is no such row or it has no ``rtf`` (a table written before the column
+    existed, a run that did not start)."""
+    quiet = [r for r in rows if r["condition"] in UNDISTURBED and not is_timeout(r)]
+    if not quiet:
         return []
-    ctrls = sorted({r["controller"] for r in nominal})
+    ctrls = sorted({r["controller"] for r in quiet})
     cells: dict[tuple[str, str], dict[str, float]] = defaultdict(dict)
-    for r in sorted(nominal, key=lambda r: -int(r["seed"] or 0)):  # the lowest seed written last
+    # the preferred condition and the lowest seed written last
+    for r in sorted(quiet, key=lambda r: (-UNDISTURBED.index(r["condition"]), -int(r["seed"] or 0))):
         cells[(r["task"], r["robot"])][r["controller"]] = _f(r.get("rtf"))
     L = [f"{heading} Real-time factor (nominal condition)", "",
          "Simulated time over the wall time of the run's loop (MuJoCo included, setup excluded), one process "
-         "per run; on a shared machine it measures the machine as much as the controller.", "",
+         "per run, in the nominal condition (`push=0` for a behaviour swept by push); on a shared machine it "
+         "measures the machine as much as the controller.", "",
          "| behaviour | " + " | ".join(ctrls) + " |", "|---|" + "---|" * len(ctrls)]
     for task, robot in sorted(cells, key=lambda k: (k[0], k[1] != "talos", k[1])):
         label = task if robot == "talos" else f"{task} ({robot})"
