@@ -53,8 +53,11 @@ class HumanoidBehaviour(Behaviour):
     def fit_to_robot(self) -> None:
         """``self.size`` (the :class:`~wbc.body_size.BodySize` of ``self.size_of``, the robot by
         default), and every constant named in the ``scaled`` tables set on the instance to its
-        class value (Talos's) scaled to it. A robot without hands is refused by a behaviour whose
-        constants scale with the reach."""
+        class value (Talos's) scaled to it. A robot without a stance within its joint limits
+        (``description.stance``) is refused, and so is a robot without hands by a behaviour
+        whose constants scale with the reach."""
+        if self.robot.description.stance:
+            raise BehaviourRefused(f"{self.name}: {self.robot.name} {self.robot.description.stance}")
         self.size: BodySize = body_size(self.size_of)
         table = self.scaled_constants()
         if not self.size.has_arms and {"reach", "shoulder"} & set(table.values()):

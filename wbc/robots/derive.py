@@ -234,24 +234,44 @@ def limbs(model: pin.Model, srdf_path: str | None, geom=None, geom_owner: pin.Mo
     (``geom``, a collision GeometryModel of ``geom_owner``, default ``model``; its joints matched by
     name). At the neutral posture with the base at the origin.
 
-    The facing: perpendicular to the knee's axis (the leg joint with a horizontal axis farthest
-    from the hip and the ankle), signed so that flexing the knee to the wider side of its range
-    moves the foot backward (a knee bends one way only; the side it is bent to in the reference
-    posture ``q_ref`` (nq,) when given, as limits are sometimes wrong); without a knee, the long axis of the
-    sole (or the base's x), signed by the base's x. Left is up × forward.
+    The facing (:func:`_facing`): perpendicular to the knee's axis, signed so that the knee
+    bends backward; without a knee, the long axis of the sole (or the base's x). Left is up ×
+    forward. The torso: where the joints off the legs meet; the hands: :func:`_hands`.
     """
     data = model.createData()
-    q = pin.neutral(model)
-    pin.computeJointJacobians(model, data, q)
-    pin.framesForwardKinematics(model, data, q)
+    pin.computeJointJacobians(model, data, pin.neutral(model))
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
     how: dict[str, str] = {}
-    tips: dict[str, str] = {}
     pair, foot_tips, how_feet = _two_feet(model, data, srdf_path)
+    fwd = _facing(model, data, pair[0], geom, geom_owner, q_ref, how)
+    left = np.cross(np.array([0.0, 0.0, 1.0]), fwd)
+    a, b = sorted(pair, key=lambda j: float(data.oMi[j].translation @ left), reverse=True)
+    feet = {"left": a, "right": b}
+    how["feet"] = how_feet + f": {model.names[a]} (left), {model.names[b]} (right)"
+    tips = {f"foot_{'left' if _frame_joint(model, f) == a else 'right'}": f for f in foot_tips}
+    legs = {k for j in feet.values() for k in model.supports[j] if k > 1}
+    others = [j for j in _leaf_joints(model) if not (set(model.supports[j]) & legs)]
+    torso = _deepest_common(model, others) if others else 1
+    how["torso"] = ("the joint where the arms and head branch" if others else "no upper body: the base") + \
+        f" ({model.names[torso]})"
+    hands = _hands(model, data, srdf_path, others, torso, left, tips, how)
+    return Limbs(feet, hands, torso, fwd, left, how, tips)
+
+
+def _facing(model: pin.Model, data, foot: int, geom, geom_owner, q_ref: np.ndarray | None,
+            how: dict[str, str]) -> np.ndarray:
+    """The robot's forward direction (3,) in the world (``data``: the neutral posture's kinematics),
+    its reason in ``how["forward"]``.
+
+    Perpendicular to the axis of the knee (:func:`_knee` on the chain of joint ``foot``), signed
+    so that flexing the knee to the wider side of its range moves the foot backward (a knee bends
+    one way only; the side it is bent to in the reference posture ``q_ref`` (nq,) when given, as
+    limits are sometimes wrong); without a knee, the long axis of the sole (or the base's x),
+    signed by the base's x."""
     up = np.array([0.0, 0.0, 1.0])
     base_x = data.oMi[1].rotation[:, 0] if model.njoints > 1 else np.array([1.0, 0.0, 0.0])
-    chain = [j for j in model.supports[pair[0]] if j > 1]
+    chain = [j for j in model.supports[foot] if j > 1]
     knee = _knee(model, data, chain) if chain else None
-    sign = 0.0
     if knee is not None:
         jm = model.joints[knee]
         a = pin.getJointJacobian(model, data, knee, pin.ReferenceFrame.WORLD)[3:, jm.idx_v]
@@ -261,56 +281,44 @@ def limbs(model: pin.Model, srdf_path: str | None, geom=None, geom_owner: pin.Mo
         flex = 1.0 if hi > -lo else -1.0  # the knee's wider side of its range
         if q_ref is not None and abs(q_ref[jm.idx_q]) > 0.1:
             flex = float(np.sign(q_ref[jm.idx_q]))  # the side the reference posture bends it to
-        Jf = pin.getJointJacobian(model, data, pair[0], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3, jm.idx_v]
+        Jf = pin.getJointJacobian(model, data, foot, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3, jm.idx_v]
         sign = -float(np.sign(flex * (Jf @ e)))
-    if sign == 0.0:
-        axis = _foot_axis(model, data, geom, geom_owner, pair[0])
-        e = axis if axis is not None else np.r_[base_x[:2], 0.0] / max(np.linalg.norm(base_x[:2]), 1e-9)
-        sign = 1.0 if e @ base_x >= 0 else -1.0
-        how["forward"] = "the sole's long axis" if axis is not None else "the base's x axis"
-    else:
-        how["forward"] = f"across the knee {model.names[knee]}'s axis, the knee bending backward"  # type: ignore[index]
-    fwd = sign * e
-    left = np.cross(up, fwd)
+        if sign != 0.0:
+            how["forward"] = f"across the knee {model.names[knee]}'s axis, the knee bending backward"
+            return sign * e
+    axis = _foot_axis(model, data, geom, geom_owner, foot)
+    e = axis if axis is not None else np.r_[base_x[:2], 0.0] / max(np.linalg.norm(base_x[:2]), 1e-9)
+    how["forward"] = "the sole's long axis" if axis is not None else "the base's x axis"
+    return (1.0 if e @ base_x >= 0 else -1.0) * e
 
-    def side_of(j: int) -> float:
-        return float(data.oMi[j].translation @ left)
 
-    a, b = sorted(pair, key=side_of, reverse=True)
-    feet = {"left": a, "right": b}
-    how["feet"] = how_feet + f": {model.names[a]} (left), {model.names[b]} (right)"
-    for f in foot_tips:
-        tips[f"foot_{'left' if _frame_joint(model, f) == a else 'right'}"] = f
-    legs = set()
-    for j in feet.values():
-        legs |= {k for k in model.supports[j] if k > 1}
-    others = [j for j in _leaf_joints(model) if not (set(model.supports[j]) & legs)]
-    torso = _deepest_common(model, others) if others else 1
-    how["torso"] = ("the joint where the arms and head branch" if others else "no upper body: the base") + \
-        f" ({model.names[torso]})"
-    hands: dict[str, int] = {}
+def _hands(model: pin.Model, data, srdf_path: str | None, others: list[int], torso: int, left: np.ndarray,
+           tips: dict[str, str], how: dict[str, str]) -> dict[str, int]:
+    """side -> hand joint: the tips of the SRDF's arm chains (their frames added to ``tips``),
+    otherwise the torso's two most lateral branches (of the leaf joints ``others`` off the
+    legs), each hand where its branch's leaves meet; {} when neither is found. The reason in
+    ``how["hands"]``; ``data``: the neutral posture's kinematics."""
     arm_tips = [f for f in srdf_chains(srdf_path, "arm") if model.existFrame(f)]
     if len(arm_tips) >= 2:
         ordered = sorted(arm_tips, key=lambda f: float(data.oMf[model.getFrameId(f)].translation @ left))
-        hands = {"left": _frame_joint(model, ordered[-1]), "right": _frame_joint(model, ordered[0])}
         tips.update({"hand_left": ordered[-1], "hand_right": ordered[0]})
         how["hands"] = f"SRDF arm chains ({ordered[-1]}, {ordered[0]})"
-    elif others:
-        branches: dict[int, list[int]] = {}
-        for j in others:
-            sup = list(model.supports[j])
-            if torso in sup and sup.index(torso) + 1 < len(sup):
-                branches.setdefault(sup[sup.index(torso) + 1], []).append(j)
-        y = {br: side_of(br) for br in branches}
-        if len(branches) >= 2:
-            bl, br_ = max(y, key=y.__getitem__), min(y, key=y.__getitem__)
-            if y[bl] > 0 > y[br_]:
-                hands = {"left": _deepest_common(model, branches[bl]), "right": _deepest_common(model, branches[br_])}
-                how["hands"] = (f"the torso's most lateral branches, the hand where their leaves meet "
-                                f"({model.names[hands['left']]}, {model.names[hands['right']]})")
-    if not hands:
-        how["hands"] = "no arms found: none"
-    return Limbs(feet, hands, torso, fwd, left, how, tips)
+        return {"left": _frame_joint(model, ordered[-1]), "right": _frame_joint(model, ordered[0])}
+    branches: dict[int, list[int]] = {}
+    for j in others:
+        sup = list(model.supports[j])
+        if torso in sup and sup.index(torso) + 1 < len(sup):
+            branches.setdefault(sup[sup.index(torso) + 1], []).append(j)
+    y = {br: float(data.oMi[br].translation @ left) for br in branches}
+    if len(branches) >= 2:
+        bl, br_ = max(y, key=y.__getitem__), min(y, key=y.__getitem__)
+        if y[bl] > 0 > y[br_]:
+            hands = {"left": _deepest_common(model, branches[bl]), "right": _deepest_common(model, branches[br_])}
+            how["hands"] = (f"the torso's most lateral branches, the hand where their leaves meet "
+                            f"({model.names[hands['left']]}, {model.names[hands['right']]})")
+            return hands
+    how["hands"] = "no arms found: none"
+    return {}
 
 
 # ---------------------------------------------------------------------- soles

@@ -71,6 +71,8 @@ class Description:
         changes: the model changes made when it loaded.
         edits: what the MuJoCo scene must repeat of them.
         notes: anything else worth a line (an SRDF size not used, a posture residual).
+        stance: why the robot cannot stand, one line ('' when it can): a derived posture
+            without a flat-soled stance within the joint limits; the behaviours on feet refuse it.
     """
 
     source: str
@@ -78,6 +80,7 @@ class Description:
     changes: tuple[ModelChange, ...] = ()
     edits: ModelEdits = field(default_factory=ModelEdits)
     notes: tuple[str, ...] = ()
+    stance: str = ""
 
     def summary(self) -> str:
         """One line: the source and the kinds of change."""

@@ -230,38 +230,82 @@ def from_urdf(
     from ..robot import RobotModel
 
     variant = variant or Variant()
-    name, keep, ref_posture, family = variant.name, variant.keep, variant.ref_posture, variant.family is not None
-    profile_label = f"family profile {variant.family}" if family else None
+    package_dirs = _checked_paths(urdf_path, srdf_path, package_dirs)
+    full = _parse_urdf(urdf_path, floating)
+    given = _given(profile, variant)
+    model, changes, edits = _simulable(full, urdf_path, srdf_path, package_dirs, given.fields, variant, floating)
+    prof, source, how, notes = _describe(model, full, urdf_path, srdf_path, package_dirs, profile, given, variant,
+                                         floating)
+    derive_posture = prof is not None and floating and q_nominal is None and not (
+        "nominal" in given.fields or "srdf_posture" in given.fields)
+    desc = Description(source=source, fields=how, changes=tuple(changes), edits=edits, notes=tuple(notes))
+    robot = RobotModel(model, prof, urdf_path=urdf_path, srdf_path=srdf_path, package_dirs=package_dirs,
+                       q_nominal=q_nominal, compiled_frames=False, description=desc)
+    robot.name = variant.name or robot.name
+    if derive_posture:
+        _derive_posture(robot, srdf_path)
+    report(robot.name, changes)
+    if compiled_frames:
+        robot.use_compiled_frames(True)
+    return robot
+
+
+def _checked_paths(urdf_path: str, srdf_path: str | None, package_dirs: list[str] | None) -> list[str]:
+    """Refuse missing files; the package dirs (default: the URDF's folder and the two above it)."""
     if not os.path.exists(urdf_path):
         raise ModelError(f"URDF file not found: {urdf_path}")
     if srdf_path is not None and not os.path.exists(srdf_path):
         raise ModelError(f"SRDF file not found: {srdf_path}")
-    if package_dirs is None:
-        here = os.path.dirname(os.path.abspath(urdf_path))
-        package_dirs = [here, os.path.dirname(here), os.path.dirname(os.path.dirname(here))]
+    if package_dirs is not None:
+        return package_dirs
+    here = os.path.dirname(os.path.abspath(urdf_path))
+    return [here, os.path.dirname(here), os.path.dirname(os.path.dirname(here))]
+
+
+def _parse_urdf(urdf_path: str, floating: bool) -> pin.Model:
+    """pinocchio's model of the URDF (with a free-flyer root when ``floating``)."""
     try:
         if floating:
-            model = pin.buildModelFromUrdf(urdf_path, pin.JointModelFreeFlyer())
-        else:
-            model = pin.buildModelFromUrdf(urdf_path)
+            return pin.buildModelFromUrdf(urdf_path, pin.JointModelFreeFlyer())
+        return pin.buildModelFromUrdf(urdf_path)
     except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
         raise ModelError(f"pinocchio cannot parse {urdf_path}: {exc}") from exc
-    full = model
-    # ---- what the profile gives
-    over: dict[str, Any] = {}
-    source = "derived"
-    label = "derived"
+
+
+@dataclass(frozen=True)
+class _Given:
+    """What the caller's profile gives: its fields, ``source`` (profile, file, derived) and the
+    ``label`` that says where a field came from."""
+
+    fields: dict[str, Any]
+    source: str
+    label: str
+
+
+def _given(profile: Any, variant: Variant) -> _Given:
+    """The fields a profile argument of :func:`from_urdf` gives (none for derived/none)."""
     if isinstance(profile, RobotProfile):
-        over, source, label = _profile_fields(profile), "profile", profile_label or f"profile {profile.name}"
-    elif isinstance(profile, str) and profile not in ("derived", "none"):
-        over, source, label = read_profile_file(profile), "file", f"file {os.path.basename(profile)}"
-    elif profile not in (None, "derived", "none"):
+        label = f"family profile {variant.family}" if variant.family is not None else f"profile {profile.name}"
+        return _Given(_profile_fields(profile), "profile", label)
+    if isinstance(profile, str) and profile not in ("derived", "none"):
+        return _Given(read_profile_file(profile), "file", f"file {os.path.basename(profile)}")
+    if profile not in (None, "derived", "none"):
         raise ConfigError("profile must be a RobotProfile, a TOML file path, 'derived', 'none' or None; "
                           f"got {profile!r}")
+    return _Given({}, "derived", "derived")
+
+
+def _simulable(full: pin.Model, urdf_path: str, srdf_path: str | None, package_dirs: list[str],
+               over: dict[str, Any], variant: Variant, floating: bool) -> tuple[pin.Model, list[ModelChange],
+                                                                                 ModelEdits]:
+    """The model made simulable (:mod:`wbc.robots.cleanup`): the variant's joints kept, rotor
+    inertias, bounded inertias and motorless joints locked (floating robots), meshes MuJoCo
+    cannot read, finite free-flyer limits; with the changes made and the edits MuJoCo repeats."""
+    model = full
     changes: list[ModelChange] = []
     dropped: tuple[str, ...] = ()
-    if keep is not None:
-        model, ch, dropped = cleanup.keep_joints(model, keep(model))
+    if variant.keep is not None:
+        model, ch, dropped = cleanup.keep_joints(model, variant.keep(model))
         changes += [ch] if ch else []
     changes += cleanup.rotor_inertia(model, srdf_path, {j: a for j, a in over.get("armature", {}).items()
                                                         if model.existJointName(j)})
@@ -275,71 +319,96 @@ def from_urdf(
         ub, lb = model.upperPositionLimit.copy(), model.lowerPositionLimit.copy()
         ub[:7], lb[:7] = 1e3, -1e3
         model.upperPositionLimit, model.lowerPositionLimit = ub, lb
-    # ---- the description
+    return model, changes, ModelEdits(dropped=dropped, locked=locked, inertias=inertias)
+
+
+def _describe(model: pin.Model, full: pin.Model, urdf_path: str, srdf_path: str | None, package_dirs: list[str],
+              profile: Any, given: _Given, variant: Variant, floating: bool) -> tuple[
+                  RobotProfile | None, str, dict[str, str], list[str]]:
+    """(profile or None, source, field -> where it came from, notes): the given fields when they
+    are complete, otherwise those over a profile derived from the model (:func:`_derived`)."""
     notes: list[str] = []
-    how: dict[str, str] = {}
-    over, unfit = _fitting(model, over) if family else (over, [])
+    over, unfit = _fitting(model, given.fields) if variant.family is not None else (given.fields, [])
     if unfit:
-        notes.append(f"{label}: {', '.join(unfit)} name frames this model lacks: derived instead")
+        notes.append(f"{given.label}: {', '.join(unfit)} name frames this model lacks: derived instead")
+    name = variant.name or model.name
     prof: RobotProfile | None = None
+    how: dict[str, str] = {}
+    source = given.source
     if profile == "none" or (not floating and not complete(over)):
         source = "none"
     elif complete(over):
-        prof = RobotProfile(**{"name": name or model.name, **over})
-        how = {k: label for k in over}
+        prof = RobotProfile(**{"name": name, **over})
+        how = {k: given.label for k in over}
     else:
-        try:
-            geom = pin.buildGeomFromUrdf(full, urdf_path, pin.GeometryType.COLLISION, package_dirs=package_dirs)
-        except Exception as exc:  # a mesh that cannot be read: derive without geometry
-            geom = None
-            notes.append(f"collision geometry not loaded ({exc}); soles from the SRDF")
-        q_ref = _reference_posture(model, srdf_path, ref_posture)
-        try:
-            derived, how, dnotes = derive_profile(name or model.name, model, geom, srdf_path, full, q_ref)
-        except ModelError as exc:
-            if profile == "derived" or source == "file":
-                raise
-            notes.append(f"not described: {exc}")
-            source = "none"
-        else:
-            notes += dnotes
-            fields_given = dict(over)
-            if "extra_frames" in fields_given:  # both: the derived sole frames and the given ones
-                fields_given["extra_frames"] = tuple(derived.extra_frames) + tuple(fields_given["extra_frames"])
-            prof = replace(derived, **{k: v for k, v in fields_given.items() if k != "name"},
-                           name=name or over.get("name") or model.name)
-            how.update({k: label for k in fields_given})
-            if source != "derived" or over:
-                source = source if source == "file" else ("profile" if over else "derived")
+        prof, how, more = _derived(model, full, urdf_path, srdf_path, package_dirs, over, given, variant,
+                                   strict=profile == "derived" or source == "file")
+        notes += more
+        source = "none" if prof is None else (source if source == "file" else ("profile" if over else "derived"))
     if prof is not None and srdf_path is not None and "sole_size" in over:
-        from .derive import checked_srdf_size, srdf_sole_size
+        notes += _srdf_size_disagrees(srdf_path, prof, given.label)
+    if prof is not None and "srdf_posture" not in over and variant.ref_posture and srdf_path:
+        prof = replace(prof, srdf_posture=variant.ref_posture)
+    return prof, source, how, notes
 
-        srdf = srdf_sole_size(srdf_path)
-        if srdf is not None:
-            checked, note = checked_srdf_size(srdf, prof.sole_size)
-            if checked is None or max(abs(a - b) / b for a, b in zip(checked, prof.sole_size, strict=True)) > 0.1:
-                notes.append(f"{note}; the {label} size {prof.sole_size} kept")
-    if prof is not None and "srdf_posture" not in over and ref_posture and srdf_path:
-        prof = replace(prof, srdf_posture=ref_posture)
-    edits = ModelEdits(dropped=dropped, locked=locked, inertias=inertias)
-    derive_posture = prof is not None and floating and q_nominal is None and not (
-        "nominal" in over or "srdf_posture" in over)
-    desc = Description(source=source, fields=how, changes=tuple(changes), edits=edits, notes=tuple(notes))
-    robot = RobotModel(model, prof, urdf_path=urdf_path, srdf_path=srdf_path, package_dirs=package_dirs,
-                       q_nominal=q_nominal, compiled_frames=False, description=desc)
-    robot.name = name or robot.name
-    if derive_posture:
-        q_start = _reference_posture(model, srdf_path, prof.srdf_posture) if prof is not None else None
-        q, pnotes = standing_posture(robot, q_start)
-        robot.set_nominal(q)
-        how["nominal"] = "stance IK from " + (f"the SRDF's {prof.srdf_posture}"  # type: ignore[union-attr]
-                                              if q_start is not None and "instead" not in pnotes[0]
-                                              else "the neutral posture, knees bent, arms out")
-        robot.description = replace(desc, notes=desc.notes + tuple(pnotes))
-    report(robot.name, changes)
-    if compiled_frames:
-        robot.use_compiled_frames(True)
-    return robot
+
+def _derived(model: pin.Model, full: pin.Model, urdf_path: str, srdf_path: str | None, package_dirs: list[str],
+             over: dict[str, Any], given: _Given, variant: Variant, strict: bool) -> tuple[
+                 RobotProfile | None, dict[str, str], list[str]]:
+    """A profile derived from the model (:func:`~wbc.robots.derive.derive_profile`, with the full
+    model's collision geometry) under the given fields ``over``; (None, {}, [why]) when it
+    cannot be derived, unless ``strict`` (then the ModelError goes up)."""
+    notes: list[str] = []
+    try:
+        geom = pin.buildGeomFromUrdf(full, urdf_path, pin.GeometryType.COLLISION, package_dirs=package_dirs)
+    except Exception as exc:  # a mesh that cannot be read: derive without geometry
+        geom = None
+        notes.append(f"collision geometry not loaded ({exc}); soles from the SRDF")
+    q_ref = _reference_posture(model, srdf_path, variant.ref_posture)
+    try:
+        derived, how, dnotes = derive_profile(variant.name or model.name, model, geom, srdf_path, full, q_ref)
+    except ModelError as exc:
+        if strict:
+            raise
+        return None, {}, notes + [f"not described: {exc}"]
+    fields_given = dict(over)
+    if "extra_frames" in fields_given:  # both: the derived sole frames and the given ones
+        fields_given["extra_frames"] = tuple(derived.extra_frames) + tuple(fields_given["extra_frames"])
+    prof = replace(derived, **{k: v for k, v in fields_given.items() if k != "name"},
+                   name=variant.name or over.get("name") or model.name)
+    how.update({k: given.label for k in fields_given})
+    return prof, how, notes + dnotes
+
+
+def _srdf_size_disagrees(srdf_path: str, prof: RobotProfile, label: str) -> list[str]:
+    """A note when the SRDF's sole size is off the given profile's by more than 10 % (the
+    profile's kept)."""
+    from .derive import checked_srdf_size, srdf_sole_size
+
+    srdf = srdf_sole_size(srdf_path)
+    if srdf is None:
+        return []
+    checked, note = checked_srdf_size(srdf, prof.sole_size)
+    if checked is None or max(abs(a - b) / b for a, b in zip(checked, prof.sole_size, strict=True)) > 0.1:
+        return [f"{note}; the {label} size {prof.sole_size} kept"]
+    return []
+
+
+def _derive_posture(robot: RobotModel, srdf_path: str | None) -> None:
+    """Give ``robot`` (described, without a nominal posture) a standing posture by the stance IK
+    (:func:`~wbc.robots.posture.standing_posture`, from the SRDF's reference posture when it has
+    one), noted in its description; a robot that has no stance within its joint limits gets
+    the reason in ``description.stance``."""
+    prof = robot.profile
+    assert prof is not None
+    q_start = _reference_posture(robot.model, srdf_path, prof.srdf_posture)
+    q, pnotes, stance = standing_posture(robot, q_start)
+    robot.set_nominal(q)
+    desc = robot.description
+    desc.fields["nominal"] = "stance IK from " + (f"the SRDF's {prof.srdf_posture}"
+                                                  if q_start is not None and "instead" not in pnotes[0]
+                                                  else "the neutral posture, knees bent, arms out")
+    robot.description = replace(desc, notes=desc.notes + tuple(pnotes), stance=stance)
 
 
 def describe_robots(names=None) -> list[tuple[str, str, str]]:

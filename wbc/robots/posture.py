@@ -4,7 +4,9 @@
 from the neutral posture with the knees bent (:data:`KNEE_BEND`) and the arms turned out
 (:data:`ARM_OUT`); then :func:`stance_ik` puts the soles flat on the ground z = 0 (keeping their
 yaw), the centre of mass over the middle of the soles at the height it has, and the base
-upright. :func:`stance_ik` is the Newton solve that :mod:`wbc.motion.ik` also offers.
+upright, every joint kept within its limits. A robot whose limits leave no such stance gets
+the reason (:func:`standing_posture`'s third value), which the behaviours on feet refuse.
+:func:`stance_ik` is the Newton solve that :mod:`wbc.motion.ik` also offers.
 """
 
 from __future__ import annotations
@@ -18,10 +20,14 @@ import pinocchio as pin
 KNEE_BEND = 0.4
 #: shoulder roll [rad] that turns each arm away from the body
 ARM_OUT = 0.15
+#: how far inside its limits [rad] a derived posture keeps each joint (:func:`limit_margin`)
+LIMIT_MARGIN = 0.01
+#: largest sole error [m, rad] and horizontal CoM error [m] of a posture that stands
+STANCE_TOLERANCE = 1e-6
 
 
 def stance_ik(model, data, q: np.ndarray, cols: np.ndarray, feet: Sequence[int], targets: Sequence[pin.SE3],
-              com_target: np.ndarray, R_base: np.ndarray, iters: int = 30) -> np.ndarray:
+              com_target: np.ndarray, R_base: np.ndarray, iters: int = 30, bounded: bool = False) -> np.ndarray:
     """Configuration with the soles on ``targets``, the CoM on ``com_target`` and the base rotation
     ``R_base``, moving only the velocity columns ``cols`` (Newton with least squares).
 
@@ -32,10 +38,19 @@ def stance_ik(model, data, q: np.ndarray, cols: np.ndarray, feet: Sequence[int],
             so that the 6 per sole + 3 CoM + 3 base-rotation equations are square).
         feet: frame ids of the soles; targets: their placements (world).
         com_target: (3,) [m]; R_base: (3, 3) base rotation in the world.
-        iters: Newton iterations at most; stops once the error norm is below 1e-11.
+        iters: Newton iterations at most; stops once the error norm is below 1e-11 or the
+            step's below 1e-13.
+        bounded: keep the joints of ``cols`` within their limits less :func:`limit_margin`
+            (clamped steps): a joint a step takes past one is clamped there and held until the
+            step with every joint would move it back inside; the CoM height then becomes a wish
+            below the other equations (solved in their null space), so that a joint held at its
+            limit costs the height first, not the soles.
 
     Errors (in this order): ``log6(oMf⁻¹ T)`` per sole (LOCAL frame), ``c* − c``, ``log3(R_bᵀ R*)``.
     """
+    cols = np.asarray(cols, dtype=int)
+    lo, hi, iq = _bounds(model, cols)
+    free = np.ones(len(cols), dtype=bool)
     for _ in range(iters):
         pin.computeJointJacobians(model, data, q)
         pin.framesForwardKinematics(model, data, q)
@@ -46,11 +61,52 @@ def stance_ik(model, data, q: np.ndarray, cols: np.ndarray, feet: Sequence[int],
         J = np.vstack([pin.getFrameJacobian(model, data, f, pin.ReferenceFrame.LOCAL) for f in feet]
                       + [pin.jacobianCenterOfMass(model, data, q), np.eye(3, model.nv, 3)])
         dv = np.zeros(model.nv)
-        dv[cols] = np.linalg.lstsq(J[:, cols], e, rcond=None)[0]
+        if not bounded:
+            dv[cols] = np.linalg.lstsq(J[:, cols], e, rcond=None)[0]
+        else:  # a joint held at a limit is let go when the step with every joint moves it inwards
+            k = 6 * len(feet) + 2
+            step = _height_last(J[:, cols], e, k)
+            free |= np.where(q[iq] <= lo, step > 0, step < 0)
+            dv[cols[free]] = _height_last(J[:, cols[free]], e, k)
         q = pin.integrate(model, q, dv)
-        if np.linalg.norm(e) < 1e-11:
+        if bounded:
+            past = np.isfinite(lo) & ((q[iq] < lo) | (q[iq] > hi))
+            q[iq[past]] = np.clip(q[iq[past]], lo[past], hi[past])
+            free &= ~past
+        if np.linalg.norm(e) < 1e-11 or np.linalg.norm(dv) < 1e-13:
             break
     return q
+
+
+def limit_margin(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """How far inside its limits [rad] a derived posture keeps a joint: :data:`LIMIT_MARGIN`, at
+    most a tenth of the joint's range."""
+    return np.minimum(LIMIT_MARGIN, 0.1 * (hi - lo))
+
+
+def _bounds(model, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lower, upper, configuration index) of each velocity column, less :func:`limit_margin`;
+    -inf/inf for a column that is not a one-coordinate joint's (the base)."""
+    lo, hi, iq = np.full(len(cols), -np.inf), np.full(len(cols), np.inf), np.zeros(len(cols), dtype=int)
+    for jm in model.joints[1:]:
+        if jm.nq == 1 and jm.nv == 1 and jm.idx_v in cols:
+            k = int(np.flatnonzero(cols == jm.idx_v)[0])
+            a, b = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
+            if np.isfinite(a) and np.isfinite(b):
+                m = limit_margin(a, b)
+                lo[k], hi[k], iq[k] = a + m, b - m, jm.idx_q
+    return lo, hi, iq
+
+
+def _height_last(J: np.ndarray, e: np.ndarray, k: int) -> np.ndarray:
+    """Least-squares step on the rows of ``J`` but the CoM height (row ``k``), then the CoM
+    height's in their null space."""
+    rows = np.r_[0:k, k + 1:len(e)]
+    Jh = J[rows]
+    dv = np.linalg.lstsq(Jh, e[rows], rcond=None)[0]
+    N = np.eye(J.shape[1]) - np.linalg.pinv(Jh) @ Jh
+    Jz = J[k:k + 1] @ N
+    return dv + N @ np.linalg.lstsq(Jz, e[k:k + 1] - J[k:k + 1] @ dv, rcond=None)[0]
 
 
 def _chain(model, frame_id: int, after: int = 0) -> list[int]:
@@ -87,27 +143,38 @@ def _arm_out(model, q: np.ndarray, chain: list[int], hand: int, forward: np.ndar
         return
 
 
-def standing_posture(robot, q_start: np.ndarray | None = None) -> tuple[np.ndarray, list[str]]:
-    """A standing configuration (nq,) of ``robot`` (a RobotModel with feet, for a free-flyer base)
-    and notes on how it was found; see the module docstring. From ``q_start`` (nq,) when given;
-    when the solve from there does not converge (residual above 1e-8), from the neutral posture."""
-    q, notes = _stand(robot, q_start)
-    if q_start is not None and _residual(notes) > 1e-8:
-        q, more = _stand(robot, None)
+def standing_posture(robot, q_start: np.ndarray | None = None) -> tuple[np.ndarray, list[str], str]:
+    """A standing configuration (nq,) of ``robot`` (a RobotModel with feet, for a free-flyer base),
+    notes on how it was found, and why it does not stand ('' when it does); see the module
+    docstring. From ``q_start`` (nq,) when given; when the solve from there does not converge
+    (residual above 1e-8), from the neutral posture. Every joint ends within its limits
+    (:func:`limit_margin` inside them); when no posture there has the soles and the CoM within
+    :data:`STANCE_TOLERANCE` of their targets, the reason names the joints held at their limits."""
+    q, notes, (err, held) = _stand(robot, q_start)
+    if q_start is not None and err > 1e-8:
+        q2, more, (err2, held2) = _stand(robot, None)
         notes = [f"from the SRDF posture: {notes[-1]}; from the neutral one instead"] + more
-    return q, notes
+        if err2 <= err:
+            q, err, held = q2, err2, held2
+        else:
+            notes.append("the SRDF posture's solve kept (closer)")
+    if err <= STANCE_TOLERANCE:
+        return q, notes, ""
+    return q, notes, (f"has no flat-soled stance within its joint limits (the stance IK leaves the soles or the "
+                      f"CoM {err:.2g} m or rad off, {', '.join(held) or 'no joint'} at their limits)")
 
 
-def _residual(notes: list[str]) -> float:
-    return float(notes[-1].split("residual ")[1].split(",")[0])
-
-
-def _stand(robot, q_start: np.ndarray | None) -> tuple[np.ndarray, list[str]]:
+def _stand(robot, q_start: np.ndarray | None) -> tuple[np.ndarray, list[str], tuple[float, list[str]]]:
+    """The stance IK from ``q_start`` (None: the neutral posture, knees bent, arms out): q (nq,),
+    notes, and (the residual, the joints held at their limits) of :func:`_stance_note`."""
     m = robot.model
     d = m.createData()
     notes: list[str] = []
     feet = [robot.frame_id(robot.foot(s)) for s in ("left", "right")]
     q = pin.neutral(m) if q_start is None else q_start.copy()
+    moved = _into_limits(m, q)
+    if moved:
+        notes.append(f"{moved} joints of the start posture moved inside their limits")
     if q_start is None:
         from .derive import _knee
 
@@ -145,11 +212,38 @@ def _stand(robot, q_start: np.ndarray | None) -> tuple[np.ndarray, list[str]]:
     com = np.r_[(targets[0].translation[:2] + targets[1].translation[:2]) / 2, c[2] - z_low]
     legs = sorted({m.joints[j].idx_v for f in feet for j in _chain(m, f)})
     cols = np.r_[np.arange(6), legs].astype(int)
-    q = stance_ik(m, d, q, cols, feet, targets, com, R_base, iters=100)
+    q = stance_ik(m, d, q, cols, feet, targets, com, R_base, iters=100, bounded=True)
+    note, err, held = _stance_note(robot, d, q, feet, targets, com, cols)
+    return q, notes + [note], (err, held)
+
+
+def _into_limits(model, q: np.ndarray) -> int:
+    """Move each joint coordinate of ``q`` beyond its limits to :func:`limit_margin` inside them
+    (in place); how many moved."""
+    iq = np.arange(7, model.nq)
+    lo, hi = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
+    m = limit_margin(lo, hi)
+    out = (q[iq] < lo) | (q[iq] > hi)
+    q[iq[out]] = np.clip(q[iq[out]], (lo + m)[out], (hi - m)[out])
+    return int(out.sum())
+
+
+def _stance_note(robot, d, q: np.ndarray, feet: Sequence[int], targets: Sequence[pin.SE3], com: np.ndarray,
+                 cols: np.ndarray) -> tuple[str, float, list[str]]:
+    """(``stance IK residual <r>``, with the CoM height given up [mm] and the leg joints held at
+    their limits if any; r: the largest sole error [m, rad] and horizontal CoM error [m];
+    the names of the joints held)."""
+    m = robot.model
     pin.framesForwardKinematics(m, d, q)
     err = max(float(np.linalg.norm(pin.log6(d.oMf[f].actInv(T)).vector)) for f, T in zip(feet, targets, strict=True))
-    err = max(err, float(np.linalg.norm(pin.centerOfMass(m, d, q) - com)))
-    iq = np.arange(7, m.nq)
-    out = int(np.sum((q[iq] < m.lowerPositionLimit[iq] - 1e-9) | (q[iq] > m.upperPositionLimit[iq] + 1e-9)))
-    notes.append(f"stance IK residual {err:.1e}" + (f", {out} joints beyond their limits" if out else ""))
-    return q, notes
+    c = pin.centerOfMass(m, d, q)
+    err = max(err, float(np.linalg.norm(c[:2] - com[:2])))
+    note = f"stance IK residual {err:.1e}"
+    if abs(c[2] - com[2]) > 1e-6:
+        note += f", CoM {1e3 * (c[2] - com[2]):+.0f} mm in height"
+    lo, hi, iq = _bounds(m, cols)
+    name = {m.joints[j].idx_q: m.names[j] for j in range(1, m.njoints)}
+    held = [name[i] for i, a, b in zip(iq, lo, hi, strict=True) if np.isfinite(a) and min(q[i] - a, b - q[i]) < 1e-9]
+    if held:
+        note += f", held at their limits: {', '.join(held)}"
+    return note, err, held
