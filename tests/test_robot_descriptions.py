@@ -17,8 +17,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from wbc.behaviour import load_behaviour
 from wbc.cli import main
-from wbc.errors import ConfigError, UnknownNameError
+from wbc.errors import BehaviourRefused, ConfigError, UnknownNameError
 from wbc.robots import RobotProfile, profile_for
 from wbc.robots import description as desc_mod
 from wbc.robots.derive import checked_srdf_size
@@ -110,11 +111,20 @@ def test_derived_talos_stands_two_seconds():
     assert s["metrics"]["com_max_m"] < 0.01
 
 
-@pytest.mark.parametrize("name", EXAMPLE_HUMANOIDS)
-def test_derived_standing_posture(robots, name):
-    """Every humanoid's derived posture: soles flat on the ground within 1 mrad, CoM over the
-    middle of the soles within 5 mm, facing +x."""
-    r = robots(name, derived=True)
+#: the humanoids whose URDF limits leave no flat-soled stance (refused by the behaviours on feet)
+NO_STANCE = ("simple_humanoid",)
+
+
+def joints_past_limits(r) -> list[str]:
+    """The joints of ``r.q_nominal`` beyond the model's position limits."""
+    iq = np.arange(r.nq - r.na, r.nq)
+    q, lo, hi = r.q_nominal[iq], r.model.lowerPositionLimit[iq], r.model.upperPositionLimit[iq]
+    return [r.joint_names[k] for k in np.flatnonzero((q < lo - 1e-12) | (q > hi + 1e-12))]
+
+
+def assert_stands(r) -> None:
+    """Soles flat on the ground within 1 mrad, facing +x, left on the left; the CoM over the
+    middle of the soles within 5 mm."""
     r.update(r.q_nominal, np.zeros(r.nv))
     soles = [r.placement(r.foot(s)) for s in ("left", "right")]
     for X in soles:
@@ -126,6 +136,63 @@ def test_derived_standing_posture(robots, name):
     assert np.linalg.norm(r.com[:2] - centre) < 5e-3
     assert soles[0].translation[1] > soles[1].translation[1]  # left is left
     assert r.com[2] > 0.2
+
+
+@pytest.mark.parametrize("name", EXAMPLE_HUMANOIDS)
+def test_derived_standing_posture(robots, name):
+    """Every humanoid's derived posture has every joint within its limits; it stands (soles flat
+    within 1 mrad, CoM over the middle of the soles within 5 mm) or says why not."""
+    r = robots(name, derived=True)
+    assert joints_past_limits(r) == []
+    if name in NO_STANCE:
+        assert "no flat-soled stance within its joint limits" in r.description.stance
+        return
+    assert r.description.stance == ""
+    assert_stands(r)
+
+
+def test_simple_humanoid_limits_forbid_its_own_half_sitting(robots):
+    """Why simple_humanoid has no stance: its URDF's limits exclude its SRDF's bent-knee
+    half_sitting (ankle pitch >= 0 on both feet, the left knee <= 0.7 rad); the behaviours on
+    feet refuse it before simulating."""
+    r = robots("simple_humanoid")
+    m = pin.buildModelFromUrdf(robot_files("simple_humanoid").urdf, pin.JointModelFreeFlyer())
+    pin.loadReferenceConfigurations(m, robot_files("simple_humanoid").srdf, False)
+    q = m.referenceConfigurations["half_sitting"]
+    past = {m.names[j] for j in range(2, m.njoints) if not (
+        m.lowerPositionLimit[m.joints[j].idx_q] <= q[m.joints[j].idx_q] <= m.upperPositionLimit[m.joints[j].idx_q])}
+    assert {"LLEG_KNEE", "LLEG_ANKLE_P", "RLEG_ANKLE_P"} <= past
+    for task in ("stand", "one_foot", "walk", "jump"):
+        with pytest.raises(BehaviourRefused, match=f"{task}: simple_humanoid has no flat-soled stance"):
+            load_behaviour(task)(r)
+
+
+def test_a_limit_the_stance_needs_past_costs_the_height_not_the_soles(tmp_path):
+    """A biped whose ankles may flex up only 0.15 rad: the stance IK holds them at the limit
+    (less the margin) and finds the stance with straighter knees (the CoM higher than the
+    solve without the limit, which takes the ankles past it)."""
+    from wbc.robots import posture
+
+    r = load_robot(write_biped(str(tmp_path), ankle=(-0.15, 1.5)))
+    assert joints_past_limits(r) == []
+    assert r.description.stance == ""
+    assert_stands(r)
+    assert "held at their limits: l_ankle_pitch, r_ankle_pitch" in r.description.notes[-1]
+    i = [r.model.joints[r.model.getJointId(f"{s}_ankle_pitch")].idx_q for s in "lr"]
+    np.testing.assert_allclose(r.q_nominal[i], -0.15 + posture.LIMIT_MARGIN, atol=1e-12)
+    free = load_robot(write_biped(str(tmp_path)))
+    assert free.q_nominal[i[0]] < -0.2  # the same stance without the limit: the ankles past it
+    assert r.com[2] > free.com[2] + 1e-3
+
+
+def test_a_biped_whose_ankles_cannot_flex_up_does_not_stand(tmp_path):
+    """Ankle pitch >= 0 (toes down only), as simple_humanoid's URDF: no flat-soled stance puts
+    the CoM over the soles (their centre 2 cm ahead of the ankles), so it is refused."""
+    r = load_robot(write_biped(str(tmp_path), ankle=(0.0, 1.5)))
+    assert joints_past_limits(r) == []
+    assert "ankle_pitch" in r.description.stance
+    with pytest.raises(BehaviourRefused, match="stand: box_biped has no flat-soled stance"):
+        load_behaviour("stand")(r)
 
 
 @pytest.mark.parametrize("name", EXAMPLE_HUMANOIDS)
@@ -174,14 +241,15 @@ def test_a_correct_profile_size_is_never_overridden_by_the_srdf(robots):
 
 
 # ---------------------------------------------------------------------- a user's URDF
-def _leg(side: str, y: float) -> str:
+def _leg(side: str, y: float, ankle: tuple[float, float] = (-1.5, 1.5)) -> str:
     axes = (("hip_yaw", "0 0 1", "0 0 0"), ("hip_roll", "1 0 0", "0 0 0"), ("hip_pitch", "0 1 0", "0 0 0"),
             ("knee", "0 1 0", "0 0 -0.4"), ("ankle_pitch", "0 1 0", "0 0 -0.4"), ("ankle_roll", "1 0 0", "0 0 0"))
     out, parent = [], "pelvis"
     for k, (j, axis, xyz) in enumerate(axes):
         link = f"{side}_{j}_link"
         origin = f"0 {y} -0.1" if k == 0 else xyz
-        lim = 'lower="0" upper="2.5"' if j == "knee" else 'lower="-1.5" upper="1.5"'
+        lo, hi = (0.0, 2.5) if j == "knee" else ankle if j == "ankle_pitch" else (-1.5, 1.5)
+        lim = f'lower="{lo}" upper="{hi}"'
         out.append(f'<joint name="{side}_{j}" type="revolute"><parent link="{parent}"/><child link="{link}"/>'
                    f'<origin xyz="{origin}"/><axis xyz="{axis}"/><limit effort="100" velocity="10" {lim}/></joint>')
         geom = ""
@@ -194,11 +262,13 @@ def _leg(side: str, y: float) -> str:
     return "\n".join(out)
 
 
-def write_biped(folder) -> str:
+def write_biped(folder, ankle: tuple[float, float] = (-1.5, 1.5)) -> str:
+    """A box-footed biped's URDF in ``folder`` (its ankle pitch limits ``ankle`` [rad])."""
     urdf = ['<robot name="box_biped">', '<link name="pelvis"><inertial><mass value="10"/><inertia ixx="0.1" '
-            'iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>', _leg("l", 0.1), _leg("r", -0.1),
-            "</robot>"]
-    path = os.path.join(folder, "box_biped.urdf")
+            'iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>', _leg("l", 0.1, ankle),
+            _leg("r", -0.1, ankle), "</robot>"]
+    name = "box_biped.urdf" if ankle == (-1.5, 1.5) else f"box_biped_{ankle[0]}_{ankle[1]}.urdf"
+    path = os.path.join(folder, name)
     with open(path, "w") as fh:
         fh.write("\n".join(urdf))
     return path

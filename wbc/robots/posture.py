@@ -22,6 +22,8 @@ KNEE_BEND = 0.4
 ARM_OUT = 0.15
 #: how far inside its limits [rad] a derived posture keeps each joint (:func:`limit_margin`)
 LIMIT_MARGIN = 0.01
+#: largest step [rad, m] of a bounded stance solve's iteration (a damped Newton)
+MAX_STEP = 0.1
 #: largest sole error [m, rad] and horizontal CoM error [m] of a posture that stands
 STANCE_TOLERANCE = 1e-6
 
@@ -41,16 +43,18 @@ def stance_ik(model, data, q: np.ndarray, cols: np.ndarray, feet: Sequence[int],
         iters: Newton iterations at most; stops once the error norm is below 1e-11 or the
             step's below 1e-13.
         bounded: keep the joints of ``cols`` within their limits less :func:`limit_margin`
-            (clamped steps): a joint a step takes past one is clamped there and held until the
-            step with every joint would move it back inside; the CoM height then becomes a wish
-            below the other equations (solved in their null space), so that a joint held at its
-            limit costs the height first, not the soles.
+            (clamped steps of at most :data:`MAX_STEP`): a joint a step takes past one is
+            clamped there and held until the step with every joint would move it back inside;
+            while a joint is held the CoM height's equation is dropped (the height ends where
+            the others leave it), so that a joint held at its limit costs the height, not the
+            soles.
 
     Errors (in this order): ``log6(oMf⁻¹ T)`` per sole (LOCAL frame), ``c* − c``, ``log3(R_bᵀ R*)``.
     """
     cols = np.asarray(cols, dtype=int)
     lo, hi, iq = _bounds(model, cols)
     free = np.ones(len(cols), dtype=bool)
+    k_z = 6 * len(feet) + 2  # the CoM height's row
     for _ in range(iters):
         pin.computeJointJacobians(model, data, q)
         pin.framesForwardKinematics(model, data, q)
@@ -64,10 +68,11 @@ def stance_ik(model, data, q: np.ndarray, cols: np.ndarray, feet: Sequence[int],
         if not bounded:
             dv[cols] = np.linalg.lstsq(J[:, cols], e, rcond=None)[0]
         else:  # a joint held at a limit is let go when the step with every joint moves it inwards
-            k = 6 * len(feet) + 2
-            step = _height_last(J[:, cols], e, k)
+            step = np.linalg.lstsq(J[:, cols], e, rcond=None)[0]
             free |= np.where(q[iq] <= lo, step > 0, step < 0)
-            dv[cols[free]] = _height_last(J[:, cols[free]], e, k)
+            rows = np.arange(len(e)) if free.all() else np.r_[0:k_z, k_z + 1:len(e)]  # the CoM height dropped
+            dv[cols[free]] = np.linalg.lstsq(J[np.ix_(rows, cols[free])], e[rows], rcond=None)[0]
+            dv *= min(1.0, MAX_STEP / max(float(np.max(np.abs(dv))), 1e-300))
         q = pin.integrate(model, q, dv)
         if bounded:
             past = np.isfinite(lo) & ((q[iq] < lo) | (q[iq] > hi))
@@ -96,17 +101,6 @@ def _bounds(model, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
                 m = limit_margin(a, b)
                 lo[k], hi[k], iq[k] = a + m, b - m, jm.idx_q
     return lo, hi, iq
-
-
-def _height_last(J: np.ndarray, e: np.ndarray, k: int) -> np.ndarray:
-    """Least-squares step on the rows of ``J`` but the CoM height (row ``k``), then the CoM
-    height's in their null space."""
-    rows = np.r_[0:k, k + 1:len(e)]
-    Jh = J[rows]
-    dv = np.linalg.lstsq(Jh, e[rows], rcond=None)[0]
-    N = np.eye(J.shape[1]) - np.linalg.pinv(Jh) @ Jh
-    Jz = J[k:k + 1] @ N
-    return dv + N @ np.linalg.lstsq(Jz, e[k:k + 1] - J[k:k + 1] @ dv, rcond=None)[0]
 
 
 def _chain(model, frame_id: int, after: int = 0) -> list[int]:
