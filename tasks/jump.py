@@ -50,8 +50,11 @@ limit), and a push at the torque limits over the same 8 cm squat would reach ≈
 Relative to the robot (``scaled``; the numbers written are Talos's): depths, the foot clearance
 and the settle band scale with the CoM height, every duration with the pendulum time √(h/g), the
 take-off velocity and the settle speed with √(g h), the contact ramps' forces with the body
-weight. A robot whose legs cannot push it off (the quasi-static push torques above
-``max_torque_ratio`` of a leg joint's limit) is refused at setup, before any simulation.
+weight. A push whose quasi-static torques pass ``max_torque_ratio`` of a leg joint's limit is
+refused at setup, before any simulation: as legs too weak when even a push at the torque limits
+(``v_max``) would not reach the take-off velocity, otherwise as the profile's shape (the
+polynomial push, which must end at −g, concentrates its force where a push at the limits
+would not).
 """
 
 from __future__ import annotations
@@ -131,9 +134,14 @@ class Jump(HumanoidBehaviour):
         self.feasibility = push_feasibility(r, p)
         if self.feasibility["peak_ratio"] > self.max_torque_ratio:
             f = self.feasibility
+            if f["v_max"] < self.takeoff_velocity:
+                raise BehaviourRefused(
+                    f"jump: {r.name}'s legs are too weak to push off: the push needs {f['peak_ratio']:.2f}× the torque "
+                    f"limit of {f['joint']} (quasi-static, at t = {f['t']:.2f} s)")
             raise BehaviourRefused(
-                f"jump: {r.name}'s legs are too weak to push off: the push needs {f['peak_ratio']:.2f}× the torque "
-                f"limit of {f['joint']} (quasi-static, at t = {f['t']:.2f} s)")
+                f"jump: {r.name}: the planned push needs {f['peak_ratio']:.2f}× the torque limit of {f['joint']} "
+                f"(quasi-static, at t = {f['t']:.2f} s), though a push at the limits from the same squat could reach "
+                f"up to {f['v_max']:.2f} m/s ({self.takeoff_velocity:.2f} needed): the profile's shape, not the legs")
         self.t_takeoff, self.t_touchdown = p.t_takeoff, p.t_touchdown
         self.mass = float(r.mass)
         self._check_ramps()

@@ -10,7 +10,9 @@ moves toward the next one, as the paper describes.
 Control variables (the paper's walking set): the CoM position, the torso (chest) and
 pelvis (hip) orientations, and in single support the swing foot pose (``swing_trajectory``
 from the foot's lift-off placement to the planned foothold); a low-gain posture in the null
-space. Contact transitions (section IV): the swing foot's contact is broken with a
+space. A robot without an upper body has one trunk task, the pelvis's roll and pitch: its
+yaw turns to answer the swing leg's yaw reaction (:meth:`Walk._pelvis_turns`). Contact
+transitions (section IV): the swing foot's contact is broken with a
 ramp-down of its normal-force bound over ``transition`` before lift-off and made with a
 ramp-up of the same length after touch-down; the swing foot's position gains are lowered
 over the last part of the swing so that it approaches the ground compliantly.
@@ -43,9 +45,9 @@ from __future__ import annotations
 import numpy as np
 
 from wbc.behaviour import Outcome
-from wbc.humanoid import HumanoidBehaviour
+from wbc.humanoid import HumanoidBehaviour, pin_se3_identity_like
 from wbc.motion.forces import double_support_split
-from wbc.tasks import ContactForceTask
+from wbc.tasks import ContactForceTask, FrameTask
 from wbc.trajectories import FootstepPlan, ZmpPreviewCoM
 
 MIN_FZ = 5.0  # [N] a true normal force above this counts as loaded (as wbc.metrics)
@@ -95,6 +97,8 @@ class Walk(HumanoidBehaviour):
     def build(self) -> None:
         r = self.robot
         self.duration = self.gait_duration()
+        if r.profile.torso == r.base_frame:
+            self._pelvis_turns()
         self.schedule.transition = self.transition
         for c in self.feet.values():
             c.ramp_force = self.ramp_force
@@ -122,6 +126,21 @@ class Walk(HumanoidBehaviour):
         if self.tangential_split:
             self.tasks.extend(self.split_tasks.values())
         self.com_plan_xy0 = np.asarray(self.com_plan(0.0)[0]).copy()
+
+    def _pelvis_turns(self) -> None:
+        """A robot without an upper body (its torso frame is the base): one trunk task, the
+        pelvis's roll and pitch; its yaw is left to the posture task. The swing leg's yaw
+        reaction can exceed what the stance sole's torsional friction (μ' f_z) gives, and
+        only the pelvis can turn to answer it; held in yaw as well, the trunk's weighted
+        orientation error went into roll instead (the QP controller on talos_legs: roll 3° in
+        the second swing, a fall in the fourth)."""
+        i = self.tasks.index(self.pelvis_task)
+        self.pelvis_task = FrameTask(self.robot.base_frame, "orientation", axes="xy", kp=self.torso_kp, weight=0.1,
+                                     name="pelvis")
+        self.pelvis_task.set_reference(pin_se3_identity_like(self.robot.placement(self.robot.base_frame)))
+        self.tasks[i] = self.pelvis_task
+        self.tasks.remove(self.torso_task)
+        self.torso_task = self.pelvis_task
 
     # ------------------------------------------------------------------ references
     def references(self, t: float) -> None:

@@ -105,6 +105,10 @@ def test_refusals():
     # legs too weak to push off: Talos's push needs 0.47 of the knee's limit, so a fifth refuses
     with pytest.raises(BehaviourRefused, match="too weak to push off.*leg_.*_4_joint"):
         load_behaviour("jump")(_weak_legs(wbc.load_robot("talos"), 0.2))
+    # Romeo: the planned push passes the knee's limit, though a push at the limits would take off
+    with pytest.raises(BehaviourRefused, match=r"romeo: the planned push needs 1\.\d+× the torque limit of "
+                       r"LKneePitch.*could reach up to 0\.9\d m/s \(0\.43 needed\)"):
+        load_behaviour("jump")(wbc.load_robot("romeo"))
     # no right hand
     r = wbc.load_robot("g1")
     r.profile = dataclasses.replace(r.profile, hands={})
@@ -198,3 +202,20 @@ def test_a_derived_frame_the_behaviour_logs_is_placed_by_the_world():
     M = s.robot_true.placement("right_hand_tip")
     np.testing.assert_allclose(p, M.translation, atol=1e-6)
     np.testing.assert_allclose(R, M.rotation, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_a_legs_only_robot_walks_with_its_pelvis_turning():
+    """talos_legs (no upper body): the walk's one trunk task holds the pelvis's roll and pitch
+    only, and the QP controller walks past the third swing (held in yaw too it rolled and fell
+    at 2.43 s); Talos keeps its torso and pelvis tasks in three axes."""
+    legs = load_behaviour("walk")(wbc.load_robot("talos_legs"))
+    trunk = [t for t in legs.tasks if t.name in ("torso", "pelvis")]
+    assert [(t.name, t.dim) for t in trunk] == [("pelvis", 2)]
+    talos = load_behaviour("walk")(wbc.load_robot("talos"))
+    trunk = sorted((t.name, t.dim) for t in talos.tasks if t.name in ("torso", "pelvis"))
+    assert trunk == [("pelvis", 3), ("torso", 3)]
+    res = run(RunConfig(task="walk", controller="qp", robot="talos_legs", duration=3.2))
+    s = res.summary()
+    assert not s["fell"], s["failure"]
+    assert s["metrics"]["com_max_m"] < 0.01
