@@ -452,6 +452,8 @@ def test_list_robots_says_how_each_is_described(capsys):
     for name in EXAMPLE_HUMANOIDS:
         assert f"  {name} " in out
     assert "derived from the model" in out and "joints locked 24" in out
+    no_stance = [line.split()[0] for line in out.splitlines() if "no flat-soled stance" in line]
+    assert no_stance == list(NO_STANCE)
 
 
 @pytest.mark.parametrize("args, needle", [

@@ -37,7 +37,8 @@ HUMANOIDS: dict[str, str] = {
     "icub": "IIT iCub (COLLADA meshes, zero inertias)",
     "icub_reduced": "iCub with fewer joints (icub_reduced.urdf)",
     "romeo": "Aldebaran Romeo (COLLADA meshes, 24 hand joints without motors), romeo.srdf",
-    "simple_humanoid": "a simple humanoid (no foot geometry: soles from its SRDF)",
+    "simple_humanoid": "a simple humanoid (no foot geometry: soles from its SRDF; its URDF's leg limits exclude "
+                       "its own half_sitting: the behaviours on feet refuse it)",
     "alexander": "Alexander, lower body only",
 }
 
@@ -412,8 +413,9 @@ def _derive_posture(robot: RobotModel, srdf_path: str | None) -> None:
 
 
 def describe_robots(names=None) -> list[tuple[str, str, str]]:
-    """(name, how it is described, what its model needed) for each robot of ``names`` (default:
-    :data:`HUMANOIDS`), loading each; a robot that fails to load says why."""
+    """(name, how it is described, what its model needed and whether it cannot stand) for each
+    robot of ``names`` (default: :data:`HUMANOIDS`), loading each; a robot that fails to load
+    says why."""
     out = []
     for n in names or HUMANOIDS:
         try:
@@ -426,7 +428,8 @@ def describe_robots(names=None) -> list[tuple[str, str, str]]:
                "none": "not described"}[d.source]
         if d.source == "profile" and any("derived" in n_ for n_ in d.notes):
             how += " + derived"
-        out.append((n, how, ", ".join(f"{c.kind} {c.count}" for c in d.changes) or "-"))
+        needed = ", ".join(f"{c.kind} {c.count}" for c in d.changes) or "-"
+        out.append((n, how, needed + ("; no flat-soled stance within its joint limits" if d.stance else "")))
     return out
 
 
