@@ -203,11 +203,14 @@ def test_every_humanoid_loads_described_and_simulable(robots, name):
     assert r.profile is not None and set(r.profile.feet) == {"left", "right"}
     sim = Simulator(build_scene(r))
     assert mass_matrix_gap(r, sim) < 1e-9
-    # MuJoCo's sole sites at the nominal posture: on the ground
+    # MuJoCo's sole sites at the nominal posture: where pinocchio has them, on the ground (a robot
+    # without a stance: where pinocchio has them)
     sim.reset(r.q_nominal)
+    r.update(r.q_nominal, np.zeros(r.nv))
     for side in ("left", "right"):
         R, p = sim.frame_placement(r.foot(side))
-        assert abs(p[2]) < 1e-6 and R[2, 2] > np.cos(3e-3)
+        np.testing.assert_allclose(p, r.placement(r.foot(side)).translation, atol=1e-6)
+        assert name in NO_STANCE or (abs(p[2]) < 1e-6 and R[2, 2] > np.cos(3e-3))
 
 
 # ---------------------------------------------------------------------- SRDF conventions
