@@ -69,6 +69,8 @@ does not converge, so g1 is refused).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -123,6 +125,7 @@ class ClimbLadder(HumanoidBehaviour):
     foot_clearance, foot_back, hover, press = 0.06, 0.05, 0.012, 0.004
     hand_clearance = 0.08
     reach_tol = 0.005  # refused when the initial posture misses a hand or foot target by more [m]
+    com_drop_step, com_drop_steps = 0.02, 5  # the initial posture's CoM lowered by 2 % at a time, 10 % at most
     # ---- timing [s]
     t_settle = 0.5
     transition = 0.3  # contact make/break force ramps
@@ -155,12 +158,8 @@ class ClimbLadder(HumanoidBehaviour):
         )
         self.geometry = LadderGeometry(self.ladder, self.rung_radius, self.ball, self.foot_y, self.hand_y, self.com_dx)
         self.rung_frames = {s: add_frame(r, f"{s}_rung_contact", r.foot(s), (self.ball, 0.0, 0.0)) for s in _SIDES}
+        self.hand_rung0 = self._hand_rung()
         self.q0 = self._initial_posture()
-        if self.ik_residual > self.reach_tol:
-            raise BehaviourRefused(
-                f"climb_ladder: no posture of {r.name} standing at the ladder's foot with its hands on rung "
-                f"{self.hand_rung0} (inverse kinematics misses by {self.ik_residual * 1e3:.0f} mm > "
-                f"{self.reach_tol * 1e3:.0f} mm: out of reach, or not found from the seed)")
         r.update(self.q0, np.zeros(r.nv))
         # grasp contact frames: at the wrist centre (the origin of the hand chain's last joint: its
         # joint frame), world-aligned at q0
@@ -194,17 +193,51 @@ class ClimbLadder(HumanoidBehaviour):
     def hand_target(self, side: str, rung: int) -> np.ndarray:
         return self.geometry.hand_target(side, rung)
 
-    def _initial_posture(self) -> np.ndarray:
-        """Standing on the ground, soles flat at x = 0, hands on ``hand_rung0``."""
-        return self.posture_at(-1, self.hand_rung0, np.array([0.0, 0.0, self.com_height]))
+    def _hand_rung(self) -> int:
+        """The rung the hands grasp at t = 0: the one nearest the height of Talos's
+        (``hand_rung0`` of the class on the class's ladder) scaled by the shoulder height."""
+        cls = type(self)
+        talos = Ladder((cls.ladder_x, 0.0, 0.0), cls.n_rungs, rung_spacing=cls.rung_spacing, incline=cls.incline)
+        z = float(talos.rung_position(cls.hand_rung0)[2]) * self.size.factor("shoulder")
+        return self.geometry.nearest_rung(z)
 
-    def posture_at(self, level, hand_rung: int, com_ref: np.ndarray, q_start=None) -> np.ndarray:
+    def _initial_posture(self) -> np.ndarray:
+        """Standing on the ground, soles flat at x = 0, hands on ``hand_rung0``, the CoM
+        ``com_height`` over the soles' centre.
+
+        The inverse kinematics (:meth:`posture_at`) is tried as written first (Talos's posture),
+        then with joints blocked at their limits and level 2 damped (``ik_robust``); if both
+        miss by more than ``reach_tol``, ``com_height`` is lowered by ``com_drop_step`` of itself
+        and both tried again, ``com_drop_steps`` times at most (the legs straighten as the body
+        leans to the rungs: g1's knees reach their limit at Talos's relative CoM height). The
+        CoM height found is kept for the climb. Refused (:class:`BehaviourRefused`) when none
+        reaches.
+        """
+        h0 = self.com_height
+        best = (math.inf, 0.0)
+        for k in range(self.com_drop_steps + 1):
+            h = h0 * (1.0 - k * self.com_drop_step)
+            for robust in (False, True):
+                q = self.posture_at(-1, self.hand_rung0, np.array([0.0, 0.0, h]), ik_robust=robust)
+                if self.ik_residual <= self.reach_tol:
+                    self.com_height = h
+                    return q
+                best = min(best, (self.ik_residual, h))
+        raise BehaviourRefused(
+            f"climb_ladder: no posture of {self.robot.name} standing at the ladder's foot with its hands on rung "
+            f"{self.hand_rung0} and the CoM {h:.2f}-{h0:.2f} m high (inverse kinematics misses by at least "
+            f"{best[0] * 1e3:.0f} mm > {self.reach_tol * 1e3:.0f} mm: out of reach)")
+
+    def posture_at(self, level, hand_rung: int, com_ref: np.ndarray, q_start=None, *,
+                   ik_robust: bool = False) -> np.ndarray:
         """A static posture by two-level inverse kinematics (damped, joint limits by clamping).
 
         Level 1 (exact): soles flat at ``level`` (an int, or a dict side -> level), hands on
         ``hand_rung``, the CoM at ``com_ref``. Level 2, in level 1's null space: pelvis and
         torso pitched by ``ik_base_pitch`` / ``ik_torso_pitch`` and the joints near the seed.
-        ``self.ik_residual`` is the largest level-1 error [m or rad].
+        ``ik_robust``: joints blocked at their limits and level 2 damped 1e-2
+        (:func:`~wbc.motion.ik.multi_contact_posture`). ``self.ik_residual`` is the largest
+        level-1 error [m or rad].
         """
         r = self.robot
         if q_start is None:  # arms reaching forward (a seed away from the sideways nominal arms)
@@ -223,7 +256,8 @@ class ClimbLadder(HumanoidBehaviour):
             (f, pin.rpy.rpyToMatrix(0.0, pitch, 0.0))
             for f, pitch in ((r.base_frame, self.ik_base_pitch), (r.profile.torso, self.ik_torso_pitch))
         ]
-        q, self.ik_residual = multi_contact_posture(r, hard, com_ref, soft, q_start)
+        opts = {"level2_damping": 1e-2, "block_limits": True} if ik_robust else {}
+        q, self.ik_residual = multi_contact_posture(r, hard, com_ref, soft, q_start, **opts)
         return q
 
     # ------------------------------------------------------------------ the plan

@@ -162,15 +162,22 @@ def reach_ik(robot, q0: np.ndarray, frame: str, p: np.ndarray, axis: np.ndarray,
 
 def multi_contact_posture(robot, hard: Sequence[tuple[str, pin.SE3, bool]], com_ref: np.ndarray,
                           soft: Sequence[tuple[str, np.ndarray]], q_start: np.ndarray,
-                          iterations: int = 500) -> tuple[np.ndarray, float]:
+                          iterations: int = 500, *, level2_damping: float = 1e-6,
+                          block_limits: bool = False) -> tuple[np.ndarray, float]:
     """A static posture by two-level inverse kinematics (damped, joint limits by clamping).
 
     Level 1 (exact up to damping 1e-8): each ``hard`` entry (frame, placement, full) puts the
     frame's origin on the placement's translation and, when ``full``, its rotation on the
     placement's rotation; the CoM on ``com_ref`` (3,) [m]. Level 2, in level 1's null space
-    (damping 1e-6): each ``soft`` entry (frame, R) turns the frame toward R (weight 0.3), and the
-    joints stay near ``q_start`` (weight 0.05). Errors in the world (LOCAL_WORLD_ALIGNED); a step
-    is cut to norm 0.2; stops when the step norm is below 1e-10.
+    (damping ``level2_damping``): each ``soft`` entry (frame, R) turns the frame toward R (weight
+    0.3), and the joints stay near ``q_start`` (weight 0.05). Errors in the world
+    (LOCAL_WORLD_ALIGNED); a step is cut to norm 0.2; stops when the step norm is below 1e-10.
+
+    ``block_limits``: a joint at a limit whose step points past it is taken out of both levels
+    for that step (else it is only clamped after the step, and level 1 keeps asking for it).
+    A larger ``level2_damping`` (1e-2) stops level 2's Gauss-Newton steps from cycling between
+    two postures (measured on g1 at a ladder: a period-2 cycle of step norm 0.3-0.5, the level-1
+    error stuck at 1.5 mm).
 
     Returns (q (nq,), the largest level-1 error of the last iteration [m or rad]). For a
     free-flyer robot (the base quaternion is renormalised at the end).
@@ -183,6 +190,7 @@ def multi_contact_posture(robot, hard: Sequence[tuple[str, pin.SE3, bool]], com_
     hard = [(robot.frame_id(f), M, full) for f, M, full in hard]
     soft = [(robot.frame_id(f), R) for f, R in soft]
     nv, nbv = m.nv, robot.n_base
+    lo, hi = m.lowerPositionLimit[nb:], m.upperPositionLimit[nb:]
     P = np.zeros((nv - nbv, nv))  # the joints' velocity columns
     P[:, nbv:] = np.eye(nv - nbv)
     for _ in range(iterations):
@@ -211,17 +219,36 @@ def multi_contact_posture(robot, hard: Sequence[tuple[str, pin.SE3, bool]], com_
         e2_rows.append(0.05 * (q_reg - q[nb:]))
         J1, e1 = np.vstack(J1_rows), np.concatenate(e1_rows)
         J2, e2 = np.vstack(J2_rows), np.concatenate(e2_rows)
-        J1p = J1.T @ np.linalg.inv(J1 @ J1.T + 1e-8 * np.eye(J1.shape[0]))
-        dq1 = J1p @ e1
-        N1 = np.eye(nv) - J1p @ J1
-        JN = J2 @ N1
-        dq = dq1 + N1 @ (JN.T @ np.linalg.solve(JN @ JN.T + 1e-6 * np.eye(JN.shape[0]), e2 - J2 @ dq1))
+        dq = _two_level_step(J1, e1, J2, e2, level2_damping)
+        if block_limits:
+            free = np.ones(nv)
+            while True:  # take the joints at a limit that the step pushes past it out, until none is
+                x = q[nb:] + dq[nbv:]
+                at = ((q[nb:] <= lo) & (x < lo)) | ((q[nb:] >= hi) & (x > hi))
+                at &= free[nbv:] > 0
+                if not at.any():
+                    break
+                free[nbv:][at] = 0.0
+                dq = _two_level_step(J1 * free, e1, J2 * free, e2, level2_damping, free)
         n = float(np.linalg.norm(dq))
         if n > 0.2:
             dq *= 0.2 / n
         q = pin.integrate(m, q, dq)
-        q[nb:] = np.clip(q[nb:], m.lowerPositionLimit[nb:], m.upperPositionLimit[nb:])
+        q[nb:] = np.clip(q[nb:], lo, hi)
         if n < 1e-10:
             break
     q[3:7] /= np.linalg.norm(q[3:7])
     return q, float(np.max(np.abs(e1)))
+
+
+def _two_level_step(J1: np.ndarray, e1: np.ndarray, J2: np.ndarray, e2: np.ndarray, damping2: float,
+                    free: np.ndarray | None = None) -> np.ndarray:
+    """The step (nv,) of :func:`multi_contact_posture`: level 1's damped (1e-8) least-norm step
+    toward e1 (J1 (n1, nv)), and in its null space level 2's damped (``damping2``) step toward
+    e2 (J2 (n2, nv)). ``free`` (nv,) of 0/1: the columns that may move (J1, J2 given masked)."""
+    nv = J1.shape[1]
+    J1p = J1.T @ np.linalg.inv(J1 @ J1.T + 1e-8 * np.eye(J1.shape[0]))
+    dq1 = J1p @ e1
+    N1 = (np.eye(nv) if free is None else np.diag(free)) - J1p @ J1
+    JN = J2 @ N1
+    return dq1 + N1 @ (JN.T @ np.linalg.solve(JN @ JN.T + damping2 * np.eye(JN.shape[0]), e2 - J2 @ dq1))

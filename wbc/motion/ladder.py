@@ -31,7 +31,10 @@ SIGN = {"left": 1.0, "right": -1.0}
 
 
 class LadderProp(Protocol):
-    """What the geometry reads of a ladder prop (``wbc.sim.Ladder`` is one)."""
+    """What the geometry reads of a ladder prop (``wbc.sim.Ladder`` is one): ``n_rungs``, the
+    rails' ``incline`` and each rung's position."""
+
+    n_rungs: int
 
     @property
     def incline(self) -> float:
@@ -81,6 +84,11 @@ class LadderGeometry:
     def level_z(self, level: int) -> float:
         """Height of the feet's level [m]: the rung top, or the ground's 0."""
         return 0.0 if level < 0 else float(self.rung_top(level)[2])
+
+    def nearest_rung(self, z: float) -> int:
+        """Index of the rung whose axis centre is nearest the height ``z`` [m]."""
+        heights = [float(self.ladder.rung_position(i)[2]) for i in range(self.ladder.n_rungs)]
+        return int(np.argmin(np.abs(np.array(heights) - z)))
 
     def hand_target(self, side: str, rung: int) -> np.ndarray:
         """Hand position (3,) grasping ``rung`` [m]."""
