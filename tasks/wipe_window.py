@@ -10,8 +10,9 @@ hand pressing and sliding along with it, 0.2 m.
 
 Design
 ------
-* Hand contact: a :class:`~wbc.contacts.PlaneContact` (``hand_contact = "point"``: a
-  :class:`~wbc.contacts.PointContact` plus an orientation task) on the hand's tip frame
+* Hand contact: a :class:`~wbc.contacts.PlaneContact` on a hand with fingertip pads (a
+  profile frame on them), else (``hand_contact = "point"``, chosen by ``"auto"``) a
+  :class:`~wbc.contacts.PointContact` plus an orientation task, on the hand's tip frame
   (:func:`wbc.motion.ik.hand_tip_frame`): on Talos ``gripper_right_fingertips``, a profile
   frame on the plane of the three fingertip pads, centred between them, z axis from the tips
   back into the hand: with the fingers pointing at the wall (+x) its z is the pane's normal
@@ -93,7 +94,7 @@ import pinocchio as pin
 
 from wbc.behaviour import Outcome
 from wbc.contacts import PlaneContact, PointContact
-from wbc.errors import BehaviourRefused
+from wbc.errors import BehaviourRefused, ConfigError
 from wbc.humanoid import HumanoidBehaviour
 from wbc.motion.forces import double_support_split, sliding_friction
 from wbc.motion.gait import side_step_plan
@@ -105,6 +106,7 @@ from wbc.tasks import ContactForceTask, FrameTask
 from wbc.trajectories import FootstepPlan, MinJerk, PiecewiseMinJerk, ZmpPreviewCoM
 
 GRAVITY = 9.81
+HAND_CONTACTS = ("auto", "plane", "point")
 
 
 class WipeWindow(HumanoidBehaviour):
@@ -158,7 +160,9 @@ class WipeWindow(HumanoidBehaviour):
     hand_contact_kp = 100.0
     hand_contact_kd = 20.0
     hand_mu = 0.6  # model μ of the sliding contact (> the pane's; see the docstring)
-    hand_contact = "plane"  # "plane" (the three fingertips flat on the pane) or "point"
+    # "plane" (the three fingertips flat on the pane), "point", or "auto": "plane" on a hand whose
+    # profile fixes a fingertip-pad frame (Talos), else "point" (see fit_to_robot)
+    hand_contact = "auto"
     hand_patch = (0.03, 0.06)  # plane contact l_x × l_y [m], inside the fingertips' support
     hand_mu_torsion = 0.02  # [m]
     hand_ramp_force = 60.0  # the normal-force bound ramps 0 -> this over ``transition``, then off [N]
@@ -217,6 +221,14 @@ class WipeWindow(HumanoidBehaviour):
         self.window_center = (self.window_y, self.window_z)
         self.window_size = (self.window_width, self.window_height)
         self.hand_frame = hand_tip_frame(r, self.hand_side)
+        if self.hand_contact not in HAND_CONTACTS:
+            raise ConfigError(f"wipe_window: hand_contact must be one of {HAND_CONTACTS}, got {self.hand_contact!r}")
+        if self.hand_contact == "auto":
+            # a hand without a pad frame presses with whatever its collision geometry offers at
+            # the hand frame (g1: the wrist link's mesh; its rubber hand has none): a point or an
+            # edge, no patch; a plane contact would promise moments the pane does not give, and
+            # the 5 N·m wrist, its rotation held by nothing, wound the arm to its joint limits
+            self.hand_contact = "plane" if self.hand_frame in {f.name for f in r.profile.extra_frames} else "point"
         r.update(r.q, r.v)  # a frame added renews the model's data
         self.log_hand_frames = {self.hand_side: self.hand_frame}
         self.duration = self.timeline()["end"]
