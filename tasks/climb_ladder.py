@@ -59,12 +59,14 @@ the cause of a failure.
 Relative to the robot (``scaled``; the numbers written are Talos's): the rung spacing and the
 ladder's distance scale with the leg length, the other lengths (CoM height and offsets, limb
 spacing on the rungs, swing clearances, the ladder's width) with the CoM height, every duration
-with the pendulum time √(h/g), the grasp force bound with the body weight. The grasp frames sit
-at the wrist centre, the origin of the hand chain's last joint. A robot for which the initial
-posture's inverse kinematics (standing on the ground, hands on ``hand_rung0``) misses its targets
-by more than ``reach_tol`` (out of reach, or not found from the seed) is refused at setup,
-before any simulation. The IK seed's arm angles are Talos's (a known weakness: on g1 the IK
-does not converge, so g1 is refused).
+with the pendulum time √(h/g), the grasp force bound with the body weight. The rung grasped at
+t = 0 is the one nearest Talos's grasp height (rung 5 of Talos's ladder) scaled by the shoulder
+height (g1: rung 4). The grasp frames sit at the wrist centre, the origin of the hand chain's
+last joint. The initial posture (standing on the ground, hands on ``hand_rung0``) is solved by
+inverse kinematics from a seed with the arms reaching forward (Talos's angles), retried with
+joints blocked at their limits and level 2 damped, then with the CoM lowered step by step
+(:meth:`_initial_posture`; g1: 0.646 m instead of the scaled 0.673 m); a robot for which every
+try misses by more than ``reach_tol`` is refused at setup, before any simulation.
 """
 
 from __future__ import annotations
