@@ -18,6 +18,7 @@ import pytest
 
 from wbc.behaviour import load_behaviour
 from wbc.contacts import PlaneContact, PointContact
+from wbc.errors import ConfigError
 from wbc.internal_forces import internal_force_rows
 from wbc.robot import load_robot
 from wbc.sim.props import Wall
@@ -149,3 +150,47 @@ def test_first_second_logs_the_fingertip_before_the_wall(controller, first_secon
     assert not a.log.touch["hand_right"].any() and not a.log.planned["hand_right"].any()
     out = a.outcome
     assert "normal_force_rms_error_n" in out.metrics
+
+
+def test_hand_contact_by_role(talos):
+    """A plane on a hand with a fingertip-pad frame in its profile (Talos), else a point with the
+    orientation task (g1: its rubber hand has no collision geometry, the pane touches the wrist
+    link's mesh); a hand_contact not among the choices is a ConfigError naming them."""
+    cls = load_behaviour("wipe_window")
+    t = cls(talos)
+    assert t.hand_contact == "plane" and isinstance(t.hand, PlaneContact)
+    g1 = load_robot("g1")
+    b = cls(g1)
+    assert b.hand_contact == "point" and type(b.hand) is PointContact
+    assert b.hand_frame not in {f.name for f in g1.profile.extra_frames}
+
+    class Flat(cls):  # type: ignore[misc, valid-type]
+        hand_contact = "flat"
+
+    with pytest.raises(ConfigError, match=r"hand_contact must be one of \('auto', 'plane', 'point'\)"):
+        Flat(load_robot("g1"))
+
+
+def test_g1_wiping_pose_reaches_the_window_with_the_arm_off_its_limits():
+    """g1's wiping pose: the IK puts its hand tip on the scaled window centre, tip z along the
+    pane's normal, every arm joint 0.3 rad or more inside its limits (room to wipe and slide)."""
+    g1 = load_robot("g1")
+    b = load_behaviour("wipe_window")(g1)
+    m = g1.model
+    names = [g1.joint_names[i] for i in b.arm_idx]
+    iq = np.array([m.joints[m.getJointId(j)].idx_q for j in names])
+    q = g1.q_nominal.copy()
+    q[:2] += 0.5 * (b.plan_a.final_left[:2] + b.plan_a.final_right[:2]) - 0.5 * (
+        b.sole0["left"].translation[:2] + b.sole0["right"].translation[:2])
+    q[iq] = b.arm_wipe
+    d = m.createData()
+    pin.framesForwardKinematics(m, d, q)
+    M = d.oMf[m.getFrameId(b.hand_frame)]
+    np.testing.assert_allclose(M.translation, b.p_center, atol=1e-4)
+    np.testing.assert_allclose(M.rotation[:, 2], [-1.0, 0.0, 0.0], atol=1e-4)
+    margin = np.minimum(b.arm_wipe - m.lowerPositionLimit[iq], m.upperPositionLimit[iq] - b.arm_wipe)
+    assert margin.min() > 0.3, dict(zip(names, margin))
+    # the window lies within the wall, the wiping centre on it
+    (wall,) = b.props()
+    y0, y1, z0, z1 = wall.window_bounds()
+    assert y0 < b.p_center[1] < y1 and z0 < b.p_center[2] < z1 and b.p_center[0] == wall.x
