@@ -118,6 +118,7 @@ class ClimbLadder(HumanoidBehaviour):
     ball = 0.08  # rung under the ball of the foot: contact line this far ahead of the sole centre [m]
     target_rung = 2  # both feet end on this rung
     com_height = 0.88  # CoM above the feet's level [m]
+    stance_com_height: float  # the one climbed with [m]: com_height, or lower (set by _initial_posture)
     ik_base_pitch = 0.3  # initial posture: pelvis and torso pitch toward the ladder [rad]
     ik_torso_pitch = 0.55
     com_rise_ds = 0.05  # part of the ascent done in double support (upper foot bent, lower leg extended)
@@ -205,11 +206,11 @@ class ClimbLadder(HumanoidBehaviour):
 
     def _initial_posture(self) -> np.ndarray:
         """Standing on the ground, soles flat at x = 0, hands on ``hand_rung0``, the CoM
-        ``com_height`` over the soles' centre.
+        ``stance_com_height`` (set here: ``com_height``, or lower) over the soles' centre.
 
         The inverse kinematics (:meth:`posture_at`) is tried as written first (Talos's posture),
         then with joints blocked at their limits and level 2 damped (``ik_robust``); if both
-        miss by more than ``reach_tol``, ``com_height`` is lowered by ``com_drop_step`` of itself
+        miss by more than ``reach_tol``, the CoM is lowered by ``com_drop_step`` of ``com_height``
         and both tried again, ``com_drop_steps`` times at most (the legs straighten as the body
         leans to the rungs: g1's knees reach their limit at Talos's relative CoM height). The
         CoM height found is kept for the climb. Refused (:class:`BehaviourRefused`) when none
@@ -222,7 +223,7 @@ class ClimbLadder(HumanoidBehaviour):
             for robust in (False, True):
                 q = self.posture_at(-1, self.hand_rung0, np.array([0.0, 0.0, h]), ik_robust=robust)
                 if self.ik_residual <= self.reach_tol:
-                    self.com_height = h
+                    self.stance_com_height = h
                     return q
                 best = min(best, (self.ik_residual, h))
         raise BehaviourRefused(
@@ -318,7 +319,7 @@ class ClimbLadder(HumanoidBehaviour):
 
         # timeline: the climbing cycle per rung level (wbc.motion.ladder)
         plan = ClimbPlan(
-            self.geometry, self.com0, com_height=self.com_height, com_side=self.com_side,
+            self.geometry, self.com0, com_height=self.stance_com_height, com_side=self.com_side,
             com_rise_ds=self.com_rise_ds, hand_rung0=self.hand_rung0, target_rung=self.target_rung,
             t_settle=self.t_settle, transition=self.transition, t_com_shift=self.t_com_shift,
             t_com_centre=self.t_com_centre, t_swing=self.t_swing, t_hand=self.t_hand,

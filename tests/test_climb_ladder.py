@@ -90,7 +90,7 @@ def test_talos_grasps_rung_5_at_its_written_com_height(behaviour):
     """On Talos the rung chosen by the scaled grasp height is the written one, and the first IK
     reaches: the CoM stays at the written 0.88 m (Talos's posture is unchanged)."""
     assert behaviour.hand_rung0 == type(behaviour).hand_rung0 == 5
-    assert behaviour.com_height == 0.88
+    assert behaviour.stance_com_height == behaviour.com_height == 0.88
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +117,8 @@ def test_g1_initial_posture_reaches_its_rung_within_tolerance(g1_ladder):
     b = g1_ladder
     r = b.robot
     h_scaled = type(b).com_height * b.size.factor("length")
-    assert 0.9 * h_scaled - 1e-12 <= b.com_height < h_scaled
+    assert b.com_height == pytest.approx(h_scaled, rel=1e-12)
+    assert 0.9 * h_scaled - 1e-12 <= b.stance_com_height < h_scaled
     assert b.ik_residual < 1e-6
     m = r.model
     assert np.all(b.q0[7:] >= m.lowerPositionLimit[7:]) and np.all(b.q0[7:] <= m.upperPositionLimit[7:])
@@ -129,15 +130,15 @@ def test_g1_initial_posture_reaches_its_rung_within_tolerance(g1_ladder):
         np.testing.assert_allclose(sole.rotation, np.eye(3), atol=1e-6)
         hand = d.oMf[r.frame_id(r.hand(s))].translation
         np.testing.assert_allclose(hand, b.hand_target(s, b.hand_rung0), atol=1e-6)
-    np.testing.assert_allclose(pin.centerOfMass(m, d, b.q0), [0.0, 0.0, b.com_height], atol=1e-6)
+    np.testing.assert_allclose(pin.centerOfMass(m, d, b.q0), [0.0, 0.0, b.stance_com_height], atol=1e-6)
     sim = Simulator(load_robot("g1"), props=b.props())
     sim.reset(b.q0)
     soles = {sim.scene.body_name(sim.scene.frame_body[r.foot(s)]) for s in ("left", "right")}
     assert set(sim.ground_contacts()) <= soles
     # the default IK alone misses at this CoM height (what the retry is for)
-    b.posture_at(-1, b.hand_rung0, np.array([0.0, 0.0, b.com_height]))
+    b.posture_at(-1, b.hand_rung0, np.array([0.0, 0.0, b.stance_com_height]))
     assert b.ik_residual > b.reach_tol
-    b.posture_at(-1, b.hand_rung0, np.array([0.0, 0.0, b.com_height]), ik_robust=True)
+    b.posture_at(-1, b.hand_rung0, np.array([0.0, 0.0, b.stance_com_height]), ik_robust=True)
     assert b.ik_residual < 1e-6
 
 
