@@ -189,7 +189,7 @@ def test_g1_wiping_pose_reaches_the_window_with_the_arm_off_its_limits():
     np.testing.assert_allclose(M.translation, b.p_center, atol=1e-4)
     np.testing.assert_allclose(M.rotation[:, 2], [-1.0, 0.0, 0.0], atol=1e-4)
     margin = np.minimum(b.arm_wipe - m.lowerPositionLimit[iq], m.upperPositionLimit[iq] - b.arm_wipe)
-    assert margin.min() > 0.3, dict(zip(names, margin))
+    assert margin.min() > 0.3, dict(zip(names, margin, strict=True))
     # the window lies within the wall, the wiping centre on it
     (wall,) = b.props()
     y0, y1, z0, z1 = wall.window_bounds()
