@@ -59,15 +59,19 @@ the cause of a failure.
 Relative to the robot (``scaled``; the numbers written are Talos's): the rung spacing and the
 ladder's distance scale with the leg length, the other lengths (CoM height and offsets, limb
 spacing on the rungs, swing clearances, the ladder's width) with the CoM height, every duration
-with the pendulum time √(h/g), the grasp force bound with the body weight. The grasp frames sit
-at the wrist centre, the origin of the hand chain's last joint. A robot for which the initial
-posture's inverse kinematics (standing on the ground, hands on ``hand_rung0``) misses its targets
-by more than ``reach_tol`` (out of reach, or not found from the seed) is refused at setup,
-before any simulation. The IK seed's arm angles are Talos's (a known weakness: on g1 the IK
-does not converge, so g1 is refused).
+with the pendulum time √(h/g), the grasp force bound with the body weight. The rung grasped at
+t = 0 is the one nearest Talos's grasp height (rung 5 of Talos's ladder) scaled by the shoulder
+height (g1: rung 4). The grasp frames sit at the wrist centre, the origin of the hand chain's
+last joint. The initial posture (standing on the ground, hands on ``hand_rung0``) is solved by
+inverse kinematics from a seed with the arms reaching forward (Talos's angles), retried with
+joints blocked at their limits and level 2 damped, then with the CoM lowered step by step
+(:meth:`_initial_posture`; g1: 0.646 m instead of the scaled 0.673 m); a robot for which every
+try misses by more than ``reach_tol`` is refused at setup, before any simulation.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pinocchio as pin
@@ -114,6 +118,7 @@ class ClimbLadder(HumanoidBehaviour):
     ball = 0.08  # rung under the ball of the foot: contact line this far ahead of the sole centre [m]
     target_rung = 2  # both feet end on this rung
     com_height = 0.88  # CoM above the feet's level [m]
+    stance_com_height: float  # the one climbed with [m]: com_height, or lower (set by _initial_posture)
     ik_base_pitch = 0.3  # initial posture: pelvis and torso pitch toward the ladder [rad]
     ik_torso_pitch = 0.55
     com_rise_ds = 0.05  # part of the ascent done in double support (upper foot bent, lower leg extended)
@@ -123,6 +128,7 @@ class ClimbLadder(HumanoidBehaviour):
     foot_clearance, foot_back, hover, press = 0.06, 0.05, 0.012, 0.004
     hand_clearance = 0.08
     reach_tol = 0.005  # refused when the initial posture misses a hand or foot target by more [m]
+    com_drop_step, com_drop_steps = 0.02, 5  # the initial posture's CoM lowered by 2 % at a time, 10 % at most
     # ---- timing [s]
     t_settle = 0.5
     transition = 0.3  # contact make/break force ramps
@@ -155,12 +161,8 @@ class ClimbLadder(HumanoidBehaviour):
         )
         self.geometry = LadderGeometry(self.ladder, self.rung_radius, self.ball, self.foot_y, self.hand_y, self.com_dx)
         self.rung_frames = {s: add_frame(r, f"{s}_rung_contact", r.foot(s), (self.ball, 0.0, 0.0)) for s in _SIDES}
+        self.hand_rung0 = self._hand_rung()
         self.q0 = self._initial_posture()
-        if self.ik_residual > self.reach_tol:
-            raise BehaviourRefused(
-                f"climb_ladder: no posture of {r.name} standing at the ladder's foot with its hands on rung "
-                f"{self.hand_rung0} (inverse kinematics misses by {self.ik_residual * 1e3:.0f} mm > "
-                f"{self.reach_tol * 1e3:.0f} mm: out of reach, or not found from the seed)")
         r.update(self.q0, np.zeros(r.nv))
         # grasp contact frames: at the wrist centre (the origin of the hand chain's last joint: its
         # joint frame), world-aligned at q0
@@ -194,17 +196,51 @@ class ClimbLadder(HumanoidBehaviour):
     def hand_target(self, side: str, rung: int) -> np.ndarray:
         return self.geometry.hand_target(side, rung)
 
-    def _initial_posture(self) -> np.ndarray:
-        """Standing on the ground, soles flat at x = 0, hands on ``hand_rung0``."""
-        return self.posture_at(-1, self.hand_rung0, np.array([0.0, 0.0, self.com_height]))
+    def _hand_rung(self) -> int:
+        """The rung the hands grasp at t = 0: the one nearest the height of Talos's
+        (``hand_rung0`` of the class on the class's ladder) scaled by the shoulder height."""
+        cls = type(self)
+        talos = Ladder((cls.ladder_x, 0.0, 0.0), cls.n_rungs, rung_spacing=cls.rung_spacing, incline=cls.incline)
+        z = float(talos.rung_position(cls.hand_rung0)[2]) * self.size.factor("shoulder")
+        return self.geometry.nearest_rung(z)
 
-    def posture_at(self, level, hand_rung: int, com_ref: np.ndarray, q_start=None) -> np.ndarray:
+    def _initial_posture(self) -> np.ndarray:
+        """Standing on the ground, soles flat at x = 0, hands on ``hand_rung0``, the CoM
+        ``stance_com_height`` (set here: ``com_height``, or lower) over the soles' centre.
+
+        The inverse kinematics (:meth:`posture_at`) is tried as written first (Talos's posture),
+        then with joints blocked at their limits and level 2 damped (``ik_robust``); if both
+        miss by more than ``reach_tol``, the CoM is lowered by ``com_drop_step`` of ``com_height``
+        and both tried again, ``com_drop_steps`` times at most (the legs straighten as the body
+        leans to the rungs: g1's knees reach their limit at Talos's relative CoM height). The
+        CoM height found is kept for the climb. Refused (:class:`BehaviourRefused`) when none
+        reaches.
+        """
+        h0 = self.com_height
+        best = (math.inf, 0.0)
+        for k in range(self.com_drop_steps + 1):
+            h = h0 * (1.0 - k * self.com_drop_step)
+            for robust in (False, True):
+                q = self.posture_at(-1, self.hand_rung0, np.array([0.0, 0.0, h]), ik_robust=robust)
+                if self.ik_residual <= self.reach_tol:
+                    self.stance_com_height = h
+                    return q
+                best = min(best, (self.ik_residual, h))
+        raise BehaviourRefused(
+            f"climb_ladder: no posture of {self.robot.name} standing at the ladder's foot with its hands on rung "
+            f"{self.hand_rung0} and the CoM {h:.2f}-{h0:.2f} m high (inverse kinematics misses by at least "
+            f"{best[0] * 1e3:.0f} mm > {self.reach_tol * 1e3:.0f} mm: out of reach)")
+
+    def posture_at(self, level, hand_rung: int, com_ref: np.ndarray, q_start=None, *,
+                   ik_robust: bool = False) -> np.ndarray:
         """A static posture by two-level inverse kinematics (damped, joint limits by clamping).
 
         Level 1 (exact): soles flat at ``level`` (an int, or a dict side -> level), hands on
         ``hand_rung``, the CoM at ``com_ref``. Level 2, in level 1's null space: pelvis and
         torso pitched by ``ik_base_pitch`` / ``ik_torso_pitch`` and the joints near the seed.
-        ``self.ik_residual`` is the largest level-1 error [m or rad].
+        ``ik_robust``: joints blocked at their limits and level 2 damped 1e-2
+        (:func:`~wbc.motion.ik.multi_contact_posture`). ``self.ik_residual`` is the largest
+        level-1 error [m or rad].
         """
         r = self.robot
         if q_start is None:  # arms reaching forward (a seed away from the sideways nominal arms)
@@ -223,7 +259,8 @@ class ClimbLadder(HumanoidBehaviour):
             (f, pin.rpy.rpyToMatrix(0.0, pitch, 0.0))
             for f, pitch in ((r.base_frame, self.ik_base_pitch), (r.profile.torso, self.ik_torso_pitch))
         ]
-        q, self.ik_residual = multi_contact_posture(r, hard, com_ref, soft, q_start)
+        opts = {"level2_damping": 1e-2, "block_limits": True} if ik_robust else {}
+        q, self.ik_residual = multi_contact_posture(r, hard, com_ref, soft, q_start, **opts)
         return q
 
     # ------------------------------------------------------------------ the plan
@@ -282,7 +319,7 @@ class ClimbLadder(HumanoidBehaviour):
 
         # timeline: the climbing cycle per rung level (wbc.motion.ladder)
         plan = ClimbPlan(
-            self.geometry, self.com0, com_height=self.com_height, com_side=self.com_side,
+            self.geometry, self.com0, com_height=self.stance_com_height, com_side=self.com_side,
             com_rise_ds=self.com_rise_ds, hand_rung0=self.hand_rung0, target_rung=self.target_rung,
             t_settle=self.t_settle, transition=self.transition, t_com_shift=self.t_com_shift,
             t_com_centre=self.t_com_centre, t_swing=self.t_swing, t_hand=self.t_hand,
