@@ -272,18 +272,42 @@ def record(support: str, steps: int, options: dict | None = None) -> Recorder:
 
 def _live(states):
     """One set of task and contact objects for a replay, as a closed loop keeps them (a
-    compiled-terms build follows its objects by revision): a copy of the first state's,
-    loaded with each state's attributes in turn (``load(i)``; the force tasks keep their
-    own contact)."""
+    compiled-terms build follows its objects by revision and reads their arrays in place): a
+    copy of the first state's, loaded with each state's attributes in turn (``load(i)``), as
+    the loop sets them: an array or a placement written into the live one in place, another
+    value that changed assigned (the force tasks keep their own contact)."""
     contacts, tasks = copy.deepcopy(states[0][2])
 
     def load(i):
         rc, rt = states[i][2]
         for live, rec in (*zip(contacts, rc, strict=True), *zip(tasks, rt, strict=True)):
-            live.__dict__.update({k: v for k, v in rec.__dict__.items() if k != "contact"})
+            for k, v in rec.__dict__.items():
+                if k in ("contact", "revision"):
+                    continue
+                held = live.__dict__.get(k)
+                if isinstance(held, np.ndarray) and isinstance(v, np.ndarray) and held.shape == v.shape \
+                        and held.dtype == v.dtype:
+                    held[...] = v
+                elif isinstance(held, pin.SE3) and isinstance(v, pin.SE3):
+                    held.rotation, held.translation = v.rotation, v.translation
+                elif not _same(held, v):
+                    setattr(live, k, v)
         return contacts, tasks
 
     return load
+
+
+def _same(a, b) -> bool:
+    """Whether a recorded attribute equals the live one (a value, not an array: those are
+    written in place)."""
+    if a is b:
+        return True
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return False
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):
+        return False
 
 
 def measure_replay(options: dict, steps: int, warmup: int, support: str = "double") -> dict:
