@@ -79,7 +79,6 @@ class Simulator(World):
         self._is_robot_geom = m.geom_bodyid > 0
         self._geom_body = m.geom_bodyid.copy()
         # body -> its parent, to test subtree membership
-        self._body_parent = m.body_parentid.copy()
         self._pushes: list[_Push] = []
         self._pushed_bodies: set[int] = set()
         self._grasps: dict[str, tuple[str, str]] = {}  # hand frame -> (target geom, kind)
@@ -87,6 +86,8 @@ class Simulator(World):
         self._nstep = 0
         self._kin_step = -1
         self._contact_step = -1
+        self._body_sets: dict[tuple[str, bool], np.ndarray] = {}  # (frame, subtree) -> (nbody,) bool
+        self._masks: dict[tuple[str, bool], np.ndarray] = {}  # the last step's contact masks
         self._con_body = np.empty(0, dtype=np.intp)
         self._con_pos = np.empty((0, 3))
         self._con_C = np.empty((0, 6))
@@ -323,6 +324,7 @@ class Simulator(World):
         if self._contact_step == self._nstep:
             return
         self._contact_step = self._nstep
+        self._masks.clear()
         m, d = self.model, self.data
         n = d.ncon
         if n == 0:
@@ -360,22 +362,34 @@ class Simulator(World):
         self._con_fn = np.abs(F[:, 0])  # normal force [N]
 
     def _frame_mask(self, frame: str, subtree: bool) -> tuple[np.ndarray, int]:
+        """(mask over the last step's contacts of those on ``frame``'s bodies, the frame's site id)."""
         sid = self.scene.site_id(frame)
-        fb = self.scene.frame_body[frame]
         self._contacts()
-        group = self.scene.contact_bodies.get(frame)
-        if group is not None and not subtree:  # on a foot or a hand: every link of it
-            return np.isin(self._con_body, group), sid
-        if not subtree:
-            return self._con_body == fb, sid
-        return np.array([self._in_subtree(b, fb) for b in self._con_body], dtype=bool), sid
+        key = (frame, subtree)
+        mask = self._masks.get(key)
+        if mask is None:
+            bodies = self._body_sets.get(key)
+            if bodies is None:
+                bodies = self._body_sets[key] = self._frame_bodies(frame, subtree)
+            mask = self._masks[key] = bodies[self._con_body]
+        return mask, sid
 
-    def _in_subtree(self, b: int | np.integer, root: int) -> bool:
-        while b > 0:
-            if b == root:
-                return True
-            b = self._body_parent[b]
-        return False
+    def _frame_bodies(self, frame: str, subtree: bool) -> np.ndarray:
+        """(nbody,) whether a body's contacts are ``frame``'s: every link of a foot or a hand the
+        frame is on, else the frame's body (and, with ``subtree``, its descendants); never the world."""
+        fb = self.scene.frame_body[frame]
+        group = self.scene.contact_bodies.get(frame)
+        out = np.zeros(self.model.nbody, dtype=bool)
+        if group is not None and not subtree:  # on a foot or a hand: every link of it
+            out[list(group)] = True
+        elif not subtree:
+            out[fb] = True
+        else:
+            parent = self.model.body_parentid
+            for b in range(1, self.model.nbody):  # parents come before their children
+                out[b] = b == fb or out[parent[b]]
+        out[0] = False  # body 0 marks a contact that is not robot-environment
+        return out
 
     def contact_wrench_world(self, frame: str, *, subtree: bool = False, grasp: bool = True) -> np.ndarray:
         """(6,) total wrench [f (N), m (N·m)] of the environment on the body carrying
