@@ -157,6 +157,7 @@ def test_hand_contact_by_role(talos):
     orientation task (g1: its rubber hand has no collision geometry, the pane touches the wrist
     link's mesh); a hand_contact not among the choices is a ConfigError naming them."""
     cls = load_behaviour("wipe_window")
+    talos.update(talos.q_nominal, np.zeros(talos.nv))  # a behaviour is built on a robot at rest (as the runner's)
     t = cls(talos)
     assert t.hand_contact == "plane" and isinstance(t.hand, PlaneContact)
     g1 = load_robot("g1")
