@@ -52,7 +52,7 @@ from . import scene_spec as steps
 from .appearance import dress
 from .props import Prop
 from .scene_edits import apply_model_edits, resolve_mesh_paths
-from .scene_spec import CONES, INTEGRATORS, ROOT_JOINT
+from .scene_spec import CONES, INTEGRATORS, ROOT_JOINT, subtree_mask
 
 if TYPE_CHECKING:
     from ..robot import RobotModel
@@ -143,6 +143,20 @@ class Scene:
     @property
     def foot_frames(self) -> tuple[str, ...]:
         return tuple(self.sole_geoms)
+
+    def contact_body_mask(self, frame: str, subtree: bool = False) -> np.ndarray:
+        """(nbody,) whether a body's contacts are ``frame``'s: every link of the foot or hand the
+        frame is on (:attr:`contact_bodies`), else the frame's body (and, with ``subtree``, its
+        descendants); never the world (body 0 marks a contact that is not robot-environment)."""
+        fb = self.frame_body[frame]
+        group = self.contact_bodies.get(frame)
+        if subtree or group is None:
+            out = subtree_mask(self.model, fb) if subtree else np.arange(self.model.nbody) == fb
+        else:  # on a foot or a hand: every link of it
+            out = np.zeros(self.model.nbody, dtype=bool)
+            out[list(group)] = True
+        out[0] = False
+        return out
 
     def site_id(self, frame: str) -> int:
         if frame not in self.sites:

@@ -256,16 +256,20 @@ def disable_ground_touching(m: mujoco.MjModel, spec: mujoco.MjSpec, robot: Robot
     return removed
 
 
+def subtree_mask(m: mujoco.MjModel, root: int) -> np.ndarray:
+    """(nbody,) whether each body is ``root`` or one of its descendants (MuJoCo numbers every
+    body after its parent)."""
+    out = np.zeros(m.nbody, dtype=bool)
+    parent = m.body_parentid
+    for b in range(1, m.nbody):
+        out[b] = b == root or out[parent[b]]
+    return out
+
+
 def limb_contact_bodies(m: mujoco.MjModel, frame_body: dict[str, int],
                         limb_frames: Iterable[str]) -> dict[str, tuple[int, ...]]:
     """Every frame on a foot's or a hand's body (the sole, a fingertip frame) → the body ids of
     all that limb's links (its body and subtree), whose contacts are that frame's."""
-    children: dict[int, list[int]] = {}
-    for b in range(1, m.nbody):
-        children.setdefault(int(m.body_parentid[b]), []).append(b)
-
-    def below(b: int) -> list[int]:
-        return [b] + [c for k in children.get(b, []) for c in below(k)]
-
-    limbs = {frame_body[f]: tuple(below(frame_body[f])) for f in limb_frames}
+    limbs = {frame_body[f]: tuple(int(b) for b in np.flatnonzero(subtree_mask(m, frame_body[f])))
+             for f in limb_frames}
     return {f: limbs[b] for f, b in frame_body.items() if b in limbs}

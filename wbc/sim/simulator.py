@@ -370,26 +370,9 @@ class Simulator(World):
         if mask is None:
             bodies = self._body_sets.get(key)
             if bodies is None:
-                bodies = self._body_sets[key] = self._frame_bodies(frame, subtree)
+                bodies = self._body_sets[key] = self.scene.contact_body_mask(frame, subtree)
             mask = self._masks[key] = bodies[self._con_body]
         return mask, sid
-
-    def _frame_bodies(self, frame: str, subtree: bool) -> np.ndarray:
-        """(nbody,) whether a body's contacts are ``frame``'s: every link of a foot or a hand the
-        frame is on, else the frame's body (and, with ``subtree``, its descendants); never the world."""
-        fb = self.scene.frame_body[frame]
-        group = self.scene.contact_bodies.get(frame)
-        out = np.zeros(self.model.nbody, dtype=bool)
-        if group is not None and not subtree:  # on a foot or a hand: every link of it
-            out[list(group)] = True
-        elif not subtree:
-            out[fb] = True
-        else:
-            parent = self.model.body_parentid
-            for b in range(1, self.model.nbody):  # parents come before their children
-                out[b] = b == fb or out[parent[b]]
-        out[0] = False  # body 0 marks a contact that is not robot-environment
-        return out
 
     def contact_wrench_world(self, frame: str, *, subtree: bool = False, grasp: bool = True) -> np.ndarray:
         """(6,) total wrench [f (N), m (N·m)] of the environment on the body carrying
