@@ -388,6 +388,12 @@ class AnalyticController(Controller):
         order = np.argsort(np.abs(first[0]) / np.maximum(tmax, TINY))
         tried = np.zeros(tau.shape[0], dtype=bool)  # offered release (each joint once: no cycling)
         n_pass, n_released = 0, 0
+
+        def add_resolved(tau: np.ndarray, over: np.ndarray, info_p: dict, status_p: str) -> None:
+            """A re-solve's candidate, with the passes and releases so far."""
+            cands.append((np.clip(tau, -tmax, tmax), {**info_p, "saturation_released": n_released}, status_p,
+                          "re-solve", n_pass, int(np.count_nonzero(over)), int(np.count_nonzero(fixed | over))))
+
         while n_pass < self.saturation_iterations:
             n_pass += 1
             # fix the joints over their limit at it, re-solve steps 2-5 over the others
@@ -398,8 +404,7 @@ class AnalyticController(Controller):
                 break
             tau, info_p, status_p = solved
             over = np.abs(tau) > tmax  # the fixed joints are at their limit, not over it
-            cands.append((np.clip(tau, -tmax, tmax), {**info_p, "saturation_released": n_released}, status_p,
-                          "re-solve", n_pass, int(np.count_nonzero(over)), int(np.count_nonzero(fixed | over))))
+            add_resolved(tau, over, info_p, status_p)
             # release (active-set style): a fixed joint whose re-solve with it free puts its torque
             # inside its limit is freed; one trial per pass, each joint offered once
             while not over.any() and self.saturation_release and n_pass < self.saturation_iterations:
@@ -417,8 +422,7 @@ class AnalyticController(Controller):
                 n_released += 1
                 tau, info_p, status_p = solved
                 over = np.abs(tau) > tmax
-                cands.append((np.clip(tau, -tmax, tmax), {**info_p, "saturation_released": n_released}, status_p,
-                              "re-solve", n_pass, int(np.count_nonzero(over)), int(np.count_nonzero(fixed | over))))
+                add_resolved(tau, over, info_p, status_p)
             if not over.any():
                 break
         scores = [score(t, levels, conditions, c[0], self.degraded_tol, NEW_VIOLATION_TOL) for c in cands]
