@@ -27,6 +27,7 @@ import datetime as _dt
 import json
 import os
 import platform
+import sys
 import time
 from collections import Counter
 from pathlib import Path
@@ -40,14 +41,11 @@ from wbc.controllers import make_controller
 from wbc.controllers.analytic import AnalyticController
 from wbc.report import cpu_name
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _timing import stats  # noqa: E402
+
 RESULTS = Path(__file__).resolve().parent / "results"
 VARIANTS = ("analytic_fast", "analytic_reference", "qp")
-
-
-def _stats(samples_s) -> dict[str, float]:
-    a = np.asarray(samples_s) * 1e6
-    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)),
-            "mean_us": float(a.mean()), "max_us": float(a.max())}
 
 
 def _scene(robot, support: str) -> tuple[list, list]:
@@ -103,9 +101,9 @@ def run_support(support: str, steps: int, warmup: int, noise: float, seed: int) 
         "support": support,
         "contacts": [c.name for c in contacts],
         "tasks": [t.name for t in tasks],
-        "wall": {k: _stats(wall[k]) for k in VARIANTS},
-        "thread_time": {k: _stats(cpu[k]) for k in VARIANTS},
-        "parts_wall": {k: {p: _stats(v) for p, v in parts[k].items()} for k in VARIANTS},
+        "wall": {k: stats(wall[k]) for k in VARIANTS},
+        "thread_time": {k: stats(cpu[k]) for k in VARIANTS},
+        "parts_wall": {k: {p: stats(v) for p, v in parts[k].items()} for k in VARIANTS},
         "ratio_to_qp": {},
         "statuses": {k: dict(v) for k, v in statuses.items()},
         "fast_paths": dict(paths),

@@ -32,6 +32,7 @@ import datetime as _dt
 import json
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -41,15 +42,12 @@ import pinocchio as pin
 import wbc
 from wbc.report import cpu_name
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _timing import stats  # noqa: E402
+
 RESULTS = Path(__file__).resolve().parent / "results"
 LOCAL, LWA = pin.ReferenceFrame.LOCAL, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 VARIANTS = ("bare", "update_default", "update_compiled", "frames_default", "frames_compiled")
-
-
-def _stats(samples_ns: np.ndarray) -> dict[str, float]:
-    a = samples_ns * 1e-3
-    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)),
-            "mean_us": float(a.mean()), "max_us": float(a.max())}
 
 
 def stand_frames(robot: wbc.RobotModel) -> list[tuple[int, pin.ReferenceFrame]]:
@@ -140,7 +138,7 @@ def run(samples: int, warmup: int, noise: float, seed: int) -> dict:
             gap("placement", compiled.placement(f).homogeneous, default.placement(f).homogeneous)
         gap("com_drift", compiled.com_drift, default.com_drift)
 
-    st = {k: _stats(times[k]) for k in VARIANTS}
+    st = {k: stats(times[k], scale=1e-3) for k in VARIANTS}
 
     def ratio(a: str, b: str) -> dict[str, float]:
         return {"median": st[a]["median_us"] / st[b]["median_us"], "p99": st[a]["p99_us"] / st[b]["p99_us"]}

@@ -51,6 +51,7 @@ import gc
 import json
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -62,6 +63,9 @@ from wbc.controllers import make_controller
 from wbc.controllers.base import Controller, register
 from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _timing import stats  # noqa: E402
 
 wbc.set_thread_limits()  # one BLAS and OpenMP thread, before anything is timed
 
@@ -92,12 +96,6 @@ VARIANTS = {  # the first is the controller's default on the default robot (the 
 #: the variants of the QP's default form whose replays compare the trims (the same run)
 TRIMS = ("compiled-terms/raw-daqp/screened", "compiled-terms/raw-daqp", "compiled-terms/daqp-solver",
          "python-terms/compiled-frames", "daqp-native/eliminated", "daqp-native/eliminated/numpy")
-
-
-def _stats(a_s: np.ndarray) -> dict[str, float]:
-    a = np.asarray(a_s) * 1e6
-    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)), "max_us": float(a.max()),
-            "mean_us": float(a.mean()), "n": int(a.size)}
 
 
 def _split_options(options: dict) -> tuple[bool, dict]:
@@ -156,11 +154,11 @@ def measure(support: str, options: dict, steps: int, warmup: int) -> dict:
         "statuses": {s: int(np.count_nonzero(log.status[keep] == c)) for s, c in
                      (("ok", 0), ("clamped", 1), ("degraded", 2), ("infeasible", 3), ("failed", 4))},
         "timings": {
-            "model_update": _stats(log.time_update[keep]),
-            "build": _stats(log.time_build[keep]),
-            "solve": _stats(log.time_solve[keep]),
-            "step": _stats(step[keep]),
-            "pinocchio_computeAllTerms": _stats(cat_a),
+            "model_update": stats(log.time_update[keep]),
+            "build": stats(log.time_build[keep]),
+            "solve": stats(log.time_solve[keep]),
+            "step": stats(step[keep]),
+            "pinocchio_computeAllTerms": stats(cat_a),
         },
     }
     out["step_over_computeAllTerms_median"] = out["timings"]["step"]["median_us"] / out["timings"][
@@ -224,7 +222,7 @@ def measure_same_states(names: list[str], steps: int, warmup: int) -> dict:
         t = np.asarray(ctrl.times[name])[warmup:]
         ok = sum(s in ("ok", "clamped") for s in ctrl.statuses[name][warmup:])
         out["variants"][name] = {
-            "compute": _stats(t[:, 0]), "build": _stats(t[:, 1]), "solve": _stats(t[:, 2]),
+            "compute": stats(t[:, 0]), "build": stats(t[:, 1]), "solve": stats(t[:, 2]),
             "ratio_to_first_median": float(np.median(t[:, 0] / base)), "ok_steps": int(ok),
         }
     return out
@@ -333,7 +331,7 @@ def measure_replay(options: dict, steps: int, warmup: int, support: str = "doubl
     tu, tc = np.asarray(tu[warmup:]), np.asarray(tc[warmup:])
     # the replay must compute what the loop computed: its torques are the closed loop's
     return {"task": "stand" if support == "double" else "one_foot", "steps": int(tu.size),
-            "model_update": _stats(tu), "compute": _stats(tc), "step": _stats(tu + tc),
+            "model_update": stats(tu), "compute": stats(tc), "step": stats(tu + tc),
             "tau_max_diff_to_closed_loop": dtau}
 
 
@@ -375,8 +373,8 @@ def measure_replay_variants(names: list[str], support: str, steps: int, warmup: 
     for n in names:
         w, c = wall[n][warmup:], cpu[n][warmup:]
         p = parts[n][warmup:]
-        out["variants"][n] = {"step_wall": _stats(w), "step_cpu": _stats(c), "model_update": _stats(p[:, 0]),
-                              "build": _stats(p[:, 1]), "solve": _stats(p[:, 2]),
+        out["variants"][n] = {"step_wall": stats(w), "step_cpu": stats(c), "model_update": stats(p[:, 0]),
+                              "build": stats(p[:, 1]), "solve": stats(p[:, 2]),
                               "ratio_to_first_median_wall": float(np.median(w / w0)),
                               "ratio_to_first_median_cpu": float(np.median(c / c0)),
                               "tau_max_diff_to_recording": dtau[n]}
@@ -435,7 +433,7 @@ def measure_gc(support: str, steps: int, warmup: int, block: int = 100) -> dict:
                         wall[mode].append((t1 - t0) * 1e-9)
                         cpu[mode].append((c1 - c0) * 1e-9)
     return {"task": "stand" if support == "double" else "one_foot", "variant": name, "block": block,
-            "modes": {m: {"step_wall": _stats(np.asarray(wall[m])), "step_cpu": _stats(np.asarray(cpu[m]))}
+            "modes": {m: {"step_wall": stats(np.asarray(wall[m])), "step_cpu": stats(np.asarray(cpu[m]))}
                       for m in GC_MODES}}
 
 
