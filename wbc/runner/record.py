@@ -100,7 +100,10 @@ class Recorder:
         self.behaviour = behaviour
         self._model = robot_true.model
         self._data = robot_true.model.createData()
-        self._allowed = set(allowed)
+        self._allowed = frozenset(allowed)
+        self._keys, self._frames = tuple(log.frames), tuple(log.frames.values())
+        self._wrench = np.zeros((len(self._keys), 6))  # one step's readout, frame by frame
+        self._touch = np.zeros(len(self._keys), dtype=bool)
 
     def command(self, i: int, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray, cmd, contacts,
                 t_update: float) -> None:
@@ -138,10 +141,11 @@ class Recorder:
     def contacts(self, i: int) -> None:
         """Record the contact wrenches and touches of the world's last step as step i's."""
         log, world = self.log, self.world
-        for key, frame in log.frames.items():
-            log.wrench[key][i] = world.contact_wrench(frame)
-            log.touch[key][i] = world.in_contact(frame)
-        log.other_ground_contact[i] = bool(set(world.ground_contacts()) - self._allowed)
+        world.contact_wrenches(self._frames, self._wrench, self._touch)
+        for k, key in enumerate(self._keys):
+            log.wrench[key][i] = self._wrench[k]
+            log.touch[key][i] = self._touch[k]
+        log.other_ground_contact[i] = world.contact_outside(self._allowed)
 
 
 def contact_params(c: Contact) -> dict:

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from ..errors import ConfigError, SimulationError, UnknownNameError
+from . import contact_readout
+from .contact_readout import contact_table, frame_wrenches
 from .scene import Scene, build_scene
 from .world import World
 
@@ -21,6 +24,16 @@ _BAD_STATE_WARNINGS = (
     int(mujoco.mjtWarning.mjWARN_BADQVEL),
     int(mujoco.mjtWarning.mjWARN_BADQACC),
 )
+
+
+class _Readout:
+    """The tables and outputs of :func:`frame_wrenches` for one tuple of k frames."""
+
+    def __init__(self, masks: np.ndarray, sites: np.ndarray, k: int) -> None:
+        self.masks, self.sites = masks, sites  # (k, nbody) bool, (k,) site ids
+        self.grasp = np.zeros((k, 6))
+        self.w_world, self.w_frame = np.empty((k, 6)), np.empty((k, 6))
+        self.touch = np.empty(k, dtype=bool)
 
 
 @dataclass
@@ -82,17 +95,19 @@ class Simulator(World):
         self._pushes: list[_Push] = []
         self._pushed_bodies: set[int] = set()
         self._grasps: dict[str, tuple[str, str]] = {}  # hand frame -> (target geom, kind)
-        self._f6n = np.empty((64, 6))
+        self._f6n = np.empty((0, 6))  # per-contact buffers, grown by _contacts
         self._nstep = 0
         self._kin_step = -1
         self._contact_step = -1
         self._body_sets: dict[tuple[str, bool], np.ndarray] = {}  # (frame, subtree) -> (nbody,) bool
         self._masks: dict[tuple[str, bool], np.ndarray] = {}  # the last step's contact masks
-        self._con_body = np.empty(0, dtype=np.intp)
-        self._con_pos = np.empty((0, 3))
-        self._con_C = np.empty((0, 6))
-        self._con_fn = np.empty(0)
-        self._con_other = np.empty(0, dtype=np.intp)
+        self._con_Cbuf, self._con_fnbuf = np.empty((0, 6)), np.empty(0)
+        self._con_bodybuf, self._con_otherbuf = np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
+        self._con_body, self._con_other = self._con_bodybuf, self._con_otherbuf
+        self._con_pos, self._con_C, self._con_fn = np.empty((0, 3)), self._con_Cbuf, self._con_fnbuf
+        self._readouts: dict[tuple, _Readout] = {}  # (frames, subtree) -> the kernel's tables
+        self._outside: dict[frozenset, np.ndarray] = {}  # allowed body names -> (nbody,) not allowed
+        contact_readout.warm_up()
         self._bad_count = 0
         self.reset(self.robot.q_nominal)
 
@@ -320,46 +335,31 @@ class Simulator(World):
     def _contacts(self) -> None:
         """Cache the robot-environment contacts of the last step (world axes): per contact
         the robot body, the other geom, the position p, and C = [f, τ + p × f], the force
-        and moment about the world origin ON the robot."""
+        and moment about the world origin ON the robot (:func:`contact_table`)."""
         if self._contact_step == self._nstep:
             return
         self._contact_step = self._nstep
         self._masks.clear()
         m, d = self.model, self.data
         n = d.ncon
-        if n == 0:
-            self._con_body = self._con_other = np.empty(0, dtype=np.intp)
-            self._con_pos = np.empty((0, 3))
-            self._con_C = np.empty((0, 6))
-            self._con_fn = np.empty(0)
-            return
-        con = d.contact
-        geoms = con.geom
-        robot = self._is_robot_geom[geoms]  # (n, 2)
-        on2 = robot[:, 1]  # the robot geom is geom2
-        mixed = robot[:, 0] != on2  # a robot-environment pair (all of them, with the default filtering)
         if self._f6n.shape[0] < n:
             self._f6n = np.empty((2 * n, 6))
+            self._con_Cbuf = np.empty((2 * n, 6))
+            self._con_fnbuf = np.empty(2 * n)
+            self._con_bodybuf = np.empty(2 * n, dtype=np.intp)
+            self._con_otherbuf = np.empty(2 * n, dtype=np.intp)
         F = self._f6n[:n]
-        if mixed.all():
-            for i in range(n):
-                mujoco.mj_contactForce(m, d, i, F[i])  # on geom2, in the contact frame
-        else:
-            F[:] = 0.0
-            for i in np.flatnonzero(mixed).tolist():
-                mujoco.mj_contactForce(m, d, i, F[i])
-        # rows of frame: normal (geom1 -> geom2), tangents; world = f_local @ frame
-        C = np.matmul(F.reshape(n, 2, 3), con.frame.reshape(n, 3, 3)).reshape(n, 6)
-        C *= np.where(on2, 1.0, -1.0)[:, None]  # now on the robot
-        p = con.pos
-        C[:, 3:6] += np.einsum("ijk,nj,nk->ni", _EPS, p, C[:, 0:3])  # + p × f
-        body = self._geom_body[np.where(on2, geoms[:, 1], geoms[:, 0])]
-        body[~mixed] = 0  # not a robot-environment pair: no frame is on body 0
-        self._con_body = body
-        self._con_other = np.where(on2, geoms[:, 0], geoms[:, 1])
-        self._con_pos = p
-        self._con_C = C
-        self._con_fn = np.abs(F[:, 0])  # normal force [N]
+        self._con_C, self._con_fn = self._con_Cbuf[:n], self._con_fnbuf[:n]
+        self._con_body, self._con_other = self._con_bodybuf[:n], self._con_otherbuf[:n]
+        if n == 0:
+            self._con_pos = np.empty((0, 3))
+            return
+        for i in range(n):
+            mujoco.mj_contactForce(m, d, i, F[i])  # on geom2, in the contact frame
+        con = d.contact
+        self._con_pos = p = con.pos
+        contact_table(F, con.geom, con.frame, p, self._is_robot_geom, self._geom_body,
+                      self._con_C, self._con_fn, self._con_body, self._con_other)
 
     def _frame_mask(self, frame: str, subtree: bool) -> tuple[np.ndarray, int]:
         """(mask over the last step's contacts of those on ``frame``'s bodies, the frame's site id)."""
@@ -368,11 +368,43 @@ class Simulator(World):
         key = (frame, subtree)
         mask = self._masks.get(key)
         if mask is None:
-            bodies = self._body_sets.get(key)
-            if bodies is None:
-                bodies = self._body_sets[key] = self.scene.contact_body_mask(frame, subtree)
-            mask = self._masks[key] = bodies[self._con_body]
+            mask = self._masks[key] = self._body_set(frame, subtree)[self._con_body]
         return mask, sid
+
+    def _body_set(self, frame: str, subtree: bool) -> np.ndarray:
+        """(nbody,) bool: the bodies whose contacts are ``frame``'s (cached Scene table)."""
+        key = (frame, subtree)
+        bodies = self._body_sets.get(key)
+        if bodies is None:
+            bodies = self._body_sets[key] = self.scene.contact_body_mask(frame, subtree)
+        return bodies
+
+    def _readout(self, frames: tuple[str, ...], subtree: bool, grasp: bool) -> _Readout:
+        """:func:`frame_wrenches` of ``frames`` for the last step (cached tables, fresh outputs)."""
+        self._contacts()
+        key = (frames, subtree)
+        r = self._readouts.get(key)
+        if r is None:
+            masks = np.array([self._body_set(f, subtree) for f in frames], dtype=bool).reshape(len(frames), -1)
+            sites = np.array([self.scene.site_id(f) for f in frames], dtype=np.intp)
+            r = self._readouts[key] = _Readout(masks, sites, len(frames))
+        r.grasp[:] = 0.0
+        if grasp and self._grasps:
+            for k, f in enumerate(frames):
+                if f in self._grasps:
+                    r.grasp[k] = self._grasp_wrench_world(f)
+        d = self.data
+        frame_wrenches(self._con_C, self._con_body, r.masks, d.site_xpos[r.sites], d.site_xmat[r.sites], r.grasp,
+                       r.w_world, r.w_frame, r.touch)
+        return r
+
+    def contact_wrenches(self, frames: Sequence[str], wrench_out: np.ndarray, touch_out: np.ndarray) -> None:
+        """:meth:`contact_wrench` (frame axes) and :meth:`in_contact` of every frame of ``frames``
+        (k) in one pass over the last step's contacts, into ``wrench_out`` (k, 6) and
+        ``touch_out`` (k,) bool."""
+        r = self._readout(tuple(frames), False, True)
+        wrench_out[:] = r.w_frame
+        touch_out[:] = r.touch
 
     def contact_wrench_world(self, frame: str, *, subtree: bool = False, grasp: bool = True) -> np.ndarray:
         """(6,) total wrench [f (N), m (N·m)] of the environment on the body carrying
@@ -382,11 +414,7 @@ class Simulator(World):
         geoms of its whole subtree with ``subtree=True``, e.g. a hand's fingers) and, with
         ``grasp=True``, the force of an active grasp constraint on that frame.
         """
-        mask, sid = self._frame_mask(frame, subtree)
-        w = _shift(self._con_C[mask].sum(axis=0), self.data.site_xpos[sid])
-        if grasp and frame in self._grasps:
-            w += self._grasp_wrench_world(frame)
-        return w
+        return self._readout((frame,), subtree, grasp).w_world[0].copy()
 
     def contact_wrench(self, frame: str, *, subtree: bool = False, grasp: bool = True) -> np.ndarray:
         """(6,) wrench [fx fy fz mx my mz] of the environment ON the robot at ``frame``:
@@ -395,9 +423,7 @@ class Simulator(World):
         For a sole frame (z up into the leg) on the ground, fz > 0 is the normal force and
         the centre of pressure in the sole frame is (−my / fz, mx / fz).
         """
-        ww = self.contact_wrench_world(frame, subtree=subtree, grasp=grasp)
-        R = self.data.site_xmat[self.scene.site_id(frame)].reshape(3, 3)
-        return (ww.reshape(2, 3) @ R).reshape(6)  # R^T f, R^T m
+        return self._readout((frame,), subtree, grasp).w_frame[0].copy()
 
     def in_contact(self, frame: str, min_force: float = 0.0, *, subtree: bool = False) -> bool:
         """Whether the body of ``frame`` (or its subtree) touched the environment in the last
@@ -406,6 +432,17 @@ class Simulator(World):
         if not mask.any():
             return False
         return min_force <= 0.0 or bool(self._con_fn[mask].sum() > min_force)
+
+    def contact_outside(self, allowed: frozenset[str]) -> bool:
+        """Whether a robot body not named in ``allowed`` touched the ground or a prop in the
+        last step (``set(ground_contacts()) - allowed`` is not empty)."""
+        self._contacts()
+        outside = self._outside.get(allowed)
+        if outside is None:
+            sc = self.scene
+            outside = np.array([b > 0 and sc.body_name(b) not in allowed for b in range(self.model.nbody)])
+            self._outside[allowed] = outside
+        return bool(outside[self._con_body].any())
 
     def body_of(self, frame: str) -> str:
         """Name of the MuJoCo body that carries ``frame`` (after static links were fused)."""
@@ -446,7 +483,11 @@ class Simulator(World):
         ``point`` (3,) [m] in world axes (last step)."""
         self._contacts()
         p = np.asarray(point, dtype=float)
-        w = _shift(self._con_C[self._con_body > 0].sum(axis=0), p)
+        w, w_frame, touch = np.empty((1, 6)), np.empty((1, 6)), np.empty(1, dtype=bool)
+        robot = (np.arange(self.model.nbody) > 0).reshape(1, -1)
+        frame_wrenches(self._con_C, self._con_body, robot, p.reshape(1, 3), np.eye(3).reshape(1, 9), np.zeros((1, 6)),
+                       w, w_frame, touch)
+        w = w[0]
         for hand in self._grasps:
             g = self._grasp_wrench_world(hand)
             o = self.data.site_xpos[self.scene.sites[hand]]
@@ -558,15 +599,6 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
 
 
-def _shift(w0: np.ndarray, o: np.ndarray) -> np.ndarray:
-    """Wrench [f, m] about the world origin -> about point o: m_o = m - o × f (in place)."""
-    f = w0
-    w0[3] -= o[1] * f[2] - o[2] * f[1]
-    w0[4] -= o[2] * f[0] - o[0] * f[2]
-    w0[5] -= o[0] * f[1] - o[1] * f[0]
-    return w0
-
-
 def _point_geom_distance(m: mujoco.MjModel, d: mujoco.MjData, gid: int, p: np.ndarray) -> float:
     """Distance [m] of point p to the surface of geom gid (0 inside), for props' geom types."""
     c = d.geom_xpos[gid]
@@ -584,8 +616,3 @@ def _point_geom_distance(m: mujoco.MjModel, d: mujoco.MjData, gid: int, p: np.nd
             return max(float(np.linalg.norm(local - np.array([0.0, 0.0, z]))) - size[0], 0.0)
         return float(np.hypot(max(radial - size[0], 0.0), abs(local[2]) - size[1] if abs(local[2]) > size[1] else 0.0))
     return float(np.linalg.norm(p - c))
-
-
-_EPS = np.zeros((3, 3, 3))  # Levi-Civita symbol: (a × b)_i = ε_ijk a_j b_k
-_EPS[0, 1, 2] = _EPS[1, 2, 0] = _EPS[2, 0, 1] = 1.0
-_EPS[0, 2, 1] = _EPS[2, 1, 0] = _EPS[1, 0, 2] = -1.0

@@ -94,6 +94,17 @@ class World(ABC):
     def in_contact(self, frame: str) -> bool:
         """Whether the body of ``frame`` touched the environment during the last step."""
 
+    def contact_wrenches(self, frames: Sequence[str], wrench_out: np.ndarray, touch_out: np.ndarray) -> None:
+        """:meth:`contact_wrench` and :meth:`in_contact` of each of the k ``frames``, into
+        ``wrench_out`` (k, 6) and ``touch_out`` (k,) bool (a world may do it in one pass)."""
+        for k, frame in enumerate(frames):
+            wrench_out[k] = self.contact_wrench(frame)
+            touch_out[k] = self.in_contact(frame)
+
+    def contact_outside(self, allowed: frozenset[str]) -> bool:
+        """Whether a body not named in ``allowed`` touched the environment in the last step."""
+        return bool(set(self.ground_contacts()) - allowed)
+
     @abstractmethod
     def body_of(self, frame: str) -> str:
         """Name of the body that carries ``frame`` (as :meth:`ground_contacts` names it)."""

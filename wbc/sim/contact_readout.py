@@ -1,0 +1,125 @@
+"""The simulator's contact readout, compiled: MuJoCo's contacts of a step to per-frame wrenches.
+
+Two kernels, one pass each, called by :class:`wbc.sim.Simulator`:
+
+- :func:`contact_table` turns the step's contact forces (``mj_contactForce``: [f, τ] on
+  geom2 in the contact frame) into, per contact, the robot body it acts on and
+  C = [f, τ + p × f], the force and moment about the world origin ON the robot (world axes);
+- :func:`frame_wrenches` sums C over the contacts on each frame's bodies (a frame × body
+  table, :meth:`wbc.sim.Scene.contact_body_mask`), moves the moment to the frame's origin,
+  adds a grasp's wrench, and gives the result in world and frame axes.
+
+Shapes: n contacts, k frames, nbody bodies, ngeom geoms; wrenches are [f (N), m (N·m)].
+The first call compiles (seconds; cached on disk by numba beside this module).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+from ..jit import warm
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):  # pragma: no cover - compiled
+    """a × b + c rounded once (LLVM's fma)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        d = ir.DoubleType()
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]), "llvm.fma.f64")
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@njit(cache=True, inline="always")
+def _dot3(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
+    """a · b for 3-vectors as fma(a2, b2, fma(a1, b1, a0 b0)): the rounding of numpy's matmul
+    of small matrices on an FMA machine (OpenBLAS), so that the readout equals a numpy one."""
+    return _fma(a2, b2, _fma(a1, b1, a0 * b0))
+
+
+@njit(cache=True)
+def contact_table(F, geom, frame, pos, is_robot_geom, geom_body, C, fn, body, other):  # pragma: no cover - compiled
+    """Per contact i of the n in ``F`` (n, 6) (MuJoCo's [f, τ] on geom2, contact frame):
+    ``C[i]`` = [f, τ + p × f] on the robot about the world origin in world axes, ``fn[i]``
+    the normal force [N], ``body[i]`` the robot body (0 when the pair is not robot-environment:
+    its C is zero) and ``other[i]`` the environment geom.
+
+    Args:
+        F: (n, 6) contact forces; geom: (n, 2) geom pairs; frame: (n, 9) contact frames (rows:
+        normal from geom1 to geom2, tangents); pos: (n, 3) contact points [m];
+        is_robot_geom, geom_body: (ngeom,) tables. C (n, 6), fn (n,), body, other (n,): out.
+    """
+    for i in range(F.shape[0]):
+        g1, g2 = geom[i, 0], geom[i, 1]
+        on2 = is_robot_geom[g2]
+        mixed = is_robot_geom[g1] != on2
+        s = 1.0 if on2 else -1.0  # the force on geom2 -> on the robot
+        for r in range(2):
+            for j in range(3):
+                v = 0.0
+                if mixed:
+                    v = _dot3(F[i, 3 * r], F[i, 3 * r + 1], F[i, 3 * r + 2], frame[i, j], frame[i, 3 + j], frame[i, 6 + j])
+                C[i, 3 * r + j] = v * s
+        p0, p1, p2 = pos[i, 0], pos[i, 1], pos[i, 2]
+        f0, f1, f2 = C[i, 0], C[i, 1], C[i, 2]
+        C[i, 3] += p1 * f2 - p2 * f1
+        C[i, 4] += p2 * f0 - p0 * f2
+        C[i, 5] += p0 * f1 - p1 * f0
+        fn[i] = abs(F[i, 0]) if mixed else 0.0
+        body[i] = geom_body[g2 if on2 else g1] if mixed else 0
+        other[i] = g1 if on2 else g2
+
+
+@njit(cache=True)
+def frame_wrenches(C, body, masks, origin, rot, grasp, w_world, w_frame, touch):  # pragma: no cover - compiled
+    """Per frame f of the k rows of ``masks`` (k, nbody): the sum of ``C`` (n, 6) over the
+    contacts whose ``body`` (n,) it marks, its moment moved to the frame's origin
+    ``origin[f]`` (k, 3) [m], plus ``grasp[f]`` (k, 6) (world axes, about that origin):
+    ``w_world[f]`` (k, 6); the same in the frame's axes (``rot[f]`` (k, 9): the frame's
+    rotation matrix, row-major; R^T f, R^T m): ``w_frame[f]``; ``touch[f]``: whether any
+    contact is on the frame's bodies."""
+    for f in range(masks.shape[0]):
+        w = np.zeros(6)
+        hit = False
+        for i in range(C.shape[0]):
+            if masks[f, body[i]]:
+                hit = True
+                for j in range(6):
+                    w[j] += C[i, j]
+        o = origin[f]
+        w[3] -= o[1] * w[2] - o[2] * w[1]  # about the frame's origin: m_o = m - o × f
+        w[4] -= o[2] * w[0] - o[0] * w[2]
+        w[5] -= o[0] * w[1] - o[1] * w[0]
+        for j in range(6):
+            w[j] += grasp[f, j]
+            w_world[f, j] = w[j]
+        R = rot[f]
+        for r in range(2):
+            for j in range(3):
+                w_frame[f, 3 * r + j] = _dot3(w[3 * r], w[3 * r + 1], w[3 * r + 2], R[j], R[3 + j], R[6 + j])
+        touch[f] = hit
+
+
+def warm_up() -> None:
+    """Compile (or load) both kernels on a tiny case, saying so on a cold start."""
+
+    def run() -> None:
+        F = np.zeros((1, 6))
+        geom = np.array([[0, 1]], dtype=np.int32)
+        robot = np.array([False, True])
+        gb = np.array([0, 1], dtype=np.int32)
+        C, fn = np.empty((1, 6)), np.empty(1)
+        body, other = np.empty(1, dtype=np.intp), np.empty(1, dtype=np.intp)
+        contact_table(F, geom, np.eye(3).reshape(1, 9), np.zeros((1, 3)), robot, gb, C, fn, body, other)
+        masks = np.ones((1, 2), dtype=bool)
+        frame_wrenches(C, body, masks, np.zeros((1, 3)), np.eye(3).reshape(1, 9),
+                       np.zeros((1, 6)), np.empty((1, 6)), np.empty((1, 6)), np.empty(1, dtype=bool))
+
+    warm("the contact readout", run, (contact_table, frame_wrenches))
