@@ -38,11 +38,16 @@ class Log:
         self.com = np.zeros((n, 3))
         self.com_ref = np.full((n, 3), np.nan)
         self.frames = dict(frames)
-        self.pos = {k: np.zeros((n, 3)) for k in self.frames}
-        self.rot = {k: np.zeros((n, 3, 3)) for k in self.frames}
+        # the world's measurements of every frame, one block a step (the Recorder fills a step's
+        # row at once); pos, rot, wrench and touch are their per-frame views
+        k = len(self.frames)
+        self.frame_pos, self.frame_rot = np.zeros((n, k, 3)), np.zeros((n, k, 3, 3))
+        self.frame_wrench, self.frame_touch = np.zeros((n, k, 6)), np.zeros((n, k), dtype=bool)
+        self.pos = {key: self.frame_pos[:, j] for j, key in enumerate(self.frames)}
+        self.rot = {key: self.frame_rot[:, j] for j, key in enumerate(self.frames)}
         self.pos_ref = {k: np.full((n, 3), np.nan) for k in self.frames}
-        self.wrench = {k: np.zeros((n, 6)) for k in self.frames}  # true, from the world
-        self.touch = {k: np.zeros(n, dtype=bool) for k in self.frames}  # in contact (the world)
+        self.wrench = {key: self.frame_wrench[:, j] for j, key in enumerate(self.frames)}  # true, from the world
+        self.touch = {key: self.frame_touch[:, j] for j, key in enumerate(self.frames)}  # in contact (the world)
         self.planned = {k: np.zeros(n, dtype=bool) for k in self.frames}  # controller's contact set
         self.expected = {k: np.full((n, 6), np.nan) for k in self.frames}  # controller's wrench
         self.other_ground_contact = np.zeros(n, dtype=bool)
@@ -60,19 +65,20 @@ class Log:
 
     #: the per-step arrays (one row a step) and dicts of them: what :meth:`finish` trims
     PER_STEP = ("t", "q", "v", "tau", "status", "com", "com_ref", "other_ground_contact", "base_height",
-                "time_update", "time_build", "time_solve")
+                "time_update", "time_build", "time_solve", "frame_pos", "frame_rot", "frame_wrench", "frame_touch")
     PER_STEP_DICTS = ("pos", "rot", "pos_ref", "wrench", "touch", "planned", "expected")
 
     def finish(self) -> None:
         """Trim every per-step array (:attr:`PER_STEP`, :attr:`PER_STEP_DICTS`) to the ``n`` steps
-        recorded; nothing else (``tau_max``, ``extra``) is touched, whatever its length."""
+        recorded (each frame's its own contiguous array); nothing else (``tau_max``, ``extra``) is
+        touched, whatever its length."""
         n = self.n
         for name in self.PER_STEP:
             setattr(self, name, getattr(self, name)[:n])
         for name in self.PER_STEP_DICTS:
             table = getattr(self, name)
             for k in table:
-                table[k] = table[k][:n]
+                table[k] = np.ascontiguousarray(table[k][:n])
 
     @property
     def step_time(self) -> np.ndarray:
@@ -101,9 +107,7 @@ class Recorder:
         self._model = robot_true.model
         self._data = robot_true.model.createData()
         self._allowed = frozenset(allowed)
-        self._keys, self._frames = tuple(log.frames), tuple(log.frames.values())
-        self._wrench = np.zeros((len(self._keys), 6))  # one step's readout, frame by frame
-        self._touch = np.zeros(len(self._keys), dtype=bool)
+        self._frames = tuple(log.frames.values())
 
     def command(self, i: int, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray, cmd, contacts,
                 t_update: float) -> None:
@@ -123,10 +127,8 @@ class Recorder:
         if com_ref is not None:
             log.com_ref[i] = com_ref
         active = {c.frame: (c, w) for c, w in zip(contacts, cmd.wrenches, strict=False)}
+        world.frame_placements(self._frames, log.frame_rot[i], log.frame_pos[i])
         for key, frame in log.frames.items():
-            R, p = world.frame_placement(frame)
-            log.pos[key][i] = p
-            log.rot[key][i] = R
             if frame in active:
                 c, w = active[frame]
                 log.planned[key][i] = True
@@ -141,10 +143,7 @@ class Recorder:
     def contacts(self, i: int) -> None:
         """Record the contact wrenches and touches of the world's last step as step i's."""
         log, world = self.log, self.world
-        world.contact_wrenches(self._frames, self._wrench, self._touch)
-        for k, key in enumerate(self._keys):
-            log.wrench[key][i] = self._wrench[k]
-            log.touch[key][i] = self._touch[k]
+        world.contact_wrenches(self._frames, log.frame_wrench[i], log.frame_touch[i])
         log.other_ground_contact[i] = world.contact_outside(self._allowed)
 
 

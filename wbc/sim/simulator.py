@@ -105,6 +105,7 @@ class Simulator(World):
         self._con_bodybuf, self._con_otherbuf = np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
         self._con_body, self._con_other = self._con_bodybuf, self._con_otherbuf
         self._con_pos, self._con_C, self._con_fn = np.empty((0, 3)), self._con_Cbuf, self._con_fnbuf
+        self._site_ids: dict[Sequence[str], np.ndarray] = {}  # frames -> their site ids
         self._readouts: dict[tuple, _Readout] = {}  # (frames, subtree) -> the kernel's tables
         self._outside: dict[frozenset, np.ndarray] = {}  # allowed body names -> (nbody,) not allowed
         contact_readout.warm_up()
@@ -323,6 +324,16 @@ class Simulator(World):
         sid = self.scene.site_id(frame)
         kd = self._kinematics()
         return kd.site_xmat[sid].reshape(3, 3).copy(), kd.site_xpos[sid].copy()
+
+    def frame_placements(self, frames: Sequence[str], R_out: np.ndarray, p_out: np.ndarray) -> None:
+        """:meth:`frame_placement` of each of the k ``frames`` into ``R_out`` (k, 3, 3) and
+        ``p_out`` (k, 3) [m], from one kinematics pass."""
+        sids = self._site_ids.get(frames)
+        if sids is None:
+            sids = self._site_ids[tuple(frames)] = np.array([self.scene.site_id(f) for f in frames], dtype=np.intp)
+        kd = self._kinematics()
+        R_out[:] = kd.site_xmat[sids].reshape(-1, 3, 3)
+        p_out[:] = kd.site_xpos[sids]
 
     def _kinematics(self) -> mujoco.MjData:
         if self._kin_step != self._nstep:

@@ -85,6 +85,12 @@ class World(ABC):
     def frame_placement(self, frame: str) -> tuple[np.ndarray, np.ndarray]:
         """(R (3, 3), p (3,) [m]) of ``frame`` in the world at the current state."""
 
+    def frame_placements(self, frames: Sequence[str], R_out: np.ndarray, p_out: np.ndarray) -> None:
+        """:meth:`frame_placement` of each of the k ``frames``, into ``R_out`` (k, 3, 3) and
+        ``p_out`` (k, 3) [m]."""
+        for k, frame in enumerate(frames):
+            R_out[k], p_out[k] = self.frame_placement(frame)
+
     @abstractmethod
     def contact_wrench(self, frame: str) -> np.ndarray:
         """(6,) [f, m] of the environment on the body of ``frame`` during the last step,
