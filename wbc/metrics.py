@@ -16,16 +16,23 @@ SAT_FRACTION = 0.99  # |τ| at or above this fraction of its limit counts as sat
 MIN_FZ = 5.0  # [N] a true normal force below this is "not loaded": no friction/CoP verdict
 
 
+def _standing(finite, z, nominal_height: float):
+    """The one fall rule, negated: a state stands when it is ``finite`` and its base origin's
+    height ``z`` [m] is at least :data:`FALL_HEIGHT_FRACTION` of the nominal height [m]
+    (bools and floats, or arrays of them)."""
+    return finite & (z >= FALL_HEIGHT_FRACTION * nominal_height)
+
+
 def fallen_states(q: np.ndarray, nominal_height: float) -> np.ndarray:
-    """The one fall rule, per state: (k,) True where q (k, nq) is not finite or its base origin
-    is below :data:`FALL_HEIGHT_FRACTION` of the nominal height [m] (pinocchio order)."""
+    """The fall rule per state: (k,) True where q (k, nq) is not finite or its base origin is
+    below :data:`FALL_HEIGHT_FRACTION` of the nominal height [m] (pinocchio order)."""
     q = np.atleast_2d(q)
-    return ~(np.all(np.isfinite(q), axis=1) & (q[:, 2] >= FALL_HEIGHT_FRACTION * nominal_height))
+    return ~_standing(np.all(np.isfinite(q), axis=1), q[:, 2], nominal_height)
 
 
 def fallen(q: np.ndarray, nominal_height: float) -> bool:
-    """:func:`fallen_states` of one state q (nq,)."""
-    return bool(fallen_states(q, nominal_height)[0])
+    """:func:`fallen_states` of one state q (nq,), without the arrays (the loop asks every step)."""
+    return not _standing(bool(np.isfinite(q).all()), float(q[2]), nominal_height)
 
 
 def fall_time(log) -> float | None:

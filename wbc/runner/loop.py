@@ -58,7 +58,7 @@ class Loop:
         except Exception as exc:  # a controller or behaviour bug: the run ends as a failure
             return self._fail(f"exception: {type(exc).__name__}: {exc}")
         tau = cmd.tau
-        if not np.all(np.isfinite(tau)):
+        if not np.isfinite(tau).all():
             tau = self.tau_prev
         if cfg.latency_steps:
             self.delay.append(tau)

@@ -78,13 +78,13 @@ def contact_table(F, geom, frame, pos, is_robot_geom, geom_body, C, fn, body, ot
 
 
 @njit(cache=True)
-def frame_wrenches(C, body, masks, origin, rot, grasp, w_world, w_frame, touch):  # pragma: no cover - compiled
+def frame_wrenches(C, body, masks, sites, xpos, xmat, grasp, w_world, w_frame, touch):  # pragma: no cover - compiled
     """Per frame f of the k rows of ``masks`` (k, nbody): the sum of ``C`` (n, 6) over the
     contacts whose ``body`` (n,) it marks, its moment moved to the frame's origin
-    ``origin[f]`` (k, 3) [m], plus ``grasp[f]`` (k, 6) (world axes, about that origin):
-    ``w_world[f]`` (k, 6); the same in the frame's axes (``rot[f]`` (k, 9): the frame's
-    rotation matrix, row-major; R^T f, R^T m): ``w_frame[f]``; ``touch[f]``: whether any
-    contact is on the frame's bodies."""
+    ``xpos[sites[f]]`` [m] (``xpos`` (nsite, 3), ``sites`` (k,)), plus ``grasp[f]`` (k, 6)
+    (world axes, about that origin): ``w_world[f]`` (k, 6); the same in the frame's axes
+    (``xmat[sites[f]]``: its rotation matrix, row-major (nsite, 9); R^T f, R^T m):
+    ``w_frame[f]``; ``touch[f]``: whether any contact is on the frame's bodies."""
     for f in range(masks.shape[0]):
         w = np.zeros(6)
         hit = False
@@ -93,14 +93,14 @@ def frame_wrenches(C, body, masks, origin, rot, grasp, w_world, w_frame, touch):
                 hit = True
                 for j in range(6):
                     w[j] += C[i, j]
-        o = origin[f]
+        o = xpos[sites[f]]
         w[3] -= o[1] * w[2] - o[2] * w[1]  # about the frame's origin: m_o = m - o × f
         w[4] -= o[2] * w[0] - o[0] * w[2]
         w[5] -= o[0] * w[1] - o[1] * w[0]
         for j in range(6):
             w[j] += grasp[f, j]
             w_world[f, j] = w[j]
-        R = rot[f]
+        R = xmat[sites[f]]
         for r in range(2):
             for j in range(3):
                 w_frame[f, 3 * r + j] = _dot3(w[3 * r], w[3 * r + 1], w[3 * r + 2], R[j], R[3 + j], R[6 + j])
@@ -119,7 +119,7 @@ def warm_up() -> None:
         body, other = np.empty(1, dtype=np.intp), np.empty(1, dtype=np.intp)
         contact_table(F, geom, np.eye(3).reshape(1, 9), np.zeros((1, 3)), robot, gb, C, fn, body, other)
         masks = np.ones((1, 2), dtype=bool)
-        frame_wrenches(C, body, masks, np.zeros((1, 3)), np.eye(3).reshape(1, 9),
+        frame_wrenches(C, body, masks, np.zeros(1, dtype=np.intp), np.zeros((1, 3)), np.eye(3).reshape(1, 9),
                        np.zeros((1, 6)), np.empty((1, 6)), np.empty((1, 6)), np.empty(1, dtype=bool))
 
     warm("the contact readout", run, (contact_table, frame_wrenches))

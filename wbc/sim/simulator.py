@@ -82,6 +82,9 @@ class Simulator(World):
         self.na = len(scene.qpos_adr)
         self._qadr = scene.qpos_adr
         self._dadr = scene.dof_adr
+        # pinocchio's q and v[3:] read from qpos and qvel
+        self._q_from = np.concatenate(([0, 1, 2, 4, 5, 6, 3], scene.qpos_adr)).astype(np.intp)
+        self._v_from = np.concatenate(([3, 4, 5], scene.dof_adr)).astype(np.intp)
         self._tau_lo = m.actuator_ctrlrange[:, 0].copy()
         self._tau_hi = m.actuator_ctrlrange[:, 1].copy()
         self._tau_shape = (self.na,)
@@ -204,14 +207,10 @@ class Simulator(World):
         qpos, qvel = d.qpos, d.qvel
         q = np.empty(self._nq_pin) if q_out is None else q_out
         v = np.empty(self._nv_pin) if v_out is None else v_out
-        q[0:3] = qpos[0:3]
-        q[3:6] = qpos[4:7]
-        q[6] = qpos[3]
-        q[7:] = qpos[self._qadr]
+        q[:] = qpos[self._q_from]  # base position, quaternion (x, y, z, w), joints
         mujoco.mju_quat2Mat(self._R9, qpos[3:7])
         v[0:3] = qvel[0:3] @ self._R9.reshape(3, 3)  # R^T v_world
-        v[3:6] = qvel[3:6]
-        v[6:] = qvel[self._dadr]
+        v[3:] = qvel[self._v_from]  # base angular rate (body axes), joint rates
         return float(d.time), q, v
 
     def state_mj(self) -> tuple[float, np.ndarray, np.ndarray]:
@@ -405,7 +404,7 @@ class Simulator(World):
                 if f in self._grasps:
                     r.grasp[k] = self._grasp_wrench_world(f)
         d = self.data
-        frame_wrenches(self._con_C, self._con_body, r.masks, d.site_xpos[r.sites], d.site_xmat[r.sites], r.grasp,
+        frame_wrenches(self._con_C, self._con_body, r.masks, r.sites, d.site_xpos, d.site_xmat, r.grasp,
                        r.w_world, r.w_frame, r.touch)
         return r
 
@@ -496,8 +495,8 @@ class Simulator(World):
         p = np.asarray(point, dtype=float)
         w, w_frame, touch = np.empty((1, 6)), np.empty((1, 6)), np.empty(1, dtype=bool)
         robot = (np.arange(self.model.nbody) > 0).reshape(1, -1)
-        frame_wrenches(self._con_C, self._con_body, robot, p.reshape(1, 3), np.eye(3).reshape(1, 9), np.zeros((1, 6)),
-                       w, w_frame, touch)
+        frame_wrenches(self._con_C, self._con_body, robot, np.zeros(1, dtype=np.intp), p.reshape(1, 3),
+                       np.eye(3).reshape(1, 9), np.zeros((1, 6)), w, w_frame, touch)
         w = w[0]
         for hand in self._grasps:
             g = self._grasp_wrench_world(hand)
