@@ -84,6 +84,7 @@ from wbc.motion.forces import least_torque_wrenches, stepped_bound
 from wbc.motion.ik import add_frame, arm_joints, multi_contact_posture
 from wbc.motion.ladder import ClimbPlan, LadderGeometry
 from wbc.motion.measure import longest_run
+from wbc.motion.pose import linear6
 from wbc.sim.props import Ladder
 from wbc.tasks import ContactForceTask, FrameTask
 
@@ -355,8 +356,8 @@ class ClimbLadder(HumanoidBehaviour):
             if sw is not None:
                 p, v, a = sw.traj(t)
                 task.set_gains(self._approach_gains if t >= sw.t_approach else self.foot_kp)
-                task.set_reference(pin.SE3(self.foot_rot0[s], p), velocity=np.r_[v, 0, 0, 0],
-                                   acceleration=np.r_[a, 0, 0, 0])
+                task.set_reference(pin.SE3(self.foot_rot0[s], p), velocity=linear6(v),
+                                   acceleration=linear6(a))
             h = ClimbPlan.holding(self.foot_holds[s], t)
             self.pitch_tasks[s].active = h is not None and h.index >= 0
             # hands
@@ -367,8 +368,8 @@ class ClimbLadder(HumanoidBehaviour):
             if sw is not None:
                 p, v, a = sw.traj(t)
                 task.set_gains(self._approach_gains if t >= sw.t_approach else self.hand_kp)
-                task.set_reference(pin.SE3(self.hand_rot0[s], p), velocity=np.r_[v, 0, 0, 0],
-                                   acceleration=np.r_[a, 0, 0, 0])
+                task.set_reference(pin.SE3(self.hand_rot0[s], p), velocity=linear6(v),
+                                   acceleration=linear6(a))
 
     def update(self, t: float):
         self.references(t)

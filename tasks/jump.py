@@ -67,6 +67,7 @@ from wbc.errors import BehaviourRefused, ConfigError
 from wbc.humanoid import HumanoidBehaviour
 from wbc.motion.jump import lean_at, lean_map, push_feasibility, rot_y
 from wbc.motion.measure import jump_metrics
+from wbc.motion.pose import linear6
 from wbc.trajectories import JumpProfile, min_jerk, swing_trajectory
 
 G = 9.81
@@ -209,8 +210,8 @@ class Jump(HumanoidBehaviour):
             if flight:
                 pos, vel, acc = self.swing[s](t)
                 self.foot_tasks[s].set_reference(pin.SE3(self.sole0[s].rotation, pos),
-                                                 velocity=np.r_[vel, 0.0, 0.0, 0.0],
-                                                 acceleration=np.r_[acc, 0.0, 0.0, 0.0])
+                                                 velocity=linear6(vel),
+                                                 acceleration=linear6(acc))
         # landing compliance: low gains at touch-down, min-jerk back to standing
         if t >= self.t_touchdown:
             s = min(max((t - self.t_touchdown) / self.gain_recover, 0.0), 1.0)

@@ -13,6 +13,7 @@ import numpy as np
 
 from wbc.behaviour import Outcome
 from wbc.humanoid import HumanoidBehaviour
+from wbc.motion.pose import linear6
 from wbc.trajectories import MinJerk
 
 
@@ -51,7 +52,7 @@ class OneFoot(HumanoidBehaviour):
         if swing:
             p, v, a = self.lift_traj(t)
             task = self.foot_tasks["right"]
-            task.set_reference(p, velocity=np.r_[v, 0, 0, 0], acceleration=np.r_[a, 0, 0, 0])
+            task.set_reference(p, velocity=linear6(v), acceleration=linear6(a))
 
     def evaluate(self, log) -> Outcome:
         out = super().evaluate(log)

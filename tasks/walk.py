@@ -153,17 +153,17 @@ class Walk(HumanoidBehaviour):
                                    depth=self.touchdown_depth)
         if ph.swing is None:
             if self.tangential_split:
-                self._split(t, a2)
+                self._split(self.com_plan.zmp_of(p2, a2), a2)
         else:
             for ft in self.split_tasks.values():
                 ft.active = False
 
-    def _split(self, t: float, acc2: np.ndarray) -> None:
+    def _split(self, zmp: np.ndarray, acc2: np.ndarray) -> None:
         """Tangential-force target in double support: the less loaded foot carries the share of
-        m c̈ that its planned share of the load (the planned ZMP between the soles) gives it; the
-        other foot takes the rest (:func:`wbc.motion.forces.double_support_split`)."""
+        m c̈ that its planned share of the load (the planned ZMP (2,) [m] between the soles) gives
+        it; the other foot takes the rest (:func:`wbc.motion.forces.double_support_split`)."""
         f = self.mass * np.array([acc2[0], acc2[1], 9.81])
-        side, w = double_support_split(self.robot, self.com_plan.zmp_at(t), f)
+        side, w = double_support_split(self.robot, zmp, f)
         ft = self.split_tasks[side]
         ft.set_reference(w)
         ft.active = True

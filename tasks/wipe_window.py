@@ -100,7 +100,7 @@ from wbc.motion.forces import double_support_split, sliding_friction
 from wbc.motion.gait import side_step_plan
 from wbc.motion.ik import arm_joints, hand_tip_frame, reach_ik
 from wbc.motion.measure import longest_run, path_length
-from wbc.motion.pose import PoseMinJerk
+from wbc.motion.pose import PoseMinJerk, linear6
 from wbc.sim.props import Wall
 from wbc.tasks import ContactForceTask, FrameTask
 from wbc.trajectories import FootstepPlan, MinJerk, PiecewiseMinJerk, ZmpPreviewCoM
@@ -337,6 +337,7 @@ class WipeWindow(HumanoidBehaviour):
     def _com(self, t: float):
         plan = self.com_a if t < self.tl["side"] else self.com_b
         p2, v2, a2 = plan(t)
+        self._plan_zmp = plan.zmp_of(p2, a2)  # the plan's ZMP at t, for the double-support split
         p = np.array([p2[0], p2[1], self.com0[2]])
         v = np.array([v2[0], v2[1], 0.0])
         a = np.array([a2[0], a2[1], 0.0])
@@ -378,7 +379,7 @@ class WipeWindow(HumanoidBehaviour):
         if self.plans[k].phase(t).swing is not None:
             return
         r = self.robot
-        zmp = (self.com_a if k == 0 else self.com_b).zmp_at(t)
+        zmp = self._plan_zmp  # (self.com_a if k == 0 else self.com_b).zmp_at(t), from _com
         f = self.mass * (np.asarray(com_acc, float) + np.array([0.0, 0.0, GRAVITY]))
         if self.hand_force.active:
             f = f - r.placement(self.hand_frame).rotation @ self.hand_force.wrench[:3]
@@ -434,7 +435,7 @@ class WipeWindow(HumanoidBehaviour):
         a_ref = np.array([0.0, float(ay_w[0]) + float(ay_s), 0.0])
         p_ref[0] = M.translation[0]  # along the normal: force control, no position servo
         R_ref = M.rotation if point else self.R_hand
-        self.hand.set_reference(pin.SE3(R_ref, p_ref), np.r_[v_ref, 0.0, 0.0, 0.0], np.r_[a_ref, 0.0, 0.0, 0.0])
+        self.hand.set_reference(pin.SE3(R_ref, p_ref), linear6(v_ref), linear6(a_ref))
         fn = self._fn(t)[0]
         f = np.zeros(self.hand.dim)
         f[2] = fn

@@ -502,6 +502,11 @@ class ZmpPreviewCoM:
     def zmp_at(self, t: float) -> FloatArray:
         """Cart-table ZMP (x, y) [m] of the planned CoM at time ``t`` [s]."""
         c, _, a = self(t)
+        return self.zmp_of(c, a)
+
+    def zmp_of(self, c: FloatArray, a: FloatArray) -> FloatArray:
+        """Cart-table ZMP (x, y) [m] of a CoM at ``c`` (2,) [m] accelerating at ``a`` (2,) [m/s²]
+        (what :meth:`zmp_at` gives of this plan's own (c, c̈) at t)."""
         return c - (self.com_height / self.g) * a
 
 

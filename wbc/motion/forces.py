@@ -13,6 +13,7 @@ Forces in N, moments in N·m; a contact's wrench in its own frame, [f; m] as the
 from __future__ import annotations
 
 import math
+from weakref import WeakKeyDictionary
 
 import numpy as np
 
@@ -22,7 +23,7 @@ def lighter_foot_share(zmp: np.ndarray, p_left: np.ndarray, p_right: np.ndarray)
     sole centres ``p_left``, ``p_right`` (2,) [m]: the ZMP's projection on the segment joining them,
     clipped to it (share of the right foot 0 at the left sole, 1 at the right one)."""
     d = p_right - p_left
-    share_r = float(np.clip(np.dot(zmp - p_left, d) / max(float(d @ d), 1e-9), 0.0, 1.0))
+    share_r = min(max(float(np.dot(zmp - p_left, d) / max(float(d @ d), 1e-9)), 0.0), 1.0)
     return ("right", share_r) if share_r <= 0.5 else ("left", 1.0 - share_r)
 
 
@@ -34,12 +35,25 @@ def double_support_split(robot, zmp: np.ndarray, force: np.ndarray) -> tuple[str
     its centre; the other foot takes the rest. Asked of one foot only: targets on both feet would
     also fix the total, which is not an internal force.
     """
-    cl = robot.placement(robot.foot("left")).translation[:2]
-    cr = robot.placement(robot.foot("right")).translation[:2]
-    side, share = lighter_foot_share(zmp, cl, cr)
+    feet = {"left": robot.world_placement(foot_frame_id(robot, "left")),
+            "right": robot.world_placement(foot_frame_id(robot, "right"))}
+    side, share = lighter_foot_share(zmp, feet["left"].translation[:2], feet["right"].translation[:2])
     w = np.zeros(6)
-    w[:3] = robot.placement(robot.foot(side)).rotation.T @ (share * force)
+    w[:3] = feet[side].rotation.T @ (share * force)
     return side, w
+
+
+_FOOT_IDS: WeakKeyDictionary = WeakKeyDictionary()
+
+
+def foot_frame_id(robot, side: str) -> int:
+    """The frame index of ``robot.foot(side)``, looked up once per robot (a per-step helper's
+    lookup by name would search the model's frames every step)."""
+    ids = _FOOT_IDS.setdefault(robot, {})
+    fid = ids.get(side)
+    if fid is None:
+        fid = ids[side] = robot.frame_id(robot.foot(side))
+    return fid
 
 
 def least_torque_wrenches(robot, contacts) -> list[np.ndarray]:
@@ -67,7 +81,7 @@ def least_torque_wrenches(robot, contacts) -> list[np.ndarray]:
         elif c.kind == "plane" and not c.bilateral:
             e[3:] += 3e-4
         reg.append(e)
-    H[np.diag_indices_from(H)] += np.concatenate(reg)
+    H.reshape(-1)[:: H.shape[0] + 1] += np.concatenate(reg)  # its diagonal (a view: H is a fresh matmul)
     m = J.shape[0]
     K = np.zeros((m + nb, m + nb))
     K[:m, :m] = H

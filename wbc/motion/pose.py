@@ -11,6 +11,13 @@ import pinocchio as pin
 
 from ..trajectories import MinJerk
 
+_ZERO3 = np.zeros(3)
+
+
+def linear6(v: np.ndarray) -> np.ndarray:
+    """(6,) [v; 0 0 0]: a linear rate (3,) as a twist or acceleration with no angular part."""
+    return np.concatenate((v, _ZERO3))
+
 
 class PoseMinJerk:
     """Min-jerk position p0 -> p1 and min-jerk slerp of the rotation R0 -> R1 about a fixed axis,
@@ -32,4 +39,4 @@ class PoseMinJerk:
         p, v, a = self.pos(t)
         s, ds, dds = self.s(t)
         R = self.R0 @ pin.exp3(self.w * float(s))
-        return p, R, np.r_[v, self.axis * float(ds)], np.r_[a, self.axis * float(dds)]
+        return p, R, np.concatenate((v, self.axis * float(ds))), np.concatenate((a, self.axis * float(dds)))

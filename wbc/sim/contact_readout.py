@@ -65,7 +65,8 @@ def contact_table(F, geom, frame, pos, is_robot_geom, geom_body, C, fn, body, ot
             for j in range(3):
                 v = 0.0
                 if mixed:
-                    v = _dot3(F[i, 3 * r], F[i, 3 * r + 1], F[i, 3 * r + 2], frame[i, j], frame[i, 3 + j], frame[i, 6 + j])
+                    v = _dot3(F[i, 3 * r], F[i, 3 * r + 1], F[i, 3 * r + 2],
+                              frame[i, j], frame[i, 3 + j], frame[i, 6 + j])
                 C[i, 3 * r + j] = v * s
         p0, p1, p2 = pos[i, 0], pos[i, 1], pos[i, 2]
         f0, f1, f2 = C[i, 0], C[i, 1], C[i, 2]
