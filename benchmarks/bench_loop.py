@@ -13,6 +13,11 @@ same on this thread's CPU clock, which other jobs' preemption does not inflate (
 the wall clock's). Before the repeats, each controller plays one short run (``--warmup`` s) so
 that compiled code is loaded and no cell pays for it.
 
+With ``--parts`` (on by default), each behaviour also plays one QP run whose loop collaborators
+are timed one by one (:func:`parts`: the world's state read and step, the model update, the
+behaviour, the controller, the recorder's two halves, the fall check), so that the loop's own
+cost (everything but the model update, the controller and MuJoCo's step) is reported per step.
+
 The goal (issue #14): ≥ 3× real time for every behaviour with the QP, ≥ 2× with the analytic
 controller (``goal`` and ``met`` in the JSON). A short run judges the shortened behaviour
 (``success`` is recorded, not a verdict on the behaviour).
@@ -69,6 +74,61 @@ def play(task: str, controller: str, duration: float | None) -> dict:
             "success": bool(res.outcome.success), "failure": res.outcome.failure}
 
 
+#: the loop's collaborators that :func:`parts` times: (label, owner in the Setup, method)
+PARTS = (("world.state", "world", "state"), ("robot.update", "robot", "update"),
+         ("behaviour.update", "behaviour", "update"), ("controller.compute", "controller", "compute"),
+         ("behaviour.on_step", "behaviour", "on_step"), ("recorder.command", "recorder", "command"),
+         ("world.set_contacts", "world", "set_contacts"), ("world.step", "world", "step"),
+         ("recorder.contacts", "recorder", "contacts"))
+#: the parts that are not the loop's own overhead
+NOT_OWN = ("robot.update", "controller.compute", "world.step")
+
+
+def parts(task: str, controller: str, duration: float) -> dict:
+    """One run with each of the loop's collaborators (:data:`PARTS`, and the fall check) timed
+    per call: per part the median and p99 [µs/step]; ``loop_us``: the whole step's;
+    ``own_us``: the loop's own cost per step (the whole step less the model update, the
+    controller and MuJoCo's step; median over steps). The timers add ~0.3 µs a part."""
+    import wbc.runner.loop as loop_mod
+    from wbc.runner.setup import setup
+
+    s = setup(RunConfig(task=task, controller=controller, duration=duration))
+    times: dict[str, list[float]] = {}
+
+    def timed(label, f):
+        out = times[label] = []
+
+        def g(*a, **k):
+            t0 = time.perf_counter()
+            r = f(*a, **k)
+            out.append(time.perf_counter() - t0)
+            return r
+        return g
+
+    for label, owner, meth in PARTS:
+        obj = getattr(s, owner)
+        setattr(obj, meth, timed(label, getattr(obj, meth)))
+    fallen = loop_mod.fallen
+    loop_mod.fallen = timed("fallen", fallen)
+    try:
+        lp = loop_mod.Loop(s)
+        whole = []
+        for i in range(s.n):
+            t0 = time.perf_counter()
+            ok = lp.step(i)
+            whole.append(time.perf_counter() - t0)
+            if not ok:
+                break
+    finally:
+        loop_mod.fallen = fallen
+    n = len(whole)
+    full = {k: np.array(v) for k, v in times.items() if len(v) == n}
+    other = np.array(whole) - sum(full[k] for k in NOT_OWN)
+    out = {k: stats(v, scale=1e6, suffix="") for k, v in times.items()}
+    return {"steps": n, "parts_us": out, "loop_us": stats(whole, scale=1e6, suffix=""),
+            "own_us": stats(other, scale=1e6, suffix="")}
+
+
 def measure(tasks: list[str], controllers: list[str], duration: float | None, repeats: int, seed: int = 0) -> dict:
     """Every cell ``repeats`` times, each repeat in an order drawn afresh; per cell the runs and
     the real-time factor's statistics."""
@@ -100,6 +160,8 @@ def main() -> None:
     ap.add_argument("--warmup", type=float, default=0.05, help="simulated seconds of each controller's warm-up run")
     ap.add_argument("--tasks", default="all", help="'all' or a comma list of behaviours")
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
+    ap.add_argument("--parts", type=float, default=1.5,
+                    help="simulated seconds of each behaviour's timed-parts QP run (0: none)")
     ap.add_argument("--out", type=Path, default=RESULTS / "loop.json")
     args = ap.parse_args()
     tasks = sorted(discover()) if args.tasks == "all" else args.tasks.split(",")
@@ -118,12 +180,20 @@ def main() -> None:
             f"step {r['step_us_median']:6.0f} µs of {r['loop_cpu_us_per_step']:6.0f} CPU; "
             f"goal {r['goal']}× {'met' if r['met'] else 'not met'})"
             for c, r in per.items()))
+    breakdown = {}
+    if args.parts > 0:
+        for task in tasks:
+            b = breakdown[task] = parts(task, "qp", args.parts)
+            each = ", ".join(f"{k} {v['median']:.1f}" for k, v in b["parts_us"].items())
+            print(f"{task:13s} qp parts (median µs/step): loop {b['loop_us']['median']:.0f}, "
+                  f"own {b['own_us']['median']:.0f}; {each}")
     print(f"({time.time() - t0:.0f} s)")
     doc = {
         "benchmark": "the closed loop's real-time factor (simulated over the loop's wall time, MuJoCo included), "
                      "each behaviour × controller, Talos, nominal",
         "duration_s": "each behaviour's own" if duration is None else duration, "repeats": args.repeats,
-        "goal": GOAL, "behaviours": res, "machine": machine(load0),
+        "goal": GOAL, "behaviours": res, "parts_qp": breakdown, "parts_duration_s": args.parts,
+        "machine": machine(load0),
     }
     write_json(args.out, doc)
 

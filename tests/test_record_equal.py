@@ -4,9 +4,9 @@ Every step of short QP runs (stand: feet; climb_ladder: feet and grasping hands)
 recorded wrenches, touches and "other body touched" flags are compared with a reference readout
 written in this file: MuJoCo's ``mj_contactForce`` of each contact, turned to world axes by its
 contact frame, summed over the bodies whose contacts are the frame's, its moment taken about
-the frame's site and expressed in the site's axes (plus the grasp constraint's wrench, which the
-simulator computes by the same function as before). The frame placements are compared with
-MuJoCo's site poses after its own kinematics pass.
+the frame's site and expressed in the site's axes, plus a grasp's wrench from its equality
+constraint rows (found among all of MuJoCo's constraint rows by type and id). The frame
+placements are compared with MuJoCo's site poses after its own kinematics pass.
 """
 
 import mujoco
@@ -16,6 +16,21 @@ import pytest
 from wbc.runner import RunConfig
 from wbc.runner.loop import Loop
 from wbc.runner.setup import setup
+
+
+def grasp_wrench(sim, hand: str) -> np.ndarray:
+    """(6,) world wrench about the hand frame's origin of the hand's grasp constraint: with
+    J = K Jb (Jb the hand site's Jacobian), the wrench is K^T f over the constraint's rows."""
+    m, d = sim.model, sim.data
+    _, kind = sim.grasps[hand]
+    eq = sim.scene.grasp_eq[(hand, kind)]
+    n = d.nefc
+    rows = np.flatnonzero((d.efc_type[:n] == mujoco.mjtConstraint.mjCNSTR_EQUALITY) & (d.efc_id[:n] == eq))
+    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jp, jr, sim.scene.site_id(hand))
+    Jb6 = np.vstack((jp[:, :6], jr[:, :6]))
+    K = np.linalg.solve(Jb6.T, d.efc_J.reshape(-1, m.nv)[rows][:, :6].T).T
+    return K.T @ d.efc_force[rows]
 
 
 def reference_readout(sim, frames: dict[str, str], allowed: set[str]):
@@ -49,7 +64,7 @@ def reference_readout(sim, frames: dict[str, str], allowed: set[str]):
                 mo += tc + np.cross(p - o, fc)
         w = np.concatenate([f, mo])
         if frame in sim.grasps:
-            w += sim._grasp_wrench_world(frame)
+            w += grasp_wrench(sim, frame)
         wrench[key] = np.concatenate([R.T @ w[:3], R.T @ w[3:]])
         touch[key] = hit
     names = {sim.scene.body_name(b) for b, *_ in per_contact}

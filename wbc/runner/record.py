@@ -113,21 +113,21 @@ class Recorder:
                 t_update: float) -> None:
         """Record step i: state (t, q, v), applied ``tau``, the command's status, timings and
         expected wrenches, the true CoM and the frames' placements and references."""
-        log, world = self.log, self.world
+        log, world, timings = self.log, self.world, cmd.timings
         log.t[i] = t
         log.q[i] = q
         log.v[i] = v
         log.tau[i] = tau
         log.status[i] = STATUS_CODES.get(cmd.status, 4)
         log.time_update[i] = t_update
-        log.time_build[i] = cmd.timings.get("build", 0.0)
-        log.time_solve[i] = cmd.timings.get("solve", 0.0)
+        log.time_build[i] = timings.get("build", 0.0)
+        log.time_solve[i] = timings.get("solve", 0.0)
         log.com[i] = pin.centerOfMass(self._model, self._data, q)  # the true CoM of the world's state
         com_ref = self.behaviour.com_reference()
         if com_ref is not None:
             log.com_ref[i] = com_ref
-        active = {c.frame: (c, w) for c, w in zip(contacts, cmd.wrenches, strict=False)}
         world.frame_placements(self._frames, log.frame_rot[i], log.frame_pos[i])
+        active = {c.frame: (c, w) for c, w in zip(contacts, cmd.wrenches, strict=False)}
         for key, frame in log.frames.items():
             if frame in active:
                 c, w = active[frame]

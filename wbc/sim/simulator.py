@@ -18,7 +18,6 @@ from .world import World
 _BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
 _CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
 _CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
-_EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
 _BAD_STATE_WARNINGS = (
     int(mujoco.mjtWarning.mjWARN_BADQPOS),
     int(mujoco.mjtWarning.mjWARN_BADQVEL),
@@ -77,6 +76,11 @@ class Simulator(World):
         self.model = copy.deepcopy(scene.model)
         self.data = mujoco.MjData(self.model)
         self._kin = mujoco.MjData(self.model)  # kinematics of the current state
+        # MjData's arrays are fixed buffers: their views, read every step, taken once
+        d, k = self.data, self._kin
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._site_xpos, self._site_xmat = d.site_xpos, d.site_xmat
+        self._kin_qpos, self._kin_site_xpos, self._kin_site_xmat = k.qpos, k.site_xpos, k.site_xmat
         m = self.model
         self.dt = float(m.opt.timestep)
         self.na = len(scene.qpos_adr)
@@ -98,6 +102,7 @@ class Simulator(World):
         self._pushes: list[_Push] = []
         self._pushed_bodies: set[int] = set()
         self._grasps: dict[str, tuple[str, str]] = {}  # hand frame -> (target geom, kind)
+        self._jac_site = np.zeros((6, m.nv))  # a grasped hand's site Jacobian [linear; angular]
         self._f6n = np.empty((0, 6))  # per-contact buffers, grown by _contacts
         self._nstep = 0
         self._kin_step = -1
@@ -204,7 +209,7 @@ class Simulator(World):
     ) -> tuple[float, np.ndarray, np.ndarray]:
         """(t [s], q, v) in pinocchio conventions (new arrays unless ``q_out``/``v_out`` given)."""
         d = self.data
-        qpos, qvel = d.qpos, d.qvel
+        qpos, qvel = self._qpos, self._qvel
         q = np.empty(self._nq_pin) if q_out is None else q_out
         v = np.empty(self._nv_pin) if v_out is None else v_out
         q[:] = qpos[self._q_from]  # base position, quaternion (x, y, z, w), joints
@@ -235,15 +240,15 @@ class Simulator(World):
             raise ConfigError(f"tau must have shape ({self.na},), got {tau.shape}")
         if nstep != 1 and not (isinstance(nstep, (int, np.integer)) and nstep >= 1):
             raise ConfigError(f"nstep must be a positive integer, got {nstep!r}")
-        d = self.data
-        d.ctrl[:] = tau
-        if not np.isfinite(d.ctrl).all():
-            d.ctrl[:] = 0.0
+        d, ctrl = self.data, self._ctrl
+        ctrl[:] = tau
+        if not np.isfinite(ctrl).all():
+            ctrl[:] = 0.0
             raise ConfigError("tau is not finite")
         if self._pushes or self._pushed_bodies:
             self._apply_pushes()
-        self._qvel_prev[:] = d.qvel
-        self._quat_prev[:] = d.qpos[3:7]
+        self._qvel_prev[:] = self._qvel
+        self._quat_prev[:] = self._qpos[3:7]
         t_expected = d.time + (nstep - 0.5) * self.dt
         if nstep == 1:
             mujoco.mj_step(self.model, d)
@@ -330,13 +335,13 @@ class Simulator(World):
         sids = self._site_ids.get(frames)
         if sids is None:
             sids = self._site_ids[tuple(frames)] = np.array([self.scene.site_id(f) for f in frames], dtype=np.intp)
-        kd = self._kinematics()
-        R_out[:] = kd.site_xmat[sids].reshape(-1, 3, 3)
-        p_out[:] = kd.site_xpos[sids]
+        self._kinematics()
+        R_out[:] = self._kin_site_xmat[sids].reshape(-1, 3, 3)
+        p_out[:] = self._kin_site_xpos[sids]
 
     def _kinematics(self) -> mujoco.MjData:
         if self._kin_step != self._nstep:
-            self._kin.qpos[:] = self.data.qpos
+            self._kin_qpos[:] = self._qpos
             mujoco.mj_kinematics(self.model, self._kin)
             self._kin_step = self._nstep
         return self._kin
@@ -403,8 +408,7 @@ class Simulator(World):
             for k, f in enumerate(frames):
                 if f in self._grasps:
                     r.grasp[k] = self._grasp_wrench_world(f)
-        d = self.data
-        frame_wrenches(self._con_C, self._con_body, r.masks, r.sites, d.site_xpos, d.site_xmat, r.grasp,
+        frame_wrenches(self._con_C, self._con_body, r.masks, r.sites, self._site_xpos, self._site_xmat, r.grasp,
                        r.w_world, r.w_frame, r.touch)
         return r
 
@@ -588,19 +592,17 @@ class Simulator(World):
         m, d = self.model, self.data
         _, kind = self._grasps[hand]
         eq = self.scene.grasp_eq[(hand, kind)]
-        nefc = d.nefc
-        rows = np.flatnonzero((d.efc_type[:nefc] == _EQUALITY) & (d.efc_id[:nefc] == eq))
+        ne = d.ne  # MuJoCo's constraint rows start with the ne equality rows
+        rows = np.flatnonzero(d.efc_id[:ne] == eq)
         if rows.size == 0:
             return np.zeros(6)
-        J = d.efc_J.reshape(-1, m.nv)[rows]
+        J6 = d.efc_J.reshape(-1, m.nv)[rows, :6]
         # The constraint rows are K @ Jb with Jb the (6, nv) Jacobian of the hand's body at
         # the hand frame's origin; the free-joint columns of Jb are invertible, so
         # K = J[:, :6] Jb[:, :6]^-1, and the wrench at that origin is K^T f.
-        jp = np.zeros((3, m.nv))
-        jr = np.zeros((3, m.nv))
-        mujoco.mj_jacSite(m, d, jp, jr, self.scene.sites[hand])
-        Jb6 = np.vstack((jp[:, :6], jr[:, :6]))
-        K = np.linalg.solve(Jb6.T, J[:, :6].T).T
+        jac = self._jac_site
+        mujoco.mj_jacSite(m, d, jac[:3], jac[3:], self.scene.sites[hand])
+        K = np.linalg.solve(jac[:, :6].T, J6.T).T
         return K.T @ d.efc_force[rows]
 
 
