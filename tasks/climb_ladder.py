@@ -76,7 +76,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from wbc.behaviour import Outcome
+from wbc.behaviour import Outcome, retune
 from wbc.contacts import LineContact, PointContact
 from wbc.errors import BehaviourRefused, ConfigError, SimulationError
 from wbc.humanoid import HumanoidBehaviour
@@ -355,7 +355,7 @@ class ClimbLadder(HumanoidBehaviour):
             self.set_swing(s, sw is not None)
             if sw is not None:
                 p, v, a = sw.traj(t)
-                task.set_gains(self._approach_gains if t >= sw.t_approach else self.foot_kp)
+                retune(task, self._approach_gains if t >= sw.t_approach else self.foot_kp)
                 task.set_reference(pin.SE3(self.foot_rot0[s], p), velocity=linear6(v),
                                    acceleration=linear6(a))
             h = ClimbPlan.holding(self.foot_holds[s], t)
@@ -367,7 +367,7 @@ class ClimbLadder(HumanoidBehaviour):
             self.grasp_orient_tasks[s].active = ClimbPlan.holding(self.hand_holds[s], t) is not None
             if sw is not None:
                 p, v, a = sw.traj(t)
-                task.set_gains(self._approach_gains if t >= sw.t_approach else self.hand_kp)
+                retune(task, self._approach_gains if t >= sw.t_approach else self.hand_kp)
                 task.set_reference(pin.SE3(self.hand_rot0[s], p), velocity=linear6(v),
                                    acceleration=linear6(a))
 
@@ -377,7 +377,9 @@ class ClimbLadder(HumanoidBehaviour):
         n = self.ramp_levels
         for c in contacts:
             if c.bilateral:  # the schedule's ramp scales a grasp's force bound, in n steps
-                c.f_max = stepped_bound(self.hand_f_max, c.ramp, n)
+                f_max = stepped_bound(self.hand_f_max, c.ramp, n)
+                if c.f_max != f_max:  # an assignment makes the controllers re-read the contact
+                    c.f_max = f_max
         self.contact_wrench_targets(contacts)
         return contacts, [tk for tk in self.tasks if tk.active]
 

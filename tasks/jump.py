@@ -206,7 +206,9 @@ class Jump(HumanoidBehaviour):
         for s in ("left", "right"):
             self.set_swing(s, flight)
             c = self.feet[s]
-            c.ramp_force = self.break_force if t < self.t_takeoff else self.land_force
+            ramp_force = self.break_force if t < self.t_takeoff else self.land_force
+            if c.ramp_force != ramp_force:  # an assignment makes the controllers re-read the contact
+                c.ramp_force = ramp_force
             if flight:
                 pos, vel, acc = self.swing[s](t)
                 self.foot_tasks[s].set_reference(pin.SE3(self.sole0[s].rotation, pos),

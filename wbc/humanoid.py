@@ -20,7 +20,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from .behaviour import Behaviour, Outcome
+from .behaviour import Behaviour, Outcome, retune
 from .body_size import BodySize, body_size
 from .contacts import PlaneContact
 from .errors import BehaviourRefused
@@ -151,9 +151,7 @@ class HumanoidBehaviour(Behaviour):
         p, v, a = trajectory(t)
         kp = self.swing_position_kp((t - t_start) / (t_end - t_start))
         kr = self.foot_kp if rot_kp is None else rot_kp
-        gains = (kp, kp, kp, kr, kr, kr)
-        if tuple(task.kp.tolist()) != gains or tuple(task.kd.tolist()) != tuple(math.sqrt(k) * 2.0 for k in gains):
-            task.set_gains(np.array(gains))  # only on a change: an assignment makes the controller re-read the task
+        retune(task, np.array([kp, kp, kp, kr, kr, kr]))
         task.set_reference(pin.SE3(rotation, p), velocity=linear6(v), acceleration=linear6(a))
 
     def follow_footsteps(self, plan, t: float, rotation, *, height: float, key=0, rot_kp: float | None = None,
