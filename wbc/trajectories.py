@@ -485,6 +485,9 @@ class ZmpPreviewCoM:
         self.com_acc, self.com_jerk = states[:, 2].copy(), jerks
         self.zmp, self.zmp_ref = zmps, ref[: n_k + 1].copy()
         self._n = n_k
+        # per sample (c, ċ, c̈, c⃛) of both axes as floats: __call__ evaluates a sample's cubic
+        # on Python floats, which costs less than numpy's operations on (2,) arrays
+        self._samples = np.stack((self.com_pos, self.com_vel, self.com_acc, self.com_jerk), 1).reshape(-1, 8).tolist()
 
     def __call__(self, t: float) -> Triple:
         tau = t - self.t_start
@@ -496,8 +499,12 @@ class ZmpPreviewCoM:
                 k, tau = self._n, 0.0
             else:
                 tau -= k * self.dt
-        c, v, a, j = self.com_pos[k], self.com_vel[k], self.com_acc[k], self.com_jerk[k]
-        return c + tau * (v + tau * (0.5 * a + tau * j / 6.0)), v + tau * (a + 0.5 * tau * j), a + tau * j
+        cx, cy, vx, vy, ax, ay, jx, jy = self._samples[k]
+        h = 0.5 * tau
+        return (np.array((cx + tau * (vx + tau * (0.5 * ax + tau * jx / 6.0)),
+                          cy + tau * (vy + tau * (0.5 * ay + tau * jy / 6.0)))),
+                np.array((vx + tau * (ax + h * jx), vy + tau * (ay + h * jy))),
+                np.array((ax + tau * jx, ay + tau * jy)))
 
     def zmp_at(self, t: float) -> FloatArray:
         """Cart-table ZMP (x, y) [m] of the planned CoM at time ``t`` [s]."""
