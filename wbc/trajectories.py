@@ -169,26 +169,29 @@ class SwingTrajectory:
         self._dxy = self.p_end[:2] - self.p_start[:2]
         self._inv_t = 1.0 / self.duration
         self._inv_half = 2.0 / self.duration
+        # the same as floats, for __call__ (numpy's operations on 2-vectors and scalars cost more)
+        self._start, self._dxy_f = self.p_start.tolist(), self._dxy.tolist()
+        self._apex, self._rise = float(self.apex_z), float(self.apex_z - self.p_start[2])
+        self._fall = float(self.p_end[2] - self.apex_z)
 
     @property
     def t_end(self) -> float:
         return self.t0 + self.duration
 
     def __call__(self, t: float) -> Triple:
-        pos, vel, acc = np.empty(3), np.empty(3), np.empty(3)
         k = self._inv_t
         b, db, ddb = _mj_basis(min(max((t - self.t0) * k, 0.0), 1.0))
-        pos[:2] = self.p_start[:2] + self._dxy * b
-        vel[:2] = self._dxy * (db * k)
-        acc[:2] = self._dxy * (ddb * k * k)
+        (x0, y0, z_start), (dx, dy) = self._start, self._dxy_f
+        vk, ak = db * k, ddb * k * k
         if t < self.t_apex:
-            z0, dz, tau = self.p_start[2], self.apex_z - self.p_start[2], t - self.t0
+            z0, dz, tau = z_start, self._rise, t - self.t0
         else:
-            z0, dz, tau = self.apex_z, self.p_end[2] - self.apex_z, t - self.t_apex
+            z0, dz, tau = self._apex, self._fall, t - self.t_apex
         kh = self._inv_half
-        b, db, ddb = _mj_basis(min(max(tau * kh, 0.0), 1.0))
-        pos[2], vel[2], acc[2] = z0 + dz * b, dz * db * kh, dz * ddb * kh * kh
-        return pos, vel, acc
+        bz, dbz, ddbz = _mj_basis(min(max(tau * kh, 0.0), 1.0))
+        return (np.array((x0 + dx * b, y0 + dy * b, z0 + dz * bz)),
+                np.array((dx * vk, dy * vk, dz * dbz * kh)),
+                np.array((dx * ak, dy * ak, dz * ddbz * kh * kh)))
 
 
 def swing_trajectory(p_start: ArrayLike, p_end: ArrayLike, t0: float, duration: float,
