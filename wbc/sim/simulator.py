@@ -400,8 +400,8 @@ class Simulator(World):
         key = (frames, subtree)
         r = self._readouts.get(key)
         if r is None:
+            sites = np.array([self.scene.site_id(f) for f in frames], dtype=np.intp)  # unknown frames raise
             masks = np.array([self._body_set(f, subtree) for f in frames], dtype=bool).reshape(len(frames), -1)
-            sites = np.array([self.scene.site_id(f) for f in frames], dtype=np.intp)
             r = self._readouts[key] = _Readout(masks, sites, len(frames))
         r.grasp[:] = 0.0
         if grasp and self._grasps:
