@@ -113,3 +113,17 @@ def test_recorded_placements_equal_mujoco_sites():
             np.testing.assert_array_equal(log.rot[key][i], kin.site_xmat[sid].reshape(3, 3))
     log.finish()
     assert all(a.flags.c_contiguous and len(a) == s.n for a in log.pos.values())
+
+
+def test_contact_readout_warm_up_covers_the_loop():
+    """The kernels' warm-up compiles every specialisation a run uses (MuJoCo's contact fields
+    are strided views), so that no compilation happens unannounced inside a run's loop."""
+    from wbc.sim import contact_readout as cr
+    from wbc.runner import run
+
+    cr.warm_up()
+    kernels = (cr.contact_table, cr.frame_wrenches, cr.readout)
+    before = [len(k.signatures) for k in kernels]
+    res = run(RunConfig(task="stand", controller="qp", duration=0.05))
+    assert res.log.touch["foot_left"].all()  # contacts were read
+    assert [len(k.signatures) for k in kernels] == before

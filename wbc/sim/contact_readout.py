@@ -108,19 +108,36 @@ def frame_wrenches(C, body, masks, sites, xpos, xmat, grasp, w_world, w_frame, t
         touch[f] = hit
 
 
+@njit(cache=True)
+def readout(F, geom, frame, pos, is_robot_geom, geom_body, C, fn, body, other,
+            masks, sites, xpos, xmat, grasp, w_world, w_frame, touch):  # pragma: no cover - compiled
+    """:func:`contact_table` then :func:`frame_wrenches` on its table, in one call."""
+    contact_table(F, geom, frame, pos, is_robot_geom, geom_body, C, fn, body, other)
+    frame_wrenches(C, body, masks, sites, xpos, xmat, grasp, w_world, w_frame, touch)
+
+
 def warm_up() -> None:
-    """Compile (or load) both kernels on a tiny case, saying so on a cold start."""
+    """Compile (or load) the kernels for the array layouts MuJoCo's contact fields come in (one
+    contact: contiguous rows; more: strided views into its contact structs), saying so on a
+    cold start."""
 
     def run() -> None:
-        F = np.zeros((1, 6))
-        geom = np.array([[0, 1]], dtype=np.int32)
         robot = np.array([False, True])
         gb = np.array([0, 1], dtype=np.int32)
-        C, fn = np.empty((1, 6)), np.empty(1)
-        body, other = np.empty(1, dtype=np.intp), np.empty(1, dtype=np.intp)
-        contact_table(F, geom, np.eye(3).reshape(1, 9), np.zeros((1, 3)), robot, gb, C, fn, body, other)
         masks = np.ones((1, 2), dtype=bool)
-        frame_wrenches(C, body, masks, np.zeros(1, dtype=np.intp), np.zeros((1, 3)), np.eye(3).reshape(1, 9),
-                       np.zeros((1, 6)), np.empty((1, 6)), np.empty((1, 6)), np.empty(1, dtype=bool))
+        outputs = (masks, np.zeros(1, dtype=np.intp), np.zeros((1, 3)), np.eye(3).reshape(1, 9),
+                   np.zeros((1, 6)), np.empty((1, 6)), np.empty((1, 6)), np.empty(1, dtype=bool))
+        for n, k in ((1, 1), (2, 2)):  # k = 2: every other column, a strided view
+            F = np.zeros((n, 6))
+            geom = np.zeros((n, 2 * k), dtype=np.int32)[:, :2]
+            geom[:, 1] = 1
+            frame = np.zeros((n, 9 * k))[:, :9]
+            frame[:, [0, 4, 8]] = 1.0
+            pos = np.zeros((n, 3 * k))[:, :3]
+            C, fn = np.empty((n, 6)), np.empty(n)
+            body, other = np.empty(n, dtype=np.intp), np.empty(n, dtype=np.intp)
+            contact_table(F, geom, frame, pos, robot, gb, C, fn, body, other)
+            readout(F, geom, frame, pos, robot, gb, C, fn, body, other, *outputs)
+            frame_wrenches(C, body, *outputs)
 
-    warm("the contact readout", run, (contact_table, frame_wrenches))
+    warm("the contact readout", run, (contact_table, frame_wrenches, readout))

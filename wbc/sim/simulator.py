@@ -33,6 +33,7 @@ class _Readout:
         self.grasp = np.zeros((k, 6))
         self.w_world, self.w_frame = np.empty((k, 6)), np.empty((k, 6))
         self.touch = np.empty(k, dtype=bool)
+        self.grasped = False  # whether grasp holds a grasp's wrench
 
 
 @dataclass
@@ -353,6 +354,14 @@ class Simulator(World):
         and moment about the world origin ON the robot (:func:`contact_table`)."""
         if self._contact_step == self._nstep:
             return
+        inputs = self._contact_inputs()
+        if inputs is not None:
+            contact_table(*inputs, self._con_C, self._con_fn, self._con_body, self._con_other)
+
+    def _contact_inputs(self) -> tuple | None:
+        """Start the cache of the last step's contacts (:meth:`_contacts`): the per-contact
+        buffers sized, MuJoCo's contact forces read; :func:`contact_table`'s inputs, None
+        without contacts."""
         self._contact_step = self._nstep
         self._masks.clear()
         m, d = self.model, self.data
@@ -368,13 +377,12 @@ class Simulator(World):
         self._con_body, self._con_other = self._con_bodybuf[:n], self._con_otherbuf[:n]
         if n == 0:
             self._con_pos = np.empty((0, 3))
-            return
+            return None
         for i in range(n):
             mujoco.mj_contactForce(m, d, i, F[i])  # on geom2, in the contact frame
         con = d.contact
         self._con_pos = p = con.pos
-        contact_table(F, con.geom, con.frame, p, self._is_robot_geom, self._geom_body,
-                      self._con_C, self._con_fn, self._con_body, self._con_other)
+        return F, con.geom, con.frame, p, self._is_robot_geom, self._geom_body
 
     def _frame_mask(self, frame: str, subtree: bool) -> tuple[np.ndarray, int]:
         """(mask over the last step's contacts of those on ``frame``'s bodies, the frame's site id)."""
@@ -394,31 +402,40 @@ class Simulator(World):
             bodies = self._body_sets[key] = self.scene.contact_body_mask(frame, subtree)
         return bodies
 
-    def _readout(self, frames: tuple[str, ...], subtree: bool, grasp: bool) -> _Readout:
-        """:func:`frame_wrenches` of ``frames`` for the last step (cached tables, fresh outputs)."""
-        self._contacts()
+    def _readout(self, frames: tuple[str, ...], subtree: bool, grasp: bool,
+                 w_frame: np.ndarray | None = None, touch: np.ndarray | None = None) -> _Readout:
+        """:func:`frame_wrenches` of ``frames`` for the last step (cached tables, fresh outputs;
+        the wrenches in frame axes and the touches into ``w_frame``, ``touch`` if given)."""
         key = (frames, subtree)
         r = self._readouts.get(key)
         if r is None:
             sites = np.array([self.scene.site_id(f) for f in frames], dtype=np.intp)  # unknown frames raise
             masks = np.array([self._body_set(f, subtree) for f in frames], dtype=bool).reshape(len(frames), -1)
             r = self._readouts[key] = _Readout(masks, sites, len(frames))
-        r.grasp[:] = 0.0
-        if grasp and self._grasps:
+        if r.grasped:
+            r.grasp[:] = 0.0
+        r.grasped = grasp and any(f in self._grasps for f in frames)
+        if r.grasped:
             for k, f in enumerate(frames):
                 if f in self._grasps:
                     r.grasp[k] = self._grasp_wrench_world(f)
-        frame_wrenches(self._con_C, self._con_body, r.masks, r.sites, self._site_xpos, self._site_xmat, r.grasp,
-                       r.w_world, r.w_frame, r.touch)
+        w_frame = r.w_frame if w_frame is None else w_frame
+        touch = r.touch if touch is None else touch
+        outputs = (r.masks, r.sites, self._site_xpos, self._site_xmat, r.grasp, r.w_world, w_frame, touch)
+        if self._contact_step != self._nstep:  # the contacts' table and the frames' sums in one call
+            inputs = self._contact_inputs()
+            if inputs is not None:
+                contact_readout.readout(*inputs, self._con_C, self._con_fn, self._con_body, self._con_other,
+                                        *outputs)
+                return r
+        frame_wrenches(self._con_C, self._con_body, *outputs)
         return r
 
     def contact_wrenches(self, frames: Sequence[str], wrench_out: np.ndarray, touch_out: np.ndarray) -> None:
         """:meth:`contact_wrench` (frame axes) and :meth:`in_contact` of every frame of ``frames``
         (k) in one pass over the last step's contacts, into ``wrench_out`` (k, 6) and
         ``touch_out`` (k,) bool."""
-        r = self._readout(tuple(frames), False, True)
-        wrench_out[:] = r.w_frame
-        touch_out[:] = r.touch
+        self._readout(tuple(frames), False, True, wrench_out, touch_out)
 
     def contact_wrench_world(self, frame: str, *, subtree: bool = False, grasp: bool = True) -> np.ndarray:
         """(6,) total wrench [f (N), m (N·m)] of the environment on the body carrying
