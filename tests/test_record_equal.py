@@ -118,8 +118,8 @@ def test_recorded_placements_equal_mujoco_sites():
 def test_contact_readout_warm_up_covers_the_loop():
     """The kernels' warm-up compiles every specialisation a run uses (MuJoCo's contact fields
     are strided views), so that no compilation happens unannounced inside a run's loop."""
-    from wbc.sim import contact_readout as cr
     from wbc.runner import run
+    from wbc.sim import contact_readout as cr
 
     cr.warm_up()
     kernels = (cr.contact_table, cr.frame_wrenches, cr.readout)
