@@ -356,12 +356,14 @@ class Simulator(World):
             return
         inputs = self._contact_inputs()
         if inputs is not None:
-            contact_table(*inputs, self._con_C, self._con_fn, self._con_body, self._con_other)
+            F, geom, frame, pos = inputs
+            contact_table(F, geom, frame, pos, self._is_robot_geom, self._geom_body,
+                          self._con_C, self._con_fn, self._con_body, self._con_other)
 
-    def _contact_inputs(self) -> tuple | None:
+    def _contact_inputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
         """Start the cache of the last step's contacts (:meth:`_contacts`): the per-contact
-        buffers sized, MuJoCo's contact forces read; :func:`contact_table`'s inputs, None
-        without contacts."""
+        buffers sized, MuJoCo's contact forces read; (F (n, 6), geom (n, 2), frame (n, 9),
+        pos (n, 3)) for :func:`contact_table`, None without contacts."""
         self._contact_step = self._nstep
         self._masks.clear()
         m, d = self.model, self.data
@@ -382,7 +384,7 @@ class Simulator(World):
             mujoco.mj_contactForce(m, d, i, F[i])  # on geom2, in the contact frame
         con = d.contact
         self._con_pos = p = con.pos
-        return F, con.geom, con.frame, p, self._is_robot_geom, self._geom_body
+        return F, con.geom, con.frame, p
 
     def _frame_mask(self, frame: str, subtree: bool) -> tuple[np.ndarray, int]:
         """(mask over the last step's contacts of those on ``frame``'s bodies, the frame's site id)."""
@@ -425,8 +427,9 @@ class Simulator(World):
         if self._contact_step != self._nstep:  # the contacts' table and the frames' sums in one call
             inputs = self._contact_inputs()
             if inputs is not None:
-                contact_readout.readout(*inputs, self._con_C, self._con_fn, self._con_body, self._con_other,
-                                        *outputs)
+                F, geom, frame, pos = inputs
+                contact_readout.readout(F, geom, frame, pos, self._is_robot_geom, self._geom_body, self._con_C,
+                                        self._con_fn, self._con_body, self._con_other, *outputs)
                 return r
         frame_wrenches(self._con_C, self._con_body, *outputs)
         return r
