@@ -307,6 +307,18 @@ def test_loop_real_time_factor_is_simulated_over_loop_wall_time():
     assert r["met"] == (r["rtf"]["median"] >= 3.0)
 
 
+def test_loop_parts_time_every_collaborator_and_leave_the_rest_as_own():
+    mod = _module("bench_loop")
+    b = mod.parts("stand", "qp", 0.03)
+    n = b["steps"]
+    assert n == 30
+    assert set(b["parts_us"]) == {label for label, _, _ in mod.PARTS} | {"fallen"}
+    assert all(p["n"] == n for p in b["parts_us"].values())
+    # the loop's own cost: the whole step less the model update, the controller and MuJoCo's step
+    assert 0.0 < b["own_us"]["median"] < b["loop_us"]["median"]
+    assert b["own_us"]["median"] < b["loop_us"]["median"] - b["parts_us"]["controller.compute"]["min"]
+
+
 def test_reference_ratios_are_the_quotients_of_the_samples():
     mod = _module("bench_reference")
     rng = np.random.default_rng(0)
