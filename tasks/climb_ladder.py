@@ -76,7 +76,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from wbc.behaviour import Outcome, retune
+from wbc.behaviour import Outcome
 from wbc.contacts import LineContact, PointContact
 from wbc.errors import BehaviourRefused, ConfigError, SimulationError
 from wbc.humanoid import HumanoidBehaviour
@@ -355,7 +355,7 @@ class ClimbLadder(HumanoidBehaviour):
             self.set_swing(s, sw is not None)
             if sw is not None:
                 p, v, a = sw.traj(t)
-                retune(task, self._approach_gains if t >= sw.t_approach else self.foot_kp)
+                task.set_gains(self._approach_gains if t >= sw.t_approach else self.foot_kp)
                 task.set_reference(pin.SE3(self.foot_rot0[s], p), velocity=linear6(v),
                                    acceleration=linear6(a))
             h = ClimbPlan.holding(self.foot_holds[s], t)
@@ -367,7 +367,7 @@ class ClimbLadder(HumanoidBehaviour):
             self.grasp_orient_tasks[s].active = ClimbPlan.holding(self.hand_holds[s], t) is not None
             if sw is not None:
                 p, v, a = sw.traj(t)
-                retune(task, self._approach_gains if t >= sw.t_approach else self.hand_kp)
+                task.set_gains(self._approach_gains if t >= sw.t_approach else self.hand_kp)
                 task.set_reference(pin.SE3(self.hand_rot0[s], p), velocity=linear6(v),
                                    acceleration=linear6(a))
 

@@ -92,7 +92,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from wbc.behaviour import Outcome, retune
+from wbc.behaviour import Outcome
 from wbc.contacts import PlaneContact, PointContact
 from wbc.errors import BehaviourRefused, ConfigError
 from wbc.humanoid import HumanoidBehaviour
@@ -418,7 +418,7 @@ class WipeWindow(HumanoidBehaviour):
                 else:  # section IV: low gains on approach
                     p, R, v, a = self._approach(t)
                     kp = self.approach_kp_hand
-                retune(task, np.array([kp, kp, kp, self.hand_rot_kp, self.hand_rot_kp, self.hand_rot_kp]))
+                task.set_gains(np.array([kp, kp, kp, self.hand_rot_kp, self.hand_rot_kp, self.hand_rot_kp]))
                 task.set_reference(pin.SE3(R, p), velocity=v, acceleration=a)
                 return
         # in contact: moving contact reference, force targets (a point contact leaves the

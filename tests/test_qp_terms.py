@@ -190,7 +190,7 @@ def test_the_compiled_terms_follow_replaced_and_changed_references(compiled_robo
             posture.ref_pos[3] += 0.1
             base.ref.translation = base.ref.translation + 0.01  # in the placement, in place
         elif k == 3:
-            posture.set_gains(20.0)  # new gain arrays
+            posture.set_gains(20.0)  # written in place
             contacts[0].kp = 40.0
         elif k == 4:
             M = robot.placement(contacts[1].frame)
@@ -423,3 +423,24 @@ def test_a_reference_set_at_every_step_is_written_in_place(talos):
     assert base.revision == brev
     assert np.allclose(com.ref_pos, talos.com - 0.02) and np.allclose(base.ref.homogeneous, M.homogeneous)
     _assert_same(fast.compute(talos, contacts, tasks), ref.compute(talos, contacts, tasks), "in place")
+
+
+def test_gains_set_at_every_step_are_read_in_place(compiled_robot):
+    """set_gains writes into the task's own arrays (its revision and arrays kept: no re-declaration),
+    and the kept compiled build follows: its command equals a fresh controller's, and differs from
+    the command under the old gains (the change reaches the torques)."""
+    robot = compiled_robot
+    contacts, tasks = _setup(robot, 7, "double", user=False)
+    kept = QpController()
+    before = kept.compute(robot, contacts, tasks).tau.copy()
+    for task in tasks:
+        if task.role != "motion" or not np.any(task.kp):
+            continue
+        kp, kd, rev = task.kp, task.kd, task.revision
+        task.set_gains(3.0 * task.kp)
+        assert task.kp is kp and task.kd is kd and task.revision == rev, task
+        np.testing.assert_array_equal(task.kd, 2.0 * np.sqrt(task.kp))
+    a, b = kept.compute(robot, contacts, tasks), QpController().compute(robot, contacts, tasks)
+    assert a.status == b.status == "ok", (a.info, b.info)
+    assert np.abs(a.tau - b.tau).max() <= 1e-10
+    assert np.abs(a.tau - before).max() > 1e-3

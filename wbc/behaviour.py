@@ -93,16 +93,6 @@ class ContactSchedule:
         return any(c is contact and t0 <= t < t1 for c, t0, t1, _ in self._windows)
 
 
-def retune(task, kp) -> None:
-    """``task.set_gains(kp)`` (kd = 2√kp) unless the task already has exactly these gains.
-
-    For per-step code: every assignment to a task's gains makes the compiled controllers re-read
-    the task's declaration, so a call that changes nothing still costs that re-read."""
-    new = np.broadcast_to(np.asarray(kp, dtype=float), (task.dim,))
-    if not (np.array_equal(task.kp, new) and np.array_equal(task.kd, np.sqrt(new) * 2.0)):
-        task.set_gains(kp)
-
-
 class Behaviour:
     """Base class of benchmark behaviours. Subclasses set ``name`` and override the hooks.
 

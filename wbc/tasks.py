@@ -146,8 +146,13 @@ class Task(ABC):
         self.active = True
 
     def set_gains(self, kp, kd=None) -> None:
-        self.kp = _gain("kp", kp, self.dim)
-        self.kd = np.sqrt(self.kp) * 2.0 if kd is None else _gain("kd", kd, self.dim)
+        """Set the gains kp [1/s²] and kd [1/s] (None: 2√kp), scalars or per coordinate.
+
+        Written into the task's own arrays in place (as a reference is, :func:`_store`):
+        compiled code reads them where they are, so a behaviour that changes the gains at
+        every step does not make the controllers re-read the task's declaration."""
+        _store(self, "kp", _gain("kp", kp, self.dim))
+        _store(self, "kd", np.sqrt(self.kp) * 2.0 if kd is None else _gain("kd", kd, self.dim))
 
     def set_reference(self, position, velocity=None, acceleration=None) -> None:
         """Set the reference: ``position``, ``velocity``, ``acceleration`` (None: zero), or
