@@ -128,6 +128,8 @@ class Task(ABC):
     #: (``active``, which a behaviour may assign at every step, picks the task set itself):
     #: assigning them leaves :attr:`revision` alone
     PER_STEP_ATTRIBUTES = frozenset({"active"})
+    kp: np.ndarray  #: (dim,) proportional gains [1/s²] (:meth:`set_gains`)
+    kd: np.ndarray  #: (dim,) derivative gains [1/s]
 
     def __setattr__(self, name: str, value) -> None:
         object.__setattr__(self, name, value)
