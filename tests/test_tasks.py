@@ -66,3 +66,15 @@ def test_terms_are_fresh_each_step(state):
         a, b = task.terms(robot).f_star, task.terms(robot).f_star
         assert a is not b and not np.shares_memory(a, b)
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("kp, kd", [(np.nan, None), (-1.0, None), (np.inf, None), ([1.0, 2.0], None),
+                                    ("x", None), (5.0, -2.0), (5.0, [1.0, np.nan, 1.0])])
+def test_bad_gains_raise_and_leave_the_gains_as_they_were(kp, kd):
+    task = wbc.ComTask(kp=30.0, kd=7.0)
+    with pytest.raises(wbc.ConfigError, match="kp|kd"):
+        task.set_gains(kp, kd)
+    np.testing.assert_array_equal(task.kp, [30.0] * 3)
+    np.testing.assert_array_equal(task.kd, [7.0] * 3)
+    task.set_gains([10.0, 20.0, 40.0])
+    np.testing.assert_array_equal(task.kd, 2.0 * np.sqrt([10.0, 20.0, 40.0]))

@@ -98,8 +98,13 @@ def _store(task: Task, name: str, value: np.ndarray) -> None:
 
 
 def _gain(name: str, value, dim: int) -> np.ndarray:
-    g = np.broadcast_to(np.asarray(value, dtype=float), (dim,)).copy()
-    if not np.all(np.isfinite(g)) or np.any(g < 0):
+    """``value`` (a scalar or ``dim`` values) as a new float (dim,) array, finite and >= 0."""
+    g = np.empty(dim)
+    try:
+        g[...] = value
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a number or {dim} numbers, got {value!r}") from None
+    if not 0.0 <= g.min() <= g.max() < np.inf:  # NaN fails the first comparison
         raise ConfigError(f"{name} must be finite and >= 0, got {value}")
     return g
 
@@ -153,8 +158,10 @@ class Task(ABC):
         Written into the task's own arrays in place (as a reference is, :func:`_store`):
         compiled code reads them where they are, so a behaviour that changes the gains at
         every step does not make the controllers re-read the task's declaration."""
-        _store(self, "kp", _gain("kp", kp, self.dim))
-        _store(self, "kd", np.sqrt(self.kp) * 2.0 if kd is None else _gain("kd", kd, self.dim))
+        kp = _gain("kp", kp, self.dim)
+        kd = np.sqrt(kp) * 2.0 if kd is None else _gain("kd", kd, self.dim)  # both checked before either is set
+        _store(self, "kp", kp)
+        _store(self, "kd", kd)
 
     def set_reference(self, position, velocity=None, acceleration=None) -> None:
         """Set the reference: ``position``, ``velocity``, ``acceleration`` (None: zero), or
