@@ -273,14 +273,17 @@ def _live(states):
     compiled-terms build follows its objects by revision and reads their arrays in place): a
     copy of the first state's, loaded with each state's attributes in turn (``load(i)``), as
     the loop sets them: an array or a placement written into the live one in place, another
-    value that changed assigned (the force tasks keep their own contact)."""
+    value that changed assigned (the force tasks keep their own contact). Private attributes
+    (a leading underscore: the objects' own caches, e.g. a contact's inequality rows) are the live
+    objects' to keep: assigning the recorded copies would bump their ``revision`` at every state,
+    and the compiled build would re-read their declarations each step, which a loop never does."""
     contacts, tasks = copy.deepcopy(states[0][2])
 
     def load(i):
         rc, rt = states[i][2]
         for live, rec in (*zip(contacts, rc, strict=True), *zip(tasks, rt, strict=True)):
             for k, v in rec.__dict__.items():
-                if k in ("contact", "revision"):
+                if k in ("contact", "revision") or k.startswith("_"):
                     continue
                 held = live.__dict__.get(k)
                 if isinstance(held, np.ndarray) and isinstance(v, np.ndarray) and held.shape == v.shape \
