@@ -9,12 +9,14 @@ DAQP call; the torque rows screened) runs the closed loop of ``wbc.runner`` (MuJ
 * single support: the ``one_foot`` behaviour, lengthened so that its single-support phase
   (after the right contact is broken) holds ``--steps`` steps; only those steps are counted.
 
-Per step it records the model update (``robot.update``, timed by the runner), the build and
-the solve (the controller's ``cmd.timings``: build = task and contact terms, problem
-assembly; solve = the back-end call), their sum (the step), and, in the same run and on the
-same states, pinocchio's ``computeAllTerms`` (the floor of any model update): the step's
-ratio to it is reported. The first ``--warmup`` steps of each run are dropped. Medians, p99
-and maxima.
+Per step it records the whole step as the loop pays it: the wall and this thread's CPU time of
+``robot.update`` plus those of ``controller.compute`` (:class:`Timed`: the base template's
+validation and split, the build, the solve and the command), ``step`` and ``step_cpu``; beside
+it the older split, the runner's model-update time plus the controller's ``cmd.timings`` (build
+= task and contact terms, problem assembly; solve = the back-end call) as ``step_split``, which
+leaves out the Python around them; and, in the same run and on the same states, pinocchio's
+``computeAllTerms`` (the floor of any model update): the step's ratio to it is reported. The
+first ``--warmup`` steps of each run are dropped. Medians, p99 and maxima.
 
 Runs one after the other differ by up to 2× on a shared machine, so the variants are also
 compared on the same states: interleaved in one double-support loop (``same_states``: every
@@ -103,9 +105,10 @@ def _split_options(options: dict) -> tuple[bool, dict]:
     return bool(options.get("compiled_frames", True)), {k: v for k, v in options.items() if k != "compiled_frames"}
 
 
-def _behaviour(task: str, compiled_frames: bool):
+def _behaviour(task: str, compiled_frames: bool, update_times: list | None = None):
     """The behaviour class of ``task``: a subclass that puts the controller's robot on the frame
-    path ``compiled_frames`` selects before the behaviour builds its tasks."""
+    path ``compiled_frames`` selects before the behaviour builds its tasks; with
+    ``update_times``, each ``robot.update`` of the loop appends its (wall, thread CPU) seconds."""
     from wbc.behaviour import load_behaviour
 
     bcls = load_behaviour(task)
@@ -113,22 +116,59 @@ def _behaviour(task: str, compiled_frames: bool):
     class OnPath(bcls):
         def __init__(self, robot, **kw):
             robot.use_compiled_frames(compiled_frames)
+            if update_times is not None:
+                update = robot.update
+                clock, tclock = time.perf_counter_ns, time.thread_time_ns
+
+                def timed_update(q, v):
+                    c0, t0 = tclock(), clock()
+                    update(q, v)
+                    t1, c1 = clock(), tclock()
+                    update_times.append(((t1 - t0) * 1e-9, (c1 - c0) * 1e-9))
+
+                robot.update = timed_update  # this robot only: the loop calls it once per step
             super().__init__(robot, **kw)
 
     OnPath.__name__ = bcls.__name__
     return OnPath
 
 
+@register("bench-timed")
+class Timed(Controller):
+    """The QP controller (``options``), the wall and thread-CPU time of each ``compute`` call
+    recorded (``times``): with the model update's, the closed loop's whole step."""
+
+    last: Timed | None = None
+
+    def __init__(self, options: dict) -> None:
+        super().__init__()
+        self.ctrl = make_controller("qp", **options)
+        self.times: list[tuple[float, float]] = []
+        Timed.last = self
+
+    def compute(self, robot, contacts, tasks):
+        tclock, clock = time.thread_time_ns, time.perf_counter_ns
+        c0, t0 = tclock(), clock()
+        cmd = self.ctrl.compute(robot, contacts, tasks)
+        t1, c1 = clock(), tclock()
+        self.times.append(((t1 - t0) * 1e-9, (c1 - c0) * 1e-9))
+        self.failures = self.ctrl.failures
+        return cmd
+
+
 
 def measure(support: str, options: dict, steps: int, warmup: int) -> dict:
     """One closed-loop run; the timing statistics of its counted steps."""
     cf, options = _split_options(options)
+    opts = {"options": options}
     if support == "double":
-        cfg = RunConfig(task="stand", controller="qp", duration=(steps + warmup) * 1e-3, controller_options=options)
+        cfg = RunConfig(task="stand", controller="bench-timed", duration=(steps + warmup) * 1e-3,
+                        controller_options=opts)
         t_from = warmup * 1e-3
     else:
         t_from = T_BREAK + 0.1 + warmup * 1e-3
-        cfg = RunConfig(task="one_foot", controller="qp", duration=t_from + steps * 1e-3, controller_options=options)
+        cfg = RunConfig(task="one_foot", controller="bench-timed", duration=t_from + steps * 1e-3,
+                        controller_options=opts)
     robot = wbc.load_robot("talos")
     model, data = robot.model, robot.model.createData()
     cat: list[float] = []
@@ -139,13 +179,19 @@ def measure(support: str, options: dict, steps: int, warmup: int) -> dict:
         pin.computeAllTerms(model, data, q, v)
         cat.append(time.perf_counter() - t0)
 
-    res = run(cfg, behaviour_cls=_behaviour(cfg.task, cf), on_step=on_step)
+    updates: list[tuple[float, float]] = []
+    res = run(cfg, behaviour_cls=_behaviour(cfg.task, cf, updates), on_step=on_step)
     log = res.log
     keep = log.t >= t_from - 1e-9
     if support == "single":
         keep &= ~log.planned["foot_right"]
     cat_a = np.asarray(cat[: log.n])[keep]
-    step = log.time_update + log.time_build + log.time_solve
+    timed = Timed.last
+    assert timed is not None  # the run built it
+    # the robot's first update (at setup) is not the loop's: the last log.n are
+    upd, comp = np.asarray(updates[-log.n:]), np.asarray(timed.times[: log.n])
+    whole = upd + comp  # (wall, CPU) per step
+    step_split = log.time_update + log.time_build + log.time_solve
     out = {
         "task": cfg.task,
         "success": bool(res.outcome.success),
@@ -157,7 +203,10 @@ def measure(support: str, options: dict, steps: int, warmup: int) -> dict:
             "model_update": stats(log.time_update[keep]),
             "build": stats(log.time_build[keep]),
             "solve": stats(log.time_solve[keep]),
-            "step": stats(step[keep]),
+            "compute": stats(comp[keep, 0]),
+            "step": stats(whole[keep, 0]),
+            "step_cpu": stats(whole[keep, 1]),
+            "step_split": stats(step_split[keep]),
             "pinocchio_computeAllTerms": stats(cat_a),
         },
     }
@@ -445,10 +494,12 @@ def _targets(closed: dict, replay_double: dict | None, replay_single: dict | Non
     in the closed loop, its p99 <= 2x its median; met or not, with the numbers."""
     out = {}
     for support, rep in (("double", replay_double), ("single", replay_single)):
-        st = closed[support]["timings"]["step"]
+        st, sc = closed[support]["timings"]["step"], closed[support]["timings"]["step_cpu"]
+        # the tail judged on the thread's CPU clock: the wall clock's p99 is other jobs' preemption
         row = {"closed_loop_median_us": st["median_us"], "closed_loop_p99_us": st["p99_us"],
+               "closed_loop_cpu_median_us": sc["median_us"], "closed_loop_cpu_p99_us": sc["p99_us"],
                "closed_loop_met": bool(st["median_us"] <= CLOSED_LOOP_TARGET_US
-                                       and st["p99_us"] <= 2 * st["median_us"])}
+                                       and sc["p99_us"] <= 2 * sc["median_us"])}
         if rep is not None:
             for clock in ("wall", "cpu"):
                 r = rep["variants"][name][f"step_{clock}"]
@@ -483,8 +534,10 @@ def main() -> None:
             tm = r["timings"]
             st = tm["step"]
             print(f"{name:22s} {support:6s} step median {st['median_us']:7.1f} µs p99 {st['p99_us']:8.1f}"
-                  f" | update {tm['model_update']['median_us']:6.1f} build {tm['build']['median_us']:6.1f}"
-                  f" solve {tm['solve']['median_us']:6.1f} | CAT {tm['pinocchio_computeAllTerms']['median_us']:5.1f}"
+                  f" (CPU {tm['step_cpu']['median_us']:6.1f} p99 {tm['step_cpu']['p99_us']:6.1f}; split"
+                  f" {tm['step_split']['median_us']:6.1f}) | update {tm['model_update']['median_us']:6.1f}"
+                  f" build {tm['build']['median_us']:6.1f} solve {tm['solve']['median_us']:6.1f}"
+                  f" | CAT {tm['pinocchio_computeAllTerms']['median_us']:5.1f}"
                   f" ratio {r['step_over_computeAllTerms_median']:5.1f} | ok={r['success']} ({time.time() - t0:.0f} s)")
     same = replay = gcs = None
     if args.same_states_steps > 0:
@@ -524,8 +577,9 @@ def main() -> None:
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "steps": args.steps,
         "warmup": args.warmup,
-        "target": {"what": "double support, model update + build + solve, median", "target_us": TARGET_US,
-                   "variant": names[0], "measured_us": default, "met": bool(default <= TARGET_US)},
+        "target": {"what": "double support, closed loop, the wall time of robot.update + controller.compute, median",
+                   "target_us": CLOSED_LOOP_TARGET_US,
+                   "variant": names[0], "measured_us": default, "met": bool(default <= CLOSED_LOOP_TARGET_US)},
         "targets": _targets(results[names[0]], replay and replay.get("double"), replay and replay.get("single"),
                             names[0]),
         "variants": results,

@@ -107,6 +107,19 @@ def _ints_at(typingctx, address):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def finite_pair(a, b):  # pragma: no cover - compiled
+    """Whether every value of ``a`` and ``b`` is finite (a state's q and v: the model update's
+    check, one call for both)."""
+    for x in a:
+        if not abs(x) < np.inf:  # False for a NaN too
+            return False
+    for x in b:
+        if not abs(x) < np.inf:
+            return False
+    return True
+
+
+@njit(cache=True)
 def compose(iprm_at, fprm_at, out_at):  # pragma: no cover - compiled
     """Every registered frame's oMf (into ``data.oMf``), Jacobians and drifts, the CoM drift,
     and copies of the model terms, from pinocchio's data after ``computeAllTerms``. The

@@ -30,10 +30,13 @@ import pinocchio as pin
 
 from .errors import ConfigError, ModelError, UnknownNameError
 from .frames import FrameKernel
+from .frames import finite_pair as _finite
+from .jit import warm
 from .robots import Description, RobotProfile
 from .robots.loading import available_robots, from_urdf, load_robot  # noqa: F401  (re-exported)
 
 LOCAL = pin.ReferenceFrame.LOCAL
+_F64 = np.dtype(np.float64)
 WORLD = pin.ReferenceFrame.WORLD
 LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -113,6 +116,7 @@ class RobotModel:
                 self.frame_id(f)  # fail early on a profile that does not fit the model
         self.q_nominal = self._nominal(q_nominal)
         # per-step state
+        self._q_shape, self._v_shape = (self.nq,), (self.nv,)
         self._zero_v = np.zeros(self.nv)
         il = np.tril_indices(self.nv, -1)
         self._strict_lower = np.zeros((self.nv, self.nv), dtype=bool)
@@ -122,6 +126,8 @@ class RobotModel:
         self._jac_cache: dict[tuple[int, int], np.ndarray] = {}
         self._drift_cache: dict[tuple[int, int], np.ndarray] = {}
         self._frames: FrameKernel | None = None
+        # the update's finiteness test, compiled (or loaded from numba's cache) before any loop
+        warm("the model update", lambda: _finite(self.q, self.v), (_finite,))
         self.update(self.q, self.v)
         if compiled_frames or (compiled_frames is None and self.compiled_frames_supported):
             self.use_compiled_frames(True)
@@ -276,9 +282,14 @@ class RobotModel:
 
     # ------------------------------------------------------------------ per step
     def update(self, q, v) -> None:
-        """Compute every model term at (q, v), once for this control step."""
-        q = self.check_q(q)
-        v = self.check_v(v)
+        """Compute every model term at (q, v), once for this control step. (q, v) as float64
+        arrays of their shapes, contiguous and finite, are taken as they are (one compiled
+        finiteness test); anything else goes through :meth:`check_q` / :meth:`check_v`."""
+        if not (type(q) is np.ndarray and type(v) is np.ndarray and q.dtype is _F64 and v.dtype is _F64
+                and q.shape == self._q_shape and v.shape == self._v_shape and q.flags.c_contiguous
+                and v.flags.c_contiguous and _finite(q, v)):
+            q = self.check_q(q)
+            v = self.check_v(v)
         m, d = self.model, self.data
         self.q, self.v = q, v
         # one pass for M (upper triangle), nle, g, the joint Jacobians, com, vcom and Jcom;

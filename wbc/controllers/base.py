@@ -15,6 +15,11 @@
    non-finite torque), becomes a failure status with the safe command of :class:`FallbackPolicy`,
    the same policy for every controller. Any other exception propagates: a programming error is
    never turned into zero or gravity torques.
+
+A loop that passes the same contact and task objects step after step (the usual case) pays for
+steps 1 and the split once: :meth:`Controller.compute` keeps the last step's lists and split,
+and reuses them while the objects are the same ones (by identity), with the same tasks'
+``active`` flags and ``revision`` counts (a task's role or contact replaced bumps its revision).
 """
 
 from __future__ import annotations
@@ -183,27 +188,44 @@ class Controller:
         self.fallback = fallback or FallbackPolicy()
         self.failures = 0
         self._streak = 0
-        self._last: tuple[tuple, Command] | None = None
+        self._last: tuple[list, Command] | None = None
         self._seen: weakref.WeakSet = weakref.WeakSet()
         self._seen_robot: int | None = None
+        #: the last step's (robot, contacts, tasks, the tasks' (active, revision), motion, force)
+        self._split: tuple | None = None
 
     # ------------------------------------------------------------------ the template
     def compute(self, robot, contacts, tasks) -> Command:
         """The command at the robot's current state (see the module docstring)."""
         t0 = time.perf_counter()
-        contacts = list(contacts)
-        tasks = list(tasks)
-        self.validate(robot, contacts, tasks)
-        motion = [t for t in tasks if t.active and t.role == "motion"]
-        active = {id(c) for c in contacts}
-        force = [t for t in tasks if t.active and t.role == "force" and id(t.contact) in active]
+        contacts, motion, force = self._split_step(robot, contacts, tasks)
         try:
             cmd = self._step(robot, contacts, motion, force)
         except NumericalFailure as exc:
             return self._failed(robot, contacts, exc, time.perf_counter() - t0)
         self._streak = 0
-        self._last = (tuple(id(c) for c in contacts), cmd)
+        self._last = (contacts, cmd)
         return cmd
+
+    def _split_step(self, robot, contacts, tasks) -> tuple[list, list, list]:
+        """(contacts, motion, force) of this step, validated: the last step's lists where the
+        objects are the same (identity; a list compares its items by identity first) and the
+        tasks' ``active`` flags and revisions unchanged, else validated and split afresh."""
+        contacts = list(contacts)
+        tasks = list(tasks)
+        try:
+            flags = [(t.active, t.revision) for t in tasks]
+        except AttributeError:  # not a task: validate names it
+            flags = None
+        last = self._split
+        if flags is not None and last is not None and last[0] is robot and last[1] == contacts and last[2] == tasks and last[3] == flags:
+            return last[1], last[4], last[5]
+        self.validate(robot, contacts, tasks)
+        motion = [t for t in tasks if t.active and t.role == "motion"]
+        active = {id(c) for c in contacts}
+        force = [t for t in tasks if t.active and t.role == "force" and id(t.contact) in active]
+        self._split = (robot, contacts, tasks, flags, motion, force)
+        return contacts, motion, force
 
     def _step(self, robot, contacts: list, motion: list, force: list) -> Command:
         """One step: the command, or :class:`NumericalFailure` for a documented failure."""
@@ -239,7 +261,7 @@ class Controller:
         timings = {"build": elapsed, "solve": 0.0, **exc.timings}
         last = self._last
         if last is not None and self._streak <= self.fallback.hold_steps and \
-                last[0] == tuple(id(c) for c in contacts):
+                [id(c) for c in last[0]] == [id(c) for c in contacts]:
             prev = last[1]
             tau, qdd, wr = prev.tau.copy(), prev.qdd.copy(), [w.copy() for w in prev.wrenches]
             info["fallback"] = "hold"
@@ -266,6 +288,7 @@ class Controller:
         self.failures = 0
         self._streak = 0
         self._last = None
+        self._split = None
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"

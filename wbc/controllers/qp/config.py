@@ -69,9 +69,10 @@ class SolverConfig:
         solver: back-end name (``wbc.solvers.available_solvers()``).
         settings: tolerance group of ``wbc.solvers.SETTINGS`` or a dict of its keys.
         solver_options: raw options passed to the back-end.
-        raw: with ``"daqp-native"``, the compiled terms' problem goes to one raw ``daqp.solve``
-            on the build's own buffers (``DaqpSolver.solve_raw``), with the expansion and the
-            warm start compiled; off: through ``DaqpSolver.solve``.
+        raw: with ``"daqp-native"``, the compiled terms' problem goes to one raw DAQP call
+            on the build's own buffers (``DaqpSolver.raw_call``: DAQP's C solver called directly
+            where its version is known, else ``daqp.solve``), with the expansion and the warm
+            start compiled; off: through ``DaqpSolver.solve``.
     """
 
     solver: str = "daqp-native"

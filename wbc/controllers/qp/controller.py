@@ -117,10 +117,17 @@ class Builder:
         ``lay.path`` stays empty; dependent equality rows: ``"numpy:declined-dependent-rows"``).
         ``screen``: the torque rows may be left unreduced where the layout's raw solve leaves
         them out at this step (``kb.screened``; the controller's step only)."""
+        if not self.build_compiled_into(robot, contacts, motion, force, index, screen):
+            return None
+        return compiled_problem(self.layout)
+
+    def build_compiled_into(self, robot, contacts, motion, force, index, screen: bool = False) -> bool:
+        """:meth:`build_compiled` into the layout's buffers (``self.layout.kernel``), without
+        the :class:`QpProblem` view of them (:func:`compiled_problem`); whether it built."""
         lay = self.get_layout(robot, contacts, 0, 0)
         lay.path = ""
         if not lay.kernel_fits:
-            return None
+            return False
         kb = lay.kernel
         if kb is None:
             kb = lay.kernel = KernelBuffers(lay, robot)
@@ -147,11 +154,11 @@ class Builder:
             kb.screened = False
         if status != kernel.OK:
             lay.path = "numpy:declined-dependent-rows"
-            return None
+            return False
         lay.path = "compiled"
         lay.eliminated = True
         lay.k0 = robot.nle[lay.nb :]
-        return QpProblem.unchecked(kb.Hz, kb.gz, kb.A0, kb.b0, kb.Cz, kb.lz, kb.uz)
+        return True
 
     def _build_python_terms(self, robot, contacts, motion, force, index, lay: Layout, kb: KernelBuffers) -> int:
         """The compiled build on the tasks' and contacts' Python terms (a robot on the default
@@ -250,6 +257,13 @@ class Builder:
         return Level(prob, False)
 
 
+def compiled_problem(lay: Layout) -> QpProblem:
+    """The problem over z that the compiled build wrote into ``lay``'s kernel buffers."""
+    kb = lay.kernel
+    assert kb is not None  # the compiled build made it
+    return QpProblem.unchecked(kb.Hz, kb.gz, kb.A0, kb.b0, kb.Cz, kb.lz, kb.uz)
+
+
 def _split(contacts, tasks) -> tuple[list, list, dict]:
     """The active motion tasks, the active force tasks of active contacts, and the contacts'
     index (contact id -> position), as the base template splits them."""
@@ -325,6 +339,7 @@ class QpController(Controller):
         #: the raw DAQP solve of the compiled terms' problems, and its torque-row screening
         self._raw = config.solver.raw and config.solver.solver == "daqp-native"
         self._screen = config.limits.screen_torque_rows
+        self._index_of: tuple[list, dict] | None = None  # the last step's contacts and their index
 
     @classmethod
     def from_options(cls, **options) -> QpController:
@@ -374,15 +389,25 @@ class QpController(Controller):
             raise NumericalFailure(f"numerical error in the QP step: {exc!r}", status="failed",
                                    info={"solver": self._solvers[0].name}) from exc
 
-    def _solve_step(self, robot, contacts, motion, force, t0: float) -> Command:
+    def _index(self, contacts: list) -> dict:
+        """contact id -> its position in ``contacts``; the last step's where the list is the
+        same object (the base template passes the same list while the contacts are the same)."""
+        last = self._index_of
+        if last is not None and last[0] is contacts:
+            return last[1]
         index = {id(c): i for i, c in enumerate(contacts)}
+        self._index_of = (contacts, index)
+        return index
+
+    def _solve_step(self, robot, contacts, motion, force, t0: float) -> Command:
+        index = self._index(contacts)
         b = self._builder
-        if b.compiled:
-            prob = b.build_compiled(robot, contacts, motion, force, index, screen=True)
-            if prob is not None:
-                if self._raw and b.layout is not None and b.layout.terms == "compiled":
-                    return self._solve_raw(robot, contacts, prob, t0)
-                return self._solve_compiled(robot, contacts, prob, t0)
+        if b.compiled and b.build_compiled_into(robot, contacts, motion, force, index, screen=True):
+            lay = b.layout
+            assert lay is not None  # the compiled build made the step
+            if self._raw and lay.terms == "compiled":
+                return self._solve_raw(robot, contacts, t0)
+            return self._solve_compiled(robot, contacts, compiled_problem(lay), t0)
         lay, lv, terms, k0 = b.prepare(robot, contacts, motion, force)
         lay.terms = "python"
         t_build = time.perf_counter() - t0
@@ -429,7 +454,7 @@ class QpController(Controller):
             tau += k0
         return self._command(lay, contacts, x, tau, sol, iterations, len(lv), status, t_build, t_solve, extra)
 
-    def _solve_raw(self, robot, contacts, prob: QpProblem, t0: float) -> Command:
+    def _solve_raw(self, robot, contacts, t0: float) -> Command:
         """Solve the compiled terms' problem by raw DAQP calls on the layout's buffers (the
         torque rows left out where the previous step's torques were far from their limits,
         and solved again with every row if the solution violates one); a failed solve goes
@@ -441,32 +466,47 @@ class QpController(Controller):
         solver = self._solvers[0]
         ts = time.perf_counter()
         screened = kb.screened
-        rows, sense = (lay.r_tau, kb.sense_screened) if screened else (lay.n_in, kb.sense)
-        z, flag, lam, iterations = solver.solve_raw(kb.Hz, kb.gz, kb.Cz[:rows], kb.bu[:rows], kb.bl[:rows], sense)
+        call = self._raw_call(kb, screened)
+        flag, iterations = call()
+        lam = call.lam
         resolved = False
         ratio = math.nan
         if flag == 1 or flag == 2:
-            ratio = terms_kernel.finish(tab.at, z, lam, robot.nle, kb.x, kb.tau, sense)
+            ratio = terms_kernel.finish(tab.at, call.x, lam, robot.nle, kb.x, kb.tau, kb.rows[screened][3])
             if screened and ratio > 1.0:  # the relaxed solution violates a torque limit
                 resolved = True
                 tab.complete(lay.r_tau, lay.n_in)
-                z, flag, lam, it = solver.solve_raw(kb.Hz, kb.gz, kb.Cz, kb.bu, kb.bl, kb.sense)
+                call = self._raw_call(kb, False)
+                flag, it = call()
+                lam = call.lam
                 iterations += it
                 if flag == 1 or flag == 2:
-                    ratio = terms_kernel.finish(tab.at, z, lam, robot.nle, kb.x, kb.tau, kb.sense)
+                    ratio = terms_kernel.finish(tab.at, call.x, lam, robot.nle, kb.x, kb.tau, kb.sense)
         if not (flag == 1 or flag == 2) or not math.isfinite(ratio):
             if screened and not resolved:
                 tab.complete(lay.r_tau, lay.n_in)  # the problem with every row, for the general way
             kb.sense[:] = 0
             kb.sense_screened[:] = 0
             kb.screen = False
-            return self._solve_compiled(robot, contacts, prob, t0)
+            return self._solve_compiled(robot, contacts, compiled_problem(lay), t0)
         kb.screen = self._screen and lay.n_tau > 0 and lay.n_jl == 0 and ratio < SCREEN_RATIO
+        active = terms_kernel.count_active(lam, lay.n_in0, ACTIVE_TOL)
         t_solve = time.perf_counter() - ts
-        sol = Solution(True, kb.x, "solved", iterations, t_solve, solver.name, z=lam)
-        cmd = self._command(lay, contacts, kb.x, kb.tau.copy(), sol, iterations, 1, "ok", ts - t0, t_solve,
-                            {"torque_rows": "resolved" if resolved else ("screened" if screened else "all")})
-        return cmd
+        # the command: q̈ and the wrenches views of its own copy of x (as :meth:`_command`)
+        x = kb.x.copy()
+        info = {"solver": solver.name, "iterations": iterations, "solve_status": "solved", "levels": 1,
+                "active_rows": active, "failures": self.failures, "path": lay.path, "terms": lay.terms,
+                "torque_rows": "resolved" if resolved else ("screened" if screened else "all")}
+        return Command(kb.tau.copy(), x[: lay.nv], [x[s] for s in lay.wrench_slices], "ok",
+                       {"build": ts - t0, "solve": t_solve}, info)
+
+    def _raw_call(self, kb, screened: bool):
+        """The raw solve of the layout's buffers (every row, or those before the torque rows),
+        bound to them on first use (``DaqpSolver.raw_call``)."""
+        call = kb.raw_calls[screened]
+        if call is None:
+            call = kb.raw_calls[screened] = self._solvers[0].raw_call(kb.Hz, kb.gz, *kb.rows[screened])
+        return call
 
     def _solve_compiled(self, robot, contacts, prob: QpProblem, t0: float) -> Command:
         """Solve and expand the compiled build's problem."""

@@ -304,6 +304,13 @@ class KernelBuffers:
         self.sense = np.zeros(lay.n_in, dtype=np.intc)
         self.sense_screened = np.zeros(lay.r_tau, dtype=np.intc)
         self.x, self.tau = np.zeros(n), np.zeros(lay.na)
+        #: what the raw solve passes DAQP: (C z rows, upper, lower bounds, warm start), every row
+        #: ([False]) or those before the torque rows ([True]) (views, made once), and the solve
+        #: bound to each on first use (``DaqpSolver.raw_call``)
+        r = lay.r_tau
+        self.rows = ((self.Cz, self.bu, self.bl, self.sense),
+                     (self.Cz[:r], self.bu[:r], self.bl[:r], self.sense_screened))
+        self.raw_calls: list = [None, None]
         #: whether the next step leaves the torque rows out (the latest torques far from the limits)
         self.screen = False
         #: whether this step's build left them out (their rows of Cz, lz, uz not reduced)

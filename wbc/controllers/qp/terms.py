@@ -379,6 +379,16 @@ def finish(table_at, z, lam, nle, x, tau, sense):  # pragma: no cover - compiled
     return worst if finite else np.nan
 
 
+@njit(cache=True)
+def count_active(lam, n, tol):  # pragma: no cover - compiled
+    """The rows among the first ``n`` of ``lam`` whose multiplier exceeds ``tol`` in size."""
+    c = 0
+    for i in range(min(n, lam.shape[0])):
+        if abs(lam[i]) > tol:
+            c += 1
+    return c
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) the QP's kernels (:func:`.kernel.warm_up`) and
     :func:`step`, :func:`finish`, :func:`complete` for the types the controller passes, outside
@@ -389,7 +399,7 @@ def warm_up() -> None:
     from ...solvers.elimination import lu_reduce
 
     compiled = (kernel.build_eliminated, kernel.assemble_equalities, kernel.torque_map, kernel.torque_bounds,
-                kernel.two_soles, kernel.internal_forces, kernel.reduce_rows, lu_reduce, step, finish, complete)
+                kernel.two_soles, kernel.internal_forces, kernel.reduce_rows, lu_reduce, step, finish, complete, count_active)
     warm("the QP controller", _warm_up, compiled)
     _warm = True
 
@@ -416,6 +426,7 @@ def _warm_up() -> None:
     step(_address(t), f(_WORK), f(nv + 1), f(nv), np.eye(nv), f(nv))
     finish(_address(t), f(k), f(n_in), f(nv), f(n), f(1), np.zeros(n_in, dtype=np.intc))
     complete(_address(t), 0, n_in)
+    count_active(f(n_in), n_in, 1e-9)
 
 
 _warm = False
