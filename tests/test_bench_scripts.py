@@ -39,6 +39,19 @@ def test_same_states_times_every_variant_on_every_state(bench_qp_step):
     assert len(ctrl.times[names[0]]) == len(ctrl.times[names[1]]) == 35
 
 
+def test_closed_loop_whole_step_is_update_plus_compute(bench_qp_step):
+    """The closed loop's whole step is timed around robot.update and controller.compute, one
+    sample of each per counted step: it contains the older split (the runner's update plus the
+    controller's build and solve) but for the timing wrapper's few clock reads."""
+    out = bench_qp_step.measure("double", {}, steps=30, warmup=5)
+    assert out["success"] and out["statuses"]["ok"] == 30
+    tm = out["timings"]
+    for k in ("model_update", "compute", "step", "step_cpu", "step_split"):
+        assert tm[k]["n"] == 30 and tm[k]["median_us"] > 0, k
+    assert tm["step"]["median_us"] > tm["compute"]["median_us"] > tm["build"]["median_us"]
+    assert tm["step"]["median_us"] > 0.9 * tm["step_split"]["median_us"]
+
+
 def test_replay_reproduces_the_closed_loop(bench_qp_step):
     out = bench_qp_step.measure_replay({"solver": "daqp-native"}, steps=40, warmup=5)
     assert out["steps"] == 40

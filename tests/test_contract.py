@@ -182,6 +182,42 @@ def test_validation_runs_once_per_object(talos):
     assert len(calls) == 1
 
 
+@pytest.mark.parametrize("name", ["qp", "analytic"])
+def test_the_kept_split_follows_the_tasks_and_contacts(talos, name):
+    """The template keeps the last step's split while the same objects come back unchanged: a
+    task switched off, a force task's contact replaced, a new contact list or a bad task in
+    the same list still change the step as a fresh controller computes it."""
+    r = talos
+    q, v, rng = _state(r, 3)
+    r.update(q, v)
+    feet = _feet(r)
+    com, posture = _com(r, rng), wbc.PostureTask(r, kp=30.0)
+    force = wbc.ContactForceTask(feet[0], np.array([0.0, 0.0, 400.0, 0.0, 0.0, 0.0]), components=[2], weight=1e-3)
+    ctl = make_controller(name)
+    tasks = [com, posture, force]
+
+    def fresh(contacts, ts):
+        return make_controller(name).compute(r, contacts, ts).tau
+
+    for _ in range(2):  # the second step is served by the kept split
+        tau = ctl.compute(r, feet, tasks).tau
+    assert np.abs(tau - fresh(feet, tasks)).max() < 1e-9
+    posture.active = False  # an inactive task leaves the step
+    tau = ctl.compute(r, feet, tasks).tau
+    assert np.abs(tau - fresh(feet, tasks)).max() < 1e-9
+    assert np.abs(tau - fresh(feet, [com, force])).max() < 1e-9
+    posture.active = True
+    force.contact = feet[1]  # a force task on the other contact: its revision changes
+    tau = ctl.compute(r, feet, tasks).tau
+    assert np.abs(tau - fresh(feet, tasks)).max() < 1e-9
+    one = feet[:1]  # the other contact gone: the force task of the missing contact is dropped
+    tau = ctl.compute(r, one, tasks).tau
+    assert np.abs(tau - fresh(one, [com, posture])).max() < 1e-9
+    tasks.append("posture")
+    with pytest.raises(wbc.ConfigError, match="a task must be a wbc Task.*str"):
+        ctl.compute(r, feet, tasks)
+
+
 def test_task_validate_names_the_task_and_the_shapes(talos):
     r = talos
     r.update(r.q_nominal, np.zeros(r.nv))

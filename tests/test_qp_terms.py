@@ -399,6 +399,26 @@ def test_a_ramp_is_read_at_every_step_without_a_new_declaration(talos):
     assert c.revision > rev
 
 
+def test_the_fz_bounds_follow_the_ramp_and_the_force_limits(talos):
+    """The f_z bounds are written only when a contact, its ramp or its revision changed: a
+    ramp assigned back and forth and an f_max replaced each bound the next step as a fresh
+    controller's first step has it (the layout's bounds are the contact's own)."""
+    contacts, tasks = _setup(talos, 4, "double", user=False)
+    warm = QpController(screen_torque_rows=False)
+    c = contacts[0]
+    for ramp, f_max in ((1.0, np.inf), (0.3, np.inf), (1.0, np.inf), (1.0, 320.0), (0.2, 320.0)):
+        c.ramp, c.f_max = ramp, f_max
+        for _ in range(2):
+            cmd = warm.compute(talos, contacts, tasks)
+        fresh = QpController(screen_torque_rows=False).compute(talos, contacts, tasks)
+        assert cmd.ok and fresh.ok
+        assert np.abs(cmd.tau - fresh.tau).max() <= 1e-10, (ramp, f_max)
+        lay = warm.layout
+        rz = lay.fz_rows[0]
+        assert (lay.l[rz], lay.u[rz]) == (c.fz_lower(), c.fz_upper())
+        assert cmd.wrenches[0][2] <= c.fz_upper() + 1e-6
+
+
 def test_a_reference_set_at_every_step_is_written_in_place(talos):
     """``set_reference`` stores a copy first, then writes into the task's own arrays and
     placement: no new declaration at each step (the revision stays), the caller's arrays

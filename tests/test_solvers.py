@@ -216,3 +216,65 @@ def test_elimination_refuses_dependent_rows_and_recovers():
     A2 = A[:, ::-1].copy()
     assert e.update(A2, b) and np.max(np.abs(A2 @ e.Z)) < 1e-12 and np.max(np.abs(A2 @ e.x0 - b)) < 1e-12
     assert e.picks >= picks
+
+
+def _inequality_qp(n=12, m=9, seed=0):
+    rng = np.random.default_rng(seed)
+    L = rng.standard_normal((n, n))
+    H = L @ L.T + n * np.eye(n)
+    g = rng.standard_normal(n)
+    C = rng.standard_normal((m, n))
+    bu = rng.uniform(0.1, 1.0, m)
+    bl = -rng.uniform(0.1, 1.0, m)
+    bl[0] = -1e30  # one-sided
+    return H, g, C, bu, bl
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_direct_daqp_call_equals_daqp_solve_bit_for_bit(seed):
+    """DaqpCall runs DAQP's own C solver on its structs: the same x, multipliers, exit flag,
+    iterations and final active set as ``daqp.solve`` on the same arrays and options, solve
+    after solve with the warm start carried over (the values changed in place in between)."""
+    import daqp
+
+    from wbc.solvers.daqp_backend import DaqpSolver, _direct_functions
+
+    if _direct_functions() is None:
+        pytest.skip("daqp version without a checked struct layout: the wrapped call is used")
+    solver = DaqpSolver()
+    H, g, C, bu, bl = _inequality_qp(seed=seed)
+    sense_a = np.zeros(C.shape[0], dtype=np.intc)
+    sense_b = sense_a.copy()
+    call = solver.raw_call(H, g, C, bu, bl, sense_b)
+    assert type(call).__name__ == "DaqpCall"
+    rng = np.random.default_rng(100 + seed)
+    active = 0
+    for _ in range(5):
+        x, _, flag, info = daqp.solve(H, g, C, bu, bl, sense_a, **solver.options)
+        flag_b, it_b = call()
+        assert (flag, info["iterations"]) == (flag_b, it_b)
+        assert np.array_equal(x, call.x) and np.array_equal(info["lam"], call.lam)
+        assert np.array_equal(sense_a, sense_b)
+        active += int(np.count_nonzero(call.lam))
+        g += 0.5 * rng.standard_normal(g.size)  # in place: the call reads the new values
+        bu *= 0.8
+    assert active > 0  # some rows were active: the comparison covered the multipliers
+    # the options reach the C solver: an iteration limit of 0 stops it as daqp.solve does
+    lim = DaqpSolver(options={"iter_limit": 0})
+    ones = np.ones(C.shape[0], dtype=np.intc)
+    flag0 = daqp.solve(H, g, C, bu, bl, ones.copy(), **lim.options)[2]
+    assert lim.raw_call(H, g, C, bu, bl, ones.copy())()[0] == flag0 == -4
+
+
+def test_daqp_raw_call_without_the_direct_path_uses_daqp_solve():
+    """An option the direct call does not set takes ``daqp.solve`` (the same interface)."""
+    from wbc.solvers.daqp_backend import DaqpSolver
+
+    solver = DaqpSolver(options={"eps_prox": 0.0})
+    H, g, C, bu, bl = _inequality_qp(seed=7)
+    call = solver.raw_call(H, g, C, bu, bl, np.zeros(C.shape[0], dtype=np.intc))
+    assert type(call).__name__ == "_WrappedCall"
+    flag, _ = call()
+    assert flag == 1
+    ref = DaqpSolver(options={"eps_prox": 0.0}).solve(QpProblem(H, g, C=C, l=bl, u=bu))
+    assert np.abs(call.x - ref.x).max() < 1e-12

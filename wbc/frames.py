@@ -107,26 +107,16 @@ def _ints_at(typingctx, address):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def finite_pair(a, b):  # pragma: no cover - compiled
-    """Whether every value of ``a`` and ``b`` is finite (a state's q and v: the model update's
-    check, one call for both)."""
-    for x in a:
-        if not abs(x) < np.inf:  # False for a NaN too
-            return False
-    for x in b:
-        if not abs(x) < np.inf:
-            return False
-    return True
-
-
-@njit(cache=True)
 def compose(iprm_at, fprm_at, out_at):  # pragma: no cover - compiled
     """Every registered frame's oMf (into ``data.oMf``), Jacobians and drifts, the CoM drift,
     and copies of the model terms, from pinocchio's data after ``computeAllTerms``. The
     arguments are the addresses of the integer table, the float table and the output buffer
     (integers: no array to unbox, nothing allocated); see the module docstring and
     :meth:`FrameKernel._rebuild` for the tables; out = [com drift (3) | drifts (nslot, 6) |
-    Jacobians (nslot, 6, nv) | A (nv, nv) | nle (nv) | g (nv) | b (nv) | Jcom (3, nv) | com (3)]."""
+    Jacobians (nslot, 6, nv) | A (nv, nv) | nle (nv) | g (nv) | b (nv) | Jcom (3, nv) | com (3)].
+    Returns whether every joint's placement and velocity is finite (each value of q enters its
+    joint's placement, each of v its joint's velocity: a NaN or an infinity in q or v shows
+    there)."""
     _model_terms(iprm_at, out_at)
     head = carray(_ints_at(iprm_at), (_HEAD,))
     nf, nv, nj, nfr, com_mode, nslot = head[0], head[1], head[2], head[3], head[4], head[11]
@@ -139,6 +129,11 @@ def compose(iprm_at, fprm_at, out_at):  # pragma: no cover - compiled
     acc = carray(_doubles_at(iprm[8]), (nj * _MOTION,))
     oMf = carray(_doubles_at(iprm[9]), (nfr * _SE3,))
     nle = carray(_doubles_at(iprm[10]), (nv,))
+    finite = True
+    for x in oMi:
+        finite &= abs(x) < np.inf  # False for a NaN too
+    for x in vel:
+        finite &= abs(x) < np.inf
     d0 = 3
     j0 = 3 + 6 * nslot
     fb = 4 + 4 * nj  # the frames' placements iMf in fprm
@@ -239,6 +234,7 @@ def compose(iprm_at, fprm_at, out_at):  # pragma: no cover - compiled
             s1 += mi * x1
             s2 += mi * x2
         out[0], out[1], out[2] = s0 * inv_m, s1 * inv_m, s2 * inv_m
+    return finite
 
 
 @njit(cache=True)
@@ -448,10 +444,11 @@ class FrameKernel:
         return self._out
 
     # ------------------------------------------------------------------ per step
-    def compose(self) -> None:
+    def compose(self) -> bool:
         """Compose every registered frame's terms and the CoM drift from ``data`` (one call;
-        ``computeAllTerms`` must have run at this step's (q, v))."""
-        compose(*self._at)
+        ``computeAllTerms`` must have run at this step's (q, v)); whether the joints' placements
+        and velocities were finite (False: a NaN or an infinity in q or v)."""
+        return compose(*self._at)
 
 
 def _rebuilt(model, data, floating, inv_mass, frames, slots) -> FrameKernel:

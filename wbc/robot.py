@@ -30,8 +30,6 @@ import pinocchio as pin
 
 from .errors import ConfigError, ModelError, UnknownNameError
 from .frames import FrameKernel
-from .frames import finite_pair as _finite
-from .jit import warm
 from .robots import Description, RobotProfile
 from .robots.loading import available_robots, from_urdf, load_robot  # noqa: F401  (re-exported)
 
@@ -126,8 +124,6 @@ class RobotModel:
         self._jac_cache: dict[tuple[int, int], np.ndarray] = {}
         self._drift_cache: dict[tuple[int, int], np.ndarray] = {}
         self._frames: FrameKernel | None = None
-        # the update's finiteness test, compiled (or loaded from numba's cache) before any loop
-        warm("the model update", lambda: _finite(self.q, self.v), (_finite,))
         self.update(self.q, self.v)
         if compiled_frames or (compiled_frames is None and self.compiled_frames_supported):
             self.use_compiled_frames(True)
@@ -282,20 +278,21 @@ class RobotModel:
 
     # ------------------------------------------------------------------ per step
     def update(self, q, v) -> None:
-        """Compute every model term at (q, v), once for this control step. (q, v) as float64
-        arrays of their shapes, contiguous and finite, are taken as they are (one compiled
-        finiteness test); anything else goes through :meth:`check_q` / :meth:`check_v`."""
-        if not (type(q) is np.ndarray and type(v) is np.ndarray and q.dtype is _F64 and v.dtype is _F64
-                and q.shape == self._q_shape and v.shape == self._v_shape and q.flags.c_contiguous
-                and v.flags.c_contiguous and _finite(q, v)):
+        """Compute every model term at (q, v), once for this control step. On the compiled frame
+        path, (q, v) as contiguous float64 arrays of their shapes are taken as they are, their
+        finiteness read from the joints' placements and velocities the compiled call composes
+        from (:meth:`check_q` / :meth:`check_v` then name a NaN or an infinity); anything else
+        goes through :meth:`check_q` / :meth:`check_v` first."""
+        fk = self._frames
+        if fk is None or not (type(q) is np.ndarray and type(v) is np.ndarray and q.dtype == _F64
+                              and v.dtype == _F64 and q.shape == self._q_shape and v.shape == self._v_shape
+                              and q.flags.c_contiguous and v.flags.c_contiguous):
             q = self.check_q(q)
             v = self.check_v(v)
         m, d = self.model, self.data
-        self.q, self.v = q, v
         # one pass for M (upper triangle), nle, g, the joint Jacobians, com, vcom and Jcom;
         # it also leaves in data.a the bias accelerations (q̈ = 0) that give every frame's
         # drift J̇v (measured equal to forwardKinematics(q, v, 0) to the last bit)
-        fk = self._frames
         if fk is not None:
             if fk.data is not d:
                 # robot.data was replaced (wbc.motion.ik.add_frame does, adding a frame): the
@@ -305,8 +302,12 @@ class RobotModel:
             pin.computeAllTerms(m, d, q, v)
             # the registered frames' placements, Jacobians and drifts, the CoM drift, and A, nle,
             # g, b, Jcom, com: one compiled call (wbc.frames), into the buffer these views follow
-            fk.compose()
+            if not fk.compose():  # not finite: a NaN or an infinity in q or v, which these name
+                self.check_q(q)
+                self.check_v(v)
+            self.q, self.v = q, v
             return
+        self.q, self.v = q, v
         if not self.floating:
             # CoM drift J̇com v by its own pass at q̈ = 0, before the one below (which
             # overwrites what this pass leaves in data.a)

@@ -263,6 +263,14 @@ def torque_map(A_rb, Jc, nb, K):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def torque_rows(C, K, r_tau):  # pragma: no cover - compiled
+    """The torque rows of the inequalities, C[r_tau : r_tau + na] = K."""
+    for i in range(K.shape[0]):
+        for j in range(K.shape[1]):
+            C[r_tau + i, j] = K[i, j]
+
+
+@njit(cache=True)
 def torque_bounds(tau_max, k0, lo, up):  # pragma: no cover - compiled
     """−τ_max <= K x + k0 <= τ_max as bounds on K x: lo = −τ_max − k0, up = τ_max − k0."""
     for i in range(tau_max.shape[0]):
@@ -290,7 +298,8 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk
     Out: ``Aeq`` the equality rows (factorised), H, g (n), K (na, n) the torque map
     τ = K x + nle_u, Z, x₀ and the reduced QP Hz, gz, Cz, lz, uz: of the first ``n_red`` rows
     of C only, where ``n_red`` >= 0 (the others are left as they were: a caller that leaves
-    rows out of the solve reduces them only when it needs them, :func:`reduce_rows`).
+    rows out of the solve reduces them only when it needs them, :func:`reduce_rows`; the
+    torque rows of C are then not written either: :func:`torque_rows` before reducing them).
     """
     nv = A_rb.shape[0]
     m = Jc.shape[0]
@@ -310,8 +319,8 @@ def build_eliminated(A_rb, nle, Jc, drift, Jt, rt, wt, fidx, fw, fref, geo, mblk
     k0 = nle[nb:]
     r_tau = iprm[1]
     if iprm[2]:
-        for i in range(na):
-            C[r_tau + i, :] = K[i]
+        if n_red < 0 or n_red > r_tau:  # rows left out are written where they are reduced
+            torque_rows(C, K, r_tau)
         torque_bounds(tau_max, k0, lo[r_tau : r_tau + na], up[r_tau : r_tau + na])
     # costs: Σ w ‖J q̈ + J̇v − f*‖² + ε_a (q̈ᵀ A q̈ + 2 nleᵀ q̈)
     task_costs(Jt, rt, wt, prm[0], prm[1] != 0.0, A_rb, nle, H, g)
@@ -396,6 +405,7 @@ def warm_up() -> None:
     H, g, K = f((n, n)), f(n), f((1, n))
     assemble_equalities(A_rb, f(nv), Jc, f(m), 6, f((ne, n)), f(ne))
     torque_map(A_rb, Jc, 6, K)
+    torque_rows(f((n_in + 1, n)), K, 0)
     torque_bounds(f(1), f(1), f(1), f(1))
     two_soles(H, g, K, Jc, f(1), f((2, 4, 3)), prm, iprm, f((m, 2)))
     internal_forces(H, g, K, Jc, f(1), geo, mblk, prm, 6, f((6, m)))

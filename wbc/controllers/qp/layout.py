@@ -149,6 +149,8 @@ class Layout:
         # contact rows: constant blocks
         r0 = 0
         self.fz_rows: list[int] = []
+        #: the contacts, and their (ramp, revision), of the f_z bounds last written (rows.fz_bounds)
+        self.fz_written: tuple[list, list] | None = None
         for k, (rows, off) in enumerate(zip(self.rows, self.offsets[:-1], strict=True)):
             nr = rows.C.shape[0]
             self.C[r0 : r0 + nr, nv + off : nv + off + self.dims[k]] = rows.C

@@ -57,11 +57,17 @@ def fill_common(config: QpConfig, lay: Layout, robot, contacts, hard_terms) -> n
 
 
 def fz_bounds(lay: Layout, contacts) -> None:
-    """The contacts' f_z bounds, f_max ramped during transitions."""
+    """The contacts' f_z bounds, f_max ramped during transitions; written where a contact, its
+    ramp or its revision (its force limits are attributes) differs from the last write's."""
+    state = [(c.ramp, c.revision) for c in contacts]
+    last = lay.fz_written
+    if last is not None and last[0] == contacts and last[1] == state:
+        return
     for c, rz in zip(contacts, lay.fz_rows, strict=True):
         if rz >= 0:
             lay.l[rz] = c.fz_lower()
             lay.u[rz] = c.fz_upper()
+    lay.fz_written = (list(contacts), state)
 
 
 def joint_limit_bounds(config: QpConfig, lay: Layout, robot) -> None:

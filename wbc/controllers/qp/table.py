@@ -161,6 +161,7 @@ class TermsTable:
         self._held: list = [None] * n  # per record: its declaration (the objects it points into)
         self._revs: list = [-1] * n  # per record: its object's revision when it was packed
         self._copies: list[list] = [[] for _ in range(n)]  # per record: (source, buffer, se3) copied each step
+        self._copying: list = []  # every record's copies, in order
         self._python = [False] * n  # records whose terms Python computes
         self._copy_at: list[dict] = [{} for _ in range(n)]  # per record: array position -> (source, buffer, se3)
         self._keep_ints: list = [None] * n  # per record: the index arrays its addresses point into
@@ -194,22 +195,25 @@ class TermsTable:
         fk = robot.frame_kernel
         data = robot.data
         revs = self._revs
-        for k, obj in enumerate(self.objs):
-            rev = obj.revision
-            if rev != revs[k]:  # an attribute was replaced (or the first step): the declaration again
-                d = obj.compiled_terms(robot)
-                if d is None:
-                    self._python[k] = True
-                    self.t[_R0 + _REC * k] = 0
-                else:
-                    self._pack(k, d, robot)
-                    self._held[k] = d
-                revs[k] = rev
-            for src, buf, se3 in self._copies[k]:
-                if se3:
-                    _se3_copy(src, buf)
-                else:
-                    np.copyto(buf, src)
+        now = [obj.revision for obj in self.objs]
+        if now != revs:
+            for k, obj in enumerate(self.objs):
+                rev = now[k]
+                if rev != revs[k]:  # an attribute was replaced (or the first step): the declaration again
+                    d = obj.compiled_terms(robot)
+                    if d is None:
+                        self._python[k] = True
+                        self.t[_R0 + _REC * k] = 0
+                    else:
+                        self._pack(k, d, robot)
+                        self._held[k] = d
+                    revs[k] = rev
+            self._copying = [c for cs in self._copies for c in cs]
+        for src, buf, se3 in self._copying:
+            if se3:
+                _se3_copy(src, buf)
+            else:
+                np.copyto(buf, src)
         if fk.generation != self._gen or data is not self._data:
             t = self.t
             t[_H_NSLOT], t[_H_OUT] = len(fk.slots), _address(fk.out)

@@ -21,8 +21,8 @@ The tables are made and kept by :class:`.table.TermsTable`.
 
 numba's disk cache keys a kernel by its own file's content only: :func:`step` compiles
 ``kernel.build_eliminated`` into itself, so a change there (kernel.py) needs a change here too
-(this line counts), or the cached :func:`step` keeps the former build (revision: the sparse task
-costs and contact-row products).
+(this line counts), or the cached :func:`step` keeps the former build (revision: the torque rows
+written only where reduced).
 """
 
 from __future__ import annotations
@@ -338,6 +338,9 @@ def complete(table_at, r0, r1):  # pragma: no cover - compiled
     their DAQP bounds (:func:`.kernel.reduce_rows`)."""
     h = _ivec(table_at, _HEAD)
     t = _ivec(table_at, _R0 + _REC * (h[_H_NTASK] + h[_H_NCONT] + h[_H_NFORCE]))
+    iprm = _i1(t, _IPRM)
+    if iprm[2] and r1 > iprm[1]:  # the torque rows, which step leaves unwritten with the rows it leaves out
+        kernel.torque_rows(_a2(t, _C), _a2(t, _K), iprm[1])
     kernel.reduce_rows(_a2(t, _C), _a1(t, _LO), _a1(t, _UP), _a2(t, _Z), _a1(t, _X0), _a2(t, _CZ), _a1(t, _LZ),
                        _a1(t, _UZ), r0, r1)
     _daqp_bounds(t, r0, r1)
@@ -398,7 +401,8 @@ def warm_up() -> None:
         return
     from ...solvers.elimination import lu_reduce
 
-    compiled = (kernel.build_eliminated, kernel.assemble_equalities, kernel.torque_map, kernel.torque_bounds,
+    compiled = (kernel.build_eliminated, kernel.assemble_equalities, kernel.torque_map, kernel.torque_rows,
+                kernel.torque_bounds,
                 kernel.two_soles, kernel.internal_forces, kernel.reduce_rows, lu_reduce, step, finish, complete, count_active)
     warm("the QP controller", _warm_up, compiled)
     _warm = True
