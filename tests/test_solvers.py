@@ -222,7 +222,7 @@ def _inequality_qp(n=12, m=9, seed=0):
     rng = np.random.default_rng(seed)
     L = rng.standard_normal((n, n))
     H = L @ L.T + n * np.eye(n)
-    g = rng.standard_normal(n)
+    g = 20.0 * rng.standard_normal(n)  # the unconstrained optimum far outside the box: rows bind
     C = rng.standard_normal((m, n))
     bu = rng.uniform(0.1, 1.0, m)
     bl = -rng.uniform(0.1, 1.0, m)

@@ -346,7 +346,7 @@ class FrameKernel:
         #: counts the rebuilds of the output buffer (a reader of its address follows it)
         self.generation = 0
         self._rebuild()
-        warm("the compiled frame terms", self.compose, (compose,))  # compile, or load from numba's cache, now
+        warm("the compiled frame terms", self._compose_once, (compose,))  # compile, or load from numba's cache, now
 
     def __reduce__(self):
         """Copies and pickles rebuild the kernel on the copied (model, data), with the same
@@ -444,6 +444,9 @@ class FrameKernel:
         return self._out
 
     # ------------------------------------------------------------------ per step
+    def _compose_once(self) -> None:
+        self.compose()
+
     def compose(self) -> bool:
         """Compose every registered frame's terms and the CoM drift from ``data`` (one call;
         ``computeAllTerms`` must have run at this step's (q, v)); whether the joints' placements

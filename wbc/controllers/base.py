@@ -218,7 +218,8 @@ class Controller:
         except AttributeError:  # not a task: validate names it
             flags = None
         last = self._split
-        if flags is not None and last is not None and last[0] is robot and last[1] == contacts and last[2] == tasks and last[3] == flags:
+        if (flags is not None and last is not None and last[0] is robot and last[1] == contacts
+                and last[2] == tasks and last[3] == flags):
             return last[1], last[4], last[5]
         self.validate(robot, contacts, tasks)
         motion = [t for t in tasks if t.active and t.role == "motion"]

@@ -132,10 +132,10 @@ class DaqpSolver:
 #: ``daqp.solve`` defaults equal to ``daqp_default_settings``' values, field by field)
 DIRECT_VERSIONS = ("0.11.",)
 #: DAQPSettings: byte offset and ctypes type of the options the direct call may set
-_SETTINGS = {"primal_tol": (0, ctypes.c_double), "dual_tol": (8, ctypes.c_double),
-             "zero_tol": (16, ctypes.c_double), "pivot_tol": (24, ctypes.c_double),
-             "progress_tol": (32, ctypes.c_double), "cycle_tol": (40, ctypes.c_int),
-             "iter_limit": (44, ctypes.c_int), "fval_bound": (48, ctypes.c_double)}
+_SETTINGS: dict[str, tuple[int, type[ctypes.c_double] | type[ctypes.c_int]]] = {
+    "primal_tol": (0, ctypes.c_double), "dual_tol": (8, ctypes.c_double), "zero_tol": (16, ctypes.c_double),
+    "pivot_tol": (24, ctypes.c_double), "progress_tol": (32, ctypes.c_double), "cycle_tol": (40, ctypes.c_int),
+    "iter_limit": (44, ctypes.c_int), "fval_bound": (48, ctypes.c_double)}
 _STRUCT_BYTES = 256  # room for each struct (DAQP 0.11: problem 80, settings 136, result 64 bytes)
 _library: list = []  # [daqp_quadprog, daqp_default_settings] once loaded, [None] where not available
 

@@ -119,6 +119,7 @@ class Builder:
         them out at this step (``kb.screened``; the controller's step only)."""
         if not self.build_compiled_into(robot, contacts, motion, force, index, screen):
             return None
+        assert self.layout is not None  # the build made it
         return compiled_problem(self.layout)
 
     def build_compiled_into(self, robot, contacts, motion, force, index, screen: bool = False) -> bool:

@@ -236,7 +236,7 @@ class TermsTable:
         t, r = self.t, _R0 + _REC * k
         n_int = len(d.ints)
         sizes = self._sizes[k] if held is not None else None
-        if (held is None or held.kind != d.kind or held.frame != d.frame or held.ref != d.ref
+        if (held is None or held.kind != d.kind or held.frame != d.frame or held.ref != d.ref or d.kind == TERM_FORCE
                 or held.mode != d.mode or any(a is not b for a, b in zip(d.ints, held.ints, strict=True))):
             self._pack_all(k, d, robot)
             return
@@ -304,8 +304,10 @@ class TermsTable:
         mode, fid, nsel = d.mode, d.frame, 0
         if d.kind == TERM_CONTACT:
             mode = k - n_motion  # its index in the contact set (its row of geo)
-        elif d.kind == TERM_FORCE:
-            fid, nsel = self.columns[k - n_motion - n_cont], cdim
+        elif d.kind == TERM_FORCE:  # its contact's columns of x (the task's contact may have been replaced)
+            i = k - n_motion - n_cont
+            self.columns[i] = self.lay.nv + int(self.lay.offsets[self._position(obj.contact)])
+            fid, nsel = self.columns[i], cdim
         t[r: r + 8] = (d.kind, self.rows[k], dim, slot, fid, mode, nsel, 0)
         t[r + 8: r + 16] = 0
         t[r + 8: r + 8 + len(addr)] = addr
@@ -313,6 +315,14 @@ class TermsTable:
             self._contact_flags(k, d)
         self._copies[k] = [c for c in self._copy_at[k].values() if c[0] is not c[1]]
         self._python[k] = False
+
+    def _position(self, contact) -> int:
+        """The position of ``contact`` in the table's contact set (a force task's contact is one
+        of them: the base template drops the force tasks of other contacts)."""
+        for i, c in enumerate(self.contacts):
+            if c is contact:
+                return i
+        raise ConfigError(f"{contact!r} is not one of this step's contacts")
 
     def _python_rows(self, robot) -> None:
         """The rows of the records without a declaration, by their own Python methods."""
@@ -339,7 +349,9 @@ class TermsTable:
                 lay.geo[i, 1:] = M.rotation
             else:
                 d = len(obj.components)
-                self.fidx[r: r + d] = self.columns[k - n_motion - n_cont] + obj.components
+                i = k - n_motion - n_cont
+                self.columns[i] = self.lay.nv + int(self.lay.offsets[self._position(obj.contact)])
+                self.fidx[r: r + d] = self.columns[i] + obj.components
                 self.fw[r: r + d] = obj.weight
                 self.fref[r: r + d] = obj.target
 

@@ -402,8 +402,8 @@ def warm_up() -> None:
     from ...solvers.elimination import lu_reduce
 
     compiled = (kernel.build_eliminated, kernel.assemble_equalities, kernel.torque_map, kernel.torque_rows,
-                kernel.torque_bounds,
-                kernel.two_soles, kernel.internal_forces, kernel.reduce_rows, lu_reduce, step, finish, complete, count_active)
+                kernel.torque_bounds, kernel.two_soles, kernel.internal_forces, kernel.reduce_rows, lu_reduce, step,
+                finish, complete, count_active)
     warm("the QP controller", _warm_up, compiled)
     _warm = True
 
