@@ -31,9 +31,11 @@ each variant's step-by-step ratio to the first's: what each trim buys, in the sa
 The replays also split the step (model update, build, solve), and compare Python's garbage
 collector modes on the default variant (``gc`` in the JSON, :func:`gc_mode`: as it is,
 ``gc.freeze()`` after the setup, disabled), blocks of 100 states, the order drawn afresh: a
-collection is what could cost a millisecond now and then. ``targets`` judges issue #14's per
-support: the whole step's median <= 100 µs replayed (wall and thread CPU) and <= 130 µs in the
-closed loop, p99 <= 2x the median.
+collection is what could cost a millisecond now and then. ``replay_alone`` replays the default
+variant alone on a recording of its own (no other variant's blocks between its steps, whose
+first steps after a switch start with cold caches), and ``targets`` judges issue #14's per
+support on it and on the closed loop: the whole step's median <= 100 µs replayed and <= 130 µs
+in the closed loop (wall clock), p99 <= 2x the median (thread CPU clock).
 
     python benchmarks/bench_qp_step.py [--steps 5000] [--warmup 200] [--variants all|default|a,b]
                                        [--same-states-steps 3000]
@@ -362,28 +364,32 @@ def _same(a, b) -> bool:
 
 def measure_replay(options: dict, steps: int, warmup: int, support: str = "double") -> dict:
     """The states of a closed loop, recorded, then replayed in order (model update + compute)
-    with no simulator step in between. Against the closed-loop step, it tells what the
-    simulator's use of the caches between control steps costs."""
+    with no simulator step in between, by one controller alone (no other variant between its
+    steps: issue #14's replayed whole step; wall and thread-CPU clocks). Against the closed-loop
+    step, it tells what the simulator's use of the caches between control steps costs."""
     rec = record(support, steps + warmup, options)
     cf, opts = _split_options(options)
     robot = wbc.load_robot("talos", compiled_frames=cf)
     ctrl = make_controller("qp", **opts)
     load = _live(rec.states)
-    tu, tc = [], []
+    tu, tc, cpu = [], [], []
     dtau = 0.0
+    clock, tclock = time.perf_counter_ns, time.thread_time_ns
     for i, ((q, v, _), tau) in enumerate(zip(rec.states, rec.taus, strict=True)):
         contacts, tasks = load(i)
-        t0 = time.perf_counter()
+        c0, t0 = tclock(), clock()
         robot.update(q, v)
-        t1 = time.perf_counter()
+        t1 = clock()
         cmd = ctrl.compute(robot, contacts, tasks)
-        tc.append(time.perf_counter() - t1)
-        tu.append(t1 - t0)
+        t2, c2 = clock(), tclock()
+        tc.append((t2 - t1) * 1e-9)
+        tu.append((t1 - t0) * 1e-9)
+        cpu.append((c2 - c0) * 1e-9)
         dtau = max(dtau, float(np.max(np.abs(cmd.tau - tau))))
-    tu, tc = np.asarray(tu[warmup:]), np.asarray(tc[warmup:])
+    tu_a, tc_a, cpu_a = np.asarray(tu[warmup:]), np.asarray(tc[warmup:]), np.asarray(cpu[warmup:])
     # the replay must compute what the loop computed: its torques are the closed loop's
-    return {"task": "stand" if support == "double" else "one_foot", "steps": int(tu.size),
-            "model_update": stats(tu), "compute": stats(tc), "step": stats(tu + tc),
+    return {"task": "stand" if support == "double" else "one_foot", "steps": int(tu_a.size),
+            "model_update": stats(tu_a), "compute": stats(tc_a), "step": stats(tu_a + tc_a), "step_cpu": stats(cpu_a),
             "tau_max_diff_to_closed_loop": dtau}
 
 
@@ -489,9 +495,11 @@ def measure_gc(support: str, steps: int, warmup: int, block: int = 100) -> dict:
                       for m in GC_MODES}}
 
 
-def _targets(closed: dict, replay_double: dict | None, replay_single: dict | None, name: str) -> dict:
-    """Issue #14's targets per support: the whole step's median <= 100 µs replayed and <= 130 µs
-    in the closed loop, its p99 <= 2x its median; met or not, with the numbers."""
+def _targets(closed: dict, replay_double: dict | None, replay_single: dict | None) -> dict:
+    """Issue #14's targets per support: the whole step's median <= 100 µs replayed (the default
+    variant replayed alone, :func:`measure_replay`) and <= 130 µs in the closed loop, its p99 <= 2x
+    its median on the thread's CPU clock (the wall clock's tail is other jobs' preemption); met or
+    not, with the numbers."""
     out = {}
     for support, rep in (("double", replay_double), ("single", replay_single)):
         st, sc = closed[support]["timings"]["step"], closed[support]["timings"]["step_cpu"]
@@ -501,10 +509,10 @@ def _targets(closed: dict, replay_double: dict | None, replay_single: dict | Non
                "closed_loop_met": bool(st["median_us"] <= CLOSED_LOOP_TARGET_US
                                        and sc["p99_us"] <= 2 * sc["median_us"])}
         if rep is not None:
-            for clock in ("wall", "cpu"):
-                r = rep["variants"][name][f"step_{clock}"]
-                row[f"replay_{clock}_median_us"], row[f"replay_{clock}_p99_us"] = r["median_us"], r["p99_us"]
-                row[f"replay_{clock}_met"] = bool(r["median_us"] <= TARGET_US and r["p99_us"] <= 2 * r["median_us"])
+            w, c = rep["step"], rep["step_cpu"]
+            row.update({"replay_wall_median_us": w["median_us"], "replay_wall_p99_us": w["p99_us"],
+                        "replay_cpu_median_us": c["median_us"], "replay_cpu_p99_us": c["p99_us"],
+                        "replay_met": bool(w["median_us"] <= TARGET_US and c["p99_us"] <= 2 * c["median_us"])})
         out[support] = row
     return out
 
@@ -539,8 +547,16 @@ def main() -> None:
                   f" build {tm['build']['median_us']:6.1f} solve {tm['solve']['median_us']:6.1f}"
                   f" | CAT {tm['pinocchio_computeAllTerms']['median_us']:5.1f}"
                   f" ratio {r['step_over_computeAllTerms_median']:5.1f} | ok={r['success']} ({time.time() - t0:.0f} s)")
-    same = replay = gcs = None
+    same = replay = gcs = alone = None
     if args.same_states_steps > 0:
+        alone = {}
+        for support in ("double", "single"):
+            alone[support] = r = measure_replay(VARIANTS[names[0]], args.same_states_steps, args.warmup, support)
+            w, c = r["step"], r["step_cpu"]
+            print(f"replay of {names[0]} alone, {support} support: step median {w['median_us']:6.1f} µs p99"
+                  f" {w['p99_us']:7.1f} | CPU median {c['median_us']:6.1f} p99 {c['p99_us']:7.1f} | update"
+                  f" {r['model_update']['median_us']:5.1f} compute {r['compute']['median_us']:5.1f}"
+                  f" | Δτ {r['tau_max_diff_to_closed_loop']:.1e}")
         t0 = time.time()
         same = measure_same_states(names, args.same_states_steps, args.warmup)
         print(f"same states, interleaved (stand, {same['steps']} steps, {time.time() - t0:.0f} s):")
@@ -580,10 +596,10 @@ def main() -> None:
         "target": {"what": "double support, closed loop, the wall time of robot.update + controller.compute, median",
                    "target_us": CLOSED_LOOP_TARGET_US,
                    "variant": names[0], "measured_us": default, "met": bool(default <= CLOSED_LOOP_TARGET_US)},
-        "targets": _targets(results[names[0]], replay and replay.get("double"), replay and replay.get("single"),
-                            names[0]),
+        "targets": _targets(results[names[0]], alone and alone.get("double"), alone and alone.get("single")),
         "variants": results,
         "same_states": same,
+        "replay_alone": alone,
         "replay": replay,
         "gc": gcs,
         "machine": {

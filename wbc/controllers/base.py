@@ -191,8 +191,11 @@ class Controller:
         self._last: tuple[list, Command] | None = None
         self._seen: weakref.WeakSet = weakref.WeakSet()
         self._seen_robot: int | None = None
-        #: the last step's (robot, contacts, tasks, the tasks' (active, revision), motion, force)
+        #: the last step's (robot, contacts, tasks, the tasks' (active, revision), motion, force),
+        #: and whether this step kept it (the same objects, unchanged: a subclass's step may keep
+        #: what it derived from them too)
         self._split: tuple | None = None
+        self._split_kept = False
 
     # ------------------------------------------------------------------ the template
     def compute(self, robot, contacts, tasks) -> Command:
@@ -220,7 +223,9 @@ class Controller:
         last = self._split
         if (flags is not None and last is not None and last[0] is robot and last[1] == contacts
                 and last[2] == tasks and last[3] == flags):
+            self._split_kept = True
             return last[1], last[4], last[5]
+        self._split_kept = False
         self.validate(robot, contacts, tasks)
         motion = [t for t in tasks if t.active and t.role == "motion"]
         active = {id(c) for c in contacts}
@@ -290,6 +295,7 @@ class Controller:
         self._streak = 0
         self._last = None
         self._split = None
+        self._split_kept = False
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"

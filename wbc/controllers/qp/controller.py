@@ -89,11 +89,15 @@ class Builder:
         self.layout: Layout | None = None
         #: the last step's (contacts, their revisions, sizes, layout): get_layout's fast path
         self._last: tuple | None = None
+        #: the last compiled-terms step's (contacts, their (revision, ramp), layout, table), while
+        #: no other build ran since: :meth:`build_kept`'s
+        self._kept: tuple | None = None
 
     def get_layout(self, robot, contacts, n_hard: int, n_hier: int) -> Layout:
         """The preallocated arrays of this problem structure (made on first use). The same
         contact objects as the last step's, none of them changed since (their ``revision``),
         with the same sizes, have the last step's layout without building its key."""
+        self._kept = None  # another build: the kept step's buffers are no longer the last step's
         last = self._last
         revs = [c.revision for c in contacts]
         if last is not None and last[0] == contacts and last[1] == revs and last[2] == (robot.nv, n_hard, n_hier):
@@ -149,6 +153,8 @@ class Builder:
             kb.screened = screen and kb.screen
             status = tab.build(robot, lay.r_tau if kb.screened else -1)
             lay.terms = "compiled"
+            if status == kernel.OK and screen and not tab.has_python:
+                self._kept = (contacts, [(c.revision, c.ramp) for c in contacts], lay, tab)
         else:
             status = self._build_python_terms(robot, contacts, motion, force, index, lay, kb)
             lay.terms = "python"
@@ -159,6 +165,30 @@ class Builder:
         lay.path = "compiled"
         lay.eliminated = True
         lay.k0 = robot.nle[lay.nb :]
+        return True
+
+    def build_kept(self, robot, contacts) -> bool:
+        """The controller's step of :meth:`build_compiled_into` (``screen``) where it is the last
+        step's over again: the same task and contact objects, unchanged (the base template kept
+        its split: the caller says so), the same contacts' revisions and ramps, no other build
+        since, every record compiled. Then the layout, the table, their declarations and the f_z
+        bounds are the last step's: only the per-step part runs (the table's copies and the frame
+        kernel's buffers followed, the joint-limit bounds, the compiled call). False where it
+        does not apply, or the build declined (the caller then takes the general way)."""
+        kept = self._kept
+        if kept is None or kept[0] is not contacts or kept[1] != [(c.revision, c.ramp) for c in contacts]:
+            return False
+        lay, tab = kept[2], kept[3]
+        kb = lay.kernel
+        self.layout = lay
+        tab.follow(robot)
+        if lay.n_jl:
+            joint_limit_bounds(self.config, lay, robot)
+        kb.screened = kb.screen
+        if tab.build(robot, lay.r_tau if kb.screened else -1) != kernel.OK:
+            self._kept = None
+            return False
+        lay.k0 = robot.nle[lay.nb :]  # (the frame kernel's buffer may have moved)
         return True
 
     def _build_python_terms(self, robot, contacts, motion, force, index, lay: Layout, kb: KernelBuffers) -> int:
@@ -401,8 +431,10 @@ class QpController(Controller):
         return index
 
     def _solve_step(self, robot, contacts, motion, force, t0: float) -> Command:
-        index = self._index(contacts)
         b = self._builder
+        if self._split_kept and self._raw and b.build_kept(robot, contacts):  # the last step's, over again
+            return self._solve_raw(robot, contacts, t0)
+        index = self._index(contacts)
         if b.compiled and b.build_compiled_into(robot, contacts, motion, force, index, screen=True):
             lay = b.layout
             assert lay is not None  # the compiled build made the step
@@ -464,7 +496,6 @@ class QpController(Controller):
         assert lay is not None and lay.kernel is not None  # the compiled build made the step
         kb, tab = lay.kernel, lay.kernel.table
         assert tab is not None  # its compiled terms
-        solver = self._solvers[0]
         ts = time.perf_counter()
         screened = kb.screened
         call = self._raw_call(kb, screened)
@@ -493,13 +524,8 @@ class QpController(Controller):
         kb.screen = self._screen and lay.n_tau > 0 and lay.n_jl == 0 and ratio < SCREEN_RATIO
         active = terms_kernel.count_active(lam, lay.n_in0, ACTIVE_TOL)
         t_solve = time.perf_counter() - ts
-        # the command: q̈ and the wrenches views of its own copy of x (as :meth:`_command`)
-        x = kb.x.copy()
-        info = {"solver": solver.name, "iterations": iterations, "solve_status": "solved", "levels": 1,
-                "active_rows": active, "failures": self.failures, "path": lay.path, "terms": lay.terms,
-                "torque_rows": "resolved" if resolved else ("screened" if screened else "all")}
-        return Command(kb.tau.copy(), x[: lay.nv], [x[s] for s in lay.wrench_slices], "ok",
-                       {"build": ts - t0, "solve": t_solve}, info)
+        return self._made_command(lay, kb.x, kb.tau.copy(), "solved", active, iterations, 1, "ok", ts - t0, t_solve,
+                                  {"torque_rows": "resolved" if resolved else ("screened" if screened else "all")})
 
     def _raw_call(self, kb, screened: bool):
         """The raw solve of the layout's buffers (every row, or those before the torque rows),
@@ -528,17 +554,23 @@ class QpController(Controller):
 
     def _command(self, lay: Layout, contacts, x, tau, sol: Solution, iterations: int, n_levels: int, status: str,
                  t_build: float, t_solve: float, extra: dict | None = None) -> Command:
+        """The command of a step solved by a solver object (its multipliers give the active rows)."""
+        z = sol.z
+        active = int(np.count_nonzero(np.abs(z[: lay.n_in0]) > ACTIVE_TOL)) if z is not None else -1
+        return self._made_command(lay, x, tau, sol.status, active, iterations, n_levels, status, t_build, t_solve,
+                                  extra)
+
+    def _made_command(self, lay: Layout, x, tau, solve_status: str, active: int, iterations: int, n_levels: int,
+                      status: str, t_build: float, t_solve: float, extra: dict | None = None) -> Command:
         """The command of a solved step (x = (q̈, f, ...), τ), its diagnostics in ``info``: q̈
         and the wrenches are views of one copy of x (the command's own)."""
         x = x.copy()
-        wrenches = [x[s] for s in lay.wrench_slices]
-        z = sol.z
-        active = int(np.count_nonzero(np.abs(z[: lay.n_in0]) > ACTIVE_TOL)) if z is not None else -1
-        info = {"solver": self._solvers[0].name, "iterations": iterations, "solve_status": sol.status,
+        info = {"solver": self._solvers[0].name, "iterations": iterations, "solve_status": solve_status,
                 "levels": n_levels, "active_rows": active, "failures": self.failures, "path": lay.path,
                 "terms": lay.terms}
         if extra:
             info.update(extra)
+        wrenches = [x[s] for s in lay.wrench_slices]
         return Command(tau, x[: lay.nv], wrenches, status, {"build": t_build, "solve": t_solve}, info)
 
     def _solve_failed(self, s: Solution, iterations: int, t_build: float, t_solve: float, path: str) -> NoReturn:

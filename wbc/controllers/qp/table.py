@@ -162,6 +162,8 @@ class TermsTable:
         self._revs: list = [-1] * n  # per record: its object's revision when it was packed
         self._copies: list[list] = [[] for _ in range(n)]  # per record: (source, buffer, se3) copied each step
         self._copying: list = []  # every record's copies, in order
+        #: whether a record's terms are computed by Python (a user's task or contact)
+        self.has_python = False
         self._python = [False] * n  # records whose terms Python computes
         self._copy_at: list[dict] = [{} for _ in range(n)]  # per record: array position -> (source, buffer, se3)
         self._keep_ints: list = [None] * n  # per record: the index arrays its addresses point into
@@ -192,8 +194,6 @@ class TermsTable:
     # ------------------------------------------------------------------ per step
     def refresh(self, robot) -> None:
         """Follow the declarations (re-point what changed), compute the Python records' rows."""
-        fk = robot.frame_kernel
-        data = robot.data
         revs = self._revs
         now = [obj.revision for obj in self.objs]
         if now != revs:
@@ -209,11 +209,21 @@ class TermsTable:
                         self._held[k] = d
                     revs[k] = rev
             self._copying = [c for cs in self._copies for c in cs]
+            self.has_python = any(self._python)
+        self.follow(robot)
+        if self.has_python:
+            self._python_rows(robot)
+
+    def follow(self, robot) -> None:
+        """The per-step part of :meth:`refresh`: the arrays copied at every step, and the frame
+        kernel's buffers (and ``robot.data``) followed where they moved."""
         for src, buf, se3 in self._copying:
             if se3:
                 _se3_copy(src, buf)
             else:
                 np.copyto(buf, src)
+        fk = robot.frame_kernel
+        data = robot.data
         if fk.generation != self._gen or data is not self._data:
             t = self.t
             t[_H_NSLOT], t[_H_OUT] = len(fk.slots), _address(fk.out)
@@ -225,8 +235,6 @@ class TermsTable:
             t[_H_JCOM], t[_H_COM] = _address(Jcom), _address(data.com[0])
             self._gen, self._data = fk.generation, data
             self._keep_data = (Jcom, data.com[0])
-        if any(self._python):
-            self._python_rows(robot)
 
     def _pack(self, k: int, d, robot) -> None:
         """Record ``k`` from its declaration ``d``: the whole record, or, where ``d`` differs
