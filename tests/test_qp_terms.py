@@ -287,6 +287,22 @@ def test_the_raw_solve_equals_the_solver_objects(compiled_robot):
         assert np.abs(a.tau - b.tau).max() <= TOL
 
 
+def test_the_direct_and_the_wrapped_daqp_call_give_the_same_command(compiled_robot):
+    """The raw solve by DAQP's C solver called directly (its fixed buffers expanded by address,
+    ``terms.finish_at``) and by ``daqp.solve`` (an option the direct call does not set:
+    ``terms.finish`` on its fresh arrays) command the same, step after step (warm starts)."""
+    robot = compiled_robot
+    contacts, tasks = _setup(robot, 2, "double", user=False)
+    direct, wrapped = QpController(), QpController(solver_options={"eps_prox": 0.0})
+    for _ in range(3):
+        a, b = direct.compute(robot, contacts, tasks), wrapped.compute(robot, contacts, tasks)
+        assert a.ok and b.ok and a.info["active_rows"] == b.info["active_rows"]
+        assert np.abs(a.tau - b.tau).max() <= TOL
+    kb_a, kb_b = direct.layout.kernel, wrapped.layout.kernel
+    assert type(kb_a.raw_calls[True]).__name__ == "DaqpCall" and kb_a.solved[True] is not None
+    assert type(kb_b.raw_calls[True]).__name__ == "_WrappedCall" and kb_b.solved[True] is None
+
+
 def test_the_compiled_terms_add_no_specialisation_in_the_loop(compiled_robot):
     """Construction compiles (or loads) the one specialisation a step calls."""
     QpController()

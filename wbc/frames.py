@@ -106,6 +106,15 @@ def _ints_at(typingctx, address):  # pragma: no cover - compiled
     return types.CPointer(types.int64)(types.int64), codegen
 
 
+@intrinsic
+def _int32s_at(typingctx, address):  # pragma: no cover - compiled
+    """An ``int32*`` (C int) from an integer address."""
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+    return types.CPointer(types.int32)(types.int64), codegen
+
+
 @njit(cache=True)
 def compose(iprm_at, fprm_at, out_at):  # pragma: no cover - compiled
     """Every registered frame's oMf (into ``data.oMf``), Jacobians and drifts, the CoM drift,

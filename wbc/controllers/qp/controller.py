@@ -28,6 +28,7 @@ from ...contacts import Contact
 from ...errors import ConfigError
 from ...linalg import LEVEL_TIKHONOV
 from ...solvers import QpProblem, Solution, make_solver
+from ...solvers.daqp_backend import DaqpCall
 from ..base import Command, Controller, NumericalFailure, register
 from . import kernel
 from . import terms as terms_kernel
@@ -36,7 +37,7 @@ from .costs import add_tasks, regularise
 from .hierarchy import keep_rows, levels
 from .layout import KernelBuffers, Layout, VariableMap, contact_key
 from .rows import fill_common, fz_bounds, joint_limit_bounds, penalty
-from .table import TermsTable
+from .table import TermsTable, _address
 
 #: back-end options the controller's problems need unless the user sets them: the
 #: regularisation weights (1e-7) are far below proxsuite's default proximal ρ (1e-6),
@@ -498,22 +499,18 @@ class QpController(Controller):
         assert tab is not None  # its compiled terms
         ts = time.perf_counter()
         screened = kb.screened
-        call = self._raw_call(kb, screened)
-        flag, iterations = call()
-        lam = call.lam
+        flag, iterations = self._raw_call(kb, screened)()
         resolved = False
-        ratio = math.nan
+        ratio, active = math.nan, 0
         if flag == 1 or flag == 2:
-            ratio = terms_kernel.finish(tab.at, call.x, lam, robot.nle, kb.x, kb.tau, kb.rows[screened][3])
+            ratio, active = self._finish(robot, lay, kb, screened)
             if screened and ratio > 1.0:  # the relaxed solution violates a torque limit
                 resolved = True
                 tab.complete(lay.r_tau, lay.n_in)
-                call = self._raw_call(kb, False)
-                flag, it = call()
-                lam = call.lam
+                flag, it = self._raw_call(kb, False)()
                 iterations += it
                 if flag == 1 or flag == 2:
-                    ratio = terms_kernel.finish(tab.at, call.x, lam, robot.nle, kb.x, kb.tau, kb.sense)
+                    ratio, active = self._finish(robot, lay, kb, False)
         if not (flag == 1 or flag == 2) or not math.isfinite(ratio):
             if screened and not resolved:
                 tab.complete(lay.r_tau, lay.n_in)  # the problem with every row, for the general way
@@ -522,18 +519,33 @@ class QpController(Controller):
             kb.screen = False
             return self._solve_compiled(robot, contacts, compiled_problem(lay), t0)
         kb.screen = self._screen and lay.n_tau > 0 and lay.n_jl == 0 and ratio < SCREEN_RATIO
-        active = terms_kernel.count_active(lam, lay.n_in0, ACTIVE_TOL)
         t_solve = time.perf_counter() - ts
         return self._made_command(lay, kb.x, kb.tau.copy(), "solved", active, iterations, 1, "ok", ts - t0, t_solve,
                                   {"torque_rows": "resolved" if resolved else ("screened" if screened else "all")})
 
     def _raw_call(self, kb, screened: bool):
         """The raw solve of the layout's buffers (every row, or those before the torque rows),
-        bound to them on first use (``DaqpSolver.raw_call``)."""
+        bound to them on first use (``DaqpSolver.raw_call``); for a direct call, the table of
+        its fixed buffers' addresses that :func:`.terms.finish_at` reads."""
         call = kb.raw_calls[screened]
         if call is None:
             call = kb.raw_calls[screened] = self._solvers[0].raw_call(kb.Hz, kb.gz, *kb.rows[screened])
+            if isinstance(call, DaqpCall):  # fixed x and λ: the expansion reads them by address
+                sense = kb.rows[screened][3]
+                solved = np.array([_address(call.x), _address(call.lam), _address(kb.x), _address(kb.tau),
+                                   sense.__array_interface__["data"][0], sense.size], dtype=np.int64)
+                kb.solved[screened] = (solved, _address(solved))
         return call
+
+    def _finish(self, robot, lay: Layout, kb, screened: bool) -> tuple[float, int]:
+        """x, τ and the warm start of the raw solve just made (:func:`.terms.finish`), and its
+        active rows: (the torques' largest ratio to their limits, active rows)."""
+        solved = kb.solved[screened]
+        if solved is not None:
+            return terms_kernel.finish_at(kb.table.at, solved[1], robot.nle, lay.n_in0)
+        call, sense = kb.raw_calls[screened], kb.rows[screened][3]
+        ratio = terms_kernel.finish(kb.table.at, call.x, call.lam, robot.nle, kb.x, kb.tau, sense)
+        return ratio, terms_kernel.count_active(call.lam, lay.n_in0, ACTIVE_TOL)
 
     def _solve_compiled(self, robot, contacts, prob: QpProblem, t0: float) -> Command:
         """Solve and expand the compiled build's problem."""

@@ -313,6 +313,7 @@ class KernelBuffers:
         self.rows = ((self.Cz, self.bu, self.bl, self.sense),
                      (self.Cz[:r], self.bu[:r], self.bl[:r], self.sense_screened))
         self.raw_calls: list = [None, None]
+        self.solved: list = [None, None]  # per raw call: (its buffers' address table, its address)
         #: whether the next step leaves the torque rows out (the latest torques far from the limits)
         self.screen = False
         #: whether this step's build left them out (their rows of Cz, lz, uz not reduced)

@@ -39,9 +39,10 @@ from ...contacts import (
     TERM_FRAME,
     TERM_POSTURE,
 )
-from ...frames import _doubles_at, _ints_at
+from ...frames import _doubles_at, _int32s_at, _ints_at
 from ...jit import warm
 from . import kernel
+from .config import ACTIVE_TOL
 
 # the integer table: a header, the build's array records, then one record per task/contact
 _H_NTASK, _H_NCONT, _H_NFORCE, _H_NV, _H_NSLOT, _H_OUT, _H_OMF, _H_JCOM, _H_COM, _H_NFR, _H_NRED = range(11)
@@ -355,6 +356,31 @@ def finish(table_at, z, lam, nle, x, tau, sense):  # pragma: no cover - compiled
     that the solve passed through: the caller takes the general way, which reports it)."""
     h = _ivec(table_at, _HEAD)
     t = _ivec(table_at, _R0 + _REC * (h[_H_NTASK] + h[_H_NCONT] + h[_H_NFORCE]))
+    return _finish(t, z, lam, nle, x, tau, sense)
+
+
+@njit(cache=True)
+def finish_at(table_at, solved_at, nle, n_active):  # pragma: no cover - compiled
+    """:func:`finish` on the arrays whose addresses the integer table at ``solved_at`` holds
+    (z, λ, x, τ, sense (C ints), then the counts of λ and sense: a raw solve's fixed buffers,
+    no array to unbox), and the rows among the first ``n_active`` whose multiplier exceeds
+    ``ACTIVE_TOL`` (:func:`count_active`): (ratio, active rows)."""
+    h = _ivec(table_at, _HEAD)
+    t = _ivec(table_at, _R0 + _REC * (h[_H_NTASK] + h[_H_NCONT] + h[_H_NFORCE]))
+    s = _ivec(solved_at, 6)
+    b = _B0 + 3 * _Z
+    n, k = t[b + 1], t[b + 2]
+    m = s[5]
+    z, lam = _vec(s[0], k), _vec(s[1], m)
+    x, tau = _vec(s[2], n), _vec(s[3], t[_B0 + 3 * _K + 1])
+    sense = carray(_int32s_at(s[4]), (m,))
+    ratio = _finish(t, z, lam, nle, x, tau, sense)
+    return ratio, count_active(lam, n_active, ACTIVE_TOL)
+
+
+@njit(cache=True)
+def _finish(t, z, lam, nle, x, tau, sense):  # pragma: no cover - compiled
+    """:func:`finish` on the integer table ``t``."""
     Z, x0, K, tau_max = _a2(t, _Z), _a1(t, _X0), _a2(t, _K), _a1(t, _TAUMAX)
     nb = _i1(t, _IPRM)[0]
     n, k = Z.shape
@@ -403,7 +429,7 @@ def warm_up() -> None:
 
     compiled = (kernel.build_eliminated, kernel.assemble_equalities, kernel.torque_map, kernel.torque_rows,
                 kernel.torque_bounds, kernel.two_soles, kernel.internal_forces, kernel.reduce_rows, lu_reduce, step,
-                finish, complete, count_active)
+                finish, finish_at, complete, count_active)
     warm("the QP controller", _warm_up, compiled)
     _warm = True
 
@@ -431,6 +457,10 @@ def _warm_up() -> None:
     finish(_address(t), f(k), f(n_in), f(nv), f(n), f(1), np.zeros(n_in, dtype=np.intc))
     complete(_address(t), 0, n_in)
     count_active(f(n_in), n_in, 1e-9)
+    bufs = (f(k), f(n_in), f(n), f(1), np.zeros(n_in, dtype=np.intc))
+    solved = np.array([_address(a) for a in bufs[:4]] + [int(bufs[4].__array_interface__["data"][0]), n_in],
+                      dtype=np.int64)
+    finish_at(_address(t), _address(solved), f(nv), n_in)
 
 
 _warm = False
