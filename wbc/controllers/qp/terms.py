@@ -17,7 +17,9 @@ frame terms of ``wbc.frames``; the rotation and rigid-motion logarithms are pino
 ``log3``/``log6`` formulas (:func:`log3`, :func:`log6`). tests/test_qp_terms.py checks the
 command against the Python path's (1e-10) on seeded states of talos and g1.
 
-The tables are made and kept by :class:`.table.TermsTable`.
+The tables are made and kept by :class:`.table.TermsTable`. After the solve, :func:`finish`
+(or :func:`finish_at`, on a direct DAQP call's fixed buffers by address) expands x, τ and the
+warm start.
 
 numba's disk cache keys a kernel by its own file's content only: :func:`step` compiles
 ``kernel.build_eliminated`` into itself, so a change there (kernel.py) needs a change here too
