@@ -287,6 +287,22 @@ def test_the_raw_solve_equals_the_solver_objects(compiled_robot):
         assert np.abs(a.tau - b.tau).max() <= TOL
 
 
+def test_the_direct_and_the_wrapped_daqp_call_give_the_same_command(compiled_robot):
+    """The raw solve by DAQP's C solver called directly (its fixed buffers expanded by address,
+    ``terms.finish_at``) and by ``daqp.solve`` (an option the direct call does not set:
+    ``terms.finish`` on its fresh arrays) command the same, step after step (warm starts)."""
+    robot = compiled_robot
+    contacts, tasks = _setup(robot, 2, "double", user=False)
+    direct, wrapped = QpController(), QpController(solver_options={"eps_prox": 0.0})
+    for _ in range(3):
+        a, b = direct.compute(robot, contacts, tasks), wrapped.compute(robot, contacts, tasks)
+        assert a.ok and b.ok and a.info["active_rows"] == b.info["active_rows"]
+        assert np.abs(a.tau - b.tau).max() <= TOL
+    kb_a, kb_b = direct.layout.kernel, wrapped.layout.kernel
+    assert type(kb_a.raw_calls[True]).__name__ == "DaqpCall" and kb_a.solved[True] is not None
+    assert type(kb_b.raw_calls[True]).__name__ == "_WrappedCall" and kb_b.solved[True] is None
+
+
 def test_the_compiled_terms_add_no_specialisation_in_the_loop(compiled_robot):
     """Construction compiles (or loads) the one specialisation a step calls."""
     QpController()
@@ -397,6 +413,26 @@ def test_a_ramp_is_read_at_every_step_without_a_new_declaration(talos):
     assert ramped.wrenches[0][2] <= 0.3 * c.ramp_force + 1e-6 < before.wrenches[0][2]
     c.kp = 25.0  # a declaration's value: a new revision
     assert c.revision > rev
+
+
+def test_the_fz_bounds_follow_the_ramp_and_the_force_limits(talos):
+    """The f_z bounds are written only when a contact, its ramp or its revision changed: a
+    ramp assigned back and forth and an f_max replaced each bound the next step as a fresh
+    controller's first step has it (the layout's bounds are the contact's own)."""
+    contacts, tasks = _setup(talos, 4, "double", user=False)
+    warm = QpController(screen_torque_rows=False)
+    c = contacts[0]
+    for ramp, f_max in ((1.0, np.inf), (0.3, np.inf), (1.0, np.inf), (1.0, 320.0), (0.2, 320.0)):
+        c.ramp, c.f_max = ramp, f_max
+        for _ in range(2):
+            cmd = warm.compute(talos, contacts, tasks)
+        fresh = QpController(screen_torque_rows=False).compute(talos, contacts, tasks)
+        assert cmd.ok and fresh.ok
+        assert np.abs(cmd.tau - fresh.tau).max() <= 1e-10, (ramp, f_max)
+        lay = warm.layout
+        rz = lay.fz_rows[0]
+        assert (lay.l[rz], lay.u[rz]) == (c.fz_lower(), c.fz_upper())
+        assert cmd.wrenches[0][2] <= c.fz_upper() + 1e-6
 
 
 def test_a_reference_set_at_every_step_is_written_in_place(talos):

@@ -106,6 +106,15 @@ def _ints_at(typingctx, address):  # pragma: no cover - compiled
     return types.CPointer(types.int64)(types.int64), codegen
 
 
+@intrinsic
+def _int32s_at(typingctx, address):  # pragma: no cover - compiled
+    """An ``int32*`` (C int) from an integer address."""
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+    return types.CPointer(types.int32)(types.int64), codegen
+
+
 @njit(cache=True)
 def compose(iprm_at, fprm_at, out_at):  # pragma: no cover - compiled
     """Every registered frame's oMf (into ``data.oMf``), Jacobians and drifts, the CoM drift,
@@ -113,7 +122,10 @@ def compose(iprm_at, fprm_at, out_at):  # pragma: no cover - compiled
     arguments are the addresses of the integer table, the float table and the output buffer
     (integers: no array to unbox, nothing allocated); see the module docstring and
     :meth:`FrameKernel._rebuild` for the tables; out = [com drift (3) | drifts (nslot, 6) |
-    Jacobians (nslot, 6, nv) | A (nv, nv) | nle (nv) | g (nv) | b (nv) | Jcom (3, nv) | com (3)]."""
+    Jacobians (nslot, 6, nv) | A (nv, nv) | nle (nv) | g (nv) | b (nv) | Jcom (3, nv) | com (3)].
+    Returns whether every joint's placement and velocity is finite (each value of q enters its
+    joint's placement, each of v its joint's velocity: a NaN or an infinity in q or v shows
+    there)."""
     _model_terms(iprm_at, out_at)
     head = carray(_ints_at(iprm_at), (_HEAD,))
     nf, nv, nj, nfr, com_mode, nslot = head[0], head[1], head[2], head[3], head[4], head[11]
@@ -126,6 +138,11 @@ def compose(iprm_at, fprm_at, out_at):  # pragma: no cover - compiled
     acc = carray(_doubles_at(iprm[8]), (nj * _MOTION,))
     oMf = carray(_doubles_at(iprm[9]), (nfr * _SE3,))
     nle = carray(_doubles_at(iprm[10]), (nv,))
+    finite = True
+    for x in oMi:
+        finite &= abs(x) < np.inf  # False for a NaN too
+    for x in vel:
+        finite &= abs(x) < np.inf
     d0 = 3
     j0 = 3 + 6 * nslot
     fb = 4 + 4 * nj  # the frames' placements iMf in fprm
@@ -226,6 +243,7 @@ def compose(iprm_at, fprm_at, out_at):  # pragma: no cover - compiled
             s1 += mi * x1
             s2 += mi * x2
         out[0], out[1], out[2] = s0 * inv_m, s1 * inv_m, s2 * inv_m
+    return finite
 
 
 @njit(cache=True)
@@ -337,7 +355,7 @@ class FrameKernel:
         #: counts the rebuilds of the output buffer (a reader of its address follows it)
         self.generation = 0
         self._rebuild()
-        warm("the compiled frame terms", self.compose, (compose,))  # compile, or load from numba's cache, now
+        warm("the compiled frame terms", self._compose_once, (compose,))  # compile, or load from numba's cache, now
 
     def __reduce__(self):
         """Copies and pickles rebuild the kernel on the copied (model, data), with the same
@@ -435,10 +453,14 @@ class FrameKernel:
         return self._out
 
     # ------------------------------------------------------------------ per step
-    def compose(self) -> None:
+    def _compose_once(self) -> None:
+        self.compose()
+
+    def compose(self) -> bool:
         """Compose every registered frame's terms and the CoM drift from ``data`` (one call;
-        ``computeAllTerms`` must have run at this step's (q, v))."""
-        compose(*self._at)
+        ``computeAllTerms`` must have run at this step's (q, v)); whether the joints' placements
+        and velocities were finite (False: a NaN or an infinity in q or v)."""
+        return compose(*self._at)
 
 
 def _rebuilt(model, data, floating, inv_mass, frames, slots) -> FrameKernel:

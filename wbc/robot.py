@@ -34,6 +34,7 @@ from .robots import Description, RobotProfile
 from .robots.loading import available_robots, from_urdf, load_robot  # noqa: F401  (re-exported)
 
 LOCAL = pin.ReferenceFrame.LOCAL
+_F64 = np.dtype(np.float64)
 WORLD = pin.ReferenceFrame.WORLD
 LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -113,6 +114,7 @@ class RobotModel:
                 self.frame_id(f)  # fail early on a profile that does not fit the model
         self.q_nominal = self._nominal(q_nominal)
         # per-step state
+        self._q_shape, self._v_shape = (self.nq,), (self.nv,)
         self._zero_v = np.zeros(self.nv)
         il = np.tril_indices(self.nv, -1)
         self._strict_lower = np.zeros((self.nv, self.nv), dtype=bool)
@@ -276,15 +278,21 @@ class RobotModel:
 
     # ------------------------------------------------------------------ per step
     def update(self, q, v) -> None:
-        """Compute every model term at (q, v), once for this control step."""
-        q = self.check_q(q)
-        v = self.check_v(v)
+        """Compute every model term at (q, v), once for this control step. On the compiled frame
+        path, (q, v) as contiguous float64 arrays of their shapes are taken as they are, their
+        finiteness read from the joints' placements and velocities the compiled call composes
+        from (:meth:`check_q` / :meth:`check_v` then name a NaN or an infinity); anything else
+        goes through :meth:`check_q` / :meth:`check_v` first."""
+        fk = self._frames
+        if fk is None or not (type(q) is np.ndarray and type(v) is np.ndarray and q.dtype == _F64
+                              and v.dtype == _F64 and q.shape == self._q_shape and v.shape == self._v_shape
+                              and q.flags.c_contiguous and v.flags.c_contiguous):
+            q = self.check_q(q)
+            v = self.check_v(v)
         m, d = self.model, self.data
-        self.q, self.v = q, v
         # one pass for M (upper triangle), nle, g, the joint Jacobians, com, vcom and Jcom;
         # it also leaves in data.a the bias accelerations (q̈ = 0) that give every frame's
         # drift J̇v (measured equal to forwardKinematics(q, v, 0) to the last bit)
-        fk = self._frames
         if fk is not None:
             if fk.data is not d:
                 # robot.data was replaced (wbc.motion.ik.add_frame does, adding a frame): the
@@ -294,8 +302,12 @@ class RobotModel:
             pin.computeAllTerms(m, d, q, v)
             # the registered frames' placements, Jacobians and drifts, the CoM drift, and A, nle,
             # g, b, Jcom, com: one compiled call (wbc.frames), into the buffer these views follow
-            fk.compose()
+            if not fk.compose():  # not finite: a NaN or an infinity in q or v, which these name
+                self.check_q(q)
+                self.check_v(v)
+            self.q, self.v = q, v
             return
+        self.q, self.v = q, v
         if not self.floating:
             # CoM drift J̇com v by its own pass at q̈ = 0, before the one below (which
             # overwrites what this pass leaves in data.a)

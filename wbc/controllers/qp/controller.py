@@ -28,6 +28,7 @@ from ...contacts import Contact
 from ...errors import ConfigError
 from ...linalg import LEVEL_TIKHONOV
 from ...solvers import QpProblem, Solution, make_solver
+from ...solvers.daqp_backend import DaqpCall
 from ..base import Command, Controller, NumericalFailure, register
 from . import kernel
 from . import terms as terms_kernel
@@ -36,7 +37,7 @@ from .costs import add_tasks, regularise
 from .hierarchy import keep_rows, levels
 from .layout import KernelBuffers, Layout, VariableMap, contact_key
 from .rows import fill_common, fz_bounds, joint_limit_bounds, penalty
-from .table import TermsTable
+from .table import TermsTable, _address
 
 #: back-end options the controller's problems need unless the user sets them: the
 #: regularisation weights (1e-7) are far below proxsuite's default proximal ρ (1e-6),
@@ -89,11 +90,15 @@ class Builder:
         self.layout: Layout | None = None
         #: the last step's (contacts, their revisions, sizes, layout): get_layout's fast path
         self._last: tuple | None = None
+        #: the last compiled-terms step's (contacts, their (revision, ramp), layout, table), while
+        #: no other build ran since: :meth:`build_kept`'s
+        self._kept: tuple | None = None
 
     def get_layout(self, robot, contacts, n_hard: int, n_hier: int) -> Layout:
         """The preallocated arrays of this problem structure (made on first use). The same
         contact objects as the last step's, none of them changed since (their ``revision``),
         with the same sizes, have the last step's layout without building its key."""
+        self._kept = None  # another build: the kept step's buffers are no longer the last step's
         last = self._last
         revs = [c.revision for c in contacts]
         if last is not None and last[0] == contacts and last[1] == revs and last[2] == (robot.nv, n_hard, n_hier):
@@ -117,10 +122,18 @@ class Builder:
         ``lay.path`` stays empty; dependent equality rows: ``"numpy:declined-dependent-rows"``).
         ``screen``: the torque rows may be left unreduced where the layout's raw solve leaves
         them out at this step (``kb.screened``; the controller's step only)."""
+        if not self.build_compiled_into(robot, contacts, motion, force, index, screen):
+            return None
+        assert self.layout is not None  # the build made it
+        return compiled_problem(self.layout)
+
+    def build_compiled_into(self, robot, contacts, motion, force, index, screen: bool = False) -> bool:
+        """:meth:`build_compiled` into the layout's buffers (``self.layout.kernel``), without
+        the :class:`QpProblem` view of them (:func:`compiled_problem`); whether it built."""
         lay = self.get_layout(robot, contacts, 0, 0)
         lay.path = ""
         if not lay.kernel_fits:
-            return None
+            return False
         kb = lay.kernel
         if kb is None:
             kb = lay.kernel = KernelBuffers(lay, robot)
@@ -141,17 +154,43 @@ class Builder:
             kb.screened = screen and kb.screen
             status = tab.build(robot, lay.r_tau if kb.screened else -1)
             lay.terms = "compiled"
+            if status == kernel.OK and screen and not tab.has_python:
+                self._kept = (contacts, [(c.revision, c.ramp) for c in contacts], lay, tab)
         else:
             status = self._build_python_terms(robot, contacts, motion, force, index, lay, kb)
             lay.terms = "python"
             kb.screened = False
         if status != kernel.OK:
             lay.path = "numpy:declined-dependent-rows"
-            return None
+            return False
         lay.path = "compiled"
         lay.eliminated = True
         lay.k0 = robot.nle[lay.nb :]
-        return QpProblem.unchecked(kb.Hz, kb.gz, kb.A0, kb.b0, kb.Cz, kb.lz, kb.uz)
+        return True
+
+    def build_kept(self, robot, contacts) -> bool:
+        """The controller's step of :meth:`build_compiled_into` (``screen``) where it is the last
+        step's over again: the same task and contact objects, unchanged (the base template kept
+        its split: the caller says so), the same contacts' revisions and ramps, no other build
+        since, every record compiled. Then the layout, the table, their declarations and the f_z
+        bounds are the last step's: only the per-step part runs (the table's copies and the frame
+        kernel's buffers followed, the joint-limit bounds, the compiled call). False where it
+        does not apply, or the build declined (the caller then takes the general way)."""
+        kept = self._kept
+        if kept is None or kept[0] is not contacts or kept[1] != [(c.revision, c.ramp) for c in contacts]:
+            return False
+        lay, tab = kept[2], kept[3]
+        kb = lay.kernel
+        self.layout = lay
+        tab.follow(robot)
+        if lay.n_jl:
+            joint_limit_bounds(self.config, lay, robot)
+        kb.screened = kb.screen
+        if tab.build(robot, lay.r_tau if kb.screened else -1) != kernel.OK:
+            self._kept = None
+            return False
+        lay.k0 = robot.nle[lay.nb :]  # (the frame kernel's buffer may have moved)
+        return True
 
     def _build_python_terms(self, robot, contacts, motion, force, index, lay: Layout, kb: KernelBuffers) -> int:
         """The compiled build on the tasks' and contacts' Python terms (a robot on the default
@@ -250,6 +289,13 @@ class Builder:
         return Level(prob, False)
 
 
+def compiled_problem(lay: Layout) -> QpProblem:
+    """The problem over z that the compiled build wrote into ``lay``'s kernel buffers."""
+    kb = lay.kernel
+    assert kb is not None  # the compiled build made it
+    return QpProblem.unchecked(kb.Hz, kb.gz, kb.A0, kb.b0, kb.Cz, kb.lz, kb.uz)
+
+
 def _split(contacts, tasks) -> tuple[list, list, dict]:
     """The active motion tasks, the active force tasks of active contacts, and the contacts'
     index (contact id -> position), as the base template splits them."""
@@ -325,6 +371,7 @@ class QpController(Controller):
         #: the raw DAQP solve of the compiled terms' problems, and its torque-row screening
         self._raw = config.solver.raw and config.solver.solver == "daqp-native"
         self._screen = config.limits.screen_torque_rows
+        self._index_of: tuple[list, dict] | None = None  # the last step's contacts and their index
 
     @classmethod
     def from_options(cls, **options) -> QpController:
@@ -374,15 +421,27 @@ class QpController(Controller):
             raise NumericalFailure(f"numerical error in the QP step: {exc!r}", status="failed",
                                    info={"solver": self._solvers[0].name}) from exc
 
-    def _solve_step(self, robot, contacts, motion, force, t0: float) -> Command:
+    def _index(self, contacts: list) -> dict:
+        """contact id -> its position in ``contacts``; the last step's where the list is the
+        same object (the base template passes the same list while the contacts are the same)."""
+        last = self._index_of
+        if last is not None and last[0] is contacts:
+            return last[1]
         index = {id(c): i for i, c in enumerate(contacts)}
+        self._index_of = (contacts, index)
+        return index
+
+    def _solve_step(self, robot, contacts, motion, force, t0: float) -> Command:
         b = self._builder
-        if b.compiled:
-            prob = b.build_compiled(robot, contacts, motion, force, index, screen=True)
-            if prob is not None:
-                if self._raw and b.layout is not None and b.layout.terms == "compiled":
-                    return self._solve_raw(robot, contacts, prob, t0)
-                return self._solve_compiled(robot, contacts, prob, t0)
+        if self._split_kept and self._raw and b.build_kept(robot, contacts):  # the last step's, over again
+            return self._solve_raw(robot, contacts, t0)
+        index = self._index(contacts)
+        if b.compiled and b.build_compiled_into(robot, contacts, motion, force, index, screen=True):
+            lay = b.layout
+            assert lay is not None  # the compiled build made the step
+            if self._raw and lay.terms == "compiled":
+                return self._solve_raw(robot, contacts, t0)
+            return self._solve_compiled(robot, contacts, compiled_problem(lay), t0)
         lay, lv, terms, k0 = b.prepare(robot, contacts, motion, force)
         lay.terms = "python"
         t_build = time.perf_counter() - t0
@@ -429,7 +488,7 @@ class QpController(Controller):
             tau += k0
         return self._command(lay, contacts, x, tau, sol, iterations, len(lv), status, t_build, t_solve, extra)
 
-    def _solve_raw(self, robot, contacts, prob: QpProblem, t0: float) -> Command:
+    def _solve_raw(self, robot, contacts, t0: float) -> Command:
         """Solve the compiled terms' problem by raw DAQP calls on the layout's buffers (the
         torque rows left out where the previous step's torques were far from their limits,
         and solved again with every row if the solution violates one); a failed solve goes
@@ -438,35 +497,55 @@ class QpController(Controller):
         assert lay is not None and lay.kernel is not None  # the compiled build made the step
         kb, tab = lay.kernel, lay.kernel.table
         assert tab is not None  # its compiled terms
-        solver = self._solvers[0]
         ts = time.perf_counter()
         screened = kb.screened
-        rows, sense = (lay.r_tau, kb.sense_screened) if screened else (lay.n_in, kb.sense)
-        z, flag, lam, iterations = solver.solve_raw(kb.Hz, kb.gz, kb.Cz[:rows], kb.bu[:rows], kb.bl[:rows], sense)
+        flag, iterations = self._raw_call(kb, screened)()
         resolved = False
-        ratio = math.nan
+        ratio, active = math.nan, 0
         if flag == 1 or flag == 2:
-            ratio = terms_kernel.finish(tab.at, z, lam, robot.nle, kb.x, kb.tau, sense)
+            ratio, active = self._finish(robot, lay, kb, screened)
             if screened and ratio > 1.0:  # the relaxed solution violates a torque limit
                 resolved = True
                 tab.complete(lay.r_tau, lay.n_in)
-                z, flag, lam, it = solver.solve_raw(kb.Hz, kb.gz, kb.Cz, kb.bu, kb.bl, kb.sense)
+                flag, it = self._raw_call(kb, False)()
                 iterations += it
                 if flag == 1 or flag == 2:
-                    ratio = terms_kernel.finish(tab.at, z, lam, robot.nle, kb.x, kb.tau, kb.sense)
+                    ratio, active = self._finish(robot, lay, kb, False)
         if not (flag == 1 or flag == 2) or not math.isfinite(ratio):
             if screened and not resolved:
                 tab.complete(lay.r_tau, lay.n_in)  # the problem with every row, for the general way
             kb.sense[:] = 0
             kb.sense_screened[:] = 0
             kb.screen = False
-            return self._solve_compiled(robot, contacts, prob, t0)
+            return self._solve_compiled(robot, contacts, compiled_problem(lay), t0)
         kb.screen = self._screen and lay.n_tau > 0 and lay.n_jl == 0 and ratio < SCREEN_RATIO
         t_solve = time.perf_counter() - ts
-        sol = Solution(True, kb.x, "solved", iterations, t_solve, solver.name, z=lam)
-        cmd = self._command(lay, contacts, kb.x, kb.tau.copy(), sol, iterations, 1, "ok", ts - t0, t_solve,
-                            {"torque_rows": "resolved" if resolved else ("screened" if screened else "all")})
-        return cmd
+        return self._made_command(lay, kb.x, kb.tau.copy(), "solved", active, iterations, 1, "ok", ts - t0, t_solve,
+                                  {"torque_rows": "resolved" if resolved else ("screened" if screened else "all")})
+
+    def _raw_call(self, kb, screened: bool):
+        """The raw solve of the layout's buffers (every row, or those before the torque rows),
+        bound to them on first use (``DaqpSolver.raw_call``); for a direct call, the table of
+        its fixed buffers' addresses that :func:`.terms.finish_at` reads."""
+        call = kb.raw_calls[screened]
+        if call is None:
+            call = kb.raw_calls[screened] = self._solvers[0].raw_call(kb.Hz, kb.gz, *kb.rows[screened])
+            if isinstance(call, DaqpCall):  # fixed x and λ: the expansion reads them by address
+                sense = kb.rows[screened][3]
+                solved = np.array([_address(call.x), _address(call.lam), _address(kb.x), _address(kb.tau),
+                                   sense.__array_interface__["data"][0], sense.size], dtype=np.int64)
+                kb.solved[screened] = (solved, _address(solved))
+        return call
+
+    def _finish(self, robot, lay: Layout, kb, screened: bool) -> tuple[float, int]:
+        """x, τ and the warm start of the raw solve just made (:func:`.terms.finish`), and its
+        active rows: (the torques' largest ratio to their limits, active rows)."""
+        solved = kb.solved[screened]
+        if solved is not None:
+            return terms_kernel.finish_at(kb.table.at, solved[1], robot.nle, lay.n_in0)
+        call, sense = kb.raw_calls[screened], kb.rows[screened][3]
+        ratio = terms_kernel.finish(kb.table.at, call.x, call.lam, robot.nle, kb.x, kb.tau, sense)
+        return ratio, terms_kernel.count_active(call.lam, lay.n_in0, ACTIVE_TOL)
 
     def _solve_compiled(self, robot, contacts, prob: QpProblem, t0: float) -> Command:
         """Solve and expand the compiled build's problem."""
@@ -487,17 +566,23 @@ class QpController(Controller):
 
     def _command(self, lay: Layout, contacts, x, tau, sol: Solution, iterations: int, n_levels: int, status: str,
                  t_build: float, t_solve: float, extra: dict | None = None) -> Command:
+        """The command of a step solved by a solver object (its multipliers give the active rows)."""
+        z = sol.z
+        active = int(np.count_nonzero(np.abs(z[: lay.n_in0]) > ACTIVE_TOL)) if z is not None else -1
+        return self._made_command(lay, x, tau, sol.status, active, iterations, n_levels, status, t_build, t_solve,
+                                  extra)
+
+    def _made_command(self, lay: Layout, x, tau, solve_status: str, active: int, iterations: int, n_levels: int,
+                      status: str, t_build: float, t_solve: float, extra: dict | None = None) -> Command:
         """The command of a solved step (x = (q̈, f, ...), τ), its diagnostics in ``info``: q̈
         and the wrenches are views of one copy of x (the command's own)."""
         x = x.copy()
-        wrenches = [x[s] for s in lay.wrench_slices]
-        z = sol.z
-        active = int(np.count_nonzero(np.abs(z[: lay.n_in0]) > ACTIVE_TOL)) if z is not None else -1
-        info = {"solver": self._solvers[0].name, "iterations": iterations, "solve_status": sol.status,
+        info = {"solver": self._solvers[0].name, "iterations": iterations, "solve_status": solve_status,
                 "levels": n_levels, "active_rows": active, "failures": self.failures, "path": lay.path,
                 "terms": lay.terms}
         if extra:
             info.update(extra)
+        wrenches = [x[s] for s in lay.wrench_slices]
         return Command(tau, x[: lay.nv], wrenches, status, {"build": t_build, "solve": t_solve}, info)
 
     def _solve_failed(self, s: Solution, iterations: int, t_build: float, t_solve: float, path: str) -> NoReturn:

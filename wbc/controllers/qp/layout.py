@@ -149,6 +149,8 @@ class Layout:
         # contact rows: constant blocks
         r0 = 0
         self.fz_rows: list[int] = []
+        #: the contacts, and their (ramp, revision), of the f_z bounds last written (rows.fz_bounds)
+        self.fz_written: tuple[list, list] | None = None
         for k, (rows, off) in enumerate(zip(self.rows, self.offsets[:-1], strict=True)):
             nr = rows.C.shape[0]
             self.C[r0 : r0 + nr, nv + off : nv + off + self.dims[k]] = rows.C
@@ -304,6 +306,14 @@ class KernelBuffers:
         self.sense = np.zeros(lay.n_in, dtype=np.intc)
         self.sense_screened = np.zeros(lay.r_tau, dtype=np.intc)
         self.x, self.tau = np.zeros(n), np.zeros(lay.na)
+        #: what the raw solve passes DAQP: (C z rows, upper, lower bounds, warm start), every row
+        #: ([False]) or those before the torque rows ([True]) (views, made once), and the solve
+        #: bound to each on first use (``DaqpSolver.raw_call``)
+        r = lay.r_tau
+        self.rows = ((self.Cz, self.bu, self.bl, self.sense),
+                     (self.Cz[:r], self.bu[:r], self.bl[:r], self.sense_screened))
+        self.raw_calls: list = [None, None]
+        self.solved: list = [None, None]  # per raw call: (its buffers' address table, its address)
         #: whether the next step leaves the torque rows out (the latest torques far from the limits)
         self.screen = False
         #: whether this step's build left them out (their rows of Cz, lz, uz not reduced)

@@ -161,6 +161,9 @@ class TermsTable:
         self._held: list = [None] * n  # per record: its declaration (the objects it points into)
         self._revs: list = [-1] * n  # per record: its object's revision when it was packed
         self._copies: list[list] = [[] for _ in range(n)]  # per record: (source, buffer, se3) copied each step
+        self._copying: list = []  # every record's copies, in order
+        #: whether a record's terms are computed by Python (a user's task or contact)
+        self.has_python = False
         self._python = [False] * n  # records whose terms Python computes
         self._copy_at: list[dict] = [{} for _ in range(n)]  # per record: array position -> (source, buffer, se3)
         self._keep_ints: list = [None] * n  # per record: the index arrays its addresses point into
@@ -191,25 +194,36 @@ class TermsTable:
     # ------------------------------------------------------------------ per step
     def refresh(self, robot) -> None:
         """Follow the declarations (re-point what changed), compute the Python records' rows."""
+        revs = self._revs
+        now = [obj.revision for obj in self.objs]
+        if now != revs:
+            for k, obj in enumerate(self.objs):
+                rev = now[k]
+                if rev != revs[k]:  # an attribute was replaced (or the first step): the declaration again
+                    d = obj.compiled_terms(robot)
+                    if d is None:
+                        self._python[k] = True
+                        self.t[_R0 + _REC * k] = 0
+                    else:
+                        self._pack(k, d, robot)
+                        self._held[k] = d
+                    revs[k] = rev
+            self._copying = [c for cs in self._copies for c in cs]
+            self.has_python = any(self._python)
+        self.follow(robot)
+        if self.has_python:
+            self._python_rows(robot)
+
+    def follow(self, robot) -> None:
+        """The per-step part of :meth:`refresh`: the arrays copied at every step, and the frame
+        kernel's buffers (and ``robot.data``) followed where they moved."""
+        for src, buf, se3 in self._copying:
+            if se3:
+                _se3_copy(src, buf)
+            else:
+                np.copyto(buf, src)
         fk = robot.frame_kernel
         data = robot.data
-        revs = self._revs
-        for k, obj in enumerate(self.objs):
-            rev = obj.revision
-            if rev != revs[k]:  # an attribute was replaced (or the first step): the declaration again
-                d = obj.compiled_terms(robot)
-                if d is None:
-                    self._python[k] = True
-                    self.t[_R0 + _REC * k] = 0
-                else:
-                    self._pack(k, d, robot)
-                    self._held[k] = d
-                revs[k] = rev
-            for src, buf, se3 in self._copies[k]:
-                if se3:
-                    _se3_copy(src, buf)
-                else:
-                    np.copyto(buf, src)
         if fk.generation != self._gen or data is not self._data:
             t = self.t
             t[_H_NSLOT], t[_H_OUT] = len(fk.slots), _address(fk.out)
@@ -221,8 +235,6 @@ class TermsTable:
             t[_H_JCOM], t[_H_COM] = _address(Jcom), _address(data.com[0])
             self._gen, self._data = fk.generation, data
             self._keep_data = (Jcom, data.com[0])
-        if any(self._python):
-            self._python_rows(robot)
 
     def _pack(self, k: int, d, robot) -> None:
         """Record ``k`` from its declaration ``d``: the whole record, or, where ``d`` differs
@@ -232,7 +244,7 @@ class TermsTable:
         t, r = self.t, _R0 + _REC * k
         n_int = len(d.ints)
         sizes = self._sizes[k] if held is not None else None
-        if (held is None or held.kind != d.kind or held.frame != d.frame or held.ref != d.ref
+        if (held is None or held.kind != d.kind or held.frame != d.frame or held.ref != d.ref or d.kind == TERM_FORCE
                 or held.mode != d.mode or any(a is not b for a, b in zip(d.ints, held.ints, strict=True))):
             self._pack_all(k, d, robot)
             return
@@ -300,8 +312,10 @@ class TermsTable:
         mode, fid, nsel = d.mode, d.frame, 0
         if d.kind == TERM_CONTACT:
             mode = k - n_motion  # its index in the contact set (its row of geo)
-        elif d.kind == TERM_FORCE:
-            fid, nsel = self.columns[k - n_motion - n_cont], cdim
+        elif d.kind == TERM_FORCE:  # its contact's columns of x (the task's contact may have been replaced)
+            i = k - n_motion - n_cont
+            self.columns[i] = self.lay.nv + int(self.lay.offsets[self._position(obj.contact)])
+            fid, nsel = self.columns[i], cdim
         t[r: r + 8] = (d.kind, self.rows[k], dim, slot, fid, mode, nsel, 0)
         t[r + 8: r + 16] = 0
         t[r + 8: r + 8 + len(addr)] = addr
@@ -309,6 +323,14 @@ class TermsTable:
             self._contact_flags(k, d)
         self._copies[k] = [c for c in self._copy_at[k].values() if c[0] is not c[1]]
         self._python[k] = False
+
+    def _position(self, contact) -> int:
+        """The position of ``contact`` in the table's contact set (a force task's contact is one
+        of them: the base template drops the force tasks of other contacts)."""
+        for i, c in enumerate(self.contacts):
+            if c is contact:
+                return i
+        raise ConfigError(f"{contact!r} is not one of this step's contacts")
 
     def _python_rows(self, robot) -> None:
         """The rows of the records without a declaration, by their own Python methods."""
@@ -335,7 +357,9 @@ class TermsTable:
                 lay.geo[i, 1:] = M.rotation
             else:
                 d = len(obj.components)
-                self.fidx[r: r + d] = self.columns[k - n_motion - n_cont] + obj.components
+                i = k - n_motion - n_cont
+                self.columns[i] = self.lay.nv + int(self.lay.offsets[self._position(obj.contact)])
+                self.fidx[r: r + d] = self.columns[i] + obj.components
                 self.fw[r: r + d] = obj.weight
                 self.fref[r: r + d] = obj.target
 

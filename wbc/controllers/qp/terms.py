@@ -17,12 +17,14 @@ frame terms of ``wbc.frames``; the rotation and rigid-motion logarithms are pino
 ``log3``/``log6`` formulas (:func:`log3`, :func:`log6`). tests/test_qp_terms.py checks the
 command against the Python path's (1e-10) on seeded states of talos and g1.
 
-The tables are made and kept by :class:`.table.TermsTable`.
+The tables are made and kept by :class:`.table.TermsTable`. After the solve, :func:`finish`
+(or :func:`finish_at`, on a direct DAQP call's fixed buffers by address) expands x, τ and the
+warm start.
 
 numba's disk cache keys a kernel by its own file's content only: :func:`step` compiles
 ``kernel.build_eliminated`` into itself, so a change there (kernel.py) needs a change here too
-(this line counts), or the cached :func:`step` keeps the former build (revision: the sparse task
-costs and contact-row products).
+(this line counts), or the cached :func:`step` keeps the former build (revision: the torque rows
+written only where reduced).
 """
 
 from __future__ import annotations
@@ -39,9 +41,10 @@ from ...contacts import (
     TERM_FRAME,
     TERM_POSTURE,
 )
-from ...frames import _doubles_at, _ints_at
+from ...frames import _doubles_at, _int32s_at, _ints_at
 from ...jit import warm
 from . import kernel
+from .config import ACTIVE_TOL
 
 # the integer table: a header, the build's array records, then one record per task/contact
 _H_NTASK, _H_NCONT, _H_NFORCE, _H_NV, _H_NSLOT, _H_OUT, _H_OMF, _H_JCOM, _H_COM, _H_NFR, _H_NRED = range(11)
@@ -338,6 +341,9 @@ def complete(table_at, r0, r1):  # pragma: no cover - compiled
     their DAQP bounds (:func:`.kernel.reduce_rows`)."""
     h = _ivec(table_at, _HEAD)
     t = _ivec(table_at, _R0 + _REC * (h[_H_NTASK] + h[_H_NCONT] + h[_H_NFORCE]))
+    iprm = _i1(t, _IPRM)
+    if iprm[2] and r1 > iprm[1]:  # the torque rows, which step leaves unwritten with the rows it leaves out
+        kernel.torque_rows(_a2(t, _C), _a2(t, _K), iprm[1])
     kernel.reduce_rows(_a2(t, _C), _a1(t, _LO), _a1(t, _UP), _a2(t, _Z), _a1(t, _X0), _a2(t, _CZ), _a1(t, _LZ),
                        _a1(t, _UZ), r0, r1)
     _daqp_bounds(t, r0, r1)
@@ -352,6 +358,31 @@ def finish(table_at, z, lam, nle, x, tau, sense):  # pragma: no cover - compiled
     that the solve passed through: the caller takes the general way, which reports it)."""
     h = _ivec(table_at, _HEAD)
     t = _ivec(table_at, _R0 + _REC * (h[_H_NTASK] + h[_H_NCONT] + h[_H_NFORCE]))
+    return _finish(t, z, lam, nle, x, tau, sense)
+
+
+@njit(cache=True)
+def finish_at(table_at, solved_at, nle, n_active):  # pragma: no cover - compiled
+    """:func:`finish` on the arrays whose addresses the integer table at ``solved_at`` holds
+    (z, λ, x, τ, sense (C ints), then the counts of λ and sense: a raw solve's fixed buffers,
+    no array to unbox), and the rows among the first ``n_active`` whose multiplier exceeds
+    ``ACTIVE_TOL`` (:func:`count_active`): (ratio, active rows)."""
+    h = _ivec(table_at, _HEAD)
+    t = _ivec(table_at, _R0 + _REC * (h[_H_NTASK] + h[_H_NCONT] + h[_H_NFORCE]))
+    s = _ivec(solved_at, 6)
+    b = _B0 + 3 * _Z
+    n, k = t[b + 1], t[b + 2]
+    m = s[5]
+    z, lam = _vec(s[0], k), _vec(s[1], m)
+    x, tau = _vec(s[2], n), _vec(s[3], t[_B0 + 3 * _K + 1])
+    sense = carray(_int32s_at(s[4]), (m,))
+    ratio = _finish(t, z, lam, nle, x, tau, sense)
+    return ratio, count_active(lam, n_active, ACTIVE_TOL)
+
+
+@njit(cache=True)
+def _finish(t, z, lam, nle, x, tau, sense):  # pragma: no cover - compiled
+    """:func:`finish` on the integer table ``t``."""
     Z, x0, K, tau_max = _a2(t, _Z), _a1(t, _X0), _a2(t, _K), _a1(t, _TAUMAX)
     nb = _i1(t, _IPRM)[0]
     n, k = Z.shape
@@ -379,6 +410,16 @@ def finish(table_at, z, lam, nle, x, tau, sense):  # pragma: no cover - compiled
     return worst if finite else np.nan
 
 
+@njit(cache=True)
+def count_active(lam, n, tol):  # pragma: no cover - compiled
+    """The rows among the first ``n`` of ``lam`` whose multiplier exceeds ``tol`` in size."""
+    c = 0
+    for i in range(min(n, lam.shape[0])):
+        if abs(lam[i]) > tol:
+            c += 1
+    return c
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) the QP's kernels (:func:`.kernel.warm_up`) and
     :func:`step`, :func:`finish`, :func:`complete` for the types the controller passes, outside
@@ -388,8 +429,9 @@ def warm_up() -> None:
         return
     from ...solvers.elimination import lu_reduce
 
-    compiled = (kernel.build_eliminated, kernel.assemble_equalities, kernel.torque_map, kernel.torque_bounds,
-                kernel.two_soles, kernel.internal_forces, kernel.reduce_rows, lu_reduce, step, finish, complete)
+    compiled = (kernel.build_eliminated, kernel.assemble_equalities, kernel.torque_map, kernel.torque_rows,
+                kernel.torque_bounds, kernel.two_soles, kernel.internal_forces, kernel.reduce_rows, lu_reduce, step,
+                finish, finish_at, complete, count_active)
     warm("the QP controller", _warm_up, compiled)
     _warm = True
 
@@ -416,6 +458,11 @@ def _warm_up() -> None:
     step(_address(t), f(_WORK), f(nv + 1), f(nv), np.eye(nv), f(nv))
     finish(_address(t), f(k), f(n_in), f(nv), f(n), f(1), np.zeros(n_in, dtype=np.intc))
     complete(_address(t), 0, n_in)
+    count_active(f(n_in), n_in, 1e-9)
+    bufs = (f(k), f(n_in), f(n), f(1), np.zeros(n_in, dtype=np.intc))
+    solved = np.array([_address(a) for a in bufs[:4]] + [int(bufs[4].__array_interface__["data"][0]), n_in],
+                      dtype=np.int64)
+    finish_at(_address(t), _address(solved), f(nv), n_in)
 
 
 _warm = False
