@@ -44,7 +44,7 @@ def test_contact_dimensions_and_layout(robot):
 
 
 def test_contact_jacobians_and_drifts_match_finite_differences(robot, random_state, fd):
-    """terms(robot).J: rows of the LOCAL frame Jacobian; .drift: rows of the classical
+    """terms(robot).J (and jacobian(robot)): rows of the LOCAL frame Jacobian; .drift: rows of the classical
     acceleration [Rᵀ p̈; Rᵀ ω̇] at q̈ = 0, both from finite differences of the placements."""
     worst_J = worst_a = 0.0
     for seed in range(3):
@@ -56,6 +56,7 @@ def test_contact_jacobians_and_drifts_match_finite_differences(robot, random_sta
             J_fd = fd.jacobian(robot, q, fid, LOCAL)[c.rows]
             _, a_local = fd.classical_acceleration(robot, q, v, fid)
             assert t.J.shape == (c.dim, robot.nv) and t.drift.shape == (c.dim,)
+            np.testing.assert_array_equal(c.jacobian(robot), t.J)  # the J of terms, alone
             eJ = np.abs(t.J - J_fd).max()
             ea = np.abs(t.drift - a_local[c.rows]).max()
             assert eJ < 1e-7 * max(1.0, np.abs(J_fd).max())
@@ -489,3 +490,4 @@ def test_contact_on_the_robot_sole_matches_profile(robot):
     c = wbc.PlaneContact(robot.foot("left"), lx, ly)
     assert c.fid(robot) == robot.frame_id(robot.foot("left")) and c.name == robot.foot("left")
     assert (c.lx, c.ly) == robot.sole_size
+

@@ -216,11 +216,17 @@ class Contact:
                                   f"{np.shape(value)}, expected {shape}")
 
     # ------------------------------------------------------------------ per step
+    def jacobian(self, robot) -> np.ndarray:
+        """Jacobian rows (dim, nv) of the constrained DOF, contact frame axes (the J of
+        :meth:`terms`, without the drift and its stabilisation)."""
+        fid = self._fid if self._fid is not None else self.fid(robot)
+        return robot.jacobian(fid, LOCAL)[_SELECT[self.kind]]  # a slice where the rows are contiguous: a view
+
     def terms(self, robot) -> ContactTerms:
         """Jacobian rows (dim, nv) and drift (dim,) of the constrained DOF, contact frame axes."""
         fid = self._fid if self._fid is not None else self.fid(robot)
-        sel = _SELECT[self.kind]  # a slice where the rows are contiguous: views, no copies
-        J = robot.jacobian(fid, LOCAL)[sel]
+        sel = _SELECT[self.kind]
+        J = self.jacobian(robot)
         drift = robot.drift(fid, LOCAL)[sel]
         if self.kp > 0 or self.kd > 0 or self.ref_acceleration is not None:
             drift = drift + self.stabilisation(robot, J)
@@ -232,7 +238,8 @@ class Contact:
         contact whose class overrides :meth:`terms` or :meth:`stabilisation` (its own
         :meth:`terms` is then used)."""
         cls = type(self)
-        if cls.terms is not Contact.terms or cls.stabilisation is not Contact.stabilisation:
+        if (cls.terms is not Contact.terms or cls.stabilisation is not Contact.stabilisation
+                or cls.jacobian is not Contact.jacobian):
             return None
         fid = self._fid if self._fid is not None else self.fid(robot)
         return CompiledTerms(TERM_CONTACT, fid, int(LOCAL), 0, (self.rows,),

@@ -521,7 +521,7 @@ class ContactForceTask(Task):
 
     def jacobian(self, robot) -> np.ndarray:
         """The contact's Jacobian rows of the controlled components (dim, nv)."""
-        return self.contact.terms(robot).J[self.components]
+        return self.contact.jacobian(robot)[self.components]
 
     def drift(self, robot) -> np.ndarray:
         """The contact's J̇v rows of the controlled components (dim,)."""

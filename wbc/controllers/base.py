@@ -133,7 +133,7 @@ def gravity_command(robot, contacts: Sequence) -> tuple[np.ndarray, list[np.ndar
         tau = g[nb:].copy()
         wr = [np.zeros(c.dim) for c in contacts]
     else:
-        Jc = np.vstack([c.terms(robot).J for c in contacts])
+        Jc = np.vstack([c.jacobian(robot) for c in contacts])
         f_ref = reference_split(robot, contacts)
         B = Jc[:, :nb].T  # (6, m): base wrench of the contact wrenches
         f = f_ref + np.linalg.lstsq(B, g[:nb] - B @ f_ref, rcond=None)[0]

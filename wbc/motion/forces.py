@@ -67,7 +67,7 @@ def least_torque_wrenches(robot, contacts) -> list[np.ndarray]:
     unilateral plane contact's moments 3e-4 more (keep the CoP off the edges).
     """
     r = robot
-    J = np.vstack([c.terms(r).J for c in contacts])
+    J = np.vstack([c.jacobian(r) for c in contacts])
     nb = r.n_base
     Ju, Ja = J[:, :nb], J[:, nb:]
     g = r.g
