@@ -164,10 +164,17 @@ class RobotModel:
 
     # ------------------------------------------------------------------ lookup
     def frame_id(self, name: str) -> int:
-        """Index of frame ``name``; an unknown name lists the closest frame names."""
-        if not self.model.existFrame(name):
-            raise UnknownNameError("frame", name, [f.name for f in self.model.frames])
-        return self.model.getFrameId(name)
+        """Index of frame ``name`` (pinocchio's ``getFrameId``: the first frame of that name);
+        an unknown name lists the closest frame names."""
+        n, ids = self.__dict__.get("_frame_ids", (-1, {}))
+        if n != self.model.nframes:  # the frames by name, first one kept; made again when frames are added
+            frames = self.model.frames
+            ids = {frames[i].name: i for i in reversed(range(len(frames)))}
+            self._frame_ids = (len(frames), ids)
+        fid = ids.get(name)
+        if fid is None:
+            raise UnknownNameError("frame", name, list(ids))
+        return fid
 
     def foot(self, side: str) -> str:
         return self._side(self.profile.feet if self.profile else {}, side, "foot")
