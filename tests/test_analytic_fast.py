@@ -78,17 +78,44 @@ def test_w_pinv_equals_numpy_pinv_and_null_space(seed, m):
 
 
 def test_w_pinv_flags_a_spectrum_near_the_threshold():
-    """A rank_tol inside W's kept spectrum, or a W whose smallest kept eigenvalue is within the
-    kernel's margin of it: status 4 (the reference's eigh decides), not a wrong W⁺."""
-    _, Jc, _, _, W = _random_system(0)
-    w = np.linalg.eigvalsh(W)
-    st, _, _ = w_pinv(W, np.ascontiguousarray(Jc), 6, float(w[7] / w[-1]))  # w[6:] are kept
-    assert STATUS[st] == "W's spectrum too close to rank_tol"
-    for seed in (1, 4):
-        _, Jc, _, _, W = _random_system(seed, m=6)
-        w = np.linalg.eigvalsh(W)
-        assert w[0] / w[-1] < RANK_MARGIN * 1e-8 * np.trace(W) / w[-1] * W.shape[0]
-        assert STATUS[w_pinv(W, np.ascontiguousarray(Jc), 6, 1e-8)[0]] == "W's spectrum too close to rank_tol"
+    """A rank_tol inside W's kept spectrum, or one whose threshold rank_tol·λmax is within the kernel's
+    margin (RANK_MARGIN) of the smallest kept eigenvalue: status 4 (the reference's eigh decides),
+    not a wrong W⁺. A threshold clearly below it: status 0 and numpy's pinv with the same cut."""
+    for seed in range(5):
+        _, Jc, _, _, W = _random_system(seed)
+        Jc = np.ascontiguousarray(Jc)
+        w = np.linalg.eigvalsh(W)  # w[:6]: null(W) (m − 6 internal directions)
+        assert np.all(np.abs(w[:6]) < 1e-9 * w[-1]) and w[6] > 1e-6 * w[-1]
+        for tol in (w[7] / w[-1], w[6] / w[-1] / RANK_MARGIN, w[6] / w[-1] / RANK_MARGIN * 0.99):
+            assert STATUS[w_pinv(W, Jc, 6, float(tol))[0]] == "W's spectrum too close to rank_tol"
+        tol = float(w[6] / w[-1] * 1e-3)
+        st, Wp, _ = w_pinv(W, Jc, 6, tol)
+        assert st == 0
+        np.testing.assert_allclose(Wp, np.linalg.pinv(W, rcond=1e-6, hermitian=True), atol=1e-9 * np.abs(Wp).max())
+
+
+def test_talos_full_takes_the_fast_path_and_equals_the_reference(monkeypatch, record_property):
+    """talos_full (nv 50: light gripper and head joints, W's largest eigenvalue ≈ 1.3e5, its smallest
+    non-null ≈ 2e-2, the cut rank_tol·λmax ≈ 1.3e-3) is clearly split: the fast path serves it and
+    equals the reference path to TOL, or (λmax/λmin ≈ 8e6: the reference's eigh basis is accurate
+    to ≈ 2e-9 only) to 10 times the reference's own move at round-off."""
+    r = wbc.load_robot("talos_full")
+    contacts = _feet(r)
+    rng = np.random.default_rng(3)
+    fast, ref = AnalyticController(), AnalyticController(fast=False)
+    worst = 0.0
+    for seed in range(6):
+        r.update(r.q_nominal, 0.05 * rng.standard_normal(r.nv))
+        tasks = [*_tasks(r, seed), wbc.PostureTask(r)]
+        a, b = fast.compute(r, contacts, tasks), ref.compute(r, contacts, tasks)
+        assert a.info["path"] == "fast" and b.info["path"] == "reference"
+        scale = 1.0 + float(np.max(np.abs(b.tau)))
+        diff = float(np.max(np.abs(a.tau - b.tau)))
+        here = float(np.max(np.abs(_perturbed_reference(r, contacts, tasks, monkeypatch, seed) - b.tau)))
+        assert diff <= max(TOL * scale, 10 * here), (seed, diff, here)
+        assert a.status == b.status and a.info["w_rank"] == b.info["w_rank"]
+        worst = max(worst, diff / scale)
+    _report(record_property, "fast_vs_reference_rel[talos_full]", worst)
 
 
 @pytest.mark.parametrize("support", ["double", "single"])

@@ -85,10 +85,12 @@ def va_rows(axes, rotations, rowflag, offsets, mom, out):  # pragma: no cover - 
     return r
 
 
-def internal_force_rows(robot, contacts) -> np.ndarray:
+def internal_force_rows(robot, contacts, centres=None, rotations=None) -> np.ndarray:
     """(r, m) rows on the stacked contact wrench (m = Σ dim). Empty with fewer than two contacts
     taking part. Per contact with moments (not bilateral): two rows, the moments about two unit
-    vectors perpendicular to its V.A axis (:func:`va_axes`), in its frame (:func:`va_rows`)."""
+    vectors perpendicular to its V.A axis (:func:`va_axes`), in its frame (:func:`va_rows`).
+    ``centres`` (n, 3) [m], ``rotations`` (n, 3, 3) (frame to world): the contacts' placements
+    where the caller has them, else ``robot.world_placement``'s."""
     n = len(contacts)
     flags = np.array([c.internal_force_choice for c in contacts], dtype=np.int64)
     offsets = np.zeros(n, dtype=np.int64)
@@ -98,10 +100,11 @@ def internal_force_rows(robot, contacts) -> np.ndarray:
         m += c.dim
     if np.count_nonzero(flags) < 2:
         return np.zeros((0, m))
-    oMf = [robot.world_placement(c.fid(robot)) for c in contacts]
-    centres = np.array([p.translation for p in oMf])
-    rotations = np.array([p.rotation for p in oMf])
-    axes = np.zeros_like(centres)
+    if centres is None or rotations is None:
+        oMf = [robot.world_placement(c.fid(robot)) for c in contacts]
+        centres = np.array([p.translation for p in oMf])
+        rotations = np.array([p.rotation for p in oMf])
+    axes = np.zeros((n, 3))
     va_axes(centres, flags, axes)
     mom = np.full((n, 3), -1, dtype=np.int64)
     rowflag = np.zeros(n, dtype=np.int64)

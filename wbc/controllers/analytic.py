@@ -119,7 +119,8 @@ from ..linalg import (
     weighted_inverse,
 )
 from ..tasks import POSTURE_PRIORITY
-from .analytic_kernel import clamp, fast_terms, motion_torque, restricted_pinv
+from .analytic_kernel import STATUS, clamp, first_solve, motion_torque, restricted_pinv
+from .analytic_terms import AnalyticTerms, StepRows, force_rows
 from .analytic_limits import StepTerms, better, condition_rows, level_errors, score
 from .base import Command, Controller, FallbackPolicy, NumericalFailure, register
 
@@ -129,23 +130,6 @@ VIOLATION_TOL = 1e-9
 NEW_VIOLATION_TOL = 1e-6
 
 
-def _force_rows(contacts: list, force_tasks: list, m: int) -> tuple[np.ndarray, np.ndarray]:
-    """The contact-force tasks' rows C (nf, m) on the stacked wrench and their targets (nf,) [N, N·m]."""
-    offsets = np.cumsum([0] + [c.dim for c in contacts])
-    index = {id(c): i for i, c in enumerate(contacts)}
-    rows, targets = [], []
-    for ft in force_tasks:
-        if id(ft.contact) not in index:
-            continue
-        o = offsets[index[id(ft.contact)]]
-        for comp, val in zip(ft.components, ft.target, strict=True):
-            r = np.zeros(m)
-            r[o + comp] = 1.0
-            rows.append(r)
-            targets.append(val)
-    return (np.array(rows), np.array(targets, dtype=float)) if rows else (np.zeros((0, m)), np.zeros(0))
-
-
 def _stacked_terms(robot, level: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(J, J̇v, f*) of a level's tasks, stacked."""
     terms = [t.terms(robot) for t in level]
@@ -153,6 +137,38 @@ def _stacked_terms(robot, level: list) -> tuple[np.ndarray, np.ndarray, np.ndarr
         return terms[0].J, terms[0].drift, terms[0].f_star
     return (np.vstack([tt.J for tt in terms]), np.concatenate([tt.drift for tt in terms]),
             np.concatenate([tt.f_star for tt in terms]))
+
+
+def _c(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=float)
+
+
+def fast_terms(ctrl: AnalyticController, robot, contacts: list, rows: StepRows):
+    """Steps 1-5 of ``ctrl``'s step by the compiled :func:`~.analytic_kernel.first_solve` on this
+    step's ``rows``: (StepTerms, (W⁺ (k, k), Z (k, z)), (τ (k,), info, status)), or the reason (str,
+    ``analytic_kernel.STATUS``) why the reference path must build the step."""
+    m = rows.Jc.shape[0]
+    use = ctrl.internal_forces or rows.Cf.shape[0]
+    Ci = ctrl._internal_rows(robot, contacts) if ctrl.internal_forces and m else np.zeros((0, m))
+    clamp_on = ctrl.reaction_force_control and bool(contacts)
+    C, d, fz = condition_rows(contacts) if clamp_on else (np.zeros((0, m)), np.zeros(0), np.zeros(0, dtype=np.int64))
+    Cf, tf = (rows.Cf, rows.tf) if use else (np.zeros((0, m)), np.zeros(0))
+    st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F = first_solve(
+        _c(robot.A), _c(robot.b), _c(robot.g), rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev, rows.post, Cf, tf,
+        Ci, C, d, fz, ctrl.rank_tol, ctrl._rcond, np.array([clamp_on, ctrl.clamp_iterations], dtype=np.int64))
+    if st:
+        return STATUS[st]
+    lev = rows.lev
+    terms = StepTerms(W, PhiS, G, f0, qdd0, [X[a:b] for a, b in zip(lev[:-1], lev[1:], strict=True)],
+                      [F[a:b] for a, b in zip(lev[:-1], lev[1:], strict=True)], rows.posture)
+    info: dict = {"w_rank": W.shape[0] - Z.shape[1]}
+    status = "ok"
+    if clamp_on:
+        info["clamped_rows"] = n_active
+        if n_active:
+            status = "clamped"
+            info["clamp_task_force_error"] = err
+    return terms, (Wp, Z), (tau, info, status)
 
 
 @register("analytic")
@@ -221,6 +237,12 @@ class AnalyticController(Controller):
         self.saturation_release = bool(saturation_release)
         self.fast = bool(fast)
         self._compiled = False  # set per step: the path it runs on
+        self._terms = AnalyticTerms()  # the fast path's compiled task and contact terms
+        self._rows: StepRows | None = None  # this step's (None: the tasks' Python terms)
+        self._ci: np.ndarray | None = None  # this step's V.A rows
+        # the compiled step's thresholds and tolerances (first_solve's rcond)
+        self._rcond = np.array([self.task_rcond, POSTURE_RCOND, INTERNAL_RCOND, WEIGHTED_RCOND, self.clamp_margin,
+                                self.regularisation, VIOLATION_TOL, NEW_VIOLATION_TOL])
 
     # ------------------------------------------------------------------ the step
     @staticmethod
@@ -251,21 +273,28 @@ class AnalyticController(Controller):
     def _solve(self, robot, contacts: list, motion: list, force_tasks: list) -> Command:
         t0 = time.perf_counter()
         strict, posture = self.levels(motion)
-        levels = [_stacked_terms(robot, level) for level in strict]  # (J, J̇v, f*) per strict level
-        rows = []  # null-space posture levels: (J, J̇v, f*, J is every actuated joint)
-        for level in posture:
-            J, dJ, fs = _stacked_terms(robot, level)
-            rows.append((J, dJ, fs, J.shape[0] == robot.na and bool(np.array_equal(J, robot.S))))
+        # the fast path: every built-in task's and contact's rows by one compiled call (J̇v folded
+        # into f*: the levels' (J, 0, f* − J̇v)); a user's task joins them by its Python terms
+        self._rows = self._terms.rows(robot, contacts, strict, posture, force_tasks) if self.fast else None
+        self._ci = None
         path, floor, wpz = "reference", 0.0, None
-        built = fast_terms(robot, contacts, levels, rows, self.rank_tol) if self.fast else None
+        built = fast_terms(self, robot, contacts, self._rows) if self._rows is not None else None
+        self._compiled = isinstance(built, tuple)  # this step's clamp: compiled, or numpy (a fallback is the whole reference)
         if isinstance(built, tuple):
-            terms, wpz = built
+            terms, wpz, first = built
+            levels = self._rows.levels  # type: ignore[union-attr]
             path = "fast"
-        else:
+            t_build = time.perf_counter()
+        else:  # the reference path, on the tasks' Python terms
+            levels = [_stacked_terms(robot, level) for level in strict]  # (J, J̇v, f*) per strict level
+            rows = []  # null-space posture levels: (J, J̇v, f*, J is every actuated joint)
+            for level in posture:
+                J, dJ, fs = _stacked_terms(robot, level)
+                rows.append((J, dJ, fs, J.shape[0] == robot.na and bool(np.array_equal(J, robot.S))))
+            self._rows = None
             terms, floor = self._reference_terms(robot, contacts, levels, rows)
-        t_build = time.perf_counter()
-        self._compiled = path == "fast"  # this step's clamp: compiled, or numpy (a fallback is the whole reference)
-        first = self._torque(robot, contacts, force_tasks, terms, wpz)
+            t_build = time.perf_counter()
+            first = self._torque(robot, contacts, force_tasks, terms, wpz)
         if not np.all(np.isfinite(first[0])):
             # a NaN/inf in a reference, a gain or a model term: a failure status, not NaN torques
             raise NumericalFailure("non-finite torque (check the task references and gains)",
@@ -470,7 +499,7 @@ class AnalyticController(Controller):
         GZ = G @ Z  # internal wrench directions
         z = np.zeros(Z.shape[1])
         N = np.eye(Z.shape[1])
-        C, targets = _force_rows(contacts, force_tasks, G.shape[0])
+        C, targets = force_rows(contacts, force_tasks, G.shape[0])
         if C.shape[0]:
             M = C @ GZ
             Mp = pinv(M, INTERNAL_RCOND)
@@ -504,13 +533,24 @@ class AnalyticController(Controller):
             fsp = np.concatenate([p[2] for p in t.posture])
         else:
             Jp, dJp, fsp = np.zeros((0, nv)), np.zeros(0), np.zeros(0)
-        Cf, tf = _force_rows(contacts, force_tasks, m)
         use = Z.shape[1] and (self.internal_forces or force_tasks)
-        Ci = internal_force_rows(robot, contacts) if use and self.internal_forces else np.zeros((0, m))
         if not use:
-            Cf, tf = np.zeros((0, m)), np.zeros(0)
+            Cf, tf, Ci = np.zeros((0, m)), np.zeros(0), np.zeros((0, m))
+        else:
+            Cf, tf = (self._rows.Cf, self._rows.tf) if self._rows is not None else force_rows(contacts, force_tasks,
+                                                                                             m)
+            Ci = self._internal_rows(robot, contacts) if self.internal_forces else np.zeros((0, m))
         return motion_torque(Wp, Z, X, F, lev, t.PhiS, t.qdd0, Jp, dJp, fsp, post, t.G, t.f0, Cf, tf,
                              np.ascontiguousarray(Ci), self.task_rcond, POSTURE_RCOND, INTERNAL_RCOND)
+
+    def _internal_rows(self, robot, contacts) -> np.ndarray:
+        """The section V.A rows (r, m) (``internal_force_rows``), once per step (the re-solves
+        share them); from the compiled terms' contact placements where the step has them."""
+        if self._ci is None:
+            r = self._rows
+            self._ci = np.ascontiguousarray(internal_force_rows(robot, contacts) if r is None else
+                                            internal_force_rows(robot, contacts, r.centres, r.rotations))
+        return self._ci
 
     def _clamp(self, contacts, G, f0, W, tau, Xs):
         """Reaction-force control (35)-(40) by an active set over the condition rows."""

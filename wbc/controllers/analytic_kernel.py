@@ -23,8 +23,9 @@ The kernel says when its answer might differ from the reference's (``status`` �
 then runs the reference path): A near-singular (the reference adds a rotor-inertia floor,
 ``wbc.linalg.inertia_chol``), Λc⁻¹ near-singular (redundant contact rows), Jc,uᵀ N rank
 deficient, or W's spectrum not clearly split by ``rank_tol`` (a non-null eigenvalue within a
-factor 100 of the threshold, bounded below by 1/‖(W + ZZᵀ)⁻¹‖_F and above by trace(W); or
-‖W Z‖_F not far below it).
+factor ``RANK_MARGIN`` of the threshold rank_tol·λmax, with W's smallest non-null eigenvalue bounded
+below by 1/min(‖(W + ZZᵀ)⁻¹‖_F, ‖(W + ZZᵀ)⁻¹‖_∞) and λmax above by min(trace W, ‖W‖_∞); or ‖W Z‖_F not
+far below the threshold).
 """
 
 from __future__ import annotations
@@ -32,7 +33,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..contacts import stack_terms
 from ..linalg import CHOL_PIVOT_MARGIN, CONTACT_RCOND, INERTIA_RCOND, TASK_LAMBDA_RCOND, TINY
 from .analytic_limits import StepTerms
 
@@ -47,8 +47,10 @@ STATUS = {
     3: "null(W) basis rank deficient",
     4: "W's spectrum too close to rank_tol",
 }
-#: the factor between W's spectrum and ``rank_tol`` that the kernel asks for (else status 4)
-RANK_MARGIN = 1e2
+#: the factor between W's spectrum and ``rank_tol`` that the kernel asks for (else status 4): the
+#: reference's eigenvalues are off by ≈ k ε λmax ≪ rank_tol λmax, so any factor above 1 keeps its
+#: decision; the bounds themselves (below) are exact inequalities
+RANK_MARGIN = 4.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -268,11 +270,17 @@ def pinv_null(W, Z, rank_tol):  # pragma: no cover - compiled
         return 4, W
     Minv = _chol_inverse(L)
     trace = 0.0
+    top = 0.0  # ‖W‖_∞ (largest absolute row sum)
+    inv_inf = 0.0  # ‖(W + ZZᵀ)⁻¹‖_∞
     for i in range(k):
         trace += W[i, i]
-    lam_min = 1.0 / max(np.sqrt(np.sum(Minv * Minv)), TINY)  # <= W's smallest eigenvalue on Z⊥
+        top = max(top, np.sum(np.abs(W[i])))
+        inv_inf = max(inv_inf, np.sum(np.abs(Minv[i])))
+    lam_max = min(trace, top)  # >= W's largest eigenvalue
+    # <= W's smallest eigenvalue on Z⊥ (both norms bound (W + ZZᵀ)⁻¹'s largest eigenvalue)
+    lam_min = 1.0 / max(min(np.sqrt(np.sum(Minv * Minv)), inv_inf), TINY)
     null_size = np.sqrt(np.sum((W @ Z) ** 2)) if Z.shape[1] else 0.0  # >= |W's eigenvalues on Z|
-    if not (lam_min > RANK_MARGIN * rank_tol * trace and null_size * RANK_MARGIN < rank_tol * trace / k):
+    if not (lam_min > RANK_MARGIN * rank_tol * lam_max and null_size * RANK_MARGIN < rank_tol * lam_max / k):
         return 4, W
     Wp = Minv - ZZ
     return 0, 0.5 * (Wp + Wp.T)
@@ -424,6 +432,54 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
     return tau_new, int(active.sum()), err
 
 
+@njit(cache=True, error_model="numpy")
+def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_col, rank_tol, rcond, iprm):
+    # pragma: no cover - compiled
+    """Steps 1-5 of the step in one call (``AnalyticController._solve``'s fast path): the contact
+    dynamics (:func:`contact_terms`), each strict level's X, F (:func:`level_terms`), W⁺ and null(W)
+    (:func:`w_pinv`), the motion torque (:func:`motion_torque`) and the reaction-force control
+    (:func:`clamp`, where ``iprm[0]``).
+
+    A (nv, nv), b, g (nv,), Jc (m, nv), J̇c v (m,); Jt (r, nv), rt (r,): every motion task's J and
+    f* − J̇v, the strict levels first (level i rows lev[i]:lev[i+1]), then the posture levels (rows
+    post[i, 0]:post[i, 1] of Jt, post[i, 2] = 1 when every actuated joint); Cf, tf, Ci: as
+    :func:`motion_torque`'s; C, d, fz_col: the contact conditions (:func:`clamp`). ``rcond``: the
+    task, posture, internal and weighted thresholds, clamp margin, regularisation, violation and
+    new-violation tolerances; ``iprm``: (clamp on, clamp iterations).
+
+    Returns (status, τ (k,), active rows, max |X Δτ| of the clamp, W (k, k), W⁺, Z (k, z),
+    PhiS (nv, k), G (m, k), f0 (m,), q̈0 (nv,), X (r_s, k), F (r_s,)); status ≠ 0 (:data:`STATUS`):
+    the outputs are not meaningful and the reference path builds the step."""
+    nv = A.shape[0]
+    k = nv - nb
+    rs = lev[lev.shape[0] - 1]
+    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, b, g, Jc, dJc, nb)
+    X = np.zeros((rs, k))
+    F = np.zeros(rs)
+    e = np.zeros((0, 0))
+    if st:
+        return st, np.zeros(k), 0, 0.0, e, e, e, e, e, np.zeros(0), qdd0, X, F
+    W = np.ascontiguousarray(Phi[nb:, nb:])  # (27): S Φ Sᵀ, Φ symmetric
+    for i in range(lev.shape[0] - 1):
+        a, z = lev[i], lev[i + 1]
+        Xi, Fi = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(Jt[a:z]), np.zeros(z - a), rt[a:z], nb)
+        X[a:z] = Xi
+        F[a:z] = Fi
+    st, Wp, Z = w_pinv(W, Jc, nb, rank_tol)
+    PhiS = np.ascontiguousarray(Phi[:, nb:])
+    G = -np.ascontiguousarray(JcbarT[:, nb:])  # (9)
+    f0 = mu_c + p_c
+    if st:
+        return st, np.zeros(k), 0, 0.0, W, Wp, Z, PhiS, G, f0, qdd0, X, F
+    tau = motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jt, np.zeros(rt.shape[0]), rt, post, G, f0, Cf, tf, Ci,
+                        rcond[0], rcond[1], rcond[2])
+    n_active, err = 0, 0.0
+    if iprm[0]:
+        tau, n_active, err = clamp(C, d, fz_col, G, f0, W, tau, X, rcond[4], rcond[5], iprm[1], rcond[6],
+                                   rcond[7], rcond[3])
+    return 0, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernels for the types the controller passes."""
     nv, m, nb = 8, 6, 6
@@ -451,35 +507,6 @@ def warm_up() -> None:
         motion_torque(Wp, Z, X, F, np.array([0, 1]), PhiS, qdd0, np.ones((npost, nv)), np.zeros(npost),
                       np.zeros(npost), np.zeros((npost, 3), dtype=np.int64), G, f0, np.ones((npost, m)),
                       np.zeros(npost), np.ones((npost, m)), 1e-6, 1e-8, 1e-8)
-
-
-def fast_terms(robot, contacts: list, levels: list, posture: list, rank_tol: float):
-    """(StepTerms, (W⁺ (k, k), Z (k, z))) of the step at the robot's state by the kernels, or the
-    reason (str, :data:`STATUS`) why the reference path must build them. ``levels``: (J, J̇v, f*)
-    per strict level; ``posture``: the null-space posture levels, as ``StepTerms`` holds them."""
-    nb = robot.n_base
-    Jc, dJc = stack_terms(robot, contacts)
-    b = np.ascontiguousarray(robot.b, dtype=float)
-    g = np.ascontiguousarray(robot.g, dtype=float)
-    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(np.ascontiguousarray(robot.A, dtype=float), b, g,
-                                                             np.ascontiguousarray(Jc), dJc, nb)
-    if st:
-        return STATUS[st]
-    W = np.ascontiguousarray(Phi[nb:, nb:])  # (27): S Φ Sᵀ, Φ symmetric
-    X, F = [], []
-    for J, dJ, fs in levels:
-        Xi, Fi = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(J, dtype=float),
-                             np.asarray(dJ, dtype=float), np.asarray(fs, dtype=float), nb)
-        X.append(Xi)
-        F.append(Fi)
-    st, Wp, Z = w_pinv(W, np.ascontiguousarray(Jc), nb, rank_tol)
-    if st:
-        return STATUS[st]
-    PhiS = np.ascontiguousarray(Phi[:, nb:])
-    G = -np.ascontiguousarray(JcbarT[:, nb:])  # (9)
-    terms = StepTerms(W, PhiS, G, mu_c + p_c, qdd0, X, F, posture)
-    return terms, (Wp, Z)
-
 
 
 def restricted_pinv(W_f: np.ndarray, Z: np.ndarray, free: np.ndarray, rank_tol: float):

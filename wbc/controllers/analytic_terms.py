@@ -1,0 +1,170 @@
+"""The analytic controller's task and contact terms by the QP path's compiled terms.
+
+The built-in tasks and contacts declare their terms once (``compiled_terms(robot)`` in
+``wbc.tasks`` and ``wbc.contacts``); :class:`~.qp.table.TermsTable` turns the declarations into
+the tables that :func:`~.qp.terms.fill_terms` reads, and that one compiled call writes every
+task's J and f* − J̇v, every contact's Jc and J̇c v (+ stabilisation), its centre and rotation,
+and the contact-force tasks' columns and targets. A user's task or contact (no declaration)
+joins the same buffers by its Python ``terms``. Nothing here restates a task's formula: the
+analytic step reads the buffers only.
+
+The tables are the QP's; their build records (which the QP's elimination reads, and
+``fill_terms`` does not) point at :class:`_Buffers`' placeholders. The motion tasks are ordered
+level by level, so each level's rows are one block of the buffers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..contacts import stack_terms
+from .qp.table import TermsTable
+from .qp.terms import fill_terms
+
+#: the tables kept per controller (task sets seen); the oldest is dropped beyond this
+MAX_TABLES = 8
+
+
+class _Buffers:
+    """The arrays a :class:`TermsTable` points at: the contact rows (Jc (m, nv), drift (m,),
+    geo (n_c, 4, 3) each contact's centre and rotation rows [m, -]) that ``fill_terms`` writes,
+    and 1-element placeholders for the QP build's arrays (never read here). Serves as the
+    table's layout, kernel buffers and elimination at once."""
+
+    def __init__(self, nv: int, dims: list[int]) -> None:
+        m = int(sum(dims))
+        self.nv = nv
+        self.offsets = np.concatenate([[0], np.cumsum(dims)]).astype(int)
+        self.Jc, self.drift = np.zeros((m, nv)), np.zeros(m)
+        self.geo = np.zeros((len(dims), 4, 3))
+        self.elim = self
+        for name in ("x0", "prm", "l", "u", "g", "tau_max", "gz", "lz", "uz", "bl", "bu"):
+            setattr(self, name, np.zeros(1))
+        for name in ("Z", "N2", "M_stack", "C", "H", "K", "Aeq", "Hz", "Cz"):
+            setattr(self, name, np.zeros((1, 1)))
+        self.mblk, self.iprm, self.perm = (np.zeros((1, 1), dtype=np.int64), np.zeros(1, dtype=np.int64),
+                                           np.zeros(1, dtype=np.int64))
+
+
+class StepRows:
+    """One step's rows: every motion task's J (r, nv) and f* − J̇v (r,) stacked level by level
+    (``Jt``, ``rt``; the strict levels' boundaries ``lev`` (n_s + 1,), the posture levels' rows
+    and whether each is every actuated joint ``post`` (n_p, 3)), the same per level as
+    ``AnalyticController`` holds them (``levels``: (J, 0, f* − J̇v); ``posture``: the same plus
+    the flag), the contacts' Jc (m, nv) and J̇c v (m,), their centres (n_c, 3) [m] and rotations
+    (n_c, 3, 3) (None: not known, ``robot.world_placement`` gives them), and the contact-force
+    tasks' rows Cf (nf, m) and targets tf (nf,) [N, N·m]. The compiled terms' are views of the
+    table's buffers, valid until the next :meth:`AnalyticTerms.rows`."""
+
+    __slots__ = ("Jt", "rt", "lev", "post", "levels", "posture", "Jc", "dJc", "centres", "rotations", "Cf", "tf")
+
+    def __init__(self, Jt, rt, lev, post, S, Jc, dJc, centres, rotations, Cf, tf) -> None:
+        self.Jt, self.rt, self.lev, self.post = Jt, rt, lev, post
+        zero = np.zeros(Jt.shape[0])
+        self.levels = [(Jt[a:b], zero[a:b], rt[a:b]) for a, b in zip(lev[:-1], lev[1:], strict=True)]
+        every = [bool(f) and bool(np.array_equal(Jt[a:b], S)) for a, b, f in post]
+        post[:, 2] = every
+        self.posture = [(Jt[a:b], zero[a:b], rt[a:b], e) for (a, b, _), e in zip(post, every, strict=True)]
+        self.Jc, self.dJc, self.centres, self.rotations, self.Cf, self.tf = Jc, dJc, centres, rotations, Cf, tf
+
+
+def _blocks(sizes_strict: list[int], sizes_posture: list[int], na: int) -> tuple[np.ndarray, np.ndarray]:
+    """(lev, post) of :class:`StepRows` for levels of these row counts (post[:, 2]: the candidates
+    for every actuated joint, na rows)."""
+    lev = np.concatenate([[0], np.cumsum(sizes_strict)]).astype(np.int64)
+    post = np.zeros((len(sizes_posture), 3), dtype=np.int64)
+    r0 = int(lev[-1])
+    for i, n in enumerate(sizes_posture):
+        post[i] = (r0, r0 + n, int(n == na))
+        r0 += n
+    return lev, post
+
+
+def force_rows(contacts: list, force_tasks: list, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The contact-force tasks' rows C (nf, m) on the stacked wrench and their targets (nf,) [N, N·m]
+    (by the tasks' Python ``target``)."""
+    offsets = np.cumsum([0] + [c.dim for c in contacts])
+    index = {id(c): i for i, c in enumerate(contacts)}
+    rows, targets = [], []
+    for ft in force_tasks:
+        if id(ft.contact) not in index:
+            continue
+        o = offsets[index[id(ft.contact)]]
+        for comp, val in zip(ft.components, ft.target, strict=True):
+            r = np.zeros(m)
+            r[o + comp] = 1.0
+            rows.append(r)
+            targets.append(val)
+    return (np.array(rows), np.array(targets, dtype=float)) if rows else (np.zeros((0, m)), np.zeros(0))
+
+
+def python_rows(robot, contacts: list, strict: list[list], posture: list[list], force_tasks: list) -> StepRows:
+    """:class:`StepRows` by the tasks' and contacts' Python ``terms`` (a robot off the compiled
+    frame path)."""
+    levels = [[t.terms(robot) for t in level] for level in (*strict, *posture)]
+    flat = [tt for level in levels for tt in level]
+    nv = robot.nv
+    Jt = np.vstack([tt.J for tt in flat]) if flat else np.zeros((0, nv))
+    rt = np.concatenate([tt.f_star - tt.drift for tt in flat]) if flat else np.zeros(0)
+    sizes = [sum(tt.J.shape[0] for tt in level) for level in levels]
+    lev, post = _blocks(sizes[:len(strict)], sizes[len(strict):], robot.na)
+    Jc, dJc = stack_terms(robot, contacts)
+    Cf, tf = force_rows(contacts, force_tasks, Jc.shape[0])
+    return StepRows(np.ascontiguousarray(Jt, dtype=float), rt, lev, post, robot.S, np.ascontiguousarray(Jc),
+                    np.ascontiguousarray(dJc, dtype=float), None, None, Cf, tf)
+
+
+class _Entry:
+    """A table and what the step reads from it, for one (contacts, ordered motion, force) set."""
+
+    def __init__(self, robot, contacts: list, ordered: list, lev: np.ndarray, post: np.ndarray, force: list) -> None:
+        self.buf = _Buffers(robot.nv, [c.dim for c in contacts])
+        index = {id(c): i for i, c in enumerate(contacts)}
+        self.table = TermsTable(self.buf, self.buf, robot, ordered, force, contacts, index)
+        self.lev, self.post = lev, post
+        m = self.buf.Jc.shape[0]
+        self.Cf = np.zeros((self.table.fidx.shape[0], m))
+        self.S = robot.S
+
+    def rows(self, robot) -> StepRows:
+        tab = self.table
+        tab.refresh(robot)
+        q, v = robot.q, robot.v
+        if not (q.flags.c_contiguous and v.flags.c_contiguous):
+            q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)
+        fill_terms(tab.t, tab.fv, q, v)
+        Cf = self.Cf
+        if Cf.shape[0]:
+            Cf[:] = 0.0
+            Cf[np.arange(Cf.shape[0]), tab.fidx - robot.nv] = 1.0
+        geo = self.buf.geo
+        return StepRows(tab.Jt, tab.rt, self.lev, self.post.copy(), self.S, self.buf.Jc, self.buf.drift,
+                        np.ascontiguousarray(geo[:, 0]), np.ascontiguousarray(geo[:, 1:]), Cf, tab.fref)
+
+
+class AnalyticTerms:
+    """The compiled terms of the analytic steps of one controller: a table per task set seen."""
+
+    def __init__(self) -> None:
+        self._entries: list[tuple[list, list, list, _Entry]] = []
+
+    def rows(self, robot, contacts: list, strict: list[list], posture: list[list], force: list) -> StepRows:
+        """This step's rows (:class:`StepRows`) at the robot's state (off the compiled frame
+        path, ``robot.frame_kernel`` None, by the Python terms: :func:`python_rows`). ``strict``, ``posture``: the levels of
+        ``AnalyticController.levels``; ``force``: the contact-force tasks."""
+        index = {id(c) for c in contacts}
+        force = [ft for ft in force if id(ft.contact) in index]  # as force_rows: on this step's contacts
+        if robot.frame_kernel is None:
+            return python_rows(robot, contacts, strict, posture, force)
+        ordered = [t for level in (*strict, *posture) for t in level]
+        for c, o, f, e in self._entries:
+            if c == contacts and o == ordered and f == force:
+                return e.rows(robot)
+        lev, post = _blocks([sum(t.dim for t in level) for level in strict],
+                            [sum(t.dim for t in level) for level in posture], robot.na)
+        entry = _Entry(robot, list(contacts), ordered, lev, post, list(force))
+        if len(self._entries) >= MAX_TABLES:
+            self._entries.pop(0)
+        self._entries.append((list(contacts), ordered, list(force), entry))
+        return entry.rows(robot)
+
