@@ -85,12 +85,9 @@ def va_rows(axes, rotations, rowflag, offsets, mom, out):  # pragma: no cover - 
     return r
 
 
-def internal_force_rows(robot, contacts, centres=None, rotations=None) -> np.ndarray:
-    """(r, m) rows on the stacked contact wrench (m = Σ dim). Empty with fewer than two contacts
-    taking part. Per contact with moments (not bilateral): two rows, the moments about two unit
-    vectors perpendicular to its V.A axis (:func:`va_axes`), in its frame (:func:`va_rows`).
-    ``centres`` (n, 3) [m], ``rotations`` (n, 3, 3) (frame to world): the contacts' placements
-    where the caller has them, else ``robot.world_placement``'s."""
+def va_layout(contacts) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """What :func:`va_axes` and :func:`va_rows` read of a contact set, besides the placements:
+    (part (n,), offsets (n,), mom (n, 3), rowflag (n,), m = Σ dim), as they document them."""
     n = len(contacts)
     flags = np.array([c.internal_force_choice for c in contacts], dtype=np.int64)
     offsets = np.zeros(n, dtype=np.int64)
@@ -98,14 +95,6 @@ def internal_force_rows(robot, contacts, centres=None, rotations=None) -> np.nda
     for i, c in enumerate(contacts):
         offsets[i] = m
         m += c.dim
-    if np.count_nonzero(flags) < 2:
-        return np.zeros((0, m))
-    if centres is None or rotations is None:
-        oMf = [robot.world_placement(c.fid(robot)) for c in contacts]
-        centres = np.array([p.translation for p in oMf])
-        rotations = np.array([p.rotation for p in oMf])
-    axes = np.zeros((n, 3))
-    va_axes(centres, flags, axes)
     mom = np.full((n, 3), -1, dtype=np.int64)
     rowflag = np.zeros(n, dtype=np.int64)
     for i, c in enumerate(contacts):
@@ -114,6 +103,26 @@ def internal_force_rows(robot, contacts, centres=None, rotations=None) -> np.nda
             for j, row in enumerate(c.rows):
                 if row >= 3:  # a moment row: its column among the contact's, about axis row − 3
                     mom[i, row - 3] = j
+    return flags, offsets, mom, rowflag, m
+
+
+def internal_force_rows(robot, contacts, centres=None, rotations=None, layout=None) -> np.ndarray:
+    """(r, m) rows on the stacked contact wrench (m = Σ dim). Empty with fewer than two contacts
+    taking part. Per contact with moments (not bilateral): two rows, the moments about two unit
+    vectors perpendicular to its V.A axis (:func:`va_axes`), in its frame (:func:`va_rows`).
+    ``centres`` (n, 3) [m], ``rotations`` (n, 3, 3) (frame to world): the contacts' placements
+    where the caller has them, else ``robot.world_placement``'s; ``layout``: :func:`va_layout`'s
+    output where the caller keeps it."""
+    flags, offsets, mom, rowflag, m = va_layout(contacts) if layout is None else layout
+    n = len(contacts)
+    if np.count_nonzero(flags) < 2:
+        return np.zeros((0, m))
+    if centres is None or rotations is None:
+        oMf = [robot.world_placement(c.fid(robot)) for c in contacts]
+        centres = np.array([p.translation for p in oMf])
+        rotations = np.array([p.rotation for p in oMf])
+    axes = np.zeros((n, 3))
+    va_axes(centres, flags, axes)
     out = np.zeros((2 * n, m))
     return out[: va_rows(axes, rotations, rowflag, offsets, mom, out)]
 

@@ -105,7 +105,7 @@ import numpy as np
 from ..contacts import split
 from ..dynamics import contact_dynamics, task_dynamics
 from ..errors import ConfigError
-from ..internal_forces import internal_force_rows
+from ..internal_forces import internal_force_rows, va_layout
 from ..linalg import (
     INTERNAL_RCOND,
     POSTURE_RCOND,
@@ -153,7 +153,7 @@ def fast_terms(ctrl: AnalyticController, robot, contacts: list, rows: StepRows):
     clamp_on = ctrl.reaction_force_control and bool(contacts)
     C, d, fz = condition_rows(contacts) if clamp_on else (np.zeros((0, m)), np.zeros(0), np.zeros(0, dtype=np.int64))
     Cf, tf = (rows.Cf, rows.tf) if use else (np.zeros((0, m)), np.zeros(0))
-    st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F = first_solve(
+    st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale = first_solve(
         _c(robot.A), _c(robot.b), _c(robot.g), rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev, rows.post, Cf, tf,
         Ci, C, d, fz, ctrl.rank_tol, ctrl._rcond, np.array([clamp_on, ctrl.clamp_iterations], dtype=np.int64))
     if st:
@@ -161,6 +161,7 @@ def fast_terms(ctrl: AnalyticController, robot, contacts: list, rows: StepRows):
     lev = rows.lev
     terms = StepTerms(W, PhiS, G, f0, qdd0, [X[a:b] for a, b in zip(lev[:-1], lev[1:], strict=True)],
                       [F[a:b] for a, b in zip(lev[:-1], lev[1:], strict=True)], rows.posture)
+    ctrl._at_first = (tau, qdd, [float(e) for e in errs], float(scale))
     info: dict = {"w_rank": W.shape[0] - Z.shape[1]}
     status = "ok"
     if clamp_on:
@@ -240,6 +241,8 @@ class AnalyticController(Controller):
         self._terms = AnalyticTerms()  # the fast path's compiled task and contact terms
         self._rows: StepRows | None = None  # this step's (None: the tasks' Python terms)
         self._ci: np.ndarray | None = None  # this step's V.A rows
+        self._at_first: tuple = (None,)  # the first solve's (τ, q̈, level errors, f* scale)
+        self._va: tuple = (None, None)  # (the contacts' key, internal_forces.va_layout of them)
         # the compiled step's thresholds and tolerances (first_solve's rcond)
         self._rcond = np.array([self.task_rcond, POSTURE_RCOND, INTERNAL_RCOND, WEIGHTED_RCOND, self.clamp_margin,
                                 self.regularisation, VIOLATION_TOL, NEW_VIOLATION_TOL])
@@ -306,14 +309,18 @@ class AnalyticController(Controller):
             info["fast_fallback"] = built  # why the compiled terms were not used
         if floor:  # a near-singular A, factorised with a rotor-inertia floor (wbc.linalg)
             info["inertia_floor"] = floor
-        qdd = terms.qdd(tau)
+        if path == "fast" and tau is self._at_first[0]:  # the first solve's τ: its q̈ and errors are known
+            _, qdd, errors, f_scale = self._at_first
+        else:
+            qdd = terms.qdd(tau)
+            errors = level_errors(levels, qdd)
+            f_scale = max((float(np.max(np.abs(fs), initial=0.0)) for _, _, fs in levels), default=0.0)
         wrenches = split(contacts, terms.wrenches(tau))
         t_end = time.perf_counter()
-        info["task_acc_error"] = max(level_errors(levels, qdd), default=0.0)
+        info["task_acc_error"] = max(errors, default=0.0)
         # the tasks were not all met (saturation, a conflicting lower level, a singular
         # task): say so, as base.STATUSES documents; a clamp alone is "clamped", a clamp at
         # saturated actuators that misses the tasks is "degraded"
-        f_scale = max((float(np.max(np.abs(fs), initial=0.0)) for _, _, fs in levels), default=0.0)
         missed = info["task_acc_error"] > self.degraded_tol * (1.0 + f_scale)
         if missed and (status == "ok" or info["saturated"]):
             status = "degraded"
@@ -548,8 +555,13 @@ class AnalyticController(Controller):
         share them); from the compiled terms' contact placements where the step has them."""
         if self._ci is None:
             r = self._rows
-            self._ci = np.ascontiguousarray(internal_force_rows(robot, contacts) if r is None else
-                                            internal_force_rows(robot, contacts, r.centres, r.rotations))
+            if r is None:
+                self._ci = np.ascontiguousarray(internal_force_rows(robot, contacts))
+            else:
+                key = tuple((id(c), c.revision) for c in contacts)
+                if self._va[0] != key:  # the contacts' part in the choice, kept while they are unchanged
+                    self._va = (key, va_layout(contacts))
+                self._ci = internal_force_rows(robot, contacts, r.centres, r.rotations, self._va[1])
         return self._ci
 
     def _clamp(self, contacts, G, f0, W, tau, Xs):

@@ -448,8 +448,9 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     new-violation tolerances; ``iprm``: (clamp on, clamp iterations).
 
     Returns (status, τ (k,), active rows, max |X Δτ| of the clamp, W (k, k), W⁺, Z (k, z),
-    PhiS (nv, k), G (m, k), f0 (m,), q̈0 (nv,), X (r_s, k), F (r_s,)); status ≠ 0 (:data:`STATUS`):
-    the outputs are not meaningful and the reference path builds the step."""
+    PhiS (nv, k), G (m, k), f0 (m,), q̈0 (nv,), X (r_s, k), F (r_s,), q̈ (nv,) at τ (10), each strict
+    level's max |J q̈ − (f* − J̇v)| (n_s,), max |f* − J̇v| over the strict rows); status ≠ 0
+    (:data:`STATUS`): the outputs are not meaningful and the reference path builds the step."""
     nv = A.shape[0]
     k = nv - nb
     rs = lev[lev.shape[0] - 1]
@@ -458,7 +459,7 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     F = np.zeros(rs)
     e = np.zeros((0, 0))
     if st:
-        return st, np.zeros(k), 0, 0.0, e, e, e, e, e, np.zeros(0), qdd0, X, F
+        return st, np.zeros(k), 0, 0.0, e, e, e, e, e, np.zeros(0), qdd0, X, F, qdd0, F, 0.0
     W = np.ascontiguousarray(Phi[nb:, nb:])  # (27): S Φ Sᵀ, Φ symmetric
     for i in range(lev.shape[0] - 1):
         a, z = lev[i], lev[i + 1]
@@ -470,14 +471,21 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     G = -np.ascontiguousarray(JcbarT[:, nb:])  # (9)
     f0 = mu_c + p_c
     if st:
-        return st, np.zeros(k), 0, 0.0, W, Wp, Z, PhiS, G, f0, qdd0, X, F
+        return st, np.zeros(k), 0, 0.0, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd0, F, 0.0
     tau = motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jt, np.zeros(rt.shape[0]), rt, post, G, f0, Cf, tf, Ci,
                         rcond[0], rcond[1], rcond[2])
     n_active, err = 0, 0.0
     if iprm[0]:
         tau, n_active, err = clamp(C, d, fz_col, G, f0, W, tau, X, rcond[4], rcond[5], iprm[1], rcond[6],
                                    rcond[7], rcond[3])
-    return 0, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F
+    qdd = PhiS @ tau + qdd0  # (10)
+    errs = np.zeros(lev.shape[0] - 1)  # each strict level's max |J q̈ + J̇v − f*|, and max |f* − J̇v|
+    scale = 0.0
+    for i in range(lev.shape[0] - 1):
+        for j in range(lev[i], lev[i + 1]):
+            errs[i] = max(errs[i], abs(np.dot(Jt[j], qdd) - rt[j]))
+            scale = max(scale, abs(rt[j]))
+    return 0, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale
 
 
 def warm_up() -> None:

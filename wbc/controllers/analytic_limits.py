@@ -58,10 +58,18 @@ class StepTerms:
         )
 
 
+_LAST: list = [None, None]  # condition_rows' last (blocks, result): a contact's inequalities are cached arrays
+
+
 def condition_rows(contacts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The contact conditions C f <= d of the stacked wrenches f (m,): C (n, m), d (n,), and
-    each row's contact normal-force column (n,) (int)."""
+    each row's contact normal-force column (n,) (int). The same arrays as the last call's when
+    every contact returns the same (cached) ``inequalities()`` arrays: read them, do not write them."""
     blocks = [c.inequalities() for c in contacts]
+    last = _LAST[0]
+    if last is not None and len(last) == len(blocks) and all(
+            a[0] is b[0] and a[1] is b[1] for a, b in zip(last, blocks, strict=True)):
+        return _LAST[1]
     m = sum(c.dim for c in contacts)
     C = np.zeros((sum(b[0].shape[0] for b in blocks), m))
     d = np.concatenate([b[1] for b in blocks])
@@ -72,6 +80,7 @@ def condition_rows(contacts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         fz_col[r0 : r0 + Ci.shape[0]] = c0 + 2
         r0 += Ci.shape[0]
         c0 += c.dim
+    _LAST[0], _LAST[1] = blocks, (C, d, fz_col)
     return C, d, fz_col
 
 

@@ -62,10 +62,17 @@ class StepRows:
         self.Jt, self.rt, self.lev, self.post = Jt, rt, lev, post
         zero = np.zeros(Jt.shape[0])
         self.levels = [(Jt[a:b], zero[a:b], rt[a:b]) for a, b in zip(lev[:-1], lev[1:], strict=True)]
-        every = [bool(f) and bool(np.array_equal(Jt[a:b], S)) for a, b, f in post]
-        post[:, 2] = every
-        self.posture = [(Jt[a:b], zero[a:b], rt[a:b], e) for (a, b, _), e in zip(post, every, strict=True)]
+        self.posture: list = []
         self.Jc, self.dJc, self.centres, self.rotations, self.Cf, self.tf = Jc, dJc, centres, rotations, Cf, tf
+        self.every(S, zero)
+
+    def every(self, S: np.ndarray, zero: np.ndarray | None = None) -> None:
+        """Mark the posture levels whose J is S (every actuated joint, in order): ``post[:, 2]``."""
+        if zero is None:
+            zero = self.posture[0][1].base if self.posture else np.zeros(0)
+        post, Jt, rt = self.post, self.Jt, self.rt
+        post[:, 2] = [(b - a) == S.shape[0] and bool(np.array_equal(Jt[a:b], S)) for a, b, _ in post]
+        self.posture = [(Jt[a:b], zero[a:b], rt[a:b], bool(e)) for a, b, e in post]
 
 
 def _blocks(sizes_strict: list[int], sizes_posture: list[int], na: int) -> tuple[np.ndarray, np.ndarray]:
@@ -121,25 +128,33 @@ class _Entry:
         self.buf = _Buffers(robot.nv, [c.dim for c in contacts])
         index = {id(c): i for i, c in enumerate(contacts)}
         self.table = TermsTable(self.buf, self.buf, robot, ordered, force, contacts, index)
-        self.lev, self.post = lev, post
         m = self.buf.Jc.shape[0]
-        self.Cf = np.zeros((self.table.fidx.shape[0], m))
-        self.S = robot.S
+        self.objs = [*ordered, *contacts, *force]
+        self.revs: tuple = ()
+        n_c = len(contacts)
+        tab = self.table
+        self.out = StepRows(tab.Jt, tab.rt, lev, post, robot.S, self.buf.Jc, self.buf.drift, np.zeros((n_c, 3)),
+                            np.zeros((n_c, 3, 3)), np.zeros((tab.fidx.shape[0], m)), tab.fref)
 
     def rows(self, robot) -> StepRows:
-        tab = self.table
+        """The rows at the robot's state: the table refreshed, its terms filled in place."""
+        tab, out = self.table, self.out
         tab.refresh(robot)
         q, v = robot.q, robot.v
         if not (q.flags.c_contiguous and v.flags.c_contiguous):
             q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)
         fill_terms(tab.t, tab.fv, q, v)
-        Cf = self.Cf
-        if Cf.shape[0]:
+        out.every(robot.S)  # (a user's posture task's J may change at every step)
+        revs = tuple(o.revision for o in self.objs)
+        if revs != self.revs:  # a declaration changed (or the first step): the force columns again
+            self.revs = revs
+            Cf = out.Cf
             Cf[:] = 0.0
             Cf[np.arange(Cf.shape[0]), tab.fidx - robot.nv] = 1.0
         geo = self.buf.geo
-        return StepRows(tab.Jt, tab.rt, self.lev, self.post.copy(), self.S, self.buf.Jc, self.buf.drift,
-                        np.ascontiguousarray(geo[:, 0]), np.ascontiguousarray(geo[:, 1:]), Cf, tab.fref)
+        out.centres[:] = geo[:, 0]
+        out.rotations[:] = geo[:, 1:]
+        return out
 
 
 class AnalyticTerms:
