@@ -6,8 +6,8 @@ here; steps 2-6 then run the same code as the reference path (``fast=False``, wh
 terms with ``wbc.dynamics`` and takes W⁺ from ``wbc.linalg.pinv_sym``). The two builds are
 pinned equal by ``tests/test_analytic_fast.py``.
 
-Factorisations, each done once per step: a Cholesky of A (nv) by compiled loops, with the
-triangular solves of [b g Jcᵀ] and A⁻¹ from its triangular inverse; a Cholesky of Λc⁻¹ (m);
+Factorisations, each done once per step: a Cholesky of A (nv) by compiled loops, A⁻¹ from its
+triangular inverse (then A⁻¹Jcᵀ, A⁻¹(b + g) by products); a Cholesky of Λc⁻¹ (m);
 a Cholesky of each level's J Φ Jᵀ (an eigen-decomposition pseudo-inverse where its pivots say
 it is near-singular, as ``wbc.linalg.spd_inverse_solve`` decides); a Cholesky of W + Z Zᵀ.
 
@@ -82,37 +82,21 @@ def _chol(M, L):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def _chol_inverse(L):  # pragma: no cover - compiled
-    """M⁻¹ (n, n) from M's lower Cholesky factor L: (L⁻¹)ᵀ L⁻¹, symmetric."""
+    """M⁻¹ (n, n) from M's lower Cholesky factor L: (L⁻¹)ᵀ L⁻¹, symmetric. L⁻¹ row by row, each
+    row a combination of the rows above (contiguous access)."""
     n = L.shape[0]
     Li = np.zeros((n, n))
-    for j in range(n):
-        Li[j, j] = 1.0 / L[j, j]
-        for i in range(j + 1, n):
-            s = 0.0
-            for p in range(j, i):
-                s -= L[i, p] * Li[p, j]
-            Li[i, j] = s / L[i, i]
+    for i in range(n):
+        d = 1.0 / L[i, i]
+        for p in range(i):
+            a = L[i, p]
+            for j in range(p + 1):
+                Li[i, j] -= a * Li[p, j]
+        for j in range(i):
+            Li[i, j] *= d
+        Li[i, i] = d
     Minv = Li.T @ Li
     return 0.5 * (Minv + Minv.T)
-
-
-@njit(cache=True, error_model="numpy")
-def _chol_solve(L, B):  # pragma: no cover - compiled
-    """M⁻¹ B (n, k) from M's lower Cholesky factor L (n, n), B (n, k)."""
-    n, k = B.shape
-    Y = np.empty((n, k))
-    for c in range(k):
-        for i in range(n):
-            s = B[i, c]
-            for p in range(i):
-                s -= L[i, p] * Y[p, c]
-            Y[i, c] = s / L[i, i]
-        for i in range(n - 1, -1, -1):
-            s = Y[i, c]
-            for p in range(i + 1, n):
-                s -= L[p, i] * Y[p, c]
-            Y[i, c] = s / L[i, i]
-    return Y
 
 
 @njit(cache=True, error_model="numpy")
@@ -152,7 +136,7 @@ def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
     if m == 0:
         return (0, Ainv, np.zeros((nv, 0)), np.zeros((0, 0)), np.zeros((0, nv)), np.zeros(0), np.zeros(0),
                 -(Ainv @ bg))
-    AinvJcT = _chol_solve(L, np.ascontiguousarray(Jc.T))  # (nv, m)
+    AinvJcT = Ainv @ np.ascontiguousarray(Jc.T)  # (nv, m)
     Lc_inv = Jc @ AinvJcT
     Lc_inv = 0.5 * (Lc_inv + Lc_inv.T)
     Lm = np.empty((m, m))
@@ -194,6 +178,42 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no
 
 
 @njit(cache=True, error_model="numpy")
+def _left_null(B):  # pragma: no cover - compiled
+    """An orthonormal basis (m, m − rank) of null(Bᵀ), B (m, n). Where B has full column rank
+    (rank n < m, clearly: its R's diagonal within 1e-6 of its largest), the last m − n columns of
+    the complete Q of B, from a QR of [B I] (m, n + m); else the left singular vectors past the
+    numerical rank (singular values above 1e-12 of the largest). Where n >= m and a QR of Bᵀ says B
+    has rank m clearly: none (m, 0)."""
+    m, n = B.shape
+    if n < m:
+        A = np.zeros((m, n + m))
+        A[:, :n] = B
+        for i in range(m):
+            A[i, n + i] = 1.0
+        Q, R = np.linalg.qr(A)  # Q (m, m): its first n columns span range(B) when B has full column rank
+        rmax, rmin = 0.0, np.inf
+        for i in range(n):
+            rmax = max(rmax, abs(R[i, i]))
+            rmin = min(rmin, abs(R[i, i]))
+        if rmin > 1e-6 * max(rmax, TINY):
+            return np.ascontiguousarray(Q[:, n:])
+    else:  # rank m (clearly, by a QR of Bᵀ): null(Bᵀ) = {0}
+        _, R = np.linalg.qr(np.ascontiguousarray(B.T))
+        rmax, rmin = 0.0, np.inf
+        for i in range(m):
+            rmax = max(rmax, abs(R[i, i]))
+            rmin = min(rmin, abs(R[i, i]))
+        if rmin > 1e-6 * max(rmax, TINY):
+            return np.zeros((m, 0))
+    U, s, _ = np.linalg.svd(B)
+    rank = 0
+    for v in s:
+        if v > 1e-12 * max(s[0], TINY):
+            rank += 1
+    return np.ascontiguousarray(U[:, rank:])
+
+
+@njit(cache=True, error_model="numpy")
 def null_basis(Jc, nb):  # pragma: no cover - compiled
     """(status, Z (k, z)): an orthonormal basis of null(W) = Jc,uᵀ null(Jc,bᵀ) (module docstring),
     k = nv − nb; status 3 when Jc,uᵀ N is rank deficient."""
@@ -205,12 +225,7 @@ def null_basis(Jc, nb):  # pragma: no cover - compiled
     if nb == 0:
         N = np.eye(m)
     else:
-        U, s, _ = np.linalg.svd(np.ascontiguousarray(Jc[:, :nb]))  # Jc,b (m, nb)
-        rank = 0
-        for v in s:
-            if v > 1e-12 * max(s[0], TINY):
-                rank += 1
-        N = np.ascontiguousarray(U[:, rank:])  # (m, m − rank): null(Jc,bᵀ)
+        N = _left_null(np.ascontiguousarray(Jc[:, :nb]))  # (m, m − rank): null(Jc,bᵀ)
     nz = N.shape[1]
     if nz == 0:
         return 0, np.zeros((k, 0))
