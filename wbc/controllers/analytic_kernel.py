@@ -319,11 +319,11 @@ def _pinv(M, rcond, ref):  # pragma: no cover - compiled
         return np.zeros((M.shape[1], M.shape[0]))
     U, s, Vt = np.linalg.svd(M, full_matrices=False)
     top = s[0] if ref < 0 else ref
-    out = np.zeros((M.shape[1], M.shape[0]))
-    for j in range(s.shape[0]):
-        if s[j] > rcond * max(top, TINY):
-            out += np.outer(Vt[j] / s[j], U[:, j])
-    return out
+    keep = np.flatnonzero(s > rcond * max(top, TINY))
+    Vs = np.ascontiguousarray(Vt[keep].T)  # (n, kept) / s
+    for c in range(keep.shape[0]):
+        Vs[:, c] /= s[keep[c]]
+    return Vs @ np.ascontiguousarray(U[:, keep].T)
 
 
 @njit(cache=True, error_model="numpy")
@@ -336,12 +336,12 @@ def _weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
     G = X @ MX
     w, V = np.linalg.eigh(0.5 * (G + G.T))
     top = w[-1] if ref < 0 else ref
-    out = np.zeros(MX.shape)
-    for j in range(w.shape[0]):
-        if w[j] > rcond * max(top, TINY):
-            v = np.ascontiguousarray(V[:, j])
-            out += np.outer(MX @ v / w[j], v)
-    return out
+    keep = np.flatnonzero(w > rcond * max(top, TINY))
+    Vk = np.ascontiguousarray(V[:, keep])  # (r, kept)
+    MV = MX @ Vk
+    for c in range(keep.shape[0]):
+        MV[:, c] /= w[keep[c]]
+    return MV @ np.ascontiguousarray(Vk.T)
 
 
 @njit(cache=True, error_model="numpy")
@@ -419,7 +419,11 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
     if not active.any():
         return tau, 0, 0.0
     Q = W + reg * max(np.trace(W) / k, 1e-12) * np.eye(k)
-    Qinv = np.linalg.inv(Q)
+    Lq = np.empty((k, k))
+    if _chol(Q, Lq)[0] > 0.0:  # W is PSD: Q is positive definite
+        Qinv = _chol_inverse(Lq)
+    else:
+        Qinv = np.linalg.inv(Q)
     X_top = np.linalg.eigvalsh(X @ Qinv @ X.T)[-1] if X.shape[0] else 0.0
     CG = C @ G
     f_task = G @ tau + f0
