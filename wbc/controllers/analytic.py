@@ -66,13 +66,16 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
    joint is offered it once, and no joint is fixed below its limit: this is not the bounded
    least-squares optimum that the QP controller computes.
 
-Two paths build the same step (``fast``). The fast path (the default,
-``wbc.controllers.analytic_kernel``, numba) computes the contact dynamics, each strict level's
-X and F, and W⁺ from one Cholesky of W + ZZᵀ with Z an orthonormal basis of null(W) taken from
-the contact geometry (null(W) = Jc,uᵀ null(Jc,bᵀ): the torques that change only the contact
-wrenches), then steps 2-5 compiled; a saturation pass gets W_f⁺ from the same basis. The
-reference path (``fast=False``) computes them with ``wbc.dynamics``, an eigen-decomposition of W
-and numpy. Step 6's logic, the candidates' scores and the internal-force rows are one code for
+Two paths build the same step (``fast``). The fast path (the default) reads the tasks' and
+contacts' rows (J, f* − J̇v; Jc, J̇c v; the contacts' placements; the contact-force targets) from
+the QP controller's compiled terms (``wbc.controllers.analytic_terms``: one compiled call for the
+built-in tasks and contacts, a user's task by its Python ``terms``), then runs steps 1-5 in one
+compiled call (``analytic_kernel.first_solve``, numba): the contact dynamics, each strict level's
+X and F, W⁺ from one Cholesky of W + ZZᵀ with Z an orthonormal basis of null(W) taken from the
+contact geometry (null(W) = Jc,uᵀ null(Jc,bᵀ): the torques that change only the contact
+wrenches), the motion torque and the reaction-force control; a saturation pass gets W_f⁺ from
+the same basis. The reference path (``fast=False``) computes them from the tasks' Python terms
+with ``wbc.dynamics``, an eigen-decomposition of W and numpy. Step 6's logic, the candidates' scores and the internal-force rows are one code for
 both. Where the kernel cannot vouch for the reference's answer (a near-singular A or Λc⁻¹, W's
 spectrum too close to ``rank_tol``) the step runs on the reference path and says why
 (``info["fast_fallback"]``); ``info["path"]`` is ``fast`` or ``reference``.
@@ -120,8 +123,8 @@ from ..linalg import (
 )
 from ..tasks import POSTURE_PRIORITY
 from .analytic_kernel import STATUS, clamp, first_solve, motion_torque, restricted_pinv
-from .analytic_terms import AnalyticTerms, StepRows, force_rows
 from .analytic_limits import StepTerms, better, condition_rows, level_errors, score
+from .analytic_terms import AnalyticTerms, StepRows, force_rows
 from .base import Command, Controller, FallbackPolicy, NumericalFailure, register
 
 #: a contact condition row c·f <= d counts as violated above this [N, N·m]
@@ -151,11 +154,13 @@ def fast_terms(ctrl: AnalyticController, robot, contacts: list, rows: StepRows):
     use = ctrl.internal_forces or rows.Cf.shape[0]
     Ci = ctrl._internal_rows(robot, contacts) if ctrl.internal_forces and m else np.zeros((0, m))
     clamp_on = ctrl.reaction_force_control and bool(contacts)
-    C, d, fz = condition_rows(contacts) if clamp_on else (np.zeros((0, m)), np.zeros(0), np.zeros(0, dtype=np.int64))
-    Cf, tf = (rows.Cf, rows.tf) if use else (np.zeros((0, m)), np.zeros(0))
+    none = (np.zeros((0, m)), np.zeros(0), np.zeros(0, dtype=np.int64))
+    C, d, fz = condition_rows(contacts) if clamp_on else none
+    Cf, tf = (rows.Cf, rows.tf) if use else none[:2]
     st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale = first_solve(
-        _c(robot.A), _c(robot.b), _c(robot.g), rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev, rows.post, Cf, tf,
-        Ci, C, d, fz, ctrl.rank_tol, ctrl._rcond, np.array([clamp_on, ctrl.clamp_iterations], dtype=np.int64))
+        _c(robot.A), _c(robot.b), _c(robot.g), rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev,
+        rows.post, Cf, tf, Ci, C, d, fz, ctrl.rank_tol, ctrl._rcond,
+        np.array([clamp_on, ctrl.clamp_iterations], dtype=np.int64))
     if st:
         return STATUS[st]
     lev = rows.lev
@@ -282,7 +287,8 @@ class AnalyticController(Controller):
         self._ci = None
         path, floor, wpz = "reference", 0.0, None
         built = fast_terms(self, robot, contacts, self._rows) if self._rows is not None else None
-        self._compiled = isinstance(built, tuple)  # this step's clamp: compiled, or numpy (a fallback is the whole reference)
+        # this step's clamp: compiled, or numpy (a fallback is the whole reference)
+        self._compiled = isinstance(built, tuple)
         if isinstance(built, tuple):
             terms, wpz, first = built
             levels = self._rows.levels  # type: ignore[union-attr]

@@ -34,7 +34,6 @@ import numpy as np
 from numba import njit
 
 from ..linalg import CHOL_PIVOT_MARGIN, CONTACT_RCOND, INERTIA_RCOND, TASK_LAMBDA_RCOND, TINY
-from .analytic_limits import StepTerms
 
 # Every kernel is compiled with error_model="numpy": a division by zero gives inf/NaN (caught as
 # a non-finite torque, a failure status), never a Python exception out of the control loop.
@@ -95,8 +94,13 @@ def _chol_inverse(L):  # pragma: no cover - compiled
         for j in range(i):
             Li[i, j] *= d
         Li[i, i] = d
-    Minv = Li.T @ Li
-    return 0.5 * (Minv + Minv.T)
+    Minv = np.ascontiguousarray(Li.T @ Li)
+    for i in range(n):  # symmetric to the last bit
+        for j in range(i):
+            s = 0.5 * (Minv[i, j] + Minv[j, i])
+            Minv[i, j] = s
+            Minv[j, i] = s
+    return Minv
 
 
 @njit(cache=True, error_model="numpy")
@@ -423,7 +427,7 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
     if _chol(Q, Lq)[0] > 0.0:  # W is PSD: Q is positive definite
         Qinv = _chol_inverse(Lq)
     else:
-        Qinv = np.linalg.inv(Q)
+        Qinv = np.ascontiguousarray(np.linalg.inv(Q))
     X_top = np.linalg.eigvalsh(X @ Qinv @ X.T)[-1] if X.shape[0] else 0.0
     CG = C @ G
     f_task = G @ tau + f0
@@ -534,6 +538,11 @@ def warm_up() -> None:
         motion_torque(Wp, Z, X, F, np.array([0, 1]), PhiS, qdd0, np.ones((npost, nv)), np.zeros(npost),
                       np.zeros(npost), np.zeros((npost, 3), dtype=np.int64), G, f0, np.ones((npost, m)),
                       np.zeros(npost), np.ones((npost, m)), 1e-6, 1e-8, 1e-8)
+    Jt = np.ones((2, nv))
+    rcond = np.array([1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6])
+    first_solve(A, z, z, Jc, np.zeros(m), nb, Jt, np.ones(2), np.array([0, 1]), np.array([[1, 2, 0]]),
+                np.zeros((0, m)), np.zeros(0), np.zeros((0, m)), Cc, -np.ones(2 * m), np.zeros(2 * m, dtype=np.int64),
+                1e-8, rcond, np.array([1, 8]))
 
 
 def restricted_pinv(W_f: np.ndarray, Z: np.ndarray, free: np.ndarray, rank_tol: float):

@@ -165,8 +165,8 @@ class AnalyticTerms:
 
     def rows(self, robot, contacts: list, strict: list[list], posture: list[list], force: list) -> StepRows:
         """This step's rows (:class:`StepRows`) at the robot's state (off the compiled frame
-        path, ``robot.frame_kernel`` None, by the Python terms: :func:`python_rows`). ``strict``, ``posture``: the levels of
-        ``AnalyticController.levels``; ``force``: the contact-force tasks."""
+        path, ``robot.frame_kernel`` None, by the Python terms: :func:`python_rows`). ``strict``,
+        ``posture``: the levels of ``AnalyticController.levels``; ``force``: the contact-force tasks."""
         index = {id(c) for c in contacts}
         force = [ft for ft in force if id(ft.contact) in index]  # as force_rows: on this step's contacts
         if robot.frame_kernel is None:
