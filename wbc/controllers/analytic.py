@@ -75,9 +75,10 @@ X and F, W⁺ from one Cholesky of W + ZZᵀ with Z an orthonormal basis of null
 contact geometry (null(W) = Jc,uᵀ null(Jc,bᵀ): the torques that change only the contact
 wrenches), the motion torque and the reaction-force control; a saturation pass gets W_f⁺ from
 the same basis. The reference path (``fast=False``) computes them from the tasks' Python terms
-with ``wbc.dynamics``, an eigen-decomposition of W and numpy. Step 6's logic, the candidates' scores and the internal-force rows are one code for
-both. Where the kernel cannot vouch for the reference's answer (a near-singular A or Λc⁻¹, W's
-spectrum too close to ``rank_tol``) the step runs on the reference path and says why
+with ``wbc.dynamics``, an eigen-decomposition of W and numpy. Step 6's logic, the candidates'
+scores and the internal-force rows are one code for both. Where the kernel cannot vouch for the
+reference's answer (a near-singular A or Λc⁻¹, W's spectrum too close to ``rank_tol``) the step
+runs on the reference path (on the tasks' Python terms) and says why
 (``info["fast_fallback"]``); ``info["path"]`` is ``fast`` or ``reference``.
 
 Near-singular mass matrices (links of zero inertia and no armature: iCub's A has condition
@@ -122,9 +123,9 @@ from ..linalg import (
     weighted_inverse,
 )
 from ..tasks import POSTURE_PRIORITY
-from .analytic_kernel import STATUS, clamp, first_solve, motion_torque, restricted_pinv
+from .analytic_kernel import clamp, motion_torque, restricted_pinv
 from .analytic_limits import StepTerms, better, condition_rows, level_errors, score
-from .analytic_terms import AnalyticTerms, StepRows, force_rows
+from .analytic_terms import AnalyticTerms, StepRows, fast_terms, force_rows
 from .base import Command, Controller, FallbackPolicy, NumericalFailure, register
 
 #: a contact condition row c·f <= d counts as violated above this [N, N·m]
@@ -140,41 +141,6 @@ def _stacked_terms(robot, level: list) -> tuple[np.ndarray, np.ndarray, np.ndarr
         return terms[0].J, terms[0].drift, terms[0].f_star
     return (np.vstack([tt.J for tt in terms]), np.concatenate([tt.drift for tt in terms]),
             np.concatenate([tt.f_star for tt in terms]))
-
-
-def _c(a: np.ndarray) -> np.ndarray:
-    return np.ascontiguousarray(a, dtype=float)
-
-
-def fast_terms(ctrl: AnalyticController, robot, contacts: list, rows: StepRows):
-    """Steps 1-5 of ``ctrl``'s step by the compiled :func:`~.analytic_kernel.first_solve` on this
-    step's ``rows``: (StepTerms, (W⁺ (k, k), Z (k, z)), (τ (k,), info, status)), or the reason (str,
-    ``analytic_kernel.STATUS``) why the reference path must build the step."""
-    m = rows.Jc.shape[0]
-    use = ctrl.internal_forces or rows.Cf.shape[0]
-    Ci = ctrl._internal_rows(robot, contacts) if ctrl.internal_forces and m else np.zeros((0, m))
-    clamp_on = ctrl.reaction_force_control and bool(contacts)
-    none = (np.zeros((0, m)), np.zeros(0), np.zeros(0, dtype=np.int64))
-    C, d, fz = condition_rows(contacts) if clamp_on else none
-    Cf, tf = (rows.Cf, rows.tf) if use else none[:2]
-    st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale = first_solve(
-        _c(robot.A), _c(robot.b), _c(robot.g), rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev,
-        rows.post, Cf, tf, Ci, C, d, fz, ctrl.rank_tol, ctrl._rcond,
-        np.array([clamp_on, ctrl.clamp_iterations], dtype=np.int64))
-    if st:
-        return STATUS[st]
-    lev = rows.lev
-    terms = StepTerms(W, PhiS, G, f0, qdd0, [X[a:b] for a, b in zip(lev[:-1], lev[1:], strict=True)],
-                      [F[a:b] for a, b in zip(lev[:-1], lev[1:], strict=True)], rows.posture)
-    ctrl._at_first = (tau, qdd, [float(e) for e in errs], float(scale))
-    info: dict = {"w_rank": W.shape[0] - Z.shape[1]}
-    status = "ok"
-    if clamp_on:
-        info["clamped_rows"] = n_active
-        if n_active:
-            status = "clamped"
-            info["clamp_task_force_error"] = err
-    return terms, (Wp, Z), (tau, info, status)
 
 
 @register("analytic")

@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..contacts import stack_terms
+from .analytic_kernel import STATUS, first_solve
+from .analytic_limits import StepTerms, condition_rows
 from .qp.table import TermsTable
 from .qp.terms import fill_terms
 
@@ -183,3 +185,38 @@ class AnalyticTerms:
         self._entries.append((list(contacts), ordered, list(force), entry))
         return entry.rows(robot)
 
+
+def _c(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=float)
+
+
+def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
+    """Steps 1-5 of ``ctrl``'s step (an ``AnalyticController``) by the compiled
+    :func:`~.analytic_kernel.first_solve` on this step's ``rows``: (StepTerms, (W⁺ (k, k),
+    Z (k, z)), (τ (k,), info, status)), or the reason (str, ``analytic_kernel.STATUS``) why the
+    reference path must build the step."""
+    m = rows.Jc.shape[0]
+    use = ctrl.internal_forces or rows.Cf.shape[0]
+    Ci = ctrl._internal_rows(robot, contacts) if ctrl.internal_forces and m else np.zeros((0, m))
+    clamp_on = ctrl.reaction_force_control and bool(contacts)
+    none = (np.zeros((0, m)), np.zeros(0), np.zeros(0, dtype=np.int64))
+    C, d, fz = condition_rows(contacts) if clamp_on else none
+    Cf, tf = (rows.Cf, rows.tf) if use else none[:2]
+    st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale = first_solve(
+        _c(robot.A), _c(robot.b), _c(robot.g), rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev,
+        rows.post, Cf, tf, Ci, C, d, fz, ctrl.rank_tol, ctrl._rcond,
+        np.array([clamp_on, ctrl.clamp_iterations], dtype=np.int64))
+    if st:
+        return STATUS[st]
+    lev = rows.lev
+    terms = StepTerms(W, PhiS, G, f0, qdd0, [X[a:b] for a, b in zip(lev[:-1], lev[1:], strict=True)],
+                      [F[a:b] for a, b in zip(lev[:-1], lev[1:], strict=True)], rows.posture)
+    ctrl._at_first = (tau, qdd, [float(e) for e in errs], float(scale))
+    info: dict = {"w_rank": W.shape[0] - Z.shape[1]}
+    status = "ok"
+    if clamp_on:
+        info["clamped_rows"] = n_active
+        if n_active:
+            status = "clamped"
+            info["clamp_task_force_error"] = err
+    return terms, (Wp, Z), (tau, info, status)
