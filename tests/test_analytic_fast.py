@@ -239,6 +239,32 @@ def test_fallback_is_visible_and_equals_the_reference(robot):
         np.testing.assert_array_equal(cmd.tau, ref.tau)
 
 
+@pytest.mark.parametrize("kind", ["base_height", "hands_midpoint"])
+@pytest.mark.parametrize("stacking", ["own level", "with the CoM"])
+def test_a_users_python_task_joins_the_compiled_terms(kind, stacking, monkeypatch):
+    """A user's task (no compiled declaration: its Python ``terms`` join the compiled rows) beside
+    the built-in ones: the fast path (``info["path"] == "fast"``) equals the reference path, which
+    takes every task's Python terms, to TOL or (the base height stacked with the CoM: a nearly
+    singular level, saturated joints) to 10 times the reference's own move at round-off."""
+    from test_custom_task import _make
+
+    r = wbc.load_robot("talos")
+    contacts = _feet(r)
+    for seed in range(4):
+        q, v = _state(r, seed)
+        r.update(q, v)
+        user = _make(kind, r)
+        user.priority = 0 if stacking == "with the CoM" else 1
+        tasks = [*_tasks(r, seed), user, wbc.PostureTask(r)]
+        a = AnalyticController().compute(r, contacts, tasks)
+        b = AnalyticController(fast=False).compute(r, contacts, tasks)
+        assert a.info["path"] == "fast"
+        diff = float(np.max(np.abs(a.tau - b.tau)))
+        here = float(np.max(np.abs(_perturbed_reference(r, contacts, tasks, monkeypatch, seed) - b.tau)))
+        assert diff <= max(TOL * (1 + np.max(np.abs(b.tau))), 10 * here), (seed, diff, here)
+        assert a.status == b.status
+
+
 # --------------------------------------------------------------------------- step 6: release
 RELEASE_CASES = [("talos", 5), ("g1", 0)]  # double support, three joints bound at 60 %
 
