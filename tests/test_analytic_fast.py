@@ -27,7 +27,16 @@ import wbc
 from wbc.contacts import stack_terms
 from wbc.controllers import analytic as analytic_module
 from wbc.controllers.analytic import AnalyticController, PlainAnalyticController
-from wbc.controllers.analytic_kernel import RANK_MARGIN, STATUS, contact_terms, level_terms, w_pinv
+from wbc.controllers.analytic_kernel import (
+    RANK_MARGIN,
+    STATUS,
+    _lstsq_null,
+    contact_terms,
+    level_terms,
+    null_basis,
+    restricted_null,
+    w_pinv,
+)
 from wbc.dynamics import contact_dynamics, task_dynamics
 
 ROBOTS = ("talos", "g1")
@@ -92,6 +101,28 @@ def test_w_pinv_flags_a_spectrum_near_the_threshold():
         st, Wp, _ = w_pinv(W, Jc, 6, tol)
         assert st == 0
         np.testing.assert_allclose(Wp, np.linalg.pinv(W, rcond=1e-6, hermitian=True), atol=1e-9 * np.abs(Wp).max())
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_lstsq_null_equals_numpy_pinv(seed):
+    """The posture's least-squares torque of a saturation pass (``_lstsq_null``: Y = W's free columns,
+    its null space known) equals numpy's pinv(Y, rcond) r, on W of random systems with some joints
+    fixed; a cut inside Y's spectrum is flagged (ok False), not answered."""
+    _, Jc, _, _, W = _random_system(seed)
+    free = np.ones(W.shape[0], dtype=bool)
+    free[np.random.default_rng(seed).choice(W.shape[0], 3, replace=False)] = False
+    st, Z = null_basis(np.ascontiguousarray(Jc), 6)
+    st2, Zf = restricted_null(Z, free)
+    assert st == 0 and st2 == 0
+    Y = np.ascontiguousarray(W[:, free])
+    r = np.random.default_rng(10 + seed).standard_normal(W.shape[0])
+    ok, x = _lstsq_null(Y, Zf, r, 1e-8)
+    assert ok
+    ref = np.linalg.pinv(Y, rcond=1e-8) @ r
+    np.testing.assert_allclose(x, ref, atol=1e-9 * (1 + np.abs(ref).max()))
+    s = np.linalg.svd(Y, compute_uv=False)
+    kept = s[s > 1e-8 * s[0]]
+    assert not _lstsq_null(Y, Zf, r, float(kept[-1] / s[0]))[0]
 
 
 def test_talos_full_takes_the_fast_path_and_equals_the_reference(monkeypatch, record_property):

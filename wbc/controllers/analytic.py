@@ -504,7 +504,8 @@ class AnalyticController(Controller):
         post = np.zeros((len(t.posture), 3), dtype=np.int64)
         r0 = 0
         for i, (J, _, _, every) in enumerate(t.posture):
-            post[i] = (r0, r0 + J.shape[0], int(every and J.shape[1] == nv and k == J.shape[0]))
+            # 1: Y = W (all free); 2: Y = W's free columns, its null space Z's (a saturation pass)
+            post[i] = (r0, r0 + J.shape[0], 0 if not (every and J.shape[1] == nv) else 1 if k == J.shape[0] else 2)
             r0 += J.shape[0]
         if t.posture:
             Jp = np.vstack([p[0] for p in t.posture])

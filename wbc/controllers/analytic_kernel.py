@@ -349,14 +349,46 @@ def _weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def _lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
+    """(ok, Y⁺ r (n,)) of Y (k, n) whose null space has the orthonormal basis Zn (n, z) (cut at
+    rcond · its largest singular value, as ``np.linalg.pinv``): the least-squares solution in
+    null(Y)⊥ = range(B) (B: :func:`_left_null` of Zn) by a QR of Y B. ``ok`` False where the split
+    of Y's singular values at the cut is not clear (by ``RANK_MARGIN``, with σ_min(Y B) >=
+    1/‖R⁻¹‖_F, σ_max <= ‖R‖_F, σ_max >= ‖R‖_F/√p): the caller takes the SVD pseudo-inverse."""
+    n = Y.shape[1]
+    B = _left_null(np.ascontiguousarray(Zn)) if Zn.shape[1] else np.eye(n)
+    p = B.shape[1]
+    if p == 0 or Y.shape[0] < p:
+        return False, np.zeros(n)
+    Q, R = np.linalg.qr(Y @ B)
+    Ri = np.zeros((p, p))
+    for j in range(p):
+        Ri[j, j] = 1.0 / R[j, j]
+        for i in range(j - 1, -1, -1):
+            acc = 0.0
+            for q in range(i + 1, j + 1):
+                acc += R[i, q] * Ri[q, j]
+            Ri[i, j] = -acc / R[i, i]
+    top = np.sqrt(np.sum(R * R))
+    low = 1.0 / max(np.sqrt(np.sum(Ri * Ri)), TINY)
+    null_size = np.sqrt(np.sum((Y @ Zn) ** 2)) if Zn.shape[1] else 0.0
+    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * top
+            and null_size * RANK_MARGIN < rcond * top / np.sqrt(p)):
+        return False, np.zeros(n)
+    return True, B @ (Ri @ (Q.T @ r))
+
+
+@njit(cache=True, error_model="numpy")
 def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, tf, Ci, task_rcond,
                   posture_rcond, internal_rcond):  # pragma: no cover - compiled
     """Steps 2-4 of ``AnalyticController._torque`` (k joints): the strict levels (29)-(32), the
     null-space posture levels (33)-(34), the motion part kept, and the internal forces in null(W)
     (section V.A). X (r, k), F (r,): the strict levels stacked, level i rows lev[i]:lev[i+1]; Jp,
     dJp, fsp: the posture levels stacked, level i rows post[i, 0]:post[i, 1], post[i, 2] = 1 when
-    it is every actuated joint; Cf (nf, m), tf (nf,): the contact-force tasks' rows and targets;
-    Ci (ni, m): the V.A rows (``internal_force_rows``). Returns τ (k,)."""
+    it is every actuated joint, all free (Y = W), 2 when every actuated joint with some fixed (a
+    saturation pass: null(Y) = null(W_f) = range(Z), :func:`_lstsq_null`); Cf (nf, m), tf (nf,):
+    the contact-force tasks' rows and targets; Ci (ni, m): the V.A rows (``internal_force_rows``).
+    Returns τ (k,)."""
     k = Wp.shape[0]
     tau = np.zeros(k)
     NT = np.eye(k)
@@ -379,7 +411,12 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
         if post[i, 2] == 1:
             g0 = Wp @ r  # (33) every actuated joint: Y = W
         else:
-            g0 = np.linalg.pinv(J @ PhiS, rcond=posture_rcond) @ r  # (33)
+            Y = J @ PhiS
+            ok = False
+            if post[i, 2] == 2:  # every actuated joint, some fixed: null(Y) = null(W_f), spanned by Z
+                ok, g0 = _lstsq_null(Y, Z, r, posture_rcond)  # (33)
+            if not ok:
+                g0 = np.linalg.pinv(Y, rcond=posture_rcond) @ r  # (33)
         tau += NT @ g0  # (34)
     nz = Z.shape[1]
     if nz == 0:
