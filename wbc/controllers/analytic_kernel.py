@@ -375,7 +375,7 @@ def _lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
     if not (np.isfinite(low) and low > RANK_MARGIN * rcond * top
             and null_size * RANK_MARGIN < rcond * top / np.sqrt(p)):
         return False, np.zeros(n)
-    return True, B @ (Ri @ (Q.T @ r))
+    return True, B @ (Ri @ (np.ascontiguousarray(Q.T) @ r))
 
 
 @njit(cache=True, error_model="numpy")
