@@ -27,7 +27,16 @@ import wbc
 from wbc.contacts import stack_terms
 from wbc.controllers import analytic as analytic_module
 from wbc.controllers.analytic import AnalyticController, PlainAnalyticController
-from wbc.controllers.analytic_kernel import RANK_MARGIN, STATUS, contact_terms, level_terms, w_pinv
+from wbc.controllers.analytic_kernel import (
+    RANK_MARGIN,
+    STATUS,
+    _lstsq_null,
+    contact_terms,
+    level_terms,
+    null_basis,
+    restricted_null,
+    w_pinv,
+)
 from wbc.dynamics import contact_dynamics, task_dynamics
 
 ROBOTS = ("talos", "g1")
@@ -78,17 +87,66 @@ def test_w_pinv_equals_numpy_pinv_and_null_space(seed, m):
 
 
 def test_w_pinv_flags_a_spectrum_near_the_threshold():
-    """A rank_tol inside W's kept spectrum, or a W whose smallest kept eigenvalue is within the
-    kernel's margin of it: status 4 (the reference's eigh decides), not a wrong W⁺."""
-    _, Jc, _, _, W = _random_system(0)
-    w = np.linalg.eigvalsh(W)
-    st, _, _ = w_pinv(W, np.ascontiguousarray(Jc), 6, float(w[7] / w[-1]))  # w[6:] are kept
-    assert STATUS[st] == "W's spectrum too close to rank_tol"
-    for seed in (1, 4):
-        _, Jc, _, _, W = _random_system(seed, m=6)
-        w = np.linalg.eigvalsh(W)
-        assert w[0] / w[-1] < RANK_MARGIN * 1e-8 * np.trace(W) / w[-1] * W.shape[0]
-        assert STATUS[w_pinv(W, np.ascontiguousarray(Jc), 6, 1e-8)[0]] == "W's spectrum too close to rank_tol"
+    """A rank_tol inside W's kept spectrum, or one whose threshold rank_tol·λmax is within the kernel's
+    margin (RANK_MARGIN) of the smallest kept eigenvalue: status 4 (the reference's eigh decides),
+    not a wrong W⁺. A threshold clearly below it: status 0 and numpy's pinv with the same cut."""
+    for seed in range(5):
+        _, Jc, _, _, W = _random_system(seed)
+        Jc = np.ascontiguousarray(Jc)
+        w = np.linalg.eigvalsh(W)  # w[:6]: null(W) (m − 6 internal directions)
+        assert np.all(np.abs(w[:6]) < 1e-9 * w[-1]) and w[6] > 1e-6 * w[-1]
+        for tol in (w[7] / w[-1], w[6] / w[-1] / RANK_MARGIN, w[6] / w[-1] / RANK_MARGIN * 0.99):
+            assert STATUS[w_pinv(W, Jc, 6, float(tol))[0]] == "W's spectrum too close to rank_tol"
+        tol = float(w[6] / w[-1] * 1e-3)
+        st, Wp, _ = w_pinv(W, Jc, 6, tol)
+        assert st == 0
+        np.testing.assert_allclose(Wp, np.linalg.pinv(W, rcond=1e-6, hermitian=True), atol=1e-9 * np.abs(Wp).max())
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_lstsq_null_equals_numpy_pinv(seed):
+    """The posture's least-squares torque of a saturation pass (``_lstsq_null``: Y = W's free columns,
+    its null space known) equals numpy's pinv(Y, rcond) r, on W of random systems with some joints
+    fixed; a cut inside Y's spectrum is flagged (ok False), not answered."""
+    _, Jc, _, _, W = _random_system(seed)
+    free = np.ones(W.shape[0], dtype=bool)
+    free[np.random.default_rng(seed).choice(W.shape[0], 3, replace=False)] = False
+    st, Z = null_basis(np.ascontiguousarray(Jc), 6)
+    st2, Zf = restricted_null(Z, free)
+    assert st == 0 and st2 == 0
+    Y = np.ascontiguousarray(W[:, free])
+    r = np.random.default_rng(10 + seed).standard_normal(W.shape[0])
+    ok, x = _lstsq_null(Y, Zf, r, 1e-8)
+    assert ok
+    ref = np.linalg.pinv(Y, rcond=1e-8) @ r
+    np.testing.assert_allclose(x, ref, atol=1e-9 * (1 + np.abs(ref).max()))
+    s = np.linalg.svd(Y, compute_uv=False)
+    kept = s[s > 1e-8 * s[0]]
+    assert not _lstsq_null(Y, Zf, r, float(kept[-1] / s[0]))[0]
+
+
+def test_talos_full_takes_the_fast_path_and_equals_the_reference(monkeypatch, record_property):
+    """talos_full (nv 50: light gripper and head joints, W's largest eigenvalue ≈ 1.3e5, its smallest
+    non-null ≈ 2e-2, the cut rank_tol·λmax ≈ 1.3e-3) is clearly split: the fast path serves it and
+    equals the reference path to TOL, or (λmax/λmin ≈ 8e6: the reference's eigh basis is accurate
+    to ≈ 2e-9 only) to 10 times the reference's own move at round-off."""
+    r = wbc.load_robot("talos_full")
+    contacts = _feet(r)
+    rng = np.random.default_rng(3)
+    fast, ref = AnalyticController(), AnalyticController(fast=False)
+    worst = 0.0
+    for seed in range(6):
+        r.update(r.q_nominal, 0.05 * rng.standard_normal(r.nv))
+        tasks = [*_tasks(r, seed), wbc.PostureTask(r)]
+        a, b = fast.compute(r, contacts, tasks), ref.compute(r, contacts, tasks)
+        assert a.info["path"] == "fast" and b.info["path"] == "reference"
+        scale = 1.0 + float(np.max(np.abs(b.tau)))
+        diff = float(np.max(np.abs(a.tau - b.tau)))
+        here = float(np.max(np.abs(_perturbed_reference(r, contacts, tasks, monkeypatch, seed) - b.tau)))
+        assert diff <= max(TOL * scale, 10 * here), (seed, diff, here)
+        assert a.status == b.status and a.info["w_rank"] == b.info["w_rank"]
+        worst = max(worst, diff / scale)
+    _report(record_property, "fast_vs_reference_rel[talos_full]", worst)
 
 
 @pytest.mark.parametrize("support", ["double", "single"])
@@ -210,6 +268,32 @@ def test_fallback_is_visible_and_equals_the_reference(robot):
         assert cmd.info["path"] == "reference"
         assert cmd.info["fast_fallback"] == reason
         np.testing.assert_array_equal(cmd.tau, ref.tau)
+
+
+@pytest.mark.parametrize("kind", ["base_height", "hands_midpoint"])
+@pytest.mark.parametrize("stacking", ["own level", "with the CoM"])
+def test_a_users_python_task_joins_the_compiled_terms(kind, stacking, monkeypatch):
+    """A user's task (no compiled declaration: its Python ``terms`` join the compiled rows) beside
+    the built-in ones: the fast path (``info["path"] == "fast"``) equals the reference path, which
+    takes every task's Python terms, to TOL or (the base height stacked with the CoM: a nearly
+    singular level, saturated joints) to 10 times the reference's own move at round-off."""
+    from test_custom_task import _make
+
+    r = wbc.load_robot("talos")
+    contacts = _feet(r)
+    for seed in range(4):
+        q, v = _state(r, seed)
+        r.update(q, v)
+        user = _make(kind, r)
+        user.priority = 0 if stacking == "with the CoM" else 1
+        tasks = [*_tasks(r, seed), user, wbc.PostureTask(r)]
+        a = AnalyticController().compute(r, contacts, tasks)
+        b = AnalyticController(fast=False).compute(r, contacts, tasks)
+        assert a.info["path"] == "fast"
+        diff = float(np.max(np.abs(a.tau - b.tau)))
+        here = float(np.max(np.abs(_perturbed_reference(r, contacts, tasks, monkeypatch, seed) - b.tau)))
+        assert diff <= max(TOL * (1 + np.max(np.abs(b.tau))), 10 * here), (seed, diff, here)
+        assert a.status == b.status
 
 
 # --------------------------------------------------------------------------- step 6: release

@@ -66,15 +66,19 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
    joint is offered it once, and no joint is fixed below its limit: this is not the bounded
    least-squares optimum that the QP controller computes.
 
-Two paths build the same step (``fast``). The fast path (the default,
-``wbc.controllers.analytic_kernel``, numba) computes the contact dynamics, each strict level's
-X and F, and W⁺ from one Cholesky of W + ZZᵀ with Z an orthonormal basis of null(W) taken from
-the contact geometry (null(W) = Jc,uᵀ null(Jc,bᵀ): the torques that change only the contact
-wrenches), then steps 2-5 compiled; a saturation pass gets W_f⁺ from the same basis. The
-reference path (``fast=False``) computes them with ``wbc.dynamics``, an eigen-decomposition of W
-and numpy. Step 6's logic, the candidates' scores and the internal-force rows are one code for
-both. Where the kernel cannot vouch for the reference's answer (a near-singular A or Λc⁻¹, W's
-spectrum too close to ``rank_tol``) the step runs on the reference path and says why
+Two paths build the same step (``fast``). The fast path (the default) reads the tasks' and
+contacts' rows (J, f* − J̇v; Jc, J̇c v; the contacts' placements; the contact-force targets) from
+the QP controller's compiled terms (``wbc.controllers.analytic_terms``: one compiled call for the
+built-in tasks and contacts, a user's task by its Python ``terms``), then runs steps 1-5 in one
+compiled call (``analytic_kernel.first_solve``, numba): the contact dynamics, each strict level's
+X and F, W⁺ from one Cholesky of W + ZZᵀ with Z an orthonormal basis of null(W) taken from the
+contact geometry (null(W) = Jc,uᵀ null(Jc,bᵀ): the torques that change only the contact
+wrenches), the motion torque and the reaction-force control; a saturation pass gets W_f⁺ from
+the same basis. The reference path (``fast=False``) computes them from the tasks' Python terms
+with ``wbc.dynamics``, an eigen-decomposition of W and numpy. Step 6's logic, the candidates'
+scores and the internal-force rows are one code for both. Where the kernel cannot vouch for the
+reference's answer (a near-singular A or Λc⁻¹, W's spectrum too close to ``rank_tol``) the step
+runs on the reference path (on the tasks' Python terms) and says why
 (``info["fast_fallback"]``); ``info["path"]`` is ``fast`` or ``reference``.
 
 Near-singular mass matrices (links of zero inertia and no armature: iCub's A has condition
@@ -105,7 +109,7 @@ import numpy as np
 from ..contacts import split
 from ..dynamics import contact_dynamics, task_dynamics
 from ..errors import ConfigError
-from ..internal_forces import internal_force_rows
+from ..internal_forces import internal_force_rows, va_layout
 from ..linalg import (
     INTERNAL_RCOND,
     POSTURE_RCOND,
@@ -119,31 +123,15 @@ from ..linalg import (
     weighted_inverse,
 )
 from ..tasks import POSTURE_PRIORITY
-from .analytic_kernel import clamp, fast_terms, motion_torque, restricted_pinv
+from .analytic_kernel import clamp, motion_torque, restricted_pinv
 from .analytic_limits import StepTerms, better, condition_rows, level_errors, score
+from .analytic_terms import AnalyticTerms, StepRows, fast_terms, force_rows
 from .base import Command, Controller, FallbackPolicy, NumericalFailure, register
 
 #: a contact condition row c·f <= d counts as violated above this [N, N·m]
 VIOLATION_TOL = 1e-9
 #: a row the clamp's correction pushes out is added to the active set above this [N, N·m]
 NEW_VIOLATION_TOL = 1e-6
-
-
-def _force_rows(contacts: list, force_tasks: list, m: int) -> tuple[np.ndarray, np.ndarray]:
-    """The contact-force tasks' rows C (nf, m) on the stacked wrench and their targets (nf,) [N, N·m]."""
-    offsets = np.cumsum([0] + [c.dim for c in contacts])
-    index = {id(c): i for i, c in enumerate(contacts)}
-    rows, targets = [], []
-    for ft in force_tasks:
-        if id(ft.contact) not in index:
-            continue
-        o = offsets[index[id(ft.contact)]]
-        for comp, val in zip(ft.components, ft.target, strict=True):
-            r = np.zeros(m)
-            r[o + comp] = 1.0
-            rows.append(r)
-            targets.append(val)
-    return (np.array(rows), np.array(targets, dtype=float)) if rows else (np.zeros((0, m)), np.zeros(0))
 
 
 def _stacked_terms(robot, level: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -221,6 +209,14 @@ class AnalyticController(Controller):
         self.saturation_release = bool(saturation_release)
         self.fast = bool(fast)
         self._compiled = False  # set per step: the path it runs on
+        self._terms = AnalyticTerms()  # the fast path's compiled task and contact terms
+        self._rows: StepRows | None = None  # this step's (None: the tasks' Python terms)
+        self._ci: np.ndarray | None = None  # this step's V.A rows
+        self._at_first: tuple = (None,)  # the first solve's (τ, q̈, level errors, f* scale)
+        self._va: tuple = (None, None)  # (the contacts' key, internal_forces.va_layout of them)
+        # the compiled step's thresholds and tolerances (first_solve's rcond)
+        self._rcond = np.array([self.task_rcond, POSTURE_RCOND, INTERNAL_RCOND, WEIGHTED_RCOND, self.clamp_margin,
+                                self.regularisation, VIOLATION_TOL, NEW_VIOLATION_TOL])
 
     # ------------------------------------------------------------------ the step
     @staticmethod
@@ -251,21 +247,29 @@ class AnalyticController(Controller):
     def _solve(self, robot, contacts: list, motion: list, force_tasks: list) -> Command:
         t0 = time.perf_counter()
         strict, posture = self.levels(motion)
-        levels = [_stacked_terms(robot, level) for level in strict]  # (J, J̇v, f*) per strict level
-        rows = []  # null-space posture levels: (J, J̇v, f*, J is every actuated joint)
-        for level in posture:
-            J, dJ, fs = _stacked_terms(robot, level)
-            rows.append((J, dJ, fs, J.shape[0] == robot.na and bool(np.array_equal(J, robot.S))))
+        # the fast path: every built-in task's and contact's rows by one compiled call (J̇v folded
+        # into f*: the levels' (J, 0, f* − J̇v)); a user's task joins them by its Python terms
+        self._rows = self._terms.rows(robot, contacts, strict, posture, force_tasks) if self.fast else None
+        self._ci = None
         path, floor, wpz = "reference", 0.0, None
-        built = fast_terms(robot, contacts, levels, rows, self.rank_tol) if self.fast else None
+        built = fast_terms(self, robot, contacts, self._rows) if self._rows is not None else None
+        # this step's clamp: compiled, or numpy (a fallback is the whole reference)
+        self._compiled = isinstance(built, tuple)
         if isinstance(built, tuple):
-            terms, wpz = built
+            terms, wpz, first = built
+            levels = self._rows.levels  # type: ignore[union-attr]
             path = "fast"
-        else:
+            t_build = time.perf_counter()
+        else:  # the reference path, on the tasks' Python terms
+            levels = [_stacked_terms(robot, level) for level in strict]  # (J, J̇v, f*) per strict level
+            rows = []  # null-space posture levels: (J, J̇v, f*, J is every actuated joint)
+            for level in posture:
+                J, dJ, fs = _stacked_terms(robot, level)
+                rows.append((J, dJ, fs, J.shape[0] == robot.na and bool(np.array_equal(J, robot.S))))
+            self._rows = None
             terms, floor = self._reference_terms(robot, contacts, levels, rows)
-        t_build = time.perf_counter()
-        self._compiled = path == "fast"  # this step's clamp: compiled, or numpy (a fallback is the whole reference)
-        first = self._torque(robot, contacts, force_tasks, terms, wpz)
+            t_build = time.perf_counter()
+            first = self._torque(robot, contacts, force_tasks, terms, wpz)
         if not np.all(np.isfinite(first[0])):
             # a NaN/inf in a reference, a gain or a model term: a failure status, not NaN torques
             raise NumericalFailure("non-finite torque (check the task references and gains)",
@@ -277,14 +281,18 @@ class AnalyticController(Controller):
             info["fast_fallback"] = built  # why the compiled terms were not used
         if floor:  # a near-singular A, factorised with a rotor-inertia floor (wbc.linalg)
             info["inertia_floor"] = floor
-        qdd = terms.qdd(tau)
+        if path == "fast" and tau is self._at_first[0]:  # the first solve's τ: its q̈ and errors are known
+            _, qdd, errors, f_scale = self._at_first
+        else:
+            qdd = terms.qdd(tau)
+            errors = level_errors(levels, qdd)
+            f_scale = max((float(np.max(np.abs(fs), initial=0.0)) for _, _, fs in levels), default=0.0)
         wrenches = split(contacts, terms.wrenches(tau))
         t_end = time.perf_counter()
-        info["task_acc_error"] = max(level_errors(levels, qdd), default=0.0)
+        info["task_acc_error"] = max(errors, default=0.0)
         # the tasks were not all met (saturation, a conflicting lower level, a singular
         # task): say so, as base.STATUSES documents; a clamp alone is "clamped", a clamp at
         # saturated actuators that misses the tasks is "degraded"
-        f_scale = max((float(np.max(np.abs(fs), initial=0.0)) for _, _, fs in levels), default=0.0)
         missed = info["task_acc_error"] > self.degraded_tol * (1.0 + f_scale)
         if missed and (status == "ok" or info["saturated"]):
             status = "degraded"
@@ -470,7 +478,7 @@ class AnalyticController(Controller):
         GZ = G @ Z  # internal wrench directions
         z = np.zeros(Z.shape[1])
         N = np.eye(Z.shape[1])
-        C, targets = _force_rows(contacts, force_tasks, G.shape[0])
+        C, targets = force_rows(contacts, force_tasks, G.shape[0])
         if C.shape[0]:
             M = C @ GZ
             Mp = pinv(M, INTERNAL_RCOND)
@@ -496,7 +504,8 @@ class AnalyticController(Controller):
         post = np.zeros((len(t.posture), 3), dtype=np.int64)
         r0 = 0
         for i, (J, _, _, every) in enumerate(t.posture):
-            post[i] = (r0, r0 + J.shape[0], int(every and J.shape[1] == nv and k == J.shape[0]))
+            # 1: Y = W (all free); 2: Y = W's free columns, its null space Z's (a saturation pass)
+            post[i] = (r0, r0 + J.shape[0], 0 if not (every and J.shape[1] == nv) else 1 if k == J.shape[0] else 2)
             r0 += J.shape[0]
         if t.posture:
             Jp = np.vstack([p[0] for p in t.posture])
@@ -504,13 +513,29 @@ class AnalyticController(Controller):
             fsp = np.concatenate([p[2] for p in t.posture])
         else:
             Jp, dJp, fsp = np.zeros((0, nv)), np.zeros(0), np.zeros(0)
-        Cf, tf = _force_rows(contacts, force_tasks, m)
         use = Z.shape[1] and (self.internal_forces or force_tasks)
-        Ci = internal_force_rows(robot, contacts) if use and self.internal_forces else np.zeros((0, m))
         if not use:
-            Cf, tf = np.zeros((0, m)), np.zeros(0)
+            Cf, tf, Ci = np.zeros((0, m)), np.zeros(0), np.zeros((0, m))
+        else:
+            Cf, tf = (self._rows.Cf, self._rows.tf) if self._rows is not None else force_rows(contacts, force_tasks,
+                                                                                             m)
+            Ci = self._internal_rows(robot, contacts) if self.internal_forces else np.zeros((0, m))
         return motion_torque(Wp, Z, X, F, lev, t.PhiS, t.qdd0, Jp, dJp, fsp, post, t.G, t.f0, Cf, tf,
                              np.ascontiguousarray(Ci), self.task_rcond, POSTURE_RCOND, INTERNAL_RCOND)
+
+    def _internal_rows(self, robot, contacts) -> np.ndarray:
+        """The section V.A rows (r, m) (``internal_force_rows``), once per step (the re-solves
+        share them); from the compiled terms' contact placements where the step has them."""
+        if self._ci is None:
+            r = self._rows
+            if r is None:
+                self._ci = np.ascontiguousarray(internal_force_rows(robot, contacts))
+            else:
+                key = tuple((id(c), c.revision) for c in contacts)
+                if self._va[0] != key:  # the contacts' part in the choice, kept while they are unchanged
+                    self._va = (key, va_layout(contacts))
+                self._ci = internal_force_rows(robot, contacts, r.centres, r.rotations, self._va[1])
+        return self._ci
 
     def _clamp(self, contacts, G, f0, W, tau, Xs):
         """Reaction-force control (35)-(40) by an active set over the condition rows."""

@@ -6,8 +6,8 @@ here; steps 2-6 then run the same code as the reference path (``fast=False``, wh
 terms with ``wbc.dynamics`` and takes W⁺ from ``wbc.linalg.pinv_sym``). The two builds are
 pinned equal by ``tests/test_analytic_fast.py``.
 
-Factorisations, each done once per step: a Cholesky of A (nv) by compiled loops, with the
-triangular solves of [b g Jcᵀ] and A⁻¹ from its triangular inverse; a Cholesky of Λc⁻¹ (m);
+Factorisations, each done once per step: a Cholesky of A (nv) by compiled loops, A⁻¹ from its
+triangular inverse (then A⁻¹Jcᵀ, A⁻¹(b + g) by products); a Cholesky of Λc⁻¹ (m);
 a Cholesky of each level's J Φ Jᵀ (an eigen-decomposition pseudo-inverse where its pivots say
 it is near-singular, as ``wbc.linalg.spd_inverse_solve`` decides); a Cholesky of W + Z Zᵀ.
 
@@ -23,8 +23,9 @@ The kernel says when its answer might differ from the reference's (``status`` �
 then runs the reference path): A near-singular (the reference adds a rotor-inertia floor,
 ``wbc.linalg.inertia_chol``), Λc⁻¹ near-singular (redundant contact rows), Jc,uᵀ N rank
 deficient, or W's spectrum not clearly split by ``rank_tol`` (a non-null eigenvalue within a
-factor 100 of the threshold, bounded below by 1/‖(W + ZZᵀ)⁻¹‖_F and above by trace(W); or
-‖W Z‖_F not far below it).
+factor ``RANK_MARGIN`` of the threshold rank_tol·λmax, with W's smallest non-null eigenvalue bounded
+below by 1/min(‖(W + ZZᵀ)⁻¹‖_F, ‖(W + ZZᵀ)⁻¹‖_∞) and λmax above by min(trace W, ‖W‖_∞); or ‖W Z‖_F not
+far below the threshold).
 """
 
 from __future__ import annotations
@@ -32,9 +33,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..contacts import stack_terms
 from ..linalg import CHOL_PIVOT_MARGIN, CONTACT_RCOND, INERTIA_RCOND, TASK_LAMBDA_RCOND, TINY
-from .analytic_limits import StepTerms
 
 # Every kernel is compiled with error_model="numpy": a division by zero gives inf/NaN (caught as
 # a non-finite torque, a failure status), never a Python exception out of the control loop.
@@ -47,8 +46,10 @@ STATUS = {
     3: "null(W) basis rank deficient",
     4: "W's spectrum too close to rank_tol",
 }
-#: the factor between W's spectrum and ``rank_tol`` that the kernel asks for (else status 4)
-RANK_MARGIN = 1e2
+#: the factor between W's spectrum and ``rank_tol`` that the kernel asks for (else status 4): the
+#: reference's eigenvalues are off by ≈ k ε λmax ≪ rank_tol λmax, so any factor above 1 keeps its
+#: decision; the bounds themselves (below) are exact inequalities
+RANK_MARGIN = 4.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -80,37 +81,26 @@ def _chol(M, L):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def _chol_inverse(L):  # pragma: no cover - compiled
-    """M⁻¹ (n, n) from M's lower Cholesky factor L: (L⁻¹)ᵀ L⁻¹, symmetric."""
+    """M⁻¹ (n, n) from M's lower Cholesky factor L: (L⁻¹)ᵀ L⁻¹, symmetric. L⁻¹ row by row, each
+    row a combination of the rows above (contiguous access)."""
     n = L.shape[0]
     Li = np.zeros((n, n))
-    for j in range(n):
-        Li[j, j] = 1.0 / L[j, j]
-        for i in range(j + 1, n):
-            s = 0.0
-            for p in range(j, i):
-                s -= L[i, p] * Li[p, j]
-            Li[i, j] = s / L[i, i]
-    Minv = Li.T @ Li
-    return 0.5 * (Minv + Minv.T)
-
-
-@njit(cache=True, error_model="numpy")
-def _chol_solve(L, B):  # pragma: no cover - compiled
-    """M⁻¹ B (n, k) from M's lower Cholesky factor L (n, n), B (n, k)."""
-    n, k = B.shape
-    Y = np.empty((n, k))
-    for c in range(k):
-        for i in range(n):
-            s = B[i, c]
-            for p in range(i):
-                s -= L[i, p] * Y[p, c]
-            Y[i, c] = s / L[i, i]
-        for i in range(n - 1, -1, -1):
-            s = Y[i, c]
-            for p in range(i + 1, n):
-                s -= L[p, i] * Y[p, c]
-            Y[i, c] = s / L[i, i]
-    return Y
+    for i in range(n):
+        d = 1.0 / L[i, i]
+        for p in range(i):
+            a = L[i, p]
+            for j in range(p + 1):
+                Li[i, j] -= a * Li[p, j]
+        for j in range(i):
+            Li[i, j] *= d
+        Li[i, i] = d
+    Minv = np.ascontiguousarray(Li.T @ Li)
+    for i in range(n):  # symmetric to the last bit
+        for j in range(i):
+            s = 0.5 * (Minv[i, j] + Minv[j, i])
+            Minv[i, j] = s
+            Minv[j, i] = s
+    return Minv
 
 
 @njit(cache=True, error_model="numpy")
@@ -150,7 +140,7 @@ def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
     if m == 0:
         return (0, Ainv, np.zeros((nv, 0)), np.zeros((0, 0)), np.zeros((0, nv)), np.zeros(0), np.zeros(0),
                 -(Ainv @ bg))
-    AinvJcT = _chol_solve(L, np.ascontiguousarray(Jc.T))  # (nv, m)
+    AinvJcT = Ainv @ np.ascontiguousarray(Jc.T)  # (nv, m)
     Lc_inv = Jc @ AinvJcT
     Lc_inv = 0.5 * (Lc_inv + Lc_inv.T)
     Lm = np.empty((m, m))
@@ -192,6 +182,42 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no
 
 
 @njit(cache=True, error_model="numpy")
+def _left_null(B):  # pragma: no cover - compiled
+    """An orthonormal basis (m, m − rank) of null(Bᵀ), B (m, n). Where B has full column rank
+    (rank n < m, clearly: its R's diagonal within 1e-6 of its largest), the last m − n columns of
+    the complete Q of B, from a QR of [B I] (m, n + m); else the left singular vectors past the
+    numerical rank (singular values above 1e-12 of the largest). Where n >= m and a QR of Bᵀ says B
+    has rank m clearly: none (m, 0)."""
+    m, n = B.shape
+    if n < m:
+        A = np.zeros((m, n + m))
+        A[:, :n] = B
+        for i in range(m):
+            A[i, n + i] = 1.0
+        Q, R = np.linalg.qr(A)  # Q (m, m): its first n columns span range(B) when B has full column rank
+        rmax, rmin = 0.0, np.inf
+        for i in range(n):
+            rmax = max(rmax, abs(R[i, i]))
+            rmin = min(rmin, abs(R[i, i]))
+        if rmin > 1e-6 * max(rmax, TINY):
+            return np.ascontiguousarray(Q[:, n:])
+    else:  # rank m (clearly, by a QR of Bᵀ): null(Bᵀ) = {0}
+        _, R = np.linalg.qr(np.ascontiguousarray(B.T))
+        rmax, rmin = 0.0, np.inf
+        for i in range(m):
+            rmax = max(rmax, abs(R[i, i]))
+            rmin = min(rmin, abs(R[i, i]))
+        if rmin > 1e-6 * max(rmax, TINY):
+            return np.zeros((m, 0))
+    U, s, _ = np.linalg.svd(B)
+    rank = 0
+    for v in s:
+        if v > 1e-12 * max(s[0], TINY):
+            rank += 1
+    return np.ascontiguousarray(U[:, rank:])
+
+
+@njit(cache=True, error_model="numpy")
 def null_basis(Jc, nb):  # pragma: no cover - compiled
     """(status, Z (k, z)): an orthonormal basis of null(W) = Jc,uᵀ null(Jc,bᵀ) (module docstring),
     k = nv − nb; status 3 when Jc,uᵀ N is rank deficient."""
@@ -203,12 +229,7 @@ def null_basis(Jc, nb):  # pragma: no cover - compiled
     if nb == 0:
         N = np.eye(m)
     else:
-        U, s, _ = np.linalg.svd(np.ascontiguousarray(Jc[:, :nb]))  # Jc,b (m, nb)
-        rank = 0
-        for v in s:
-            if v > 1e-12 * max(s[0], TINY):
-                rank += 1
-        N = np.ascontiguousarray(U[:, rank:])  # (m, m − rank): null(Jc,bᵀ)
+        N = _left_null(np.ascontiguousarray(Jc[:, :nb]))  # (m, m − rank): null(Jc,bᵀ)
     nz = N.shape[1]
     if nz == 0:
         return 0, np.zeros((k, 0))
@@ -268,11 +289,17 @@ def pinv_null(W, Z, rank_tol):  # pragma: no cover - compiled
         return 4, W
     Minv = _chol_inverse(L)
     trace = 0.0
+    top = 0.0  # ‖W‖_∞ (largest absolute row sum)
+    inv_inf = 0.0  # ‖(W + ZZᵀ)⁻¹‖_∞
     for i in range(k):
         trace += W[i, i]
-    lam_min = 1.0 / max(np.sqrt(np.sum(Minv * Minv)), TINY)  # <= W's smallest eigenvalue on Z⊥
+        top = max(top, np.sum(np.abs(W[i])))
+        inv_inf = max(inv_inf, np.sum(np.abs(Minv[i])))
+    lam_max = min(trace, top)  # >= W's largest eigenvalue
+    # <= W's smallest eigenvalue on Z⊥ (both norms bound (W + ZZᵀ)⁻¹'s largest eigenvalue)
+    lam_min = 1.0 / max(min(np.sqrt(np.sum(Minv * Minv)), inv_inf), TINY)
     null_size = np.sqrt(np.sum((W @ Z) ** 2)) if Z.shape[1] else 0.0  # >= |W's eigenvalues on Z|
-    if not (lam_min > RANK_MARGIN * rank_tol * trace and null_size * RANK_MARGIN < rank_tol * trace / k):
+    if not (lam_min > RANK_MARGIN * rank_tol * lam_max and null_size * RANK_MARGIN < rank_tol * lam_max / k):
         return 4, W
     Wp = Minv - ZZ
     return 0, 0.5 * (Wp + Wp.T)
@@ -296,11 +323,11 @@ def _pinv(M, rcond, ref):  # pragma: no cover - compiled
         return np.zeros((M.shape[1], M.shape[0]))
     U, s, Vt = np.linalg.svd(M, full_matrices=False)
     top = s[0] if ref < 0 else ref
-    out = np.zeros((M.shape[1], M.shape[0]))
-    for j in range(s.shape[0]):
-        if s[j] > rcond * max(top, TINY):
-            out += np.outer(Vt[j] / s[j], U[:, j])
-    return out
+    keep = np.flatnonzero(s > rcond * max(top, TINY))
+    Vs = np.ascontiguousarray(Vt[keep].T)  # (n, kept) / s
+    for c in range(keep.shape[0]):
+        Vs[:, c] /= s[keep[c]]
+    return Vs @ np.ascontiguousarray(U[:, keep].T)
 
 
 @njit(cache=True, error_model="numpy")
@@ -313,12 +340,42 @@ def _weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
     G = X @ MX
     w, V = np.linalg.eigh(0.5 * (G + G.T))
     top = w[-1] if ref < 0 else ref
-    out = np.zeros(MX.shape)
-    for j in range(w.shape[0]):
-        if w[j] > rcond * max(top, TINY):
-            v = np.ascontiguousarray(V[:, j])
-            out += np.outer(MX @ v / w[j], v)
-    return out
+    keep = np.flatnonzero(w > rcond * max(top, TINY))
+    Vk = np.ascontiguousarray(V[:, keep])  # (r, kept)
+    MV = MX @ Vk
+    for c in range(keep.shape[0]):
+        MV[:, c] /= w[keep[c]]
+    return MV @ np.ascontiguousarray(Vk.T)
+
+
+@njit(cache=True, error_model="numpy")
+def _lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
+    """(ok, Y⁺ r (n,)) of Y (k, n) whose null space has the orthonormal basis Zn (n, z) (cut at
+    rcond · its largest singular value, as ``np.linalg.pinv``): the least-squares solution in
+    null(Y)⊥ = range(B) (B: :func:`_left_null` of Zn) by a QR of Y B. ``ok`` False where the split
+    of Y's singular values at the cut is not clear (by ``RANK_MARGIN``, with σ_min(Y B) >=
+    1/‖R⁻¹‖_F, σ_max <= ‖R‖_F, σ_max >= ‖R‖_F/√p): the caller takes the SVD pseudo-inverse."""
+    n = Y.shape[1]
+    B = _left_null(np.ascontiguousarray(Zn)) if Zn.shape[1] else np.eye(n)
+    p = B.shape[1]
+    if p == 0 or Y.shape[0] < p:
+        return False, np.zeros(n)
+    Q, R = np.linalg.qr(Y @ B)
+    Ri = np.zeros((p, p))
+    for j in range(p):
+        Ri[j, j] = 1.0 / R[j, j]
+        for i in range(j - 1, -1, -1):
+            acc = 0.0
+            for q in range(i + 1, j + 1):
+                acc += R[i, q] * Ri[q, j]
+            Ri[i, j] = -acc / R[i, i]
+    top = np.sqrt(np.sum(R * R))
+    low = 1.0 / max(np.sqrt(np.sum(Ri * Ri)), TINY)
+    null_size = np.sqrt(np.sum((Y @ Zn) ** 2)) if Zn.shape[1] else 0.0
+    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * top
+            and null_size * RANK_MARGIN < rcond * top / np.sqrt(p)):
+        return False, np.zeros(n)
+    return True, B @ (Ri @ (np.ascontiguousarray(Q.T) @ r))
 
 
 @njit(cache=True, error_model="numpy")
@@ -328,8 +385,10 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
     null-space posture levels (33)-(34), the motion part kept, and the internal forces in null(W)
     (section V.A). X (r, k), F (r,): the strict levels stacked, level i rows lev[i]:lev[i+1]; Jp,
     dJp, fsp: the posture levels stacked, level i rows post[i, 0]:post[i, 1], post[i, 2] = 1 when
-    it is every actuated joint; Cf (nf, m), tf (nf,): the contact-force tasks' rows and targets;
-    Ci (ni, m): the V.A rows (``internal_force_rows``). Returns τ (k,)."""
+    it is every actuated joint, all free (Y = W), 2 when every actuated joint with some fixed (a
+    saturation pass: null(Y) = null(W_f) = range(Z), :func:`_lstsq_null`); Cf (nf, m), tf (nf,):
+    the contact-force tasks' rows and targets; Ci (ni, m): the V.A rows (``internal_force_rows``).
+    Returns τ (k,)."""
     k = Wp.shape[0]
     tau = np.zeros(k)
     NT = np.eye(k)
@@ -352,7 +411,12 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
         if post[i, 2] == 1:
             g0 = Wp @ r  # (33) every actuated joint: Y = W
         else:
-            g0 = np.linalg.pinv(J @ PhiS, rcond=posture_rcond) @ r  # (33)
+            Y = J @ PhiS
+            ok = False
+            if post[i, 2] == 2:  # every actuated joint, some fixed: null(Y) = null(W_f), spanned by Z
+                ok, g0 = _lstsq_null(Y, Z, r, posture_rcond)  # (33)
+            if not ok:
+                g0 = np.linalg.pinv(Y, rcond=posture_rcond) @ r  # (33)
         tau += NT @ g0  # (34)
     nz = Z.shape[1]
     if nz == 0:
@@ -396,7 +460,11 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
     if not active.any():
         return tau, 0, 0.0
     Q = W + reg * max(np.trace(W) / k, 1e-12) * np.eye(k)
-    Qinv = np.linalg.inv(Q)
+    Lq = np.empty((k, k))
+    if _chol(Q, Lq)[0] > 0.0:  # W is PSD: Q is positive definite
+        Qinv = _chol_inverse(Lq)
+    else:
+        Qinv = np.ascontiguousarray(np.linalg.inv(Q))
     X_top = np.linalg.eigvalsh(X @ Qinv @ X.T)[-1] if X.shape[0] else 0.0
     CG = C @ G
     f_task = G @ tau + f0
@@ -422,6 +490,62 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
             break
     err = np.max(np.abs(X @ (tau_new - tau))) if X.shape[0] else 0.0
     return tau_new, int(active.sum()), err
+
+
+@njit(cache=True, error_model="numpy")
+def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_col, rank_tol, rcond, iprm):
+    # pragma: no cover - compiled
+    """Steps 1-5 of the step in one call (``AnalyticController._solve``'s fast path): the contact
+    dynamics (:func:`contact_terms`), each strict level's X, F (:func:`level_terms`), W⁺ and null(W)
+    (:func:`w_pinv`), the motion torque (:func:`motion_torque`) and the reaction-force control
+    (:func:`clamp`, where ``iprm[0]``).
+
+    A (nv, nv), b, g (nv,), Jc (m, nv), J̇c v (m,); Jt (r, nv), rt (r,): every motion task's J and
+    f* − J̇v, the strict levels first (level i rows lev[i]:lev[i+1]), then the posture levels (rows
+    post[i, 0]:post[i, 1] of Jt, post[i, 2] = 1 when every actuated joint); Cf, tf, Ci: as
+    :func:`motion_torque`'s; C, d, fz_col: the contact conditions (:func:`clamp`). ``rcond``: the
+    task, posture, internal and weighted thresholds, clamp margin, regularisation, violation and
+    new-violation tolerances; ``iprm``: (clamp on, clamp iterations).
+
+    Returns (status, τ (k,), active rows, max |X Δτ| of the clamp, W (k, k), W⁺, Z (k, z),
+    PhiS (nv, k), G (m, k), f0 (m,), q̈0 (nv,), X (r_s, k), F (r_s,), q̈ (nv,) at τ (10), each strict
+    level's max |J q̈ − (f* − J̇v)| (n_s,), max |f* − J̇v| over the strict rows); status ≠ 0
+    (:data:`STATUS`): the outputs are not meaningful and the reference path builds the step."""
+    nv = A.shape[0]
+    k = nv - nb
+    rs = lev[lev.shape[0] - 1]
+    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, b, g, Jc, dJc, nb)
+    X = np.zeros((rs, k))
+    F = np.zeros(rs)
+    e = np.zeros((0, 0))
+    if st:
+        return st, np.zeros(k), 0, 0.0, e, e, e, e, e, np.zeros(0), qdd0, X, F, qdd0, F, 0.0
+    W = np.ascontiguousarray(Phi[nb:, nb:])  # (27): S Φ Sᵀ, Φ symmetric
+    for i in range(lev.shape[0] - 1):
+        a, z = lev[i], lev[i + 1]
+        Xi, Fi = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(Jt[a:z]), np.zeros(z - a), rt[a:z], nb)
+        X[a:z] = Xi
+        F[a:z] = Fi
+    st, Wp, Z = w_pinv(W, Jc, nb, rank_tol)
+    PhiS = np.ascontiguousarray(Phi[:, nb:])
+    G = -np.ascontiguousarray(JcbarT[:, nb:])  # (9)
+    f0 = mu_c + p_c
+    if st:
+        return st, np.zeros(k), 0, 0.0, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd0, F, 0.0
+    tau = motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jt, np.zeros(rt.shape[0]), rt, post, G, f0, Cf, tf, Ci,
+                        rcond[0], rcond[1], rcond[2])
+    n_active, err = 0, 0.0
+    if iprm[0]:
+        tau, n_active, err = clamp(C, d, fz_col, G, f0, W, tau, X, rcond[4], rcond[5], iprm[1], rcond[6],
+                                   rcond[7], rcond[3])
+    qdd = PhiS @ tau + qdd0  # (10)
+    errs = np.zeros(lev.shape[0] - 1)  # each strict level's max |J q̈ + J̇v − f*|, and max |f* − J̇v|
+    scale = 0.0
+    for i in range(lev.shape[0] - 1):
+        for j in range(lev[i], lev[i + 1]):
+            errs[i] = max(errs[i], abs(np.dot(Jt[j], qdd) - rt[j]))
+            scale = max(scale, abs(rt[j]))
+    return 0, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale
 
 
 def warm_up() -> None:
@@ -451,35 +575,11 @@ def warm_up() -> None:
         motion_torque(Wp, Z, X, F, np.array([0, 1]), PhiS, qdd0, np.ones((npost, nv)), np.zeros(npost),
                       np.zeros(npost), np.zeros((npost, 3), dtype=np.int64), G, f0, np.ones((npost, m)),
                       np.zeros(npost), np.ones((npost, m)), 1e-6, 1e-8, 1e-8)
-
-
-def fast_terms(robot, contacts: list, levels: list, posture: list, rank_tol: float):
-    """(StepTerms, (W⁺ (k, k), Z (k, z))) of the step at the robot's state by the kernels, or the
-    reason (str, :data:`STATUS`) why the reference path must build them. ``levels``: (J, J̇v, f*)
-    per strict level; ``posture``: the null-space posture levels, as ``StepTerms`` holds them."""
-    nb = robot.n_base
-    Jc, dJc = stack_terms(robot, contacts)
-    b = np.ascontiguousarray(robot.b, dtype=float)
-    g = np.ascontiguousarray(robot.g, dtype=float)
-    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(np.ascontiguousarray(robot.A, dtype=float), b, g,
-                                                             np.ascontiguousarray(Jc), dJc, nb)
-    if st:
-        return STATUS[st]
-    W = np.ascontiguousarray(Phi[nb:, nb:])  # (27): S Φ Sᵀ, Φ symmetric
-    X, F = [], []
-    for J, dJ, fs in levels:
-        Xi, Fi = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(J, dtype=float),
-                             np.asarray(dJ, dtype=float), np.asarray(fs, dtype=float), nb)
-        X.append(Xi)
-        F.append(Fi)
-    st, Wp, Z = w_pinv(W, np.ascontiguousarray(Jc), nb, rank_tol)
-    if st:
-        return STATUS[st]
-    PhiS = np.ascontiguousarray(Phi[:, nb:])
-    G = -np.ascontiguousarray(JcbarT[:, nb:])  # (9)
-    terms = StepTerms(W, PhiS, G, mu_c + p_c, qdd0, X, F, posture)
-    return terms, (Wp, Z)
-
+    Jt = np.ones((2, nv))
+    rcond = np.array([1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6])
+    first_solve(A, z, z, Jc, np.zeros(m), nb, Jt, np.ones(2), np.array([0, 1]), np.array([[1, 2, 0]]),
+                np.zeros((0, m)), np.zeros(0), np.zeros((0, m)), Cc, -np.ones(2 * m), np.zeros(2 * m, dtype=np.int64),
+                1e-8, rcond, np.array([1, 8]))
 
 
 def restricted_pinv(W_f: np.ndarray, Z: np.ndarray, free: np.ndarray, rank_tol: float):
