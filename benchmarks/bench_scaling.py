@@ -49,8 +49,8 @@ from hands_midpoint import HandsMidpointTask  # noqa: E402
 RESULTS = HERE / "results"
 ROBOTS = ("g1", "talos", "talos_full")
 CONTROLLERS = ("qp", "analytic")
-#: whether each controller's robot is on the compiled frame path
-COMPILED_FRAMES = {"qp": True, "analytic": False}
+#: whether each controller's robot is on the compiled frame path (both read the compiled task terms there)
+COMPILED_FRAMES = {"qp": True, "analytic": True}
 VARIANTS = tuple(f"{c}{s}" for s in ("", "+custom") for c in CONTROLLERS)
 
 
