@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import copy
 import datetime as _dt
 import gc
 import json
@@ -69,6 +68,7 @@ from wbc.report import cpu_name
 from wbc.runner import RunConfig, run
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _replay import T_BREAK, live, record, split_options  # noqa: E402
 from _timing import stats  # noqa: E402
 
 wbc.set_thread_limits()  # one BLAS and OpenMP thread, before anything is timed
@@ -76,7 +76,6 @@ wbc.set_thread_limits()  # one BLAS and OpenMP thread, before anything is timed
 RESULTS = Path(__file__).resolve().parent / "results"
 TARGET_US = 100.0  # replayed
 CLOSED_LOOP_TARGET_US = 130.0
-T_BREAK = 2.3  # [s] tasks/one_foot.py: the right contact is broken at 2.3 s
 
 #: pinocchio's frame path (``compiled_frames=False``): the tasks' Python terms
 _PIN = {"compiled_frames": False}
@@ -100,11 +99,6 @@ VARIANTS = {  # the first is the controller's default on the default robot (the 
 #: the variants of the QP's default form whose replays compare the trims (the same run)
 TRIMS = ("compiled-terms/raw-daqp/screened", "compiled-terms/raw-daqp", "compiled-terms/daqp-solver",
          "python-terms/compiled-frames", "daqp-native/eliminated", "daqp-native/eliminated/numpy")
-
-
-def _split_options(options: dict) -> tuple[bool, dict]:
-    """(whether the robot takes the compiled frame path, the controller's options)."""
-    return bool(options.get("compiled_frames", True)), {k: v for k, v in options.items() if k != "compiled_frames"}
 
 
 def _behaviour(task: str, compiled_frames: bool, update_times: list | None = None):
@@ -161,7 +155,7 @@ class Timed(Controller):
 
 def measure(support: str, options: dict, steps: int, warmup: int) -> dict:
     """One closed-loop run; the timing statistics of its counted steps."""
-    cf, options = _split_options(options)
+    cf, options = split_options(options)
     opts = {"options": options}
     if support == "double":
         cfg = RunConfig(task="stand", controller="bench-timed", duration=(steps + warmup) * 1e-3,
@@ -229,7 +223,7 @@ class SameStates(Controller):
     def __init__(self, variants: dict[str, dict]) -> None:
         super().__init__()
         self.names = list(variants)
-        opts = [_split_options(o) for o in variants.values()]
+        opts = [split_options(o) for o in variants.values()]
         self.ctrls = [make_controller(o.get("controller", "qp"), **{k: v for k, v in o.items() if k != "controller"})
                       for _, o in opts]
         # each variant computes on a robot of its frame path, updated at the loop's state
@@ -279,99 +273,16 @@ def measure_same_states(names: list[str], steps: int, warmup: int) -> dict:
     return out
 
 
-@register("bench-recorder")
-class Recorder(Controller):
-    """The QP controller (``options``), keeping a copy of every state it is asked about:
-    (q, v) and the contacts and tasks as they were at that step."""
-
-    last: Recorder | None = None
-
-    def __init__(self, options: dict) -> None:
-        super().__init__()
-        self.ctrl = make_controller("qp", **_split_options(options)[1])
-        self.states: list = []
-        self.taus: list[np.ndarray] = []
-        Recorder.last = self
-
-    def compute(self, robot, contacts, tasks):
-        self.states.append((robot.q.copy(), robot.v.copy(), copy.deepcopy((contacts, tasks))))
-        cmd = self.ctrl.compute(robot, contacts, tasks)
-        self.taus.append(cmd.tau.copy())
-        return cmd
-
-
-def record_stand(steps: int, options: dict | None = None) -> Recorder:
-    """A ``stand`` closed loop of ``steps`` steps under the QP controller (``options``), every
-    state it was asked about recorded (:class:`Recorder`)."""
-    return record("double", steps, options)
-
-
-def record(support: str, steps: int, options: dict | None = None) -> Recorder:
-    """The states of a closed loop under the QP controller (``options``): ``stand`` (double
-    support, ``steps`` steps) or ``one_foot`` (single support: from 0.1 s after the break,
-    ``steps`` steps; the states before are dropped)."""
-    task, t0 = ("stand", 0.0) if support == "double" else ("one_foot", T_BREAK + 0.1)
-    run(RunConfig(task=task, controller="bench-recorder", duration=t0 + steps * 1e-3,
-                  controller_options={"options": options or {}}))
-    rec = Recorder.last
-    n0 = len(rec.states) - steps
-    rec.states, rec.taus = rec.states[n0:], rec.taus[n0:]
-    return rec
-
-
-def _live(states):
-    """One set of task and contact objects for a replay, as a closed loop keeps them (a
-    compiled-terms build follows its objects by revision and reads their arrays in place): a
-    copy of the first state's, loaded with each state's attributes in turn (``load(i)``), as
-    the loop sets them: an array or a placement written into the live one in place, another
-    value that changed assigned (the force tasks keep their own contact). Private attributes
-    (a leading underscore: the objects' own caches, e.g. a contact's inequality rows) are the live
-    objects' to keep: assigning the recorded copies would bump their ``revision`` at every state,
-    and the compiled build would re-read their declarations each step, which a loop never does."""
-    contacts, tasks = copy.deepcopy(states[0][2])
-
-    def load(i):
-        rc, rt = states[i][2]
-        for live, rec in (*zip(contacts, rc, strict=True), *zip(tasks, rt, strict=True)):
-            for k, v in rec.__dict__.items():
-                if k in ("contact", "revision") or k.startswith("_"):
-                    continue
-                held = live.__dict__.get(k)
-                if isinstance(held, np.ndarray) and isinstance(v, np.ndarray) and held.shape == v.shape \
-                        and held.dtype == v.dtype:
-                    held[...] = v
-                elif isinstance(held, pin.SE3) and isinstance(v, pin.SE3):
-                    held.rotation, held.translation = v.rotation, v.translation
-                elif not _same(held, v):
-                    setattr(live, k, v)
-        return contacts, tasks
-
-    return load
-
-
-def _same(a, b) -> bool:
-    """Whether a recorded attribute equals the live one (a value, not an array: those are
-    written in place)."""
-    if a is b:
-        return True
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return False
-    try:
-        return bool(a == b)
-    except (TypeError, ValueError):
-        return False
-
-
 def measure_replay(options: dict, steps: int, warmup: int, support: str = "double") -> dict:
     """The states of a closed loop, recorded, then replayed in order (model update + compute)
     with no simulator step in between, by one controller alone (no other variant between its
     steps: issue #14's replayed whole step; wall and thread-CPU clocks). Against the closed-loop
     step, it tells what the simulator's use of the caches between control steps costs."""
     rec = record(support, steps + warmup, options)
-    cf, opts = _split_options(options)
+    cf, opts = split_options(options)
     robot = wbc.load_robot("talos", compiled_frames=cf)
     ctrl = make_controller("qp", **opts)
-    load = _live(rec.states)
+    load = live(rec.states)
     tu, tc, cpu = [], [], []
     dtau = 0.0
     clock, tclock = time.perf_counter_ns, time.thread_time_ns
@@ -402,8 +313,8 @@ def measure_replay_variants(names: list[str], support: str, steps: int, warmup: 
     rec = record(support, steps + warmup, VARIANTS[names[0]])
     per = {}
     for n in names:
-        cf, opts = _split_options(VARIANTS[n])
-        per[n] = (wbc.load_robot("talos", compiled_frames=cf), make_controller("qp", **opts), _live(rec.states))
+        cf, opts = split_options(VARIANTS[n])
+        per[n] = (wbc.load_robot("talos", compiled_frames=cf), make_controller("qp", **opts), live(rec.states))
     wall = {n: np.zeros(len(rec.states)) for n in names}
     cpu = {n: np.zeros(len(rec.states)) for n in names}
     parts = {n: np.zeros((len(rec.states), 3)) for n in names}  # model update, build, solve [s]
@@ -469,8 +380,8 @@ def measure_gc(support: str, steps: int, warmup: int, block: int = 100) -> dict:
     the collector changes."""
     name = next(iter(VARIANTS))
     rec = record(support, steps + warmup, VARIANTS[name])
-    cf, opts = _split_options(VARIANTS[name])
-    robot, ctrl, load = wbc.load_robot("talos", compiled_frames=cf), make_controller("qp", **opts), _live(rec.states)
+    cf, opts = split_options(VARIANTS[name])
+    robot, ctrl, load = wbc.load_robot("talos", compiled_frames=cf), make_controller("qp", **opts), live(rec.states)
     wall = {m: [] for m in GC_MODES}
     cpu = {m: [] for m in GC_MODES}
     rng = np.random.default_rng(1)

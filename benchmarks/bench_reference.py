@@ -92,8 +92,9 @@ from wbc.errors import ConfigError
 from wbc.runner import RunConfig, run
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _replay import T_BREAK, live, record, record_stand  # noqa: E402
 from _timing import interleave, load_average, machine, ratio, stats, write_json  # noqa: E402
-from bench_qp_step import T_BREAK, TARGET_US, _behaviour, _live, record, record_stand  # noqa: E402
+from bench_qp_step import TARGET_US, _behaviour  # noqa: E402
 
 #: our robots on the compiled frame path: the QP's compiled task and contact terms
 COMPILED_FRAMES = True
@@ -314,7 +315,7 @@ def measure_replay(steps: int, warmup: int, reference: str = "placo", support: s
     states = record(support, steps + warmup).states
     robot = wbc.load_robot("talos", compiled_frames=COMPILED_FRAMES)
     qp = make_controller("qp")
-    load = _live(states)  # one set of task objects, as the closed loop keeps them
+    load = live(states)  # one set of task objects, as the closed loop keeps them
     mirror = _mirror_at(mirror_class(reference), wbc.load_robot("talos"), states[0])
     data = robot.model.createData()
     ok = np.zeros(len(states), bool)

@@ -42,8 +42,8 @@ from wbc.runner import RunConfig, run
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent / "examples"))
+from _replay import Recorder, live  # noqa: E402
 from _timing import interleave, load_average, machine, stats, write_json  # noqa: E402
-from bench_qp_step import Recorder, _live  # noqa: E402
 from hands_midpoint import HandsMidpointTask  # noqa: E402
 
 RESULTS = HERE / "results"
@@ -67,7 +67,7 @@ def _variant(name: str, robot_name: str, states: list):
     ctrl_name, custom = name.split("+")[0], name.endswith("+custom")
     robot = wbc.load_robot(robot_name, compiled_frames=COMPILED_FRAMES[ctrl_name])
     ctrl = make_controller(ctrl_name)
-    load = _live(states)
+    load = live(states)
     q0, v0, _ = states[0]
     robot.update(q0, v0)
     extra = [HandsMidpointTask(robot)] if custom else []
