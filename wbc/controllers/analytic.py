@@ -214,6 +214,7 @@ class AnalyticController(Controller):
         self._ci: np.ndarray | None = None  # this step's V.A rows
         self._at_first: tuple = (None,)  # the first solve's (τ, q̈, level errors, f* scale)
         self._va: tuple = (None, None)  # (the contacts' key, internal_forces.va_layout of them)
+        self._levels: tuple | None = None  # the last step's AnalyticController.levels
         # the compiled step's thresholds and tolerances (first_solve's rcond)
         self._rcond = np.array([self.task_rcond, POSTURE_RCOND, INTERNAL_RCOND, WEIGHTED_RCOND, self.clamp_margin,
                                 self.regularisation, VIOLATION_TOL, NEW_VIOLATION_TOL])
@@ -246,10 +247,13 @@ class AnalyticController(Controller):
 
     def _solve(self, robot, contacts: list, motion: list, force_tasks: list) -> Command:
         t0 = time.perf_counter()
-        strict, posture = self.levels(motion)
+        kept = self._split_kept and self._levels is not None  # the last step's objects, unchanged
+        if not kept:
+            self._levels = self.levels(motion)
+        strict, posture = self._levels  # type: ignore[misc]
         # the fast path: every built-in task's and contact's rows by one compiled call (J̇v folded
         # into f*: the levels' (J, 0, f* − J̇v)); a user's task joins them by its Python terms
-        self._rows = self._terms.rows(robot, contacts, strict, posture, force_tasks) if self.fast else None
+        self._rows = self._terms.rows(robot, contacts, strict, posture, force_tasks, kept) if self.fast else None
         self._ci = None
         path, floor, wpz = "reference", 0.0, None
         built = fast_terms(self, robot, contacts, self._rows) if self._rows is not None else None

@@ -58,23 +58,34 @@ class StepRows:
     tasks' rows Cf (nf, m) and targets tf (nf,) [N, N·m]. The compiled terms' are views of the
     table's buffers, valid until the next :meth:`AnalyticTerms.rows`."""
 
-    __slots__ = ("Jt", "rt", "lev", "post", "levels", "posture", "Jc", "dJc", "centres", "rotations", "Cf", "tf")
+    __slots__ = ("Jt", "rt", "lev", "post", "levels", "posture", "Jc", "dJc", "centres", "rotations", "Cf", "tf",
+                 "_zero", "_S", "_flags")
 
     def __init__(self, Jt, rt, lev, post, S, Jc, dJc, centres, rotations, Cf, tf) -> None:
         self.Jt, self.rt, self.lev, self.post = Jt, rt, lev, post
-        zero = np.zeros(Jt.shape[0])
+        self._zero = zero = np.zeros(Jt.shape[0])
         self.levels = [(Jt[a:b], zero[a:b], rt[a:b]) for a, b in zip(lev[:-1], lev[1:], strict=True)]
         self.posture: list = []
         self.Jc, self.dJc, self.centres, self.rotations, self.Cf, self.tf = Jc, dJc, centres, rotations, Cf, tf
-        self.every(S, zero)
+        self._S: tuple = (None, b"")  # (S, its bytes)
+        self._flags: tuple | None = None  # post[:, 2] of ``posture``
+        self.every(S)
 
-    def every(self, S: np.ndarray, zero: np.ndarray | None = None) -> None:
-        """Mark the posture levels whose J is S (every actuated joint, in order): ``post[:, 2]``."""
-        if zero is None:
-            zero = self.posture[0][1].base if self.posture else np.zeros(0)
-        post, Jt, rt = self.post, self.Jt, self.rt
-        post[:, 2] = [(b - a) == S.shape[0] and bool(np.array_equal(Jt[a:b], S)) for a, b, _ in post]
-        self.posture = [(Jt[a:b], zero[a:b], rt[a:b], bool(e)) for a, b, e in post]
+    def every(self, S: np.ndarray) -> None:
+        """Mark the posture levels whose J is S (every actuated joint, in order): ``post[:, 2]``.
+        ``posture``'s views are made again only when a flag changes (the buffers are the same)."""
+        post, Jt = self.post, self.Jt
+        if self._S[0] is not S:
+            self._S = (S, S.tobytes())
+        s_bytes, n = self._S[1], S.shape[0]
+        # equal bytes are equal arrays (S has no NaN); else array_equal decides (−0.0 == 0.0)
+        flags = tuple((b - a) == n and (Jt[a:b].tobytes() == s_bytes or bool(np.array_equal(Jt[a:b], S)))
+                      for a, b, _ in post)
+        if flags != self._flags:
+            self._flags = flags
+            post[:, 2] = flags
+            zero, rt = self._zero, self.rt
+            self.posture = [(Jt[a:b], zero[a:b], rt[a:b], bool(e)) for a, b, e in post]
 
 
 def _blocks(sizes_strict: list[int], sizes_posture: list[int], na: int) -> tuple[np.ndarray, np.ndarray]:
@@ -164,11 +175,18 @@ class AnalyticTerms:
 
     def __init__(self) -> None:
         self._entries: list[tuple[list, list, list, _Entry]] = []
+        self._last: _Entry | None = None  # the last step's table (None: the Python terms)
 
-    def rows(self, robot, contacts: list, strict: list[list], posture: list[list], force: list) -> StepRows:
+    def rows(self, robot, contacts: list, strict: list[list], posture: list[list], force: list,
+             kept: bool = False) -> StepRows:
         """This step's rows (:class:`StepRows`) at the robot's state (off the compiled frame
         path, ``robot.frame_kernel`` None, by the Python terms: :func:`python_rows`). ``strict``,
-        ``posture``: the levels of ``AnalyticController.levels``; ``force``: the contact-force tasks."""
+        ``posture``: the levels of ``AnalyticController.levels``; ``force``: the contact-force tasks;
+        ``kept``: the same robot, objects and revisions as the last call's (``Controller._split_kept``):
+        its table again."""
+        if kept and self._last is not None:
+            return self._last.rows(robot)
+        self._last = None
         index = {id(c) for c in contacts}
         force = [ft for ft in force if id(ft.contact) in index]  # as force_rows: on this step's contacts
         if robot.frame_kernel is None:
@@ -176,6 +194,7 @@ class AnalyticTerms:
         ordered = [t for level in (*strict, *posture) for t in level]
         for c, o, f, e in self._entries:
             if c == contacts and o == ordered and f == force:
+                self._last = e
                 return e.rows(robot)
         lev, post = _blocks([sum(t.dim for t in level) for level in strict],
                             [sum(t.dim for t in level) for level in posture], robot.na)
@@ -183,6 +202,7 @@ class AnalyticTerms:
         if len(self._entries) >= MAX_TABLES:
             self._entries.pop(0)
         self._entries.append((list(contacts), ordered, list(force), entry))
+        self._last = entry
         return entry.rows(robot)
 
 
