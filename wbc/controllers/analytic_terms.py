@@ -15,6 +15,8 @@ level by level, so each level's rows are one block of the buffers.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ..contacts import stack_terms
@@ -59,12 +61,13 @@ class StepRows:
     table's buffers, valid until the next :meth:`AnalyticTerms.rows`."""
 
     __slots__ = ("Jt", "rt", "lev", "post", "levels", "posture", "Jc", "dJc", "centres", "rotations", "Cf", "tf",
-                 "_zero", "_S", "_flags")
+                 "blocks", "_zero", "_S", "_flags")
 
     def __init__(self, Jt, rt, lev, post, S, Jc, dJc, centres, rotations, Cf, tf) -> None:
         self.Jt, self.rt, self.lev, self.post = Jt, rt, lev, post
         self._zero = zero = np.zeros(Jt.shape[0])
-        self.levels = [(Jt[a:b], zero[a:b], rt[a:b]) for a, b in zip(lev[:-1], lev[1:], strict=True)]
+        self.blocks = [slice(a, b) for a, b in zip(lev[:-1], lev[1:], strict=True)]  # the strict levels' rows
+        self.levels = [(Jt[s], zero[s], rt[s]) for s in self.blocks]
         self.posture: list = []
         self.Jc, self.dJc, self.centres, self.rotations, self.Cf, self.tf = Jc, dJc, centres, rotations, Cf, tf
         self._S: tuple = (None, b"")  # (S, its bytes)
@@ -210,6 +213,19 @@ def _c(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=float)
 
 
+@functools.lru_cache(maxsize=16)
+def _empty(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """No rows on m stacked wrench components: (0, m), (0,) and (0,) int arrays (shared: nothing
+    can write a zero-size array)."""
+    return np.zeros((0, m)), np.zeros(0), np.zeros(0, dtype=np.int64)
+
+
+@functools.lru_cache(maxsize=16)
+def _iprm(clamp_on: bool, clamp_iterations: int) -> np.ndarray:
+    """first_solve's integer parameters (clamp on, clamp iterations)."""
+    return np.array([clamp_on, clamp_iterations], dtype=np.int64)
+
+
 def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     """Steps 1-5 of ``ctrl``'s step (an ``AnalyticController``) by the compiled
     :func:`~.analytic_kernel.first_solve` on this step's ``rows``: (StepTerms, (W⁺ (k, k),
@@ -217,21 +233,19 @@ def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     reference path must build the step."""
     m = rows.Jc.shape[0]
     use = ctrl.internal_forces or rows.Cf.shape[0]
-    Ci = ctrl._internal_rows(robot, contacts) if ctrl.internal_forces and m else np.zeros((0, m))
+    none = _empty(m)
+    Ci = ctrl._internal_rows(robot, contacts) if ctrl.internal_forces and m else none[0]
     clamp_on = ctrl.reaction_force_control and bool(contacts)
-    none = (np.zeros((0, m)), np.zeros(0), np.zeros(0, dtype=np.int64))
     C, d, fz = condition_rows(contacts) if clamp_on else none
     Cf, tf = (rows.Cf, rows.tf) if use else none[:2]
     st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale = first_solve(
         _c(robot.A), _c(robot.b), _c(robot.g), rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev,
-        rows.post, Cf, tf, Ci, C, d, fz, ctrl.rank_tol, ctrl._rcond,
-        np.array([clamp_on, ctrl.clamp_iterations], dtype=np.int64))
+        rows.post, Cf, tf, Ci, C, d, fz, ctrl.rank_tol, ctrl._rcond, _iprm(clamp_on, ctrl.clamp_iterations))
     if st:
         return STATUS[st]
-    lev = rows.lev
-    terms = StepTerms(W, PhiS, G, f0, qdd0, [X[a:b] for a, b in zip(lev[:-1], lev[1:], strict=True)],
-                      [F[a:b] for a, b in zip(lev[:-1], lev[1:], strict=True)], rows.posture)
-    ctrl._at_first = (tau, qdd, [float(e) for e in errs], float(scale))
+    blocks = rows.blocks
+    terms = StepTerms(W, PhiS, G, f0, qdd0, [X[s] for s in blocks], [F[s] for s in blocks], rows.posture)
+    ctrl._at_first = (tau, qdd, errs.tolist(), float(scale))
     info: dict = {"w_rank": W.shape[0] - Z.shape[1]}
     status = "ok"
     if clamp_on:
