@@ -132,6 +132,8 @@ from .base import Command, Controller, FallbackPolicy, NumericalFailure, registe
 VIOLATION_TOL = 1e-9
 #: a row the clamp's correction pushes out is added to the active set above this [N, N·m]
 NEW_VIOLATION_TOL = 1e-6
+#: step 6's info when no joint is over its limit
+UNSATURATED = {"saturated": 0, "saturation_passes": 0, "saturation_clipped": 0}
 
 
 def _stacked_terms(robot, level: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -259,8 +261,9 @@ class AnalyticController(Controller):
         built = fast_terms(self, robot, contacts, self._rows) if self._rows is not None else None
         # this step's clamp: compiled, or numpy (a fallback is the whole reference)
         self._compiled = isinstance(built, tuple)
+        n_over = None  # the joints over their limit, where the kernel counted them (-1: τ not finite)
         if isinstance(built, tuple):
-            terms, wpz, first = built
+            terms, wpz, first, n_over = built
             levels = self._rows.levels  # type: ignore[union-attr]
             path = "fast"
             t_build = time.perf_counter()
@@ -274,12 +277,16 @@ class AnalyticController(Controller):
             terms, floor = self._reference_terms(robot, contacts, levels, rows)
             t_build = time.perf_counter()
             first = self._torque(robot, contacts, force_tasks, terms, wpz)
-        if not np.all(np.isfinite(first[0])):
+        if n_over == -1 or (n_over is None and not np.all(np.isfinite(first[0]))):
             # a NaN/inf in a reference, a gain or a model term: a failure status, not NaN torques
             raise NumericalFailure("non-finite torque (check the task references and gains)",
                                    timings={"build": t_build - t0})
-        tau, info, status = self._saturate(robot, contacts, force_tasks, terms, levels, first,
-                                           None if wpz is None else wpz[1])
+        if n_over == 0:  # no joint over its limit: step 6 does nothing
+            tau, info, status = first
+            info.update(UNSATURATED)
+        else:
+            tau, info, status = self._saturate(robot, contacts, force_tasks, terms, levels, first,
+                                               None if wpz is None else wpz[1])
         info["path"] = path
         if built is not None and path == "reference":
             info["fast_fallback"] = built  # why the compiled terms were not used
@@ -377,7 +384,7 @@ class AnalyticController(Controller):
         tau, info, status = first
         over = np.abs(tau) > tmax
         if not over.any():
-            info.update(saturated=0, saturation_passes=0, saturation_clipped=0)
+            info.update(UNSATURATED)
             return tau, info, status
         conditions = condition_rows(contacts) if self.reaction_force_control and contacts else None
         n_over = int(np.count_nonzero(over))

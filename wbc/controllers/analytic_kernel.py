@@ -493,7 +493,7 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
 
 
 @njit(cache=True, error_model="numpy")
-def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_col, rank_tol, rcond, iprm):
+def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_col, rank_tol, rcond, iprm, tau_max):
     # pragma: no cover - compiled
     """Steps 1-5 of the step in one call (``AnalyticController._solve``'s fast path): the contact
     dynamics (:func:`contact_terms`), each strict level's X, F (:func:`level_terms`), W⁺ and null(W)
@@ -505,11 +505,13 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     post[i, 0]:post[i, 1] of Jt, post[i, 2] = 1 when every actuated joint); Cf, tf, Ci: as
     :func:`motion_torque`'s; C, d, fz_col: the contact conditions (:func:`clamp`). ``rcond``: the
     task, posture, internal and weighted thresholds, clamp margin, regularisation, violation and
-    new-violation tolerances; ``iprm``: (clamp on, clamp iterations).
+    new-violation tolerances; ``iprm``: (clamp on, clamp iterations); ``tau_max`` (k,) the torque
+    limits [N·m].
 
     Returns (status, τ (k,), active rows, max |X Δτ| of the clamp, W (k, k), W⁺, Z (k, z),
     PhiS (nv, k), G (m, k), f0 (m,), q̈0 (nv,), X (r_s, k), F (r_s,), q̈ (nv,) at τ (10), each strict
-    level's max |J q̈ − (f* − J̇v)| (n_s,), max |f* − J̇v| over the strict rows); status ≠ 0
+    level's max |J q̈ − (f* − J̇v)| (n_s,), max |f* − J̇v| over the strict rows, the joints with
+    |τ_j| > τ_max,j (−1: τ is not finite)); status ≠ 0
     (:data:`STATUS`): the outputs are not meaningful and the reference path builds the step."""
     nv = A.shape[0]
     k = nv - nb
@@ -519,7 +521,7 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     F = np.zeros(rs)
     e = np.zeros((0, 0))
     if st:
-        return st, np.zeros(k), 0, 0.0, e, e, e, e, e, np.zeros(0), qdd0, X, F, qdd0, F, 0.0
+        return st, np.zeros(k), 0, 0.0, e, e, e, e, e, np.zeros(0), qdd0, X, F, qdd0, F, 0.0, 0
     W = np.ascontiguousarray(Phi[nb:, nb:])  # (27): S Φ Sᵀ, Φ symmetric
     for i in range(lev.shape[0] - 1):
         a, z = lev[i], lev[i + 1]
@@ -531,7 +533,7 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     G = -np.ascontiguousarray(JcbarT[:, nb:])  # (9)
     f0 = mu_c + p_c
     if st:
-        return st, np.zeros(k), 0, 0.0, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd0, F, 0.0
+        return st, np.zeros(k), 0, 0.0, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd0, F, 0.0, 0
     tau = motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jt, np.zeros(rt.shape[0]), rt, post, G, f0, Cf, tf, Ci,
                         rcond[0], rcond[1], rcond[2])
     n_active, err = 0, 0.0
@@ -545,7 +547,14 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
         for j in range(lev[i], lev[i + 1]):
             errs[i] = max(errs[i], abs(np.dot(Jt[j], qdd) - rt[j]))
             scale = max(scale, abs(rt[j]))
-    return 0, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale
+    n_over = 0
+    for j in range(k):
+        if not np.isfinite(tau[j]):
+            n_over = -1
+            break
+        if abs(tau[j]) > tau_max[j]:
+            n_over += 1
+    return 0, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale, n_over
 
 
 def warm_up() -> None:
@@ -579,7 +588,7 @@ def warm_up() -> None:
     rcond = np.array([1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6])
     first_solve(A, z, z, Jc, np.zeros(m), nb, Jt, np.ones(2), np.array([0, 1]), np.array([[1, 2, 0]]),
                 np.zeros((0, m)), np.zeros(0), np.zeros((0, m)), Cc, -np.ones(2 * m), np.zeros(2 * m, dtype=np.int64),
-                1e-8, rcond, np.array([1, 8]))
+                1e-8, rcond, np.array([1, 8]), np.ones(k))
 
 
 def restricted_pinv(W_f: np.ndarray, Z: np.ndarray, free: np.ndarray, rank_tol: float):
