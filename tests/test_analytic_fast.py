@@ -362,3 +362,55 @@ def test_every_joint_at_its_limit_is_a_command_not_an_exception(robot):
     assert np.all(np.abs(fast.tau) <= 1e-3)
     assert fast.info["saturated"] == r.na
     np.testing.assert_allclose(fast.tau, ref.tau, atol=1e-12)
+
+
+def _same_command(a, b) -> None:
+    """Two commands equal bit for bit: τ, q̈, wrenches, status and info (not the timings)."""
+    np.testing.assert_array_equal(a.tau, b.tau)
+    np.testing.assert_array_equal(a.qdd, b.qdd)
+    assert len(a.wrenches) == len(b.wrenches)
+    for wa, wb in zip(a.wrenches, b.wrenches, strict=True):
+        np.testing.assert_array_equal(wa, wb)
+    assert a.status == b.status
+    assert a.info == b.info
+
+
+def test_kept_state_equals_a_fresh_controller_as_the_task_set_changes(robot):
+    """One controller steps a scene that changes (a task's priority, a task switched off and on, a
+    task and a contact-force task added, a contact removed, a contact's friction and ramp): at each
+    change and at the two steps after it (the same objects again: the kept levels and terms table),
+    its command equals a fresh controller's at the same state, bit for bit. A kept table or level
+    set that outlived a change would give the old task set's torque (a52d96d reused the table of
+    the same tasks in the same order with its old level boundaries after a priority change:
+    3.5e-11 N·m here, 7e-10 after the task was switched back on)."""
+    r = robot
+    contacts = _feet(r)
+    tasks = [*_tasks(r, 0), wbc.PostureTask(r)]
+    foot = wbc.FrameTask(r.foot("right"), "position")
+    foot.set_reference(r.placement(r.foot("right")).translation)
+    changes = [
+        ("none", lambda: None),
+        ("priority", lambda: setattr(tasks[1], "priority", 1)),  # the torso in its own level
+        ("switched off", lambda: setattr(tasks[0], "active", False)),
+        ("switched on", lambda: setattr(tasks[0], "active", True)),
+        ("force task", lambda: tasks.append(wbc.ContactForceTask(contacts[1], components=[2], wrench=[0, 0, 200.0, 0, 0, 0]))),
+        ("friction", lambda: setattr(contacts[0], "mu", 0.3)),  # a contact changed, the tasks kept
+        ("ramp", lambda: setattr(contacts[1], "ramp", 0.5)),
+        ("contact removed", lambda: contacts.pop()),
+        ("task added", lambda: tasks.append(foot)),
+    ]
+    ctrl = AnalyticController()
+    kept = []
+    for i, (_, change) in enumerate(changes):
+        change()
+        for k in range(3):  # the step at the change, then the same objects again
+            q, v = _state(r, 3 * i + k)
+            r.update(q, v)
+            cmd = ctrl.compute(r, contacts, tasks)
+            kept.append(ctrl._split_kept)
+            assert cmd.info["path"] == "fast"
+            _same_command(cmd, AnalyticController().compute(r, contacts, tasks))
+    # the last step of every change kept the split (and with it the levels and the table); a
+    # contact's change keeps the tasks' split: the table follows the contact's revision
+    assert kept[2::3] == [True] * len(changes)
+    assert kept[3::3] == [False, False, False, False, True, True, False, False]  # mu, ramp: kept

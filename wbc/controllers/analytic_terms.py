@@ -147,6 +147,7 @@ class _Entry:
         m = self.buf.Jc.shape[0]
         self.objs = [*ordered, *contacts, *force]
         self.revs: tuple = ()
+        self.sizes: tuple = ()  # the (strict, posture) levels' row counts it was built for
         n_c = len(contacts)
         tab = self.table
         self.out = StepRows(tab.Jt, tab.rt, lev, post, robot.S, self.buf.Jc, self.buf.drift, np.zeros((n_c, 3)),
@@ -195,13 +196,15 @@ class AnalyticTerms:
         if robot.frame_kernel is None:
             return python_rows(robot, contacts, strict, posture, force)
         ordered = [t for level in (*strict, *posture) for t in level]
+        # the levels' row counts: the same tasks in the same order may be levelled otherwise (a priority changed)
+        sizes = ([sum(t.dim for t in level) for level in strict], [sum(t.dim for t in level) for level in posture])
         for c, o, f, e in self._entries:
-            if c == contacts and o == ordered and f == force:
+            if c == contacts and o == ordered and f == force and e.sizes == sizes:
                 self._last = e
                 return e.rows(robot)
-        lev, post = _blocks([sum(t.dim for t in level) for level in strict],
-                            [sum(t.dim for t in level) for level in posture], robot.na)
+        lev, post = _blocks(*sizes, robot.na)
         entry = _Entry(robot, list(contacts), ordered, lev, post, list(force))
+        entry.sizes = sizes
         if len(self._entries) >= MAX_TABLES:
             self._entries.pop(0)
         self._entries.append((list(contacts), ordered, list(force), entry))
