@@ -393,7 +393,7 @@ def test_kept_state_equals_a_fresh_controller_as_the_task_set_changes(robot):
         ("priority", lambda: setattr(tasks[1], "priority", 1)),  # the torso in its own level
         ("switched off", lambda: setattr(tasks[0], "active", False)),
         ("switched on", lambda: setattr(tasks[0], "active", True)),
-        ("force task", lambda: tasks.append(wbc.ContactForceTask(contacts[1], components=[2], wrench=[0, 0, 200.0, 0, 0, 0]))),
+        ("force task", lambda: tasks.append(wbc.ContactForceTask(contacts[1], [0, 0, 200.0, 0, 0, 0], components=[2]))),
         ("friction", lambda: setattr(contacts[0], "mu", 0.3)),  # a contact changed, the tasks kept
         ("ramp", lambda: setattr(contacts[1], "ramp", 0.5)),
         ("contact removed", lambda: contacts.pop()),

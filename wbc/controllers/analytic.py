@@ -79,7 +79,9 @@ with ``wbc.dynamics``, an eigen-decomposition of W and numpy. Step 6's logic, th
 scores and the internal-force rows are one code for both. Where the kernel cannot vouch for the
 reference's answer (a near-singular A or Λc⁻¹, W's spectrum too close to ``rank_tol``) the step
 runs on the reference path (on the tasks' Python terms) and says why
-(``info["fast_fallback"]``); ``info["path"]`` is ``fast`` or ``reference``.
+(``info["fast_fallback"]``); ``info["path"]`` is ``fast`` or ``reference``. While the base's split
+is kept (``Controller._split_kept``: the same objects, the tasks' revisions unchanged) the fast path
+takes the last step's levels and terms table again; an unsaturated step skips step 6.
 
 Near-singular mass matrices (links of zero inertia and no armature: iCub's A has condition
 ≈ 4e18, romeo's is singular): ``wbc.dynamics`` factorises A + δ I on the joint rows, δ a
