@@ -188,7 +188,7 @@ class AnalyticTerms:
         ``posture``: the levels of ``AnalyticController.levels``; ``force``: the contact-force tasks;
         ``kept``: the same robot, objects and revisions as the last call's (``Controller._split_kept``):
         its table again."""
-        if kept and self._last is not None:
+        if kept and self._last is not None and robot.frame_kernel is not None:
             return self._last.rows(robot)
         self._last = None
         index = {id(c) for c in contacts}
