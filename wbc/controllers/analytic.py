@@ -79,7 +79,9 @@ with ``wbc.dynamics``, an eigen-decomposition of W and numpy. Step 6's logic, th
 scores and the internal-force rows are one code for both. Where the kernel cannot vouch for the
 reference's answer (a near-singular A or Λc⁻¹, W's spectrum too close to ``rank_tol``) the step
 runs on the reference path (on the tasks' Python terms) and says why
-(``info["fast_fallback"]``); ``info["path"]`` is ``fast`` or ``reference``.
+(``info["fast_fallback"]``); ``info["path"]`` is ``fast`` or ``reference``. While the base's split
+is kept (``Controller._split_kept``: the same objects, the tasks' revisions unchanged) the fast path
+takes the last step's levels and terms table again; an unsaturated step skips step 6.
 
 Near-singular mass matrices (links of zero inertia and no armature: iCub's A has condition
 ≈ 4e18, romeo's is singular): ``wbc.dynamics`` factorises A + δ I on the joint rows, δ a
@@ -132,6 +134,8 @@ from .base import Command, Controller, FallbackPolicy, NumericalFailure, registe
 VIOLATION_TOL = 1e-9
 #: a row the clamp's correction pushes out is added to the active set above this [N, N·m]
 NEW_VIOLATION_TOL = 1e-6
+#: step 6's info when no joint is over its limit
+UNSATURATED = {"saturated": 0, "saturation_passes": 0, "saturation_clipped": 0}
 
 
 def _stacked_terms(robot, level: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -214,6 +218,7 @@ class AnalyticController(Controller):
         self._ci: np.ndarray | None = None  # this step's V.A rows
         self._at_first: tuple = (None,)  # the first solve's (τ, q̈, level errors, f* scale)
         self._va: tuple = (None, None)  # (the contacts' key, internal_forces.va_layout of them)
+        self._levels: tuple | None = None  # the last step's AnalyticController.levels
         # the compiled step's thresholds and tolerances (first_solve's rcond)
         self._rcond = np.array([self.task_rcond, POSTURE_RCOND, INTERNAL_RCOND, WEIGHTED_RCOND, self.clamp_margin,
                                 self.regularisation, VIOLATION_TOL, NEW_VIOLATION_TOL])
@@ -246,17 +251,21 @@ class AnalyticController(Controller):
 
     def _solve(self, robot, contacts: list, motion: list, force_tasks: list) -> Command:
         t0 = time.perf_counter()
-        strict, posture = self.levels(motion)
+        kept = self._split_kept and self._levels is not None  # the last step's objects, unchanged
+        if not kept:
+            self._levels = self.levels(motion)
+        strict, posture = self._levels  # type: ignore[misc]
         # the fast path: every built-in task's and contact's rows by one compiled call (J̇v folded
         # into f*: the levels' (J, 0, f* − J̇v)); a user's task joins them by its Python terms
-        self._rows = self._terms.rows(robot, contacts, strict, posture, force_tasks) if self.fast else None
+        self._rows = self._terms.rows(robot, contacts, strict, posture, force_tasks, kept) if self.fast else None
         self._ci = None
         path, floor, wpz = "reference", 0.0, None
         built = fast_terms(self, robot, contacts, self._rows) if self._rows is not None else None
         # this step's clamp: compiled, or numpy (a fallback is the whole reference)
         self._compiled = isinstance(built, tuple)
+        n_over = None  # the joints over their limit, where the kernel counted them (-1: τ not finite)
         if isinstance(built, tuple):
-            terms, wpz, first = built
+            terms, wpz, first, n_over = built
             levels = self._rows.levels  # type: ignore[union-attr]
             path = "fast"
             t_build = time.perf_counter()
@@ -270,12 +279,16 @@ class AnalyticController(Controller):
             terms, floor = self._reference_terms(robot, contacts, levels, rows)
             t_build = time.perf_counter()
             first = self._torque(robot, contacts, force_tasks, terms, wpz)
-        if not np.all(np.isfinite(first[0])):
+        if n_over == -1 or (n_over is None and not np.all(np.isfinite(first[0]))):
             # a NaN/inf in a reference, a gain or a model term: a failure status, not NaN torques
             raise NumericalFailure("non-finite torque (check the task references and gains)",
                                    timings={"build": t_build - t0})
-        tau, info, status = self._saturate(robot, contacts, force_tasks, terms, levels, first,
-                                           None if wpz is None else wpz[1])
+        if n_over == 0:  # no joint over its limit: step 6 does nothing
+            tau, info, status = first
+            info.update(UNSATURATED)
+        else:
+            tau, info, status = self._saturate(robot, contacts, force_tasks, terms, levels, first,
+                                               None if wpz is None else wpz[1])
         info["path"] = path
         if built is not None and path == "reference":
             info["fast_fallback"] = built  # why the compiled terms were not used
@@ -373,7 +386,7 @@ class AnalyticController(Controller):
         tau, info, status = first
         over = np.abs(tau) > tmax
         if not over.any():
-            info.update(saturated=0, saturation_passes=0, saturation_clipped=0)
+            info.update(UNSATURATED)
             return tau, info, status
         conditions = condition_rows(contacts) if self.reaction_force_control and contacts else None
         n_over = int(np.count_nonzero(over))

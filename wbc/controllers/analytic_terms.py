@@ -15,6 +15,8 @@ level by level, so each level's rows are one block of the buffers.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ..contacts import stack_terms
@@ -58,23 +60,35 @@ class StepRows:
     tasks' rows Cf (nf, m) and targets tf (nf,) [N, N·m]. The compiled terms' are views of the
     table's buffers, valid until the next :meth:`AnalyticTerms.rows`."""
 
-    __slots__ = ("Jt", "rt", "lev", "post", "levels", "posture", "Jc", "dJc", "centres", "rotations", "Cf", "tf")
+    __slots__ = ("Jt", "rt", "lev", "post", "levels", "posture", "Jc", "dJc", "centres", "rotations", "Cf", "tf",
+                 "blocks", "_zero", "_S", "_flags")
 
     def __init__(self, Jt, rt, lev, post, S, Jc, dJc, centres, rotations, Cf, tf) -> None:
         self.Jt, self.rt, self.lev, self.post = Jt, rt, lev, post
-        zero = np.zeros(Jt.shape[0])
-        self.levels = [(Jt[a:b], zero[a:b], rt[a:b]) for a, b in zip(lev[:-1], lev[1:], strict=True)]
+        self._zero = zero = np.zeros(Jt.shape[0])
+        self.blocks = [slice(a, b) for a, b in zip(lev[:-1], lev[1:], strict=True)]  # the strict levels' rows
+        self.levels = [(Jt[s], zero[s], rt[s]) for s in self.blocks]
         self.posture: list = []
         self.Jc, self.dJc, self.centres, self.rotations, self.Cf, self.tf = Jc, dJc, centres, rotations, Cf, tf
-        self.every(S, zero)
+        self._S: tuple = (None, b"")  # (S, its bytes)
+        self._flags: tuple | None = None  # post[:, 2] of ``posture``
+        self.every(S)
 
-    def every(self, S: np.ndarray, zero: np.ndarray | None = None) -> None:
-        """Mark the posture levels whose J is S (every actuated joint, in order): ``post[:, 2]``."""
-        if zero is None:
-            zero = self.posture[0][1].base if self.posture else np.zeros(0)
-        post, Jt, rt = self.post, self.Jt, self.rt
-        post[:, 2] = [(b - a) == S.shape[0] and bool(np.array_equal(Jt[a:b], S)) for a, b, _ in post]
-        self.posture = [(Jt[a:b], zero[a:b], rt[a:b], bool(e)) for a, b, e in post]
+    def every(self, S: np.ndarray) -> None:
+        """Mark the posture levels whose J is S (every actuated joint, in order): ``post[:, 2]``.
+        ``posture``'s views are made again only when a flag changes (the buffers are the same)."""
+        post, Jt = self.post, self.Jt
+        if self._S[0] is not S:
+            self._S = (S, S.tobytes())
+        s_bytes, n = self._S[1], S.shape[0]
+        # equal bytes are equal arrays (S has no NaN); else array_equal decides (−0.0 == 0.0)
+        flags = tuple((b - a) == n and (Jt[a:b].tobytes() == s_bytes or bool(np.array_equal(Jt[a:b], S)))
+                      for a, b, _ in post)
+        if flags != self._flags:
+            self._flags = flags
+            post[:, 2] = flags
+            zero, rt = self._zero, self.rt
+            self.posture = [(Jt[a:b], zero[a:b], rt[a:b], bool(e)) for a, b, e in post]
 
 
 def _blocks(sizes_strict: list[int], sizes_posture: list[int], na: int) -> tuple[np.ndarray, np.ndarray]:
@@ -133,6 +147,7 @@ class _Entry:
         m = self.buf.Jc.shape[0]
         self.objs = [*ordered, *contacts, *force]
         self.revs: tuple = ()
+        self.sizes: tuple = ()  # the (strict, posture) levels' row counts it was built for
         n_c = len(contacts)
         tab = self.table
         self.out = StepRows(tab.Jt, tab.rt, lev, post, robot.S, self.buf.Jc, self.buf.drift, np.zeros((n_c, 3)),
@@ -164,25 +179,36 @@ class AnalyticTerms:
 
     def __init__(self) -> None:
         self._entries: list[tuple[list, list, list, _Entry]] = []
+        self._last: _Entry | None = None  # the last step's table (None: the Python terms)
 
-    def rows(self, robot, contacts: list, strict: list[list], posture: list[list], force: list) -> StepRows:
+    def rows(self, robot, contacts: list, strict: list[list], posture: list[list], force: list,
+             kept: bool = False) -> StepRows:
         """This step's rows (:class:`StepRows`) at the robot's state (off the compiled frame
         path, ``robot.frame_kernel`` None, by the Python terms: :func:`python_rows`). ``strict``,
-        ``posture``: the levels of ``AnalyticController.levels``; ``force``: the contact-force tasks."""
+        ``posture``: the levels of ``AnalyticController.levels``; ``force``: the contact-force tasks;
+        ``kept``: the same robot, objects and revisions as the last call's (``Controller._split_kept``):
+        its table again."""
+        if kept and self._last is not None and robot.frame_kernel is not None:
+            return self._last.rows(robot)
+        self._last = None
         index = {id(c) for c in contacts}
         force = [ft for ft in force if id(ft.contact) in index]  # as force_rows: on this step's contacts
         if robot.frame_kernel is None:
             return python_rows(robot, contacts, strict, posture, force)
         ordered = [t for level in (*strict, *posture) for t in level]
+        # the levels' row counts: the same tasks in the same order may be levelled otherwise (a priority changed)
+        sizes = ([sum(t.dim for t in level) for level in strict], [sum(t.dim for t in level) for level in posture])
         for c, o, f, e in self._entries:
-            if c == contacts and o == ordered and f == force:
+            if c == contacts and o == ordered and f == force and e.sizes == sizes:
+                self._last = e
                 return e.rows(robot)
-        lev, post = _blocks([sum(t.dim for t in level) for level in strict],
-                            [sum(t.dim for t in level) for level in posture], robot.na)
+        lev, post = _blocks(*sizes, robot.na)
         entry = _Entry(robot, list(contacts), ordered, lev, post, list(force))
+        entry.sizes = sizes
         if len(self._entries) >= MAX_TABLES:
             self._entries.pop(0)
         self._entries.append((list(contacts), ordered, list(force), entry))
+        self._last = entry
         return entry.rows(robot)
 
 
@@ -190,28 +216,40 @@ def _c(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=float)
 
 
+@functools.lru_cache(maxsize=16)
+def _empty(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """No rows on m stacked wrench components: (0, m), (0,) and (0,) int arrays (shared: nothing
+    can write a zero-size array)."""
+    return np.zeros((0, m)), np.zeros(0), np.zeros(0, dtype=np.int64)
+
+
+@functools.lru_cache(maxsize=16)
+def _iprm(clamp_on: bool, clamp_iterations: int) -> np.ndarray:
+    """first_solve's integer parameters (clamp on, clamp iterations)."""
+    return np.array([clamp_on, clamp_iterations], dtype=np.int64)
+
+
 def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     """Steps 1-5 of ``ctrl``'s step (an ``AnalyticController``) by the compiled
     :func:`~.analytic_kernel.first_solve` on this step's ``rows``: (StepTerms, (W⁺ (k, k),
-    Z (k, z)), (τ (k,), info, status)), or the reason (str, ``analytic_kernel.STATUS``) why the
-    reference path must build the step."""
+    Z (k, z)), (τ (k,), info, status), the joints with |τ_j| > τ_max,j (−1: τ is not finite)), or
+    the reason (str, ``analytic_kernel.STATUS``) why the reference path must build the step."""
     m = rows.Jc.shape[0]
     use = ctrl.internal_forces or rows.Cf.shape[0]
-    Ci = ctrl._internal_rows(robot, contacts) if ctrl.internal_forces and m else np.zeros((0, m))
+    none = _empty(m)
+    Ci = ctrl._internal_rows(robot, contacts) if ctrl.internal_forces and m else none[0]
     clamp_on = ctrl.reaction_force_control and bool(contacts)
-    none = (np.zeros((0, m)), np.zeros(0), np.zeros(0, dtype=np.int64))
     C, d, fz = condition_rows(contacts) if clamp_on else none
     Cf, tf = (rows.Cf, rows.tf) if use else none[:2]
-    st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale = first_solve(
+    st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale, n_over = first_solve(
         _c(robot.A), _c(robot.b), _c(robot.g), rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev,
-        rows.post, Cf, tf, Ci, C, d, fz, ctrl.rank_tol, ctrl._rcond,
-        np.array([clamp_on, ctrl.clamp_iterations], dtype=np.int64))
+        rows.post, Cf, tf, Ci, C, d, fz, ctrl.rank_tol, ctrl._rcond, _iprm(clamp_on, ctrl.clamp_iterations),
+        _c(robot.tau_max))
     if st:
         return STATUS[st]
-    lev = rows.lev
-    terms = StepTerms(W, PhiS, G, f0, qdd0, [X[a:b] for a, b in zip(lev[:-1], lev[1:], strict=True)],
-                      [F[a:b] for a, b in zip(lev[:-1], lev[1:], strict=True)], rows.posture)
-    ctrl._at_first = (tau, qdd, [float(e) for e in errs], float(scale))
+    blocks = rows.blocks
+    terms = StepTerms(W, PhiS, G, f0, qdd0, [X[s] for s in blocks], [F[s] for s in blocks], rows.posture)
+    ctrl._at_first = (tau, qdd, errs.tolist(), float(scale))
     info: dict = {"w_rank": W.shape[0] - Z.shape[1]}
     status = "ok"
     if clamp_on:
@@ -219,4 +257,4 @@ def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
         if n_active:
             status = "clamped"
             info["clamp_task_force_error"] = err
-    return terms, (Wp, Z), (tau, info, status)
+    return terms, (Wp, Z), (tau, info, status), n_over
