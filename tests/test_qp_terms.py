@@ -480,3 +480,42 @@ def test_gains_set_at_every_step_are_read_in_place(compiled_robot):
     assert a.status == b.status == "ok", (a.info, b.info)
     assert np.abs(a.tau - b.tau).max() <= 1e-10
     assert np.abs(a.tau - before).max() > 1e-3
+
+
+def test_a_kept_build_equals_a_fresh_controller_as_the_task_set_changes(compiled_robot):
+    """One QP controller steps a scene that changes (a task's priority, a task switched off and on,
+    a contact-force task added, a contact's friction and ramp, a contact removed, a task added): at
+    each change and at the two steps after it (the same objects again: the kept split and build),
+    its command equals a fresh controller's at the same state. A kept table or layout that outlived
+    a change would give the old task set's torque."""
+    r = compiled_robot
+    contacts, tasks = _setup(r, 11, "double", user=False)
+    tasks = [t for t in tasks if t.role == "motion"]
+    foot = wbc.FrameTask(r.foot("right"), "position", kp=10.0)
+    foot.set_reference(r.placement(r.foot("right")).translation)
+    changes = [
+        lambda: None,
+        lambda: setattr(tasks[1], "priority", 1),
+        lambda: setattr(tasks[0], "active", False),
+        lambda: setattr(tasks[0], "active", True),
+        lambda: tasks.append(wbc.ContactForceTask(contacts[1], [0, 0, 200.0, 0, 0, 0], components=[2])),
+        lambda: setattr(contacts[0], "mu", 0.3),
+        lambda: setattr(contacts[1], "ramp", 0.5),
+        lambda: contacts.pop(),
+        lambda: tasks.append(foot),
+    ]
+    ctrl = QpController()
+    rng = np.random.default_rng(5)
+    q0 = r.q.copy()
+    for change in changes:
+        change()
+        for _ in range(3):
+            q = q0.copy()
+            q[7:] += 0.01 * rng.standard_normal(r.na)
+            r.update(q, 0.1 * rng.standard_normal(r.nv))
+            a, b = ctrl.compute(r, contacts, tasks), QpController().compute(r, contacts, tasks)
+            assert a.status == b.status, (a.info, b.info)
+            # 1e-9: a fresh controller solves its first step with every torque row, a kept one screens
+            # them (test_torque_row_screening_gives_the_unscreened_command: 1e-9); a stale build is off by more
+            assert np.abs(a.tau - b.tau).max() <= 1e-9
+            assert np.abs(a.qdd - b.qdd).max() <= 1e-9
