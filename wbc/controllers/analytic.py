@@ -126,7 +126,7 @@ from ..linalg import (
 )
 from ..tasks import POSTURE_PRIORITY
 from .analytic_kernel import clamp, motion_torque, restricted_pinv
-from .analytic_limits import StepTerms, better, condition_rows, level_errors, score
+from .analytic_limits import StepTerms, better, condition_rows, level_errors, level_scale, score
 from .analytic_terms import AnalyticTerms, StepRows, fast_terms, force_rows
 from .base import Command, Controller, FallbackPolicy, NumericalFailure, register
 
@@ -168,7 +168,7 @@ class AnalyticController(Controller):
             clamp's inverse (relative to W's largest eigenvalue).
         task_rcond: relative singular-value threshold of each level's (X W⁺ Xᵀ) inverse.
         degraded_tol: the status is ``degraded`` (not ``ok``) when the model's task
-            acceleration misses f* by more than ``degraded_tol · (1 + max|f*|)`` [m/s², rad/s²].
+            acceleration misses f* by more than ``degraded_tol · (1 + max|f* − J̇v|)`` [m/s², rad/s²].
         fast: build the step's terms and W⁺ by the compiled kernel (``analytic_kernel``);
             False: by ``wbc.dynamics`` and an eigen-decomposition (the reference path). Steps
             2-6 are the same code on both; ``info["path"]`` says which built the step.
@@ -299,7 +299,7 @@ class AnalyticController(Controller):
         else:
             qdd = terms.qdd(tau)
             errors = level_errors(levels, qdd)
-            f_scale = max((float(np.max(np.abs(fs), initial=0.0)) for _, _, fs in levels), default=0.0)
+            f_scale = max((level_scale(dJ, fs) for _, dJ, fs in levels), default=0.0)
         wrenches = split(contacts, terms.wrenches(tau))
         t_end = time.perf_counter()
         info["task_acc_error"] = max(errors, default=0.0)

@@ -98,19 +98,25 @@ def better(a: list[float], b: list[float]) -> bool:
     return False
 
 
+def level_scale(dJ: np.ndarray, fs: np.ndarray) -> float:
+    """max |f* − J̇v| [m/s², rad/s²] of a level (J, J̇v, f*): the scale of its error's tolerance,
+    ``degraded_tol · (1 + scale)``. The fast path's levels hold (J, 0, f* − J̇v): the same number."""
+    return float(np.max(np.abs(fs - dJ), initial=0.0))
+
+
 def score(t: StepTerms, levels: list, conditions, tau: np.ndarray, degraded_tol: float,
           violation_tol: float) -> list[float]:
     """A torque candidate's errors in priority order, for :func:`better`: the contact conditions'
     largest violation max(C f − d) [N, N·m] (``conditions``: :func:`condition_rows`' output, or
     None without reaction-force control), then each strict level's max |J q̈ + J̇v − f*|
     (``levels``: (J, J̇v, f*) each); an entry within its tolerance (``violation_tol``; for a
-    level ``degraded_tol · (1 + max|f*|)``) is 0."""
+    level ``degraded_tol · (1 + max|f* − J̇v|)``, :func:`level_scale`) is 0."""
     qdd = t.qdd(tau)  # (10)
     out = []
     if conditions is not None:
         C, d, _ = conditions
         viol = float(np.max(C @ t.wrenches(tau) - d, initial=0.0))  # (9), Fig. 2
         out.append(viol if viol > violation_tol else 0.0)
-    for (_, _, fs), err in zip(levels, level_errors(levels, qdd), strict=True):
-        out.append(err if err > degraded_tol * (1.0 + float(np.max(np.abs(fs), initial=0.0))) else 0.0)
+    for (_, dJ, fs), err in zip(levels, level_errors(levels, qdd), strict=True):
+        out.append(err if err > degraded_tol * (1.0 + level_scale(dJ, fs)) else 0.0)
     return out
