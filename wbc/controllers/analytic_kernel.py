@@ -1,10 +1,11 @@
 """The analytic controller's compiled terms: the contact dynamics (5)-(12), each strict level's
 task dynamics (15)-(18), (21), (23), and W⁺ of (27) without an eigen-decomposition (numba).
 
-``AnalyticController(fast=True)`` (the default) builds its :class:`~.analytic_limits.StepTerms`
-here; steps 2-6 then run the same code as the reference path (``fast=False``, which builds the
-terms with ``wbc.dynamics`` and takes W⁺ from ``wbc.linalg.pinv_sym``). The two builds are
-pinned equal by ``tests/test_analytic_fast.py``.
+``AnalyticController(fast=True)`` (the default) runs steps 1-5 here in one call
+(:func:`first_solve`) and builds its :class:`~.analytic_limits.StepTerms` from it; step 6 (the
+torque limits) is then the same code as the reference path's (``fast=False``, which builds the
+terms with ``wbc.dynamics`` and takes W⁺ from ``wbc.linalg.pinv_sym``). The two are pinned equal
+by ``tests/test_analytic_fast.py``. The dense linear algebra is ``wbc.linalg_compiled``'s.
 
 Factorisations, each done once per step: a Cholesky of A (nv) by compiled loops, A⁻¹ from its
 triangular inverse (then A⁻¹Jcᵀ, A⁻¹(b + g) by products); a Cholesky of Λc⁻¹ (m);
@@ -34,6 +35,7 @@ import numpy as np
 from numba import njit
 
 from ..linalg import CHOL_PIVOT_MARGIN, CONTACT_RCOND, INERTIA_RCOND, TASK_LAMBDA_RCOND, TINY
+from ..linalg_compiled import chol, chol_inverse, left_null, pinv, spd_inverse, weighted_inverse
 
 # Every kernel is compiled with error_model="numpy": a division by zero gives inf/NaN (caught as
 # a non-finite torque, a failure status), never a Python exception out of the control loop.
@@ -53,77 +55,6 @@ RANK_MARGIN = 4.0
 
 
 @njit(cache=True, error_model="numpy")
-def _chol(M, L):  # pragma: no cover - compiled
-    """Lower Cholesky factor L (n, n) of M (n, n) in place (upper part zeroed); returns
-    (smallest, largest) pivot, the smallest 0 when M is not positive definite."""
-    n = M.shape[0]
-    dmin = np.inf
-    dmax = 0.0
-    for j in range(n):
-        for i in range(j):
-            L[i, j] = 0.0
-        s = M[j, j]
-        for p in range(j):
-            s -= L[j, p] * L[j, p]
-        if not s > 0.0:
-            return 0.0, dmax
-        d = np.sqrt(s)
-        L[j, j] = d
-        dmin = min(dmin, d)
-        dmax = max(dmax, d)
-        for i in range(j + 1, n):
-            s = M[i, j]
-            for p in range(j):
-                s -= L[i, p] * L[j, p]
-            L[i, j] = s / d
-    return dmin, dmax
-
-
-@njit(cache=True, error_model="numpy")
-def _chol_inverse(L):  # pragma: no cover - compiled
-    """M⁻¹ (n, n) from M's lower Cholesky factor L: (L⁻¹)ᵀ L⁻¹, symmetric. L⁻¹ row by row, each
-    row a combination of the rows above (contiguous access)."""
-    n = L.shape[0]
-    Li = np.zeros((n, n))
-    for i in range(n):
-        d = 1.0 / L[i, i]
-        for p in range(i):
-            a = L[i, p]
-            for j in range(p + 1):
-                Li[i, j] -= a * Li[p, j]
-        for j in range(i):
-            Li[i, j] *= d
-        Li[i, i] = d
-    Minv = np.ascontiguousarray(Li.T @ Li)
-    for i in range(n):  # symmetric to the last bit
-        for j in range(i):
-            s = 0.5 * (Minv[i, j] + Minv[j, i])
-            Minv[i, j] = s
-            Minv[j, i] = s
-    return Minv
-
-
-@njit(cache=True, error_model="numpy")
-def _spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
-    """M⁺ (n, n) of a symmetric PSD M: by Cholesky when its pivots pass the test of
-    ``wbc.linalg.spd_inverse_solve`` (with ``scale`` its ``ref``), else by an eigen-decomposition
-    dropping eigenvalues at or below rcond · max(largest, scale)."""
-    n = M.shape[0]
-    L = np.empty((n, n))
-    dmin, dmax = _chol(M, L)
-    if dmin > 0.0 and dmin * dmin > rcond * max(dmax * dmax, scale) * CHOL_PIVOT_MARGIN:
-        return _chol_inverse(L)
-    w, V = np.linalg.eigh(M)
-    thr = rcond * max(w.max(), scale, TINY)
-    out = np.zeros((n, n))
-    for j in range(n):
-        if w[j] > thr:
-            v = V[:, j]
-            out += np.outer(v / w[j], v)
-    return out
-
-
-@njit(cache=True, error_model="numpy")
 def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
     """(status, Phi (nv, nv), AinvJcT (nv, m), Lambda_c (m, m), JcbarT (m, nv), mu_c (m,), p_c (m,),
     qdd0 (nv,)): the contact dynamics (5)-(10) of A (nv, nv), b, g (nv,), Jc (m, nv), J̇c v (m,);
@@ -132,10 +63,10 @@ def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
     nv = A.shape[0]
     m = Jc.shape[0]
     L = np.empty((nv, nv))
-    dmin, dmax = _chol(A, L)
+    dmin, dmax = chol(A, L)
     if not (dmin > 0.0 and dmin * dmin > INERTIA_RCOND * dmax * dmax):
         return 1, L, np.zeros((nv, m)), np.zeros((m, m)), np.zeros((m, nv)), np.zeros(m), np.zeros(m), b
-    Ainv = _chol_inverse(L)
+    Ainv = chol_inverse(L)
     bg = b + g
     if m == 0:
         return (0, Ainv, np.zeros((nv, 0)), np.zeros((0, 0)), np.zeros((0, nv)), np.zeros(0), np.zeros(0),
@@ -144,10 +75,10 @@ def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
     Lc_inv = Jc @ AinvJcT
     Lc_inv = 0.5 * (Lc_inv + Lc_inv.T)
     Lm = np.empty((m, m))
-    dmin, dmax = _chol(Lc_inv, Lm)
+    dmin, dmax = chol(Lc_inv, Lm)
     if not (dmin > 0.0 and dmin * dmin > CONTACT_RCOND * dmax * dmax * CHOL_PIVOT_MARGIN):
         return 2, Ainv, AinvJcT, Lm, np.zeros((m, nv)), np.zeros(m), np.zeros(m), b
-    Lambda_c = _chol_inverse(Lm)  # (5)
+    Lambda_c = chol_inverse(Lm)  # (5)
     JcbarT = Lambda_c @ AinvJcT.T  # (8)
     mu_c = JcbarT @ b - Lambda_c @ dJc  # (6)
     p_c = JcbarT @ g  # (7)
@@ -170,7 +101,7 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no
     JAJcL = JAJc @ Lambda_c
     for i in range(r):
         free[i] = Linv[i, i] + np.dot(JAJcL[i], JAJc[i])
-    Lam = _spd_inverse(Linv, TASK_LAMBDA_RCOND, free.max())  # (15)
+    Lam = spd_inverse(Linv, TASK_LAMBDA_RCOND, free.max())  # (15)
     JbarT = Lam @ JPhi  # (16)
     mu = JbarT @ b - Lam @ dJ  # (17)
     if AinvJcT.shape[1]:
@@ -179,42 +110,6 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no
     F = Lam @ fs + mu + p  # (21)
     X = np.ascontiguousarray(JbarT[:, nb:])  # (23)
     return X, F
-
-
-@njit(cache=True, error_model="numpy")
-def _left_null(B):  # pragma: no cover - compiled
-    """An orthonormal basis (m, m − rank) of null(Bᵀ), B (m, n). Where B has full column rank
-    (rank n < m, clearly: its R's diagonal within 1e-6 of its largest), the last m − n columns of
-    the complete Q of B, from a QR of [B I] (m, n + m); else the left singular vectors past the
-    numerical rank (singular values above 1e-12 of the largest). Where n >= m and a QR of Bᵀ says B
-    has rank m clearly: none (m, 0)."""
-    m, n = B.shape
-    if n < m:
-        A = np.zeros((m, n + m))
-        A[:, :n] = B
-        for i in range(m):
-            A[i, n + i] = 1.0
-        Q, R = np.linalg.qr(A)  # Q (m, m): its first n columns span range(B) when B has full column rank
-        rmax, rmin = 0.0, np.inf
-        for i in range(n):
-            rmax = max(rmax, abs(R[i, i]))
-            rmin = min(rmin, abs(R[i, i]))
-        if rmin > 1e-6 * max(rmax, TINY):
-            return np.ascontiguousarray(Q[:, n:])
-    else:  # rank m (clearly, by a QR of Bᵀ): null(Bᵀ) = {0}
-        _, R = np.linalg.qr(np.ascontiguousarray(B.T))
-        rmax, rmin = 0.0, np.inf
-        for i in range(m):
-            rmax = max(rmax, abs(R[i, i]))
-            rmin = min(rmin, abs(R[i, i]))
-        if rmin > 1e-6 * max(rmax, TINY):
-            return np.zeros((m, 0))
-    U, s, _ = np.linalg.svd(B)
-    rank = 0
-    for v in s:
-        if v > 1e-12 * max(s[0], TINY):
-            rank += 1
-    return np.ascontiguousarray(U[:, rank:])
 
 
 @njit(cache=True, error_model="numpy")
@@ -229,7 +124,7 @@ def null_basis(Jc, nb):  # pragma: no cover - compiled
     if nb == 0:
         N = np.eye(m)
     else:
-        N = _left_null(np.ascontiguousarray(Jc[:, :nb]))  # (m, m − rank): null(Jc,bᵀ)
+        N = left_null(np.ascontiguousarray(Jc[:, :nb]))  # (m, m − rank): null(Jc,bᵀ)
     nz = N.shape[1]
     if nz == 0:
         return 0, np.zeros((k, 0))
@@ -284,10 +179,10 @@ def pinv_null(W, Z, rank_tol):  # pragma: no cover - compiled
         return 0, W
     ZZ = Z @ Z.T
     L = np.empty((k, k))
-    dmin, _ = _chol(W + ZZ, L)
+    dmin, _ = chol(W + ZZ, L)
     if not dmin > 0.0:
         return 4, W
-    Minv = _chol_inverse(L)
+    Minv = chol_inverse(L)
     trace = 0.0
     top = 0.0  # ‖W‖_∞ (largest absolute row sum)
     inv_inf = 0.0  # ‖(W + ZZᵀ)⁻¹‖_∞
@@ -316,47 +211,14 @@ def w_pinv(W, Jc, nb, rank_tol):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _pinv(M, rcond, ref):  # pragma: no cover - compiled
-    """``wbc.linalg.pinv``: the SVD pseudo-inverse (n, m) of M (m, n), singular values at or below
-    rcond · (ref, or the largest if ref < 0) dropped."""
-    if M.shape[0] == 0 or M.shape[1] == 0:
-        return np.zeros((M.shape[1], M.shape[0]))
-    U, s, Vt = np.linalg.svd(M, full_matrices=False)
-    top = s[0] if ref < 0 else ref
-    keep = np.flatnonzero(s > rcond * max(top, TINY))
-    Vs = np.ascontiguousarray(Vt[keep].T)  # (n, kept) / s
-    for c in range(keep.shape[0]):
-        Vs[:, c] /= s[keep[c]]
-    return Vs @ np.ascontiguousarray(U[:, keep].T)
-
-
-@njit(cache=True, error_model="numpy")
-def _weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
-    """``wbc.linalg.weighted_inverse``: X# = M⁻¹ Xᵀ (X M⁻¹ Xᵀ)⁺ (k, r) (29), eigenvalues at or below
-    rcond · (ref, or the largest if ref < 0) dropped."""
-    MX = Minv @ np.ascontiguousarray(X.T)
-    if MX.shape[1] == 0:
-        return MX
-    G = X @ MX
-    w, V = np.linalg.eigh(0.5 * (G + G.T))
-    top = w[-1] if ref < 0 else ref
-    keep = np.flatnonzero(w > rcond * max(top, TINY))
-    Vk = np.ascontiguousarray(V[:, keep])  # (r, kept)
-    MV = MX @ Vk
-    for c in range(keep.shape[0]):
-        MV[:, c] /= w[keep[c]]
-    return MV @ np.ascontiguousarray(Vk.T)
-
-
-@njit(cache=True, error_model="numpy")
 def _lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
     """(ok, Y⁺ r (n,)) of Y (k, n) whose null space has the orthonormal basis Zn (n, z) (cut at
     rcond · its largest singular value, as ``np.linalg.pinv``): the least-squares solution in
-    null(Y)⊥ = range(B) (B: :func:`_left_null` of Zn) by a QR of Y B. ``ok`` False where the split
+    null(Y)⊥ = range(B) (B: :func:`~wbc.linalg_compiled.left_null` of Zn) by a QR of Y B. ``ok`` False where the split
     of Y's singular values at the cut is not clear (by ``RANK_MARGIN``, with σ_min(Y B) >=
     1/‖R⁻¹‖_F, σ_max <= ‖R‖_F, σ_max >= ‖R‖_F/√p): the caller takes the SVD pseudo-inverse."""
     n = Y.shape[1]
-    B = _left_null(np.ascontiguousarray(Zn)) if Zn.shape[1] else np.eye(n)
+    B = left_null(np.ascontiguousarray(Zn)) if Zn.shape[1] else np.eye(n)
     p = B.shape[1]
     if p == 0 or Y.shape[0] < p:
         return False, np.zeros(n)
@@ -396,13 +258,13 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
         Xi = np.ascontiguousarray(X[lev[i]:lev[i + 1]])
         Fi = F[lev[i]:lev[i + 1]]
         if i == 0:
-            Xs = _weighted_inverse(Xi, Wp, task_rcond, -1.0)  # (29)
+            Xs = weighted_inverse(Xi, Wp, task_rcond, -1.0)  # (29)
             tau += Xs @ (Fi - Xi @ tau)
             NT = NT - Xs @ Xi  # (32)
         else:
             Xh = Xi @ NT
             top = np.linalg.eigvalsh(Xi @ Wp @ Xi.T)[-1] if Xi.shape[0] else 0.0
-            Xs = _weighted_inverse(Xh, Wp, task_rcond, top)  # (29)
+            Xs = weighted_inverse(Xh, Wp, task_rcond, top)  # (29)
             tau += NT @ (Xs @ (Fi - Xi @ tau))
             NT = NT - NT @ Xs @ Xh  # (32)
     for i in range(post.shape[0]):
@@ -430,7 +292,7 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
     N = np.eye(nz)
     if Cf.shape[0]:
         M = Cf @ GZ
-        Mp = _pinv(M, internal_rcond, -1.0)
+        Mp = pinv(M, internal_rcond, -1.0)
         z = Mp @ (tf - Cf @ f_task)
         N = N - Mp @ M
     if Ci.shape[0]:
@@ -438,7 +300,7 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
         ref = -1.0
         if Cf.shape[0]:  # relative to the unprojected rows
             ref = np.linalg.svd(CGZ)[1][0] if CGZ.size else 0.0
-        z = z + N @ (_pinv(CGZ @ N, internal_rcond, ref) @ (-(Ci @ (f_task + GZ @ z))))
+        z = z + N @ (pinv(CGZ @ N, internal_rcond, ref) @ (-(Ci @ (f_task + GZ @ z))))
     return tau + Z @ z
 
 
@@ -461,8 +323,8 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
         return tau, 0, 0.0
     Q = W + reg * max(np.trace(W) / k, 1e-12) * np.eye(k)
     Lq = np.empty((k, k))
-    if _chol(Q, Lq)[0] > 0.0:  # W is PSD: Q is positive definite
-        Qinv = _chol_inverse(Lq)
+    if chol(Q, Lq)[0] > 0.0:  # W is PSD: Q is positive definite
+        Qinv = chol_inverse(Lq)
     else:
         Qinv = np.ascontiguousarray(np.linalg.inv(Q))
     X_top = np.linalg.eigvalsh(X @ Qinv @ X.T)[-1] if X.shape[0] else 0.0
@@ -473,12 +335,12 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
         idx = np.flatnonzero(active)
         A = np.ascontiguousarray(CG[idx])
         resid = d[idx] - inset[idx] - C[idx] @ f_task
-        A_s = _weighted_inverse(A, Qinv, rcond, -1.0)  # (39)
+        A_s = weighted_inverse(A, Qinv, rcond, -1.0)  # (39)
         dtau = A_s @ resid  # (40)
         if X.shape[0]:
             N1 = np.eye(k) - A_s @ A
             XN = X @ N1
-            dtau = dtau + N1 @ (_weighted_inverse(XN, Qinv, rcond, X_top) @ (-(X @ dtau)))
+            dtau = dtau + N1 @ (weighted_inverse(XN, Qinv, rcond, X_top) @ (-(X @ dtau)))
         tau_new = tau + dtau
         viol = C @ (G @ tau_new + f0) - d
         newly = False
