@@ -20,6 +20,7 @@ PKG = ROOT / "wbc"
 LAYERS: list[tuple[str, str]] = [
     ("wbc.errors", "base"),
     ("wbc.linalg", "base"),
+    ("wbc.linalg_compiled", "base"),
     ("wbc.jit", "base"),
     ("wbc.robot", "model"),
     ("wbc.frames", "model"),
