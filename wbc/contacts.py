@@ -278,17 +278,18 @@ class Contact:
     def inequalities(self) -> tuple[np.ndarray, np.ndarray]:
         """The contact conditions as rows ``C f <= d``: C (m, dim), d (m,).
 
-        Rebuilt only when a parameter changes (the ramp changes only the bounds on fz).
+        Rebuilt only when a parameter changes (an attribute assigned: :attr:`revision`) or the
+        normal-force bounds do (the ramp changes only those). The cache is not an attribute
+        change: keeping it leaves :attr:`revision` alone.
         """
-        key = (self.fz_lower(), self.fz_upper(), self.mu, self.n_facets, self.inner, self.bilateral, self.f_max,
-               *self.geometry())
+        key = (self.revision, self.fz_lower(), self.fz_upper())
         cached = self._ineq_cache
         if cached is not None and cached[0] == key:
             return cached[1], cached[2]
         C, d = self._build_inequalities()
         C.setflags(write=False)
         d.setflags(write=False)
-        self._ineq_cache = (key, C, d)
+        object.__setattr__(self, "_ineq_cache", (key, C, d))
         return C, d
 
     def geometry(self) -> tuple[float, ...]:
@@ -508,9 +509,11 @@ def stack_terms(robot, contacts) -> tuple[np.ndarray, np.ndarray]:
 
 
 def split(contacts, f: np.ndarray) -> list[np.ndarray]:
-    """Split a stacked wrench vector into one array per contact."""
+    """Split a stacked wrench vector into one array per contact: views of one copy of ``f`` (the
+    caller's array is not aliased)."""
+    f = np.array(f, dtype=float)
     out, i = [], 0
     for c in contacts:
-        out.append(np.array(f[i : i + c.dim]))
+        out.append(f[i : i + c.dim])
         i += c.dim
     return out

@@ -106,13 +106,44 @@ def va_layout(contacts) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
     return flags, offsets, mom, rowflag, m
 
 
+class InternalRows:
+    """The V.A rows of one contact set, with their layout (:func:`va_layout`) and buffers made once
+    and again only when a contact's ``revision`` changes (:meth:`follow`): a step's rows cost the
+    two compiled calls. :meth:`rows` returns a view of the buffer, valid until its next call."""
+
+    def __init__(self, contacts) -> None:
+        self._contacts = list(contacts)
+        self._key: tuple | None = None
+        self.follow()
+
+    def follow(self) -> None:
+        """The layout again if a contact's declaration changed (a revision bumped)."""
+        key = tuple(c.revision for c in self._contacts)
+        if key == self._key:
+            return
+        self._key = key
+        self.layout = va_layout(self._contacts)
+        n, m = len(self._contacts), self.layout[4]
+        self._on = int(np.count_nonzero(self.layout[0])) >= 2
+        self._axes = np.zeros((n, 3))
+        self._out = np.zeros((2 * n, m))
+
+    def rows(self, centres: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+        """(r, m) rows at the contacts' centres (n, 3) [m] and rotations (n, 3, 3) (frame to world)."""
+        flags, offsets, mom, rowflag, m = self.layout
+        if not self._on:
+            return self._out[:0]
+        va_axes(centres, flags, self._axes)
+        return self._out[: va_rows(self._axes, rotations, rowflag, offsets, mom, self._out)]
+
+
 def internal_force_rows(robot, contacts, centres=None, rotations=None, layout=None) -> np.ndarray:
     """(r, m) rows on the stacked contact wrench (m = Σ dim). Empty with fewer than two contacts
     taking part. Per contact with moments (not bilateral): two rows, the moments about two unit
     vectors perpendicular to its V.A axis (:func:`va_axes`), in its frame (:func:`va_rows`).
     ``centres`` (n, 3) [m], ``rotations`` (n, 3, 3) (frame to world): the contacts' placements
     where the caller has them, else ``robot.world_placement``'s; ``layout``: :func:`va_layout`'s
-    output where the caller keeps it."""
+    output where the caller keeps it (a caller that keeps the contact set: :class:`InternalRows`)."""
     flags, offsets, mom, rowflag, m = va_layout(contacts) if layout is None else layout
     n = len(contacts)
     if np.count_nonzero(flags) < 2:

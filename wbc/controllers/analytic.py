@@ -543,6 +543,8 @@ class AnalyticController(Controller):
             r = self._rows
             if r is None:
                 self._ci = np.ascontiguousarray(internal_force_rows(robot, contacts))
+            elif r.internal is not None:  # the compiled terms' contact set, its layout kept
+                self._ci = r.internal.rows(r.centres, r.rotations)
             else:
                 key = tuple((id(c), c.revision) for c in contacts)
                 if self._va[0] != key:  # the contacts' part in the choice, kept while they are unchanged

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class StepTerms:
     """What steps 2-5 need at one state, over k actuated joints (all, or the free ones).
 

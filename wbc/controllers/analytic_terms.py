@@ -20,6 +20,7 @@ import functools
 import numpy as np
 
 from ..contacts import stack_terms
+from ..internal_forces import InternalRows
 from .analytic_kernel import STATUS, first_solve
 from .analytic_limits import StepTerms, condition_rows
 from .qp.table import TermsTable
@@ -57,11 +58,12 @@ class StepRows:
     ``AnalyticController`` holds them (``levels``: (J, 0, f* − J̇v); ``posture``: the same plus
     the flag), the contacts' Jc (m, nv) and J̇c v (m,), their centres (n_c, 3) [m] and rotations
     (n_c, 3, 3) (None: not known, ``robot.world_placement`` gives them), and the contact-force
-    tasks' rows Cf (nf, m) and targets tf (nf,) [N, N·m]. The compiled terms' are views of the
-    table's buffers, valid until the next :meth:`AnalyticTerms.rows`."""
+    tasks' rows Cf (nf, m) and targets tf (nf,) [N, N·m]; ``internal``: the contact set's kept
+    :class:`~wbc.internal_forces.InternalRows` (None: ``internal_force_rows`` at every step). The
+    compiled terms' are views of the table's buffers, valid until the next :meth:`AnalyticTerms.rows`."""
 
     __slots__ = ("Jt", "rt", "lev", "post", "levels", "posture", "Jc", "dJc", "centres", "rotations", "Cf", "tf",
-                 "blocks", "_zero", "_S", "_flags")
+                 "blocks", "internal", "_zero", "_S", "_flags")
 
     def __init__(self, Jt, rt, lev, post, S, Jc, dJc, centres, rotations, Cf, tf) -> None:
         self.Jt, self.rt, self.lev, self.post = Jt, rt, lev, post
@@ -72,6 +74,7 @@ class StepRows:
         self.Jc, self.dJc, self.centres, self.rotations, self.Cf, self.tf = Jc, dJc, centres, rotations, Cf, tf
         self._S: tuple = (None, b"")  # (S, its bytes)
         self._flags: tuple | None = None  # post[:, 2] of ``posture``
+        self.internal: InternalRows | None = None
         self.every(S)
 
     def every(self, S: np.ndarray) -> None:
@@ -146,12 +149,13 @@ class _Entry:
         self.table = TermsTable(self.buf, self.buf, robot, ordered, force, contacts, index)
         m = self.buf.Jc.shape[0]
         self.objs = [*ordered, *contacts, *force]
-        self.revs: tuple = ()
+        self.revs: list = []
         self.sizes: tuple = ()  # the (strict, posture) levels' row counts it was built for
-        n_c = len(contacts)
         tab = self.table
-        self.out = StepRows(tab.Jt, tab.rt, lev, post, robot.S, self.buf.Jc, self.buf.drift, np.zeros((n_c, 3)),
-                            np.zeros((n_c, 3, 3)), np.zeros((tab.fidx.shape[0], m)), tab.fref)
+        geo = self.buf.geo  # (n_c, 4, 3): the centres and rotations, views that fill_terms writes
+        self.out = StepRows(tab.Jt, tab.rt, lev, post, robot.S, self.buf.Jc, self.buf.drift, geo[:, 0], geo[:, 1:],
+                            np.zeros((tab.fidx.shape[0], m)), tab.fref)
+        self.out.internal = InternalRows(contacts)
 
     def rows(self, robot) -> StepRows:
         """The rows at the robot's state: the table refreshed, its terms filled in place."""
@@ -161,16 +165,16 @@ class _Entry:
         if not (q.flags.c_contiguous and v.flags.c_contiguous):
             q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)
         fill_terms(tab.t, tab.fv, q, v)
-        out.every(robot.S)  # (a user's posture task's J may change at every step)
-        revs = tuple(o.revision for o in self.objs)
-        if revs != self.revs:  # a declaration changed (or the first step): the force columns again
+        revs = [o.revision for o in self.objs]
+        if revs != self.revs:  # a declaration changed (or the first step): the force columns and V.A layout again
             self.revs = revs
             Cf = out.Cf
             Cf[:] = 0.0
             Cf[np.arange(Cf.shape[0]), tab.fidx - robot.nv] = 1.0
-        geo = self.buf.geo
-        out.centres[:] = geo[:, 0]
-        out.rotations[:] = geo[:, 1:]
+            out.internal.follow()  # type: ignore[union-attr]
+            out.every(robot.S)
+        elif tab.has_python:  # a user's posture task's J may change at every step (a compiled one's does not)
+            out.every(robot.S)
         return out
 
 
@@ -212,10 +216,6 @@ class AnalyticTerms:
         return entry.rows(robot)
 
 
-def _c(a: np.ndarray) -> np.ndarray:
-    return np.ascontiguousarray(a, dtype=float)
-
-
 @functools.lru_cache(maxsize=16)
 def _empty(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """No rows on m stacked wrench components: (0, m), (0,) and (0,) int arrays (shared: nothing
@@ -241,10 +241,11 @@ def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     clamp_on = ctrl.reaction_force_control and bool(contacts)
     C, d, fz = condition_rows(contacts) if clamp_on else none
     Cf, tf = (rows.Cf, rows.tf) if use else none[:2]
+    # the robot's A, b, g and tau_max are C-contiguous float arrays (``RobotModel.update``)
     st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale, n_over = first_solve(
-        _c(robot.A), _c(robot.b), _c(robot.g), rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev,
+        robot.A, robot.b, robot.g, rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev,
         rows.post, Cf, tf, Ci, C, d, fz, ctrl.rank_tol, ctrl._rcond, _iprm(clamp_on, ctrl.clamp_iterations),
-        _c(robot.tau_max))
+        robot.tau_max)
     if st:
         return STATUS[st]
     blocks = rows.blocks
