@@ -1,21 +1,30 @@
 """Per-step cost of the analytic controller's fast path, its reference path and the QP step, on
 the same states, interleaved in one process: Talos standing in double support, and on its left
-foot in single support.
+foot in single support, on two sets of states.
 
-Each state: nominal q, v = ``--noise`` · N(0, 1) (seeded), then ``robot.update(q, v)`` (not timed
-here), then ``compute`` of each variant in an order drawn afresh per state:
+* ``nominal``: nominal q, v = ``--noise`` · N(0, 1) (seeded), the scene's tasks at the nominal
+  placements: CoM, torso orientation, posture (+ the right foot's pose in single support). On one
+  foot the nominal CoM is beside the stance foot: most steps clamp the contact conditions and
+  some saturate the torque limits (step 6's re-solve passes), a worst case more than a behaviour.
+* ``replayed``: the states of the QP controller's closed loops (``benchmarks/_replay.py``:
+  ``stand``, and ``one_foot`` from 0.1 s after the right foot lifts), their tasks and contacts as
+  the behaviour set them, replayed in order.
+
+At each state, after ``robot.update(q, v)`` (not timed here), ``compute`` of each variant in an
+order drawn afresh per state:
 
 * ``analytic_fast``: ``AnalyticController()`` (the compiled terms, ``fast=True``, the default);
 * ``analytic_reference``: ``AnalyticController(fast=False)`` (``wbc.dynamics`` and eigh W⁺);
 * ``qp``: ``make_controller("qp")``, as it is on this tree.
 
-Tasks: CoM, torso orientation, posture (+ the right foot's pose in single support). Each call is
-timed on the wall clock and on the thread's CPU clock (``time.thread_time``); medians and p99
-per variant (and of each command's own ``build`` and ``solve`` timings), the medians' ratios to
-the QP's and the median of the per-state ratios. The torques
-of the two analytic paths are compared (max |Δτ| [N·m]). CPU and load average are recorded.
+Each call is timed on the wall clock and on the thread's CPU clock (``time.thread_time``); medians
+and p99 per variant (and of each command's own ``build`` and ``solve`` timings), the medians'
+ratios to the QP's and the median of the per-state ratios, the statuses and the steps whose
+torque limits bound (``saturated``). The torques of the two analytic paths are compared (max |Δτ|
+[N·m]). CPU and load average are recorded.
 
-    python benchmarks/bench_analytic_step.py [--steps 3000] [--warmup 200] [--out PATH]
+    python benchmarks/bench_analytic_step.py [--steps 3000] [--warmup 200] [--states nominal,replayed]
+                                             [--out PATH]
 
 Writes JSON to benchmarks/results/analytic_step.json.
 """
@@ -42,6 +51,7 @@ from wbc.controllers.analytic import AnalyticController
 from wbc.report import cpu_name
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _replay import live, record  # noqa: E402
 from _timing import stats  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -64,11 +74,32 @@ def _scene(robot, support: str) -> tuple[list, list]:
     return contacts, tasks
 
 
-def run_support(support: str, steps: int, warmup: int, noise: float, seed: int) -> dict:
+def _nominal(support: str, steps: int, noise: float, seed: int):
+    """(robot, a function of the state index giving (q, v, contacts, tasks)) of the nominal states."""
     robot = wbc.load_robot("talos")
     q = robot.q_nominal.copy()
     robot.update(q, np.zeros(robot.nv))
     contacts, tasks = _scene(robot, support)
+    rng = np.random.default_rng(seed)
+    vs = noise * rng.standard_normal((steps, robot.nv))
+    return robot, lambda i: (q, vs[i], contacts, tasks)
+
+
+def _replayed(support: str, steps: int):
+    """(robot, a function of the state index giving (q, v, contacts, tasks)) of a recorded closed loop."""
+    rec = record(support, steps)
+    load = live(rec.states)
+
+    def state(i):
+        contacts, tasks = load(i)
+        return rec.states[i][0], rec.states[i][1], contacts, tasks
+
+    return wbc.load_robot("talos"), state
+
+
+def run_support(support: str, steps: int, warmup: int, noise: float, seed: int, states: str = "nominal") -> dict:
+    robot, state = (_nominal(support, warmup + steps, noise, seed) if states == "nominal"
+                    else _replayed(support, warmup + steps))
     ctrl = {"analytic_fast": AnalyticController(), "analytic_reference": AnalyticController(fast=False),
             "qp": make_controller("qp")}
     rng = np.random.default_rng(seed)
@@ -78,8 +109,10 @@ def run_support(support: str, steps: int, warmup: int, noise: float, seed: int) 
     parts: dict[str, dict[str, list[float]]] = {k: {"build": [], "solve": []} for k in VARIANTS}
     paths: Counter[str] = Counter()
     dtau = []
+    saturated = 0
     for i in range(warmup + steps):
-        robot.update(q, noise * rng.standard_normal(robot.nv))
+        q, v, contacts, tasks = state(i)
+        robot.update(q, v)
         cmds = {}
         for k in rng.permutation(VARIANTS):
             c0, t0 = time.thread_time(), time.perf_counter()
@@ -95,9 +128,11 @@ def run_support(support: str, steps: int, warmup: int, noise: float, seed: int) 
             for part in ("build", "solve"):
                 parts[k][part].append(cmds[k].timings.get(part, np.nan))
         paths[cmds["analytic_fast"].info.get("path", "?")] += 1
+        saturated += cmds["analytic_fast"].info.get("saturated", 0) > 0
         dtau.append(float(np.max(np.abs(cmds["analytic_fast"].tau - cmds["analytic_reference"].tau))))
     qp_w, qp_c = np.asarray(wall["qp"]), np.asarray(cpu["qp"])
     out = {
+        "states": states,
         "support": support,
         "contacts": [c.name for c in contacts],
         "tasks": [t.name for t in tasks],
@@ -107,6 +142,7 @@ def run_support(support: str, steps: int, warmup: int, noise: float, seed: int) 
         "ratio_to_qp": {},
         "statuses": {k: dict(v) for k, v in statuses.items()},
         "fast_paths": dict(paths),
+        "analytic_fast_saturated_steps": saturated,
         "max_abs_dtau_fast_vs_reference_Nm": float(max(dtau)),
         "median_abs_dtau_fast_vs_reference_Nm": float(np.median(dtau)),
     }
@@ -127,19 +163,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--noise", type=float, default=0.01, help="velocity noise std [m/s, rad/s]")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--states", default="nominal,replayed", help="comma list of nominal, replayed")
     ap.add_argument("--blas-threads", type=int, default=int(os.environ.get("WBC_BLAS_THREADS", "1")),
                     help="BLAS threads for the run (applied again here, after numpy and scipy are loaded)")
     ap.add_argument("--out", type=Path, default=RESULTS / "analytic_step.json")
     args = ap.parse_args(argv)
     if args.steps < 1:
         ap.error("--steps must be >= 1")
+    sets = [x for x in args.states.split(",") if x]
+    bad = [x for x in sets if x not in ("nominal", "replayed")]
+    if bad or not sets:
+        ap.error(f"--states: unknown {bad or args.states!r}; choose from nominal, replayed")
     import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS so that the limit reaches it)
 
     load_before = list(os.getloadavg())
     with threadpool_limits(args.blas_threads, user_api="blas"):
-        runs = [run_support(s, args.steps, args.warmup, args.noise, args.seed) for s in ("double", "single")]
+        runs = [run_support(s, args.steps, args.warmup, args.noise, args.seed, st) for st in sets
+                for s in ("double", "single")]
     result = {
-        "benchmark": "analytic controller step (fast and reference paths) and the QP step, Talos, same states",
+        "benchmark": "analytic controller step (fast and reference paths) and the QP step, Talos, same states "
+                     "(nominal and replayed)",
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "steps": args.steps, "warmup": args.warmup, "velocity_noise": args.noise, "seed": args.seed,
         "runs": runs,
@@ -158,14 +201,14 @@ def main(argv: list[str] | None = None) -> int:
     for r in runs:
         for k in VARIANTS:
             w, c = r["wall"][k], r["thread_time"][k]
-            print(f"  {r['support']:6s} {k:18s} wall median {w['median_us']:7.1f} p99 {w['p99_us']:7.1f} µs   "
+            print(f"  {r['states']:8s} {r['support']:6s} {k:18s} wall median {w['median_us']:7.1f} p99 {w['p99_us']:7.1f} µs   "
                   f"thread median {c['median_us']:7.1f} p99 {c['p99_us']:7.1f} µs")
         for k, v in r["ratio_to_qp"].items():
-            print(f"  {r['support']:6s} {k:18s} / qp: median wall {v['median_wall']:.2f}, thread "
+            print(f"  {r['states']:8s} {r['support']:6s} {k:18s} / qp: median wall {v['median_wall']:.2f}, thread "
                   f"{v['median_thread_time']:.2f}, per state {v['per_state_median_wall']:.2f}; "
                   f"p99/median {v['p99_over_own_median_wall']:.2f}")
-        print(f"  {r['support']:6s} max |τ_fast − τ_ref| {r['max_abs_dtau_fast_vs_reference_Nm']:.2e} N·m; "
-              f"paths {r['fast_paths']}")
+        print(f"  {r['states']:8s} {r['support']:6s} max |τ_fast − τ_ref| {r['max_abs_dtau_fast_vs_reference_Nm']:.2e} "
+              f"N·m; paths {r['fast_paths']}; saturated steps {r['analytic_fast_saturated_steps']}")
     return 0
 
 
