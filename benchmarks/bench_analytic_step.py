@@ -201,8 +201,8 @@ def main(argv: list[str] | None = None) -> int:
     for r in runs:
         for k in VARIANTS:
             w, c = r["wall"][k], r["thread_time"][k]
-            print(f"  {r['states']:8s} {r['support']:6s} {k:18s} wall median {w['median_us']:7.1f} p99 {w['p99_us']:7.1f} µs   "
-                  f"thread median {c['median_us']:7.1f} p99 {c['p99_us']:7.1f} µs")
+            print(f"  {r['states']:8s} {r['support']:6s} {k:18s} wall median {w['median_us']:7.1f} "
+                  f"p99 {w['p99_us']:7.1f} µs   thread median {c['median_us']:7.1f} p99 {c['p99_us']:7.1f} µs")
         for k, v in r["ratio_to_qp"].items():
             print(f"  {r['states']:8s} {r['support']:6s} {k:18s} / qp: median wall {v['median_wall']:.2f}, thread "
                   f"{v['median_thread_time']:.2f}, per state {v['per_state_median_wall']:.2f}; "

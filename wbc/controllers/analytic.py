@@ -127,6 +127,7 @@ from ..linalg import (
 from ..tasks import POSTURE_PRIORITY
 from .analytic_kernel import clamp, motion_torque, restricted_pinv
 from .analytic_limits import StepTerms, better, condition_rows, level_errors, level_scale, score
+from .analytic_pass import resolve_pass
 from .analytic_terms import AnalyticTerms, StepRows, fast_terms, force_rows
 from .base import Command, Controller, FallbackPolicy, NumericalFailure, register
 
@@ -325,7 +326,10 @@ class AnalyticController(Controller):
             F.append(td.Lambda @ fs + td.mu + td.p)  # (21)
             X.append(td.JbarT @ S.T)  # (23)
         G = -cd.JcbarT @ S.T  # (m, k): wrench per unit τ, from (9)
-        return StepTerms(W, PhiS, G, cd.mu_c + cd.p_c, cd.qdd_0, X, F, rows), cd.inertia_floor
+        lev = np.cumsum([0] + [x.shape[0] for x in X]).astype(np.int64)
+        Xa = np.vstack(X) if X else np.zeros((0, W.shape[0]))
+        Fa = np.concatenate(F) if F else np.zeros(0)
+        return StepTerms(W, PhiS, G, cd.mu_c + cd.p_c, cd.qdd_0, Xa, Fa, lev, rows), cd.inertia_floor
 
     def _torque(self, robot, contacts: list, force_tasks: list, t: StepTerms,
                 wpz: tuple | None = None) -> tuple[np.ndarray, dict, str]:
@@ -361,7 +365,7 @@ class AnalyticController(Controller):
         k = t.W.shape[0]
         tau = np.zeros(k)
         NT = np.eye(k)  # Nᵀ of the levels so far
-        for i, (X, F) in enumerate(zip(t.X, t.F, strict=True)):
+        for i, (X, F) in enumerate(t.levels()):
             Xh = X if i == 0 else X @ NT
             # lower levels: the threshold is relative to the unprojected level (see weighted_inverse)
             Xs = weighted_inverse(Xh, Wp, self.task_rcond, None if i == 0 else top_eig(X, Wp))  # (29)
@@ -461,8 +465,12 @@ class AnalyticController(Controller):
         (21)-(40): (τ (k,), info, status), or None when a decomposition failed or τ is not finite.
         ``Z``: null(W)'s basis (the fast path: W_f⁺ from it, :func:`restricted_pinv`), or None."""
         free = ~fixed
-        tr = t.restricted(free, tau_fixed)
         try:
+            if Z is not None and self._rows is not None and free.any():  # the fast path: the pass compiled
+                solved = self._pass_compiled(robot, contacts, force_tasks, t, Z, free, tau_fixed)
+                if solved is not None:
+                    return solved if np.all(np.isfinite(solved[0])) else None
+            tr = t.restricted(free, tau_fixed)
             wpz = None if Z is None else restricted_pinv(tr.W, Z, free, self.rank_tol)
             tau_free, info, status = self._torque(robot, contacts, force_tasks, tr, wpz)
         except np.linalg.LinAlgError:
@@ -471,6 +479,34 @@ class AnalyticController(Controller):
             return None
         tau = tau_fixed.copy()
         tau[free] = tau_free
+        return tau, info, status
+
+    def _pass_compiled(self, robot, contacts: list, force_tasks: list, t: StepTerms, Z: np.ndarray,
+                       free: np.ndarray, tau_fixed: np.ndarray) -> tuple[np.ndarray, dict, str] | None:
+        """:meth:`_resolve` by the compiled pass (``analytic_pass.resolve_pass``): steps 2-5 over
+        the ``free`` joints on the fast path's rows; None where the kernel leaves W_f⁺ to the
+        reference's ``pinv_sym`` (then :meth:`_resolve` goes on by :meth:`_torque`)."""
+        r = self._rows
+        assert r is not None  # the fast path's rows
+        m = t.G.shape[0]
+        use = self.internal_forces or force_tasks
+        Cf, tf = (r.Cf, r.tf) if use else (np.zeros((0, m)), np.zeros(0))
+        Ci = self._internal_rows(robot, contacts) if self.internal_forces and m else np.zeros((0, m))
+        clamp_on = self.reaction_force_control and bool(contacts)
+        none = (np.zeros((0, m)), np.zeros(0), np.zeros(0, dtype=np.int64))
+        C, d, fz = condition_rows(contacts) if clamp_on else none
+        st, tau, n_active, err, rank = resolve_pass(
+            t.W, t.PhiS, t.G, t.f0, t.qdd0, t.X, t.F, t.lev, r.Jt, r.zero, r.rt, r.post, Z, free, tau_fixed, Cf, tf,
+            np.ascontiguousarray(Ci), C, d, fz, clamp_on, self.rank_tol, self._rcond, self.clamp_iterations)
+        if st:
+            return None
+        info: dict = {"w_rank": rank}
+        status = "ok"
+        if clamp_on:
+            info["clamped_rows"] = n_active
+            if n_active:
+                status = "clamped"
+                info["clamp_task_force_error"] = err
         return tau, info, status
 
     @staticmethod
@@ -510,9 +546,7 @@ class AnalyticController(Controller):
     def _motion_compiled(self, robot, contacts, force_tasks, t: StepTerms, Wp, Z) -> np.ndarray:
         """Steps 2-4 of :meth:`_torque` by the compiled ``motion_torque`` (the fast path's first solve)."""
         k, m = t.W.shape[0], t.G.shape[0]
-        lev = np.cumsum([0] + [X.shape[0] for X in t.X])
-        X = np.vstack(t.X) if t.X else np.zeros((0, k))
-        F = np.concatenate(t.F) if t.F else np.zeros(0)
+        lev, X, F = t.lev, t.X, t.F
         nv = t.PhiS.shape[0]
         post = np.zeros((len(t.posture), 3), dtype=np.int64)
         r0 = 0
@@ -552,11 +586,11 @@ class AnalyticController(Controller):
                 self._ci = internal_force_rows(robot, contacts, r.centres, r.rotations, self._va[1])
         return self._ci
 
-    def _clamp(self, contacts, G, f0, W, tau, Xs):
-        """Reaction-force control (35)-(40) by an active set over the condition rows."""
+    def _clamp(self, contacts, G, f0, W, tau, X):
+        """Reaction-force control (35)-(40) by an active set over the condition rows; X (r_s, k):
+        the strict levels stacked."""
         C, d, fz_col = condition_rows(contacts)
         if self._compiled:  # the same active set, compiled
-            X = np.vstack(Xs) if Xs else np.zeros((0, W.shape[0]))
             return clamp(C, d, fz_col, np.ascontiguousarray(G), f0, np.ascontiguousarray(W), tau, X,
                          self.clamp_margin, self.regularisation, self.clamp_iterations, VIOLATION_TOL,
                          NEW_VIOLATION_TOL, WEIGHTED_RCOND)
@@ -572,7 +606,6 @@ class AnalyticController(Controller):
         k = W.shape[0]
         Q = W + self.regularisation * max(np.trace(W) / k, 1e-12) * np.eye(k)
         Qinv = np.linalg.inv(Q)
-        X = np.vstack(Xs) if Xs else np.zeros((0, k))
         X_top = top_eig(X, Qinv)
         tau_task = tau
         for _ in range(self.clamp_iterations):

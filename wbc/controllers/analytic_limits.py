@@ -13,14 +13,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .analytic_pass import restrict
+
 
 @dataclass(slots=True)
 class StepTerms:
     """What steps 2-5 need at one state, over k actuated joints (all, or the free ones).
 
     W (k, k) (27); PhiS (nv, k) q̈ per unit τ; G (m, k) contact wrench per unit τ (9); f0 (m,)
-    the wrenches at τ = 0; qdd0 (nv,) q̈ at τ = 0; X (r_i, k) (23) and F (r_i,) (21) per strict
-    level; posture: (J, J̇v, f*, every actuated joint?) per null-space posture level.
+    the wrenches at τ = 0; qdd0 (nv,) q̈ at τ = 0; X (r_s, k) (23) and F (r_s,) (21) of the strict
+    levels stacked, level i rows lev[i]:lev[i + 1] (``lev`` (n_s + 1,) int); posture: (J, J̇v, f*,
+    every actuated joint?) per null-space posture level.
     """
 
     W: np.ndarray
@@ -28,9 +31,15 @@ class StepTerms:
     G: np.ndarray
     f0: np.ndarray
     qdd0: np.ndarray
-    X: list
-    F: list
+    X: np.ndarray
+    F: np.ndarray
+    lev: np.ndarray
     posture: list
+
+    def levels(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(X (r_i, k), F (r_i,)) of each strict level, views."""
+        lev = self.lev
+        return [(self.X[a:b], self.F[a:b]) for a, b in zip(lev[:-1], lev[1:], strict=True)]
 
     def qdd(self, tau: np.ndarray) -> np.ndarray:
         """q̈ (nv,) at the torque τ (k,) (10)."""
@@ -43,19 +52,10 @@ class StepTerms:
     def restricted(self, free: np.ndarray, tau_fixed: np.ndarray) -> StepTerms:
         """The terms over the free joints (bool mask (k,)), the others' torque fixed at
         ``tau_fixed`` (k,) (its free entries are ignored): τ = E_s τ_s + E_f τ_f, the fixed
-        joints' torque moved into the known terms."""
-        s = ~free
-        ts = tau_fixed[s]
-        return StepTerms(
-            self.W[np.ix_(free, free)],  # (27) over the free joints: E_fᵀ W E_f
-            self.PhiS[:, free],
-            self.G[:, free],
-            self.f0 + self.G[:, s] @ ts,  # (9) with the fixed torques
-            self.qdd0 + self.PhiS[:, s] @ ts,  # (10) with the fixed torques
-            [X[:, free] for X in self.X],  # (23) over the free joints: X E_f
-            [F - X[:, s] @ ts for X, F in zip(self.X, self.F, strict=True)],  # X E_f τ_f = F − X E_s τ_s
-            self.posture,
-        )
+        joints' torque moved into the known terms (:func:`~.analytic_pass.restrict`)."""
+        W, PhiS, G, f0, qdd0, X, F = restrict(self.W, self.PhiS, self.G, self.f0, self.qdd0, self.X, self.F, free,
+                                              tau_fixed)
+        return StepTerms(W, PhiS, G, f0, qdd0, X, F, self.lev, self.posture)
 
 
 _LAST: list = [None, None]  # condition_rows' last (blocks, result): a contact's inequalities are cached arrays

@@ -63,11 +63,11 @@ class StepRows:
     compiled terms' are views of the table's buffers, valid until the next :meth:`AnalyticTerms.rows`."""
 
     __slots__ = ("Jt", "rt", "lev", "post", "levels", "posture", "Jc", "dJc", "centres", "rotations", "Cf", "tf",
-                 "blocks", "internal", "_zero", "_S", "_flags")
+                 "blocks", "internal", "zero", "_S", "_flags")
 
     def __init__(self, Jt, rt, lev, post, S, Jc, dJc, centres, rotations, Cf, tf) -> None:
         self.Jt, self.rt, self.lev, self.post = Jt, rt, lev, post
-        self._zero = zero = np.zeros(Jt.shape[0])
+        self.zero = zero = np.zeros(Jt.shape[0])  # the levels' J̇v (folded into rt)
         self.blocks = [slice(a, b) for a, b in zip(lev[:-1], lev[1:], strict=True)]  # the strict levels' rows
         self.levels = [(Jt[s], zero[s], rt[s]) for s in self.blocks]
         self.posture: list = []
@@ -90,7 +90,7 @@ class StepRows:
         if flags != self._flags:
             self._flags = flags
             post[:, 2] = flags
-            zero, rt = self._zero, self.rt
+            zero, rt = self.zero, self.rt
             self.posture = [(Jt[a:b], zero[a:b], rt[a:b], bool(e)) for a, b, e in post]
 
 
@@ -248,8 +248,7 @@ def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
         robot.tau_max)
     if st:
         return STATUS[st]
-    blocks = rows.blocks
-    terms = StepTerms(W, PhiS, G, f0, qdd0, [X[s] for s in blocks], [F[s] for s in blocks], rows.posture)
+    terms = StepTerms(W, PhiS, G, f0, qdd0, X, F, rows.lev, rows.posture)
     ctrl._at_first = (tau, qdd, errs.tolist(), float(scale))
     info: dict = {"w_rank": W.shape[0] - Z.shape[1]}
     status = "ok"

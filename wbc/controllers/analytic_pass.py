@@ -1,0 +1,102 @@
+"""A torque-limit pass of the analytic controller (step 6) compiled: the terms over the free joints
+(:func:`restrict`) and steps 2-5 on them (:func:`resolve_pass`), in one call (numba).
+
+Step 6's logic (which joints to fix or release, the candidates and their scores) is
+``AnalyticController._saturate``'s, the same on both paths; a pass of the fast path runs here,
+composing the kernels of ``analytic_kernel`` (W_f⁺ from null(W)'s basis, the motion torque, the
+reaction-force control), where the reference path composes ``wbc.linalg`` and numpy. Both take the
+restricted terms from :func:`restrict` (``StepTerms.restricted``). ``tests/test_analytic_fast.py``
+pins the two paths equal on saturated steps.
+
+numba's disk cache keys a kernel by its own file: after editing a kernel of ``analytic_kernel``
+that this module calls, clear ``wbc/controllers/__pycache__/analytic_pass*.nb[ic]`` too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .analytic_kernel import clamp, motion_torque, pinv_null, restricted_null
+
+
+@njit(cache=True, error_model="numpy")
+def restrict(W, PhiS, G, f0, qdd0, X, F, free, tau_fixed):  # pragma: no cover - compiled
+    """The step's terms over the free joints (bool (k,)), the fixed ones' torque at ``tau_fixed``
+    (k,; its free entries are ignored) moved into the known terms, τ = E_s τ_s + E_f τ_f:
+    (W_f = E_fᵀ W E_f (27), PhiS E_f, G E_f, f0 + G E_s τ_s (9), q̈0 + PhiS E_s τ_s (10),
+    X E_f (23), F − X E_s τ_s (21)) of W (k, k), PhiS (nv, k), G (m, k), f0 (m,), q̈0 (nv,),
+    X (r, k), F (r,)."""
+    fi = np.flatnonzero(free)
+    si = np.flatnonzero(~free)
+    ts = tau_fixed[si]
+    Wf = np.ascontiguousarray(W[fi][:, fi])
+    Gs = np.ascontiguousarray(G[:, si])
+    Ps = np.ascontiguousarray(PhiS[:, si])
+    Xs = np.ascontiguousarray(X[:, si])
+    return (Wf, np.ascontiguousarray(PhiS[:, fi]), np.ascontiguousarray(G[:, fi]), f0 + Gs @ ts, qdd0 + Ps @ ts,
+            np.ascontiguousarray(X[:, fi]), F - Xs @ ts)
+
+
+@njit(cache=True, error_model="numpy")
+def resolve_pass(W, PhiS, G, f0, qdd0, X, F, lev, Jp, dJp, fsp, post, Z, free, tau_fixed, Cf, tf, Ci, C, d,
+                 fz_col, clamp_on, rank_tol, rcond, iters):  # pragma: no cover - compiled
+    """Steps 2-5 over the free joints (bool (k,)) of the step's terms (as :func:`restrict` takes
+    them; the strict levels' boundaries ``lev``), the fixed joints at ``tau_fixed`` (k,).
+
+    Jp, dJp, fsp: the posture levels stacked, level i rows post[i, 0]:post[i, 1], post[i, 2] = 1
+    when its J is every actuated joint; Z (k, z): null(W)'s basis, from which null(W_f)'s
+    (``restricted_null``) and W_f⁺ (``pinv_null``); Cf, tf, Ci: the contact-force tasks' and the
+    V.A rows (``motion_torque``); C, d, fz_col: the contact conditions, applied when ``clamp_on``
+    (``clamp``); ``rcond``: the task, posture, internal and weighted thresholds, clamp margin,
+    regularisation, violation and new-violation tolerances (``first_solve``'s); ``iters``: the
+    clamp's passes.
+
+    Returns (status, τ (k,), active rows, max |X Δτ| of the clamp, rank of W_f); status 3 or 4
+    (``analytic_kernel.STATUS``): W_f⁺ is not vouched for here, the caller takes the reference's."""
+    k = free.shape[0]
+    Wf, PhiSf, Gf, f0f, qdd0f, Xf, Ff = restrict(W, PhiS, G, f0, qdd0, X, F, free, tau_fixed)
+    kf = Wf.shape[0]
+    tau = tau_fixed.copy()
+    st, Zf = restricted_null(Z, free)
+    if st:
+        return st, tau, 0, 0.0, 0
+    st, Wpf = pinv_null(Wf, Zf, rank_tol)
+    if st:
+        return st, tau, 0, 0.0, 0
+    pf = post.copy()
+    for i in range(post.shape[0]):  # 1: Y = W (all free); 2: W's free columns, null(Y) = range(Z_f)
+        if post[i, 2]:
+            pf[i, 2] = 1 if kf == post[i, 1] - post[i, 0] else 2
+    tau_f = motion_torque(Wpf, Zf, Xf, Ff, lev, PhiSf, qdd0f, Jp, dJp, fsp, pf, Gf, f0f, Cf, tf, Ci, rcond[0],
+                          rcond[1], rcond[2])
+    n_active, err = 0, 0.0
+    if clamp_on:
+        tau_f, n_active, err = clamp(C, d, fz_col, Gf, f0f, Wf, tau_f, Xf, rcond[4], rcond[5], iters, rcond[6],
+                                     rcond[7], rcond[3])
+    j = 0
+    for i in range(k):
+        if free[i]:
+            tau[i] = tau_f[j]
+            j += 1
+    return 0, tau, n_active, err, kf - Zf.shape[1]
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernels for the types the controller passes."""
+    rng = np.random.default_rng(0)
+    nv, k, m = 8, 2, 6
+    B = rng.standard_normal((k, k))
+    W = B @ B.T + np.eye(k)
+    PhiS, G, X = rng.standard_normal((nv, k)), rng.standard_normal((m, k)), rng.standard_normal((1, k))
+    free = np.array([True, False])
+    tau = np.ones(k)
+    restrict(W, PhiS, G, np.zeros(m), np.zeros(nv), X, np.zeros(1), free, tau)
+    Cc = np.vstack([np.eye(m), -np.eye(m)])
+    resolve_pass(W, PhiS, G, np.zeros(m), np.zeros(nv), X, np.zeros(1), np.array([0, 1]), np.ones((1, nv)),
+                 np.zeros(1), np.zeros(1), np.array([[0, 1, 0]]), np.zeros((k, 0)), free, tau, np.zeros((0, m)),
+                 np.zeros(0), np.zeros((0, m)), Cc, np.ones(2 * m), np.zeros(2 * m, dtype=np.int64), True, 1e-8,
+                 np.array([1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6]), 8)
+
+
+warm_up()  # at import, never inside a control loop
