@@ -279,10 +279,11 @@ class Contact:
         """The contact conditions as rows ``C f <= d``: C (m, dim), d (m,).
 
         Rebuilt only when a parameter changes (an attribute assigned: :attr:`revision`) or the
-        normal-force bounds do (the ramp changes only those). The cache is not an attribute
-        change: keeping it leaves :attr:`revision` alone.
+        ramp does (it changes only the bounds on fz, :meth:`fz_upper`, :meth:`fz_lower`, which
+        read the attributes and the ramp only). The cache is not an attribute change: keeping it
+        leaves :attr:`revision` alone.
         """
-        key = (self.revision, self.fz_lower(), self.fz_upper())
+        key = (self.revision, self.ramp)
         cached = self._ineq_cache
         if cached is not None and cached[0] == key:
             return cached[1], cached[2]
@@ -508,10 +509,11 @@ def stack_terms(robot, contacts) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack([t.J for t in terms]), np.concatenate([t.drift for t in terms])
 
 
-def split(contacts, f: np.ndarray) -> list[np.ndarray]:
+def split(contacts, f: np.ndarray, copy: bool = True) -> list[np.ndarray]:
     """Split a stacked wrench vector into one array per contact: views of one copy of ``f`` (the
-    caller's array is not aliased)."""
-    f = np.array(f, dtype=float)
+    caller's array is not aliased), or of ``f`` itself (``copy=False``: a caller's fresh array)."""
+    if copy:
+        f = np.array(f, dtype=float)
     out, i = [], 0
     for c in contacts:
         out.append(f[i : i + c.dim])

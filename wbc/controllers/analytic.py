@@ -301,7 +301,7 @@ class AnalyticController(Controller):
             qdd = terms.qdd(tau)
             errors = level_errors(levels, qdd)
             f_scale = max((level_scale(dJ, fs) for _, dJ, fs in levels), default=0.0)
-        wrenches = split(contacts, terms.wrenches(tau))
+        wrenches = split(contacts, terms.wrenches(tau), copy=False)  # a fresh array: its views
         t_end = time.perf_counter()
         info["task_acc_error"] = max(errors, default=0.0)
         # the tasks were not all met (saturation, a conflicting lower level, a singular
