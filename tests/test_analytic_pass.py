@@ -1,6 +1,6 @@
 """Step 6's compiled pass (``wbc.controllers.analytic_pass``): the terms over the free joints
 against numpy's indexing of the same formulas, and a pass by the compiled kernel against the same
-pass composed in Python (``StepTerms.restricted``, ``restricted_pinv``, ``_torque``) on seeded
+pass composed in Python (``StepTerms.restricted``, ``restricted_pinv``, ``AnalyticController._torque``) on seeded
 saturated states of Talos and G1."""
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from test_analytic import _feet, _state, _tasks
 from test_analytic_limits import _limits
 
 import wbc
+from wbc.controllers import analytic_saturation
 from wbc.controllers.analytic import AnalyticController
 from wbc.controllers.analytic_pass import restrict
 
@@ -41,14 +42,14 @@ def test_restrict_matches_numpy_indexing(seed):
 def test_compiled_pass_equals_the_python_pass(name, support, monkeypatch):
     """Seeded states with three joints bound at 60 % of their unlimited torque: the step with its
     passes compiled equals the step whose passes go through StepTerms.restricted,
-    restricted_pinv and _torque (the route before the compiled pass) to 1e-10 · (1 + max|τ|), its
+    restricted_pinv and AnalyticController._torque (the route before the compiled pass) to 1e-10 · (1 + max|τ|), its
     status and step-6 info the same; the compiled pass ran on every state."""
     r = wbc.load_robot(name)
     calls = {"n": 0}
-    orig = AnalyticController._pass_compiled
+    orig = analytic_saturation.pass_compiled
 
-    def counted(self, *args):
-        out = orig(self, *args)
+    def counted(ctrl, *args):
+        out = orig(ctrl, *args)
         calls["n"] += out is not None
         return out
 
@@ -66,12 +67,12 @@ def test_compiled_pass_equals_the_python_pass(name, support, monkeypatch):
             r.tau_max = _limits(r, free, 3, 0.6)
             r.update(q, v)
             with monkeypatch.context() as mp:
-                mp.setattr(AnalyticController, "_pass_compiled", counted)
+                mp.setattr(analytic_saturation, "pass_compiled", counted)
                 n0 = calls["n"]
                 fast = AnalyticController().compute(r, contacts, tasks)
                 ran = calls["n"] - n0
             with monkeypatch.context() as mp:
-                mp.setattr(AnalyticController, "_pass_compiled", lambda self, *a: None)
+                mp.setattr(analytic_saturation, "pass_compiled", lambda ctrl, *a: None)
                 python = AnalyticController().compute(r, contacts, tasks)
         finally:
             r.tau_max = real

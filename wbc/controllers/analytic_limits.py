@@ -15,6 +15,13 @@ import numpy as np
 
 from .analytic_pass import restrict
 
+#: a contact condition row c·f <= d counts as violated above this [N, N·m]
+VIOLATION_TOL = 1e-9
+#: a row the clamp's correction pushes out is added to the active set above this [N, N·m]
+NEW_VIOLATION_TOL = 1e-6
+#: step 6's info when no joint is over its limit
+UNSATURATED = {"saturated": 0, "saturation_passes": 0, "saturation_clipped": 0}
+
 
 @dataclass(slots=True)
 class StepTerms:

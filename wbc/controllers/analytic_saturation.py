@@ -1,0 +1,148 @@
+"""Step 6 of the analytic controller, the torque limits (``wbc.controllers.analytic``'s module
+docstring describes the step, its order and its guarantees): :func:`saturate` fixes the joints
+over their limit, re-solves steps 2-5 over the others (:func:`resolve`; on the fast path a pass is
+one compiled call, :func:`pass_compiled`), offers the fixed joints release, and keeps the best
+candidate by :func:`~.analytic_limits.score`. The same code for both paths."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..linalg import TINY
+from .analytic_kernel import restricted_pinv
+from .analytic_limits import NEW_VIOLATION_TOL, UNSATURATED, StepTerms, better, condition_rows, score
+from .analytic_pass import resolve_pass
+
+if TYPE_CHECKING:
+    from .analytic import AnalyticController
+
+
+def saturate(ctrl: AnalyticController, robot, contacts: list, force_tasks: list, t: StepTerms, levels: list,
+             first: tuple[np.ndarray, dict, str], Z: np.ndarray | None) -> tuple[np.ndarray, dict, str]:
+    """Step 6, the torque limits (module docstring): (τ (k,), info, status) of the best
+    candidate. ``levels``: (J, J̇v, f*) per strict level; ``first``: steps 2-5's (τ, info, status);
+    ``Z``: the fast path's basis of null(W) (k, z), None on the reference path."""
+    tmax = robot.tau_max
+    tau, info, status = first
+    over = np.abs(tau) > tmax
+    if not over.any():
+        info.update(UNSATURATED)
+        return tau, info, status
+    conditions = condition_rows(contacts) if ctrl.reaction_force_control and contacts else None
+    n_over = int(np.count_nonzero(over))
+    clipped = np.clip(tau, -tmax, tmax)
+    # candidates: (τ, info, status, kept: what it is, passes, joints clipped, joints at the limit)
+    cands = [(clipped, info, status, "clip", 0, n_over, n_over)]
+    if conditions is not None and ctrl.saturation_iterations and not over.all():
+        # the clip, and the reaction-force control (35)-(40) run again over the joints it left free
+        tr = t.restricted(~over, clipped)
+        tau_free, n_active, err = ctrl._clamp(contacts, tr.G, tr.f0, tr.W, clipped[~over], tr.X)  # (35)-(40)
+        cand = clipped.copy()
+        cand[~over] = tau_free
+        still = np.abs(cand) > tmax
+        info_c = {**info, "clamped_rows": n_active, "clamp_task_force_error": err}
+        cands.append((np.clip(cand, -tmax, tmax), info_c, "clamped" if n_active else status, "clip+clamp", 0,
+                      int(np.count_nonzero(still)), int(np.count_nonzero(over | still))))
+    fixed = np.zeros(tau.shape[0], dtype=bool)
+    tau_fixed = np.zeros(tau.shape[0])
+    # the order in which fixed joints are offered release: least over their limit in step 5 first
+    order = np.argsort(np.abs(first[0]) / np.maximum(tmax, TINY))
+    tried = np.zeros(tau.shape[0], dtype=bool)  # offered release (each joint once: no cycling)
+    n_pass, n_released = 0, 0
+
+    def add_resolved(tau: np.ndarray, over: np.ndarray, info_p: dict, status_p: str) -> None:
+        """A re-solve's candidate, with the passes and releases so far."""
+        cands.append((np.clip(tau, -tmax, tmax), {**info_p, "saturation_released": n_released}, status_p,
+                      "re-solve", n_pass, int(np.count_nonzero(over)), int(np.count_nonzero(fixed | over))))
+
+    while n_pass < ctrl.saturation_iterations:
+        n_pass += 1
+        # fix the joints over their limit at it, re-solve steps 2-5 over the others
+        fixed |= over
+        tau_fixed[over] = np.copysign(tmax[over], tau[over])
+        solved = resolve(ctrl, robot, contacts, force_tasks, t, fixed, tau_fixed, Z)
+        if solved is None:  # a decomposition failed or the torque is not finite: keep the candidates so far
+            break
+        tau, info_p, status_p = solved
+        over = np.abs(tau) > tmax  # the fixed joints are at their limit, not over it
+        add_resolved(tau, over, info_p, status_p)
+        # release (active-set style): a fixed joint whose re-solve with it free puts its torque
+        # inside its limit is freed; one trial per pass, each joint offered once
+        while not over.any() and ctrl.saturation_release and n_pass < ctrl.saturation_iterations:
+            offer = [j for j in order if fixed[j] and not tried[j]]
+            if not offer:
+                break
+            j = offer[0]
+            tried[j] = True
+            n_pass += 1
+            fixed[j] = False
+            solved = resolve(ctrl, robot, contacts, force_tasks, t, fixed, tau_fixed, Z)
+            if solved is None or not abs(solved[0][j]) < tmax[j]:
+                fixed[j] = True  # it stays at its limit
+                continue
+            n_released += 1
+            tau, info_p, status_p = solved
+            over = np.abs(tau) > tmax
+            add_resolved(tau, over, info_p, status_p)
+        if not over.any():
+            break
+    scores = [score(t, levels, conditions, c[0], ctrl.degraded_tol, NEW_VIOLATION_TOL) for c in cands]
+    i_best = 0
+    for i in range(1, len(cands)):
+        if better(scores[i], scores[i_best]):
+            i_best = i
+    tau, info, status, kept, n_pass, n_clipped, n_sat = cands[i_best]
+    info.update(saturated=n_sat, saturation_passes=n_pass, saturation_clipped=n_clipped, saturation_kept=kept)
+    return tau, info, status
+
+def resolve(ctrl: AnalyticController, robot, contacts: list, force_tasks: list, t: StepTerms, fixed: np.ndarray,
+             tau_fixed: np.ndarray, Z: np.ndarray | None) -> tuple[np.ndarray, dict, str] | None:
+    """Steps 2-5 over the joints not ``fixed`` (bool (k,)), the fixed ones at ``tau_fixed`` (k,)
+    (21)-(40): (τ (k,), info, status), or None when a decomposition failed or τ is not finite.
+    ``Z``: null(W)'s basis (the fast path: W_f⁺ from it, :func:`restricted_pinv`), or None."""
+    free = ~fixed
+    try:
+        if Z is not None and ctrl._rows is not None and free.any():  # the fast path: the pass compiled
+            solved = pass_compiled(ctrl, robot, contacts, force_tasks, t, Z, free, tau_fixed)
+            if solved is not None:
+                return solved if np.all(np.isfinite(solved[0])) else None
+        tr = t.restricted(free, tau_fixed)
+        wpz = None if Z is None else restricted_pinv(tr.W, Z, free, ctrl.rank_tol)
+        tau_free, info, status = ctrl._torque(robot, contacts, force_tasks, tr, wpz)
+    except np.linalg.LinAlgError:
+        return None
+    if not np.all(np.isfinite(tau_free)):
+        return None
+    tau = tau_fixed.copy()
+    tau[free] = tau_free
+    return tau, info, status
+
+def pass_compiled(ctrl: AnalyticController, robot, contacts: list, force_tasks: list, t: StepTerms, Z: np.ndarray,
+                   free: np.ndarray, tau_fixed: np.ndarray) -> tuple[np.ndarray, dict, str] | None:
+    """:func:`resolve` by the compiled pass (``analytic_pass.resolve_pass``): steps 2-5 over
+    the ``free`` joints on the fast path's rows; None where the kernel leaves W_f⁺ to the
+    reference's ``pinv_sym`` (then :func:`resolve` goes on by ``AnalyticController._torque``)."""
+    r = ctrl._rows
+    assert r is not None  # the fast path's rows
+    m = t.G.shape[0]
+    use = ctrl.internal_forces or force_tasks
+    Cf, tf = (r.Cf, r.tf) if use else (np.zeros((0, m)), np.zeros(0))
+    Ci = ctrl._internal_rows(robot, contacts) if ctrl.internal_forces and m else np.zeros((0, m))
+    clamp_on = ctrl.reaction_force_control and bool(contacts)
+    none = (np.zeros((0, m)), np.zeros(0), np.zeros(0, dtype=np.int64))
+    C, d, fz = condition_rows(contacts) if clamp_on else none
+    st, tau, n_active, err, rank = resolve_pass(
+        t.W, t.PhiS, t.G, t.f0, t.qdd0, t.X, t.F, t.lev, r.Jt, r.zero, r.rt, r.post, Z, free, tau_fixed, Cf, tf,
+        np.ascontiguousarray(Ci), C, d, fz, clamp_on, ctrl.rank_tol, ctrl._rcond, ctrl.clamp_iterations)
+    if st:
+        return None
+    info: dict = {"w_rank": rank}
+    status = "ok"
+    if clamp_on:
+        info["clamped_rows"] = n_active
+        if n_active:
+            status = "clamped"
+            info["clamp_task_force_error"] = err
+    return tau, info, status
