@@ -5,6 +5,10 @@ saturated states of Talos and G1."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from test_analytic import _feet, _state, _tasks
@@ -86,3 +90,17 @@ def test_compiled_pass_equals_the_python_pass(name, support, monkeypatch):
         for key in ("saturated", "saturation_kept", "saturation_passes", "saturation_released", "clamped_rows"):
             assert fast.info.get(key) == python.info.get(key), key
     assert saturated >= 3  # the limits bind: the passes ran
+
+
+@pytest.mark.slow
+def test_a_cold_start_compiles_the_analytic_kernels_once_and_says_so(tmp_path):
+    """In a fresh numba cache, importing the analytic controller compiles its kernels and says so
+    on stderr; a second process on that cache loads them silently."""
+    code = "import wbc.controllers.analytic\n"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": ":".join(sys.path)}
+    first = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=1800)
+    assert first.returncode == 0, first.stderr
+    assert "wbc: compiled" in first.stderr and "the analytic controller" in first.stderr, first.stderr
+    second = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=1800)
+    assert second.returncode == 0, second.stderr
+    assert "the analytic controller" not in second.stderr, second.stderr

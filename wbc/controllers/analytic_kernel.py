@@ -462,6 +462,3 @@ def restricted_pinv(W_f: np.ndarray, Z: np.ndarray, free: np.ndarray, rank_tol: 
         return None
     st, Wp = pinv_null(np.ascontiguousarray(W_f), Zf, rank_tol)
     return None if st else (Wp, Zf)
-
-
-warm_up()  # at import, never inside a control loop

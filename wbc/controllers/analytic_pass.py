@@ -17,6 +17,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .. import jit
+from . import analytic_kernel
 from .analytic_kernel import clamp, motion_torque, pinv_null, restricted_null
 
 
@@ -83,7 +85,7 @@ def resolve_pass(W, PhiS, G, f0, qdd0, X, F, lev, Jp, dJp, fsp, post, Z, free, t
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) the kernels for the types the controller passes."""
+    """Compile (or load from numba's cache) this module's kernels for the types the controller passes."""
     rng = np.random.default_rng(0)
     nv, k, m = 8, 2, 6
     B = rng.standard_normal((k, k))
@@ -99,4 +101,12 @@ def warm_up() -> None:
                  np.array([1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6]), 8)
 
 
-warm_up()  # at import, never inside a control loop
+def _warm_all() -> None:
+    analytic_kernel.warm_up()
+    warm_up()
+
+
+#: every compiled kernel of the analytic controller's step
+KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), restrict, resolve_pass) if hasattr(f, "stats"))
+# at import, never inside a control loop; a cold start says so on the console
+jit.warm("the analytic controller", _warm_all, KERNELS)
