@@ -109,7 +109,9 @@ def va_layout(contacts) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
 class InternalRows:
     """The V.A rows of one contact set, with their layout (:func:`va_layout`) and buffers made once
     and again only when a contact's ``revision`` changes (:meth:`follow`): a step's rows cost the
-    two compiled calls. :meth:`rows` returns a view of the buffer, valid until its next call."""
+    two compiled calls (or none of their own where a compiled caller makes them into ``out``:
+    ``on``, ``layout``, ``axes`` (n, 3) and ``out`` (2n, m) are what :func:`va_axes` and
+    :func:`va_rows` take). :meth:`rows` returns a view of ``out``, valid until its next call."""
 
     def __init__(self, contacts) -> None:
         self._contacts = list(contacts)
@@ -124,17 +126,17 @@ class InternalRows:
         self._key = key
         self.layout = va_layout(self._contacts)
         n, m = len(self._contacts), self.layout[4]
-        self._on = int(np.count_nonzero(self.layout[0])) >= 2
-        self._axes = np.zeros((n, 3))
-        self._out = np.zeros((2 * n, m))
+        self.on = int(np.count_nonzero(self.layout[0])) >= 2  # at least two contacts take part
+        self.axes = np.zeros((n, 3))
+        self.out = np.zeros((2 * n, m))
 
     def rows(self, centres: np.ndarray, rotations: np.ndarray) -> np.ndarray:
         """(r, m) rows at the contacts' centres (n, 3) [m] and rotations (n, 3, 3) (frame to world)."""
         flags, offsets, mom, rowflag, m = self.layout
-        if not self._on:
-            return self._out[:0]
-        va_axes(centres, flags, self._axes)
-        return self._out[: va_rows(self._axes, rotations, rowflag, offsets, mom, self._out)]
+        if not self.on:
+            return self.out[:0]
+        va_axes(centres, flags, self.axes)
+        return self.out[: va_rows(self.axes, rotations, rowflag, offsets, mom, self.out)]
 
 
 def internal_force_rows(robot, contacts, centres=None, rotations=None, layout=None) -> np.ndarray:

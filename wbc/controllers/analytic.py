@@ -258,15 +258,16 @@ class AnalyticController(Controller):
         strict, posture = self._levels  # type: ignore[misc]
         # the fast path: every built-in task's and contact's rows by one compiled call (J̇v folded
         # into f*: the levels' (J, 0, f* − J̇v)); a user's task joins them by its Python terms
-        self._rows = self._terms.rows(robot, contacts, strict, posture, force_tasks, kept) if self.fast else None
         self._ci = None
+        self._rows = self._terms.rows(robot, contacts, strict, posture, force_tasks, kept) if self.fast else None
         path, floor, wpz = "reference", 0.0, None
         built = fast_terms(self, robot, contacts, self._rows) if self._rows is not None else None
         # this step's clamp: compiled, or numpy (a fallback is the whole reference)
         self._compiled = isinstance(built, tuple)
         n_over = None  # the joints over their limit, where the kernel counted them (-1: τ not finite)
+        f_first = None  # the first solve's wrenches, where the kernel formed them
         if isinstance(built, tuple):
-            terms, wpz, first, n_over = built
+            terms, wpz, first, n_over, f_first = built
             levels = self._rows.levels  # type: ignore[union-attr]
             path = "fast"
             t_build = time.perf_counter()
@@ -295,13 +296,15 @@ class AnalyticController(Controller):
             info["fast_fallback"] = built  # why the compiled terms were not used
         if floor:  # a near-singular A, factorised with a rotor-inertia floor (wbc.linalg)
             info["inertia_floor"] = floor
-        if path == "fast" and tau is self._at_first[0]:  # the first solve's τ: its q̈ and errors are known
+        if path == "fast" and tau is self._at_first[0]:  # the first solve's τ: its q̈, errors, wrenches are known
             _, qdd, errors, f_scale = self._at_first
+            f = f_first if f_first is not None else terms.wrenches(tau)
         else:
             qdd = terms.qdd(tau)
             errors = level_errors(levels, qdd)
             f_scale = max((level_scale(dJ, fs) for _, dJ, fs in levels), default=0.0)
-        wrenches = split(contacts, terms.wrenches(tau), copy=False)  # a fresh array: its views
+            f = terms.wrenches(tau)
+        wrenches = split(contacts, f, copy=False)  # a fresh array: its views
         t_end = time.perf_counter()
         info["task_acc_error"] = max(errors, default=0.0)
         # the tasks were not all met (saturation, a conflicting lower level, a singular

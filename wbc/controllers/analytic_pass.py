@@ -1,15 +1,21 @@
-"""A torque-limit pass of the analytic controller (step 6) compiled: the terms over the free joints
-(:func:`restrict`) and steps 2-5 on them (:func:`resolve_pass`), in one call (numba).
+"""Compiled compositions of the analytic kernels (numba): a step's first solve with its section
+V.A rows and expected wrenches (:func:`first_step`), and a torque-limit pass of step 6, the terms
+over the free joints (:func:`restrict`) and steps 2-5 on them (:func:`resolve_pass`).
+
+:func:`first_step` makes the V.A rows (``wbc.internal_forces``' kernels, into the contact set's
+kept buffer), runs ``analytic_kernel.first_solve`` (steps 1-5) on them and forms f = G τ + f0 (9):
+one call from Python per step on the fast path.
 
 Step 6's logic (which joints to fix or release, the candidates and their scores) is
-``AnalyticController._saturate``'s, the same on both paths; a pass of the fast path runs here,
-composing the kernels of ``analytic_kernel`` (W_f⁺ from null(W)'s basis, the motion torque, the
+``analytic_saturation``'s, the same on both paths; a pass of the fast path runs here, composing
+the kernels of ``analytic_kernel`` (W_f⁺ from null(W)'s basis, the motion torque, the
 reaction-force control), where the reference path composes ``wbc.linalg`` and numpy. Both take the
 restricted terms from :func:`restrict` (``StepTerms.restricted``). ``tests/test_analytic_fast.py``
 pins the two paths equal on saturated steps.
 
-numba's disk cache keys a kernel by its own file: after editing a kernel of ``analytic_kernel``
-that this module calls, clear ``wbc/controllers/__pycache__/analytic_pass*.nb[ic]`` too.
+numba's disk cache keys a kernel by its own file: after editing a kernel of ``analytic_kernel`` or
+``wbc.internal_forces`` that this module calls, clear
+``wbc/controllers/__pycache__/analytic_pass*.nb[ic]`` too.
 """
 
 from __future__ import annotations
@@ -18,8 +24,30 @@ import numpy as np
 from numba import njit
 
 from .. import jit
+from ..internal_forces import va_axes, va_rows
 from . import analytic_kernel
-from .analytic_kernel import clamp, motion_torque, pinv_null, restricted_null
+from .analytic_kernel import clamp, first_solve, motion_torque, pinv_null, restricted_null
+
+
+@njit(cache=True, error_model="numpy")
+def first_step(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, va_on, geo, flags, offsets, mom, rowflag, axes, ci,
+               C, d, fz_col, rank_tol, rcond, iprm, tau_max):  # pragma: no cover - compiled
+    """The fast path's steps 1-5 in one call: the V.A rows (where ``va_on``: ``va_axes`` and
+    ``va_rows`` of the contacts' placements ``geo`` (n, 4, 3): the centre, then the rotation's rows
+    (the compiled terms'), with their layout (flags, offsets, mom, rowflag;
+    ``wbc.internal_forces.va_layout``) into ``axes`` (n, 3) and ``ci`` (2n, m); else ``ci`` is the
+    rows themselves), then ``first_solve`` on them (its arguments otherwise), then f = G τ + f0
+    (9). Returns first_solve's outputs, then the number of V.A rows in ``ci`` and f (m,)."""
+    if va_on:
+        va_axes(geo[:, 0], flags, axes)
+        Ci = ci[:va_rows(axes, geo[:, 1:], rowflag, offsets, mom, ci)]
+    else:
+        Ci = ci[:ci.shape[0]]
+    st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale, n_over = first_solve(
+        A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, np.ascontiguousarray(Ci), C, d, fz_col, rank_tol, rcond,
+        iprm, tau_max)
+    f = G @ tau + f0 if st == 0 else np.zeros(Jc.shape[0])  # (9)
+    return st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale, n_over, Ci.shape[0], f
 
 
 @njit(cache=True, error_model="numpy")
@@ -94,6 +122,19 @@ def warm_up() -> None:
     free = np.array([True, False])
     tau = np.ones(k)
     restrict(W, PhiS, G, np.zeros(m), np.zeros(nv), X, np.zeros(1), free, tau)
+    B = rng.standard_normal((nv, nv))
+    A = B @ B.T + nv * np.eye(nv)
+    Jc, z, i2 = rng.standard_normal((m, nv)), np.zeros(nv), np.array([1, 1])
+    geo = np.zeros((2, 4, 3))
+    geo[:, 1:] = np.eye(3)
+    geo[1, 0, 0] = 0.2
+    mom = np.array([[0, 1, 2], [-1, -1, -1]])
+    for va_on in (True, False):
+        first_step(A, z, z, Jc, np.zeros(m), 6, np.ones((2, nv)), np.ones(2), np.array([0, 1]), np.array([[1, 2, 0]]),
+                   np.zeros((0, m)), np.zeros(0), va_on, geo, i2, np.array([0, 3]), mom, i2, np.zeros((2, 3)),
+                   np.zeros((4, m)), np.vstack([np.eye(m), -np.eye(m)]), -np.ones(2 * m),
+                   np.zeros(2 * m, dtype=np.int64), 1e-8, np.array([1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6]),
+                   np.array([1, 8]), np.ones(nv - 6))
     Cc = np.vstack([np.eye(m), -np.eye(m)])
     resolve_pass(W, PhiS, G, np.zeros(m), np.zeros(nv), X, np.zeros(1), np.array([0, 1]), np.ones((1, nv)),
                  np.zeros(1), np.zeros(1), np.array([[0, 1, 0]]), np.zeros((k, 0)), free, tau, np.zeros((0, m)),
@@ -107,6 +148,6 @@ def _warm_all() -> None:
 
 
 #: every compiled kernel of the analytic controller's step
-KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), restrict, resolve_pass) if hasattr(f, "stats"))
+KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), first_step, restrict, resolve_pass) if hasattr(f, "stats"))
 # at import, never inside a control loop; a cold start says so on the console
 jit.warm("the analytic controller", _warm_all, KERNELS)

@@ -21,8 +21,9 @@ import numpy as np
 
 from ..contacts import stack_terms
 from ..internal_forces import InternalRows
-from .analytic_kernel import STATUS, first_solve
+from .analytic_kernel import STATUS
 from .analytic_limits import StepTerms, condition_rows
+from .analytic_pass import first_step
 from .qp.table import TermsTable
 from .qp.terms import fill_terms
 
@@ -63,7 +64,7 @@ class StepRows:
     compiled terms' are views of the table's buffers, valid until the next :meth:`AnalyticTerms.rows`."""
 
     __slots__ = ("Jt", "rt", "lev", "post", "levels", "posture", "Jc", "dJc", "centres", "rotations", "Cf", "tf",
-                 "blocks", "internal", "zero", "_S", "_flags")
+                 "blocks", "internal", "geo", "zero", "_S", "_flags")
 
     def __init__(self, Jt, rt, lev, post, S, Jc, dJc, centres, rotations, Cf, tf) -> None:
         self.Jt, self.rt, self.lev, self.post = Jt, rt, lev, post
@@ -75,6 +76,7 @@ class StepRows:
         self._S: tuple = (None, b"")  # (S, its bytes)
         self._flags: tuple | None = None  # post[:, 2] of ``posture``
         self.internal: InternalRows | None = None
+        self.geo: np.ndarray | None = None  # (n_c, 4, 3): centres then rotation rows (the compiled terms')
         self.every(S)
 
     def every(self, S: np.ndarray) -> None:
@@ -156,6 +158,7 @@ class _Entry:
         self.out = StepRows(tab.Jt, tab.rt, lev, post, robot.S, self.buf.Jc, self.buf.drift, geo[:, 0], geo[:, 1:],
                             np.zeros((tab.fidx.shape[0], m)), tab.fref)
         self.out.internal = InternalRows(contacts)
+        self.out.geo = geo
 
     def rows(self, robot) -> StepRows:
         """The rows at the robot's state: the table refreshed, its terms filled in place."""
@@ -231,23 +234,38 @@ def _iprm(clamp_on: bool, clamp_iterations: int) -> np.ndarray:
 
 def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     """Steps 1-5 of ``ctrl``'s step (an ``AnalyticController``) by the compiled
-    :func:`~.analytic_kernel.first_solve` on this step's ``rows``: (StepTerms, (W⁺ (k, k),
-    Z (k, z)), (τ (k,), info, status), the joints with |τ_j| > τ_max,j (−1: τ is not finite)), or
-    the reason (str, ``analytic_kernel.STATUS``) why the reference path must build the step."""
+    :func:`~.analytic_pass.first_step` on this step's ``rows``: (StepTerms, (W⁺ (k, k), Z (k, z)),
+    (τ (k,), info, status), the joints with |τ_j| > τ_max,j (−1: τ is not finite), the expected
+    stacked wrenches f (m,)), or the reason (str, ``analytic_kernel.STATUS``) why the reference
+    path must build the step. Sets ``ctrl._ci`` (the step's V.A rows) on the way."""
     m = rows.Jc.shape[0]
     use = ctrl.internal_forces or rows.Cf.shape[0]
     none = _empty(m)
-    Ci = ctrl._internal_rows(robot, contacts) if ctrl.internal_forces and m else none[0]
+    ia = rows.internal
+    va_on = False
+    if ctrl.internal_forces and m:
+        if ia is not None:  # made in the compiled call, into the contact set's kept buffer
+            va_on = ia.on
+            flags, offsets, mom, rowflag, _ = ia.layout
+            axes, ci = ia.axes, ia.out if va_on else none[0]
+        else:
+            ci = ctrl._internal_rows(robot, contacts)
+    else:
+        ci = none[0]
+    if not va_on:
+        flags, offsets, mom, rowflag, axes = _NO_VA
     clamp_on = ctrl.reaction_force_control and bool(contacts)
     C, d, fz = condition_rows(contacts) if clamp_on else none
     Cf, tf = (rows.Cf, rows.tf) if use else none[:2]
+    geo = rows.geo if rows.geo is not None else _NO_GEO
     # the robot's A, b, g and tau_max are C-contiguous float arrays (``RobotModel.update``)
-    st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale, n_over = first_solve(
-        robot.A, robot.b, robot.g, rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev,
-        rows.post, Cf, tf, Ci, C, d, fz, ctrl.rank_tol, ctrl._rcond, _iprm(clamp_on, ctrl.clamp_iterations),
-        robot.tau_max)
+    st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale, n_over, n_ci, f = first_step(
+        robot.A, robot.b, robot.g, rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev, rows.post, Cf, tf,
+        va_on, geo, flags, offsets, mom, rowflag, axes, ci, C, d, fz, ctrl.rank_tol, ctrl._rcond,
+        _iprm(clamp_on, ctrl.clamp_iterations), robot.tau_max)
     if st:
         return STATUS[st]
+    ctrl._ci = ci[:n_ci]
     terms = StepTerms(W, PhiS, G, f0, qdd0, X, F, rows.lev, rows.posture)
     ctrl._at_first = (tau, qdd, errs.tolist(), float(scale))
     info: dict = {"w_rank": W.shape[0] - Z.shape[1]}
@@ -257,4 +275,11 @@ def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
         if n_active:
             status = "clamped"
             info["clamp_task_force_error"] = err
-    return terms, (Wp, Z), (tau, info, status), n_over
+    return terms, (Wp, Z), (tau, info, status), n_over, f
+
+
+_i0 = np.zeros(0, dtype=np.int64)
+#: first_step's V.A layout and axes when it makes no V.A rows
+_NO_VA = (_i0, _i0, np.zeros((0, 3), dtype=np.int64), _i0, np.zeros((0, 3)))
+#: first_step's contact placements where the rows have none
+_NO_GEO = np.zeros((1, 4, 3))
