@@ -104,3 +104,28 @@ def test_a_cold_start_compiles_the_analytic_kernels_once_and_says_so(tmp_path):
     second = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=1800)
     assert second.returncode == 0, second.stderr
     assert "the analytic controller" not in second.stderr, second.stderr
+
+
+@pytest.mark.parametrize("support", ["double", "single"])
+def test_python_frame_path_gives_the_compiled_frame_paths_command(support):
+    """A robot off the compiled frame path (its rows by the tasks' Python terms, the V.A rows by
+    ``internal_force_rows``) and one on it (the compiled terms, the V.A rows inside the compiled
+    call) give the fast path the same torque and wrenches on seeded states, internal forces and
+    the reaction-force control on."""
+    robots = [wbc.load_robot("talos", compiled_frames=cf) for cf in (True, False)]
+    assert robots[0].frame_kernel is not None and robots[1].frame_kernel is None
+    for seed in range(4):
+        cmds = []
+        for r in robots:
+            q, v = _state(r, seed)
+            r.update(q, v)
+            contacts = _feet(r) if support == "double" else _feet(r, ("left",))
+            tasks = _tasks(r, seed) if support == "double" else _tasks(r, seed, swing="right")
+            tasks.append(wbc.PostureTask(r))
+            cmds.append(AnalyticController().compute(r, contacts, tasks))
+        a, b = cmds
+        assert a.info["path"] == b.info["path"] == "fast"
+        scale = 1.0 + float(np.max(np.abs(b.tau)))
+        np.testing.assert_allclose(a.tau, b.tau, rtol=0, atol=1e-9 * scale)
+        for wa, wb in zip(a.wrenches, b.wrenches, strict=True):
+            np.testing.assert_allclose(wa, wb, rtol=0, atol=1e-7 * (1 + np.abs(wb).max()))
