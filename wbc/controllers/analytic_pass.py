@@ -40,7 +40,7 @@ def first_step(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, va_on, geo, flag
     (9). Returns first_solve's outputs, then the number of V.A rows in ``ci`` and f (m,)."""
     if va_on:
         va_axes(geo[:, 0], flags, axes)
-        Ci = ci[:va_rows(axes, geo[:, 1:], rowflag, offsets, mom, ci)]
+        Ci = ci[:va_rows(axes, np.ascontiguousarray(geo[:, 1:]), rowflag, offsets, mom, ci)]
     else:
         Ci = ci[:ci.shape[0]]
     st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale, n_over = first_solve(
