@@ -14,8 +14,8 @@ drawn afresh per block (seeded):
 
 Each variant has its own robot model and task objects; its whole step is timed: the model
 update and the command (``robot.update`` + ``compute``), on the wall clock and on the thread's
-CPU clock. The QP's robot is on the compiled frame path (its default build), the analytic
-controller's on the default path (it reads the Python terms). Reported per robot and variant:
+CPU clock. Both controllers' robots are on the compiled frame path (the default build; the
+analytic controller reads the QP's compiled task terms there). Reported per robot and variant:
 median, p99, mean, min, max; the custom task's cost (the variants' difference of medians); and,
 per variant, the growth with nv: each robot's median over G1's and the exponent of a power law
 fitted through the three (log t against log nv).
