@@ -402,6 +402,39 @@ def test_update_rejects_bad_state(robot, which):
     assert issubclass(ConfigError, ValueError) and issubclass(ConfigError, WbcError)
 
 
+def test_rejected_state_leaves_the_robot_as_it_was(talos, random_state):
+    """A NaN or an infinity anywhere in q or v (seeded positions) raises, and the robot's terms,
+    frame terms and pinocchio's data are those of the last accepted state again, bit for bit
+    (the compiled path reads the finiteness after computeAllTerms, then puts the model back)."""
+    robot = talos
+    assert robot.compiled_frames
+    foot = robot.foot("left")
+    q, v, _ = random_state(robot, 3)
+    robot.update(q, v)
+    robot.jacobian(foot, LWA)  # registered: composed at every update
+    robot.update(q, v)
+    kept = {"A": robot.A.copy(), "nle": robot.nle.copy(), "g": robot.g.copy(), "com": robot.com.copy(),
+            "com_drift": robot.com_drift.copy(), "J": robot.jacobian(foot, LWA).copy(),
+            "drift": robot.drift(foot, LWA).copy(), "oMf": robot.world_placement(foot).homogeneous.copy(),
+            "M": robot.data.M.copy(), "oMi": robot.data.oMi[5].homogeneous.copy()}
+    rng = np.random.default_rng(0)
+    for which, n in (("q", robot.nq), ("v", robot.nv)):
+        for i in (0, 3, 6, n - 1, *rng.integers(0, n, 4)):
+            for bad in (np.nan, np.inf, -np.inf):
+                arr = (q if which == "q" else v).copy()
+                arr[i] = bad
+                with pytest.raises(ConfigError, match=f"{which} is not finite"):
+                    robot.update(*((arr, v) if which == "q" else (q, arr)))
+                now = {"A": robot.A, "nle": robot.nle, "g": robot.g, "com": robot.com, "com_drift": robot.com_drift,
+                       "J": robot.jacobian(foot, LWA), "drift": robot.drift(foot, LWA),
+                       "oMf": robot.world_placement(foot).homogeneous, "M": robot.data.M,
+                       "oMi": robot.data.oMi[5].homogeneous}
+                for k, a in kept.items():
+                    assert np.array_equal(now[k], a), f"{which}[{i}] = {bad}: {k} changed"
+                assert robot.q is not arr and robot.v is not arr
+                assert np.array_equal(robot.q, q) and np.array_equal(robot.v, v)
+
+
 @pytest.mark.parametrize("size", [(0.0, 0.1), (0.2, -0.1), (np.inf, 0.1), (np.nan, 0.1)])
 def test_profile_rejects_bad_sole_size(size):
     with pytest.raises(ConfigError, match="sole_size"):

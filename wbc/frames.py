@@ -430,8 +430,9 @@ class FrameKernel:
         j1 = 3 + 6 * nslot + 6 * nv * nslot
         self._out = np.zeros(j1 + nv * nv + 6 * nv + 3)
         self.generation += 1
-        # the kernel's arguments: the three buffers' addresses (held alive by the attributes)
-        self._at = (_address(ip), _address(fp), _address(self._out))
+        #: the compiled call's arguments (:func:`compose`): the three tables' addresses (held
+        #: alive by the attributes), replaced with the tables
+        self.at = (_address(ip), _address(fp), _address(self._out))
         self.com_drift = self._out[:3]
         self.drifts = [self._out[3 + 6 * s: 9 + 6 * s] for s in range(nslot)]
         j0 = 3 + 6 * nslot
@@ -460,7 +461,7 @@ class FrameKernel:
         """Compose every registered frame's terms and the CoM drift from ``data`` (one call;
         ``computeAllTerms`` must have run at this step's (q, v)); whether the joints' placements
         and velocities were finite (False: a NaN or an infinity in q or v)."""
-        return compose(*self._at)
+        return compose(*self.at)
 
 
 def _rebuilt(model, data, floating, inv_mass, frames, slots) -> FrameKernel:

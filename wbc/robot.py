@@ -24,12 +24,13 @@ Two paths give the frame terms, selected by :meth:`RobotModel.use_compiled_frame
 from __future__ import annotations
 
 import math
+from typing import NoReturn
 
 import numpy as np
 import pinocchio as pin
 
 from .errors import ConfigError, ModelError, UnknownNameError
-from .frames import FrameKernel
+from .frames import FrameKernel, compose
 from .robots import Description, RobotProfile
 from .robots.loading import available_robots, from_urdf, load_robot  # noqa: F401  (re-exported)
 
@@ -288,8 +289,9 @@ class RobotModel:
         """Compute every model term at (q, v), once for this control step. On the compiled frame
         path, (q, v) as contiguous float64 arrays of their shapes are taken as they are, their
         finiteness read from the joints' placements and velocities the compiled call composes
-        from (:meth:`check_q` / :meth:`check_v` then name a NaN or an infinity); anything else
-        goes through :meth:`check_q` / :meth:`check_v` first."""
+        from; anything else goes through :meth:`check_q` / :meth:`check_v` first. A state that is
+        not finite raises a ConfigError (:meth:`check_q` / :meth:`check_v` name it) and leaves the
+        robot as it was: its terms are those of the last accepted (q, v) again."""
         fk = self._frames
         if fk is None or not (type(q) is np.ndarray and type(v) is np.ndarray and q.dtype == _F64
                               and v.dtype == _F64 and q.shape == self._q_shape and v.shape == self._v_shape
@@ -309,9 +311,8 @@ class RobotModel:
             pin.computeAllTerms(m, d, q, v)
             # the registered frames' placements, Jacobians and drifts, the CoM drift, and A, nle,
             # g, b, Jcom, com: one compiled call (wbc.frames), into the buffer these views follow
-            if not fk.compose():  # not finite: a NaN or an infinity in q or v, which these name
-                self.check_q(q)
-                self.check_v(v)
+            if not compose(*fk.at):  # not finite: a NaN or an infinity in q or v
+                self._reject(q, v)
             self.q, self.v = q, v
             return
         self.q, self.v = q, v
@@ -346,6 +347,19 @@ class RobotModel:
         pin.updateFramePlacements(m, d)
         self._jac_cache.clear()
         self._drift_cache.clear()
+
+    def _reject(self, q: np.ndarray, v: np.ndarray) -> NoReturn:
+        """Raise the ConfigError of a state (q, v) whose terms are not finite, after putting
+        the model back at the last accepted state (the compiled path's buffers and
+        ``data`` hold that state's terms again)."""
+        fk = self._frames
+        assert fk is not None  # the compiled path's check
+        pin.computeAllTerms(self.model, self.data, self.q, self.v)
+        compose(*fk.at)
+        self.check_q(q)  # names a NaN or an infinity in q
+        self.check_v(v)
+        raise ConfigError("the model terms at this (q, v) are not finite (q and v are, but some joint's "
+                          "placement or velocity overflows)")
 
     def placement(self, frame: str | int) -> pin.SE3:
         """oMf: placement of the frame in the world (a copy)."""
