@@ -38,6 +38,7 @@ from .hierarchy import keep_rows, levels
 from .layout import KernelBuffers, Layout, VariableMap, contact_key
 from .rows import fill_common, fz_bounds, joint_limit_bounds, penalty
 from .table import TermsTable, _address
+from .terms import finish_at
 
 #: back-end options the controller's problems need unless the user sets them: the
 #: regularisation weights (1e-7) are far below proxsuite's default proximal ρ (1e-6),
@@ -182,14 +183,15 @@ class Builder:
         lay, tab = kept[2], kept[3]
         kb = lay.kernel
         self.layout = lay
-        tab.follow(robot)
+        moved = tab.follow(robot)
         if lay.n_jl:
             joint_limit_bounds(self.config, lay, robot)
-        kb.screened = kb.screen
-        if tab.build(robot, lay.r_tau if kb.screened else -1) != kernel.OK:
+        kb.screened = screened = kb.screen
+        if tab.build(robot, lay.r_tau if screened else -1) != kernel.OK:
             self._kept = None
             return False
-        lay.k0 = robot.nle[lay.nb :]  # (the frame kernel's buffer may have moved)
+        if moved:  # the frame kernel's buffer moved (lay.k0 views it)
+            lay.k0 = robot.nle[lay.nb :]
         return True
 
     def _build_python_terms(self, robot, contacts, motion, force, index, lay: Layout, kb: KernelBuffers) -> int:
@@ -368,6 +370,7 @@ class QpController(Controller):
         self._builder = Builder(config)
         # fails here, at construction, on an unknown or uninstalled back-end
         self._solvers = [self._new_solver()]
+        self._solver_name = self._solvers[0].name  # (the first level's solver, kept for the object's life)
         #: the raw DAQP solve of the compiled terms' problems, and its torque-row screening
         self._raw = config.solver.raw and config.solver.solver == "daqp-native"
         self._screen = config.limits.screen_torque_rows
@@ -499,7 +502,7 @@ class QpController(Controller):
         assert tab is not None  # its compiled terms
         ts = time.perf_counter()
         screened = kb.screened
-        flag, iterations = self._raw_call(kb, screened)()
+        flag, iterations = (kb.raw_calls[screened] or self._raw_call(kb, screened))()
         resolved = False
         ratio, active = math.nan, 0
         if flag == 1 or flag == 2:
@@ -542,7 +545,7 @@ class QpController(Controller):
         active rows: (the torques' largest ratio to their limits, active rows)."""
         solved = kb.solved[screened]
         if solved is not None:
-            return terms_kernel.finish_at(kb.table.at, solved[1], robot.nle, lay.n_in0)
+            return finish_at(kb.table.at, solved[1], robot.nle, lay.n_in0)
         call, sense = kb.raw_calls[screened], kb.rows[screened][3]
         ratio = terms_kernel.finish(kb.table.at, call.x, call.lam, robot.nle, kb.x, kb.tau, sense)
         return ratio, terms_kernel.count_active(call.lam, lay.n_in0, ACTIVE_TOL)
@@ -577,7 +580,7 @@ class QpController(Controller):
         """The command of a solved step (x = (q̈, f, ...), τ), its diagnostics in ``info``: q̈
         and the wrenches are views of one copy of x (the command's own)."""
         x = x.copy()
-        info = {"solver": self._solvers[0].name, "iterations": iterations, "solve_status": solve_status,
+        info = {"solver": self._solver_name, "iterations": iterations, "solve_status": solve_status,
                 "levels": n_levels, "active_rows": active, "failures": self.failures, "path": lay.path,
                 "terms": lay.terms}
         if extra:

@@ -83,12 +83,15 @@ def task_costs(Jt, rt, wt, ea, paper, A_rb, nle, H, g):  # pragma: no cover - co
     nonzero columns only (a posture row has one, an orientation row a handful). Each product
     is added to H[a, b] and H[b, a] alike: H stays exactly symmetric."""
     nv = A_rb.shape[0]
-    H[:] = 0.0
-    g[:] = 0.0
-    for i in range(nv):
+    n = H.shape[0]
+    for i in range(nv):  # the first nv rows: ε_a A, then zeros
         for j in range(nv):
             H[i, j] = ea * A_rb[i, j]
+        for j in range(nv, n):
+            H[i, j] = 0.0
         g[i] = ea * nle[i] if paper else 0.0
+    H[nv:] = 0.0
+    g[nv:] = 0.0
     nz = np.empty(nv, dtype=np.int64)
     for r in range(Jt.shape[0]):
         cnt = 0

@@ -170,6 +170,7 @@ class TermsTable:
         self._sizes: list = [None] * n  # per record: the sizes of its arrays (``_SIZES``)
         self._gen = -1
         self._data = None
+        self._rows = -1  # the header's _H_NRED
         t = self.t
         t[_H_NTASK], t[_H_NCONT], t[_H_NFORCE], t[_H_NV] = len(self.motion), len(self.contacts), len(self.force), nv
         t[_H_NRED] = -1
@@ -214,9 +215,9 @@ class TermsTable:
         if self.has_python:
             self._python_rows(robot)
 
-    def follow(self, robot) -> None:
+    def follow(self, robot) -> bool:
         """The per-step part of :meth:`refresh`: the arrays copied at every step, and the frame
-        kernel's buffers (and ``robot.data``) followed where they moved."""
+        kernel's buffers (and ``robot.data``) followed where they moved; whether they had."""
         for src, buf, se3 in self._copying:
             if se3:
                 _se3_copy(src, buf)
@@ -224,17 +225,19 @@ class TermsTable:
                 np.copyto(buf, src)
         fk = robot.frame_kernel
         data = robot.data
-        if fk.generation != self._gen or data is not self._data:
-            t = self.t
-            t[_H_NSLOT], t[_H_OUT] = len(fk.slots), _address(fk.out)
-            t[_H_OMF], t[_H_NFR] = _address(data.oMf[0].rotation), robot.model.nframes
-            Jcom = data.Jcom
-            if Jcom.strides != (8, 24):
-                raise ModelError("pinocchio's data.Jcom is not column-major (3, nv): the compiled terms "
-                                 "cannot read it (compiled_terms=False)")
-            t[_H_JCOM], t[_H_COM] = _address(Jcom), _address(data.com[0])
-            self._gen, self._data = fk.generation, data
-            self._keep_data = (Jcom, data.com[0])
+        if fk.generation == self._gen and data is self._data:
+            return False
+        t = self.t
+        t[_H_NSLOT], t[_H_OUT] = len(fk.slots), _address(fk.out)
+        t[_H_OMF], t[_H_NFR] = _address(data.oMf[0].rotation), robot.model.nframes
+        Jcom = data.Jcom
+        if Jcom.strides != (8, 24):
+            raise ModelError("pinocchio's data.Jcom is not column-major (3, nv): the compiled terms "
+                             "cannot read it (compiled_terms=False)")
+        t[_H_JCOM], t[_H_COM] = _address(Jcom), _address(data.com[0])
+        self._gen, self._data = fk.generation, data
+        self._keep_data = (Jcom, data.com[0])
+        return True
 
     def _pack(self, k: int, d, robot) -> None:
         """Record ``k`` from its declaration ``d``: the whole record, or, where ``d`` differs
@@ -366,7 +369,8 @@ class TermsTable:
     def build(self, robot, rows: int = -1) -> int:
         """This step's compiled terms and problem (:func:`step`), of the first ``rows``
         inequality rows (-1: all; the others by :meth:`complete`); its status."""
-        self.t[_H_NRED] = rows
+        if rows != self._rows:
+            self.t[_H_NRED] = self._rows = rows
         q, v = robot.q, robot.v
         if not (q.flags.c_contiguous and v.flags.c_contiguous):  # one specialisation only
             q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)

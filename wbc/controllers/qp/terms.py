@@ -24,7 +24,7 @@ warm start.
 numba's disk cache keys a kernel by its own file's content only: :func:`step` compiles
 ``kernel.build_eliminated`` into itself, so a change there (kernel.py) needs a change here too
 (this line counts), or the cached :func:`step` keeps the former build (revision: the torque rows
-written only where reduced).
+written only where reduced; finish by Z's structure; H zeroed beside ε_a A).
 """
 
 from __future__ import annotations
@@ -384,15 +384,23 @@ def finish_at(table_at, solved_at, nle, n_active):  # pragma: no cover - compile
 def _finish(t, z, lam, nle, x, tau, sense):  # pragma: no cover - compiled
     """:func:`finish` on the integer table ``t``."""
     Z, x0, K, tau_max = _a2(t, _Z), _a1(t, _X0), _a2(t, _K), _a1(t, _TAUMAX)
+    perm = _i1(t, _PERM)  # the basic variables perm[:ne], the free ones perm[ne:]
     nb = _i1(t, _IPRM)[0]
     n, k = Z.shape
+    ne = n - k
     finite = True
-    for i in range(n):
+    for c in range(k):  # a free variable's row of Z is the unit row e_c: x = x₀ + z_c
+        i = perm[ne + c]
+        s = x0[i] + z[c]
+        x[i] = s
+        finite &= abs(s) < np.inf  # False for a NaN too
+    for r in range(ne):  # a basic variable's: x = x₀ + Z[i] z
+        i = perm[r]
         s = x0[i]
         for j in range(k):
             s += Z[i, j] * z[j]
         x[i] = s
-        finite &= abs(s) < np.inf  # False for a NaN too
+        finite &= abs(s) < np.inf
     worst = 0.0
     for i in range(K.shape[0]):
         s = 0.0
