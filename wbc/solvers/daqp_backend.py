@@ -200,6 +200,11 @@ class DaqpCall:
         self._keep = (H, g, C, bu, bl, sense)  # the memory the problem struct points into
         self._call = quadprog
         self._args = (self._result.ctypes.data, self._problem.ctypes.data, ctypes.addressof(self._settings))
+        #: the call for compiled code: (address of ``daqp_quadprog``, of the result, problem and settings
+        #: structs), int64; the exit flag and iterations are then int32 number 8 and 9 at the result's
+        #: address (``__call__`` reads them there too)
+        self.at = np.array([ctypes.cast(quadprog, ctypes.c_void_p).value, *self._args], dtype=np.int64)
+        self.at_address = int(self.at.ctypes.data)
 
     def __call__(self) -> tuple[int, int]:
         """One solve; (DAQP's exit flag, iterations); x and λ in :attr:`x`, :attr:`lam`."""

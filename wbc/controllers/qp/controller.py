@@ -38,7 +38,7 @@ from .hierarchy import keep_rows, levels
 from .layout import KernelBuffers, Layout, VariableMap, contact_key
 from .rows import fill_common, fz_bounds, joint_limit_bounds, penalty
 from .table import TermsTable, _address
-from .terms import finish_at
+from .terms import solve_finish
 
 #: back-end options the controller's problems need unless the user sets them: the
 #: regularisation weights (1e-7) are far below proxsuite's default proximal ρ (1e-6),
@@ -502,18 +502,13 @@ class QpController(Controller):
         assert tab is not None  # its compiled terms
         ts = time.perf_counter()
         screened = kb.screened
-        flag, iterations = (kb.raw_calls[screened] or self._raw_call(kb, screened))()
+        flag, iterations, ratio, active = self._raw_solve(robot, lay, kb, screened)
         resolved = False
-        ratio, active = math.nan, 0
-        if flag == 1 or flag == 2:
-            ratio, active = self._finish(robot, lay, kb, screened)
-            if screened and ratio > 1.0:  # the relaxed solution violates a torque limit
-                resolved = True
-                tab.complete(lay.r_tau, lay.n_in)
-                flag, it = self._raw_call(kb, False)()
-                iterations += it
-                if flag == 1 or flag == 2:
-                    ratio, active = self._finish(robot, lay, kb, False)
+        if screened and ratio > 1.0:  # the relaxed solution violates a torque limit
+            resolved = True
+            tab.complete(lay.r_tau, lay.n_in)
+            flag, it, ratio, active = self._raw_solve(robot, lay, kb, False)
+            iterations += it
         if not (flag == 1 or flag == 2) or not math.isfinite(ratio):
             if screened and not resolved:
                 tab.complete(lay.r_tau, lay.n_in)  # the problem with every row, for the general way
@@ -525,6 +520,22 @@ class QpController(Controller):
         t_solve = time.perf_counter() - ts
         return self._made_command(lay, kb.x, kb.tau.copy(), "solved", active, iterations, 1, "ok", ts - t0, t_solve,
                                   {"torque_rows": "resolved" if resolved else ("screened" if screened else "all")})
+
+    def _raw_solve(self, robot, lay: Layout, kb, screened: bool) -> tuple[int, int, float, int]:
+        """One raw solve (every row, or those before the torque rows) and, where it solved, x, τ
+        and the warm start (:func:`.terms.finish`): (DAQP's exit flag, iterations, the torques'
+        largest ratio to their limits (NaN: no solution, or not finite), active rows). A direct
+        call (``DaqpCall``) is made from compiled code with the expansion (:func:`.terms.solve_finish`)."""
+        call = kb.raw_calls[screened] or self._raw_call(kb, screened)
+        solved = kb.solved[screened]
+        if solved is not None:
+            return solve_finish(call.at_address, kb.table.at, solved[1], robot.nle, lay.n_in0)
+        flag, iterations = call()
+        if not (flag == 1 or flag == 2):
+            return flag, iterations, math.nan, 0
+        sense = kb.rows[screened][3]
+        ratio = terms_kernel.finish(kb.table.at, call.x, call.lam, robot.nle, kb.x, kb.tau, sense)
+        return flag, iterations, ratio, terms_kernel.count_active(call.lam, lay.n_in0, ACTIVE_TOL)
 
     def _raw_call(self, kb, screened: bool):
         """The raw solve of the layout's buffers (every row, or those before the torque rows),
@@ -539,16 +550,6 @@ class QpController(Controller):
                                    sense.__array_interface__["data"][0], sense.size], dtype=np.int64)
                 kb.solved[screened] = (solved, _address(solved))
         return call
-
-    def _finish(self, robot, lay: Layout, kb, screened: bool) -> tuple[float, int]:
-        """x, τ and the warm start of the raw solve just made (:func:`.terms.finish`), and its
-        active rows: (the torques' largest ratio to their limits, active rows)."""
-        solved = kb.solved[screened]
-        if solved is not None:
-            return finish_at(kb.table.at, solved[1], robot.nle, lay.n_in0)
-        call, sense = kb.raw_calls[screened], kb.rows[screened][3]
-        ratio = terms_kernel.finish(kb.table.at, call.x, call.lam, robot.nle, kb.x, kb.tau, sense)
-        return ratio, terms_kernel.count_active(call.lam, lay.n_in0, ACTIVE_TOL)
 
     def _solve_compiled(self, robot, contacts, prob: QpProblem, t0: float) -> Command:
         """Solve and expand the compiled build's problem."""

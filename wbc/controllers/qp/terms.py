@@ -32,7 +32,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import carray, njit
+from llvmlite import ir
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
 from ...contacts import (
     TERM_COM,
@@ -43,6 +45,7 @@ from ...contacts import (
 )
 from ...frames import _doubles_at, _int32s_at, _ints_at
 from ...jit import warm
+from ...solvers.daqp_backend import DaqpCall, _direct_functions
 from . import kernel
 from .config import ACTIVE_TOL
 
@@ -418,6 +421,34 @@ def _finish(t, z, lam, nle, x, tau, sense):  # pragma: no cover - compiled
     return worst if finite else np.nan
 
 
+@intrinsic
+def _call3(typingctx, fn, a, b, c):  # pragma: no cover - compiled
+    """Call the C function ``void f(void*, void*, void*)`` at address ``fn`` with three addresses."""
+    def codegen(context, builder, signature, args):
+        ptr = ir.IntType(8).as_pointer()
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [ptr, ptr, ptr]).as_pointer())
+        builder.call(f, [builder.inttoptr(x, ptr) for x in args[1:]])
+        return context.get_dummy_value()
+
+    return types.void(types.int64, types.int64, types.int64, types.int64), codegen
+
+
+@njit(cache=True)
+def solve_finish(daqp_at, table_at, solved_at, nle, n_active):  # pragma: no cover - compiled
+    """One direct DAQP solve (``DaqpCall.at``: ``daqp_quadprog`` and its three structs' addresses,
+    the same C call as ``DaqpCall()``), then, where it solved (exit flag 1 or 2), :func:`finish_at`:
+    (exit flag, iterations, the torques' largest ratio to their limits, active rows); the ratio NaN
+    and no active row where it did not solve."""
+    call = _ivec(daqp_at, 4)
+    _call3(call[0], call[1], call[2], call[3])
+    res = carray(_int32s_at(call[1]), (10,))  # DAQPResult: the exit flag and iterations at int32 8, 9
+    flag, iterations = res[8], res[9]
+    if flag == 1 or flag == 2:
+        ratio, active = finish_at(table_at, solved_at, nle, n_active)
+        return flag, iterations, ratio, active
+    return flag, iterations, np.nan, 0
+
+
 @njit(cache=True)
 def count_active(lam, n, tol):  # pragma: no cover - compiled
     """The rows among the first ``n`` of ``lam`` whose multiplier exceeds ``tol`` in size."""
@@ -439,7 +470,7 @@ def warm_up() -> None:
 
     compiled = (kernel.build_eliminated, kernel.assemble_equalities, kernel.torque_map, kernel.torque_rows,
                 kernel.torque_bounds, kernel.two_soles, kernel.internal_forces, kernel.reduce_rows, lu_reduce, step,
-                finish, finish_at, complete, count_active)
+                finish, finish_at, solve_finish, complete, count_active)
     warm("the QP controller", _warm_up, compiled)
     _warm = True
 
@@ -471,6 +502,13 @@ def _warm_up() -> None:
     solved = np.array([_address(a) for a in bufs[:4]] + [int(bufs[4].__array_interface__["data"][0]), n_in],
                       dtype=np.int64)
     finish_at(_address(t), _address(solved), f(nv), n_in)
+    fns = _direct_functions()
+    if fns is not None:  # the direct DAQP call and the expansion, on a problem of one variable
+        sense = np.zeros(n_in, dtype=np.intc)
+        call = DaqpCall(fns, {}, np.eye(k), f(k), f((n_in, k)), np.ones(n_in), -np.ones(n_in), sense)
+        solved = np.array([_address(call.x), _address(call.lam), _address(bufs[2]), _address(bufs[3]),
+                           int(sense.__array_interface__["data"][0]), n_in], dtype=np.int64)
+        solve_finish(_address(call.at), _address(t), _address(solved), f(nv), n_in)
 
 
 _warm = False
