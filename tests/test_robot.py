@@ -402,6 +402,24 @@ def test_update_rejects_bad_state(robot, which):
     assert issubclass(ConfigError, ValueError) and issubclass(ConfigError, WbcError)
 
 
+@pytest.mark.parametrize("compiled", [True, False])
+def test_update_keeps_contiguous_float_states(compiled, random_state):
+    """Strided views and integer arrays are taken as C-contiguous float64 copies (compiled
+    readers of robot.q, robot.v rely on it), with the same terms as contiguous input."""
+    robot = wbc.load_robot("g1", compiled_frames=compiled)
+    q, v, _ = random_state(robot, 5)
+    robot.update(q, v)
+    A, nle = robot.A.copy(), robot.nle.copy()
+    qs, vs = np.repeat(q, 2)[::2], np.repeat(v, 2)[::2]  # strided views of the same values
+    assert not qs.flags.c_contiguous and not vs.flags.c_contiguous
+    robot.update(qs, vs)
+    assert robot.q.flags.c_contiguous and robot.v.flags.c_contiguous
+    assert robot.q.dtype == np.float64 and np.array_equal(robot.q, q) and np.array_equal(robot.v, v)
+    assert np.array_equal(robot.A, A) and np.array_equal(robot.nle, nle)
+    robot.update(q, np.zeros(robot.nv, dtype=int))
+    assert robot.v.dtype == np.float64 and robot.v.flags.c_contiguous
+
+
 def test_rejected_state_leaves_the_robot_as_it_was(talos, random_state):
     """A NaN or an infinity anywhere in q or v (seeded positions) raises, and the robot's terms,
     frame terms and pinocchio's data are those of the last accepted state again, bit for bit

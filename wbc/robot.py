@@ -204,7 +204,9 @@ class RobotModel:
 
     # ------------------------------------------------------------------ validation
     def check_q(self, q) -> np.ndarray:
-        q = np.asarray(q, dtype=float)
+        """``q`` as a C-contiguous float64 (nq,) array (a copy where it is not one), finite; a
+        ConfigError names what is wrong."""
+        q = np.ascontiguousarray(q, dtype=float)
         if q.shape != (self.nq,):
             raise ConfigError(f"q must have shape ({self.nq},) for {self.name!r}, got {q.shape}")
         if not math.isfinite(q.sum()):  # a NaN or an infinity anywhere makes the sum non-finite
@@ -212,7 +214,8 @@ class RobotModel:
         return q
 
     def check_v(self, v) -> np.ndarray:
-        v = np.asarray(v, dtype=float)
+        """``v`` as a C-contiguous float64 (nv,) array (a copy where it is not one), finite."""
+        v = np.ascontiguousarray(v, dtype=float)
         if v.shape != (self.nv,):
             raise ConfigError(f"v must have shape ({self.nv},) for {self.name!r}, got {v.shape}")
         if not math.isfinite(v.sum()):
@@ -286,10 +289,11 @@ class RobotModel:
 
     # ------------------------------------------------------------------ per step
     def update(self, q, v) -> None:
-        """Compute every model term at (q, v), once for this control step. On the compiled frame
-        path, (q, v) as contiguous float64 arrays of their shapes are taken as they are, their
-        finiteness read from the joints' placements and velocities the compiled call composes
-        from; anything else goes through :meth:`check_q` / :meth:`check_v` first. A state that is
+        """Compute every model term at (q, v), once for this control step: ``robot.q``, ``robot.v``
+        are then (q, v) as C-contiguous float64 arrays (which compiled readers rely on). On the
+        compiled frame path, such arrays of their shapes are taken as they are, their finiteness
+        read from the joints' placements and velocities the compiled call composes from; anything
+        else goes through :meth:`check_q` / :meth:`check_v` first. A state that is
         not finite raises a ConfigError (:meth:`check_q` / :meth:`check_v` name it) and leaves the
         robot as it was: its terms are those of the last accepted (q, v) again."""
         fk = self._frames

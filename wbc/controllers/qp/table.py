@@ -32,11 +32,14 @@ from .terms import (
     _G,
     _GEO,
     _GZ,
+    _H_A,
     _H_COM,
+    _H_FV,
     _H_JCOM,
     _H_NCONT,
     _H_NFORCE,
     _H_NFR,
+    _H_NLE,
     _H_NRED,
     _H_NSLOT,
     _H_NTASK,
@@ -174,6 +177,7 @@ class TermsTable:
         t = self.t
         t[_H_NTASK], t[_H_NCONT], t[_H_NFORCE], t[_H_NV] = len(self.motion), len(self.contacts), len(self.force), nv
         t[_H_NRED] = -1
+        t[_H_FV] = _address(self.fv)
         elim = lay.elim
         build = {_JC: lay.Jc, _DRIFT: lay.drift, _JT: self.Jt, _RT: self.rt, _WT: self.wt, _FIDX: self.fidx,
                  _FW: self.fw, _FREF: self.fref, _GEO: lay.geo.reshape(len(contacts), 12), _MBLK: lay.mblk,
@@ -235,6 +239,8 @@ class TermsTable:
             raise ModelError("pinocchio's data.Jcom is not column-major (3, nv): the compiled terms "
                              "cannot read it (compiled_terms=False)")
         t[_H_JCOM], t[_H_COM] = _address(Jcom), _address(data.com[0])
+        # the step's A and nle: the frame kernel's buffer (robot.A, robot.nle on the compiled path)
+        t[_H_A], t[_H_NLE] = _address(fk.A), _address(fk.nle)
         self._gen, self._data = fk.generation, data
         self._keep_data = (Jcom, data.com[0])
         return True
@@ -371,10 +377,9 @@ class TermsTable:
         inequality rows (-1: all; the others by :meth:`complete`); its status."""
         if rows != self._rows:
             self.t[_H_NRED] = self._rows = rows
-        q, v = robot.q, robot.v
-        if not (q.flags.c_contiguous and v.flags.c_contiguous):  # one specialisation only
-            q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)
-        return step(self.at, self.fv, q, v, robot.A, robot.nle)
+        # (robot.q and robot.v are C-contiguous float64 arrays: one specialisation only; A and nle
+        # are read at the frame kernel's buffer, whose address follow() keeps)
+        return step(self.at, robot.q, robot.v)
 
 
 __all__ = ["TermsTable"]

@@ -24,7 +24,7 @@ warm start.
 numba's disk cache keys a kernel by its own file's content only: :func:`step` compiles
 ``kernel.build_eliminated`` into itself, so a change there (kernel.py) needs a change here too
 (this line counts), or the cached :func:`step` keeps the former build (revision: the torque rows
-written only where reduced; finish by Z's structure; H zeroed beside ε_a A).
+written only where reduced; finish by Z's structure; H zeroed beside ε_a A; step's A, nle, fv by address).
 """
 
 from __future__ import annotations
@@ -50,8 +50,10 @@ from . import kernel
 from .config import ACTIVE_TOL
 
 # the integer table: a header, the build's array records, then one record per task/contact
-_H_NTASK, _H_NCONT, _H_NFORCE, _H_NV, _H_NSLOT, _H_OUT, _H_OMF, _H_JCOM, _H_COM, _H_NFR, _H_NRED = range(11)
-_HEAD = 11  # the last: the inequality rows the build reduces (-1: all)
+(_H_NTASK, _H_NCONT, _H_NFORCE, _H_NV, _H_NSLOT, _H_OUT, _H_OMF, _H_JCOM, _H_COM, _H_NFR, _H_NRED, _H_FV, _H_A,
+ _H_NLE) = range(14)
+_HEAD = 14  # _H_NRED: the inequality rows the build reduces (-1: all); then the addresses of the float
+# table, and of the step's A (nv, nv) and nle (the frame kernel's buffer: robot.A, robot.nle)
 _NB = 34  # arrays of build_eliminated, then the bounds DAQP reads; each (address, rows, cols)
 _B0 = _HEAD  # first build record
 _R0 = _B0 + 3 * _NB  # first task/contact record
@@ -309,13 +311,16 @@ def fill_terms(t, fv, q, v):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def step(table_at, fv, q, v, A_rb, nle):  # pragma: no cover - compiled
+def step(table_at, q, v):  # pragma: no cover - compiled
     """One step's compiled terms and the eliminated QP (:func:`.kernel.build_eliminated`);
-    its status. ``table_at``: the integer table's address; ``fv``: the float table (4 per
-    record); q, v the state; A_rb, nle the step's rigid-body terms."""
+    its status. ``table_at``: the integer table's address (its header holds those of the float
+    table, 4 per record, and of the step's rigid-body terms A and nle); q, v the state."""
     h = _ivec(table_at, _HEAD)
-    t = _ivec(table_at, _R0 + _REC * (h[_H_NTASK] + h[_H_NCONT] + h[_H_NFORCE]))
-    fill_terms(t, fv, q, v)
+    n_rec = h[_H_NTASK] + h[_H_NCONT] + h[_H_NFORCE]
+    t = _ivec(table_at, _R0 + _REC * n_rec)
+    nv = t[_H_NV]
+    fill_terms(t, _vec(t[_H_FV], 4 * n_rec + _WORK), q, v)
+    A_rb, nle = carray(_doubles_at(t[_H_A]), (nv, nv)), _vec(t[_H_NLE], nv)
     b = _B0 + 3 * _GEO
     geo = carray(_doubles_at(t[b]), (t[b + 1], 4, 3))
     lz, uz = _a1(t, _LZ), _a1(t, _UZ)
@@ -494,7 +499,9 @@ def _warm_up() -> None:
     t = np.zeros(_R0, dtype=np.int64)
     t[_H_NV], t[_H_NRED] = nv, -1
     _point_build(t, build)
-    step(_address(t), f(_WORK), f(nv + 1), f(nv), np.eye(nv), f(nv))
+    fv, A_rb, nle = f(_WORK), np.eye(nv), f(nv)
+    t[_H_FV], t[_H_A], t[_H_NLE] = _address(fv), _address(A_rb), _address(nle)
+    step(_address(t), f(nv + 1), f(nv))
     finish(_address(t), f(k), f(n_in), f(nv), f(n), f(1), np.zeros(n_in, dtype=np.intc))
     complete(_address(t), 0, n_in)
     count_active(f(n_in), n_in, 1e-9)
