@@ -519,3 +519,44 @@ def test_a_kept_build_equals_a_fresh_controller_as_the_task_set_changes(compiled
             # them (test_torque_row_screening_gives_the_unscreened_command: 1e-9); a stale build is off by more
             assert np.abs(a.tau - b.tau).max() <= 1e-9
             assert np.abs(a.qdd - b.qdd).max() <= 1e-9
+
+
+def test_direct_daqp_call_from_compiled_code_equals_daqp_solve():
+    """The raw solve's compiled call (``DaqpCall.at`` through terms._call3, as
+    terms.solve_finish makes it) is DAQP's own C call: the same x, multipliers, exit flag,
+    iterations and warm start as ``daqp.solve``, solve after solve (values changed in place)."""
+    import daqp
+    from numba import carray, njit
+
+    from wbc.controllers.qp.terms import _call3
+    from wbc.frames import _int32s_at
+    from wbc.solvers.daqp_backend import DaqpSolver, _direct_functions
+
+    if _direct_functions() is None:
+        pytest.skip("daqp version without a checked struct layout: the wrapped call is used")
+
+    @njit
+    def solve(at):
+        _call3(at[0], at[1], at[2], at[3])
+        res = carray(_int32s_at(at[1]), (10,))
+        return res[8], res[9]
+
+    rng = np.random.default_rng(7)
+    n, m = 6, 9
+    L = rng.standard_normal((n, n))
+    H, g, C = L @ L.T + n * np.eye(n), rng.standard_normal(n), rng.standard_normal((m, n))
+    bu, bl = rng.uniform(0.1, 1.0, m), -rng.uniform(0.1, 1.0, m)
+    solver = DaqpSolver()
+    sense_a, sense_b = np.zeros(m, dtype=np.intc), np.zeros(m, dtype=np.intc)
+    call = solver.raw_call(H, g, C, bu, bl, sense_b)
+    assert type(call).__name__ == "DaqpCall"
+    active = 0
+    for _ in range(5):
+        x, _, flag, info = daqp.solve(H, g, C, bu, bl, sense_a, **solver.options)
+        assert solve(call.at) == (flag, info["iterations"])
+        assert np.array_equal(x, call.x) and np.array_equal(info["lam"], call.lam)
+        assert np.array_equal(sense_a, sense_b)
+        active += int(np.count_nonzero(call.lam))
+        g += 2.0 * rng.standard_normal(n)
+        bu *= 0.7
+    assert active > 0  # rows were active: the multipliers were compared too

@@ -7,7 +7,9 @@ keyword defaults, an info dict. Where the arrays are the same at every call (the
 raw solve), :class:`DaqpCall` makes the three structs once, pointing at those arrays and at its
 own x and λ, and each solve is one ctypes call into the library ``daqp`` itself loaded: the same
 C function on the same data and settings, so the same x, λ, exit flag and iterations, bit for bit
-(tests/test_solvers.py). The structs' layout is DAQP's own and version-specific: the direct call
+(tests/test_solvers.py). Compiled code makes the same call by the addresses in ``DaqpCall.at``
+(the QP controller's raw solve: ``wbc.controllers.qp.terms.solve_finish``).
+The structs' layout is DAQP's own and version-specific: the direct call
 is made only for the versions whose layout was checked (:data:`DIRECT_VERSIONS`; the settings
 struct is filled by the library's ``daqp_default_settings``, then the two options the controller
 sets are written at their offsets); any other version, or another option, takes ``daqp.solve``
