@@ -522,10 +522,9 @@ class QpController(Controller):
                                   {"torque_rows": "resolved" if resolved else ("screened" if screened else "all")})
 
     def _raw_solve(self, robot, lay: Layout, kb, screened: bool) -> tuple[int, int, float, int]:
-        """One raw solve (every row, or those before the torque rows) and, where it solved, x, τ
-        and the warm start (:func:`.terms.finish`): (DAQP's exit flag, iterations, the torques'
-        largest ratio to their limits (NaN: no solution, or not finite), active rows). A direct
-        call (``DaqpCall``) is made from compiled code with the expansion (:func:`.terms.solve_finish`)."""
+        """One raw solve (every row, or those before the torque rows), then x, τ and the warm start
+        (:func:`.terms.finish`; a direct call in compiled code with it, :func:`.terms.solve_finish`):
+        (exit flag, iterations, the torques' largest ratio to their limits (NaN: none), active rows)."""
         call = kb.raw_calls[screened] or self._raw_call(kb, screened)
         solved = kb.solved[screened]
         if solved is not None:
@@ -533,8 +532,7 @@ class QpController(Controller):
         flag, iterations = call()
         if not (flag == 1 or flag == 2):
             return flag, iterations, math.nan, 0
-        sense = kb.rows[screened][3]
-        ratio = terms_kernel.finish(kb.table.at, call.x, call.lam, robot.nle, kb.x, kb.tau, sense)
+        ratio = terms_kernel.finish(kb.table.at, call.x, call.lam, robot.nle, kb.x, kb.tau, kb.rows[screened][3])
         return flag, iterations, ratio, terms_kernel.count_active(call.lam, lay.n_in0, ACTIVE_TOL)
 
     def _raw_call(self, kb, screened: bool):
