@@ -7,7 +7,9 @@ keyword defaults, an info dict. Where the arrays are the same at every call (the
 raw solve), :class:`DaqpCall` makes the three structs once, pointing at those arrays and at its
 own x and λ, and each solve is one ctypes call into the library ``daqp`` itself loaded: the same
 C function on the same data and settings, so the same x, λ, exit flag and iterations, bit for bit
-(tests/test_solvers.py). The structs' layout is DAQP's own and version-specific: the direct call
+(tests/test_solvers.py). Compiled code makes the same call by the addresses in ``DaqpCall.at``
+(the QP controller's raw solve: ``wbc.controllers.qp.terms.solve_finish``).
+The structs' layout is DAQP's own and version-specific: the direct call
 is made only for the versions whose layout was checked (:data:`DIRECT_VERSIONS`; the settings
 struct is filled by the library's ``daqp_default_settings``, then the two options the controller
 sets are written at their offsets); any other version, or another option, takes ``daqp.solve``
@@ -200,6 +202,11 @@ class DaqpCall:
         self._keep = (H, g, C, bu, bl, sense)  # the memory the problem struct points into
         self._call = quadprog
         self._args = (self._result.ctypes.data, self._problem.ctypes.data, ctypes.addressof(self._settings))
+        #: the call for compiled code: (address of ``daqp_quadprog``, of the result, problem and settings
+        #: structs), int64; the exit flag and iterations are then int32 number 8 and 9 at the result's
+        #: address (``__call__`` reads them there too)
+        self.at = np.array([ctypes.cast(quadprog, ctypes.c_void_p).value, *self._args], dtype=np.int64)
+        self.at_address = int(self.at.ctypes.data)
 
     def __call__(self) -> tuple[int, int]:
         """One solve; (DAQP's exit flag, iterations); x and λ in :attr:`x`, :attr:`lam`."""

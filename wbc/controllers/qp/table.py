@@ -32,11 +32,14 @@ from .terms import (
     _G,
     _GEO,
     _GZ,
+    _H_A,
     _H_COM,
+    _H_FV,
     _H_JCOM,
     _H_NCONT,
     _H_NFORCE,
     _H_NFR,
+    _H_NLE,
     _H_NRED,
     _H_NSLOT,
     _H_NTASK,
@@ -170,9 +173,11 @@ class TermsTable:
         self._sizes: list = [None] * n  # per record: the sizes of its arrays (``_SIZES``)
         self._gen = -1
         self._data = None
+        self._rows = -1  # the header's _H_NRED
         t = self.t
         t[_H_NTASK], t[_H_NCONT], t[_H_NFORCE], t[_H_NV] = len(self.motion), len(self.contacts), len(self.force), nv
         t[_H_NRED] = -1
+        t[_H_FV] = _address(self.fv)
         elim = lay.elim
         build = {_JC: lay.Jc, _DRIFT: lay.drift, _JT: self.Jt, _RT: self.rt, _WT: self.wt, _FIDX: self.fidx,
                  _FW: self.fw, _FREF: self.fref, _GEO: lay.geo.reshape(len(contacts), 12), _MBLK: lay.mblk,
@@ -214,9 +219,9 @@ class TermsTable:
         if self.has_python:
             self._python_rows(robot)
 
-    def follow(self, robot) -> None:
+    def follow(self, robot) -> bool:
         """The per-step part of :meth:`refresh`: the arrays copied at every step, and the frame
-        kernel's buffers (and ``robot.data``) followed where they moved."""
+        kernel's buffers (and ``robot.data``) followed where they moved; whether they had."""
         for src, buf, se3 in self._copying:
             if se3:
                 _se3_copy(src, buf)
@@ -224,17 +229,21 @@ class TermsTable:
                 np.copyto(buf, src)
         fk = robot.frame_kernel
         data = robot.data
-        if fk.generation != self._gen or data is not self._data:
-            t = self.t
-            t[_H_NSLOT], t[_H_OUT] = len(fk.slots), _address(fk.out)
-            t[_H_OMF], t[_H_NFR] = _address(data.oMf[0].rotation), robot.model.nframes
-            Jcom = data.Jcom
-            if Jcom.strides != (8, 24):
-                raise ModelError("pinocchio's data.Jcom is not column-major (3, nv): the compiled terms "
-                                 "cannot read it (compiled_terms=False)")
-            t[_H_JCOM], t[_H_COM] = _address(Jcom), _address(data.com[0])
-            self._gen, self._data = fk.generation, data
-            self._keep_data = (Jcom, data.com[0])
+        if fk.generation == self._gen and data is self._data:
+            return False
+        t = self.t
+        t[_H_NSLOT], t[_H_OUT] = len(fk.slots), _address(fk.out)
+        t[_H_OMF], t[_H_NFR] = _address(data.oMf[0].rotation), robot.model.nframes
+        Jcom = data.Jcom
+        if Jcom.strides != (8, 24):
+            raise ModelError("pinocchio's data.Jcom is not column-major (3, nv): the compiled terms "
+                             "cannot read it (compiled_terms=False)")
+        t[_H_JCOM], t[_H_COM] = _address(Jcom), _address(data.com[0])
+        # the step's A and nle: the frame kernel's buffer (robot.A, robot.nle on the compiled path)
+        t[_H_A], t[_H_NLE] = _address(fk.A), _address(fk.nle)
+        self._gen, self._data = fk.generation, data
+        self._keep_data = (Jcom, data.com[0])
+        return True
 
     def _pack(self, k: int, d, robot) -> None:
         """Record ``k`` from its declaration ``d``: the whole record, or, where ``d`` differs
@@ -366,11 +375,11 @@ class TermsTable:
     def build(self, robot, rows: int = -1) -> int:
         """This step's compiled terms and problem (:func:`step`), of the first ``rows``
         inequality rows (-1: all; the others by :meth:`complete`); its status."""
-        self.t[_H_NRED] = rows
-        q, v = robot.q, robot.v
-        if not (q.flags.c_contiguous and v.flags.c_contiguous):  # one specialisation only
-            q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)
-        return step(self.at, self.fv, q, v, robot.A, robot.nle)
+        if rows != self._rows:
+            self.t[_H_NRED] = self._rows = rows
+        # (robot.q and robot.v are C-contiguous float64 arrays: one specialisation only; A and nle
+        # are read at the frame kernel's buffer, whose address follow() keeps)
+        return step(self.at, robot.q, robot.v)
 
 
 __all__ = ["TermsTable"]

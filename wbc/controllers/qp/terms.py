@@ -24,7 +24,7 @@ warm start.
 numba's disk cache keys a kernel by its own file's content only: :func:`step` compiles
 ``kernel.build_eliminated`` into itself, so a change there (kernel.py) needs a change here too
 (this line counts), or the cached :func:`step` keeps the former build (revision: the torque rows
-written only where reduced).
+written only where reduced; finish by Z's structure; H zeroed beside ε_a A; step's A, nle, fv by address).
 """
 
 from __future__ import annotations
@@ -32,7 +32,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import carray, njit
+from llvmlite import ir
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
 from ...contacts import (
     TERM_COM,
@@ -43,12 +45,15 @@ from ...contacts import (
 )
 from ...frames import _doubles_at, _int32s_at, _ints_at
 from ...jit import warm
+from ...solvers.daqp_backend import DaqpCall, _direct_functions
 from . import kernel
 from .config import ACTIVE_TOL
 
 # the integer table: a header, the build's array records, then one record per task/contact
-_H_NTASK, _H_NCONT, _H_NFORCE, _H_NV, _H_NSLOT, _H_OUT, _H_OMF, _H_JCOM, _H_COM, _H_NFR, _H_NRED = range(11)
-_HEAD = 11  # the last: the inequality rows the build reduces (-1: all)
+(_H_NTASK, _H_NCONT, _H_NFORCE, _H_NV, _H_NSLOT, _H_OUT, _H_OMF, _H_JCOM, _H_COM, _H_NFR, _H_NRED, _H_FV, _H_A,
+ _H_NLE) = range(14)
+_HEAD = 14  # _H_NRED: the inequality rows the build reduces (-1: all); then the addresses of the float
+# table, and of the step's A (nv, nv) and nle (the frame kernel's buffer: robot.A, robot.nle)
 _NB = 34  # arrays of build_eliminated, then the bounds DAQP reads; each (address, rows, cols)
 _B0 = _HEAD  # first build record
 _R0 = _B0 + 3 * _NB  # first task/contact record
@@ -306,13 +311,16 @@ def fill_terms(t, fv, q, v):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def step(table_at, fv, q, v, A_rb, nle):  # pragma: no cover - compiled
+def step(table_at, q, v):  # pragma: no cover - compiled
     """One step's compiled terms and the eliminated QP (:func:`.kernel.build_eliminated`);
-    its status. ``table_at``: the integer table's address; ``fv``: the float table (4 per
-    record); q, v the state; A_rb, nle the step's rigid-body terms."""
+    its status. ``table_at``: the integer table's address (its header holds those of the float
+    table, 4 per record, and of the step's rigid-body terms A and nle); q, v the state."""
     h = _ivec(table_at, _HEAD)
-    t = _ivec(table_at, _R0 + _REC * (h[_H_NTASK] + h[_H_NCONT] + h[_H_NFORCE]))
-    fill_terms(t, fv, q, v)
+    n_rec = h[_H_NTASK] + h[_H_NCONT] + h[_H_NFORCE]
+    t = _ivec(table_at, _R0 + _REC * n_rec)
+    nv = t[_H_NV]
+    fill_terms(t, _vec(t[_H_FV], 4 * n_rec + _WORK), q, v)
+    A_rb, nle = carray(_doubles_at(t[_H_A]), (nv, nv)), _vec(t[_H_NLE], nv)
     b = _B0 + 3 * _GEO
     geo = carray(_doubles_at(t[b]), (t[b + 1], 4, 3))
     lz, uz = _a1(t, _LZ), _a1(t, _UZ)
@@ -384,15 +392,23 @@ def finish_at(table_at, solved_at, nle, n_active):  # pragma: no cover - compile
 def _finish(t, z, lam, nle, x, tau, sense):  # pragma: no cover - compiled
     """:func:`finish` on the integer table ``t``."""
     Z, x0, K, tau_max = _a2(t, _Z), _a1(t, _X0), _a2(t, _K), _a1(t, _TAUMAX)
+    perm = _i1(t, _PERM)  # the basic variables perm[:ne], the free ones perm[ne:]
     nb = _i1(t, _IPRM)[0]
     n, k = Z.shape
+    ne = n - k
     finite = True
-    for i in range(n):
+    for c in range(k):  # a free variable's row of Z is the unit row e_c: x = x₀ + z_c
+        i = perm[ne + c]
+        s = x0[i] + z[c]
+        x[i] = s
+        finite &= abs(s) < np.inf  # False for a NaN too
+    for r in range(ne):  # a basic variable's: x = x₀ + Z[i] z
+        i = perm[r]
         s = x0[i]
         for j in range(k):
             s += Z[i, j] * z[j]
         x[i] = s
-        finite &= abs(s) < np.inf  # False for a NaN too
+        finite &= abs(s) < np.inf
     worst = 0.0
     for i in range(K.shape[0]):
         s = 0.0
@@ -408,6 +424,34 @@ def _finish(t, z, lam, nle, x, tau, sense):  # pragma: no cover - compiled
     for i in range(sense.shape[0]):
         sense[i] = 1 if lam[i] > 0.0 else (3 if lam[i] < 0.0 else 0)
     return worst if finite else np.nan
+
+
+@intrinsic
+def _call3(typingctx, fn, a, b, c):  # pragma: no cover - compiled
+    """Call the C function ``void f(void*, void*, void*)`` at address ``fn`` with three addresses."""
+    def codegen(context, builder, signature, args):
+        ptr = ir.IntType(8).as_pointer()
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [ptr, ptr, ptr]).as_pointer())
+        builder.call(f, [builder.inttoptr(x, ptr) for x in args[1:]])
+        return context.get_dummy_value()
+
+    return types.void(types.int64, types.int64, types.int64, types.int64), codegen
+
+
+@njit(cache=True)
+def solve_finish(daqp_at, table_at, solved_at, nle, n_active):  # pragma: no cover - compiled
+    """One direct DAQP solve (``DaqpCall.at``: ``daqp_quadprog`` and its three structs' addresses,
+    the same C call as ``DaqpCall()``), then, where it solved (exit flag 1 or 2), :func:`finish_at`:
+    (exit flag, iterations, the torques' largest ratio to their limits, active rows); the ratio NaN
+    and no active row where it did not solve."""
+    call = _ivec(daqp_at, 4)
+    _call3(call[0], call[1], call[2], call[3])
+    res = carray(_int32s_at(call[1]), (10,))  # DAQPResult: the exit flag and iterations at int32 8, 9
+    flag, iterations = res[8], res[9]
+    if flag == 1 or flag == 2:
+        ratio, active = finish_at(table_at, solved_at, nle, n_active)
+        return flag, iterations, ratio, active
+    return flag, iterations, np.nan, 0
 
 
 @njit(cache=True)
@@ -431,7 +475,7 @@ def warm_up() -> None:
 
     compiled = (kernel.build_eliminated, kernel.assemble_equalities, kernel.torque_map, kernel.torque_rows,
                 kernel.torque_bounds, kernel.two_soles, kernel.internal_forces, kernel.reduce_rows, lu_reduce, step,
-                finish, finish_at, complete, count_active)
+                finish, finish_at, solve_finish, complete, count_active)
     warm("the QP controller", _warm_up, compiled)
     _warm = True
 
@@ -455,7 +499,9 @@ def _warm_up() -> None:
     t = np.zeros(_R0, dtype=np.int64)
     t[_H_NV], t[_H_NRED] = nv, -1
     _point_build(t, build)
-    step(_address(t), f(_WORK), f(nv + 1), f(nv), np.eye(nv), f(nv))
+    fv, A_rb, nle = f(_WORK), np.eye(nv), f(nv)
+    t[_H_FV], t[_H_A], t[_H_NLE] = _address(fv), _address(A_rb), _address(nle)
+    step(_address(t), f(nv + 1), f(nv))
     finish(_address(t), f(k), f(n_in), f(nv), f(n), f(1), np.zeros(n_in, dtype=np.intc))
     complete(_address(t), 0, n_in)
     count_active(f(n_in), n_in, 1e-9)
@@ -463,6 +509,13 @@ def _warm_up() -> None:
     solved = np.array([_address(a) for a in bufs[:4]] + [int(bufs[4].__array_interface__["data"][0]), n_in],
                       dtype=np.int64)
     finish_at(_address(t), _address(solved), f(nv), n_in)
+    fns = _direct_functions()
+    if fns is not None:  # the direct DAQP call and the expansion, on a problem of one variable
+        sense = np.zeros(n_in, dtype=np.intc)
+        call = DaqpCall(fns, {}, np.eye(k), f(k), f((n_in, k)), np.ones(n_in), -np.ones(n_in), sense)
+        solved = np.array([_address(call.x), _address(call.lam), _address(bufs[2]), _address(bufs[3]),
+                           int(sense.__array_interface__["data"][0]), n_in], dtype=np.int64)
+        solve_finish(_address(call.at), _address(t), _address(solved), f(nv), n_in)
 
 
 _warm = False
