@@ -12,6 +12,11 @@ from numba import njit
 
 from .linalg import CHOL_PIVOT_MARGIN, TINY
 
+#: the factor by which a compiled shortcut asks a spectrum to clear a cut (else the exact
+#: decomposition decides): the bounds are exact inequalities, so any factor above 1 keeps the
+#: reference's decision; 4 leaves room for the reference's own round-off (≈ k ε λmax)
+RANK_MARGIN = 4.0
+
 
 @njit(cache=True, error_model="numpy")
 def chol(M, L):  # pragma: no cover - compiled
@@ -41,9 +46,9 @@ def chol(M, L):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def chol_inverse(L):  # pragma: no cover - compiled
-    """M⁻¹ (n, n) from M's lower Cholesky factor L: (L⁻¹)ᵀ L⁻¹, symmetric. L⁻¹ row by row, each
-    row a combination of the rows above (contiguous access)."""
+def tri_inverse(L):  # pragma: no cover - compiled
+    """L⁻¹ (n, n), lower triangular, of a lower triangular L (n, n) with a nonzero diagonal: row by
+    row, each row a combination of the rows above (contiguous access)."""
     n = L.shape[0]
     Li = np.zeros((n, n))
     for i in range(n):
@@ -55,13 +60,30 @@ def chol_inverse(L):  # pragma: no cover - compiled
         for j in range(i):
             Li[i, j] *= d
         Li[i, i] = d
-    Minv = np.ascontiguousarray(Li.T @ Li)
-    for i in range(n):  # symmetric to the last bit
+    return Li
+
+
+@njit(cache=True, error_model="numpy")
+def lower_gram(Li):  # pragma: no cover - compiled
+    """Liᵀ Li (n, n), symmetric to the last bit, of a lower triangular Li (n, n): the lower triangle
+    accumulated row by row of Li (half the products of a general matrix product), then mirrored."""
+    n = Li.shape[0]
+    M = np.zeros((n, n))
+    for p in range(n):
+        for i in range(p + 1):
+            a = Li[p, i]
+            for j in range(i + 1):
+                M[i, j] += a * Li[p, j]
+    for i in range(n):
         for j in range(i):
-            s = 0.5 * (Minv[i, j] + Minv[j, i])
-            Minv[i, j] = s
-            Minv[j, i] = s
-    return Minv
+            M[j, i] = M[i, j]
+    return M
+
+
+@njit(cache=True, error_model="numpy")
+def chol_inverse(L):  # pragma: no cover - compiled
+    """M⁻¹ (n, n) from M's lower Cholesky factor L: (L⁻¹)ᵀ L⁻¹, symmetric."""
+    return lower_gram(tri_inverse(L))
 
 
 @njit(cache=True, error_model="numpy")
@@ -85,33 +107,107 @@ def spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def householder(A):  # pragma: no cover - compiled
+    """Householder QR of A (m, n), m >= n, by loops: (R (n, n) upper triangular, V (n, m), beta
+    (n,)) with A = H_0 ⋯ H_{n−1} [R; 0], H_j = I − beta_j v_j v_jᵀ, v_j = V[j] (zero before j);
+    the complete Q's columns by :func:`q_columns`. R's diagonal may be of either sign."""
+    m, n = A.shape
+    T = A.copy()
+    V = np.zeros((n, m))
+    beta = np.zeros(n)
+    w = np.empty(n)
+    for j in range(n):
+        x0 = T[j, j]
+        nrm2 = 0.0
+        for i in range(j, m):
+            nrm2 += T[i, j] * T[i, j]
+        if nrm2 == 0.0:  # a zero column: H_j = I, R[j, j] = 0
+            continue
+        nrm = np.sqrt(nrm2)
+        alpha = -nrm if x0 >= 0.0 else nrm
+        V[j, j] = x0 - alpha
+        for i in range(j + 1, m):
+            V[j, i] = T[i, j]
+        beta[j] = 1.0 / (nrm * (nrm + abs(x0)))  # 2 / vᵀv
+        w[j:] = 0.0
+        for i in range(j, m):  # w = vᵀ T[j:, j:], row by row (contiguous)
+            vi = V[j, i]
+            for c in range(j, n):
+                w[c] += vi * T[i, c]
+        for i in range(j, m):
+            f = beta[j] * V[j, i]
+            for c in range(j, n):
+                T[i, c] -= f * w[c]
+    R = np.zeros((n, n))
+    for i in range(n):
+        for c in range(i, n):
+            R[i, c] = T[i, c]
+    return R, V, beta
+
+
+@njit(cache=True, error_model="numpy")
+def q_columns(V, beta, c0, c1):  # pragma: no cover - compiled
+    """Columns c0:c1 (m, c1 − c0) of the complete orthogonal Q = H_0 ⋯ H_{n−1} of
+    :func:`householder`'s reflectors V (n, m), beta (n,)."""
+    n, m = V.shape
+    Q = np.zeros((m, c1 - c0))
+    for c in range(c1 - c0):
+        Q[c0 + c, c] = 1.0
+    w = np.empty(c1 - c0)
+    for j in range(n - 1, -1, -1):
+        if beta[j] == 0.0:
+            continue
+        w[:] = 0.0
+        for i in range(j, m):  # w = vᵀ Q[j:], row by row
+            vi = V[j, i]
+            for c in range(c1 - c0):
+                w[c] += vi * Q[i, c]
+        for i in range(j, m):
+            f = beta[j] * V[j, i]
+            for c in range(c1 - c0):
+                Q[i, c] -= f * w[c]
+    return Q
+
+
+@njit(cache=True, error_model="numpy")
+def diag_ratio_ok(R, tol):  # pragma: no cover - compiled
+    """Whether every |R[i, i]| of the square R is above tol · max |R[i, i]| (a clear full rank)."""
+    rmax, rmin = 0.0, np.inf
+    for i in range(R.shape[0]):
+        rmax = max(rmax, abs(R[i, i]))
+        rmin = min(rmin, abs(R[i, i]))
+    return rmin > tol * max(rmax, TINY)
+
+
+@njit(cache=True, error_model="numpy")
+def upper_inverse(R):  # pragma: no cover - compiled
+    """R⁻¹ (p, p) of an upper triangular R (p, p), column by column (inf/NaN where R[i, i] = 0)."""
+    p = R.shape[0]
+    Ri = np.zeros((p, p))
+    for j in range(p):
+        Ri[j, j] = 1.0 / R[j, j]
+        for i in range(j - 1, -1, -1):
+            acc = 0.0
+            for q in range(i + 1, j + 1):
+                acc += R[i, q] * Ri[q, j]
+            Ri[i, j] = -acc / R[i, i]
+    return Ri
+
+
+@njit(cache=True, error_model="numpy")
 def left_null(B):  # pragma: no cover - compiled
     """An orthonormal basis (m, m − rank) of null(Bᵀ), B (m, n). Where B has full column rank
     (rank n < m, clearly: its R's diagonal within 1e-6 of its largest), the last m − n columns of
-    the complete Q of B, from a QR of [B I] (m, n + m); else the left singular vectors past the
-    numerical rank (singular values above 1e-12 of the largest). Where n >= m and a QR of Bᵀ says B
-    has rank m clearly: none (m, 0)."""
+    the complete Q of a Householder QR of B; else the left singular vectors past the numerical
+    rank (singular values above 1e-12 of the largest). Where n >= m and a QR of Bᵀ says B has
+    rank m clearly: none (m, 0)."""
     m, n = B.shape
     if n < m:
-        A = np.zeros((m, n + m))
-        A[:, :n] = B
-        for i in range(m):
-            A[i, n + i] = 1.0
-        Q, R = np.linalg.qr(A)  # Q (m, m): its first n columns span range(B) when B has full column rank
-        rmax, rmin = 0.0, np.inf
-        for i in range(n):
-            rmax = max(rmax, abs(R[i, i]))
-            rmin = min(rmin, abs(R[i, i]))
-        if rmin > 1e-6 * max(rmax, TINY):
-            return np.ascontiguousarray(Q[:, n:])
-    else:  # rank m (clearly, by a QR of Bᵀ): null(Bᵀ) = {0}
-        _, R = np.linalg.qr(np.ascontiguousarray(B.T))
-        rmax, rmin = 0.0, np.inf
-        for i in range(m):
-            rmax = max(rmax, abs(R[i, i]))
-            rmin = min(rmin, abs(R[i, i]))
-        if rmin > 1e-6 * max(rmax, TINY):
-            return np.zeros((m, 0))
+        R, V, beta = householder(B)
+        if diag_ratio_ok(R, 1e-6):  # Q's first n columns span range(B)
+            return q_columns(V, beta, n, m)
+    elif diag_ratio_ok(householder(np.ascontiguousarray(B.T))[0][:m, :m], 1e-6):
+        return np.zeros((m, 0))  # rank m (clearly): null(Bᵀ) = {0}
     U, s, _ = np.linalg.svd(B)
     rank = 0
     for v in s:
@@ -121,11 +217,34 @@ def left_null(B):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def _qr_pinv(M, rcond, ref):  # pragma: no cover - compiled
+    """(ok, M⁺ (n, m)) of M (m, n) by a Householder QR of M or Mᵀ (the taller), where every
+    singular value is clearly above the cut rcond · (ref, or the largest if ref < 0): σ_min >=
+    1/‖R⁻¹‖_F above RANK_MARGIN times the cut at σ_max <= ‖R‖_F. ``ok`` False otherwise."""
+    tall = M.shape[0] >= M.shape[1]
+    B = M.copy() if tall else np.ascontiguousarray(M.T)
+    R, V, beta = householder(B)
+    Ri = upper_inverse(R)
+    low = 1.0 / max(np.sqrt(np.sum(Ri * Ri)), TINY)
+    top = np.sqrt(np.sum(R * R)) if ref < 0 else ref
+    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * max(top, TINY)):
+        return False, np.zeros((M.shape[1], M.shape[0]))
+    Q = q_columns(V, beta, 0, R.shape[0])  # B = Q R
+    if tall:
+        return True, Ri @ np.ascontiguousarray(Q.T)  # M⁺ = R⁻¹ Qᵀ
+    return True, Q @ np.ascontiguousarray(Ri.T)  # M = Rᵀ Qᵀ: M⁺ = Q R⁻ᵀ
+
+
+@njit(cache=True, error_model="numpy")
 def pinv(M, rcond, ref):  # pragma: no cover - compiled
-    """``wbc.linalg.pinv``: the SVD pseudo-inverse (n, m) of M (m, n), singular values at or below
-    rcond · (ref, or the largest if ref < 0) dropped."""
+    """``wbc.linalg.pinv``: the pseudo-inverse (n, m) of M (m, n), singular values at or below
+    rcond · (ref, or the largest if ref < 0) dropped: by a QR where every singular value is clearly
+    kept (:func:`_qr_pinv`), else by an SVD."""
     if M.shape[0] == 0 or M.shape[1] == 0:
         return np.zeros((M.shape[1], M.shape[0]))
+    ok, P = _qr_pinv(M, rcond, ref)  # every singular value kept, clearly: M⁺ by a QR
+    if ok:
+        return P
     U, s, Vt = np.linalg.svd(M, full_matrices=False)
     top = s[0] if ref < 0 else ref
     keep = np.flatnonzero(s > rcond * max(top, TINY))
@@ -138,12 +257,28 @@ def pinv(M, rcond, ref):  # pragma: no cover - compiled
 @njit(cache=True, error_model="numpy")
 def weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
     """``wbc.linalg.weighted_inverse``: X# = M⁻¹ Xᵀ (X M⁻¹ Xᵀ)⁺ (k, r) (29), eigenvalues at or below
-    rcond · (ref, or the largest if ref < 0) dropped."""
+    rcond · (ref, or the largest if ref < 0) dropped: by a Cholesky of X M⁻¹ Xᵀ where every
+    eigenvalue is clearly kept (its smallest >= 1/min(‖G⁻¹‖_F, ‖G⁻¹‖_∞) above RANK_MARGIN times
+    the cut at the largest <= min(trace, ‖G‖_∞)), else by an eigen-decomposition."""
     MX = Minv @ np.ascontiguousarray(X.T)
     if MX.shape[1] == 0:
         return MX
     G = X @ MX
-    w, V = np.linalg.eigh(0.5 * (G + G.T))
+    G = 0.5 * (G + G.T)
+    r = G.shape[0]
+    Lg = np.empty((r, r))
+    if chol(G, Lg)[0] > 0.0:  # every eigenvalue clearly kept: (X M⁻¹ Xᵀ)⁻¹ by its Cholesky factor
+        Gi = chol_inverse(Lg)
+        trace, top_inf, inv_inf = 0.0, 0.0, 0.0
+        for i in range(r):
+            trace += G[i, i]
+            top_inf = max(top_inf, np.sum(np.abs(G[i])))
+            inv_inf = max(inv_inf, np.sum(np.abs(Gi[i])))
+        low = 1.0 / max(min(np.sqrt(np.sum(Gi * Gi)), inv_inf), TINY)  # <= the smallest eigenvalue
+        top = min(trace, top_inf) if ref < 0 else ref  # >= the largest (G is PSD)
+        if np.isfinite(low) and low > RANK_MARGIN * rcond * max(top, TINY):
+            return MX @ Gi
+    w, V = np.linalg.eigh(G)
     top = w[-1] if ref < 0 else ref
     keep = np.flatnonzero(w > rcond * max(top, TINY))
     Vk = np.ascontiguousarray(V[:, keep])  # (r, kept)

@@ -35,7 +35,19 @@ import numpy as np
 from numba import njit
 
 from ..linalg import CHOL_PIVOT_MARGIN, CONTACT_RCOND, INERTIA_RCOND, TASK_LAMBDA_RCOND, TINY
-from ..linalg_compiled import chol, chol_inverse, left_null, pinv, spd_inverse, weighted_inverse
+from ..linalg_compiled import (
+    RANK_MARGIN,
+    chol,
+    chol_inverse,
+    diag_ratio_ok,
+    householder,
+    left_null,
+    pinv,
+    q_columns,
+    spd_inverse,
+    upper_inverse,
+    weighted_inverse,
+)
 
 # Every kernel is compiled with error_model="numpy": a division by zero gives inf/NaN (caught as
 # a non-finite torque, a failure status), never a Python exception out of the control loop.
@@ -48,10 +60,8 @@ STATUS = {
     3: "null(W) basis rank deficient",
     4: "W's spectrum too close to rank_tol",
 }
-#: the factor between W's spectrum and ``rank_tol`` that the kernel asks for (else status 4): the
-#: reference's eigenvalues are off by ≈ k ε λmax ≪ rank_tol λmax, so any factor above 1 keeps its
-#: decision; the bounds themselves (below) are exact inequalities
-RANK_MARGIN = 4.0
+# RANK_MARGIN (``wbc.linalg_compiled``): the factor between W's spectrum and ``rank_tol`` that the
+# kernel asks for (else status 4); the reference's eigenvalues are off by ≈ k ε λmax ≪ rank_tol λmax
 
 
 @njit(cache=True, error_model="numpy")
@@ -130,15 +140,10 @@ def null_basis(Jc, nb):  # pragma: no cover - compiled
         return 0, np.zeros((k, 0))
     if nz > k:
         return 3, np.zeros((k, 0))
-    Q, R = np.linalg.qr(Ju @ N)
-    rmax = 0.0
-    rmin = np.inf
-    for i in range(nz):
-        rmax = max(rmax, abs(R[i, i]))
-        rmin = min(rmin, abs(R[i, i]))
-    if not rmin > 1e-9 * max(rmax, TINY):
+    R, V, beta = householder(Ju @ N)
+    if not diag_ratio_ok(R, 1e-9):
         return 3, np.zeros((k, 0))
-    return 0, np.ascontiguousarray(Q)
+    return 0, q_columns(V, beta, 0, nz)
 
 
 @njit(cache=True, error_model="numpy")
@@ -222,15 +227,9 @@ def _lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
     p = B.shape[1]
     if p == 0 or Y.shape[0] < p:
         return False, np.zeros(n)
-    Q, R = np.linalg.qr(Y @ B)
-    Ri = np.zeros((p, p))
-    for j in range(p):
-        Ri[j, j] = 1.0 / R[j, j]
-        for i in range(j - 1, -1, -1):
-            acc = 0.0
-            for q in range(i + 1, j + 1):
-                acc += R[i, q] * Ri[q, j]
-            Ri[i, j] = -acc / R[i, i]
+    R, V, beta = householder(Y @ B)
+    Q = q_columns(V, beta, 0, p)  # Y B = Q R
+    Ri = upper_inverse(R)
     top = np.sqrt(np.sum(R * R))
     low = 1.0 / max(np.sqrt(np.sum(Ri * Ri)), TINY)
     null_size = np.sqrt(np.sum((Y @ Zn) ** 2)) if Zn.shape[1] else 0.0
@@ -253,14 +252,18 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
     Returns τ (k,)."""
     k = Wp.shape[0]
     tau = np.zeros(k)
-    NT = np.eye(k)
-    for i in range(lev.shape[0] - 1):
+    n_lev = lev.shape[0] - 1
+    NT = np.zeros((0, 0))  # (32), formed only where a second level projects by it
+    X0, Xs0 = np.zeros((0, k)), np.zeros((k, 0))  # the first level's X and X#: Nᵀ = I − X0# X0 (32)
+    for i in range(n_lev):
         Xi = np.ascontiguousarray(X[lev[i]:lev[i + 1]])
         Fi = F[lev[i]:lev[i + 1]]
         if i == 0:
             Xs = weighted_inverse(Xi, Wp, task_rcond, -1.0)  # (29)
-            tau += Xs @ (Fi - Xi @ tau)
-            NT = NT - Xs @ Xi  # (32)
+            tau += Xs @ Fi
+            X0, Xs0 = Xi, Xs
+            if n_lev > 1:
+                NT = np.eye(k) - Xs @ Xi  # (32)
         else:
             Xh = Xi @ NT
             top = np.linalg.eigvalsh(Xi @ Wp @ Xi.T)[-1] if Xi.shape[0] else 0.0
@@ -279,7 +282,12 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
                 ok, g0 = _lstsq_null(Y, Z, r, posture_rcond)  # (33)
             if not ok:
                 g0 = np.linalg.pinv(Y, rcond=posture_rcond) @ r  # (33)
-        tau += NT @ g0  # (34)
+        if n_lev > 1:
+            tau += NT @ g0  # (34)
+        elif n_lev == 1:
+            tau += g0 - Xs0 @ (X0 @ g0)  # (34), Nᵀ g0 by (32) without forming Nᵀ
+        else:
+            tau += g0  # (34)
     nz = Z.shape[1]
     if nz == 0:
         return tau
