@@ -18,7 +18,7 @@ from .linalg import CHOL_PIVOT_MARGIN, TINY
 RANK_MARGIN = 4.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
 def chol(M, L):  # pragma: no cover - compiled
     """Lower Cholesky factor L (n, n) of M (n, n) in place (upper part zeroed); returns
     (smallest, largest) pivot, the smallest 0 when M is not positive definite."""
@@ -84,6 +84,42 @@ def lower_gram(Li):  # pragma: no cover - compiled
 def chol_inverse(L):  # pragma: no cover - compiled
     """M⁻¹ (n, n) from M's lower Cholesky factor L: (L⁻¹)ᵀ L⁻¹, symmetric."""
     return lower_gram(tri_inverse(L))
+
+
+@njit(cache=True, error_model="numpy")
+def rows_matmul(J, M):  # pragma: no cover - compiled
+    """J M (r, p) of J (r, n), M (n, p) by rows: each row of the product a combination of M's rows,
+    J's zero entries skipped (a Jacobian's columns outside its joints' chains; M finite)."""
+    r, n = J.shape
+    p = M.shape[1]
+    out = np.zeros((r, p))
+    for i in range(r):
+        for c in range(n):
+            a = J[i, c]
+            if a != 0.0:
+                for j in range(p):
+                    out[i, j] += a * M[c, j]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def sym_sub_product(S, A, B):  # pragma: no cover - compiled
+    """S − Aᵀ B (n, n) of a symmetric S (n, n) and A, B (m, n) whose Aᵀ B is symmetric: the lower
+    triangle by rows, mirrored (symmetric to the last bit)."""
+    m, n = A.shape
+    out = np.empty((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            out[i, j] = S[i, j]
+        for q in range(m):
+            a = A[q, i]
+            if a != 0.0:
+                for j in range(i + 1):
+                    out[i, j] -= a * B[q, j]
+    for i in range(n):
+        for j in range(i):
+            out[j, i] = out[i, j]
+    return out
 
 
 @njit(cache=True, error_model="numpy")

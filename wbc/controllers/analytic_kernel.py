@@ -44,7 +44,9 @@ from ..linalg_compiled import (
     left_null,
     pinv,
     q_columns,
+    rows_matmul,
     spd_inverse,
+    sym_sub_product,
     upper_inverse,
     weighted_inverse,
 )
@@ -81,20 +83,21 @@ def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
     if m == 0:
         return (0, Ainv, np.zeros((nv, 0)), np.zeros((0, 0)), np.zeros((0, nv)), np.zeros(0), np.zeros(0),
                 -(Ainv @ bg))
-    AinvJcT = Ainv @ np.ascontiguousarray(Jc.T)  # (nv, m)
-    Lc_inv = Jc @ AinvJcT
+    JA = rows_matmul(Jc, Ainv)  # Jc A⁻¹ (m, nv)
+    Lc_inv = JA @ np.ascontiguousarray(Jc.T)  # Λc⁻¹ = Jc A⁻¹ Jcᵀ (5)
     Lc_inv = 0.5 * (Lc_inv + Lc_inv.T)
     Lm = np.empty((m, m))
     dmin, dmax = chol(Lc_inv, Lm)
+    AinvJcT = np.ascontiguousarray(JA.T)  # (nv, m), A symmetric
     if not (dmin > 0.0 and dmin * dmin > CONTACT_RCOND * dmax * dmax * CHOL_PIVOT_MARGIN):
         return 2, Ainv, AinvJcT, Lm, np.zeros((m, nv)), np.zeros(m), np.zeros(m), b
     Lambda_c = chol_inverse(Lm)  # (5)
-    JcbarT = Lambda_c @ AinvJcT.T  # (8)
-    mu_c = JcbarT @ b - Lambda_c @ dJc  # (6)
+    JcbarT = Lambda_c @ JA  # (8)
+    Ld = Lambda_c @ dJc
+    mu_c = JcbarT @ b - Ld  # (6)
     p_c = JcbarT @ g  # (7)
-    Phi = Ainv - AinvJcT @ JcbarT  # A⁻¹ (I − Pc), (10)-(11)
-    Phi = 0.5 * (Phi + Phi.T)
-    qdd0 = -(Phi @ bg) - AinvJcT @ (Lambda_c @ dJc)
+    Phi = sym_sub_product(Ainv, JA, JcbarT)  # A⁻¹ (I − Pc) = A⁻¹ − A⁻¹Jcᵀ Λc Jc A⁻¹, (10)-(11)
+    qdd0 = -(Phi @ bg) - AinvJcT @ Ld
     return 0, Phi, AinvJcT, Lambda_c, JcbarT, mu_c, p_c, qdd0
 
 
@@ -102,17 +105,17 @@ def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
 def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no cover - compiled
     """(X (r, k), F (r,)) of a strict level with stacked J (r, nv), J̇v, f* (r,): Λ, J̄ᵀ, μ, p
     (15)-(18) as ``wbc.dynamics.task_dynamics`` computes them, F = Λ f* + μ + p (21), X = J̄ᵀ Sᵀ (23)."""
-    JPhi = J @ Phi  # J A⁻¹ (I − Pc)
-    Linv = JPhi @ J.T
-    Linv = 0.5 * (Linv + Linv.T)
+    JPhi = rows_matmul(J, Phi)  # J A⁻¹ (I − Pc)
     r = J.shape[0]
+    Linv = rows_matmul(JPhi, np.ascontiguousarray(J.T))  # Λ⁻¹ = J Φ Jᵀ (15)
+    Linv = 0.5 * (Linv + Linv.T)
     free = np.empty(r)  # the contact-free J A⁻¹ Jᵀ's diagonal: the scale of a blocked direction
-    JAJc = J @ AinvJcT
-    JAJcL = JAJc @ Lambda_c
+    JAJc = rows_matmul(J, AinvJcT)
+    JAJcL = rows_matmul(JAJc, Lambda_c)
     for i in range(r):
         free[i] = Linv[i, i] + np.dot(JAJcL[i], JAJc[i])
     Lam = spd_inverse(Linv, TASK_LAMBDA_RCOND, free.max())  # (15)
-    JbarT = Lam @ JPhi  # (16)
+    JbarT = rows_matmul(Lam, JPhi)  # (16)
     mu = JbarT @ b - Lam @ dJ  # (17)
     if AinvJcT.shape[1]:
         mu = mu + Lam @ (JAJc @ (Lambda_c @ dJc))
@@ -182,27 +185,36 @@ def pinv_null(W, Z, rank_tol):  # pragma: no cover - compiled
     k = W.shape[0]
     if k == 0:  # every joint fixed
         return 0, W
-    ZZ = Z @ Z.T
+    nz = Z.shape[1]
+    ZT = np.ascontiguousarray(Z.T)  # (z, k)
+    ZZ = Z @ ZT if nz else np.zeros((k, k))
+    for i in range(k):  # symmetric to the last bit
+        for j in range(i):
+            ZZ[j, i] = ZZ[i, j]
+    M = W + ZZ
     L = np.empty((k, k))
-    dmin, _ = chol(W + ZZ, L)
+    dmin, _ = chol(M, L)
     if not dmin > 0.0:
         return 4, W
     Minv = chol_inverse(L)
     trace = 0.0
-    top = 0.0  # ‖W‖_∞ (largest absolute row sum)
-    inv_inf = 0.0  # ‖(W + ZZᵀ)⁻¹‖_∞
+    col_abs = np.zeros(k)  # W's absolute column sums (its row sums: W is symmetric)
+    inv_abs = np.zeros(k)  # the same of (W + ZZᵀ)⁻¹
+    inv_sq = np.zeros(k)
     for i in range(k):
         trace += W[i, i]
-        top = max(top, np.sum(np.abs(W[i])))
-        inv_inf = max(inv_inf, np.sum(np.abs(Minv[i])))
-    lam_max = min(trace, top)  # >= W's largest eigenvalue
-    # <= W's smallest eigenvalue on Z⊥ (both norms bound (W + ZZᵀ)⁻¹'s largest eigenvalue)
-    lam_min = 1.0 / max(min(np.sqrt(np.sum(Minv * Minv)), inv_inf), TINY)
-    null_size = np.sqrt(np.sum((W @ Z) ** 2)) if Z.shape[1] else 0.0  # >= |W's eigenvalues on Z|
+        for j in range(k):
+            col_abs[j] += abs(W[i, j])
+            inv_abs[j] += abs(Minv[i, j])
+            inv_sq[j] += Minv[i, j] * Minv[i, j]
+    WZ = W @ Z if nz else np.zeros((k, 0))
+    lam_max = min(trace, col_abs.max())  # >= W's largest eigenvalue (trace, ‖W‖_∞)
+    # <= W's smallest eigenvalue on Z⊥ (‖·‖_F and ‖·‖_∞ bound (W + ZZᵀ)⁻¹'s largest eigenvalue)
+    lam_min = 1.0 / max(min(np.sqrt(inv_sq.sum()), inv_abs.max()), TINY)
+    null_size = np.sqrt(np.sum(WZ * WZ))  # ‖W Z‖_F >= |W's eigenvalues on Z|
     if not (lam_min > RANK_MARGIN * rank_tol * lam_max and null_size * RANK_MARGIN < rank_tol * lam_max / k):
         return 4, W
-    Wp = Minv - ZZ
-    return 0, 0.5 * (Wp + Wp.T)
+    return 0, Minv - ZZ  # symmetric: both terms are
 
 
 @njit(cache=True, error_model="numpy")
