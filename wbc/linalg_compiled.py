@@ -142,42 +142,44 @@ def spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
 def householder(A):  # pragma: no cover - compiled
     """Householder QR of A (m, n), m >= n, by loops: (R (n, n) upper triangular, V (n, m), beta
     (n,)) with A = H_0 ⋯ H_{n−1} [R; 0], H_j = I − beta_j v_j v_jᵀ, v_j = V[j] (zero before j);
-    the complete Q's columns by :func:`q_columns`. R's diagonal may be of either sign."""
+    the complete Q's columns by :func:`q_columns`. R's diagonal may be of either sign. Works on
+    Aᵀ (its columns contiguous)."""
     m, n = A.shape
-    T = A.copy()
+    T = np.ascontiguousarray(A.T)  # (n, m)
     V = np.zeros((n, m))
     beta = np.zeros(n)
-    w = np.empty(n)
     for j in range(n):
         x0 = T[j, j]
         nrm2 = 0.0
         for i in range(j, m):
-            nrm2 += T[i, j] * T[i, j]
+            nrm2 += T[j, i] * T[j, i]
         if nrm2 == 0.0:  # a zero column: H_j = I, R[j, j] = 0
             continue
         nrm = np.sqrt(nrm2)
         alpha = -nrm if x0 >= 0.0 else nrm
-        V[j, j] = x0 - alpha
+        v = V[j]
+        v[j] = x0 - alpha
         for i in range(j + 1, m):
-            V[j, i] = T[i, j]
+            v[i] = T[j, i]
         beta[j] = 1.0 / (nrm * (nrm + abs(x0)))  # 2 / vᵀv
-        w[j:] = 0.0
-        for i in range(j, m):  # w = vᵀ T[j:, j:], row by row (contiguous)
-            vi = V[j, i]
-            for c in range(j, n):
-                w[c] += vi * T[i, c]
-        for i in range(j, m):
-            f = beta[j] * V[j, i]
-            for c in range(j, n):
-                T[i, c] -= f * w[c]
+        T[j, j] = alpha
+        for i in range(j + 1, m):
+            T[j, i] = 0.0
+        for c in range(j + 1, n):  # column c −= beta (vᵀ column c) v
+            w = 0.0
+            for i in range(j, m):
+                w += v[i] * T[c, i]
+            w *= beta[j]
+            for i in range(j, m):
+                T[c, i] -= w * v[i]
     R = np.zeros((n, n))
     for i in range(n):
         for c in range(i, n):
-            R[i, c] = T[i, c]
+            R[i, c] = T[c, i]
     return R, V, beta
 
 
@@ -186,23 +188,35 @@ def q_columns(V, beta, c0, c1):  # pragma: no cover - compiled
     """Columns c0:c1 (m, c1 − c0) of the complete orthogonal Q = H_0 ⋯ H_{n−1} of
     :func:`householder`'s reflectors V (n, m), beta (n,)."""
     n, m = V.shape
-    Q = np.zeros((m, c1 - c0))
+    Qt = np.zeros((c1 - c0, m))  # Qᵀ's rows: Q's columns, contiguous
     for c in range(c1 - c0):
-        Q[c0 + c, c] = 1.0
-    w = np.empty(c1 - c0)
+        Qt[c, c0 + c] = 1.0
     for j in range(n - 1, -1, -1):
         if beta[j] == 0.0:
             continue
-        w[:] = 0.0
-        for i in range(j, m):  # w = vᵀ Q[j:], row by row
-            vi = V[j, i]
-            for c in range(c1 - c0):
-                w[c] += vi * Q[i, c]
-        for i in range(j, m):
-            f = beta[j] * V[j, i]
-            for c in range(c1 - c0):
-                Q[i, c] -= f * w[c]
-    return Q
+        v = V[j]
+        for c in range(c1 - c0):
+            w = 0.0
+            for i in range(j, m):
+                w += v[i] * Qt[c, i]
+            w *= beta[j]
+            for i in range(j, m):
+                Qt[c, i] -= w * v[i]
+    return np.ascontiguousarray(Qt.T)
+
+
+@njit(cache=True, error_model="numpy")
+def orthonormal_columns(Y, R):  # pragma: no cover - compiled
+    """An orthonormal basis (m, n) of range(Y), Y (m, n) of full column rank with R (n, n) its QR
+    factor (:func:`householder`): Y R⁻¹ (orthonormal to ≈ ε κ(Y)), then once more by the Cholesky
+    factor of its Gram matrix (I + O(ε κ): orthonormal to ≈ ε)."""
+    m, n = Y.shape
+    Q = rows_matmul(Y, upper_inverse(R))
+    G = rows_matmul(np.ascontiguousarray(Q.T), Q)
+    Lg = np.empty((n, n))
+    chol(G, Lg)  # (its lower triangle)
+    Li = tri_inverse(Lg)  # Q L⁻ᵀ: (Q L⁻ᵀ)ᵀ (Q L⁻ᵀ) = L⁻¹ G L⁻ᵀ = I
+    return rows_matmul(Q, np.ascontiguousarray(Li.T))
 
 
 @njit(cache=True, error_model="numpy")

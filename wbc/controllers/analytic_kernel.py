@@ -42,6 +42,7 @@ from ..linalg_compiled import (
     diag_ratio_ok,
     householder,
     left_null,
+    orthonormal_columns,
     pinv,
     q_columns,
     rows_matmul,
@@ -113,7 +114,10 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no
     JAJc = rows_matmul(J, AinvJcT)
     JAJcL = rows_matmul(JAJc, Lambda_c)
     for i in range(r):
-        free[i] = Linv[i, i] + np.dot(JAJcL[i], JAJc[i])
+        acc = Linv[i, i]
+        for c in range(JAJc.shape[1]):
+            acc += JAJcL[i, c] * JAJc[i, c]
+        free[i] = acc
     Lam = spd_inverse(Linv, TASK_LAMBDA_RCOND, free.max())  # (15)
     JbarT = rows_matmul(Lam, JPhi)  # (16)
     mu = JbarT @ b - Lam @ dJ  # (17)
@@ -143,10 +147,11 @@ def null_basis(Jc, nb):  # pragma: no cover - compiled
         return 0, np.zeros((k, 0))
     if nz > k:
         return 3, np.zeros((k, 0))
-    R, V, beta = householder(Ju @ N)
+    Y = rows_matmul(Ju, N)  # (k, z): Jc,uᵀ N, Jc,u's zeros (the joints off each contact's chain) skipped
+    R = householder(Y)[0]
     if not diag_ratio_ok(R, 1e-9):
         return 3, np.zeros((k, 0))
-    return 0, q_columns(V, beta, 0, nz)
+    return 0, orthonormal_columns(Y, R)
 
 
 @njit(cache=True, error_model="numpy")
@@ -320,7 +325,8 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
         ref = -1.0
         if Cf.shape[0]:  # relative to the unprojected rows
             ref = np.linalg.svd(CGZ)[1][0] if CGZ.size else 0.0
-        z = z + N @ (pinv(CGZ @ N, internal_rcond, ref) @ (-(Ci @ (f_task + GZ @ z))))
+        CGZN = CGZ @ N if Cf.shape[0] else CGZ  # N = I without force tasks
+        z = z + N @ (pinv(CGZN, internal_rcond, ref) @ (-(Ci @ (f_task + GZ @ z))))
     return tau + Z @ z
 
 
@@ -390,32 +396,44 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     new-violation tolerances; ``iprm``: (clamp on, clamp iterations); ``tau_max`` (k,) the torque
     limits [N·m].
 
-    Returns (status, τ (k,), active rows, max |X Δτ| of the clamp, W (k, k), W⁺, Z (k, z),
-    PhiS (nv, k), G (m, k), f0 (m,), q̈0 (nv,), X (r_s, k), F (r_s,), q̈ (nv,) at τ (10), each strict
-    level's max |J q̈ − (f* − J̇v)| (n_s,), max |f* − J̇v| over the strict rows, the joints with
-    |τ_j| > τ_max,j (−1: τ is not finite)); status ≠ 0
-    (:data:`STATUS`): the outputs are not meaningful and the reference path builds the step."""
+    Returns (status, τ (k,), active rows, max |X Δτ| of the clamp, G (m, k), f0 (m,), q̈ (nv,) at
+    τ (10), each strict level's max |J q̈ − (f* − J̇v)| (n_s,), max |f* − J̇v| over the strict rows,
+    the joints with |τ_j| > τ_max,j (−1: τ is not finite), z = dim null(W), and the terms step 6
+    reads in one flat array (:func:`unpack_terms`: W (k, k), PhiS (nv, k), X (r_s, k), F (r_s,),
+    q̈0 (nv,), Z (k, z)): one array to hand to Python, not six); status ≠ 0 (:data:`STATUS`): the
+    outputs are not meaningful and the reference path builds the step. W⁺ is formed inside
+    (:func:`pinv_null`) and not returned: step 6 forms its own over the free joints."""
     nv = A.shape[0]
     k = nv - nb
     rs = lev[lev.shape[0] - 1]
     st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, b, g, Jc, dJc, nb)
-    X = np.zeros((rs, k))
-    F = np.zeros(rs)
-    e = np.zeros((0, 0))
+    e, e1 = np.zeros((0, 0)), np.zeros(0)
     if st:
-        return st, np.zeros(k), 0, 0.0, e, e, e, e, e, np.zeros(0), qdd0, X, F, qdd0, F, 0.0, 0
-    W = np.ascontiguousarray(Phi[nb:, nb:])  # (27): S Φ Sᵀ, Φ symmetric
+        return st, np.zeros(k), 0, 0.0, e, e1, qdd0, e1, 0.0, 0, 0, e1
+    st, Z = null_basis(Jc, nb)
+    if st:
+        return st, np.zeros(k), 0, 0.0, e, e1, qdd0, e1, 0.0, 0, 0, e1
+    nz = Z.shape[1]
+    o = np.cumsum(np.array([0, k * k, nv * k, rs * k, rs, nv, k * nz]))
+    out = np.empty(o[-1])
+    W = out[o[0]:o[1]].reshape((k, k))
+    PhiS = out[o[1]:o[2]].reshape((nv, k))
+    X = out[o[2]:o[3]].reshape((rs, k))
+    F = out[o[3]:o[4]]
+    PhiS[:] = Phi[:, nb:]
+    W[:] = Phi[nb:, nb:]  # (27): S Φ Sᵀ, Φ symmetric
+    out[o[4]:o[5]] = qdd0
+    out[o[5]:o[6]] = Z.ravel()
     for i in range(lev.shape[0] - 1):
         a, z = lev[i], lev[i + 1]
         Xi, Fi = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(Jt[a:z]), np.zeros(z - a), rt[a:z], nb)
         X[a:z] = Xi
         F[a:z] = Fi
-    st, Wp, Z = w_pinv(W, Jc, nb, rank_tol)
-    PhiS = np.ascontiguousarray(Phi[:, nb:])
+    st, Wp = pinv_null(W, Z, rank_tol)
     G = -np.ascontiguousarray(JcbarT[:, nb:])  # (9)
     f0 = mu_c + p_c
     if st:
-        return st, np.zeros(k), 0, 0.0, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd0, F, 0.0, 0
+        return st, np.zeros(k), 0, 0.0, G, f0, qdd0, e1, 0.0, 0, nz, out
     tau = motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jt, np.zeros(rt.shape[0]), rt, post, G, f0, Cf, tf, Ci,
                         rcond[0], rcond[1], rcond[2])
     n_active, err = 0, 0.0
@@ -424,10 +442,11 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
                                    rcond[7], rcond[3])
     qdd = PhiS @ tau + qdd0  # (10)
     errs = np.zeros(lev.shape[0] - 1)  # each strict level's max |J q̈ + J̇v − f*|, and max |f* − J̇v|
+    Jq = rows_matmul(Jt[:rs], qdd.reshape((nv, 1)))  # (r_s, 1)
     scale = 0.0
     for i in range(lev.shape[0] - 1):
         for j in range(lev[i], lev[i + 1]):
-            errs[i] = max(errs[i], abs(np.dot(Jt[j], qdd) - rt[j]))
+            errs[i] = max(errs[i], abs(Jq[j, 0] - rt[j]))
             scale = max(scale, abs(rt[j]))
     n_over = 0
     for j in range(k):
@@ -436,7 +455,17 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
             break
         if abs(tau[j]) > tau_max[j]:
             n_over += 1
-    return 0, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale, n_over
+    return 0, tau, n_active, err, G, f0, qdd, errs, scale, n_over, nz, out
+
+
+def unpack_terms(out: np.ndarray, nv: int, k: int, rs: int, nz: int) -> tuple[np.ndarray, ...]:
+    """(W (k, k), PhiS (nv, k), X (r_s, k), F (r_s,), q̈0 (nv,), Z (k, z)): views of
+    :func:`first_solve`'s flat terms array."""
+    a = k * k
+    b = a + nv * k
+    c = b + rs * k
+    return (out[:a].reshape(k, k), out[a:b].reshape(nv, k), out[b:c].reshape(rs, k), out[c:c + rs],
+            out[c + rs:c + rs + nv], out[c + rs + nv:].reshape(k, nz))
 
 
 def warm_up() -> None:

@@ -20,7 +20,7 @@ import functools
 import numpy as np
 
 from ..contacts import stack_terms
-from .analytic_kernel import STATUS, first_solve
+from .analytic_kernel import STATUS, first_solve, unpack_terms
 from .analytic_limits import StepTerms, condition_rows
 from .qp.table import TermsTable
 from .qp.terms import fill_terms
@@ -231,8 +231,8 @@ def _iprm(clamp_on: bool, clamp_iterations: int) -> np.ndarray:
 
 def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     """Steps 1-5 of ``ctrl``'s step (an ``AnalyticController``) by the compiled
-    :func:`~.analytic_kernel.first_solve` on this step's ``rows``: (StepTerms, (W⁺ (k, k),
-    Z (k, z)), (τ (k,), info, status), the joints with |τ_j| > τ_max,j (−1: τ is not finite)), or
+    :func:`~.analytic_kernel.first_solve` on this step's ``rows``: (StepTerms, (None, Z (k, z)),
+    (τ (k,), info, status), the joints with |τ_j| > τ_max,j (−1: τ is not finite)), or
     the reason (str, ``analytic_kernel.STATUS``) why the reference path must build the step."""
     m = rows.Jc.shape[0]
     use = ctrl.internal_forces or rows.Cf.shape[0]
@@ -241,20 +241,21 @@ def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     clamp_on = ctrl.reaction_force_control and bool(contacts)
     C, d, fz = condition_rows(contacts) if clamp_on else none
     Cf, tf = (rows.Cf, rows.tf) if use else none[:2]
-    st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale, n_over = first_solve(
+    st, tau, n_active, err, G, f0, qdd, errs, scale, n_over, nz, out = first_solve(
         _c(robot.A), _c(robot.b), _c(robot.g), rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev,
         rows.post, Cf, tf, Ci, C, d, fz, ctrl.rank_tol, ctrl._rcond, _iprm(clamp_on, ctrl.clamp_iterations),
         _c(robot.tau_max))
     if st:
         return STATUS[st]
+    W, PhiS, X, F, qdd0, Z = unpack_terms(out, robot.nv, tau.shape[0], int(rows.lev[-1]), nz)
     blocks = rows.blocks
     terms = StepTerms(W, PhiS, G, f0, qdd0, [X[s] for s in blocks], [F[s] for s in blocks], rows.posture)
     ctrl._at_first = (tau, qdd, errs.tolist(), float(scale))
-    info: dict = {"w_rank": W.shape[0] - Z.shape[1]}
+    info: dict = {"w_rank": W.shape[0] - nz}
     status = "ok"
     if clamp_on:
         info["clamped_rows"] = n_active
         if n_active:
             status = "clamped"
             info["clamp_task_force_error"] = err
-    return terms, (Wp, Z), (tau, info, status), n_over
+    return terms, (None, Z), (tau, info, status), n_over
