@@ -1,0 +1,130 @@
+"""The compiled dense linear algebra (``wbc.linalg_compiled``) against numpy/LAPACK and
+``wbc.linalg`` on seeded random matrices: each shortcut (a Householder QR by loops, a QR
+pseudo-inverse, a Cholesky weighted inverse) where it applies, and the decomposition it falls
+back to (SVD, eigh) where a spectrum sits at the cut, with the same result as the reference."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wbc import linalg
+from wbc import linalg_compiled as lc
+
+SEEDS = range(4)
+
+
+def _spd(rng, n: int, cond: float = 1e3) -> np.ndarray:
+    """A random SPD (n, n) with eigenvalues log-spaced over ``cond``."""
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    return (Q * np.logspace(0, -np.log10(cond), n)) @ Q.T
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_cholesky_inverse_equals_numpy(seed):
+    rng = np.random.default_rng(seed)
+    M = _spd(rng, 38, 1e5)
+    L = np.empty_like(M)
+    dmin, dmax = lc.chol(M, L)
+    np.testing.assert_allclose(L, np.linalg.cholesky(M), atol=1e-12 * np.abs(L).max())
+    d = np.diag(np.linalg.cholesky(M))
+    assert np.isclose(dmin, d.min()) and np.isclose(dmax, d.max())
+    np.testing.assert_allclose(lc.tri_inverse(L), np.linalg.inv(L), atol=1e-10 * np.abs(np.linalg.inv(L)).max())
+    Mi = lc.chol_inverse(L)
+    assert np.array_equal(Mi, Mi.T)
+    ref = np.linalg.inv(M)
+    np.testing.assert_allclose(Mi, ref, atol=1e-9 * np.abs(ref).max())
+    bad = M.copy()
+    bad[3, 3] = -1.0
+    assert lc.chol(bad, L)[0] == 0.0
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_row_products_equal_numpy(seed):
+    rng = np.random.default_rng(seed)
+    J = rng.standard_normal((12, 38))
+    J[:, rng.choice(38, 20, replace=False)] = 0.0  # structural zeros, skipped
+    M = rng.standard_normal((38, 38))
+    np.testing.assert_allclose(lc.rows_matmul(J, M), J @ M, atol=1e-12 * np.abs(J @ M).max())
+    S = _spd(rng, 38)
+    B = rng.standard_normal((6, 6))
+    A = rng.standard_normal((6, 38))
+    C = (B @ B.T) @ A  # Aᵀ C symmetric
+    out = lc.sym_sub_product(S, A, C)
+    assert np.array_equal(out, out.T)
+    np.testing.assert_allclose(out, S - A.T @ C, atol=1e-12 * np.abs(S - A.T @ C).max())
+
+
+@pytest.mark.parametrize("shape", [(12, 6), (32, 6), (6, 4), (5, 5)])
+@pytest.mark.parametrize("seed", SEEDS)
+def test_householder_qr_equals_numpy(shape, seed):
+    """A = Q R with Q's columns orthonormal, R upper triangular and equal to numpy's up to the
+    signs of its rows; the complete Q's trailing columns span null(Aᵀ)."""
+    m, n = shape
+    A = np.random.default_rng(seed).standard_normal(shape)
+    R, V, beta = lc.householder(A)
+    Q = lc.q_columns(V, beta, 0, m)
+    np.testing.assert_allclose(Q.T @ Q, np.eye(m), atol=1e-14 * m)
+    np.testing.assert_allclose(Q[:, :n] @ R, A, atol=1e-13 * np.abs(A).max())
+    Rn = np.linalg.qr(A)[1]
+    np.testing.assert_allclose(np.abs(R), np.abs(Rn), atol=1e-12 * np.abs(Rn).max())
+    assert np.allclose(np.tril(R, -1), 0.0)
+    np.testing.assert_allclose(A.T @ lc.q_columns(V, beta, n, m), 0.0, atol=1e-13 * np.abs(A).max())
+    if m > n:
+        N = lc.left_null(A)
+        assert N.shape == (m, m - n)
+        np.testing.assert_allclose(N.T @ N, np.eye(m - n), atol=1e-13)
+        np.testing.assert_allclose(A.T @ N, 0.0, atol=1e-13 * np.abs(A).max())
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_orthonormal_columns_of_an_ill_conditioned_basis(seed):
+    """Y R⁻¹ and one Cholesky pass: orthonormal to round-off and spanning range(Y) (Y = Q Qᵀ Y to
+    round-off), also at κ(Y) = 1e8, where Y R⁻¹ alone is orthonormal to only ≈ 1e-8 (and range(Y)
+    itself is known to ≈ ε κ: there the projector is held to numpy's QR to 1e-7)."""
+    rng = np.random.default_rng(seed)
+    U, _ = np.linalg.qr(rng.standard_normal((32, 6)))
+    Vt, _ = np.linalg.qr(rng.standard_normal((6, 6)))
+    for cond in (1e1, 1e8):
+        Y = (U * np.logspace(0, -np.log10(cond), 6)) @ Vt
+        Q = lc.orthonormal_columns(Y, lc.householder(Y)[0])
+        np.testing.assert_allclose(Q.T @ Q, np.eye(6), atol=1e-14)
+        np.testing.assert_allclose(Q @ (Q.T @ Y), Y, atol=1e-14 * np.abs(Y).max())
+        P = U @ U.T if cond < 1e3 else (lambda Qn: Qn @ Qn.T)(np.linalg.qr(Y)[0])
+        np.testing.assert_allclose(Q @ Q.T, P, atol=1e-12 if cond < 1e3 else 1e-7)
+        Y1 = Y @ np.linalg.inv(np.linalg.qr(Y)[1])  # without the second pass: not orthonormal to 1e-14
+        assert cond < 1e3 or np.abs(Y1.T @ Y1 - np.eye(6)).max() > 1e-12
+
+
+@pytest.mark.parametrize("shape", [(4, 6), (6, 4), (6, 6)])
+@pytest.mark.parametrize("seed", SEEDS)
+def test_pinv_equals_the_svd_pseudo_inverse(shape, seed):
+    """Full rank: the QR shortcut, numpy's pinv; a singular value at the cut, or below it (rank
+    deficient): the SVD path, the same as wbc.linalg.pinv; ``ref`` (a larger reference) honoured."""
+    rng = np.random.default_rng(seed)
+    U, _ = np.linalg.qr(rng.standard_normal((shape[0], shape[0])))
+    Vt, _ = np.linalg.qr(rng.standard_normal((shape[1], shape[1])))
+    p = min(shape)
+    for s in (np.logspace(0, -3, p), np.r_[np.ones(p - 1), 1e-12], np.r_[np.ones(p - 1), 2e-8]):
+        M = np.ascontiguousarray((U[:, :p] * s) @ Vt[:p])
+        ok, _ = lc._qr_pinv(M, 1e-8, -1.0)
+        assert ok == (s.min() > 1e-7)  # the shortcut only where every value clearly clears the cut
+        for ref in (-1.0, 10.0):
+            mine = lc.pinv(M, 1e-8, ref)
+            want = linalg.pinv(M, 1e-8, None if ref < 0 else ref)
+            np.testing.assert_allclose(mine, want, atol=1e-9 * max(1.0, np.abs(want).max()))
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_weighted_inverse_equals_wbc_linalg(seed):
+    """X# = M⁻¹Xᵀ (X M⁻¹ Xᵀ)⁺: the Cholesky shortcut where every eigenvalue clears the cut, eigh
+    where one sits at it or below (a repeated row), both equal to wbc.linalg.weighted_inverse."""
+    rng = np.random.default_rng(seed)
+    Minv = _spd(rng, 32, 1e4)
+    X = rng.standard_normal((6, 32))
+    Xr = X.copy()
+    Xr[5] = Xr[4] * (1 + 1e-12)  # a (numerically) repeated row: one eigenvalue at round-off
+    for Xc, ref in ((X, -1.0), (X, 1e3), (Xr, -1.0)):
+        mine = lc.weighted_inverse(np.ascontiguousarray(Xc), Minv, 1e-9, ref)
+        want = linalg.weighted_inverse(Xc, Minv, 1e-9, None if ref < 0 else ref)
+        np.testing.assert_allclose(mine, want, atol=1e-9 * np.abs(want).max())
