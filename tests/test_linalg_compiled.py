@@ -128,3 +128,19 @@ def test_weighted_inverse_equals_wbc_linalg(seed):
         mine = lc.weighted_inverse(np.ascontiguousarray(Xc), Minv, 1e-9, ref)
         want = linalg.weighted_inverse(Xc, Minv, 1e-9, None if ref < 0 else ref)
         np.testing.assert_allclose(mine, want, atol=1e-9 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_weighted_inverse_top_equals_wbc_linalg_with_top_eig(seed):
+    """A lower level's X# relative to the unprojected rows' largest eigenvalue (``top_eig``): a
+    level the one above leaves room for (the Cholesky shortcut, the top bounded), and one it
+    leaves (almost) no room for (eigh with the exact top: a zero inverse, not round-off's)."""
+    rng = np.random.default_rng(seed)
+    Minv = _spd(rng, 32, 1e4)
+    X1 = rng.standard_normal((6, 32))
+    N = np.eye(32) - linalg.weighted_inverse(X1, Minv) @ X1  # the first level's null space
+    for X2 in (rng.standard_normal((3, 32)), X1[:3] + 1e-9 * rng.standard_normal((3, 32))):
+        Xh = np.ascontiguousarray(X2 @ N)
+        mine = lc.weighted_inverse_top(Xh, Minv, 1e-6, X2 @ Minv @ X2.T)
+        want = linalg.weighted_inverse(Xh, Minv, 1e-6, linalg.top_eig(X2, Minv))
+        np.testing.assert_allclose(mine, want, atol=1e-9 * max(1.0, np.abs(want).max()))

@@ -305,11 +305,19 @@ def pinv(M, rcond, ref):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
-    """``wbc.linalg.weighted_inverse``: X# = M⁻¹ Xᵀ (X M⁻¹ Xᵀ)⁺ (k, r) (29), eigenvalues at or below
-    rcond · (ref, or the largest if ref < 0) dropped: by a Cholesky of X M⁻¹ Xᵀ where every
-    eigenvalue is clearly kept (its smallest >= 1/min(‖G⁻¹‖_F, ‖G⁻¹‖_∞) above RANK_MARGIN times
-    the cut at the largest <= min(trace, ‖G‖_∞)), else by an eigen-decomposition."""
+def psd_top_bound(G):  # pragma: no cover - compiled
+    """min(trace, ‖G‖_∞) of a symmetric PSD G (r, r): an upper bound of its largest eigenvalue."""
+    trace, top = 0.0, 0.0
+    for i in range(G.shape[0]):
+        trace += G[i, i]
+        top = max(top, np.sum(np.abs(G[i])))
+    return min(trace, top)
+
+
+@njit(cache=True, error_model="numpy")
+def _weighted(X, Minv, rcond, ref, G0):  # pragma: no cover - compiled
+    """:func:`weighted_inverse`, with the reference ``ref`` the largest eigenvalue of G0 (r0, r0)
+    where G0 is not empty (computed only where the Cholesky shortcut does not decide)."""
     MX = Minv @ np.ascontiguousarray(X.T)
     if MX.shape[1] == 0:
         return MX
@@ -319,15 +327,15 @@ def weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
     Lg = np.empty((r, r))
     if chol(G, Lg)[0] > 0.0:  # every eigenvalue clearly kept: (X M⁻¹ Xᵀ)⁻¹ by its Cholesky factor
         Gi = chol_inverse(Lg)
-        trace, top_inf, inv_inf = 0.0, 0.0, 0.0
+        inv_inf = 0.0
         for i in range(r):
-            trace += G[i, i]
-            top_inf = max(top_inf, np.sum(np.abs(G[i])))
             inv_inf = max(inv_inf, np.sum(np.abs(Gi[i])))
         low = 1.0 / max(min(np.sqrt(np.sum(Gi * Gi)), inv_inf), TINY)  # <= the smallest eigenvalue
-        top = min(trace, top_inf) if ref < 0 else ref  # >= the largest (G is PSD)
+        top = psd_top_bound(G0 if G0.shape[0] else G) if (G0.shape[0] or ref < 0) else ref  # >= the cut's reference
         if np.isfinite(low) and low > RANK_MARGIN * rcond * max(top, TINY):
             return MX @ Gi
+    if G0.shape[0]:
+        ref = np.linalg.eigvalsh(G0)[-1]
     w, V = np.linalg.eigh(G)
     top = w[-1] if ref < 0 else ref
     keep = np.flatnonzero(w > rcond * max(top, TINY))
@@ -336,3 +344,20 @@ def weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
     for c in range(keep.shape[0]):
         MV[:, c] /= w[keep[c]]
     return MV @ np.ascontiguousarray(Vk.T)
+
+
+@njit(cache=True, error_model="numpy")
+def weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
+    """``wbc.linalg.weighted_inverse``: X# = M⁻¹ Xᵀ (X M⁻¹ Xᵀ)⁺ (k, r) (29), eigenvalues at or below
+    rcond · (ref, or the largest if ref < 0) dropped: by a Cholesky of X M⁻¹ Xᵀ where every
+    eigenvalue is clearly kept (its smallest >= 1/min(‖G⁻¹‖_F, ‖G⁻¹‖_∞) above RANK_MARGIN times
+    the cut at the largest <= :func:`psd_top_bound`), else by an eigen-decomposition."""
+    return _weighted(X, Minv, rcond, ref, np.zeros((0, 0)))
+
+
+@njit(cache=True, error_model="numpy")
+def weighted_inverse_top(X, Minv, rcond, G0):  # pragma: no cover - compiled
+    """:func:`weighted_inverse` with ref the largest eigenvalue of G0 (r0, r0) (``wbc.linalg.top_eig``'s
+    X0 M⁻¹ X0ᵀ of an unprojected X0), bounded by :func:`psd_top_bound` for the Cholesky shortcut
+    and computed (eigvalsh) only where the shortcut does not decide."""
+    return _weighted(X, Minv, rcond, -1.0, G0)

@@ -7,18 +7,24 @@ torque limits) is then the same code as the reference path's (``fast=False``, wh
 terms with ``wbc.dynamics`` and takes W⁺ from ``wbc.linalg.pinv_sym``). The two are pinned equal
 by ``tests/test_analytic_fast.py``. The dense linear algebra is ``wbc.linalg_compiled``'s.
 
-Factorisations, each done once per step: a Cholesky of A (nv) by compiled loops, A⁻¹ from its
-triangular inverse (then A⁻¹Jcᵀ, A⁻¹(b + g) by products); a Cholesky of Λc⁻¹ (m);
-a Cholesky of each level's J Φ Jᵀ (an eigen-decomposition pseudo-inverse where its pivots say
-it is near-singular, as ``wbc.linalg.spd_inverse_solve`` decides); a Cholesky of W + Z Zᵀ.
+Factorisations, each done once per step, all by compiled loops (no LAPACK call on the usual
+path): a Cholesky of A (nv), A⁻¹ from its triangular inverse (then Jc A⁻¹ and the levels' J Φ by
+row products that skip the Jacobians' structural zeros); a Cholesky of Λc⁻¹ (m); a Cholesky of
+each level's J Φ Jᵀ (an eigen-decomposition pseudo-inverse where its pivots say it is
+near-singular, as ``wbc.linalg.spd_inverse_solve`` decides); Householder QRs of Jc,b (m, n_base)
+and of Jc,uᵀ N (k, z); a Cholesky of W + Z Zᵀ; in the motion torque, a Cholesky of each level's
+X W⁺ Xᵀ and a QR of the internal-force rows, each only where exact bounds show every eigenvalue
+or singular value clear of its cut (``wbc.linalg_compiled.weighted_inverse``, ``pinv``; else the
+eigen-decomposition or SVD that the reference uses).
 
 W⁺ by one Cholesky. With Γ = Sᵀτ and Φ = A⁻¹ (I − Pc) (10), Φ x = 0 exactly for x in range(Jcᵀ)
 (Φ Jcᵀ = A⁻¹Jcᵀ − A⁻¹Jcᵀ Λc Λc⁻¹ = 0, Jc of full row rank), and Φ is PSD, so W τ = 0 iff
 Sᵀτ = Jcᵀ y: the base rows say Jc,bᵀ y = 0 and then τ = Jc,uᵀ y (Jc = [Jc,b Jc,u], base and
 actuated columns). Hence null(W) = Jc,uᵀ null(Jc,bᵀ): the torques that change only the contact
-wrenches (the internal forces of section V.A). With Z an orthonormal basis of it (a QR of
-Jc,uᵀ N, N an orthonormal basis of null(Jc,bᵀ) from an SVD of the (m, n_base) Jc,b), W + Z Zᵀ is
-positive definite with W's eigenvalues on Z⊥ and 1 on Z, so W⁺ = (W + Z Zᵀ)⁻¹ − Z Zᵀ.
+wrenches (the internal forces of section V.A). With Z an orthonormal basis of it (Jc,uᵀ N R⁻¹
+re-orthonormalised, R from a QR of Jc,uᵀ N, N an orthonormal basis of null(Jc,bᵀ) from the
+complete Q of a QR of Jc,b), W + Z Zᵀ is positive definite with W's eigenvalues on Z⊥ and 1 on
+Z, so W⁺ = (W + Z Zᵀ)⁻¹ − Z Zᵀ.
 
 The kernel says when its answer might differ from the reference's (``status`` ≠ 0, the caller
 then runs the reference path): A near-singular (the reference adds a rotor-inertia floor,
@@ -50,6 +56,7 @@ from ..linalg_compiled import (
     sym_sub_product,
     upper_inverse,
     weighted_inverse,
+    weighted_inverse_top,
 )
 
 # Every kernel is compiled with error_model="numpy": a division by zero gives inf/NaN (caught as
@@ -283,8 +290,7 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
                 NT = np.eye(k) - Xs @ Xi  # (32)
         else:
             Xh = Xi @ NT
-            top = np.linalg.eigvalsh(Xi @ Wp @ Xi.T)[-1] if Xi.shape[0] else 0.0
-            Xs = weighted_inverse(Xh, Wp, task_rcond, top)  # (29)
+            Xs = weighted_inverse_top(Xh, Wp, task_rcond, Xi @ Wp @ Xi.T)  # (29), the unprojected rows' top
             tau += NT @ (Xs @ (Fi - Xi @ tau))
             NT = NT - NT @ Xs @ Xh  # (32)
     for i in range(post.shape[0]):
@@ -353,7 +359,7 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
         Qinv = chol_inverse(Lq)
     else:
         Qinv = np.ascontiguousarray(np.linalg.inv(Q))
-    X_top = np.linalg.eigvalsh(X @ Qinv @ X.T)[-1] if X.shape[0] else 0.0
+    X_G = X @ Qinv @ X.T  # the unprojected levels' X Q⁻¹ Xᵀ: its top eigenvalue the reference below
     CG = C @ G
     f_task = G @ tau + f0
     tau_new = tau
@@ -366,7 +372,7 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
         if X.shape[0]:
             N1 = np.eye(k) - A_s @ A
             XN = X @ N1
-            dtau = dtau + N1 @ (weighted_inverse(XN, Qinv, rcond, X_top) @ (-(X @ dtau)))
+            dtau = dtau + N1 @ (weighted_inverse_top(XN, Qinv, rcond, X_G) @ (-(X @ dtau)))
         tau_new = tau + dtau
         viol = C @ (G @ tau_new + f0) - d
         newly = False
