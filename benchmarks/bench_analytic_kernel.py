@@ -75,9 +75,8 @@ def parts(args: tuple) -> dict[str, tuple]:
     nv, k, rs = A.shape[0], A.shape[0] - nb, int(lev[-1])
     _, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = K.contact_terms(A, b, g, Jc, dJc, nb)
     out = K.first_solve(*args)
-    W, PhiS, X, F, _, Z = K.unpack_terms(out[11], nv, k, rs, out[10])
+    W, PhiS, X, F, _, Z, G, f0, _ = K.unpack_terms(out[8], nv, k, Jc.shape[0], rs, out[7])
     _, Wp = K.pinv_null(W, Z, rank_tol)
-    G, f0 = out[4], out[5]
     mt = (Wp, Z, X, F, lev, PhiS, qdd0, Jt, np.zeros(rt.shape[0]), rt, post, G, f0, Cf, tf, Ci, rcond[0],
           rcond[1], rcond[2])
     tau = K.motion_torque(*mt)

@@ -143,6 +143,20 @@ def spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def _reflect_rows(T, r0, r1, v, beta, j):  # pragma: no cover - compiled
+    """Rows r0:r1 of T (n, m), each a vector, reflected in place: t −= beta (vᵀt) v, v (m,) zero
+    before j (H = I − beta v vᵀ)."""
+    m = T.shape[1]
+    for c in range(r0, r1):
+        w = 0.0
+        for i in range(j, m):
+            w += v[i] * T[c, i]
+        w *= beta
+        for i in range(j, m):
+            T[c, i] -= w * v[i]
+
+
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
 def householder(A):  # pragma: no cover - compiled
     """Householder QR of A (m, n), m >= n, by loops: (R (n, n) upper triangular, V (n, m), beta
     (n,)) with A = H_0 ⋯ H_{n−1} [R; 0], H_j = I − beta_j v_j v_jᵀ, v_j = V[j] (zero before j);
@@ -169,13 +183,7 @@ def householder(A):  # pragma: no cover - compiled
         T[j, j] = alpha
         for i in range(j + 1, m):
             T[j, i] = 0.0
-        for c in range(j + 1, n):  # column c −= beta (vᵀ column c) v
-            w = 0.0
-            for i in range(j, m):
-                w += v[i] * T[c, i]
-            w *= beta[j]
-            for i in range(j, m):
-                T[c, i] -= w * v[i]
+        _reflect_rows(T, j + 1, n, v, beta[j], j)  # the columns to the right
     R = np.zeros((n, n))
     for i in range(n):
         for c in range(i, n):
@@ -194,14 +202,7 @@ def q_columns(V, beta, c0, c1):  # pragma: no cover - compiled
     for j in range(n - 1, -1, -1):
         if beta[j] == 0.0:
             continue
-        v = V[j]
-        for c in range(c1 - c0):
-            w = 0.0
-            for i in range(j, m):
-                w += v[i] * Qt[c, i]
-            w *= beta[j]
-            for i in range(j, m):
-                Qt[c, i] -= w * v[i]
+        _reflect_rows(Qt, 0, c1 - c0, V[j], beta[j], j)
     return np.ascontiguousarray(Qt.T)
 
 

@@ -402,25 +402,26 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     new-violation tolerances; ``iprm``: (clamp on, clamp iterations); ``tau_max`` (k,) the torque
     limits [N·m].
 
-    Returns (status, τ (k,), active rows, max |X Δτ| of the clamp, G (m, k), f0 (m,), q̈ (nv,) at
-    τ (10), each strict level's max |J q̈ − (f* − J̇v)| (n_s,), max |f* − J̇v| over the strict rows,
-    the joints with |τ_j| > τ_max,j (−1: τ is not finite), z = dim null(W), and the terms step 6
-    reads in one flat array (:func:`unpack_terms`: W (k, k), PhiS (nv, k), X (r_s, k), F (r_s,),
-    q̈0 (nv,), Z (k, z)): one array to hand to Python, not six); status ≠ 0 (:data:`STATUS`): the
-    outputs are not meaningful and the reference path builds the step. W⁺ is formed inside
-    (:func:`pinv_null`) and not returned: step 6 forms its own over the free joints."""
+    Returns (status, τ (k,), active rows, max |X Δτ| of the clamp, q̈ (nv,) at τ (10), max |f* − J̇v|
+    over the strict rows, the joints with |τ_j| > τ_max,j (−1: τ is not finite), z = dim null(W),
+    and the other terms in one flat array (:func:`unpack_terms`: W (k, k), PhiS (nv, k), X (r_s, k),
+    F (r_s,), q̈0 (nv,), Z (k, z), G (m, k), f0 (m,), each strict level's max |J q̈ − (f* − J̇v)|
+    (n_s,)): one array to hand to Python, not nine); status ≠ 0 (:data:`STATUS`): the outputs are
+    not meaningful and the reference path builds the step. W⁺ is formed inside (:func:`pinv_null`)
+    and not returned: step 6 forms its own over the free joints."""
     nv = A.shape[0]
     k = nv - nb
     rs = lev[lev.shape[0] - 1]
     st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, b, g, Jc, dJc, nb)
-    e, e1 = np.zeros((0, 0)), np.zeros(0)
+    e1 = np.zeros(0)
     if st:
-        return st, np.zeros(k), 0, 0.0, e, e1, qdd0, e1, 0.0, 0, 0, e1
+        return st, np.zeros(k), 0, 0.0, qdd0, 0.0, 0, 0, e1
     st, Z = null_basis(Jc, nb)
     if st:
-        return st, np.zeros(k), 0, 0.0, e, e1, qdd0, e1, 0.0, 0, 0, e1
+        return st, np.zeros(k), 0, 0.0, qdd0, 0.0, 0, 0, e1
     nz = Z.shape[1]
-    o = np.cumsum(np.array([0, k * k, nv * k, rs * k, rs, nv, k * nz]))
+    m, n_s = Jc.shape[0], lev.shape[0] - 1
+    o = np.cumsum(np.array([0, k * k, nv * k, rs * k, rs, nv, k * nz, m * k, m, n_s]))
     out = np.empty(o[-1])
     W = out[o[0]:o[1]].reshape((k, k))
     PhiS = out[o[1]:o[2]].reshape((nv, k))
@@ -436,10 +437,12 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
         X[a:z] = Xi
         F[a:z] = Fi
     st, Wp = pinv_null(W, Z, rank_tol)
-    G = -np.ascontiguousarray(JcbarT[:, nb:])  # (9)
-    f0 = mu_c + p_c
+    G = out[o[6]:o[7]].reshape((m, k))
+    G[:] = -JcbarT[:, nb:]  # (9)
+    f0 = out[o[7]:o[8]]
+    f0[:] = mu_c + p_c
     if st:
-        return st, np.zeros(k), 0, 0.0, G, f0, qdd0, e1, 0.0, 0, nz, out
+        return st, np.zeros(k), 0, 0.0, qdd0, 0.0, 0, nz, out
     tau = motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jt, np.zeros(rt.shape[0]), rt, post, G, f0, Cf, tf, Ci,
                         rcond[0], rcond[1], rcond[2])
     n_active, err = 0, 0.0
@@ -447,7 +450,8 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
         tau, n_active, err = clamp(C, d, fz_col, G, f0, W, tau, X, rcond[4], rcond[5], iprm[1], rcond[6],
                                    rcond[7], rcond[3])
     qdd = PhiS @ tau + qdd0  # (10)
-    errs = np.zeros(lev.shape[0] - 1)  # each strict level's max |J q̈ + J̇v − f*|, and max |f* − J̇v|
+    errs = out[o[8]:o[9]]  # each strict level's max |J q̈ + J̇v − f*|, and max |f* − J̇v|
+    errs[:] = 0.0
     Jq = rows_matmul(Jt[:rs], qdd.reshape((nv, 1)))  # (r_s, 1)
     scale = 0.0
     for i in range(lev.shape[0] - 1):
@@ -461,17 +465,20 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
             break
         if abs(tau[j]) > tau_max[j]:
             n_over += 1
-    return 0, tau, n_active, err, G, f0, qdd, errs, scale, n_over, nz, out
+    return 0, tau, n_active, err, qdd, scale, n_over, nz, out
 
 
-def unpack_terms(out: np.ndarray, nv: int, k: int, rs: int, nz: int) -> tuple[np.ndarray, ...]:
-    """(W (k, k), PhiS (nv, k), X (r_s, k), F (r_s,), q̈0 (nv,), Z (k, z)): views of
-    :func:`first_solve`'s flat terms array."""
-    a = k * k
-    b = a + nv * k
-    c = b + rs * k
-    return (out[:a].reshape(k, k), out[a:b].reshape(nv, k), out[b:c].reshape(rs, k), out[c:c + rs],
-            out[c + rs:c + rs + nv], out[c + rs + nv:].reshape(k, nz))
+def unpack_terms(out: np.ndarray, nv: int, k: int, m: int, rs: int, nz: int) -> tuple[np.ndarray, ...]:
+    """(W (k, k), PhiS (nv, k), X (r_s, k), F (r_s,), q̈0 (nv,), Z (k, z), G (m, k), f0 (m,), the
+    strict levels' errors (n_s,)): views of :func:`first_solve`'s flat terms array."""
+    sizes = (k * k, nv * k, rs * k, rs, nv, k * nz, m * k, m)
+    views, a = [], 0
+    for size in sizes:
+        views.append(out[a:a + size])
+        a += size
+    W, PhiS, X, F, qdd0, Z, G, f0 = views
+    return (W.reshape(k, k), PhiS.reshape(nv, k), X.reshape(rs, k), F, qdd0, Z.reshape(k, nz), G.reshape(m, k), f0,
+            out[a:])
 
 
 def warm_up() -> None:

@@ -241,13 +241,13 @@ def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     clamp_on = ctrl.reaction_force_control and bool(contacts)
     C, d, fz = condition_rows(contacts) if clamp_on else none
     Cf, tf = (rows.Cf, rows.tf) if use else none[:2]
-    st, tau, n_active, err, G, f0, qdd, errs, scale, n_over, nz, out = first_solve(
+    st, tau, n_active, err, qdd, scale, n_over, nz, out = first_solve(
         _c(robot.A), _c(robot.b), _c(robot.g), rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev,
         rows.post, Cf, tf, Ci, C, d, fz, ctrl.rank_tol, ctrl._rcond, _iprm(clamp_on, ctrl.clamp_iterations),
         _c(robot.tau_max))
     if st:
         return STATUS[st]
-    W, PhiS, X, F, qdd0, Z = unpack_terms(out, robot.nv, tau.shape[0], int(rows.lev[-1]), nz)
+    W, PhiS, X, F, qdd0, Z, G, f0, errs = unpack_terms(out, robot.nv, tau.shape[0], m, int(rows.lev[-1]), nz)
     blocks = rows.blocks
     terms = StepTerms(W, PhiS, G, f0, qdd0, [X[s] for s in blocks], [F[s] for s in blocks], rows.posture)
     ctrl._at_first = (tau, qdd, errs.tolist(), float(scale))
