@@ -11,11 +11,13 @@ conversion included), interleaved state by state in blocks (``_timing.interleave
 * its parts alone: ``contact_terms``, ``level_terms`` (the first strict level), ``null_basis``,
   ``pinv_null``, ``motion_torque``, ``clamp`` (each on the arguments first_solve passes it).
 
-Each call's wall and thread CPU time [µs]: median and p99. The captured states' torques are
+Per state and variant, ``--repeat`` calls back to back between two clock reads (the clocks' own
+cost spread over them): the mean call's wall and thread CPU time [µs], its median and p99 over
+the states. The captured states' torques are
 compared with the reference path (``fast=False``): max |Δτ| [N·m]. CPU, cores and load average
 are recorded.
 
-    python benchmarks/bench_analytic_kernel.py [--states 200] [--repeat 10] [--out PATH]
+    python benchmarks/bench_analytic_kernel.py [--states 200] [--repeat 20] [--out PATH]
 
 Writes JSON to benchmarks/results/analytic_kernel.json.
 """
@@ -97,19 +99,21 @@ def run_support(support: str, states: int, repeat: int, noise: float, seed: int)
     kept, worst = capture(support, states, noise, seed)
     calls = [parts(a) for a in kept]
     names = list(calls[0])
-    n = len(calls) * repeat
+    n = len(calls)
 
     def variant(name: str):
         def step(i: int) -> None:
-            f, a = calls[i % len(calls)][name]
-            f(*a)
+            f, a = calls[i][name]
+            for _ in range(repeat):
+                f(*a)
         return step
 
-    times = interleave({name: variant(name) for name in names}, n, block=25, seed=seed)
+    times = {k: v / repeat for k, v in interleave({name: variant(name) for name in names}, n, block=25,
+                                                  seed=seed).items()}
     statuses = [int(K.first_solve(*a)[0]) for a in kept]
     a = kept[0]
     return {
-        "support": support, "states": len(kept), "calls_per_variant": n,
+        "support": support, "states": n, "calls_per_state": repeat,
         "shapes": {"nv": int(a[0].shape[0]), "m": int(a[3].shape[0]), "k": int(a[0].shape[0] - a[5]),
                    "strict_rows": int(a[8][-1]), "posture_rows": int(a[7].shape[0] - a[8][-1]),
                    "internal_rows": int(a[12].shape[0]), "condition_rows": int(a[13].shape[0])},
@@ -123,7 +127,7 @@ def run_support(support: str, states: int, repeat: int, noise: float, seed: int)
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--states", type=int, default=200)
-    ap.add_argument("--repeat", type=int, default=10, help="calls per state and variant")
+    ap.add_argument("--repeat", type=int, default=20, help="calls per state and variant, timed together")
     ap.add_argument("--noise", type=float, default=0.01, help="velocity noise std [m/s, rad/s]")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--blas-threads", type=int, default=int(os.environ.get("WBC_BLAS_THREADS", "1")))
