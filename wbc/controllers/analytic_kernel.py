@@ -370,9 +370,10 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
         A_s = weighted_inverse(A, Qinv, rcond, -1.0)  # (39)
         dtau = A_s @ resid  # (40)
         if X.shape[0]:
-            N1 = np.eye(k) - A_s @ A
-            XN = X @ N1
-            dtau = dtau + N1 @ (weighted_inverse_top(XN, Qinv, rcond, X_G) @ (-(X @ dtau)))
+            # N1 = I − A# A, the clamp's null space, applied and not formed: X N1 and N1 y
+            XN = X - (X @ A_s) @ A
+            y = weighted_inverse_top(XN, Qinv, rcond, X_G) @ (-(X @ dtau))
+            dtau = dtau + y - A_s @ (A @ y)
         tau_new = tau + dtau
         viol = C @ (G @ tau_new + f0) - d
         newly = False
