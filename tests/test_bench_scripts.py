@@ -346,3 +346,21 @@ def test_reference_ratios_are_the_quotients_of_the_samples():
 
     with pytest.raises(ConfigError, match="valid supports: double, single"):
         mod._config("triple", "qp", 1, 0)
+
+
+def test_analytic_kernel_bench_times_each_part_on_captured_states():
+    """bench_analytic_kernel captures first_solve's arguments from real steps (every state on the
+    fast path, the torques equal to the reference path's) and times first_solve and each part."""
+    spec = importlib.util.spec_from_file_location("bench_analytic_kernel", BENCH / "bench_analytic_kernel.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = mod.run_support("double", states=4, repeat=2, noise=0.01, seed=0)
+    assert out["states"] == 4 and out["first_solve_statuses"] == {"0": 4}
+    assert out["shapes"] == {"nv": 38, "m": 12, "k": 32, "strict_rows": 6, "posture_rows": 32, "internal_rows": 4,
+                             "condition_rows": 22}
+    assert set(out["wall"]) == {"first_solve", "contact_terms", "level_terms", "null_basis", "pinv_null",
+                                "motion_torque", "clamp"}
+    for name, s in out["thread_time"].items():
+        assert s["n"] == 4 and s["median_us"] > 0, name
+    assert out["wall"]["first_solve"]["median_us"] > out["wall"]["clamp"]["median_us"]
+    assert out["max_abs_dtau_fast_vs_reference_Nm"] <= 1e-8
