@@ -12,8 +12,13 @@ from numba import njit
 
 from .linalg import CHOL_PIVOT_MARGIN, TINY
 
+#: the factor by which a compiled shortcut asks a spectrum to clear a cut (else the exact
+#: decomposition decides): the bounds are exact inequalities, so any factor above 1 keeps the
+#: reference's decision; 4 leaves room for the reference's own round-off (≈ k ε λmax)
+RANK_MARGIN = 4.0
 
-@njit(cache=True, error_model="numpy")
+
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
 def chol(M, L):  # pragma: no cover - compiled
     """Lower Cholesky factor L (n, n) of M (n, n) in place (upper part zeroed); returns
     (smallest, largest) pivot, the smallest 0 when M is not positive definite."""
@@ -41,9 +46,9 @@ def chol(M, L):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def chol_inverse(L):  # pragma: no cover - compiled
-    """M⁻¹ (n, n) from M's lower Cholesky factor L: (L⁻¹)ᵀ L⁻¹, symmetric. L⁻¹ row by row, each
-    row a combination of the rows above (contiguous access)."""
+def tri_inverse(L):  # pragma: no cover - compiled
+    """L⁻¹ (n, n), lower triangular, of a lower triangular L (n, n) with a nonzero diagonal: row by
+    row, each row a combination of the rows above (contiguous access)."""
     n = L.shape[0]
     Li = np.zeros((n, n))
     for i in range(n):
@@ -55,13 +60,66 @@ def chol_inverse(L):  # pragma: no cover - compiled
         for j in range(i):
             Li[i, j] *= d
         Li[i, i] = d
-    Minv = np.ascontiguousarray(Li.T @ Li)
-    for i in range(n):  # symmetric to the last bit
+    return Li
+
+
+@njit(cache=True, error_model="numpy")
+def lower_gram(Li):  # pragma: no cover - compiled
+    """Liᵀ Li (n, n), symmetric to the last bit, of a lower triangular Li (n, n): the lower triangle
+    accumulated row by row of Li (half the products of a general matrix product), then mirrored."""
+    n = Li.shape[0]
+    M = np.zeros((n, n))
+    for p in range(n):
+        for i in range(p + 1):
+            a = Li[p, i]
+            for j in range(i + 1):
+                M[i, j] += a * Li[p, j]
+    for i in range(n):
         for j in range(i):
-            s = 0.5 * (Minv[i, j] + Minv[j, i])
-            Minv[i, j] = s
-            Minv[j, i] = s
-    return Minv
+            M[j, i] = M[i, j]
+    return M
+
+
+@njit(cache=True, error_model="numpy")
+def chol_inverse(L):  # pragma: no cover - compiled
+    """M⁻¹ (n, n) from M's lower Cholesky factor L: (L⁻¹)ᵀ L⁻¹, symmetric."""
+    return lower_gram(tri_inverse(L))
+
+
+@njit(cache=True, error_model="numpy")
+def rows_matmul(J, M):  # pragma: no cover - compiled
+    """J M (r, p) of J (r, n), M (n, p) by rows: each row of the product a combination of M's rows,
+    J's zero entries skipped (a Jacobian's columns outside its joints' chains; M finite)."""
+    r, n = J.shape
+    p = M.shape[1]
+    out = np.zeros((r, p))
+    for i in range(r):
+        for c in range(n):
+            a = J[i, c]
+            if a != 0.0:
+                for j in range(p):
+                    out[i, j] += a * M[c, j]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def sym_sub_product(S, A, B):  # pragma: no cover - compiled
+    """S − Aᵀ B (n, n) of a symmetric S (n, n) and A, B (m, n) whose Aᵀ B is symmetric: the lower
+    triangle by rows, mirrored (symmetric to the last bit)."""
+    m, n = A.shape
+    out = np.empty((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            out[i, j] = S[i, j]
+        for q in range(m):
+            a = A[q, i]
+            if a != 0.0:
+                for j in range(i + 1):
+                    out[i, j] -= a * B[q, j]
+    for i in range(n):
+        for j in range(i):
+            out[j, i] = out[i, j]
+    return out
 
 
 @njit(cache=True, error_model="numpy")
@@ -84,34 +142,123 @@ def spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
     return out
 
 
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def _reflect_rows(T, r0, r1, v, beta, j):  # pragma: no cover - compiled
+    """Rows r0:r1 of T (n, m), each a vector, reflected in place: t −= beta (vᵀt) v, v (m,) zero
+    before j (H = I − beta v vᵀ)."""
+    m = T.shape[1]
+    for c in range(r0, r1):
+        w = 0.0
+        for i in range(j, m):
+            w += v[i] * T[c, i]
+        w *= beta
+        for i in range(j, m):
+            T[c, i] -= w * v[i]
+
+
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def householder(A):  # pragma: no cover - compiled
+    """Householder QR of A (m, n), m >= n, by loops: (R (n, n) upper triangular, V (n, m), beta
+    (n,)) with A = H_0 ⋯ H_{n−1} [R; 0], H_j = I − beta_j v_j v_jᵀ, v_j = V[j] (zero before j);
+    the complete Q's columns by :func:`q_columns`. R's diagonal may be of either sign. Works on
+    Aᵀ (its columns contiguous)."""
+    m, n = A.shape
+    T = np.ascontiguousarray(A.T)  # (n, m)
+    V = np.zeros((n, m))
+    beta = np.zeros(n)
+    for j in range(n):
+        x0 = T[j, j]
+        nrm2 = 0.0
+        for i in range(j, m):
+            nrm2 += T[j, i] * T[j, i]
+        if nrm2 == 0.0:  # a zero column: H_j = I, R[j, j] = 0
+            continue
+        nrm = np.sqrt(nrm2)
+        alpha = -nrm if x0 >= 0.0 else nrm
+        v = V[j]
+        v[j] = x0 - alpha
+        for i in range(j + 1, m):
+            v[i] = T[j, i]
+        beta[j] = 1.0 / (nrm * (nrm + abs(x0)))  # 2 / vᵀv
+        T[j, j] = alpha
+        for i in range(j + 1, m):
+            T[j, i] = 0.0
+        _reflect_rows(T, j + 1, n, v, beta[j], j)  # the columns to the right
+    R = np.zeros((n, n))
+    for i in range(n):
+        for c in range(i, n):
+            R[i, c] = T[c, i]
+    return R, V, beta
+
+
+@njit(cache=True, error_model="numpy")
+def q_columns(V, beta, c0, c1):  # pragma: no cover - compiled
+    """Columns c0:c1 (m, c1 − c0) of the complete orthogonal Q = H_0 ⋯ H_{n−1} of
+    :func:`householder`'s reflectors V (n, m), beta (n,)."""
+    n, m = V.shape
+    Qt = np.zeros((c1 - c0, m))  # Qᵀ's rows: Q's columns, contiguous
+    for c in range(c1 - c0):
+        Qt[c, c0 + c] = 1.0
+    for j in range(n - 1, -1, -1):
+        if beta[j] == 0.0:
+            continue
+        _reflect_rows(Qt, 0, c1 - c0, V[j], beta[j], j)
+    return np.ascontiguousarray(Qt.T)
+
+
+@njit(cache=True, error_model="numpy")
+def orthonormal_columns(Y, R):  # pragma: no cover - compiled
+    """An orthonormal basis (m, n) of range(Y), Y (m, n) of full column rank with R (n, n) its QR
+    factor (:func:`householder`): Y R⁻¹ (orthonormal to ≈ ε κ(Y)), then once more by the Cholesky
+    factor of its Gram matrix (I + O(ε κ): orthonormal to ≈ ε)."""
+    m, n = Y.shape
+    Q = rows_matmul(Y, upper_inverse(R))
+    G = rows_matmul(np.ascontiguousarray(Q.T), Q)
+    Lg = np.empty((n, n))
+    chol(G, Lg)  # (its lower triangle)
+    Li = tri_inverse(Lg)  # Q L⁻ᵀ: (Q L⁻ᵀ)ᵀ (Q L⁻ᵀ) = L⁻¹ G L⁻ᵀ = I
+    return rows_matmul(Q, np.ascontiguousarray(Li.T))
+
+
+@njit(cache=True, error_model="numpy")
+def diag_ratio_ok(R, tol):  # pragma: no cover - compiled
+    """Whether every |R[i, i]| of the square R is above tol · max |R[i, i]| (a clear full rank)."""
+    rmax, rmin = 0.0, np.inf
+    for i in range(R.shape[0]):
+        rmax = max(rmax, abs(R[i, i]))
+        rmin = min(rmin, abs(R[i, i]))
+    return rmin > tol * max(rmax, TINY)
+
+
+@njit(cache=True, error_model="numpy")
+def upper_inverse(R):  # pragma: no cover - compiled
+    """R⁻¹ (p, p) of an upper triangular R (p, p), column by column (inf/NaN where R[i, i] = 0)."""
+    p = R.shape[0]
+    Ri = np.zeros((p, p))
+    for j in range(p):
+        Ri[j, j] = 1.0 / R[j, j]
+        for i in range(j - 1, -1, -1):
+            acc = 0.0
+            for q in range(i + 1, j + 1):
+                acc += R[i, q] * Ri[q, j]
+            Ri[i, j] = -acc / R[i, i]
+    return Ri
+
+
 @njit(cache=True, error_model="numpy")
 def left_null(B):  # pragma: no cover - compiled
     """An orthonormal basis (m, m − rank) of null(Bᵀ), B (m, n). Where B has full column rank
     (rank n < m, clearly: its R's diagonal within 1e-6 of its largest), the last m − n columns of
-    the complete Q of B, from a QR of [B I] (m, n + m); else the left singular vectors past the
-    numerical rank (singular values above 1e-12 of the largest). Where n >= m and a QR of Bᵀ says B
-    has rank m clearly: none (m, 0)."""
+    the complete Q of a Householder QR of B; else the left singular vectors past the numerical
+    rank (singular values above 1e-12 of the largest). Where n >= m and a QR of Bᵀ says B has
+    rank m clearly: none (m, 0)."""
     m, n = B.shape
     if n < m:
-        A = np.zeros((m, n + m))
-        A[:, :n] = B
-        for i in range(m):
-            A[i, n + i] = 1.0
-        Q, R = np.linalg.qr(A)  # Q (m, m): its first n columns span range(B) when B has full column rank
-        rmax, rmin = 0.0, np.inf
-        for i in range(n):
-            rmax = max(rmax, abs(R[i, i]))
-            rmin = min(rmin, abs(R[i, i]))
-        if rmin > 1e-6 * max(rmax, TINY):
-            return np.ascontiguousarray(Q[:, n:])
-    else:  # rank m (clearly, by a QR of Bᵀ): null(Bᵀ) = {0}
-        _, R = np.linalg.qr(np.ascontiguousarray(B.T))
-        rmax, rmin = 0.0, np.inf
-        for i in range(m):
-            rmax = max(rmax, abs(R[i, i]))
-            rmin = min(rmin, abs(R[i, i]))
-        if rmin > 1e-6 * max(rmax, TINY):
-            return np.zeros((m, 0))
+        R, V, beta = householder(B)
+        if diag_ratio_ok(R, 1e-6):  # Q's first n columns span range(B)
+            return q_columns(V, beta, n, m)
+    elif diag_ratio_ok(householder(np.ascontiguousarray(B.T))[0][:m, :m], 1e-6):
+        return np.zeros((m, 0))  # rank m (clearly): null(Bᵀ) = {0}
     U, s, _ = np.linalg.svd(B)
     rank = 0
     for v in s:
@@ -121,11 +268,34 @@ def left_null(B):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def _qr_pinv(M, rcond, ref):  # pragma: no cover - compiled
+    """(ok, M⁺ (n, m)) of M (m, n) by a Householder QR of M or Mᵀ (the taller), where every
+    singular value is clearly above the cut rcond · (ref, or the largest if ref < 0): σ_min >=
+    1/‖R⁻¹‖_F above RANK_MARGIN times the cut at σ_max <= ‖R‖_F. ``ok`` False otherwise."""
+    tall = M.shape[0] >= M.shape[1]
+    B = M.copy() if tall else np.ascontiguousarray(M.T)
+    R, V, beta = householder(B)
+    Ri = upper_inverse(R)
+    low = 1.0 / max(np.sqrt(np.sum(Ri * Ri)), TINY)
+    top = np.sqrt(np.sum(R * R)) if ref < 0 else ref
+    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * max(top, TINY)):
+        return False, np.zeros((M.shape[1], M.shape[0]))
+    Q = q_columns(V, beta, 0, R.shape[0])  # B = Q R
+    if tall:
+        return True, Ri @ np.ascontiguousarray(Q.T)  # M⁺ = R⁻¹ Qᵀ
+    return True, Q @ np.ascontiguousarray(Ri.T)  # M = Rᵀ Qᵀ: M⁺ = Q R⁻ᵀ
+
+
+@njit(cache=True, error_model="numpy")
 def pinv(M, rcond, ref):  # pragma: no cover - compiled
-    """``wbc.linalg.pinv``: the SVD pseudo-inverse (n, m) of M (m, n), singular values at or below
-    rcond · (ref, or the largest if ref < 0) dropped."""
+    """``wbc.linalg.pinv``: the pseudo-inverse (n, m) of M (m, n), singular values at or below
+    rcond · (ref, or the largest if ref < 0) dropped: by a QR where every singular value is clearly
+    kept (:func:`_qr_pinv`), else by an SVD."""
     if M.shape[0] == 0 or M.shape[1] == 0:
         return np.zeros((M.shape[1], M.shape[0]))
+    ok, P = _qr_pinv(M, rcond, ref)  # every singular value kept, clearly: M⁺ by a QR
+    if ok:
+        return P
     U, s, Vt = np.linalg.svd(M, full_matrices=False)
     top = s[0] if ref < 0 else ref
     keep = np.flatnonzero(s > rcond * max(top, TINY))
@@ -136,14 +306,38 @@ def pinv(M, rcond, ref):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
-    """``wbc.linalg.weighted_inverse``: X# = M⁻¹ Xᵀ (X M⁻¹ Xᵀ)⁺ (k, r) (29), eigenvalues at or below
-    rcond · (ref, or the largest if ref < 0) dropped."""
+def psd_top_bound(G):  # pragma: no cover - compiled
+    """min(trace, ‖G‖_∞) of a symmetric PSD G (r, r): an upper bound of its largest eigenvalue."""
+    trace, top = 0.0, 0.0
+    for i in range(G.shape[0]):
+        trace += G[i, i]
+        top = max(top, np.sum(np.abs(G[i])))
+    return min(trace, top)
+
+
+@njit(cache=True, error_model="numpy")
+def _weighted(X, Minv, rcond, ref, G0):  # pragma: no cover - compiled
+    """:func:`weighted_inverse`, with the reference ``ref`` the largest eigenvalue of G0 (r0, r0)
+    where G0 is not empty (computed only where the Cholesky shortcut does not decide)."""
     MX = Minv @ np.ascontiguousarray(X.T)
     if MX.shape[1] == 0:
         return MX
     G = X @ MX
-    w, V = np.linalg.eigh(0.5 * (G + G.T))
+    G = 0.5 * (G + G.T)
+    r = G.shape[0]
+    Lg = np.empty((r, r))
+    if chol(G, Lg)[0] > 0.0:  # every eigenvalue clearly kept: (X M⁻¹ Xᵀ)⁻¹ by its Cholesky factor
+        Gi = chol_inverse(Lg)
+        inv_inf = 0.0
+        for i in range(r):
+            inv_inf = max(inv_inf, np.sum(np.abs(Gi[i])))
+        low = 1.0 / max(min(np.sqrt(np.sum(Gi * Gi)), inv_inf), TINY)  # <= the smallest eigenvalue
+        top = psd_top_bound(G0 if G0.shape[0] else G) if (G0.shape[0] or ref < 0) else ref  # >= the cut's reference
+        if np.isfinite(low) and low > RANK_MARGIN * rcond * max(top, TINY):
+            return MX @ Gi
+    if G0.shape[0]:
+        ref = np.linalg.eigvalsh(G0)[-1]
+    w, V = np.linalg.eigh(G)
     top = w[-1] if ref < 0 else ref
     keep = np.flatnonzero(w > rcond * max(top, TINY))
     Vk = np.ascontiguousarray(V[:, keep])  # (r, kept)
@@ -151,3 +345,20 @@ def weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
     for c in range(keep.shape[0]):
         MV[:, c] /= w[keep[c]]
     return MV @ np.ascontiguousarray(Vk.T)
+
+
+@njit(cache=True, error_model="numpy")
+def weighted_inverse(X, Minv, rcond, ref):  # pragma: no cover - compiled
+    """``wbc.linalg.weighted_inverse``: X# = M⁻¹ Xᵀ (X M⁻¹ Xᵀ)⁺ (k, r) (29), eigenvalues at or below
+    rcond · (ref, or the largest if ref < 0) dropped: by a Cholesky of X M⁻¹ Xᵀ where every
+    eigenvalue is clearly kept (its smallest >= 1/min(‖G⁻¹‖_F, ‖G⁻¹‖_∞) above RANK_MARGIN times
+    the cut at the largest <= :func:`psd_top_bound`), else by an eigen-decomposition."""
+    return _weighted(X, Minv, rcond, ref, np.zeros((0, 0)))
+
+
+@njit(cache=True, error_model="numpy")
+def weighted_inverse_top(X, Minv, rcond, G0):  # pragma: no cover - compiled
+    """:func:`weighted_inverse` with ref the largest eigenvalue of G0 (r0, r0) (``wbc.linalg.top_eig``'s
+    X0 M⁻¹ X0ᵀ of an unprojected X0), bounded by :func:`psd_top_bound` for the Cholesky shortcut
+    and computed (eigvalsh) only where the shortcut does not decide."""
+    return _weighted(X, Minv, rcond, -1.0, G0)

@@ -7,18 +7,24 @@ torque limits) is then the same code as the reference path's (``fast=False``, wh
 terms with ``wbc.dynamics`` and takes W⁺ from ``wbc.linalg.pinv_sym``). The two are pinned equal
 by ``tests/test_analytic_fast.py``. The dense linear algebra is ``wbc.linalg_compiled``'s.
 
-Factorisations, each done once per step: a Cholesky of A (nv) by compiled loops, A⁻¹ from its
-triangular inverse (then A⁻¹Jcᵀ, A⁻¹(b + g) by products); a Cholesky of Λc⁻¹ (m);
-a Cholesky of each level's J Φ Jᵀ (an eigen-decomposition pseudo-inverse where its pivots say
-it is near-singular, as ``wbc.linalg.spd_inverse_solve`` decides); a Cholesky of W + Z Zᵀ.
+Factorisations, each done once per step, all by compiled loops (no LAPACK call on the usual
+path): a Cholesky of A (nv), A⁻¹ from its triangular inverse (then Jc A⁻¹ and the levels' J Φ by
+row products that skip the Jacobians' structural zeros); a Cholesky of Λc⁻¹ (m); a Cholesky of
+each level's J Φ Jᵀ (an eigen-decomposition pseudo-inverse where its pivots say it is
+near-singular, as ``wbc.linalg.spd_inverse_solve`` decides); Householder QRs of Jc,b (m, n_base)
+and of Jc,uᵀ N (k, z); a Cholesky of W + Z Zᵀ; in the motion torque, a Cholesky of each level's
+X W⁺ Xᵀ and a QR of the internal-force rows, each only where exact bounds show every eigenvalue
+or singular value clear of its cut (``wbc.linalg_compiled.weighted_inverse``, ``pinv``; else the
+eigen-decomposition or SVD that the reference uses).
 
 W⁺ by one Cholesky. With Γ = Sᵀτ and Φ = A⁻¹ (I − Pc) (10), Φ x = 0 exactly for x in range(Jcᵀ)
 (Φ Jcᵀ = A⁻¹Jcᵀ − A⁻¹Jcᵀ Λc Λc⁻¹ = 0, Jc of full row rank), and Φ is PSD, so W τ = 0 iff
 Sᵀτ = Jcᵀ y: the base rows say Jc,bᵀ y = 0 and then τ = Jc,uᵀ y (Jc = [Jc,b Jc,u], base and
 actuated columns). Hence null(W) = Jc,uᵀ null(Jc,bᵀ): the torques that change only the contact
-wrenches (the internal forces of section V.A). With Z an orthonormal basis of it (a QR of
-Jc,uᵀ N, N an orthonormal basis of null(Jc,bᵀ) from an SVD of the (m, n_base) Jc,b), W + Z Zᵀ is
-positive definite with W's eigenvalues on Z⊥ and 1 on Z, so W⁺ = (W + Z Zᵀ)⁻¹ − Z Zᵀ.
+wrenches (the internal forces of section V.A). With Z an orthonormal basis of it (Jc,uᵀ N R⁻¹
+re-orthonormalised, R from a QR of Jc,uᵀ N, N an orthonormal basis of null(Jc,bᵀ) from the
+complete Q of a QR of Jc,b), W + Z Zᵀ is positive definite with W's eigenvalues on Z⊥ and 1 on
+Z, so W⁺ = (W + Z Zᵀ)⁻¹ − Z Zᵀ.
 
 The kernel says when its answer might differ from the reference's (``status`` ≠ 0, the caller
 then runs the reference path): A near-singular (the reference adds a rotor-inertia floor,
@@ -35,7 +41,23 @@ import numpy as np
 from numba import njit
 
 from ..linalg import CHOL_PIVOT_MARGIN, CONTACT_RCOND, INERTIA_RCOND, TASK_LAMBDA_RCOND, TINY
-from ..linalg_compiled import chol, chol_inverse, left_null, pinv, spd_inverse, weighted_inverse
+from ..linalg_compiled import (
+    RANK_MARGIN,
+    chol,
+    chol_inverse,
+    diag_ratio_ok,
+    householder,
+    left_null,
+    orthonormal_columns,
+    pinv,
+    q_columns,
+    rows_matmul,
+    spd_inverse,
+    sym_sub_product,
+    upper_inverse,
+    weighted_inverse,
+    weighted_inverse_top,
+)
 
 # Every kernel is compiled with error_model="numpy": a division by zero gives inf/NaN (caught as
 # a non-finite torque, a failure status), never a Python exception out of the control loop.
@@ -48,10 +70,8 @@ STATUS = {
     3: "null(W) basis rank deficient",
     4: "W's spectrum too close to rank_tol",
 }
-#: the factor between W's spectrum and ``rank_tol`` that the kernel asks for (else status 4): the
-#: reference's eigenvalues are off by ≈ k ε λmax ≪ rank_tol λmax, so any factor above 1 keeps its
-#: decision; the bounds themselves (below) are exact inequalities
-RANK_MARGIN = 4.0
+# RANK_MARGIN (``wbc.linalg_compiled``): the factor between W's spectrum and ``rank_tol`` that the
+# kernel asks for (else status 4); the reference's eigenvalues are off by ≈ k ε λmax ≪ rank_tol λmax
 
 
 @njit(cache=True, error_model="numpy")
@@ -71,20 +91,21 @@ def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
     if m == 0:
         return (0, Ainv, np.zeros((nv, 0)), np.zeros((0, 0)), np.zeros((0, nv)), np.zeros(0), np.zeros(0),
                 -(Ainv @ bg))
-    AinvJcT = Ainv @ np.ascontiguousarray(Jc.T)  # (nv, m)
-    Lc_inv = Jc @ AinvJcT
+    JA = rows_matmul(Jc, Ainv)  # Jc A⁻¹ (m, nv)
+    Lc_inv = JA @ np.ascontiguousarray(Jc.T)  # Λc⁻¹ = Jc A⁻¹ Jcᵀ (5)
     Lc_inv = 0.5 * (Lc_inv + Lc_inv.T)
     Lm = np.empty((m, m))
     dmin, dmax = chol(Lc_inv, Lm)
+    AinvJcT = np.ascontiguousarray(JA.T)  # (nv, m), A symmetric
     if not (dmin > 0.0 and dmin * dmin > CONTACT_RCOND * dmax * dmax * CHOL_PIVOT_MARGIN):
         return 2, Ainv, AinvJcT, Lm, np.zeros((m, nv)), np.zeros(m), np.zeros(m), b
     Lambda_c = chol_inverse(Lm)  # (5)
-    JcbarT = Lambda_c @ AinvJcT.T  # (8)
-    mu_c = JcbarT @ b - Lambda_c @ dJc  # (6)
+    JcbarT = Lambda_c @ JA  # (8)
+    Ld = Lambda_c @ dJc
+    mu_c = JcbarT @ b - Ld  # (6)
     p_c = JcbarT @ g  # (7)
-    Phi = Ainv - AinvJcT @ JcbarT  # A⁻¹ (I − Pc), (10)-(11)
-    Phi = 0.5 * (Phi + Phi.T)
-    qdd0 = -(Phi @ bg) - AinvJcT @ (Lambda_c @ dJc)
+    Phi = sym_sub_product(Ainv, JA, JcbarT)  # A⁻¹ (I − Pc) = A⁻¹ − A⁻¹Jcᵀ Λc Jc A⁻¹, (10)-(11)
+    qdd0 = -(Phi @ bg) - AinvJcT @ Ld
     return 0, Phi, AinvJcT, Lambda_c, JcbarT, mu_c, p_c, qdd0
 
 
@@ -92,17 +113,20 @@ def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
 def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no cover - compiled
     """(X (r, k), F (r,)) of a strict level with stacked J (r, nv), J̇v, f* (r,): Λ, J̄ᵀ, μ, p
     (15)-(18) as ``wbc.dynamics.task_dynamics`` computes them, F = Λ f* + μ + p (21), X = J̄ᵀ Sᵀ (23)."""
-    JPhi = J @ Phi  # J A⁻¹ (I − Pc)
-    Linv = JPhi @ J.T
-    Linv = 0.5 * (Linv + Linv.T)
+    JPhi = rows_matmul(J, Phi)  # J A⁻¹ (I − Pc)
     r = J.shape[0]
+    Linv = rows_matmul(JPhi, np.ascontiguousarray(J.T))  # Λ⁻¹ = J Φ Jᵀ (15)
+    Linv = 0.5 * (Linv + Linv.T)
     free = np.empty(r)  # the contact-free J A⁻¹ Jᵀ's diagonal: the scale of a blocked direction
-    JAJc = J @ AinvJcT
-    JAJcL = JAJc @ Lambda_c
+    JAJc = rows_matmul(J, AinvJcT)
+    JAJcL = rows_matmul(JAJc, Lambda_c)
     for i in range(r):
-        free[i] = Linv[i, i] + np.dot(JAJcL[i], JAJc[i])
+        acc = Linv[i, i]
+        for c in range(JAJc.shape[1]):
+            acc += JAJcL[i, c] * JAJc[i, c]
+        free[i] = acc
     Lam = spd_inverse(Linv, TASK_LAMBDA_RCOND, free.max())  # (15)
-    JbarT = Lam @ JPhi  # (16)
+    JbarT = rows_matmul(Lam, JPhi)  # (16)
     mu = JbarT @ b - Lam @ dJ  # (17)
     if AinvJcT.shape[1]:
         mu = mu + Lam @ (JAJc @ (Lambda_c @ dJc))
@@ -130,15 +154,11 @@ def null_basis(Jc, nb):  # pragma: no cover - compiled
         return 0, np.zeros((k, 0))
     if nz > k:
         return 3, np.zeros((k, 0))
-    Q, R = np.linalg.qr(Ju @ N)
-    rmax = 0.0
-    rmin = np.inf
-    for i in range(nz):
-        rmax = max(rmax, abs(R[i, i]))
-        rmin = min(rmin, abs(R[i, i]))
-    if not rmin > 1e-9 * max(rmax, TINY):
+    Y = rows_matmul(Ju, N)  # (k, z): Jc,uᵀ N, Jc,u's zeros (the joints off each contact's chain) skipped
+    R = householder(Y)[0]
+    if not diag_ratio_ok(R, 1e-9):
         return 3, np.zeros((k, 0))
-    return 0, np.ascontiguousarray(Q)
+    return 0, orthonormal_columns(Y, R)
 
 
 @njit(cache=True, error_model="numpy")
@@ -177,27 +197,36 @@ def pinv_null(W, Z, rank_tol):  # pragma: no cover - compiled
     k = W.shape[0]
     if k == 0:  # every joint fixed
         return 0, W
-    ZZ = Z @ Z.T
+    nz = Z.shape[1]
+    ZT = np.ascontiguousarray(Z.T)  # (z, k)
+    ZZ = Z @ ZT if nz else np.zeros((k, k))
+    for i in range(k):  # symmetric to the last bit
+        for j in range(i):
+            ZZ[j, i] = ZZ[i, j]
+    M = W + ZZ
     L = np.empty((k, k))
-    dmin, _ = chol(W + ZZ, L)
+    dmin, _ = chol(M, L)
     if not dmin > 0.0:
         return 4, W
     Minv = chol_inverse(L)
     trace = 0.0
-    top = 0.0  # ‖W‖_∞ (largest absolute row sum)
-    inv_inf = 0.0  # ‖(W + ZZᵀ)⁻¹‖_∞
+    col_abs = np.zeros(k)  # W's absolute column sums (its row sums: W is symmetric)
+    inv_abs = np.zeros(k)  # the same of (W + ZZᵀ)⁻¹
+    inv_sq = np.zeros(k)
     for i in range(k):
         trace += W[i, i]
-        top = max(top, np.sum(np.abs(W[i])))
-        inv_inf = max(inv_inf, np.sum(np.abs(Minv[i])))
-    lam_max = min(trace, top)  # >= W's largest eigenvalue
-    # <= W's smallest eigenvalue on Z⊥ (both norms bound (W + ZZᵀ)⁻¹'s largest eigenvalue)
-    lam_min = 1.0 / max(min(np.sqrt(np.sum(Minv * Minv)), inv_inf), TINY)
-    null_size = np.sqrt(np.sum((W @ Z) ** 2)) if Z.shape[1] else 0.0  # >= |W's eigenvalues on Z|
+        for j in range(k):
+            col_abs[j] += abs(W[i, j])
+            inv_abs[j] += abs(Minv[i, j])
+            inv_sq[j] += Minv[i, j] * Minv[i, j]
+    WZ = W @ Z if nz else np.zeros((k, 0))
+    lam_max = min(trace, col_abs.max())  # >= W's largest eigenvalue (trace, ‖W‖_∞)
+    # <= W's smallest eigenvalue on Z⊥ (‖·‖_F and ‖·‖_∞ bound (W + ZZᵀ)⁻¹'s largest eigenvalue)
+    lam_min = 1.0 / max(min(np.sqrt(inv_sq.sum()), inv_abs.max()), TINY)
+    null_size = np.sqrt(np.sum(WZ * WZ))  # ‖W Z‖_F >= |W's eigenvalues on Z|
     if not (lam_min > RANK_MARGIN * rank_tol * lam_max and null_size * RANK_MARGIN < rank_tol * lam_max / k):
         return 4, W
-    Wp = Minv - ZZ
-    return 0, 0.5 * (Wp + Wp.T)
+    return 0, Minv - ZZ  # symmetric: both terms are
 
 
 @njit(cache=True, error_model="numpy")
@@ -222,15 +251,9 @@ def _lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
     p = B.shape[1]
     if p == 0 or Y.shape[0] < p:
         return False, np.zeros(n)
-    Q, R = np.linalg.qr(Y @ B)
-    Ri = np.zeros((p, p))
-    for j in range(p):
-        Ri[j, j] = 1.0 / R[j, j]
-        for i in range(j - 1, -1, -1):
-            acc = 0.0
-            for q in range(i + 1, j + 1):
-                acc += R[i, q] * Ri[q, j]
-            Ri[i, j] = -acc / R[i, i]
+    R, V, beta = householder(Y @ B)
+    Q = q_columns(V, beta, 0, p)  # Y B = Q R
+    Ri = upper_inverse(R)
     top = np.sqrt(np.sum(R * R))
     low = 1.0 / max(np.sqrt(np.sum(Ri * Ri)), TINY)
     null_size = np.sqrt(np.sum((Y @ Zn) ** 2)) if Zn.shape[1] else 0.0
@@ -253,18 +276,21 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
     Returns τ (k,)."""
     k = Wp.shape[0]
     tau = np.zeros(k)
-    NT = np.eye(k)
-    for i in range(lev.shape[0] - 1):
+    n_lev = lev.shape[0] - 1
+    NT = np.zeros((0, 0))  # (32), formed only where a second level projects by it
+    X0, Xs0 = np.zeros((0, k)), np.zeros((k, 0))  # the first level's X and X#: Nᵀ = I − X0# X0 (32)
+    for i in range(n_lev):
         Xi = np.ascontiguousarray(X[lev[i]:lev[i + 1]])
         Fi = F[lev[i]:lev[i + 1]]
         if i == 0:
             Xs = weighted_inverse(Xi, Wp, task_rcond, -1.0)  # (29)
-            tau += Xs @ (Fi - Xi @ tau)
-            NT = NT - Xs @ Xi  # (32)
+            tau += Xs @ Fi
+            X0, Xs0 = Xi, Xs
+            if n_lev > 1:
+                NT = np.eye(k) - Xs @ Xi  # (32)
         else:
             Xh = Xi @ NT
-            top = np.linalg.eigvalsh(Xi @ Wp @ Xi.T)[-1] if Xi.shape[0] else 0.0
-            Xs = weighted_inverse(Xh, Wp, task_rcond, top)  # (29)
+            Xs = weighted_inverse_top(Xh, Wp, task_rcond, Xi @ Wp @ Xi.T)  # (29), the unprojected rows' top
             tau += NT @ (Xs @ (Fi - Xi @ tau))
             NT = NT - NT @ Xs @ Xh  # (32)
     for i in range(post.shape[0]):
@@ -279,7 +305,12 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
                 ok, g0 = _lstsq_null(Y, Z, r, posture_rcond)  # (33)
             if not ok:
                 g0 = np.linalg.pinv(Y, rcond=posture_rcond) @ r  # (33)
-        tau += NT @ g0  # (34)
+        if n_lev > 1:
+            tau += NT @ g0  # (34)
+        elif n_lev == 1:
+            tau += g0 - Xs0 @ (X0 @ g0)  # (34), Nᵀ g0 by (32) without forming Nᵀ
+        else:
+            tau += g0  # (34)
     nz = Z.shape[1]
     if nz == 0:
         return tau
@@ -300,7 +331,8 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
         ref = -1.0
         if Cf.shape[0]:  # relative to the unprojected rows
             ref = np.linalg.svd(CGZ)[1][0] if CGZ.size else 0.0
-        z = z + N @ (pinv(CGZ @ N, internal_rcond, ref) @ (-(Ci @ (f_task + GZ @ z))))
+        CGZN = CGZ @ N if Cf.shape[0] else CGZ  # N = I without force tasks
+        z = z + N @ (pinv(CGZN, internal_rcond, ref) @ (-(Ci @ (f_task + GZ @ z))))
     return tau + Z @ z
 
 
@@ -327,7 +359,7 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
         Qinv = chol_inverse(Lq)
     else:
         Qinv = np.ascontiguousarray(np.linalg.inv(Q))
-    X_top = np.linalg.eigvalsh(X @ Qinv @ X.T)[-1] if X.shape[0] else 0.0
+    X_G = X @ Qinv @ X.T  # the unprojected levels' X Q⁻¹ Xᵀ: its top eigenvalue the reference below
     CG = C @ G
     f_task = G @ tau + f0
     tau_new = tau
@@ -338,9 +370,10 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
         A_s = weighted_inverse(A, Qinv, rcond, -1.0)  # (39)
         dtau = A_s @ resid  # (40)
         if X.shape[0]:
-            N1 = np.eye(k) - A_s @ A
-            XN = X @ N1
-            dtau = dtau + N1 @ (weighted_inverse(XN, Qinv, rcond, X_top) @ (-(X @ dtau)))
+            # N1 = I − A# A, the clamp's null space, applied and not formed: X N1 and N1 y
+            XN = X - (X @ A_s) @ A
+            y = weighted_inverse_top(XN, Qinv, rcond, X_G) @ (-(X @ dtau))
+            dtau = dtau + y - A_s @ (A @ y)
         tau_new = tau + dtau
         viol = C @ (G @ tau_new + f0) - d
         newly = False
@@ -370,32 +403,47 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     new-violation tolerances; ``iprm``: (clamp on, clamp iterations); ``tau_max`` (k,) the torque
     limits [N·m].
 
-    Returns (status, τ (k,), active rows, max |X Δτ| of the clamp, W (k, k), W⁺, Z (k, z),
-    PhiS (nv, k), G (m, k), f0 (m,), q̈0 (nv,), X (r_s, k), F (r_s,), q̈ (nv,) at τ (10), each strict
-    level's max |J q̈ − (f* − J̇v)| (n_s,), max |f* − J̇v| over the strict rows, the joints with
-    |τ_j| > τ_max,j (−1: τ is not finite)); status ≠ 0
-    (:data:`STATUS`): the outputs are not meaningful and the reference path builds the step."""
+    Returns (status, τ (k,), active rows, max |X Δτ| of the clamp, q̈ (nv,) at τ (10), max |f* − J̇v|
+    over the strict rows, the joints with |τ_j| > τ_max,j (−1: τ is not finite), z = dim null(W),
+    and the other terms in one flat array (:func:`unpack_terms`: W (k, k), PhiS (nv, k), X (r_s, k),
+    F (r_s,), q̈0 (nv,), Z (k, z), G (m, k), f0 (m,), each strict level's max |J q̈ − (f* − J̇v)|
+    (n_s,), the wrenches G τ + f0 (m,) (9)): one array to hand to Python, not ten); status ≠ 0
+    (:data:`STATUS`): the outputs are not meaningful and the reference path builds the step. W⁺ is
+    formed inside (:func:`pinv_null`) and not returned: step 6 forms its own over the free joints."""
     nv = A.shape[0]
     k = nv - nb
     rs = lev[lev.shape[0] - 1]
     st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, b, g, Jc, dJc, nb)
-    X = np.zeros((rs, k))
-    F = np.zeros(rs)
-    e = np.zeros((0, 0))
+    e1 = np.zeros(0)
     if st:
-        return st, np.zeros(k), 0, 0.0, e, e, e, e, e, np.zeros(0), qdd0, X, F, qdd0, F, 0.0, 0
-    W = np.ascontiguousarray(Phi[nb:, nb:])  # (27): S Φ Sᵀ, Φ symmetric
+        return st, np.zeros(k), 0, 0.0, qdd0, 0.0, 0, 0, e1
+    st, Z = null_basis(Jc, nb)
+    if st:
+        return st, np.zeros(k), 0, 0.0, qdd0, 0.0, 0, 0, e1
+    nz = Z.shape[1]
+    m, n_s = Jc.shape[0], lev.shape[0] - 1
+    o = np.cumsum(np.array([0, k * k, nv * k, rs * k, rs, nv, k * nz, m * k, m, n_s, m]))
+    out = np.empty(o[-1])
+    W = out[o[0]:o[1]].reshape((k, k))
+    PhiS = out[o[1]:o[2]].reshape((nv, k))
+    X = out[o[2]:o[3]].reshape((rs, k))
+    F = out[o[3]:o[4]]
+    PhiS[:] = Phi[:, nb:]
+    W[:] = Phi[nb:, nb:]  # (27): S Φ Sᵀ, Φ symmetric
+    out[o[4]:o[5]] = qdd0
+    out[o[5]:o[6]] = Z.ravel()
     for i in range(lev.shape[0] - 1):
         a, z = lev[i], lev[i + 1]
         Xi, Fi = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(Jt[a:z]), np.zeros(z - a), rt[a:z], nb)
         X[a:z] = Xi
         F[a:z] = Fi
-    st, Wp, Z = w_pinv(W, Jc, nb, rank_tol)
-    PhiS = np.ascontiguousarray(Phi[:, nb:])
-    G = -np.ascontiguousarray(JcbarT[:, nb:])  # (9)
-    f0 = mu_c + p_c
+    st, Wp = pinv_null(W, Z, rank_tol)
+    G = out[o[6]:o[7]].reshape((m, k))
+    G[:] = -JcbarT[:, nb:]  # (9)
+    f0 = out[o[7]:o[8]]
+    f0[:] = mu_c + p_c
     if st:
-        return st, np.zeros(k), 0, 0.0, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd0, F, 0.0, 0
+        return st, np.zeros(k), 0, 0.0, qdd0, 0.0, 0, nz, out
     tau = motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jt, np.zeros(rt.shape[0]), rt, post, G, f0, Cf, tf, Ci,
                         rcond[0], rcond[1], rcond[2])
     n_active, err = 0, 0.0
@@ -403,11 +451,14 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
         tau, n_active, err = clamp(C, d, fz_col, G, f0, W, tau, X, rcond[4], rcond[5], iprm[1], rcond[6],
                                    rcond[7], rcond[3])
     qdd = PhiS @ tau + qdd0  # (10)
-    errs = np.zeros(lev.shape[0] - 1)  # each strict level's max |J q̈ + J̇v − f*|, and max |f* − J̇v|
+    out[o[9]:o[10]] = G @ tau + f0  # (9): the expected wrenches at τ
+    errs = out[o[8]:o[9]]  # each strict level's max |J q̈ + J̇v − f*|, and max |f* − J̇v|
+    errs[:] = 0.0
+    Jq = rows_matmul(Jt[:rs], qdd.reshape((nv, 1)))  # (r_s, 1)
     scale = 0.0
     for i in range(lev.shape[0] - 1):
         for j in range(lev[i], lev[i + 1]):
-            errs[i] = max(errs[i], abs(np.dot(Jt[j], qdd) - rt[j]))
+            errs[i] = max(errs[i], abs(Jq[j, 0] - rt[j]))
             scale = max(scale, abs(rt[j]))
     n_over = 0
     for j in range(k):
@@ -416,7 +467,22 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
             break
         if abs(tau[j]) > tau_max[j]:
             n_over += 1
-    return 0, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale, n_over
+    return 0, tau, n_active, err, qdd, scale, n_over, nz, out
+
+
+def unpack_terms(out: np.ndarray, nv: int, k: int, m: int, rs: int, nz: int) -> tuple[np.ndarray, ...]:
+    """(W (k, k), PhiS (nv, k), X (r_s, k), F (r_s,), q̈0 (nv,), Z (k, z), G (m, k), f0 (m,), the
+    strict levels' errors (n_s,), the wrenches f = G τ + f0 at the returned τ (m,)): views of
+    :func:`first_solve`'s flat terms array."""
+    sizes = (k * k, nv * k, rs * k, rs, nv, k * nz, m * k, m)
+    views, a = [], 0
+    for size in sizes:
+        views.append(out[a:a + size])
+        a += size
+    W, PhiS, X, F, qdd0, Z, G, f0 = views
+    n = out.shape[0]
+    return (W.reshape(k, k), PhiS.reshape(nv, k), X.reshape(rs, k), F, qdd0, Z.reshape(k, nz), G.reshape(m, k), f0,
+            out[a:n - m], out[n - m:])
 
 
 def warm_up() -> None:

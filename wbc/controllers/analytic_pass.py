@@ -3,8 +3,8 @@ V.A rows and expected wrenches (:func:`first_step`), and a torque-limit pass of 
 over the free joints (:func:`restrict`) and steps 2-5 on them (:func:`resolve_pass`).
 
 :func:`first_step` makes the V.A rows (``wbc.internal_forces``' kernels, into the contact set's
-kept buffer), runs ``analytic_kernel.first_solve`` (steps 1-5) on them and forms f = G τ + f0 (9):
-one call from Python per step on the fast path.
+kept buffer) and runs ``analytic_kernel.first_solve`` (steps 1-5, and the expected wrenches) on
+them: one call from Python per step on the fast path.
 
 Step 6's logic (which joints to fix or release, the candidates and their scores) is
 ``analytic_saturation``'s, the same on both paths; a pass of the fast path runs here, composing
@@ -36,18 +36,18 @@ def first_step(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, va_on, geo, flag
     ``va_rows`` of the contacts' placements ``geo`` (n, 4, 3): the centre, then the rotation's rows
     (the compiled terms'), with their layout (flags, offsets, mom, rowflag;
     ``wbc.internal_forces.va_layout``) into ``axes`` (n, 3) and ``ci`` (2n, m); else ``ci`` is the
-    rows themselves), then ``first_solve`` on them (its arguments otherwise), then f = G τ + f0
-    (9). Returns first_solve's outputs, then the number of V.A rows in ``ci`` and f (m,)."""
+    rows themselves), then ``first_solve`` on them (its arguments otherwise). Returns first_solve's
+    outputs (its flat terms array with the wrenches G τ + f0 (9): ``unpack_terms``), then the
+    number of V.A rows in ``ci``."""
     if va_on:
         va_axes(geo[:, 0], flags, axes)
         Ci = ci[:va_rows(axes, np.ascontiguousarray(geo[:, 1:]), rowflag, offsets, mom, ci)]
     else:
         Ci = ci[:ci.shape[0]]
-    st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale, n_over = first_solve(
+    st, tau, n_active, err, qdd, scale, n_over, nz, out = first_solve(
         A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, np.ascontiguousarray(Ci), C, d, fz_col, rank_tol, rcond,
         iprm, tau_max)
-    f = G @ tau + f0 if st == 0 else np.zeros(Jc.shape[0])  # (9)
-    return st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale, n_over, Ci.shape[0], f
+    return st, tau, n_active, err, qdd, scale, n_over, nz, out, Ci.shape[0]
 
 
 @njit(cache=True, error_model="numpy")

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..contacts import stack_terms
 from ..internal_forces import InternalRows
-from .analytic_kernel import STATUS
+from .analytic_kernel import STATUS, unpack_terms
 from .analytic_limits import StepTerms, condition_rows
 from .analytic_pass import first_step
 from .qp.table import TermsTable
@@ -234,7 +234,7 @@ def _iprm(clamp_on: bool, clamp_iterations: int) -> np.ndarray:
 
 def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     """Steps 1-5 of ``ctrl``'s step (an ``AnalyticController``) by the compiled
-    :func:`~.analytic_pass.first_step` on this step's ``rows``: (StepTerms, (W⁺ (k, k), Z (k, z)),
+    :func:`~.analytic_pass.first_step` on this step's ``rows``: (StepTerms, (None, Z (k, z)),
     (τ (k,), info, status), the joints with |τ_j| > τ_max,j (−1: τ is not finite), the expected
     stacked wrenches f (m,)), or the reason (str, ``analytic_kernel.STATUS``) why the reference
     path must build the step. Sets ``ctrl._ci`` (the step's V.A rows) on the way."""
@@ -259,23 +259,25 @@ def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     Cf, tf = (rows.Cf, rows.tf) if use else none[:2]
     geo = rows.geo if rows.geo is not None else _NO_GEO
     # the robot's A, b, g and tau_max are C-contiguous float arrays (``RobotModel.update``)
-    st, tau, n_active, err, W, Wp, Z, PhiS, G, f0, qdd0, X, F, qdd, errs, scale, n_over, n_ci, f = first_step(
+    st, tau, n_active, err, qdd, scale, n_over, nz, out, n_ci = first_step(
         robot.A, robot.b, robot.g, rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev, rows.post, Cf, tf,
         va_on, geo, flags, offsets, mom, rowflag, axes, ci, C, d, fz, ctrl.rank_tol, ctrl._rcond,
         _iprm(clamp_on, ctrl.clamp_iterations), robot.tau_max)
     if st:
         return STATUS[st]
     ctrl._ci = ci[:n_ci]
+    k = tau.shape[0]
+    W, PhiS, X, F, qdd0, Z, G, f0, errs, f = unpack_terms(out, robot.nv, k, m, int(rows.lev[-1]), nz)
     terms = StepTerms(W, PhiS, G, f0, qdd0, X, F, rows.lev, rows.posture)
     ctrl._at_first = (tau, qdd, errs.tolist(), float(scale))
-    info: dict = {"w_rank": W.shape[0] - Z.shape[1]}
+    info: dict = {"w_rank": k - nz}
     status = "ok"
     if clamp_on:
         info["clamped_rows"] = n_active
         if n_active:
             status = "clamped"
             info["clamp_task_force_error"] = err
-    return terms, (Wp, Z), (tau, info, status), n_over, f
+    return terms, (None, Z), (tau, info, status), n_over, f
 
 
 _i0 = np.zeros(0, dtype=np.int64)
