@@ -315,7 +315,7 @@ class ClimbLadder(HumanoidBehaviour):
         self.foot_rot0 = {s: r.placement(r.foot(s)).rotation.copy() for s in _SIDES}
         # approach (section IV): soft in position, the orientation held (a foot touching down on one
         # end of a rung is otherwise turned about it)
-        self._approach_gains = np.r_[np.full(3, self.approach_kp), np.full(3, self.foot_kp)]
+        self._approach_gains = (self.approach_kp,) * 3 + (self.foot_kp,) * 3
         self.posture_task.set_reference(self.q0[7:])
 
         # timeline: the climbing cycle per rung level (wbc.motion.ladder)
@@ -355,7 +355,7 @@ class ClimbLadder(HumanoidBehaviour):
             self.set_swing(s, sw is not None)
             if sw is not None:
                 p, v, a = sw.traj(t)
-                task.set_gains(self._approach_gains if t >= sw.t_approach else self.foot_kp)
+                self.set_task_gains(task, self._approach_gains if t >= sw.t_approach else self.foot_kp)
                 task.set_reference(pin.SE3(self.foot_rot0[s], p), velocity=linear6(v),
                                    acceleration=linear6(a))
             h = ClimbPlan.holding(self.foot_holds[s], t)
@@ -367,7 +367,7 @@ class ClimbLadder(HumanoidBehaviour):
             self.grasp_orient_tasks[s].active = ClimbPlan.holding(self.hand_holds[s], t) is not None
             if sw is not None:
                 p, v, a = sw.traj(t)
-                task.set_gains(self._approach_gains if t >= sw.t_approach else self.hand_kp)
+                self.set_task_gains(task, self._approach_gains if t >= sw.t_approach else self.hand_kp)
                 task.set_reference(pin.SE3(self.hand_rot0[s], p), velocity=linear6(v),
                                    acceleration=linear6(a))
 

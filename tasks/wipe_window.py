@@ -418,7 +418,8 @@ class WipeWindow(HumanoidBehaviour):
                 else:  # section IV: low gains on approach
                     p, R, v, a = self._approach(t)
                     kp = self.approach_kp_hand
-                task.set_gains(np.array([kp, kp, kp, self.hand_rot_kp, self.hand_rot_kp, self.hand_rot_kp]))
+                kr = self.hand_rot_kp
+                self.set_task_gains(task, (kp, kp, kp, kr, kr, kr))
                 task.set_reference(pin.SE3(R, p), velocity=v, acceleration=a)
                 return
         # in contact: moving contact reference, force targets (a point contact leaves the

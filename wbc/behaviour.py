@@ -65,28 +65,51 @@ class ContactSchedule:
         self.transition = float(transition)
         self._windows: list[tuple[Contact, float, float, bool]] = []  # (contact, make, break, ramp_in)
         self._active: set[int] = set()
+        # the windows active over [t_lo, t_hi), where no window opens or closes (:meth:`_span`)
+        self._span_lo, self._span_hi = math.inf, -math.inf
+        self._span_on: list[tuple[Contact, float, float, bool]] = []
 
     def add(self, contact: Contact, make: float = 0.0, brk: float = math.inf, *, ramp_in: bool = True) -> None:
         """Activate ``contact`` on [make, brk). ``ramp_in=False``: fully loaded at once (initial contacts)."""
         if brk <= make:
             raise ConfigError(f"contact {contact.name!r}: break time {brk} must follow make time {make}")
         self._windows.append((contact, float(make), float(brk), bool(ramp_in)))
+        self._span_lo, self._span_hi = math.inf, -math.inf  # the active set is found again
+
+    def _span(self, t: float, robot) -> None:
+        """The windows active at t (in the order they were added) and the span [t_lo, t_hi) of
+        times around t where no window opens or closes, so where that set holds; newly active
+        windows' contacts anchored."""
+        lo, hi = -math.inf, math.inf
+        on, now = [], set()
+        for i, w in enumerate(self._windows):
+            t0, t1 = w[1], w[2]
+            for b in (t0, t1):
+                if b <= t:
+                    lo = max(lo, b)
+                else:
+                    hi = min(hi, b)
+            if t0 <= t < t1:
+                on.append(w)
+                now.add(i)
+                if i not in self._active:
+                    w[0].anchor(robot)
+        self._active = now
+        self._span_lo, self._span_hi, self._span_on = lo, hi, on
 
     def active(self, t: float, robot) -> list[Contact]:
+        """The contacts active at t, each with its ramp (section IV) set for t; a contact is
+        anchored at ``robot``'s current state when its window opens. The active set is looked
+        up again only when t leaves the span where it holds."""
+        if not (self._span_lo <= t < self._span_hi):
+            self._span(t, robot)
         out: list[Contact] = []
-        now: set[int] = set()
         T = self.transition
-        for i, (c, t0, t1, ramp_in) in enumerate(self._windows):
-            if not (t0 <= t < t1):
-                continue
-            now.add(i)
-            if i not in self._active:
-                c.anchor(robot)
+        for c, t0, t1, ramp_in in self._span_on:
             up = 1.0 if (not ramp_in or T == 0) else min(1.0, (t - t0) / T)
             down = 1.0 if (T == 0 or math.isinf(t1)) else min(1.0, (t1 - t) / T)
             c.ramp = max(0.0, min(up, down))
             out.append(c)
-        self._active = now
         return out
 
     def is_active(self, contact: Contact, t: float) -> bool:
@@ -135,6 +158,7 @@ class Behaviour:
         self.mu = float(mu)
         self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
+        self._task_gains: dict[object, float | tuple[float, ...]] = {}  # task -> kp (set_task_gains)
         self.schedule = ContactSchedule()
         self.tasks: list = []
         #: the centre-of-mass task whose reference is logged (None: no CoM reference)
@@ -167,6 +191,15 @@ class Behaviour:
         """Active contacts and tasks at time t (the robot model is updated at the current state)."""
         self.references(t)
         return self.schedule.active(t, self.robot), [tk for tk in self.tasks if tk.active]
+
+    def set_task_gains(self, task, kp: float | tuple[float, ...]) -> None:
+        """``task.set_gains(kp)`` (kd = 2√kp) unless ``kp`` (a number, or a tuple of one per
+        coordinate [1/s²]) is what this method last gave that task: a behaviour that sets a
+        task's gains at every step pays for a change only. Gains given to the task by other
+        means in between are not seen: a task's gains go through one of the two."""
+        if self._task_gains.get(task) != kp:
+            task.set_gains(np.array(kp) if isinstance(kp, tuple) else kp)
+            self._task_gains[task] = kp
 
     def disturbances(self) -> list[Push]:
         return []

@@ -151,7 +151,7 @@ class HumanoidBehaviour(Behaviour):
         p, v, a = trajectory(t)
         kp = self.swing_position_kp((t - t_start) / (t_end - t_start))
         kr = self.foot_kp if rot_kp is None else rot_kp
-        task.set_gains(np.array([kp, kp, kp, kr, kr, kr]))
+        self.set_task_gains(task, (kp, kp, kp, kr, kr, kr))
         task.set_reference(pin.SE3(rotation, p), velocity=linear6(v), acceleration=linear6(a))
 
     def follow_footsteps(self, plan, t: float, rotation, *, height: float, key=0, rot_kp: float | None = None,

@@ -74,6 +74,7 @@ class Loop:
         try:
             world.step(tau)
         except SimulationError as exc:  # the world diverged: the run ends, recorded as a fall
+            s.recorder.failed_step(i)
             log.failure = f"simulation diverged at t = {t:.3f} s: {exc}"
             log.fell, log.t_fall = True, t
             return False

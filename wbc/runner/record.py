@@ -108,6 +108,11 @@ class Recorder:
         self._data = robot_true.model.createData()
         self._allowed = frozenset(allowed)
         self._frames = tuple(log.frames.values())
+        # the frames' placements read after the step where the world keeps them (the same numbers)
+        self._after = world.keeps_step_start
+        self._keys_of: dict[str, list[tuple[str, np.ndarray, np.ndarray]]] = {}  # frame -> (key, planned, expected)
+        for key, frame in log.frames.items():
+            self._keys_of.setdefault(frame, []).append((key, log.planned[key], log.expected[key]))
 
     def command(self, i: int, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray, cmd, contacts,
                 t_update: float) -> None:
@@ -126,13 +131,14 @@ class Recorder:
         com_ref = self.behaviour.com_reference()
         if com_ref is not None:
             log.com_ref[i] = com_ref
-        world.frame_placements(self._frames, log.frame_rot[i], log.frame_pos[i])
-        active = {c.frame: (c, w) for c, w in zip(contacts, cmd.wrenches, strict=False)}
-        for key, frame in log.frames.items():
-            if frame in active:
-                c, w = active[frame]
-                log.planned[key][i] = True
-                log.expected[key][i] = c.wrench6(w)
+        if not self._after:
+            world.frame_placements(self._frames, log.frame_rot[i], log.frame_pos[i])
+        active = {c.frame: (c, w) for c, w in zip(contacts, cmd.wrenches, strict=False)}  # the last per frame
+        keys_of = self._keys_of
+        for frame, (c, w) in active.items():
+            for key, planned, expected in keys_of.get(frame, ()):
+                planned[i] = True
+                expected[i] = c.wrench6(w)
                 if key not in log.contact_params:
                     log.contact_params[key] = contact_params(c)
         for key, ref in self.behaviour.frame_references().items():
@@ -141,10 +147,19 @@ class Recorder:
         log.n = i + 1
 
     def contacts(self, i: int) -> None:
-        """Record the contact wrenches and touches of the world's last step as step i's."""
+        """Record the contact wrenches and touches of the world's last step as step i's (and,
+        where the world keeps them, the frames' placements at the step's start)."""
         log, world = self.log, self.world
+        if self._after:
+            world.step_start_placements(self._frames, log.frame_rot[i], log.frame_pos[i])
         world.contact_wrenches(self._frames, log.frame_wrench[i], log.frame_touch[i])
         log.other_ground_contact[i] = world.contact_outside(self._allowed)
+
+    def failed_step(self, i: int) -> None:
+        """Step i's world step failed (diverged): record what :meth:`command` leaves to after
+        the step (the frames' placements at its start), no contacts."""
+        if self._after:
+            self.world.step_start_placements(self._frames, self.log.frame_rot[i], self.log.frame_pos[i])
 
 
 def contact_params(c: Contact) -> dict:

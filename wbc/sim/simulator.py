@@ -94,6 +94,11 @@ class Simulator(Grasping, World):
         self._R9 = np.empty(9)
         self._nq_pin, self._nv_pin = self.robot.nq, self.robot.nv
         self._qvel_prev = np.zeros(m.nv)  # state at the start of the last step
+        self._qpos_start = np.zeros(m.nq)
+        # MuJoCo's data holds the kinematics of a step's start state after the step, but for
+        # RK4 (its later stages) and several steps in one call (_start_kin: the last call's)
+        self.keeps_step_start = int(m.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_RK4)
+        self._start_kin = False
         self._quat_prev = np.array([1.0, 0.0, 0.0, 0.0])
         self._is_robot_geom = m.geom_bodyid > 0
         self._geom_body = m.geom_bodyid.copy()
@@ -200,6 +205,8 @@ class Simulator(Grasping, World):
         mujoco.mj_forward(self.model, d)
         self._qvel_prev[:] = d.qvel
         self._quat_prev[:] = d.qpos[3:7]
+        self._qpos_start[:] = d.qpos
+        self._start_kin = False
         self._bad_count = self._bad_warnings()
         self._nstep += 1  # invalidates the caches
 
@@ -248,6 +255,8 @@ class Simulator(Grasping, World):
             self._apply_pushes()
         self._qvel_prev[:] = self._qvel
         self._quat_prev[:] = self._qpos[3:7]
+        self._qpos_start[:] = self._qpos
+        self._start_kin = False
         t_expected = d.time + (nstep - 0.5) * self.dt
         if nstep == 1:
             mujoco.mj_step(self.model, d)
@@ -263,6 +272,7 @@ class Simulator(Grasping, World):
                     f"the MuJoCo simulation diverged near t = {t_expected:.4f} s (bad qpos/qvel/qacc); "
                     "MuJoCo reset its data"
                 )
+        self._start_kin = nstep == 1
 
     def acceleration(self) -> np.ndarray:
         """(nv,) q̈ [m/s², rad/s²] of the last step in pinocchio's convention: the derivative
@@ -331,12 +341,32 @@ class Simulator(Grasping, World):
     def frame_placements(self, frames: Sequence[str], R_out: np.ndarray, p_out: np.ndarray) -> None:
         """:meth:`frame_placement` of each of the k ``frames`` into ``R_out`` (k, 3, 3) and
         ``p_out`` (k, 3) [m], from one kinematics pass."""
-        sids = self._site_ids.get(frames)
-        if sids is None:
-            sids = self._site_ids[tuple(frames)] = np.array([self.scene.site_id(f) for f in frames], dtype=np.intp)
+        sids = self._sites(frames)
         self._kinematics()
         R_out[:] = self._kin_site_xmat[sids].reshape(-1, 3, 3)
         p_out[:] = self._kin_site_xpos[sids]
+
+    def step_start_placements(self, frames: Sequence[str], R_out: np.ndarray, p_out: np.ndarray) -> None:
+        """:meth:`frame_placements` of the state the last step started from: MuJoCo's own
+        kinematics of it, which the step computed (the same numbers), else (RK4, several
+        steps in one call, a diverged step, a reset) a kinematics pass of that state."""
+        sids = self._sites(frames)
+        if self._start_kin:
+            xmat, xpos = self._site_xmat, self._site_xpos
+        else:
+            self._kin_qpos[:] = self._qpos_start
+            mujoco.mj_kinematics(self.model, self._kin)
+            self._kin_step = -1  # the kinematics data no longer holds the current state
+            xmat, xpos = self._kin_site_xmat, self._kin_site_xpos
+        R_out[:] = xmat[sids].reshape(-1, 3, 3)
+        p_out[:] = xpos[sids]
+
+    def _sites(self, frames: Sequence[str]) -> np.ndarray:
+        """(k,) site ids of ``frames`` (cached per tuple of frames)."""
+        sids = self._site_ids.get(frames)
+        if sids is None:
+            sids = self._site_ids[tuple(frames)] = np.array([self.scene.site_id(f) for f in frames], dtype=np.intp)
+        return sids
 
     def _kinematics(self) -> mujoco.MjData:
         if self._kin_step != self._nstep:

@@ -91,6 +91,15 @@ class World(ABC):
         for k, frame in enumerate(frames):
             R_out[k], p_out[k] = self.frame_placement(frame)
 
+    #: whether :meth:`step_start_placements` can give, after a step, the frames' placements at
+    #: the state the step started from (a recorder then reads them after the step, not before)
+    keeps_step_start: bool = False
+
+    def step_start_placements(self, frames: Sequence[str], R_out: np.ndarray, p_out: np.ndarray) -> None:
+        """:meth:`frame_placements` of the state the last :meth:`step` started from (after a
+        reset: of the reset state), for a world whose :attr:`keeps_step_start` is True."""
+        raise NotImplementedError(f"{type(self).__name__} keeps no step-start placements (keeps_step_start is False)")
+
     @abstractmethod
     def contact_wrench(self, frame: str) -> np.ndarray:
         """(6,) [f, m] of the environment on the body of ``frame`` during the last step,
