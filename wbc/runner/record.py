@@ -149,11 +149,10 @@ class Recorder:
     def contacts(self, i: int) -> None:
         """Record the contact wrenches and touches of the world's last step as step i's (and,
         where the world keeps them, the frames' placements at the step's start)."""
-        log, world = self.log, self.world
-        if self._after:
-            world.step_start_placements(self._frames, log.frame_rot[i], log.frame_pos[i])
-        world.contact_wrenches(self._frames, log.frame_wrench[i], log.frame_touch[i])
-        log.other_ground_contact[i] = world.contact_outside(self._allowed)
+        log = self.log
+        placements = (log.frame_rot[i], log.frame_pos[i]) if self._after else (None, None)
+        log.other_ground_contact[i] = self.world.step_measurements(self._frames, self._allowed, log.frame_wrench[i],
+                                                                   log.frame_touch[i], *placements)
 
     def failed_step(self, i: int) -> None:
         """Step i's world step failed (diverged): record what :meth:`command` leaves to after

@@ -1,13 +1,17 @@
 """The simulator's contact readout, compiled: MuJoCo's contacts of a step to per-frame wrenches.
 
-Two kernels, one pass each, called by :class:`wbc.sim.Simulator`:
+Kernels of one pass each, called by :class:`wbc.sim.Simulator`:
 
+- :func:`contact_forces` reads each contact's force from MuJoCo's constraint forces (what
+  ``mj_contactForce`` gives for the elliptic cone, one pass instead of a call per contact);
 - :func:`contact_table` turns the step's contact forces (``mj_contactForce``: [f, τ] on
   geom2 in the contact frame) into, per contact, the robot body it acts on and
   C = [f, τ + p × f], the force and moment about the world origin ON the robot (world axes);
 - :func:`frame_wrenches` sums C over the contacts on each frame's bodies (a frame × body
   table, :meth:`wbc.sim.Scene.contact_body_mask`), moves the moment to the frame's origin,
-  adds a grasp's wrench, and gives the result in world and frame axes.
+  adds a grasp's wrench, and gives the result in world and frame axes;
+- :func:`measure` does the three, reads the frames' placements and tells whether a body not
+  allowed to touch did, in one call (the recorder's reading of a step).
 
 Shapes: n contacts, k frames, nbody bodies, ngeom geoms; wrenches are [f (N), m (N·m)].
 The first call compiles (seconds; cached on disk by numba beside this module).
@@ -42,6 +46,18 @@ def _dot3(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
     """a · b for 3-vectors as fma(a2, b2, fma(a1, b1, a0 b0)): the rounding of numpy's matmul
     of small matrices on an FMA machine (OpenBLAS), so that the readout equals a numpy one."""
     return _fma(a2, b2, _fma(a1, b1, a0 * b0))
+
+
+@njit(cache=True)
+def contact_forces(efc_force, efc_address, dim, F):  # pragma: no cover - compiled
+    """MuJoCo's ``mj_contactForce`` of every contact for an elliptic cone: ``F[i]`` (6,) = the
+    contact's ``dim[i]`` constraint forces from ``efc_force`` at ``efc_address[i]`` (on geom2,
+    contact frame: normal, tangential, torsional, rolling), zeros after them and for a contact
+    without constraint rows (address < 0). F (n, 6): out."""
+    for i in range(F.shape[0]):
+        a, n = efc_address[i], dim[i]
+        for j in range(6):
+            F[i, j] = efc_force[a + j] if a >= 0 and j < n else 0.0
 
 
 @njit(cache=True)
@@ -116,6 +132,28 @@ def readout(F, geom, frame, pos, is_robot_geom, geom_body, C, fn, body, other,
     frame_wrenches(C, body, masks, sites, xpos, xmat, grasp, w_world, w_frame, touch)
 
 
+@njit(cache=True)
+def measure(efc_force, efc_address, dim, geom, frame, pos, is_robot_geom, geom_body, F, C, fn, body, other,
+            masks, sites, xpos, xmat, grasp, w_world, w_frame, touch, outside, R_out, p_out):  # pragma: no cover
+    """A step's measurements in one call: :func:`contact_forces`, :func:`contact_table`,
+    :func:`frame_wrenches`; the k frames' placements ``R_out`` (k, 3, 3), ``p_out`` (k, 3) [m]
+    (``xmat``, ``xpos`` at ``sites``); returns whether a contact is on a body that ``outside``
+    (nbody,) marks."""
+    contact_forces(efc_force, efc_address, dim, F)
+    contact_table(F, geom, frame, pos, is_robot_geom, geom_body, C, fn, body, other)
+    frame_wrenches(C, body, masks, sites, xpos, xmat, grasp, w_world, w_frame, touch)
+    for f in range(sites.shape[0]):
+        s = sites[f]
+        for j in range(3):
+            p_out[f, j] = xpos[s, j]
+            for c in range(3):
+                R_out[f, j, c] = xmat[s, 3 * j + c]
+    hit = False
+    for i in range(body.shape[0]):
+        hit = hit or outside[body[i]]
+    return hit
+
+
 def warm_up() -> None:
     """Compile (or load) the kernels for the array layouts MuJoCo's contact fields come in (one
     contact: contiguous rows; more: strided views into its contact structs), saying so on a
@@ -136,8 +174,14 @@ def warm_up() -> None:
             pos = np.zeros((n, 3 * k))[:, :3]
             C, fn = np.empty((n, 6)), np.empty(n)
             body, other = np.empty(n, dtype=np.intp), np.empty(n, dtype=np.intp)
+            ad = np.zeros((n, 2), dtype=np.int32)  # efc address and dim: strided views too
+            addr, dim = ad[:, 0], ad[:, 1]
+            dim[:] = 3
+            contact_forces(np.zeros(6 * n), addr, dim, F)
             contact_table(F, geom, frame, pos, robot, gb, C, fn, body, other)
             readout(F, geom, frame, pos, robot, gb, C, fn, body, other, *outputs)
+            measure(np.zeros(6 * n), addr, dim, geom, frame, pos, robot, gb, F, C, fn, body, other, *outputs,
+                    robot, np.empty((1, 3, 3)), np.empty((1, 3)))
             frame_wrenches(C, body, *outputs)
 
-    warm("the contact readout", run, (contact_table, frame_wrenches, readout))
+    warm("the contact readout", run, (contact_forces, contact_table, frame_wrenches, readout, measure))

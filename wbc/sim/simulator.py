@@ -98,6 +98,7 @@ class Simulator(Grasping, World):
         # MuJoCo's data holds the kinematics of a step's start state after the step, but for
         # RK4 (its later stages) and several steps in one call (_start_kin: the last call's)
         self.keeps_step_start = int(m.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_RK4)
+        self._elliptic = int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_ELLIPTIC)  # contact forces: efc rows
         self._start_kin = False
         self._quat_prev = np.array([1.0, 0.0, 0.0, 0.0])
         self._is_robot_geom = m.geom_bodyid > 0
@@ -388,29 +389,38 @@ class Simulator(Grasping, World):
             contact_table(F, geom, frame, pos, self._is_robot_geom, self._geom_body,
                           self._con_C, self._con_fn, self._con_body, self._con_other)
 
-    def _contact_inputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    def _contact_buffers(self) -> int:
         """Start the cache of the last step's contacts (:meth:`_contacts`): the per-contact
-        buffers sized, MuJoCo's contact forces read; (F (n, 6), geom (n, 2), frame (n, 9),
-        pos (n, 3)) for :func:`contact_table`, None without contacts."""
+        buffers sized for its n contacts; returns n."""
         self._contact_step = self._nstep
         self._masks.clear()
-        m, d = self.model, self.data
-        n = d.ncon
+        n = self.data.ncon
         if self._f6n.shape[0] < n:
             self._f6n = np.empty((2 * n, 6))
             self._con_Cbuf = np.empty((2 * n, 6))
             self._con_fnbuf = np.empty(2 * n)
             self._con_bodybuf = np.empty(2 * n, dtype=np.intp)
             self._con_otherbuf = np.empty(2 * n, dtype=np.intp)
-        F = self._f6n[:n]
         self._con_C, self._con_fn = self._con_Cbuf[:n], self._con_fnbuf[:n]
         self._con_body, self._con_other = self._con_bodybuf[:n], self._con_otherbuf[:n]
         if n == 0:
             self._con_pos = np.empty((0, 3))
+        return n
+
+    def _contact_inputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """:meth:`_contact_buffers`, then MuJoCo's contact forces read; (F (n, 6), geom (n, 2),
+        frame (n, 9), pos (n, 3)) for :func:`contact_table`, None without contacts."""
+        n = self._contact_buffers()
+        if n == 0:
             return None
-        for i in range(n):
-            mujoco.mj_contactForce(m, d, i, F[i])  # on geom2, in the contact frame
+        m, d = self.model, self.data
+        F = self._f6n[:n]
         con = d.contact
+        if self._elliptic:  # mj_contactForce of each: its efc rows
+            contact_readout.contact_forces(d.efc_force, con.efc_address, con.dim, F)
+        else:
+            for i in range(n):
+                mujoco.mj_contactForce(m, d, i, F[i])  # on geom2, in the contact frame
         self._con_pos = p = con.pos
         return F, con.geom, con.frame, p
 
@@ -432,10 +442,9 @@ class Simulator(Grasping, World):
             bodies = self._body_sets[key] = self.scene.contact_body_mask(frame, subtree)
         return bodies
 
-    def _readout(self, frames: tuple[str, ...], subtree: bool, grasp: bool,
-                 w_frame: np.ndarray | None = None, touch: np.ndarray | None = None) -> _Readout:
-        """:func:`frame_wrenches` of ``frames`` for the last step (cached tables, fresh outputs;
-        the wrenches in frame axes and the touches into ``w_frame``, ``touch`` if given)."""
+    def _readout_table(self, frames: tuple[str, ...], subtree: bool, grasp: bool) -> _Readout:
+        """The cached tables of :func:`frame_wrenches` for ``frames``, with the grasps' wrenches
+        of the last step (``grasp``)."""
         key = (frames, subtree)
         r = self._readouts.get(key)
         if r is None:
@@ -449,6 +458,13 @@ class Simulator(Grasping, World):
             for k, f in enumerate(frames):
                 if f in self._grasps:
                     r.grasp[k] = self._grasp_wrench_world(f)
+        return r
+
+    def _readout(self, frames: tuple[str, ...], subtree: bool, grasp: bool,
+                 w_frame: np.ndarray | None = None, touch: np.ndarray | None = None) -> _Readout:
+        """:func:`frame_wrenches` of ``frames`` for the last step (cached tables, fresh outputs;
+        the wrenches in frame axes and the touches into ``w_frame``, ``touch`` if given)."""
+        r = self._readout_table(frames, subtree, grasp)
         w_frame = r.w_frame if w_frame is None else w_frame
         touch = r.touch if touch is None else touch
         outputs = (r.masks, r.sites, self._site_xpos, self._site_xmat, r.grasp, r.w_world, w_frame, touch)
@@ -461,6 +477,28 @@ class Simulator(Grasping, World):
                 return r
         frame_wrenches(self._con_C, self._con_body, *outputs)
         return r
+
+    def step_measurements(self, frames: Sequence[str], allowed: frozenset[str], wrench_out: np.ndarray,
+                          touch_out: np.ndarray, R_out: np.ndarray | None = None,
+                          p_out: np.ndarray | None = None) -> bool:
+        """:meth:`World.step_measurements` in one compiled pass (:func:`contact_readout.measure`)
+        when the last step's contacts are unread, its start kinematics are MuJoCo's own and
+        the cone is elliptic; else as the World does it."""
+        frames = tuple(frames)
+        if R_out is None or not (self._start_kin and self._elliptic) or self._contact_step == self._nstep:
+            return super().step_measurements(frames, allowed, wrench_out, touch_out, R_out, p_out)
+        r = self._readout_table(frames, False, True)
+        n = self._contact_buffers()
+        if n == 0:
+            return super().step_measurements(frames, allowed, wrench_out, touch_out, R_out, p_out)
+        d = self.data
+        con = d.contact
+        self._con_pos = con.pos
+        return bool(contact_readout.measure(
+            d.efc_force, con.efc_address, con.dim, con.geom, con.frame, self._con_pos, self._is_robot_geom,
+            self._geom_body, self._f6n[:n], self._con_C, self._con_fn, self._con_body, self._con_other, r.masks,
+            r.sites, self._site_xpos, self._site_xmat, r.grasp, r.w_world, wrench_out, touch_out,
+            self._outside_table(allowed), R_out, p_out))
 
     def contact_wrenches(self, frames: Sequence[str], wrench_out: np.ndarray, touch_out: np.ndarray) -> None:
         """:meth:`contact_wrench` (frame axes) and :meth:`in_contact` of every frame of ``frames``
@@ -499,12 +537,16 @@ class Simulator(Grasping, World):
         """Whether a robot body not named in ``allowed`` touched the ground or a prop in the
         last step (``set(ground_contacts()) - allowed`` is not empty)."""
         self._contacts()
+        return bool(self._outside_table(allowed)[self._con_body].any())
+
+    def _outside_table(self, allowed: frozenset[str]) -> np.ndarray:
+        """(nbody,) bool: the robot bodies not named in ``allowed`` (cached per set)."""
         outside = self._outside.get(allowed)
         if outside is None:
             sc = self.scene
             outside = np.array([b > 0 and sc.body_name(b) not in allowed for b in range(self.model.nbody)])
             self._outside[allowed] = outside
-        return bool(outside[self._con_body].any())
+        return outside
 
     def body_of(self, frame: str) -> str:
         """Name of the MuJoCo body that carries ``frame`` (after static links were fused)."""

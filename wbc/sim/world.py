@@ -120,6 +120,18 @@ class World(ABC):
         """Whether a body not named in ``allowed`` touched the environment in the last step."""
         return bool(set(self.ground_contacts()) - allowed)
 
+    def step_measurements(self, frames: Sequence[str], allowed: frozenset[str], wrench_out: np.ndarray,
+                          touch_out: np.ndarray, R_out: np.ndarray | None = None,
+                          p_out: np.ndarray | None = None) -> bool:
+        """What a recorder reads after a step, in one call (a world may do it in one pass): the
+        k ``frames``' :meth:`contact_wrenches` into ``wrench_out`` (k, 6), ``touch_out`` (k,);
+        with ``R_out`` (k, 3, 3) and ``p_out`` (k, 3), their :meth:`step_start_placements`;
+        returns :meth:`contact_outside` of ``allowed``."""
+        if R_out is not None and p_out is not None:
+            self.step_start_placements(frames, R_out, p_out)
+        self.contact_wrenches(frames, wrench_out, touch_out)
+        return self.contact_outside(allowed)
+
     @abstractmethod
     def body_of(self, frame: str) -> str:
         """Name of the body that carries ``frame`` (as :meth:`ground_contacts` names it)."""
