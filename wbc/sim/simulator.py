@@ -10,10 +10,11 @@ import mujoco
 import numpy as np
 
 from ..errors import ConfigError, SimulationError, UnknownNameError
-from . import contact_readout
+from . import contact_readout, state_read
 from .contact_readout import contact_table, frame_wrenches
 from .grasps import Grasping
 from .scene import Scene, build_scene
+from .state_read import pin_state
 from .world import World
 
 _BAD_STATE_WARNINGS = (
@@ -122,6 +123,7 @@ class Simulator(Grasping, World):
         self._readouts: dict[tuple, _Readout] = {}  # (frames, subtree) -> the kernel's tables
         self._outside: dict[frozenset, np.ndarray] = {}  # allowed body names -> (nbody,) not allowed
         contact_readout.warm_up()
+        state_read.warm_up()
         self._bad_count = 0
         self.reset(self.robot.q_nominal)
 
@@ -219,10 +221,10 @@ class Simulator(Grasping, World):
         qpos, qvel = self._qpos, self._qvel
         q = np.empty(self._nq_pin) if q_out is None else q_out
         v = np.empty(self._nv_pin) if v_out is None else v_out
-        q[:] = qpos[self._q_from]  # base position, quaternion (x, y, z, w), joints
         mujoco.mju_quat2Mat(self._R9, qpos[3:7])
-        v[0:3] = qvel[0:3] @ self._R9.reshape(3, 3)  # R^T v_world
-        v[3:] = qvel[self._v_from]  # base angular rate (body axes), joint rates
+        # q: base position, quaternion (x, y, z, w), joints; v: R^T v_world, base angular rate
+        # (body axes), joint rates
+        pin_state(qpos, qvel, self._R9, self._q_from, self._v_from, q, v)
         return float(d.time), q, v
 
     def state_mj(self) -> tuple[float, np.ndarray, np.ndarray]:
