@@ -166,6 +166,7 @@ class Jump(HumanoidBehaviour):
         self.torso_R0 = self.torso_task.ref.rotation.copy()
         self.pelvis_R0 = self.pelvis_task.ref.rotation.copy()
         self._gains_standing = self._gains_now = (self.com_kp, self.torso_kp, self.posture_kp)
+        self._profile_now: tuple[float, float, float] | None = None  # the profile sample the references hold
 
     def _check_ramps(self) -> None:
         """The ramped fz bounds must stay above the planned per-foot force m (g + z̈) / 2: over the
@@ -192,14 +193,16 @@ class Jump(HumanoidBehaviour):
 
     def references(self, t: float) -> None:
         z, vz, az = self.profile(t)
-        com = np.array([self.com_xy[0], self.com_xy[1], z])
-        self.com_task.set_reference(com, np.array([0.0, 0.0, vz]), np.array([0.0, 0.0, az]))
-        if self.balance_lean:
-            th, dth, ddth = lean_at(self.lean, z - self.profile.z_stand, vz, az)
-            Ry = rot_y(th)
-            w, dw = np.array([0.0, 0.0, 0.0, 0.0, dth, 0.0]), np.array([0.0, 0.0, 0.0, 0.0, ddth, 0.0])
-            self.torso_task.set_reference(Ry @ self.torso_R0, velocity=w, acceleration=dw)
-            self.pelvis_task.set_reference(Ry @ self.pelvis_R0, velocity=w, acceleration=dw)
+        if (z, vz, az) != self._profile_now:  # the CoM and trunk references follow the profile's sample only
+            self._profile_now = (z, vz, az)
+            com = np.array([self.com_xy[0], self.com_xy[1], z])
+            self.com_task.set_reference(com, np.array([0.0, 0.0, vz]), np.array([0.0, 0.0, az]))
+            if self.balance_lean:
+                th, dth, ddth = lean_at(self.lean, z - self.profile.z_stand, vz, az)
+                Ry = rot_y(th)
+                w, dw = np.array([0.0, 0.0, 0.0, 0.0, dth, 0.0]), np.array([0.0, 0.0, 0.0, 0.0, ddth, 0.0])
+                self.torso_task.set_reference(Ry @ self.torso_R0, velocity=w, acceleration=dw)
+                self.pelvis_task.set_reference(Ry @ self.pelvis_R0, velocity=w, acceleration=dw)
         flight = self.t_takeoff <= t < self.t_touchdown
         self.com_task.active = not flight
         self.torso_task.active = self.pelvis_task.active = self.flight_orientation or not flight

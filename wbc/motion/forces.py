@@ -20,10 +20,12 @@ import numpy as np
 
 def lighter_foot_share(zmp: np.ndarray, p_left: np.ndarray, p_right: np.ndarray) -> tuple[str, float]:
     """The less loaded foot and its share in [0, 0.5] of the load, from the ZMP (2,) [m] between the
-    sole centres ``p_left``, ``p_right`` (2,) [m]: the ZMP's projection on the segment joining them,
+    sole centres ``p_left``, ``p_right`` (their first two entries [m]): the ZMP's projection on the segment joining them,
     clipped to it (share of the right foot 0 at the left sole, 1 at the right one)."""
-    d = p_right - p_left
-    share_r = min(max(float(np.dot(zmp - p_left, d) / max(float(d @ d), 1e-9)), 0.0), 1.0)
+    # on Python floats (numpy's operations on 2-vectors cost more), summed as numpy's dot does
+    zx, zy, lx, ly = float(zmp[0]), float(zmp[1]), float(p_left[0]), float(p_left[1])
+    dx, dy = float(p_right[0]) - lx, float(p_right[1]) - ly
+    share_r = min(max(((zx - lx) * dx + (zy - ly) * dy) / max(dx * dx + dy * dy, 1e-9), 0.0), 1.0)
     return ("right", share_r) if share_r <= 0.5 else ("left", 1.0 - share_r)
 
 
@@ -35,11 +37,11 @@ def double_support_split(robot, zmp: np.ndarray, force: np.ndarray) -> tuple[str
     its centre; the other foot takes the rest. Asked of one foot only: targets on both feet would
     also fix the total, which is not an internal force.
     """
-    feet = {"left": robot.world_placement(foot_frame_id(robot, "left")),
-            "right": robot.world_placement(foot_frame_id(robot, "right"))}
-    side, share = lighter_foot_share(zmp, feet["left"].translation[:2], feet["right"].translation[:2])
+    left = robot.world_placement(foot_frame_id(robot, "left"))
+    right = robot.world_placement(foot_frame_id(robot, "right"))
+    side, share = lighter_foot_share(zmp, left.translation, right.translation)
     w = np.zeros(6)
-    w[:3] = feet[side].rotation.T @ (share * force)
+    w[:3] = (left if side == "left" else right).rotation.T @ (share * force)
     return side, w
 
 
@@ -49,7 +51,9 @@ _FOOT_IDS: WeakKeyDictionary = WeakKeyDictionary()
 def foot_frame_id(robot, side: str) -> int:
     """The frame index of ``robot.foot(side)``, looked up once per robot (a per-step helper's
     lookup by name would search the model's frames every step)."""
-    ids = _FOOT_IDS.setdefault(robot, {})
+    ids = _FOOT_IDS.get(robot)
+    if ids is None:
+        ids = _FOOT_IDS[robot] = {}
     fid = ids.get(side)
     if fid is None:
         fid = ids[side] = robot.frame_id(robot.foot(side))

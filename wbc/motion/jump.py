@@ -32,7 +32,7 @@ def rot_y(th: float) -> np.ndarray:
 def lean_at(coef: np.ndarray, dz: float, vz: float, az: float) -> tuple[float, float, float]:
     """θ(dz) = c1 dz + c2 dz² + c3 dz³ [rad] and its first two time derivatives along dz(t),
     given dz [m], ż [m/s] and z̈ [m/s²]. ``coef`` = (c1, c2, c3) from :func:`lean_map`."""
-    c1, c2, c3 = coef
+    c1, c2, c3 = (float(c) for c in coef)  # Python floats: numpy's scalars cost more per operation
     th = dz * (c1 + dz * (c2 + dz * c3))
     d1 = c1 + dz * (2.0 * c2 + 3.0 * c3 * dz)
     d2 = 2.0 * c2 + 6.0 * c3 * dz
