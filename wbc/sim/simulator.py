@@ -96,12 +96,12 @@ class Simulator(Grasping, World):
         self._nq_pin, self._nv_pin = self.robot.nq, self.robot.nv
         self._qvel_prev = np.zeros(m.nv)  # state at the start of the last step
         self._qpos_start = np.zeros(m.nq)
+        self._qpos_start[3] = 1.0
         # MuJoCo's data holds the kinematics of a step's start state after the step, but for
         # RK4 (its later stages) and several steps in one call (_start_kin: the last call's)
         self.keeps_step_start = int(m.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_RK4)
         self._elliptic = int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_ELLIPTIC)  # contact forces: efc rows
         self._start_kin = False
-        self._quat_prev = np.array([1.0, 0.0, 0.0, 0.0])
         self._is_robot_geom = m.geom_bodyid > 0
         self._geom_body = m.geom_bodyid.copy()
         # body -> its parent, to test subtree membership
@@ -207,7 +207,6 @@ class Simulator(Grasping, World):
         d.qacc_warmstart[:] = 0.0
         mujoco.mj_forward(self.model, d)
         self._qvel_prev[:] = d.qvel
-        self._quat_prev[:] = d.qpos[3:7]
         self._qpos_start[:] = d.qpos
         self._start_kin = False
         self._bad_count = self._bad_warnings()
@@ -257,7 +256,6 @@ class Simulator(Grasping, World):
         if self._pushes or self._pushed_bodies:
             self._apply_pushes()
         self._qvel_prev[:] = self._qvel
-        self._quat_prev[:] = self._qpos[3:7]
         self._qpos_start[:] = self._qpos
         self._start_kin = False
         t_expected = d.time + (nstep - 0.5) * self.dt
@@ -288,7 +286,7 @@ class Simulator(Grasping, World):
         d = self.data
         a = np.empty(self._nv_pin)
         R9 = np.empty(9)
-        mujoco.mju_quat2Mat(R9, self._quat_prev)
+        mujoco.mju_quat2Mat(R9, self._qpos_start[3:7])
         R = R9.reshape(3, 3)
         qv = self._qvel_prev
         v_lin = qv[0:3] @ R
