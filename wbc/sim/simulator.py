@@ -10,11 +10,11 @@ import mujoco
 import numpy as np
 
 from ..errors import ConfigError, SimulationError, UnknownNameError
-from . import contact_readout, state_read
+from . import contact_readout, step_kernels
 from .contact_readout import contact_table, frame_wrenches
 from .grasps import Grasping
 from .scene import Scene, build_scene
-from .state_read import pin_state
+from .step_kernels import pin_state, step_inputs
 from .world import World
 
 _BAD_STATE_WARNINGS = (
@@ -123,7 +123,7 @@ class Simulator(Grasping, World):
         self._readouts: dict[tuple, _Readout] = {}  # (frames, subtree) -> the kernel's tables
         self._outside: dict[frozenset, np.ndarray] = {}  # allowed body names -> (nbody,) not allowed
         contact_readout.warm_up()
-        state_read.warm_up()
+        step_kernels.warm_up()
         self._bad_count = 0
         self.reset(self.robot.q_nominal)
 
@@ -249,14 +249,11 @@ class Simulator(Grasping, World):
         if nstep != 1 and not (isinstance(nstep, (int, np.integer)) and nstep >= 1):
             raise ConfigError(f"nstep must be a positive integer, got {nstep!r}")
         d, ctrl = self.data, self._ctrl
-        ctrl[:] = tau
-        if not np.isfinite(ctrl).all():
-            ctrl[:] = 0.0
+        if not step_inputs(tau, ctrl, self._qpos, self._qvel, self._qpos_start, self._qvel_prev):
+            ctrl[:] = 0.0  # (the start state is kept)
             raise ConfigError("tau is not finite")
         if self._pushes or self._pushed_bodies:
             self._apply_pushes()
-        self._qvel_prev[:] = self._qvel
-        self._qpos_start[:] = self._qpos
         self._start_kin = False
         t_expected = d.time + (nstep - 0.5) * self.dt
         if nstep == 1:
