@@ -6,7 +6,8 @@ written in this file: MuJoCo's ``mj_contactForce`` of each contact, turned to wo
 contact frame, summed over the bodies whose contacts are the frame's, its moment taken about
 the frame's site and expressed in the site's axes, plus a grasp's wrench from its equality
 constraint rows (found among all of MuJoCo's constraint rows by type and id). The frame
-placements are compared with MuJoCo's site poses after its own kinematics pass.
+placements are compared with MuJoCo's site poses after its own kinematics pass of the state
+each step starts from.
 """
 
 import mujoco
@@ -120,9 +121,12 @@ def test_contact_readout_warm_up_covers_the_loop():
     are strided views), so that no compilation happens unannounced inside a run's loop."""
     from wbc.runner import run
     from wbc.sim import contact_readout as cr
+    from wbc.sim import step_kernels as sk
 
     cr.warm_up()
-    kernels = (cr.contact_table, cr.frame_wrenches, cr.readout)
+    sk.warm_up()
+    kernels = (cr.contact_forces, cr.contact_table, cr.frame_wrenches, cr.readout, cr.measure, sk.pin_state,
+               sk.step_inputs)
     before = [len(k.signatures) for k in kernels]
     res = run(RunConfig(task="stand", controller="qp", duration=0.05))
     assert res.log.touch["foot_left"].all()  # contacts were read

@@ -119,7 +119,7 @@ class Simulator(Grasping, World):
         self._con_bodybuf, self._con_otherbuf = np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
         self._con_body, self._con_other = self._con_bodybuf, self._con_otherbuf
         self._con_pos, self._con_C, self._con_fn = np.empty((0, 3)), self._con_Cbuf, self._con_fnbuf
-        self._site_ids: dict[Sequence[str], np.ndarray] = {}  # frames -> their site ids
+        self._site_ids: dict[tuple[str, ...], np.ndarray] = {}  # frames -> their site ids
         self._readouts: dict[tuple, _Readout] = {}  # (frames, subtree) -> the kernel's tables
         self._outside: dict[frozenset, np.ndarray] = {}  # allowed body names -> (nbody,) not allowed
         contact_readout.warm_up()
@@ -270,7 +270,7 @@ class Simulator(Grasping, World):
                     f"the MuJoCo simulation diverged near t = {t_expected:.4f} s (bad qpos/qvel/qacc); "
                     "MuJoCo reset its data"
                 )
-        self._start_kin = nstep == 1
+        self._start_kin = nstep == 1 and self.keeps_step_start
 
     def acceleration(self) -> np.ndarray:
         """(nv,) q̈ [m/s², rad/s²] of the last step in pinocchio's convention: the derivative
@@ -361,9 +361,10 @@ class Simulator(Grasping, World):
 
     def _sites(self, frames: Sequence[str]) -> np.ndarray:
         """(k,) site ids of ``frames`` (cached per tuple of frames)."""
-        sids = self._site_ids.get(frames)
+        key = frames if isinstance(frames, tuple) else tuple(frames)
+        sids = self._site_ids.get(key)
         if sids is None:
-            sids = self._site_ids[tuple(frames)] = np.array([self.scene.site_id(f) for f in frames], dtype=np.intp)
+            sids = self._site_ids[key] = np.array([self.scene.site_id(f) for f in key], dtype=np.intp)
         return sids
 
     def _kinematics(self) -> mujoco.MjData:
