@@ -77,15 +77,12 @@ def least_torque_wrenches(robot, contacts) -> list[np.ndarray]:
     g = r.g
     w2 = r.tau_max ** -2.0
     H = (Ja * w2) @ Ja.T
-    reg = []
+    reg: list[float] = []  # one entry a row of f, as Python floats (numpy's per-contact arrays cost more)
     for c in contacts:
-        e = np.full(c.dim, 1e-7 + 1e-3 * (1.0 - min(max(c.ramp, 0.0), 1.0)))
-        if c.kind == "line":
-            e[3:] += 1e-3
-        elif c.kind == "plane" and not c.bilateral:
-            e[3:] += 3e-4
-        reg.append(e)
-    H.reshape(-1)[:: H.shape[0] + 1] += np.concatenate(reg)  # its diagonal (a view: H is a fresh matmul)
+        e = 1e-7 + 1e-3 * (1.0 - min(max(c.ramp, 0.0), 1.0))
+        extra = 1e-3 if c.kind == "line" else 3e-4 if c.kind == "plane" and not c.bilateral else 0.0
+        reg += [e] * min(c.dim, 3) + [e + extra] * (c.dim - 3)
+    H.reshape(-1)[:: H.shape[0] + 1] += reg  # its diagonal (a view: H is a fresh matmul)
     m = J.shape[0]
     K = np.zeros((m + nb, m + nb))
     K[:m, :m] = H
