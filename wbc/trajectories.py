@@ -68,11 +68,14 @@ def _mj_basis(s: Any) -> tuple[Any, Any, Any]:  # float or ndarray in, same type
             60.0 * s * (1.0 - 3.0 * s + 2.0 * s2))
 
 
-def min_jerk(p0: ArrayLike, p1: ArrayLike, s: float) -> FloatArray:
-    """Min-jerk interpolation ``p0 + (p1 - p0) b(s)``, ``s`` (dimensionless) clipped to [0, 1]."""
-    a = np.asarray(p0, dtype=np.float64)
+def min_jerk(p0: ArrayLike, p1: ArrayLike, s: float) -> Any:
+    """Min-jerk interpolation ``p0 + (p1 - p0) b(s)``, ``s`` (dimensionless) clipped to [0, 1]:
+    a float for two floats (the same arithmetic as numpy's, without its cost), else an array."""
+    scalar = type(p0) is float and type(p1) is float
+    a = p0 if scalar else np.asarray(p0, dtype=np.float64)
+    c = p1 if scalar else np.asarray(p1, dtype=np.float64)
     b = _mj_basis(min(max(float(s), 0.0), 1.0))[0]
-    return a + (np.asarray(p1, dtype=np.float64) - a) * b
+    return a + (c - a) * b
 
 
 class MinJerk:
