@@ -72,8 +72,8 @@ def min_jerk(p0: ArrayLike, p1: ArrayLike, s: float) -> Any:
     """Min-jerk interpolation ``p0 + (p1 - p0) b(s)``, ``s`` (dimensionless) clipped to [0, 1]:
     a float for two floats (the same arithmetic as numpy's, without its cost), else an array."""
     scalar = type(p0) is float and type(p1) is float
-    a = p0 if scalar else np.asarray(p0, dtype=np.float64)
-    c = p1 if scalar else np.asarray(p1, dtype=np.float64)
+    a: Any = p0 if scalar else np.asarray(p0, dtype=np.float64)
+    c: Any = p1 if scalar else np.asarray(p1, dtype=np.float64)
     b = _mj_basis(min(max(float(s), 0.0), 1.0))[0]
     return a + (c - a) * b
 

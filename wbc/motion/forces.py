@@ -20,8 +20,8 @@ import numpy as np
 
 def lighter_foot_share(zmp: np.ndarray, p_left: np.ndarray, p_right: np.ndarray) -> tuple[str, float]:
     """The less loaded foot and its share in [0, 0.5] of the load, from the ZMP (2,) [m] between the
-    sole centres ``p_left``, ``p_right`` (their first two entries [m]): the ZMP's projection on the segment joining them,
-    clipped to it (share of the right foot 0 at the left sole, 1 at the right one)."""
+    sole centres ``p_left``, ``p_right`` (their first two entries [m]): the ZMP's projection on the
+    segment joining them, clipped to it (share of the right foot 0 at the left sole, 1 at the right one)."""
     # on Python floats (numpy's operations on 2-vectors cost more), summed as numpy's dot does
     zx, zy, lx, ly = float(zmp[0]), float(zmp[1]), float(p_left[0]), float(p_left[1])
     dx, dy = float(p_right[0]) - lx, float(p_right[1]) - ly

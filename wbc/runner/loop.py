@@ -28,8 +28,8 @@ class Loop:
 
     Args:
         s: the run's :class:`~wbc.runner.setup.Setup`.
-        on_step: optional ``on_step(i, t, world, cmd)`` called after recording step i, before
-            the world steps (a viewer, a video recorder, a benchmark probe).
+        on_step: optional ``on_step(i, t, world, cmd)`` called after recording step i's command,
+            before the world steps (a viewer, a video recorder, a benchmark probe).
     """
 
     def __init__(self, s: Setup, on_step: Callable | None = None) -> None:

@@ -90,7 +90,8 @@ class Recorder:
     """Fills a :class:`Log` from a world, a behaviour and the commands, one step at a time.
 
     :meth:`command` records the state and the command before the world steps;
-    :meth:`contacts` records what the world measured during the step.
+    :meth:`contacts` records what the world measured during the step (and the frames'
+    placements at its start, where the world keeps them: :attr:`wbc.sim.World.keeps_step_start`).
 
     Args:
         log: the log to fill.
