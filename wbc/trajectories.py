@@ -69,13 +69,10 @@ def _mj_basis(s: Any) -> tuple[Any, Any, Any]:  # float or ndarray in, same type
 
 
 def min_jerk(p0: ArrayLike, p1: ArrayLike, s: float) -> Any:
-    """Min-jerk interpolation ``p0 + (p1 - p0) b(s)``, ``s`` (dimensionless) clipped to [0, 1]:
-    a float for two floats (the same arithmetic as numpy's, without its cost), else an array."""
-    scalar = type(p0) is float and type(p1) is float
-    a: Any = p0 if scalar else np.asarray(p0, dtype=np.float64)
-    c: Any = p1 if scalar else np.asarray(p1, dtype=np.float64)
-    b = _mj_basis(min(max(float(s), 0.0), 1.0))[0]
-    return a + (c - a) * b
+    """Min-jerk interpolation ``p0 + (p1 - p0) b(s)``, ``s`` clipped to [0, 1] (two floats: a float)."""
+    a: Any = p0 if type(p0) is float and type(p1) is float else np.asarray(p0, dtype=np.float64)
+    c: Any = p1 if type(a) is float else np.asarray(p1, dtype=np.float64)
+    return a + (c - a) * _mj_basis(min(max(float(s), 0.0), 1.0))[0]
 
 
 class MinJerk:

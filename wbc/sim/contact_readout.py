@@ -154,6 +154,18 @@ def measure(efc_force, efc_address, dim, geom, frame, pos, is_robot_geom, geom_b
     return hit
 
 
+class ReadoutTables:
+    """The tables and outputs of :func:`frame_wrenches` for one tuple of k frames (the simulator
+    keeps one per tuple it is asked about)."""
+
+    def __init__(self, masks: np.ndarray, sites: np.ndarray, k: int) -> None:
+        self.masks, self.sites = masks, sites  # (k, nbody) bool, (k,) site ids
+        self.grasp = np.zeros((k, 6))
+        self.w_world, self.w_frame = np.empty((k, 6)), np.empty((k, 6))
+        self.touch = np.empty(k, dtype=bool)
+        self.grasped = False  # whether grasp holds a grasp's wrench
+
+
 def warm_up() -> None:
     """Compile (or load) the kernels for the array layouts MuJoCo's contact fields come in (one
     contact: contiguous rows; more: strided views into its contact structs), saying so on a

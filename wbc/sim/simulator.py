@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import ConfigError, SimulationError, UnknownNameError
 from . import contact_readout, step_kernels
-from .contact_readout import contact_table, frame_wrenches
+from .contact_readout import ReadoutTables, contact_table, frame_wrenches
 from .grasps import Grasping
 from .scene import Scene, build_scene
 from .step_kernels import pin_state, step_inputs
@@ -22,17 +22,6 @@ _BAD_STATE_WARNINGS = (
     int(mujoco.mjtWarning.mjWARN_BADQVEL),
     int(mujoco.mjtWarning.mjWARN_BADQACC),
 )
-
-
-class _Readout:
-    """The tables and outputs of :func:`frame_wrenches` for one tuple of k frames."""
-
-    def __init__(self, masks: np.ndarray, sites: np.ndarray, k: int) -> None:
-        self.masks, self.sites = masks, sites  # (k, nbody) bool, (k,) site ids
-        self.grasp = np.zeros((k, 6))
-        self.w_world, self.w_frame = np.empty((k, 6)), np.empty((k, 6))
-        self.touch = np.empty(k, dtype=bool)
-        self.grasped = False  # whether grasp holds a grasp's wrench
 
 
 @dataclass
@@ -120,7 +109,7 @@ class Simulator(Grasping, World):
         self._con_body, self._con_other = self._con_bodybuf, self._con_otherbuf
         self._con_pos, self._con_C, self._con_fn = np.empty((0, 3)), self._con_Cbuf, self._con_fnbuf
         self._site_ids: dict[tuple[str, ...], np.ndarray] = {}  # frames -> their site ids
-        self._readouts: dict[tuple, _Readout] = {}  # (frames, subtree) -> the kernel's tables
+        self._readouts: dict[tuple, ReadoutTables] = {}  # (frames, subtree) -> the kernel's tables
         self._outside: dict[frozenset, np.ndarray] = {}  # allowed body names -> (nbody,) not allowed
         contact_readout.warm_up()
         step_kernels.warm_up()
@@ -440,7 +429,7 @@ class Simulator(Grasping, World):
             bodies = self._body_sets[key] = self.scene.contact_body_mask(frame, subtree)
         return bodies
 
-    def _readout_table(self, frames: tuple[str, ...], subtree: bool, grasp: bool) -> _Readout:
+    def _readout_table(self, frames: tuple[str, ...], subtree: bool, grasp: bool) -> ReadoutTables:
         """The cached tables of :func:`frame_wrenches` for ``frames``, with the grasps' wrenches
         of the last step (``grasp``)."""
         key = (frames, subtree)
@@ -448,7 +437,7 @@ class Simulator(Grasping, World):
         if r is None:
             sites = np.array([self.scene.site_id(f) for f in frames], dtype=np.intp)  # unknown frames raise
             masks = np.array([self._body_set(f, subtree) for f in frames], dtype=bool).reshape(len(frames), -1)
-            r = self._readouts[key] = _Readout(masks, sites, len(frames))
+            r = self._readouts[key] = ReadoutTables(masks, sites, len(frames))
         if r.grasped:
             r.grasp[:] = 0.0
         r.grasped = grasp and any(f in self._grasps for f in frames)
@@ -459,7 +448,7 @@ class Simulator(Grasping, World):
         return r
 
     def _readout(self, frames: tuple[str, ...], subtree: bool, grasp: bool,
-                 w_frame: np.ndarray | None = None, touch: np.ndarray | None = None) -> _Readout:
+                 w_frame: np.ndarray | None = None, touch: np.ndarray | None = None) -> ReadoutTables:
         """:func:`frame_wrenches` of ``frames`` for the last step (cached tables, fresh outputs;
         the wrenches in frame axes and the touches into ``w_frame``, ``touch`` if given)."""
         r = self._readout_table(frames, subtree, grasp)
