@@ -18,7 +18,6 @@ import pytest
 
 from wbc.behaviour import Behaviour, ContactSchedule
 from wbc.errors import ConfigError
-from wbc.robot import load_robot
 from wbc.runner import RunConfig
 from wbc.runner.loop import Loop
 from wbc.runner.setup import setup
@@ -28,12 +27,7 @@ from wbc.tasks import FrameTask
 
 
 @pytest.fixture(scope="module")
-def talos():
-    return load_robot("talos")
-
-
-@pytest.fixture(scope="module")
-def talos_scene(talos):
+def talos_scene(talos):  # talos: conftest's
     return build_scene(talos)
 
 
