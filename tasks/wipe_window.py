@@ -297,6 +297,7 @@ class WipeWindow(HumanoidBehaviour):
         self.hand_pose = FrameTask(self.hand_frame, "pose", kp=self.hand_kp, weight=1.0, name="hand_pose")
         self.hand_rot = FrameTask(self.hand_frame, "orientation", kp=self.hand_rot_kp, weight=0.1, name="hand_rot")
         self.hand_pose.active = self.hand_rot.active = False
+        self._hand_rot_set = False  # whether hand_rot holds R_hand (set in contact, _hand)
         self.hand_force = ContactForceTask(self.hand, np.zeros(self.hand.dim), weight=self.hand_force_weight,
                                            name="hand_force")
         self.hand_force.active = False
@@ -338,16 +339,11 @@ class WipeWindow(HumanoidBehaviour):
         plan = self.com_a if t < self.tl["side"] else self.com_b
         p2, v2, a2 = plan(t)
         self._plan_zmp = plan.zmp_of(p2, a2)  # the plan's ZMP at t, for the double-support split
-        p = np.array([p2[0], p2[1], self.com0[2]])
-        v = np.array([v2[0], v2[1], 0.0])
-        a = np.array([a2[0], a2[1], 0.0])
         # lean into the wall: the push f_n at height z_hand moves the CoP back by f_n z / (m g)
         fn, dfn, ddfn = self._fn(t)
         k = self.hand_z / (self.mass * GRAVITY)
-        p[0] += k * fn
-        v[0] += k * dfn
-        a[0] += k * ddfn
-        return p, v, a
+        return (np.array([p2[0] + k * fn, p2[1], self.com0[2]]), np.array([v2[0] + k * dfn, v2[1], 0.0]),
+                np.array([a2[0] + k * ddfn, a2[1], 0.0]))
 
     def _fn(self, t: float):
         if self._force_traj is None:
@@ -427,7 +423,9 @@ class WipeWindow(HumanoidBehaviour):
         self.hand_pose.active = False
         point = self.hand.kind == "point"
         self.hand_rot.active = point
-        self.hand_rot.set_reference(self.R_hand)
+        if not self._hand_rot_set:  # a constant reference: set once
+            self.hand_rot.set_reference(self.R_hand)
+            self._hand_rot_set = True
         p0 = self.p_touch
         dy_w, vy_w, ay_w = self.wipe(t)
         dy_s, vy_s, ay_s = self.slide(t)
