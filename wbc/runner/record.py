@@ -111,9 +111,7 @@ class Recorder:
         self._frames = tuple(log.frames.values())
         # the frames' placements read after the step where the world keeps them (the same numbers)
         self._after = world.keeps_step_start
-        self._keys_of: dict[str, list[tuple[str, np.ndarray, np.ndarray]]] = {}  # frame -> (key, planned, expected)
-        for key, frame in log.frames.items():
-            self._keys_of.setdefault(frame, []).append((key, log.planned[key], log.expected[key]))
+        self._rows = [(key, frame, log.planned[key], log.expected[key]) for key, frame in log.frames.items()]
 
     def command(self, i: int, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray, cmd, contacts,
                 t_update: float) -> None:
@@ -135,9 +133,10 @@ class Recorder:
         if not self._after:
             world.frame_placements(self._frames, log.frame_rot[i], log.frame_pos[i])
         active = {c.frame: (c, w) for c, w in zip(contacts, cmd.wrenches, strict=False)}  # the last per frame
-        keys_of = self._keys_of
-        for frame, (c, w) in active.items():
-            for key, planned, expected in keys_of.get(frame, ()):
+        for key, frame, planned, expected in self._rows:
+            cw = active.get(frame)
+            if cw is not None:
+                c, w = cw
                 planned[i] = True
                 expected[i] = c.wrench6(w)
                 if key not in log.contact_params:
