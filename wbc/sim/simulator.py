@@ -474,10 +474,10 @@ class Simulator(Grasping, World):
         frames = tuple(frames)
         if R_out is None or not (self._start_kin and self._elliptic) or self._contact_step == self._nstep:
             return super().step_measurements(frames, allowed, wrench_out, touch_out, R_out, p_out)
-        r = self._readout_table(frames, False, True)
         n = self._contact_buffers()
-        if n == 0:
+        if n == 0:  # (the contacts' cache is set: the World's readers find it)
             return super().step_measurements(frames, allowed, wrench_out, touch_out, R_out, p_out)
+        r = self._readout_table(frames, False, True)
         d = self.data
         con = d.contact
         self._con_pos = con.pos
