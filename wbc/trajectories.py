@@ -68,11 +68,11 @@ def _mj_basis(s: Any) -> tuple[Any, Any, Any]:  # float or ndarray in, same type
             60.0 * s * (1.0 - 3.0 * s + 2.0 * s2))
 
 
-def min_jerk(p0: ArrayLike, p1: ArrayLike, s: float) -> FloatArray:
-    """Min-jerk interpolation ``p0 + (p1 - p0) b(s)``, ``s`` (dimensionless) clipped to [0, 1]."""
-    a = np.asarray(p0, dtype=np.float64)
-    b = _mj_basis(min(max(float(s), 0.0), 1.0))[0]
-    return a + (np.asarray(p1, dtype=np.float64) - a) * b
+def min_jerk(p0: ArrayLike, p1: ArrayLike, s: float) -> Any:
+    """Min-jerk interpolation ``p0 + (p1 - p0) b(s)``, ``s`` clipped to [0, 1] (two floats: a float)."""
+    a: Any = p0 if type(p0) is float and type(p1) is float else np.asarray(p0, dtype=np.float64)
+    c: Any = p1 if type(a) is float else np.asarray(p1, dtype=np.float64)
+    return a + (c - a) * _mj_basis(min(max(float(s), 0.0), 1.0))[0]
 
 
 class MinJerk:

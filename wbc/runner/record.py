@@ -90,7 +90,8 @@ class Recorder:
     """Fills a :class:`Log` from a world, a behaviour and the commands, one step at a time.
 
     :meth:`command` records the state and the command before the world steps;
-    :meth:`contacts` records what the world measured during the step.
+    :meth:`contacts` records what the world measured during the step (and the frames'
+    placements at its start, where the world keeps them: :attr:`wbc.sim.World.keeps_step_start`).
 
     Args:
         log: the log to fill.
@@ -108,6 +109,9 @@ class Recorder:
         self._data = robot_true.model.createData()
         self._allowed = frozenset(allowed)
         self._frames = tuple(log.frames.values())
+        # the frames' placements read after the step where the world keeps them (the same numbers)
+        self._after = world.keeps_step_start
+        self._rows = [(key, frame, log.planned[key], log.expected[key]) for key, frame in log.frames.items()]
 
     def command(self, i: int, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray, cmd, contacts,
                 t_update: float) -> None:
@@ -126,13 +130,15 @@ class Recorder:
         com_ref = self.behaviour.com_reference()
         if com_ref is not None:
             log.com_ref[i] = com_ref
-        world.frame_placements(self._frames, log.frame_rot[i], log.frame_pos[i])
-        active = {c.frame: (c, w) for c, w in zip(contacts, cmd.wrenches, strict=False)}
-        for key, frame in log.frames.items():
-            if frame in active:
-                c, w = active[frame]
-                log.planned[key][i] = True
-                log.expected[key][i] = c.wrench6(w)
+        if not self._after:
+            world.frame_placements(self._frames, log.frame_rot[i], log.frame_pos[i])
+        active = {c.frame: (c, w) for c, w in zip(contacts, cmd.wrenches, strict=False)}  # the last per frame
+        for key, frame, planned, expected in self._rows:
+            cw = active.get(frame)
+            if cw is not None:
+                c, w = cw
+                planned[i] = True
+                expected[i] = c.wrench6(w)
                 if key not in log.contact_params:
                     log.contact_params[key] = contact_params(c)
         for key, ref in self.behaviour.frame_references().items():
@@ -141,10 +147,18 @@ class Recorder:
         log.n = i + 1
 
     def contacts(self, i: int) -> None:
-        """Record the contact wrenches and touches of the world's last step as step i's."""
-        log, world = self.log, self.world
-        world.contact_wrenches(self._frames, log.frame_wrench[i], log.frame_touch[i])
-        log.other_ground_contact[i] = world.contact_outside(self._allowed)
+        """Record the contact wrenches and touches of the world's last step as step i's (and,
+        where the world keeps them, the frames' placements at the step's start)."""
+        log = self.log
+        placements = (log.frame_rot[i], log.frame_pos[i]) if self._after else (None, None)
+        log.other_ground_contact[i] = self.world.step_measurements(self._frames, self._allowed, log.frame_wrench[i],
+                                                                   log.frame_touch[i], *placements)
+
+    def failed_step(self, i: int) -> None:
+        """Step i's world step failed (diverged): record what :meth:`command` leaves to after
+        the step (the frames' placements at its start), no contacts."""
+        if self._after:
+            self.world.step_start_placements(self._frames, self.log.frame_rot[i], self.log.frame_pos[i])
 
 
 def contact_params(c: Contact) -> dict:

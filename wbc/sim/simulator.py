@@ -10,10 +10,11 @@ import mujoco
 import numpy as np
 
 from ..errors import ConfigError, SimulationError, UnknownNameError
-from . import contact_readout
-from .contact_readout import contact_table, frame_wrenches
+from . import contact_readout, step_kernels
+from .contact_readout import ReadoutTables, contact_table, frame_wrenches
 from .grasps import Grasping
 from .scene import Scene, build_scene
+from .step_kernels import pin_state, step_inputs
 from .world import World
 
 _BAD_STATE_WARNINGS = (
@@ -21,17 +22,6 @@ _BAD_STATE_WARNINGS = (
     int(mujoco.mjtWarning.mjWARN_BADQVEL),
     int(mujoco.mjtWarning.mjWARN_BADQACC),
 )
-
-
-class _Readout:
-    """The tables and outputs of :func:`frame_wrenches` for one tuple of k frames."""
-
-    def __init__(self, masks: np.ndarray, sites: np.ndarray, k: int) -> None:
-        self.masks, self.sites = masks, sites  # (k, nbody) bool, (k,) site ids
-        self.grasp = np.zeros((k, 6))
-        self.w_world, self.w_frame = np.empty((k, 6)), np.empty((k, 6))
-        self.touch = np.empty(k, dtype=bool)
-        self.grasped = False  # whether grasp holds a grasp's wrench
 
 
 @dataclass
@@ -94,7 +84,13 @@ class Simulator(Grasping, World):
         self._R9 = np.empty(9)
         self._nq_pin, self._nv_pin = self.robot.nq, self.robot.nv
         self._qvel_prev = np.zeros(m.nv)  # state at the start of the last step
-        self._quat_prev = np.array([1.0, 0.0, 0.0, 0.0])
+        self._qpos_start = np.zeros(m.nq)
+        self._qpos_start[3] = 1.0
+        # MuJoCo's data holds the kinematics of a step's start state after the step, but for
+        # RK4 (its later stages) and several steps in one call (_start_kin: the last call's)
+        self.keeps_step_start = int(m.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_RK4)
+        self._elliptic = int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_ELLIPTIC)  # contact forces: efc rows
+        self._start_kin = False
         self._is_robot_geom = m.geom_bodyid > 0
         self._geom_body = m.geom_bodyid.copy()
         # body -> its parent, to test subtree membership
@@ -112,10 +108,11 @@ class Simulator(Grasping, World):
         self._con_bodybuf, self._con_otherbuf = np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
         self._con_body, self._con_other = self._con_bodybuf, self._con_otherbuf
         self._con_pos, self._con_C, self._con_fn = np.empty((0, 3)), self._con_Cbuf, self._con_fnbuf
-        self._site_ids: dict[Sequence[str], np.ndarray] = {}  # frames -> their site ids
-        self._readouts: dict[tuple, _Readout] = {}  # (frames, subtree) -> the kernel's tables
+        self._site_ids: dict[tuple[str, ...], np.ndarray] = {}  # frames -> their site ids
+        self._readouts: dict[tuple, ReadoutTables] = {}  # (frames, subtree) -> the kernel's tables
         self._outside: dict[frozenset, np.ndarray] = {}  # allowed body names -> (nbody,) not allowed
         contact_readout.warm_up()
+        step_kernels.warm_up()
         self._bad_count = 0
         self.reset(self.robot.q_nominal)
 
@@ -199,7 +196,8 @@ class Simulator(Grasping, World):
         d.qacc_warmstart[:] = 0.0
         mujoco.mj_forward(self.model, d)
         self._qvel_prev[:] = d.qvel
-        self._quat_prev[:] = d.qpos[3:7]
+        self._qpos_start[:] = d.qpos
+        self._start_kin = False
         self._bad_count = self._bad_warnings()
         self._nstep += 1  # invalidates the caches
 
@@ -211,10 +209,10 @@ class Simulator(Grasping, World):
         qpos, qvel = self._qpos, self._qvel
         q = np.empty(self._nq_pin) if q_out is None else q_out
         v = np.empty(self._nv_pin) if v_out is None else v_out
-        q[:] = qpos[self._q_from]  # base position, quaternion (x, y, z, w), joints
         mujoco.mju_quat2Mat(self._R9, qpos[3:7])
-        v[0:3] = qvel[0:3] @ self._R9.reshape(3, 3)  # R^T v_world
-        v[3:] = qvel[self._v_from]  # base angular rate (body axes), joint rates
+        # q: base position, quaternion (x, y, z, w), joints; v: R^T v_world, base angular rate
+        # (body axes), joint rates
+        pin_state(qpos, qvel, self._R9, self._q_from, self._v_from, q, v)
         return float(d.time), q, v
 
     def state_mj(self) -> tuple[float, np.ndarray, np.ndarray]:
@@ -240,14 +238,12 @@ class Simulator(Grasping, World):
         if nstep != 1 and not (isinstance(nstep, (int, np.integer)) and nstep >= 1):
             raise ConfigError(f"nstep must be a positive integer, got {nstep!r}")
         d, ctrl = self.data, self._ctrl
-        ctrl[:] = tau
-        if not np.isfinite(ctrl).all():
-            ctrl[:] = 0.0
+        if not step_inputs(tau, ctrl, self._qpos, self._qvel, self._qpos_start, self._qvel_prev):
+            ctrl[:] = 0.0  # (the start state is kept)
             raise ConfigError("tau is not finite")
         if self._pushes or self._pushed_bodies:
             self._apply_pushes()
-        self._qvel_prev[:] = self._qvel
-        self._quat_prev[:] = self._qpos[3:7]
+        self._start_kin = False
         t_expected = d.time + (nstep - 0.5) * self.dt
         if nstep == 1:
             mujoco.mj_step(self.model, d)
@@ -263,6 +259,7 @@ class Simulator(Grasping, World):
                     f"the MuJoCo simulation diverged near t = {t_expected:.4f} s (bad qpos/qvel/qacc); "
                     "MuJoCo reset its data"
                 )
+        self._start_kin = nstep == 1 and self.keeps_step_start
 
     def acceleration(self) -> np.ndarray:
         """(nv,) q̈ [m/s², rad/s²] of the last step in pinocchio's convention: the derivative
@@ -275,7 +272,7 @@ class Simulator(Grasping, World):
         d = self.data
         a = np.empty(self._nv_pin)
         R9 = np.empty(9)
-        mujoco.mju_quat2Mat(R9, self._quat_prev)
+        mujoco.mju_quat2Mat(R9, self._qpos_start[3:7])
         R = R9.reshape(3, 3)
         qv = self._qvel_prev
         v_lin = qv[0:3] @ R
@@ -331,12 +328,33 @@ class Simulator(Grasping, World):
     def frame_placements(self, frames: Sequence[str], R_out: np.ndarray, p_out: np.ndarray) -> None:
         """:meth:`frame_placement` of each of the k ``frames`` into ``R_out`` (k, 3, 3) and
         ``p_out`` (k, 3) [m], from one kinematics pass."""
-        sids = self._site_ids.get(frames)
-        if sids is None:
-            sids = self._site_ids[tuple(frames)] = np.array([self.scene.site_id(f) for f in frames], dtype=np.intp)
+        sids = self._sites(frames)
         self._kinematics()
         R_out[:] = self._kin_site_xmat[sids].reshape(-1, 3, 3)
         p_out[:] = self._kin_site_xpos[sids]
+
+    def step_start_placements(self, frames: Sequence[str], R_out: np.ndarray, p_out: np.ndarray) -> None:
+        """:meth:`frame_placements` of the state the last step started from: MuJoCo's own
+        kinematics of it, which the step computed (the same numbers), else (RK4, several
+        steps in one call, a diverged step, a reset) a kinematics pass of that state."""
+        sids = self._sites(frames)
+        if self._start_kin:
+            xmat, xpos = self._site_xmat, self._site_xpos
+        else:
+            self._kin_qpos[:] = self._qpos_start
+            mujoco.mj_kinematics(self.model, self._kin)
+            self._kin_step = -1  # the kinematics data no longer holds the current state
+            xmat, xpos = self._kin_site_xmat, self._kin_site_xpos
+        R_out[:] = xmat[sids].reshape(-1, 3, 3)
+        p_out[:] = xpos[sids]
+
+    def _sites(self, frames: Sequence[str]) -> np.ndarray:
+        """(k,) site ids of ``frames`` (cached per tuple of frames)."""
+        key = frames if isinstance(frames, tuple) else tuple(frames)
+        sids = self._site_ids.get(key)
+        if sids is None:
+            sids = self._site_ids[key] = np.array([self.scene.site_id(f) for f in key], dtype=np.intp)
+        return sids
 
     def _kinematics(self) -> mujoco.MjData:
         if self._kin_step != self._nstep:
@@ -358,29 +376,38 @@ class Simulator(Grasping, World):
             contact_table(F, geom, frame, pos, self._is_robot_geom, self._geom_body,
                           self._con_C, self._con_fn, self._con_body, self._con_other)
 
-    def _contact_inputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    def _contact_buffers(self) -> int:
         """Start the cache of the last step's contacts (:meth:`_contacts`): the per-contact
-        buffers sized, MuJoCo's contact forces read; (F (n, 6), geom (n, 2), frame (n, 9),
-        pos (n, 3)) for :func:`contact_table`, None without contacts."""
+        buffers sized for its n contacts; returns n."""
         self._contact_step = self._nstep
         self._masks.clear()
-        m, d = self.model, self.data
-        n = d.ncon
+        n = self.data.ncon
         if self._f6n.shape[0] < n:
             self._f6n = np.empty((2 * n, 6))
             self._con_Cbuf = np.empty((2 * n, 6))
             self._con_fnbuf = np.empty(2 * n)
             self._con_bodybuf = np.empty(2 * n, dtype=np.intp)
             self._con_otherbuf = np.empty(2 * n, dtype=np.intp)
-        F = self._f6n[:n]
         self._con_C, self._con_fn = self._con_Cbuf[:n], self._con_fnbuf[:n]
         self._con_body, self._con_other = self._con_bodybuf[:n], self._con_otherbuf[:n]
         if n == 0:
             self._con_pos = np.empty((0, 3))
+        return n
+
+    def _contact_inputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """:meth:`_contact_buffers`, then MuJoCo's contact forces read; (F (n, 6), geom (n, 2),
+        frame (n, 9), pos (n, 3)) for :func:`contact_table`, None without contacts."""
+        n = self._contact_buffers()
+        if n == 0:
             return None
-        for i in range(n):
-            mujoco.mj_contactForce(m, d, i, F[i])  # on geom2, in the contact frame
+        m, d = self.model, self.data
+        F = self._f6n[:n]
         con = d.contact
+        if self._elliptic:  # mj_contactForce of each: its efc rows
+            contact_readout.contact_forces(d.efc_force, con.efc_address, con.dim, F)
+        else:
+            for i in range(n):
+                mujoco.mj_contactForce(m, d, i, F[i])  # on geom2, in the contact frame
         self._con_pos = p = con.pos
         return F, con.geom, con.frame, p
 
@@ -402,16 +429,15 @@ class Simulator(Grasping, World):
             bodies = self._body_sets[key] = self.scene.contact_body_mask(frame, subtree)
         return bodies
 
-    def _readout(self, frames: tuple[str, ...], subtree: bool, grasp: bool,
-                 w_frame: np.ndarray | None = None, touch: np.ndarray | None = None) -> _Readout:
-        """:func:`frame_wrenches` of ``frames`` for the last step (cached tables, fresh outputs;
-        the wrenches in frame axes and the touches into ``w_frame``, ``touch`` if given)."""
+    def _readout_table(self, frames: tuple[str, ...], subtree: bool, grasp: bool) -> ReadoutTables:
+        """The cached tables of :func:`frame_wrenches` for ``frames``, with the grasps' wrenches
+        of the last step (``grasp``)."""
         key = (frames, subtree)
         r = self._readouts.get(key)
         if r is None:
             sites = np.array([self.scene.site_id(f) for f in frames], dtype=np.intp)  # unknown frames raise
             masks = np.array([self._body_set(f, subtree) for f in frames], dtype=bool).reshape(len(frames), -1)
-            r = self._readouts[key] = _Readout(masks, sites, len(frames))
+            r = self._readouts[key] = ReadoutTables(masks, sites, len(frames))
         if r.grasped:
             r.grasp[:] = 0.0
         r.grasped = grasp and any(f in self._grasps for f in frames)
@@ -419,6 +445,13 @@ class Simulator(Grasping, World):
             for k, f in enumerate(frames):
                 if f in self._grasps:
                     r.grasp[k] = self._grasp_wrench_world(f)
+        return r
+
+    def _readout(self, frames: tuple[str, ...], subtree: bool, grasp: bool,
+                 w_frame: np.ndarray | None = None, touch: np.ndarray | None = None) -> ReadoutTables:
+        """:func:`frame_wrenches` of ``frames`` for the last step (cached tables, fresh outputs;
+        the wrenches in frame axes and the touches into ``w_frame``, ``touch`` if given)."""
+        r = self._readout_table(frames, subtree, grasp)
         w_frame = r.w_frame if w_frame is None else w_frame
         touch = r.touch if touch is None else touch
         outputs = (r.masks, r.sites, self._site_xpos, self._site_xmat, r.grasp, r.w_world, w_frame, touch)
@@ -431,6 +464,28 @@ class Simulator(Grasping, World):
                 return r
         frame_wrenches(self._con_C, self._con_body, *outputs)
         return r
+
+    def step_measurements(self, frames: Sequence[str], allowed: frozenset[str], wrench_out: np.ndarray,
+                          touch_out: np.ndarray, R_out: np.ndarray | None = None,
+                          p_out: np.ndarray | None = None) -> bool:
+        """:meth:`World.step_measurements` in one compiled pass (:func:`contact_readout.measure`)
+        when the last step's contacts are unread, its start kinematics are MuJoCo's own and
+        the cone is elliptic; else as the World does it."""
+        frames = tuple(frames)
+        if R_out is None or not (self._start_kin and self._elliptic) or self._contact_step == self._nstep:
+            return super().step_measurements(frames, allowed, wrench_out, touch_out, R_out, p_out)
+        n = self._contact_buffers()
+        if n == 0:  # (the contacts' cache is set: the World's readers find it)
+            return super().step_measurements(frames, allowed, wrench_out, touch_out, R_out, p_out)
+        r = self._readout_table(frames, False, True)
+        d = self.data
+        con = d.contact
+        self._con_pos = con.pos
+        return bool(contact_readout.measure(
+            d.efc_force, con.efc_address, con.dim, con.geom, con.frame, self._con_pos, self._is_robot_geom,
+            self._geom_body, self._f6n[:n], self._con_C, self._con_fn, self._con_body, self._con_other, r.masks,
+            r.sites, self._site_xpos, self._site_xmat, r.grasp, r.w_world, wrench_out, touch_out,
+            self._outside_table(allowed), R_out, p_out))
 
     def contact_wrenches(self, frames: Sequence[str], wrench_out: np.ndarray, touch_out: np.ndarray) -> None:
         """:meth:`contact_wrench` (frame axes) and :meth:`in_contact` of every frame of ``frames``
@@ -469,12 +524,16 @@ class Simulator(Grasping, World):
         """Whether a robot body not named in ``allowed`` touched the ground or a prop in the
         last step (``set(ground_contacts()) - allowed`` is not empty)."""
         self._contacts()
+        return bool(self._outside_table(allowed)[self._con_body].any())
+
+    def _outside_table(self, allowed: frozenset[str]) -> np.ndarray:
+        """(nbody,) bool: the robot bodies not named in ``allowed`` (cached per set)."""
         outside = self._outside.get(allowed)
         if outside is None:
             sc = self.scene
             outside = np.array([b > 0 and sc.body_name(b) not in allowed for b in range(self.model.nbody)])
             self._outside[allowed] = outside
-        return bool(outside[self._con_body].any())
+        return outside
 
     def body_of(self, frame: str) -> str:
         """Name of the MuJoCo body that carries ``frame`` (after static links were fused)."""

@@ -91,6 +91,15 @@ class World(ABC):
         for k, frame in enumerate(frames):
             R_out[k], p_out[k] = self.frame_placement(frame)
 
+    #: whether :meth:`step_start_placements` can give, after a step, the frames' placements at
+    #: the state the step started from (a recorder then reads them after the step, not before)
+    keeps_step_start: bool = False
+
+    def step_start_placements(self, frames: Sequence[str], R_out: np.ndarray, p_out: np.ndarray) -> None:
+        """:meth:`frame_placements` of the state the last :meth:`step` started from (after a
+        reset: of the reset state), for a world whose :attr:`keeps_step_start` is True."""
+        raise NotImplementedError(f"{type(self).__name__} keeps no step-start placements (keeps_step_start is False)")
+
     @abstractmethod
     def contact_wrench(self, frame: str) -> np.ndarray:
         """(6,) [f, m] of the environment on the body of ``frame`` during the last step,
@@ -110,6 +119,18 @@ class World(ABC):
     def contact_outside(self, allowed: frozenset[str]) -> bool:
         """Whether a body not named in ``allowed`` touched the environment in the last step."""
         return bool(set(self.ground_contacts()) - allowed)
+
+    def step_measurements(self, frames: Sequence[str], allowed: frozenset[str], wrench_out: np.ndarray,
+                          touch_out: np.ndarray, R_out: np.ndarray | None = None,
+                          p_out: np.ndarray | None = None) -> bool:
+        """What a recorder reads after a step, in one call (a world may do it in one pass): the
+        k ``frames``' :meth:`contact_wrenches` into ``wrench_out`` (k, 6), ``touch_out`` (k,);
+        with ``R_out`` (k, 3, 3) and ``p_out`` (k, 3), their :meth:`step_start_placements`;
+        returns :meth:`contact_outside` of ``allowed``."""
+        if R_out is not None and p_out is not None:
+            self.step_start_placements(frames, R_out, p_out)
+        self.contact_wrenches(frames, wrench_out, touch_out)
+        return self.contact_outside(allowed)
 
     @abstractmethod
     def body_of(self, frame: str) -> str:
