@@ -133,6 +133,7 @@ from .analytic_limits import (
     condition_rows,
     level_errors,
     level_scale,
+    solve_info,
 )
 from .analytic_saturation import saturate
 from .analytic_terms import AnalyticTerms, StepRows, fast_terms, force_rows
@@ -340,26 +341,19 @@ class AnalyticController(Controller):
         (τ (k,), info, status). ``wpz``: (W⁺, null(W) basis) if known (the compiled terms'),
         else from ``pinv_sym``."""
         k = t.W.shape[0]
-        info: dict = {}
-        tau = np.zeros(k)
         if k == 0:  # every joint saturated: nothing left to solve
-            info["w_rank"] = 0
-            return tau, info, "ok"
+            return np.zeros(0), {"w_rank": 0}, "ok"
         if wpz is not None:  # the fast path: W⁺ and null(W) from the kernel, steps 2-4 compiled
             Wp, Z = wpz
             tau = self._motion_compiled(robot, contacts, force_tasks, t, Wp, Z)
         else:
             Wp, Z = pinv_sym(t.W, self.rank_tol)[::2]
             tau = self._motion(robot, contacts, force_tasks, t, Wp, Z)
-        status = "ok"
+        clamped = None
         if self.reaction_force_control and contacts:
             tau, n_active, task_err = self._clamp(contacts, t.G, t.f0, t.W, tau, t.X)
-            info["clamped_rows"] = n_active
-            if n_active:
-                status = "clamped"
-                info["clamp_task_force_error"] = task_err
-        info["w_rank"] = k - int(Z.shape[1])
-        return tau, info, status
+            clamped = (n_active, task_err)
+        return (tau, *solve_info(k - int(Z.shape[1]), clamped))
 
     def _motion(self, robot, contacts: list, force_tasks: list, t: StepTerms, Wp: np.ndarray,
                 Z: np.ndarray) -> np.ndarray:

@@ -91,6 +91,21 @@ def condition_rows(contacts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return C, d, fz_col
 
 
+def solve_info(w_rank: int, clamped: tuple[int, float] | None) -> tuple[dict, str]:
+    """Steps 2-5's (info, status): W's rank, and where the reaction-force control ran
+    (``clamped``: its active rows and max |X Δτ|), ``clamped_rows`` and, when a row was active,
+    ``clamp_task_force_error`` and the status ``clamped`` (else ``ok``)."""
+    info: dict = {"w_rank": w_rank}
+    if clamped is None:
+        return info, "ok"
+    n_active, err = clamped
+    info["clamped_rows"] = n_active
+    if not n_active:
+        return info, "ok"
+    info["clamp_task_force_error"] = err
+    return info, "clamped"
+
+
 def level_errors(levels: list, qdd: np.ndarray) -> list[float]:
     """max |J q̈ + J̇v − f*| [m/s², rad/s²] of each level (J, J̇v, f*) at q̈ (nv,)."""
     return [float(np.max(np.abs(J @ qdd + dJ - fs), initial=0.0)) for J, dJ, fs in levels]

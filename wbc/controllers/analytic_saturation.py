@@ -12,7 +12,7 @@ import numpy as np
 
 from ..linalg import TINY
 from .analytic_kernel import restricted_pinv
-from .analytic_limits import NEW_VIOLATION_TOL, UNSATURATED, StepTerms, better, condition_rows, score
+from .analytic_limits import NEW_VIOLATION_TOL, UNSATURATED, StepTerms, better, condition_rows, score, solve_info
 from .analytic_pass import resolve_pass
 
 if TYPE_CHECKING:
@@ -138,11 +138,4 @@ def pass_compiled(ctrl: AnalyticController, robot, contacts: list, force_tasks: 
         np.ascontiguousarray(Ci), C, d, fz, clamp_on, ctrl.rank_tol, ctrl._rcond, ctrl.clamp_iterations)
     if st:
         return None
-    info: dict = {"w_rank": rank}
-    status = "ok"
-    if clamp_on:
-        info["clamped_rows"] = n_active
-        if n_active:
-            status = "clamped"
-            info["clamp_task_force_error"] = err
-    return tau, info, status
+    return (tau, *solve_info(rank, (n_active, err) if clamp_on else None))

@@ -22,7 +22,7 @@ import numpy as np
 from ..contacts import stack_terms
 from ..internal_forces import InternalRows
 from .analytic_kernel import STATUS, unpack_terms
-from .analytic_limits import StepTerms, condition_rows
+from .analytic_limits import StepTerms, condition_rows, solve_info
 from .analytic_pass import first_step
 from .qp.table import TermsTable
 from .qp.terms import fill_terms
@@ -270,13 +270,7 @@ def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     W, PhiS, X, F, qdd0, Z, G, f0, errs, f = unpack_terms(out, robot.nv, k, m, int(rows.lev[-1]), nz)
     terms = StepTerms(W, PhiS, G, f0, qdd0, X, F, rows.lev, rows.posture)
     ctrl._at_first = (tau, qdd, errs.tolist(), float(scale))
-    info: dict = {"w_rank": k - nz}
-    status = "ok"
-    if clamp_on:
-        info["clamped_rows"] = n_active
-        if n_active:
-            status = "clamped"
-            info["clamp_task_force_error"] = err
+    info, status = solve_info(k - nz, (n_active, err) if clamp_on else None)
     return terms, (None, Z), (tau, info, status), n_over, f
 
 
