@@ -2,9 +2,10 @@
 controller on G1 (nv 35), Talos (38) and Talos with hands (talos_full, 50).
 
 Per robot, the states of a ``stand`` closed loop (double support, the QP controller applied,
-MuJoCo at 1 kHz) are recorded, then replayed with no simulator step in between by four variants,
-interleaved in blocks of ``--block`` states (warm, as in a replay), the order of the variants
-drawn afresh per block (seeded):
+MuJoCo at 1 kHz) are recorded, then replayed with no simulator step in between by four variants.
+Every robot's variants are interleaved in blocks of ``--block`` states (warm, as in a replay),
+the order of the twelve drawn afresh per block (seeded), so that a slow phase of a shared machine
+falls on every robot alike and the growth factors are ratios measured over the same time:
 
 * ``qp``, ``analytic``: the controller on the stand task set (CoM, torso and pelvis
   orientation, posture; both soles in contact);
@@ -93,15 +94,23 @@ def growth(nv: dict[str, int], median: dict[str, float]) -> dict:
             "nv_ratio": {n: nv[n] / nv[base] for n in names}, "power_law_exponent": p}
 
 
-def measure_robot(robot_name: str, steps: int, warmup: int, block: int) -> dict:
-    """Every variant on the same recorded states of one robot (see the module docstring)."""
-    states = record_stand(robot_name, steps + warmup)
-    steppers = {n: _variant(n, robot_name, states) for n in VARIANTS}
-    t = interleave({n: s for n, (s, _) in steppers.items()}, len(states), block)
-    out: dict = {"nv": int(wbc.load_robot(robot_name).nv), "steps": len(states) - warmup, "variants": {}}
+def measure(robots: list[str], steps: int, warmup: int, block: int) -> dict:
+    """Every variant of every robot on its robot's recorded states, all interleaved in blocks
+    (see the module docstring): robot -> its results."""
+    states = {r: record_stand(r, steps + warmup) for r in robots}
+    steppers = {(r, n): _variant(n, r, states[r]) for r in robots for n in VARIANTS}
+    t = interleave({f"{r}/{n}": s for (r, n), (s, _) in steppers.items()}, steps + warmup, block)
+    return {r: _results(r, {n: t[f"{r}/{n}"] for n in VARIANTS}, {n: steppers[(r, n)][1] for n in VARIANTS},
+                        warmup) for r in robots}
+
+
+def _results(robot_name: str, t: dict, statuses: dict, warmup: int) -> dict:
+    """One robot's variants' step statistics and the custom task's cost."""
+    out: dict = {"nv": int(wbc.load_robot(robot_name).nv), "steps": t[VARIANTS[0]].shape[0] - warmup,
+                 "variants": {}}
     for n in VARIANTS:
         wall, cpu = t[n][warmup:, 0], t[n][warmup:, 1]
-        st = steppers[n][1][warmup:]
+        st = statuses[n][warmup:]
         out["variants"][n] = {"step_wall": stats(wall), "step_cpu": stats(cpu),
                               "ok_steps": sum(s in ("ok", "clamped") for s in st)}
     out["custom_task_cost_us"] = {}
@@ -122,17 +131,16 @@ def main() -> None:
     args = ap.parse_args()
     wbc.set_thread_limits()
     load0 = load_average()
-    per = {}
-    for name in args.robots.split(","):
-        t0 = time.time()
-        per[name] = r = measure_robot(name, args.steps, args.warmup, args.block)
+    t0 = time.time()
+    per = measure(args.robots.split(","), args.steps, args.warmup, args.block)
+    for name, r in per.items():
         for v, s in r["variants"].items():
             w, c = s["step_wall"], s["step_cpu"]
             print(f"{name:10s} nv {r['nv']:2d} {v:16s} step median {w['median_us']:7.1f} µs p99 {w['p99_us']:8.1f}"
                   f" | CPU median {c['median_us']:7.1f} p99 {c['p99_us']:8.1f} | ok {s['ok_steps']}/{r['steps']}")
         print(f"{name:10s} custom task: " + ", ".join(
-            f"{c} +{d['cpu']:.1f} µs (CPU; wall +{d['wall']:.1f})" for c, d in r["custom_task_cost_us"].items())
-            + f" ({time.time() - t0:.0f} s)")
+            f"{c} +{d['cpu']:.1f} µs (CPU; wall +{d['wall']:.1f})" for c, d in r["custom_task_cost_us"].items()))
+    print(f"({time.time() - t0:.0f} s)")
     nv = {n: r["nv"] for n, r in per.items()}
     grow = {v: {clock: growth(nv, {n: r["variants"][v][f"step_{clock}"]["median_us"] for n, r in per.items()})
                 for clock in ("wall", "cpu")} for v in VARIANTS}
