@@ -70,13 +70,15 @@ Two paths build the same step (``fast``). The fast path (the default) reads the 
 contacts' rows (J, f* − J̇v; Jc, J̇c v; the contacts' placements; the contact-force targets) from
 the QP controller's compiled terms (``wbc.controllers.analytic_terms``: one compiled call for the
 built-in tasks and contacts, a user's task by its Python ``terms``), then runs steps 1-5 in one
-compiled call (``analytic_kernel.first_solve``, numba): the contact dynamics, each strict level's
-X and F, W⁺ from one Cholesky of W + ZZᵀ with Z an orthonormal basis of null(W) taken from the
-contact geometry (null(W) = Jc,uᵀ null(Jc,bᵀ): the torques that change only the contact
-wrenches), the motion torque and the reaction-force control; a saturation pass gets W_f⁺ from
-the same basis. The reference path (``fast=False``) computes them from the tasks' Python terms
-with ``wbc.dynamics``, an eigen-decomposition of W and numpy. Step 6's logic, the candidates'
-scores and the internal-force rows are one code for both. Where the kernel cannot vouch for the
+compiled call (``analytic_pass.first_step``: the V.A rows, then ``analytic_kernel.first_solve``,
+numba): the contact dynamics, each strict level's X and F, W⁺ from one Cholesky of W + ZZᵀ with Z
+an orthonormal basis of null(W) taken from the contact geometry (null(W) = Jc,uᵀ null(Jc,bᵀ): the
+torques that change only the contact wrenches), the motion torque and the reaction-force control;
+a saturation pass is one compiled call too (``analytic_pass.resolve_pass``: W_f⁺ from the same
+basis). The reference path (``fast=False``) computes them from the tasks' Python terms with
+``wbc.dynamics``, an eigen-decomposition of W and numpy. Step 6's logic
+(``analytic_saturation``), the candidates' scores, the free-joint terms and the internal-force rows
+are one code for both. Where the kernel cannot vouch for the
 reference's answer (a near-singular A or Λc⁻¹, W's spectrum too close to ``rank_tol``) the step
 runs on the reference path (on the tasks' Python terms) and says why
 (``info["fast_fallback"]``); ``info["path"]`` is ``fast`` or ``reference``. While the base's split
