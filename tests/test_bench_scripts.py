@@ -283,7 +283,9 @@ def test_scaling_growth_recovers_a_power_law():
 
 def test_scaling_times_both_controllers_with_and_without_the_custom_task():
     mod = _module("bench_scaling")
-    out = mod.measure_robot("talos", steps=20, warmup=5, block=5)
+    both = mod.measure(["talos", "g1"], steps=20, warmup=5, block=5)  # the two robots' variants interleaved
+    assert set(both) == {"talos", "g1"} and both["g1"]["nv"] == 35
+    out = both["talos"]
     assert out["nv"] == 38 and out["steps"] == 20
     assert set(out["variants"]) == {"qp", "analytic", "qp+custom", "analytic+custom"}
     for v in out["variants"].values():
