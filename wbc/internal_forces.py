@@ -107,36 +107,27 @@ def va_layout(contacts) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
 
 
 class InternalRows:
-    """The V.A rows of one contact set, with their layout (:func:`va_layout`) and buffers made once
-    and again only when a contact's ``revision`` changes (:meth:`follow`): a step's rows cost the
-    two compiled calls (or none of their own where a compiled caller makes them into ``out``:
-    ``on``, ``layout``, ``axes`` (n, 3) and ``out`` (2n, m) are what :func:`va_axes` and
-    :func:`va_rows` take). :meth:`rows` returns a view of ``out``, valid until its next call."""
+    """The V.A layout of one contact set (:func:`va_layout`) and the buffers a compiled caller
+    makes its rows into, made once and again only when a contact's ``revision`` changes
+    (:meth:`follow`): ``on`` (at least two contacts take part), ``layout``, ``axes`` (n, 3) and
+    ``out`` (2n, m) are what :func:`va_axes` and :func:`va_rows` take."""
 
     def __init__(self, contacts) -> None:
-        self._contacts = list(contacts)
+        self.contacts = list(contacts)
         self._key: tuple | None = None
         self.follow()
 
     def follow(self) -> None:
         """The layout again if a contact's declaration changed (a revision bumped)."""
-        key = tuple(c.revision for c in self._contacts)
+        key = tuple(c.revision for c in self.contacts)
         if key == self._key:
             return
         self._key = key
-        self.layout = va_layout(self._contacts)
-        n, m = len(self._contacts), self.layout[4]
+        self.layout = va_layout(self.contacts)
+        n, m = len(self.contacts), self.layout[4]
         self.on = int(np.count_nonzero(self.layout[0])) >= 2  # at least two contacts take part
         self.axes = np.zeros((n, 3))
         self.out = np.zeros((2 * n, m))
-
-    def rows(self, centres: np.ndarray, rotations: np.ndarray) -> np.ndarray:
-        """(r, m) rows at the contacts' centres (n, 3) [m] and rotations (n, 3, 3) (frame to world)."""
-        flags, offsets, mom, rowflag, m = self.layout
-        if not self.on:
-            return self.out[:0]
-        va_axes(centres, flags, self.axes)
-        return self.out[: va_rows(self.axes, rotations, rowflag, offsets, mom, self.out)]
 
 
 def internal_force_rows(robot, contacts, centres=None, rotations=None, layout=None) -> np.ndarray:

@@ -113,7 +113,7 @@ import numpy as np
 from ..contacts import split
 from ..dynamics import contact_dynamics, task_dynamics
 from ..errors import ConfigError
-from ..internal_forces import internal_force_rows, va_layout
+from ..internal_forces import InternalRows, internal_force_rows
 from ..linalg import (
     INTERNAL_RCOND,
     POSTURE_RCOND,
@@ -221,7 +221,7 @@ class AnalyticController(Controller):
         self._rows: StepRows | None = None  # this step's (None: the tasks' Python terms)
         self._ci: np.ndarray | None = None  # this step's V.A rows
         self._at_first: tuple = (None,)  # the first solve's (τ, q̈, level errors, f* scale)
-        self._va: tuple = (None, None)  # (the contacts' key, internal_forces.va_layout of them)
+        self._va: InternalRows | None = None  # the V.A layout of the last contact set off the compiled terms
         self._levels: tuple | None = None  # the last step's AnalyticController.levels
         # the compiled step's thresholds and tolerances (first_solve's rcond)
         self._rcond = np.array([self.task_rcond, POSTURE_RCOND, INTERNAL_RCOND, WEIGHTED_RCOND, self.clamp_margin,
@@ -443,18 +443,16 @@ class AnalyticController(Controller):
 
     def _internal_rows(self, robot, contacts) -> np.ndarray:
         """The section V.A rows (r, m) (``internal_force_rows``), once per step (the re-solves
-        share them); from the compiled terms' contact placements where the step has them."""
+        share them). On the compiled terms the fast step made them (``analytic_pass.first_step``);
+        off them, the rows at the robot's placements with the contact set's layout kept
+        (:class:`~wbc.internal_forces.InternalRows`, while the same contacts come back)."""
         if self._ci is None:
-            r = self._rows
-            if r is None:
-                self._ci = np.ascontiguousarray(internal_force_rows(robot, contacts))
-            elif r.internal is not None:  # the compiled terms' contact set, its layout kept
-                self._ci = r.internal.rows(r.centres, r.rotations)
+            va = self._va
+            if va is None or va.contacts != contacts:
+                self._va = va = InternalRows(contacts)
             else:
-                key = tuple((id(c), c.revision) for c in contacts)
-                if self._va[0] != key:  # the contacts' part in the choice, kept while they are unchanged
-                    self._va = (key, va_layout(contacts))
-                self._ci = internal_force_rows(robot, contacts, r.centres, r.rotations, self._va[1])
+                va.follow()
+            self._ci = np.ascontiguousarray(internal_force_rows(robot, contacts, layout=va.layout))
         return self._ci
 
     def _clamp(self, contacts, G, f0, W, tau, X):

@@ -57,26 +57,27 @@ class StepRows:
     (``Jt``, ``rt``; the strict levels' boundaries ``lev`` (n_s + 1,), the posture levels' rows
     and whether each is every actuated joint ``post`` (n_p, 3)), the same per level as
     ``AnalyticController`` holds them (``levels``: (J, 0, f* − J̇v); ``posture``: the same plus
-    the flag), the contacts' Jc (m, nv) and J̇c v (m,), their centres (n_c, 3) [m] and rotations
-    (n_c, 3, 3) (None: not known, ``robot.world_placement`` gives them), and the contact-force
-    tasks' rows Cf (nf, m) and targets tf (nf,) [N, N·m]; ``internal``: the contact set's kept
-    :class:`~wbc.internal_forces.InternalRows` (None: ``internal_force_rows`` at every step). The
-    compiled terms' are views of the table's buffers, valid until the next :meth:`AnalyticTerms.rows`."""
+    the flag), the contacts' Jc (m, nv) and J̇c v (m,), and the contact-force tasks' rows Cf (nf, m)
+    and targets tf (nf,) [N, N·m]; on the compiled terms, ``geo`` (n_c, 4, 3) the contacts' centres
+    [m] then rotation rows and ``internal`` the contact set's kept
+    :class:`~wbc.internal_forces.InternalRows` (both None off them: the V.A rows are then made at
+    the robot's placements). The compiled terms' are views of the table's buffers, valid until the
+    next :meth:`AnalyticTerms.rows`."""
 
-    __slots__ = ("Jt", "rt", "lev", "post", "levels", "posture", "Jc", "dJc", "centres", "rotations", "Cf", "tf",
-                 "blocks", "internal", "geo", "zero", "_S", "_flags")
+    __slots__ = ("Jt", "rt", "lev", "post", "levels", "posture", "Jc", "dJc", "Cf", "tf", "blocks", "internal",
+                 "geo", "zero", "_S", "_flags")
 
-    def __init__(self, Jt, rt, lev, post, S, Jc, dJc, centres, rotations, Cf, tf) -> None:
+    def __init__(self, Jt, rt, lev, post, S, Jc, dJc, Cf, tf) -> None:
         self.Jt, self.rt, self.lev, self.post = Jt, rt, lev, post
         self.zero = zero = np.zeros(Jt.shape[0])  # the levels' J̇v (folded into rt)
         self.blocks = [slice(a, b) for a, b in zip(lev[:-1], lev[1:], strict=True)]  # the strict levels' rows
         self.levels = [(Jt[s], zero[s], rt[s]) for s in self.blocks]
         self.posture: list = []
-        self.Jc, self.dJc, self.centres, self.rotations, self.Cf, self.tf = Jc, dJc, centres, rotations, Cf, tf
+        self.Jc, self.dJc, self.Cf, self.tf = Jc, dJc, Cf, tf
         self._S: tuple = (None, b"")  # (S, its bytes)
         self._flags: tuple | None = None  # post[:, 2] of ``posture``
         self.internal: InternalRows | None = None
-        self.geo: np.ndarray | None = None  # (n_c, 4, 3): centres then rotation rows (the compiled terms')
+        self.geo: np.ndarray | None = None
         self.every(S)
 
     def every(self, S: np.ndarray) -> None:
@@ -139,7 +140,7 @@ def python_rows(robot, contacts: list, strict: list[list], posture: list[list], 
     Jc, dJc = stack_terms(robot, contacts)
     Cf, tf = force_rows(contacts, force_tasks, Jc.shape[0])
     return StepRows(np.ascontiguousarray(Jt, dtype=float), rt, lev, post, robot.S, np.ascontiguousarray(Jc),
-                    np.ascontiguousarray(dJc, dtype=float), None, None, Cf, tf)
+                    np.ascontiguousarray(dJc, dtype=float), Cf, tf)
 
 
 class _Entry:
@@ -154,11 +155,10 @@ class _Entry:
         self.revs: list = []
         self.sizes: tuple = ()  # the (strict, posture) levels' row counts it was built for
         tab = self.table
-        geo = self.buf.geo  # (n_c, 4, 3): the centres and rotations, views that fill_terms writes
-        self.out = StepRows(tab.Jt, tab.rt, lev, post, robot.S, self.buf.Jc, self.buf.drift, geo[:, 0], geo[:, 1:],
+        self.out = StepRows(tab.Jt, tab.rt, lev, post, robot.S, self.buf.Jc, self.buf.drift,
                             np.zeros((tab.fidx.shape[0], m)), tab.fref)
         self.out.internal = InternalRows(contacts)
-        self.out.geo = geo
+        self.out.geo = self.buf.geo  # the contacts' placements, which fill_terms writes
 
     def rows(self, robot) -> StepRows:
         """The rows at the robot's state: the table refreshed, its terms filled in place."""
