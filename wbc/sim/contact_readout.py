@@ -11,7 +11,8 @@ Kernels of one pass each, called by :class:`wbc.sim.Simulator`:
   table, :meth:`wbc.sim.Scene.contact_body_mask`), moves the moment to the frame's origin,
   adds a grasp's wrench, and gives the result in world and frame axes;
 - :func:`measure` does the three, reads the frames' placements and tells whether a body not
-  allowed to touch did, in one call (the recorder's reading of a step).
+  allowed to touch did, in one call (the recorder's reading of a step);
+- :func:`grasp_wrench` gives a grasp's wrench from its equality constraint's rows.
 
 Shapes: n contacts, k frames, nbody bodies, ngeom geoms; wrenches are [f (N), m (N·m)].
 The first call compiles (seconds; cached on disk by numba beside this module).
@@ -154,6 +155,54 @@ def measure(efc_force, efc_address, dim, geom, frame, pos, is_robot_geom, geom_b
     return hit
 
 
+@njit(cache=True)
+def grasp_wrench(efc_id, efc_J, efc_force, ne, eq, jac, out):  # pragma: no cover - compiled
+    """The wrench ``out`` (6,) [f (N), m (N·m)] on a grasping hand's body, about the hand
+    frame's origin in world axes, of equality constraint ``eq``'s rows among MuJoCo's first
+    ``ne`` constraint rows (``efc_id``; ``efc_J`` dense, flat (nefc nv,); ``efc_force``);
+    ``jac`` (6, nv): the hand site's Jacobian [linear; angular]. False (``out`` zero) when
+    the constraint has no rows.
+
+    The rows are J = K Jb with Jb the site's Jacobian; its free-joint columns Jb6 = jac[:, :6]
+    are invertible, so the generalised force of the rows on the base, g = J[:, :6]ᵀ f, is
+    Jb6ᵀ w: w solves Jb6ᵀ w = g (Gaussian elimination, partial pivoting)."""
+    nv = jac.shape[1]
+    A = np.empty((6, 7))  # [Jb6ᵀ | g]
+    for i in range(6):
+        for j in range(6):
+            A[i, j] = jac[j, i]
+        A[i, 6] = 0.0
+    found = False
+    for r in range(ne):
+        if efc_id[r] == eq:
+            found = True
+            f = efc_force[r]
+            for i in range(6):
+                A[i, 6] += efc_J[r * nv + i] * f
+    if not found:
+        out[:] = 0.0
+        return False
+    for c in range(6):
+        p = c
+        for i in range(c + 1, 6):
+            if abs(A[i, c]) > abs(A[p, c]):
+                p = i
+        if p != c:
+            for j in range(c, 7):
+                A[c, j], A[p, j] = A[p, j], A[c, j]
+        for i in range(c + 1, 6):
+            m = A[i, c] / A[c, c]
+            if m != 0.0:
+                for j in range(c, 7):
+                    A[i, j] -= m * A[c, j]
+    for i in range(5, -1, -1):
+        s = A[i, 6]
+        for j in range(i + 1, 6):
+            s -= A[i, j] * out[j]
+        out[i] = s / A[i, i]
+    return True
+
+
 class ReadoutTables:
     """The tables and outputs of :func:`frame_wrenches` for one tuple of k frames (the simulator
     keeps one per tuple it is asked about)."""
@@ -195,5 +244,7 @@ def warm_up() -> None:
             measure(np.zeros(6 * n), addr, dim, geom, frame, pos, robot, gb, F, C, fn, body, other, *outputs,
                     robot, np.empty((1, 3, 3)), np.empty((1, 3)))
             frame_wrenches(C, body, *outputs)
+        ids = np.zeros(2, dtype=np.int32)
+        grasp_wrench(ids, np.zeros(2 * 6), np.zeros(2), 1, 0, np.eye(6), np.empty(6))
 
-    warm("the contact readout", run, (contact_forces, contact_table, frame_wrenches, readout, measure))
+    warm("the contact readout", run, (contact_forces, contact_table, frame_wrenches, readout, measure, grasp_wrench))

@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 
 from ..errors import SimulationError, UnknownNameError
+from .contact_readout import grasp_wrench
 
 if TYPE_CHECKING:
     from .scene import Scene
@@ -115,19 +116,12 @@ class Grasping:
         origin, world axes, from the constraint rows of the last step."""
         m, d = self.model, self.data
         _, kind = self._grasps[hand]
-        eq = self.scene.grasp_eq[(hand, kind)]
-        ne = d.ne  # MuJoCo's constraint rows start with the ne equality rows
-        rows = np.flatnonzero(d.efc_id[:ne] == eq)
-        if rows.size == 0:
-            return np.zeros(6)
-        J6 = d.efc_J.reshape(-1, m.nv)[rows, :6]
-        # The constraint rows are K @ Jb with Jb the (6, nv) Jacobian of the hand's body at
-        # the hand frame's origin; the free-joint columns of Jb are invertible, so
-        # K = J[:, :6] Jb[:, :6]^-1, and the wrench at that origin is K^T f.
         jac = self._jac_site
         mujoco.mj_jacSite(m, d, jac[:3], jac[3:], self.scene.sites[hand])
-        K = np.linalg.solve(jac[:, :6].T, J6.T).T
-        return K.T @ d.efc_force[rows]
+        w = np.empty(6)
+        # MuJoCo's constraint rows start with the ne equality rows
+        grasp_wrench(d.efc_id, d.efc_J, d.efc_force, d.ne, self.scene.grasp_eq[(hand, kind)], jac, w)
+        return w
 
 
 def _point_geom_distance(m: mujoco.MjModel, d: mujoco.MjData, gid: int, p: np.ndarray) -> float:
