@@ -10,6 +10,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
+
+from .jit import warm
 
 FALL_HEIGHT_FRACTION = 0.7  # a base below this fraction of its nominal height has fallen
 SAT_FRACTION = 0.99  # |τ| at or above this fraction of its limit counts as saturated
@@ -30,9 +33,24 @@ def fallen_states(q: np.ndarray, nominal_height: float) -> np.ndarray:
     return ~_standing(np.all(np.isfinite(q), axis=1), q[:, 2], nominal_height)
 
 
+@njit(cache=True)
+def all_finite(x) -> bool:  # pragma: no cover - compiled
+    """Whether every entry of the float array x (n,) is finite: ``np.isfinite(x).all()`` in one
+    compiled pass, without its temporary (the loop asks it of every state and command)."""
+    for v in x:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+def warm_up() -> None:
+    """Compile (or load) :func:`all_finite` for a contiguous array, saying so on a cold start."""
+    warm("the fall check", lambda: all_finite(np.zeros(1)), (all_finite,))
+
+
 def fallen(q: np.ndarray, nominal_height: float) -> bool:
     """:func:`fallen_states` of one state q (nq,), without the arrays (the loop asks every step)."""
-    return not _standing(bool(np.isfinite(q).all()), float(q[2]), nominal_height)
+    return not _standing(all_finite(q), float(q[2]), nominal_height)
 
 
 def fall_time(log) -> float | None:

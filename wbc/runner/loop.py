@@ -17,7 +17,8 @@ import numpy as np
 
 from ..behaviour import Behaviour
 from ..errors import SimulationError
-from ..metrics import fallen
+from ..metrics import all_finite, fallen
+from ..metrics import warm_up as warm_fall_check
 from .config import RunConfig, RunResult
 from .judge import judge
 from .setup import Setup, setup
@@ -38,6 +39,7 @@ class Loop:
         self.rng = np.random.default_rng(s.config.seed)
         self.delay: list[np.ndarray] = []
         self.tau_prev = np.zeros(s.robot.na)
+        warm_fall_check()
         self.wall0 = time.perf_counter()
 
     def step(self, i: int) -> bool:
@@ -58,7 +60,7 @@ class Loop:
         except Exception as exc:  # a controller or behaviour bug: the run ends as a failure
             return self._fail(f"exception: {type(exc).__name__}: {exc}")
         tau = cmd.tau
-        if not np.isfinite(tau).all():
+        if not all_finite(tau):
             tau = self.tau_prev
         if cfg.latency_steps:
             self.delay.append(tau)

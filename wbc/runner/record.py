@@ -111,7 +111,10 @@ class Recorder:
         self._frames = tuple(log.frames.values())
         # the frames' placements read after the step where the world keeps them (the same numbers)
         self._after = world.keeps_step_start
-        self._rows = [(key, frame, log.planned[key], log.expected[key]) for key, frame in log.frames.items()]
+        # frame -> its log rows (key, planned, expected): a contact's frame finds them at once
+        self._by_frame: dict[str, list[tuple[str, np.ndarray, np.ndarray]]] = {}
+        for key, frame in log.frames.items():
+            self._by_frame.setdefault(frame, []).append((key, log.planned[key], log.expected[key]))
 
     def command(self, i: int, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray, cmd, contacts,
                 t_update: float) -> None:
@@ -132,15 +135,22 @@ class Recorder:
             log.com_ref[i] = com_ref
         if not self._after:
             world.frame_placements(self._frames, log.frame_rot[i], log.frame_pos[i])
-        active = {c.frame: (c, w) for c, w in zip(contacts, cmd.wrenches, strict=False)}  # the last per frame
-        for key, frame, planned, expected in self._rows:
-            cw = active.get(frame)
-            if cw is not None:
-                c, w = cw
-                planned[i] = True
-                expected[i] = c.wrench6(w)
-                if key not in log.contact_params:
-                    log.contact_params[key] = contact_params(c)
+        # a frame's expected wrench and first contact parameters: of its last contact
+        params = log.contact_params
+        new: dict[str, Contact] | None = None
+        for c, w in zip(contacts, cmd.wrenches, strict=False):
+            rows = self._by_frame.get(c.frame)
+            if rows is not None:
+                w6 = c.wrench6(w)
+                for key, planned, expected in rows:
+                    planned[i] = True
+                    expected[i] = w6
+                    if key not in params:
+                        new = new or {}
+                        new[key] = c
+        if new:
+            for key, c in new.items():
+                params[key] = contact_params(c)
         for key, ref in self.behaviour.frame_references().items():
             log.pos_ref[key][i] = ref
         log.base_height[i] = q[2]
