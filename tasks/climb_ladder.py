@@ -82,7 +82,7 @@ from wbc.errors import BehaviourRefused, ConfigError, SimulationError
 from wbc.humanoid import HumanoidBehaviour
 from wbc.motion.forces import least_torque_wrenches, stepped_bound
 from wbc.motion.ik import add_frame, arm_joints, multi_contact_posture
-from wbc.motion.ladder import ClimbPlan, LadderGeometry
+from wbc.motion.ladder import ActiveWindow, ClimbPlan, LadderGeometry
 from wbc.motion.measure import longest_run
 from wbc.motion.pose import linear6
 from wbc.sim.props import Ladder
@@ -330,6 +330,11 @@ class ClimbLadder(HumanoidBehaviour):
         self.plan = plan
         self.foot_holds, self.hand_holds = plan.foot_holds, plan.hand_holds
         self.foot_swings, self.hand_swings = plan.foot_swings, plan.hand_swings
+        # ClimbPlan.holding / moving of each limb, looked up again only when a window opens or closes
+        self._foot_hold = {s: ActiveWindow([(h.make, h.brk, h) for h in self.foot_holds[s]]) for s in _SIDES}
+        self._hand_hold = {s: ActiveWindow([(h.make, h.brk, h) for h in self.hand_holds[s]]) for s in _SIDES}
+        self._foot_swing = {s: ActiveWindow([(x.t0, x.t1, x) for x in self.foot_swings[s]]) for s in _SIDES}
+        self._hand_swing = {s: ActiveWindow([(x.t0, x.t1, x) for x in self.hand_swings[s]]) for s in _SIDES}
         self.t_end_plan = plan.t_end
         self.t_check = plan.t_end + self.t_final
         self.final_hand_rung = plan.final_hand_rung
@@ -351,20 +356,20 @@ class ClimbLadder(HumanoidBehaviour):
         for s in _SIDES:
             # feet
             task = self.foot_tasks[s]
-            sw = ClimbPlan.moving(self.foot_swings[s], t)
+            sw = self._foot_swing[s](t)
             self.set_swing(s, sw is not None)
             if sw is not None:
                 p, v, a = sw.traj(t)
                 self.set_task_gains(task, self._approach_gains if t >= sw.t_approach else self.foot_kp)
                 task.set_reference(pin.SE3(self.foot_rot0[s], p), velocity=linear6(v),
                                    acceleration=linear6(a))
-            h = ClimbPlan.holding(self.foot_holds[s], t)
+            h = self._foot_hold[s](t)
             self.pitch_tasks[s].active = h is not None and h.index >= 0
             # hands
             task = self.hand_tasks[s]
-            sw = ClimbPlan.moving(self.hand_swings[s], t)
+            sw = self._hand_swing[s](t)
             task.active = sw is not None
-            self.grasp_orient_tasks[s].active = ClimbPlan.holding(self.hand_holds[s], t) is not None
+            self.grasp_orient_tasks[s].active = self._hand_hold[s](t) is not None
             if sw is not None:
                 p, v, a = sw.traj(t)
                 self.set_task_gains(task, self._approach_gains if t >= sw.t_approach else self.hand_kp)
@@ -409,9 +414,13 @@ class ClimbLadder(HumanoidBehaviour):
             allowed = {sc.body_name(sc.frame_body[f]) for f in self.contact_frames()}
             self._allowed = allowed
             self._other_contacts = []  # (t, robot body, environment geom) of unplanned touches
+            self._hand_hold_seen: dict = {}  # side -> the hold the last step saw
         for s in _SIDES:
+            h = self._hand_hold[s](t)
+            if self._hand_hold_seen.get(s, _SIDES) is h:  # (a sentinel first) the same hold: the same want
+                continue
+            self._hand_hold_seen[s] = h
             hand = self.robot.hand(s)
-            h = ClimbPlan.holding(self.hand_holds[s], t)
             want = None if h is None else self.ladder.rung_name(h.index)
             if self._grasped.get(s) != want:
                 if self._grasped.get(s) is not None:

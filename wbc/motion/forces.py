@@ -71,7 +71,7 @@ def least_torque_wrenches(robot, contacts) -> list[np.ndarray]:
     unilateral plane contact's moments 3e-4 more (keep the CoP off the edges).
     """
     r = robot
-    J = np.vstack([c.jacobian(r) for c in contacts])
+    J = np.concatenate([c.jacobian(r) for c in contacts])  # (m, nv): each contact's (dim, nv) rows
     nb = r.n_base
     Ju, Ja = J[:, :nb], J[:, nb:]
     g = r.g

@@ -114,6 +114,32 @@ class LimbSwing(NamedTuple):
     traj: PiecewiseMinJerk
 
 
+class ActiveWindow:
+    """The first of a limb's time windows active at t: ``windows`` (t0, t1, item) in the plan's
+    order, item active on [t0, t1) [s]; None when none is. Looked up again only when t leaves
+    the span around the last lookup where no window opens or closes (a behaviour asks every
+    step). The windows are read once: build it from the finished plan."""
+
+    def __init__(self, windows: list[tuple[float, float, object]]) -> None:
+        self._windows = list(windows)
+        self._lo, self._hi = math.inf, -math.inf
+        self._now: object = None
+
+    def __call__(self, t: float):
+        if not (self._lo <= t < self._hi):
+            lo, hi, now = -math.inf, math.inf, None
+            for t0, t1, item in self._windows:
+                for b in (t0, t1):
+                    if b <= t:
+                        lo = max(lo, b)
+                    else:
+                        hi = min(hi, b)
+                if now is None and t0 <= t < t1:
+                    now = item
+            self._lo, self._hi, self._now = lo, hi, now
+        return self._now
+
+
 class ClimbPlan:
     """The climb from the ground to ``target_rung``, hands from ``hand_rung0`` up one rung per level.
 

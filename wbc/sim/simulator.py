@@ -440,7 +440,7 @@ class Simulator(Grasping, World):
             r = self._readouts[key] = ReadoutTables(masks, sites, len(frames))
         if r.grasped:
             r.grasp[:] = 0.0
-        r.grasped = grasp and any(f in self._grasps for f in frames)
+        r.grasped = grasp and not self._grasps.keys().isdisjoint(frames)
         if r.grasped:
             for k, f in enumerate(frames):
                 if f in self._grasps:
