@@ -22,14 +22,16 @@ _CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
 class Grasping:
     """The grasps of :class:`~wbc.sim.simulator.Simulator` (a mixin: it reads the simulator's
     ``model``, ``data``, ``scene``, its grasp table ``_grasps`` (hand frame -> (target geom,
-    kind)), its site-Jacobian buffer ``_jac_site`` (6, nv) and its current-state kinematics
-    ``_kinematics()``)."""
+    kind)), its site-Jacobian buffer ``_jac_site`` (6, nv) with its views ``_jac_p``, ``_jac_r``
+    (its rows 0:3, 3:6) and its current-state kinematics ``_kinematics()``)."""
 
     model: mujoco.MjModel
     data: mujoco.MjData
     scene: Scene
     _grasps: dict[str, tuple[str, str]]
     _jac_site: np.ndarray
+    _jac_p: np.ndarray
+    _jac_r: np.ndarray
 
     def _kinematics(self) -> mujoco.MjData:
         """The current state's kinematics (the simulator's)."""
@@ -111,14 +113,14 @@ class Grasping:
         _, kind = self._grasps.pop(hand)
         self.data.eq_active[self.scene.grasp_eq[(hand, kind)]] = 0
 
-    def _grasp_wrench_world(self, hand: str) -> np.ndarray:
+    def _grasp_wrench_world(self, hand: str, out: np.ndarray | None = None) -> np.ndarray:
         """(6,) wrench of the grasp constraint on the hand's body, about the hand frame's
-        origin, world axes, from the constraint rows of the last step."""
+        origin, world axes, from the constraint rows of the last step (into ``out`` if given)."""
         m, d = self.model, self.data
         _, kind = self._grasps[hand]
         jac = self._jac_site
-        mujoco.mj_jacSite(m, d, jac[:3], jac[3:], self.scene.sites[hand])
-        w = np.empty(6)
+        mujoco.mj_jacSite(m, d, self._jac_p, self._jac_r, self.scene.sites[hand])
+        w = np.empty(6) if out is None else out
         # MuJoCo's constraint rows start with the ne equality rows
         grasp_wrench(d.efc_id, d.efc_J, d.efc_force, d.ne, self.scene.grasp_eq[(hand, kind)], jac, w)
         return w

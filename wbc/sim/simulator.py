@@ -98,6 +98,7 @@ class Simulator(Grasping, World):
         self._pushed_bodies: set[int] = set()
         self._grasps: dict[str, tuple[str, str]] = {}  # hand frame -> (target geom, kind)
         self._jac_site = np.zeros((6, m.nv))  # a grasped hand's site Jacobian [linear; angular]
+        self._jac_p, self._jac_r = self._jac_site[:3], self._jac_site[3:]
         self._f6n = np.empty((0, 6))  # per-contact buffers, grown by _contacts
         self._nstep = 0
         self._kin_step = -1
@@ -444,7 +445,7 @@ class Simulator(Grasping, World):
         if r.grasped:
             for k, f in enumerate(frames):
                 if f in self._grasps:
-                    r.grasp[k] = self._grasp_wrench_world(f)
+                    self._grasp_wrench_world(f, r.grasp[k])
         return r
 
     def _readout(self, frames: tuple[str, ...], subtree: bool, grasp: bool,
