@@ -5,7 +5,9 @@ schedule's cached active set against a scan of every window, the skipped unchang
 against setting them, the simulator's compiled state read and step inputs against numpy,
 its contact forces against ``mj_contactForce``, the placements read after a step against a
 kinematics pass of the step's start state (also for RK4, several steps a call, a reset and a
-diverged step), and the one-call step readout against the separate readers.
+diverged step), and the one-call step readout against the separate readers. The compiled
+finiteness check is numpy's; the compiled grasp wrench (a 6×6 elimination) equals numpy's
+solve to rounding.
 """
 
 from __future__ import annotations
@@ -18,10 +20,12 @@ import pytest
 
 from wbc.behaviour import Behaviour, ContactSchedule
 from wbc.errors import ConfigError
+from wbc.metrics import all_finite, fallen
 from wbc.runner import RunConfig
 from wbc.runner.loop import Loop
 from wbc.runner.setup import setup
 from wbc.sim import Simulator, build_scene
+from wbc.sim.contact_readout import grasp_wrench
 from wbc.sim.scene import SolverSettings
 from wbc.tasks import FrameTask
 
@@ -242,3 +246,48 @@ def test_one_call_step_readout_equals_the_separate_readers():
         assert o1 == o2
         np.testing.assert_array_equal(w1, s.log.frame_wrench[i])  # what the recorder logged
     assert sim.grasps  # the hands' grasp wrenches were part of it
+
+
+# ---------------------------------------------------------------------- compiled checks and the grasp wrench
+def test_all_finite_equals_numpy():
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 7, 39, 64):
+        x = rng.normal(size=n)
+        assert all_finite(x) == bool(np.isfinite(x).all()) is True
+        for bad in (np.nan, np.inf, -np.inf):
+            for k in {0, n // 2, n - 1}:
+                y = x.copy()
+                y[k] = bad
+                assert all_finite(y) is False
+                if n >= 3:
+                    assert fallen(np.abs(y) + 1.0, 0.5)  # not finite: fallen at any height
+    q = np.zeros(10)
+    q[2] = 0.7
+    assert not fallen(q, 1.0) and fallen(q, 1.01)  # the height rule at its boundary (0.7 of nominal)
+
+
+def test_grasp_wrench_kernel_equals_the_numpy_formula():
+    """Random free-joint Jacobian columns (the MuJoCo form [[I, A], [0, R]] and a general
+    invertible block) and random constraint rows: the kernel's wrench equals
+    ``solve(Jb6ᵀ, J6ᵀ)ᵀ`` transposed times f, only the rows of the asked equality counted."""
+    rng = np.random.default_rng(11)
+    nv = 12
+    for trial in range(200):
+        jac = rng.normal(size=(6, nv))
+        if trial % 2 == 0:
+            R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+            jac[:3, :3], jac[3:, :3], jac[3:, 3:6] = np.eye(3), 0.0, R
+        ne, eq = 9, 2
+        ids = rng.integers(0, 4, size=ne + 3).astype(np.int32)
+        ids[ne:] = eq  # rows past ne are not equality rows: not counted
+        J = rng.normal(size=(ne + 3, nv))
+        f = rng.normal(size=ne + 3)
+        rows = np.flatnonzero(ids[:ne] == eq)
+        out = np.empty(6)
+        found = grasp_wrench(ids, J.reshape(-1), f, ne, eq, jac, out)
+        assert found == (rows.size > 0)
+        if rows.size == 0:
+            np.testing.assert_array_equal(out, 0.0)
+            continue
+        K = np.linalg.solve(jac[:, :6].T, J[rows, :6].T).T
+        np.testing.assert_allclose(out, K.T @ f[rows], rtol=1e-10, atol=1e-12 * np.abs(K.T @ f[rows]).max())

@@ -33,7 +33,7 @@ from wbc.motion.forces import (
 )
 from wbc.motion.gait import side_step_plan
 from wbc.motion.jump import lean_at, rot_y
-from wbc.motion.ladder import ClimbPlan, LadderGeometry
+from wbc.motion.ladder import ActiveWindow, ClimbPlan, LadderGeometry
 from wbc.motion.measure import longest_run, path_length, runs
 from wbc.motion.pose import PoseMinJerk
 from wbc.robot import load_robot
@@ -163,6 +163,30 @@ def test_climb_plan_continuity(ladder_plan):
 
 
 # ---------------------------------------------------------------------- gait
+def test_active_window_equals_the_plan_scans(ladder_plan):
+    """The span-cached lookups give ClimbPlan.holding / moving at every time of a grid over the
+    plan, visited forward, then in a shuffled order (a span left in either direction), and at
+    every window boundary and just before it."""
+    _, _, plan = ladder_plan
+    rng = np.random.default_rng(3)
+    for s in ("left", "right"):
+        cases = [(plan.foot_holds[s], ClimbPlan.holding, [(h.make, h.brk, h) for h in plan.foot_holds[s]]),
+                 (plan.hand_holds[s], ClimbPlan.holding, [(h.make, h.brk, h) for h in plan.hand_holds[s]]),
+                 (plan.foot_swings[s], ClimbPlan.moving, [(x.t0, x.t1, x) for x in plan.foot_swings[s]]),
+                 (plan.hand_swings[s], ClimbPlan.moving, [(x.t0, x.t1, x) for x in plan.hand_swings[s]])]
+        for items, scan, windows in cases:
+            look = ActiveWindow(windows)
+            edges = [b for t0, t1, _ in windows for b in (t0, t1) if np.isfinite(b)]
+            grid = np.arange(-0.5, plan.t_end + 1.0, 1e-3)
+            ts = [*grid, *rng.permutation(grid)[:3000], *edges, *(np.nextafter(b, -np.inf) for b in edges)]
+            found = 0
+            for t in ts:
+                want = scan(items, float(t))
+                assert look(float(t)) is want, (s, t)
+                found += want is not None
+            assert 0 < found < len(ts)  # both answers were asked
+
+
 def test_side_step_plan():
     fl, fr = np.array([0.3, 0.1, 0.0]), np.array([0.3, -0.1, 0.0])
     plan = side_step_plan(2, 0.1, 0.7, 0.3, fl, fr, 10.0, 0.8, 0.7, lead="left")
