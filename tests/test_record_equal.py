@@ -131,3 +131,21 @@ def test_contact_readout_warm_up_covers_the_loop():
     res = run(RunConfig(task="stand", controller="qp", duration=0.05))
     assert res.log.touch["foot_left"].all()  # contacts were read
     assert [len(k.signatures) for k in kernels] == before
+
+
+def test_recorded_com_equals_mujoco_subtree_com():
+    """The log's true CoM (the world's robot model at each recorded state, filled in after the
+    run) against MuJoCo's whole-robot centre of mass at the state each step started from."""
+    s = setup(RunConfig(task="walk", controller="qp", duration=0.4))
+    loop, log, sim = Loop(s), s.log, s.world
+    kin = mujoco.MjData(sim.model)
+    want = []
+    for i in range(s.n):
+        kin.qpos[:] = sim.data.qpos
+        mujoco.mj_kinematics(sim.model, kin)
+        mujoco.mj_comPos(sim.model, kin)
+        want.append(kin.subtree_com[1].copy())  # body 1: the robot's root (the world is 0)
+        assert loop.step(i)
+    s.recorder.finish()
+    np.testing.assert_allclose(log.com, np.array(want), rtol=0, atol=1e-9)
+    assert np.ptp(log.com[:, 1]) > 1e-3  # the states differ (the CoM shifts over the stance foot)

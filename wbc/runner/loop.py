@@ -110,6 +110,6 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
             break
     log = s.log
     log.wall_time = time.perf_counter() - loop.wall0
-    log.finish()
+    s.recorder.finish()
     outcome = judge(log, s.behaviour)
     return RunResult(config, log, outcome, s.controller.failures, s.controller.approximations())

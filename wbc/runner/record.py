@@ -3,7 +3,8 @@
 The log keeps the world's measurements (true CoM, frame placements, true contact wrenches,
 which bodies touched) beside the controller's belief (planned contact set, expected wrenches,
 references), so that metrics judge a run by the world. Arrays are preallocated for the whole
-run and trimmed by :meth:`Log.finish`.
+run; after it, :meth:`Recorder.finish` adds the true CoM of each recorded state and trims
+them (:meth:`Log.finish`).
 """
 
 from __future__ import annotations
@@ -91,7 +92,8 @@ class Recorder:
 
     :meth:`command` records the state and the command before the world steps;
     :meth:`contacts` records what the world measured during the step (and the frames'
-    placements at its start, where the world keeps them: :attr:`wbc.sim.World.keeps_step_start`).
+    placements at its start, where the world keeps them: :attr:`wbc.sim.World.keeps_step_start`);
+    :meth:`finish` completes the log after the run.
 
     Args:
         log: the log to fill.
@@ -119,7 +121,8 @@ class Recorder:
     def command(self, i: int, t: float, q: np.ndarray, v: np.ndarray, tau: np.ndarray, cmd, contacts,
                 t_update: float) -> None:
         """Record step i: state (t, q, v), applied ``tau``, the command's status, timings and
-        expected wrenches, the true CoM and the frames' placements and references."""
+        expected wrenches, and the frames' placements and references (the true CoM and the
+        base height of q: :meth:`finish`)."""
         log, world, timings = self.log, self.world, cmd.timings
         log.t[i] = t
         log.q[i] = q
@@ -129,7 +132,6 @@ class Recorder:
         log.time_update[i] = t_update
         log.time_build[i] = timings.get("build", 0.0)
         log.time_solve[i] = timings.get("solve", 0.0)
-        log.com[i] = pin.centerOfMass(self._model, self._data, q)  # the true CoM of the world's state
         com_ref = self.behaviour.com_reference()
         if com_ref is not None:
             log.com_ref[i] = com_ref
@@ -153,7 +155,6 @@ class Recorder:
                 params[key] = contact_params(c)
         for key, ref in self.behaviour.frame_references().items():
             log.pos_ref[key][i] = ref
-        log.base_height[i] = q[2]
         log.n = i + 1
 
     def contacts(self, i: int) -> None:
@@ -163,6 +164,16 @@ class Recorder:
         placements = (log.frame_rot[i], log.frame_pos[i]) if self._after else (None, None)
         log.other_ground_contact[i] = self.world.step_measurements(self._frames, self._allowed, log.frame_wrench[i],
                                                                    log.frame_touch[i], *placements)
+
+    def finish(self) -> None:
+        """After the run: the true CoM of each recorded state (the world's robot model at
+        ``log.q[i]``: a function of q alone, so computed here rather than in the loop) and its
+        base height, then :meth:`Log.finish`."""
+        log = self.log
+        for i in range(log.n):
+            log.com[i] = pin.centerOfMass(self._model, self._data, log.q[i])
+        log.base_height[: log.n] = log.q[: log.n, 2]
+        log.finish()
 
     def failed_step(self, i: int) -> None:
         """Step i's world step failed (diverged): record what :meth:`command` leaves to after
