@@ -45,7 +45,10 @@ def all_finite(x) -> bool:  # pragma: no cover - compiled
 
 def warm_up() -> None:
     """Compile (or load) :func:`all_finite` for a contiguous array, saying so on a cold start."""
-    warm("the fall check", lambda: all_finite(np.zeros(1)), (all_finite,))
+    def run() -> None:
+        all_finite(np.zeros(1))
+
+    warm("the fall check", run, (all_finite,))
 
 
 def fallen(q: np.ndarray, nominal_height: float) -> bool:
