@@ -6,12 +6,14 @@ simulated seconds (2 s by default; ``--full``: the behaviour's own duration), ``
 times, one after the other in this process; in each repeat the cells run in an order drawn
 afresh (seeded), so that a slow phase of a shared machine does not fall on one cell. A cell's
 real-time factor is the simulated time over the loop's wall time
-(:func:`wbc.metrics.real_time_factor`: MuJoCo included, setup excluded); reported per cell: the
-median over the repeats, min and max, the median control step (model update + compute) and the
-loop's CPU time per step (MuJoCo, recording and the behaviour besides the step). Beside it, ``rtf_cpu``: the
-same on this thread's CPU clock, which other jobs' preemption does not inflate (``met`` judges
-the wall clock's). Before the repeats, each controller plays one short run (``--warmup`` s) so
-that compiled code is loaded and no cell pays for it.
+(:func:`wbc.metrics.real_time_factor`: MuJoCo included; setup and the log's completion after
+the loop, the true CoM of each state (:meth:`wbc.runner.record.Recorder.finish`; its cost per
+step is in the parts), excluded); reported per cell: the median over the repeats, min and max,
+the median control step (model update + compute) and the loop's CPU time per step (MuJoCo,
+recording and the behaviour besides the step). Beside it, ``rtf_cpu``: the same on this thread's
+CPU clock, which other jobs' preemption does not inflate (``met`` judges the wall clock's).
+Before the repeats, each controller plays one short run (``--warmup`` s) so that compiled code
+is loaded and no cell pays for it.
 
 With ``--parts`` (on by default), each behaviour also plays one QP run whose loop collaborators
 are timed one by one (:func:`parts`: the world's state read and step, the model update, the
@@ -88,7 +90,9 @@ def parts(task: str, controller: str, duration: float) -> dict:
     """One run with each of the loop's collaborators (:data:`PARTS`, and the fall check) timed
     per call: per part the median and p99 [µs/step]; ``loop_us``: the whole step's;
     ``own_us``: the loop's own cost per step (the whole step less the model update, the
-    controller and MuJoCo's step; median over steps). The timers add ~0.3 µs a part."""
+    controller and MuJoCo's step; median over steps); ``finish_us_per_step``: the log's
+    completion after the loop (:meth:`~wbc.runner.record.Recorder.finish`) over the steps. The
+    timers add ~0.3 µs a part."""
     import wbc.runner.loop as loop_mod
     from wbc.runner.setup import setup
 
@@ -122,11 +126,14 @@ def parts(task: str, controller: str, duration: float) -> dict:
     finally:
         loop_mod.fallen = fallen
     n = len(whole)
+    t0 = time.perf_counter()
+    s.recorder.finish()  # after the loop (not in its wall time): the true CoM of each state
+    finish_us = (time.perf_counter() - t0) / max(n, 1) * 1e6
     full = {k: np.array(v) for k, v in times.items() if len(v) == n}
     other = np.array(whole) - sum(full[k] for k in NOT_OWN)
     out = {k: stats(v, scale=1e6, suffix="") for k, v in times.items()}
     return {"steps": n, "parts_us": out, "loop_us": stats(whole, scale=1e6, suffix=""),
-            "own_us": stats(other, scale=1e6, suffix="")}
+            "own_us": stats(other, scale=1e6, suffix=""), "finish_us_per_step": finish_us}
 
 
 def measure(tasks: list[str], controllers: list[str], duration: float | None, repeats: int, seed: int = 0) -> dict:
@@ -186,7 +193,7 @@ def main() -> None:
             b = breakdown[task] = parts(task, "qp", args.parts)
             each = ", ".join(f"{k} {v['median']:.1f}" for k, v in b["parts_us"].items())
             print(f"{task:13s} qp parts (median µs/step): loop {b['loop_us']['median']:.0f}, "
-                  f"own {b['own_us']['median']:.0f}; {each}")
+                  f"own {b['own_us']['median']:.0f}; {each}; after the loop {b['finish_us_per_step']:.1f}")
     print(f"({time.time() - t0:.0f} s)")
     doc = {
         "benchmark": "the closed loop's real-time factor (simulated over the loop's wall time, MuJoCo included), "

@@ -332,6 +332,7 @@ def test_loop_parts_time_every_collaborator_and_leave_the_rest_as_own():
     # the loop's own cost: the whole step less the model update, the controller and MuJoCo's step
     assert 0.0 < b["own_us"]["median"] < b["loop_us"]["median"]
     assert b["own_us"]["median"] < b["loop_us"]["median"] - b["parts_us"]["controller.compute"]["min"]
+    assert 0.0 < b["finish_us_per_step"] < b["loop_us"]["median"]  # the log completed after the loop
 
 
 def test_reference_ratios_are_the_quotients_of_the_samples():
