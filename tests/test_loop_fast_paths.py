@@ -291,3 +291,25 @@ def test_grasp_wrench_kernel_equals_the_numpy_formula():
             continue
         K = np.linalg.solve(jac[:, :6].T, J[rows, :6].T).T
         np.testing.assert_allclose(out, K.T @ f[rows], rtol=1e-10, atol=1e-12 * np.abs(K.T @ f[rows]).max())
+
+
+def test_contact_pairs_equal_mujocos_contacts():
+    """The simulator's (robot body, environment geom) pairs against MuJoCo's contact list read
+    here, every step of a short climb (feet on the ground and hands on a rung)."""
+    s = setup(RunConfig(task="climb_ladder", controller="qp", duration=0.05))
+    loop, sim = Loop(s), s.world
+    m, d = sim.model, sim.data
+    robot_geom = m.geom_bodyid > 0
+    seen = set()
+    for i in range(s.n):
+        assert loop.step(i)
+        want = set()
+        for k in range(d.ncon):
+            g1, g2 = (int(g) for g in d.contact[k].geom)
+            if robot_geom[g1] != robot_geom[g2]:
+                rg, og = (g2, g1) if robot_geom[g2] else (g1, g2)
+                want.add((mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.geom_bodyid[rg])),
+                          mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, og) or f"geom{og}"))
+        assert sim.contact_pairs() == sorted(want)
+        seen |= want
+    assert len(seen) >= 2  # both soles on the ground at least

@@ -562,13 +562,8 @@ class Simulator(Grasping, World):
         """Sorted unique (robot body, environment geom) pairs in contact in the last step."""
         self._contacts()
         sc = self.scene
-        return sorted(
-            {
-                (sc.body_name(int(b)), sc.geom_name(int(g)))
-                for b, g in zip(self._con_body, self._con_other, strict=True)
-                if b > 0
-            }
-        )
+        ids = set(zip(self._con_body.tolist(), self._con_other.tolist(), strict=True))  # each pair's names once
+        return sorted({(sc.body_name(b), sc.geom_name(g)) for b, g in ids if b > 0})
 
     def total_contact_wrench_world(self, point) -> np.ndarray:
         """(6,) sum of every environment wrench on the robot (contacts and grasps), about
