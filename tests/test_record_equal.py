@@ -119,17 +119,21 @@ def test_recorded_placements_equal_mujoco_sites():
 def test_contact_readout_warm_up_covers_the_loop():
     """The kernels' warm-up compiles every specialisation a run uses (MuJoCo's contact fields
     are strided views), so that no compilation happens unannounced inside a run's loop."""
+    from wbc import metrics
     from wbc.runner import run
     from wbc.sim import contact_readout as cr
     from wbc.sim import step_kernels as sk
 
     cr.warm_up()
     sk.warm_up()
-    kernels = (cr.contact_forces, cr.contact_table, cr.frame_wrenches, cr.readout, cr.measure, sk.pin_state,
-               sk.step_inputs)
+    metrics.warm_up()
+    kernels = (cr.contact_forces, cr.contact_table, cr.frame_wrenches, cr.readout, cr.measure, cr.grasp_wrench,
+               sk.pin_state, sk.step_inputs, metrics.all_finite)
     before = [len(k.signatures) for k in kernels]
     res = run(RunConfig(task="stand", controller="qp", duration=0.05))
     assert res.log.touch["foot_left"].all()  # contacts were read
+    res = run(RunConfig(task="climb_ladder", controller="qp", duration=0.05))
+    assert np.abs(res.log.wrench["hand_left"][:, :3]).max() > 1.0  # a grasp's wrench was read
     assert [len(k.signatures) for k in kernels] == before
 
 
