@@ -144,3 +144,41 @@ def test_weighted_inverse_top_equals_wbc_linalg_with_top_eig(seed):
         mine = lc.weighted_inverse_top(Xh, Minv, 1e-6, X2 @ Minv @ X2.T)
         want = linalg.weighted_inverse(Xh, Minv, 1e-6, linalg.top_eig(X2, Minv))
         np.testing.assert_allclose(mine, want, atol=1e-9 * max(1.0, np.abs(want).max()))
+
+
+def _dependent_rows(rng, n: int, rank: int, k: int = 20, cond: float = 1e3) -> np.ndarray:
+    """X (n, k) of rank ``rank``: its last n − rank rows exact combinations of the first ones (a task
+    level whose rows depend on each other), X Xᵀ's nonzero eigenvalues spread over ``cond``."""
+    X = np.linalg.qr(rng.standard_normal((k, rank)))[0].T * np.logspace(0, -0.5 * np.log10(cond), rank)[:, None]
+    return np.vstack([X, rng.standard_normal((n - rank, rank)) @ X])
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_pivoted_pseudo_inverse_equals_the_eigen_one(seed):
+    """A PSD matrix of exactly dependent rows: the pivoted-Cholesky pseudo-inverse (no
+    eigen-decomposition) keeps the same eigenvalues as ``wbc.linalg``'s eigh cut and equals its
+    pseudo-inverse; a spectrum with a value between round-off and the cut (or at the cut) is left
+    to the eigen-decomposition (``ok`` False); full-rank and dependent inputs of ``spd_inverse``
+    and ``weighted_inverse`` equal the reference's."""
+    rng = np.random.default_rng(seed)
+    for n, rank in ((9, 8), (15, 13), (6, 6)):
+        X = _dependent_rows(rng, n, rank)
+        G = X @ X.T
+        w = np.linalg.eigvalsh(G)
+        ok, B = lc.psd_pinv_clear(G, 1e-8, w[-1], w[-1])
+        assert ok and B.shape == (n, rank)
+        _, want = linalg.spd_inverse_solve(G, np.eye(n), 1e-8)
+        np.testing.assert_allclose(B @ B.T, want, atol=1e-10 * np.abs(want).max())
+        np.testing.assert_allclose(lc.spd_inverse(G, 1e-8, 0.0), want, atol=1e-10 * np.abs(want).max())
+    Q = np.linalg.qr(rng.standard_normal((8, 8)))[0]
+    for small in (1e-11, 1e-8, 3e-8):  # below the cut but above round-off; at it; just above it
+        G = (Q * np.r_[np.ones(7), small]) @ Q.T
+        assert not lc.psd_pinv_clear(G, 1e-8, 1.0, 1.0)[0]
+        _, want = linalg.spd_inverse_solve(G, np.eye(8), 1e-8)
+        np.testing.assert_allclose(lc.spd_inverse(G, 1e-8, 0.0), want, atol=1e-9 * np.abs(want).max())
+    Minv = _spd(rng, 32, 1e4)
+    X = _dependent_rows(rng, 9, 7, 32)
+    mine = lc.weighted_inverse(X, Minv, 1e-6, -1.0)
+    want = linalg.weighted_inverse(X, Minv, 1e-6)
+    np.testing.assert_allclose(mine, want, atol=1e-10 * np.abs(want).max())
+    assert np.linalg.matrix_rank(mine, 1e-8 * np.abs(mine).max()) == 7

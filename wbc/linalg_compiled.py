@@ -132,6 +132,9 @@ def spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
     dmin, dmax = chol(M, L)
     if dmin > 0.0 and dmin * dmin > rcond * max(dmax * dmax, scale) * CHOL_PIVOT_MARGIN:
         return chol_inverse(L)
+    ok, B = psd_pinv_clear(M, rcond, max(_diag_max(M), scale), max(psd_top_bound(M), scale))
+    if ok:  # a clear rank deficiency (rows that depend on each other exactly)
+        return B @ np.ascontiguousarray(B.T)
     w, V = np.linalg.eigh(M)
     thr = rcond * max(w.max(), scale, TINY)
     out = np.zeros((n, n))
@@ -306,6 +309,15 @@ def pinv(M, rcond, ref):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def _diag_max(G):  # pragma: no cover - compiled
+    """max_i G[i, i] of a symmetric PSD G (r, r): a lower bound of its largest eigenvalue."""
+    top = 0.0
+    for i in range(G.shape[0]):
+        top = max(top, G[i, i])
+    return top
+
+
+@njit(cache=True, error_model="numpy")
 def psd_top_bound(G):  # pragma: no cover - compiled
     """min(trace, ‖G‖_∞) of a symmetric PSD G (r, r): an upper bound of its largest eigenvalue."""
     trace, top = 0.0, 0.0
@@ -336,6 +348,15 @@ def _weighted(X, Minv, rcond, ref, G0):  # pragma: no cover - compiled
         if np.isfinite(low) and low > RANK_MARGIN * rcond * max(top, TINY):
             return MX @ Gi
     if G0.shape[0]:
+        t_lo, t_hi = _diag_max(G0), psd_top_bound(G0)
+    elif ref < 0:
+        t_lo, t_hi = _diag_max(G), psd_top_bound(G)
+    else:
+        t_lo = t_hi = ref
+    ok, B = psd_pinv_clear(G, rcond, t_lo, t_hi)
+    if ok:  # a clear rank deficiency: (X M⁻¹ Xᵀ)⁺ = B Bᵀ
+        return (MX @ B) @ np.ascontiguousarray(B.T)
+    if G0.shape[0]:
         ref = np.linalg.eigvalsh(G0)[-1]
     w, V = np.linalg.eigh(G)
     top = w[-1] if ref < 0 else ref
@@ -362,3 +383,81 @@ def weighted_inverse_top(X, Minv, rcond, G0):  # pragma: no cover - compiled
     X0 M⁻¹ X0ᵀ of an unprojected X0), bounded by :func:`psd_top_bound` for the Cholesky shortcut
     and computed (eigvalsh) only where the shortcut does not decide."""
     return _weighted(X, Minv, rcond, -1.0, G0)
+
+
+#: the largest norm of the Schur complement that :func:`psd_pinv_clear` drops, over n ε times
+#: the reference's lower bound: a rounding-level remainder (an exact dependency between rows), so
+#: that dropping it moves M⁺ no more than the eigen-decomposition's own round-off does
+ROUNDOFF_NULL = 64.0
+
+
+@njit(cache=True, error_model="numpy")
+def pivoted_chol(M, stop):  # pragma: no cover - compiled
+    """Diagonally pivoted Cholesky of a symmetric PSD M (n, n): (L (n, r), ‖E‖_F), M = L Lᵀ + E with
+    E the Schur complement left, stopping where every diagonal of E is at or below ``stop`` (L's rows
+    in M's order, its columns in pivot order)."""
+    n = M.shape[0]
+    S = M.copy()
+    L = np.zeros((n, n))
+    done = np.zeros(n, dtype=np.bool_)
+    r = 0
+    for _ in range(n):
+        p, top = -1, stop
+        for i in range(n):
+            if not done[i] and S[i, i] > top:
+                p, top = i, S[i, i]
+        if p < 0:
+            break
+        d = np.sqrt(top)
+        done[p] = True
+        for i in range(n):
+            if not done[i]:
+                L[i, r] = S[i, p] / d
+        L[p, r] = d
+        for i in range(n):
+            if not done[i]:
+                a = L[i, r]
+                for j in range(n):
+                    if not done[j]:
+                        S[i, j] -= a * L[j, r]
+        r += 1
+    rest = 0.0  # ‖E‖_F >= ‖E‖₂, E's entries those of S left (round-off may leave E indefinite)
+    for i in range(n):
+        if not done[i]:
+            for j in range(n):
+                if not done[j]:
+                    rest += S[i, j] * S[i, j]
+    return np.ascontiguousarray(L[:, :r]), np.sqrt(rest)
+
+
+@njit(cache=True, error_model="numpy")
+def psd_pinv_clear(M, rcond, t_lo, t_hi):  # pragma: no cover - compiled
+    """(ok, B (n, r)) with M⁺ = B Bᵀ, the pseudo-inverse of a symmetric PSD M (n, n) that drops its
+    eigenvalues at or below rcond · t, where t (the cut's reference) is known to lie in
+    [t_lo, t_hi], without an eigen-decomposition, where the split is clear: a pivoted Cholesky
+    M = L Lᵀ + E (:func:`pivoted_chol`) whose remainder E is at round-off (trace E <=
+    ROUNDOFF_NULL n ε t_lo, so below the cut, every dropped eigenvalue <= ‖E‖ by Weyl) and whose
+    kept part has every eigenvalue (>= λ_min(LᵀL) >= 1/min(‖(LᵀL)⁻¹‖_F, ‖(LᵀL)⁻¹‖_∞)) above
+    RANK_MARGIN times the cut at t_hi. Then (L Lᵀ)⁺ = L (LᵀL)⁻² Lᵀ = B Bᵀ, B = L (LᵀL)⁻¹, and the
+    eigenvalues kept are the reference's. ``ok`` False otherwise (the caller takes the
+    eigen-decomposition)."""
+    n = M.shape[0]
+    floor = ROUNDOFF_NULL * n * 2.220446049250313e-16 * max(t_lo, TINY)
+    if not floor * RANK_MARGIN < rcond * t_lo:  # a cut at round-off: only the eigenvalues tell
+        return False, np.zeros((n, 0))
+    L, rest = pivoted_chol(M, floor / n)
+    r = L.shape[1]
+    if rest > floor or r == 0:
+        return False, L
+    C = np.ascontiguousarray(L.T) @ L
+    Lc = np.empty((r, r))
+    if not chol(C, Lc)[0] > 0.0:
+        return False, L
+    Ci = chol_inverse(Lc)
+    inv_inf = 0.0
+    for i in range(r):
+        inv_inf = max(inv_inf, np.sum(np.abs(Ci[i])))
+    low = 1.0 / max(min(np.sqrt(np.sum(Ci * Ci)), inv_inf), TINY)
+    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * max(t_hi, TINY)):
+        return False, L
+    return True, L @ Ci
