@@ -182,3 +182,31 @@ def test_pivoted_pseudo_inverse_equals_the_eigen_one(seed):
     want = linalg.weighted_inverse(X, Minv, 1e-6)
     np.testing.assert_allclose(mine, want, atol=1e-10 * np.abs(want).max())
     assert np.linalg.matrix_rank(mine, 1e-8 * np.abs(mine).max()) == 7
+
+
+@pytest.mark.parametrize("name", ["talos", "g1", "icub", "talos_full"])
+def test_tree_inverse_equals_pinocchio_and_numpy(name):
+    """A⁻¹ along the kinematic tree (Featherstone's LTL) against pinocchio's own sparse Cholesky
+    (``pin.cholesky.computeMinv``) and numpy's dense inverse, at seeded states; a joint left with
+    no inertia is reported (``ok`` False), never inverted."""
+    import pinocchio as pin
+
+    import wbc
+
+    r = wbc.load_robot(name)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        q = r.q_nominal.copy()
+        q[r.nq - r.na:] += rng.uniform(-0.3, 0.3, r.na)
+        r.update(q, rng.standard_normal(r.nv))
+        ok, Ainv = lc.tree_inverse(r.A, r.dof_tree[0], r.dof_tree[1])
+        assert ok and np.array_equal(Ainv, Ainv.T)
+        pin.cholesky.decompose(r.model, r.data)
+        for want in (pin.cholesky.computeMinv(r.model, r.data), np.linalg.inv(r.A)):
+            np.testing.assert_allclose(Ainv, want, atol=1e-12 * np.abs(want).max())
+    bad = r.A.copy()
+    j = r.nv - 1  # a leaf joint: its row and column zeroed (a massless link, no armature)
+    bad[j, :] = bad[:, j] = 0.0
+    assert not lc.tree_inverse(bad, r.dof_tree[0], r.dof_tree[1])[0]
+    bad[j, j] = 1e-14 * np.abs(r.A).max()  # not zero, but far below INERTIA_RCOND's pivot test
+    assert not lc.tree_inverse(bad, r.dof_tree[0], r.dof_tree[1])[0]

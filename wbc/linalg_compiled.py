@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .linalg import CHOL_PIVOT_MARGIN, TINY
+from .linalg import CHOL_PIVOT_MARGIN, INERTIA_RCOND, TINY
 
 #: the factor by which a compiled shortcut asks a spectrum to clear a cut (else the exact
 #: decomposition decides): the bounds are exact inequalities, so any factor above 1 keeps the
@@ -84,6 +84,85 @@ def lower_gram(Li):  # pragma: no cover - compiled
 def chol_inverse(L):  # pragma: no cover - compiled
     """M⁻¹ (n, n) from M's lower Cholesky factor L: (L⁻¹)ᵀ L⁻¹, symmetric."""
     return lower_gram(tri_inverse(L))
+
+
+@njit(cache=True, error_model="numpy")
+def tree_inverse(A, parent, sub_end):  # pragma: no cover - compiled
+    """(ok, A⁻¹ (n, n)) of a joint-space inertia A (n, n) by its factor along the kinematic tree:
+    A = Lᵀ L with L lower triangular and row k's entries on k's ancestors only (Featherstone's LTL
+    factorisation, Rigid Body Dynamics Algorithms §6.5: no fill-in), L⁻¹ of the same pattern, and
+    A⁻¹ = L⁻¹ L⁻ᵀ = Σ_c t_c t_cᵀ with t_c column c of L⁻¹, nonzero on c's subtree only.
+    ``parent`` (n,): each row's parent row (-1 at a root; pinocchio's ``data.parents_fromRow``),
+    ``sub_end`` (n,): one past the last row of each row's subtree (``k + data.nvSubtree_fromRow[k]``).
+
+    ``ok`` False where a pivot is not positive or where A might be near-singular for a dense
+    Cholesky's pivot test (``wbc.linalg.inertia_chol``): its squared pivots lie in [λmin, λmax],
+    so 1/min(‖A⁻¹‖_F, ‖A⁻¹‖_∞) > INERTIA_RCOND · min(trace A, ‖A‖_∞) · RANK_MARGIN vouches for it."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for k in range(n):  # A's lower triangle along the tree
+        i = k
+        while i >= 0:
+            L[k, i] = A[k, i]
+            i = parent[i]
+    for k in range(n - 1, -1, -1):  # leaves first
+        if not L[k, k] > 0.0:
+            return False, L
+        a = np.sqrt(L[k, k])
+        L[k, k] = a
+        i = parent[k]
+        while i >= 0:
+            L[k, i] /= a
+            i = parent[i]
+        i = parent[k]
+        while i >= 0:
+            lki = L[k, i]
+            j = i
+            while j >= 0:
+                L[i, j] -= lki * L[k, j]
+                j = parent[j]
+            i = parent[i]
+    T = np.zeros((n, n))  # L⁻¹ transposed, T[c, a] = (L⁻¹)[a, c]: by rows a, ancestors first
+    for a in range(n):
+        inv = 1.0 / L[a, a]
+        T[a, a] = inv
+        p = parent[a]
+        while p >= 0:
+            lap = L[a, p]
+            c = p
+            while c >= 0:
+                T[c, a] -= lap * T[c, p]
+                c = parent[c]
+            p = parent[p]
+        c = parent[a]
+        while c >= 0:
+            T[c, a] *= inv
+            c = parent[c]
+    r0 = 0  # the leading chain whose subtrees are every row (a floating base): one product
+    while r0 < n and sub_end[r0] == n:
+        r0 += 1
+    Tb = np.ascontiguousarray(T[:r0])
+    Ainv = np.ascontiguousarray(Tb.T) @ Tb if r0 else np.zeros((n, n))
+    for c in range(r0, n):  # the lower triangle of the other t_c t_cᵀ
+        for a in range(c, sub_end[c]):
+            v = T[c, a]
+            for b in range(c, a + 1):
+                Ainv[a, b] += v * T[c, b]
+    for i in range(n):
+        for j in range(i):
+            Ainv[j, i] = Ainv[i, j]
+    trace, a_inf, inv_sq, inv_inf = 0.0, 0.0, 0.0, 0.0
+    for i in range(n):
+        trace += A[i, i]
+        ra, ri = 0.0, 0.0
+        for j in range(n):
+            ra += abs(A[i, j])
+            ri += abs(Ainv[i, j])
+            inv_sq += Ainv[i, j] * Ainv[i, j]
+        a_inf = max(a_inf, ra)
+        inv_inf = max(inv_inf, ri)
+    low = 1.0 / max(min(np.sqrt(inv_sq), inv_inf), TINY)
+    return bool(low > INERTIA_RCOND * min(trace, a_inf) * RANK_MARGIN), Ainv
 
 
 @njit(cache=True, error_model="numpy")

@@ -93,6 +93,11 @@ class RobotModel:
         self.na = self.nv - self.n_base
         self.S = np.zeros((self.na, self.nv))
         self.S[:, self.n_base :] = np.eye(self.na)
+        #: (2, nv) int64: each velocity row's parent row (-1 at a root), and one past the last row
+        #: of its subtree (pinocchio's ``data.parents_fromRow``, ``nvSubtree_fromRow``): the
+        #: sparsity of A that ``wbc.linalg_compiled.tree_inverse`` factors along
+        subtree_end = np.arange(self.nv) + np.array(self.data.nvSubtree_fromRow)
+        self.dof_tree = np.array([list(self.data.parents_fromRow), subtree_end], dtype=np.int64)
         self.joint_names: list[str] = [
             model.names[j] for j in range(2 if self.floating else 1, model.njoints)
         ]

@@ -8,13 +8,16 @@ terms with ``wbc.dynamics`` and takes W⁺ from ``wbc.linalg.pinv_sym``). The tw
 by ``tests/test_analytic_fast.py``. The dense linear algebra is ``wbc.linalg_compiled``'s.
 
 Factorisations, each done once per step, all by compiled loops (no LAPACK call on the usual
-path): a Cholesky of A (nv), A⁻¹ from its triangular inverse (then Jc A⁻¹ and the levels' J Φ by
-row products that skip the Jacobians' structural zeros); a Cholesky of Λc⁻¹ (m); a Cholesky of
-each level's J Φ Jᵀ (an eigen-decomposition pseudo-inverse where its pivots say it is
-near-singular, as ``wbc.linalg.spd_inverse_solve`` decides); Householder QRs of Jc,b (m, n_base)
-and of Jc,uᵀ N (k, z); a Cholesky of W + Z Zᵀ; in the motion torque, a Cholesky of each level's
-X W⁺ Xᵀ and a QR of the internal-force rows, each only where exact bounds show every eigenvalue
-or singular value clear of its cut (``wbc.linalg_compiled.weighted_inverse``, ``pinv``; else the
+path): A's factor along the kinematic tree (``RobotModel.dof_tree``: A = Lᵀ L without fill-in)
+and A⁻¹ from it (then Jc A⁻¹ and the levels' J Φ by row products that skip the Jacobians'
+structural zeros); a Cholesky of Λc⁻¹ (m); a Cholesky of each level's J Φ Jᵀ, or where its pivots
+say it is singular (rows that depend on each other, as the behaviours' CoM + torso + pelvis level
+in double support) a pivoted Cholesky whose remainder is at round-off (an eigen-decomposition
+pseudo-inverse where neither decides, as ``wbc.linalg.spd_inverse_solve``'s); Householder QRs of
+Jc,b (m, n_base) and of Jc,uᵀ N (k, z); a Cholesky of W + Z Zᵀ; in the motion torque, a Cholesky
+(or that pivoted Cholesky) of each level's X W⁺ Xᵀ and a QR of the internal-force rows, each only
+where exact bounds show every eigenvalue or singular value clear of its cut
+(``wbc.linalg_compiled.weighted_inverse``, ``psd_pinv_clear``, ``pinv``; else the
 eigen-decomposition or SVD that the reference uses).
 
 W⁺ by one Cholesky. With Γ = Sᵀτ and Φ = A⁻¹ (I − Pc) (10), Φ x = 0 exactly for x in range(Jcᵀ)
@@ -54,6 +57,7 @@ from ..linalg_compiled import (
     rows_matmul,
     spd_inverse,
     sym_sub_product,
+    tree_inverse,
     upper_inverse,
     weighted_inverse,
     weighted_inverse_top,
@@ -75,18 +79,31 @@ STATUS = {
 
 
 @njit(cache=True, error_model="numpy")
-def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
+def _inertia_inverse(A, tree):  # pragma: no cover - compiled
+    """(ok, A⁻¹): along the kinematic tree (``tree`` (2, nv): ``RobotModel.dof_tree``,
+    :func:`~wbc.linalg_compiled.tree_inverse`), or by a dense Cholesky where ``tree`` is None; ``ok``
+    False where A might be near-singular (the reference then adds a rotor-inertia floor)."""
+    if tree is None:
+        nv = A.shape[0]
+        L = np.empty((nv, nv))
+        dmin, dmax = chol(A, L)
+        if not (dmin > 0.0 and dmin * dmin > INERTIA_RCOND * dmax * dmax):
+            return False, L
+        return True, chol_inverse(L)
+    return tree_inverse(A, tree[0], tree[1])
+
+
+@njit(cache=True, error_model="numpy")
+def contact_terms(A, b, g, Jc, dJc, nb, tree=None):  # pragma: no cover - compiled
     """(status, Phi (nv, nv), AinvJcT (nv, m), Lambda_c (m, m), JcbarT (m, nv), mu_c (m,), p_c (m,),
     qdd0 (nv,)): the contact dynamics (5)-(10) of A (nv, nv), b, g (nv,), Jc (m, nv), J̇c v (m,);
-    ``nb`` base rows. ``status`` 1: A near-singular, 2: Λc⁻¹ near-singular (the other outputs are
-    then not meaningful)."""
+    ``nb`` base rows; ``tree``: A's sparsity (:func:`_inertia_inverse`). ``status`` 1: A
+    near-singular, 2: Λc⁻¹ near-singular (the other outputs are then not meaningful)."""
     nv = A.shape[0]
     m = Jc.shape[0]
-    L = np.empty((nv, nv))
-    dmin, dmax = chol(A, L)
-    if not (dmin > 0.0 and dmin * dmin > INERTIA_RCOND * dmax * dmax):
-        return 1, L, np.zeros((nv, m)), np.zeros((m, m)), np.zeros((m, nv)), np.zeros(m), np.zeros(m), b
-    Ainv = chol_inverse(L)
+    ok, Ainv = _inertia_inverse(A, tree)
+    if not ok:
+        return 1, Ainv, np.zeros((nv, m)), np.zeros((m, m)), np.zeros((m, nv)), np.zeros(m), np.zeros(m), b
     bg = b + g
     if m == 0:
         return (0, Ainv, np.zeros((nv, 0)), np.zeros((0, 0)), np.zeros((0, nv)), np.zeros(0), np.zeros(0),
@@ -388,7 +405,8 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
 
 
 @njit(cache=True, error_model="numpy")
-def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_col, rank_tol, rcond, iprm, tau_max):
+def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_col, rank_tol, rcond, iprm, tau_max,
+                tree=None):
     # pragma: no cover - compiled
     """Steps 1-5 of the step in one call (``AnalyticController._solve``'s fast path): the contact
     dynamics (:func:`contact_terms`), each strict level's X, F (:func:`level_terms`), W⁺ and null(W)
@@ -401,7 +419,7 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     :func:`motion_torque`'s; C, d, fz_col: the contact conditions (:func:`clamp`). ``rcond``: the
     task, posture, internal and weighted thresholds, clamp margin, regularisation, violation and
     new-violation tolerances; ``iprm``: (clamp on, clamp iterations); ``tau_max`` (k,) the torque
-    limits [N·m].
+    limits [N·m]; ``tree``: A's sparsity (``RobotModel.dof_tree``; None: a dense Cholesky of A).
 
     Returns (status, τ (k,), active rows, max |X Δτ| of the clamp, q̈ (nv,) at τ (10), max |f* − J̇v|
     over the strict rows, the joints with |τ_j| > τ_max,j (−1: τ is not finite), z = dim null(W),
@@ -413,7 +431,7 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     nv = A.shape[0]
     k = nv - nb
     rs = lev[lev.shape[0] - 1]
-    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, b, g, Jc, dJc, nb)
+    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, b, g, Jc, dJc, nb, tree)
     e1 = np.zeros(0)
     if st:
         return st, np.zeros(k), 0, 0.0, qdd0, 0.0, 0, 0, e1
@@ -493,7 +511,8 @@ def warm_up() -> None:
     A = B @ B.T + nv * np.eye(nv)
     Jc = rng.standard_normal((m, nv))
     z = np.zeros(nv)
-    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, z, z, Jc, np.zeros(m), nb)
+    chain = np.array([np.arange(nv) - 1, np.full(nv, nv)])  # a chain: every row the parent of the next
+    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, z, z, Jc, np.zeros(m), nb, chain)
     level_terms(Phi, AJ, Lc, np.zeros(m), z, z, np.ones((1, nv)), np.zeros(1), np.zeros(1), nb)
     W = np.ascontiguousarray(Phi[nb:, nb:])
     k = nv - nb
@@ -516,7 +535,7 @@ def warm_up() -> None:
     rcond = np.array([1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6])
     first_solve(A, z, z, Jc, np.zeros(m), nb, Jt, np.ones(2), np.array([0, 1]), np.array([[1, 2, 0]]),
                 np.zeros((0, m)), np.zeros(0), np.zeros((0, m)), Cc, -np.ones(2 * m), np.zeros(2 * m, dtype=np.int64),
-                1e-8, rcond, np.array([1, 8]), np.ones(k))
+                1e-8, rcond, np.array([1, 8]), np.ones(k), chain)
 
 
 def restricted_pinv(W_f: np.ndarray, Z: np.ndarray, free: np.ndarray, rank_tol: float):

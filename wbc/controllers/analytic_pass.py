@@ -31,12 +31,13 @@ from .analytic_kernel import clamp, first_solve, motion_torque, pinv_null, restr
 
 @njit(cache=True, error_model="numpy")
 def first_step(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, va_on, geo, flags, offsets, mom, rowflag, axes, ci,
-               C, d, fz_col, rank_tol, rcond, iprm, tau_max):  # pragma: no cover - compiled
+               C, d, fz_col, rank_tol, rcond, iprm, tau_max, tree):  # pragma: no cover - compiled
     """The fast path's steps 1-5 in one call: the V.A rows (where ``va_on``: ``va_axes`` and
     ``va_rows`` of the contacts' placements ``geo`` (n, 4, 3): the centre, then the rotation's rows
     (the compiled terms'), with their layout (flags, offsets, mom, rowflag;
     ``wbc.internal_forces.va_layout``) into ``axes`` (n, 3) and ``ci`` (2n, m); else ``ci`` is the
-    rows themselves), then ``first_solve`` on them (its arguments otherwise). Returns first_solve's
+    rows themselves), then ``first_solve`` on them (its arguments otherwise, ``tree`` A's sparsity,
+    ``RobotModel.dof_tree``). Returns first_solve's
     outputs (its flat terms array with the wrenches G τ + f0 (9): ``unpack_terms``), then the
     number of V.A rows in ``ci``."""
     if va_on:
@@ -46,7 +47,7 @@ def first_step(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, va_on, geo, flag
         Ci = ci[:ci.shape[0]]
     st, tau, n_active, err, qdd, scale, n_over, nz, out = first_solve(
         A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, np.ascontiguousarray(Ci), C, d, fz_col, rank_tol, rcond,
-        iprm, tau_max)
+        iprm, tau_max, tree)
     return st, tau, n_active, err, qdd, scale, n_over, nz, out, Ci.shape[0]
 
 
@@ -134,7 +135,7 @@ def warm_up() -> None:
                    np.zeros((0, m)), np.zeros(0), va_on, geo, i2, np.array([0, 3]), mom, i2, np.zeros((2, 3)),
                    np.zeros((4, m)), np.vstack([np.eye(m), -np.eye(m)]), -np.ones(2 * m),
                    np.zeros(2 * m, dtype=np.int64), 1e-8, np.array([1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6]),
-                   np.array([1, 8]), np.ones(nv - 6))
+                   np.array([1, 8]), np.ones(nv - 6), np.array([np.arange(nv) - 1, np.full(nv, nv)]))
     Cc = np.vstack([np.eye(m), -np.eye(m)])
     resolve_pass(W, PhiS, G, np.zeros(m), np.zeros(nv), X, np.zeros(1), np.array([0, 1]), np.ones((1, nv)),
                  np.zeros(1), np.zeros(1), np.array([[0, 1, 0]]), np.zeros((k, 0)), free, tau, np.zeros((0, m)),

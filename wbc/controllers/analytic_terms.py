@@ -262,7 +262,7 @@ def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     st, tau, n_active, err, qdd, scale, n_over, nz, out, n_ci = first_step(
         robot.A, robot.b, robot.g, rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev, rows.post, Cf, tf,
         va_on, geo, flags, offsets, mom, rowflag, axes, ci, C, d, fz, ctrl.rank_tol, ctrl._rcond,
-        _iprm(clamp_on, ctrl.clamp_iterations), robot.tau_max)
+        _iprm(clamp_on, ctrl.clamp_iterations), robot.tau_max, robot.dof_tree)
     if st:
         return STATUS[st]
     ctrl._ci = ci[:n_ci]
