@@ -58,3 +58,36 @@ def test_dependent_rows_take_the_pivoted_inverse_and_equal_the_reference(name, d
     _report(record_property, f"fast_vs_reference_rel_dependent[{name}]", worst)
     assert shortcut == 6
     assert worst <= TOL
+
+
+@pytest.mark.parametrize("name", ["talos", "g1"])
+def test_force_task_with_internal_forces_equals_the_reference(name, record_property):
+    """The wipe behaviour's contact set: both feet and a hand on a pane (its whole wrench set by a
+    contact-force task, the section V.A rows between the feet; on odd seeds a foot's whole wrench
+    set too, so that the force tasks leave the V.A rows no freedom). The internal-force step inverts the
+    V.A rows in the force task's null space relative to the unprojected rows' largest singular
+    value; the fast path bounds it (‖·‖_F) for its QR shortcut: torques equal the reference's.
+    The contact conditions' clamp (35)-(40) is off and the torque limits lifted: on these made-up
+    states it would bind twenty rows, where the reference itself moves beyond TOL at round-off
+    (``tests/test_analytic_fast.py`` covers the clamp)."""
+    r = wbc.load_robot(name)
+    r.tau_max = np.full(r.na, np.inf)
+    worst = 0.0
+    for seed in range(6):
+        q, v = _state(r, seed)
+        r.update(q, v)
+        hand = wbc.PlaneContact(r.hand("right"), 0.04, 0.04, mu=0.6)
+        hand.internal_force_choice = False
+        contacts = [*_feet(r), hand]
+        push = wbc.ContactForceTask(hand, [0.0, 0.0, 20.0 + 5.0 * seed, 0.0, 0.0, 0.0], weight=1.0)
+        tasks = [*_tasks(r, seed), push, wbc.PostureTask(r)]
+        if seed % 2:  # the lighter foot's whole wrench set too (wipe's split): V.A is left no freedom
+            tasks.append(wbc.ContactForceTask(contacts[1], [0.0, 0.0, 150.0, 0.0, 0.0, 0.0], weight=1.0))
+        fast = AnalyticController(reaction_force_control=False).compute(r, contacts, tasks)
+        ref = AnalyticController(fast=False, reaction_force_control=False).compute(r, contacts, tasks)
+        assert fast.info["path"] == "fast" and ref.info["path"] == "reference"
+        worst = max(worst, float(np.max(np.abs(fast.tau - ref.tau))) / (1.0 + float(np.max(np.abs(ref.tau)))))
+        for wf, wr in zip(fast.wrenches, ref.wrenches, strict=True):  # the expected contact wrenches (9)
+            np.testing.assert_allclose(wf, wr, atol=1e-7 * (1.0 + np.abs(wr).max()))
+    _report(record_property, f"fast_vs_reference_rel_force_task[{name}]", worst)
+    assert worst <= TOL

@@ -107,7 +107,7 @@ def test_pinv_equals_the_svd_pseudo_inverse(shape, seed):
     p = min(shape)
     for s in (np.logspace(0, -3, p), np.r_[np.ones(p - 1), 1e-12], np.r_[np.ones(p - 1), 2e-8]):
         M = np.ascontiguousarray((U[:, :p] * s) @ Vt[:p])
-        ok, _ = lc._qr_pinv(M, 1e-8, -1.0)
+        ok, _ = lc.qr_pinv(M, 1e-8, -1.0)
         assert ok == (s.min() > 1e-7)  # the shortcut only where every value clearly clears the cut
         for ref in (-1.0, 10.0):
             mine = lc.pinv(M, 1e-8, ref)

@@ -350,7 +350,7 @@ def left_null(B):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _qr_pinv(M, rcond, ref):  # pragma: no cover - compiled
+def qr_pinv(M, rcond, ref):  # pragma: no cover - compiled
     """(ok, M⁺ (n, m)) of M (m, n) by a Householder QR of M or Mᵀ (the taller), where every
     singular value is clearly above the cut rcond · (ref, or the largest if ref < 0): σ_min >=
     1/‖R⁻¹‖_F above RANK_MARGIN times the cut at σ_max <= ‖R‖_F. ``ok`` False otherwise."""
@@ -372,10 +372,10 @@ def _qr_pinv(M, rcond, ref):  # pragma: no cover - compiled
 def pinv(M, rcond, ref):  # pragma: no cover - compiled
     """``wbc.linalg.pinv``: the pseudo-inverse (n, m) of M (m, n), singular values at or below
     rcond · (ref, or the largest if ref < 0) dropped: by a QR where every singular value is clearly
-    kept (:func:`_qr_pinv`), else by an SVD."""
+    kept (:func:`qr_pinv`), else by an SVD."""
     if M.shape[0] == 0 or M.shape[1] == 0:
         return np.zeros((M.shape[1], M.shape[0]))
-    ok, P = _qr_pinv(M, rcond, ref)  # every singular value kept, clearly: M⁺ by a QR
+    ok, P = qr_pinv(M, rcond, ref)  # every singular value kept, clearly: M⁺ by a QR
     if ok:
         return P
     U, s, Vt = np.linalg.svd(M, full_matrices=False)

@@ -54,6 +54,7 @@ from ..linalg_compiled import (
     orthonormal_columns,
     pinv,
     q_columns,
+    qr_pinv,
     rows_matmul,
     spd_inverse,
     sym_sub_product,
@@ -345,11 +346,23 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
         N = N - Mp @ M
     if Ci.shape[0]:
         CGZ = Ci @ GZ
-        ref = -1.0
-        if Cf.shape[0]:  # relative to the unprojected rows
-            ref = np.linalg.svd(CGZ)[1][0] if CGZ.size else 0.0
-        CGZN = CGZ @ N if Cf.shape[0] else CGZ  # N = I without force tasks
-        z = z + N @ (pinv(CGZN, internal_rcond, ref) @ (-(Ci @ (f_task + GZ @ z))))
+        if Cf.shape[0]:  # the cut relative to the unprojected rows' largest singular value
+            CGZN = CGZ @ N
+            # the cut at σ_max(CGZ), within [‖CGZ‖_F / √min(shape), ‖CGZ‖_F]: where ‖CGZN‖_F is clearly
+            # below it every value is dropped (the force tasks leave V.A no freedom); where every
+            # value clears it, a QR; else the SVDs
+            top = np.sqrt(np.sum(CGZ * CGZ))
+            low = top / np.sqrt(max(min(CGZ.shape[0], CGZ.shape[1]), 1))
+            ok = False
+            if np.sqrt(np.sum(CGZN * CGZN)) * RANK_MARGIN < internal_rcond * low:
+                ok, P = True, np.zeros((CGZN.shape[1], CGZN.shape[0]))
+            elif CGZN.size:
+                ok, P = qr_pinv(CGZN, internal_rcond, top)
+            if not ok:
+                P = pinv(CGZN, internal_rcond, np.linalg.svd(CGZ)[1][0] if CGZ.size else 0.0)
+        else:  # N = I without force tasks
+            P = pinv(CGZ, internal_rcond, -1.0)
+        z = z + N @ (P @ (-(Ci @ (f_task + GZ @ z))))
     return tau + Z @ z
 
 
