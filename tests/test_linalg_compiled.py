@@ -210,3 +210,21 @@ def test_tree_inverse_equals_pinocchio_and_numpy(name):
     assert not lc.tree_inverse(bad, r.dof_tree[0], r.dof_tree[1])[0]
     bad[j, j] = 1e-14 * np.abs(r.A).max()  # not zero, but far below INERTIA_RCOND's pivot test
     assert not lc.tree_inverse(bad, r.dof_tree[0], r.dof_tree[1])[0]
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_pinv_between_bounds_equals_the_exact_cut(seed):
+    """A cut reference known only within bounds: where every singular value is clear of the cut's
+    range (one at round-off, the others well above), one SVD gives ``wbc.linalg.pinv`` at the exact
+    reference; a value inside the range is left to the exact cut (``ok`` False)."""
+    rng = np.random.default_rng(seed)
+    U = np.linalg.qr(rng.standard_normal((4, 4)))[0]
+    Vt = np.linalg.qr(rng.standard_normal((6, 6)))[0][:4]
+    ref = 3.0
+    for s, clear in ((np.array([2.0, 1.0, 0.5, 1e-17]), True), (np.array([2.0, 1.0, 2.5e-8, 0.0]), False)):
+        M = np.ascontiguousarray((U * s) @ Vt)
+        ok, P = lc.pinv_between(M, 1e-8, ref / 2, ref * 2)
+        assert ok == clear
+        if ok:
+            want = linalg.pinv(M, 1e-8, ref)
+            np.testing.assert_allclose(P, want, atol=1e-12 * np.abs(want).max())

@@ -388,6 +388,26 @@ def pinv(M, rcond, ref):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def pinv_between(M, rcond, ref_lo, ref_hi):  # pragma: no cover - compiled
+    """(ok, M⁺ (n, m)) of M (m, n), singular values at or below rcond · ref dropped, for a reference
+    ref known only to lie in [ref_lo, ref_hi]: by one SVD of M, ``ok`` where every singular value
+    is clear of [rcond · ref_lo, rcond · ref_hi] by RANK_MARGIN (then the cut at the exact ref keeps
+    the same ones); else the caller cuts at the exact ref (:func:`pinv`)."""
+    U, s, Vt = np.linalg.svd(M, full_matrices=False)
+    lo, hi = rcond * max(ref_lo, TINY), rcond * max(ref_hi, TINY)
+    n_keep = 0
+    for v in s:
+        if v > hi * RANK_MARGIN:
+            n_keep += 1
+        elif not v * RANK_MARGIN < lo:
+            return False, np.zeros((M.shape[1], M.shape[0]))
+    Vs = np.ascontiguousarray(Vt[:n_keep].T)  # (n, kept) / s; s is sorted, the kept ones first
+    for c in range(n_keep):
+        Vs[:, c] /= s[c]
+    return True, Vs @ np.ascontiguousarray(U[:, :n_keep].T)
+
+
+@njit(cache=True, error_model="numpy")
 def _diag_max(G):  # pragma: no cover - compiled
     """max_i G[i, i] of a symmetric PSD G (r, r): a lower bound of its largest eigenvalue."""
     top = 0.0

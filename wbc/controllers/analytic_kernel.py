@@ -53,6 +53,7 @@ from ..linalg_compiled import (
     left_null,
     orthonormal_columns,
     pinv,
+    pinv_between,
     q_columns,
     qr_pinv,
     rows_matmul,
@@ -350,7 +351,7 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
             CGZN = CGZ @ N
             # the cut at σ_max(CGZ), within [‖CGZ‖_F / √min(shape), ‖CGZ‖_F]: where ‖CGZN‖_F is clearly
             # below it every value is dropped (the force tasks leave V.A no freedom); where every
-            # value clears it, a QR; else the SVDs
+            # value clears it, a QR; where each value is clear of it, one SVD; else the exact σ_max
             top = np.sqrt(np.sum(CGZ * CGZ))
             low = top / np.sqrt(max(min(CGZ.shape[0], CGZ.shape[1]), 1))
             ok = False
@@ -358,6 +359,8 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
                 ok, P = True, np.zeros((CGZN.shape[1], CGZN.shape[0]))
             elif CGZN.size:
                 ok, P = qr_pinv(CGZN, internal_rcond, top)
+                if not ok:  # (a V.A row the force tasks leave no freedom: its value at round-off)
+                    ok, P = pinv_between(CGZN, internal_rcond, low, top)
             if not ok:
                 P = pinv(CGZN, internal_rcond, np.linalg.svd(CGZ)[1][0] if CGZ.size else 0.0)
         else:  # N = I without force tasks
