@@ -78,22 +78,30 @@ def test_householder_qr_equals_numpy(shape, seed):
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_orthonormal_columns_of_an_ill_conditioned_basis(seed):
-    """Y R⁻¹ and one Cholesky pass: orthonormal to round-off and spanning range(Y) (Y = Q Qᵀ Y to
-    round-off), also at κ(Y) = 1e8, where Y R⁻¹ alone is orthonormal to only ≈ 1e-8 (and range(Y)
-    itself is known to ≈ ε κ: there the projector is held to numpy's QR to 1e-7)."""
+def test_householder_thin_q_of_an_ill_conditioned_basis(seed):
+    """The first columns of the Householder QR's complete Q, and two Cholesky-QR passes where Y is
+    well-conditioned (the null(W) bases of the analytic kernel): orthonormal to round-off and
+    spanning range(Y) (Y = Q Qᵀ Y to round-off), the Householder one also at κ(Y) = 1e8, where
+    Y R⁻¹ is orthonormal to only ≈ 1e-8 (and range(Y) itself is known to ≈ ε κ: there the
+    projector is held to numpy's QR to 1e-7)."""
     rng = np.random.default_rng(seed)
     U, _ = np.linalg.qr(rng.standard_normal((32, 6)))
     Vt, _ = np.linalg.qr(rng.standard_normal((6, 6)))
     for cond in (1e1, 1e8):
         Y = (U * np.logspace(0, -np.log10(cond), 6)) @ Vt
-        Q = lc.orthonormal_columns(Y, lc.householder(Y)[0])
+        _, V, beta = lc.householder(Y)
+        Q = lc.q_columns(V, beta, 0, 6)
         np.testing.assert_allclose(Q.T @ Q, np.eye(6), atol=1e-14)
         np.testing.assert_allclose(Q @ (Q.T @ Y), Y, atol=1e-14 * np.abs(Y).max())
         P = U @ U.T if cond < 1e3 else (lambda Qn: Qn @ Qn.T)(np.linalg.qr(Y)[0])
         np.testing.assert_allclose(Q @ Q.T, P, atol=1e-12 if cond < 1e3 else 1e-7)
-        Y1 = Y @ np.linalg.inv(np.linalg.qr(Y)[1])  # without the second pass: not orthonormal to 1e-14
+        Y1 = Y @ np.linalg.inv(np.linalg.qr(Y)[1])  # Y R⁻¹: not orthonormal to 1e-14 at κ = 1e8
         assert cond < 1e3 or np.abs(Y1.T @ Y1 - np.eye(6)).max() > 1e-12
+        ok, Qc = lc.chol_qr(np.ascontiguousarray(Y))  # two Cholesky-QR passes: only the well-conditioned one
+        assert ok == (cond < 1e3)
+        if ok:
+            np.testing.assert_allclose(Qc.T @ Qc, np.eye(6), atol=1e-14)
+            np.testing.assert_allclose(Qc @ Qc.T, P, atol=1e-12)
 
 
 @pytest.mark.parametrize("shape", [(4, 6), (6, 4), (6, 6)])

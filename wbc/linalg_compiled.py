@@ -17,6 +17,10 @@ from .linalg import CHOL_PIVOT_MARGIN, INERTIA_RCOND, TINY
 #: reference's decision; 4 leaves room for the reference's own round-off (≈ k ε λmax)
 RANK_MARGIN = 4.0
 
+#: :func:`chol_qr`'s smallest ratio of the first factor's pivots (a bound on κ(Y) near its inverse):
+#: far above ε^(1/2), where two Cholesky-QR passes are orthonormal to round-off
+CHOLQR_PIVOT_RATIO = 1e-4
+
 
 @njit(cache=True, error_model="numpy", fastmath={"reassoc"})
 def chol(M, L):  # pragma: no cover - compiled
@@ -289,17 +293,22 @@ def q_columns(V, beta, c0, c1):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def orthonormal_columns(Y, R):  # pragma: no cover - compiled
-    """An orthonormal basis (m, n) of range(Y), Y (m, n) of full column rank with R (n, n) its QR
-    factor (:func:`householder`): Y R⁻¹ (orthonormal to ≈ ε κ(Y)), then once more by the Cholesky
-    factor of its Gram matrix (I + O(ε κ): orthonormal to ≈ ε)."""
-    m, n = Y.shape
-    Q = rows_matmul(Y, upper_inverse(R))
-    G = rows_matmul(np.ascontiguousarray(Q.T), Q)
-    Lg = np.empty((n, n))
-    chol(G, Lg)  # (its lower triangle)
-    Li = tri_inverse(Lg)  # Q L⁻ᵀ: (Q L⁻ᵀ)ᵀ (Q L⁻ᵀ) = L⁻¹ G L⁻ᵀ = I
-    return rows_matmul(Q, np.ascontiguousarray(Li.T))
+def chol_qr(Y):  # pragma: no cover - compiled
+    """(ok, Q (m, n)): an orthonormal basis of range(Y), Y (m, n) with m >= n, by two Cholesky-QR
+    passes (Q₁ = Y L⁻ᵀ with L the Cholesky factor of YᵀY, then the same on Q₁: orthonormal to
+    round-off for κ(Y) well below ε^(-1/2)). ``ok`` False unless the first factor's pivots (|R|'s
+    diagonal of Y = Q R) are within ``CHOLQR_PIVOT_RATIO`` of each other, which keeps κ(Y) there:
+    the caller then takes a Householder QR."""
+    n = Y.shape[1]
+    Q = Y
+    L = np.empty((n, n))
+    for pass_ in range(2):
+        G = rows_matmul(np.ascontiguousarray(Q.T), Q)
+        dmin, dmax = chol(G, L)
+        if not (dmin > 0.0 and (pass_ or dmin > CHOLQR_PIVOT_RATIO * dmax)):
+            return False, Y
+        Q = rows_matmul(Q, np.ascontiguousarray(tri_inverse(L).T))
+    return True, Q
 
 
 @njit(cache=True, error_model="numpy")

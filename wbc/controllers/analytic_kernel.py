@@ -24,8 +24,9 @@ W⁺ by one Cholesky. With Γ = Sᵀτ and Φ = A⁻¹ (I − Pc) (10), Φ x = 0
 (Φ Jcᵀ = A⁻¹Jcᵀ − A⁻¹Jcᵀ Λc Λc⁻¹ = 0, Jc of full row rank), and Φ is PSD, so W τ = 0 iff
 Sᵀτ = Jcᵀ y: the base rows say Jc,bᵀ y = 0 and then τ = Jc,uᵀ y (Jc = [Jc,b Jc,u], base and
 actuated columns). Hence null(W) = Jc,uᵀ null(Jc,bᵀ): the torques that change only the contact
-wrenches (the internal forces of section V.A). With Z an orthonormal basis of it (Jc,uᵀ N R⁻¹
-re-orthonormalised, R from a QR of Jc,uᵀ N, N an orthonormal basis of null(Jc,bᵀ) from the
+wrenches (the internal forces of section V.A). With Z an orthonormal basis of it (by two Cholesky-QR
+passes of Jc,uᵀ N, or where it is ill-conditioned the first columns of the complete Q of its
+Householder QR; N an orthonormal basis of null(Jc,bᵀ) from the
 complete Q of a QR of Jc,b), W + Z Zᵀ is positive definite with W's eigenvalues on Z⊥ and 1 on
 Z, so W⁺ = (W + Z Zᵀ)⁻¹ − Z Zᵀ.
 
@@ -48,10 +49,10 @@ from ..linalg_compiled import (
     RANK_MARGIN,
     chol,
     chol_inverse,
+    chol_qr,
     diag_ratio_ok,
     householder,
     left_null,
-    orthonormal_columns,
     pinv,
     pinv_between,
     q_columns,
@@ -174,10 +175,13 @@ def null_basis(Jc, nb):  # pragma: no cover - compiled
     if nz > k:
         return 3, np.zeros((k, 0))
     Y = rows_matmul(Ju, N)  # (k, z): Jc,uᵀ N, Jc,u's zeros (the joints off each contact's chain) skipped
-    R = householder(Y)[0]
+    ok, Z = chol_qr(Y)  # range(Y), orthonormal to round-off, where Y is clearly of full rank
+    if ok:
+        return 0, Z
+    R, V, beta = householder(Y)
     if not diag_ratio_ok(R, 1e-9):
         return 3, np.zeros((k, 0))
-    return 0, orthonormal_columns(Y, R)
+    return 0, q_columns(V, beta, 0, nz)  # range(Y): orthonormal to round-off, whatever κ(Y)
 
 
 @njit(cache=True, error_model="numpy")
