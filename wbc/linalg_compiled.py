@@ -503,39 +503,46 @@ ROUNDOFF_NULL = 64.0
 def pivoted_chol(M, stop):  # pragma: no cover - compiled
     """Diagonally pivoted Cholesky of a symmetric PSD M (n, n): (L (n, r), ‖E‖_F), M = L Lᵀ + E with
     E the Schur complement left, stopping where every diagonal of E is at or below ``stop`` (L's rows
-    in M's order, its columns in pivot order)."""
+    in M's order, its columns in pivot order). The Schur complement is kept permuted to the trailing
+    block, updated whole (contiguous rows)."""
     n = M.shape[0]
     S = M.copy()
     L = np.zeros((n, n))
-    done = np.zeros(n, dtype=np.bool_)
+    perm = np.arange(n)
     r = 0
-    for _ in range(n):
+    while r < n:
         p, top = -1, stop
-        for i in range(n):
-            if not done[i] and S[i, i] > top:
+        for i in range(r, n):
+            if S[i, i] > top:
                 p, top = i, S[i, i]
         if p < 0:
             break
+        if p != r:  # the pivot's row and column to position r
+            for c in range(n):
+                S[r, c], S[p, c] = S[p, c], S[r, c]
+            for c in range(n):
+                S[c, r], S[c, p] = S[c, p], S[c, r]
+            for c in range(r):
+                L[r, c], L[p, c] = L[p, c], L[r, c]
+            perm[r], perm[p] = perm[p], perm[r]
         d = np.sqrt(top)
-        done[p] = True
-        for i in range(n):
-            if not done[i]:
-                L[i, r] = S[i, p] / d
-        L[p, r] = d
-        for i in range(n):
-            if not done[i]:
-                a = L[i, r]
-                for j in range(n):
-                    if not done[j]:
-                        S[i, j] -= a * L[j, r]
+        L[r, r] = d
+        for i in range(r + 1, n):
+            L[i, r] = S[i, r] / d
+        for i in range(r + 1, n):
+            a = L[i, r]
+            for c in range(r + 1, n):
+                S[i, c] -= a * L[c, r]
         r += 1
-    rest = 0.0  # ‖E‖_F >= ‖E‖₂, E's entries those of S left (round-off may leave E indefinite)
+    rest = 0.0  # ‖E‖_F >= ‖E‖₂ (round-off may leave E indefinite)
+    for i in range(r, n):
+        for c in range(r, n):
+            rest += S[i, c] * S[i, c]
+    out = np.empty((n, r))
     for i in range(n):
-        if not done[i]:
-            for j in range(n):
-                if not done[j]:
-                    rest += S[i, j] * S[i, j]
-    return np.ascontiguousarray(L[:, :r]), np.sqrt(rest)
+        for c in range(r):
+            out[perm[i], c] = L[i, c]
+    return out, np.sqrt(rest)
 
 
 @njit(cache=True, error_model="numpy")

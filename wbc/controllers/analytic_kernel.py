@@ -135,7 +135,7 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no
     (15)-(18) as ``wbc.dynamics.task_dynamics`` computes them, F = Λ f* + μ + p (21), X = J̄ᵀ Sᵀ (23)."""
     JPhi = rows_matmul(J, Phi)  # J A⁻¹ (I − Pc)
     r = J.shape[0]
-    Linv = rows_matmul(JPhi, np.ascontiguousarray(J.T))  # Λ⁻¹ = J Φ Jᵀ (15)
+    Linv = JPhi @ J.T  # Λ⁻¹ = J Φ Jᵀ (15)
     Linv = 0.5 * (Linv + Linv.T)
     free = np.empty(r)  # the contact-free J A⁻¹ Jᵀ's diagonal: the scale of a blocked direction
     JAJc = rows_matmul(J, AinvJcT)
@@ -146,7 +146,7 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no
             acc += JAJcL[i, c] * JAJc[i, c]
         free[i] = acc
     Lam = spd_inverse(Linv, TASK_LAMBDA_RCOND, free.max())  # (15)
-    JbarT = rows_matmul(Lam, JPhi)  # (16)
+    JbarT = Lam @ JPhi  # (16)
     mu = JbarT @ b - Lam @ dJ  # (17)
     if AinvJcT.shape[1]:
         mu = mu + Lam @ (JAJc @ (Lambda_c @ dJc))
