@@ -229,7 +229,7 @@ def spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy", fastmath={"reassoc"})
-def _reflect_rows(T, r0, r1, v, beta, j):  # pragma: no cover - compiled
+def reflect_rows(T, r0, r1, v, beta, j):  # pragma: no cover - compiled
     """Rows r0:r1 of T (n, m), each a vector, reflected in place: t −= beta (vᵀt) v, v (m,) zero
     before j (H = I − beta v vᵀ)."""
     m = T.shape[1]
@@ -269,7 +269,7 @@ def householder(A):  # pragma: no cover - compiled
         T[j, j] = alpha
         for i in range(j + 1, m):
             T[j, i] = 0.0
-        _reflect_rows(T, j + 1, n, v, beta[j], j)  # the columns to the right
+        reflect_rows(T, j + 1, n, v, beta[j], j)  # the columns to the right
     R = np.zeros((n, n))
     for i in range(n):
         for c in range(i, n):
@@ -288,7 +288,7 @@ def q_columns(V, beta, c0, c1):  # pragma: no cover - compiled
     for j in range(n - 1, -1, -1):
         if beta[j] == 0.0:
             continue
-        _reflect_rows(Qt, 0, c1 - c0, V[j], beta[j], j)
+        reflect_rows(Qt, 0, c1 - c0, V[j], beta[j], j)
     return np.ascontiguousarray(Qt.T)
 
 

@@ -57,6 +57,7 @@ from ..linalg_compiled import (
     pinv_between,
     q_columns,
     qr_pinv,
+    reflect_rows,
     rows_matmul,
     spd_inverse,
     sym_sub_product,
@@ -270,12 +271,16 @@ def _lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
     of Y's singular values at the cut is not clear (by ``RANK_MARGIN``, with σ_min(Y B) >=
     1/‖R⁻¹‖_F, σ_max <= ‖R‖_F, σ_max >= ‖R‖_F/√p): the caller takes the SVD pseudo-inverse."""
     n = Y.shape[1]
-    B = left_null(np.ascontiguousarray(Zn)) if Zn.shape[1] else np.eye(n)
+    nz = Zn.shape[1]
+    B = left_null(np.ascontiguousarray(Zn)) if nz else np.eye(n)
     p = B.shape[1]
     if p == 0 or Y.shape[0] < p:
         return False, np.zeros(n)
-    R, V, beta = householder(Y @ B)
-    Q = q_columns(V, beta, 0, p)  # Y B = Q R
+    R, V, beta = householder(Y @ B if nz else Y)  # Y B = Q R
+    qtr = r.copy().reshape((1, r.shape[0]))  # Qᵀ r by the reflectors (Q itself is not formed)
+    for j in range(p):
+        if beta[j] != 0.0:
+            reflect_rows(qtr, 0, 1, V[j], beta[j], j)
     Ri = upper_inverse(R)
     top = np.sqrt(np.sum(R * R))
     low = 1.0 / max(np.sqrt(np.sum(Ri * Ri)), TINY)
@@ -283,7 +288,8 @@ def _lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
     if not (np.isfinite(low) and low > RANK_MARGIN * rcond * top
             and null_size * RANK_MARGIN < rcond * top / np.sqrt(p)):
         return False, np.zeros(n)
-    return True, B @ (Ri @ (np.ascontiguousarray(Q.T) @ r))
+    x = Ri @ qtr[0, :p]
+    return True, B @ x if nz else x
 
 
 @njit(cache=True, error_model="numpy")
