@@ -35,6 +35,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -59,9 +60,8 @@ class TaskTerms:
     weight: np.ndarray  # (dim,) per-row weight (QP cost); >= 0
 
 
-@dataclass(frozen=True)
-class Reference:
-    """One sample of a task's reference trajectory.
+class Reference(NamedTuple):
+    """One sample of a task's reference trajectory (immutable).
 
     Attributes:
         position: the task's reference value: (dim,) or the task's own form (a ``pin.SE3``
@@ -77,7 +77,10 @@ class Reference:
 
 
 def _vector(task: Task, what: str, value, n: int) -> np.ndarray:
-    """``value`` as a float (n,) array, or a ConfigError naming the task and the shape."""
+    """``value`` as a float (n,) array, or a ConfigError naming the task and the shape (a float64
+    (n,) array, a trajectory's usual sample, is taken as it is: :func:`_store` copies it)."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (n,):
+        return value
     a = np.asarray(value, dtype=float)
     if a.size != n:
         raise ConfigError(f"task {task.name!r} ({type(task).__name__}): {what} must have {n} values, "
@@ -91,10 +94,21 @@ def _store(task: Task, name: str, value: np.ndarray) -> None:
     :attr:`~Task.revision` stays and compiled code keeps reading the same memory), else a copy
     of ``value`` stored. Either way the task never holds the caller's array."""
     held = task.__dict__.get(name)
-    if isinstance(held, np.ndarray) and held.shape == value.shape and held.dtype == np.float64:
+    if type(held) is np.ndarray and held.shape == value.shape and held.dtype == np.float64:
         held[...] = value
     else:
         setattr(task, name, np.array(value, dtype=float))
+
+
+def _store_rate(task: Task, name: str, what: str, value, n: int) -> None:
+    """:func:`_store` of a rate (n,) that may be None (zero): zeros written in place."""
+    if value is None:
+        held = task.__dict__.get(name)
+        if type(held) is np.ndarray and held.shape == (n,) and held.dtype == np.float64:
+            held.fill(0.0)
+            return
+        value = np.zeros(n)
+    _store(task, name, _vector(task, what, value, n))
 
 
 def _gain(name: str, value, dim: int) -> np.ndarray:
@@ -180,10 +194,8 @@ class Task(ABC):
         ``ref_acc`` each (dim,), which a task's :meth:`error` reads."""
         n = self.dim
         _store(self, "ref_pos", _vector(self, "the reference position", ref.position, n))
-        _store(self, "ref_vel", np.zeros(n) if ref.velocity is None else
-               _vector(self, "the reference velocity", ref.velocity, n))
-        _store(self, "ref_acc", np.zeros(n) if ref.acceleration is None else
-               _vector(self, "the reference acceleration", ref.acceleration, n))
+        _store_rate(self, "ref_vel", "the reference velocity", ref.velocity, n)
+        _store_rate(self, "ref_acc", "the reference acceleration", ref.acceleration, n)
 
     def validate(self, robot) -> None:
         """Raise a :class:`~wbc.errors.ConfigError` naming the task if its methods do not give
@@ -287,10 +299,11 @@ class ComTask(Task):
         """CoM reference: position, velocity, acceleration each (3,) in the world [m, m/s, m/s²]
         (all three axes, whichever ``axes`` the task controls)."""
         _store(self, "ref_pos", _vector(self, "the CoM reference position", ref.position, 3))
-        _store(self, "ref_vel", np.zeros(3) if ref.velocity is None else
-               _vector(self, "the CoM reference velocity", ref.velocity, 3))
-        _store(self, "ref_acc", np.zeros(self.dim) if ref.acceleration is None else
-               _vector(self, "the CoM reference acceleration", ref.acceleration, 3)[self.idx])
+        _store_rate(self, "ref_vel", "the CoM reference velocity", ref.velocity, 3)
+        if ref.acceleration is None:
+            _store_rate(self, "ref_acc", "", None, self.dim)
+        else:
+            _store(self, "ref_acc", _vector(self, "the CoM reference acceleration", ref.acceleration, 3)[self.idx])
 
     def jacobian(self, robot) -> np.ndarray:
         return robot.Jcom[self._sel]
@@ -372,11 +385,11 @@ class FrameTask(Task):
             else:
                 raise ConfigError(f"task {self.name!r} (FrameTask): the reference position must be a pin.SE3, "
                                   f"a (3,) position or a (3, 3) rotation, got shape {a.shape}")
-        _store(self, "ref_twist", np.zeros(6) if ref.velocity is None else
-               _vector(self, "the reference twist", ref.velocity, 6))
-        acc = np.zeros(6) if ref.acceleration is None else _vector(self, "the reference acceleration",
-                                                                   ref.acceleration, 6)
-        _store(self, "ref_acc", acc[self.rows])
+        _store_rate(self, "ref_twist", "the reference twist", ref.velocity, 6)
+        if ref.acceleration is None:
+            _store_rate(self, "ref_acc", "", None, self.dim)
+        else:
+            _store(self, "ref_acc", _vector(self, "the reference acceleration", ref.acceleration, 6)[self.rows])
 
     def jacobian(self, robot) -> np.ndarray:
         return robot.jacobian(self.fid(robot), LWA)[self.rows]
