@@ -78,22 +78,30 @@ def test_householder_qr_equals_numpy(shape, seed):
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_orthonormal_columns_of_an_ill_conditioned_basis(seed):
-    """Y R⁻¹ and one Cholesky pass: orthonormal to round-off and spanning range(Y) (Y = Q Qᵀ Y to
-    round-off), also at κ(Y) = 1e8, where Y R⁻¹ alone is orthonormal to only ≈ 1e-8 (and range(Y)
-    itself is known to ≈ ε κ: there the projector is held to numpy's QR to 1e-7)."""
+def test_householder_thin_q_of_an_ill_conditioned_basis(seed):
+    """The first columns of the Householder QR's complete Q, and two Cholesky-QR passes where Y is
+    well-conditioned (the null(W) bases of the analytic kernel): orthonormal to round-off and
+    spanning range(Y) (Y = Q Qᵀ Y to round-off), the Householder one also at κ(Y) = 1e8, where
+    Y R⁻¹ is orthonormal to only ≈ 1e-8 (and range(Y) itself is known to ≈ ε κ: there the
+    projector is held to numpy's QR to 1e-7)."""
     rng = np.random.default_rng(seed)
     U, _ = np.linalg.qr(rng.standard_normal((32, 6)))
     Vt, _ = np.linalg.qr(rng.standard_normal((6, 6)))
     for cond in (1e1, 1e8):
         Y = (U * np.logspace(0, -np.log10(cond), 6)) @ Vt
-        Q = lc.orthonormal_columns(Y, lc.householder(Y)[0])
+        _, V, beta = lc.householder(Y)
+        Q = lc.q_columns(V, beta, 0, 6)
         np.testing.assert_allclose(Q.T @ Q, np.eye(6), atol=1e-14)
         np.testing.assert_allclose(Q @ (Q.T @ Y), Y, atol=1e-14 * np.abs(Y).max())
         P = U @ U.T if cond < 1e3 else (lambda Qn: Qn @ Qn.T)(np.linalg.qr(Y)[0])
         np.testing.assert_allclose(Q @ Q.T, P, atol=1e-12 if cond < 1e3 else 1e-7)
-        Y1 = Y @ np.linalg.inv(np.linalg.qr(Y)[1])  # without the second pass: not orthonormal to 1e-14
+        Y1 = Y @ np.linalg.inv(np.linalg.qr(Y)[1])  # Y R⁻¹: not orthonormal to 1e-14 at κ = 1e8
         assert cond < 1e3 or np.abs(Y1.T @ Y1 - np.eye(6)).max() > 1e-12
+        ok, Qc = lc.chol_qr(np.ascontiguousarray(Y))  # two Cholesky-QR passes: only the well-conditioned one
+        assert ok == (cond < 1e3)
+        if ok:
+            np.testing.assert_allclose(Qc.T @ Qc, np.eye(6), atol=1e-14)
+            np.testing.assert_allclose(Qc @ Qc.T, P, atol=1e-12)
 
 
 @pytest.mark.parametrize("shape", [(4, 6), (6, 4), (6, 6)])
@@ -107,7 +115,7 @@ def test_pinv_equals_the_svd_pseudo_inverse(shape, seed):
     p = min(shape)
     for s in (np.logspace(0, -3, p), np.r_[np.ones(p - 1), 1e-12], np.r_[np.ones(p - 1), 2e-8]):
         M = np.ascontiguousarray((U[:, :p] * s) @ Vt[:p])
-        ok, _ = lc._qr_pinv(M, 1e-8, -1.0)
+        ok, _ = lc.qr_pinv(M, 1e-8, -1.0)
         assert ok == (s.min() > 1e-7)  # the shortcut only where every value clearly clears the cut
         for ref in (-1.0, 10.0):
             mine = lc.pinv(M, 1e-8, ref)
@@ -144,3 +152,87 @@ def test_weighted_inverse_top_equals_wbc_linalg_with_top_eig(seed):
         mine = lc.weighted_inverse_top(Xh, Minv, 1e-6, X2 @ Minv @ X2.T)
         want = linalg.weighted_inverse(Xh, Minv, 1e-6, linalg.top_eig(X2, Minv))
         np.testing.assert_allclose(mine, want, atol=1e-9 * max(1.0, np.abs(want).max()))
+
+
+def _dependent_rows(rng, n: int, rank: int, k: int = 20, cond: float = 1e3) -> np.ndarray:
+    """X (n, k) of rank ``rank``: its last n − rank rows exact combinations of the first ones (a task
+    level whose rows depend on each other), X Xᵀ's nonzero eigenvalues spread over ``cond``."""
+    X = np.linalg.qr(rng.standard_normal((k, rank)))[0].T * np.logspace(0, -0.5 * np.log10(cond), rank)[:, None]
+    return np.vstack([X, rng.standard_normal((n - rank, rank)) @ X])
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_pivoted_pseudo_inverse_equals_the_eigen_one(seed):
+    """A PSD matrix of exactly dependent rows: the pivoted-Cholesky pseudo-inverse (no
+    eigen-decomposition) keeps the same eigenvalues as ``wbc.linalg``'s eigh cut and equals its
+    pseudo-inverse; a spectrum with a value between round-off and the cut (or at the cut) is left
+    to the eigen-decomposition (``ok`` False); full-rank and dependent inputs of ``spd_inverse``
+    and ``weighted_inverse`` equal the reference's."""
+    rng = np.random.default_rng(seed)
+    for n, rank in ((9, 8), (15, 13), (6, 6)):
+        X = _dependent_rows(rng, n, rank)
+        G = X @ X.T
+        w = np.linalg.eigvalsh(G)
+        ok, B = lc.psd_pinv_clear(G, 1e-8, w[-1], w[-1])
+        assert ok and B.shape == (n, rank)
+        _, want = linalg.spd_inverse_solve(G, np.eye(n), 1e-8)
+        np.testing.assert_allclose(B @ B.T, want, atol=1e-10 * np.abs(want).max())
+        np.testing.assert_allclose(lc.spd_inverse(G, 1e-8, 0.0), want, atol=1e-10 * np.abs(want).max())
+    Q = np.linalg.qr(rng.standard_normal((8, 8)))[0]
+    for small in (1e-11, 1e-8, 3e-8):  # below the cut but above round-off; at it; just above it
+        G = (Q * np.r_[np.ones(7), small]) @ Q.T
+        assert not lc.psd_pinv_clear(G, 1e-8, 1.0, 1.0)[0]
+        _, want = linalg.spd_inverse_solve(G, np.eye(8), 1e-8)
+        np.testing.assert_allclose(lc.spd_inverse(G, 1e-8, 0.0), want, atol=1e-9 * np.abs(want).max())
+    Minv = _spd(rng, 32, 1e4)
+    X = _dependent_rows(rng, 9, 7, 32)
+    mine = lc.weighted_inverse(X, Minv, 1e-6, -1.0)
+    want = linalg.weighted_inverse(X, Minv, 1e-6)
+    np.testing.assert_allclose(mine, want, atol=1e-10 * np.abs(want).max())
+    assert np.linalg.matrix_rank(mine, 1e-8 * np.abs(mine).max()) == 7
+
+
+@pytest.mark.parametrize("name", ["talos", "g1", "icub", "talos_full"])
+def test_tree_inverse_equals_pinocchio_and_numpy(name):
+    """A⁻¹ along the kinematic tree (Featherstone's LTL) against pinocchio's own sparse Cholesky
+    (``pin.cholesky.computeMinv``) and numpy's dense inverse, at seeded states; a joint left with
+    no inertia is reported (``ok`` False), never inverted."""
+    import pinocchio as pin
+
+    import wbc
+
+    r = wbc.load_robot(name)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        q = r.q_nominal.copy()
+        q[r.nq - r.na:] += rng.uniform(-0.3, 0.3, r.na)
+        r.update(q, rng.standard_normal(r.nv))
+        ok, Ainv = lc.tree_inverse(r.A, r.dof_tree[0], r.dof_tree[1])
+        assert ok and np.array_equal(Ainv, Ainv.T)
+        pin.cholesky.decompose(r.model, r.data)
+        for want in (pin.cholesky.computeMinv(r.model, r.data), np.linalg.inv(r.A)):
+            np.testing.assert_allclose(Ainv, want, atol=1e-12 * np.abs(want).max())
+    bad = r.A.copy()
+    j = r.nv - 1  # a leaf joint: its row and column zeroed (a massless link, no armature)
+    bad[j, :] = bad[:, j] = 0.0
+    assert not lc.tree_inverse(bad, r.dof_tree[0], r.dof_tree[1])[0]
+    bad[j, j] = 1e-14 * np.abs(r.A).max()  # not zero, but far below INERTIA_RCOND's pivot test
+    assert not lc.tree_inverse(bad, r.dof_tree[0], r.dof_tree[1])[0]
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_pinv_between_bounds_equals_the_exact_cut(seed):
+    """A cut reference known only within bounds: where every singular value is clear of the cut's
+    range (one at round-off, the others well above), one SVD gives ``wbc.linalg.pinv`` at the exact
+    reference; a value inside the range is left to the exact cut (``ok`` False)."""
+    rng = np.random.default_rng(seed)
+    U = np.linalg.qr(rng.standard_normal((4, 4)))[0]
+    Vt = np.linalg.qr(rng.standard_normal((6, 6)))[0][:4]
+    ref = 3.0
+    for s, clear in ((np.array([2.0, 1.0, 0.5, 1e-17]), True), (np.array([2.0, 1.0, 2.5e-8, 0.0]), False)):
+        M = np.ascontiguousarray((U * s) @ Vt)
+        ok, P = lc.pinv_between(M, 1e-8, ref / 2, ref * 2)
+        assert ok == clear
+        if ok:
+            want = linalg.pinv(M, 1e-8, ref)
+            np.testing.assert_allclose(P, want, atol=1e-12 * np.abs(want).max())

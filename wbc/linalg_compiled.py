@@ -10,12 +10,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .linalg import CHOL_PIVOT_MARGIN, TINY
+from .linalg import CHOL_PIVOT_MARGIN, INERTIA_RCOND, TINY
 
 #: the factor by which a compiled shortcut asks a spectrum to clear a cut (else the exact
 #: decomposition decides): the bounds are exact inequalities, so any factor above 1 keeps the
 #: reference's decision; 4 leaves room for the reference's own round-off (≈ k ε λmax)
 RANK_MARGIN = 4.0
+
+#: :func:`chol_qr`'s smallest ratio of the first factor's pivots (a bound on κ(Y) near its inverse):
+#: far above ε^(1/2), where two Cholesky-QR passes are orthonormal to round-off
+CHOLQR_PIVOT_RATIO = 1e-4
 
 
 @njit(cache=True, error_model="numpy", fastmath={"reassoc"})
@@ -87,6 +91,85 @@ def chol_inverse(L):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def tree_inverse(A, parent, sub_end):  # pragma: no cover - compiled
+    """(ok, A⁻¹ (n, n)) of a joint-space inertia A (n, n) by its factor along the kinematic tree:
+    A = Lᵀ L with L lower triangular and row k's entries on k's ancestors only (Featherstone's LTL
+    factorisation, Rigid Body Dynamics Algorithms §6.5: no fill-in), L⁻¹ of the same pattern, and
+    A⁻¹ = L⁻¹ L⁻ᵀ = Σ_c t_c t_cᵀ with t_c column c of L⁻¹, nonzero on c's subtree only.
+    ``parent`` (n,): each row's parent row (-1 at a root; pinocchio's ``data.parents_fromRow``),
+    ``sub_end`` (n,): one past the last row of each row's subtree (``k + data.nvSubtree_fromRow[k]``).
+
+    ``ok`` False where a pivot is not positive or where A might be near-singular for a dense
+    Cholesky's pivot test (``wbc.linalg.inertia_chol``): its squared pivots lie in [λmin, λmax],
+    so 1/min(‖A⁻¹‖_F, ‖A⁻¹‖_∞) > INERTIA_RCOND · min(trace A, ‖A‖_∞) · RANK_MARGIN vouches for it."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for k in range(n):  # A's lower triangle along the tree
+        i = k
+        while i >= 0:
+            L[k, i] = A[k, i]
+            i = parent[i]
+    for k in range(n - 1, -1, -1):  # leaves first
+        if not L[k, k] > 0.0:
+            return False, L
+        a = np.sqrt(L[k, k])
+        L[k, k] = a
+        i = parent[k]
+        while i >= 0:
+            L[k, i] /= a
+            i = parent[i]
+        i = parent[k]
+        while i >= 0:
+            lki = L[k, i]
+            j = i
+            while j >= 0:
+                L[i, j] -= lki * L[k, j]
+                j = parent[j]
+            i = parent[i]
+    T = np.zeros((n, n))  # L⁻¹ transposed, T[c, a] = (L⁻¹)[a, c]: by rows a, ancestors first
+    for a in range(n):
+        inv = 1.0 / L[a, a]
+        T[a, a] = inv
+        p = parent[a]
+        while p >= 0:
+            lap = L[a, p]
+            c = p
+            while c >= 0:
+                T[c, a] -= lap * T[c, p]
+                c = parent[c]
+            p = parent[p]
+        c = parent[a]
+        while c >= 0:
+            T[c, a] *= inv
+            c = parent[c]
+    r0 = 0  # the leading chain whose subtrees are every row (a floating base): one product
+    while r0 < n and sub_end[r0] == n:
+        r0 += 1
+    Tb = np.ascontiguousarray(T[:r0])
+    Ainv = np.ascontiguousarray(Tb.T) @ Tb if r0 else np.zeros((n, n))
+    for c in range(r0, n):  # the lower triangle of the other t_c t_cᵀ
+        for a in range(c, sub_end[c]):
+            v = T[c, a]
+            for b in range(c, a + 1):
+                Ainv[a, b] += v * T[c, b]
+    for i in range(n):
+        for j in range(i):
+            Ainv[j, i] = Ainv[i, j]
+    trace, a_inf, inv_sq, inv_inf = 0.0, 0.0, 0.0, 0.0
+    for i in range(n):
+        trace += A[i, i]
+        ra, ri = 0.0, 0.0
+        for j in range(n):
+            ra += abs(A[i, j])
+            ri += abs(Ainv[i, j])
+            inv_sq += Ainv[i, j] * Ainv[i, j]
+        a_inf = max(a_inf, ra)
+        inv_inf = max(inv_inf, ri)
+    low = 1.0 / max(min(np.sqrt(inv_sq), inv_inf), TINY)
+    return bool(low > INERTIA_RCOND * min(trace, a_inf) * RANK_MARGIN), Ainv
+
+
+@njit(cache=True, error_model="numpy")
 def rows_matmul(J, M):  # pragma: no cover - compiled
     """J M (r, p) of J (r, n), M (n, p) by rows: each row of the product a combination of M's rows,
     J's zero entries skipped (a Jacobian's columns outside its joints' chains; M finite)."""
@@ -132,6 +215,9 @@ def spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
     dmin, dmax = chol(M, L)
     if dmin > 0.0 and dmin * dmin > rcond * max(dmax * dmax, scale) * CHOL_PIVOT_MARGIN:
         return chol_inverse(L)
+    ok, B = psd_pinv_clear(M, rcond, max(_diag_max(M), scale), max(psd_top_bound(M), scale))
+    if ok:  # a clear rank deficiency (rows that depend on each other exactly)
+        return B @ np.ascontiguousarray(B.T)
     w, V = np.linalg.eigh(M)
     thr = rcond * max(w.max(), scale, TINY)
     out = np.zeros((n, n))
@@ -143,7 +229,7 @@ def spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy", fastmath={"reassoc"})
-def _reflect_rows(T, r0, r1, v, beta, j):  # pragma: no cover - compiled
+def reflect_rows(T, r0, r1, v, beta, j):  # pragma: no cover - compiled
     """Rows r0:r1 of T (n, m), each a vector, reflected in place: t −= beta (vᵀt) v, v (m,) zero
     before j (H = I − beta v vᵀ)."""
     m = T.shape[1]
@@ -183,7 +269,7 @@ def householder(A):  # pragma: no cover - compiled
         T[j, j] = alpha
         for i in range(j + 1, m):
             T[j, i] = 0.0
-        _reflect_rows(T, j + 1, n, v, beta[j], j)  # the columns to the right
+        reflect_rows(T, j + 1, n, v, beta[j], j)  # the columns to the right
     R = np.zeros((n, n))
     for i in range(n):
         for c in range(i, n):
@@ -202,22 +288,27 @@ def q_columns(V, beta, c0, c1):  # pragma: no cover - compiled
     for j in range(n - 1, -1, -1):
         if beta[j] == 0.0:
             continue
-        _reflect_rows(Qt, 0, c1 - c0, V[j], beta[j], j)
+        reflect_rows(Qt, 0, c1 - c0, V[j], beta[j], j)
     return np.ascontiguousarray(Qt.T)
 
 
 @njit(cache=True, error_model="numpy")
-def orthonormal_columns(Y, R):  # pragma: no cover - compiled
-    """An orthonormal basis (m, n) of range(Y), Y (m, n) of full column rank with R (n, n) its QR
-    factor (:func:`householder`): Y R⁻¹ (orthonormal to ≈ ε κ(Y)), then once more by the Cholesky
-    factor of its Gram matrix (I + O(ε κ): orthonormal to ≈ ε)."""
-    m, n = Y.shape
-    Q = rows_matmul(Y, upper_inverse(R))
-    G = rows_matmul(np.ascontiguousarray(Q.T), Q)
-    Lg = np.empty((n, n))
-    chol(G, Lg)  # (its lower triangle)
-    Li = tri_inverse(Lg)  # Q L⁻ᵀ: (Q L⁻ᵀ)ᵀ (Q L⁻ᵀ) = L⁻¹ G L⁻ᵀ = I
-    return rows_matmul(Q, np.ascontiguousarray(Li.T))
+def chol_qr(Y):  # pragma: no cover - compiled
+    """(ok, Q (m, n)): an orthonormal basis of range(Y), Y (m, n) with m >= n, by two Cholesky-QR
+    passes (Q₁ = Y L⁻ᵀ with L the Cholesky factor of YᵀY, then the same on Q₁: orthonormal to
+    round-off for κ(Y) well below ε^(-1/2)). ``ok`` False unless the first factor's pivots (|R|'s
+    diagonal of Y = Q R) are within ``CHOLQR_PIVOT_RATIO`` of each other, which keeps κ(Y) there:
+    the caller then takes a Householder QR."""
+    n = Y.shape[1]
+    Q = Y
+    L = np.empty((n, n))
+    for pass_ in range(2):
+        G = rows_matmul(np.ascontiguousarray(Q.T), Q)
+        dmin, dmax = chol(G, L)
+        if not (dmin > 0.0 and (pass_ or dmin > CHOLQR_PIVOT_RATIO * dmax)):
+            return False, Y
+        Q = rows_matmul(Q, np.ascontiguousarray(tri_inverse(L).T))
+    return True, Q
 
 
 @njit(cache=True, error_model="numpy")
@@ -268,7 +359,7 @@ def left_null(B):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _qr_pinv(M, rcond, ref):  # pragma: no cover - compiled
+def qr_pinv(M, rcond, ref):  # pragma: no cover - compiled
     """(ok, M⁺ (n, m)) of M (m, n) by a Householder QR of M or Mᵀ (the taller), where every
     singular value is clearly above the cut rcond · (ref, or the largest if ref < 0): σ_min >=
     1/‖R⁻¹‖_F above RANK_MARGIN times the cut at σ_max <= ‖R‖_F. ``ok`` False otherwise."""
@@ -290,10 +381,10 @@ def _qr_pinv(M, rcond, ref):  # pragma: no cover - compiled
 def pinv(M, rcond, ref):  # pragma: no cover - compiled
     """``wbc.linalg.pinv``: the pseudo-inverse (n, m) of M (m, n), singular values at or below
     rcond · (ref, or the largest if ref < 0) dropped: by a QR where every singular value is clearly
-    kept (:func:`_qr_pinv`), else by an SVD."""
+    kept (:func:`qr_pinv`), else by an SVD."""
     if M.shape[0] == 0 or M.shape[1] == 0:
         return np.zeros((M.shape[1], M.shape[0]))
-    ok, P = _qr_pinv(M, rcond, ref)  # every singular value kept, clearly: M⁺ by a QR
+    ok, P = qr_pinv(M, rcond, ref)  # every singular value kept, clearly: M⁺ by a QR
     if ok:
         return P
     U, s, Vt = np.linalg.svd(M, full_matrices=False)
@@ -303,6 +394,35 @@ def pinv(M, rcond, ref):  # pragma: no cover - compiled
     for c in range(keep.shape[0]):
         Vs[:, c] /= s[keep[c]]
     return Vs @ np.ascontiguousarray(U[:, keep].T)
+
+
+@njit(cache=True, error_model="numpy")
+def pinv_between(M, rcond, ref_lo, ref_hi):  # pragma: no cover - compiled
+    """(ok, M⁺ (n, m)) of M (m, n), singular values at or below rcond · ref dropped, for a reference
+    ref known only to lie in [ref_lo, ref_hi]: by one SVD of M, ``ok`` where every singular value
+    is clear of [rcond · ref_lo, rcond · ref_hi] by RANK_MARGIN (then the cut at the exact ref keeps
+    the same ones); else the caller cuts at the exact ref (:func:`pinv`)."""
+    U, s, Vt = np.linalg.svd(M, full_matrices=False)
+    lo, hi = rcond * max(ref_lo, TINY), rcond * max(ref_hi, TINY)
+    n_keep = 0
+    for v in s:
+        if v > hi * RANK_MARGIN:
+            n_keep += 1
+        elif not v * RANK_MARGIN < lo:
+            return False, np.zeros((M.shape[1], M.shape[0]))
+    Vs = np.ascontiguousarray(Vt[:n_keep].T)  # (n, kept) / s; s is sorted, the kept ones first
+    for c in range(n_keep):
+        Vs[:, c] /= s[c]
+    return True, Vs @ np.ascontiguousarray(U[:, :n_keep].T)
+
+
+@njit(cache=True, error_model="numpy")
+def _diag_max(G):  # pragma: no cover - compiled
+    """max_i G[i, i] of a symmetric PSD G (r, r): a lower bound of its largest eigenvalue."""
+    top = 0.0
+    for i in range(G.shape[0]):
+        top = max(top, G[i, i])
+    return top
 
 
 @njit(cache=True, error_model="numpy")
@@ -336,6 +456,15 @@ def _weighted(X, Minv, rcond, ref, G0):  # pragma: no cover - compiled
         if np.isfinite(low) and low > RANK_MARGIN * rcond * max(top, TINY):
             return MX @ Gi
     if G0.shape[0]:
+        t_lo, t_hi = _diag_max(G0), psd_top_bound(G0)
+    elif ref < 0:
+        t_lo, t_hi = _diag_max(G), psd_top_bound(G)
+    else:
+        t_lo = t_hi = ref
+    ok, B = psd_pinv_clear(G, rcond, t_lo, t_hi)
+    if ok:  # a clear rank deficiency: (X M⁻¹ Xᵀ)⁺ = B Bᵀ
+        return (MX @ B) @ np.ascontiguousarray(B.T)
+    if G0.shape[0]:
         ref = np.linalg.eigvalsh(G0)[-1]
     w, V = np.linalg.eigh(G)
     top = w[-1] if ref < 0 else ref
@@ -362,3 +491,88 @@ def weighted_inverse_top(X, Minv, rcond, G0):  # pragma: no cover - compiled
     X0 M⁻¹ X0ᵀ of an unprojected X0), bounded by :func:`psd_top_bound` for the Cholesky shortcut
     and computed (eigvalsh) only where the shortcut does not decide."""
     return _weighted(X, Minv, rcond, -1.0, G0)
+
+
+#: the largest norm of the Schur complement that :func:`psd_pinv_clear` drops, over n ε times
+#: the reference's lower bound: a rounding-level remainder (an exact dependency between rows), so
+#: that dropping it moves M⁺ no more than the eigen-decomposition's own round-off does
+ROUNDOFF_NULL = 64.0
+
+
+@njit(cache=True, error_model="numpy")
+def pivoted_chol(M, stop):  # pragma: no cover - compiled
+    """Diagonally pivoted Cholesky of a symmetric PSD M (n, n): (L (n, r), ‖E‖_F), M = L Lᵀ + E with
+    E the Schur complement left, stopping where every diagonal of E is at or below ``stop`` (L's rows
+    in M's order, its columns in pivot order). The Schur complement is kept permuted to the trailing
+    block, updated whole (contiguous rows)."""
+    n = M.shape[0]
+    S = M.copy()
+    L = np.zeros((n, n))
+    perm = np.arange(n)
+    r = 0
+    while r < n:
+        p, top = -1, stop
+        for i in range(r, n):
+            if S[i, i] > top:
+                p, top = i, S[i, i]
+        if p < 0:
+            break
+        if p != r:  # the pivot's row and column to position r
+            for c in range(n):
+                S[r, c], S[p, c] = S[p, c], S[r, c]
+            for c in range(n):
+                S[c, r], S[c, p] = S[c, p], S[c, r]
+            for c in range(r):
+                L[r, c], L[p, c] = L[p, c], L[r, c]
+            perm[r], perm[p] = perm[p], perm[r]
+        d = np.sqrt(top)
+        L[r, r] = d
+        for i in range(r + 1, n):
+            L[i, r] = S[i, r] / d
+        for i in range(r + 1, n):
+            a = L[i, r]
+            for c in range(r + 1, n):
+                S[i, c] -= a * L[c, r]
+        r += 1
+    rest = 0.0  # ‖E‖_F >= ‖E‖₂ (round-off may leave E indefinite)
+    for i in range(r, n):
+        for c in range(r, n):
+            rest += S[i, c] * S[i, c]
+    out = np.empty((n, r))
+    for i in range(n):
+        for c in range(r):
+            out[perm[i], c] = L[i, c]
+    return out, np.sqrt(rest)
+
+
+@njit(cache=True, error_model="numpy")
+def psd_pinv_clear(M, rcond, t_lo, t_hi):  # pragma: no cover - compiled
+    """(ok, B (n, r)) with M⁺ = B Bᵀ, the pseudo-inverse of a symmetric PSD M (n, n) that drops its
+    eigenvalues at or below rcond · t, where t (the cut's reference) is known to lie in
+    [t_lo, t_hi], without an eigen-decomposition, where the split is clear: a pivoted Cholesky
+    M = L Lᵀ + E (:func:`pivoted_chol`) whose remainder E is at round-off (trace E <=
+    ROUNDOFF_NULL n ε t_lo, so below the cut, every dropped eigenvalue <= ‖E‖ by Weyl) and whose
+    kept part has every eigenvalue (>= λ_min(LᵀL) >= 1/min(‖(LᵀL)⁻¹‖_F, ‖(LᵀL)⁻¹‖_∞)) above
+    RANK_MARGIN times the cut at t_hi. Then (L Lᵀ)⁺ = L (LᵀL)⁻² Lᵀ = B Bᵀ, B = L (LᵀL)⁻¹, and the
+    eigenvalues kept are the reference's. ``ok`` False otherwise (the caller takes the
+    eigen-decomposition)."""
+    n = M.shape[0]
+    floor = ROUNDOFF_NULL * n * 2.220446049250313e-16 * max(t_lo, TINY)
+    if not floor * RANK_MARGIN < rcond * t_lo:  # a cut at round-off: only the eigenvalues tell
+        return False, np.zeros((n, 0))
+    L, rest = pivoted_chol(M, floor / n)
+    r = L.shape[1]
+    if rest > floor or r == 0:
+        return False, L
+    C = np.ascontiguousarray(L.T) @ L
+    Lc = np.empty((r, r))
+    if not chol(C, Lc)[0] > 0.0:
+        return False, L
+    Ci = chol_inverse(Lc)
+    inv_inf = 0.0
+    for i in range(r):
+        inv_inf = max(inv_inf, np.sum(np.abs(Ci[i])))
+    low = 1.0 / max(min(np.sqrt(np.sum(Ci * Ci)), inv_inf), TINY)
+    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * max(t_hi, TINY)):
+        return False, L
+    return True, L @ Ci

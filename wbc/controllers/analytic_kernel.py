@@ -8,21 +8,25 @@ terms with ``wbc.dynamics`` and takes W⁺ from ``wbc.linalg.pinv_sym``). The tw
 by ``tests/test_analytic_fast.py``. The dense linear algebra is ``wbc.linalg_compiled``'s.
 
 Factorisations, each done once per step, all by compiled loops (no LAPACK call on the usual
-path): a Cholesky of A (nv), A⁻¹ from its triangular inverse (then Jc A⁻¹ and the levels' J Φ by
-row products that skip the Jacobians' structural zeros); a Cholesky of Λc⁻¹ (m); a Cholesky of
-each level's J Φ Jᵀ (an eigen-decomposition pseudo-inverse where its pivots say it is
-near-singular, as ``wbc.linalg.spd_inverse_solve`` decides); Householder QRs of Jc,b (m, n_base)
-and of Jc,uᵀ N (k, z); a Cholesky of W + Z Zᵀ; in the motion torque, a Cholesky of each level's
-X W⁺ Xᵀ and a QR of the internal-force rows, each only where exact bounds show every eigenvalue
-or singular value clear of its cut (``wbc.linalg_compiled.weighted_inverse``, ``pinv``; else the
+path): A's factor along the kinematic tree (``RobotModel.dof_tree``: A = Lᵀ L without fill-in)
+and A⁻¹ from it (then Jc A⁻¹ and the levels' J Φ by row products that skip the Jacobians'
+structural zeros); a Cholesky of Λc⁻¹ (m); a Cholesky of each level's J Φ Jᵀ, or where its pivots
+say it is singular (rows that depend on each other, as the behaviours' CoM + torso + pelvis level
+in double support) a pivoted Cholesky whose remainder is at round-off (an eigen-decomposition
+pseudo-inverse where neither decides, as ``wbc.linalg.spd_inverse_solve``'s); Householder QRs of
+Jc,b (m, n_base) and of Jc,uᵀ N (k, z); a Cholesky of W + Z Zᵀ; in the motion torque, a Cholesky
+(or that pivoted Cholesky) of each level's X W⁺ Xᵀ and a QR of the internal-force rows, each only
+where exact bounds show every eigenvalue or singular value clear of its cut
+(``wbc.linalg_compiled.weighted_inverse``, ``psd_pinv_clear``, ``pinv``; else the
 eigen-decomposition or SVD that the reference uses).
 
 W⁺ by one Cholesky. With Γ = Sᵀτ and Φ = A⁻¹ (I − Pc) (10), Φ x = 0 exactly for x in range(Jcᵀ)
 (Φ Jcᵀ = A⁻¹Jcᵀ − A⁻¹Jcᵀ Λc Λc⁻¹ = 0, Jc of full row rank), and Φ is PSD, so W τ = 0 iff
 Sᵀτ = Jcᵀ y: the base rows say Jc,bᵀ y = 0 and then τ = Jc,uᵀ y (Jc = [Jc,b Jc,u], base and
 actuated columns). Hence null(W) = Jc,uᵀ null(Jc,bᵀ): the torques that change only the contact
-wrenches (the internal forces of section V.A). With Z an orthonormal basis of it (Jc,uᵀ N R⁻¹
-re-orthonormalised, R from a QR of Jc,uᵀ N, N an orthonormal basis of null(Jc,bᵀ) from the
+wrenches (the internal forces of section V.A). With Z an orthonormal basis of it (by two Cholesky-QR
+passes of Jc,uᵀ N, or where it is ill-conditioned the first columns of the complete Q of its
+Householder QR; N an orthonormal basis of null(Jc,bᵀ) from the
 complete Q of a QR of Jc,b), W + Z Zᵀ is positive definite with W's eigenvalues on Z⊥ and 1 on
 Z, so W⁺ = (W + Z Zᵀ)⁻¹ − Z Zᵀ.
 
@@ -45,15 +49,19 @@ from ..linalg_compiled import (
     RANK_MARGIN,
     chol,
     chol_inverse,
+    chol_qr,
     diag_ratio_ok,
     householder,
     left_null,
-    orthonormal_columns,
     pinv,
+    pinv_between,
     q_columns,
+    qr_pinv,
+    reflect_rows,
     rows_matmul,
     spd_inverse,
     sym_sub_product,
+    tree_inverse,
     upper_inverse,
     weighted_inverse,
     weighted_inverse_top,
@@ -75,18 +83,31 @@ STATUS = {
 
 
 @njit(cache=True, error_model="numpy")
-def contact_terms(A, b, g, Jc, dJc, nb):  # pragma: no cover - compiled
+def _inertia_inverse(A, tree):  # pragma: no cover - compiled
+    """(ok, A⁻¹): along the kinematic tree (``tree`` (2, nv): ``RobotModel.dof_tree``,
+    :func:`~wbc.linalg_compiled.tree_inverse`), or by a dense Cholesky where ``tree`` is None; ``ok``
+    False where A might be near-singular (the reference then adds a rotor-inertia floor)."""
+    if tree is None:
+        nv = A.shape[0]
+        L = np.empty((nv, nv))
+        dmin, dmax = chol(A, L)
+        if not (dmin > 0.0 and dmin * dmin > INERTIA_RCOND * dmax * dmax):
+            return False, L
+        return True, chol_inverse(L)
+    return tree_inverse(A, tree[0], tree[1])
+
+
+@njit(cache=True, error_model="numpy")
+def contact_terms(A, b, g, Jc, dJc, nb, tree=None):  # pragma: no cover - compiled
     """(status, Phi (nv, nv), AinvJcT (nv, m), Lambda_c (m, m), JcbarT (m, nv), mu_c (m,), p_c (m,),
     qdd0 (nv,)): the contact dynamics (5)-(10) of A (nv, nv), b, g (nv,), Jc (m, nv), J̇c v (m,);
-    ``nb`` base rows. ``status`` 1: A near-singular, 2: Λc⁻¹ near-singular (the other outputs are
-    then not meaningful)."""
+    ``nb`` base rows; ``tree``: A's sparsity (:func:`_inertia_inverse`). ``status`` 1: A
+    near-singular, 2: Λc⁻¹ near-singular (the other outputs are then not meaningful)."""
     nv = A.shape[0]
     m = Jc.shape[0]
-    L = np.empty((nv, nv))
-    dmin, dmax = chol(A, L)
-    if not (dmin > 0.0 and dmin * dmin > INERTIA_RCOND * dmax * dmax):
-        return 1, L, np.zeros((nv, m)), np.zeros((m, m)), np.zeros((m, nv)), np.zeros(m), np.zeros(m), b
-    Ainv = chol_inverse(L)
+    ok, Ainv = _inertia_inverse(A, tree)
+    if not ok:
+        return 1, Ainv, np.zeros((nv, m)), np.zeros((m, m)), np.zeros((m, nv)), np.zeros(m), np.zeros(m), b
     bg = b + g
     if m == 0:
         return (0, Ainv, np.zeros((nv, 0)), np.zeros((0, 0)), np.zeros((0, nv)), np.zeros(0), np.zeros(0),
@@ -115,7 +136,7 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no
     (15)-(18) as ``wbc.dynamics.task_dynamics`` computes them, F = Λ f* + μ + p (21), X = J̄ᵀ Sᵀ (23)."""
     JPhi = rows_matmul(J, Phi)  # J A⁻¹ (I − Pc)
     r = J.shape[0]
-    Linv = rows_matmul(JPhi, np.ascontiguousarray(J.T))  # Λ⁻¹ = J Φ Jᵀ (15)
+    Linv = JPhi @ J.T  # Λ⁻¹ = J Φ Jᵀ (15)
     Linv = 0.5 * (Linv + Linv.T)
     free = np.empty(r)  # the contact-free J A⁻¹ Jᵀ's diagonal: the scale of a blocked direction
     JAJc = rows_matmul(J, AinvJcT)
@@ -126,7 +147,7 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no
             acc += JAJcL[i, c] * JAJc[i, c]
         free[i] = acc
     Lam = spd_inverse(Linv, TASK_LAMBDA_RCOND, free.max())  # (15)
-    JbarT = rows_matmul(Lam, JPhi)  # (16)
+    JbarT = Lam @ JPhi  # (16)
     mu = JbarT @ b - Lam @ dJ  # (17)
     if AinvJcT.shape[1]:
         mu = mu + Lam @ (JAJc @ (Lambda_c @ dJc))
@@ -155,10 +176,13 @@ def null_basis(Jc, nb):  # pragma: no cover - compiled
     if nz > k:
         return 3, np.zeros((k, 0))
     Y = rows_matmul(Ju, N)  # (k, z): Jc,uᵀ N, Jc,u's zeros (the joints off each contact's chain) skipped
-    R = householder(Y)[0]
+    ok, Z = chol_qr(Y)  # range(Y), orthonormal to round-off, where Y is clearly of full rank
+    if ok:
+        return 0, Z
+    R, V, beta = householder(Y)
     if not diag_ratio_ok(R, 1e-9):
         return 3, np.zeros((k, 0))
-    return 0, orthonormal_columns(Y, R)
+    return 0, q_columns(V, beta, 0, nz)  # range(Y): orthonormal to round-off, whatever κ(Y)
 
 
 @njit(cache=True, error_model="numpy")
@@ -247,12 +271,16 @@ def _lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
     of Y's singular values at the cut is not clear (by ``RANK_MARGIN``, with σ_min(Y B) >=
     1/‖R⁻¹‖_F, σ_max <= ‖R‖_F, σ_max >= ‖R‖_F/√p): the caller takes the SVD pseudo-inverse."""
     n = Y.shape[1]
-    B = left_null(np.ascontiguousarray(Zn)) if Zn.shape[1] else np.eye(n)
+    nz = Zn.shape[1]
+    B = left_null(np.ascontiguousarray(Zn)) if nz else np.eye(n)
     p = B.shape[1]
     if p == 0 or Y.shape[0] < p:
         return False, np.zeros(n)
-    R, V, beta = householder(Y @ B)
-    Q = q_columns(V, beta, 0, p)  # Y B = Q R
+    R, V, beta = householder(Y @ B if nz else Y)  # Y B = Q R
+    qtr = r.copy().reshape((1, r.shape[0]))  # Qᵀ r by the reflectors (Q itself is not formed)
+    for j in range(p):
+        if beta[j] != 0.0:
+            reflect_rows(qtr, 0, 1, V[j], beta[j], j)
     Ri = upper_inverse(R)
     top = np.sqrt(np.sum(R * R))
     low = 1.0 / max(np.sqrt(np.sum(Ri * Ri)), TINY)
@@ -260,7 +288,8 @@ def _lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
     if not (np.isfinite(low) and low > RANK_MARGIN * rcond * top
             and null_size * RANK_MARGIN < rcond * top / np.sqrt(p)):
         return False, np.zeros(n)
-    return True, B @ (Ri @ (np.ascontiguousarray(Q.T) @ r))
+    x = Ri @ qtr[0, :p]
+    return True, B @ x if nz else x
 
 
 @njit(cache=True, error_model="numpy")
@@ -328,11 +357,25 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
         N = N - Mp @ M
     if Ci.shape[0]:
         CGZ = Ci @ GZ
-        ref = -1.0
-        if Cf.shape[0]:  # relative to the unprojected rows
-            ref = np.linalg.svd(CGZ)[1][0] if CGZ.size else 0.0
-        CGZN = CGZ @ N if Cf.shape[0] else CGZ  # N = I without force tasks
-        z = z + N @ (pinv(CGZN, internal_rcond, ref) @ (-(Ci @ (f_task + GZ @ z))))
+        if Cf.shape[0]:  # the cut relative to the unprojected rows' largest singular value
+            CGZN = CGZ @ N
+            # the cut at σ_max(CGZ), within [‖CGZ‖_F / √min(shape), ‖CGZ‖_F]: where ‖CGZN‖_F is clearly
+            # below it every value is dropped (the force tasks leave V.A no freedom); where every
+            # value clears it, a QR; where each value is clear of it, one SVD; else the exact σ_max
+            top = np.sqrt(np.sum(CGZ * CGZ))
+            low = top / np.sqrt(max(min(CGZ.shape[0], CGZ.shape[1]), 1))
+            ok = False
+            if np.sqrt(np.sum(CGZN * CGZN)) * RANK_MARGIN < internal_rcond * low:
+                ok, P = True, np.zeros((CGZN.shape[1], CGZN.shape[0]))
+            elif CGZN.size:
+                ok, P = qr_pinv(CGZN, internal_rcond, top)
+                if not ok:  # (a V.A row the force tasks leave no freedom: its value at round-off)
+                    ok, P = pinv_between(CGZN, internal_rcond, low, top)
+            if not ok:
+                P = pinv(CGZN, internal_rcond, np.linalg.svd(CGZ)[1][0] if CGZ.size else 0.0)
+        else:  # N = I without force tasks
+            P = pinv(CGZ, internal_rcond, -1.0)
+        z = z + N @ (P @ (-(Ci @ (f_task + GZ @ z))))
     return tau + Z @ z
 
 
@@ -388,7 +431,8 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
 
 
 @njit(cache=True, error_model="numpy")
-def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_col, rank_tol, rcond, iprm, tau_max):
+def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_col, rank_tol, rcond, iprm, tau_max,
+                tree=None):
     # pragma: no cover - compiled
     """Steps 1-5 of the step in one call (``AnalyticController._solve``'s fast path): the contact
     dynamics (:func:`contact_terms`), each strict level's X, F (:func:`level_terms`), W⁺ and null(W)
@@ -401,7 +445,7 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     :func:`motion_torque`'s; C, d, fz_col: the contact conditions (:func:`clamp`). ``rcond``: the
     task, posture, internal and weighted thresholds, clamp margin, regularisation, violation and
     new-violation tolerances; ``iprm``: (clamp on, clamp iterations); ``tau_max`` (k,) the torque
-    limits [N·m].
+    limits [N·m]; ``tree``: A's sparsity (``RobotModel.dof_tree``; None: a dense Cholesky of A).
 
     Returns (status, τ (k,), active rows, max |X Δτ| of the clamp, q̈ (nv,) at τ (10), max |f* − J̇v|
     over the strict rows, the joints with |τ_j| > τ_max,j (−1: τ is not finite), z = dim null(W),
@@ -413,7 +457,7 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     nv = A.shape[0]
     k = nv - nb
     rs = lev[lev.shape[0] - 1]
-    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, b, g, Jc, dJc, nb)
+    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, b, g, Jc, dJc, nb, tree)
     e1 = np.zeros(0)
     if st:
         return st, np.zeros(k), 0, 0.0, qdd0, 0.0, 0, 0, e1
@@ -493,7 +537,8 @@ def warm_up() -> None:
     A = B @ B.T + nv * np.eye(nv)
     Jc = rng.standard_normal((m, nv))
     z = np.zeros(nv)
-    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, z, z, Jc, np.zeros(m), nb)
+    chain = np.array([np.arange(nv) - 1, np.full(nv, nv)])  # a chain: every row the parent of the next
+    st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, z, z, Jc, np.zeros(m), nb, chain)
     level_terms(Phi, AJ, Lc, np.zeros(m), z, z, np.ones((1, nv)), np.zeros(1), np.zeros(1), nb)
     W = np.ascontiguousarray(Phi[nb:, nb:])
     k = nv - nb
@@ -516,7 +561,7 @@ def warm_up() -> None:
     rcond = np.array([1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6])
     first_solve(A, z, z, Jc, np.zeros(m), nb, Jt, np.ones(2), np.array([0, 1]), np.array([[1, 2, 0]]),
                 np.zeros((0, m)), np.zeros(0), np.zeros((0, m)), Cc, -np.ones(2 * m), np.zeros(2 * m, dtype=np.int64),
-                1e-8, rcond, np.array([1, 8]), np.ones(k))
+                1e-8, rcond, np.array([1, 8]), np.ones(k), chain)
 
 
 def restricted_pinv(W_f: np.ndarray, Z: np.ndarray, free: np.ndarray, rank_tol: float):
