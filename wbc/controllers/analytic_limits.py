@@ -2,7 +2,7 @@
 module docstring describes the step, its order and its guarantees).
 
 :class:`StepTerms` holds what steps 2-5 need over the actuated joints and gives the same terms
-over the free joints of a saturation pass (:meth:`StepTerms.restricted`); :func:`score` and
+over the free joints of a saturation pass (:meth:`StepTerms.restricted`); :func:`scores` and
 :func:`better` order the torque candidates (the contact conditions first, then the levels in
 priority order). Shapes: k actuated joints (all, or the free ones), m stacked contact rows.
 """
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analytic_pass import restrict
+from .analytic_pass import candidate_scores, level_errors_at, restrict
 
 #: a contact condition row c·f <= d counts as violated above this [N, N·m]
 VIOLATION_TOL = 1e-9
@@ -106,12 +106,28 @@ def solve_info(w_rank: int, clamped: tuple[int, float] | None) -> tuple[dict, st
     return info, "clamped"
 
 
+def _stacked(levels: list) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The levels (J (r_i, nv), J̇v, f* (r_i,)) stacked: (J (r, nv), J̇v (r,), f* (r,), lev (n_s + 1,))."""
+    if not levels:
+        return np.zeros((0, 0)), np.zeros(0), np.zeros(0), np.zeros(1, dtype=np.int64)
+    lev = np.cumsum([0] + [J.shape[0] for J, _, _ in levels]).astype(np.int64)
+    if len(levels) == 1:
+        J, dJ, fs = levels[0]
+        return np.ascontiguousarray(J), np.ascontiguousarray(dJ), np.ascontiguousarray(fs), lev
+    return (np.vstack([lv[0] for lv in levels]), np.concatenate([lv[1] for lv in levels]),
+            np.concatenate([lv[2] for lv in levels]), lev)
+
+
 def level_errors(levels: list, qdd: np.ndarray) -> list[float]:
-    """max |J q̈ + J̇v − f*| [m/s², rad/s²] of each level (J, J̇v, f*) at q̈ (nv,)."""
-    return [float(np.max(np.abs(J @ qdd + dJ - fs), initial=0.0)) for J, dJ, fs in levels]
+    """max |J q̈ + J̇v − f*| [m/s², rad/s²] of each level (J, J̇v, f*) at q̈ (nv,)
+    (:func:`~.analytic_pass.level_errors_at`)."""
+    J, dJ, fs, lev = _stacked(levels)
+    if not J.shape[0]:
+        return [0.0] * len(levels)
+    return level_errors_at(J, dJ, fs, lev, np.ascontiguousarray(qdd, dtype=float)).tolist()
 
 
-def better(a: list[float], b: list[float]) -> bool:
+def better(a, b) -> bool:
     """Whether the scores a, b (errors in priority order, 0 within tolerance) order a first:
     lexicographically, the first differing entry decides."""
     for x, y in zip(a, b, strict=True):
@@ -126,19 +142,21 @@ def level_scale(dJ: np.ndarray, fs: np.ndarray) -> float:
     return float(np.max(np.abs(fs - dJ), initial=0.0))
 
 
-def score(t: StepTerms, levels: list, conditions, tau: np.ndarray, degraded_tol: float,
-          violation_tol: float) -> list[float]:
-    """A torque candidate's errors in priority order, for :func:`better`: the contact conditions'
-    largest violation max(C f − d) [N, N·m] (``conditions``: :func:`condition_rows`' output, or
-    None without reaction-force control), then each strict level's max |J q̈ + J̇v − f*|
-    (``levels``: (J, J̇v, f*) each); an entry within its tolerance (``violation_tol``; for a
-    level ``degraded_tol · (1 + max|f* − J̇v|)``, :func:`level_scale`) is 0."""
-    qdd = t.qdd(tau)  # (10)
-    out = []
-    if conditions is not None:
-        C, d, _ = conditions
-        viol = float(np.max(C @ t.wrenches(tau) - d, initial=0.0))  # (9), Fig. 2
-        out.append(viol if viol > violation_tol else 0.0)
-    for (_, dJ, fs), err in zip(levels, level_errors(levels, qdd), strict=True):
-        out.append(err if err > degraded_tol * (1.0 + level_scale(dJ, fs)) else 0.0)
-    return out
+def scores(t: StepTerms, levels: list, conditions, taus: np.ndarray, degraded_tol: float,
+           violation_tol: float) -> np.ndarray:
+    """The torque candidates' errors in priority order (n_c, n), a row per candidate τ of ``taus``
+    (n_c, k), for :func:`better`: the contact conditions' largest violation max(C f − d) [N, N·m]
+    (``conditions``: :func:`condition_rows`' output, or None without reaction-force control), then
+    each strict level's max |J q̈ + J̇v − f*| (``levels``: (J, J̇v, f*) each); an entry within its
+    tolerance (``violation_tol``; for a level ``degraded_tol · (1 + max|f* − J̇v|)``,
+    :func:`level_scale`) is 0. One compiled call (:func:`~.analytic_pass.candidate_scores`)."""
+    J, dJ, fs, lev = _stacked(levels)
+    nv = t.PhiS.shape[0]
+    if not J.shape[0]:
+        J = np.zeros((0, nv))
+    tol = np.array([degraded_tol * (1.0 + level_scale(dJ_i, fs_i)) for _, dJ_i, fs_i in levels])
+    on = conditions is not None
+    C, d, _ = conditions if on else (np.zeros((0, t.G.shape[0])), np.zeros(0), None)
+    c = np.ascontiguousarray
+    return candidate_scores(c(taus), c(t.PhiS), c(t.qdd0), c(t.G), c(t.f0), c(C), c(d), J, dJ, fs, lev, tol, on,
+                            violation_tol)

@@ -1,6 +1,7 @@
 """Compiled compositions of the analytic kernels (numba): a step's first solve with its section
 V.A rows and expected wrenches (:func:`first_step`), and a torque-limit pass of step 6, the terms
-over the free joints (:func:`restrict`) and steps 2-5 on them (:func:`resolve_pass`).
+over the free joints (:func:`restrict`) and steps 2-5 on them (:func:`resolve_pass`), and the
+candidates' scores (:func:`candidate_scores`, the same on both paths).
 
 :func:`first_step` makes the V.A rows (``wbc.internal_forces``' kernels, into the contact set's
 kept buffer) and runs ``analytic_kernel.first_solve`` (steps 1-5, and the expected wrenches) on
@@ -112,6 +113,50 @@ def resolve_pass(W, PhiS, G, f0, qdd0, X, F, lev, Jp, dJp, fsp, post, Z, free, t
     return 0, tau, n_active, err, kf - Zf.shape[1]
 
 
+@njit(cache=True, error_model="numpy")
+def level_errors_at(J, dJ, fs, lev, qdd):  # pragma: no cover - compiled
+    """Each strict level's max |J q̈ + J̇v − f*| (n_s,) [m/s², rad/s²] at q̈ (nv,): the levels' rows
+    stacked, J (r, nv), J̇v, f* (r,), level i rows lev[i]:lev[i + 1] (a NaN propagates)."""
+    n_s = lev.shape[0] - 1
+    out = np.zeros(n_s)
+    if J.shape[0] == 0:
+        return out
+    Jq = J @ qdd
+    for i in range(n_s):
+        for j in range(lev[i], lev[i + 1]):
+            e = abs(Jq[j] + dJ[j] - fs[j])
+            if not e <= out[i]:
+                out[i] = e
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def candidate_scores(taus, PhiS, qdd0, G, f0, C, d, J, dJ, fs, lev, level_tol, cond_on,
+                     violation_tol):  # pragma: no cover - compiled
+    """Step 6's scores of the torque candidates ``taus`` (n_c, k) (``analytic_limits.scores``):
+    (n_c, cond_on + n_s), per candidate the contact conditions' largest violation max(C f − d, 0)
+    [N, N·m] of f = G τ + f0 (9) (C (n, m), d (n,); where ``cond_on``), then each strict level's
+    :func:`level_errors_at` at q̈ = PhiS τ + q̈0 (10); an entry within its tolerance
+    (``violation_tol``, ``level_tol`` (n_s,)) is 0."""
+    n_c = taus.shape[0]
+    n_s = lev.shape[0] - 1
+    c0 = 1 if cond_on else 0
+    out = np.zeros((n_c, c0 + n_s))
+    for c in range(n_c):
+        tau = np.ascontiguousarray(taus[c])
+        if cond_on:
+            viol = C @ (G @ tau + f0) - d  # (9), Fig. 2
+            v = 0.0
+            for x in viol:
+                if not x <= v:
+                    v = x
+            out[c, 0] = v if v > violation_tol else 0.0
+        errs = level_errors_at(J, dJ, fs, lev, PhiS @ tau + qdd0)  # (10)
+        for i in range(n_s):
+            out[c, c0 + i] = errs[i] if errs[i] > level_tol[i] else 0.0
+    return out
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) this module's kernels for the types the controller passes."""
     rng = np.random.default_rng(0)
@@ -140,6 +185,10 @@ def warm_up() -> None:
                  np.zeros(1), np.zeros(1), np.array([[0, 1, 0]]), np.zeros((k, 0)), free, tau, np.zeros((0, m)),
                  np.zeros(0), np.zeros((0, m)), Cc, np.ones(2 * m), np.zeros(2 * m, dtype=np.int64), True, 1e-8,
                  np.array([1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6]), 8)
+    Jl = np.ones((1, nv))
+    for cond_on, Jw in ((True, Jl), (False, Jl[:0])):
+        candidate_scores(np.ones((2, k)), PhiS, np.zeros(nv), G, np.zeros(m), Cc, np.ones(2 * m), Jw, np.zeros(1),
+                         np.zeros(1), np.array([0, Jw.shape[0]]), np.ones(1), cond_on, 1e-6)
 
 
 def _warm_all() -> None:
@@ -148,6 +197,7 @@ def _warm_all() -> None:
 
 
 #: every compiled kernel of the analytic controller's step
-KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), first_step, restrict, resolve_pass) if hasattr(f, "stats"))
+KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), first_step, restrict, resolve_pass, level_errors_at,
+                             candidate_scores) if hasattr(f, "stats"))
 # at import, never inside a control loop; a cold start says so on the console
 jit.warm("the analytic controller", _warm_all, KERNELS)

@@ -2,7 +2,7 @@
 docstring describes the step, its order and its guarantees): :func:`saturate` fixes the joints
 over their limit, re-solves steps 2-5 over the others (:func:`resolve`; on the fast path a pass is
 one compiled call, :func:`pass_compiled`), offers the fixed joints release, and keeps the best
-candidate by :func:`~.analytic_limits.score`. The same code for both paths."""
+candidate by :func:`~.analytic_limits.scores`. The same code for both paths."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import numpy as np
 
 from ..linalg import TINY
 from .analytic_kernel import restricted_pinv
-from .analytic_limits import NEW_VIOLATION_TOL, UNSATURATED, StepTerms, better, condition_rows, score, solve_info
+from .analytic_limits import NEW_VIOLATION_TOL, UNSATURATED, StepTerms, better, condition_rows, scores, solve_info
 from .analytic_pass import resolve_pass
 
 if TYPE_CHECKING:
@@ -51,6 +51,16 @@ def saturate(ctrl: AnalyticController, robot, contacts: list, force_tasks: list,
     order = np.argsort(np.abs(first[0]) / np.maximum(tmax, TINY))
     tried = np.zeros(tau.shape[0], dtype=bool)  # offered release (each joint once: no cycling)
     n_pass, n_released = 0, 0
+    # the re-solves so far by their fixed joints and torques (a release trial often returns to the
+    # set of the pass before it, or to no joint fixed: steps 2-5's own answer), each solved once
+    memo = {_key(fixed, tau_fixed): first}
+
+    def solve() -> tuple[np.ndarray, dict, str] | None:
+        """:func:`resolve` of the current fixed joints, or the earlier answer for the same set."""
+        key = _key(fixed, tau_fixed)
+        if key not in memo:
+            memo[key] = resolve(ctrl, robot, contacts, force_tasks, t, fixed, tau_fixed, Z)
+        return memo[key]
 
     def add_resolved(tau: np.ndarray, over: np.ndarray, info_p: dict, status_p: str) -> None:
         """A re-solve's candidate, with the passes and releases so far."""
@@ -62,7 +72,7 @@ def saturate(ctrl: AnalyticController, robot, contacts: list, force_tasks: list,
         # fix the joints over their limit at it, re-solve steps 2-5 over the others
         fixed |= over
         tau_fixed[over] = np.copysign(tmax[over], tau[over])
-        solved = resolve(ctrl, robot, contacts, force_tasks, t, fixed, tau_fixed, Z)
+        solved = solve()
         if solved is None:  # a decomposition failed or the torque is not finite: keep the candidates so far
             break
         tau, info_p, status_p = solved
@@ -78,7 +88,7 @@ def saturate(ctrl: AnalyticController, robot, contacts: list, force_tasks: list,
             tried[j] = True
             n_pass += 1
             fixed[j] = False
-            solved = resolve(ctrl, robot, contacts, force_tasks, t, fixed, tau_fixed, Z)
+            solved = solve()
             if solved is None or not abs(solved[0][j]) < tmax[j]:
                 fixed[j] = True  # it stays at its limit
                 continue
@@ -88,14 +98,19 @@ def saturate(ctrl: AnalyticController, robot, contacts: list, force_tasks: list,
             add_resolved(tau, over, info_p, status_p)
         if not over.any():
             break
-    scores = [score(t, levels, conditions, c[0], ctrl.degraded_tol, NEW_VIOLATION_TOL) for c in cands]
+    errs = scores(t, levels, conditions, np.array([c[0] for c in cands]), ctrl.degraded_tol, NEW_VIOLATION_TOL)
     i_best = 0
     for i in range(1, len(cands)):
-        if better(scores[i], scores[i_best]):
+        if better(errs[i], errs[i_best]):
             i_best = i
     tau, info, status, kept, n_pass, n_clipped, n_sat = cands[i_best]
     info.update(saturated=n_sat, saturation_passes=n_pass, saturation_clipped=n_clipped, saturation_kept=kept)
     return tau, info, status
+
+def _key(fixed: np.ndarray, tau_fixed: np.ndarray) -> bytes:
+    """A re-solve's inputs that vary within a step: the fixed joints (bool (k,)) and their torques."""
+    return fixed.tobytes() + tau_fixed[fixed].tobytes()
+
 
 def resolve(ctrl: AnalyticController, robot, contacts: list, force_tasks: list, t: StepTerms, fixed: np.ndarray,
              tau_fixed: np.ndarray, Z: np.ndarray | None) -> tuple[np.ndarray, dict, str] | None:
