@@ -61,12 +61,29 @@ def restrict(W, PhiS, G, f0, qdd0, X, F, free, tau_fixed):  # pragma: no cover -
     fi = np.flatnonzero(free)
     si = np.flatnonzero(~free)
     ts = tau_fixed[si]
-    Wf = np.ascontiguousarray(W[fi][:, fi])
-    Gs = np.ascontiguousarray(G[:, si])
-    Ps = np.ascontiguousarray(PhiS[:, si])
-    Xs = np.ascontiguousarray(X[:, si])
-    return (Wf, np.ascontiguousarray(PhiS[:, fi]), np.ascontiguousarray(G[:, fi]), f0 + Gs @ ts, qdd0 + Ps @ ts,
-            np.ascontiguousarray(X[:, fi]), F - Xs @ ts)
+    kf = fi.shape[0]
+    Wf = np.empty((kf, kf))
+    for a in range(kf):
+        for b in range(kf):
+            Wf[a, b] = W[fi[a], fi[b]]
+    Pf, Ps = _split_columns(PhiS, fi, si)
+    Gf, Gs = _split_columns(G, fi, si)
+    Xf, Xs = _split_columns(X, fi, si)
+    return Wf, Pf, Gf, f0 + Gs @ ts, qdd0 + Ps @ ts, Xf, F - Xs @ ts
+
+
+@njit(cache=True, error_model="numpy")
+def _split_columns(M, fi, si):  # pragma: no cover - compiled
+    """(M's columns fi, M's columns si), each C-contiguous, of M (n, k)."""
+    n = M.shape[0]
+    Mf = np.empty((n, fi.shape[0]))
+    Ms = np.empty((n, si.shape[0]))
+    for i in range(n):
+        for a in range(fi.shape[0]):
+            Mf[i, a] = M[i, fi[a]]
+        for a in range(si.shape[0]):
+            Ms[i, a] = M[i, si[a]]
+    return Mf, Ms
 
 
 @njit(cache=True, error_model="numpy")
@@ -197,7 +214,7 @@ def _warm_all() -> None:
 
 
 #: every compiled kernel of the analytic controller's step
-KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), first_step, restrict, resolve_pass, level_errors_at,
-                             candidate_scores) if hasattr(f, "stats"))
+KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), first_step, restrict, _split_columns, resolve_pass,
+                             level_errors_at, candidate_scores) if hasattr(f, "stats"))
 # at import, never inside a control loop; a cold start says so on the console
 jit.warm("the analytic controller", _warm_all, KERNELS)
