@@ -20,8 +20,9 @@ order drawn afresh per state:
 Each call is timed on the wall clock and on the thread's CPU clock (``time.thread_time``); medians
 and p99 per variant (and of each command's own ``build`` and ``solve`` timings), the medians'
 ratios to the QP's and the median of the per-state ratios, the statuses and the steps whose
-torque limits bound (``saturated``). The torques of the two analytic paths are compared (max |Δτ|
-[N·m]). CPU and load average are recorded.
+torque limits bound (``saturated``), and the fast path's steps split by it (medians, p99 and their
+ratio, saturated over unsaturated; max |Δτ| on the saturated ones). The torques of the two analytic
+paths are compared (max |Δτ| [N·m]). CPU and load average are recorded.
 
     python benchmarks/bench_analytic_step.py [--steps 3000] [--warmup 200] [--states nominal,replayed]
                                              [--out PATH]
@@ -110,6 +111,7 @@ def run_support(support: str, steps: int, warmup: int, noise: float, seed: int, 
     paths: Counter[str] = Counter()
     dtau = []
     saturated = 0
+    sat_steps: list[bool] = []  # per timed state: did the fast path's torque limits bind
     for i in range(warmup + steps):
         q, v, contacts, tasks = state(i)
         robot.update(q, v)
@@ -128,9 +130,12 @@ def run_support(support: str, steps: int, warmup: int, noise: float, seed: int, 
             for part in ("build", "solve"):
                 parts[k][part].append(cmds[k].timings.get(part, np.nan))
         paths[cmds["analytic_fast"].info.get("path", "?")] += 1
-        saturated += cmds["analytic_fast"].info.get("saturated", 0) > 0
+        sat_steps.append(cmds["analytic_fast"].info.get("saturated", 0) > 0)
+        saturated += sat_steps[-1]
         dtau.append(float(np.max(np.abs(cmds["analytic_fast"].tau - cmds["analytic_reference"].tau))))
     qp_w, qp_c = np.asarray(wall["qp"]), np.asarray(cpu["qp"])
+    sat = np.asarray(sat_steps, dtype=bool)
+    fw, fc, dt = np.asarray(wall["analytic_fast"]), np.asarray(cpu["analytic_fast"]), np.asarray(dtau)
     out = {
         "states": states,
         "support": support,
@@ -145,6 +150,16 @@ def run_support(support: str, steps: int, warmup: int, noise: float, seed: int, 
         "analytic_fast_saturated_steps": saturated,
         "max_abs_dtau_fast_vs_reference_Nm": float(max(dtau)),
         "median_abs_dtau_fast_vs_reference_Nm": float(np.median(dtau)),
+        # the fast path's steps split by whether its torque limits bound (step 6's passes ran)
+        "analytic_fast_by_saturation": {
+            "unsaturated": {"wall": stats(fw[~sat]), "thread_time": stats(fc[~sat])} if (~sat).any() else None,
+            "saturated": {"wall": stats(fw[sat]), "thread_time": stats(fc[sat]),
+                          "max_abs_dtau_fast_vs_reference_Nm": float(dt[sat].max())} if sat.any() else None,
+            "saturated_over_unsaturated_median_wall": (float(np.median(fw[sat]) / np.median(fw[~sat]))
+                                                       if sat.any() and (~sat).any() else None),
+            "saturated_over_unsaturated_median_thread_time": (float(np.median(fc[sat]) / np.median(fc[~sat]))
+                                                              if sat.any() and (~sat).any() else None),
+        },
     }
     for k in ("analytic_fast", "analytic_reference"):
         w, c = np.asarray(wall[k]), np.asarray(cpu[k])
@@ -209,6 +224,13 @@ def main(argv: list[str] | None = None) -> int:
                   f"p99/median {v['p99_over_own_median_wall']:.2f}")
         print(f"  {r['states']:8s} {r['support']:6s} max |τ_fast − τ_ref| {r['max_abs_dtau_fast_vs_reference_Nm']:.2e} "
               f"N·m; paths {r['fast_paths']}; saturated steps {r['analytic_fast_saturated_steps']}")
+        bs = r["analytic_fast_by_saturation"]
+        if bs["saturated"] and bs["unsaturated"]:
+            print(f"  {r['states']:8s} {r['support']:6s} analytic_fast saturated median "
+                  f"{bs['saturated']['wall']['median_us']:7.1f} µs, unsaturated {bs['unsaturated']['wall']['median_us']:7.1f}"
+                  f" µs: ×{bs['saturated_over_unsaturated_median_wall']:.2f} (thread time "
+                  f"×{bs['saturated_over_unsaturated_median_thread_time']:.2f}); max |Δτ| on saturated steps "
+                  f"{bs['saturated']['max_abs_dtau_fast_vs_reference_Nm']:.2e} N·m")
     return 0
 
 
