@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analytic_pass import candidate_scores, level_errors_at, restrict
+from .analytic_pass import candidate_scores, level_errors_at, level_scales, restrict
 
 #: a contact condition row c·f <= d counts as violated above this [N, N·m]
 VIOLATION_TOL = 1e-9
@@ -110,7 +110,10 @@ def _stacked(levels: list) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     """The levels (J (r_i, nv), J̇v, f* (r_i,)) stacked: (J (r, nv), J̇v (r,), f* (r,), lev (n_s + 1,))."""
     if not levels:
         return np.zeros((0, 0)), np.zeros(0), np.zeros(0), np.zeros(1, dtype=np.int64)
-    lev = np.cumsum([0] + [J.shape[0] for J, _, _ in levels]).astype(np.int64)
+    ends = [0]
+    for J, _, _ in levels:
+        ends.append(ends[-1] + J.shape[0])
+    lev = np.array(ends, dtype=np.int64)
     if len(levels) == 1:
         J, dJ, fs = levels[0]
         return np.ascontiguousarray(J), np.ascontiguousarray(dJ), np.ascontiguousarray(fs), lev
@@ -139,7 +142,8 @@ def better(a, b) -> bool:
 def level_scale(dJ: np.ndarray, fs: np.ndarray) -> float:
     """max |f* − J̇v| [m/s², rad/s²] of a level (J, J̇v, f*): the scale of its error's tolerance,
     ``degraded_tol · (1 + scale)``. The fast path's levels hold (J, 0, f* − J̇v): the same number."""
-    return float(np.max(np.abs(fs - dJ), initial=0.0))
+    return float(level_scales(np.ascontiguousarray(dJ, dtype=float), np.ascontiguousarray(fs, dtype=float),
+                              np.array([0, fs.shape[0]], dtype=np.int64))[0])
 
 
 def scores(t: StepTerms, levels: list, conditions, taus: np.ndarray, degraded_tol: float,
@@ -154,9 +158,8 @@ def scores(t: StepTerms, levels: list, conditions, taus: np.ndarray, degraded_to
     nv = t.PhiS.shape[0]
     if not J.shape[0]:
         J = np.zeros((0, nv))
-    tol = np.array([degraded_tol * (1.0 + level_scale(dJ_i, fs_i)) for _, dJ_i, fs_i in levels])
     on = conditions is not None
     C, d, _ = conditions if on else (np.zeros((0, t.G.shape[0])), np.zeros(0), None)
     c = np.ascontiguousarray
-    return candidate_scores(c(taus), c(t.PhiS), c(t.qdd0), c(t.G), c(t.f0), c(C), c(d), J, dJ, fs, lev, tol, on,
-                            violation_tol)
+    return candidate_scores(c(taus), c(t.PhiS), c(t.qdd0), c(t.G), c(t.f0), c(C), c(d), J, dJ, fs, lev,
+                            float(degraded_tol), on, float(violation_tol))

@@ -148,16 +148,31 @@ def level_errors_at(J, dJ, fs, lev, qdd):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def candidate_scores(taus, PhiS, qdd0, G, f0, C, d, J, dJ, fs, lev, level_tol, cond_on,
+def level_scales(dJ, fs, lev):  # pragma: no cover - compiled
+    """Each level's max |f* − J̇v| (n_s,) [m/s², rad/s²], the scale of its error's tolerance
+    (``analytic_limits.level_scale``), of the stacked J̇v, f* (r,), level i rows lev[i]:lev[i + 1]."""
+    n_s = lev.shape[0] - 1
+    out = np.zeros(n_s)
+    for i in range(n_s):
+        for j in range(lev[i], lev[i + 1]):
+            e = abs(fs[j] - dJ[j])
+            if not e <= out[i]:
+                out[i] = e
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def candidate_scores(taus, PhiS, qdd0, G, f0, C, d, J, dJ, fs, lev, degraded_tol, cond_on,
                      violation_tol):  # pragma: no cover - compiled
     """Step 6's scores of the torque candidates ``taus`` (n_c, k) (``analytic_limits.scores``):
     (n_c, cond_on + n_s), per candidate the contact conditions' largest violation max(C f − d, 0)
     [N, N·m] of f = G τ + f0 (9) (C (n, m), d (n,); where ``cond_on``), then each strict level's
     :func:`level_errors_at` at q̈ = PhiS τ + q̈0 (10); an entry within its tolerance
-    (``violation_tol``, ``level_tol`` (n_s,)) is 0."""
+    (``violation_tol``; a level's ``degraded_tol · (1 + max|f* − J̇v|)``, :func:`level_scales`) is 0."""
     n_c = taus.shape[0]
     n_s = lev.shape[0] - 1
     c0 = 1 if cond_on else 0
+    level_tol = degraded_tol * (1.0 + level_scales(dJ, fs, lev))
     out = np.zeros((n_c, c0 + n_s))
     for c in range(n_c):
         tau = np.ascontiguousarray(taus[c])
@@ -205,7 +220,8 @@ def warm_up() -> None:
     Jl = np.ones((1, nv))
     for cond_on, Jw in ((True, Jl), (False, Jl[:0])):
         candidate_scores(np.ones((2, k)), PhiS, np.zeros(nv), G, np.zeros(m), Cc, np.ones(2 * m), Jw, np.zeros(1),
-                         np.zeros(1), np.array([0, Jw.shape[0]]), np.ones(1), cond_on, 1e-6)
+                         np.zeros(1), np.array([0, Jw.shape[0]]), 1e-6, cond_on, 1e-6)
+    level_scales(np.zeros(1), np.zeros(1), np.array([0, 1]))
 
 
 def _warm_all() -> None:
@@ -215,6 +231,6 @@ def _warm_all() -> None:
 
 #: every compiled kernel of the analytic controller's step
 KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), first_step, restrict, _split_columns, resolve_pass,
-                             level_errors_at, candidate_scores) if hasattr(f, "stats"))
+                             level_errors_at, level_scales, candidate_scores) if hasattr(f, "stats"))
 # at import, never inside a control loop; a cold start says so on the console
 jit.warm("the analytic controller", _warm_all, KERNELS)

@@ -2,7 +2,14 @@
 docstring describes the step, its order and its guarantees): :func:`saturate` fixes the joints
 over their limit, re-solves steps 2-5 over the others (:func:`resolve`; on the fast path a pass is
 one compiled call, :func:`pass_compiled`), offers the fixed joints release, and keeps the best
-candidate by :func:`~.analytic_limits.scores`. The same code for both paths."""
+candidate by :func:`~.analytic_limits.scores` (one compiled call for all of them). The same code
+for both paths.
+
+A re-solve is a function of the fixed joints and their torques alone, so each such set is solved
+once per step (:class:`_Passes`): a release trial that returns to the set of an earlier pass
+(typically: the joint fixed last is offered first, and that pass had it over its limit) or to no
+joint fixed (steps 2-5's own answer) takes that answer. It still counts as a trial towards
+``saturation_iterations``: the decisions are those of re-solving every time."""
 
 from __future__ import annotations
 
