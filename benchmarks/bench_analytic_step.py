@@ -226,9 +226,9 @@ def main(argv: list[str] | None = None) -> int:
               f"N·m; paths {r['fast_paths']}; saturated steps {r['analytic_fast_saturated_steps']}")
         bs = r["analytic_fast_by_saturation"]
         if bs["saturated"] and bs["unsaturated"]:
-            print(f"  {r['states']:8s} {r['support']:6s} analytic_fast saturated median "
-                  f"{bs['saturated']['wall']['median_us']:7.1f} µs, unsaturated {bs['unsaturated']['wall']['median_us']:7.1f}"
-                  f" µs: ×{bs['saturated_over_unsaturated_median_wall']:.2f} (thread time "
+            sat_w, unsat_w = bs["saturated"]["wall"]["median_us"], bs["unsaturated"]["wall"]["median_us"]
+            print(f"  {r['states']:8s} {r['support']:6s} analytic_fast saturated median {sat_w:7.1f} µs, unsaturated "
+                  f"{unsat_w:7.1f} µs: ×{bs['saturated_over_unsaturated_median_wall']:.2f} (thread time "
                   f"×{bs['saturated_over_unsaturated_median_thread_time']:.2f}); max |Δτ| on saturated steps "
                   f"{bs['saturated']['max_abs_dtau_fast_vs_reference_Nm']:.2e} N·m")
     return 0

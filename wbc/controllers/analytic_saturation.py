@@ -127,7 +127,8 @@ class _Passes:
         self.t, self.Z, self.conditions = t, Z, conditions
         self.rows: tuple | None = None  # made at the first pass
         k = t.W.shape[0]
-        self.memo = {_key(np.zeros(k, dtype=bool), np.zeros(k)): first}
+        self.memo: dict[bytes, tuple[np.ndarray, dict, str] | None] = {
+            _key(np.zeros(k, dtype=bool), np.zeros(k)): first}
 
     def solve(self, fixed: np.ndarray, tau_fixed: np.ndarray) -> tuple[np.ndarray, dict, str] | None:
         """:func:`resolve` over the joints not ``fixed``, or the earlier answer for the same set."""
@@ -146,7 +147,8 @@ def _key(fixed: np.ndarray, tau_fixed: np.ndarray) -> bytes:
 
 
 def resolve(ctrl: AnalyticController, robot, contacts: list, force_tasks: list, t: StepTerms, fixed: np.ndarray,
-            tau_fixed: np.ndarray, Z: np.ndarray | None, rows: tuple | None = None) -> tuple[np.ndarray, dict, str] | None:
+            tau_fixed: np.ndarray, Z: np.ndarray | None,
+            rows: tuple | None = None) -> tuple[np.ndarray, dict, str] | None:
     """Steps 2-5 over the joints not ``fixed`` (bool (k,)), the fixed ones at ``tau_fixed`` (k,)
     (21)-(40): (τ (k,), info, status), or None when a decomposition failed or τ is not finite.
     ``Z``: null(W)'s basis (the fast path: W_f⁺ from it, :func:`restricted_pinv`), or None;
