@@ -24,8 +24,11 @@ torque limits bound (``saturated``), and the fast path's steps split by it (medi
 ratio, saturated over unsaturated; max |Δτ| on the saturated ones). The torques of the two analytic
 paths are compared (max |Δτ| [N·m]). CPU and load average are recorded.
 
+A pass of step 6 kernel by kernel (``--pass-breakdown``, on captured inputs of the nominal
+single-support passes, each kernel timed alone; ``pass_breakdown`` in the JSON).
+
     python benchmarks/bench_analytic_step.py [--steps 3000] [--warmup 200] [--states nominal,replayed]
-                                             [--out PATH]
+                                             [--pass-breakdown 40] [--out PATH]
 
 Writes JSON to benchmarks/results/analytic_step.json.
 """
@@ -47,8 +50,11 @@ import pinocchio as pin
 from threadpoolctl import threadpool_info, threadpool_limits
 
 import wbc  # imported before anything is timed; the BLAS limit is (re)applied in main()
+from wbc.controllers import analytic_kernel as K
+from wbc.controllers import analytic_saturation as AS
 from wbc.controllers import make_controller
 from wbc.controllers.analytic import AnalyticController
+from wbc.controllers.analytic_pass import resolve_pass, restrict
 from wbc.report import cpu_name
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -172,6 +178,82 @@ def run_support(support: str, steps: int, warmup: int, noise: float, seed: int, 
     return out
 
 
+def _median_us(f, args: tuple, repeats: int) -> float:
+    """Median thread CPU time [µs] of ``f(*args)`` over ``repeats`` calls (after one untimed)."""
+    f(*args)
+    ts = []
+    for _ in range(repeats):
+        c0 = time.thread_time()
+        f(*args)
+        ts.append(time.thread_time() - c0)
+    return float(np.median(ts) * 1e6)
+
+
+def pass_breakdown(steps: int, noise: float, seed: int, n_pass: int, repeats: int = 30) -> dict:
+    """Step 6's compiled passes on the nominal single-support states: the passes per saturated step,
+    and, on ``n_pass`` of the passes' captured inputs (evenly spaced), each kernel of a pass timed
+    alone (median thread CPU [µs] per pass): the whole pass (``resolve_pass``), the free-joint terms
+    (``restrict``), null(W_f) (``restricted_null``), W_f⁺ (``pinv_null``), the motion torque
+    (``motion_torque``; ``motion_torque_without_posture`` the same without the null-space posture
+    levels: the difference is the posture's least squares (33)) and the reaction-force control
+    (``clamp``)."""
+    robot, state = _nominal("single", steps, noise, seed)
+    ctrl = AnalyticController()
+    captured: list[tuple] = []
+
+    def capture(*a):
+        captured.append(tuple(x.copy() if isinstance(x, np.ndarray) else x for x in a))
+        return resolve_pass(*a)
+
+    saturated = 0
+    AS.resolve_pass = capture
+    try:
+        for i in range(steps):
+            q, v, contacts, tasks = state(i)
+            robot.update(q, v)
+            saturated += ctrl.compute(robot, contacts, tasks).info["saturated"] > 0
+    finally:
+        AS.resolve_pass = resolve_pass
+    rows: dict[str, list[float]] = {}
+    for args in captured[:: max(1, len(captured) // max(n_pass, 1))][:n_pass]:
+        (W, PhiS, G, f0, qdd0, X, F, lev, Jp, dJp, fsp, post, Z, free, tau_fixed, Cf, tf, Ci, C, d, fz, clamp_on,
+         rank_tol, rcond, iters) = args
+        Wf, PhiSf, Gf, f0f, qdd0f, Xf, Ff = restrict(W, PhiS, G, f0, qdd0, X, F, free, tau_fixed)
+        st, Zf = K.restricted_null(Z, free)
+        st2, Wpf = K.pinv_null(Wf, Zf, rank_tol) if not st else (st, Wf)
+        if st or st2:
+            continue
+        pf = post.copy()  # as resolve_pass marks them
+        for i in range(post.shape[0]):
+            if post[i, 2]:
+                pf[i, 2] = 1 if Wf.shape[0] == post[i, 1] - post[i, 0] else 2
+        m_args = (Wpf, Zf, Xf, Ff, lev, PhiSf, qdd0f, Jp, dJp, fsp, pf, Gf, f0f, Cf, tf, Ci, rcond[0], rcond[1],
+                  rcond[2])
+        m_bare = (*m_args[:7], Jp[:0], dJp[:0], fsp[:0], pf[:0], *m_args[11:])
+        tau_f = K.motion_torque(*m_args)
+        timed = {
+            "resolve_pass": (resolve_pass, args),
+            "restrict": (restrict, (W, PhiS, G, f0, qdd0, X, F, free, tau_fixed)),
+            "restricted_null": (K.restricted_null, (Z, free)),
+            "pinv_null": (K.pinv_null, (Wf, Zf, rank_tol)),
+            "motion_torque": (K.motion_torque, m_args),
+            "motion_torque_without_posture": (K.motion_torque, m_bare),
+            "clamp": (K.clamp, (C, d, fz, Gf, f0f, Wf, tau_f, Xf, rcond[4], rcond[5], iters, rcond[6], rcond[7],
+                                rcond[3])),
+        }
+        for name, (f, a) in timed.items():
+            if name == "clamp" and not clamp_on:
+                continue
+            rows.setdefault(name, []).append(_median_us(f, a, repeats))
+    return {
+        "states": "nominal", "support": "single", "steps": steps,
+        "saturated_steps": saturated, "passes": len(captured),
+        "passes_per_saturated_step": len(captured) / saturated if saturated else None,
+        "passes_timed": len(rows.get("resolve_pass", [])),
+        "median_thread_time_us": {k: float(np.median(v)) for k, v in rows.items()},
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=3000)
@@ -181,6 +263,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--states", default="nominal,replayed", help="comma list of nominal, replayed")
     ap.add_argument("--blas-threads", type=int, default=int(os.environ.get("WBC_BLAS_THREADS", "1")),
                     help="BLAS threads for the run (applied again here, after numpy and scipy are loaded)")
+    ap.add_argument("--pass-breakdown", type=int, default=40,
+                    help="step 6's passes timed kernel by kernel (nominal single support; 0: none)")
     ap.add_argument("--out", type=Path, default=RESULTS / "analytic_step.json")
     args = ap.parse_args(argv)
     if args.steps < 1:
@@ -195,12 +279,15 @@ def main(argv: list[str] | None = None) -> int:
     with threadpool_limits(args.blas_threads, user_api="blas"):
         runs = [run_support(s, args.steps, args.warmup, args.noise, args.seed, st) for st in sets
                 for s in ("double", "single")]
+        breakdown = (pass_breakdown(min(args.steps, 1000), args.noise, args.seed, args.pass_breakdown)
+                     if args.pass_breakdown > 0 else None)
     result = {
         "benchmark": "analytic controller step (fast and reference paths) and the QP step, Talos, same states "
                      "(nominal and replayed)",
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "steps": args.steps, "warmup": args.warmup, "velocity_noise": args.noise, "seed": args.seed,
         "runs": runs,
+        "pass_breakdown": breakdown,
         "machine": {
             "cpu": cpu_name(), "cpu_count": os.cpu_count(),
             "load_average_1_5_15_before": load_before, "load_average_1_5_15_after": list(os.getloadavg()),
@@ -231,6 +318,10 @@ def main(argv: list[str] | None = None) -> int:
                   f"{unsat_w:7.1f} µs: ×{bs['saturated_over_unsaturated_median_wall']:.2f} (thread time "
                   f"×{bs['saturated_over_unsaturated_median_thread_time']:.2f}); max |Δτ| on saturated steps "
                   f"{bs['saturated']['max_abs_dtau_fast_vs_reference_Nm']:.2e} N·m")
+    if breakdown:
+        per = ", ".join(f"{k} {v:.1f}" for k, v in breakdown["median_thread_time_us"].items())
+        print(f"  step 6 passes: {breakdown['passes_per_saturated_step']:.2f} per saturated step; per pass (µs, "
+              f"thread, median of {breakdown['passes_timed']}): {per}")
     return 0
 
 
