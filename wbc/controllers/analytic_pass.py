@@ -1,6 +1,7 @@
 """Compiled compositions of the analytic kernels (numba): a step's first solve with its section
 V.A rows and expected wrenches (:func:`first_step`), and a torque-limit pass of step 6, the terms
-over the free joints (:func:`restrict`) and steps 2-5 on them (:func:`resolve_pass`).
+over the free joints (:func:`restrict`) and steps 2-5 on them (:func:`resolve_pass`), and the
+candidates' scores (:func:`candidate_scores`, the same on both paths).
 
 :func:`first_step` makes the V.A rows (``wbc.internal_forces``' kernels, into the contact set's
 kept buffer) and runs ``analytic_kernel.first_solve`` (steps 1-5, and the expected wrenches) on
@@ -61,12 +62,29 @@ def restrict(W, PhiS, G, f0, qdd0, X, F, free, tau_fixed):  # pragma: no cover -
     fi = np.flatnonzero(free)
     si = np.flatnonzero(~free)
     ts = tau_fixed[si]
-    Wf = np.ascontiguousarray(W[fi][:, fi])
-    Gs = np.ascontiguousarray(G[:, si])
-    Ps = np.ascontiguousarray(PhiS[:, si])
-    Xs = np.ascontiguousarray(X[:, si])
-    return (Wf, np.ascontiguousarray(PhiS[:, fi]), np.ascontiguousarray(G[:, fi]), f0 + Gs @ ts, qdd0 + Ps @ ts,
-            np.ascontiguousarray(X[:, fi]), F - Xs @ ts)
+    kf = fi.shape[0]
+    Wf = np.empty((kf, kf))
+    for a in range(kf):
+        for b in range(kf):
+            Wf[a, b] = W[fi[a], fi[b]]
+    Pf, Ps = _split_columns(PhiS, fi, si)
+    Gf, Gs = _split_columns(G, fi, si)
+    Xf, Xs = _split_columns(X, fi, si)
+    return Wf, Pf, Gf, f0 + Gs @ ts, qdd0 + Ps @ ts, Xf, F - Xs @ ts
+
+
+@njit(cache=True, error_model="numpy")
+def _split_columns(M, fi, si):  # pragma: no cover - compiled
+    """(M's columns fi, M's columns si), each C-contiguous, of M (n, k)."""
+    n = M.shape[0]
+    Mf = np.empty((n, fi.shape[0]))
+    Ms = np.empty((n, si.shape[0]))
+    for i in range(n):
+        for a in range(fi.shape[0]):
+            Mf[i, a] = M[i, fi[a]]
+        for a in range(si.shape[0]):
+            Ms[i, a] = M[i, si[a]]
+    return Mf, Ms
 
 
 @njit(cache=True, error_model="numpy")
@@ -113,6 +131,65 @@ def resolve_pass(W, PhiS, G, f0, qdd0, X, F, lev, Jp, dJp, fsp, post, Z, free, t
     return 0, tau, n_active, err, kf - Zf.shape[1]
 
 
+@njit(cache=True, error_model="numpy")
+def level_errors_at(J, dJ, fs, lev, qdd):  # pragma: no cover - compiled
+    """Each strict level's max |J q̈ + J̇v − f*| (n_s,) [m/s², rad/s²] at q̈ (nv,): the levels' rows
+    stacked, J (r, nv), J̇v, f* (r,), level i rows lev[i]:lev[i + 1] (a NaN propagates)."""
+    n_s = lev.shape[0] - 1
+    out = np.zeros(n_s)
+    if J.shape[0] == 0:
+        return out
+    Jq = J @ qdd
+    for i in range(n_s):
+        for j in range(lev[i], lev[i + 1]):
+            e = abs(Jq[j] + dJ[j] - fs[j])
+            if not e <= out[i]:
+                out[i] = e
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def level_scales(dJ, fs, lev):  # pragma: no cover - compiled
+    """Each level's max |f* − J̇v| (n_s,) [m/s², rad/s²], the scale of its error's tolerance
+    (``analytic_limits.level_scale``), of the stacked J̇v, f* (r,), level i rows lev[i]:lev[i + 1]."""
+    n_s = lev.shape[0] - 1
+    out = np.zeros(n_s)
+    for i in range(n_s):
+        for j in range(lev[i], lev[i + 1]):
+            e = abs(fs[j] - dJ[j])
+            if not e <= out[i]:
+                out[i] = e
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def candidate_scores(taus, PhiS, qdd0, G, f0, C, d, J, dJ, fs, lev, degraded_tol, cond_on,
+                     violation_tol):  # pragma: no cover - compiled
+    """Step 6's scores of the torque candidates ``taus`` (n_c, k) (``analytic_limits.scores``):
+    (n_c, cond_on + n_s), per candidate the contact conditions' largest violation max(C f − d, 0)
+    [N, N·m] of f = G τ + f0 (9) (C (n, m), d (n,); where ``cond_on``), then each strict level's
+    :func:`level_errors_at` at q̈ = PhiS τ + q̈0 (10); an entry within its tolerance
+    (``violation_tol``; a level's ``degraded_tol · (1 + max|f* − J̇v|)``, :func:`level_scales`) is 0."""
+    n_c = taus.shape[0]
+    n_s = lev.shape[0] - 1
+    c0 = 1 if cond_on else 0
+    level_tol = degraded_tol * (1.0 + level_scales(dJ, fs, lev))
+    out = np.zeros((n_c, c0 + n_s))
+    for c in range(n_c):
+        tau = np.ascontiguousarray(taus[c])
+        if cond_on:
+            viol = C @ (G @ tau + f0) - d  # (9), Fig. 2
+            v = 0.0
+            for x in viol:
+                if not x <= v:
+                    v = x
+            out[c, 0] = v if v > violation_tol else 0.0
+        errs = level_errors_at(J, dJ, fs, lev, PhiS @ tau + qdd0)  # (10)
+        for i in range(n_s):
+            out[c, c0 + i] = errs[i] if errs[i] > level_tol[i] else 0.0
+    return out
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) this module's kernels for the types the controller passes."""
     rng = np.random.default_rng(0)
@@ -141,6 +218,11 @@ def warm_up() -> None:
                  np.zeros(1), np.zeros(1), np.array([[0, 1, 0]]), np.zeros((k, 0)), free, tau, np.zeros((0, m)),
                  np.zeros(0), np.zeros((0, m)), Cc, np.ones(2 * m), np.zeros(2 * m, dtype=np.int64), True, 1e-8,
                  np.array([1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6]), 8)
+    Jl = np.ones((1, nv))
+    for cond_on, Jw in ((True, Jl), (False, Jl[:0])):
+        candidate_scores(np.ones((2, k)), PhiS, np.zeros(nv), G, np.zeros(m), Cc, np.ones(2 * m), Jw, np.zeros(1),
+                         np.zeros(1), np.array([0, Jw.shape[0]]), 1e-6, cond_on, 1e-6)
+    level_scales(np.zeros(1), np.zeros(1), np.array([0, 1]))
 
 
 def _warm_all() -> None:
@@ -149,6 +231,7 @@ def _warm_all() -> None:
 
 
 #: every compiled kernel of the analytic controller's step
-KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), first_step, restrict, resolve_pass) if hasattr(f, "stats"))
+KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), first_step, restrict, _split_columns, resolve_pass,
+                             level_errors_at, level_scales, candidate_scores) if hasattr(f, "stats"))
 # at import, never inside a control loop; a cold start says so on the console
 jit.warm("the analytic controller", _warm_all, KERNELS)
