@@ -2,9 +2,10 @@
 V.A rows and expected wrenches (:func:`first_step`), and a torque-limit pass of step 6, the terms
 over the free joints (:func:`restrict`) and steps 2-5 on them (:func:`resolve_pass`).
 
-:func:`first_step` makes the V.A rows (``wbc.internal_forces``' kernels, into the contact set's
-kept buffer) and runs ``analytic_kernel.first_solve`` (steps 1-5, and the expected wrenches) on
-them: one call from Python per step on the fast path.
+:func:`first_step` fills the compiled task and contact terms (``qp.terms.fill_terms``), makes the
+V.A rows (``wbc.internal_forces``' kernels, into the contact set's kept buffer) and runs
+``analytic_kernel.first_solve`` (steps 1-5, and the expected wrenches) on them: one call from
+Python per step on the fast path, its integers in one array (:func:`step_ints`).
 
 Step 6's logic (which joints to fix or release, the candidates and their scores) is
 ``analytic_saturation``'s, the same on both paths; a pass of the fast path runs here, composing
@@ -27,25 +28,58 @@ from .. import jit
 from ..internal_forces import va_axes, va_rows
 from . import analytic_kernel
 from .analytic_kernel import clamp, first_solve, motion_torque, pinv_null, restricted_null
+from .qp.terms import fill_terms
+
+#: the fixed head of first_step's integers ``ip`` (:func:`step_ints`): fill, nb, va_on, clamp on,
+#: clamp iterations, n_s + 1, n_p, n_c; the variable part (:func:`unpack_ints`) follows
+IP_HEAD = 8
+
+
+def step_ints(fill: bool, nb: int, va_on: bool, clamp_on: bool, iters: int, lev: np.ndarray, post: np.ndarray,
+              layout: tuple) -> np.ndarray:
+    """first_step's integers ``ip`` (int64) in one array: the head (``IP_HEAD``: fill the compiled
+    terms first, the base's dofs nb, make the V.A rows, clamp on, clamp iterations, n_s + 1, n_p,
+    n_c), then the strict levels' boundaries ``lev`` (n_s + 1,), the posture levels' ``post``
+    (n_p, 3) and the V.A layout (flags, offsets (n_c,), mom (n_c, 3), rowflag (n_c,);
+    ``wbc.internal_forces.va_layout``)."""
+    flags, offsets, mom, rowflag = layout[:4]
+    head = [int(fill), nb, int(va_on), int(clamp_on), iters, lev.shape[0], post.shape[0], flags.shape[0]]
+    return np.concatenate([np.array(head, dtype=np.int64), lev, post.ravel(), flags, offsets, mom.ravel(),
+                           rowflag]).astype(np.int64)
+
+
+@njit(cache=True)
+def unpack_ints(ip):  # pragma: no cover - compiled
+    """Views of :func:`step_ints`' array: (lev (n_s + 1,), post (n_p, 3), first_solve's iprm (clamp on,
+    iterations), flags, offsets (n_c,), mom (n_c, 3), rowflag (n_c,))."""
+    nl, npost, nc = ip[5], ip[6], ip[7]
+    a = IP_HEAD + nl
+    b = a + 3 * npost
+    return (ip[IP_HEAD:a], ip[a:b].reshape((npost, 3)), ip[3:5], ip[b:b + nc], ip[b + nc:b + 2 * nc],
+            ip[b + 2 * nc:b + 5 * nc].reshape((nc, 3)), ip[b + 5 * nc:b + 6 * nc])
 
 
 @njit(cache=True, error_model="numpy")
-def first_step(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, va_on, geo, flags, offsets, mom, rowflag, axes, ci,
-               C, d, fz_col, rank_tol, rcond, iprm, tau_max):  # pragma: no cover - compiled
-    """The fast path's steps 1-5 in one call: the V.A rows (where ``va_on``: ``va_axes`` and
-    ``va_rows`` of the contacts' placements ``geo`` (n, 4, 3): the centre, then the rotation's rows
-    (the compiled terms'), with their layout (flags, offsets, mom, rowflag;
-    ``wbc.internal_forces.va_layout``) into ``axes`` (n, 3) and ``ci`` (2n, m); else ``ci`` is the
-    rows themselves), then ``first_solve`` on them (its arguments otherwise). Returns first_solve's
-    outputs (its flat terms array with the wrenches G τ + f0 (9): ``unpack_terms``), then the
-    number of V.A rows in ``ci``."""
-    if va_on:
+def first_step(t, fv, q, v, A, b, g, tau_max, Jc, dJc, Jt, rt, Cf, tf, geo, axes, ci, C, d, fz_col, ip,
+               fp):  # pragma: no cover - compiled
+    """The fast path's steps 1-5 in one call: where ``ip[0]``, the compiled terms at (q, v)
+    (``qp.terms.fill_terms`` of the table ``t``, ``fv``: into Jc, dJc, Jt, rt, tf and geo); the V.A
+    rows (where ``ip[2]``: ``va_axes`` and ``va_rows`` of the contacts' placements ``geo`` (n, 4, 3):
+    the centre, then the rotation's rows, with the layout of ``ip`` into ``axes`` (n, 3) and ``ci``
+    (2n, m); else ``ci`` is the rows themselves); then ``first_solve`` on them. ``ip``: the integers
+    (:func:`step_ints`); ``fp``: rank_tol, then first_solve's ``rcond``; the other arguments are
+    first_solve's. Returns first_solve's outputs (its flat terms array with the wrenches G τ + f0
+    (9): ``unpack_terms``), then the number of V.A rows in ``ci``."""
+    if ip[0]:
+        fill_terms(t, fv, q, v)
+    lev, post, iprm, flags, offsets, mom, rowflag = unpack_ints(ip)
+    if ip[2]:
         va_axes(geo[:, 0], flags, axes)
         Ci = ci[:va_rows(axes, np.ascontiguousarray(geo[:, 1:]), rowflag, offsets, mom, ci)]
     else:
         Ci = ci[:ci.shape[0]]
     st, tau, n_active, err, qdd, scale, n_over, nz, out = first_solve(
-        A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, np.ascontiguousarray(Ci), C, d, fz_col, rank_tol, rcond,
+        A, b, g, Jc, dJc, ip[1], Jt, rt, lev, post, Cf, tf, np.ascontiguousarray(Ci), C, d, fz_col, fp[0], fp[1:],
         iprm, tau_max)
     return st, tau, n_active, err, qdd, scale, n_over, nz, out, Ci.shape[0]
 
@@ -129,12 +163,14 @@ def warm_up() -> None:
     geo[:, 1:] = np.eye(3)
     geo[1, 0, 0] = 0.2
     mom = np.array([[0, 1, 2], [-1, -1, -1]])
+    layout = (i2, np.array([0, 3]), mom, i2)
+    t0, fv0 = np.zeros(1, dtype=np.int64), np.zeros(1)
+    fp = np.array([1e-8, 1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6])  # rank_tol, then first_solve's rcond
     for va_on in (True, False):
-        first_step(A, z, z, Jc, np.zeros(m), 6, np.ones((2, nv)), np.ones(2), np.array([0, 1]), np.array([[1, 2, 0]]),
-                   np.zeros((0, m)), np.zeros(0), va_on, geo, i2, np.array([0, 3]), mom, i2, np.zeros((2, 3)),
-                   np.zeros((4, m)), np.vstack([np.eye(m), -np.eye(m)]), -np.ones(2 * m),
-                   np.zeros(2 * m, dtype=np.int64), 1e-8, np.array([1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6]),
-                   np.array([1, 8]), np.ones(nv - 6))
+        ip = step_ints(False, 6, va_on, True, 8, np.array([0, 1]), np.array([[1, 2, 0]]), layout)
+        first_step(t0, fv0, z, z, A, z, z, np.ones(nv - 6), Jc, np.zeros(m), np.ones((2, nv)), np.ones(2),
+                   np.zeros((0, m)), np.zeros(0), geo, np.zeros((2, 3)), np.zeros((4, m)),
+                   np.vstack([np.eye(m), -np.eye(m)]), -np.ones(2 * m), np.zeros(2 * m, dtype=np.int64), ip, fp)
     Cc = np.vstack([np.eye(m), -np.eye(m)])
     resolve_pass(W, PhiS, G, np.zeros(m), np.zeros(nv), X, np.zeros(1), np.array([0, 1]), np.ones((1, nv)),
                  np.zeros(1), np.zeros(1), np.array([[0, 1, 0]]), np.zeros((k, 0)), free, tau, np.zeros((0, m)),
@@ -148,6 +184,7 @@ def _warm_all() -> None:
 
 
 #: every compiled kernel of the analytic controller's step
-KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), first_step, restrict, resolve_pass) if hasattr(f, "stats"))
+KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), unpack_ints, first_step, restrict, resolve_pass)
+                if hasattr(f, "stats"))
 # at import, never inside a control loop; a cold start says so on the console
 jit.warm("the analytic controller", _warm_all, KERNELS)

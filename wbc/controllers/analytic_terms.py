@@ -23,7 +23,7 @@ from ..contacts import stack_terms
 from ..internal_forces import InternalRows
 from .analytic_kernel import STATUS, unpack_terms
 from .analytic_limits import StepTerms, condition_rows, solve_info
-from .analytic_pass import first_step
+from .analytic_pass import first_step, step_ints
 from .qp.table import TermsTable
 from .qp.terms import fill_terms
 
@@ -61,11 +61,13 @@ class StepRows:
     and targets tf (nf,) [N, N·m]; on the compiled terms, ``geo`` (n_c, 4, 3) the contacts' centres
     [m] then rotation rows and ``internal`` the contact set's kept
     :class:`~wbc.internal_forces.InternalRows` (both None off them: the V.A rows are then made at
-    the robot's placements). The compiled terms' are views of the table's buffers, valid until the
-    next :meth:`AnalyticTerms.rows`."""
+    the robot's placements), ``table`` the compiled terms' table (None off them) and ``plan`` the
+    compiled step's arguments (:func:`fast_terms`). The compiled terms' are views of the table's
+    buffers, which :func:`fast_terms`' compiled call fills (where ``table.has_python``, the table
+    has filled them), valid until the next :meth:`AnalyticTerms.rows`."""
 
     __slots__ = ("Jt", "rt", "lev", "post", "levels", "posture", "Jc", "dJc", "Cf", "tf", "blocks", "internal",
-                 "geo", "zero", "_S", "_flags")
+                 "geo", "zero", "table", "plan", "_S", "_flags")
 
     def __init__(self, Jt, rt, lev, post, S, Jc, dJc, Cf, tf) -> None:
         self.Jt, self.rt, self.lev, self.post = Jt, rt, lev, post
@@ -78,6 +80,8 @@ class StepRows:
         self._flags: tuple | None = None  # post[:, 2] of ``posture``
         self.internal: InternalRows | None = None
         self.geo: np.ndarray | None = None
+        self.table: TermsTable | None = None  # the compiled terms' table (None: the Python terms)
+        self.plan: list | None = None  # first_step's arguments (``fast_terms``), kept while they hold
         self.every(S)
 
     def every(self, S: np.ndarray) -> None:
@@ -92,6 +96,7 @@ class StepRows:
                       for a, b, _ in post)
         if flags != self._flags:
             self._flags = flags
+            self.plan = None  # first_step's integers hold post
             post[:, 2] = flags
             zero, rt = self.zero, self.rt
             self.posture = [(Jt[a:b], zero[a:b], rt[a:b], bool(e)) for a, b, e in post]
@@ -151,34 +156,52 @@ class _Entry:
         index = {id(c): i for i, c in enumerate(contacts)}
         self.table = TermsTable(self.buf, self.buf, robot, ordered, force, contacts, index)
         m = self.buf.Jc.shape[0]
+        self.contacts = contacts
         self.objs = [*ordered, *contacts, *force]
         self.revs: list = []
+        self.ramps: list | None = None  # the contacts' (revision, ramp) at the last step
         self.sizes: tuple = ()  # the (strict, posture) levels' row counts it was built for
         tab = self.table
         self.out = StepRows(tab.Jt, tab.rt, lev, post, robot.S, self.buf.Jc, self.buf.drift,
                             np.zeros((tab.fidx.shape[0], m)), tab.fref)
         self.out.internal = InternalRows(contacts)
         self.out.geo = self.buf.geo  # the contacts' placements, which fill_terms writes
+        self.out.table = tab
 
-    def rows(self, robot) -> StepRows:
-        """The rows at the robot's state: the table refreshed, its terms filled in place."""
+    def rows(self, robot, kept: bool = False) -> StepRows:
+        """The rows at the robot's state, the table followed (their terms are filled by
+        :func:`fast_terms`' compiled call). ``kept``: the same objects and revisions as the last
+        step's (it was this entry's); with the contacts' revisions and ramps the same too and every
+        record compiled, only the table's per-step part runs (``TermsTable.follow``) and the last
+        step's compiled arguments hold."""
         tab, out = self.table, self.out
+        ramps = [(c.revision, c.ramp) for c in self.contacts]
+        if kept and ramps == self.ramps and not tab.has_python:
+            tab.follow(robot)
+            return out
+        self.ramps = ramps
         tab.refresh(robot)
-        q, v = robot.q, robot.v
-        if not (q.flags.c_contiguous and v.flags.c_contiguous):
-            q, v = np.ascontiguousarray(q), np.ascontiguousarray(v)
-        fill_terms(tab.t, tab.fv, q, v)
         revs = [o.revision for o in self.objs]
         if revs != self.revs:  # a declaration changed (or the first step): the force columns and V.A layout again
             self.revs = revs
+            out.plan = None
             Cf = out.Cf
             Cf[:] = 0.0
             Cf[np.arange(Cf.shape[0]), tab.fidx - robot.nv] = 1.0
             out.internal.follow()  # type: ignore[union-attr]
+            self._fill(robot)
             out.every(robot.S)
         elif tab.has_python:  # a user's posture task's J may change at every step (a compiled one's does not)
+            self._fill(robot)
             out.every(robot.S)
+        plan = out.plan
+        if plan is not None and plan[4]:  # the reaction-force control's conditions at this step's ramps
+            plan[3][9:12] = condition_rows(self.contacts)
         return out
+
+    def _fill(self, robot) -> None:
+        """The compiled records' terms at the robot's state (before ``StepRows.every`` reads them)."""
+        fill_terms(self.table.t, self.table.fv, robot.q, robot.v)
 
 
 class AnalyticTerms:
@@ -196,7 +219,7 @@ class AnalyticTerms:
         ``kept``: the same robot, objects and revisions as the last call's (``Controller._split_kept``):
         its table again."""
         if kept and self._last is not None and robot.frame_kernel is not None:
-            return self._last.rows(robot)
+            return self._last.rows(robot, True)
         self._last = None
         index = {id(c) for c in contacts}
         force = [ft for ft in force if id(ft.contact) in index]  # as force_rows: on this step's contacts
@@ -232,46 +255,63 @@ def _iprm(clamp_on: bool, clamp_iterations: int) -> np.ndarray:
     return np.array([clamp_on, clamp_iterations], dtype=np.int64)
 
 
-def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
-    """Steps 1-5 of ``ctrl``'s step (an ``AnalyticController``) by the compiled
-    :func:`~.analytic_pass.first_step` on this step's ``rows``: (StepTerms, (None, Z (k, z)),
-    (τ (k,), info, status), the joints with |τ_j| > τ_max,j (−1: τ is not finite), the expected
-    stacked wrenches f (m,)), or the reason (str, ``analytic_kernel.STATUS``) why the reference
-    path must build the step. Sets ``ctrl._ci`` (the step's V.A rows) on the way."""
+def _plan(ctrl, robot, contacts: list, rows: StepRows) -> list:
+    """first_step's arguments but the robot's (q, v, A, b, g, tau_max), for ``ctrl``'s settings
+    ``(settings, t, fv, [Jc, dJc, Jt, rt, Cf, tf, geo, axes, ci, C, d, fz, ip, fp], clamp on, ci)``."""
     m = rows.Jc.shape[0]
     use = ctrl.internal_forces or rows.Cf.shape[0]
     none = _empty(m)
     ia = rows.internal
-    va_on = False
+    va_on, layout, axes, ci = False, _NO_VA[:4], _NO_VA[4], none[0]
     if ctrl.internal_forces and m:
-        if ia is not None:  # made in the compiled call, into the contact set's kept buffer
-            va_on = ia.on
-            flags, offsets, mom, rowflag, _ = ia.layout
-            axes, ci = ia.axes, ia.out if va_on else none[0]
-        else:
+        if ia is None:  # off the compiled terms: the rows at the robot's placements
             ci = ctrl._internal_rows(robot, contacts)
-    else:
-        ci = none[0]
-    if not va_on:
-        flags, offsets, mom, rowflag, axes = _NO_VA
+        elif ia.on:  # made in the compiled call, into the contact set's kept buffer
+            va_on, layout, axes, ci = True, ia.layout, ia.axes, ia.out
     clamp_on = ctrl.reaction_force_control and bool(contacts)
     C, d, fz = condition_rows(contacts) if clamp_on else none
     Cf, tf = (rows.Cf, rows.tf) if use else none[:2]
     geo = rows.geo if rows.geo is not None else _NO_GEO
-    # the robot's A, b, g and tau_max are C-contiguous float arrays (``RobotModel.update``)
+    tab = rows.table
+    fill = tab is not None and not tab.has_python  # else the table (or the Python terms) filled the rows
+    t, fv = (tab.t, tab.fv) if tab is not None else (_NO_T, _NO_FV)
+    ip = step_ints(fill, robot.n_base, va_on, clamp_on, ctrl.clamp_iterations, rows.lev, rows.post, layout)
+    fp = np.concatenate([[ctrl.rank_tol], ctrl._rcond])
+    return [_settings(ctrl), t, fv, [rows.Jc, rows.dJc, rows.Jt, rows.rt, Cf, tf, geo, axes, ci, C, d, fz, ip, fp],
+            clamp_on, ci]
+
+
+def _settings(ctrl) -> tuple:
+    """The controller's settings that :func:`_plan` reads."""
+    return ctrl.internal_forces, ctrl.reaction_force_control, ctrl.clamp_iterations, ctrl.rank_tol
+
+
+def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
+    """Steps 1-5 of ``ctrl``'s step (an ``AnalyticController``) by the compiled
+    :func:`~.analytic_pass.first_step` on this step's ``rows`` (its arguments kept in
+    ``rows.plan`` while the rows and settings hold): (StepTerms, (None, Z (k, z)), (τ (k,), info,
+    status), the joints with |τ_j| > τ_max,j (−1: τ is not finite), the expected stacked wrenches
+    f (m,)), the terms and Z None where no joint is over its limit (step 6 does not run), or the
+    reason (str, ``analytic_kernel.STATUS``) why the reference path must build the step. Sets
+    ``ctrl._ci`` (the step's V.A rows) and ``ctrl._at_first`` on the way."""
+    plan = rows.plan
+    if plan is None or plan[0] != _settings(ctrl):
+        plan = rows.plan = _plan(ctrl, robot, contacts, rows)
+    _, t, fv, args, clamp_on, ci = plan
+    # the robot's q, v, A, b, g and tau_max are C-contiguous float arrays (``RobotModel.update``)
     st, tau, n_active, err, qdd, scale, n_over, nz, out, n_ci = first_step(
-        robot.A, robot.b, robot.g, rows.Jc, rows.dJc, robot.n_base, rows.Jt, rows.rt, rows.lev, rows.post, Cf, tf,
-        va_on, geo, flags, offsets, mom, rowflag, axes, ci, C, d, fz, ctrl.rank_tol, ctrl._rcond,
-        _iprm(clamp_on, ctrl.clamp_iterations), robot.tau_max)
+        t, fv, robot.q, robot.v, robot.A, robot.b, robot.g, robot.tau_max, *args)
     if st:
         return STATUS[st]
     ctrl._ci = ci[:n_ci]
-    k = tau.shape[0]
-    W, PhiS, X, F, qdd0, Z, G, f0, errs, f = unpack_terms(out, robot.nv, k, m, int(rows.lev[-1]), nz)
-    terms = StepTerms(W, PhiS, G, f0, qdd0, X, F, rows.lev, rows.posture)
-    ctrl._at_first = (tau, qdd, errs.tolist(), float(scale))
-    info, status = solve_info(k - nz, (n_active, err) if clamp_on else None)
-    return terms, (None, Z), (tau, info, status), n_over, f
+    k, m, n = tau.shape[0], rows.Jc.shape[0], out.shape[0]
+    # out's tail (``unpack_terms``): each strict level's error (n_s,), then the wrenches (m,)
+    ctrl._at_first = (tau, qdd, out[n - m - rows.lev.shape[0] + 1:n - m].tolist(), float(scale))
+    first = (tau, *solve_info(k - nz, (n_active, err) if clamp_on else None))
+    if n_over == 0:  # step 6 does not run: nothing reads the terms
+        return None, None, first, 0, out[n - m:]
+    W, PhiS, X, F, qdd0, Z, G, f0, _, f = unpack_terms(out, robot.nv, k, m, int(rows.lev[-1]), nz)
+    return StepTerms(W, PhiS, G, f0, qdd0, X, F, rows.lev, rows.posture), (None, Z), first, n_over, f
 
 
 _i0 = np.zeros(0, dtype=np.int64)
@@ -279,3 +319,5 @@ _i0 = np.zeros(0, dtype=np.int64)
 _NO_VA = (_i0, _i0, np.zeros((0, 3), dtype=np.int64), _i0, np.zeros((0, 3)))
 #: first_step's contact placements where the rows have none
 _NO_GEO = np.zeros((1, 4, 3))
+#: first_step's table and its floats where the rows are not the compiled terms'
+_NO_T, _NO_FV = np.zeros(1, dtype=np.int64), np.zeros(1)
