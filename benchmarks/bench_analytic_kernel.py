@@ -36,12 +36,21 @@ import wbc
 from wbc.controllers import analytic_kernel as K
 from wbc.controllers import analytic_terms
 from wbc.controllers.analytic import AnalyticController
+from wbc.controllers.analytic_pass import unpack_ints
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _timing import interleave, load_average, machine, stats, write_json  # noqa: E402
 from bench_analytic_step import _scene  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def _solve_args(args: tuple, n_ci: int) -> tuple:
+    """first_solve's arguments in a first_step call of these arguments, which made n_ci V.A rows."""
+    _, _, _, _, A, b, g, tau_max, Jc, dJc, Jt, rt, Cf, tf, _, _, ci, C, d, fz, ip, fp = args
+    lev, post, iprm = unpack_ints(ip)[:3]
+    return (A, b, g, Jc, dJc, int(ip[1]), Jt, rt, lev, post, Cf, tf, np.ascontiguousarray(ci[:n_ci]), C, d, fz,
+            float(fp[0]), fp[1:], iprm, tau_max)
 
 
 def capture(support: str, states: int, noise: float, seed: int) -> tuple[list[tuple], float]:
@@ -55,11 +64,9 @@ def capture(support: str, states: int, noise: float, seed: int) -> tuple[list[tu
     kept: list[tuple] = []
     step = analytic_terms.first_step
 
-    def keep(*args):  # first_step's arguments -> first_solve's (the V.A rows it made in place of its inputs)
+    def keep(*args):  # first_step's arguments -> first_solve's (the terms it filled, the V.A rows it made)
         out = step(*args)
-        ci = args[19][:out[-1]] if args[12] else args[19]
-        solve_args = (*args[:12], np.ascontiguousarray(ci), *args[20:])
-        kept.append(tuple(a.copy() if isinstance(a, np.ndarray) else a for a in solve_args))
+        kept.append(tuple(a.copy() if isinstance(a, np.ndarray) else a for a in _solve_args(args, out[-1])))
         return out
 
     worst = 0.0

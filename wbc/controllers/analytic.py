@@ -262,16 +262,25 @@ class AnalyticController(Controller):
         # the fast path: every built-in task's and contact's rows by one compiled call (J̇v folded
         # into f*: the levels' (J, 0, f* − J̇v)); a user's task joins them by its Python terms
         self._ci = None
-        self._rows = self._terms.rows(robot, contacts, strict, posture, force_tasks, kept) if self.fast else None
-        path, floor, wpz = "reference", 0.0, None
-        built = fast_terms(self, robot, contacts, self._rows) if self._rows is not None else None
+        rows = self._rows = self._terms.rows(robot, contacts, strict, posture, force_tasks, kept) if self.fast else None
+        built = fast_terms(self, robot, contacts, rows) if rows is not None else None
         # this step's clamp: compiled, or numpy (a fallback is the whole reference)
-        self._compiled = isinstance(built, tuple)
+        self._compiled = compiled = isinstance(built, tuple)
+        if compiled and built[3] == 0:  # type: ignore[index]  # no joint over its limit: step 6 does nothing
+            t_build = time.perf_counter()
+            tau, info, status = built[2]  # type: ignore[index]
+            info.update(UNSATURATED)
+            info["path"] = "fast"
+            _, qdd, errors, f_scale = self._at_first  # the first solve's τ: its q̈, errors, wrenches are known
+            f = built[4]  # type: ignore[index]
+            return self._command(tau, qdd, [f[s] for s in rows.parts], status, info, errors, f_scale,  # type: ignore
+                                 t0, t_build)
+        path, floor, wpz = "reference", 0.0, None
         n_over = None  # the joints over their limit, where the kernel counted them (-1: τ not finite)
         f_first = None  # the first solve's wrenches, where the kernel formed them
-        if isinstance(built, tuple):
-            terms, wpz, first, n_over, f_first = built
-            levels = self._rows.levels  # type: ignore[union-attr]
+        if compiled:
+            terms, wpz, first, n_over, f_first = built  # type: ignore[misc]
+            levels = rows.levels  # type: ignore[union-attr]
             path = "fast"
             t_build = time.perf_counter()
         else:  # the reference path, on the tasks' Python terms
@@ -308,13 +317,18 @@ class AnalyticController(Controller):
             f_scale = max((level_scale(dJ, fs) for _, dJ, fs in levels), default=0.0)
             f = terms.wrenches(tau)
         wrenches = split(contacts, f, copy=False)  # a fresh array: its views
+        return self._command(tau, qdd, wrenches, status, info, errors, f_scale, t0, t_build)
+
+    def _command(self, tau: np.ndarray, qdd: np.ndarray, wrenches: list, status: str, info: dict, errors: list,
+                 f_scale: float, t0: float, t_build: float) -> Command:
+        """The step's command: ``info["task_acc_error"]`` the largest of the strict levels' errors
+        and the status ``degraded`` where they exceed ``degraded_tol · (1 + f_scale)``."""
         t_end = time.perf_counter()
-        info["task_acc_error"] = max(errors, default=0.0)
+        info["task_acc_error"] = err = max(errors) if errors else 0.0
         # the tasks were not all met (saturation, a conflicting lower level, a singular
         # task): say so, as base.STATUSES documents; a clamp alone is "clamped", a clamp at
         # saturated actuators that misses the tasks is "degraded"
-        missed = info["task_acc_error"] > self.degraded_tol * (1.0 + f_scale)
-        if missed and (status == "ok" or info["saturated"]):
+        if err > self.degraded_tol * (1.0 + f_scale) and (status == "ok" or info["saturated"]):
             status = "degraded"
         return Command(tau, qdd, wrenches, status, {"build": t_build - t0, "solve": t_end - t_build}, info)
 

@@ -57,8 +57,9 @@ class StepRows:
     (``Jt``, ``rt``; the strict levels' boundaries ``lev`` (n_s + 1,), the posture levels' rows
     and whether each is every actuated joint ``post`` (n_p, 3)), the same per level as
     ``AnalyticController`` holds them (``levels``: (J, 0, f* − J̇v); ``posture``: the same plus
-    the flag), the contacts' Jc (m, nv) and J̇c v (m,), and the contact-force tasks' rows Cf (nf, m)
-    and targets tf (nf,) [N, N·m]; on the compiled terms, ``geo`` (n_c, 4, 3) the contacts' centres
+    the flag), the contacts' Jc (m, nv) and J̇c v (m,), the contact-force tasks' rows Cf (nf, m)
+    and targets tf (nf,) [N, N·m] and each contact's rows of the stacked wrench ``parts`` (slices,
+    from the contacts' ``dims``); on the compiled terms, ``geo`` (n_c, 4, 3) the contacts' centres
     [m] then rotation rows and ``internal`` the contact set's kept
     :class:`~wbc.internal_forces.InternalRows` (both None off them: the V.A rows are then made at
     the robot's placements), ``table`` the compiled terms' table (None off them) and ``plan`` the
@@ -67,10 +68,12 @@ class StepRows:
     has filled them), valid until the next :meth:`AnalyticTerms.rows`."""
 
     __slots__ = ("Jt", "rt", "lev", "post", "levels", "posture", "Jc", "dJc", "Cf", "tf", "blocks", "internal",
-                 "geo", "zero", "table", "plan", "_S", "_flags")
+                 "geo", "zero", "table", "plan", "parts", "_S", "_flags")
 
-    def __init__(self, Jt, rt, lev, post, S, Jc, dJc, Cf, tf) -> None:
+    def __init__(self, Jt, rt, lev, post, S, Jc, dJc, Cf, tf, dims: list[int]) -> None:
         self.Jt, self.rt, self.lev, self.post = Jt, rt, lev, post
+        ends = np.cumsum([0, *dims]).tolist()
+        self.parts = [slice(a, b) for a, b in zip(ends[:-1], ends[1:], strict=True)]  # each contact's wrench rows
         self.zero = zero = np.zeros(Jt.shape[0])  # the levels' J̇v (folded into rt)
         self.blocks = [slice(a, b) for a, b in zip(lev[:-1], lev[1:], strict=True)]  # the strict levels' rows
         self.levels = [(Jt[s], zero[s], rt[s]) for s in self.blocks]
@@ -145,7 +148,7 @@ def python_rows(robot, contacts: list, strict: list[list], posture: list[list], 
     Jc, dJc = stack_terms(robot, contacts)
     Cf, tf = force_rows(contacts, force_tasks, Jc.shape[0])
     return StepRows(np.ascontiguousarray(Jt, dtype=float), rt, lev, post, robot.S, np.ascontiguousarray(Jc),
-                    np.ascontiguousarray(dJc, dtype=float), Cf, tf)
+                    np.ascontiguousarray(dJc, dtype=float), Cf, tf, [c.dim for c in contacts])
 
 
 class _Entry:
@@ -163,7 +166,7 @@ class _Entry:
         self.sizes: tuple = ()  # the (strict, posture) levels' row counts it was built for
         tab = self.table
         self.out = StepRows(tab.Jt, tab.rt, lev, post, robot.S, self.buf.Jc, self.buf.drift,
-                            np.zeros((tab.fidx.shape[0], m)), tab.fref)
+                            np.zeros((tab.fidx.shape[0], m)), tab.fref, [c.dim for c in contacts])
         self.out.internal = InternalRows(contacts)
         self.out.geo = self.buf.geo  # the contacts' placements, which fill_terms writes
         self.out.table = tab
@@ -185,11 +188,11 @@ class _Entry:
         if revs != self.revs:  # a declaration changed (or the first step): the force columns and V.A layout again
             self.revs = revs
             out.plan = None
+            self._fill(robot)  # the force tasks' columns (fidx) and the posture rows that ``every`` reads
             Cf = out.Cf
             Cf[:] = 0.0
             Cf[np.arange(Cf.shape[0]), tab.fidx - robot.nv] = 1.0
             out.internal.follow()  # type: ignore[union-attr]
-            self._fill(robot)
             out.every(robot.S)
         elif tab.has_python:  # a user's posture task's J may change at every step (a compiled one's does not)
             self._fill(robot)
@@ -257,7 +260,7 @@ def _iprm(clamp_on: bool, clamp_iterations: int) -> np.ndarray:
 
 def _plan(ctrl, robot, contacts: list, rows: StepRows) -> list:
     """first_step's arguments but the robot's (q, v, A, b, g, tau_max), for ``ctrl``'s settings
-    ``(settings, t, fv, [Jc, dJc, Jt, rt, Cf, tf, geo, axes, ci, C, d, fz, ip, fp], clamp on, ci)``."""
+    ``(settings, t, fv, [Jc, dJc, Jt, rt, Cf, tf, geo, axes, ci, C, d, fz, ip, fp], clamp on, ci, m, n_s)``."""
     m = rows.Jc.shape[0]
     use = ctrl.internal_forces or rows.Cf.shape[0]
     none = _empty(m)
@@ -278,7 +281,7 @@ def _plan(ctrl, robot, contacts: list, rows: StepRows) -> list:
     ip = step_ints(fill, robot.n_base, va_on, clamp_on, ctrl.clamp_iterations, rows.lev, rows.post, layout)
     fp = np.concatenate([[ctrl.rank_tol], ctrl._rcond])
     return [_settings(ctrl), t, fv, [rows.Jc, rows.dJc, rows.Jt, rows.rt, Cf, tf, geo, axes, ci, C, d, fz, ip, fp],
-            clamp_on, ci]
+            clamp_on, ci, m, rows.lev.shape[0] - 1]
 
 
 def _settings(ctrl) -> tuple:
@@ -297,16 +300,16 @@ def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     plan = rows.plan
     if plan is None or plan[0] != _settings(ctrl):
         plan = rows.plan = _plan(ctrl, robot, contacts, rows)
-    _, t, fv, args, clamp_on, ci = plan
+    _, t, fv, args, clamp_on, ci, m, n_s = plan
     # the robot's q, v, A, b, g and tau_max are C-contiguous float arrays (``RobotModel.update``)
     st, tau, n_active, err, qdd, scale, n_over, nz, out, n_ci = first_step(
         t, fv, robot.q, robot.v, robot.A, robot.b, robot.g, robot.tau_max, *args)
     if st:
         return STATUS[st]
     ctrl._ci = ci[:n_ci]
-    k, m, n = tau.shape[0], rows.Jc.shape[0], out.shape[0]
+    k, n = tau.shape[0], out.shape[0]
     # out's tail (``unpack_terms``): each strict level's error (n_s,), then the wrenches (m,)
-    ctrl._at_first = (tau, qdd, out[n - m - rows.lev.shape[0] + 1:n - m].tolist(), float(scale))
+    ctrl._at_first = (tau, qdd, out[n - m - n_s:n - m].tolist(), scale)
     first = (tau, *solve_info(k - nz, (n_active, err) if clamp_on else None))
     if n_over == 0:  # step 6 does not run: nothing reads the terms
         return None, None, first, 0, out[n - m:]
