@@ -66,7 +66,7 @@ def capture(support: str, states: int, noise: float, seed: int) -> tuple[list[tu
 
     def keep(*args):  # first_step's arguments -> first_solve's (the terms it filled, the V.A rows it made)
         out = step(*args)
-        kept.append(tuple(a.copy() if isinstance(a, np.ndarray) else a for a in _solve_args(args, out[-1])))
+        kept.append(tuple(a.copy() if isinstance(a, np.ndarray) else a for a in _solve_args(args, out[9])))
         return out
 
     worst = 0.0

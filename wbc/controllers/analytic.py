@@ -220,7 +220,8 @@ class AnalyticController(Controller):
         self._terms = AnalyticTerms()  # the fast path's compiled task and contact terms
         self._rows: StepRows | None = None  # this step's (None: the tasks' Python terms)
         self._ci: np.ndarray | None = None  # this step's V.A rows
-        self._at_first: tuple = (None,)  # the first solve's (τ, q̈, level errors, f* scale)
+        self._ci_made: tuple | None = None  # (buffer, count) of the V.A rows the compiled step made
+        self._at_first: tuple = (None,)  # the first solve's (τ, q̈, largest level error, f* scale)
         self._va: InternalRows | None = None  # the V.A layout of the last contact set off the compiled terms
         self._levels: tuple | None = None  # the last step's AnalyticController.levels
         # the compiled step's thresholds and tolerances (first_solve's rcond)
@@ -261,7 +262,7 @@ class AnalyticController(Controller):
         strict, posture = self._levels  # type: ignore[misc]
         # the fast path: every built-in task's and contact's rows by one compiled call (J̇v folded
         # into f*: the levels' (J, 0, f* − J̇v)); a user's task joins them by its Python terms
-        self._ci = None
+        self._ci = self._ci_made = None
         rows = self._rows = self._terms.rows(robot, contacts, strict, posture, force_tasks, kept) if self.fast else None
         built = fast_terms(self, robot, contacts, rows) if rows is not None else None
         # this step's clamp: compiled, or numpy (a fallback is the whole reference)
@@ -271,9 +272,9 @@ class AnalyticController(Controller):
             tau, info, status = built[2]  # type: ignore[index]
             info.update(UNSATURATED)
             info["path"] = "fast"
-            _, qdd, errors, f_scale = self._at_first  # the first solve's τ: its q̈, errors, wrenches are known
+            _, qdd, error, f_scale = self._at_first  # the first solve's τ: its q̈, errors, wrenches are known
             f = built[4]  # type: ignore[index]
-            return self._command(tau, qdd, [f[s] for s in rows.parts], status, info, errors, f_scale,  # type: ignore
+            return self._command(tau, qdd, [f[s] for s in rows.parts], status, info, error, f_scale,  # type: ignore
                                  t0, t_build)
         path, floor, wpz = "reference", 0.0, None
         n_over = None  # the joints over their limit, where the kernel counted them (-1: τ not finite)
@@ -309,22 +310,22 @@ class AnalyticController(Controller):
         if floor:  # a near-singular A, factorised with a rotor-inertia floor (wbc.linalg)
             info["inertia_floor"] = floor
         if path == "fast" and tau is self._at_first[0]:  # the first solve's τ: its q̈, errors, wrenches are known
-            _, qdd, errors, f_scale = self._at_first
+            _, qdd, error, f_scale = self._at_first
             f = f_first if f_first is not None else terms.wrenches(tau)
         else:
             qdd = terms.qdd(tau)
-            errors = level_errors(levels, qdd)
+            error = max(level_errors(levels, qdd), default=0.0)
             f_scale = max((level_scale(dJ, fs) for _, dJ, fs in levels), default=0.0)
             f = terms.wrenches(tau)
         wrenches = split(contacts, f, copy=False)  # a fresh array: its views
-        return self._command(tau, qdd, wrenches, status, info, errors, f_scale, t0, t_build)
+        return self._command(tau, qdd, wrenches, status, info, error, f_scale, t0, t_build)
 
-    def _command(self, tau: np.ndarray, qdd: np.ndarray, wrenches: list, status: str, info: dict, errors: list,
+    def _command(self, tau: np.ndarray, qdd: np.ndarray, wrenches: list, status: str, info: dict, err: float,
                  f_scale: float, t0: float, t_build: float) -> Command:
-        """The step's command: ``info["task_acc_error"]`` the largest of the strict levels' errors
-        and the status ``degraded`` where they exceed ``degraded_tol · (1 + f_scale)``."""
+        """The step's command: ``info["task_acc_error"]`` = ``err``, the largest of the strict
+        levels' errors, and the status ``degraded`` where it exceeds ``degraded_tol · (1 + f_scale)``."""
         t_end = time.perf_counter()
-        info["task_acc_error"] = err = max(errors) if errors else 0.0
+        info["task_acc_error"] = err
         # the tasks were not all met (saturation, a conflicting lower level, a singular
         # task): say so, as base.STATUSES documents; a clamp alone is "clamped", a clamp at
         # saturated actuators that misses the tasks is "degraded"
@@ -460,6 +461,9 @@ class AnalyticController(Controller):
         share them). On the compiled terms the fast step made them (``analytic_pass.first_step``);
         off them, the rows at the robot's placements with the contact set's layout kept
         (:class:`~wbc.internal_forces.InternalRows`, while the same contacts come back)."""
+        if self._ci is None and self._ci_made is not None:
+            ci, n = self._ci_made
+            self._ci = ci[:n]
         if self._ci is None:
             va = self._va
             if va is None or va.contacts != contacts:

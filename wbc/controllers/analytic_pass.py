@@ -69,7 +69,8 @@ def first_step(t, fv, q, v, A, b, g, tau_max, Jc, dJc, Jt, rt, Cf, tf, geo, axes
     (2n, m); else ``ci`` is the rows themselves); then ``first_solve`` on them. ``ip``: the integers
     (:func:`step_ints`); ``fp``: rank_tol, then first_solve's ``rcond``; the other arguments are
     first_solve's. Returns first_solve's outputs (its flat terms array with the wrenches G τ + f0
-    (9): ``unpack_terms``), then the number of V.A rows in ``ci``."""
+    (9): ``unpack_terms``), then the number of V.A rows in ``ci`` and the largest of the strict
+    levels' errors (0 without a strict level; where the status is 0)."""
     if ip[0]:
         fill_terms(t, fv, q, v)
     lev, post, iprm, flags, offsets, mom, rowflag = unpack_ints(ip)
@@ -81,7 +82,12 @@ def first_step(t, fv, q, v, A, b, g, tau_max, Jc, dJc, Jt, rt, Cf, tf, geo, axes
     st, tau, n_active, err, qdd, scale, n_over, nz, out = first_solve(
         A, b, g, Jc, dJc, ip[1], Jt, rt, lev, post, Cf, tf, np.ascontiguousarray(Ci), C, d, fz_col, fp[0], fp[1:],
         iprm, tau_max)
-    return st, tau, n_active, err, qdd, scale, n_over, nz, out, Ci.shape[0]
+    e = 0.0
+    if st == 0:  # out's tail: each strict level's error (n_s,), then the wrenches (m,)
+        n, m = out.shape[0], Jc.shape[0]
+        for i in range(n - m - (lev.shape[0] - 1), n - m):
+            e = max(e, out[i])
+    return st, tau, n_active, err, qdd, scale, n_over, nz, out, Ci.shape[0], e
 
 
 @njit(cache=True, error_model="numpy")

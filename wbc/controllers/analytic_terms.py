@@ -260,7 +260,7 @@ def _iprm(clamp_on: bool, clamp_iterations: int) -> np.ndarray:
 
 def _plan(ctrl, robot, contacts: list, rows: StepRows) -> list:
     """first_step's arguments but the robot's (q, v, A, b, g, tau_max), for ``ctrl``'s settings
-    ``(settings, t, fv, [Jc, dJc, Jt, rt, Cf, tf, geo, axes, ci, C, d, fz, ip, fp], clamp on, ci, m, n_s)``."""
+    ``(settings, t, fv, [Jc, dJc, Jt, rt, Cf, tf, geo, axes, ci, C, d, fz, ip, fp], clamp on, ci, m)``."""
     m = rows.Jc.shape[0]
     use = ctrl.internal_forces or rows.Cf.shape[0]
     none = _empty(m)
@@ -281,7 +281,7 @@ def _plan(ctrl, robot, contacts: list, rows: StepRows) -> list:
     ip = step_ints(fill, robot.n_base, va_on, clamp_on, ctrl.clamp_iterations, rows.lev, rows.post, layout)
     fp = np.concatenate([[ctrl.rank_tol], ctrl._rcond])
     return [_settings(ctrl), t, fv, [rows.Jc, rows.dJc, rows.Jt, rows.rt, Cf, tf, geo, axes, ci, C, d, fz, ip, fp],
-            clamp_on, ci, m, rows.lev.shape[0] - 1]
+            clamp_on, ci, m]
 
 
 def _settings(ctrl) -> tuple:
@@ -296,24 +296,24 @@ def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     status), the joints with |τ_j| > τ_max,j (−1: τ is not finite), the expected stacked wrenches
     f (m,)), the terms and Z None where no joint is over its limit (step 6 does not run), or the
     reason (str, ``analytic_kernel.STATUS``) why the reference path must build the step. Sets
-    ``ctrl._ci`` (the step's V.A rows) and ``ctrl._at_first`` on the way."""
+    ``ctrl._ci_made`` (the buffer of the step's V.A rows, their count) and ``ctrl._at_first`` (τ,
+    q̈, the largest strict level's error, max |f* − J̇v|) on the way."""
     plan = rows.plan
     if plan is None or plan[0] != _settings(ctrl):
         plan = rows.plan = _plan(ctrl, robot, contacts, rows)
-    _, t, fv, args, clamp_on, ci, m, n_s = plan
+    _, t, fv, args, clamp_on, ci, m = plan
     # the robot's q, v, A, b, g and tau_max are C-contiguous float arrays (``RobotModel.update``)
-    st, tau, n_active, err, qdd, scale, n_over, nz, out, n_ci = first_step(
+    st, tau, n_active, err, qdd, scale, n_over, nz, out, n_ci, e = first_step(
         t, fv, robot.q, robot.v, robot.A, robot.b, robot.g, robot.tau_max, *args)
     if st:
         return STATUS[st]
-    ctrl._ci = ci[:n_ci]
-    k, n = tau.shape[0], out.shape[0]
-    # out's tail (``unpack_terms``): each strict level's error (n_s,), then the wrenches (m,)
-    ctrl._at_first = (tau, qdd, out[n - m - n_s:n - m].tolist(), scale)
-    first = (tau, *solve_info(k - nz, (n_active, err) if clamp_on else None))
+    ctrl._ci_made = (ci, n_ci)
+    ctrl._at_first = (tau, qdd, e, scale)
+    n = out.shape[0]
+    first = (tau, *solve_info(tau.shape[0] - nz, (n_active, err) if clamp_on else None))
     if n_over == 0:  # step 6 does not run: nothing reads the terms
         return None, None, first, 0, out[n - m:]
-    W, PhiS, X, F, qdd0, Z, G, f0, _, f = unpack_terms(out, robot.nv, k, m, int(rows.lev[-1]), nz)
+    W, PhiS, X, F, qdd0, Z, G, f0, _, f = unpack_terms(out, robot.nv, tau.shape[0], m, int(rows.lev[-1]), nz)
     return StepTerms(W, PhiS, G, f0, qdd0, X, F, rows.lev, rows.posture), (None, Z), first, n_over, f
 
 
