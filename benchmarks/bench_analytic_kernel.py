@@ -36,7 +36,7 @@ import wbc
 from wbc.controllers import analytic_kernel as K
 from wbc.controllers import analytic_terms
 from wbc.controllers.analytic import AnalyticController
-from wbc.controllers.analytic_pass import unpack_ints
+from wbc.controllers.analytic_pass import step_arrays, unpack_ints
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _timing import interleave, load_average, machine, stats, write_json  # noqa: E402
@@ -46,8 +46,10 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def _solve_args(args: tuple, n_ci: int) -> tuple:
-    """first_solve's arguments in a first_step call of these arguments, which made n_ci V.A rows."""
-    _, _, _, _, A, b, g, tau_max, Jc, dJc, Jt, rt, Cf, tf, _, _, ci, C, d, fz, ip, fp = args
+    """first_solve's arguments in a first_step call of these arguments (its address table, q, v,
+    tau_max), which made n_ci V.A rows."""
+    pt, _, _, tau_max = args
+    _, _, A, b, g, Jc, dJc, Jt, rt, Cf, tf, _, _, ci, C, d, fz, ip, fp = step_arrays(pt)
     lev, post, iprm = unpack_ints(ip)[:3]
     return (A, b, g, Jc, dJc, int(ip[1]), Jt, rt, lev, post, Cf, tf, np.ascontiguousarray(ci[:n_ci]), C, d, fz,
             float(fp[0]), fp[1:], iprm, tau_max)

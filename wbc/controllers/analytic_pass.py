@@ -22,12 +22,14 @@ numba's disk cache keys a kernel by its own file: after editing a kernel of ``an
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
 
 from .. import jit
+from ..frames import _doubles_at, _ints_at
 from ..internal_forces import va_axes, va_rows
 from . import analytic_kernel
 from .analytic_kernel import clamp, first_solve, motion_torque, pinv_null, restricted_null
+from .qp.table import _address
 from .qp.terms import fill_terms
 
 #: the fixed head of first_step's integers ``ip`` (:func:`step_ints`): fill, nb, va_on, clamp on,
@@ -59,18 +61,69 @@ def unpack_ints(ip):  # pragma: no cover - compiled
             ip[b + 2 * nc:b + 5 * nc].reshape((nc, 3)), ip[b + 5 * nc:b + 6 * nc])
 
 
+#: first_step's arrays, in the order of its address table (:func:`step_table`)
+STEP_ARRAYS = ("t", "fv", "A", "b", "g", "Jc", "dJc", "Jt", "rt", "Cf", "tf", "geo", "axes", "ci", "C", "d", "fz", "ip",
+               "fp")
+_INT_ARRAYS = (0, 16, 17)  # the int64 ones (t, fz, ip); the others are float64
+
+
+def step_table(arrays: list) -> np.ndarray:
+    """first_step's address table (int64 (4 n,)) of ``arrays`` (:data:`STEP_ARRAYS`' order; each
+    C-contiguous): per array, its data's address and its shape padded to 3. The caller keeps the
+    arrays alive (and where they are) while it uses the table."""
+    pt = np.zeros(4 * len(STEP_ARRAYS), dtype=np.int64)
+    for i, a in enumerate(arrays):
+        point(pt, i, a)
+    return pt
+
+
+def point(pt: np.ndarray, i: int, a: np.ndarray) -> None:
+    """Record ``i`` of the address table ``pt`` (:func:`step_table`) at array ``a``."""
+    want = np.int64 if i in _INT_ARRAYS else np.float64
+    if a.dtype != want or not a.flags.c_contiguous or a.ndim > 3:
+        raise TypeError(f"first_step's {STEP_ARRAYS[i]} must be a C-contiguous {want.__name__} array of at most "
+                        f"3 dimensions, got {a.dtype} {a.shape} (C-contiguous: {a.flags.c_contiguous})")
+    pt[4 * i] = _address(a.reshape(-1))  # a view: the same data
+    pt[4 * i + 1:4 * i + 4] = (*a.shape, 1, 1, 1)[:3]
+
+
+@njit(cache=True, inline="always")
+def _f1(pt, i):  # pragma: no cover - compiled
+    return carray(_doubles_at(pt[4 * i]), (pt[4 * i + 1],))
+
+
+@njit(cache=True, inline="always")
+def _f2(pt, i):  # pragma: no cover - compiled
+    return carray(_doubles_at(pt[4 * i]), (pt[4 * i + 1], pt[4 * i + 2]))
+
+
+@njit(cache=True, inline="always")
+def _i1(pt, i):  # pragma: no cover - compiled
+    return carray(_ints_at(pt[4 * i]), (pt[4 * i + 1],))
+
+
+@njit(cache=True)
+def step_arrays(pt):  # pragma: no cover - compiled
+    """Views of the arrays of the address table ``pt`` (:func:`step_table`), :data:`STEP_ARRAYS`' order."""
+    return (_i1(pt, 0), _f1(pt, 1), _f2(pt, 2), _f1(pt, 3), _f1(pt, 4), _f2(pt, 5), _f1(pt, 6), _f2(pt, 7),
+            _f1(pt, 8), _f2(pt, 9), _f1(pt, 10), carray(_doubles_at(pt[44]), (pt[45], pt[46], pt[47])),
+            _f2(pt, 12), _f2(pt, 13), _f2(pt, 14), _f1(pt, 15), _i1(pt, 16), _i1(pt, 17), _f1(pt, 18))
+
+
 @njit(cache=True, error_model="numpy")
-def first_step(t, fv, q, v, A, b, g, tau_max, Jc, dJc, Jt, rt, Cf, tf, geo, axes, ci, C, d, fz_col, ip,
-               fp):  # pragma: no cover - compiled
-    """The fast path's steps 1-5 in one call: where ``ip[0]``, the compiled terms at (q, v)
-    (``qp.terms.fill_terms`` of the table ``t``, ``fv``: into Jc, dJc, Jt, rt, tf and geo); the V.A
-    rows (where ``ip[2]``: ``va_axes`` and ``va_rows`` of the contacts' placements ``geo`` (n, 4, 3):
-    the centre, then the rotation's rows, with the layout of ``ip`` into ``axes`` (n, 3) and ``ci``
-    (2n, m); else ``ci`` is the rows themselves); then ``first_solve`` on them. ``ip``: the integers
-    (:func:`step_ints`); ``fp``: rank_tol, then first_solve's ``rcond``; the other arguments are
-    first_solve's. Returns first_solve's outputs (its flat terms array with the wrenches G τ + f0
-    (9): ``unpack_terms``), then the number of V.A rows in ``ci`` and the largest of the strict
-    levels' errors (0 without a strict level; where the status is 0)."""
+def first_step(pt, q, v, tau_max):  # pragma: no cover - compiled
+    """The fast path's steps 1-5 in one call, on the arrays of the address table ``pt``
+    (:func:`step_table`; one argument for nineteen: numba converts each argument at every call):
+    where ``ip[0]``, the compiled terms at (q, v) (``qp.terms.fill_terms`` of the table ``t``,
+    ``fv``: into Jc, dJc, Jt, rt, tf and geo); the V.A rows (where ``ip[2]``: ``va_axes`` and
+    ``va_rows`` of the contacts' placements ``geo`` (n, 4, 3): the centre, then the rotation's rows,
+    with the layout of ``ip`` into ``axes`` (n, 3) and ``ci`` (2n, m); else ``ci`` is the rows
+    themselves); then ``first_solve`` on them. ``ip``: the integers (:func:`step_ints`); ``fp``:
+    rank_tol, then first_solve's ``rcond``; A, b, g, Jc, dJc, Jt, rt, Cf, tf, C, d, fz and
+    ``tau_max`` are first_solve's. Returns first_solve's outputs (its flat terms array with the
+    wrenches G τ + f0 (9): ``unpack_terms``), then the number of V.A rows in ``ci`` and the largest
+    of the strict levels' errors (0 without a strict level; where the status is 0)."""
+    t, fv, A, b, g, Jc, dJc, Jt, rt, Cf, tf, geo, axes, ci, C, d, fz_col, ip, fp = step_arrays(pt)
     if ip[0]:
         fill_terms(t, fv, q, v)
     lev, post, iprm, flags, offsets, mom, rowflag = unpack_ints(ip)
@@ -174,9 +227,11 @@ def warm_up() -> None:
     fp = np.array([1e-8, 1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6])  # rank_tol, then first_solve's rcond
     for va_on in (True, False):
         ip = step_ints(False, 6, va_on, True, 8, np.array([0, 1]), np.array([[1, 2, 0]]), layout)
-        first_step(t0, fv0, z, z, A, z, z, np.ones(nv - 6), Jc, np.zeros(m), np.ones((2, nv)), np.ones(2),
-                   np.zeros((0, m)), np.zeros(0), geo, np.zeros((2, 3)), np.zeros((4, m)),
-                   np.vstack([np.eye(m), -np.eye(m)]), -np.ones(2 * m), np.zeros(2 * m, dtype=np.int64), ip, fp)
+        arrays = [t0, fv0, A, z, z, Jc, np.zeros(m), np.ones((2, nv)), np.ones(2), np.zeros((0, m)), np.zeros(0), geo,
+                  np.zeros((2, 3)), np.zeros((4, m)), np.vstack([np.eye(m), -np.eye(m)]), -np.ones(2 * m),
+                  np.zeros(2 * m, dtype=np.int64), ip, fp]
+        first_step(step_table(arrays), z, z, np.ones(nv - 6))
+        step_arrays(step_table(arrays))
     Cc = np.vstack([np.eye(m), -np.eye(m)])
     resolve_pass(W, PhiS, G, np.zeros(m), np.zeros(nv), X, np.zeros(1), np.array([0, 1]), np.ones((1, nv)),
                  np.zeros(1), np.zeros(1), np.array([[0, 1, 0]]), np.zeros((k, 0)), free, tau, np.zeros((0, m)),
@@ -190,7 +245,7 @@ def _warm_all() -> None:
 
 
 #: every compiled kernel of the analytic controller's step
-KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), unpack_ints, first_step, restrict, resolve_pass)
-                if hasattr(f, "stats"))
+KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), unpack_ints, step_arrays, first_step, restrict,
+                            resolve_pass) if hasattr(f, "stats"))
 # at import, never inside a control loop; a cold start says so on the console
 jit.warm("the analytic controller", _warm_all, KERNELS)

@@ -23,7 +23,7 @@ from ..contacts import stack_terms
 from ..internal_forces import InternalRows
 from .analytic_kernel import STATUS, unpack_terms
 from .analytic_limits import StepTerms, condition_rows, solve_info
-from .analytic_pass import first_step, step_ints
+from .analytic_pass import first_step, point, step_ints, step_table
 from .qp.table import TermsTable
 from .qp.terms import fill_terms
 
@@ -84,7 +84,7 @@ class StepRows:
         self.internal: InternalRows | None = None
         self.geo: np.ndarray | None = None
         self.table: TermsTable | None = None  # the compiled terms' table (None: the Python terms)
-        self.plan: list | None = None  # first_step's arguments (``fast_terms``), kept while they hold
+        self.plan: _Plan | None = None  # first_step's arguments (``fast_terms``), kept while they hold
         self.every(S)
 
     def every(self, S: np.ndarray) -> None:
@@ -198,8 +198,8 @@ class _Entry:
             self._fill(robot)
             out.every(robot.S)
         plan = out.plan
-        if plan is not None and plan[4]:  # the reaction-force control's conditions at this step's ramps
-            plan[3][9:12] = condition_rows(self.contacts)
+        if plan is not None and plan.clamp_on and not plan.conditions(condition_rows(self.contacts)):
+            out.plan = None  # the reaction-force control's conditions at this step's ramps: other shapes
         return out
 
     def _fill(self, robot) -> None:
@@ -252,36 +252,61 @@ def _empty(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.zeros((0, m)), np.zeros(0), np.zeros(0, dtype=np.int64)
 
 
-@functools.lru_cache(maxsize=16)
-def _iprm(clamp_on: bool, clamp_iterations: int) -> np.ndarray:
-    """first_solve's integer parameters (clamp on, clamp iterations)."""
-    return np.array([clamp_on, clamp_iterations], dtype=np.int64)
+class _Plan:
+    """first_step's address table (``analytic_pass.step_table``) and the arrays it points into, for
+    one :class:`StepRows` and the controller's ``settings`` (:func:`_settings`): ``abg`` the robot's
+    A, b, g it points at, ``cond`` its own copies of the contact conditions (C, d, fz), ``clamp_on``,
+    ``ci`` the V.A rows' buffer (or rows) and ``m`` the stacked wrench's size."""
 
+    __slots__ = ("settings", "pt", "keep", "abg", "cond", "clamp_on", "ci", "m")
 
-def _plan(ctrl, robot, contacts: list, rows: StepRows) -> list:
-    """first_step's arguments but the robot's (q, v, A, b, g, tau_max), for ``ctrl``'s settings
-    ``(settings, t, fv, [Jc, dJc, Jt, rt, Cf, tf, geo, axes, ci, C, d, fz, ip, fp], clamp on, ci, m)``."""
-    m = rows.Jc.shape[0]
-    use = ctrl.internal_forces or rows.Cf.shape[0]
-    none = _empty(m)
-    ia = rows.internal
-    va_on, layout, axes, ci = False, _NO_VA[:4], _NO_VA[4], none[0]
-    if ctrl.internal_forces and m:
-        if ia is None:  # off the compiled terms: the rows at the robot's placements
-            ci = ctrl._internal_rows(robot, contacts)
-        elif ia.on:  # made in the compiled call, into the contact set's kept buffer
-            va_on, layout, axes, ci = True, ia.layout, ia.axes, ia.out
-    clamp_on = ctrl.reaction_force_control and bool(contacts)
-    C, d, fz = condition_rows(contacts) if clamp_on else none
-    Cf, tf = (rows.Cf, rows.tf) if use else none[:2]
-    geo = rows.geo if rows.geo is not None else _NO_GEO
-    tab = rows.table
-    fill = tab is not None and not tab.has_python  # else the table (or the Python terms) filled the rows
-    t, fv = (tab.t, tab.fv) if tab is not None else (_NO_T, _NO_FV)
-    ip = step_ints(fill, robot.n_base, va_on, clamp_on, ctrl.clamp_iterations, rows.lev, rows.post, layout)
-    fp = np.concatenate([[ctrl.rank_tol], ctrl._rcond])
-    return [_settings(ctrl), t, fv, [rows.Jc, rows.dJc, rows.Jt, rows.rt, Cf, tf, geo, axes, ci, C, d, fz, ip, fp],
-            clamp_on, ci, m]
+    def __init__(self, ctrl, robot, contacts: list, rows: StepRows) -> None:
+        m = rows.Jc.shape[0]
+        use = ctrl.internal_forces or rows.Cf.shape[0]
+        none = _empty(m)
+        ia = rows.internal
+        va_on, layout, axes, ci = False, _NO_VA[:4], _NO_VA[4], none[0]
+        if ctrl.internal_forces and m:
+            if ia is None:  # off the compiled terms: the rows at the robot's placements
+                ci = ctrl._internal_rows(robot, contacts)
+            elif ia.on:  # made in the compiled call, into the contact set's kept buffer
+                va_on, layout, axes, ci = True, ia.layout, ia.axes, ia.out
+        clamp_on = ctrl.reaction_force_control and bool(contacts)
+        # its own copies: refreshed in place where a ramp changes them (the table's addresses hold)
+        cond = [np.array(x) for x in condition_rows(contacts)] if clamp_on else list(none)
+        Cf, tf = (rows.Cf, rows.tf) if use else none[:2]
+        geo = rows.geo if rows.geo is not None else _NO_GEO
+        tab = rows.table
+        fill = tab is not None and not tab.has_python  # else the table (or the Python terms) filled the rows
+        t, fv = (tab.t, tab.fv) if tab is not None else (_NO_T, _NO_FV)
+        ip = step_ints(fill, robot.n_base, va_on, clamp_on, ctrl.clamp_iterations, rows.lev, rows.post, layout)
+        fp = np.concatenate([[ctrl.rank_tol], ctrl._rcond])
+        self.keep = [t, fv, robot.A, robot.b, robot.g, rows.Jc, rows.dJc, rows.Jt, rows.rt, Cf, tf, geo, axes, ci,
+                     *cond, ip, fp]
+        self.pt = step_table(self.keep)
+        self.settings, self.abg, self.cond = _settings(ctrl), (robot.A, robot.b, robot.g), cond
+        self.clamp_on, self.ci, self.m = clamp_on, ci, m
+
+    def follow(self, robot) -> None:
+        """Point at the robot's A, b, g where they are other arrays than the last step's (the frame
+        kernel's buffers moved, or the robot is off the compiled frame path)."""
+        A, b, g = robot.A, robot.b, robot.g
+        a0, b0, g0 = self.abg
+        if A is a0 and b is b0 and g is g0:
+            return
+        for i, x in ((2, A), (3, b), (4, g)):
+            point(self.pt, i, x)
+            self.keep[i] = x
+        self.abg = (A, b, g)
+
+    def conditions(self, rows: tuple) -> bool:
+        """This step's contact conditions (``condition_rows``) into the kept copies; False where
+        their shapes changed (then the plan is made again)."""
+        if any(a.shape != b.shape for a, b in zip(self.cond, rows, strict=True)):
+            return False
+        for a, b in zip(self.cond, rows, strict=True):
+            np.copyto(a, b)
+        return True
 
 
 def _settings(ctrl) -> tuple:
@@ -299,18 +324,18 @@ def fast_terms(ctrl, robot, contacts: list, rows: StepRows):
     ``ctrl._ci_made`` (the buffer of the step's V.A rows, their count) and ``ctrl._at_first`` (τ,
     q̈, the largest strict level's error, max |f* − J̇v|) on the way."""
     plan = rows.plan
-    if plan is None or plan[0] != _settings(ctrl):
-        plan = rows.plan = _plan(ctrl, robot, contacts, rows)
-    _, t, fv, args, clamp_on, ci, m = plan
-    # the robot's q, v, A, b, g and tau_max are C-contiguous float arrays (``RobotModel.update``)
-    st, tau, n_active, err, qdd, scale, n_over, nz, out, n_ci, e = first_step(
-        t, fv, robot.q, robot.v, robot.A, robot.b, robot.g, robot.tau_max, *args)
+    if plan is None or plan.settings != _settings(ctrl):
+        plan = rows.plan = _Plan(ctrl, robot, contacts, rows)
+    plan.follow(robot)
+    # the robot's q, v and tau_max are C-contiguous float arrays (``RobotModel.update``)
+    st, tau, n_active, err, qdd, scale, n_over, nz, out, n_ci, e = first_step(plan.pt, robot.q, robot.v,
+                                                                               robot.tau_max)
     if st:
         return STATUS[st]
-    ctrl._ci_made = (ci, n_ci)
+    ctrl._ci_made = (plan.ci, n_ci)
     ctrl._at_first = (tau, qdd, e, scale)
-    n = out.shape[0]
-    first = (tau, *solve_info(tau.shape[0] - nz, (n_active, err) if clamp_on else None))
+    n, m = out.shape[0], plan.m
+    first = (tau, *solve_info(tau.shape[0] - nz, (n_active, err) if plan.clamp_on else None))
     if n_over == 0:  # step 6 does not run: nothing reads the terms
         return None, None, first, 0, out[n - m:]
     W, PhiS, X, F, qdd0, Z, G, f0, _, f = unpack_terms(out, robot.nv, tau.shape[0], m, int(rows.lev[-1]), nz)
