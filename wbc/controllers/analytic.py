@@ -69,9 +69,9 @@ One step, with k actuated joints, Γ = Sᵀτ and the contact dynamics of ``wbc.
 Two paths build the same step (``fast``). The fast path (the default) reads the tasks' and
 contacts' rows (J, f* − J̇v; Jc, J̇c v; the contacts' placements; the contact-force targets) from
 the QP controller's compiled terms (``wbc.controllers.analytic_terms``: one compiled call for the
-built-in tasks and contacts, a user's task by its Python ``terms``), then runs steps 1-5 in one
-compiled call (``analytic_pass.first_step``: the V.A rows, then ``analytic_kernel.first_solve``,
-numba): the contact dynamics, each strict level's X and F, W⁺ from one Cholesky of W + ZZᵀ with Z
+built-in tasks and contacts, a user's task by its Python ``terms``) and runs steps 1-5 in one
+compiled call (``analytic_pass.first_step``: those terms, the V.A rows, then
+``analytic_kernel.first_solve``, numba; its arguments in one address table, kept between steps): the contact dynamics, each strict level's X and F, W⁺ from one Cholesky of W + ZZᵀ with Z
 an orthonormal basis of null(W) taken from the contact geometry (null(W) = Jc,uᵀ null(Jc,bᵀ): the
 torques that change only the contact wrenches), the motion torque and the reaction-force control;
 a saturation pass is one compiled call too (``analytic_pass.resolve_pass``: W_f⁺ from the same
@@ -263,25 +263,26 @@ class AnalyticController(Controller):
         # the fast path: every built-in task's and contact's rows by one compiled call (J̇v folded
         # into f*: the levels' (J, 0, f* − J̇v)); a user's task joins them by its Python terms
         self._ci = self._ci_made = None
-        rows = self._rows = self._terms.rows(robot, contacts, strict, posture, force_tasks, kept) if self.fast else None
-        built = fast_terms(self, robot, contacts, rows) if rows is not None else None
+        step_rows = self._rows = (self._terms.rows(robot, contacts, strict, posture, force_tasks, kept) if self.fast
+                                  else None)
+        built = fast_terms(self, robot, contacts, step_rows) if step_rows is not None else None
         # this step's clamp: compiled, or numpy (a fallback is the whole reference)
         self._compiled = compiled = isinstance(built, tuple)
-        if compiled and built[3] == 0:  # type: ignore[index]  # no joint over its limit: step 6 does nothing
+        if step_rows is not None and isinstance(built, tuple) and built[3] == 0:  # no joint over: step 6 idle
             t_build = time.perf_counter()
-            tau, info, status = built[2]  # type: ignore[index]
+            tau, info, status = built[2]
             info.update(UNSATURATED)
             info["path"] = "fast"
             _, qdd, error, f_scale = self._at_first  # the first solve's τ: its q̈, errors, wrenches are known
-            f = built[4]  # type: ignore[index]
-            return self._command(tau, qdd, [f[s] for s in rows.parts], status, info, error, f_scale,  # type: ignore
-                                 t0, t_build)
+            f = built[4]
+            return self._command(tau, qdd, [f[s] for s in step_rows.parts], status, info, error, f_scale, t0,
+                                 t_build)
         path, floor, wpz = "reference", 0.0, None
         n_over = None  # the joints over their limit, where the kernel counted them (-1: τ not finite)
         f_first = None  # the first solve's wrenches, where the kernel formed them
         if compiled:
             terms, wpz, first, n_over, f_first = built  # type: ignore[misc]
-            levels = rows.levels  # type: ignore[union-attr]
+            levels = step_rows.levels  # type: ignore[union-attr]
             path = "fast"
             t_build = time.perf_counter()
         else:  # the reference path, on the tasks' Python terms

@@ -11,6 +11,12 @@ analytic step reads the buffers only.
 The tables are the QP's; their build records (which the QP's elimination reads, and
 ``fill_terms`` does not) point at :class:`_Buffers`' placeholders. The motion tasks are ordered
 level by level, so each level's rows are one block of the buffers.
+
+:func:`fast_terms` runs the step's compiled call (``analytic_pass.first_step``, which fills the
+buffers itself) on an address table of its arrays (:class:`_Plan`), kept on the rows while the
+task set, the contacts' declarations and the controller's settings hold; a step that keeps the last
+one's objects, with the contacts' revisions and ramps unchanged, only follows the table
+(``TermsTable.follow``).
 """
 
 from __future__ import annotations
@@ -265,7 +271,8 @@ class _Plan:
         use = ctrl.internal_forces or rows.Cf.shape[0]
         none = _empty(m)
         ia = rows.internal
-        va_on, layout, axes, ci = False, _NO_VA[:4], _NO_VA[4], none[0]
+        layout: tuple = _NO_VA[:4]
+        va_on, axes, ci = False, _NO_VA[4], none[0]
         if ctrl.internal_forces and m:
             if ia is None:  # off the compiled terms: the rows at the robot's placements
                 ci = ctrl._internal_rows(robot, contacts)
