@@ -71,8 +71,9 @@ contacts' rows (J, f* − J̇v; Jc, J̇c v; the contacts' placements; the contac
 the QP controller's compiled terms (``wbc.controllers.analytic_terms``: one compiled call for the
 built-in tasks and contacts, a user's task by its Python ``terms``) and runs steps 1-5 in one
 compiled call (``analytic_pass.first_step``: those terms, the V.A rows, then
-``analytic_kernel.first_solve``, numba; its arguments in one address table, kept between steps): the contact dynamics, each strict level's X and F, W⁺ from one Cholesky of W + ZZᵀ with Z
-an orthonormal basis of null(W) taken from the contact geometry (null(W) = Jc,uᵀ null(Jc,bᵀ): the
+``analytic_kernel.first_solve``, numba; its arguments in one address table, kept between steps):
+the contact dynamics, each strict level's X and F, W⁺ from one Cholesky of W + ZZᵀ with Z an
+orthonormal basis of null(W) taken from the contact geometry (null(W) = Jc,uᵀ null(Jc,bᵀ): the
 torques that change only the contact wrenches), the motion torque and the reaction-force control;
 a saturation pass is one compiled call too (``analytic_pass.resolve_pass``: W_f⁺ from the same
 basis). The reference path (``fast=False``) computes them from the tasks' Python terms with

@@ -14,8 +14,8 @@ reaction-force control), where the reference path composes ``wbc.linalg`` and nu
 restricted terms from :func:`restrict` (``StepTerms.restricted``). ``tests/test_analytic_fast.py``
 pins the two paths equal on saturated steps.
 
-numba's disk cache keys a kernel by its own file: after editing a kernel of ``analytic_kernel`` or
-``wbc.internal_forces`` that this module calls, clear
+numba's disk cache keys a kernel by its own file: after editing a kernel of ``analytic_kernel``,
+``wbc.internal_forces`` or ``qp.terms`` (``fill_terms``) that this module calls, clear
 ``wbc/controllers/__pycache__/analytic_pass*.nb[ic]`` too.
 """
 
