@@ -36,12 +36,23 @@ import wbc
 from wbc.controllers import analytic_kernel as K
 from wbc.controllers import analytic_terms
 from wbc.controllers.analytic import AnalyticController
+from wbc.controllers.analytic_pass import step_arrays, unpack_ints
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _timing import interleave, load_average, machine, stats, write_json  # noqa: E402
 from bench_analytic_step import _scene  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def _solve_args(args: tuple, n_ci: int) -> tuple:
+    """first_solve's arguments in a first_step call of these arguments (its address table, q, v,
+    tau_max), which made n_ci V.A rows."""
+    pt, _, _, tau_max = args
+    _, _, A, b, g, Jc, dJc, Jt, rt, Cf, tf, _, _, ci, C, d, fz, ip, fp, tree = step_arrays(pt)
+    lev, post, iprm = unpack_ints(ip)[:3]
+    return (A, b, g, Jc, dJc, int(ip[1]), Jt, rt, lev, post, Cf, tf, np.ascontiguousarray(ci[:n_ci]), C, d, fz,
+            float(fp[0]), fp[1:], iprm, tau_max, tree)
 
 
 def capture(support: str, states: int, noise: float, seed: int) -> tuple[list[tuple], float]:
@@ -55,11 +66,9 @@ def capture(support: str, states: int, noise: float, seed: int) -> tuple[list[tu
     kept: list[tuple] = []
     step = analytic_terms.first_step
 
-    def keep(*args):  # first_step's arguments -> first_solve's (the V.A rows it made in place of its inputs)
+    def keep(*args):  # first_step's arguments -> first_solve's (the terms it filled, the V.A rows it made)
         out = step(*args)
-        ci = args[19][:out[-1]] if args[12] else args[19]
-        solve_args = (*args[:12], np.ascontiguousarray(ci), *args[20:])
-        kept.append(tuple(a.copy() if isinstance(a, np.ndarray) else a for a in solve_args))
+        kept.append(tuple(a.copy() if isinstance(a, np.ndarray) else a for a in _solve_args(args, out[9])))
         return out
 
     worst = 0.0
@@ -76,9 +85,9 @@ def capture(support: str, states: int, noise: float, seed: int) -> tuple[list[tu
 
 def parts(args: tuple) -> dict[str, tuple]:
     """Each variant's (function, arguments) at one state's first_solve arguments."""
-    A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz, rank_tol, rcond, iprm, tau_max = args
+    A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz, rank_tol, rcond, iprm, tau_max, tree = args
     nv, k, rs = A.shape[0], A.shape[0] - nb, int(lev[-1])
-    _, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = K.contact_terms(A, b, g, Jc, dJc, nb)
+    _, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = K.contact_terms(A, b, g, Jc, dJc, nb, tree)
     out = K.first_solve(*args)
     W, PhiS, X, F, _, Z, G, f0, _, _ = K.unpack_terms(out[8], nv, k, Jc.shape[0], rs, out[7])
     _, Wp = K.pinv_null(W, Z, rank_tol)
@@ -88,7 +97,7 @@ def parts(args: tuple) -> dict[str, tuple]:
     s = slice(int(lev[0]), int(lev[1]))
     return {
         "first_solve": (K.first_solve, args),
-        "contact_terms": (K.contact_terms, (A, b, g, Jc, dJc, nb)),
+        "contact_terms": (K.contact_terms, (A, b, g, Jc, dJc, nb, tree)),
         "level_terms": (K.level_terms, (Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(Jt[s]), np.zeros(s.stop - s.start),
                                         rt[s], nb)),
         "null_basis": (K.null_basis, (Jc, nb)),

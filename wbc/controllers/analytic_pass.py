@@ -3,9 +3,10 @@ V.A rows and expected wrenches (:func:`first_step`), and a torque-limit pass of 
 over the free joints (:func:`restrict`) and steps 2-5 on them (:func:`resolve_pass`), and the
 candidates' scores (:func:`candidate_scores`, the same on both paths).
 
-:func:`first_step` makes the V.A rows (``wbc.internal_forces``' kernels, into the contact set's
-kept buffer) and runs ``analytic_kernel.first_solve`` (steps 1-5, and the expected wrenches) on
-them: one call from Python per step on the fast path.
+:func:`first_step` fills the compiled task and contact terms (``qp.terms.fill_terms``), makes the
+V.A rows (``wbc.internal_forces``' kernels, into the contact set's kept buffer) and runs
+``analytic_kernel.first_solve`` (steps 1-5, and the expected wrenches) on them: one call from
+Python per step on the fast path, its integers in one array (:func:`step_ints`).
 
 Step 6's logic (which joints to fix or release, the candidates and their scores) is
 ``analytic_saturation``'s, the same on both paths; a pass of the fast path runs here, composing
@@ -14,42 +15,138 @@ reaction-force control), where the reference path composes ``wbc.linalg`` and nu
 restricted terms from :func:`restrict` (``StepTerms.restricted``). ``tests/test_analytic_fast.py``
 pins the two paths equal on saturated steps.
 
-numba's disk cache keys a kernel by its own file: after editing a kernel of ``analytic_kernel`` or
-``wbc.internal_forces`` that this module calls, clear
+numba's disk cache keys a kernel by its own file: after editing a kernel of ``analytic_kernel``,
+``wbc.internal_forces`` or ``qp.terms`` (``fill_terms``) that this module calls, clear
 ``wbc/controllers/__pycache__/analytic_pass*.nb[ic]`` too.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
 
 from .. import jit
+from ..frames import _doubles_at, _ints_at
 from ..internal_forces import va_axes, va_rows
 from . import analytic_kernel
 from .analytic_kernel import clamp, first_solve, motion_torque, pinv_null, restricted_null
+from .qp.table import _address
+from .qp.terms import fill_terms
+
+#: the fixed head of first_step's integers ``ip`` (:func:`step_ints`): fill, nb, va_on, clamp on,
+#: clamp iterations, n_s + 1, n_p, n_c; the variable part (:func:`unpack_ints`) follows
+IP_HEAD = 8
+
+
+def step_ints(fill: bool, nb: int, va_on: bool, clamp_on: bool, iters: int, lev: np.ndarray, post: np.ndarray,
+              layout: tuple) -> np.ndarray:
+    """first_step's integers ``ip`` (int64) in one array: the head (``IP_HEAD``: fill the compiled
+    terms first, the base's dofs nb, make the V.A rows, clamp on, clamp iterations, n_s + 1, n_p,
+    n_c), then the strict levels' boundaries ``lev`` (n_s + 1,), the posture levels' ``post``
+    (n_p, 3) and the V.A layout (flags, offsets (n_c,), mom (n_c, 3), rowflag (n_c,);
+    ``wbc.internal_forces.va_layout``)."""
+    flags, offsets, mom, rowflag = layout[:4]
+    head = [int(fill), nb, int(va_on), int(clamp_on), iters, lev.shape[0], post.shape[0], flags.shape[0]]
+    return np.concatenate([np.array(head, dtype=np.int64), lev, post.ravel(), flags, offsets, mom.ravel(),
+                           rowflag]).astype(np.int64)
+
+
+@njit(cache=True)
+def unpack_ints(ip):  # pragma: no cover - compiled
+    """Views of :func:`step_ints`' array: (lev (n_s + 1,), post (n_p, 3), first_solve's iprm (clamp on,
+    iterations), flags, offsets (n_c,), mom (n_c, 3), rowflag (n_c,))."""
+    nl, npost, nc = ip[5], ip[6], ip[7]
+    a = IP_HEAD + nl
+    b = a + 3 * npost
+    return (ip[IP_HEAD:a], ip[a:b].reshape((npost, 3)), ip[3:5], ip[b:b + nc], ip[b + nc:b + 2 * nc],
+            ip[b + 2 * nc:b + 5 * nc].reshape((nc, 3)), ip[b + 5 * nc:b + 6 * nc])
+
+
+#: first_step's arrays, in the order of its address table (:func:`step_table`)
+STEP_ARRAYS = ("t", "fv", "A", "b", "g", "Jc", "dJc", "Jt", "rt", "Cf", "tf", "geo", "axes", "ci", "C", "d", "fz", "ip",
+               "fp", "tree")
+_INT_ARRAYS = (0, 16, 17, 19)  # the int64 ones (t, fz, ip, tree); the others are float64
+
+
+def step_table(arrays: list) -> np.ndarray:
+    """first_step's address table (int64 (4 n,)) of ``arrays`` (:data:`STEP_ARRAYS`' order; each
+    C-contiguous): per array, its data's address and its shape padded to 3. The caller keeps the
+    arrays alive (and where they are) while it uses the table."""
+    pt = np.zeros(4 * len(STEP_ARRAYS), dtype=np.int64)
+    for i, a in enumerate(arrays):
+        point(pt, i, a)
+    return pt
+
+
+def point(pt: np.ndarray, i: int, a: np.ndarray) -> None:
+    """Record ``i`` of the address table ``pt`` (:func:`step_table`) at array ``a``."""
+    want = np.int64 if i in _INT_ARRAYS else np.float64
+    if a.dtype != want or not a.flags.c_contiguous or a.ndim > 3:
+        raise TypeError(f"first_step's {STEP_ARRAYS[i]} must be a C-contiguous {want.__name__} array of at most "
+                        f"3 dimensions, got {a.dtype} {a.shape} (C-contiguous: {a.flags.c_contiguous})")
+    pt[4 * i] = _address(a.reshape(-1))  # a view: the same data
+    pt[4 * i + 1:4 * i + 4] = (*a.shape, 1, 1, 1)[:3]
+
+
+@njit(cache=True, inline="always")
+def _f1(pt, i):  # pragma: no cover - compiled
+    return carray(_doubles_at(pt[4 * i]), (pt[4 * i + 1],))
+
+
+@njit(cache=True, inline="always")
+def _f2(pt, i):  # pragma: no cover - compiled
+    return carray(_doubles_at(pt[4 * i]), (pt[4 * i + 1], pt[4 * i + 2]))
+
+
+@njit(cache=True, inline="always")
+def _i1(pt, i):  # pragma: no cover - compiled
+    return carray(_ints_at(pt[4 * i]), (pt[4 * i + 1],))
+
+
+@njit(cache=True, inline="always")
+def _i2(pt, i):  # pragma: no cover - compiled
+    return carray(_ints_at(pt[4 * i]), (pt[4 * i + 1], pt[4 * i + 2]))
+
+
+@njit(cache=True)
+def step_arrays(pt):  # pragma: no cover - compiled
+    """Views of the arrays of the address table ``pt`` (:func:`step_table`), :data:`STEP_ARRAYS`' order."""
+    return (_i1(pt, 0), _f1(pt, 1), _f2(pt, 2), _f1(pt, 3), _f1(pt, 4), _f2(pt, 5), _f1(pt, 6), _f2(pt, 7),
+            _f1(pt, 8), _f2(pt, 9), _f1(pt, 10), carray(_doubles_at(pt[44]), (pt[45], pt[46], pt[47])),
+            _f2(pt, 12), _f2(pt, 13), _f2(pt, 14), _f1(pt, 15), _i1(pt, 16), _i1(pt, 17), _f1(pt, 18), _i2(pt, 19))
 
 
 @njit(cache=True, error_model="numpy")
-def first_step(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, va_on, geo, flags, offsets, mom, rowflag, axes, ci,
-               C, d, fz_col, rank_tol, rcond, iprm, tau_max, tree):  # pragma: no cover - compiled
-    """The fast path's steps 1-5 in one call: the V.A rows (where ``va_on``: ``va_axes`` and
-    ``va_rows`` of the contacts' placements ``geo`` (n, 4, 3): the centre, then the rotation's rows
-    (the compiled terms'), with their layout (flags, offsets, mom, rowflag;
-    ``wbc.internal_forces.va_layout``) into ``axes`` (n, 3) and ``ci`` (2n, m); else ``ci`` is the
-    rows themselves), then ``first_solve`` on them (its arguments otherwise, ``tree`` A's sparsity,
-    ``RobotModel.dof_tree``). Returns first_solve's
-    outputs (its flat terms array with the wrenches G τ + f0 (9): ``unpack_terms``), then the
-    number of V.A rows in ``ci``."""
-    if va_on:
+def first_step(pt, q, v, tau_max):  # pragma: no cover - compiled
+    """The fast path's steps 1-5 in one call, on the arrays of the address table ``pt``
+    (:func:`step_table`; one argument for nineteen: numba converts each argument at every call):
+    where ``ip[0]``, the compiled terms at (q, v) (``qp.terms.fill_terms`` of the table ``t``,
+    ``fv``: into Jc, dJc, Jt, rt, tf and geo); the V.A rows (where ``ip[2]``: ``va_axes`` and
+    ``va_rows`` of the contacts' placements ``geo`` (n, 4, 3): the centre, then the rotation's rows,
+    with the layout of ``ip`` into ``axes`` (n, 3) and ``ci`` (2n, m); else ``ci`` is the rows
+    themselves); then ``first_solve`` on them. ``ip``: the integers (:func:`step_ints`); ``fp``:
+    rank_tol, then first_solve's ``rcond``; ``tree`` A's sparsity (``RobotModel.dof_tree``); A, b, g,
+    Jc, dJc, Jt, rt, Cf, tf, C, d, fz and ``tau_max`` are first_solve's. Returns first_solve's outputs (its flat terms array with the
+    wrenches G τ + f0 (9): ``unpack_terms``), then the number of V.A rows in ``ci`` and the largest
+    of the strict levels' errors (0 without a strict level; where the status is 0)."""
+    t, fv, A, b, g, Jc, dJc, Jt, rt, Cf, tf, geo, axes, ci, C, d, fz_col, ip, fp, tree = step_arrays(pt)
+    if ip[0]:
+        fill_terms(t, fv, q, v)
+    lev, post, iprm, flags, offsets, mom, rowflag = unpack_ints(ip)
+    if ip[2]:
         va_axes(geo[:, 0], flags, axes)
         Ci = ci[:va_rows(axes, np.ascontiguousarray(geo[:, 1:]), rowflag, offsets, mom, ci)]
     else:
         Ci = ci[:ci.shape[0]]
     st, tau, n_active, err, qdd, scale, n_over, nz, out = first_solve(
-        A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, np.ascontiguousarray(Ci), C, d, fz_col, rank_tol, rcond,
+        A, b, g, Jc, dJc, ip[1], Jt, rt, lev, post, Cf, tf, np.ascontiguousarray(Ci), C, d, fz_col, fp[0], fp[1:],
         iprm, tau_max, tree)
-    return st, tau, n_active, err, qdd, scale, n_over, nz, out, Ci.shape[0]
+    e = 0.0
+    if st == 0:  # out's tail: each strict level's error (n_s,), then the wrenches (m,)
+        n, m = out.shape[0], Jc.shape[0]
+        for i in range(n - m - (lev.shape[0] - 1), n - m):
+            e = max(e, out[i])
+    return st, tau, n_active, err, qdd, scale, n_over, nz, out, Ci.shape[0], e
 
 
 @njit(cache=True, error_model="numpy")
@@ -207,12 +304,16 @@ def warm_up() -> None:
     geo[:, 1:] = np.eye(3)
     geo[1, 0, 0] = 0.2
     mom = np.array([[0, 1, 2], [-1, -1, -1]])
+    layout = (i2, np.array([0, 3]), mom, i2)
+    t0, fv0 = np.zeros(1, dtype=np.int64), np.zeros(1)
+    fp = np.array([1e-8, 1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6])  # rank_tol, then first_solve's rcond
     for va_on in (True, False):
-        first_step(A, z, z, Jc, np.zeros(m), 6, np.ones((2, nv)), np.ones(2), np.array([0, 1]), np.array([[1, 2, 0]]),
-                   np.zeros((0, m)), np.zeros(0), va_on, geo, i2, np.array([0, 3]), mom, i2, np.zeros((2, 3)),
-                   np.zeros((4, m)), np.vstack([np.eye(m), -np.eye(m)]), -np.ones(2 * m),
-                   np.zeros(2 * m, dtype=np.int64), 1e-8, np.array([1e-6, 1e-8, 1e-8, 1e-9, 0.0, 1e-6, 1e-9, 1e-6]),
-                   np.array([1, 8]), np.ones(nv - 6), np.array([np.arange(nv) - 1, np.full(nv, nv)]))
+        ip = step_ints(False, 6, va_on, True, 8, np.array([0, 1]), np.array([[1, 2, 0]]), layout)
+        arrays = [t0, fv0, A, z, z, Jc, np.zeros(m), np.ones((2, nv)), np.ones(2), np.zeros((0, m)), np.zeros(0), geo,
+                  np.zeros((2, 3)), np.zeros((4, m)), np.vstack([np.eye(m), -np.eye(m)]), -np.ones(2 * m),
+                  np.zeros(2 * m, dtype=np.int64), ip, fp, np.array([np.arange(nv) - 1, np.full(nv, nv)])]
+        first_step(step_table(arrays), z, z, np.ones(nv - 6))
+        step_arrays(step_table(arrays))
     Cc = np.vstack([np.eye(m), -np.eye(m)])
     resolve_pass(W, PhiS, G, np.zeros(m), np.zeros(nv), X, np.zeros(1), np.array([0, 1]), np.ones((1, nv)),
                  np.zeros(1), np.zeros(1), np.array([[0, 1, 0]]), np.zeros((k, 0)), free, tau, np.zeros((0, m)),
@@ -231,7 +332,8 @@ def _warm_all() -> None:
 
 
 #: every compiled kernel of the analytic controller's step
-KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), first_step, restrict, _split_columns, resolve_pass,
-                             level_errors_at, level_scales, candidate_scores) if hasattr(f, "stats"))
+KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), unpack_ints, step_arrays, first_step, restrict,
+                            _split_columns, resolve_pass, level_errors_at, level_scales, candidate_scores)
+                if hasattr(f, "stats"))
 # at import, never inside a control loop; a cold start says so on the console
 jit.warm("the analytic controller", _warm_all, KERNELS)
