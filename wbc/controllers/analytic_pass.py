@@ -126,9 +126,10 @@ def first_step(pt, q, v, tau_max):  # pragma: no cover - compiled
     with the layout of ``ip`` into ``axes`` (n, 3) and ``ci`` (2n, m); else ``ci`` is the rows
     themselves); then ``first_solve`` on them. ``ip``: the integers (:func:`step_ints`); ``fp``:
     rank_tol, then first_solve's ``rcond``; ``tree`` A's sparsity (``RobotModel.dof_tree``); A, b, g,
-    Jc, dJc, Jt, rt, Cf, tf, C, d, fz and ``tau_max`` are first_solve's. Returns first_solve's outputs (its flat terms array with the
-    wrenches G τ + f0 (9): ``unpack_terms``), then the number of V.A rows in ``ci`` and the largest
-    of the strict levels' errors (0 without a strict level; where the status is 0)."""
+    Jc, dJc, Jt, rt, Cf, tf, C, d, fz and ``tau_max`` are first_solve's. Returns first_solve's
+    outputs (its flat terms array with the wrenches G τ + f0 (9): ``unpack_terms``), then the number
+    of V.A rows in ``ci`` and the largest of the strict levels' errors (0 without a strict level;
+    where the status is 0)."""
     t, fv, A, b, g, Jc, dJc, Jt, rt, Cf, tf, geo, axes, ci, C, d, fz_col, ip, fp, tree = step_arrays(pt)
     if ip[0]:
         fill_terms(t, fv, q, v)
