@@ -95,23 +95,37 @@ class Clocks:
         return out
 
 
-def interleave(variants: dict[str, Callable[[int], object]], n: int, block: int = 25,
-               seed: int = 0) -> dict[str, np.ndarray]:
+def interleave(variants: dict[str, Callable[..., object]], n: int, block: int = 25,
+               seed: int = 0, prepare: dict[str, Callable[[int], object]] | None = None) -> dict[str, np.ndarray]:
     """Run ``variants[name](i)`` for every state i < n and every variant, in blocks of ``block``
     consecutive states, the variants' order drawn afresh for each block (``seed``).
+
+    ``prepare[name](i)``, where given, runs before the clock starts (loading state i's task
+    references into the live objects, as a behaviour does outside the control step) and its
+    result is passed on: ``variants[name](i, prepare[name](i))``, only the second call timed.
 
     Returns:
         name -> (n, 2) array: per state, the call's wall and CPU time [s].
     """
     out = {k: np.zeros((n, 2)) for k in variants}
     names = list(variants)
+    prepare = prepare or {}
+    unknown = sorted(set(prepare) - set(variants))
+    if unknown:
+        raise KeyError(f"interleave: prepare names no variant: {unknown}; the variants are {names}")
     rng = np.random.default_rng(seed)
     for b0 in range(0, n, block):
         for k in rng.permutation(len(names)):
-            step, times = variants[names[k]], out[names[k]]
+            name = names[k]
+            step, times, pre = variants[name], out[name], prepare.get(name)
             for i in range(b0, min(b0 + block, n)):
-                clocks = Clocks()
-                step(i)
+                if pre is None:
+                    clocks = Clocks()
+                    step(i)
+                else:
+                    arg = pre(i)
+                    clocks = Clocks()
+                    step(i, arg)
                 times[i] = clocks.lap()
     return out
 

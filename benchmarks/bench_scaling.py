@@ -15,7 +15,8 @@ falls on every robot alike and the growth factors are ratios measured over the s
 
 Each variant has its own robot model and task objects; its whole step is timed: the model
 update and the command (``robot.update`` + ``compute``), on the wall clock and on the thread's
-CPU clock. Both controllers' robots are on the compiled frame path (the default build; the
+CPU clock; loading the state's task references into the live task objects (what a behaviour
+does before the step) runs before the clock starts. Both controllers' robots are on the compiled frame path (the default build; the
 analytic controller reads the QP's compiled task terms there). Reported per robot and variant:
 median, p99, mean, min, max; the custom task's cost (the variants' difference of medians); and,
 per variant, the growth with nv: each robot's median over G1's and the exponent of a power law
@@ -64,7 +65,8 @@ def record_stand(robot: str, steps: int) -> list:
 
 
 def _variant(name: str, robot_name: str, states: list):
-    """A variant's step on state i (model update + compute) and the statuses it returns."""
+    """A variant's step on state i (model update + compute), the untimed loading of state i's
+    task references into its live objects, and the statuses it returns."""
     ctrl_name, custom = name.split("+")[0], name.endswith("+custom")
     robot = wbc.load_robot(robot_name, compiled_frames=COMPILED_FRAMES[ctrl_name])
     ctrl = make_controller(ctrl_name)
@@ -74,13 +76,13 @@ def _variant(name: str, robot_name: str, states: list):
     extra = [HandsMidpointTask(robot)] if custom else []
     statuses: list[str] = [""] * len(states)
 
-    def step(i: int) -> None:
+    def step(i: int, live_objects: tuple) -> None:
         q, v, _ = states[i]
-        contacts, tasks = load(i)
+        contacts, tasks = live_objects
         robot.update(q, v)
         statuses[i] = ctrl.compute(robot, contacts, [*tasks, *extra]).status
 
-    return step, statuses
+    return step, load, statuses
 
 
 def growth(nv: dict[str, int], median: dict[str, float]) -> dict:
@@ -99,8 +101,9 @@ def measure(robots: list[str], steps: int, warmup: int, block: int) -> dict:
     (see the module docstring): robot -> its results."""
     states = {r: record_stand(r, steps + warmup) for r in robots}
     steppers = {(r, n): _variant(n, r, states[r]) for r in robots for n in VARIANTS}
-    t = interleave({f"{r}/{n}": s for (r, n), (s, _) in steppers.items()}, steps + warmup, block)
-    return {r: _results(r, {n: t[f"{r}/{n}"] for n in VARIANTS}, {n: steppers[(r, n)][1] for n in VARIANTS},
+    t = interleave({f"{r}/{n}": s for (r, n), (s, _, _) in steppers.items()}, steps + warmup, block,
+                   prepare={f"{r}/{n}": load for (r, n), (_, load, _) in steppers.items()})
+    return {r: _results(r, {n: t[f"{r}/{n}"] for n in VARIANTS}, {n: steppers[(r, n)][2] for n in VARIANTS},
                         warmup) for r in robots}
 
 

@@ -271,6 +271,23 @@ def test_interleave_runs_every_variant_once_per_state_in_blocks_of_fresh_order()
     assert set(out) == set("abc") and out["a"].shape == (40, 2) and np.all(out["a"] >= 0)
     assert t.machine(t.load_average())["cpu"]
 
+def test_interleave_prepares_untimed_and_passes_the_prepared_value():
+    import time
+
+    t = _timing()
+    seen: list[tuple[int, object]] = []
+
+    def slow_load(i):  # 20 ms of loading that must stay out of the step's time
+        time.sleep(0.02)
+        return ("state", i)
+
+    out = t.interleave({"a": lambda i, arg: seen.append((i, arg)), "b": lambda i: None}, n=6, block=3,
+                       prepare={"a": slow_load})
+    assert seen == [(i, ("state", i)) for i in range(6)]
+    assert np.all(out["a"][:, 0] < 0.01)  # the 20 ms sleep was not timed
+    with pytest.raises(KeyError, match="prepare names no variant"):
+        t.interleave({"a": lambda i: None}, n=2, prepare={"z": slow_load})
+
 
 # --------------------------------------------------------------------------- the new measurements
 def test_scaling_growth_recovers_a_power_law():
