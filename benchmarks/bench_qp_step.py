@@ -286,6 +286,7 @@ def measure_replay(options: dict, steps: int, warmup: int, support: str = "doubl
     tu, tc, cpu = [], [], []
     dtau = 0.0
     clock, tclock = time.perf_counter_ns, time.thread_time_ns
+    gc.collect()  # the earlier variants' runs leave their garbage to the collector otherwise
     for i, ((q, v, _), tau) in enumerate(zip(rec.states, rec.taus, strict=True)):
         contacts, tasks = load(i)
         c0, t0 = tclock(), clock()

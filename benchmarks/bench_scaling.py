@@ -16,11 +16,11 @@ falls on every robot alike and the growth factors are ratios measured over the s
 Each variant has its own robot model and task objects; its whole step is timed: the model
 update and the command (``robot.update`` + ``compute``), on the wall clock and on the thread's
 CPU clock; loading the state's task references into the live task objects (what a behaviour
-does before the step) runs before the clock starts. Both controllers' robots are on the compiled frame path (the default build; the
-analytic controller reads the QP's compiled task terms there). Reported per robot and variant:
-median, p99, mean, min, max; the custom task's cost (the variants' difference of medians); and,
-per variant, the growth with nv: each robot's median over G1's and the exponent of a power law
-fitted through the three (log t against log nv).
+does before the step) runs before the clock starts. Both controllers' robots are on the compiled
+frame path (the default build; the analytic controller reads the QP's compiled task terms there).
+Reported per robot and variant: median, p99, mean, min, max; the custom task's cost (the
+variants' difference of medians); and, per variant, the growth with nv: each robot's median
+over G1's and the exponent of a power law fitted through the three (log t against log nv).
 
     python benchmarks/bench_scaling.py [--steps 1000] [--warmup 100] [--block 25]
                                        [--robots g1,talos,talos_full]
