@@ -281,6 +281,7 @@ def main(argv: list[str] | None = None) -> int:
                 for s in ("double", "single")]
         breakdown = (pass_breakdown(min(args.steps, 1000), args.noise, args.seed, args.pass_breakdown)
                      if args.pass_breakdown > 0 else None)
+        pools = threadpool_info()  # inside the limit: the thread counts the runs had
     result = {
         "benchmark": "analytic controller step (fast and reference paths) and the QP step, Talos, same states "
                      "(nominal and replayed)",
@@ -294,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
             "python": platform.python_version(), "numpy": np.__version__, "pinocchio": pin.__version__,
             "wbc": wbc.__version__, "blas_threads_requested": args.blas_threads,
             "blas": [{"api": i.get("internal_api"), "threads": i.get("num_threads"),
-                      "lib": Path(i.get("filepath", "")).name} for i in threadpool_info()],
+                      "lib": Path(i.get("filepath", "")).name} for i in pools],
         },
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
