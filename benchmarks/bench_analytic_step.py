@@ -54,7 +54,7 @@ from wbc.controllers import analytic_kernel as K
 from wbc.controllers import analytic_saturation as AS
 from wbc.controllers import make_controller
 from wbc.controllers.analytic import AnalyticController
-from wbc.controllers.analytic_pass import resolve_pass, restrict
+from wbc.controllers.analytic_pass import resolve_pass, restrict, restricted_posture
 from wbc.report import cpu_name
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -223,10 +223,7 @@ def pass_breakdown(steps: int, noise: float, seed: int, n_pass: int, repeats: in
         st2, Wpf = K.pinv_null(Wf, Zf, rank_tol) if not st else (st, Wf)
         if st or st2:
             continue
-        pf = post.copy()  # as resolve_pass marks them
-        for i in range(post.shape[0]):
-            if post[i, 2]:
-                pf[i, 2] = 1 if Wf.shape[0] == post[i, 1] - post[i, 0] else 2
+        pf = restricted_posture(post, Wf.shape[0])  # as resolve_pass marks them
         m_args = (Wpf, Zf, Xf, Ff, lev, PhiSf, qdd0f, Jp, dJp, fsp, pf, Gf, f0f, Cf, tf, Ci, rcond[0], rcond[1],
                   rcond[2])
         m_bare = (*m_args[:7], Jp[:0], dJp[:0], fsp[:0], pf[:0], *m_args[11:])

@@ -130,21 +130,19 @@ class InternalRows:
         self.out = np.zeros((2 * n, m))
 
 
-def internal_force_rows(robot, contacts, centres=None, rotations=None, layout=None) -> np.ndarray:
-    """(r, m) rows on the stacked contact wrench (m = Σ dim). Empty with fewer than two contacts
-    taking part. Per contact with moments (not bilateral): two rows, the moments about two unit
-    vectors perpendicular to its V.A axis (:func:`va_axes`), in its frame (:func:`va_rows`).
-    ``centres`` (n, 3) [m], ``rotations`` (n, 3, 3) (frame to world): the contacts' placements
-    where the caller has them, else ``robot.world_placement``'s; ``layout``: :func:`va_layout`'s
+def internal_force_rows(robot, contacts, layout=None) -> np.ndarray:
+    """(r, m) rows on the stacked contact wrench (m = Σ dim), at the contacts' placements
+    (``robot.world_placement``). Empty with fewer than two contacts taking part. Per contact with
+    moments (not bilateral): two rows, the moments about two unit vectors perpendicular to its
+    V.A axis (:func:`va_axes`), in its frame (:func:`va_rows`). ``layout``: :func:`va_layout`'s
     output where the caller keeps it (a caller that keeps the contact set: :class:`InternalRows`)."""
     flags, offsets, mom, rowflag, m = va_layout(contacts) if layout is None else layout
     n = len(contacts)
     if np.count_nonzero(flags) < 2:
         return np.zeros((0, m))
-    if centres is None or rotations is None:
-        oMf = [robot.world_placement(c.fid(robot)) for c in contacts]
-        centres = np.array([p.translation for p in oMf])
-        rotations = np.array([p.rotation for p in oMf])
+    oMf = [robot.world_placement(c.fid(robot)) for c in contacts]
+    centres = np.array([p.translation for p in oMf])
+    rotations = np.array([p.rotation for p in oMf])
     axes = np.zeros((n, 3))
     va_axes(centres, flags, axes)
     out = np.zeros((2 * n, m))

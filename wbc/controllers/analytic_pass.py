@@ -99,6 +99,11 @@ def _f2(pt, i):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
+def _f3(pt, i):  # pragma: no cover - compiled
+    return carray(_doubles_at(pt[4 * i]), (pt[4 * i + 1], pt[4 * i + 2], pt[4 * i + 3]))
+
+
+@njit(cache=True, inline="always")
 def _i1(pt, i):  # pragma: no cover - compiled
     return carray(_ints_at(pt[4 * i]), (pt[4 * i + 1],))
 
@@ -112,7 +117,7 @@ def _i2(pt, i):  # pragma: no cover - compiled
 def step_arrays(pt):  # pragma: no cover - compiled
     """Views of the arrays of the address table ``pt`` (:func:`step_table`), :data:`STEP_ARRAYS`' order."""
     return (_i1(pt, 0), _f1(pt, 1), _f2(pt, 2), _f1(pt, 3), _f1(pt, 4), _f2(pt, 5), _f1(pt, 6), _f2(pt, 7),
-            _f1(pt, 8), _f2(pt, 9), _f1(pt, 10), carray(_doubles_at(pt[44]), (pt[45], pt[46], pt[47])),
+            _f1(pt, 8), _f2(pt, 9), _f1(pt, 10), _f3(pt, 11),
             _f2(pt, 12), _f2(pt, 13), _f2(pt, 14), _f1(pt, 15), _i1(pt, 16), _i1(pt, 17), _f1(pt, 18), _i2(pt, 19))
 
 
@@ -186,6 +191,18 @@ def _split_columns(M, fi, si):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def restricted_posture(post, kf):  # pragma: no cover - compiled
+    """The posture levels' ``post`` (n_p, 3) over kf free joints: a level flagged every actuated
+    joint (post[i, 2]) becomes 1 where its rows are the free joints (Y = W_f), else 2 (W's free
+    columns: null(Y) = range(Z_f))."""
+    pf = post.copy()
+    for i in range(post.shape[0]):
+        if post[i, 2]:
+            pf[i, 2] = 1 if kf == post[i, 1] - post[i, 0] else 2
+    return pf
+
+
+@njit(cache=True, error_model="numpy")
 def resolve_pass(W, PhiS, G, f0, qdd0, X, F, lev, Jp, dJp, fsp, post, Z, free, tau_fixed, Cf, tf, Ci, C, d,
                  fz_col, clamp_on, rank_tol, rcond, iters):  # pragma: no cover - compiled
     """Steps 2-5 over the free joints (bool (k,)) of the step's terms (as :func:`restrict` takes
@@ -211,12 +228,8 @@ def resolve_pass(W, PhiS, G, f0, qdd0, X, F, lev, Jp, dJp, fsp, post, Z, free, t
     st, Wpf = pinv_null(Wf, Zf, rank_tol)
     if st:
         return st, tau, 0, 0.0, 0
-    pf = post.copy()
-    for i in range(post.shape[0]):  # 1: Y = W (all free); 2: W's free columns, null(Y) = range(Z_f)
-        if post[i, 2]:
-            pf[i, 2] = 1 if kf == post[i, 1] - post[i, 0] else 2
-    tau_f = motion_torque(Wpf, Zf, Xf, Ff, lev, PhiSf, qdd0f, Jp, dJp, fsp, pf, Gf, f0f, Cf, tf, Ci, rcond[0],
-                          rcond[1], rcond[2])
+    tau_f = motion_torque(Wpf, Zf, Xf, Ff, lev, PhiSf, qdd0f, Jp, dJp, fsp, restricted_posture(post, kf), Gf, f0f,
+                          Cf, tf, Ci, rcond[0], rcond[1], rcond[2])
     n_active, err = 0, 0.0
     if clamp_on:
         tau_f, n_active, err = clamp(C, d, fz_col, Gf, f0f, Wf, tau_f, Xf, rcond[4], rcond[5], iters, rcond[6],
@@ -334,7 +347,8 @@ def _warm_all() -> None:
 
 #: every compiled kernel of the analytic controller's step
 KERNELS = tuple(f for f in (*vars(analytic_kernel).values(), unpack_ints, step_arrays, first_step, restrict,
-                            _split_columns, resolve_pass, level_errors_at, level_scales, candidate_scores)
+                            _split_columns, restricted_posture, resolve_pass, level_errors_at, level_scales,
+                            candidate_scores)
                 if hasattr(f, "stats"))
 # at import, never inside a control loop; a cold start says so on the console
 jit.warm("the analytic controller", _warm_all, KERNELS)

@@ -317,7 +317,7 @@ class _Plan:
 
 
 def _settings(ctrl) -> tuple:
-    """The controller's settings that :func:`_plan` reads."""
+    """The controller's settings that :class:`_Plan` reads."""
     return ctrl.internal_forces, ctrl.reaction_force_control, ctrl.clamp_iterations, ctrl.rank_tol
 
 
