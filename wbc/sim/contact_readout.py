@@ -165,41 +165,20 @@ def grasp_wrench(efc_id, efc_J, efc_force, ne, eq, jac, out):  # pragma: no cove
 
     The rows are J = K Jb with Jb the site's Jacobian; its free-joint columns Jb6 = jac[:, :6]
     are invertible, so the generalised force of the rows on the base, g = J[:, :6]ᵀ f, is
-    Jb6ᵀ w: w solves Jb6ᵀ w = g (Gaussian elimination, partial pivoting)."""
+    Jb6ᵀ w: w solves Jb6ᵀ w = g."""
     nv = jac.shape[1]
-    A = np.empty((6, 7))  # [Jb6ᵀ | g]
-    for i in range(6):
-        for j in range(6):
-            A[i, j] = jac[j, i]
-        A[i, 6] = 0.0
+    g = np.zeros(6)
     found = False
     for r in range(ne):
         if efc_id[r] == eq:
             found = True
             f = efc_force[r]
             for i in range(6):
-                A[i, 6] += efc_J[r * nv + i] * f
+                g[i] += efc_J[r * nv + i] * f
     if not found:
         out[:] = 0.0
         return False
-    for c in range(6):
-        p = c
-        for i in range(c + 1, 6):
-            if abs(A[i, c]) > abs(A[p, c]):
-                p = i
-        if p != c:
-            for j in range(c, 7):
-                A[c, j], A[p, j] = A[p, j], A[c, j]
-        for i in range(c + 1, 6):
-            m = A[i, c] / A[c, c]
-            if m != 0.0:
-                for j in range(c, 7):
-                    A[i, j] -= m * A[c, j]
-    for i in range(5, -1, -1):
-        s = A[i, 6]
-        for j in range(i + 1, 6):
-            s -= A[i, j] * out[j]
-        out[i] = s / A[i, i]
+    out[:] = np.linalg.solve(np.ascontiguousarray(jac[:, :6].T), g)
     return True
 
 
