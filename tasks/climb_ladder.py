@@ -80,6 +80,7 @@ from wbc.behaviour import Outcome
 from wbc.contacts import LineContact, PointContact
 from wbc.errors import BehaviourRefused, ConfigError, SimulationError
 from wbc.humanoid import HumanoidBehaviour
+from wbc.motion import forces
 from wbc.motion.forces import least_torque_wrenches, stepped_bound
 from wbc.motion.ik import add_frame, arm_joints, multi_contact_posture
 from wbc.motion.ladder import ActiveWindow, ClimbPlan, LadderGeometry
@@ -156,6 +157,7 @@ class ClimbLadder(HumanoidBehaviour):
     # ------------------------------------------------------------------ setup
     def setup(self) -> None:
         r = self.robot
+        forces.warm_up()  # the compiled solve of contact_wrench_targets, loaded before the loop
         self.ladder = Ladder(
             (self.ladder_x, 0.0, 0.0), self.n_rungs, rung_spacing=self.rung_spacing, rung_radius=self.rung_radius,
             width=self.ladder_width, incline=self.incline, name="ladder",

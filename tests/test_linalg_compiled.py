@@ -104,6 +104,64 @@ def test_householder_thin_q_of_an_ill_conditioned_basis(seed):
             np.testing.assert_allclose(Qc @ Qc.T, P, atol=1e-12)
 
 
+@pytest.mark.parametrize("seed", SEEDS)
+def test_pivoted_householder_reveals_the_rank(seed):
+    """A[:, piv] = Q [R; 0] with |R[j, j]| non-increasing; a rank-4 A (18, 12) shows it in R's
+    trailing block (zero to round-off), which the unpivoted QR does not (its small pivots sit
+    where the dependent columns are)."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((18, 4)) @ rng.standard_normal((4, 12))
+    R, V, beta, piv = lc.householder_pivoted(A)
+    assert sorted(piv) == list(range(12))
+    Q = lc.q_columns(V, beta, 0, 12)
+    np.testing.assert_allclose(Q @ R, A[:, piv], atol=1e-13 * np.abs(A).max())
+    d = np.abs(np.diag(R))
+    assert np.all(d[1:] <= d[:-1] * (1 + 1e-12))
+    assert np.abs(R[4:, 4:]).max() < 1e-13 * d[0] < d[3]
+
+
+def _null_projector(M, rtol):
+    """The projector on null(M) by numpy's SVD, the rank counted as ``null_space`` counts it."""
+    _, s, Vt = np.linalg.svd(M)
+    N = Vt[int(np.sum(s > rtol * s[0])):].T
+    return N @ N.T, N.shape[1]
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_null_space_equals_the_svd_basis(seed):
+    """null(M) of M (p, n): orthonormal, M N = 0, the SVD's dimension and projector, where the
+    rank is clear (full row rank; structurally deficient rows like the QP's internal-force stack,
+    where each contact's 3 projector rows have rank 2: the pivoted QR) and where a singular value
+    sits at the cut (the SVD fallback decides as numpy's SVD does, on either side of it)."""
+    rng = np.random.default_rng(seed)
+    rtol = 1e-9
+    full = rng.standard_normal((12, 18))
+    stack = np.zeros((12, 18))  # 6 base rows over every column, then 2 contacts' projector blocks
+    stack[:6] = rng.standard_normal((6, 18))
+    for k, c0 in enumerate((3, 9)):
+        u = rng.standard_normal(3)
+        stack[6 + 3 * k : 9 + 3 * k, c0 : c0 + 3] = np.eye(3) - np.outer(u, u) / (u @ u)
+    U, _ = np.linalg.qr(rng.standard_normal((8, 8)))
+    Vt, _ = np.linalg.qr(rng.standard_normal((14, 14)))
+    cases = [full, stack] + [np.ascontiguousarray((U * s) @ Vt[:8])
+                             for s in (np.r_[np.ones(7), 1.2e-9], np.r_[np.ones(7), 0.8e-9])]
+    dims = []
+    for k, M in enumerate(cases):
+        N = lc.null_space(M, rtol)
+        P, dim = _null_projector(M, rtol)
+        dims.append(N.shape[1])
+        assert N.shape == (M.shape[1], dim)
+        np.testing.assert_allclose(N.T @ N, np.eye(dim), atol=1e-13)
+        np.testing.assert_allclose(N @ N.T, P, atol=1e-10)
+        svd_basis = np.linalg.svd(M)[2][M.shape[1] - dim :].T
+        if k < 2:  # a clear rank: M N = 0, by the QR (another basis of the same space than the SVD's)
+            np.testing.assert_allclose(M @ N, 0.0, atol=1e-13 * np.abs(M).max())
+            assert np.abs(N - svd_basis).max() > 1e-3
+        else:  # at the cut: the SVD's own basis
+            np.testing.assert_array_equal(N, svd_basis)
+    assert dims == [6, 8, 6, 7]  # the cut decides the last two: 1.2e-9 kept, 0.8e-9 dropped
+
+
 @pytest.mark.parametrize("shape", [(4, 6), (6, 4), (6, 6)])
 @pytest.mark.parametrize("seed", SEEDS)
 def test_pinv_equals_the_svd_pseudo_inverse(shape, seed):

@@ -86,6 +86,27 @@ def test_least_torque_wrenches_hold_the_robot(talos):
     assert fz[0] == pytest.approx(fz[1], rel=0.05)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_least_torque_kkt_is_the_constrained_minimiser(seed):
+    """The compiled KKT solve against the null-space method in numpy (an independent route):
+    f = f_p + N y, f_p a particular solution of J_uᵀ f = g_u, N spanning null(J_uᵀ), y
+    minimising the weighted torque cost plus the regularisation over N's span."""
+    from wbc.motion.forces import least_torque_kkt
+
+    rng = np.random.default_rng(seed)
+    m, nb, nv = 18, 6, 38
+    J, g = rng.standard_normal((m, nv)), rng.standard_normal(nv) * 50.0
+    w2, reg = rng.uniform(1e-5, 1e-3, nv - nb), rng.uniform(1e-7, 1e-3, m)
+    f = least_torque_kkt(J, nb, w2, g, reg)
+    Ju, Ja = J[:, :nb], J[:, nb:]
+    H = (Ja * w2) @ Ja.T + np.diag(reg)
+    fp = np.linalg.lstsq(Ju.T, g[:nb], rcond=None)[0]
+    N = np.linalg.svd(Ju.T)[2][nb:].T
+    y = np.linalg.solve(N.T @ H @ N, N.T @ (Ja @ (w2 * g[nb:]) - H @ fp))
+    np.testing.assert_allclose(f, fp + N @ y, rtol=1e-9, atol=1e-9 * np.abs(f).max())
+    np.testing.assert_allclose(Ju.T @ f, g[:nb], atol=1e-9 * np.abs(g).max())
+
+
 def test_sliding_friction():
     n = np.array([-1.0, 0.0, 0.0])
     f = sliding_friction(np.array([0.0, 10.0, 0.0]), n, 0.2, 20.0, 0.02)

@@ -248,11 +248,40 @@ def householder(A):  # pragma: no cover - compiled
     (n,)) with A = H_0 ⋯ H_{n−1} [R; 0], H_j = I − beta_j v_j v_jᵀ, v_j = V[j] (zero before j);
     the complete Q's columns by :func:`q_columns`. R's diagonal may be of either sign. Works on
     Aᵀ (its columns contiguous)."""
+    R, V, beta, _ = _householder(A, False)
+    return R, V, beta
+
+
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def householder_pivoted(A):  # pragma: no cover - compiled
+    """:func:`householder` with column pivoting (Golub & Van Loan, Matrix Computations, 5.4.1):
+    (R, V, beta, piv) with A[:, piv] = H_0 ⋯ H_{n−1} [R; 0], each step's pivot the remaining
+    column of largest norm, so |R[j, j]| does not grow with j and a rank-deficient A shows it in
+    R's trailing block."""
+    return _householder(A, True)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def _householder(A, pivot):  # pragma: no cover - compiled
+    """:func:`householder`, the columns pivoted where ``pivot``; (R, V, beta, piv)."""
     m, n = A.shape
     T = np.ascontiguousarray(A.T)  # (n, m)
     V = np.zeros((n, m))
     beta = np.zeros(n)
+    piv = np.arange(n)
     for j in range(n):
+        if pivot:  # the remaining column of largest norm (below row j) to position j
+            best, arg = -1.0, j
+            for c in range(j, n):
+                s = 0.0
+                for i in range(j, m):
+                    s += T[c, i] * T[c, i]
+                if s > best:
+                    best, arg = s, c
+            if arg != j:
+                for i in range(m):
+                    T[j, i], T[arg, i] = T[arg, i], T[j, i]
+                piv[j], piv[arg] = piv[arg], piv[j]
         x0 = T[j, j]
         nrm2 = 0.0
         for i in range(j, m):
@@ -274,7 +303,7 @@ def householder(A):  # pragma: no cover - compiled
     for i in range(n):
         for c in range(i, n):
             R[i, c] = T[c, i]
-    return R, V, beta
+    return R, V, beta, piv
 
 
 @njit(cache=True, error_model="numpy")
@@ -356,6 +385,37 @@ def left_null(B):  # pragma: no cover - compiled
         if v > 1e-12 * max(s[0], TINY):
             rank += 1
     return np.ascontiguousarray(U[:, rank:])
+
+
+@njit(cache=True, error_model="numpy")
+def null_space(M, rtol):  # pragma: no cover - compiled
+    """An orthonormal basis (n, n − rank) of null(M), M (p, n), its rank the number of singular
+    values above rtol · the largest (as an SVD counts them).
+
+    Where p < n, by a column-pivoted Householder QR of Mᵀ = Q [R; 0] Πᵀ
+    (:func:`householder_pivoted`): r the leading pivots above rtol |R[0, 0]|, it is the SVD's rank
+    where bounds on the singular values say so clearly (RANK_MARGIN either side of the cut, which
+    lies between rtol |R[0, 0]| and rtol ‖R‖_F): σ_r >= 1/‖R₁₁⁻¹‖_F and σ_{r+1} <= ‖R₂₂‖_F; the basis
+    is then Q's columns r..n. Else (and where p >= n) the right singular vectors past the rank.
+    Either basis spans null(M) to within ‖R₂₂‖_F / σ_r (a caller that uses only its span, N Nᵀ, gets
+    the same result to rounding where M's rank is clear)."""
+    p, n = M.shape
+    if 0 < p < n:
+        R, V, beta, _ = householder_pivoted(np.ascontiguousarray(M.T))
+        big, top = abs(R[0, 0]), np.sqrt(np.sum(R * R))  # big <= σ_max <= top
+        r = 0
+        while r < p and abs(R[r, r]) > rtol * big:
+            r += 1
+        tail = np.sqrt(np.sum(R[r:, r:] ** 2))
+        low = 1.0 / max(np.sqrt(np.sum(upper_inverse(R[:r, :r]) ** 2)), TINY) if r else np.inf
+        if r and np.isfinite(low) and low > RANK_MARGIN * rtol * top and RANK_MARGIN * tail < rtol * big:
+            return q_columns(V, beta, r, n)
+    _, sv, Vt = np.linalg.svd(M)
+    rank = 0
+    for v in sv:
+        if v > rtol * max(sv[0], 1e-300):
+            rank += 1
+    return np.ascontiguousarray(Vt[rank:].T)
 
 
 @njit(cache=True, error_model="numpy")

@@ -16,6 +16,9 @@ import math
 from weakref import WeakKeyDictionary
 
 import numpy as np
+from numba import njit
+
+from ..jit import warm
 
 
 def lighter_foot_share(zmp: np.ndarray, p_left: np.ndarray, p_right: np.ndarray) -> tuple[str, float]:
@@ -65,35 +68,64 @@ def least_torque_wrenches(robot, contacts) -> list[np.ndarray]:
     with the least torque relative to each joint's limit.
 
     Minimises ‖(g_a − J_aᵀ f) / τ_max‖² + Σ_c ε_c ‖f_c‖² subject to the floating-base equilibrium
-    J_uᵀ f = g_u (a KKT system), at the robot model's current state. ε_c = 1e-7 + 1e-3 (1 − ramp)
-    grows as contact c's transition ramp goes to zero, so a contact being made or broken takes
-    little load; a line contact's moments (roll along the line, yaw) get 1e-3 more and a
-    unilateral plane contact's moments 3e-4 more (keep the CoP off the edges).
+    J_uᵀ f = g_u (a KKT system, :func:`least_torque_kkt`), at the robot model's current state.
+    ε_c = 1e-7 + 1e-3 (1 − ramp) grows as contact c's transition ramp goes to zero, so a contact
+    being made or broken takes little load; a line contact's moments (roll along the line, yaw) get
+    1e-3 more and a unilateral plane contact's moments 3e-4 more (keep the CoP off the edges).
+    The solve is compiled: call :func:`warm_up` at the behaviour's setup.
     """
     r = robot
     J = np.concatenate([c.jacobian(r) for c in contacts])  # (m, nv): each contact's (dim, nv) rows
-    nb = r.n_base
-    Ju, Ja = J[:, :nb], J[:, nb:]
-    g = r.g
-    w2 = r.tau_max ** -2.0
-    H = (Ja * w2) @ Ja.T
     reg: list[float] = []  # one entry a row of f, as Python floats (numpy's per-contact arrays cost more)
     for c in contacts:
         e = 1e-7 + 1e-3 * (1.0 - min(max(c.ramp, 0.0), 1.0))
         extra = 1e-3 if c.kind == "line" else 3e-4 if c.kind == "plane" and not c.bilateral else 0.0
         reg += [e] * min(c.dim, 3) + [e + extra] * (c.dim - 3)
-    H.reshape(-1)[:: H.shape[0] + 1] += reg  # its diagonal (a view: H is a fresh matmul)
-    m = J.shape[0]
-    K = np.zeros((m + nb, m + nb))
-    K[:m, :m] = H
-    K[:m, m:] = Ju
-    K[m:, :m] = Ju.T
-    sol = np.linalg.solve(K, np.concatenate([Ja @ (w2 * g[nb:]), g[:nb]]))
+    sol = least_torque_kkt(J, r.n_base, r.tau_max ** -2.0, r.g, np.array(reg))
     out, o = [], 0
     for c in contacts:
         out.append(sol[o : o + c.dim])
         o += c.dim
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def least_torque_kkt(J, nb, w2, g, reg):  # pragma: no cover - compiled
+    """The stacked wrenches f (m,) minimising ‖(g_a − J_aᵀ f) ∘ √w2‖² + Σ reg_i f_i² subject to
+    J_uᵀ f = g_u: the KKT system [[H, J_u], [J_uᵀ, 0]] [f; λ] = [J_a (w2 ∘ g_a); g_u] with
+    H = J_a diag(w2) J_aᵀ + diag(reg). J (m, nv) the contacts' stacked rows, ``nb`` the base's
+    columns (J = [J_u J_a]), w2 (nv − nb,), g (nv,) the gravity torques [N·m], reg (m,)."""
+    m, nv = J.shape
+    n = m + nb
+    K = np.zeros((n, n))
+    rhs = np.zeros(n)
+    for i in range(m):
+        for j in range(i + 1):
+            s = 0.0
+            for k in range(nb, nv):
+                s += J[i, k] * w2[k - nb] * J[j, k]
+            K[i, j] = s
+            K[j, i] = s
+        K[i, i] += reg[i]
+        s = 0.0
+        for k in range(nb, nv):
+            s += J[i, k] * w2[k - nb] * g[k]
+        rhs[i] = s
+        for k in range(nb):
+            K[i, m + k] = J[i, k]
+            K[m + k, i] = J[i, k]
+    for k in range(nb):
+        rhs[m + k] = g[k]
+    return np.linalg.solve(K, rhs)[:m]
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) :func:`least_torque_kkt`, saying so on a cold start: a
+    behaviour that calls :func:`least_torque_wrenches` calls this at its setup, outside the loop."""
+    def run() -> None:
+        least_torque_kkt(np.eye(7)[:1], 6, np.ones(1), np.zeros(7), np.ones(1))
+
+    warm("the least-torque wrench targets", run, (least_torque_kkt,))
 
 
 def sliding_friction(v_ref: np.ndarray, normal: np.ndarray, mu: float, fn: float, v0: float) -> np.ndarray:

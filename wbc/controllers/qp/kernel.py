@@ -30,12 +30,13 @@ import numpy as np
 from numba import njit
 
 from ...internal_forces import va_axes
+from ...linalg_compiled import null_space
 from ...solvers.elimination import lu_reduce
 from .config import COINCIDENT, COINCIDENT_SQ, RANK_TOL
 
 #: status codes of :func:`build_eliminated`
 OK, DEPENDENT_ROWS = 0, 1
-#: internal-force modes (``iprm[3]``): none, the two soles' closed form, the generic SVD path
+#: internal-force modes (``iprm[3]``): none, the two soles' closed form, the generic null-space path
 NO_CHOICE, TWO_SOLES, GENERIC = 0, 1, 2
 
 _SQRT_HALF = np.sqrt(0.5)
@@ -216,14 +217,9 @@ def internal_forces(H, g, K, Jc, k0, geo, mblk, prm, nb, Mst):  # pragma: no cov
         r += nm
     if not wtb > 0:
         return
-    _, sv, Vt = np.linalg.svd(Mst)
-    rank = 0
-    for v in sv:
-        if v > RANK_TOL * max(sv[0], 1e-300):
-            rank += 1
-    if rank >= m:
+    N2 = null_space(Mst, RANK_TOL)  # (m, r): the internal forces left free
+    if N2.shape[1] == 0:
         return
-    N2 = np.ascontiguousarray(Vt[rank:].T)  # (m, r): the internal forces left free
     Jcu = np.ascontiguousarray(Jc[:, nb:])
     T = np.ascontiguousarray((Jcu.T @ N2).T)  # (r, na), sign dropped: only its span matters
     tie_break(H, g, K, k0, T, wtb)
