@@ -123,7 +123,7 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) :func:`least_torque_kkt`, saying so on a cold start: a
     behaviour that calls :func:`least_torque_wrenches` calls this at its setup, outside the loop."""
     def run() -> None:
-        least_torque_kkt(np.eye(7)[:1], 6, np.ones(1), np.zeros(7), np.ones(1))
+        least_torque_kkt(np.eye(7), 6, np.ones(1), np.zeros(7), np.ones(7))  # a regular KKT system
 
     warm("the least-torque wrench targets", run, (least_torque_kkt,))
 
