@@ -1,11 +1,15 @@
 """Per-step cost of the analytic controller's fast path, its reference path and the QP step, on
 the same states, interleaved in one process: Talos standing in double support, and on its left
-foot in single support, on two sets of states.
+foot in single support, on three sets of states.
 
 * ``nominal``: nominal q, v = ``--noise`` · N(0, 1) (seeded), the scene's tasks at the nominal
   placements: CoM, torso orientation, posture (+ the right foot's pose in single support). On one
   foot the nominal CoM is beside the stance foot: most steps clamp the contact conditions and
   some saturate the torque limits (step 6's re-solve passes), a worst case more than a behaviour.
+* ``balanced`` (single support only): the same scene and noise at the posture of the QP
+  controller's ``one_foot`` loop 0.1 s after the right foot lifts (the first state of the
+  ``replayed`` single-support set), where the CoM is over the stance foot: the scene's tasks at
+  that state's placements.
 * ``replayed``: the states of the QP controller's closed loops (``benchmarks/_replay.py``:
   ``stand``, and ``one_foot`` from 0.1 s after the right foot lifts), their tasks and contacts as
   the behaviour set them, replayed in order.
@@ -27,7 +31,7 @@ paths are compared (max |Δτ| [N·m]). CPU and load average are recorded.
 A pass of step 6 kernel by kernel (``--pass-breakdown``, on captured inputs of the nominal
 single-support passes, each kernel timed alone; ``pass_breakdown`` in the JSON).
 
-    python benchmarks/bench_analytic_step.py [--steps 3000] [--warmup 200] [--states nominal,replayed]
+    python benchmarks/bench_analytic_step.py [--steps 3000] [--warmup 200] [--states nominal,balanced,replayed]
                                              [--pass-breakdown 40] [--out PATH]
 
 Writes JSON to benchmarks/results/analytic_step.json.
@@ -63,6 +67,8 @@ from _timing import stats  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 VARIANTS = ("analytic_fast", "analytic_reference", "qp")
+#: the state sets and the supports each is run in
+STATE_SETS = {"nominal": ("double", "single"), "balanced": ("single",), "replayed": ("double", "single")}
 
 
 def _scene(robot, support: str) -> tuple[list, list]:
@@ -81,10 +87,11 @@ def _scene(robot, support: str) -> tuple[list, list]:
     return contacts, tasks
 
 
-def _nominal(support: str, steps: int, noise: float, seed: int):
-    """(robot, a function of the state index giving (q, v, contacts, tasks)) of the nominal states."""
+def _nominal(support: str, steps: int, noise: float, seed: int, balanced: bool = False):
+    """(robot, a function of the state index giving (q, v, contacts, tasks)) of the nominal states
+    (``balanced``: at the first recorded ``one_foot`` state's q instead of the nominal q)."""
     robot = wbc.load_robot("talos")
-    q = robot.q_nominal.copy()
+    q = record(support, 1).states[0][0].copy() if balanced else robot.q_nominal.copy()
     robot.update(q, np.zeros(robot.nv))
     contacts, tasks = _scene(robot, support)
     rng = np.random.default_rng(seed)
@@ -105,8 +112,8 @@ def _replayed(support: str, steps: int):
 
 
 def run_support(support: str, steps: int, warmup: int, noise: float, seed: int, states: str = "nominal") -> dict:
-    robot, state = (_nominal(support, warmup + steps, noise, seed) if states == "nominal"
-                    else _replayed(support, warmup + steps))
+    robot, state = (_replayed(support, warmup + steps) if states == "replayed"
+                    else _nominal(support, warmup + steps, noise, seed, balanced=states == "balanced"))
     ctrl = {"analytic_fast": AnalyticController(), "analytic_reference": AnalyticController(fast=False),
             "qp": make_controller("qp")}
     rng = np.random.default_rng(seed)
@@ -257,7 +264,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--noise", type=float, default=0.01, help="velocity noise std [m/s, rad/s]")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--states", default="nominal,replayed", help="comma list of nominal, replayed")
+    ap.add_argument("--states", default="nominal,balanced,replayed",
+                    help="comma list of nominal, balanced (single support only), replayed")
     ap.add_argument("--blas-threads", type=int, default=int(os.environ.get("WBC_BLAS_THREADS", "1")),
                     help="BLAS threads for the run (applied again here, after numpy and scipy are loaded)")
     ap.add_argument("--pass-breakdown", type=int, default=40,
@@ -267,21 +275,21 @@ def main(argv: list[str] | None = None) -> int:
     if args.steps < 1:
         ap.error("--steps must be >= 1")
     sets = [x for x in args.states.split(",") if x]
-    bad = [x for x in sets if x not in ("nominal", "replayed")]
+    bad = [x for x in sets if x not in STATE_SETS]
     if bad or not sets:
-        ap.error(f"--states: unknown {bad or args.states!r}; choose from nominal, replayed")
+        ap.error(f"--states: unknown {bad or args.states!r}; choose from {', '.join(STATE_SETS)}")
     import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS so that the limit reaches it)
 
     load_before = list(os.getloadavg())
     with threadpool_limits(args.blas_threads, user_api="blas"):
         runs = [run_support(s, args.steps, args.warmup, args.noise, args.seed, st) for st in sets
-                for s in ("double", "single")]
+                for s in STATE_SETS[st]]
         breakdown = (pass_breakdown(min(args.steps, 1000), args.noise, args.seed, args.pass_breakdown)
                      if args.pass_breakdown > 0 else None)
         pools = threadpool_info()  # inside the limit: the thread counts the runs had
     result = {
         "benchmark": "analytic controller step (fast and reference paths) and the QP step, Talos, same states "
-                     "(nominal and replayed)",
+                     "(nominal, balanced and replayed)",
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "steps": args.steps, "warmup": args.warmup, "velocity_noise": args.noise, "seed": args.seed,
         "runs": runs,

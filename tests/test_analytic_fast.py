@@ -33,6 +33,7 @@ from wbc.controllers.analytic_kernel import (
     _lstsq_null,
     contact_terms,
     level_terms,
+    motion_torque,
     null_basis,
     restricted_null,
     w_pinv,
@@ -168,10 +169,65 @@ def test_kernel_terms_equal_wbc_dynamics(robot, support):
             np.testing.assert_allclose(mine, ref, atol=1e-11 * np.abs(ref).max())
         J, dJ, fs = analytic_module._stacked_terms(r, _tasks(r, seed))  # CoM + torso orientation
         td = task_dynamics(cd, r, J, dJ)
-        X, F = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(J), dJ, fs, r.n_base)
+        X, F, _, _ = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(J), dJ, fs, r.n_base)
         np.testing.assert_allclose(X, td.JbarT @ r.S.T, atol=1e-11 * np.abs(X).max())
         Fr = td.Lambda @ fs + td.mu + td.p
         np.testing.assert_allclose(F, Fr, atol=1e-11 * np.abs(Fr).max())
+
+
+@pytest.mark.parametrize("levels", [1, 2])
+@pytest.mark.parametrize("dependent", [False, True])
+def test_first_level_by_y_equals_the_weighted_inverse(robot, levels, dependent):
+    """Where the contacts fix the base (Jc,b of full column rank: one sole or two), rank W =
+    rank Φ and X W⁺ Xᵀ = Λ, so the first level's X# is W⁺ Yᵀ with Y = J Φ Sᵀ (analytic_kernel's
+    module docstring): level_terms says so (``clear``), X W⁺ Xᵀ equals numpy's pinv of J Φ Jᵀ, and
+    motion_torque with Y0 (one level or two, a posture level below) equals its weighted inverse
+    (29) to 1e-10 relative, also where the level's rows depend on each other (Λ⁻¹ singular: two
+    rows repeated). On a point contact (m = 3 < n_base) rank Φ > rank W and X W⁺ Xᵀ ≠ Λ."""
+    r = robot
+    nb = r.n_base
+    for seed in SEEDS[:3]:
+        q, v = _state(r, seed)
+        r.update(q, v)
+        for support in ("single", "double", "point"):
+            contacts = {"single": _feet(r, ("left",)), "double": _feet(r),
+                        "point": [wbc.PointContact(r.foot("left"))]}[support]
+            for c in contacts:
+                c.anchor(r)
+            Jc, dJc = stack_terms(r, contacts)
+            A, b, g = np.ascontiguousarray(r.A), np.ascontiguousarray(r.b), np.ascontiguousarray(r.g)
+            Jc = np.ascontiguousarray(Jc)
+            m = Jc.shape[0]
+            _, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, b, g, Jc, dJc, nb)
+            J, dJ, fs = analytic_module._stacked_terms(r, _tasks(r, seed, swing="right"))
+            if dependent:
+                J, dJ, fs = np.vstack([J, J[:2]]), np.r_[dJ, dJ[:2]], np.r_[fs, fs[:2]]
+            cut = 3 if levels == 2 else J.shape[0]
+            X0, F0, Y0, clear = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(J[:cut]), dJ[:cut],
+                                            fs[:cut], nb, 1e-6)
+            W = np.ascontiguousarray(Phi[nb:, nb:])
+            st, Wp, Z = w_pinv(W, Jc, nb, 1e-8)
+            assert st == 0
+            Lam = np.linalg.pinv(J[:cut] @ Phi @ J[:cut].T, rcond=1e-8, hermitian=True)
+            XWX = X0 @ Wp @ X0.T
+            if support == "point":
+                assert Z.shape[1] != m - nb and np.abs(XWX - Lam).max() > 1e-3 * np.abs(Lam).max()
+                continue
+            assert clear and Z.shape[1] == m - nb
+            np.testing.assert_allclose(XWX, Lam, atol=1e-9 * np.abs(Lam).max())
+            X, F, lev = X0, F0, np.array([0, cut])
+            if levels == 2:
+                X1, F1, _, _ = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(J[cut:]), dJ[cut:], fs[cut:],
+                                           nb)
+                X, F, lev = np.vstack([X0, X1]), np.r_[F0, F1], np.array([0, cut, J.shape[0]])
+            Jp = np.ascontiguousarray(r.S)  # a posture level on every actuated joint
+            fsp = np.random.default_rng(seed).standard_normal(r.na)
+            none = np.zeros((0, m))
+            args = (Wp, Z, np.ascontiguousarray(X), F, lev, np.ascontiguousarray(Phi[:, nb:]), qdd0, Jp,
+                    np.zeros(r.na), fsp, np.array([[0, r.na, 1]]), -np.ascontiguousarray(JcbarT[:, nb:]),
+                    mu_c + p_c, none, np.zeros(0), none, 1e-6, 1e-8, 1e-8)
+            ref = motion_torque(*args)
+            np.testing.assert_allclose(motion_torque(*args, Y0), ref, rtol=0, atol=1e-10 * (1 + np.abs(ref).max()))
 
 
 def _perturbed_reference(r, contacts, tasks, monkeypatch, seed: int) -> np.ndarray:

@@ -384,3 +384,22 @@ def test_analytic_kernel_bench_times_each_part_on_captured_states():
         assert s["n"] == 4 and s["median_us"] > 0, name
     assert out["wall"]["first_solve"]["median_us"] > out["wall"]["clamp"]["median_us"]
     assert out["max_abs_dtau_fast_vs_reference_Nm"] <= 1e-8
+
+
+def test_analytic_step_balanced_single_support_stands_over_the_stance_foot():
+    """bench_analytic_step's ``balanced`` states put the CoM over the left sole (the ``nominal``
+    single-support states have it beside it, the worst case the docstring names), and a few of them
+    run on every variant with the two analytic paths' torques equal."""
+    mod = _module("bench_analytic_step")
+    inside = {}
+    for balanced in (False, True):
+        robot, state = mod._nominal("single", 3, 0.01, 0, balanced=balanced)
+        q, v, contacts, tasks = state(0)
+        robot.update(q, v)
+        M = robot.placement(robot.foot("left"))
+        local = M.rotation.T @ (robot.com - M.translation)
+        inside[balanced] = bool(np.all(np.abs(local[:2]) < 0.5 * np.asarray(robot.sole_size)))
+    assert inside == {False: False, True: True}
+    out = mod.run_support("single", steps=6, warmup=2, noise=0.01, seed=0, states="balanced")
+    assert out["states"] == "balanced" and out["wall"]["qp"]["n"] == 6
+    assert out["max_abs_dtau_fast_vs_reference_Nm"] <= 1e-8

@@ -210,14 +210,22 @@ def spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
     """M⁺ (n, n) of a symmetric PSD M: by Cholesky when its pivots pass the test of
     ``wbc.linalg.spd_inverse_solve`` (with ``scale`` its ``ref``), else by an eigen-decomposition
     dropping eigenvalues at or below rcond · max(largest, scale)."""
+    return spd_inverse_how(M, rcond, scale)[0]
+
+
+@njit(cache=True, error_model="numpy")
+def spd_inverse_how(M, rcond, scale):  # pragma: no cover - compiled
+    """(:func:`spd_inverse`'s M⁺, how: 0 M⁻¹ by the Cholesky test (every eigenvalue kept), 1 by a
+    clear rank deficiency (:func:`psd_pinv_clear`: the dropped eigenvalues at round-off), 2 by the
+    eigen-decomposition)."""
     n = M.shape[0]
     L = np.empty((n, n))
     dmin, dmax = chol(M, L)
     if dmin > 0.0 and dmin * dmin > rcond * max(dmax * dmax, scale) * CHOL_PIVOT_MARGIN:
-        return chol_inverse(L)
+        return chol_inverse(L), 0
     ok, B = psd_pinv_clear(M, rcond, max(_diag_max(M), scale), max(psd_top_bound(M), scale))
     if ok:  # a clear rank deficiency (rows that depend on each other exactly)
-        return B @ np.ascontiguousarray(B.T)
+        return B @ np.ascontiguousarray(B.T), 1
     w, V = np.linalg.eigh(M)
     thr = rcond * max(w.max(), scale, TINY)
     out = np.zeros((n, n))
@@ -225,7 +233,7 @@ def spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
         if w[j] > thr:
             v = V[:, j]
             out += np.outer(v / w[j], v)
-    return out
+    return out, 2
 
 
 @njit(cache=True, error_model="numpy", fastmath={"reassoc"})

@@ -30,6 +30,15 @@ Householder QR; N an orthonormal basis of null(Jc,bᵀ) from the
 complete Q of a QR of Jc,b), W + Z Zᵀ is positive definite with W's eigenvalues on Z⊥ and 1 on
 Z, so W⁺ = (W + Z Zᵀ)⁻¹ − Z Zᵀ.
 
+The first level's weighted inverse (29) without X W⁺ Xᵀ. Where the contacts fix the base (Jc,b
+of full column rank n_base: one sole or more; then null(W) has dimension m − n_base), Φ = U Uᵀ
+has rank nv − m = rank W and S U has full column rank, so Φ Sᵀ W⁺ S Φ = U (SU)⁺ (SU) Uᵀ = Φ. Then
+X W⁺ Xᵀ = Λ (J Φ Jᵀ) Λ = Λ, and with Y = J Φ Sᵀ (X = Λ Y) the inverse is X# = W⁺ Xᵀ Λ⁺ = W⁺ Yᵀ
+on range(Λ), where F and X's rows lie: τ = W⁺ (Yᵀ F) by products with vectors
+(:func:`motion_torque`'s ``Y0``), where Λ came from J Φ Jᵀ by the Cholesky test or a clear rank
+deficiency and its spectrum clears the weighted inverse's cut by RANK_MARGIN (the reference's cut
+then keeps the same eigenvalues; :func:`level_terms`' ``clear``).
+
 The kernel says when its answer might differ from the reference's (``status`` ≠ 0, the caller
 then runs the reference path): A near-singular (the reference adds a rotor-inertia floor,
 ``wbc.linalg.inertia_chol``), Λc⁻¹ near-singular (redundant contact rows), Jc,uᵀ N rank
@@ -59,7 +68,8 @@ from ..linalg_compiled import (
     qr_pinv,
     reflect_rows,
     rows_matmul,
-    spd_inverse,
+    psd_top_bound,
+    spd_inverse_how,
     sym_sub_product,
     tree_inverse,
     upper_inverse,
@@ -131,9 +141,14 @@ def contact_terms(A, b, g, Jc, dJc, nb, tree=None):  # pragma: no cover - compil
 
 
 @njit(cache=True, error_model="numpy")
-def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no cover - compiled
-    """(X (r, k), F (r,)) of a strict level with stacked J (r, nv), J̇v, f* (r,): Λ, J̄ᵀ, μ, p
-    (15)-(18) as ``wbc.dynamics.task_dynamics`` computes them, F = Λ f* + μ + p (21), X = J̄ᵀ Sᵀ (23)."""
+def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb, task_rcond=-1.0):  # pragma: no cover - compiled
+    """(X (r, k), F (r,), Y (r, k), clear) of a strict level with stacked J (r, nv), J̇v, f* (r,): Λ, J̄ᵀ,
+    μ, p (15)-(18) as ``wbc.dynamics.task_dynamics`` computes them, F = Λ f* + μ + p (21), X = J̄ᵀ Sᵀ
+    (23); Y = J Φ Sᵀ (X = Λ Y) and ``clear``: whether Λ = (J Φ Jᵀ)⁺ by the Cholesky test or a clear
+    rank deficiency (its dropped eigenvalues at round-off: dependent rows) and every nonzero
+    eigenvalue of Λ clears RANK_MARGIN times the cut ``task_rcond`` (relative to its largest) of
+    the weighted inverse (29) (False where ``task_rcond`` < 0), by λ_min⁺(Λ) >= 1/min(‖Λ⁻¹‖_F,
+    ‖Λ⁻¹‖_∞) and λ_max(Λ) <= :func:`~wbc.linalg_compiled.psd_top_bound` (:func:`motion_torque`)."""
     JPhi = rows_matmul(J, Phi)  # J A⁻¹ (I − Pc)
     r = J.shape[0]
     Linv = JPhi @ J.T  # Λ⁻¹ = J Φ Jᵀ (15)
@@ -146,7 +161,7 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no
         for c in range(JAJc.shape[1]):
             acc += JAJcL[i, c] * JAJc[i, c]
         free[i] = acc
-    Lam = spd_inverse(Linv, TASK_LAMBDA_RCOND, free.max())  # (15)
+    Lam, how = spd_inverse_how(Linv, TASK_LAMBDA_RCOND, free.max())  # (15)
     JbarT = Lam @ JPhi  # (16)
     mu = JbarT @ b - Lam @ dJ  # (17)
     if AinvJcT.shape[1]:
@@ -154,7 +169,18 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb):  # pragma: no
     p = JbarT @ g  # (18)
     F = Lam @ fs + mu + p  # (21)
     X = np.ascontiguousarray(JbarT[:, nb:])  # (23)
-    return X, F
+    clear = False
+    if how < 2 and task_rcond >= 0.0 and r:
+        inv_f, inv_inf = 0.0, 0.0
+        for i in range(r):
+            row = 0.0
+            for c in range(r):
+                inv_f += Linv[i, c] * Linv[i, c]
+                row += abs(Linv[i, c])
+            inv_inf = max(inv_inf, row)
+        low = 1.0 / max(min(np.sqrt(inv_f), inv_inf), TINY)
+        clear = np.isfinite(low) and low > RANK_MARGIN * task_rcond * max(psd_top_bound(Lam), TINY)
+    return X, F, np.ascontiguousarray(JPhi[:, nb:]), clear
 
 
 @njit(cache=True, error_model="numpy")
@@ -294,7 +320,7 @@ def _lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, tf, Ci, task_rcond,
-                  posture_rcond, internal_rcond):  # pragma: no cover - compiled
+                  posture_rcond, internal_rcond, Y0=None):  # pragma: no cover - compiled
     """Steps 2-4 of ``AnalyticController._torque`` (k joints): the strict levels (29)-(32), the
     null-space posture levels (33)-(34), the motion part kept, and the internal forces in null(W)
     (section V.A). X (r, k), F (r,): the strict levels stacked, level i rows lev[i]:lev[i+1]; Jp,
@@ -302,16 +328,26 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
     it is every actuated joint, all free (Y = W), 2 when every actuated joint with some fixed (a
     saturation pass: null(Y) = null(W_f) = range(Z), :func:`_lstsq_null`); Cf (nf, m), tf (nf,):
     the contact-force tasks' rows and targets; Ci (ni, m): the V.A rows (``internal_force_rows``).
-    Returns τ (k,)."""
+    ``Y0`` (r₀, k): the first level's J Φ Sᵀ where X W⁺ Xᵀ = Λ (:func:`first_solve`: the contacts fix
+    the base; then X# = W⁺ Xᵀ Λ⁺ = W⁺ Y0ᵀ, by products with vectors where no matrix X# is needed),
+    or no rows. Returns τ (k,)."""
     k = Wp.shape[0]
     tau = np.zeros(k)
     n_lev = lev.shape[0] - 1
     NT = np.zeros((0, 0))  # (32), formed only where a second level projects by it
     X0, Xs0 = np.zeros((0, k)), np.zeros((k, 0))  # the first level's X and X#: Nᵀ = I − X0# X0 (32)
+    by_y = Y0 is not None and n_lev > 0 and Y0.shape[0] == lev[1] - lev[0] and Y0.shape[0] > 0
     for i in range(n_lev):
         Xi = np.ascontiguousarray(X[lev[i]:lev[i + 1]])
         Fi = F[lev[i]:lev[i + 1]]
         if i == 0:
+            if by_y:  # X# = W⁺ Y0ᵀ (29): formed only where a second level projects by it
+                tau += Wp @ (Y0.T @ Fi)  # (30)
+                X0 = Xi
+                if n_lev > 1:
+                    Xs0 = Wp @ np.ascontiguousarray(Y0.T)
+                    NT = np.eye(k) - Xs0 @ Xi  # (32)
+                continue
             Xs = weighted_inverse(Xi, Wp, task_rcond, -1.0)  # (29)
             tau += Xs @ Fi
             X0, Xs0 = Xi, Xs
@@ -336,6 +372,8 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
                 g0 = np.linalg.pinv(Y, rcond=posture_rcond) @ r  # (33)
         if n_lev > 1:
             tau += NT @ g0  # (34)
+        elif n_lev == 1 and by_y:
+            tau += g0 - Wp @ (Y0.T @ (X0 @ g0))  # (34), Nᵀ g0 = g0 − W⁺ Y0ᵀ X0 g0 by (32)
         elif n_lev == 1:
             tau += g0 - Xs0 @ (X0 @ g0)  # (34), Nᵀ g0 by (32) without forming Nᵀ
         else:
@@ -476,11 +514,17 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     W[:] = Phi[nb:, nb:]  # (27): S Φ Sᵀ, Φ symmetric
     out[o[4]:o[5]] = qdd0
     out[o[5]:o[6]] = Z.ravel()
+    Y0 = np.zeros((0, k))  # the first level's J Φ Sᵀ where X W⁺ Xᵀ = Λ (motion_torque)
     for i in range(lev.shape[0] - 1):
         a, z = lev[i], lev[i + 1]
-        Xi, Fi = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(Jt[a:z]), np.zeros(z - a), rt[a:z], nb)
+        Xi, Fi, Yi, clear = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(Jt[a:z]), np.zeros(z - a),
+                                        rt[a:z], nb, rcond[0])
         X[a:z] = Xi
         F[a:z] = Fi
+        if i == 0 and clear and nz == m - nb:
+            # the contacts fix the base: rank Φ = nv − m = rank W, Φ Sᵀ W⁺ S Φ = Φ, so X W⁺ Xᵀ =
+            # Λ (J Φ Jᵀ) Λ = Λ and (29) is X# = W⁺ Xᵀ Λ⁺ = W⁺ Y0ᵀ on range(Λ) (module docstring)
+            Y0 = Yi
     st, Wp = pinv_null(W, Z, rank_tol)
     G = out[o[6]:o[7]].reshape((m, k))
     G[:] = -JcbarT[:, nb:]  # (9)
@@ -489,7 +533,7 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     if st:
         return st, np.zeros(k), 0, 0.0, qdd0, 0.0, 0, nz, out
     tau = motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jt, np.zeros(rt.shape[0]), rt, post, G, f0, Cf, tf, Ci,
-                        rcond[0], rcond[1], rcond[2])
+                        rcond[0], rcond[1], rcond[2], Y0)
     n_active, err = 0, 0.0
     if iprm[0]:
         tau, n_active, err = clamp(C, d, fz_col, G, f0, W, tau, X, rcond[4], rcond[5], iprm[1], rcond[6],
@@ -540,6 +584,7 @@ def warm_up() -> None:
     chain = np.array([np.arange(nv) - 1, np.full(nv, nv)])  # a chain: every row the parent of the next
     st, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, z, z, Jc, np.zeros(m), nb, chain)
     level_terms(Phi, AJ, Lc, np.zeros(m), z, z, np.ones((1, nv)), np.zeros(1), np.zeros(1), nb)
+    level_terms(Phi, AJ, Lc, np.zeros(m), z, z, np.ones((1, nv)), np.zeros(1), np.zeros(1), nb, 1e-6)
     W = np.ascontiguousarray(Phi[nb:, nb:])
     k = nv - nb
     _, Wp, Z = w_pinv(W, Jc, nb, 1e-8)
