@@ -105,6 +105,22 @@ def test_householder_thin_q_of_an_ill_conditioned_basis(seed):
 
 
 @pytest.mark.parametrize("seed", SEEDS)
+def test_upper_inverse_equals_numpy(seed):
+    """R⁻¹ of an upper triangular R (with structural zeros above the diagonal, which it skips)
+    equals numpy's inverse; a zero pivot gives inf/NaN, not an exception."""
+    rng = np.random.default_rng(seed)
+    R = np.triu(rng.standard_normal((29, 29))) + 4.0 * np.eye(29)
+    R[np.triu(rng.random((29, 29)) < 0.3, 1)] = 0.0
+    ref = np.linalg.inv(R)
+    Ri = lc.upper_inverse(R)
+    np.testing.assert_allclose(Ri, ref, atol=1e-13 * np.abs(ref).max())
+    assert np.array_equal(Ri, np.triu(Ri))
+    S = R.copy()
+    S[5, 5] = 0.0
+    assert not np.all(np.isfinite(lc.upper_inverse(S)))
+
+
+@pytest.mark.parametrize("seed", SEEDS)
 def test_pivoted_householder_reveals_the_rank(seed):
     """A[:, piv] = Q [R; 0] with |R[j, j]| non-increasing; a rank-4 A (18, 12) shows it in R's
     trailing block (zero to round-off), which the unpivoted QR does not (its small pivots sit

@@ -358,18 +358,23 @@ def diag_ratio_ok(R, tol):  # pragma: no cover - compiled
     return rmin > tol * max(rmax, TINY)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
 def upper_inverse(R):  # pragma: no cover - compiled
-    """R⁻¹ (p, p) of an upper triangular R (p, p), column by column (inf/NaN where R[i, i] = 0)."""
+    """R⁻¹ (p, p) of an upper triangular R (p, p), row by row from the last: row i is
+    (e_i − Σ_{q>i} R[i, q] row q) / R[i, i], each a contiguous update (inf/NaN where R[i, i] = 0)."""
     p = R.shape[0]
     Ri = np.zeros((p, p))
-    for j in range(p):
-        Ri[j, j] = 1.0 / R[j, j]
-        for i in range(j - 1, -1, -1):
-            acc = 0.0
-            for q in range(i + 1, j + 1):
-                acc += R[i, q] * Ri[q, j]
-            Ri[i, j] = -acc / R[i, i]
+    for i in range(p - 1, -1, -1):
+        row = Ri[i]
+        row[i] = 1.0
+        for q in range(i + 1, p):
+            a = R[i, q]
+            if a != 0.0:
+                for j in range(q, p):
+                    row[j] -= a * Ri[q, j]
+        d = 1.0 / R[i, i]
+        for j in range(i, p):
+            row[j] *= d
     return Ri
 
 

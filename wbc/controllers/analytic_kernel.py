@@ -64,11 +64,11 @@ from ..linalg_compiled import (
     left_null,
     pinv,
     pinv_between,
+    psd_top_bound,
     q_columns,
     qr_pinv,
     reflect_rows,
     rows_matmul,
-    psd_top_bound,
     spd_inverse_how,
     sym_sub_product,
     tree_inverse,
@@ -364,7 +364,8 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
         if post[i, 2] == 1:
             g0 = Wp @ r  # (33) every actuated joint: Y = W
         else:
-            Y = J @ PhiS
+            # a posture level on every actuated joint (J = S exactly): S PhiS is PhiS's actuated rows
+            Y = np.ascontiguousarray(PhiS[PhiS.shape[0] - J.shape[0]:]) if post[i, 2] == 2 else J @ PhiS
             ok = False
             if post[i, 2] == 2:  # every actuated joint, some fixed: null(Y) = null(W_f), spanned by Z
                 ok, g0 = _lstsq_null(Y, Z, r, posture_rcond)  # (33)
