@@ -182,8 +182,10 @@ def test_first_level_by_y_equals_the_weighted_inverse(robot, levels, dependent):
     rank Φ and X W⁺ Xᵀ = Λ, so the first level's X# is W⁺ Yᵀ with Y = J Φ Sᵀ (analytic_kernel's
     module docstring): level_terms says so (``clear``), X W⁺ Xᵀ equals numpy's pinv of J Φ Jᵀ, and
     motion_torque with Y0 (one level or two, a posture level below) equals its weighted inverse
-    (29) to 1e-10 relative, also where the level's rows depend on each other (Λ⁻¹ singular: two
-    rows repeated). On a point contact (m = 3 < n_base) rank Φ > rank W and X W⁺ Xᵀ ≠ Λ."""
+    (29) to 1e-10 relative (and a perturbed Y0 moves it: the shortcut is what it computes), also
+    where the first level's rows depend on each other (Λ⁻¹ singular: two rows repeated). On a point
+    contact (m = 3 < n_base) rank Φ > rank W and X W⁺ Xᵀ ≠ Λ: first_solve does not take the
+    shortcut, and the fast path equals the reference path there."""
     r = robot
     nb = r.n_base
     for seed in SEEDS[:3]:
@@ -200,9 +202,9 @@ def test_first_level_by_y_equals_the_weighted_inverse(robot, levels, dependent):
             m = Jc.shape[0]
             _, Phi, AJ, Lc, JcbarT, mu_c, p_c, qdd0 = contact_terms(A, b, g, Jc, dJc, nb)
             J, dJ, fs = analytic_module._stacked_terms(r, _tasks(r, seed, swing="right"))
-            if dependent:
-                J, dJ, fs = np.vstack([J, J[:2]]), np.r_[dJ, dJ[:2]], np.r_[fs, fs[:2]]
-            cut = 3 if levels == 2 else J.shape[0]
+            if dependent:  # two rows repeated at the top: the first level's own rows depend on each other
+                J, dJ, fs = np.vstack([J[:2], J]), np.r_[dJ[:2], dJ], np.r_[fs[:2], fs]
+            cut = 4 if levels == 2 else J.shape[0]
             X0, F0, Y0, clear = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(J[:cut]), dJ[:cut],
                                             fs[:cut], nb, 1e-6)
             W = np.ascontiguousarray(Phi[nb:, nb:])
@@ -212,6 +214,12 @@ def test_first_level_by_y_equals_the_weighted_inverse(robot, levels, dependent):
             XWX = X0 @ Wp @ X0.T
             if support == "point":
                 assert Z.shape[1] != m - nb and np.abs(XWX - Lam).max() > 1e-3 * np.abs(Lam).max()
+                # first_solve does not take the shortcut here: the fast path still equals the reference
+                tasks = [*_tasks(r, seed, swing="right"), wbc.PostureTask(r)]
+                fast = AnalyticController().compute(r, contacts, tasks)
+                ref = AnalyticController(fast=False).compute(r, contacts, tasks)
+                assert fast.info["path"] == "fast"
+                np.testing.assert_allclose(fast.tau, ref.tau, rtol=0, atol=TOL * (1 + np.abs(ref.tau).max()))
                 continue
             assert clear and Z.shape[1] == m - nb
             np.testing.assert_allclose(XWX, Lam, atol=1e-9 * np.abs(Lam).max())
@@ -227,7 +235,9 @@ def test_first_level_by_y_equals_the_weighted_inverse(robot, levels, dependent):
                     np.zeros(r.na), fsp, np.array([[0, r.na, 1]]), -np.ascontiguousarray(JcbarT[:, nb:]),
                     mu_c + p_c, none, np.zeros(0), none, 1e-6, 1e-8, 1e-8)
             ref = motion_torque(*args)
-            np.testing.assert_allclose(motion_torque(*args, Y0), ref, rtol=0, atol=1e-10 * (1 + np.abs(ref).max()))
+            scale = 1 + np.abs(ref).max()
+            np.testing.assert_allclose(motion_torque(*args, Y0), ref, rtol=0, atol=1e-10 * scale)
+            assert np.abs(motion_torque(*args, 1.001 * Y0) - ref).max() > 1e-6 * scale  # Y0 is what it reads
 
 
 def _perturbed_reference(r, contacts, tasks, monkeypatch, seed: int) -> np.ndarray:

@@ -169,13 +169,20 @@ def test_null_space_equals_the_svd_basis(seed):
         assert N.shape == (M.shape[1], dim)
         np.testing.assert_allclose(N.T @ N, np.eye(dim), atol=1e-13)
         np.testing.assert_allclose(N @ N.T, P, atol=1e-10)
-        svd_basis = np.linalg.svd(M)[2][M.shape[1] - dim :].T
         if k < 2:  # a clear rank: M N = 0, by the QR (another basis of the same space than the SVD's)
             np.testing.assert_allclose(M @ N, 0.0, atol=1e-13 * np.abs(M).max())
-            assert np.abs(N - svd_basis).max() > 1e-3
-        else:  # at the cut: the SVD's own basis
-            np.testing.assert_array_equal(N, svd_basis)
+            assert np.abs(N - np.linalg.svd(M)[2][M.shape[1] - dim :].T).max() > 1e-3
     assert dims == [6, 8, 6, 7]  # the cut decides the last two: 1.2e-9 kept, 0.8e-9 dropped
+    # a small singular value far above round-off but below the cut (3e-8 kept, 1e-10 dropped at
+    # rtol 1e-9): not an exact dependency, so the SVD decides (a QR's basis would be off by 1e-10/3e-8)
+    Us, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    Vs, _ = np.linalg.qr(rng.standard_normal((6, 6)))
+    M = np.ascontiguousarray((Us * np.array([1.0, 3e-8, 1e-10])) @ Vs[:3])
+    P, dim = _null_projector(M, rtol)
+    N = lc.null_space(M, rtol)
+    assert N.shape[1] == dim == 4
+    np.testing.assert_allclose(N @ N.T, P, atol=1e-12)
+    assert lc.null_space(np.zeros((0, 5)), rtol).shape == (5, 5)  # no rows: everything is free
 
 
 @pytest.mark.parametrize("shape", [(4, 6), (6, 4), (6, 6)])

@@ -24,6 +24,10 @@ TINY = 1e-300
 W_RANK_RTOL = 1e-8
 #: relative threshold of each priority level's (X W⁺ Xᵀ) inverse (29) (``task_rcond=``)
 TASK_RCOND = 1e-6
+#: the smallest ``task_rcond`` at which the compiled path takes the first level's X# = W⁺ Yᵀ for a
+#: level whose rows depend on each other (``analytic_kernel.level_terms``): far above the round-off
+#: of X W⁺ Xᵀ's zero eigenvalues (≈ ε κ(W)), which a smaller cut would keep
+DEPENDENT_LEVEL_MIN_RCOND = 1e-9
 #: default relative threshold of :func:`weighted_inverse` (the reaction-force control (39)-(40))
 WEIGHTED_RCOND = 1e-9
 #: relative singular-value threshold of the null-space posture's joint-acceleration map (33)-(34)

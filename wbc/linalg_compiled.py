@@ -408,10 +408,12 @@ def null_space(M, rtol):  # pragma: no cover - compiled
     Where p < n, by a column-pivoted Householder QR of Mᵀ = Q [R; 0] Πᵀ
     (:func:`householder_pivoted`): r the leading pivots above rtol |R[0, 0]|, it is the SVD's rank
     where bounds on the singular values say so clearly (RANK_MARGIN either side of the cut, which
-    lies between rtol |R[0, 0]| and rtol ‖R‖_F): σ_r >= 1/‖R₁₁⁻¹‖_F and σ_{r+1} <= ‖R₂₂‖_F; the basis
-    is then Q's columns r..n. Else (and where p >= n) the right singular vectors past the rank.
-    Either basis spans null(M) to within ‖R₂₂‖_F / σ_r (a caller that uses only its span, N Nᵀ, gets
-    the same result to rounding where M's rank is clear)."""
+    lies between rtol |R[0, 0]| and rtol ‖R‖_F): σ_r >= 1/‖R₁₁⁻¹‖_F and σ_{r+1} <= ‖R₂₂‖_F, and the
+    dropped block is at round-off (‖R₂₂‖_F <= ROUNDOFF_NULL n ε ‖R‖_F: an exact dependency, as the
+    rows of a projector); the basis is then Q's columns r..n, which spans null(M) to within
+    ‖R₂₂‖_F / σ_r (a caller that uses only its span, N Nᵀ, gets the SVD's result to rounding). Else
+    (a small singular value that is not round-off, and where p >= n or p = 0) the right singular
+    vectors past the rank."""
     p, n = M.shape
     if 0 < p < n:
         R, V, beta, _ = householder_pivoted(np.ascontiguousarray(M.T))
@@ -421,8 +423,12 @@ def null_space(M, rtol):  # pragma: no cover - compiled
             r += 1
         tail = np.sqrt(np.sum(R[r:, r:] ** 2))
         low = 1.0 / max(np.sqrt(np.sum(upper_inverse(R[:r, :r]) ** 2)), TINY) if r else np.inf
-        if r and np.isfinite(low) and low > RANK_MARGIN * rtol * top and RANK_MARGIN * tail < rtol * big:
+        roundoff = ROUNDOFF_NULL * n * 2.220446049250313e-16 * top
+        if (r and np.isfinite(low) and low > RANK_MARGIN * rtol * top and RANK_MARGIN * tail < rtol * big
+                and tail <= roundoff):
             return q_columns(V, beta, r, n)
+    if p == 0:
+        return np.eye(n)
     _, sv, Vt = np.linalg.svd(M)
     rank = 0
     for v in sv:

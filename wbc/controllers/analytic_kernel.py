@@ -53,7 +53,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..linalg import CHOL_PIVOT_MARGIN, CONTACT_RCOND, INERTIA_RCOND, TASK_LAMBDA_RCOND, TINY
+from ..linalg import (
+    CHOL_PIVOT_MARGIN,
+    CONTACT_RCOND,
+    DEPENDENT_LEVEL_MIN_RCOND,
+    INERTIA_RCOND,
+    TASK_LAMBDA_RCOND,
+    TINY,
+)
 from ..linalg_compiled import (
     RANK_MARGIN,
     chol,
@@ -145,7 +152,8 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb, task_rcond=-1.
     """(X (r, k), F (r,), Y (r, k), clear) of a strict level with stacked J (r, nv), J̇v, f* (r,): Λ, J̄ᵀ,
     μ, p (15)-(18) as ``wbc.dynamics.task_dynamics`` computes them, F = Λ f* + μ + p (21), X = J̄ᵀ Sᵀ
     (23); Y = J Φ Sᵀ (X = Λ Y) and ``clear``: whether Λ = (J Φ Jᵀ)⁺ by the Cholesky test or a clear
-    rank deficiency (its dropped eigenvalues at round-off: dependent rows) and every nonzero
+    rank deficiency (its dropped eigenvalues at round-off: dependent rows; then only where
+    ``task_rcond`` >= ``wbc.linalg.DEPENDENT_LEVEL_MIN_RCOND``) and every nonzero
     eigenvalue of Λ clears RANK_MARGIN times the cut ``task_rcond`` (relative to its largest) of
     the weighted inverse (29) (False where ``task_rcond`` < 0), by λ_min⁺(Λ) >= 1/min(‖Λ⁻¹‖_F,
     ‖Λ⁻¹‖_∞) and λ_max(Λ) <= :func:`~wbc.linalg_compiled.psd_top_bound` (:func:`motion_torque`)."""
@@ -170,7 +178,9 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb, task_rcond=-1.
     F = Lam @ fs + mu + p  # (21)
     X = np.ascontiguousarray(JbarT[:, nb:])  # (23)
     clear = False
-    if how < 2 and task_rcond >= 0.0 and r:
+    # a clear rank deficiency (how 1) only where the cut is far above the round-off of the dropped
+    # eigenvalues (else the reference's weighted inverse would keep them)
+    if r and task_rcond >= 0.0 and (how == 0 or (how == 1 and task_rcond >= DEPENDENT_LEVEL_MIN_RCOND)):
         inv_f, inv_inf = 0.0, 0.0
         for i in range(r):
             row = 0.0
