@@ -1,5 +1,5 @@
-"""The compiled dense linear algebra (``wbc.linalg_compiled``) against numpy/LAPACK and
-``wbc.linalg`` on seeded random matrices: each shortcut (a Householder QR by loops, a QR
+"""The compiled dense linear algebra (``wbc.linalg_compiled``, ``wbc.linalg_qr``) against
+numpy/LAPACK and ``wbc.linalg`` on seeded random matrices: each shortcut (a Householder QR by loops, a QR
 pseudo-inverse, a Cholesky weighted inverse) where it applies, and the decomposition it falls
 back to (SVD, eigh) where a spectrum sits at the cut, with the same result as the reference."""
 
@@ -10,6 +10,7 @@ import pytest
 
 from wbc import linalg
 from wbc import linalg_compiled as lc
+from wbc import linalg_qr as lq
 
 SEEDS = range(4)
 
@@ -62,16 +63,16 @@ def test_householder_qr_equals_numpy(shape, seed):
     signs of its rows; the complete Q's trailing columns span null(Aᵀ)."""
     m, n = shape
     A = np.random.default_rng(seed).standard_normal(shape)
-    R, V, beta = lc.householder(A)
-    Q = lc.q_columns(V, beta, 0, m)
+    R, V, beta = lq.householder(A)
+    Q = lq.q_columns(V, beta, 0, m)
     np.testing.assert_allclose(Q.T @ Q, np.eye(m), atol=1e-14 * m)
     np.testing.assert_allclose(Q[:, :n] @ R, A, atol=1e-13 * np.abs(A).max())
     Rn = np.linalg.qr(A)[1]
     np.testing.assert_allclose(np.abs(R), np.abs(Rn), atol=1e-12 * np.abs(Rn).max())
     assert np.allclose(np.tril(R, -1), 0.0)
-    np.testing.assert_allclose(A.T @ lc.q_columns(V, beta, n, m), 0.0, atol=1e-13 * np.abs(A).max())
+    np.testing.assert_allclose(A.T @ lq.q_columns(V, beta, n, m), 0.0, atol=1e-13 * np.abs(A).max())
     if m > n:
-        N = lc.left_null(A)
+        N = lq.left_null(A)
         assert N.shape == (m, m - n)
         np.testing.assert_allclose(N.T @ N, np.eye(m - n), atol=1e-13)
         np.testing.assert_allclose(A.T @ N, 0.0, atol=1e-13 * np.abs(A).max())
@@ -89,15 +90,15 @@ def test_householder_thin_q_of_an_ill_conditioned_basis(seed):
     Vt, _ = np.linalg.qr(rng.standard_normal((6, 6)))
     for cond in (1e1, 1e8):
         Y = (U * np.logspace(0, -np.log10(cond), 6)) @ Vt
-        _, V, beta = lc.householder(Y)
-        Q = lc.q_columns(V, beta, 0, 6)
+        _, V, beta = lq.householder(Y)
+        Q = lq.q_columns(V, beta, 0, 6)
         np.testing.assert_allclose(Q.T @ Q, np.eye(6), atol=1e-14)
         np.testing.assert_allclose(Q @ (Q.T @ Y), Y, atol=1e-14 * np.abs(Y).max())
         P = U @ U.T if cond < 1e3 else (lambda Qn: Qn @ Qn.T)(np.linalg.qr(Y)[0])
         np.testing.assert_allclose(Q @ Q.T, P, atol=1e-12 if cond < 1e3 else 1e-7)
         Y1 = Y @ np.linalg.inv(np.linalg.qr(Y)[1])  # Y R⁻¹: not orthonormal to 1e-14 at κ = 1e8
         assert cond < 1e3 or np.abs(Y1.T @ Y1 - np.eye(6)).max() > 1e-12
-        ok, Qc = lc.chol_qr(np.ascontiguousarray(Y))  # two Cholesky-QR passes: only the well-conditioned one
+        ok, Qc = lq.chol_qr(np.ascontiguousarray(Y))  # two Cholesky-QR passes: only the well-conditioned one
         assert ok == (cond < 1e3)
         if ok:
             np.testing.assert_allclose(Qc.T @ Qc, np.eye(6), atol=1e-14)
@@ -112,12 +113,12 @@ def test_upper_inverse_equals_numpy(seed):
     R = np.triu(rng.standard_normal((29, 29))) + 4.0 * np.eye(29)
     R[np.triu(rng.random((29, 29)) < 0.3, 1)] = 0.0
     ref = np.linalg.inv(R)
-    Ri = lc.upper_inverse(R)
+    Ri = lq.upper_inverse(R)
     np.testing.assert_allclose(Ri, ref, atol=1e-13 * np.abs(ref).max())
     assert np.array_equal(Ri, np.triu(Ri))
     S = R.copy()
     S[5, 5] = 0.0
-    assert not np.all(np.isfinite(lc.upper_inverse(S)))
+    assert not np.all(np.isfinite(lq.upper_inverse(S)))
 
 
 @pytest.mark.parametrize("seed", SEEDS)
@@ -127,9 +128,9 @@ def test_pivoted_householder_reveals_the_rank(seed):
     where the dependent columns are)."""
     rng = np.random.default_rng(seed)
     A = rng.standard_normal((18, 4)) @ rng.standard_normal((4, 12))
-    R, V, beta, piv = lc.householder_pivoted(A)
+    R, V, beta, piv = lq.householder_pivoted(A)
     assert sorted(piv) == list(range(12))
-    Q = lc.q_columns(V, beta, 0, 12)
+    Q = lq.q_columns(V, beta, 0, 12)
     np.testing.assert_allclose(Q @ R, A[:, piv], atol=1e-13 * np.abs(A).max())
     d = np.abs(np.diag(R))
     assert np.all(d[1:] <= d[:-1] * (1 + 1e-12))
@@ -163,7 +164,7 @@ def test_null_space_equals_the_svd_basis(seed):
                              for s in (np.r_[np.ones(7), 1.2e-9], np.r_[np.ones(7), 0.8e-9])]
     dims = []
     for k, M in enumerate(cases):
-        N = lc.null_space(M, rtol)
+        N = lq.null_space(M, rtol)
         P, dim = _null_projector(M, rtol)
         dims.append(N.shape[1])
         assert N.shape == (M.shape[1], dim)
@@ -179,10 +180,10 @@ def test_null_space_equals_the_svd_basis(seed):
     Vs, _ = np.linalg.qr(rng.standard_normal((6, 6)))
     M = np.ascontiguousarray((Us * np.array([1.0, 3e-8, 1e-10])) @ Vs[:3])
     P, dim = _null_projector(M, rtol)
-    N = lc.null_space(M, rtol)
+    N = lq.null_space(M, rtol)
     assert N.shape[1] == dim == 4
     np.testing.assert_allclose(N @ N.T, P, atol=1e-12)
-    assert lc.null_space(np.zeros((0, 5)), rtol).shape == (5, 5)  # no rows: everything is free
+    assert lq.null_space(np.zeros((0, 5)), rtol).shape == (5, 5)  # no rows: everything is free
 
 
 @pytest.mark.parametrize("shape", [(4, 6), (6, 4), (6, 6)])
@@ -196,10 +197,10 @@ def test_pinv_equals_the_svd_pseudo_inverse(shape, seed):
     p = min(shape)
     for s in (np.logspace(0, -3, p), np.r_[np.ones(p - 1), 1e-12], np.r_[np.ones(p - 1), 2e-8]):
         M = np.ascontiguousarray((U[:, :p] * s) @ Vt[:p])
-        ok, _ = lc.qr_pinv(M, 1e-8, -1.0)
+        ok, _ = lq.qr_pinv(M, 1e-8, -1.0)
         assert ok == (s.min() > 1e-7)  # the shortcut only where every value clearly clears the cut
         for ref in (-1.0, 10.0):
-            mine = lc.pinv(M, 1e-8, ref)
+            mine = lq.pinv(M, 1e-8, ref)
             want = linalg.pinv(M, 1e-8, None if ref < 0 else ref)
             np.testing.assert_allclose(mine, want, atol=1e-9 * max(1.0, np.abs(want).max()))
 
@@ -312,7 +313,7 @@ def test_pinv_between_bounds_equals_the_exact_cut(seed):
     ref = 3.0
     for s, clear in ((np.array([2.0, 1.0, 0.5, 1e-17]), True), (np.array([2.0, 1.0, 2.5e-8, 0.0]), False)):
         M = np.ascontiguousarray((U * s) @ Vt)
-        ok, P = lc.pinv_between(M, 1e-8, ref / 2, ref * 2)
+        ok, P = lq.pinv_between(M, 1e-8, ref / 2, ref * 2)
         assert ok == clear
         if ok:
             want = linalg.pinv(M, 1e-8, ref)

@@ -5,7 +5,8 @@ task dynamics (15)-(18), (21), (23), and W⁺ of (27) without an eigen-decomposi
 (:func:`first_solve`) and builds its :class:`~.analytic_limits.StepTerms` from it; step 6 (the
 torque limits) is then the same code as the reference path's (``fast=False``, which builds the
 terms with ``wbc.dynamics`` and takes W⁺ from ``wbc.linalg.pinv_sym``). The two are pinned equal
-by ``tests/test_analytic_fast.py``. The dense linear algebra is ``wbc.linalg_compiled``'s.
+by ``tests/test_analytic_fast.py``. The dense linear algebra is ``wbc.linalg_compiled``'s and
+``wbc.linalg_qr``'s.
 
 Factorisations, each done once per step, all by compiled loops (no LAPACK call on the usual
 path): A's factor along the kinematic tree (``RobotModel.dof_tree``: A = Lᵀ L without fill-in)
@@ -17,7 +18,7 @@ pseudo-inverse where neither decides, as ``wbc.linalg.spd_inverse_solve``'s); Ho
 Jc,b (m, n_base) and of Jc,uᵀ N (k, z); a Cholesky of W + Z Zᵀ; in the motion torque, a Cholesky
 (or that pivoted Cholesky) of each level's X W⁺ Xᵀ and a QR of the internal-force rows, each only
 where exact bounds show every eigenvalue or singular value clear of its cut
-(``wbc.linalg_compiled.weighted_inverse``, ``psd_pinv_clear``, ``pinv``; else the
+(``wbc.linalg_compiled.weighted_inverse``, ``psd_pinv_clear``, ``wbc.linalg_qr.pinv``; else the
 eigen-decomposition or SVD that the reference uses).
 
 W⁺ by one Cholesky. With Γ = Sᵀτ and Φ = A⁻¹ (I − Pc) (10), Φ x = 0 exactly for x in range(Jcᵀ)
@@ -65,24 +66,27 @@ from ..linalg_compiled import (
     RANK_MARGIN,
     chol,
     chol_inverse,
+    psd_top_bound,
+    rows_matmul,
+    spd_inverse_how,
+    sym_sub_product,
+    tree_inverse,
+    weighted_inverse,
+    weighted_inverse_top,
+)
+from ..linalg_qr import (
     chol_qr,
     diag_ratio_ok,
     householder,
     left_null,
     pinv,
     pinv_between,
-    psd_top_bound,
     q_columns,
     qr_pinv,
     reflect_rows,
-    rows_matmul,
-    spd_inverse_how,
-    sym_sub_product,
-    tree_inverse,
     upper_inverse,
-    weighted_inverse,
-    weighted_inverse_top,
 )
+from .analytic_clamp import clamp
 
 # Every kernel is compiled with error_model="numpy": a division by zero gives inf/NaN (caught as
 # a non-finite torque, a failure status), never a Python exception out of the control loop.
@@ -303,7 +307,7 @@ def w_pinv(W, Jc, nb, rank_tol):  # pragma: no cover - compiled
 def _lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
     """(ok, Y⁺ r (n,)) of Y (k, n) whose null space has the orthonormal basis Zn (n, z) (cut at
     rcond · its largest singular value, as ``np.linalg.pinv``): the least-squares solution in
-    null(Y)⊥ = range(B) (B: :func:`~wbc.linalg_compiled.left_null` of Zn) by a QR of Y B. ``ok`` False where the split
+    null(Y)⊥ = range(B) (B: :func:`~wbc.linalg_qr.left_null` of Zn) by a QR of Y B. ``ok`` False where the split
     of Y's singular values at the cut is not clear (by ``RANK_MARGIN``, with σ_min(Y B) >=
     1/‖R⁻¹‖_F, σ_max <= ‖R‖_F, σ_max >= ‖R‖_F/√p): the caller takes the SVD pseudo-inverse."""
     n = Y.shape[1]
@@ -426,57 +430,6 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
             P = pinv(CGZ, internal_rcond, -1.0)
         z = z + N @ (P @ (-(Ci @ (f_task + GZ @ z))))
     return tau + Z @ z
-
-
-@njit(cache=True, error_model="numpy")
-def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol, rcond):  # pragma: no cover
-    """``AnalyticController._clamp`` compiled: the reaction-force control (35)-(40) by an active set
-    over the condition rows C f <= d (C (n, m), d (n,), fz_col (n,) each row's normal-force column)
-    of the wrenches f = G τ + f0 (9), with the strict levels X (r, k) compensated in the clamp's
-    null space; W (k, k) (27). Returns (τ (k,), active rows, max |X Δτ|)."""
-    f = G @ tau + f0
-    n = C.shape[0]
-    k = W.shape[0]
-    inset = np.empty(n)
-    active = np.zeros(n, dtype=np.bool_)
-    viol = C @ f - d
-    for i in range(n):
-        inset[i] = margin * abs(C[i, fz_col[i]]) * max(f[fz_col[i]], 0.0)
-        active[i] = viol[i] > viol_tol
-    if not active.any():
-        return tau, 0, 0.0
-    Q = W + reg * max(np.trace(W) / k, 1e-12) * np.eye(k)
-    Lq = np.empty((k, k))
-    if chol(Q, Lq)[0] > 0.0:  # W is PSD: Q is positive definite
-        Qinv = chol_inverse(Lq)
-    else:
-        Qinv = np.ascontiguousarray(np.linalg.inv(Q))
-    X_G = X @ Qinv @ X.T  # the unprojected levels' X Q⁻¹ Xᵀ: its top eigenvalue the reference below
-    CG = C @ G
-    f_task = G @ tau + f0
-    tau_new = tau
-    for _ in range(iters):
-        idx = np.flatnonzero(active)
-        A = np.ascontiguousarray(CG[idx])
-        resid = d[idx] - inset[idx] - C[idx] @ f_task
-        A_s = weighted_inverse(A, Qinv, rcond, -1.0)  # (39)
-        dtau = A_s @ resid  # (40)
-        if X.shape[0]:
-            # N1 = I − A# A, the clamp's null space, applied and not formed: X N1 and N1 y
-            XN = X - (X @ A_s) @ A
-            y = weighted_inverse_top(XN, Qinv, rcond, X_G) @ (-(X @ dtau))
-            dtau = dtau + y - A_s @ (A @ y)
-        tau_new = tau + dtau
-        viol = C @ (G @ tau_new + f0) - d
-        newly = False
-        for i in range(n):
-            if viol[i] > new_tol and not active[i]:
-                active[i] = True
-                newly = True
-        if not newly:
-            break
-    err = np.max(np.abs(X @ (tau_new - tau))) if X.shape[0] else 0.0
-    return tau_new, int(active.sum()), err
 
 
 @njit(cache=True, error_model="numpy")

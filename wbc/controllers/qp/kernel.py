@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from ...internal_forces import va_axes
-from ...linalg_compiled import null_space
+from ...linalg_qr import null_space
 from ...solvers.elimination import lu_reduce
 from .config import COINCIDENT, COINCIDENT_SQ, RANK_TOL
 
