@@ -259,13 +259,15 @@ def test_pivoted_pseudo_inverse_equals_the_eigen_one(seed):
         assert ok and B.shape == (n, rank)
         _, want = linalg.spd_inverse_solve(G, np.eye(n), 1e-8)
         np.testing.assert_allclose(B @ B.T, want, atol=1e-10 * np.abs(want).max())
-        np.testing.assert_allclose(lc.spd_inverse(G, 1e-8, 0.0), want, atol=1e-10 * np.abs(want).max())
+        inv, how = lc.spd_inverse(G, 1e-8, 0.0)
+        np.testing.assert_allclose(inv, want, atol=1e-10 * np.abs(want).max())
+        assert rank == n or how == 1  # dependent rows: the clear deficiency, not the eigen-decomposition
     Q = np.linalg.qr(rng.standard_normal((8, 8)))[0]
     for small in (1e-11, 1e-8, 3e-8):  # below the cut but above round-off; at it; just above it
         G = (Q * np.r_[np.ones(7), small]) @ Q.T
         assert not lc.psd_pinv_clear(G, 1e-8, 1.0, 1.0)[0]
         _, want = linalg.spd_inverse_solve(G, np.eye(8), 1e-8)
-        np.testing.assert_allclose(lc.spd_inverse(G, 1e-8, 0.0), want, atol=1e-9 * np.abs(want).max())
+        np.testing.assert_allclose(lc.spd_inverse(G, 1e-8, 0.0)[0], want, atol=1e-9 * np.abs(want).max())
     Minv = _spd(rng, 32, 1e4)
     X = _dependent_rows(rng, 9, 7, 32)
     mine = lc.weighted_inverse(X, Minv, 1e-6, -1.0)

@@ -206,17 +206,11 @@ def sym_sub_product(S, A, B):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def spd_inverse(M, rcond, scale):  # pragma: no cover - compiled
-    """M⁺ (n, n) of a symmetric PSD M: by Cholesky when its pivots pass the test of
-    ``wbc.linalg.spd_inverse_solve`` (with ``scale`` its ``ref``), else by an eigen-decomposition
-    dropping eigenvalues at or below rcond · max(largest, scale)."""
-    return spd_inverse_how(M, rcond, scale)[0]
-
-
-@njit(cache=True, error_model="numpy")
-def spd_inverse_how(M, rcond, scale):  # pragma: no cover - compiled
-    """(:func:`spd_inverse`'s M⁺, how: 0 M⁻¹ by the Cholesky test (every eigenvalue kept), 1 by a
-    clear rank deficiency (:func:`psd_pinv_clear`: the dropped eigenvalues at round-off), 2 by the
-    eigen-decomposition)."""
+    """(M⁺ (n, n), how) of a symmetric PSD M: by Cholesky when its pivots pass the test of
+    ``wbc.linalg.spd_inverse_solve`` (with ``scale`` its ``ref``; how 0: M⁻¹, every eigenvalue
+    kept), by a clear rank deficiency (:func:`psd_pinv_clear`, the dropped eigenvalues at
+    round-off; how 1), else by an eigen-decomposition dropping eigenvalues at or below
+    rcond · max(largest, scale) (how 2)."""
     n = M.shape[0]
     L = np.empty((n, n))
     dmin, dmax = chol(M, L)

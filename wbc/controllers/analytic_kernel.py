@@ -68,7 +68,7 @@ from ..linalg_compiled import (
     chol_inverse,
     psd_top_bound,
     rows_matmul,
-    spd_inverse_how,
+    spd_inverse,
     sym_sub_product,
     tree_inverse,
     weighted_inverse,
@@ -173,7 +173,7 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb, task_rcond=-1.
         for c in range(JAJc.shape[1]):
             acc += JAJcL[i, c] * JAJc[i, c]
         free[i] = acc
-    Lam, how = spd_inverse_how(Linv, TASK_LAMBDA_RCOND, free.max())  # (15)
+    Lam, how = spd_inverse(Linv, TASK_LAMBDA_RCOND, free.max())  # (15)
     JbarT = Lam @ JPhi  # (16)
     mu = JbarT @ b - Lam @ dJ  # (17)
     if AinvJcT.shape[1]:
