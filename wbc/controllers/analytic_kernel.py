@@ -481,8 +481,9 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     Y0 = np.zeros((0, k))  # the first level's J Φ Sᵀ where X W⁺ Xᵀ = Λ (motion_torque)
     for i in range(lev.shape[0] - 1):
         a, z = lev[i], lev[i + 1]
+        # ``clear`` is read of the first level only (the others: no bound to compute, task_rcond < 0)
         Xi, Fi, Yi, clear = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(Jt[a:z]), np.zeros(z - a),
-                                        rt[a:z], nb, rcond[0])
+                                        rt[a:z], nb, rcond[0] if i == 0 else -1.0)
         X[a:z] = Xi
         F[a:z] = Fi
         if i == 0 and clear and nz == m - nb:
