@@ -21,6 +21,7 @@ LAYERS: list[tuple[str, str]] = [
     ("wbc.errors", "base"),
     ("wbc.linalg", "base"),
     ("wbc.linalg_compiled", "base"),
+    ("wbc.linalg_qr", "base"),
     ("wbc.jit", "base"),
     ("wbc.robot", "model"),
     ("wbc.frames", "model"),
