@@ -86,25 +86,70 @@ def test_least_torque_wrenches_hold_the_robot(talos):
     assert fz[0] == pytest.approx(fz[1], rel=0.05)
 
 
-@pytest.mark.parametrize("seed", range(3))
-def test_least_torque_kkt_is_the_constrained_minimiser(seed):
-    """The compiled KKT solve against the null-space method in numpy (an independent route):
+def _null_space_minimiser(J, nb, w2, g, reg):
+    """The least-torque wrenches by the null-space method in numpy (an independent route):
     f = f_p + N y, f_p a particular solution of J_uᵀ f = g_u, N spanning null(J_uᵀ), y
     minimising the weighted torque cost plus the regularisation over N's span."""
-    from wbc.motion.forces import least_torque_kkt
-
-    rng = np.random.default_rng(seed)
-    m, nb, nv = 18, 6, 38
-    J, g = rng.standard_normal((m, nv)), rng.standard_normal(nv) * 50.0
-    w2, reg = rng.uniform(1e-5, 1e-3, nv - nb), rng.uniform(1e-7, 1e-3, m)
-    f = least_torque_kkt(J, nb, w2, g, reg)
     Ju, Ja = J[:, :nb], J[:, nb:]
     H = (Ja * w2) @ Ja.T + np.diag(reg)
     fp = np.linalg.lstsq(Ju.T, g[:nb], rcond=None)[0]
     N = np.linalg.svd(Ju.T)[2][nb:].T
     y = np.linalg.solve(N.T @ H @ N, N.T @ (Ja @ (w2 * g[nb:]) - H @ fp))
-    np.testing.assert_allclose(f, fp + N @ y, rtol=1e-9, atol=1e-9 * np.abs(f).max())
+    return fp + N @ y
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("base_cond", [1.0, 1e6])
+def test_least_torque_kkt_is_the_constrained_minimiser(seed, base_cond):
+    """The compiled KKT solve against the null-space method: on a well-held base (the Schur
+    complement's route) and on base columns of condition 1e6 (the Schur complement's condition
+    ~1e12, past 1 / SCHUR_MIN_RCOND: the whole system's LU; the KKT matrix's own condition ~1e10
+    sets the tolerance)."""
+    from wbc.motion.forces import SCHUR_MIN_RCOND, least_torque_kkt
+
+    rng = np.random.default_rng(seed)
+    m, nb, nv = 18, 6, 38
+    J, g = rng.standard_normal((m, nv)), rng.standard_normal(nv) * 50.0
+    U, _, Vt = np.linalg.svd(J[:, :nb], full_matrices=False)
+    J[:, :nb] = U @ np.diag(np.geomspace(1.0, 1.0 / base_cond, nb)) @ Vt
+    w2, reg = rng.uniform(1e-5, 1e-3, nv - nb), rng.uniform(1e-7, 1e-3, m)
+    Ju = J[:, :nb]
+    S = Ju.T @ np.linalg.solve((J[:, nb:] * w2) @ J[:, nb:].T + np.diag(reg), Ju)
+    assert (np.linalg.cond(S) > 1.0 / SCHUR_MIN_RCOND) == (base_cond > 1.0)  # both routes taken
+    f = least_torque_kkt(J, nb, w2, g, reg)
+    ref = _null_space_minimiser(J, nb, w2, g, reg)
+    tol = 1e-9 if base_cond == 1.0 else 1e-5  # the problem's own condition
+    np.testing.assert_allclose(f, ref, rtol=tol, atol=tol * np.abs(ref).max())
     np.testing.assert_allclose(Ju.T @ f, g[:nb], atol=1e-9 * np.abs(g).max())
+
+
+def test_least_torque_wrenches_regularise_by_ramp_and_kind(talos):
+    """least_torque_wrenches on a mixed set (a ramped sole, a line, a grasp point) equals the
+    null-space minimiser with the docstring's ε_c per row (written out here)."""
+    from wbc.contacts import LineContact, PointContact
+
+    r = talos
+    rng = np.random.default_rng(4)
+    q = pin.randomConfiguration(r.model, -np.ones(r.nq) * 0.3, np.ones(r.nq) * 0.3)
+    q[:7] = r.q_nominal[:7]
+    r.update(q, rng.standard_normal(r.nv) * 0.1)
+    sole = PlaneContact(r.foot("left"), *r.sole_size, mu=0.7)
+    line = LineContact(r.foot("right"), r.sole_size[0], mu=0.7)
+    grasp = PointContact(r.hand("left"), bilateral=True, f_max=100.0)
+    contacts = [sole, line, grasp]
+    for c, ramp in zip(contacts, (0.4, 1.0, 1.3), strict=True):  # a ramp past 1 counts as 1
+        c.anchor(r)
+        c.ramp = ramp
+    reg = []
+    for c in contacts:
+        e = 1e-7 + 1e-3 * (1.0 - min(c.ramp, 1.0))
+        extra = {"line": 1e-3, "plane": 3e-4}.get(c.kind, 0.0)
+        reg += [e] * 3 + [e + extra] * (c.dim - 3)
+    J = np.vstack([c.jacobian(r) for c in contacts])
+    ref = _null_space_minimiser(J, r.n_base, r.tau_max ** -2.0, r.g, np.array(reg))
+    ws = least_torque_wrenches(r, contacts)
+    assert [w.shape for w in ws] == [(6,), (5,), (3,)]
+    np.testing.assert_allclose(np.concatenate(ws), ref, rtol=1e-8, atol=1e-8 * np.abs(ref).max())
 
 
 def test_sliding_friction():

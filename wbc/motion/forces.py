@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from ..jit import warm
+from ..linalg_compiled import chol
 
 
 def lighter_foot_share(zmp: np.ndarray, p_left: np.ndarray, p_right: np.ndarray) -> tuple[str, float]:
@@ -71,17 +72,15 @@ def least_torque_wrenches(robot, contacts) -> list[np.ndarray]:
     J_uᵀ f = g_u (a KKT system, :func:`least_torque_kkt`), at the robot model's current state.
     ε_c = 1e-7 + 1e-3 (1 − ramp) grows as contact c's transition ramp goes to zero, so a contact
     being made or broken takes little load; a line contact's moments (roll along the line, yaw) get
-    1e-3 more and a unilateral plane contact's moments 3e-4 more (keep the CoP off the edges).
-    The solve is compiled: call :func:`warm_up` at the behaviour's setup.
+    1e-3 more and a unilateral plane contact's moments 3e-4 more (keep the CoP off the edges)
+    (:func:`_regularisation`). The solve is compiled: call :func:`warm_up` at the behaviour's setup.
     """
     r = robot
     J = np.concatenate([c.jacobian(r) for c in contacts])  # (m, nv): each contact's (dim, nv) rows
-    reg: list[float] = []  # one entry a row of f, as Python floats (numpy's per-contact arrays cost more)
-    for c in contacts:
-        e = 1e-7 + 1e-3 * (1.0 - min(max(c.ramp, 0.0), 1.0))
-        extra = 1e-3 if c.kind == "line" else 3e-4 if c.kind == "plane" and not c.bilateral else 0.0
-        reg += [e] * min(c.dim, 3) + [e + extra] * (c.dim - 3)
-    sol = least_torque_kkt(J, r.n_base, r.tau_max ** -2.0, r.g, np.array(reg))
+    # per contact (dim, ramp, moments' extra ε), as Python floats: the kernel spreads them over its rows
+    spec = np.array([(c.dim, c.ramp, 1e-3 if c.kind == "line" else 3e-4 if c.kind == "plane" and not c.bilateral
+                      else 0.0) for c in contacts], dtype=float).reshape(len(contacts), 3)
+    sol = _least_torque(J, r.n_base, r.tau_max, r.g, spec)
     out, o = [], 0
     for c in contacts:
         out.append(sol[o : o + c.dim])
@@ -90,42 +89,123 @@ def least_torque_wrenches(robot, contacts) -> list[np.ndarray]:
 
 
 @njit(cache=True, error_model="numpy")
+def _regularisation(spec, m):  # pragma: no cover - compiled
+    """reg (m,): per row of contact c (``spec[c]`` = (dim, ramp, extra)) ε_c = 1e-7 + 1e-3 (1 −
+    clip(ramp, 0, 1)), and ε_c + extra on its moment rows (those past the third)."""
+    reg = np.empty(m)
+    o = 0
+    for c in range(spec.shape[0]):
+        d = int(spec[c, 0])
+        e = 1e-7 + 1e-3 * (1.0 - min(max(spec[c, 1], 0.0), 1.0))
+        for k in range(d):
+            reg[o + k] = e + spec[c, 2] if k >= 3 else e
+        o += d
+    return reg
+
+
+@njit(cache=True, error_model="numpy")
+def _least_torque(J, nb, tau_max, g, spec):  # pragma: no cover - compiled
+    """:func:`least_torque_kkt` with w2 = τ_max⁻² (nv − nb,) and reg from the contacts' ``spec``
+    (:func:`_regularisation`)."""
+    return least_torque_kkt(J, nb, tau_max ** -2.0, g, _regularisation(spec, J.shape[0]))
+
+
+#: below this ratio of the Schur complement's smallest to largest Cholesky pivot (squared, about its
+#: condition number's inverse) :func:`least_torque_kkt` solves the whole KKT system by LU instead
+SCHUR_MIN_RCOND = 1e-8
+
+
+@njit(cache=True, error_model="numpy")
 def least_torque_kkt(J, nb, w2, g, reg):  # pragma: no cover - compiled
     """The stacked wrenches f (m,) minimising ‖(g_a − J_aᵀ f) ∘ √w2‖² + Σ reg_i f_i² subject to
-    J_uᵀ f = g_u: the KKT system [[H, J_u], [J_uᵀ, 0]] [f; λ] = [J_a (w2 ∘ g_a); g_u] with
-    H = J_a diag(w2) J_aᵀ + diag(reg). J (m, nv) the contacts' stacked rows, ``nb`` the base's
-    columns (J = [J_u J_a]), w2 (nv − nb,), g (nv,) the gravity torques [N·m], reg (m,)."""
+    J_uᵀ f = g_u: the KKT system [[H, J_u], [J_uᵀ, 0]] [f; λ] = [b; g_u] with
+    H = J_a diag(w2) J_aᵀ + diag(reg) and b = J_a (w2 ∘ g_a). J (m, nv) the contacts' stacked rows,
+    ``nb`` the base's columns (J = [J_u J_a]), w2 (nv − nb,), g (nv,) the gravity torques [N·m],
+    reg (m,) > 0.
+
+    By the Schur complement of H (positive definite): X = H⁻¹ J_u, y = H⁻¹ b, S = J_uᵀ X,
+    λ = S⁻¹ (J_uᵀ y − g_u), f = y − X λ; by LU of the whole system where S is singular or
+    ill-conditioned (contacts that leave the base free: :data:`SCHUR_MIN_RCOND`)."""
     m, nv = J.shape
+    sw = np.sqrt(w2)
+    Jw = np.ascontiguousarray(J[:, nb:]) * sw  # J_a diag(√w2): H and b by two BLAS products
+    H = Jw @ Jw.T
+    for i in range(m):
+        H[i, i] += reg[i]
+    rhs = Jw @ (sw * g[nb:])
+    L = np.empty((m, m))
+    if chol(H, L)[0] > 0.0:
+        R = np.empty((m, nb + 1))  # [J_u b], solved in place into [X y] (L Lᵀ x = r column by column)
+        for i in range(m):
+            for k in range(nb):
+                R[i, k] = J[i, k]
+            R[i, nb] = rhs[i]
+        for c in range(nb + 1):
+            for i in range(m):
+                s = R[i, c]
+                for p in range(i):
+                    s -= L[i, p] * R[p, c]
+                R[i, c] = s / L[i, i]
+            for i in range(m - 1, -1, -1):
+                s = R[i, c]
+                for p in range(i + 1, m):
+                    s -= L[p, i] * R[p, c]
+                R[i, c] = s / L[i, i]
+        S = np.empty((nb, nb))
+        lam = np.empty(nb)
+        for a in range(nb):
+            for b in range(a + 1):
+                s = 0.0
+                for i in range(m):
+                    s += J[i, a] * R[i, b]
+                S[a, b] = s
+                S[b, a] = s
+            s = -g[a]
+            for i in range(m):
+                s += J[i, a] * R[i, nb]
+            lam[a] = s
+        Ls = np.empty((nb, nb))
+        dmin, dmax = chol(S, Ls)
+        if dmin > 0.0 and dmin * dmin >= SCHUR_MIN_RCOND * dmax * dmax:
+            for i in range(nb):
+                s = lam[i]
+                for p in range(i):
+                    s -= Ls[i, p] * lam[p]
+                lam[i] = s / Ls[i, i]
+            for i in range(nb - 1, -1, -1):
+                s = lam[i]
+                for p in range(i + 1, nb):
+                    s -= Ls[p, i] * lam[p]
+                lam[i] = s / Ls[i, i]
+            f = np.empty(m)
+            for i in range(m):
+                s = R[i, nb]
+                for a in range(nb):
+                    s -= R[i, a] * lam[a]
+                f[i] = s
+            return f
+    # the whole system by LU
     n = m + nb
     K = np.zeros((n, n))
-    rhs = np.zeros(n)
+    b_full = np.zeros(n)
+    K[:m, :m] = H
     for i in range(m):
-        for j in range(i + 1):
-            s = 0.0
-            for k in range(nb, nv):
-                s += J[i, k] * w2[k - nb] * J[j, k]
-            K[i, j] = s
-            K[j, i] = s
-        K[i, i] += reg[i]
-        s = 0.0
-        for k in range(nb, nv):
-            s += J[i, k] * w2[k - nb] * g[k]
-        rhs[i] = s
+        b_full[i] = rhs[i]
         for k in range(nb):
             K[i, m + k] = J[i, k]
             K[m + k, i] = J[i, k]
     for k in range(nb):
-        rhs[m + k] = g[k]
-    return np.linalg.solve(K, rhs)[:m]
+        b_full[m + k] = g[k]
+    return np.linalg.solve(K, b_full)[:m]
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) :func:`least_torque_kkt`, saying so on a cold start: a
+    """Compile (or load from numba's cache) the least-torque solve, saying so on a cold start: a
     behaviour that calls :func:`least_torque_wrenches` calls this at its setup, outside the loop."""
     def run() -> None:
-        least_torque_kkt(np.eye(7), 6, np.ones(1), np.zeros(7), np.ones(7))  # a regular KKT system
+        _least_torque(np.eye(7)[:6], 6, np.ones(1), np.zeros(7), np.array([[6.0, 1.0, 0.0]]))  # a regular system
 
-    warm("the least-torque wrench targets", run, (least_torque_kkt,))
+    warm("the least-torque wrench targets", run, (_least_torque,))
 
 
 def sliding_friction(v_ref: np.ndarray, normal: np.ndarray, mu: float, fn: float, v0: float) -> np.ndarray:
