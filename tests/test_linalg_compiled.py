@@ -40,6 +40,24 @@ def test_cholesky_inverse_equals_numpy(seed):
     assert lc.chol(bad, L)[0] == 0.0
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_small_solve_equals_numpy(seed):
+    """Gaussian elimination with partial pivoting against LAPACK's: a random 6×6, one whose first
+    pivot is zero (a pivot row swap needed), a strided (transposed view) matrix, and an exactly
+    singular one (False, x untouched)."""
+    rng = np.random.default_rng(seed)
+    A, b = rng.standard_normal((6, 6)), rng.standard_normal(6)
+    A[0, 0] = 0.0 if seed % 2 else A[0, 0]
+    for M in (A, rng.standard_normal((6, 9))[:, :6].T):
+        x = np.empty(6)
+        assert lc.solve_small(M, b, x)
+        np.testing.assert_allclose(x, np.linalg.solve(M, b), rtol=1e-10, atol=1e-12)
+    S = A.copy()
+    S[3] = 2.0 * S[1]
+    x = np.full(6, 7.0)
+    assert not lc.solve_small(S[:, [0, 1, 2, 3, 4, 4]], b, x) and np.all(x == 7.0)
+
+
 @pytest.mark.parametrize("seed", SEEDS)
 def test_row_products_equal_numpy(seed):
     rng = np.random.default_rng(seed)

@@ -49,6 +49,40 @@ def chol(M, L):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def solve_small(A, b, x):  # pragma: no cover - compiled
+    """x (n,) solving A x = b for a small square A (n, n) by Gaussian elimination with partial
+    pivoting on a copy (no LAPACK call: numba's ``np.linalg.solve`` costs microseconds of copies
+    and checks at n = 6); False (x untouched) where a pivot is exactly zero."""
+    n = A.shape[0]
+    M = np.empty((n, n + 1))
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = A[i, j]
+        M[i, n] = b[i]
+    for c in range(n):
+        p = c
+        for i in range(c + 1, n):
+            if abs(M[i, c]) > abs(M[p, c]):
+                p = i
+        if M[p, c] == 0.0:
+            return False
+        if p != c:
+            for j in range(c, n + 1):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+        for i in range(c + 1, n):
+            f = M[i, c] / M[c, c]
+            if f != 0.0:
+                for j in range(c + 1, n + 1):
+                    M[i, j] -= f * M[c, j]
+    for i in range(n - 1, -1, -1):
+        s = M[i, n]
+        for j in range(i + 1, n):
+            s -= M[i, j] * x[j]
+        x[i] = s / M[i, i]
+    return True
+
+
+@njit(cache=True, error_model="numpy")
 def tri_inverse(L):  # pragma: no cover - compiled
     """L⁻¹ (n, n), lower triangular, of a lower triangular L (n, n) with a nonzero diagonal: row by
     row, each row a combination of the rows above (contiguous access)."""

@@ -27,6 +27,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from ..jit import warm
+from ..linalg_compiled import solve_small
 
 
 @intrinsic
@@ -178,7 +179,8 @@ def grasp_wrench(efc_id, efc_J, efc_force, ne, eq, jac, out):  # pragma: no cove
     if not found:
         out[:] = 0.0
         return False
-    out[:] = np.linalg.solve(np.ascontiguousarray(jac[:, :6].T), g)
+    if not solve_small(jac[:, :6].T, g, out):  # Jb6 is invertible: a zero pivot is a broken model
+        out[:] = np.nan
     return True
 
 
