@@ -58,6 +58,19 @@ def test_small_solve_equals_numpy(seed):
     assert not lc.solve_small(S[:, [0, 1, 2, 3, 4, 4]], b, x) and np.all(x == 7.0)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_cholesky_solve_in_place_equals_numpy(seed):
+    rng = np.random.default_rng(seed)
+    B = rng.standard_normal((12, 12))
+    M = B @ B.T + 1e-3 * np.eye(12)
+    L = np.empty((12, 12))
+    assert lc.chol(M, L)[0] > 0.0
+    b = rng.standard_normal(12)
+    x = b.copy()
+    lc.chol_solve_inplace(L, x)
+    np.testing.assert_allclose(x, np.linalg.solve(M, b), rtol=1e-9, atol=1e-9 * np.abs(x).max())
+
+
 @pytest.mark.parametrize("seed", SEEDS)
 def test_row_products_equal_numpy(seed):
     rng = np.random.default_rng(seed)

@@ -49,6 +49,23 @@ def chol(M, L):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def chol_solve_inplace(L, x):  # pragma: no cover - compiled
+    """x ← M⁻¹ x in place (x (n,) contiguous), M = L Lᵀ by its lower Cholesky factor L (n, n):
+    a forward and a backward substitution."""
+    n = L.shape[0]
+    for i in range(n):
+        s = x[i]
+        for p in range(i):
+            s -= L[i, p] * x[p]
+        x[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for p in range(i + 1, n):
+            s -= L[p, i] * x[p]
+        x[i] = s / L[i, i]
+
+
+@njit(cache=True, error_model="numpy")
 def solve_small(A, b, x):  # pragma: no cover - compiled
     """x (n,) solving A x = b for a small square A (n, n) by Gaussian elimination with partial
     pivoting on a copy (no LAPACK call: numba's ``np.linalg.solve`` costs microseconds of copies

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from ..jit import warm
-from ..linalg_compiled import chol
+from ..linalg_compiled import chol, chol_solve_inplace
 
 
 def lighter_foot_share(zmp: np.ndarray, p_left: np.ndarray, p_right: np.ndarray) -> tuple[str, float]:
@@ -126,7 +126,7 @@ def least_torque_kkt(J, nb, w2, g, reg):  # pragma: no cover - compiled
     By the Schur complement of H (positive definite): X = H⁻¹ J_u, y = H⁻¹ b, S = J_uᵀ X,
     λ = S⁻¹ (J_uᵀ y − g_u), f = y − X λ; by LU of the whole system where S is singular or
     ill-conditioned (contacts that leave the base free: :data:`SCHUR_MIN_RCOND`)."""
-    m, nv = J.shape
+    m = J.shape[0]
     sw = np.sqrt(w2)
     Jw = np.ascontiguousarray(J[:, nb:]) * sw  # J_a diag(√w2): H and b by two BLAS products
     H = Jw @ Jw.T
@@ -135,54 +135,33 @@ def least_torque_kkt(J, nb, w2, g, reg):  # pragma: no cover - compiled
     rhs = Jw @ (sw * g[nb:])
     L = np.empty((m, m))
     if chol(H, L)[0] > 0.0:
-        R = np.empty((m, nb + 1))  # [J_u b], solved in place into [X y] (L Lᵀ x = r column by column)
-        for i in range(m):
-            for k in range(nb):
-                R[i, k] = J[i, k]
-            R[i, nb] = rhs[i]
+        R = np.empty((nb + 1, m))  # rows [J_uᵀ; bᵀ], solved in place into [Xᵀ; yᵀ]
+        for k in range(nb):
+            R[k] = J[:, k]
+        R[nb] = rhs
         for c in range(nb + 1):
-            for i in range(m):
-                s = R[i, c]
-                for p in range(i):
-                    s -= L[i, p] * R[p, c]
-                R[i, c] = s / L[i, i]
-            for i in range(m - 1, -1, -1):
-                s = R[i, c]
-                for p in range(i + 1, m):
-                    s -= L[p, i] * R[p, c]
-                R[i, c] = s / L[i, i]
+            chol_solve_inplace(L, R[c])
         S = np.empty((nb, nb))
         lam = np.empty(nb)
         for a in range(nb):
             for b in range(a + 1):
                 s = 0.0
                 for i in range(m):
-                    s += J[i, a] * R[i, b]
+                    s += J[i, a] * R[b, i]
                 S[a, b] = s
                 S[b, a] = s
             s = -g[a]
             for i in range(m):
-                s += J[i, a] * R[i, nb]
+                s += J[i, a] * R[nb, i]
             lam[a] = s
         Ls = np.empty((nb, nb))
         dmin, dmax = chol(S, Ls)
         if dmin > 0.0 and dmin * dmin >= SCHUR_MIN_RCOND * dmax * dmax:
-            for i in range(nb):
-                s = lam[i]
-                for p in range(i):
-                    s -= Ls[i, p] * lam[p]
-                lam[i] = s / Ls[i, i]
-            for i in range(nb - 1, -1, -1):
-                s = lam[i]
-                for p in range(i + 1, nb):
-                    s -= Ls[p, i] * lam[p]
-                lam[i] = s / Ls[i, i]
-            f = np.empty(m)
-            for i in range(m):
-                s = R[i, nb]
-                for a in range(nb):
-                    s -= R[i, a] * lam[a]
-                f[i] = s
+            chol_solve_inplace(Ls, lam)
+            f = R[nb].copy()
+            for a in range(nb):
+                for i in range(m):
+                    f[i] -= lam[a] * R[a, i]
             return f
     # the whole system by LU
     n = m + nb
