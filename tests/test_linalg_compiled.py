@@ -59,6 +59,20 @@ def test_small_solve_equals_numpy(seed):
 
 
 @pytest.mark.parametrize("seed", range(3))
+def test_inverse_eigenvalue_bound_brackets_the_smallest(seed):
+    """inv_eig_low(B) = 1/min(‖B‖_F, ‖B‖_∞) lies between 1/(√n λ_max(B)) and 1/λ_max(B): a lower
+    bound of B⁻¹'s smallest eigenvalue, within √n of it (a PSD B, and a singular one)."""
+    rng = np.random.default_rng(seed)
+    for rank in (9, 5):
+        C = rng.standard_normal((9, rank))
+        B = C @ C.T
+        top = np.linalg.eigvalsh(B)[-1]
+        low = lc.inv_eig_low(B)
+        assert 1.0 / (3.0 * top) * (1 - 1e-12) <= low <= 1.0 / top * (1 + 1e-12)
+    assert lc.inv_eig_low(np.zeros((3, 3))) == pytest.approx(1e300)
+
+
+@pytest.mark.parametrize("seed", range(3))
 def test_cholesky_solve_in_place_equals_numpy(seed):
     rng = np.random.default_rng(seed)
     B = rng.standard_normal((12, 12))

@@ -20,7 +20,6 @@ from .linalg import CHOL_PIVOT_MARGIN, INERTIA_RCOND, TINY
 RANK_MARGIN = 4.0
 
 
-
 @njit(cache=True, error_model="numpy", fastmath={"reassoc"})
 def chol(M, L):  # pragma: no cover - compiled
     """Lower Cholesky factor L (n, n) of M (n, n) in place (upper part zeroed); returns
@@ -300,6 +299,16 @@ def psd_top_bound(G):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def inv_eig_low(B):  # pragma: no cover - compiled
+    """1/min(‖B‖_F, ‖B‖_∞) of a symmetric B (n, n): both norms bound B's largest eigenvalue, so this
+    is a lower bound of the smallest eigenvalue of B⁻¹ (of B⁺'s nonzero ones); 1/TINY for B = 0."""
+    b_inf = 0.0
+    for i in range(B.shape[0]):
+        b_inf = max(b_inf, np.sum(np.abs(B[i])))
+    return 1.0 / max(min(np.sqrt(np.sum(B * B)), b_inf), TINY)
+
+
+@njit(cache=True, error_model="numpy")
 def _weighted(X, Minv, rcond, ref, G0):  # pragma: no cover - compiled
     """:func:`weighted_inverse`, with the reference ``ref`` the largest eigenvalue of G0 (r0, r0)
     where G0 is not empty (computed only where the Cholesky shortcut does not decide)."""
@@ -312,10 +321,7 @@ def _weighted(X, Minv, rcond, ref, G0):  # pragma: no cover - compiled
     Lg = np.empty((r, r))
     if chol(G, Lg)[0] > 0.0:  # every eigenvalue clearly kept: (X M⁻¹ Xᵀ)⁻¹ by its Cholesky factor
         Gi = chol_inverse(Lg)
-        inv_inf = 0.0
-        for i in range(r):
-            inv_inf = max(inv_inf, np.sum(np.abs(Gi[i])))
-        low = 1.0 / max(min(np.sqrt(np.sum(Gi * Gi)), inv_inf), TINY)  # <= the smallest eigenvalue
+        low = inv_eig_low(Gi)  # <= the smallest eigenvalue
         top = psd_top_bound(G0 if G0.shape[0] else G) if (G0.shape[0] or ref < 0) else ref  # >= the cut's reference
         if np.isfinite(low) and low > RANK_MARGIN * rcond * max(top, TINY):
             return MX @ Gi
@@ -433,10 +439,7 @@ def psd_pinv_clear(M, rcond, t_lo, t_hi):  # pragma: no cover - compiled
     if not chol(C, Lc)[0] > 0.0:
         return False, L
     Ci = chol_inverse(Lc)
-    inv_inf = 0.0
-    for i in range(r):
-        inv_inf = max(inv_inf, np.sum(np.abs(Ci[i])))
-    low = 1.0 / max(min(np.sqrt(np.sum(Ci * Ci)), inv_inf), TINY)
+    low = inv_eig_low(Ci)
     if not (np.isfinite(low) and low > RANK_MARGIN * rcond * max(t_hi, TINY)):
         return False, L
     return True, L @ Ci

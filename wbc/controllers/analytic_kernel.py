@@ -66,6 +66,7 @@ from ..linalg_compiled import (
     RANK_MARGIN,
     chol,
     chol_inverse,
+    inv_eig_low,
     psd_top_bound,
     rows_matmul,
     spd_inverse,
@@ -155,11 +156,12 @@ def contact_terms(A, b, g, Jc, dJc, nb, tree=None):  # pragma: no cover - compil
 def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb, task_rcond=-1.0):  # pragma: no cover - compiled
     """(X (r, k), F (r,), Y (r, k), clear) of a strict level with stacked J (r, nv), J̇v, f* (r,): Λ, J̄ᵀ,
     μ, p (15)-(18) as ``wbc.dynamics.task_dynamics`` computes them, F = Λ f* + μ + p (21), X = J̄ᵀ Sᵀ
-    (23); Y = J Φ Sᵀ (X = Λ Y) and ``clear``: whether Λ = (J Φ Jᵀ)⁺ by the Cholesky test or a clear
+    (23); where ``task_rcond`` >= 0 (else Y has no rows and ``clear`` is False), Y = J Φ Sᵀ
+    (X = Λ Y) and ``clear``: whether Λ = (J Φ Jᵀ)⁺ by the Cholesky test or a clear
     rank deficiency (its dropped eigenvalues at round-off: dependent rows; then only where
     ``task_rcond`` >= ``wbc.linalg.DEPENDENT_LEVEL_MIN_RCOND``) and every nonzero
     eigenvalue of Λ clears RANK_MARGIN times the cut ``task_rcond`` (relative to its largest) of
-    the weighted inverse (29) (False where ``task_rcond`` < 0), by λ_min⁺(Λ) >= 1/min(‖Λ⁻¹‖_F,
+    the weighted inverse (29), by λ_min⁺(Λ) >= 1/min(‖Λ⁻¹‖_F,
     ‖Λ⁻¹‖_∞) and λ_max(Λ) <= :func:`~wbc.linalg_compiled.psd_top_bound` (:func:`motion_torque`)."""
     JPhi = rows_matmul(J, Phi)  # J A⁻¹ (I − Pc)
     r = J.shape[0]
@@ -181,18 +183,13 @@ def level_terms(Phi, AinvJcT, Lambda_c, dJc, b, g, J, dJ, fs, nb, task_rcond=-1.
     p = JbarT @ g  # (18)
     F = Lam @ fs + mu + p  # (21)
     X = np.ascontiguousarray(JbarT[:, nb:])  # (23)
+    if task_rcond < 0.0:  # not asked: no Y, no bound
+        return X, F, np.zeros((0, X.shape[1])), False
     clear = False
     # a clear rank deficiency (how 1) only where the cut is far above the round-off of the dropped
     # eigenvalues (else the reference's weighted inverse would keep them)
-    if r and task_rcond >= 0.0 and (how == 0 or (how == 1 and task_rcond >= DEPENDENT_LEVEL_MIN_RCOND)):
-        inv_f, inv_inf = 0.0, 0.0
-        for i in range(r):
-            row = 0.0
-            for c in range(r):
-                inv_f += Linv[i, c] * Linv[i, c]
-                row += abs(Linv[i, c])
-            inv_inf = max(inv_inf, row)
-        low = 1.0 / max(min(np.sqrt(inv_f), inv_inf), TINY)
+    if r and (how == 0 or (how == 1 and task_rcond >= DEPENDENT_LEVEL_MIN_RCOND)):
+        low = inv_eig_low(Linv)  # <= Λ's smallest nonzero eigenvalue
         clear = np.isfinite(low) and low > RANK_MARGIN * task_rcond * max(psd_top_bound(Lam), TINY)
     return X, F, np.ascontiguousarray(JPhi[:, nb:]), clear
 
@@ -481,7 +478,7 @@ def first_solve(A, b, g, Jc, dJc, nb, Jt, rt, lev, post, Cf, tf, Ci, C, d, fz_co
     Y0 = np.zeros((0, k))  # the first level's J Φ Sᵀ where X W⁺ Xᵀ = Λ (motion_torque)
     for i in range(lev.shape[0] - 1):
         a, z = lev[i], lev[i + 1]
-        # ``clear`` is read of the first level only (the others: no bound to compute, task_rcond < 0)
+        # Y and ``clear`` are read of the first level only (the others are not asked: task_rcond < 0)
         Xi, Fi, Yi, clear = level_terms(Phi, AJ, Lc, dJc, b, g, np.ascontiguousarray(Jt[a:z]), np.zeros(z - a),
                                         rt[a:z], nb, rcond[0] if i == 0 else -1.0)
         X[a:z] = Xi
