@@ -378,7 +378,7 @@ class WipeWindow(HumanoidBehaviour):
         zmp = self._plan_zmp  # (self.com_a if k == 0 else self.com_b).zmp_at(t), from _com
         f = self.mass * (np.asarray(com_acc, float) + np.array([0.0, 0.0, GRAVITY]))
         if self.hand_force.active:
-            f = f - r.placement(self.hand_frame).rotation @ self.hand_force.wrench[:3]
+            f = f - r.world_rotation(self.hand_frame) @ self.hand_force.wrench[:3]
         side, w = double_support_split(r, zmp, f)
         ft = self.split_tasks[side]
         ft.set_reference(w)
@@ -397,12 +397,11 @@ class WipeWindow(HumanoidBehaviour):
         self.posture_task.ref_pos[self.arm_idx] = qa
         self.posture_task.ref_vel[self.arm_idx] = dqa
         self.posture_task.ref_acc[self.arm_idx] = ddqa
-        M = r.placement(self.hand_frame)
+        p_now, R_now = r.world_position(self.hand_frame), r.world_rotation(self.hand_frame)  # this step's (views)
         if self.t_contact is None:
             if self._raise is None:
-                self._raise = PoseMinJerk(M.translation, M.rotation, self.p_pre, self.R_hand, self.t_raise,
-                                           self.raise_time)
-            reached = M.translation @ -self.normal >= self.wall_x - self.contact_tol
+                self._raise = PoseMinJerk(p_now, R_now, self.p_pre, self.R_hand, self.t_raise, self.raise_time)
+            reached = p_now @ -self.normal >= self.wall_x - self.contact_tol
             if t >= self.t_approach and (reached or t >= self.t_make_latest):
                 self._make_contact(t)
             else:
@@ -432,15 +431,15 @@ class WipeWindow(HumanoidBehaviour):
         p_ref = p0 + np.array([0.0, float(dy_w[0]) + float(dy_s), 0.0])
         v_ref = np.array([0.0, float(vy_w[0]) + float(vy_s), 0.0])
         a_ref = np.array([0.0, float(ay_w[0]) + float(ay_s), 0.0])
-        p_ref[0] = M.translation[0]  # along the normal: force control, no position servo
-        R_ref = M.rotation if point else self.R_hand
+        p_ref[0] = p_now[0]  # along the normal: force control, no position servo
+        R_ref = R_now if point else self.R_hand
         self.hand.set_reference(pin.SE3(R_ref, p_ref), linear6(v_ref), linear6(a_ref))
         fn = self._fn(t)[0]
         f = np.zeros(self.hand.dim)
         f[2] = fn
         if self.friction_feedforward:
             ft_world = sliding_friction(v_ref, self.normal, self.window_friction, fn, self.friction_v0)
-            f[:2] = (M.rotation.T @ ft_world)[:2]
+            f[:2] = (R_now.T @ ft_world)[:2]
         self.hand_force.set_reference(f)
         self.hand_force.active = True
 

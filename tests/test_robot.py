@@ -363,6 +363,47 @@ def test_update_caches_are_per_step(robot, random_state, compiled):
         np.testing.assert_array_equal(x, now[k] if compiled else values[k], err_msg=k)
 
 
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled-frames", "pinocchio-frames"])
+def test_world_position_and_rotation_are_pinocchios_placements(robot, random_state, compiled):
+    """world_position / world_rotation equal pinocchio's own updateFramePlacements (a separate
+    data) on seeded states, a frame first asked after several updates included; they are
+    read-only views of the current step; a copied robot and a robot whose data was renewed by a
+    frame added (wbc.motion.ik.add_frame) read their own data."""
+    import copy
+
+    from wbc.motion.ik import add_frame
+
+    robot = wbc.load_robot(robot.name, compiled_frames=compiled)
+    data = robot.model.createData()
+    frames = _frames(robot)
+    for seed in SEEDS:
+        q, v, _ = random_state(robot, seed)
+        robot.update(q, v)
+        pin.framesForwardKinematics(robot.model, data, q)
+        for f in frames[: 1 + seed * 2]:  # later seeds ask for frames the robot has not composed yet
+            M = data.oMf[robot.frame_id(f)]
+            np.testing.assert_array_equal(robot.world_position(f), M.translation)
+            np.testing.assert_array_equal(robot.world_rotation(f), M.rotation)
+    p = robot.world_position(frames[0])
+    with pytest.raises(ValueError):
+        p[0] = 1.0
+    q0, v0, _ = random_state(robot, 0)
+    robot.update(q0, v0)
+    now = robot.world_position(frames[0]).copy()
+    np.testing.assert_array_equal(p, now)  # the held view follows the step
+    twin = copy.deepcopy(robot)
+    q1, v1, _ = random_state(robot, 1)
+    twin.update(q1, v1)
+    np.testing.assert_array_equal(robot.world_position(frames[0]), now)
+    np.testing.assert_array_equal(twin.world_position(frames[0]), twin.world_placement(frames[0]).translation)
+    assert not np.array_equal(twin.world_position(frames[0]), now)
+    name = add_frame(robot, "test_tip", frames[0], np.array([0.0, 0.0, 0.05]))
+    robot.update(q1, v1)
+    for f in (name, frames[0]):
+        np.testing.assert_array_equal(robot.world_position(f), robot.world_placement(f).translation)
+        np.testing.assert_array_equal(robot.world_rotation(f), robot.world_placement(f).rotation)
+
+
 # --------------------------------------------------------------------------- errors
 def test_unknown_robot_lists_choices():
     with pytest.raises(UnknownNameError) as exc:

@@ -23,6 +23,7 @@ Two paths give the frame terms, selected by :meth:`RobotModel.use_compiled_frame
 
 from __future__ import annotations
 
+import ctypes
 import math
 from typing import NoReturn
 
@@ -130,6 +131,7 @@ class RobotModel:
         self._jac_cache: dict[tuple[int, int], np.ndarray] = {}
         self._drift_cache: dict[tuple[int, int], np.ndarray] = {}
         self._frames: FrameKernel | None = None
+        self._oMf: tuple[pin.Data, np.ndarray] | None = None  # (data, its oMf viewed as (nframes, 12))
         self.update(self.q, self.v)
         if compiled_frames or (compiled_frames is None and self.compiled_frames_supported):
             self.use_compiled_frames(True)
@@ -289,6 +291,7 @@ class RobotModel:
         """A copy or an unpickled robot: its model terms follow its own kernel's buffer (the
         kernel is rebuilt on the copied data, ``FrameKernel.__reduce__``)."""
         self.__dict__.update(state)
+        self._oMf = None  # a view of the original's data: made afresh on this robot's own
         if self._frames is not None:
             self._follow(self._frames)
 
@@ -384,6 +387,31 @@ class RobotModel:
             self._register(fid, None)
         return self.data.oMf[fid]
 
+    def world_position(self, frame: str | int) -> np.ndarray:
+        """(3,) the frame's origin in the world [m]: :meth:`world_placement`'s translation as a
+        read-only view of pinocchio's ``data.oMf`` (no SE3 wrapper made). Read it within the step."""
+        fid, view = self._placement_row(frame)
+        return view[fid, 9:] if view is not None else self.world_placement(fid).translation
+
+    def world_rotation(self, frame: str | int) -> np.ndarray:
+        """(3, 3) the frame's rotation in the world: :meth:`world_placement`'s rotation as a
+        read-only view of pinocchio's ``data.oMf`` (no SE3 wrapper made). Read it within the step."""
+        fid, view = self._placement_row(frame)
+        return view[fid, :9].reshape(3, 3).T if view is not None else self.world_placement(fid).rotation
+
+    def _placement_row(self, frame: str | int) -> tuple[int, np.ndarray | None]:
+        """(fid, ``data.oMf`` as a read-only (nframes, 12) view: per frame its column-major
+        rotation, then its translation), the frame registered on the compiled path as by
+        :meth:`world_placement`; the view is None where pinocchio's layout is not that one."""
+        fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        fk = self._frames
+        if fk is not None and not fk.has_frame(fid):
+            self._register(fid, None)
+        held = self._oMf
+        if held is None or held[0] is not self.data:  # (a frame added replaces the data: wbc.motion.ik)
+            held = self._oMf = (self.data, _se3_table(self.data.oMf))
+        return fid, held[1]
+
     @property
     def frame_kernel(self) -> FrameKernel | None:
         """The compiled path's frame kernel (None on the default path)."""
@@ -448,3 +476,18 @@ class RobotModel:
         return f"RobotModel({self.name!r}, nq={self.nq}, nv={self.nv}, na={self.na}, mass={self.mass:.2f} kg)"
 
 
+def _se3_table(placements) -> np.ndarray | None:
+    """pinocchio's vector of SE3 ``placements`` (data.oMf) as one read-only (n, 12) float64 view
+    (per element its column-major rotation, then its translation), or None where its elements
+    are not laid out so (contiguous, 12 doubles apart)."""
+    n = len(placements)
+    first, last = placements[0], placements[n - 1]
+    base = first.rotation.ctypes.data
+    if (first.translation.ctypes.data != base + 72 or last.rotation.ctypes.data != base + 96 * (n - 1)
+            or first.rotation.strides != (8, 24)):
+        return None
+    buf = (ctypes.c_double * (12 * n)).from_address(base)
+    buf._owner = placements  # the memory's owner lives as long as the view (its base) does
+    view = np.frombuffer(buf, dtype=np.float64).reshape(n, 12)
+    view.flags.writeable = False
+    return view

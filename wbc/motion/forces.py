@@ -41,11 +41,10 @@ def double_support_split(robot, zmp: np.ndarray, force: np.ndarray) -> tuple[str
     its centre; the other foot takes the rest. Asked of one foot only: targets on both feet would
     also fix the total, which is not an internal force.
     """
-    left = robot.world_placement(foot_frame_id(robot, "left"))
-    right = robot.world_placement(foot_frame_id(robot, "right"))
-    side, share = lighter_foot_share(zmp, left.translation, right.translation)
+    fl, fr = foot_frame_id(robot, "left"), foot_frame_id(robot, "right")
+    side, share = lighter_foot_share(zmp, robot.world_position(fl), robot.world_position(fr))
     w = np.zeros(6)
-    w[:3] = (left if side == "left" else right).rotation.T @ (share * force)
+    w[:3] = robot.world_rotation(fl if side == "left" else fr).T @ (share * force)
     return side, w
 
 
