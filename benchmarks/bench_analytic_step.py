@@ -232,7 +232,7 @@ def pass_breakdown(steps: int, noise: float, seed: int, n_pass: int, repeats: in
             continue
         pf = restricted_posture(post, Wf.shape[0])  # as resolve_pass marks them
         m_args = (Wpf, Zf, Xf, Ff, lev, PhiSf, qdd0f, Jp, dJp, fsp, pf, Gf, f0f, Cf, tf, Ci, rcond[0], rcond[1],
-                  rcond[2])
+                  rcond[2], None, np.flatnonzero(~free))
         m_bare = (*m_args[:7], Jp[:0], dJp[:0], fsp[:0], pf[:0], *m_args[11:])
         tau_f = K.motion_torque(*m_args)
         timed = {

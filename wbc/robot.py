@@ -131,7 +131,7 @@ class RobotModel:
         self._jac_cache: dict[tuple[int, int], np.ndarray] = {}
         self._drift_cache: dict[tuple[int, int], np.ndarray] = {}
         self._frames: FrameKernel | None = None
-        self._oMf: tuple[pin.Data, np.ndarray] | None = None  # (data, its oMf viewed as (nframes, 12))
+        self._oMf: tuple[pin.Data, np.ndarray | None] | None = None  # (data, its oMf viewed as (nframes, 12))
         self.update(self.q, self.v)
         if compiled_frames or (compiled_frames is None and self.compiled_frames_supported):
             self.use_compiled_frames(True)
@@ -487,7 +487,7 @@ def _se3_table(placements) -> np.ndarray | None:
             or first.rotation.strides != (8, 24)):
         return None
     buf = (ctypes.c_double * (12 * n)).from_address(base)
-    buf._owner = placements  # the memory's owner lives as long as the view (its base) does
-    view = np.frombuffer(buf, dtype=np.float64).reshape(n, 12)
+    buf._owner = placements  # type: ignore[attr-defined]  # the memory's owner lives as long as the view does
+    view = np.ctypeslib.as_array(buf).reshape(n, 12)
     view.flags.writeable = False
     return view

@@ -66,6 +66,7 @@ from ..linalg_compiled import (
     RANK_MARGIN,
     chol,
     chol_inverse,
+    chol_solve_inplace,
     inv_eig_low,
     psd_top_bound,
     rows_matmul,
@@ -330,8 +331,45 @@ def _lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def _lstsq_fixed(Y, Wp, Zn, fixed, r, rcond):  # pragma: no cover - compiled
+    """(ok, Y⁺ r (k_f,)) of Y = W E_f (k, k_f), W's columns of the free joints (all its rows), the
+    ``fixed`` joints' rows (s,) the others, by W_f⁺ = ``Wp`` (k_f, k_f), null(W_f)'s basis Zn
+    (k_f, z): with B = E_sᵀ Y and C = B W_f⁺ (s, k_f), Y⁺ r = W_f⁺ (I + CᵀC)⁻¹ (r_f + Cᵀ r_s), the
+    inverse by Woodbury, (I + CᵀC)⁻¹ = I − Cᵀ (I + C Cᵀ)⁻¹ C (an s × s Cholesky; YᵀY = W_f² + BᵀB,
+    and range(Bᵀ) ⊂ range(W_f) since W is positive semidefinite). ``ok`` False where the split of
+    Y's singular values at the cut (rcond · the largest, as ``np.linalg.pinv``) is not clear by
+    RANK_MARGIN: the nonzero ones >= λ_min⁺(W_f) >= :func:`~wbc.linalg_compiled.inv_eig_low` of
+    W_f⁺, the largest <= ‖Y‖_F, those on range(Zn) <= ‖Y Zn‖_F (then :func:`_lstsq_null`)."""
+    k, kf = Y.shape
+    s = fixed.shape[0]
+    nz = Zn.shape[1]
+    if s == 0 or kf + s != k or kf == nz:
+        return False, np.zeros(kf)
+    top = np.sqrt(np.sum(Y * Y))
+    low = inv_eig_low(Wp)
+    null_size = np.sqrt(np.sum((Y @ Zn) ** 2)) if nz else 0.0
+    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * top
+            and null_size * RANK_MARGIN < rcond * top / np.sqrt(kf - nz)):
+        return False, np.zeros(kf)
+    is_free = np.ones(k, dtype=np.bool_)
+    is_free[fixed] = False
+    rf = r[np.flatnonzero(is_free)]
+    rs = r[fixed]
+    C = np.ascontiguousarray(Y[fixed]) @ Wp  # (s, k_f)
+    bv = rf + C.T @ rs
+    M = C @ C.T
+    for i in range(s):
+        M[i, i] += 1.0
+    L = np.empty((s, s))
+    chol(M, L)  # I + C Cᵀ: its eigenvalues >= 1
+    y = C @ bv
+    chol_solve_inplace(L, y)
+    return True, Wp @ (bv - C.T @ y)  # (33)
+
+
+@njit(cache=True, error_model="numpy")
 def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, tf, Ci, task_rcond,
-                  posture_rcond, internal_rcond, Y0=None):  # pragma: no cover - compiled
+                  posture_rcond, internal_rcond, Y0=None, fixed=None):  # pragma: no cover - compiled
     """Steps 2-4 of ``AnalyticController._torque`` (k joints): the strict levels (29)-(32), the
     null-space posture levels (33)-(34), the motion part kept, and the internal forces in null(W)
     (section V.A). X (r, k), F (r,): the strict levels stacked, level i rows lev[i]:lev[i+1]; Jp,
@@ -341,7 +379,8 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
     the contact-force tasks' rows and targets; Ci (ni, m): the V.A rows (``internal_force_rows``).
     ``Y0`` (r₀, k): the first level's J Φ Sᵀ where X W⁺ Xᵀ = Λ (:func:`first_solve`: the contacts fix
     the base; then X# = W⁺ Xᵀ Λ⁺ = W⁺ Y0ᵀ, by products with vectors where no matrix X# is needed),
-    or no rows. Returns τ (k,)."""
+    or no rows. ``fixed`` (s,): on a saturation pass, the fixed joints' positions among the k actuated
+    rows of a posture level flagged 2 (:func:`_lstsq_fixed`), or None. Returns τ (k,)."""
     k = Wp.shape[0]
     tau = np.zeros(k)
     n_lev = lev.shape[0] - 1
@@ -378,7 +417,9 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
             # a posture level on every actuated joint (J = S exactly): S PhiS is PhiS's actuated rows
             Y = np.ascontiguousarray(PhiS[PhiS.shape[0] - J.shape[0]:]) if post[i, 2] == 2 else J @ PhiS
             ok = False
-            if post[i, 2] == 2:  # every actuated joint, some fixed: null(Y) = null(W_f), spanned by Z
+            if post[i, 2] == 2 and fixed is not None:  # every actuated joint, some fixed: Y = W E_f
+                ok, g0 = _lstsq_fixed(Y, Wp, Z, fixed, r, posture_rcond)  # (33)
+            if post[i, 2] == 2 and not ok:  # null(Y) = null(W_f), spanned by Z
                 ok, g0 = _lstsq_null(Y, Z, r, posture_rcond)  # (33)
             if not ok:
                 g0 = np.linalg.pinv(Y, rcond=posture_rcond) @ r  # (33)

@@ -18,7 +18,8 @@ pins the two paths equal on saturated steps.
 numba's disk cache keys a kernel by its own file: after editing a kernel of ``analytic_kernel``,
 ``wbc.internal_forces`` or ``qp.terms`` (``fill_terms``) that this module calls, change this file
 too (this line counts: revision, the first level by W⁺ Yᵀ where the contacts fix the base, a pass's
-posture rows from PhiS, ``upper_inverse`` by rows, one eigenvalue bound ``inv_eig_low``), or an
+posture rows from PhiS, ``upper_inverse`` by rows, one eigenvalue bound ``inv_eig_low``, a pass's
+posture least squares by W_f⁺ and Woodbury), or an
 installed cache keeps the former kernels;
 in a working tree, clearing ``wbc/controllers/__pycache__/analytic_pass*.nb[ic]`` does the same.
 """
@@ -232,7 +233,7 @@ def resolve_pass(W, PhiS, G, f0, qdd0, X, F, lev, Jp, dJp, fsp, post, Z, free, t
     if st:
         return st, tau, 0, 0.0, 0
     tau_f = motion_torque(Wpf, Zf, Xf, Ff, lev, PhiSf, qdd0f, Jp, dJp, fsp, restricted_posture(post, kf), Gf, f0f,
-                          Cf, tf, Ci, rcond[0], rcond[1], rcond[2])
+                          Cf, tf, Ci, rcond[0], rcond[1], rcond[2], None, np.flatnonzero(~free))
     n_active, err = 0, 0.0
     if clamp_on:
         tau_f, n_active, err = clamp(C, d, fz_col, Gf, f0f, Wf, tau_f, Xf, rcond[4], rcond[5], iters, rcond[6],
