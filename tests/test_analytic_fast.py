@@ -30,8 +30,6 @@ from wbc.controllers.analytic import AnalyticController, PlainAnalyticController
 from wbc.controllers.analytic_kernel import (
     RANK_MARGIN,
     STATUS,
-    _lstsq_fixed,
-    _lstsq_null,
     contact_terms,
     level_terms,
     motion_torque,
@@ -40,6 +38,7 @@ from wbc.controllers.analytic_kernel import (
     restricted_null,
     w_pinv,
 )
+from wbc.controllers.analytic_posture import lstsq_fixed, lstsq_null
 from wbc.dynamics import contact_dynamics, task_dynamics
 
 ROBOTS = ("talos", "g1")
@@ -108,7 +107,7 @@ def test_w_pinv_flags_a_spectrum_near_the_threshold():
 
 @pytest.mark.parametrize("seed", range(4))
 def test_lstsq_null_equals_numpy_pinv(seed):
-    """The posture's least-squares torque of a saturation pass (``_lstsq_null``: Y = W's free columns,
+    """The posture's least-squares torque of a saturation pass (``lstsq_null``: Y = W's free columns,
     its null space known) equals numpy's pinv(Y, rcond) r, on W of random systems with some joints
     fixed; a cut inside Y's spectrum is flagged (ok False), not answered."""
     _, Jc, _, _, W = _random_system(seed)
@@ -119,22 +118,22 @@ def test_lstsq_null_equals_numpy_pinv(seed):
     assert st == 0 and st2 == 0
     Y = np.ascontiguousarray(W[:, free])
     r = np.random.default_rng(10 + seed).standard_normal(W.shape[0])
-    ok, x = _lstsq_null(Y, Zf, r, 1e-8)
+    ok, x = lstsq_null(Y, Zf, r, 1e-8)
     assert ok
     ref = np.linalg.pinv(Y, rcond=1e-8) @ r
     np.testing.assert_allclose(x, ref, atol=1e-9 * (1 + np.abs(ref).max()))
     s = np.linalg.svd(Y, compute_uv=False)
     kept = s[s > 1e-8 * s[0]]
-    assert not _lstsq_null(Y, Zf, r, float(kept[-1] / s[0]))[0]
+    assert not lstsq_null(Y, Zf, r, float(kept[-1] / s[0]))[0]
 
 
 @pytest.mark.parametrize("seed, m, n_fixed",
                          [(s, m, n) for s in range(3) for m, n in ((6, 1), (6, 3), (12, 2), (12, 3))])
 def test_lstsq_fixed_equals_numpy_pinv(seed, m, n_fixed):
     """The posture's least-squares torque of a saturation pass by W_f⁺ and Woodbury
-    (``_lstsq_fixed``: Y = W's free columns, its rows every joint's) equals numpy's pinv(Y, rcond) r
+    (``lstsq_fixed``: Y = W's free columns, its rows every joint's) equals numpy's pinv(Y, rcond) r
     on W of random systems, one contact (m 6: W invertible) and two (m 12: null(W) of dimension 6),
-    with one to three joints fixed; the QR route (``_lstsq_null``) agrees; a cut inside Y's spectrum is
+    with one to three joints fixed; the QR route (``lstsq_null``) agrees; a cut inside Y's spectrum is
     flagged (ok False), not answered, and so is a call without fixed rows."""
     _, Jc, _, _, W = _random_system(seed, m=m)
     k = W.shape[0]
@@ -148,17 +147,17 @@ def test_lstsq_fixed_equals_numpy_pinv(seed, m, n_fixed):
     assert st == st2 == st3 == 0 and Z.shape[1] == m - 6
     Y = np.ascontiguousarray(W[:, free])
     r = np.random.default_rng(10 + seed).standard_normal(k)
-    ok, x = _lstsq_fixed(Y, Wpf, Zf, fixed, r, 1e-8)
+    ok, x = lstsq_fixed(Y, Wpf, Zf, fixed, r, 1e-8)
     assert ok
     ref = np.linalg.pinv(Y, rcond=1e-8) @ r
     np.testing.assert_allclose(x, ref, rtol=0, atol=1e-10 * (1 + np.abs(ref).max()))
-    ok_qr, x_qr = _lstsq_null(Y, Zf, r, 1e-8)
+    ok_qr, x_qr = lstsq_null(Y, Zf, r, 1e-8)
     assert ok_qr
     np.testing.assert_allclose(x, x_qr, rtol=0, atol=1e-10 * (1 + np.abs(ref).max()))
     s = np.linalg.svd(Y, compute_uv=False)
     kept = s[s > 1e-8 * s[0]]
-    assert not _lstsq_fixed(Y, Wpf, Zf, fixed, r, float(kept[-1] / s[0]))[0]
-    assert not _lstsq_fixed(Y, Wpf, Zf, fixed[:0], r, 1e-8)[0]
+    assert not lstsq_fixed(Y, Wpf, Zf, fixed, r, float(kept[-1] / s[0]))[0]
+    assert not lstsq_fixed(Y, Wpf, Zf, fixed[:0], r, 1e-8)[0]
 
 
 def test_talos_full_takes_the_fast_path_and_equals_the_reference(monkeypatch, record_property):

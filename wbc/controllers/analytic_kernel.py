@@ -66,7 +66,6 @@ from ..linalg_compiled import (
     RANK_MARGIN,
     chol,
     chol_inverse,
-    chol_solve_inplace,
     inv_eig_low,
     psd_top_bound,
     rows_matmul,
@@ -85,10 +84,9 @@ from ..linalg_qr import (
     pinv_between,
     q_columns,
     qr_pinv,
-    reflect_rows,
-    upper_inverse,
 )
 from .analytic_clamp import clamp
+from .analytic_posture import lstsq_fixed, lstsq_null
 
 # Every kernel is compiled with error_model="numpy": a division by zero gives inf/NaN (caught as
 # a non-finite torque, a failure status), never a Python exception out of the control loop.
@@ -302,72 +300,6 @@ def w_pinv(W, Jc, nb, rank_tol):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
-    """(ok, Y⁺ r (n,)) of Y (k, n) whose null space has the orthonormal basis Zn (n, z) (cut at
-    rcond · its largest singular value, as ``np.linalg.pinv``): the least-squares solution in
-    null(Y)⊥ = range(B) (B: :func:`~wbc.linalg_qr.left_null` of Zn) by a QR of Y B. ``ok`` False where the split
-    of Y's singular values at the cut is not clear (by ``RANK_MARGIN``, with σ_min(Y B) >=
-    1/‖R⁻¹‖_F, σ_max <= ‖R‖_F, σ_max >= ‖R‖_F/√p): the caller takes the SVD pseudo-inverse."""
-    n = Y.shape[1]
-    nz = Zn.shape[1]
-    B = left_null(np.ascontiguousarray(Zn)) if nz else np.eye(n)
-    p = B.shape[1]
-    if p == 0 or Y.shape[0] < p:
-        return False, np.zeros(n)
-    R, V, beta = householder(Y @ B if nz else Y)  # Y B = Q R
-    qtr = r.copy().reshape((1, r.shape[0]))  # Qᵀ r by the reflectors (Q itself is not formed)
-    for j in range(p):
-        if beta[j] != 0.0:
-            reflect_rows(qtr, 0, 1, V[j], beta[j], j)
-    Ri = upper_inverse(R)
-    top = np.sqrt(np.sum(R * R))
-    low = 1.0 / max(np.sqrt(np.sum(Ri * Ri)), TINY)
-    null_size = np.sqrt(np.sum((Y @ Zn) ** 2)) if Zn.shape[1] else 0.0
-    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * top
-            and null_size * RANK_MARGIN < rcond * top / np.sqrt(p)):
-        return False, np.zeros(n)
-    x = Ri @ qtr[0, :p]
-    return True, B @ x if nz else x
-
-
-@njit(cache=True, error_model="numpy")
-def _lstsq_fixed(Y, Wp, Zn, fixed, r, rcond):  # pragma: no cover - compiled
-    """(ok, Y⁺ r (k_f,)) of Y = W E_f (k, k_f), W's columns of the free joints (all its rows), the
-    ``fixed`` joints' rows (s,) the others, by W_f⁺ = ``Wp`` (k_f, k_f), null(W_f)'s basis Zn
-    (k_f, z): with B = E_sᵀ Y and C = B W_f⁺ (s, k_f), Y⁺ r = W_f⁺ (I + CᵀC)⁻¹ (r_f + Cᵀ r_s), the
-    inverse by Woodbury, (I + CᵀC)⁻¹ = I − Cᵀ (I + C Cᵀ)⁻¹ C (an s × s Cholesky; YᵀY = W_f² + BᵀB,
-    and range(Bᵀ) ⊂ range(W_f) since W is positive semidefinite). ``ok`` False where the split of
-    Y's singular values at the cut (rcond · the largest, as ``np.linalg.pinv``) is not clear by
-    RANK_MARGIN: the nonzero ones >= λ_min⁺(W_f) >= :func:`~wbc.linalg_compiled.inv_eig_low` of
-    W_f⁺, the largest <= ‖Y‖_F, those on range(Zn) <= ‖Y Zn‖_F (then :func:`_lstsq_null`)."""
-    k, kf = Y.shape
-    s = fixed.shape[0]
-    nz = Zn.shape[1]
-    if s == 0 or kf + s != k or kf == nz:
-        return False, np.zeros(kf)
-    top = np.sqrt(np.sum(Y * Y))
-    low = inv_eig_low(Wp)
-    null_size = np.sqrt(np.sum((Y @ Zn) ** 2)) if nz else 0.0
-    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * top
-            and null_size * RANK_MARGIN < rcond * top / np.sqrt(kf - nz)):
-        return False, np.zeros(kf)
-    is_free = np.ones(k, dtype=np.bool_)
-    is_free[fixed] = False
-    rf = r[np.flatnonzero(is_free)]
-    rs = r[fixed]
-    C = np.ascontiguousarray(Y[fixed]) @ Wp  # (s, k_f)
-    bv = rf + C.T @ rs
-    M = C @ C.T
-    for i in range(s):
-        M[i, i] += 1.0
-    L = np.empty((s, s))
-    chol(M, L)  # I + C Cᵀ: its eigenvalues >= 1
-    y = C @ bv
-    chol_solve_inplace(L, y)
-    return True, Wp @ (bv - C.T @ y)  # (33)
-
-
-@njit(cache=True, error_model="numpy")
 def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, tf, Ci, task_rcond,
                   posture_rcond, internal_rcond, Y0=None, fixed=None):  # pragma: no cover - compiled
     """Steps 2-4 of ``AnalyticController._torque`` (k joints): the strict levels (29)-(32), the
@@ -375,12 +307,12 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
     (section V.A). X (r, k), F (r,): the strict levels stacked, level i rows lev[i]:lev[i+1]; Jp,
     dJp, fsp: the posture levels stacked, level i rows post[i, 0]:post[i, 1], post[i, 2] = 1 when
     it is every actuated joint, all free (Y = W), 2 when every actuated joint with some fixed (a
-    saturation pass: null(Y) = null(W_f) = range(Z), :func:`_lstsq_null`); Cf (nf, m), tf (nf,):
+    saturation pass: null(Y) = null(W_f) = range(Z), :func:`~.analytic_posture.lstsq_null`); Cf (nf, m), tf (nf,):
     the contact-force tasks' rows and targets; Ci (ni, m): the V.A rows (``internal_force_rows``).
     ``Y0`` (r₀, k): the first level's J Φ Sᵀ where X W⁺ Xᵀ = Λ (:func:`first_solve`: the contacts fix
     the base; then X# = W⁺ Xᵀ Λ⁺ = W⁺ Y0ᵀ, by products with vectors where no matrix X# is needed),
     or no rows. ``fixed`` (s,): on a saturation pass, the fixed joints' positions among the k actuated
-    rows of a posture level flagged 2 (:func:`_lstsq_fixed`), or None. Returns τ (k,)."""
+    rows of a posture level flagged 2 (:func:`~.analytic_posture.lstsq_fixed`), or None. Returns τ (k,)."""
     k = Wp.shape[0]
     tau = np.zeros(k)
     n_lev = lev.shape[0] - 1
@@ -418,9 +350,9 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
             Y = np.ascontiguousarray(PhiS[PhiS.shape[0] - J.shape[0]:]) if post[i, 2] == 2 else J @ PhiS
             ok = False
             if post[i, 2] == 2 and fixed is not None:  # every actuated joint, some fixed: Y = W E_f
-                ok, g0 = _lstsq_fixed(Y, Wp, Z, fixed, r, posture_rcond)  # (33)
+                ok, g0 = lstsq_fixed(Y, Wp, Z, fixed, r, posture_rcond)  # (33)
             if post[i, 2] == 2 and not ok:  # null(Y) = null(W_f), spanned by Z
-                ok, g0 = _lstsq_null(Y, Z, r, posture_rcond)  # (33)
+                ok, g0 = lstsq_null(Y, Z, r, posture_rcond)  # (33)
             if not ok:
                 g0 = np.linalg.pinv(Y, rcond=posture_rcond) @ r  # (33)
         if n_lev > 1:

@@ -1,0 +1,82 @@
+"""The null-space posture's least squares (33) of a saturation pass, compiled: Γ0 = Y⁺ r for a
+posture level on every actuated joint when some joints are fixed at their limit, Y = W E_f (k, k_f)
+(W's columns of the free joints, the rows of every joint), its null space null(W_f) known from the
+contacts (``analytic_kernel.restricted_null``). Each returns ``ok`` False where it cannot vouch for
+the split of Y's singular values at the reference's cut (``np.linalg.pinv(Y, rcond)``); the caller
+then takes the next route (``analytic_kernel.motion_torque``: :func:`lstsq_fixed`, then
+:func:`lstsq_null`, then the SVD)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..linalg import TINY
+from ..linalg_compiled import RANK_MARGIN, chol, chol_solve_inplace, inv_eig_low
+from ..linalg_qr import householder, left_null, reflect_rows, upper_inverse
+
+
+@njit(cache=True, error_model="numpy")
+def lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
+    """(ok, Y⁺ r (n,)) of Y (k, n) whose null space has the orthonormal basis Zn (n, z) (cut at
+    rcond · its largest singular value, as ``np.linalg.pinv``): the least-squares solution in
+    null(Y)⊥ = range(B) (B: :func:`~wbc.linalg_qr.left_null` of Zn) by a QR of Y B. ``ok`` False where the split
+    of Y's singular values at the cut is not clear (by ``RANK_MARGIN``, with σ_min(Y B) >=
+    1/‖R⁻¹‖_F, σ_max <= ‖R‖_F, σ_max >= ‖R‖_F/√p): the caller takes the SVD pseudo-inverse."""
+    n = Y.shape[1]
+    nz = Zn.shape[1]
+    B = left_null(np.ascontiguousarray(Zn)) if nz else np.eye(n)
+    p = B.shape[1]
+    if p == 0 or Y.shape[0] < p:
+        return False, np.zeros(n)
+    R, V, beta = householder(Y @ B if nz else Y)  # Y B = Q R
+    qtr = r.copy().reshape((1, r.shape[0]))  # Qᵀ r by the reflectors (Q itself is not formed)
+    for j in range(p):
+        if beta[j] != 0.0:
+            reflect_rows(qtr, 0, 1, V[j], beta[j], j)
+    Ri = upper_inverse(R)
+    top = np.sqrt(np.sum(R * R))
+    low = 1.0 / max(np.sqrt(np.sum(Ri * Ri)), TINY)
+    null_size = np.sqrt(np.sum((Y @ Zn) ** 2)) if Zn.shape[1] else 0.0
+    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * top
+            and null_size * RANK_MARGIN < rcond * top / np.sqrt(p)):
+        return False, np.zeros(n)
+    x = Ri @ qtr[0, :p]
+    return True, B @ x if nz else x
+
+
+@njit(cache=True, error_model="numpy")
+def lstsq_fixed(Y, Wp, Zn, fixed, r, rcond):  # pragma: no cover - compiled
+    """(ok, Y⁺ r (k_f,)) of Y = W E_f (k, k_f), W's columns of the free joints (all its rows), the
+    ``fixed`` joints' rows (s,) the others, by W_f⁺ = ``Wp`` (k_f, k_f), null(W_f)'s basis Zn
+    (k_f, z): with B = E_sᵀ Y and C = B W_f⁺ (s, k_f), Y⁺ r = W_f⁺ (I + CᵀC)⁻¹ (r_f + Cᵀ r_s), the
+    inverse by Woodbury, (I + CᵀC)⁻¹ = I − Cᵀ (I + C Cᵀ)⁻¹ C (an s × s Cholesky; YᵀY = W_f² + BᵀB,
+    and range(Bᵀ) ⊂ range(W_f) since W is positive semidefinite). ``ok`` False where the split of
+    Y's singular values at the cut (rcond · the largest, as ``np.linalg.pinv``) is not clear by
+    RANK_MARGIN: the nonzero ones >= λ_min⁺(W_f) >= :func:`~wbc.linalg_compiled.inv_eig_low` of
+    W_f⁺, the largest <= ‖Y‖_F, those on range(Zn) <= ‖Y Zn‖_F (then :func:`lstsq_null`)."""
+    k, kf = Y.shape
+    s = fixed.shape[0]
+    nz = Zn.shape[1]
+    if s == 0 or kf + s != k or kf == nz:
+        return False, np.zeros(kf)
+    top = np.sqrt(np.sum(Y * Y))
+    low = inv_eig_low(Wp)
+    null_size = np.sqrt(np.sum((Y @ Zn) ** 2)) if nz else 0.0
+    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * top
+            and null_size * RANK_MARGIN < rcond * top / np.sqrt(kf - nz)):
+        return False, np.zeros(kf)
+    is_free = np.ones(k, dtype=np.bool_)
+    is_free[fixed] = False
+    rf = r[np.flatnonzero(is_free)]
+    rs = r[fixed]
+    C = np.ascontiguousarray(Y[fixed]) @ Wp  # (s, k_f)
+    bv = rf + C.T @ rs
+    M = C @ C.T
+    for i in range(s):
+        M[i, i] += 1.0
+    L = np.empty((s, s))
+    chol(M, L)  # I + C Cᵀ: its eigenvalues >= 1
+    y = C @ bv
+    chol_solve_inplace(L, y)
+    return True, Wp @ (bv - C.T @ y)  # (33)
