@@ -46,6 +46,8 @@ The first call compiles (a few seconds, then cached on disk by numba beside this
 
 from __future__ import annotations
 
+import ctypes
+
 import numpy as np
 import pinocchio as pin
 from numba import carray, njit, types
@@ -281,6 +283,24 @@ def _model_terms(iprm_at, out_at):  # pragma: no cover - compiled
 
 def _address(a: np.ndarray) -> int:
     return int(a.ctypes.data)
+
+
+def se3_table(placements) -> np.ndarray | None:
+    """pinocchio's vector of SE3 ``placements`` (``data.oMf``) as one read-only (n, 12) float64 view
+    (per element its column-major rotation, then its translation; ``RobotModel.world_position``), or
+    None where its elements are not laid out so (contiguous, ``_SE3`` doubles apart, as
+    :func:`_check_layout` asks of the compiled path's ``data.oMf``)."""
+    n = len(placements)
+    first, last = placements[0], placements[n - 1]
+    base = first.rotation.ctypes.data
+    if (first.translation.ctypes.data != base + 8 * 9 or last.rotation.ctypes.data != base + 8 * _SE3 * (n - 1)
+            or first.rotation.strides != (8, 24)):
+        return None
+    buf = (ctypes.c_double * (_SE3 * n)).from_address(base)
+    buf._owner = placements  # type: ignore[attr-defined]  # the memory's owner lives as long as the view does
+    view = np.ctypeslib.as_array(buf).reshape(n, _SE3)
+    view.flags.writeable = False
+    return view
 
 
 def _check_layout(model: pin.Model, data: pin.Data) -> None:

@@ -23,7 +23,6 @@ Two paths give the frame terms, selected by :meth:`RobotModel.use_compiled_frame
 
 from __future__ import annotations
 
-import ctypes
 import math
 from typing import NoReturn
 
@@ -31,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import ConfigError, ModelError, UnknownNameError
-from .frames import FrameKernel, compose
+from .frames import FrameKernel, compose, se3_table
 from .robots import Description, RobotProfile
 from .robots.loading import available_robots, from_urdf, load_robot  # noqa: F401  (re-exported)
 
@@ -409,7 +408,7 @@ class RobotModel:
             self._register(fid, None)
         held = self._oMf
         if held is None or held[0] is not self.data:  # (a frame added replaces the data: wbc.motion.ik)
-            held = self._oMf = (self.data, _se3_table(self.data.oMf))
+            held = self._oMf = (self.data, se3_table(self.data.oMf))
         return fid, held[1]
 
     @property
@@ -474,20 +473,3 @@ class RobotModel:
 
     def __repr__(self) -> str:
         return f"RobotModel({self.name!r}, nq={self.nq}, nv={self.nv}, na={self.na}, mass={self.mass:.2f} kg)"
-
-
-def _se3_table(placements) -> np.ndarray | None:
-    """pinocchio's vector of SE3 ``placements`` (data.oMf) as one read-only (n, 12) float64 view
-    (per element its column-major rotation, then its translation), or None where its elements
-    are not laid out so (contiguous, 12 doubles apart)."""
-    n = len(placements)
-    first, last = placements[0], placements[n - 1]
-    base = first.rotation.ctypes.data
-    if (first.translation.ctypes.data != base + 72 or last.rotation.ctypes.data != base + 96 * (n - 1)
-            or first.rotation.strides != (8, 24)):
-        return None
-    buf = (ctypes.c_double * (12 * n)).from_address(base)
-    buf._owner = placements  # type: ignore[attr-defined]  # the memory's owner lives as long as the view does
-    view = np.ctypeslib.as_array(buf).reshape(n, 12)
-    view.flags.writeable = False
-    return view
