@@ -38,7 +38,7 @@ from wbc.controllers.analytic_kernel import (
     restricted_null,
     w_pinv,
 )
-from wbc.controllers.analytic_posture import lstsq_fixed, lstsq_null
+from wbc.controllers.analytic_posture import WOODBURY_C_MAX, lstsq_fixed, lstsq_null
 from wbc.dynamics import contact_dynamics, task_dynamics
 
 ROBOTS = ("talos", "g1")
@@ -158,6 +158,33 @@ def test_lstsq_fixed_equals_numpy_pinv(seed, m, n_fixed):
     kept = s[s > 1e-8 * s[0]]
     assert not lstsq_fixed(Y, Wpf, Zf, fixed, r, float(kept[-1] / s[0]))[0]
     assert not lstsq_fixed(Y, Wpf, Zf, fixed[:0], r, 1e-8)[0]
+    if Zf.shape[1]:  # a basis that is not null(Y)'s: its columns' singular values are not at round-off
+        wrong = np.linalg.qr(np.random.default_rng(seed).standard_normal(Zf.shape))[0]
+        assert not lstsq_fixed(Y, Wpf, np.ascontiguousarray(wrong), fixed, r, 1e-8)[0]
+
+
+def test_lstsq_fixed_declines_a_strongly_coupled_fixed_joint():
+    """A fixed joint coupled to a soft direction of W_f (‖C‖_F = ‖B W_f⁺‖_F far above
+    WOODBURY_C_MAX): lstsq_fixed declines, and the QR route the caller takes next equals numpy's
+    lstsq to 1e-12."""
+    rng = np.random.default_rng(2)
+    k = 12
+    U = np.linalg.qr(rng.standard_normal((k - 1, k - 1)))[0]
+    ev = np.exp(rng.uniform(np.log(0.1), 0.0, k - 1))
+    ev[0] = 1e-6
+    Wf = U @ np.diag(ev) @ U.T
+    b = U[:, 0] * np.sqrt(0.9e-6) + 0.01 * U[:, 1:] @ rng.standard_normal(k - 2)
+    W = np.block([[Wf, b[:, None]], [b[None, :], np.array([[1.0 + b @ np.linalg.solve(Wf, b)]])]])
+    Z = np.zeros((k - 1, 0))
+    st, Wp = pinv_null(np.ascontiguousarray(Wf), Z, 1e-12)
+    Y = np.ascontiguousarray(W[:, : k - 1])
+    r = rng.standard_normal(k)
+    assert st == 0 and np.linalg.norm(Y[-1:] @ Wp) > 10 * WOODBURY_C_MAX
+    assert not lstsq_fixed(Y, Wp, Z, np.array([k - 1]), r, 1e-12)[0]
+    ok, x = lstsq_null(Y, Z, r, 1e-12)
+    ref = np.linalg.lstsq(Y, r, rcond=None)[0]
+    assert ok
+    np.testing.assert_allclose(x, ref, rtol=0, atol=1e-12 * (1 + np.abs(ref).max()))
 
 
 def test_talos_full_takes_the_fast_path_and_equals_the_reference(monkeypatch, record_property):

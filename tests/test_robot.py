@@ -385,8 +385,10 @@ def test_world_position_and_rotation_are_pinocchios_placements(robot, random_sta
             np.testing.assert_array_equal(robot.world_position(f), M.translation)
             np.testing.assert_array_equal(robot.world_rotation(f), M.rotation)
     p = robot.world_position(frames[0])
-    with pytest.raises(ValueError):
-        p[0] = 1.0
+    R = robot.world_rotation(frames[0])
+    for a in (p, R):
+        with pytest.raises(ValueError):
+            a[0] = 1.0
     q0, v0, _ = random_state(robot, 0)
     robot.update(q0, v0)
     now = robot.world_position(frames[0]).copy()

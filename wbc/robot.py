@@ -380,36 +380,38 @@ class RobotModel:
         """oMf: placement of the frame in the world, current on both paths (the compiled path
         registers the frame at its first request). Pinocchio's own ``data.oMf[fid]``, not a
         copy: read it within the step (:meth:`placement` copies)."""
-        fid = frame if isinstance(frame, int) else self.frame_id(frame)
-        fk = self._frames
-        if fk is not None and not fk.has_frame(fid):
-            self._register(fid, None)
-        return self.data.oMf[fid]
+        return self.data.oMf[self._placed(frame)]
 
     def world_position(self, frame: str | int) -> np.ndarray:
         """(3,) the frame's origin in the world [m]: :meth:`world_placement`'s translation as a
         read-only view of pinocchio's ``data.oMf`` (no SE3 wrapper made). Read it within the step."""
-        fid, view = self._placement_row(frame)
-        return view[fid, 9:] if view is not None else self.world_placement(fid).translation
+        fid = self._placed(frame)
+        view = self._oMf_view()
+        return view[fid, 9:] if view is not None else _read_only(self.data.oMf[fid].translation)
 
     def world_rotation(self, frame: str | int) -> np.ndarray:
         """(3, 3) the frame's rotation in the world: :meth:`world_placement`'s rotation as a
         read-only view of pinocchio's ``data.oMf`` (no SE3 wrapper made). Read it within the step."""
-        fid, view = self._placement_row(frame)
-        return view[fid, :9].reshape(3, 3).T if view is not None else self.world_placement(fid).rotation
+        fid = self._placed(frame)
+        view = self._oMf_view()
+        return view[fid, :9].reshape(3, 3).T if view is not None else _read_only(self.data.oMf[fid].rotation)
 
-    def _placement_row(self, frame: str | int) -> tuple[int, np.ndarray | None]:
-        """(fid, ``data.oMf`` as a read-only (nframes, 12) view: per frame its column-major
-        rotation, then its translation), the frame registered on the compiled path as by
-        :meth:`world_placement`; the view is None where pinocchio's layout is not that one."""
+    def _placed(self, frame: str | int) -> int:
+        """The frame's index, the frame registered on the compiled path (its placement composed at
+        every update from now on, and at once for this step)."""
         fid = frame if isinstance(frame, int) else self.frame_id(frame)
         fk = self._frames
         if fk is not None and not fk.has_frame(fid):
             self._register(fid, None)
+        return fid
+
+    def _oMf_view(self) -> np.ndarray | None:
+        """``data.oMf`` as a read-only (nframes, 12) view (:func:`~wbc.frames.se3_table`), made
+        once per ``data``; None where pinocchio's layout is not that one."""
         held = self._oMf
         if held is None or held[0] is not self.data:  # (a frame added replaces the data: wbc.motion.ik)
             held = self._oMf = (self.data, se3_table(self.data.oMf))
-        return fid, held[1]
+        return held[1]
 
     @property
     def frame_kernel(self) -> FrameKernel | None:
@@ -473,3 +475,10 @@ class RobotModel:
 
     def __repr__(self) -> str:
         return f"RobotModel({self.name!r}, nq={self.nq}, nv={self.nv}, na={self.na}, mass={self.mass:.2f} kg)"
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a``."""
+    v = a.view()
+    v.flags.writeable = False
+    return v

@@ -47,6 +47,10 @@ deficient, or W's spectrum not clearly split by ``rank_tol`` (a non-null eigenva
 factor ``RANK_MARGIN`` of the threshold rank_tol·λmax, with W's smallest non-null eigenvalue bounded
 below by 1/min(‖(W + ZZᵀ)⁻¹‖_F, ‖(W + ZZᵀ)⁻¹‖_∞) and λmax above by min(trace W, ‖W‖_∞); or ‖W Z‖_F not
 far below the threshold).
+
+numba's disk cache keys a kernel by its own file: after editing a kernel of ``analytic_clamp`` or
+``analytic_posture`` that this module calls, change this file too (this line counts: revision, a
+pass's posture by Woodbury, ``WOODBURY_C_MAX``) and ``analytic_pass``'s revision line.
 """
 
 from __future__ import annotations

@@ -4,7 +4,9 @@ posture level on every actuated joint when some joints are fixed at their limit,
 contacts (``analytic_kernel.restricted_null``). Each returns ``ok`` False where it cannot vouch for
 the split of Y's singular values at the reference's cut (``np.linalg.pinv(Y, rcond)``); the caller
 then takes the next route (``analytic_kernel.motion_torque``: :func:`lstsq_fixed`, then
-:func:`lstsq_null`, then the SVD)."""
+:func:`lstsq_null`, then the SVD). After editing a kernel here, change the revision lines of
+``analytic_kernel`` and ``analytic_pass`` (numba's cache keys their kernels, which call these, by
+their own files)."""
 
 from __future__ import annotations
 
@@ -14,6 +16,11 @@ from numba import njit
 from ..linalg import TINY
 from ..linalg_compiled import RANK_MARGIN, chol, chol_solve_inplace, inv_eig_low
 from ..linalg_qr import householder, left_null, reflect_rows, upper_inverse
+
+#: the largest ‖C‖_F = ‖B W_f⁺‖_F that :func:`lstsq_fixed` answers: its rounding grows with ‖C‖²
+#: (measured on a strongly coupled W: ‖C‖_F 95 gave 6e-13 against the QR route's 5e-15); Talos's
+#: saturation passes on one foot have ‖C‖_F of 2-4
+WOODBURY_C_MAX = 30.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -54,7 +61,9 @@ def lstsq_fixed(Y, Wp, Zn, fixed, r, rcond):  # pragma: no cover - compiled
     and range(Bᵀ) ⊂ range(W_f) since W is positive semidefinite). ``ok`` False where the split of
     Y's singular values at the cut (rcond · the largest, as ``np.linalg.pinv``) is not clear by
     RANK_MARGIN: the nonzero ones >= λ_min⁺(W_f) >= :func:`~wbc.linalg_compiled.inv_eig_low` of
-    W_f⁺, the largest <= ‖Y‖_F, those on range(Zn) <= ‖Y Zn‖_F (then :func:`lstsq_null`)."""
+    W_f⁺, the largest <= ‖Y‖_F, those on range(Zn) <= ‖Y Zn‖_F; and where ‖C‖_F > :data:`WOODBURY_C_MAX`
+    (the route's rounding grows with ‖C‖²: the QR route's accuracy is kept). The caller then takes
+    :func:`lstsq_null`."""
     k, kf = Y.shape
     s = fixed.shape[0]
     nz = Zn.shape[1]
@@ -71,12 +80,15 @@ def lstsq_fixed(Y, Wp, Zn, fixed, r, rcond):  # pragma: no cover - compiled
     rf = r[np.flatnonzero(is_free)]
     rs = r[fixed]
     C = np.ascontiguousarray(Y[fixed]) @ Wp  # (s, k_f)
+    if not np.sqrt(np.sum(C * C)) <= WOODBURY_C_MAX:
+        return False, np.zeros(kf)
     bv = rf + C.T @ rs
     M = C @ C.T
     for i in range(s):
         M[i, i] += 1.0
     L = np.empty((s, s))
-    chol(M, L)  # I + C Cᵀ: its eigenvalues >= 1
+    if not chol(M, L)[0] > 0.0:  # I + C Cᵀ: its eigenvalues >= 1 (a NaN fails)
+        return False, np.zeros(kf)
     y = C @ bv
     chol_solve_inplace(L, y)
     return True, Wp @ (bv - C.T @ y)  # (33)
