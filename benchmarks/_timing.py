@@ -13,6 +13,8 @@ the interleaving of variants over the same states.
   that no variant always follows the same one; per variant and state its wall and CPU time.
 * :func:`ratio`: variant A over variant B, state by state (median, p99) and of the medians.
 * :func:`write_json`: a result document, dated, to its file.
+* :func:`speed_probe`: the time of one fixed workload now, recorded beside a timed run so that a
+  reader can tell the runs a shared machine's slow phase fell on (it corrects nothing).
 
 Imported by the scripts of this folder as ``from _timing import ...`` (each puts its own folder
 on ``sys.path``).
@@ -138,6 +140,32 @@ def ratio(a, b) -> dict[str, float]:
     return {"median": float(np.median(r)), "p99": float(np.percentile(r, 99)),
             "of_medians": float(np.median(a) / np.median(b))}
 
+
+#: the probe's operands: a contact Jacobian's size (6, 38) times a velocity (38,)
+_PROBE_J, _PROBE_V = np.linspace(0.0, 1.0, 6 * 38).reshape(6, 38), np.linspace(1.0, 2.0, 38)
+
+
+def _probe_once() -> float:
+    """One probe workload: the kinds of work a control step is made of (a small numpy product and
+    sum, a Python loop of float arithmetic)."""
+    x = float(np.sum(_PROBE_J @ _PROBE_V))
+    for i in range(50):
+        x = x * 0.5 + i
+    return x
+
+
+def speed_probe(blocks: int = 5, calls: int = 400) -> float:
+    """The machine's speed now [µs]: the median over ``blocks`` blocks of the mean time of one
+    :func:`_probe_once` (``calls`` per block) on this thread's CPU clock. The same workload every
+    time: on one machine it reads the same in the same phase and higher in a slow one (a shared
+    machine's other tenants), so a run's probe tells which phase it ran in."""
+    times = []
+    for _ in range(blocks):
+        t0 = time.thread_time()
+        for _ in range(calls):
+            _probe_once()
+        times.append((time.thread_time() - t0) / calls)
+    return float(np.median(times) * 1e6)
 
 def write_json(path: Path, doc: dict) -> None:
     """Write ``doc`` (its ``date`` set to now, UTC, after ``benchmark`` when it has one) to ``path``."""

@@ -11,7 +11,9 @@ the loop, the true CoM of each state (:meth:`wbc.runner.record.Recorder.finish`;
 step is in the parts), excluded); reported per cell: the median over the repeats, min and max,
 the median control step (model update + compute) and the loop's CPU time per step (MuJoCo,
 recording and the behaviour besides the step). Beside it, ``rtf_cpu``: the same on this thread's
-CPU clock, which other jobs' preemption does not inflate (``met`` judges the wall clock's).
+CPU clock, which other jobs' preemption does not inflate (``met`` judges the wall clock's), and
+``probe_us``: each run's :func:`~_timing.speed_probe` just before it (a fixed workload's time: a
+shared machine's slow phase, which slows the CPU itself and so the CPU clock too, reads higher).
 Before the repeats, each controller plays one short run (``--warmup`` s) so that compiled code
 is loaded and no cell pays for it.
 
@@ -45,7 +47,7 @@ from wbc.metrics import real_time_factor
 from wbc.runner import RunConfig, run
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import load_average, machine, stats, write_json  # noqa: E402
+from _timing import load_average, machine, speed_probe, stats, write_json  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 CONTROLLERS = ("qp", "analytic")
@@ -55,8 +57,10 @@ GOAL = {"qp": 3.0, "analytic": 2.0}
 
 def play(task: str, controller: str, duration: float | None) -> dict:
     """One closed-loop run: its simulated and loop wall time, real-time factor, median step;
-    and the real-time factor on this thread's CPU clock (``rtf_cpu``: from the first step's
-    callback to the last's, so time preempted by other jobs is not counted)."""
+    the real-time factor on this thread's CPU clock (``rtf_cpu``: from the first step's
+    callback to the last's, so time preempted by other jobs is not counted); and the machine's
+    :func:`~_timing.speed_probe` just before the run (``probe_us``)."""
+    probe = speed_probe()
     marks: list[tuple[float, float]] = []
 
     def on_step(i, t, world, cmd):
@@ -73,7 +77,7 @@ def play(task: str, controller: str, duration: float | None) -> dict:
             "rtf_cpu": real_time_factor(between, marks[-1][1] - marks[0][1]) if log.n > 1 else float("nan"),
             "step_us_median": float(np.median(log.step_time) * 1e6) if log.n else float("nan"),
             "loop_cpu_us_per_step": (marks[-1][1] - marks[0][1]) / (log.n - 1) * 1e6 if log.n > 1 else float("nan"),
-            "success": bool(res.outcome.success), "failure": res.outcome.failure}
+            "success": bool(res.outcome.success), "failure": res.outcome.failure, "probe_us": probe}
 
 
 #: the loop's collaborators that :func:`parts` times: (label, owner in the Setup, method)
@@ -155,6 +159,7 @@ def measure(tasks: list[str], controllers: list[str], duration: float | None, re
             "met": bool(np.median(rtf) >= GOAL[ctrl]) if ctrl in GOAL else None,
             "step_us_median": float(np.median([r["step_us_median"] for r in rs])),
             "loop_cpu_us_per_step": float(np.median([r["loop_cpu_us_per_step"] for r in rs])),
+            "probe_us": stats([r["probe_us"] for r in rs], scale=1.0, suffix=""),
             "simulated_s": rs[0]["simulated_s"], "runs": rs}
     return out
 

@@ -336,7 +336,26 @@ def test_loop_real_time_factor_is_simulated_over_loop_wall_time():
         assert run["simulated_s"] == pytest.approx(0.05, abs=1e-3)
         assert run["rtf"] == pytest.approx(run["simulated_s"] / run["loop_wall_s"])
         assert run["rtf_cpu"] > 0
+        assert 0.0 < run["probe_us"] < 1e4  # the machine's speed, read just before the run
+    assert r["probe_us"]["n"] == 2 and r["probe_us"]["min"] <= r["probe_us"]["median"] <= r["probe_us"]["max"]
     assert r["met"] == (r["rtf"]["median"] >= 3.0)
+
+
+def test_speed_probe_reads_the_workload_time():
+    """The probe is the mean time of one call of its workload: blocks of four times the calls give
+    the same figure (a total per block would read 4× more), and so does timing the workload by
+    hand (within a factor of 2: the machine is shared and noisy)."""
+    import time
+
+    t = _module("_timing")
+    t0 = time.thread_time()
+    for _ in range(2000):
+        t._probe_once()
+    per_call = (time.thread_time() - t0) / 2000 * 1e6
+    a = t.speed_probe(blocks=5, calls=100)
+    b = t.speed_probe(blocks=5, calls=400)
+    assert 0.0 < a and 0.0 < b
+    assert 0.5 < a / b < 2.0 and 0.5 < a / per_call < 2.0
 
 
 def test_loop_parts_time_every_collaborator_and_leave_the_rest_as_own():
