@@ -167,6 +167,7 @@ def speed_probe(blocks: int = 5, calls: int = 400) -> float:
         times.append((time.thread_time() - t0) / calls)
     return float(np.median(times) * 1e6)
 
+
 def write_json(path: Path, doc: dict) -> None:
     """Write ``doc`` (its ``date`` set to now, UTC, after ``benchmark`` when it has one) to ``path``."""
     doc = {k: v for k, v in doc.items() if k == "benchmark"} | {

@@ -50,7 +50,8 @@ far below the threshold).
 
 numba's disk cache keys a kernel by its own file: after editing a kernel of ``analytic_clamp`` or
 ``analytic_posture`` that this module calls, change this file too (this line counts: revision, a
-pass's posture by Woodbury, ``WOODBURY_C_MAX``) and ``analytic_pass``'s revision line.
+pass's posture by Woodbury, ``WOODBURY_C_MAX``, one clear-split test ``_split_clear``) and
+``analytic_pass``'s revision line.
 """
 
 from __future__ import annotations

@@ -24,6 +24,16 @@ WOODBURY_C_MAX = 30.0
 
 
 @njit(cache=True, error_model="numpy")
+def _split_clear(low, top, Y, Zn, p, rcond):  # pragma: no cover - compiled
+    """Whether Y's (k, n) singular values split clearly (by RANK_MARGIN) at the cut rcond · the
+    largest, as ``np.linalg.pinv`` cuts: its p nonzero ones >= ``low``, the largest <= ``top`` (and
+    >= top / √p), those on range(Zn) (n, z) <= ‖Y Zn‖_F."""
+    null_size = np.sqrt(np.sum((Y @ Zn) ** 2)) if Zn.shape[1] else 0.0
+    return (np.isfinite(low) and low > RANK_MARGIN * rcond * top
+            and null_size * RANK_MARGIN < rcond * top / np.sqrt(p))
+
+
+@njit(cache=True, error_model="numpy")
 def lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
     """(ok, Y⁺ r (n,)) of Y (k, n) whose null space has the orthonormal basis Zn (n, z) (cut at
     rcond · its largest singular value, as ``np.linalg.pinv``): the least-squares solution in
@@ -44,9 +54,7 @@ def lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
     Ri = upper_inverse(R)
     top = np.sqrt(np.sum(R * R))
     low = 1.0 / max(np.sqrt(np.sum(Ri * Ri)), TINY)
-    null_size = np.sqrt(np.sum((Y @ Zn) ** 2)) if Zn.shape[1] else 0.0
-    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * top
-            and null_size * RANK_MARGIN < rcond * top / np.sqrt(p)):
+    if not _split_clear(low, top, Y, Zn, p, rcond):
         return False, np.zeros(n)
     x = Ri @ qtr[0, :p]
     return True, B @ x if nz else x
@@ -69,11 +77,7 @@ def lstsq_fixed(Y, Wp, Zn, fixed, r, rcond):  # pragma: no cover - compiled
     nz = Zn.shape[1]
     if s == 0 or kf + s != k or kf == nz:
         return False, np.zeros(kf)
-    top = np.sqrt(np.sum(Y * Y))
-    low = inv_eig_low(Wp)
-    null_size = np.sqrt(np.sum((Y @ Zn) ** 2)) if nz else 0.0
-    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * top
-            and null_size * RANK_MARGIN < rcond * top / np.sqrt(kf - nz)):
+    if not _split_clear(inv_eig_low(Wp), np.sqrt(np.sum(Y * Y)), Y, Zn, kf - nz, rcond):
         return False, np.zeros(kf)
     is_free = np.ones(k, dtype=np.bool_)
     is_free[fixed] = False
