@@ -203,6 +203,25 @@ def test_eliminated_problem_with_inequalities_matches_the_equality_form(seed):
     assert np.max(C @ ref.x - u) > -1e-9  # at least one row active: the test exercises them
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_elimination_picks_the_basic_variables_of_lapack_getrf(seed):
+    """The compiled LU (loops) pivots as LAPACK's getrf of Aᵀ (scipy's lu_factor): the same
+    interchanges, the same factors to rounding, on dense and sparse rows of mixed scales."""
+    import scipy.linalg
+
+    rng = np.random.default_rng(seed)
+    for trial in range(25):
+        ne, n = int(rng.integers(3, 19)), 50
+        A = rng.standard_normal((ne, n)) * (rng.random((ne, n)) < rng.uniform(0.3, 1.0))
+        A[:, : min(6, ne)] *= 10.0 ** rng.integers(-2, 3)
+        e = solvers.EqualityElimination(n, ne)
+        assert e.update(A, rng.standard_normal(ne)), trial
+        lu, piv = scipy.linalg.lu_factor(A.T)
+        assert np.array_equal(e._ipiv - 1, piv), trial
+        # the factors: e._work holds Aᵀ's LU in LAPACK's column-major order
+        assert np.allclose(e._work.T, lu, rtol=1e-12, atol=1e-12 * np.abs(lu).max()), trial
+
+
 def test_elimination_refuses_dependent_rows_and_recovers():
     H, g, A, b, C = _random_eq_qp(seed=7)
     n, ne = H.shape[0], A.shape[0]

@@ -1,17 +1,15 @@
 """Variable reduction of an equality-constrained QP (see :class:`EqualityElimination`).
 
-The reduction itself is one compiled function, :func:`lu_reduce` (numba, LAPACK's ``getrf``
-and ``trtrs`` of scipy's build reached through ``scipy.linalg.cython_lapack``), which plain
-Python (``EqualityElimination.update``) and compiled code (the QP controller's build) both
-call. Compiled on first use, then cached on disk by numba beside this module.
+The reduction itself is one compiled function, :func:`lu_reduce` (numba: LAPACK's ``getrf``
+factorisation and the triangular solves written as loops), which plain Python
+(``EqualityElimination.update``) and compiled code (the QP controller's build) both call.
+Compiled on first use, then cached on disk by numba beside this module.
 """
 
 from __future__ import annotations
 
-import llvmlite.binding as llvm
 import numpy as np
-from numba import njit, types
-from numba.extending import get_cython_function_address
+from numba import njit
 
 from ..errors import ConfigError
 from ..linalg import PIVOT_RTOL
@@ -21,60 +19,69 @@ from .problem import QpProblem
 PIVOT_TOL = PIVOT_RTOL
 
 
-def _lapack(name: str, n_args: int):
-    """A LAPACK routine of scipy's build (``scipy.linalg.cython_lapack``), callable from
-    compiled code (and cacheable: the symbol is bound by name at each import): the
-    factorisation is the one ``EqualityElimination`` uses. Every argument is a pointer."""
-    llvm.add_symbol(f"wbc_{name}", get_cython_function_address("scipy.linalg.cython_lapack", name))
-    return types.ExternalFunction(f"wbc_{name}", types.void(*([types.voidptr] * n_args)))
-
-
-_getrf = _lapack("dgetrf", 6)  # m n A lda ipiv info
-_trtrs = _lapack("dtrtrs", 10)  # uplo trans diag n nrhs A lda B ldb info
-# LAPACK's character arguments
-_LOWER, _UPPER, _TRANS, _UNIT, _NONUNIT = (
-    np.frombuffer(c, dtype=np.uint8).copy() for c in (b"L", b"U", b"T", b"U", b"N")
-)
-
-
 @njit(cache=True)
 def lu_reduce(Aeq, b, pivot_tol, ipiv, perm, Z, x0, Zb, x0b):  # pragma: no cover - compiled
-    """Z, x₀ of {x : A x = b}, A = ``Aeq`` (ne, n) factorised in place (as Aᵀ in LAPACK's
-    column-major order); False if A's rows are (numerically) dependent. Also Zb = Z[basic]
-    (ne, k) and x0b = x₀[basic], the basic variables being perm[:ne] and the free ones
-    perm[ne:] (Z[free] = I). The one implementation of the reduction: :meth:`EqualityElimination.update` and the QP
-    controller's compiled build both call it."""
+    """Z, x₀ of {x : A x = b}, A = ``Aeq`` (ne, n) factorised in place; False if A's rows are
+    (numerically) dependent. Also Zb = Z[basic] (ne, k) and x0b = x₀[basic], the basic
+    variables being perm[:ne] and the free ones perm[ne:] (Z[free] = I). The one
+    implementation of the reduction: :meth:`EqualityElimination.update` and the QP
+    controller's compiled build both call it.
+
+    Aᵀ (n, ne) is factorised as LAPACK's ``getrf`` does (right-looking LU with partial pivoting
+    over the variables, the first largest pivot, |L| <= 1; ``ipiv`` its 1-based interchanges),
+    by loops: A's rows are Aᵀ's columns, so each update runs along a row of ``Aeq``, and at these
+    sizes (18 × 50) the loops cost a third of the LAPACK calls. For y = x[perm] = (y₁, y₂),
+    A x = b  ⇔  Lᵀ y = U⁻ᵀ b  ⇔  y₁ = L₁⁻ᵀ U⁻ᵀ b − L₁⁻ᵀ L₂ᵀ y₂."""
     ne, n = Aeq.shape
     k = n - ne
-    dims = np.array([n, ne, 0, k, 1], dtype=np.int32)  # n, ne, info, k, 1
-    _getrf(dims[0:].ctypes, dims[1:].ctypes, Aeq.ctypes, dims[0:].ctypes, ipiv.ctypes, dims[2:].ctypes)
-    if dims[2] != 0:
-        return False
+    for i in range(n):
+        perm[i] = i
+    for c in range(ne):
+        p, big = c, abs(Aeq[c, c])
+        for i in range(n - c - 1):  # the pivot: the first largest |Aᵀ[i, c]|, i >= c
+            a = abs(Aeq[c, c + 1 + i])
+            if a > big:
+                p, big = c + 1 + i, a
+        ipiv[c] = p + 1
+        if p != c:  # Aᵀ's rows c and p (every column, as getrf's interchanges)
+            for j in range(ne):
+                Aeq[j, c], Aeq[j, p] = Aeq[j, p], Aeq[j, c]
+            perm[c], perm[p] = perm[p], perm[c]
+        if not big > 0.0:  # a zero column (or NaN): dependent rows
+            return False
+        r = 1.0 / Aeq[c, c]
+        for i in range(n - c - 1):  # L's column c
+            Aeq[c, c + 1 + i] *= r
+        for j in range(ne - c - 1):  # the trailing block: Aᵀ[i, j] −= L[i, c] U[c, j]
+            u = Aeq[c + 1 + j, c]
+            if u != 0.0:
+                for i in range(n - c - 1):
+                    Aeq[c + 1 + j, c + 1 + i] -= Aeq[c, c + 1 + i] * u
     dmax, dmin = 0.0, np.inf
     for j in range(ne):
         d = abs(Aeq[j, j])
         dmax, dmin = max(dmax, d), min(dmin, d)
     if not dmin > pivot_tol * dmax:  # also NaN
         return False
-    for i in range(n):
-        perm[i] = i
-    for i in range(ne):  # getrf's row interchanges, in order (1-based)
-        p = ipiv[i] - 1
-        perm[i], perm[p] = perm[p], perm[i]
-    # Zb = −L₁⁻ᵀ L₂ᵀ: L₂ᵀ (ne, k) column-major is Bt (k, ne) row-major
-    Bt = np.empty((k, ne))
-    for c in range(k):
-        for i in range(ne):
-            Bt[c, i] = Aeq[i, ne + c]
-    _trtrs(_LOWER.ctypes, _TRANS.ctypes, _UNIT.ctypes, dims[1:].ctypes, dims[3:].ctypes, Aeq.ctypes,
-           dims[0:].ctypes, Bt.ctypes, dims[1:].ctypes, dims[2:].ctypes)
+    # Zb = −L₁⁻ᵀ L₂ᵀ: L₁ᵀ (upper, unit) is Aeq's strict upper triangle, L₂ᵀ its last k columns
+    for i in range(ne - 1, -1, -1):
+        for c in range(k):
+            Zb[i, c] = -Aeq[i, ne + c]
+        for j in range(ne - i - 1):
+            a = Aeq[i, i + 1 + j]
+            for c in range(k):
+                Zb[i, c] -= a * Zb[i + 1 + j, c]
+    # x0b = L₁⁻ᵀ U⁻ᵀ b: Uᵀ (lower) is Aeq's lower triangle
     for i in range(ne):
-        x0b[i] = b[i]
-    # x0b = L₁⁻ᵀ U⁻ᵀ b
-    _trtrs(_UPPER.ctypes, _TRANS.ctypes, _NONUNIT.ctypes, dims[1:].ctypes, dims[4:].ctypes, Aeq.ctypes,
-           dims[0:].ctypes, x0b.ctypes, dims[1:].ctypes, dims[2:].ctypes)
-    _trtrs(_LOWER.ctypes, _TRANS.ctypes, _UNIT.ctypes, dims[1:].ctypes, dims[4:].ctypes, Aeq.ctypes,
-           dims[0:].ctypes, x0b.ctypes, dims[1:].ctypes, dims[2:].ctypes)
+        s = b[i]
+        for j in range(i):
+            s -= Aeq[i, j] * x0b[j]
+        x0b[i] = s / Aeq[i, i]
+    for i in range(ne - 1, -1, -1):
+        s = x0b[i]
+        for j in range(ne - i - 1):
+            s -= Aeq[i, i + 1 + j] * x0b[i + 1 + j]
+        x0b[i] = s
     Z[:] = 0.0
     x0[:] = 0.0
     for c in range(k):
@@ -82,11 +89,9 @@ def lu_reduce(Aeq, b, pivot_tol, ipiv, perm, Z, x0, Zb, x0b):  # pragma: no cove
     for i in range(ne):
         r = perm[i]
         for c in range(k):
-            Zb[i, c] = -Bt[c, i]
             Z[r, c] = Zb[i, c]
         x0[r] = x0b[i]
     return True
-
 
 
 class EqualityElimination:
@@ -100,7 +105,7 @@ class EqualityElimination:
         min ½ zᵀ(ZᵀHZ)z + (Zᵀ(g + H x₀))ᵀz   s.t.  l − C x₀ <= (C Z) z <= u − C x₀
 
     The basic variables are picked at every update by LU with partial pivoting of Aᵀ
-    (LAPACK ``getrf``), so they follow the configuration; Z's identity rows are rewritten
+    (as LAPACK's ``getrf``), so they follow the configuration; Z's identity rows are rewritten
     only when the pick changes. ``update`` returns False when A has (numerically) dependent
     rows (a pivot below ``pivot_tol`` × the largest); the caller then solves with the
     equalities kept.

@@ -15,11 +15,10 @@ Each formula once: the equality assembly (:func:`assemble_equalities`), the torq
 (``wbc.solvers.elimination.lu_reduce``) are small compiled functions that this build and
 the general (numpy) build both call; :func:`warm_up` compiles them for both callers.
 
-The variable reduction is the general build's, in the same LAPACK calls (scipy's, reached from
-compiled code through ``scipy.linalg.cython_lapack``): ``getrf`` of A_eqᵀ picks one basic
-variable per equality row, and Z = [−B⁻¹N; I], x₀ = [B⁻¹b; 0] in the order (basic, free)
-(Nocedal & Wright, Numerical Optimization, section 15.3). Z's identity rows make the
-products with it cheap: X Z = X[:, free] + X[:, basic] Z[basic].
+The variable reduction is the general build's (``lu_reduce``: LAPACK's ``getrf`` of A_eqᵀ, as
+compiled loops, picks one basic variable per equality row), and Z = [−B⁻¹N; I], x₀ = [B⁻¹b; 0]
+in the order (basic, free) (Nocedal & Wright, Numerical Optimization, section 15.3). Z's
+identity rows make the products with it cheap: X Z = X[:, free] + X[:, basic] Z[basic].
 
 The first call compiles (a few seconds, then cached on disk by numba beside this module).
 """
@@ -81,37 +80,44 @@ def task_costs(Jt, rt, wt, ea, paper, A_rb, nle, H, g):  # pragma: no cover - co
     """H = Σ_r w_r J_rᵀ J_r + ε_a A and g = ε_a nle − Σ_r w_r r_r J_r (without ε_a nle unless
     ``paper``) on the first nv rows and columns, zero elsewhere: the cost
     Σ w ‖J q̈ + J̇v − f*‖² + ε_a (q̈ᵀ A q̈ + 2 nleᵀ q̈), each task row's outer product over its
-    nonzero columns only (a posture row has one, an orientation row a handful). Each product
-    is added to H[a, b] and H[b, a] alike: H stays exactly symmetric."""
+    nonzero columns only (a posture row has one, an orientation row a handful), on the upper
+    triangle; the lower one is then its copy (A is symmetric: H is, exactly). The loops count
+    from 0 (``range(nv - a)``, not ``range(a, nv)``): numba then vectorises them."""
     nv = A_rb.shape[0]
     n = H.shape[0]
     for i in range(nv):  # the first nv rows: ε_a A, then zeros
-        for j in range(nv):
-            H[i, j] = ea * A_rb[i, j]
-        for j in range(nv, n):
-            H[i, j] = 0.0
+        for j in range(nv - i):
+            H[i, i + j] = ea * A_rb[i, i + j]
+        for j in range(n - nv):
+            H[i, nv + j] = 0.0
         g[i] = ea * nle[i] if paper else 0.0
     H[nv:] = 0.0
     g[nv:] = 0.0
     nz = np.empty(nv, dtype=np.int64)
     for r in range(Jt.shape[0]):
         cnt = 0
-        for j in range(nv):
-            if Jt[r, j] != 0.0:
-                nz[cnt] = j
-                cnt += 1
+        for j in range(nv):  # the row's nonzero columns, without a branch
+            nz[cnt] = j
+            cnt += Jt[r, j] != 0.0
         w = wt[r]
         wr = w * rt[r]
+        if cnt == nv:  # a dense row (the CoM's): contiguous
+            for a in range(nv):
+                x = w * Jt[r, a]
+                for b in range(nv - a):
+                    H[a, a + b] += x * Jt[r, a + b]
+                g[a] -= wr * Jt[r, a]
+            continue
         for a in range(cnt):
             ja = nz[a]
             x = w * Jt[r, ja]
-            H[ja, ja] += x * Jt[r, ja]
-            for b in range(a + 1, cnt):
-                jb = nz[b]
-                y = x * Jt[r, jb]
-                H[ja, jb] += y
-                H[jb, ja] += y
+            for b in range(cnt - a):
+                jb = nz[a + b]
+                H[ja, jb] += x * Jt[r, jb]
             g[ja] -= wr * Jt[r, ja]
+    for i in range(nv):
+        for j in range(i):
+            H[i, j] = H[j, i]
 
 
 @njit(cache=True)
@@ -164,11 +170,29 @@ def two_soles(H, g, K, Jc, k0, geo, prm, iprm, N2):  # pragma: no cover - compil
 @njit(cache=True)
 def tie_break(H, g, K, k0, T, wtb):  # pragma: no cover - compiled
     """H, g += the cost w_tb ‖T τ(x)‖², τ(x) = K x + k0, T (r, na): Tᵀτ = 0 is the optimality
-    condition of min ‖τ‖² over the internal forces T's rows stand for."""
-    R = (T @ K) * np.sqrt(wtb)
-    H += R.T @ R
-    r0 = (T @ k0) * np.sqrt(wtb)
-    g += r0 @ R
+    condition of min ‖τ‖² over the internal forces T's rows stand for. With R = √w_tb T K
+    (r, n) and r₀ = √w_tb T k0: H += RᵀR, g += Rᵀr₀, by loops (r is 1-3: BLAS's calls and
+    temporaries cost more than the arithmetic)."""
+    r, na = T.shape
+    n = K.shape[1]
+    sw = np.sqrt(wtb)
+    R = np.zeros((r, n))
+    for a in range(r):
+        r0 = 0.0
+        for i in range(na):
+            t = T[a, i]
+            r0 += t * k0[i]
+            for j in range(n):
+                R[a, j] += t * K[i, j]
+        r0 *= sw
+        for j in range(n):
+            R[a, j] *= sw
+            g[j] += r0 * R[a, j]
+    for i in range(n):  # H[i, j] and H[j, i] take the same products in the same order: H stays symmetric
+        for a in range(r):
+            x = R[a, i]
+            for j in range(n):
+                H[i, j] += x * R[a, j]
 
 
 @njit(cache=True)
