@@ -76,6 +76,9 @@ class Reference(NamedTuple):
     acceleration: object = None
 
 
+_F64 = np.dtype(np.float64)
+
+
 def _vector(task: Task, what: str, value, n: int) -> np.ndarray:
     """``value`` as a float (n,) array, or a ConfigError naming the task and the shape (a float64
     (n,) array, a trajectory's usual sample, is taken as it is: :func:`_store` copies it)."""
@@ -100,15 +103,31 @@ def _store(task: Task, name: str, value: np.ndarray) -> None:
         setattr(task, name, np.array(value, dtype=float))
 
 
+def _put(task: Task, name: str, what: str, value, n: int, rows: slice | np.ndarray | None = None) -> None:
+    """:func:`_store` of ``value`` checked by :func:`_vector` as (n,) (``what`` names it in the
+    error), only its ``rows`` (an index expression; None: all) kept. In one call where ``value``
+    is a float64 (n,) array and the task holds a float64 array of the rows' shape, as at every
+    step of a behaviour (the same numbers: the checks of the general path pass)."""
+    held = task.__dict__.get(name)
+    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (n,) and type(held) is np.ndarray \
+            and held.dtype is _F64:
+        kept = value if rows is None else value[rows]
+        if held.shape == kept.shape:
+            held[...] = kept
+            return
+    a = _vector(task, what, value, n)
+    _store(task, name, a if rows is None else a[rows])
+
+
 def _store_rate(task: Task, name: str, what: str, value, n: int) -> None:
-    """:func:`_store` of a rate (n,) that may be None (zero): zeros written in place."""
+    """:func:`_put` of a rate (n,) that may be None (zero): zeros written in place."""
     if value is None:
         held = task.__dict__.get(name)
         if type(held) is np.ndarray and held.shape == (n,) and held.dtype == np.float64:
             held.fill(0.0)
             return
         value = np.zeros(n)
-    _store(task, name, _vector(task, what, value, n))
+    _put(task, name, what, value, n)
 
 
 def _gain(name: str, value, dim: int) -> np.ndarray:
@@ -193,7 +212,7 @@ class Task(ABC):
         """Store ``ref``. The default is a vector task's: ``ref_pos``, ``ref_vel``,
         ``ref_acc`` each (dim,), which a task's :meth:`error` reads."""
         n = self.dim
-        _store(self, "ref_pos", _vector(self, "the reference position", ref.position, n))
+        _put(self, "ref_pos", "the reference position", ref.position, n)
         _store_rate(self, "ref_vel", "the reference velocity", ref.velocity, n)
         _store_rate(self, "ref_acc", "the reference acceleration", ref.acceleration, n)
 
@@ -298,12 +317,12 @@ class ComTask(Task):
     def apply_reference(self, ref: Reference) -> None:
         """CoM reference: position, velocity, acceleration each (3,) in the world [m, m/s, m/s²]
         (all three axes, whichever ``axes`` the task controls)."""
-        _store(self, "ref_pos", _vector(self, "the CoM reference position", ref.position, 3))
+        _put(self, "ref_pos", "the CoM reference position", ref.position, 3)
         _store_rate(self, "ref_vel", "the CoM reference velocity", ref.velocity, 3)
         if ref.acceleration is None:
             _store_rate(self, "ref_acc", "", None, self.dim)
         else:
-            _store(self, "ref_acc", _vector(self, "the CoM reference acceleration", ref.acceleration, 3)[self.idx])
+            _put(self, "ref_acc", "the CoM reference acceleration", ref.acceleration, 3, self._sel)
 
     def jacobian(self, robot) -> np.ndarray:
         return robot.Jcom[self._sel]
@@ -389,7 +408,7 @@ class FrameTask(Task):
         if ref.acceleration is None:
             _store_rate(self, "ref_acc", "", None, self.dim)
         else:
-            _store(self, "ref_acc", _vector(self, "the reference acceleration", ref.acceleration, 6)[self.rows])
+            _put(self, "ref_acc", "the reference acceleration", ref.acceleration, 6, self._sel)
 
     def jacobian(self, robot) -> np.ndarray:
         return robot.jacobian(self.fid(robot), LWA)[self.rows]
@@ -525,7 +544,7 @@ class ContactForceTask(Task):
         if ref.velocity is not None or ref.acceleration is not None:
             raise ConfigError(f"task {self.name!r} (ContactForceTask): the reference is a wrench; "
                               "velocity and acceleration must be None")
-        _store(self, "wrench", _vector(self, "the wrench", ref.position, self.contact.dim))
+        _put(self, "wrench", "the wrench", ref.position, self.contact.dim)
 
     @property
     def target(self) -> np.ndarray:
