@@ -378,6 +378,7 @@ def pivoted_chol(M, stop):  # pragma: no cover - compiled
     n = M.shape[0]
     S = M.copy()
     L = np.zeros((n, n))
+    u = np.empty(n)  # the pivot's column of L, contiguous
     perm = np.arange(n)
     r = 0
     while r < n:
@@ -398,11 +399,11 @@ def pivoted_chol(M, stop):  # pragma: no cover - compiled
         d = np.sqrt(top)
         L[r, r] = d
         for i in range(r + 1, n):
-            L[i, r] = S[i, r] / d
-        for i in range(r + 1, n):
-            a = L[i, r]
-            for c in range(r + 1, n):
-                S[i, c] -= a * L[c, r]
+            u[i] = L[i, r] = S[i, r] / d
+        for i in range(r + 1, n):  # the trailing block, along its rows (counted from 0: vectorised)
+            a = u[i]
+            for c in range(n - r - 1):
+                S[i, r + 1 + c] -= a * u[r + 1 + c]
         r += 1
     rest = 0.0  # ‖E‖_F >= ‖E‖₂ (round-off may leave E indefinite)
     for i in range(r, n):

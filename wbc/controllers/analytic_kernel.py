@@ -48,10 +48,10 @@ factor ``RANK_MARGIN`` of the threshold rank_tol·λmax, with W's smallest non-n
 below by 1/min(‖(W + ZZᵀ)⁻¹‖_F, ‖(W + ZZᵀ)⁻¹‖_∞) and λmax above by min(trace W, ‖W‖_∞); or ‖W Z‖_F not
 far below the threshold).
 
-numba's disk cache keys a kernel by its own file: after editing a kernel of ``analytic_clamp`` or
-``analytic_posture`` that this module calls, change this file too (this line counts: revision, a
-pass's posture by Woodbury, ``WOODBURY_C_MAX``, one clear-split test ``_split_clear``) and
-``analytic_pass``'s revision line.
+numba's disk cache keys a kernel by its own file: after editing a kernel of ``analytic_clamp``,
+``analytic_posture`` or ``wbc.linalg_compiled`` that this module calls, change this file too (this
+line counts: revision, a pass's posture by Woodbury, ``WOODBURY_C_MAX``, one clear-split test
+``_split_clear``, ``pivoted_chol``'s trailing update by rows) and ``analytic_pass``'s revision line.
 """
 
 from __future__ import annotations
