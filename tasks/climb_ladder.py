@@ -85,7 +85,6 @@ from wbc.motion.forces import least_torque_wrenches, stepped_bound
 from wbc.motion.ik import add_frame, arm_joints, multi_contact_posture
 from wbc.motion.ladder import ActiveWindow, ClimbPlan, LadderGeometry
 from wbc.motion.measure import longest_run
-from wbc.motion.pose import linear6
 from wbc.sim.props import Ladder
 from wbc.tasks import ContactForceTask, FrameTask
 
@@ -363,8 +362,7 @@ class ClimbLadder(HumanoidBehaviour):
             if sw is not None:
                 p, v, a = sw.traj(t)
                 self.set_task_gains(task, self._approach_gains if t >= sw.t_approach else self.foot_kp)
-                task.set_reference(pin.SE3(self.foot_rot0[s], p), velocity=linear6(v),
-                                   acceleration=linear6(a))
+                self.set_moving_point(task, self.foot_rot0[s], p, v, a)
             h = self._foot_hold[s](t)
             self.pitch_tasks[s].active = h is not None and h.index >= 0
             # hands
@@ -375,8 +373,7 @@ class ClimbLadder(HumanoidBehaviour):
             if sw is not None:
                 p, v, a = sw.traj(t)
                 self.set_task_gains(task, self._approach_gains if t >= sw.t_approach else self.hand_kp)
-                task.set_reference(pin.SE3(self.hand_rot0[s], p), velocity=linear6(v),
-                                   acceleration=linear6(a))
+                self.set_moving_point(task, self.hand_rot0[s], p, v, a)
 
     def update(self, t: float):
         self.references(t)

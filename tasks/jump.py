@@ -60,14 +60,12 @@ would not).
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 
 from wbc.behaviour import ContactSchedule, Outcome
 from wbc.errors import BehaviourRefused, ConfigError
 from wbc.humanoid import HumanoidBehaviour
 from wbc.motion.jump import lean_at, lean_map, push_feasibility, rot_y
 from wbc.motion.measure import jump_metrics
-from wbc.motion.pose import linear6
 from wbc.trajectories import JumpProfile, min_jerk, swing_trajectory
 
 G = 9.81
@@ -166,7 +164,19 @@ class Jump(HumanoidBehaviour):
         self.torso_R0 = self.torso_task.ref.rotation.copy()
         self.pelvis_R0 = self.pelvis_task.ref.rotation.copy()
         self._gains_standing = self._gains_now = (self.com_kp, self.torso_kp, self.posture_kp)
-        self._profile_now: tuple[float, float, float] | None = None  # the profile sample the references hold
+        # what the references hold, so that a step changes only what moved: the profile's sample,
+        # the stage (before the take-off, in flight) and the landing's recovery phase
+        self._profile_now: tuple[float, float, float] | None = None
+        self._stage: tuple[bool, bool] | None = None
+        self._recover_now: float | None = None
+        # the per-step references' buffers (set_reference copies them): the CoM's position,
+        # velocity and acceleration (3,) each, its x-y where it stands; the trunk's lean
+        # rotation (3, 3), its rate and acceleration (6,) each (the pitch about y alone)
+        self._com_ref = (np.array([*self.com_xy, 0.0]), np.zeros(3), np.zeros(3))
+        self._lean_coef = tuple(self.lean.tolist())
+        self._lean_R = rot_y(0.0)
+        self._trunk_R0 = np.hstack((self.torso_R0, self.pelvis_R0))  # (3, 6): both leaned by one product
+        self._lean_rates = (np.zeros(6), np.zeros(6))
 
     def _check_ramps(self) -> None:
         """The ramped fz bounds must stay above the planned per-foot force m (g + z̈) / 2: over the
@@ -192,41 +202,52 @@ class Jump(HumanoidBehaviour):
         return contacts, [tk for tk in self.tasks if tk.active]
 
     def references(self, t: float) -> None:
-        z, vz, az = self.profile(t)
-        if (z, vz, az) != self._profile_now:  # the CoM and trunk references follow the profile's sample only
-            self._profile_now = (z, vz, az)
-            com = np.array([self.com_xy[0], self.com_xy[1], z])
-            self.com_task.set_reference(com, np.array([0.0, 0.0, vz]), np.array([0.0, 0.0, az]))
-            if self.balance_lean:
-                th, dth, ddth = lean_at(self.lean, z - self.profile.z_stand, vz, az)
-                Ry = rot_y(th)
-                w, dw = np.array([0.0, 0.0, 0.0, 0.0, dth, 0.0]), np.array([0.0, 0.0, 0.0, 0.0, ddth, 0.0])
-                self.torso_task.set_reference(Ry @ self.torso_R0, velocity=w, acceleration=dw)
-                self.pelvis_task.set_reference(Ry @ self.pelvis_R0, velocity=w, acceleration=dw)
-        flight = self.t_takeoff <= t < self.t_touchdown
-        self.com_task.active = not flight
-        self.torso_task.active = self.pelvis_task.active = self.flight_orientation or not flight
-        for s in ("left", "right"):
-            self.set_swing(s, flight)
-            c = self.feet[s]
-            ramp_force = self.break_force if t < self.t_takeoff else self.land_force
-            if c.ramp_force != ramp_force:  # an assignment makes the controllers re-read the contact
-                c.ramp_force = ramp_force
-            if flight:
-                pos, vel, acc = self.swing[s](t)
-                self.foot_tasks[s].set_reference(pin.SE3(self.sole0[s].rotation, pos),
-                                                 velocity=linear6(vel),
-                                                 acceleration=linear6(acc))
+        sample = self.profile(t)
+        if sample != self._profile_now:  # the CoM and trunk references follow the profile's sample only
+            self._profile_now = sample
+            self._follow_profile(*sample)
+        before = t < self.t_takeoff
+        flight = not before and t < self.t_touchdown
+        if (before, flight) != self._stage:  # the task set and the contacts' bound change at take-off and touch-down
+            self._stage = (before, flight)
+            self.com_task.active = not flight
+            self.torso_task.active = self.pelvis_task.active = self.flight_orientation or not flight
+            ramp_force = self.break_force if before else self.land_force
+            for s in ("left", "right"):
+                self.set_swing(s, flight)
+                c = self.feet[s]
+                if c.ramp_force != ramp_force:  # an assignment makes the controllers re-read the contact
+                    c.ramp_force = ramp_force
+        if flight:
+            for s in ("left", "right"):
+                self.set_moving_point(self.foot_tasks[s], self.sole0[s].rotation, *self.swing[s](t))
         # landing compliance: low gains at touch-down, min-jerk back to standing
-        if t >= self.t_touchdown:
-            s = min(max((t - self.t_touchdown) / self.gain_recover, 0.0), 1.0)
-            kc, kt, kq = (float(min_jerk(lo, hi, s)) for lo, hi in
-                          zip((self.com_kp_land, self.torso_kp_land, self.posture_kp_land), self._gains_standing,
-                              strict=True))
-        else:
-            kc, kt, kq = self._gains_standing
-        if (kc, kt, kq) != self._gains_now:
-            self._gains_now = (kc, kt, kq)
+        s = min(max((t - self.t_touchdown) / self.gain_recover, 0.0), 1.0) if t >= self.t_touchdown else None
+        if s != self._recover_now:
+            self._recover_now = s
+            self._set_gains(self._gains_standing if s is None else tuple(
+                float(min_jerk(lo, hi, s)) for lo, hi in
+                zip((self.com_kp_land, self.torso_kp_land, self.posture_kp_land), self._gains_standing, strict=True)))
+
+    def _follow_profile(self, z: float, vz: float, az: float) -> None:
+        """The CoM's references at the profile's sample (z [m], ż [m/s], z̈ [m/s²]), and the
+        trunk's lean with them (:func:`wbc.motion.jump.lean_at`)."""
+        p, v, a = self._com_ref
+        p[2], v[2], a[2] = z, vz, az
+        self.com_task.set_reference(p, v, a)
+        if self.balance_lean:
+            th, dth, ddth = lean_at(self._lean_coef, z - self.profile.z_stand, vz, az)
+            R = rot_y(th, self._lean_R) @ self._trunk_R0
+            w, dw = self._lean_rates
+            w[4], dw[4] = dth, ddth
+            self.torso_task.set_reference(R[:, :3], velocity=w, acceleration=dw)
+            self.pelvis_task.set_reference(R[:, 3:], velocity=w, acceleration=dw)
+
+    def _set_gains(self, gains: tuple[float, float, float]) -> None:
+        """The CoM, trunk (torso, pelvis) and posture gains kp [1/s²], set where they changed."""
+        if gains != self._gains_now:
+            self._gains_now = gains
+            kc, kt, kq = gains
             self.com_task.set_gains(kc)
             self.torso_task.set_gains(kt)
             self.pelvis_task.set_gains(kt)

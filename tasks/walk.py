@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wbc.behaviour import Outcome
+from wbc.behaviour import Outcome, set_active
 from wbc.humanoid import HumanoidBehaviour, pin_se3_identity_like
 from wbc.motion.forces import double_support_split
 from wbc.tasks import ContactForceTask, FrameTask
@@ -144,30 +144,30 @@ class Walk(HumanoidBehaviour):
 
     # ------------------------------------------------------------------ references
     def references(self, t: float) -> None:
-        p2, v2, a2 = self.com_plan(t)
-        self.com_task.set_reference(
-            np.array([p2[0], p2[1], self.com0[2]]), np.array([v2[0], v2[1], 0.0]), np.array([a2[0], a2[1], 0.0])
-        )
+        cx, cy, vx, vy, ax, ay = self.com_plan.sample(t)
+        self.set_com_xy(cx, cy, vx, vy, ax, ay)
         # the swing foot: from where it lifts off to the planned foothold, compliant approach (section IV)
         ph = self.follow_footsteps(self.plan, t, self.flat, height=self.swing_height, rot_kp=self.foot_rot_kp,
                                    depth=self.touchdown_depth)
         if ph.swing is None:
             if self.tangential_split:
-                self._split(self.com_plan.zmp_of(p2, a2), a2)
+                plan = self.com_plan
+                self._split((plan.zmp_of(cx, ax), plan.zmp_of(cy, ay)), ax, ay)
         else:
             for ft in self.split_tasks.values():
-                ft.active = False
+                set_active(ft, False)
 
-    def _split(self, zmp: np.ndarray, acc2: np.ndarray) -> None:
+    def _split(self, zmp, ax: float, ay: float) -> None:
         """Tangential-force target in double support: the less loaded foot carries the share of
-        m c̈ that its planned share of the load (the planned ZMP (2,) [m] between the soles) gives
-        it; the other foot takes the rest (:func:`wbc.motion.forces.double_support_split`)."""
-        f = self.mass * np.array([acc2[0], acc2[1], 9.81])
+        m c̈ (c̈ = (ax, ay) [m/s²]) that its planned share of the load (the planned ZMP (x, y) [m]
+        between the soles) gives it; the other foot takes the rest
+        (:func:`wbc.motion.forces.double_support_split`)."""
+        f = self.mass * np.array((ax, ay, 9.81))
         side, w = double_support_split(self.robot, zmp, f)
         ft = self.split_tasks[side]
         ft.set_reference(w)
-        ft.active = True
-        self.split_tasks["left" if side == "right" else "right"].active = False
+        set_active(ft, True)
+        set_active(self.split_tasks["left" if side == "right" else "right"], False)
 
     # ------------------------------------------------------------------ evaluation
     def planned_base_xy(self, t: float) -> np.ndarray:

@@ -92,7 +92,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from wbc.behaviour import Outcome
+from wbc.behaviour import Outcome, set_active
 from wbc.contacts import PlaneContact, PointContact
 from wbc.errors import BehaviourRefused, ConfigError
 from wbc.humanoid import HumanoidBehaviour
@@ -335,15 +335,18 @@ class WipeWindow(HumanoidBehaviour):
         self._force_traj = None
 
     # ------------------------------------------------------------------ references
-    def _com(self, t: float):
+    def _com(self, t: float) -> tuple[float, float]:
+        """Set the CoM reference at t: the plan's, leaning into the wall while pressing; returns
+        its acceleration (x, y) [m/s²]."""
         plan = self.com_a if t < self.tl["side"] else self.com_b
-        p2, v2, a2 = plan(t)
-        self._plan_zmp = plan.zmp_of(p2, a2)  # the plan's ZMP at t, for the double-support split
+        cx, cy, vx, vy, ax, ay = plan.sample(t)
+        self._plan_zmp = (plan.zmp_of(cx, ax), plan.zmp_of(cy, ay))  # the plan's ZMP at t, for the split
         # lean into the wall: the push f_n at height z_hand moves the CoP back by f_n z / (m g)
         fn, dfn, ddfn = self._fn(t)
         k = self.hand_z / (self.mass * GRAVITY)
-        return (np.array([p2[0] + k * fn, p2[1], self.com0[2]]), np.array([v2[0] + k * dfn, v2[1], 0.0]),
-                np.array([a2[0] + k * ddfn, a2[1], 0.0]))
+        ax_lean = ax + k * ddfn
+        self.set_com_xy(cx + k * fn, cy, vx + k * dfn, vy, ax_lean, ay)
+        return ax_lean, ay
 
     def _fn(self, t: float):
         if self._force_traj is None:
@@ -352,37 +355,34 @@ class WipeWindow(HumanoidBehaviour):
         return float(f), float(df), float(ddf)
 
     def references(self, t: float) -> None:
-        p, v, a = self._com(t)
-        self.com_task.set_reference(p, v, a)
+        ax, ay = self._com(t)
         self._feet(t)
         self._hand(t)
-        self._split(t, a)
+        self._split(t, ax, ay)
 
-    def _split(self, t: float, com_acc: np.ndarray) -> None:
+    def _split(self, t: float, ax: float, ay: float) -> None:
         """Double support: the internal forces between the feet, set explicitly.
 
         The lighter foot (by the planned ZMP between the soles, as in the walk behaviour)
-        carries its share of the feet's total force, m (c̈ + g) minus the hand's target
-        force, with no moment about its centre; the other foot takes the rest. Without it
-        the squeeze along and the twist about the axis joining the feet are left to the
-        least-norm torque, and with the hand pushing they grow to tens of N and N·m on the
-        foot about to lift off: the reaction-force control then clamps them, and its
-        correction (which does not keep the force tasks) drops the hand's force to 0.
+        carries its share of the feet's total force, m (c̈ + g) (c̈ = (ax, ay, 0) [m/s²]) minus
+        the hand's target force, with no moment about its centre; the other foot takes the
+        rest. Without it the squeeze along and the twist about the axis joining the feet are
+        left to the least-norm torque, and with the hand pushing they grow to tens of N and
+        N·m on the foot about to lift off: the reaction-force control then clamps them, and
+        its correction (which does not keep the force tasks) drops the hand's force to 0.
         """
-        for ft in self.split_tasks.values():
-            ft.active = False
         k = 0 if t < self.tl["side"] else 1
-        if self.plans[k].phase(t).swing is not None:
-            return
-        r = self.robot
-        zmp = self._plan_zmp  # (self.com_a if k == 0 else self.com_b).zmp_at(t), from _com
-        f = self.mass * (np.asarray(com_acc, float) + np.array([0.0, 0.0, GRAVITY]))
-        if self.hand_force.active:
-            f = f - r.world_rotation(self.hand_frame) @ self.hand_force.wrench[:3]
-        side, w = double_support_split(r, zmp, f)
-        ft = self.split_tasks[side]
-        ft.set_reference(w)
-        ft.active = True
+        side = None
+        if self.plans[k].phase(t).swing is None:
+            r = self.robot
+            zmp = self._plan_zmp  # (self.com_a if k == 0 else self.com_b).zmp_at(t), from _com
+            f = self.mass * np.array((ax, ay, GRAVITY))
+            if self.hand_force.active:
+                f = f - r.world_rotation(self.hand_frame) @ self.hand_force.wrench[:3]
+            side, w = double_support_split(r, zmp, f)
+            self.split_tasks[side].set_reference(w)
+        for s, ft in self.split_tasks.items():
+            set_active(ft, s == side)
 
     def _feet(self, t: float) -> None:
         k = 0 if t < self.tl["side"] else 1

@@ -108,12 +108,21 @@ class ContactSchedule:
         for c, t0, t1, ramp_in in self._span_on:
             up = 1.0 if (not ramp_in or T == 0) else min(1.0, (t - t0) / T)
             down = 1.0 if (T == 0 or math.isinf(t1)) else min(1.0, (t1 - t) / T)
-            c.ramp = max(0.0, min(up, down))
+            ramp = max(0.0, min(up, down))
+            if c.ramp != ramp:  # (mostly 1.0 step after step: the test costs less than the assignment)
+                c.ramp = ramp
             out.append(c)
         return out
 
     def is_active(self, contact: Contact, t: float) -> bool:
         return any(c is contact and t0 <= t < t1 for c, t0, t1, _ in self._windows)
+
+
+def set_active(task, on: bool) -> None:
+    """``task.active = on``, assigned only where it changes: a behaviour that switches its tasks at
+    every step pays for a change only (the test costs less than the assignment)."""
+    if task.active is not on:
+        task.active = on
 
 
 class Behaviour:

@@ -20,11 +20,10 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from .behaviour import Behaviour, Outcome
+from .behaviour import Behaviour, Outcome, set_active
 from .body_size import BodySize, body_size
 from .contacts import PlaneContact
 from .errors import BehaviourRefused
-from .motion.pose import linear6
 from .tasks import ComTask, FrameTask, PostureTask
 from .trajectories import SwingTrajectory, swing_trajectory
 
@@ -107,6 +106,10 @@ class HumanoidBehaviour(Behaviour):
         # the swing under way (follow_footsteps): its (plan key, step index) and trajectory
         self._swing_key: tuple[object, int] | None = None
         self._swing: SwingTrajectory | None = None
+        # set_moving_point's twist and acceleration (6,) [linear; 0 0 0], set_com_xy's position,
+        # velocity and acceleration (3,) (z: the start height, at rest): the tasks copy them
+        self._point_rates = (np.zeros(6), np.zeros(6))
+        self._com_xy_ref = (np.array([0.0, 0.0, self.com0[2]]), np.zeros(3), np.zeros(3))
         self.build()
 
     def build(self) -> None:
@@ -152,7 +155,14 @@ class HumanoidBehaviour(Behaviour):
         kp = self.swing_position_kp((t - t_start) / (t_end - t_start))
         kr = self.foot_kp if rot_kp is None else rot_kp
         self.set_task_gains(task, (kp, kp, kp, kr, kr, kr))
-        task.set_reference(pin.SE3(rotation, p), velocity=linear6(v), acceleration=linear6(a))
+        self.set_moving_point(task, rotation, p, v, a)
+
+    def set_moving_point(self, task, rotation, p, v, a) -> None:
+        """Point the pose task ``task`` at rotation (3, 3) and position p (3,) [m], the origin
+        moving at v [m/s] and a [m/s²] (3,) each, the rotation held (no angular rate)."""
+        twist, acc = self._point_rates
+        twist[:3], acc[:3] = v, a
+        task.set_reference((rotation, p), velocity=twist, acceleration=acc)
 
     def follow_footsteps(self, plan, t: float, rotation, *, height: float, key=0, rot_kp: float | None = None,
                          depth: float = 0.0):
@@ -184,7 +194,16 @@ class HumanoidBehaviour(Behaviour):
         return ph
 
     def set_swing(self, side: str, active: bool) -> None:
-        self.foot_tasks[side].active = active
+        """Switch the foot's pose task on (a swing) or off."""
+        set_active(self.foot_tasks[side], active)
+
+    def set_com_xy(self, cx: float, cy: float, vx: float, vy: float, ax: float, ay: float) -> None:
+        """The CoM task's reference: at (cx, cy) [m] and the height it starts at, moving in x-y at
+        (vx, vy) [m/s] and (ax, ay) [m/s²] (floats, e.g. a plan's :meth:`~wbc.trajectories.ZmpPreviewCoM.sample`)."""
+        p, v, a = self._com_xy_ref
+        p[0], p[1], v[0], v[1], a[0], a[1] = cx, cy, vx, vy, ax, ay
+        assert self.com_task is not None  # (setup made it)
+        self.com_task.set_reference(p, v, a)
 
     def evaluate(self, log) -> Outcome:
         if log.fell:

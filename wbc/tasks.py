@@ -33,6 +33,7 @@ Every task means the same to every controller:
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -133,6 +134,11 @@ def _store_rate(task: Task, name: str, what: str, value, n: int) -> None:
 def _gain(name: str, value, dim: int) -> np.ndarray:
     """``value`` (a scalar or ``dim`` values) as a new float (dim,) array, finite and >= 0."""
     g = np.empty(dim)
+    if type(value) is float:  # a behaviour's usual gain, checked as it is (numpy's min and max cost more)
+        if not 0.0 <= value < math.inf:  # NaN fails the first comparison
+            raise ConfigError(f"{name} must be finite and >= 0, got {value}")
+        g.fill(value)
+        return g
     try:
         g[...] = value
     except (TypeError, ValueError):
@@ -384,17 +390,20 @@ class FrameTask(Task):
         return self._fid
 
     def apply_reference(self, ref: Reference) -> None:
-        """The frame's reference. ``position``: a placement ``pin.SE3`` (world), or a (3,)
-        position [m] (the reference rotation is kept), or a (3, 3) rotation (the reference
+        """The frame's reference. ``position``: a placement ``pin.SE3`` (world), or a pair
+        (rotation (3, 3), position (3,) [m]) of one (no SE3 made: a per-step caller's), or a
+        (3,) position (the reference rotation is kept), or a (3, 3) rotation (the reference
         position is kept). ``velocity``: the twist, ``acceleration``: the classical
         acceleration of the frame origin, each (6,) [linear; angular] world-aligned."""
         pos = ref.position
         if isinstance(pos, pin.SE3):
-            held = self.__dict__.get("ref")
-            if isinstance(held, pin.SE3):  # into the task's own placement, as _store does
-                held.rotation, held.translation = pos.rotation, pos.translation
-            else:
-                self.ref = pin.SE3(pos)
+            self._set_placement(pos.rotation, pos.translation)
+        elif type(pos) is tuple and len(pos) == 2:
+            R, p = np.asarray(pos[0], dtype=float), np.asarray(pos[1], dtype=float)
+            if R.shape != (3, 3) or p.shape != (3,):
+                raise ConfigError(f"task {self.name!r} (FrameTask): a (rotation, position) reference must be "
+                                  f"(3, 3) and (3,), got {R.shape} and {p.shape}")
+            self._set_placement(R, p)
         else:
             a = np.asarray(pos, dtype=float)
             if a.shape == (3,):
@@ -409,6 +418,15 @@ class FrameTask(Task):
             _store_rate(self, "ref_acc", "", None, self.dim)
         else:
             _put(self, "ref_acc", "the reference acceleration", ref.acceleration, 6, self._sel)
+
+    def _set_placement(self, R: np.ndarray, p: np.ndarray) -> None:
+        """The reference placement (rotation R (3, 3), position p (3,) [m]), written into the
+        task's own ``pin.SE3`` (as :func:`_store` writes an array), else a new one stored."""
+        held = self.__dict__.get("ref")
+        if isinstance(held, pin.SE3):
+            held.rotation, held.translation = R, p
+        else:
+            self.ref = pin.SE3(R, p)
 
     def jacobian(self, robot) -> np.ndarray:
         return robot.jacobian(self.fid(robot), LWA)[self.rows]

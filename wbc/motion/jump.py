@@ -23,16 +23,24 @@ from .ik import SIDES, leg_joints, squat_posture, stance_ik
 G = 9.81
 
 
-def rot_y(th: float) -> np.ndarray:
-    """Rotation (3, 3) by ``th`` [rad] about the world y axis (pitch, forward positive for a lean)."""
+def rot_y(th: float, out: np.ndarray | None = None) -> np.ndarray:
+    """Rotation (3, 3) by ``th`` [rad] about the world y axis (pitch, forward positive for a lean).
+
+    ``out``: a former result (a rotation about y) overwritten in place and returned: only its
+    four entries that vary with ``th`` are written (a per-step caller's buffer)."""
     c, s = math.cos(th), math.sin(th)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    if out is None:
+        return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    out[0, 0], out[0, 2], out[2, 0], out[2, 2] = c, s, -s, c
+    return out
 
 
-def lean_at(coef: np.ndarray, dz: float, vz: float, az: float) -> tuple[float, float, float]:
+def lean_at(coef, dz: float, vz: float, az: float) -> tuple[float, float, float]:
     """θ(dz) = c1 dz + c2 dz² + c3 dz³ [rad] and its first two time derivatives along dz(t),
-    given dz [m], ż [m/s] and z̈ [m/s²]. ``coef`` = (c1, c2, c3) from :func:`lean_map`."""
-    c1, c2, c3 = (float(c) for c in coef)  # Python floats: numpy's scalars cost more per operation
+    given dz [m], ż [m/s] and z̈ [m/s²]. ``coef`` = (c1, c2, c3) from :func:`lean_map`: its (3,)
+    array, or the three as floats (a per-step caller's, read at no cost)."""
+    # Python floats: numpy's scalars cost more per operation
+    c1, c2, c3 = coef.tolist() if isinstance(coef, np.ndarray) else coef
     th = dz * (c1 + dz * (c2 + dz * c3))
     d1 = c1 + dz * (2.0 * c2 + 3.0 * c3 * dz)
     d2 = 2.0 * c2 + 6.0 * c3 * dz
