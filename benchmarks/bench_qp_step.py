@@ -33,12 +33,15 @@ collector modes on the default variant (``gc`` in the JSON, :func:`gc_mode`: as 
 ``gc.freeze()`` after the setup, disabled), blocks of 100 states, the order drawn afresh: a
 collection is what could cost a millisecond now and then. ``replay_alone`` replays the default
 variant alone on a recording of its own (no other variant's blocks between its steps, whose
-first steps after a switch start with cold caches), and ``targets`` judges issue #14's per
+first steps after a switch start with cold caches), ``--replay-repeats`` times (the run of the
+median kept, every run's median in ``runs``); each closed-loop run and each replay records the
+machine's speed probe before and after it (``probe_us``, :func:`_timing.speed_probe`: a shared
+machine changes phase within minutes), and ``targets`` judges issue #14's per
 support on it and on the closed loop: the whole step's median <= 100 µs replayed and <= 130 µs
 in the closed loop (wall clock), p99 <= 2x the median (thread CPU clock).
 
     python benchmarks/bench_qp_step.py [--steps 5000] [--warmup 200] [--variants all|default|a,b]
-                                       [--same-states-steps 3000]
+                                       [--same-states-steps 3000] [--replay-repeats 3]
 
 Writes JSON (median, p99, max, mean per part, in µs) to benchmarks/results/qp_step.json. The
 load average and the CPU are recorded beside the numbers: on the shared machines these were
@@ -69,7 +72,7 @@ from wbc.runner import RunConfig, run
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _replay import T_BREAK, live, record, split_options  # noqa: E402
-from _timing import stats  # noqa: E402
+from _timing import speed_probe, stats  # noqa: E402
 
 wbc.set_thread_limits()  # one BLAS and OpenMP thread, before anything is timed
 
@@ -168,6 +171,7 @@ def measure(support: str, options: dict, steps: int, warmup: int) -> dict:
     robot = wbc.load_robot("talos")
     model, data = robot.model, robot.model.createData()
     cat: list[float] = []
+    probe = speed_probe()
 
     def on_step(i, t, sim, cmd):
         _, q, v = sim.state()
@@ -208,6 +212,7 @@ def measure(support: str, options: dict, steps: int, warmup: int) -> dict:
     }
     out["step_over_computeAllTerms_median"] = out["timings"]["step"]["median_us"] / out["timings"][
         "pinocchio_computeAllTerms"]["median_us"]
+    out["probe_us"] = {"before": probe, "after": speed_probe()}  # the machine's phase (_timing.speed_probe)
     return out
 
 
@@ -287,6 +292,7 @@ def measure_replay(options: dict, steps: int, warmup: int, support: str = "doubl
     dtau = 0.0
     clock, tclock = time.perf_counter_ns, time.thread_time_ns
     gc.collect()  # the earlier variants' runs leave their garbage to the collector otherwise
+    probe = speed_probe()
     for i, ((q, v, _), tau) in enumerate(zip(rec.states, rec.taus, strict=True)):
         contacts, tasks = load(i)
         c0, t0 = tclock(), clock()
@@ -302,7 +308,19 @@ def measure_replay(options: dict, steps: int, warmup: int, support: str = "doubl
     # the replay must compute what the loop computed: its torques are the closed loop's
     return {"task": "stand" if support == "double" else "one_foot", "steps": int(tu_a.size),
             "model_update": stats(tu_a), "compute": stats(tc_a), "step": stats(tu_a + tc_a), "step_cpu": stats(cpu_a),
-            "tau_max_diff_to_closed_loop": dtau}
+            "tau_max_diff_to_closed_loop": dtau, "probe_us": {"before": probe, "after": speed_probe()}}
+
+
+def measure_replay_repeated(options: dict, steps: int, warmup: int, support: str, repeats: int) -> dict:
+    """:func:`measure_replay` ``repeats`` times (a shared machine changes phase within minutes: each
+    run carries its speed probe): the run of the median step median, with every run's median, p99
+    and probe in ``runs``."""
+    runs = [measure_replay(options, steps, warmup, support) for _ in range(repeats)]
+    order = sorted(range(repeats), key=lambda i: runs[i]["step"]["median_us"])
+    out = dict(runs[order[repeats // 2]])
+    out["runs"] = [{"step_median_us": r["step"]["median_us"], "step_cpu_p99_us": r["step_cpu"]["p99_us"],
+                    "compute_median_us": r["compute"]["median_us"], "probe_us": r["probe_us"]} for r in runs]
+    return out
 
 
 def measure_replay_variants(names: list[str], support: str, steps: int, warmup: int, block: int = 25) -> dict:
@@ -436,6 +454,8 @@ def main() -> None:
     ap.add_argument("--variants", default="all", help="'all', 'default' or a comma list of " + ", ".join(VARIANTS))
     ap.add_argument("--same-states-steps", type=int, default=3000,
                     help="steps of the interleaved comparison on the same states and of the replays (0: skip both)")
+    ap.add_argument("--replay-repeats", type=int, default=3,
+                    help="runs of the replay alone per support (the one of the median step median is kept)")
     ap.add_argument("--out", type=Path, default=RESULTS / "qp_step.json")
     args = ap.parse_args()
     if args.variants == "all":
@@ -458,17 +478,20 @@ def main() -> None:
                   f" {tm['step_split']['median_us']:6.1f}) | update {tm['model_update']['median_us']:6.1f}"
                   f" build {tm['build']['median_us']:6.1f} solve {tm['solve']['median_us']:6.1f}"
                   f" | CAT {tm['pinocchio_computeAllTerms']['median_us']:5.1f}"
-                  f" ratio {r['step_over_computeAllTerms_median']:5.1f} | ok={r['success']} ({time.time() - t0:.0f} s)")
+                  f" ratio {r['step_over_computeAllTerms_median']:5.1f} | probe {r['probe_us']['before']:.1f} µs"
+                  f" | ok={r['success']} ({time.time() - t0:.0f} s)")
     same = replay = gcs = alone = None
     if args.same_states_steps > 0:
         alone = {}
         for support in ("double", "single"):
-            alone[support] = r = measure_replay(VARIANTS[names[0]], args.same_states_steps, args.warmup, support)
+            alone[support] = r = measure_replay_repeated(VARIANTS[names[0]], args.same_states_steps, args.warmup,
+                                                         support, args.replay_repeats)
             w, c = r["step"], r["step_cpu"]
+            each = ", ".join(f"{x['step_median_us']:.1f} (probe {x['probe_us']['before']:.1f})" for x in r["runs"])
             print(f"replay of {names[0]} alone, {support} support: step median {w['median_us']:6.1f} µs p99"
                   f" {w['p99_us']:7.1f} | CPU median {c['median_us']:6.1f} p99 {c['p99_us']:7.1f} | update"
                   f" {r['model_update']['median_us']:5.1f} compute {r['compute']['median_us']:5.1f}"
-                  f" | Δτ {r['tau_max_diff_to_closed_loop']:.1e}")
+                  f" | Δτ {r['tau_max_diff_to_closed_loop']:.1e} | runs: {each}")
         t0 = time.time()
         same = measure_same_states(names, args.same_states_steps, args.warmup)
         print(f"same states, interleaved (stand, {same['steps']} steps, {time.time() - t0:.0f} s):")
