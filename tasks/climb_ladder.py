@@ -81,7 +81,7 @@ from wbc.contacts import LineContact, PointContact
 from wbc.errors import BehaviourRefused, ConfigError, SimulationError
 from wbc.humanoid import HumanoidBehaviour
 from wbc.motion import forces
-from wbc.motion.forces import least_torque_wrenches, stepped_bound
+from wbc.motion.forces import stepped_bound
 from wbc.motion.ik import add_frame, arm_joints, multi_contact_posture
 from wbc.motion.ladder import ActiveWindow, ClimbPlan, LadderGeometry
 from wbc.motion.measure import longest_run
@@ -157,6 +157,7 @@ class ClimbLadder(HumanoidBehaviour):
     def setup(self) -> None:
         r = self.robot
         forces.warm_up()  # the compiled solve of contact_wrench_targets, loaded before the loop
+        self.least_torque = forces.LeastTorqueWrenches(r)
         self.ladder = Ladder(
             (self.ladder_x, 0.0, 0.0), self.n_rungs, rung_spacing=self.rung_spacing, rung_radius=self.rung_radius,
             width=self.ladder_width, incline=self.incline, name="ladder",
@@ -397,8 +398,10 @@ class ClimbLadder(HumanoidBehaviour):
         """
         if not contacts:
             return
-        for c, w in zip(contacts, least_torque_wrenches(self.robot, contacts), strict=True):
-            self.force_tasks[id(c)].set_reference(w)
+        for c, w in zip(contacts, self.least_torque(contacts), strict=True):
+            # into the task's own (dim,) array, where set_reference would store it (a step's
+            # solution has the contacts' shapes: nothing to check)
+            self.force_tasks[id(c)].wrench[...] = w
 
     def on_step(self, t: float, sim) -> None:
         if not hasattr(self, "_grasped"):

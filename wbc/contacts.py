@@ -364,11 +364,15 @@ class Contact:
         """|f_t| / (μ f_n); inf when the normal force is not positive."""
         return math.hypot(f[0], f[1]) / (self.mu * f[2]) if f[2] > 0 else math.inf
 
-    def wrench6(self, f: np.ndarray) -> np.ndarray:
-        """The full (6,) wrench [fx fy fz mx my mz] of a reduced wrench (zeros elsewhere)."""
-        w = np.zeros(6)
-        w[self.rows] = f
-        return w
+    def wrench6(self, f: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """The full (6,) wrench [fx fy fz mx my mz] of a reduced wrench (zeros elsewhere): a new
+        array, or written into ``out`` (6,) and returned."""
+        if out is None:
+            out = np.zeros(6)
+        elif self.dim < 6:
+            out.fill(0.0)
+        out[_SELECT[self.kind]] = f
+        return out
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.frame!r}, mu={self.mu})"

@@ -456,7 +456,10 @@ class FrameKernel:
         self.com_drift = self._out[:3]
         self.drifts = [self._out[3 + 6 * s: 9 + 6 * s] for s in range(nslot)]
         j0 = 3 + 6 * nslot
-        self.jacobians = [self._out[j0 + 6 * nv * s: j0 + 6 * nv * (s + 1)].reshape(6, nv) for s in range(nslot)]
+        #: the slots' Jacobians as one (6 nslot, nv) view, slot s's in rows 6 s to 6 s + 5 (rows of
+        #: several slots gathered by one indexing)
+        self.jacobian_rows = self._out[j0: j0 + 6 * nv * nslot].reshape(6 * nslot, nv)
+        self.jacobians = [self.jacobian_rows[6 * s: 6 * (s + 1)] for s in range(nslot)]
         # the model terms' copies (RobotModel's A, nle, g, b, Jcom, com on this path)
         out, o = self._out, j1
         self.A = out[o: o + nv * nv].reshape(nv, nv)

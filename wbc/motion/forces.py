@@ -18,6 +18,7 @@ from weakref import WeakKeyDictionary
 import numpy as np
 from numba import njit
 
+from ..contacts import LOCAL, Contact
 from ..jit import warm
 from ..linalg_compiled import chol, chol_solve_inplace
 
@@ -73,18 +74,62 @@ def least_torque_wrenches(robot, contacts) -> list[np.ndarray]:
     being made or broken takes little load; a line contact's moments (roll along the line, yaw) get
     1e-3 more and a unilateral plane contact's moments 3e-4 more (keep the CoP off the edges)
     (:func:`_regularisation`). The solve is compiled: call :func:`warm_up` at the behaviour's setup.
+    A caller that asks at every step keeps a :class:`LeastTorqueWrenches` instead.
     """
-    r = robot
-    J = np.concatenate([c.jacobian(r) for c in contacts])  # (m, nv): each contact's (dim, nv) rows
-    # per contact (dim, ramp, moments' extra ε), as Python floats: the kernel spreads them over its rows
-    spec = np.array([(c.dim, c.ramp, 1e-3 if c.kind == "line" else 3e-4 if c.kind == "plane" and not c.bilateral
-                      else 0.0) for c in contacts], dtype=float).reshape(len(contacts), 3)
-    sol = _least_torque(J, r.n_base, r.tau_max, r.g, spec)
-    out, o = [], 0
-    for c in contacts:
-        out.append(sol[o : o + c.dim])
-        o += c.dim
-    return out
+    return LeastTorqueWrenches(robot)(contacts)
+
+
+class LeastTorqueWrenches:
+    """:func:`least_torque_wrenches` of ``robot`` at its current state, ``targets(contacts)``, for a
+    caller that asks at every step (a behaviour): the contact set's tables (each contact's
+    dimension and moments' extra ε, and on the compiled frame path its Jacobian rows' places in
+    the frame kernel's :attr:`~wbc.frames.FrameKernel.jacobian_rows`) are kept while the same
+    contacts, unchanged (their revisions), are asked about and the kernel's buffer stays (its
+    generation); a step then gathers the contacts' Jacobian by one indexing."""
+
+    def __init__(self, robot) -> None:
+        self.robot = robot
+        self._key: tuple | None = None
+        self._spec = np.zeros((0, 3))  # per contact (dim, ramp, moments' extra ε): the kernel's spec
+        self._bounds: list[tuple[int, int]] = []  # per contact its rows of the stacked wrench
+        self._rows: np.ndarray | None = None  # the stacked rows in the frame kernel's jacobian_rows
+
+    def _set_key(self, contacts) -> bool:
+        """Whether the key of ``contacts`` (the objects, their revisions, the frame kernel's
+        generation) is the tables'; it becomes theirs."""
+        fk = self.robot.frame_kernel
+        key = (tuple(contacts), [c.revision for c in contacts], None if fk is None else fk.generation)
+        same = key == self._key
+        self._key = key
+        return same
+
+    def _build(self, contacts) -> None:
+        """The tables of ``contacts``."""
+        r, fk = self.robot, self.robot.frame_kernel
+        self._spec = np.array([(c.dim, c.ramp, 1e-3 if c.kind == "line" else 3e-4 if c.kind == "plane"
+                                and not c.bilateral else 0.0) for c in contacts], dtype=float).reshape(-1, 3)
+        self._bounds, o = [], 0
+        for c in contacts:
+            self._bounds.append((o, o + c.dim))
+            o += c.dim
+        self._rows = None
+        if fk is not None and all(type(c).jacobian is Contact.jacobian for c in contacts):
+            slots = [r.frame_slot(c.fid(r), LOCAL) for c in contacts]  # (registering renews the buffer)
+            self._rows = np.concatenate([6 * s + c.rows for s, c in zip(slots, contacts, strict=True)])
+        self._set_key(contacts)
+
+    def __call__(self, contacts) -> list[np.ndarray]:
+        r = self.robot
+        if not self._set_key(contacts):
+            self._build(contacts)
+        spec = self._spec
+        spec[:, 1] = [c.ramp for c in contacts]
+        if self._rows is not None:
+            J = r.frame_kernel.jacobian_rows[self._rows]  # (m, nv): each contact's (dim, nv) rows
+        else:
+            J = np.concatenate([c.jacobian(r) for c in contacts])
+        sol = _least_torque(J, r.n_base, r.tau_max, r.g, spec)
+        return [sol[a:b] for a, b in self._bounds]
 
 
 @njit(cache=True, error_model="numpy")

@@ -143,10 +143,9 @@ class Recorder:
         for c, w in zip(contacts, cmd.wrenches, strict=False):
             rows = self._by_frame.get(c.frame)
             if rows is not None:
-                w6 = c.wrench6(w)
                 for key, planned, expected in rows:
                     planned[i] = True
-                    expected[i] = w6
+                    c.wrench6(w, expected[i])
                     if key not in params:
                         new = new or {}
                         new[key] = c

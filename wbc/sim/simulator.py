@@ -100,6 +100,7 @@ class Simulator(Grasping, World):
         self._jac_site = np.zeros((6, m.nv))  # a grasped hand's site Jacobian [linear; angular]
         self._jac_p, self._jac_r = self._jac_site[:3], self._jac_site[3:]
         self._f6n = np.empty((0, 6))  # per-contact buffers, grown by _contacts
+        self._con_F = self._f6n  # the last step's contact forces (n, 6): a view of _f6n
         self._nstep = 0
         self._kin_step = -1
         self._contact_step = -1
@@ -379,18 +380,19 @@ class Simulator(Grasping, World):
 
     def _contact_buffers(self) -> int:
         """Start the cache of the last step's contacts (:meth:`_contacts`): the per-contact
-        buffers sized for its n contacts; returns n."""
+        buffers' views for its n contacts (taken again where n changed); returns n."""
         self._contact_step = self._nstep
         self._masks.clear()
         n = self.data.ncon
-        if self._f6n.shape[0] < n:
-            self._f6n = np.empty((2 * n, 6))
-            self._con_Cbuf = np.empty((2 * n, 6))
-            self._con_fnbuf = np.empty(2 * n)
-            self._con_bodybuf = np.empty(2 * n, dtype=np.intp)
-            self._con_otherbuf = np.empty(2 * n, dtype=np.intp)
-        self._con_C, self._con_fn = self._con_Cbuf[:n], self._con_fnbuf[:n]
-        self._con_body, self._con_other = self._con_bodybuf[:n], self._con_otherbuf[:n]
+        if n != self._con_F.shape[0]:
+            if self._f6n.shape[0] < n:
+                self._f6n = np.empty((2 * n, 6))
+                self._con_Cbuf = np.empty((2 * n, 6))
+                self._con_fnbuf = np.empty(2 * n)
+                self._con_bodybuf = np.empty(2 * n, dtype=np.intp)
+                self._con_otherbuf = np.empty(2 * n, dtype=np.intp)
+            self._con_F, self._con_C, self._con_fn = self._f6n[:n], self._con_Cbuf[:n], self._con_fnbuf[:n]
+            self._con_body, self._con_other = self._con_bodybuf[:n], self._con_otherbuf[:n]
         if n == 0:
             self._con_pos = np.empty((0, 3))
         return n
@@ -402,7 +404,7 @@ class Simulator(Grasping, World):
         if n == 0:
             return None
         m, d = self.model, self.data
-        F = self._f6n[:n]
+        F = self._con_F
         con = d.contact
         if self._elliptic:  # mj_contactForce of each: its efc rows
             contact_readout.contact_forces(d.efc_force, con.efc_address, con.dim, F)
@@ -441,7 +443,7 @@ class Simulator(Grasping, World):
             r = self._readouts[key] = ReadoutTables(masks, sites, len(frames))
         if r.grasped:
             r.grasp[:] = 0.0
-        r.grasped = grasp and not self._grasps.keys().isdisjoint(frames)
+        r.grasped = grasp and bool(self._grasps) and not self._grasps.keys().isdisjoint(frames)
         if r.grasped:
             for k, f in enumerate(frames):
                 if f in self._grasps:
@@ -484,7 +486,7 @@ class Simulator(Grasping, World):
         self._con_pos = con.pos
         return bool(contact_readout.measure(
             d.efc_force, con.efc_address, con.dim, con.geom, con.frame, self._con_pos, self._is_robot_geom,
-            self._geom_body, self._f6n[:n], self._con_C, self._con_fn, self._con_body, self._con_other, r.masks,
+            self._geom_body, self._con_F, self._con_C, self._con_fn, self._con_body, self._con_other, r.masks,
             r.sites, self._site_xpos, self._site_xmat, r.grasp, r.w_world, wrench_out, touch_out,
             self._outside_table(allowed), R_out, p_out))
 
