@@ -204,6 +204,17 @@ def tree_inverse(A, parent, sub_end):  # pragma: no cover - compiled
     for i in range(n):
         for j in range(i):
             Ainv[j, i] = Ainv[i, j]
+    trace, a_inf, inv_fro, inv_inf = _inverse_norms(A, Ainv)
+    low = 1.0 / max(min(inv_fro, inv_inf), TINY)
+    return bool(low > INERTIA_RCOND * min(trace, a_inf) * RANK_MARGIN), Ainv
+
+
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def _inverse_norms(A, Ainv):  # pragma: no cover - compiled
+    """(trace A, ‖A‖_∞, ‖A⁻¹‖_F, ‖A⁻¹‖_∞) of A (n, n) and its inverse, the sums in any order
+    (vectorised): :func:`tree_inverse`'s pivot test, which a rounding of the bounds cannot move
+    past its RANK_MARGIN."""
+    n = A.shape[0]
     trace, a_inf, inv_sq, inv_inf = 0.0, 0.0, 0.0, 0.0
     for i in range(n):
         trace += A[i, i]
@@ -214,8 +225,7 @@ def tree_inverse(A, parent, sub_end):  # pragma: no cover - compiled
             inv_sq += Ainv[i, j] * Ainv[i, j]
         a_inf = max(a_inf, ra)
         inv_inf = max(inv_inf, ri)
-    low = 1.0 / max(min(np.sqrt(inv_sq), inv_inf), TINY)
-    return bool(low > INERTIA_RCOND * min(trace, a_inf) * RANK_MARGIN), Ainv
+    return trace, a_inf, np.sqrt(inv_sq), inv_inf
 
 
 @njit(cache=True, error_model="numpy")

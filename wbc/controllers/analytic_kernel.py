@@ -51,7 +51,8 @@ far below the threshold).
 numba's disk cache keys a kernel by its own file: after editing a kernel of ``analytic_clamp``,
 ``analytic_posture`` or ``wbc.linalg_compiled`` that this module calls, change this file too (this
 line counts: revision, a pass's posture by Woodbury, ``WOODBURY_C_MAX``, one clear-split test
-``_split_clear``, ``pivoted_chol``'s trailing update by rows) and ``analytic_pass``'s revision line.
+``_split_clear``, ``pivoted_chol``'s trailing update by rows, ``tree_inverse``'s norms vectorised)
+and ``analytic_pass``'s revision line.
 """
 
 from __future__ import annotations

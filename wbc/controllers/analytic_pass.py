@@ -20,7 +20,8 @@ numba's disk cache keys a kernel by its own file: after editing a kernel of ``an
 ``qp.terms`` (``fill_terms``) that this module calls, change this file too (this line counts:
 revision, the first level by W⁺ Yᵀ where the contacts fix the base, a pass's posture rows from PhiS,
 ``upper_inverse`` by rows, one eigenvalue bound ``inv_eig_low``, a pass's posture least squares by
-W_f⁺ and Woodbury, its ‖C‖ gate, ``_split_clear``, ``pivoted_chol``'s trailing update by rows), or an
+W_f⁺ and Woodbury, its ‖C‖ gate, ``_split_clear``, ``pivoted_chol``'s trailing update by rows,
+``tree_inverse``'s norms vectorised), or an
 installed cache keeps the former kernels;
 in a working tree, clearing ``wbc/controllers/__pycache__/analytic_pass*.nb[ic]`` does the same.
 """
