@@ -158,7 +158,6 @@ class Jump(HumanoidBehaviour):
                                 self.foot_clearance)
             for s in ("left", "right")
         }
-        self.com_xy = np.array(self.com0[:2], dtype=float)  # the CoM stays where it stands
         z_low = min(z0 - self.squat_depth, z0 - self.landing_depth) - 0.03  # with the push's undershoot
         self.lean = lean_map(r, z0, z_low) if self.balance_lean else np.zeros(3)
         self.torso_R0 = self.torso_task.ref.rotation.copy()
@@ -169,10 +168,8 @@ class Jump(HumanoidBehaviour):
         self._profile_now: tuple[float, float, float] | None = None
         self._stage: tuple[bool, bool] | None = None
         self._recover_now: float | None = None
-        # the per-step references' buffers (set_reference copies them): the CoM's position,
-        # velocity and acceleration (3,) each, its x-y where it stands; the trunk's lean
-        # rotation (3, 3), its rate and acceleration (6,) each (the pitch about y alone)
-        self._com_ref = (np.array([*self.com_xy, 0.0]), np.zeros(3), np.zeros(3))
+        # the trunk's lean rotation (3, 3), its rate and acceleration (6,) each (the pitch about y
+        # alone): the per-step references' buffers (set_reference copies them)
         self._lean_coef = tuple(self.lean.tolist())
         self._lean_R = rot_y(0.0)
         self._trunk_R0 = np.hstack((self.torso_R0, self.pelvis_R0))  # (3, 6): both leaned by one product
@@ -232,9 +229,10 @@ class Jump(HumanoidBehaviour):
     def _follow_profile(self, z: float, vz: float, az: float) -> None:
         """The CoM's references at the profile's sample (z [m], ż [m/s], z̈ [m/s²]), and the
         trunk's lean with them (:func:`wbc.motion.jump.lean_at`)."""
-        p, v, a = self._com_ref
-        p[2], v[2], a[2] = z, vz, az
-        self.com_task.set_reference(p, v, a)
+        # z alone moves (x-y where the CoM stands, at rest: setup's): written into the task's own
+        # reference arrays, in place as its set_reference stores them (its revision stays)
+        com = self.com_task
+        com.ref_pos[2], com.ref_vel[2], com.ref_acc[2] = z, vz, az
         if self.balance_lean:
             th, dth, ddth = lean_at(self._lean_coef, z - self.profile.z_stand, vz, az)
             R = rot_y(th, self._lean_R) @ self._trunk_R0

@@ -106,10 +106,8 @@ class HumanoidBehaviour(Behaviour):
         # the swing under way (follow_footsteps): its (plan key, step index) and trajectory
         self._swing_key: tuple[object, int] | None = None
         self._swing: SwingTrajectory | None = None
-        # set_moving_point's twist and acceleration (6,) [linear; 0 0 0], set_com_xy's position,
-        # velocity and acceleration (3,) (z: the start height, at rest): the tasks copy them
+        # set_moving_point's twist and acceleration (6,) [linear; 0 0 0] (the task copies them)
         self._point_rates = (np.zeros(6), np.zeros(6))
-        self._com_xy_ref = (np.array([0.0, 0.0, self.com0[2]]), np.zeros(3), np.zeros(3))
         self.build()
 
     def build(self) -> None:
@@ -198,12 +196,14 @@ class HumanoidBehaviour(Behaviour):
         set_active(self.foot_tasks[side], active)
 
     def set_com_xy(self, cx: float, cy: float, vx: float, vy: float, ax: float, ay: float) -> None:
-        """The CoM task's reference: at (cx, cy) [m] and the height it starts at, moving in x-y at
-        (vx, vy) [m/s] and (ax, ay) [m/s²] (floats, e.g. a plan's :meth:`~wbc.trajectories.ZmpPreviewCoM.sample`)."""
-        p, v, a = self._com_xy_ref
+        """The CoM task's reference in x-y: at (cx, cy) [m], moving at (vx, vy) [m/s] and (ax, ay)
+        [m/s²] (floats, e.g. a plan's :meth:`~wbc.trajectories.ZmpPreviewCoM.sample`); z as it is
+        (setup's: the start height, at rest). Written into the task's own reference arrays, in
+        place as its ``set_reference`` stores them (its revision stays): six numbers, no checks."""
+        task = self.com_task
+        assert task is not None  # (setup made it)
+        p, v, a = task.ref_pos, task.ref_vel, task.ref_acc
         p[0], p[1], v[0], v[1], a[0], a[1] = cx, cy, vx, vy, ax, ay
-        assert self.com_task is not None  # (setup made it)
-        self.com_task.set_reference(p, v, a)
 
     def evaluate(self, log) -> Outcome:
         if log.fell:
