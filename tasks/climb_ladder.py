@@ -76,7 +76,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from wbc.behaviour import Outcome
+from wbc.behaviour import Outcome, set_active
 from wbc.contacts import LineContact, PointContact
 from wbc.errors import BehaviourRefused, ConfigError, SimulationError
 from wbc.humanoid import HumanoidBehaviour
@@ -365,12 +365,12 @@ class ClimbLadder(HumanoidBehaviour):
                 self.set_task_gains(task, self._approach_gains if t >= sw.t_approach else self.foot_kp)
                 self.set_moving_point(task, self.foot_rot0[s], p, v, a)
             h = self._foot_hold[s](t)
-            self.pitch_tasks[s].active = h is not None and h.index >= 0
+            set_active(self.pitch_tasks[s], h is not None and h.index >= 0)
             # hands
             task = self.hand_tasks[s]
             sw = self._hand_swing[s](t)
-            task.active = sw is not None
-            self.grasp_orient_tasks[s].active = self._hand_hold[s](t) is not None
+            set_active(task, sw is not None)
+            set_active(self.grasp_orient_tasks[s], self._hand_hold[s](t) is not None)
             if sw is not None:
                 p, v, a = sw.traj(t)
                 self.set_task_gains(task, self._approach_gains if t >= sw.t_approach else self.hand_kp)
