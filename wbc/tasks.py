@@ -134,17 +134,14 @@ def _store_rate(task: Task, name: str, what: str, value, n: int) -> None:
 def _gain(name: str, value, dim: int) -> np.ndarray:
     """``value`` (a scalar or ``dim`` values) as a new float (dim,) array, finite and >= 0."""
     g = np.empty(dim)
-    if type(value) is float:  # a behaviour's usual gain, checked as it is (numpy's min and max cost more)
-        if not 0.0 <= value < math.inf:  # NaN fails the first comparison
-            raise ConfigError(f"{name} must be finite and >= 0, got {value}")
-        g.fill(value)
-        return g
     try:
         g[...] = value
     except (TypeError, ValueError):
         raise ConfigError(f"{name} must be a number or {dim} numbers, got {value!r}") from None
-    if not 0.0 <= g.min() <= g.max() < np.inf:  # NaN fails the first comparison
-        raise ConfigError(f"{name} must be finite and >= 0, got {value}")
+    # each value as a float (a gain's few values: numpy's min and max of a small array cost more)
+    for x in (value,) if type(value) is float else g.tolist():
+        if not 0.0 <= x < math.inf:  # NaN fails the first comparison
+            raise ConfigError(f"{name} must be finite and >= 0, got {value}")
     return g
 
 
@@ -557,12 +554,25 @@ class ContactForceTask(Task):
                          name=name or f"{contact.name}:force")
         self.set_reference(np.zeros(contact.dim) if wrench is None else wrench)
 
+    def set_reference(self, position, velocity=None, acceleration=None) -> None:
+        """:meth:`Task.set_reference`; a wrench array alone (a behaviour's per-step target) is
+        stored by :meth:`apply_reference`'s store at once, no :class:`Reference` made."""
+        if (type(position) is np.ndarray and velocity is None and acceleration is None
+                and type(self).apply_reference is ContactForceTask.apply_reference):
+            self._store_wrench(position)
+        else:
+            super().set_reference(position, velocity, acceleration)
+
     def apply_reference(self, ref: Reference) -> None:
         """``position`` is the desired wrench (contact.dim,); a wrench has no rates here."""
         if ref.velocity is not None or ref.acceleration is not None:
             raise ConfigError(f"task {self.name!r} (ContactForceTask): the reference is a wrench; "
                               "velocity and acceleration must be None")
-        _put(self, "wrench", "the wrench", ref.position, self.contact.dim)
+        self._store_wrench(ref.position)
+
+    def _store_wrench(self, wrench) -> None:
+        """The desired wrench (contact.dim,), checked, into the task's own array (:func:`_put`)."""
+        _put(self, "wrench", "the wrench", wrench, self.contact.dim)
 
     @property
     def target(self) -> np.ndarray:
