@@ -73,6 +73,19 @@ def test_inverse_eigenvalue_bound_brackets_the_smallest(seed):
 
 
 @pytest.mark.parametrize("seed", range(3))
+def test_the_bounds_norms_equal_numpy(seed):
+    """fro_norm, psd_top_bound and inv_eig_low (sums in any order, no temporaries) against numpy's
+    norms, on square, wide and strided (sliced) matrices."""
+    rng = np.random.default_rng(seed)
+    for X in (rng.standard_normal((7, 7)), rng.standard_normal((3, 11)), rng.standard_normal((12, 12))[2:9, 1:6]):
+        assert lc.fro_norm(X) == pytest.approx(np.linalg.norm(X), rel=1e-13)
+    C = rng.standard_normal((8, 8))
+    G = C @ C.T
+    assert lc.psd_top_bound(G) == pytest.approx(min(np.trace(G), np.abs(G).sum(axis=1).max()), rel=1e-13)
+    assert lc.inv_eig_low(G) == pytest.approx(1.0 / min(np.linalg.norm(G), np.abs(G).sum(axis=1).max()), rel=1e-13)
+
+
+@pytest.mark.parametrize("seed", range(3))
 def test_cholesky_solve_in_place_equals_numpy(seed):
     rng = np.random.default_rng(seed)
     B = rng.standard_normal((12, 12))

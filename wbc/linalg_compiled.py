@@ -298,24 +298,44 @@ def _diag_max(G):  # pragma: no cover - compiled
     return top
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def fro_norm(X):  # pragma: no cover - compiled
+    """‖X‖_F of a 2-D X, the squares summed in any order, without a temporary (the compiled
+    kernels' bounds and gates: a rounding of them cannot move a decision past its margin)."""
+    s = 0.0
+    for i in range(X.shape[0]):
+        for j in range(X.shape[1]):
+            s += X[i, j] * X[i, j]
+    return np.sqrt(s)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
 def psd_top_bound(G):  # pragma: no cover - compiled
-    """min(trace, ‖G‖_∞) of a symmetric PSD G (r, r): an upper bound of its largest eigenvalue."""
+    """min(trace, ‖G‖_∞) of a symmetric PSD G (r, r): an upper bound of its largest eigenvalue (the
+    sums in any order, without temporaries)."""
     trace, top = 0.0, 0.0
     for i in range(G.shape[0]):
         trace += G[i, i]
-        top = max(top, np.sum(np.abs(G[i])))
+        row = 0.0
+        for j in range(G.shape[1]):
+            row += abs(G[i, j])
+        top = max(top, row)
     return min(trace, top)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
 def inv_eig_low(B):  # pragma: no cover - compiled
     """1/min(‖B‖_F, ‖B‖_∞) of a symmetric B (n, n): both norms bound B's largest eigenvalue, so this
-    is a lower bound of the smallest eigenvalue of B⁻¹ (of B⁺'s nonzero ones); 1/TINY for B = 0."""
-    b_inf = 0.0
+    is a lower bound of the smallest eigenvalue of B⁻¹ (of B⁺'s nonzero ones); 1/TINY for B = 0
+    (the sums in any order, without temporaries)."""
+    b_inf, sq = 0.0, 0.0
     for i in range(B.shape[0]):
-        b_inf = max(b_inf, np.sum(np.abs(B[i])))
-    return 1.0 / max(min(np.sqrt(np.sum(B * B)), b_inf), TINY)
+        row = 0.0
+        for j in range(B.shape[1]):
+            row += abs(B[i, j])
+            sq += B[i, j] * B[i, j]
+        b_inf = max(b_inf, row)
+    return 1.0 / max(min(np.sqrt(sq), b_inf), TINY)
 
 
 @njit(cache=True, error_model="numpy")

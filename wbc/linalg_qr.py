@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 from .linalg import TINY
-from .linalg_compiled import RANK_MARGIN, ROUNDOFF_NULL, chol, rows_matmul, tri_inverse
+from .linalg_compiled import RANK_MARGIN, ROUNDOFF_NULL, chol, fro_norm, rows_matmul, tri_inverse
 
 #: :func:`chol_qr`'s smallest ratio of the first factor's pivots (a bound on κ(Y) near its inverse):
 #: far above ε^(1/2), where two Cholesky-QR passes are orthonormal to round-off
@@ -200,12 +200,12 @@ def null_space(M, rtol):  # pragma: no cover - compiled
     p, n = M.shape
     if 0 < p < n:
         R, V, beta, _ = householder_pivoted(np.ascontiguousarray(M.T))
-        big, top = abs(R[0, 0]), np.sqrt(np.sum(R * R))  # big <= σ_max <= top
+        big, top = abs(R[0, 0]), fro_norm(R)  # big <= σ_max <= top
         r = 0
         while r < p and abs(R[r, r]) > rtol * big:
             r += 1
-        tail = np.sqrt(np.sum(R[r:, r:] ** 2))
-        low = 1.0 / max(np.sqrt(np.sum(upper_inverse(R[:r, :r]) ** 2)), TINY) if r else np.inf
+        tail = fro_norm(R[r:, r:])
+        low = 1.0 / max(fro_norm(upper_inverse(R[:r, :r])), TINY) if r else np.inf
         roundoff = ROUNDOFF_NULL * n * 2.220446049250313e-16 * top
         if (r and np.isfinite(low) and low > RANK_MARGIN * rtol * top and RANK_MARGIN * tail < rtol * big
                 and tail <= roundoff):
@@ -229,8 +229,8 @@ def qr_pinv(M, rcond, ref):  # pragma: no cover - compiled
     B = M.copy() if tall else np.ascontiguousarray(M.T)
     R, V, beta = householder(B)
     Ri = upper_inverse(R)
-    low = 1.0 / max(np.sqrt(np.sum(Ri * Ri)), TINY)
-    top = np.sqrt(np.sum(R * R)) if ref < 0 else ref
+    low = 1.0 / max(fro_norm(Ri), TINY)
+    top = fro_norm(R) if ref < 0 else ref
     if not (np.isfinite(low) and low > RANK_MARGIN * rcond * max(top, TINY)):
         return False, np.zeros((M.shape[1], M.shape[0]))
     Q = q_columns(V, beta, 0, R.shape[0])  # B = Q R

@@ -51,7 +51,8 @@ far below the threshold).
 numba's disk cache keys a kernel by its own file: after editing a kernel of ``analytic_clamp``,
 ``analytic_posture`` or ``wbc.linalg_compiled`` that this module calls, change this file too (this
 line counts: revision, a pass's posture by Woodbury, ``WOODBURY_C_MAX``, one clear-split test
-``_split_clear``, ``pivoted_chol``'s trailing update by rows, ``tree_inverse``'s norms vectorised)
+``_split_clear``, ``pivoted_chol``'s trailing update by rows, ``tree_inverse``'s norms vectorised,
+the bounds' norms without temporaries, ``fro_norm``)
 and ``analytic_pass``'s revision line.
 """
 
@@ -72,6 +73,7 @@ from ..linalg_compiled import (
     RANK_MARGIN,
     chol,
     chol_inverse,
+    fro_norm,
     inv_eig_low,
     psd_top_bound,
     rows_matmul,
@@ -289,7 +291,7 @@ def pinv_null(W, Z, rank_tol):  # pragma: no cover - compiled
     lam_max = min(trace, col_abs.max())  # >= W's largest eigenvalue (trace, ‖W‖_∞)
     # <= W's smallest eigenvalue on Z⊥ (‖·‖_F and ‖·‖_∞ bound (W + ZZᵀ)⁻¹'s largest eigenvalue)
     lam_min = 1.0 / max(min(np.sqrt(inv_sq.sum()), inv_abs.max()), TINY)
-    null_size = np.sqrt(np.sum(WZ * WZ))  # ‖W Z‖_F >= |W's eigenvalues on Z|
+    null_size = fro_norm(WZ)  # ‖W Z‖_F >= |W's eigenvalues on Z|
     if not (lam_min > RANK_MARGIN * rank_tol * lam_max and null_size * RANK_MARGIN < rank_tol * lam_max / k):
         return 4, W
     return 0, Minv - ZZ  # symmetric: both terms are
@@ -391,10 +393,10 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
             # the cut at σ_max(CGZ), within [‖CGZ‖_F / √min(shape), ‖CGZ‖_F]: where ‖CGZN‖_F is clearly
             # below it every value is dropped (the force tasks leave V.A no freedom); where every
             # value clears it, a QR; where each value is clear of it, one SVD; else the exact σ_max
-            top = np.sqrt(np.sum(CGZ * CGZ))
+            top = fro_norm(CGZ)
             low = top / np.sqrt(max(min(CGZ.shape[0], CGZ.shape[1]), 1))
             ok = False
-            if np.sqrt(np.sum(CGZN * CGZN)) * RANK_MARGIN < internal_rcond * low:
+            if fro_norm(CGZN) * RANK_MARGIN < internal_rcond * low:
                 ok, P = True, np.zeros((CGZN.shape[1], CGZN.shape[0]))
             elif CGZN.size:
                 ok, P = qr_pinv(CGZN, internal_rcond, top)

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from ..linalg import TINY
-from ..linalg_compiled import RANK_MARGIN, chol, chol_solve_inplace, inv_eig_low
+from ..linalg_compiled import RANK_MARGIN, chol, chol_solve_inplace, fro_norm, inv_eig_low
 from ..linalg_qr import householder, left_null, reflect_rows, upper_inverse
 
 #: the largest ‖C‖_F = ‖B W_f⁺‖_F that :func:`lstsq_fixed` answers: its rounding grows with ‖C‖²
@@ -28,7 +28,7 @@ def _split_clear(low, top, Y, Zn, p, rcond):  # pragma: no cover - compiled
     """Whether Y's (k, n) singular values split clearly (by RANK_MARGIN) at the cut rcond · the
     largest, as ``np.linalg.pinv`` cuts: its p nonzero ones >= ``low``, the largest <= ``top`` (and
     >= top / √p), those on range(Zn) (n, z) <= ‖Y Zn‖_F."""
-    null_size = np.sqrt(np.sum((Y @ Zn) ** 2)) if Zn.shape[1] else 0.0
+    null_size = fro_norm(Y @ Zn) if Zn.shape[1] else 0.0
     return (np.isfinite(low) and low > RANK_MARGIN * rcond * top
             and null_size * RANK_MARGIN < rcond * top / np.sqrt(p))
 
@@ -52,8 +52,8 @@ def lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
         if beta[j] != 0.0:
             reflect_rows(qtr, 0, 1, V[j], beta[j], j)
     Ri = upper_inverse(R)
-    top = np.sqrt(np.sum(R * R))
-    low = 1.0 / max(np.sqrt(np.sum(Ri * Ri)), TINY)
+    top = fro_norm(R)
+    low = 1.0 / max(fro_norm(Ri), TINY)
     if not _split_clear(low, top, Y, Zn, p, rcond):
         return False, np.zeros(n)
     x = Ri @ qtr[0, :p]
@@ -77,14 +77,14 @@ def lstsq_fixed(Y, Wp, Zn, fixed, r, rcond):  # pragma: no cover - compiled
     nz = Zn.shape[1]
     if s == 0 or kf + s != k or kf == nz:
         return False, np.zeros(kf)
-    if not _split_clear(inv_eig_low(Wp), np.sqrt(np.sum(Y * Y)), Y, Zn, kf - nz, rcond):
+    if not _split_clear(inv_eig_low(Wp), fro_norm(Y), Y, Zn, kf - nz, rcond):
         return False, np.zeros(kf)
     is_free = np.ones(k, dtype=np.bool_)
     is_free[fixed] = False
     rf = r[np.flatnonzero(is_free)]
     rs = r[fixed]
     C = np.ascontiguousarray(Y[fixed]) @ Wp  # (s, k_f)
-    if not np.sqrt(np.sum(C * C)) <= WOODBURY_C_MAX:
+    if not fro_norm(C) <= WOODBURY_C_MAX:
         return False, np.zeros(kf)
     bv = rf + C.T @ rs
     M = C @ C.T
