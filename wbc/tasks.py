@@ -45,6 +45,7 @@ from .contacts import TERM_COM, TERM_FORCE, TERM_FRAME, TERM_POSTURE, CompiledTe
 from .errors import ConfigError, UnknownNameError
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_F64 = np.dtype(np.float64)  # (a float64 array's dtype is this one object)
 #: ``PostureTask``'s default priority. The analytic controller treats priorities from this
 #: one on as null-space posture levels (the paper's (32)-(34)), all lower numbers as strict
 #: levels; for the QP's hierarchy it is one more level (docs/priorities.md).
@@ -75,9 +76,6 @@ class Reference(NamedTuple):
     position: object
     velocity: object = None
     acceleration: object = None
-
-
-_F64 = np.dtype(np.float64)
 
 
 def _vector(task: Task, what: str, value, n: int) -> np.ndarray:
@@ -559,7 +557,7 @@ class ContactForceTask(Task):
         stored by :meth:`apply_reference`'s store at once, no :class:`Reference` made."""
         if (type(position) is np.ndarray and velocity is None and acceleration is None
                 and type(self).apply_reference is ContactForceTask.apply_reference):
-            self._store_wrench(position)
+            _put(self, "wrench", "the wrench", position, self.contact.dim)
         else:
             super().set_reference(position, velocity, acceleration)
 
@@ -568,11 +566,7 @@ class ContactForceTask(Task):
         if ref.velocity is not None or ref.acceleration is not None:
             raise ConfigError(f"task {self.name!r} (ContactForceTask): the reference is a wrench; "
                               "velocity and acceleration must be None")
-        self._store_wrench(ref.position)
-
-    def _store_wrench(self, wrench) -> None:
-        """The desired wrench (contact.dim,), checked, into the task's own array (:func:`_put`)."""
-        _put(self, "wrench", "the wrench", wrench, self.contact.dim)
+        _put(self, "wrench", "the wrench", ref.position, self.contact.dim)
 
     @property
     def target(self) -> np.ndarray:

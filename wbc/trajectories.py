@@ -498,20 +498,18 @@ class ZmpPreviewCoM:
 
     def sample(self, t: float) -> tuple[float, float, float, float, float, float]:
         """``traj(t)`` as six floats (c_x, c_y, ċ_x, ċ_y, c̈_x, c̈_y) [m, m/s, m/s²]: no arrays made."""
-        tau = t - self.t_start
-        if tau <= 0.0:
-            k, tau = 0, 0.0
+        u = t - self.t_start
+        if u <= 0.0:
+            k, u = 0, 0.0
         else:
-            k = int(tau / self.dt)
+            k = int(u / self.dt)
             if k >= self._n:
-                k, tau = self._n, 0.0
+                k, u = self._n, 0.0
             else:
-                tau -= k * self.dt
+                u -= k * self.dt
         cx, cy, vx, vy, ax, ay, jx, jy = self._samples[k]
-        h = 0.5 * tau
-        return (cx + tau * (vx + tau * (0.5 * ax + tau * jx / 6.0)),
-                cy + tau * (vy + tau * (0.5 * ay + tau * jy / 6.0)),
-                vx + tau * (ax + h * jx), vy + tau * (ay + h * jy), ax + tau * jx, ay + tau * jy)
+        return (cx + u * (vx + u * (0.5 * ax + u * jx / 6.0)), cy + u * (vy + u * (0.5 * ay + u * jy / 6.0)),
+                vx + u * (ax + 0.5 * u * jx), vy + u * (ay + 0.5 * u * jy), ax + u * jx, ay + u * jy)
 
     def zmp_at(self, t: float) -> FloatArray:
         """Cart-table ZMP (x, y) [m] of the planned CoM at time ``t`` [s]."""
@@ -529,12 +527,6 @@ def _quintic(T: float, p0: float, v0: float, a0: float, p1: float, v1: float, a1
     mat = np.array([[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]])
     rhs = np.array([p1 - p0 - v0 * T - 0.5 * a0 * T * T, v1 - v0 - a0 * T, a1 - a0])
     return np.concatenate(([p0, v0, 0.5 * a0], np.linalg.solve(mat, rhs)))
-
-
-def _horner5(cf: tuple[float, ...], x: float) -> float:
-    """The quintic of descending coefficients ``cf`` (6) at x, by Horner's rule from 0."""
-    c5, c4, c3, c2, c1, c0 = cf
-    return (((((0.0 * x + c5) * x + c4) * x + c3) * x + c2) * x + c1) * x + c0
 
 
 class JumpProfile:
@@ -588,10 +580,9 @@ class JumpProfile:
         self.boundaries = (self.t0, self.t0 + t_squat, self.t_takeoff, self.t_touchdown, self.t_touchdown + t_land,
                            self.t_end)
         self._starts = [self.t0, *self.boundaries]   # segment 0 is 'stand' before t0
-        # per segment z, ż, z̈'s coefficients, descending, led by zeros to six (for _horner5)
-        self._pos = [tuple(cf[::-1].tolist()) for cf in coeffs]
-        self._vel = [(0.0, *(cf[1:] * np.arange(1, 6))[::-1].tolist()) for cf in coeffs]
-        self._acc = [(0.0, 0.0, *(cf[2:] * np.array([2.0, 6.0, 12.0, 20.0]))[::-1].tolist()) for cf in coeffs]
+        # per segment the coefficients of z, ż, z̈, descending, each led by zeros to six (for __call__)
+        self._coef = [(tuple(cf[::-1].tolist()), (0.0, *(cf[1:] * np.arange(1, 6))[::-1].tolist()),
+                       (0.0, 0.0, *(cf[2:] * np.array([2.0, 6.0, 12.0, 20.0]))[::-1].tolist())) for cf in coeffs]
         self._names = (*JUMP_PHASES, "stand")
 
     def _segment(self, t: float) -> int:
@@ -603,5 +594,7 @@ class JumpProfile:
 
     def __call__(self, t: float) -> tuple[float, float, float]:
         k = self._segment(t)
-        tau = 0.0 if k in (0, 6) else t - self._starts[k]
-        return _horner5(self._pos[k], tau), _horner5(self._vel[k], tau), _horner5(self._acc[k], tau)
+        x = 0.0 if k in (0, 6) else t - self._starts[k]
+        z, vz, az = [(((((0.0 * x + c5) * x + c4) * x + c3) * x + c2) * x + c1) * x + c0  # Horner's rule from 0
+                     for c5, c4, c3, c2, c1, c0 in self._coef[k]]
+        return z, vz, az
