@@ -12,7 +12,8 @@ Kernels of one pass each, called by :class:`wbc.sim.Simulator`:
   adds a grasp's wrench, and gives the result in world and frame axes;
 - :func:`measure` does the three, reads the frames' placements and tells whether a body not
   allowed to touch did, in one call (the recorder's reading of a step);
-- :func:`grasp_wrench` gives a grasp's wrench from its equality constraint's rows.
+- :func:`grasp_wrench` gives a grasp's wrench from its equality constraint's rows
+  (:func:`grasp_wrenches`: several grasps' in one call).
 
 Shapes: n contacts, k frames, nbody bodies, ngeom geoms; wrenches are [f (N), m (N·m)].
 The first call compiles (seconds; cached on disk by numba beside this module).
@@ -184,6 +185,14 @@ def grasp_wrench(efc_id, efc_J, efc_force, ne, eq, jac, out):  # pragma: no cove
     return True
 
 
+@njit(cache=True)
+def grasp_wrenches(efc_id, efc_J, efc_force, ne, eqs, jacs, rows, out):  # pragma: no cover - compiled
+    """:func:`grasp_wrench` of h grasps in one call: grasp j's, of equality constraint ``eqs[j]``
+    with its hand site's Jacobian ``jacs[j]`` (6, nv), into ``out[rows[j]]`` (out (k, 6))."""
+    for j in range(eqs.shape[0]):
+        grasp_wrench(efc_id, efc_J, efc_force, ne, eqs[j], jacs[j], out[rows[j]])
+
+
 class ReadoutTables:
     """The tables and outputs of :func:`frame_wrenches` for one tuple of k frames (the simulator
     keeps one per tuple it is asked about)."""
@@ -227,5 +236,8 @@ def warm_up() -> None:
             frame_wrenches(C, body, *outputs)
         ids = np.zeros(2, dtype=np.int32)
         grasp_wrench(ids, np.zeros(2 * 6), np.zeros(2), 1, 0, np.eye(6), np.empty(6))
+        one = np.zeros(1, dtype=np.intp)
+        grasp_wrenches(ids, np.zeros(2 * 6), np.zeros(2), 1, one, np.eye(6).reshape(1, 6, 6), one, np.empty((1, 6)))
 
-    warm("the contact readout", run, (contact_forces, contact_table, frame_wrenches, readout, measure, grasp_wrench))
+    warm("the contact readout", run,
+         (contact_forces, contact_table, frame_wrenches, readout, measure, grasp_wrench, grasp_wrenches))

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from ..errors import SimulationError, UnknownNameError
-from .contact_readout import grasp_wrench
+from .contact_readout import grasp_wrenches
 
 if TYPE_CHECKING:
     from .scene import Scene
@@ -22,16 +22,16 @@ _CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
 class Grasping:
     """The grasps of :class:`~wbc.sim.simulator.Simulator` (a mixin: it reads the simulator's
     ``model``, ``data``, ``scene``, its grasp table ``_grasps`` (hand frame -> (target geom,
-    kind)), its site-Jacobian buffer ``_jac_site`` (6, nv) with its views ``_jac_p``, ``_jac_r``
-    (its rows 0:3, 3:6) and its current-state kinematics ``_kinematics()``)."""
+    kind)) with its count of changes ``_grasp_version``, the tables of the grasping frames it
+    keeps there, ``_grasp_tables`` (frames -> :meth:`_grasp_wrenches_world`'s), and its
+    current-state kinematics ``_kinematics()``)."""
 
     model: mujoco.MjModel
     data: mujoco.MjData
     scene: Scene
     _grasps: dict[str, tuple[str, str]]
-    _jac_site: np.ndarray
-    _jac_p: np.ndarray
-    _jac_r: np.ndarray
+    _grasp_version: int
+    _grasp_tables: dict[tuple[str, ...], tuple]
 
     def _kinematics(self) -> mujoco.MjData:
         """The current state's kinematics (the simulator's)."""
@@ -104,6 +104,7 @@ class Grasping:
             data[3:6] = p  # the same point on body2 (the world)
         d.eq_active[eq] = 1
         self._grasps[hand] = (target, kind)
+        self._grasp_version += 1
 
     def release(self, who: str) -> None:
         """Release the grasp of hand ``who`` from the next step on (no-op when it holds nothing)."""
@@ -111,19 +112,33 @@ class Grasping:
         if hand not in self._grasps:
             return
         _, kind = self._grasps.pop(hand)
+        self._grasp_version += 1
         self.data.eq_active[self.scene.grasp_eq[(hand, kind)]] = 0
 
     def _grasp_wrench_world(self, hand: str, out: np.ndarray | None = None) -> np.ndarray:
         """(6,) wrench of the grasp constraint on the hand's body, about the hand frame's
         origin, world axes, from the constraint rows of the last step (into ``out`` if given)."""
-        m, d = self.model, self.data
-        _, kind = self._grasps[hand]
-        jac = self._jac_site
-        mujoco.mj_jacSite(m, d, self._jac_p, self._jac_r, self.scene.sites[hand])
         w = np.empty(6) if out is None else out
-        # MuJoCo's constraint rows start with the ne equality rows
-        grasp_wrench(d.efc_id, d.efc_J, d.efc_force, d.ne, self.scene.grasp_eq[(hand, kind)], jac, w)
+        self._grasp_wrenches_world((hand,), w.reshape(1, 6))
         return w
+
+    def _grasp_wrenches_world(self, frames: tuple[str, ...], out: np.ndarray) -> None:
+        """:meth:`_grasp_wrench_world` of each of the k ``frames`` that grasps, into its row of
+        ``out`` (k, 6) (the others' rows untouched), in one compiled call; which frames grasp, by
+        which constraints, kept per tuple of frames while the grasps stay (``_grasp_version``)."""
+        held = self._grasp_tables.get(frames)
+        if held is None or held[0] != self._grasp_version:
+            ks = [k for k, f in enumerate(frames) if f in self._grasps]
+            eqs = np.array([self.scene.grasp_eq[(frames[k], self._grasps[frames[k]][1])] for k in ks], dtype=np.intp)
+            jacs = np.zeros((len(ks), 6, self.model.nv))  # each hand site's Jacobian [linear; angular]
+            sites = [(self.scene.sites[frames[k]], jacs[j, :3], jacs[j, 3:]) for j, k in enumerate(ks)]
+            held = self._grasp_tables[frames] = (self._grasp_version, np.array(ks, dtype=np.intp), eqs, jacs, sites)
+        _, rows, eqs, jacs, sites = held
+        m, d = self.model, self.data
+        for sid, jp, jr in sites:
+            mujoco.mj_jacSite(m, d, jp, jr, sid)
+        # MuJoCo's constraint rows start with the ne equality rows
+        grasp_wrenches(d.efc_id, d.efc_J, d.efc_force, d.ne, eqs, jacs, rows, out)
 
 
 def _point_geom_distance(m: mujoco.MjModel, d: mujoco.MjData, gid: int, p: np.ndarray) -> float:

@@ -97,8 +97,8 @@ class Simulator(Grasping, World):
         self._pushes: list[_Push] = []
         self._pushed_bodies: set[int] = set()
         self._grasps: dict[str, tuple[str, str]] = {}  # hand frame -> (target geom, kind)
-        self._jac_site = np.zeros((6, m.nv))  # a grasped hand's site Jacobian [linear; angular]
-        self._jac_p, self._jac_r = self._jac_site[:3], self._jac_site[3:]
+        self._grasp_version = 0  # counts the grasps made and released
+        self._grasp_tables: dict[tuple[str, ...], tuple] = {}  # frames -> their grasps' (Grasping)
         self._f6n = np.empty((0, 6))  # per-contact buffers, grown by _contacts
         self._con_F = self._f6n  # the last step's contact forces (n, 6): a view of _f6n
         self._nstep = 0
@@ -445,9 +445,7 @@ class Simulator(Grasping, World):
             r.grasp[:] = 0.0
         r.grasped = grasp and bool(self._grasps) and not self._grasps.keys().isdisjoint(frames)
         if r.grasped:
-            for k, f in enumerate(frames):
-                if f in self._grasps:
-                    self._grasp_wrench_world(f, r.grasp[k])
+            self._grasp_wrenches_world(frames, r.grasp)
         return r
 
     def _readout(self, frames: tuple[str, ...], subtree: bool, grasp: bool,
