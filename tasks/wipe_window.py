@@ -356,12 +356,13 @@ class WipeWindow(HumanoidBehaviour):
 
     def references(self, t: float) -> None:
         ax, ay = self._com(t)
-        self._feet(t)
+        double = self._feet(t).swing is None
         self._hand(t)
-        self._split(t, ax, ay)
+        self._split(double, ax, ay)
 
-    def _split(self, t: float, ax: float, ay: float) -> None:
-        """Double support: the internal forces between the feet, set explicitly.
+    def _split(self, double: bool, ax: float, ay: float) -> None:
+        """Double support (``double``: the plan's phase at t has no swing): the internal forces
+        between the feet, set explicitly.
 
         The lighter foot (by the planned ZMP between the soles, as in the walk behaviour)
         carries its share of the feet's total force, m (c̈ + g) (c̈ = (ax, ay, 0) [m/s²]) minus
@@ -371,11 +372,10 @@ class WipeWindow(HumanoidBehaviour):
         N·m on the foot about to lift off: the reaction-force control then clamps them, and
         its correction (which does not keep the force tasks) drops the hand's force to 0.
         """
-        k = 0 if t < self.tl["side"] else 1
         side = None
-        if self.plans[k].phase(t).swing is None:
+        if double:
             r = self.robot
-            zmp = self._plan_zmp  # (self.com_a if k == 0 else self.com_b).zmp_at(t), from _com
+            zmp = self._plan_zmp  # the plan's zmp_at(t), from _com
             f = self.mass * np.array((ax, ay, GRAVITY))
             if self.hand_force.active:
                 f = f - r.world_rotation(self.hand_frame) @ self.hand_force.wrench[:3]
@@ -384,9 +384,10 @@ class WipeWindow(HumanoidBehaviour):
         for s, ft in self.split_tasks.items():
             set_active(ft, s == side)
 
-    def _feet(self, t: float) -> None:
+    def _feet(self, t: float):
+        """The swing foot of the plan at t (compliant approach); returns the plan's contact phase."""
         k = 0 if t < self.tl["side"] else 1
-        self.follow_footsteps(self.plans[k], t, self.flat, height=self.swing_height, key=k)  # compliant approach
+        return self.follow_footsteps(self.plans[k], t, self.flat, height=self.swing_height, key=k)
 
     def _hand(self, t: float) -> None:
         r = self.robot

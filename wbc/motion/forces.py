@@ -42,7 +42,7 @@ def double_support_split(robot, zmp: np.ndarray, force: np.ndarray) -> tuple[str
     its centre; the other foot takes the rest. Asked of one foot only: targets on both feet would
     also fix the total, which is not an internal force.
     """
-    fl, fr = foot_frame_id(robot, "left"), foot_frame_id(robot, "right")
+    fl, fr = foot_frame_ids(robot)
     side, share = lighter_foot_share(zmp, robot.world_position(fl), robot.world_position(fr))
     w = np.zeros(6)
     w[:3] = robot.world_rotation(fl if side == "left" else fr).T @ (share * force)
@@ -52,16 +52,13 @@ def double_support_split(robot, zmp: np.ndarray, force: np.ndarray) -> tuple[str
 _FOOT_IDS: WeakKeyDictionary = WeakKeyDictionary()
 
 
-def foot_frame_id(robot, side: str) -> int:
-    """The frame index of ``robot.foot(side)``, looked up once per robot (a per-step helper's
-    lookup by name would search the model's frames every step)."""
+def foot_frame_ids(robot) -> tuple[int, int]:
+    """The frame indices of ``robot.foot("left")`` and ``robot.foot("right")``, looked up once per
+    robot (a per-step helper's lookup by name would search the model's frames every step)."""
     ids = _FOOT_IDS.get(robot)
     if ids is None:
-        ids = _FOOT_IDS[robot] = {}
-    fid = ids.get(side)
-    if fid is None:
-        fid = ids[side] = robot.frame_id(robot.foot(side))
-    return fid
+        ids = _FOOT_IDS[robot] = (robot.frame_id(robot.foot("left")), robot.frame_id(robot.foot("right")))
+    return ids
 
 
 def least_torque_wrenches(robot, contacts) -> list[np.ndarray]:
