@@ -168,9 +168,9 @@ class Jump(HumanoidBehaviour):
         self._profile_now: tuple[float, float, float] | None = None
         self._stage: tuple[bool, bool] | None = None
         self._recover_now: float | None = None
+        self._lean_coef = tuple(self.lean.tolist())  # (floats: lean_at reads them at no cost)
         # the trunk's lean rotation (3, 3), its rate and acceleration (6,) each (the pitch about y
         # alone): the per-step references' buffers (set_reference copies them)
-        self._lean_coef = tuple(self.lean.tolist())
         self._lean_R = rot_y(0.0)
         self._trunk_R0 = np.hstack((self.torso_R0, self.pelvis_R0))  # (3, 6): both leaned by one product
         self._lean_rates = (np.zeros(6), np.zeros(6))

@@ -491,3 +491,12 @@ def test_contact_on_the_robot_sole_matches_profile(robot):
     assert c.fid(robot) == robot.frame_id(robot.foot("left")) and c.name == robot.foot("left")
     assert (c.lx, c.ly) == robot.sole_size
 
+
+
+def test_wrench6_into_an_array(robot):
+    """wrench6(f, out) writes the full wrench into out (zeros elsewhere, whatever out held)."""
+    for c in _contacts(robot):
+        f = np.arange(1.0, c.dim + 1)
+        out = np.full(6, np.nan)
+        assert c.wrench6(f, out) is out
+        np.testing.assert_array_equal(out, c.wrench6(f))

@@ -1,8 +1,9 @@
 """wbc.motion's planners, force targets and measurements on their own, against independent checks.
 
 * forces: the lighter foot's share at its boundary values, the split wrench back in the world,
-  the least-torque distribution in floating-base equilibrium (against pinocchio's gravity), the
-  sliding friction's direction and size, the stepped bound.
+  the least-torque distribution in floating-base equilibrium (against pinocchio's gravity), its kept
+  tables (LeastTorqueWrenches) against a fresh solve, the sliding friction's direction and size,
+  the stepped bound.
 * ladder: the geometry on the rungs; the plan's continuity (each swing from one hold's place to
   the next, windows contiguous in time), the CoM path through its waypoints.
 * gait: side steps (positions, alternation, timing); a humanoid's swing foot following a plan.
@@ -21,7 +22,7 @@ import pinocchio as pin
 import pytest
 
 from wbc.behaviour import behaviours_tagged
-from wbc.contacts import PlaneContact
+from wbc.contacts import PlaneContact, PointContact
 from wbc.errors import ConfigError, UnknownNameError
 from wbc.humanoid import HumanoidBehaviour
 from wbc.motion.forces import (
@@ -84,6 +85,28 @@ def test_least_torque_wrenches_hold_the_robot(talos):
     fz = [r.placement(c.frame).rotation[2] @ w[:3] for c, w in zip(feet, ws, strict=True)]
     assert sum(fz) == pytest.approx(r.mass * 9.81, rel=1e-3)
     assert fz[0] == pytest.approx(fz[1], rel=0.05)
+
+
+def test_least_torque_tables_kept_equal_a_fresh_solve(talos):
+    """LeastTorqueWrenches (its contact set's tables kept, the Jacobian rows gathered from the frame
+    kernel's buffer) equals, to the last bit, the solve of the contacts' own stacked Jacobians, over
+    steps with the set, the ramps and the state changing."""
+    from wbc.motion import forces
+
+    r = talos
+    rng = np.random.default_rng(5)
+    feet = [PlaneContact(r.foot(s), *r.sole_size, mu=0.7) for s in ("left", "right")]
+    hand = PointContact(r.hand("right"), bilateral=True, f_max=80.0)
+    targets = forces.LeastTorqueWrenches(r)
+    for k, contacts in enumerate([feet, feet, [*feet, hand], [feet[0], hand], feet]):
+        r.update(pin.integrate(r.model, r.q_nominal, 0.05 * rng.standard_normal(r.nv)), np.zeros(r.nv))
+        for c in contacts:
+            c.ramp = 1.0 if k % 2 else rng.uniform()
+        spec = np.array([(c.dim, c.ramp, 0.0 if c.bilateral else 3e-4) for c in contacts])
+        J = np.concatenate([c.jacobian(r) for c in contacts])
+        want = forces._least_torque(J, r.n_base, r.tau_max, r.g, spec)
+        got = np.concatenate(targets(contacts))
+        assert got.tobytes() == want.tobytes()
 
 
 def _null_space_minimiser(J, nb, w2, g, reg):

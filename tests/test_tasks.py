@@ -3,7 +3,8 @@
 ComTask and PostureTask take the robot's terms through views where their coordinates are
 contiguous and through index arrays elsewhere; both give, to the last bit, the definition
 f* = ẍ_ref + Kd ė + Kp e with J and J̇v the selected rows. FrameTask's own lean path is
-checked against the protocol path in test_custom_task.py.
+checked against the protocol path in test_custom_task.py. The references' per-step fast paths (a
+rotation-position pair, a float64 array stored in place) against the general ones.
 """
 
 from __future__ import annotations
@@ -78,3 +79,42 @@ def test_bad_gains_raise_and_leave_the_gains_as_they_were(kp, kd):
     np.testing.assert_array_equal(task.kd, [7.0] * 3)
     task.set_gains([10.0, 20.0, 40.0])
     np.testing.assert_array_equal(task.kd, 2.0 * np.sqrt([10.0, 20.0, 40.0]))
+
+
+def test_frame_task_takes_a_rotation_position_pair(state):
+    """A (rotation, position) pair is the same reference as the pin.SE3 of them, written into the
+    task's own placement and arrays (its revision stays); a pair of other shapes is refused."""
+    robot, rng = state
+    R, p = pin.SE3.Random().rotation, rng.standard_normal(3)
+    v, a = rng.standard_normal(6), rng.standard_normal(6)
+    by_se3, by_pair = (wbc.FrameTask(robot.profile.torso, "pose") for _ in range(2))
+    by_se3.set_reference(pin.SE3(R, p), velocity=v, acceleration=a)
+    held, rev = by_pair.ref, by_pair.revision
+    by_pair.set_reference((R, p), velocity=v, acceleration=a)
+    assert by_pair.ref is held and by_pair.revision == rev
+    np.testing.assert_array_equal(by_pair.ref.homogeneous, by_se3.ref.homogeneous)
+    np.testing.assert_array_equal(by_pair.ref_twist, by_se3.ref_twist)
+    np.testing.assert_array_equal(by_pair.ref_acc, by_se3.ref_acc)
+    with pytest.raises(wbc.ConfigError, match="rotation, position"):
+        by_pair.set_reference((p, R))
+
+
+def test_references_stored_in_place_and_checked(state):
+    """The per-step fast paths (a float64 array of the right shape) write into the task's own
+    arrays and leave its revision; anything else still goes through the checks."""
+    robot, rng = state
+    com, force = wbc.ComTask(axes="xz"), wbc.ContactForceTask(wbc.PlaneContact(robot.foot("left"), 0.2, 0.1))
+    held = (com.ref_pos, com.ref_acc, force.wrench)
+    rev = (com.revision, force.revision)
+    a, w = rng.standard_normal(3), rng.standard_normal(6)
+    com.set_reference(rng.standard_normal(3), None, a)
+    force.set_reference(w)
+    assert all(x is y for x, y in zip((com.ref_pos, com.ref_acc, force.wrench), held, strict=True))
+    assert (com.revision, force.revision) == rev
+    np.testing.assert_array_equal(com.ref_acc, a[[0, 2]])
+    np.testing.assert_array_equal(force.wrench, w)
+    for bad in (np.zeros(5), np.zeros(6, dtype=np.float32)[:5], [1.0, 2.0]):
+        with pytest.raises(wbc.ConfigError, match="wrench must have 6 values"):
+            force.set_reference(bad)
+    force.set_reference(np.arange(6))  # integers: converted by the general path
+    np.testing.assert_array_equal(force.wrench, np.arange(6.0))

@@ -350,3 +350,13 @@ def test_unknown_side_names_valid_choices(make) -> None:
         make()
     assert "'left'" in str(info.value) and "'right'" in str(info.value)
     assert isinstance(info.value, ValueError)
+
+
+def test_zmp_preview_sample_is_the_call_as_floats() -> None:
+    """sample(t) gives traj(t)'s numbers to the last bit, and zmp_of one axis's floats its entry."""
+    com = ZmpPreviewCoM(FootstepPlan.straight(2, 0.2, 0.2, 0.8, 0.2), 0.8, 0.005)
+    for t in (-1.0, 0.0, 0.3337, 1.2, 1e3):
+        cx, cy, vx, vy, ax, ay = com.sample(t)
+        p, v, a = com(t)
+        assert (p.tolist(), v.tolist(), a.tolist()) == ([cx, cy], [vx, vy], [ax, ay])
+        assert com.zmp_of(p, a).tolist() == [com.zmp_of(cx, ax), com.zmp_of(cy, ay)]

@@ -406,8 +406,8 @@ class FrameTask(Task):
             elif a.shape == (3, 3):
                 self.ref.rotation = a
             else:
-                raise ConfigError(f"task {self.name!r} (FrameTask): the reference position must be a pin.SE3, "
-                                  f"a (3,) position or a (3, 3) rotation, got shape {a.shape}")
+                raise ConfigError(f"task {self.name!r} (FrameTask): the reference position must be a pin.SE3, a "
+                                  f"(rotation, position) pair, a (3,) position or a (3, 3) rotation, got {a.shape}")
         _store_rate(self, "ref_twist", "the reference twist", ref.velocity, 6)
         if ref.acceleration is None:
             _store_rate(self, "ref_acc", "", None, self.dim)

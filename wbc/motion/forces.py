@@ -77,8 +77,8 @@ def least_torque_wrenches(robot, contacts) -> list[np.ndarray]:
 
 
 class LeastTorqueWrenches:
-    """:func:`least_torque_wrenches` of ``robot`` at its current state, ``targets(contacts)``, for a
-    caller that asks at every step (a behaviour): the contact set's tables (each contact's
+    """:func:`least_torque_wrenches` of ``robot`` at its current state, called with the contacts,
+    for a caller that asks at every step (a behaviour): the contact set's tables (each contact's
     dimension and moments' extra ε, and on the compiled frame path its Jacobian rows' places in
     the frame kernel's :attr:`~wbc.frames.FrameKernel.jacobian_rows`) are kept while the same
     contacts, unchanged (their revisions), are asked about and the kernel's buffer stays (its
@@ -116,6 +116,7 @@ class LeastTorqueWrenches:
         self._set_key(contacts)
 
     def __call__(self, contacts) -> list[np.ndarray]:
+        """The wrenches, one (c.dim,) array per contact of ``contacts`` (views of one solution)."""
         r = self.robot
         if not self._set_key(contacts):
             self._build(contacts)

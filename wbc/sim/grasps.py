@@ -119,7 +119,7 @@ class Grasping:
         """(6,) wrench of the grasp constraint on the hand's body, about the hand frame's
         origin, world axes, from the constraint rows of the last step (into ``out`` if given)."""
         w = np.empty(6) if out is None else out
-        self._grasp_wrenches_world((hand,), w.reshape(1, 6))
+        self._grasp_wrenches_world((hand,), w[np.newaxis])
         return w
 
     def _grasp_wrenches_world(self, frames: tuple[str, ...], out: np.ndarray) -> None:
