@@ -500,3 +500,42 @@ def test_wrench6_into_an_array(robot):
         out = np.full(6, np.nan)
         assert c.wrench6(f, out) is out
         np.testing.assert_array_equal(out, c.wrench6(f))
+
+
+def test_a_moving_reference_is_written_in_place_and_owned(robot, random_state):
+    """set_reference at every step (a hand sliding on a surface) writes into the contact's own
+    placement and rates: the revision stays (compiled code keeps its declaration) and the
+    stabilisation follows the new values; a caller's objects are copied, never written; a rate
+    going to None and back, and an anchor assigned from outside, are new declarations."""
+    lx, ly = robot.sole_size
+    q, v, _ = random_state(robot, 0)
+    robot.update(q, v)
+    c = PlaneContact(robot.foot("left"), lx, ly, kp=50.0, kd=10.0)
+    c.validate(robot)
+    rng = np.random.default_rng(1)
+    M, w, a = pin.SE3.Random(), rng.standard_normal(6), rng.standard_normal(6)
+    c.set_reference(M, w, a)
+    rev, held = c.revision, (c.oMc_ref, c.ref_velocity, c.ref_acceleration)
+    M2, w2, a2 = pin.SE3.Random(), rng.standard_normal(6), rng.standard_normal(6)
+    c.set_reference(M2, w2, a2)
+    assert c.revision == rev and all(x is y for x, y in zip(held, (c.oMc_ref, c.ref_velocity, c.ref_acceleration),
+                                                            strict=True))
+    assert c.oMc_ref.isApprox(M2, 0.0) and np.array_equal(c.ref_velocity, w2) and np.array_equal(c.ref_acceleration, a2)
+    fresh = PlaneContact(robot.foot("left"), lx, ly, kp=50.0, kd=10.0)
+    fresh.validate(robot)
+    fresh.set_reference(M2, w2, a2)
+    J = c.jacobian(robot)
+    assert np.array_equal(c.stabilisation(robot, J), fresh.stabilisation(robot, J))
+    w2[:] = 0.0  # the caller's arrays and placement are not the contact's
+    M2.translation = np.zeros(3)
+    assert np.array_equal(c.ref_velocity, fresh.ref_velocity) and c.oMc_ref.isApprox(fresh.oMc_ref, 0.0)
+    c.set_reference(M, None, a)  # a rate dropped: a new declaration
+    assert c.revision > rev and c.ref_velocity is None
+    rev = c.revision
+    c.set_reference(M, w, a)
+    assert c.revision > rev and np.array_equal(c.ref_velocity, w)
+    shared = pin.SE3.Random()  # assigned from outside: set_reference does not write into it
+    c.oMc_ref = shared
+    before = pin.SE3(shared)
+    c.set_reference(M2, w, a)
+    assert shared.isApprox(before, 0.0) and c.oMc_ref is not shared and c.oMc_ref.isApprox(M2, 0.0)

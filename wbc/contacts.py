@@ -200,9 +200,36 @@ class Contact:
         Jc q̈ + J̇c v = a_ref - kp e - kd (ė - v_ref), in the contact frame's axes. Call it
         every step; :meth:`anchor` (a contact being made) returns to a fixed reference.
         """
-        self.oMc_ref = pin.SE3(placement)
-        self.ref_velocity = None if velocity is None else np.asarray(velocity, dtype=float).reshape(6)
-        self.ref_acceleration = None if acceleration is None else np.asarray(acceleration, dtype=float).reshape(6)
+        # into the contact's own placement and rates where it holds them (made here: never an
+        # object of the caller's), so that compiled code reads them where they are and the revision
+        # stays: a reference moved at every step is not a new declaration
+        owned = self.__dict__.get("_owned", ())
+        held = self.__dict__.get("oMc_ref")
+        if held is not None and any(held is o for o in owned):
+            held.rotation, held.translation = placement.rotation, placement.translation
+        else:
+            self.oMc_ref = pin.SE3(placement)
+        rates = [self._rate(name, value, owned) for name, value in
+                 (("ref_velocity", velocity), ("ref_acceleration", acceleration))]
+        mine = (self.oMc_ref, *(r for r in rates if r is not None))
+        if len(mine) != len(owned) or any(a is not b for a, b in zip(mine, owned, strict=False)):
+            self._owned = mine
+
+    def _rate(self, name: str, value, owned: tuple) -> np.ndarray | None:
+        """The reference rate ``name``: ``value`` (6,) written into the contact's own array where it
+        holds one, else a copy stored; None stored as None. Returns what the contact holds."""
+        held = self.__dict__.get(name)
+        if value is None:
+            if held is not None:
+                setattr(self, name, None)
+            return None
+        a = np.asarray(value, dtype=float).reshape(6)
+        if held is not None and any(held is o for o in owned):
+            held[...] = a
+            return held
+        a = a.copy()
+        setattr(self, name, a)
+        return a
 
     def validate(self, robot) -> None:
         """Check the contact against ``robot`` once: its frame exists (else
