@@ -277,24 +277,14 @@ def pinv_null(W, Z, rank_tol):  # pragma: no cover - compiled
     if not dmin > 0.0:
         return 4, W
     Minv = chol_inverse(L)
-    trace = 0.0
-    col_abs = np.zeros(k)  # W's absolute column sums (its row sums: W is symmetric)
-    inv_abs = np.zeros(k)  # the same of (W + ZZᵀ)⁻¹
-    inv_sq = np.zeros(k)
-    for i in range(k):
-        trace += W[i, i]
-        for j in range(k):
-            col_abs[j] += abs(W[i, j])
-            inv_abs[j] += abs(Minv[i, j])
-            inv_sq[j] += Minv[i, j] * Minv[i, j]
-    WZ = W @ Z if nz else np.zeros((k, 0))
-    lam_max = min(trace, col_abs.max())  # >= W's largest eigenvalue (trace, ‖W‖_∞)
+    lam_max = psd_top_bound(W)  # >= W's largest eigenvalue (trace, ‖W‖_∞)
     # <= W's smallest eigenvalue on Z⊥ (‖·‖_F and ‖·‖_∞ bound (W + ZZᵀ)⁻¹'s largest eigenvalue)
-    lam_min = 1.0 / max(min(np.sqrt(inv_sq.sum()), inv_abs.max()), TINY)
-    null_size = fro_norm(WZ)  # ‖W Z‖_F >= |W's eigenvalues on Z|
+    lam_min = inv_eig_low(Minv)
+    null_size = fro_norm(W @ Z) if nz else 0.0  # ‖W Z‖_F >= |W's eigenvalues on Z|
     if not (lam_min > RANK_MARGIN * rank_tol * lam_max and null_size * RANK_MARGIN < rank_tol * lam_max / k):
         return 4, W
-    return 0, Minv - ZZ  # symmetric: both terms are
+    Minv -= ZZ  # symmetric: both terms are
+    return 0, Minv
 
 
 @njit(cache=True, error_model="numpy")
