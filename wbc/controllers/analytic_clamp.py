@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..linalg_compiled import chol, chol_inverse, weighted_inverse, weighted_inverse_top
+from ..linalg_compiled import chol, chol_inverse, rows_matmul, weighted_inverse, weighted_inverse_top
 
 
 @njit(cache=True, error_model="numpy")
@@ -36,7 +36,7 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
     else:
         Qinv = np.ascontiguousarray(np.linalg.inv(Q))
     X_G = X @ Qinv @ X.T  # the unprojected levels' X Q⁻¹ Xᵀ: its top eigenvalue the reference below
-    CG = C @ G
+    CG = rows_matmul(C, G)  # C's rows have one to three nonzeros (a contact's components)
     f_task = G @ tau + f0
     tau_new = tau
     for _ in range(iters):
