@@ -48,15 +48,22 @@ def chol(M, L):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def chol_solve_inplace(L, x):  # pragma: no cover - compiled
-    """x ← M⁻¹ x in place (x (n,) contiguous), M = L Lᵀ by its lower Cholesky factor L (n, n):
-    a forward and a backward substitution."""
-    n = L.shape[0]
-    for i in range(n):
+def lower_solve_inplace(L, x):  # pragma: no cover - compiled
+    """x ← L⁻¹ x in place (x (n,) contiguous) by forward substitution, L the lower triangle (its
+    diagonal included) of the leading (n, n) block of a 2-D array."""
+    for i in range(x.shape[0]):
         s = x[i]
         for p in range(i):
             s -= L[i, p] * x[p]
         x[i] = s / L[i, i]
+
+
+@njit(cache=True, error_model="numpy")
+def chol_solve_inplace(L, x):  # pragma: no cover - compiled
+    """x ← M⁻¹ x in place (x (n,) contiguous), M = L Lᵀ by its lower Cholesky factor L (n, n):
+    a forward and a backward substitution."""
+    n = L.shape[0]
+    lower_solve_inplace(L, x)
     for i in range(n - 1, -1, -1):
         s = x[i]
         for p in range(i + 1, n):

@@ -52,7 +52,8 @@ numba's disk cache keys a kernel by its own file: after editing a kernel of ``an
 ``analytic_posture`` or ``wbc.linalg_compiled`` that this module calls, change this file too (this
 line counts: revision, a pass's posture by Woodbury, ``WOODBURY_C_MAX``, one clear-split test
 ``_split_clear``, ``pivoted_chol``'s trailing update by rows, ``tree_inverse``'s norms vectorised,
-the bounds' norms without temporaries, ``fro_norm``, the clamp's C G by rows)
+the bounds' norms without temporaries, ``fro_norm``, the clamp's C G by rows,
+``lower_solve_inplace``)
 and ``analytic_pass``'s revision line.
 """
 

@@ -22,7 +22,8 @@ revision, the first level by W⁺ Yᵀ where the contacts fix the base, a pass's
 ``upper_inverse`` by rows, one eigenvalue bound ``inv_eig_low``, a pass's posture least squares by
 W_f⁺ and Woodbury, its ‖C‖ gate, ``_split_clear``, ``pivoted_chol``'s trailing update by rows,
 ``tree_inverse``'s norms vectorised, the bounds' norms without temporaries, ``fro_norm``, ``pinv_null``'s
-bounds by ``psd_top_bound`` / ``inv_eig_low``, the clamp's C G by rows), or an
+bounds by ``psd_top_bound`` / ``inv_eig_low``, the clamp's C G by rows,
+``lower_solve_inplace``), or an
 installed cache keeps the former kernels;
 in a working tree, clearing ``wbc/controllers/__pycache__/analytic_pass*.nb[ic]`` does the same.
 """

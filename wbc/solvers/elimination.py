@@ -13,6 +13,7 @@ from numba import njit
 
 from ..errors import ConfigError
 from ..linalg import PIVOT_RTOL
+from ..linalg_compiled import lower_solve_inplace
 from .problem import QpProblem
 
 #: default pivot threshold (``wbc.linalg.PIVOT_RTOL``)
@@ -73,10 +74,8 @@ def lu_reduce(Aeq, b, pivot_tol, ipiv, perm, Z, x0, Zb, x0b):  # pragma: no cove
                 Zb[i, c] -= a * Zb[i + 1 + j, c]
     # x0b = L₁⁻ᵀ U⁻ᵀ b: Uᵀ (lower) is Aeq's lower triangle
     for i in range(ne):
-        s = b[i]
-        for j in range(i):
-            s -= Aeq[i, j] * x0b[j]
-        x0b[i] = s / Aeq[i, i]
+        x0b[i] = b[i]
+    lower_solve_inplace(Aeq, x0b)
     for i in range(ne - 1, -1, -1):
         s = x0b[i]
         for j in range(ne - i - 1):

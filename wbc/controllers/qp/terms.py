@@ -26,7 +26,8 @@ numba's disk cache keys a kernel by its own file's content only: :func:`step` co
 (this line counts), or the cached :func:`step` keeps the former build (revision: the torque rows
 written only where reduced; finish by Z's structure; H zeroed beside ε_a A; step's A, nle, fv by address;
 the internal forces' null space by a QR where it is clearly of full rank; the task costs' upper
-triangle, the tie-break and the LU reduction by loops; ``linalg_qr``'s norms by ``fro_norm``).
+triangle, the tie-break and the LU reduction by loops; ``linalg_qr``'s norms by ``fro_norm``;
+the LU's forward substitution by ``lower_solve_inplace``).
 """
 
 from __future__ import annotations
