@@ -331,8 +331,9 @@ def test_reference_or_positional_set_the_same(talos):
 
 
 def test_frame_reference_forms(talos):
-    """A FrameTask's position is a pin.SE3, a (3,) position (rotation kept) or a (3, 3) rotation
-    (position kept); velocity and acceleration are (6,) world-aligned."""
+    """A FrameTask's position is a pin.SE3 (or a (rotation, position) pair), a (3,) position
+    (rotation kept) or a (3, 3) rotation (position kept); velocity and acceleration are (6,)
+    world-aligned; any other shape is refused, naming the forms."""
     R = pin.exp3(np.array([0.1, -0.2, 0.3]))
     p = np.array([0.1, 0.2, 0.3])
     t = wbc.FrameTask(talos.profile.torso, "orientation")
@@ -347,7 +348,8 @@ def test_frame_reference_forms(talos):
     t.set_reference(np.eye(3))
     np.testing.assert_array_equal(t.ref.rotation, np.eye(3))
     np.testing.assert_array_equal(t.ref.translation, 2 * p)
-    with pytest.raises(wbc.ConfigError, match="pin.SE3, a \\(3,\\) position or a \\(3, 3\\) rotation"):
+    forms = "pin.SE3, a \\(rotation, position\\) pair, a \\(3,\\) position or a \\(3, 3\\) rotation"
+    with pytest.raises(wbc.ConfigError, match=forms):
         t.set_reference(np.zeros(4))
 
 
