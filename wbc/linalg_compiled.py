@@ -59,6 +59,18 @@ def lower_solve_inplace(L, x):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def unit_upper_solve_inplace(U, X):  # pragma: no cover - compiled
+    """X ← U⁻¹ X in place (X (n, p)) by back substitution along X's rows, U the unit upper triangle
+    (its diagonal taken as 1, never read) of the leading (n, n) block of a 2-D array."""
+    n, p = X.shape
+    for i in range(n - 1, -1, -1):
+        for j in range(n - i - 1):
+            a = U[i, i + 1 + j]
+            for c in range(p):
+                X[i, c] -= a * X[i + 1 + j, c]
+
+
+@njit(cache=True, error_model="numpy")
 def chol_solve_inplace(L, x):  # pragma: no cover - compiled
     """x ← M⁻¹ x in place (x (n,) contiguous), M = L Lᵀ by its lower Cholesky factor L (n, n):
     a forward and a backward substitution."""
@@ -211,28 +223,8 @@ def tree_inverse(A, parent, sub_end):  # pragma: no cover - compiled
     for i in range(n):
         for j in range(i):
             Ainv[j, i] = Ainv[i, j]
-    trace, a_inf, inv_fro, inv_inf = _inverse_norms(A, Ainv)
-    low = 1.0 / max(min(inv_fro, inv_inf), TINY)
-    return bool(low > INERTIA_RCOND * min(trace, a_inf) * RANK_MARGIN), Ainv
-
-
-@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
-def _inverse_norms(A, Ainv):  # pragma: no cover - compiled
-    """(trace A, ‖A‖_∞, ‖A⁻¹‖_F, ‖A⁻¹‖_∞) of A (n, n) and its inverse, the sums in any order
-    (vectorised): :func:`tree_inverse`'s pivot test, which a rounding of the bounds cannot move
-    past its RANK_MARGIN."""
-    n = A.shape[0]
-    trace, a_inf, inv_sq, inv_inf = 0.0, 0.0, 0.0, 0.0
-    for i in range(n):
-        trace += A[i, i]
-        ra, ri = 0.0, 0.0
-        for j in range(n):
-            ra += abs(A[i, j])
-            ri += abs(Ainv[i, j])
-            inv_sq += Ainv[i, j] * Ainv[i, j]
-        a_inf = max(a_inf, ra)
-        inv_inf = max(inv_inf, ri)
-    return trace, a_inf, np.sqrt(inv_sq), inv_inf
+    # λmin(A) >= 1/λmax(A⁻¹) >= inv_eig_low(A⁻¹), λmax(A) <= psd_top_bound(A) = min(trace A, ‖A‖_∞)
+    return bool(inv_eig_low(Ainv) > INERTIA_RCOND * psd_top_bound(A) * RANK_MARGIN), Ainv
 
 
 @njit(cache=True, error_model="numpy")
