@@ -13,7 +13,7 @@ from numba import njit
 
 from ..errors import ConfigError
 from ..linalg import PIVOT_RTOL
-from ..linalg_compiled import lower_solve_inplace
+from ..linalg_compiled import lower_solve_inplace, unit_upper_solve_inplace
 from .problem import QpProblem
 
 #: default pivot threshold (``wbc.linalg.PIVOT_RTOL``)
@@ -65,22 +65,15 @@ def lu_reduce(Aeq, b, pivot_tol, ipiv, perm, Z, x0, Zb, x0b):  # pragma: no cove
     if not dmin > pivot_tol * dmax:  # also NaN
         return False
     # Zb = −L₁⁻ᵀ L₂ᵀ: L₁ᵀ (upper, unit) is Aeq's strict upper triangle, L₂ᵀ its last k columns
-    for i in range(ne - 1, -1, -1):
+    for i in range(ne):
         for c in range(k):
             Zb[i, c] = -Aeq[i, ne + c]
-        for j in range(ne - i - 1):
-            a = Aeq[i, i + 1 + j]
-            for c in range(k):
-                Zb[i, c] -= a * Zb[i + 1 + j, c]
+    unit_upper_solve_inplace(Aeq, Zb)
     # x0b = L₁⁻ᵀ U⁻ᵀ b: Uᵀ (lower) is Aeq's lower triangle
     for i in range(ne):
         x0b[i] = b[i]
     lower_solve_inplace(Aeq, x0b)
-    for i in range(ne - 1, -1, -1):
-        s = x0b[i]
-        for j in range(ne - i - 1):
-            s -= Aeq[i, i + 1 + j] * x0b[i + 1 + j]
-        x0b[i] = s
+    unit_upper_solve_inplace(Aeq, x0b.reshape((ne, 1)))
     Z[:] = 0.0
     x0[:] = 0.0
     for c in range(k):

@@ -27,7 +27,7 @@ numba's disk cache keys a kernel by its own file's content only: :func:`step` co
 written only where reduced; finish by Z's structure; H zeroed beside ε_a A; step's A, nle, fv by address;
 the internal forces' null space by a QR where it is clearly of full rank; the task costs' upper
 triangle, the tie-break and the LU reduction by loops; ``linalg_qr``'s norms by ``fro_norm``;
-the LU's forward substitution by ``lower_solve_inplace``).
+the LU's substitutions by ``lower_solve_inplace`` and ``unit_upper_solve_inplace``).
 """
 
 from __future__ import annotations
