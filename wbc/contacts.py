@@ -200,36 +200,35 @@ class Contact:
         Jc q̈ + J̇c v = a_ref - kp e - kd (ė - v_ref), in the contact frame's axes. Call it
         every step; :meth:`anchor` (a contact being made) returns to a fixed reference.
         """
-        # into the contact's own placement and rates where it holds them (made here: never an
-        # object of the caller's), so that compiled code reads them where they are and the revision
+        # into the placement and rates this method made (never an object of the caller's) where the
+        # contact still holds them, so that compiled code reads them where they are and the revision
         # stays: a reference moved at every step is not a new declaration
-        owned = self.__dict__.get("_owned", ())
-        held = self.__dict__.get("oMc_ref")
-        if held is not None and any(held is o for o in owned):
+        own = self.__dict__.get("_owned", (None, None, None))  # (placement, velocity, acceleration)
+        held = self.oMc_ref
+        if held is not None and held is own[0]:
             held.rotation, held.translation = placement.rotation, placement.translation
         else:
             self.oMc_ref = pin.SE3(placement)
-        rates = [self._rate(name, value, owned) for name, value in
-                 (("ref_velocity", velocity), ("ref_acceleration", acceleration))]
-        mine = (self.oMc_ref, *(r for r in rates if r is not None))
-        if len(mine) != len(owned) or any(a is not b for a, b in zip(mine, owned, strict=False)):
+        self._set_rate("ref_velocity", velocity, own[1])
+        self._set_rate("ref_acceleration", acceleration, own[2])
+        mine = (self.oMc_ref, self.ref_velocity, self.ref_acceleration)
+        if any(x is not y for x, y in zip(mine, own, strict=True)):
             self._owned = mine
 
-    def _rate(self, name: str, value, owned: tuple) -> np.ndarray | None:
-        """The reference rate ``name``: ``value`` (6,) written into the contact's own array where it
-        holds one, else a copy stored; None stored as None. Returns what the contact holds."""
+    def _set_rate(self, name: str, value, own: np.ndarray | None) -> None:
+        """The reference rate ``name``: ``value`` (6,) written into ``own``, the array
+        :meth:`set_reference` made, where the contact still holds it, else a copy stored; None
+        stored as None."""
         held = self.__dict__.get(name)
         if value is None:
             if held is not None:
                 setattr(self, name, None)
-            return None
+            return
         a = np.asarray(value, dtype=float).reshape(6)
-        if held is not None and any(held is o for o in owned):
-            held[...] = a
-            return held
-        a = a.copy()
-        setattr(self, name, a)
-        return a
+        if held is own and own is not None:
+            own[...] = a
+        else:
+            setattr(self, name, a.copy())
 
     def validate(self, robot) -> None:
         """Check the contact against ``robot`` once: its frame exists (else
