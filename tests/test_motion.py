@@ -104,7 +104,7 @@ def test_least_torque_tables_kept_equal_a_fresh_solve(talos):
             c.ramp = 1.0 if k % 2 else rng.uniform()
         spec = np.array([(c.dim, c.ramp, 0.0 if c.bilateral else 3e-4) for c in contacts])
         J = np.concatenate([c.jacobian(r) for c in contacts])
-        want = forces._least_torque(J, r.n_base, r.tau_max, r.g, spec)
+        want = forces._least_torque(J, np.arange(len(J)), r.n_base, r.tau_max, r.g, spec)
         got = np.concatenate(targets(contacts))
         assert got.tobytes() == want.tobytes()
 
@@ -139,7 +139,11 @@ def test_least_torque_kkt_is_the_constrained_minimiser(seed, base_cond):
     Ju = J[:, :nb]
     S = Ju.T @ np.linalg.solve((J[:, nb:] * w2) @ J[:, nb:].T + np.diag(reg), Ju)
     assert (np.linalg.cond(S) > 1.0 / SCHUR_MIN_RCOND) == (base_cond > 1.0)  # both routes taken
-    f = least_torque_kkt(J, nb, w2, g, reg)
+    f = least_torque_kkt(J, np.arange(m), nb, w2, g, reg)
+    # the same rows read from a larger table in another order: the same solve, to the bit
+    table, rows = rng.standard_normal((3 * m, nv)), rng.permutation(3 * m)[:m]
+    table[rows] = J
+    assert least_torque_kkt(table, rows, nb, w2, g, reg).tobytes() == f.tobytes()
     ref = _null_space_minimiser(J, nb, w2, g, reg)
     tol = 1e-9 if base_cond == 1.0 else 1e-5  # the problem's own condition
     np.testing.assert_allclose(f, ref, rtol=tol, atol=tol * np.abs(ref).max())

@@ -82,7 +82,7 @@ class LeastTorqueWrenches:
     dimension and moments' extra ε, and on the compiled frame path its Jacobian rows' places in
     the frame kernel's :attr:`~wbc.frames.FrameKernel.jacobian_rows`) are kept while the same
     contacts, unchanged (their revisions), are asked about and the kernel's buffer stays (its
-    generation); a step then gathers the contacts' Jacobian by one indexing."""
+    generation); the kernel then reads the contacts' rows from the frame kernel's table."""
 
     def __init__(self, robot) -> None:
         self.robot = robot
@@ -90,6 +90,7 @@ class LeastTorqueWrenches:
         self._spec = np.zeros((0, 3))  # per contact (dim, ramp, moments' extra ε): the kernel's spec
         self._bounds: list[tuple[int, int]] = []  # per contact its rows of the stacked wrench
         self._rows: np.ndarray | None = None  # the stacked rows in the frame kernel's jacobian_rows
+        self._all_rows = np.zeros(0, dtype=np.intp)  # 0, ..., m − 1: the rows of J stacked here
 
     def _set_key(self, contacts) -> bool:
         """Whether the key of ``contacts`` (the objects, their revisions, the frame kernel's
@@ -110,6 +111,7 @@ class LeastTorqueWrenches:
             self._bounds.append((o, o + c.dim))
             o += c.dim
         self._rows = None
+        self._all_rows = np.arange(o)
         if fk is not None and all(type(c).jacobian is Contact.jacobian for c in contacts):
             slots = [r.frame_slot(c.fid(r), LOCAL) for c in contacts]  # (registering renews the buffer)
             self._rows = np.concatenate([6 * s + c.rows for s, c in zip(slots, contacts, strict=True)])
@@ -122,11 +124,12 @@ class LeastTorqueWrenches:
             self._build(contacts)
         spec = self._spec
         spec[:, 1] = [c.ramp for c in contacts]
-        if self._rows is not None:
-            J = r.frame_kernel.jacobian_rows[self._rows]  # (m, nv): each contact's (dim, nv) rows
+        if self._rows is not None:  # each contact's (dim, nv) rows among the frame kernel's
+            J, rows = r.frame_kernel.jacobian_rows, self._rows
         else:
             J = np.concatenate([c.jacobian(r) for c in contacts])
-        sol = _least_torque(J, r.n_base, r.tau_max, r.g, spec)
+            rows = self._all_rows
+        sol = _least_torque(J, rows, r.n_base, r.tau_max, r.g, spec)
         return [sol[a:b] for a, b in self._bounds]
 
 
@@ -146,10 +149,10 @@ def _regularisation(spec, m):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _least_torque(J, nb, tau_max, g, spec):  # pragma: no cover - compiled
+def _least_torque(J, rows, nb, tau_max, g, spec):  # pragma: no cover - compiled
     """:func:`least_torque_kkt` with w2 = τ_max⁻² (nv − nb,) and reg from the contacts' ``spec``
     (:func:`_regularisation`)."""
-    return least_torque_kkt(J, nb, tau_max ** -2.0, g, _regularisation(spec, J.shape[0]))
+    return least_torque_kkt(J, rows, nb, tau_max ** -2.0, g, _regularisation(spec, rows.shape[0]))
 
 
 #: below this ratio of the Schur complement's smallest to largest Cholesky pivot (squared, about its
@@ -158,52 +161,68 @@ SCHUR_MIN_RCOND = 1e-8
 
 
 @njit(cache=True, error_model="numpy")
-def least_torque_kkt(J, nb, w2, g, reg):  # pragma: no cover - compiled
+def least_torque_kkt(J, rows, nb, w2, g, reg):  # pragma: no cover - compiled
     """The stacked wrenches f (m,) minimising ‖(g_a − J_aᵀ f) ∘ √w2‖² + Σ reg_i f_i² subject to
     J_uᵀ f = g_u: the KKT system [[H, J_u], [J_uᵀ, 0]] [f; λ] = [b; g_u] with
-    H = J_a diag(w2) J_aᵀ + diag(reg) and b = J_a (w2 ∘ g_a). J (m, nv) the contacts' stacked rows,
-    ``nb`` the base's columns (J = [J_u J_a]), w2 (nv − nb,), g (nv,) the gravity torques [N·m],
-    reg (m,) > 0.
+    H = J_a diag(w2) J_aᵀ + diag(reg) and b = J_a (w2 ∘ g_a). The contacts' stacked rows are
+    rows ``rows`` (m,) of ``J`` (·, nv) (a table of frame Jacobian rows, or the stacked rows
+    themselves with ``rows = arange(m)``); ``nb`` the base's columns (J = [J_u J_a]), w2 (nv − nb,),
+    g (nv,) the gravity torques [N·m], reg (m,) > 0.
 
-    By the Schur complement of H (positive definite): X = H⁻¹ J_u, y = H⁻¹ b, S = J_uᵀ X,
-    λ = S⁻¹ (J_uᵀ y − g_u), f = y − X λ; by LU of the whole system where S is singular or
-    ill-conditioned (contacts that leave the base free: :data:`SCHUR_MIN_RCOND`)."""
-    m = J.shape[0]
+    By the Schur complement of H = L Lᵀ (positive definite): W = L⁻¹ J_u, w = L⁻¹ b,
+    S = Wᵀ W (= J_uᵀ H⁻¹ J_u), λ = S⁻¹ (Wᵀ w − g_u), f = L⁻ᵀ (w − W λ); by LU of the whole system
+    where S is singular or ill-conditioned (contacts that leave the base free:
+    :data:`SCHUR_MIN_RCOND`)."""
+    m = rows.shape[0]
+    na = J.shape[1] - nb
     sw = np.sqrt(w2)
-    Jw = np.ascontiguousarray(J[:, nb:]) * sw  # J_a diag(√w2): H and b by two BLAS products
+    Jw = np.empty((m, na))  # J_a diag(√w2), gathered: H and b by two BLAS products
+    for i in range(m):
+        Ji = J[rows[i]]
+        for k in range(na):
+            Jw[i, k] = Ji[nb + k] * sw[k]
     H = Jw @ Jw.T
     for i in range(m):
         H[i, i] += reg[i]
     rhs = Jw @ (sw * g[nb:])
     L = np.empty((m, m))
     if chol(H, L)[0] > 0.0:
-        R = np.empty((nb + 1, m))  # rows [J_uᵀ; bᵀ], solved in place into [Xᵀ; yᵀ]
-        for k in range(nb):
-            R[k] = J[:, k]
-        R[nb] = rhs
-        for c in range(nb + 1):
-            chol_solve_inplace(L, R[c])
-        S = np.empty((nb, nb))
-        lam = np.empty(nb)
+        W = np.empty((m, nb + 1))  # [J_u b], by rows, solved in place into L⁻¹ [J_u b] = [W w]
+        for i in range(m):
+            Ji = J[rows[i]]
+            for k in range(nb):
+                W[i, k] = Ji[k]
+            W[i, nb] = rhs[i]
+            for j in range(i):
+                lij = L[i, j]
+                for k in range(nb + 1):
+                    W[i, k] -= lij * W[j, k]
+            d = 1.0 / L[i, i]
+            for k in range(nb + 1):
+                W[i, k] *= d
+        S = np.zeros((nb, nb))  # Wᵀ W (lower triangle, then mirrored), λ's right-hand side Wᵀ w − g_u
+        lam = -g[:nb]
+        for i in range(m):
+            for a in range(nb):
+                wa = W[i, a]
+                for b in range(a + 1):
+                    S[a, b] += wa * W[i, b]
+                lam[a] += wa * W[i, nb]
         for a in range(nb):
-            for b in range(a + 1):
-                s = 0.0
-                for i in range(m):
-                    s += J[i, a] * R[b, i]
-                S[a, b] = s
-                S[b, a] = s
-            s = -g[a]
-            for i in range(m):
-                s += J[i, a] * R[nb, i]
-            lam[a] = s
+            for b in range(a):
+                S[b, a] = S[a, b]
         Ls = np.empty((nb, nb))
         dmin, dmax = chol(S, Ls)
         if dmin > 0.0 and dmin * dmin >= SCHUR_MIN_RCOND * dmax * dmax:
             chol_solve_inplace(Ls, lam)
-            f = R[nb].copy()
-            for a in range(nb):
-                for i in range(m):
-                    f[i] -= lam[a] * R[a, i]
+            f = np.empty(m)
+            for i in range(m - 1, -1, -1):  # f = L⁻ᵀ (w − W λ)
+                s = W[i, nb]
+                for a in range(nb):
+                    s -= W[i, a] * lam[a]
+                for j in range(i + 1, m):
+                    s -= L[j, i] * f[j]
+                f[i] = s / L[i, i]
             return f
     # the whole system by LU
     n = m + nb
@@ -212,9 +231,10 @@ def least_torque_kkt(J, nb, w2, g, reg):  # pragma: no cover - compiled
     K[:m, :m] = H
     for i in range(m):
         b_full[i] = rhs[i]
+        Ji = J[rows[i]]
         for k in range(nb):
-            K[i, m + k] = J[i, k]
-            K[m + k, i] = J[i, k]
+            K[i, m + k] = Ji[k]
+            K[m + k, i] = Ji[k]
     for k in range(nb):
         b_full[m + k] = g[k]
     return np.linalg.solve(K, b_full)[:m]
@@ -224,7 +244,7 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) the least-torque solve, saying so on a cold start: a
     behaviour that calls :func:`least_torque_wrenches` calls this at its setup, outside the loop."""
     def run() -> None:
-        _least_torque(np.eye(7)[:6], 6, np.ones(1), np.zeros(7), np.array([[6.0, 1.0, 0.0]]))  # a regular system
+        _least_torque(np.eye(7)[:6], np.arange(6), 6, np.ones(1), np.zeros(7), np.array([[6.0, 1.0, 0.0]]))  # regular
 
     warm("the least-torque wrench targets", run, (_least_torque,))
 
