@@ -353,8 +353,7 @@ class ClimbLadder(HumanoidBehaviour):
 
     # ------------------------------------------------------------------ per step
     def references(self, t: float) -> None:
-        p, v, a = self.com_traj(t)
-        self.com_task.set_reference(p, v, a)
+        self.track_com(self.com_traj, t)
         for s in _SIDES:
             # feet
             task = self.foot_tasks[s]

@@ -45,8 +45,7 @@ class OneFoot(HumanoidBehaviour):
                                 self.lift_time)
 
     def references(self, t: float) -> None:
-        p, v, a = self.com_traj(t)
-        self.com_task.set_reference(p, v, a)
+        self.track_com(self.com_traj, t)
         swing = t >= self.t_break
         self.set_swing("right", swing)
         if swing:

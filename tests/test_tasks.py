@@ -118,3 +118,26 @@ def test_references_stored_in_place_and_checked(state):
             force.set_reference(bad)
     force.set_reference(np.arange(6))  # integers: converted by the general path
     np.testing.assert_array_equal(force.wrench, np.arange(6.0))
+
+
+@pytest.mark.parametrize("axes", [None, "xz"])
+def test_com_follow_equals_set_reference(axes):
+    """ComTask.follow(traj, t) stores what set_reference(*traj(t)) stores, to the bit: in place
+    (the same arrays, the revision kept) where the task controls all three axes, by
+    set_reference's own checks (the selected acceleration) where it does not."""
+    from wbc.trajectories import PiecewiseMinJerk
+
+    traj = PiecewiseMinJerk([0.0, 0.4, 1.1], [[0.0, 0.1, 0.85], [0.05, -0.1, 0.8], [0.1, 0.0, 0.9]])
+    a, b = wbc.ComTask(axes=axes), wbc.ComTask(axes=axes)
+    a.set_reference(np.zeros(3))
+    held, rev = (a.ref_pos, a.ref_vel, a.ref_acc), a.revision
+    for t in (0.0, 0.2, 0.63, 1.5):
+        a.follow(traj, t)
+        b.set_reference(*traj(t))
+        for name in ("ref_pos", "ref_vel", "ref_acc"):
+            assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), (name, t)
+    if axes is None:
+        assert all(x is y for x, y in zip((a.ref_pos, a.ref_vel, a.ref_acc), held, strict=True))
+        assert a.revision == rev
+    else:
+        assert a.ref_acc.shape == (2,)

@@ -96,6 +96,27 @@ def test_piecewise_min_jerk_waypoints_and_derivatives() -> None:
     _assert_fd_consistent(traj, rng.uniform(0.0, 2.0, size=25))
 
 
+@pytest.mark.parametrize("make", [
+    lambda: MinJerk([0.1, -0.2, 0.9], [0.3, 0.25, 0.8], 0.4, 1.3),
+    lambda: MinJerk(np.zeros((2, 2)), np.ones((2, 2)), 0.0, 1.0),  # not a vector: the default copy
+    lambda: PiecewiseMinJerk([0.0, 0.5, 1.5, 2.0], [[0.0, 0.0, 0.8], [1.0, -1.0, 0.9], [1.5, 2.0, 0.7],
+                                                   [0.0, 0.0, 0.8]]),
+    lambda: swing_trajectory([0.0, 0.1, 0.0], [0.3, 0.1, 0.05], 0.2, 0.8, 0.06),  # the default copy
+])
+def test_sample_into_writes_the_call_in_place(make) -> None:
+    """sample_into writes exactly traj(t) (to the bit: the same IEEE products and sums) into the
+    caller's arrays, the arrays themselves (no new ones), before, inside and after the span."""
+    traj = make()
+    shape = traj(0.0)[0].shape
+    out = [np.full(shape, np.nan) for _ in range(3)]
+    held = [id(x) for x in out]
+    for t in (-0.5, 0.0, 0.3, 0.77, 1.0, 1.49, 1.9, 2.5):
+        traj.sample_into(t, *out)
+        assert [id(x) for x in out] == held
+        for got, want in zip(out, traj(t), strict=True):
+            assert got.tobytes() == np.asarray(want, dtype=float).tobytes(), t
+
+
 # ---------------------------------------------------------------------------------------------- swing foot
 
 

@@ -205,6 +205,13 @@ class HumanoidBehaviour(Behaviour):
         p, v, a = task.ref_pos, task.ref_vel, task.ref_acc
         p[0], p[1], v[0], v[1], a[0], a[1] = cx, cy, vx, vy, ax, ay
 
+    def track_com(self, traj, t: float) -> None:
+        """The CoM task's reference at time t from ``traj`` (a :class:`~wbc.trajectories.Trajectory`
+        of (3,) samples [m, m/s, m/s²]), written in place (:meth:`wbc.tasks.ComTask.follow`)."""
+        task = self.com_task
+        assert task is not None  # (setup made it)
+        task.follow(traj, t)
+
     def evaluate(self, log) -> Outcome:
         if log.fell:
             return Outcome(False, f"fell at t = {log.t_fall:.2f} s")

@@ -325,6 +325,18 @@ class ComTask(Task):
         else:
             _put(self, "ref_acc", "the CoM reference acceleration", ref.acceleration, 3, self._sel)
 
+    def follow(self, traj, t: float) -> None:
+        """``set_reference(*traj(t))`` for a :class:`~wbc.trajectories.Trajectory` of (3,) samples,
+        written into the task's own arrays in place (:meth:`~wbc.trajectories.Trajectory.sample_into`:
+        no arrays made, the revision stays) where the task controls all three axes."""
+        d = self.__dict__
+        p, v, a = d.get("ref_pos"), d.get("ref_vel"), d.get("ref_acc")
+        if (type(p) is type(v) is type(a) is np.ndarray and p.shape == v.shape == a.shape == (3,)
+                and p.dtype is v.dtype is a.dtype is _F64):
+            traj.sample_into(t, p, v, a)
+        else:
+            self.set_reference(*traj(t))
+
     def jacobian(self, robot) -> np.ndarray:
         return robot.Jcom[self._sel]
 

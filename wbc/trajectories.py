@@ -2,7 +2,8 @@
 
 Everything is precomputed at construction so that evaluation in a 1 kHz control loop is O(1) or O(log n)
 (binary search over segment starts).  SI units (m, s, rad), float64, world frame x forward, y left, z up.
-Every time-parametrised trajectory is a callable ``traj(t) -> (pos, vel, acc)`` clamped outside its span.
+Every time-parametrised trajectory is a callable ``traj(t) -> (pos, vel, acc)`` clamped outside its span
+(:class:`Trajectory`; ``traj.sample_into(t, p, v, a)`` writes the same into the caller's arrays).
 
 * :func:`min_jerk`, :class:`MinJerk`, :class:`PiecewiseMinJerk`: quintic minimum-jerk interpolation
   (Flash & Hogan 1985), zero velocity and acceleration at the ends.
@@ -68,6 +69,32 @@ def _mj_basis(s: Any) -> tuple[Any, Any, Any]:  # float or ndarray in, same type
             60.0 * s * (1.0 - 3.0 * s + 2.0 * s2))
 
 
+class Trajectory:
+    """A time-parametrised trajectory: ``traj(t) -> (pos, vel, acc)``, clamped outside its span.
+
+    :meth:`sample_into` writes a sample into arrays the caller holds (a task's own reference
+    arrays, at every control step); the default copies ``traj(t)``, a trajectory of vectors may
+    write its floats directly."""
+
+    def __call__(self, t: float) -> Triple:
+        raise NotImplementedError
+
+    def sample_into(self, t: float, p: FloatArray, v: FloatArray, a: FloatArray) -> None:
+        """Write ``traj(t)`` into ``p``, ``v``, ``a`` (each of the trajectory's shape), in place."""
+        p[...], v[...], a[...] = self(t)
+
+
+def _write_sample(p: FloatArray, v: FloatArray, a: FloatArray, p0: list[float], d: list[float], b: float,
+                  vk: float, ak: float) -> None:
+    """p = p0 + d b, v = d vk, a = d ak, component by component on Python floats (numpy's
+    operations on 3-vectors cost more; the same IEEE products and sums as theirs)."""
+    for i in range(len(d)):
+        di = d[i]
+        p[i] = p0[i] + di * b
+        v[i] = di * vk
+        a[i] = di * ak
+
+
 def min_jerk(p0: ArrayLike, p1: ArrayLike, s: float) -> Any:
     """Min-jerk interpolation ``p0 + (p1 - p0) b(s)``, ``s`` clipped to [0, 1] (two floats: a float)."""
     a: Any = p0 if type(p0) is float and type(p1) is float else np.asarray(p0, dtype=np.float64)
@@ -75,7 +102,7 @@ def min_jerk(p0: ArrayLike, p1: ArrayLike, s: float) -> Any:
     return a + (c - a) * _mj_basis(min(max(float(s), 0.0), 1.0))[0]
 
 
-class MinJerk:
+class MinJerk(Trajectory):
     """Rest-to-rest min-jerk motion from ``p0`` to ``p1``.
 
     Args:
@@ -96,6 +123,8 @@ class MinJerk:
         self.duration = _positive("duration", duration)
         self._delta = self.p1 - self.p0
         self._inv_t = 1.0 / self.duration
+        # a vector's start and change as floats, for sample_into
+        self._flat = (self.p0.tolist(), self._delta.tolist()) if self.p0.ndim == 1 else None
 
     @property
     def t_end(self) -> float:
@@ -108,8 +137,15 @@ class MinJerk:
         d, k = self._delta, self._inv_t
         return self.p0 + d * b, d * (db * k), d * (ddb * k * k)
 
+    def sample_into(self, t: float, p: FloatArray, v: FloatArray, a: FloatArray) -> None:
+        if self._flat is None:
+            return super().sample_into(t, p, v, a)
+        k = self._inv_t
+        b, db, ddb = _mj_basis(min(max((t - self.t0) * k, 0.0), 1.0))
+        _write_sample(p, v, a, *self._flat, b, db * k, ddb * k * k)
 
-class PiecewiseMinJerk:
+
+class PiecewiseMinJerk(Trajectory):
     """Waypoint trajectory: min-jerk between consecutive waypoints.
 
     Velocity and acceleration are zero at every waypoint (stop-and-go).
@@ -132,6 +168,8 @@ class PiecewiseMinJerk:
         self._starts = tt.tolist()
         self._deltas = np.diff(pts, axis=0)
         self._inv_dt = (1.0 / np.diff(tt)).tolist()
+        # vector waypoints and changes as floats, for sample_into
+        self._flat = (pts[:-1].tolist(), self._deltas.tolist()) if pts.ndim == 2 else None
 
     @property
     def t_start(self) -> float:
@@ -149,8 +187,17 @@ class PiecewiseMinJerk:
         d = self._deltas[k]
         return self.points[k] + d * b, d * (db * inv), d * (ddb * inv * inv)
 
+    def sample_into(self, t: float, p: FloatArray, v: FloatArray, a: FloatArray) -> None:
+        if self._flat is None:
+            return super().sample_into(t, p, v, a)
+        k = min(max(bisect.bisect_right(self._starts, t) - 1, 0), len(self._inv_dt) - 1)
+        inv = self._inv_dt[k]
+        b, db, ddb = _mj_basis(min(max((t - self._starts[k]) * inv, 0.0), 1.0))
+        points, deltas = self._flat
+        _write_sample(p, v, a, points[k], deltas[k], b, db * inv, ddb * inv * inv)
 
-class SwingTrajectory:
+
+class SwingTrajectory(Trajectory):
     """Swing-foot position: min-jerk in x-y over the whole swing, two min-jerk halves in z.
 
     z rises from ``p_start[2]`` to the apex ``max(z_start, z_end) + height`` [m] in the first half and descends
@@ -391,7 +438,7 @@ class FootstepPlan:
         return self._zmp_a[k] + self._zmp_d[k] * np.asarray(s)[..., None]
 
 
-class ZmpPreviewCoM:
+class ZmpPreviewCoM(Trajectory):
     """CoM x-y trajectory from ZMP preview control (Kajita et al. 2003).
 
     Cart-table model per horizontal axis: state ``x = (c, dc, ddc)``, input jerk ``u``, output ZMP
