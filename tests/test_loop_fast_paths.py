@@ -248,6 +248,43 @@ def test_one_call_step_readout_equals_the_separate_readers():
     assert sim.grasps  # the hands' grasp wrenches were part of it
 
 
+
+def _separate_readers(sim, frames, allowed):
+    k = len(frames)
+    R, p, w, t = np.empty((k, 3, 3)), np.empty((k, 3)), np.empty((k, 6)), np.empty(k, dtype=bool)
+    sim._contact_step = -1
+    sim.step_start_placements(frames, R, p)
+    sim.contact_wrenches(frames, w, t)
+    return R, p, w, t, sim.contact_outside(allowed)
+
+
+def test_one_call_step_readout_of_other_frames_sets_and_after_a_release():
+    """The compiled pass's tables kept per (frames, allowed): a list of frames, another allowed
+    set, a grasp released (its frame's row no longer counted) give the separate readers' numbers."""
+    s = setup(RunConfig(task="climb_ladder", controller="qp", duration=0.1))
+    loop, sim, rec = Loop(s), s.world, s.recorder
+    for i in range(s.n - 4):
+        assert loop.step(i)
+    assert sim.grasps
+    frames = list(rec._frames)
+    cases = [(frames, rec._allowed), (frames[::-1], frozenset()), (tuple(frames[:2]), rec._allowed)]
+    for step in range(4):
+        if step == 2:
+            for hand in list(sim.grasps):
+                sim.release(hand)
+        sim.step(s.log.tau[0])
+        for fs, allowed in cases:
+            k = len(fs)
+            R1, p1, w1, t1 = np.empty((k, 3, 3)), np.empty((k, 3)), np.empty((k, 6)), np.empty(k, dtype=bool)
+            sim._contact_step = -1
+            o1 = sim.step_measurements(fs, allowed, w1, t1, R1, p1)
+            *want, o2 = _separate_readers(sim, fs, allowed)
+            for a, b in zip((R1, p1, w1, t1), want, strict=True):
+                np.testing.assert_array_equal(a, b)
+            assert o1 == o2
+    assert not sim.grasps
+
+
 # ---------------------------------------------------------------------- compiled checks and the grasp wrench
 def test_all_finite_equals_numpy():
     rng = np.random.default_rng(5)

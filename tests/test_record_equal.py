@@ -127,8 +127,8 @@ def test_contact_readout_warm_up_covers_the_loop():
     cr.warm_up()
     sk.warm_up()
     metrics.warm_up()
-    kernels = (cr.contact_forces, cr.contact_table, cr.frame_wrenches, cr.readout, cr.measure, cr.grasp_wrench,
-               cr.grasp_wrenches, sk.pin_state, sk.step_inputs, metrics.all_finite)
+    kernels = (cr.contact_forces, cr.contact_table, cr.frame_wrenches, cr.readout, cr.measure, cr.measure_grasped,
+               cr.grasp_wrench, cr.grasp_wrenches, sk.pin_state, sk.step_inputs, metrics.all_finite)
     before = [len(k.signatures) for k in kernels]
     res = run(RunConfig(task="stand", controller="qp", duration=0.05))
     assert res.log.touch["foot_left"].all()  # contacts were read

@@ -11,7 +11,8 @@ Kernels of one pass each, called by :class:`wbc.sim.Simulator`:
   table, :meth:`wbc.sim.Scene.contact_body_mask`), moves the moment to the frame's origin,
   adds a grasp's wrench, and gives the result in world and frame axes;
 - :func:`measure` does the three, reads the frames' placements and tells whether a body not
-  allowed to touch did, in one call (the recorder's reading of a step);
+  allowed to touch did, in one call (the recorder's reading of a step; :func:`measure_grasped`:
+  with the grasps' wrenches too);
 - :func:`grasp_wrench` gives a grasp's wrench from its equality constraint's rows
   (:func:`grasp_wrenches`: several grasps' in one call).
 
@@ -64,7 +65,7 @@ def contact_forces(efc_force, efc_address, dim, F):  # pragma: no cover - compil
 
 
 @njit(cache=True)
-def contact_table(F, geom, frame, pos, is_robot_geom, geom_body, C, fn, body, other):  # pragma: no cover - compiled
+def contact_table(F, geom, frame, pos, geom_body, C, fn, body, other):  # pragma: no cover - compiled
     """Per contact i of the n in ``F`` (n, 6) (MuJoCo's [f, τ] on geom2, contact frame):
     ``C[i]`` = [f, τ + p × f] on the robot about the world origin in world axes, ``fn[i]``
     the normal force [N], ``body[i]`` the robot body (0 when the pair is not robot-environment:
@@ -73,12 +74,13 @@ def contact_table(F, geom, frame, pos, is_robot_geom, geom_body, C, fn, body, ot
     Args:
         F: (n, 6) contact forces; geom: (n, 2) geom pairs; frame: (n, 9) contact frames (rows:
         normal from geom1 to geom2, tangents); pos: (n, 3) contact points [m];
-        is_robot_geom, geom_body: (ngeom,) tables. C (n, 6), fn (n,), body, other (n,): out.
+        geom_body: (ngeom,) each geom's body (0: the world's, not the robot's). C (n, 6), fn (n,),
+        body, other (n,): out.
     """
     for i in range(F.shape[0]):
         g1, g2 = geom[i, 0], geom[i, 1]
-        on2 = is_robot_geom[g2]
-        mixed = is_robot_geom[g1] != on2
+        on2 = geom_body[g2] > 0
+        mixed = (geom_body[g1] > 0) != on2
         s = 1.0 if on2 else -1.0  # the force on geom2 -> on the robot
         for r in range(2):
             for j in range(3):
@@ -128,33 +130,58 @@ def frame_wrenches(C, body, masks, sites, xpos, xmat, grasp, w_world, w_frame, t
 
 
 @njit(cache=True)
-def readout(F, geom, frame, pos, is_robot_geom, geom_body, C, fn, body, other,
+def readout(F, geom, frame, pos, geom_body, C, fn, body, other,
             masks, sites, xpos, xmat, grasp, w_world, w_frame, touch):  # pragma: no cover - compiled
     """:func:`contact_table` then :func:`frame_wrenches` on its table, in one call."""
-    contact_table(F, geom, frame, pos, is_robot_geom, geom_body, C, fn, body, other)
+    contact_table(F, geom, frame, pos, geom_body, C, fn, body, other)
     frame_wrenches(C, body, masks, sites, xpos, xmat, grasp, w_world, w_frame, touch)
 
 
-@njit(cache=True)
-def measure(efc_force, efc_address, dim, geom, frame, pos, is_robot_geom, geom_body, F, C, fn, body, other,
-            masks, sites, xpos, xmat, grasp, w_world, w_frame, touch, outside, R_out, p_out):  # pragma: no cover
-    """A step's measurements in one call: :func:`contact_forces`, :func:`contact_table`,
-    :func:`frame_wrenches`; the k frames' placements ``R_out`` (k, 3, 3), ``p_out`` (k, 3) [m]
-    (``xmat``, ``xpos`` at ``sites``); returns whether a contact is on a body that ``outside``
-    (nbody,) marks."""
+@njit(cache=True, inline="always")
+def _measure(efc_force, efc_address, dim, geom, frame, pos, F, C, fn, body, other, geom_body, tables, sites,
+             xpos, xmat, grasp, w_world, w_frame, touch, R_out, p_out):  # pragma: no cover - compiled
+    """:func:`measure`'s work, with the grasps' wrenches ``grasp`` (k, 6) given."""
+    k = sites.shape[0]
     contact_forces(efc_force, efc_address, dim, F)
-    contact_table(F, geom, frame, pos, is_robot_geom, geom_body, C, fn, body, other)
-    frame_wrenches(C, body, masks, sites, xpos, xmat, grasp, w_world, w_frame, touch)
-    for f in range(sites.shape[0]):
+    contact_table(F, geom, frame, pos, geom_body, C, fn, body, other)
+    frame_wrenches(C, body, tables[:k], sites, xpos, xmat, grasp, w_world, w_frame, touch)
+    for f in range(k):
         s = sites[f]
         for j in range(3):
             p_out[f, j] = xpos[s, j]
             for c in range(3):
                 R_out[f, j, c] = xmat[s, 3 * j + c]
+    outside = tables[k]
     hit = False
     for i in range(body.shape[0]):
         hit = hit or outside[body[i]]
     return hit
+
+
+@njit(cache=True)
+def measure(efc_force, efc_address, dim, geom, frame, pos, F, C, fn, body, other, geom_body, tables, sites,
+            xpos, xmat, gw, w_frame, touch, R_out, p_out):  # pragma: no cover - compiled
+    """A step's measurements in one call: :func:`contact_forces`, :func:`contact_table`,
+    :func:`frame_wrenches` (no grasp: ``gw[0]`` (k, 6) zeroed, the world-axes wrenches into
+    ``gw[1]``); the k frames' placements ``R_out`` (k, 3, 3), ``p_out`` (k, 3) [m] (``xmat``,
+    ``xpos`` at ``sites``); returns whether a contact is on a body that ``tables[k]`` (nbody,)
+    marks (``tables`` (k + 1, nbody): the k frames' masks, then the bodies not allowed to touch)."""
+    gw[0] = 0.0
+    return _measure(efc_force, efc_address, dim, geom, frame, pos, F, C, fn, body, other, geom_body, tables,
+                    sites, xpos, xmat, gw[0], gw[1], w_frame, touch, R_out, p_out)
+
+
+@njit(cache=True)
+def measure_grasped(efc_force, efc_address, dim, geom, frame, pos, F, C, fn, body, other, geom_body, tables,
+                    sites, xpos, xmat, gw, w_frame, touch, R_out, p_out, efc_id, efc_J, ne, grasps,
+                    jacs):  # pragma: no cover - compiled
+    """:func:`measure` with h grasps' wrenches (:func:`grasp_wrenches` of equality constraints
+    ``grasps[0]`` (h,) with their hand sites' Jacobians ``jacs`` (h, 6, nv), into rows
+    ``grasps[1]`` of ``gw[0]``, the other rows zero) added to their frames'."""
+    gw[0] = 0.0
+    grasp_wrenches(efc_id, efc_J, efc_force, ne, grasps[0], jacs, grasps[1], gw[0])
+    return _measure(efc_force, efc_address, dim, geom, frame, pos, F, C, fn, body, other, geom_body, tables,
+                    sites, xpos, xmat, gw[0], gw[1], w_frame, touch, R_out, p_out)
 
 
 @njit(cache=True)
@@ -211,11 +238,15 @@ def warm_up() -> None:
     cold start."""
 
     def run() -> None:
-        robot = np.array([False, True])
         gb = np.array([0, 1], dtype=np.int32)
         masks = np.ones((1, 2), dtype=bool)
-        outputs = (masks, np.zeros(1, dtype=np.intp), np.zeros((1, 3)), np.eye(3).reshape(1, 9),
-                   np.zeros((1, 6)), np.empty((1, 6)), np.empty((1, 6)), np.empty(1, dtype=bool))
+        sites, xpos, xmat = np.zeros(1, dtype=np.intp), np.zeros((1, 3)), np.eye(3).reshape(1, 9)
+        outputs = (masks, sites, xpos, xmat, np.zeros((1, 6)), np.empty((1, 6)), np.empty((1, 6)),
+                   np.empty(1, dtype=bool))
+        step = (np.ones((2, 2), dtype=bool), sites, xpos, xmat, np.zeros((2, 1, 6)), np.empty((1, 6)),
+                np.empty(1, dtype=bool), np.empty((1, 3, 3)), np.empty((1, 3)))
+        ids = np.zeros(2, dtype=np.int32)
+        one = np.zeros(1, dtype=np.intp)
         for n, k in ((1, 1), (2, 2)):  # k = 2: every other column, a strided view
             F = np.zeros((n, 6))
             geom = np.zeros((n, 2 * k), dtype=np.int32)[:, :2]
@@ -229,15 +260,15 @@ def warm_up() -> None:
             addr, dim = ad[:, 0], ad[:, 1]
             dim[:] = 3
             contact_forces(np.zeros(6 * n), addr, dim, F)
-            contact_table(F, geom, frame, pos, robot, gb, C, fn, body, other)
-            readout(F, geom, frame, pos, robot, gb, C, fn, body, other, *outputs)
-            measure(np.zeros(6 * n), addr, dim, geom, frame, pos, robot, gb, F, C, fn, body, other, *outputs,
-                    robot, np.empty((1, 3, 3)), np.empty((1, 3)))
+            contact_table(F, geom, frame, pos, gb, C, fn, body, other)
+            readout(F, geom, frame, pos, gb, C, fn, body, other, *outputs)
+            contact = (np.zeros(6 * n), addr, dim, geom, frame, pos, F, C, fn, body, other, gb)
+            measure(*contact, *step)
+            measure_grasped(*contact, *step, ids, np.zeros(2 * 6), 1, np.zeros((2, 1), dtype=np.intp),
+                            np.eye(6).reshape(1, 6, 6))
             frame_wrenches(C, body, *outputs)
-        ids = np.zeros(2, dtype=np.int32)
         grasp_wrench(ids, np.zeros(2 * 6), np.zeros(2), 1, 0, np.eye(6), np.empty(6))
-        one = np.zeros(1, dtype=np.intp)
         grasp_wrenches(ids, np.zeros(2 * 6), np.zeros(2), 1, one, np.eye(6).reshape(1, 6, 6), one, np.empty((1, 6)))
 
-    warm("the contact readout", run,
-         (contact_forces, contact_table, frame_wrenches, readout, measure, grasp_wrench, grasp_wrenches))
+    warm("the contact readout", run, (contact_forces, contact_table, frame_wrenches, readout, measure,
+                                      measure_grasped, grasp_wrench, grasp_wrenches))

@@ -23,7 +23,7 @@ class Grasping:
     """The grasps of :class:`~wbc.sim.simulator.Simulator` (a mixin: it reads the simulator's
     ``model``, ``data``, ``scene``, its grasp table ``_grasps`` (hand frame -> (target geom,
     kind)) with its count of changes ``_grasp_version``, the tables of the grasping frames it
-    keeps there, ``_grasp_tables`` (frames -> :meth:`_grasp_wrenches_world`'s), and its
+    keeps there, ``_grasp_tables`` (frames -> :meth:`_grasp_table`'s), and its
     current-state kinematics ``_kinematics()``)."""
 
     model: mujoco.MjModel
@@ -124,21 +124,34 @@ class Grasping:
 
     def _grasp_wrenches_world(self, frames: tuple[str, ...], out: np.ndarray) -> None:
         """:meth:`_grasp_wrench_world` of each of the k ``frames`` that grasps, into its row of
-        ``out`` (k, 6) (the others' rows untouched), in one compiled call; which frames grasp, by
-        which constraints, kept per tuple of frames while the grasps stay (``_grasp_version``)."""
+        ``out`` (k, 6) (the others' rows untouched), in one compiled call (:meth:`_grasp_table`)."""
+        grasps, jacs = self._grasp_jacobians(self._grasp_table(frames))
+        d = self.data
+        # MuJoCo's constraint rows start with the ne equality rows
+        grasp_wrenches(d.efc_id, d.efc_J, d.efc_force, d.ne, grasps[0], jacs, grasps[1], out)
+
+    def _grasp_table(self, frames: tuple[str, ...]) -> tuple:
+        """Which of the k ``frames`` grasp, by which constraints, kept per tuple of frames while
+        the grasps stay (``_grasp_version``): (version, grasps (2, h) [equality constraint ids;
+        rows in frames], jacs (h, 6, nv), [(site id, jacs[j, :3], jacs[j, 3:])] of the h hands)."""
         held = self._grasp_tables.get(frames)
         if held is None or held[0] != self._grasp_version:
             ks = [k for k, f in enumerate(frames) if f in self._grasps]
-            eqs = np.array([self.scene.grasp_eq[(frames[k], self._grasps[frames[k]][1])] for k in ks], dtype=np.intp)
+            eqs = [self.scene.grasp_eq[(frames[k], self._grasps[frames[k]][1])] for k in ks]
+            grasps = np.array([eqs, ks], dtype=np.intp).reshape(2, len(ks))
             jacs = np.zeros((len(ks), 6, self.model.nv))  # each hand site's Jacobian [linear; angular]
             sites = [(self.scene.sites[frames[k]], jacs[j, :3], jacs[j, 3:]) for j, k in enumerate(ks)]
-            held = self._grasp_tables[frames] = (self._grasp_version, np.array(ks, dtype=np.intp), eqs, jacs, sites)
-        _, rows, eqs, jacs, sites = held
+            held = self._grasp_tables[frames] = (self._grasp_version, grasps, jacs, sites)
+        return held
+
+    def _grasp_jacobians(self, held: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """(grasps, jacs) of a :meth:`_grasp_table`, its hands' site Jacobians computed at the
+        data's state (after a step: the state it started from)."""
+        _, grasps, jacs, sites = held
         m, d = self.model, self.data
         for sid, jp, jr in sites:
             mujoco.mj_jacSite(m, d, jp, jr, sid)
-        # MuJoCo's constraint rows start with the ne equality rows
-        grasp_wrenches(d.efc_id, d.efc_J, d.efc_force, d.ne, eqs, jacs, rows, out)
+        return grasps, jacs
 
 
 def _point_geom_distance(m: mujoco.MjModel, d: mujoco.MjData, gid: int, p: np.ndarray) -> float:

@@ -24,6 +24,21 @@ _BAD_STATE_WARNINGS = (
 )
 
 
+class _StepPlan:
+    """What :meth:`Simulator.step_measurements` passes to its kernels for one tuple of k frames
+    and one set of allowed bodies: ``tables`` (geom bodies (ngeom,), the frames' masks and the
+    bodies not allowed to touch (k + 1, nbody), site ids (k,), MuJoCo's site positions and
+    rotations, the grasps' and the world-axes wrenches' scratch (2, k, 6)); ``can_grasp``:
+    whether a frame is a hand of the scene (may grasp)."""
+
+    def __init__(self, key: tuple[str, ...], allowed: frozenset[str],
+                 tables: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+                 can_grasp: bool) -> None:
+        self.key, self.frames, self.allowed = key, key, allowed
+        self.tables = tables
+        self.can_grasp = can_grasp
+
+
 @dataclass
 class _Push:
     t0: float
@@ -91,8 +106,7 @@ class Simulator(Grasping, World):
         self.keeps_step_start = int(m.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_RK4)
         self._elliptic = int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_ELLIPTIC)  # contact forces: efc rows
         self._start_kin = False
-        self._is_robot_geom = m.geom_bodyid > 0
-        self._geom_body = m.geom_bodyid.copy()
+        self._geom_body = m.geom_bodyid.copy()  # (a robot geom's body is not the world, 0)
         # body -> its parent, to test subtree membership
         self._pushes: list[_Push] = []
         self._pushed_bodies: set[int] = set()
@@ -110,9 +124,13 @@ class Simulator(Grasping, World):
         self._con_bodybuf, self._con_otherbuf = np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
         self._con_body, self._con_other = self._con_bodybuf, self._con_otherbuf
         self._con_pos, self._con_C, self._con_fn = np.empty((0, 3)), self._con_Cbuf, self._con_fnbuf
+        # the per-contact buffers in the order the kernels take them
+        self._con_bufs = (self._con_F, self._con_C, self._con_fn, self._con_body, self._con_other)
         self._site_ids: dict[tuple[str, ...], np.ndarray] = {}  # frames -> their site ids
         self._readouts: dict[tuple, ReadoutTables] = {}  # (frames, subtree) -> the kernel's tables
         self._outside: dict[frozenset, np.ndarray] = {}  # allowed body names -> (nbody,) not allowed
+        self._plans: dict[tuple, _StepPlan] = {}  # (frames, allowed) -> step_measurements' tables
+        self._plan: _StepPlan | None = None  # the last one asked for
         contact_readout.warm_up()
         step_kernels.warm_up()
         self._bad_count = 0
@@ -375,15 +393,18 @@ class Simulator(Grasping, World):
         inputs = self._contact_inputs()
         if inputs is not None:
             F, geom, frame, pos = inputs
-            contact_table(F, geom, frame, pos, self._is_robot_geom, self._geom_body,
-                          self._con_C, self._con_fn, self._con_body, self._con_other)
+            contact_table(F, geom, frame, pos, self._geom_body, self._con_C, self._con_fn, self._con_body,
+                          self._con_other)
 
-    def _contact_buffers(self) -> int:
+    def _contact_buffers(self, n: int | None = None) -> int:
         """Start the cache of the last step's contacts (:meth:`_contacts`): the per-contact
-        buffers' views for its n contacts (taken again where n changed); returns n."""
+        buffers' views for its n contacts (``data.ncon`` unless given; taken again where n
+        changed, :attr:`_con_bufs` with them); returns n."""
         self._contact_step = self._nstep
-        self._masks.clear()
-        n = self.data.ncon
+        if self._masks:
+            self._masks.clear()
+        if n is None:
+            n = self.data.ncon
         if n != self._con_F.shape[0]:
             if self._f6n.shape[0] < n:
                 self._f6n = np.empty((2 * n, 6))
@@ -393,6 +414,7 @@ class Simulator(Grasping, World):
                 self._con_otherbuf = np.empty(2 * n, dtype=np.intp)
             self._con_F, self._con_C, self._con_fn = self._f6n[:n], self._con_Cbuf[:n], self._con_fnbuf[:n]
             self._con_body, self._con_other = self._con_bodybuf[:n], self._con_otherbuf[:n]
+            self._con_bufs = (self._con_F, self._con_C, self._con_fn, self._con_body, self._con_other)
         if n == 0:
             self._con_pos = np.empty((0, 3))
         return n
@@ -460,8 +482,8 @@ class Simulator(Grasping, World):
             inputs = self._contact_inputs()
             if inputs is not None:
                 F, geom, frame, pos = inputs
-                contact_readout.readout(F, geom, frame, pos, self._is_robot_geom, self._geom_body, self._con_C,
-                                        self._con_fn, self._con_body, self._con_other, *outputs)
+                contact_readout.readout(F, geom, frame, pos, self._geom_body, self._con_C, self._con_fn,
+                                        self._con_body, self._con_other, *outputs)
                 return r
         frame_wrenches(self._con_C, self._con_body, *outputs)
         return r
@@ -469,24 +491,46 @@ class Simulator(Grasping, World):
     def step_measurements(self, frames: Sequence[str], allowed: frozenset[str], wrench_out: np.ndarray,
                           touch_out: np.ndarray, R_out: np.ndarray | None = None,
                           p_out: np.ndarray | None = None) -> bool:
-        """:meth:`World.step_measurements` in one compiled pass (:func:`contact_readout.measure`)
-        when the last step's contacts are unread, its start kinematics are MuJoCo's own and
-        the cone is elliptic; else as the World does it."""
-        frames = tuple(frames)
-        if R_out is None or not (self._start_kin and self._elliptic) or self._contact_step == self._nstep:
-            return super().step_measurements(frames, allowed, wrench_out, touch_out, R_out, p_out)
-        n = self._contact_buffers()
-        if n == 0:  # (the contacts' cache is set: the World's readers find it)
-            return super().step_measurements(frames, allowed, wrench_out, touch_out, R_out, p_out)
-        r = self._readout_table(frames, False, True)
+        """:meth:`World.step_measurements` in one compiled pass (:func:`contact_readout.measure`,
+        :func:`contact_readout.measure_grasped` while a frame grasps) when the last step's
+        contacts are unread, its start kinematics are MuJoCo's own and the cone is elliptic;
+        else as the World does it."""
         d = self.data
+        n = d.ncon
+        if R_out is None or not (self._start_kin and self._elliptic) or self._contact_step == self._nstep or n == 0:
+            return super().step_measurements(tuple(frames), allowed, wrench_out, touch_out, R_out, p_out)
+        plan = self._plan
+        if plan is None or plan.frames is not frames or plan.allowed is not allowed:
+            plan = self._step_plan(frames, allowed)
+        self._contact_buffers(n)
         con = d.contact
-        self._con_pos = con.pos
-        return bool(contact_readout.measure(
-            d.efc_force, con.efc_address, con.dim, con.geom, con.frame, self._con_pos, self._is_robot_geom,
-            self._geom_body, self._con_F, self._con_C, self._con_fn, self._con_body, self._con_other, r.masks,
-            r.sites, self._site_xpos, self._site_xmat, r.grasp, r.w_world, wrench_out, touch_out,
-            self._outside_table(allowed), R_out, p_out))
+        self._con_pos = pos = con.pos
+        if self._grasps and plan.can_grasp:
+            held = self._grasp_table(plan.key)
+            if held[1].shape[1]:  # a frame grasps
+                grasps, jacs = self._grasp_jacobians(held)
+                return bool(contact_readout.measure_grasped(
+                    d.efc_force, con.efc_address, con.dim, con.geom, con.frame, pos, *self._con_bufs, *plan.tables,
+                    wrench_out, touch_out, R_out, p_out, d.efc_id, d.efc_J, d.ne, grasps, jacs))
+        return bool(contact_readout.measure(d.efc_force, con.efc_address, con.dim, con.geom, con.frame, pos,
+                                            *self._con_bufs, *plan.tables, wrench_out, touch_out, R_out, p_out))
+
+    def _step_plan(self, frames: Sequence[str], allowed: frozenset[str]) -> _StepPlan:
+        """The cached :class:`_StepPlan` of ``frames`` and ``allowed`` (the last one asked for
+        is tried first, by identity, in :meth:`step_measurements`)."""
+        key = (tuple(frames), allowed)
+        plan = self._plans.get(key)
+        if plan is None:
+            fs = key[0]
+            sites = np.array([self.scene.site_id(f) for f in fs], dtype=np.intp)  # unknown frames raise
+            tables = np.array([*(self._body_set(f, False) for f in fs), self._outside_table(allowed)], dtype=bool)
+            plan = self._plans[key] = _StepPlan(fs, allowed, (
+                self._geom_body, tables, sites, self._site_xpos, self._site_xmat, np.zeros((2, len(fs), 6))),
+                not set(self.scene.hand_frames).isdisjoint(fs))
+        # by identity next time: a tuple (a list could change in place) and the same allowed set
+        plan.frames, plan.allowed = (frames if isinstance(frames, tuple) else key[0]), allowed
+        self._plan = plan
+        return plan
 
     def contact_wrenches(self, frames: Sequence[str], wrench_out: np.ndarray, touch_out: np.ndarray) -> None:
         """:meth:`contact_wrench` (frame axes) and :meth:`in_contact` of every frame of ``frames``
