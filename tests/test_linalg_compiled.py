@@ -263,6 +263,27 @@ def test_pinv_equals_the_svd_pseudo_inverse(shape, seed):
             np.testing.assert_allclose(mine, want, atol=1e-9 * max(1.0, np.abs(want).max()))
 
 
+@pytest.mark.parametrize("shape", [(18, 12), (6, 6), (4, 6)])
+@pytest.mark.parametrize("seed", SEEDS)
+def test_qr_lstsq_is_the_pseudo_inverse_solution(shape, seed):
+    """qr_lstsq: M⁺ b (numpy's lstsq) where M is tall and every singular value clearly clears the
+    cut (qr_pinv's test); refused (ok False) at a value near or below the cut and for a wide M."""
+    rng = np.random.default_rng(seed)
+    m, n = shape
+    U, _ = np.linalg.qr(rng.standard_normal((m, m)))
+    Vt, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    p = min(shape)
+    b = rng.standard_normal(m)
+    for s in (np.logspace(0, -3, p), np.r_[np.ones(p - 1), 2e-8], np.r_[np.ones(p - 1), 1e-13]):
+        M = np.ascontiguousarray((U[:, :p] * s) @ Vt[:p])
+        ok, x = lq.qr_lstsq(M, b, 1e-8)
+        assert ok == (m >= n and s.min() > 1e-7), s.min()
+        if ok:
+            want = np.linalg.lstsq(M, b, rcond=None)[0]
+            np.testing.assert_allclose(x, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
+            np.testing.assert_allclose(x, lq.pinv(M, 1e-8, -1.0) @ b, rtol=1e-10, atol=1e-12)
+
+
 @pytest.mark.parametrize("seed", SEEDS)
 def test_weighted_inverse_equals_wbc_linalg(seed):
     """X# = M⁻¹Xᵀ (X M⁻¹ Xᵀ)⁺: the Cholesky shortcut where every eigenvalue clears the cut, eigh

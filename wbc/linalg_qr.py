@@ -240,6 +240,28 @@ def qr_pinv(M, rcond, ref):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def qr_lstsq(M, b, rcond):  # pragma: no cover - compiled
+    """(ok, x (n,)): M⁺ b for a tall M (m, n), m >= n, of full column rank, by a Householder QR
+    M = Q [R; 0]: x = R⁻¹ (Qᵀ b)[:n], where :func:`qr_pinv`'s test (the cut at rcond · the
+    largest singular value) finds every singular value clearly kept; then also M⁺ M = I (to
+    round-off: nothing is left to a lower priority). ``ok`` False otherwise (or M not tall)."""
+    m, n = M.shape
+    if m < n or n == 0:
+        return False, np.zeros(n)
+    R, V, beta = householder(M)
+    Ri = upper_inverse(R)
+    low = 1.0 / max(fro_norm(Ri), TINY)
+    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * max(fro_norm(R), TINY)):
+        return False, np.zeros(n)
+    w = np.empty((1, m))  # Qᵀ b = H_{n−1} ⋯ H_0 b
+    w[0] = b
+    for j in range(n):
+        if beta[j] != 0.0:
+            reflect_rows(w, 0, 1, V[j], beta[j], j)
+    return True, Ri @ np.ascontiguousarray(w[0, :n])
+
+
+@njit(cache=True, error_model="numpy")
 def pinv(M, rcond, ref):  # pragma: no cover - compiled
     """``wbc.linalg.pinv``: the pseudo-inverse (n, m) of M (m, n), singular values at or below
     rcond · (ref, or the largest if ref < 0) dropped: by a QR where every singular value is clearly

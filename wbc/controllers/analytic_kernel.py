@@ -53,7 +53,7 @@ numba's disk cache keys a kernel by its own file: after editing a kernel of ``an
 line counts: revision, a pass's posture by Woodbury, ``WOODBURY_C_MAX``, one clear-split test
 ``_split_clear``, ``pivoted_chol``'s trailing update by rows, ``tree_inverse``'s norms vectorised,
 the bounds' norms without temporaries, ``fro_norm``, the clamp's C G by rows,
-``lower_solve_inplace``, ``tree_inverse``'s test by ``inv_eig_low``)
+``lower_solve_inplace``, ``tree_inverse``'s test by ``inv_eig_low``, the force tasks' ``qr_lstsq``)
 and ``analytic_pass``'s revision line.
 """
 
@@ -92,6 +92,7 @@ from ..linalg_qr import (
     pinv,
     pinv_between,
     q_columns,
+    qr_lstsq,
     qr_pinv,
 )
 from .analytic_clamp import clamp
@@ -374,8 +375,12 @@ def motion_torque(Wp, Z, X, F, lev, PhiS, qdd0, Jp, dJp, fsp, post, G, f0, Cf, t
     N = np.eye(nz)
     if Cf.shape[0]:
         M = Cf @ GZ
+        r = tf - Cf @ f_task
+        ok, z = qr_lstsq(M, r, internal_rcond)  # the force tasks fix every internal force, clearly:
+        if ok:  # z = M⁺ r, N = I − M⁺ M = 0 (to round-off), the V.A rows left no freedom
+            return tau + Z @ z
         Mp = pinv(M, internal_rcond, -1.0)
-        z = Mp @ (tf - Cf @ f_task)
+        z = Mp @ r
         N = N - Mp @ M
     if Ci.shape[0]:
         CGZ = Ci @ GZ
