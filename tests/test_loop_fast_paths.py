@@ -285,6 +285,26 @@ def test_one_call_step_readout_of_other_frames_sets_and_after_a_release():
     assert not sim.grasps
 
 
+
+def test_free_joint_jacobian_equals_mj_jac_site():
+    """The compiled readout's hand-site Jacobian (its free-joint columns, from MuJoCo's cdof
+    and subtree CoM) bit for bit MuJoCo's ``mj_jacSite``, at the states of a short climb."""
+    from wbc.sim.contact_readout import _free_joint_jacobian
+
+    s = setup(RunConfig(task="climb_ladder", controller="qp", duration=0.05))
+    loop, sim = Loop(s), s.world
+    m, d = sim.model, sim.data
+    jb6 = np.empty((6, 6))
+    for i in range(s.n):
+        assert loop.step(i)
+        for hand in sim.scene.hand_frames:
+            sid = sim.scene.sites[hand]
+            jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+            mujoco.mj_jacSite(m, d, jp, jr, sid)
+            _free_joint_jacobian(d.cdof, d.subtree_com, d.site_xpos[sid], m.body_rootid[m.site_bodyid[sid]], jb6)
+            np.testing.assert_array_equal(jb6, np.vstack([jp, jr])[:, :6])
+
+
 # ---------------------------------------------------------------------- compiled checks and the grasp wrench
 def test_all_finite_equals_numpy():
     rng = np.random.default_rng(5)

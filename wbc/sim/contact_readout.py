@@ -14,7 +14,8 @@ Kernels of one pass each, called by :class:`wbc.sim.Simulator`:
   allowed to touch did, in one call (the recorder's reading of a step; :func:`measure_grasped`:
   with the grasps' wrenches too);
 - :func:`grasp_wrench` gives a grasp's wrench from its equality constraint's rows
-  (:func:`grasp_wrenches`: several grasps' in one call).
+  (:func:`grasp_wrenches`: several grasps' in one call; :func:`measure_grasped` makes the hands'
+  Jacobians itself, as ``mj_jacSite`` does).
 
 Shapes: n contacts, k frames, nbody bodies, ngeom geoms; wrenches are [f (N), m (N·m)].
 The first call compiles (seconds; cached on disk by numba beside this module).
@@ -173,13 +174,18 @@ def measure(efc_force, efc_address, dim, geom, frame, pos, F, C, fn, body, other
 
 @njit(cache=True)
 def measure_grasped(efc_force, efc_address, dim, geom, frame, pos, F, C, fn, body, other, geom_body, tables,
-                    sites, xpos, xmat, gw, w_frame, touch, R_out, p_out, efc_id, efc_J, ne, grasps,
-                    jacs):  # pragma: no cover - compiled
-    """:func:`measure` with h grasps' wrenches (:func:`grasp_wrenches` of equality constraints
-    ``grasps[0]`` (h,) with their hand sites' Jacobians ``jacs`` (h, 6, nv), into rows
-    ``grasps[1]`` of ``gw[0]``, the other rows zero) added to their frames'."""
+                    sites, xpos, xmat, gw, w_frame, touch, R_out, p_out, efc_id, efc_J, ne, grasps, cdof,
+                    subtree_com):  # pragma: no cover - compiled
+    """:func:`measure` with h grasps' wrenches added to their frames': grasp j's (:func:`grasp_wrench`)
+    of equality constraint ``grasps[0, j]``, into row ``grasps[1, j]`` of ``gw[0]`` (the other rows
+    zero), with the Jacobian of its hand site ``grasps[2, j]`` (at ``xpos``) on the tree of root
+    body ``grasps[3, j]`` from MuJoCo's ``cdof`` (nv, 6) and ``subtree_com`` (nbody, 3)
+    (:func:`_free_joint_jacobian`: ``mj_jacSite``'s free-joint columns) of the step's start state."""
     gw[0] = 0.0
-    grasp_wrenches(efc_id, efc_J, efc_force, ne, grasps[0], jacs, grasps[1], gw[0])
+    jb6 = np.empty((6, 6))
+    for j in range(grasps.shape[1]):
+        _free_joint_jacobian(cdof, subtree_com, xpos[grasps[2, j]], grasps[3, j], jb6)
+        _grasp_wrench6(efc_id, efc_J, efc_force, ne, cdof.shape[0], grasps[0, j], jb6, gw[0, grasps[1, j]])
     return _measure(efc_force, efc_address, dim, geom, frame, pos, F, C, fn, body, other, geom_body, tables,
                     sites, xpos, xmat, gw[0], gw[1], w_frame, touch, R_out, p_out)
 
@@ -195,7 +201,13 @@ def grasp_wrench(efc_id, efc_J, efc_force, ne, eq, jac, out):  # pragma: no cove
     The rows are J = K Jb with Jb the site's Jacobian; its free-joint columns Jb6 = jac[:, :6]
     are invertible, so the generalised force of the rows on the base, g = J[:, :6]ᵀ f, is
     Jb6ᵀ w: w solves Jb6ᵀ w = g."""
-    nv = jac.shape[1]
+    return _grasp_wrench6(efc_id, efc_J, efc_force, ne, jac.shape[1], eq, jac[:, :6], out)
+
+
+@njit(cache=True, inline="always")
+def _grasp_wrench6(efc_id, efc_J, efc_force, ne, nv, eq, jb6, out):  # pragma: no cover - compiled
+    """:func:`grasp_wrench` with the free-joint columns Jb6 (6, 6) of the hand site's Jacobian
+    given, of a model of ``nv`` dofs."""
     g = np.zeros(6)
     found = False
     for r in range(ne):
@@ -207,7 +219,7 @@ def grasp_wrench(efc_id, efc_J, efc_force, ne, eq, jac, out):  # pragma: no cove
     if not found:
         out[:] = 0.0
         return False
-    if not solve_small(jac[:, :6].T, g, out):  # Jb6 is invertible: a zero pivot is a broken model
+    if not solve_small(jb6.T, g, out):  # Jb6 is invertible: a zero pivot is a broken model
         out[:] = np.nan
     return True
 
@@ -218,6 +230,25 @@ def grasp_wrenches(efc_id, efc_J, efc_force, ne, eqs, jacs, rows, out):  # pragm
     with its hand site's Jacobian ``jacs[j]`` (6, nv), into ``out[rows[j]]`` (out (k, 6))."""
     for j in range(eqs.shape[0]):
         grasp_wrench(efc_id, efc_J, efc_force, ne, eqs[j], jacs[j], out[rows[j]])
+
+
+@njit(cache=True, inline="always")
+def _free_joint_jacobian(cdof, subtree_com, point, root, jb6):  # pragma: no cover - compiled
+    """The free-joint columns jb6 (6, 6) [linear; angular] of the Jacobian of ``point`` (3,) [m]
+    on a body of the tree rooted at body ``root`` (the base's free joint: dofs 0-5), as MuJoCo's
+    ``mj_jac`` makes them (the same operations: the same bits): column i is [c_lin + c_ang × o;
+    c_ang] with c = cdof[i] [angular, linear] (nv, 6) and o = point - subtree_com[root]."""
+    o0 = point[0] - subtree_com[root, 0]
+    o1 = point[1] - subtree_com[root, 1]
+    o2 = point[2] - subtree_com[root, 2]
+    for i in range(6):
+        a0, a1, a2 = cdof[i, 0], cdof[i, 1], cdof[i, 2]
+        jb6[0, i] = cdof[i, 3] + (a1 * o2 - a2 * o1)
+        jb6[1, i] = cdof[i, 4] + (a2 * o0 - a0 * o2)
+        jb6[2, i] = cdof[i, 5] + (a0 * o1 - a1 * o0)
+        jb6[3, i] = a0
+        jb6[4, i] = a1
+        jb6[5, i] = a2
 
 
 class ReadoutTables:
@@ -264,8 +295,8 @@ def warm_up() -> None:
             readout(F, geom, frame, pos, gb, C, fn, body, other, *outputs)
             contact = (np.zeros(6 * n), addr, dim, geom, frame, pos, F, C, fn, body, other, gb)
             measure(*contact, *step)
-            measure_grasped(*contact, *step, ids, np.zeros(2 * 6), 1, np.zeros((2, 1), dtype=np.intp),
-                            np.eye(6).reshape(1, 6, 6))
+            measure_grasped(*contact, *step, ids, np.zeros(2 * 6), 1, np.zeros((4, 1), dtype=np.intp),
+                            np.eye(6), np.zeros((1, 3)))
             frame_wrenches(C, body, *outputs)
         grasp_wrench(ids, np.zeros(2 * 6), np.zeros(2), 1, 0, np.eye(6), np.empty(6))
         grasp_wrenches(ids, np.zeros(2 * 6), np.zeros(2), 1, one, np.eye(6).reshape(1, 6, 6), one, np.empty((1, 6)))

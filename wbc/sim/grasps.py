@@ -132,15 +132,18 @@ class Grasping:
 
     def _grasp_table(self, frames: tuple[str, ...]) -> tuple:
         """Which of the k ``frames`` grasp, by which constraints, kept per tuple of frames while
-        the grasps stay (``_grasp_version``): (version, grasps (2, h) [equality constraint ids;
-        rows in frames], jacs (h, 6, nv), [(site id, jacs[j, :3], jacs[j, 3:])] of the h hands)."""
+        the grasps stay (``_grasp_version``): (version, grasps (4, h) [equality constraint ids;
+        rows in frames; hand site ids; their tree's root body], jacs (h, 6, nv),
+        [(site id, jacs[j, :3], jacs[j, 3:])] of the h hands)."""
         held = self._grasp_tables.get(frames)
         if held is None or held[0] != self._grasp_version:
             ks = [k for k, f in enumerate(frames) if f in self._grasps]
             eqs = [self.scene.grasp_eq[(frames[k], self._grasps[frames[k]][1])] for k in ks]
-            grasps = np.array([eqs, ks], dtype=np.intp).reshape(2, len(ks))
+            sids = [self.scene.sites[frames[k]] for k in ks]
+            roots = [self.model.body_rootid[self.model.site_bodyid[sid]] for sid in sids]
+            grasps = np.array([eqs, ks, sids, roots], dtype=np.intp).reshape(4, len(ks))
             jacs = np.zeros((len(ks), 6, self.model.nv))  # each hand site's Jacobian [linear; angular]
-            sites = [(self.scene.sites[frames[k]], jacs[j, :3], jacs[j, 3:]) for j, k in enumerate(ks)]
+            sites = [(sid, jacs[j, :3], jacs[j, 3:]) for j, sid in enumerate(sids)]
             held = self._grasp_tables[frames] = (self._grasp_version, grasps, jacs, sites)
         return held
 

@@ -84,6 +84,7 @@ class Simulator(Grasping, World):
         d, k = self.data, self._kin
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
         self._site_xpos, self._site_xmat = d.site_xpos, d.site_xmat
+        self._cdof, self._subtree_com = d.cdof, d.subtree_com
         self._kin_qpos, self._kin_site_xpos, self._kin_site_xmat = k.qpos, k.site_xpos, k.site_xmat
         m = self.model
         self.dt = float(m.opt.timestep)
@@ -506,12 +507,12 @@ class Simulator(Grasping, World):
         con = d.contact
         self._con_pos = pos = con.pos
         if self._grasps and plan.can_grasp:
-            held = self._grasp_table(plan.key)
-            if held[1].shape[1]:  # a frame grasps
-                grasps, jacs = self._grasp_jacobians(held)
+            grasps = self._grasp_table(plan.key)[1]
+            if grasps.shape[1]:  # a frame grasps: its hand's Jacobian from MuJoCo's cdof of the start state
                 return bool(contact_readout.measure_grasped(
                     d.efc_force, con.efc_address, con.dim, con.geom, con.frame, pos, *self._con_bufs, *plan.tables,
-                    wrench_out, touch_out, R_out, p_out, d.efc_id, d.efc_J, d.ne, grasps, jacs))
+                    wrench_out, touch_out, R_out, p_out, d.efc_id, d.efc_J, d.ne, grasps, self._cdof,
+                    self._subtree_com))
         return bool(contact_readout.measure(d.efc_force, con.efc_address, con.dim, con.geom, con.frame, pos,
                                             *self._con_bufs, *plan.tables, wrench_out, touch_out, R_out, p_out))
 
