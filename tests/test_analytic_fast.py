@@ -541,3 +541,29 @@ def test_kept_state_equals_a_fresh_controller_as_the_task_set_changes(robot):
     # contact's change keeps the tasks' split: the table follows the contact's revision
     assert kept[2::3] == [True] * len(changes)
     assert kept[3::3] == [False, False, False, False, True, True, False, False]  # mu, ramp: kept
+
+
+def test_force_tasks_that_fix_every_internal_force_equal_the_reference(robot):
+    """Contact-force tasks on every component of both soles (12 rows on the 6 internal forces of
+    double support: Cf G Z tall, of full column rank, so motion_torque solves it by one QR and
+    skips the V.A rows, which the force tasks leave no freedom), with a posture task: the fast
+    path's torques equal the reference's (which forms M⁺ and N = I − M⁺M by SVD) to TOL, and
+    the targets' internal part is met (the contact wrenches' residual is the targets' external
+    part, not a round-off choice)."""
+    r = robot
+    for seed in (2, 3, 4):  # task sets that leave these targets unclamped at rest (checked below)
+        rng = np.random.default_rng(seed)
+        r.update(r.q_nominal, np.zeros(r.nv))
+        contacts = _feet(r)
+        tasks = [*_tasks(r, seed), wbc.PostureTask(r)]
+        # targets near the controller's own choice, inside the contact conditions (no clamp: the
+        # torque is motion_torque's)
+        own = AnalyticController(fast=False).compute(r, contacts, tasks).wrenches
+        tasks += [wbc.ContactForceTask(c, w + rng.normal(0, [1, 1, 5, 0.1, 0.1, 0.1]))
+                  for c, w in zip(contacts, own, strict=True)]
+        fast = AnalyticController().compute(r, contacts, tasks)
+        ref = AnalyticController(fast=False).compute(r, contacts, tasks)
+        assert fast.info["path"] == "fast" and not ref.info.get("clamped_rows") and not ref.info["saturated"]
+        assert np.max(np.abs(fast.tau - ref.tau)) <= TOL * (1 + np.abs(ref.tau).max()), seed
+        for w_fast, w_ref in zip(fast.wrenches, ref.wrenches, strict=True):
+            np.testing.assert_allclose(w_fast, w_ref, atol=1e-7 * (1 + np.abs(w_ref).max()))
