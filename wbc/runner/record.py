@@ -159,10 +159,13 @@ class Recorder:
     def contacts(self, i: int) -> None:
         """Record the contact wrenches and touches of the world's last step as step i's (and,
         where the world keeps them, the frames' placements at the step's start)."""
-        log = self.log
-        placements = (log.frame_rot[i], log.frame_pos[i]) if self._after else (None, None)
-        log.other_ground_contact[i] = self.world.step_measurements(self._frames, self._allowed, log.frame_wrench[i],
-                                                                   log.frame_touch[i], *placements)
+        log, world, frames, allowed = self.log, self.world, self._frames, self._allowed
+        if self._after:
+            log.other_ground_contact[i] = world.step_measurements(
+                frames, allowed, log.frame_wrench[i], log.frame_touch[i], log.frame_rot[i], log.frame_pos[i])
+        else:
+            log.other_ground_contact[i] = world.step_measurements(frames, allowed, log.frame_wrench[i],
+                                                                  log.frame_touch[i])
 
     def finish(self) -> None:
         """After the run: the true CoM of each recorded state (the world's robot model at

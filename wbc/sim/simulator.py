@@ -83,6 +83,7 @@ class Simulator(Grasping, World):
         # MjData's arrays are fixed buffers: their views, read every step, taken once
         d, k = self.data, self._kin
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._quat = d.qpos[3:7]  # the base's orientation (w, x, y, z)
         self._site_xpos, self._site_xmat = d.site_xpos, d.site_xmat
         self._cdof, self._subtree_com = d.cdof, d.subtree_com
         self._kin_qpos, self._kin_site_xpos, self._kin_site_xmat = k.qpos, k.site_xpos, k.site_xmat
@@ -230,7 +231,7 @@ class Simulator(Grasping, World):
         qpos, qvel = self._qpos, self._qvel
         q = np.empty(self._nq_pin) if q_out is None else q_out
         v = np.empty(self._nv_pin) if v_out is None else v_out
-        mujoco.mju_quat2Mat(self._R9, qpos[3:7])
+        mujoco.mju_quat2Mat(self._R9, self._quat)
         # q: base position, quaternion (x, y, z, w), joints; v: R^T v_world, base angular rate
         # (body axes), joint rates
         pin_state(qpos, qvel, self._R9, self._q_from, self._v_from, q, v)
