@@ -59,6 +59,37 @@ def lower_solve_inplace(L, x):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def lower_solve_rows(L, B):  # pragma: no cover - compiled
+    """B ← L⁻¹ B in place (B (n, p)) by forward substitution along B's rows (each a contiguous
+    update of p right-hand sides), L the lower triangle (its diagonal included) of the leading
+    (n, n) block of a 2-D array."""
+    n, p = B.shape
+    for i in range(n):
+        for q in range(i):
+            a = L[i, q]
+            for c in range(p):
+                B[i, c] -= a * B[q, c]
+        d = 1.0 / L[i, i]
+        for c in range(p):
+            B[i, c] *= d
+
+
+@njit(cache=True, error_model="numpy")
+def lower_t_solve_rows(L, B):  # pragma: no cover - compiled
+    """B ← L⁻ᵀ B in place (B (n, p)) by back substitution along B's rows, L as in
+    :func:`lower_solve_rows` (Lᵀ's row i is L's column i)."""
+    n, p = B.shape
+    for i in range(n - 1, -1, -1):
+        for q in range(i + 1, n):
+            a = L[q, i]
+            for c in range(p):
+                B[i, c] -= a * B[q, c]
+        d = 1.0 / L[i, i]
+        for c in range(p):
+            B[i, c] *= d
+
+
+@njit(cache=True, error_model="numpy")
 def unit_upper_solve_inplace(U, X):  # pragma: no cover - compiled
     """X ← U⁻¹ X in place (X (n, p)) by back substitution along X's rows, U the unit upper triangle
     (its diagonal taken as 1, never read) of the leading (n, n) block of a 2-D array."""
@@ -338,22 +369,21 @@ def inv_eig_low(B):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _weighted(X, Minv, rcond, ref, G0):  # pragma: no cover - compiled
-    """:func:`weighted_inverse`, with the reference ``ref`` the largest eigenvalue of G0 (r0, r0)
-    where G0 is not empty (computed only where the Cholesky shortcut does not decide)."""
-    MX = Minv @ np.ascontiguousarray(X.T)
-    if MX.shape[1] == 0:
-        return MX
-    G = X @ MX
-    G = 0.5 * (G + G.T)
+def gram_pinv(G, rcond, ref, G0):  # pragma: no cover - compiled
+    """G⁺ (r, r) of a symmetric PSD G (r, r) (a weighted Gram X M⁻¹ Xᵀ), eigenvalues at or below
+    rcond · (ref, or the largest eigenvalue of G0 (r0, r0) where G0 is not empty, or G's own
+    largest if ref < 0) dropped: G⁻¹ by its Cholesky factor where every eigenvalue is clearly kept
+    (its smallest >= 1/min(‖G⁻¹‖_F, ‖G⁻¹‖_∞) above RANK_MARGIN times the cut at the largest <=
+    :func:`psd_top_bound`), else B Bᵀ where the rank deficiency is clear (:func:`psd_pinv_clear`),
+    else by an eigen-decomposition (G0's top computed only there)."""
     r = G.shape[0]
     Lg = np.empty((r, r))
-    if chol(G, Lg)[0] > 0.0:  # every eigenvalue clearly kept: (X M⁻¹ Xᵀ)⁻¹ by its Cholesky factor
+    if chol(G, Lg)[0] > 0.0:  # every eigenvalue clearly kept: G⁻¹ by its Cholesky factor
         Gi = chol_inverse(Lg)
         low = inv_eig_low(Gi)  # <= the smallest eigenvalue
         top = psd_top_bound(G0 if G0.shape[0] else G) if (G0.shape[0] or ref < 0) else ref  # >= the cut's reference
         if np.isfinite(low) and low > RANK_MARGIN * rcond * max(top, TINY):
-            return MX @ Gi
+            return Gi
     if G0.shape[0]:
         t_lo, t_hi = _diag_max(G0), psd_top_bound(G0)
     elif ref < 0:
@@ -361,18 +391,30 @@ def _weighted(X, Minv, rcond, ref, G0):  # pragma: no cover - compiled
     else:
         t_lo = t_hi = ref
     ok, B = psd_pinv_clear(G, rcond, t_lo, t_hi)
-    if ok:  # a clear rank deficiency: (X M⁻¹ Xᵀ)⁺ = B Bᵀ
-        return (MX @ B) @ np.ascontiguousarray(B.T)
+    if ok:  # a clear rank deficiency: G⁺ = B Bᵀ
+        return B @ np.ascontiguousarray(B.T)
     if G0.shape[0]:
         ref = np.linalg.eigvalsh(G0)[-1]
     w, V = np.linalg.eigh(G)
     top = w[-1] if ref < 0 else ref
     keep = np.flatnonzero(w > rcond * max(top, TINY))
     Vk = np.ascontiguousarray(V[:, keep])  # (r, kept)
-    MV = MX @ Vk
+    Vw = Vk.copy()
     for c in range(keep.shape[0]):
-        MV[:, c] /= w[keep[c]]
-    return MV @ np.ascontiguousarray(Vk.T)
+        Vw[:, c] /= w[keep[c]]
+    return Vw @ np.ascontiguousarray(Vk.T)
+
+
+@njit(cache=True, error_model="numpy")
+def _weighted(X, Minv, rcond, ref, G0):  # pragma: no cover - compiled
+    """:func:`weighted_inverse`, with the reference ``ref`` the largest eigenvalue of G0 (r0, r0)
+    where G0 is not empty: M⁻¹ Xᵀ (X M⁻¹ Xᵀ)⁺ by :func:`gram_pinv`."""
+    MX = Minv @ np.ascontiguousarray(X.T)
+    if MX.shape[1] == 0:
+        return MX
+    G = X @ MX
+    G = 0.5 * (G + G.T)
+    return MX @ gram_pinv(G, rcond, ref, G0)
 
 
 @njit(cache=True, error_model="numpy")
