@@ -267,6 +267,36 @@ def test_behaviour_hooks_have_defaults(talos):
     assert set(h.frame_references()) == {"foot_left", "foot_right"}
 
 
+def test_frame_references_follow_the_tasks(talos):
+    """frame_references' kept views read each task's reference as it is now: a reference written
+    in place, a placement the task replaced, a task swapped in frame_refs, a key added."""
+    import pinocchio as pin
+
+    from wbc.tasks import FrameTask
+
+    h = _HandOnTable(talos)
+    task = h.frame_refs["foot_left"]
+
+    def want():
+        return {k: t.ref.translation.copy() for k, t in h.frame_refs.items()}
+
+    def same():
+        got = h.frame_references()
+        return set(got) == set(want()) and all(np.array_equal(got[k], v) for k, v in want().items())
+
+    assert same()
+    task.set_reference(np.array([0.1, 0.2, 0.3]))  # in place: the kept view sees it
+    assert same() and h.frame_references()["foot_left"][0] == 0.1
+    task.ref = pin.SE3(np.eye(3), np.array([0.4, 0.5, 0.6]))  # a new placement object
+    assert same() and h.frame_references()["foot_left"][0] == 0.4
+    other = FrameTask(talos.foot("left"), "pose")
+    other.set_reference((np.eye(3), np.array([0.7, 0.8, 0.9])))
+    h.frame_refs["foot_left"] = other  # another task under the same key
+    assert same() and h.frame_references()["foot_left"][0] == 0.7
+    h.frame_refs["hand_left"] = other  # a key added
+    assert same() and set(h.frame_references()) == {"foot_left", "foot_right", "hand_left"}
+
+
 # ---------------------------------------------------------------------- the fall rule
 def test_one_fall_rule(talos):
     h0 = 1.0

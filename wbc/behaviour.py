@@ -244,8 +244,22 @@ class Behaviour:
         return None if self.com_task is None else self.com_task.ref_pos
 
     def frame_references(self) -> dict[str, np.ndarray]:
-        """Log key -> (3,) reference position [m] of the frame tasks in :attr:`frame_refs`."""
-        return {key: task.ref.translation for key, task in self.frame_refs.items()}
+        """Log key -> (3,) reference position [m] of the frame tasks in :attr:`frame_refs`: views
+        of the tasks' own reference placements (``task.ref.translation``, which pinocchio makes
+        afresh at each read), kept while :attr:`frame_refs` holds the same tasks and each task the
+        same placement object; the caller only reads them."""
+        kept = self.__dict__.get("_ref_views")
+        refs = self.frame_refs
+        if kept is not None and len(kept[0]) == len(refs):
+            for key, task, held in kept[0]:
+                if refs.get(key) is not task or task.ref is not held:
+                    break
+            else:
+                return kept[1]
+        tasks = [(key, task, task.ref) for key, task in refs.items()]
+        views = {key: task.ref.translation for key, task in refs.items()}
+        self._ref_views = (tasks, views)
+        return views
 
 
 # ---------------------------------------------------------------------- discovery
