@@ -252,7 +252,7 @@ class Behaviour:
         refs = self.frame_refs
         if kept is not None and len(kept[0]) == len(refs):
             for key, task, held in kept[0]:
-                if refs.get(key) is not task or task.ref is not held:
+                if task.ref is not held or refs.get(key) is not task:
                     break
             else:
                 return kept[1]
