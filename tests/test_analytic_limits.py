@@ -230,6 +230,13 @@ def test_bad_saturation_iterations_raise(n):
         AnalyticController(saturation_iterations=n)
 
 
+@pytest.mark.parametrize("value", [0.0, -1e-6, float("nan")])
+def test_a_regularisation_that_leaves_the_clamp_singular_raises(value):
+    """The clamp inverts Q = W + ε I (W singular where contacts leave internal forces): ε must be > 0."""
+    with pytest.raises(wbc.ConfigError, match="regularisation must be > 0"):
+        AnalyticController(regularisation=value)
+
+
 # --------------------------------------------------------------------------- near-singular A
 def _weak(name: str) -> wbc.RobotModel:
     """The robot with every leaf link (feet, hands, head: no child) of zero inertia and no

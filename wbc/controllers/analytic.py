@@ -170,7 +170,7 @@ class AnalyticController(Controller):
             (f_z: the contact's normal force before the clamp, 0 if it pulled) [-]. 0, the default,
             is the paper's choice: the boundary itself.
         regularisation: weight of the 2-norm of torque beside the acceleration energy in the
-            clamp's inverse (relative to W's largest eigenvalue).
+            clamp's inverse (relative to W's mean eigenvalue), > 0.
         task_rcond: relative singular-value threshold of each level's (X W⁺ Xᵀ) inverse.
         degraded_tol: the status is ``degraded`` (not ``ok``) when the model's task
             acceleration misses f* by more than ``degraded_tol · (1 + max|f* − J̇v|)`` [m/s², rad/s²].
@@ -212,6 +212,8 @@ class AnalyticController(Controller):
         if not 0.0 <= clamp_margin < 1.0:
             raise ConfigError(f"clamp_margin must be in [0, 1), got {clamp_margin}")
         self.clamp_margin = float(clamp_margin)
+        if not float(regularisation) > 0.0:  # the clamp's Q = W + ε I must be positive definite (W has a null space)
+            raise ConfigError(f"regularisation must be > 0, got {regularisation}")
         self.regularisation = float(regularisation)
         self.task_rcond = float(task_rcond)
         self.degraded_tol = float(degraded_tol)

@@ -64,7 +64,7 @@ def clamp(C, d, fz_col, G, f0, W, tau, X, margin, reg, iters, viol_tol, new_tol,
     Q = W + reg * max(np.trace(W) / k, 1e-12) * np.eye(k)
     L = np.empty((k, k))
     F = np.zeros((0, k))
-    if not chol(Q, L)[0] > 0.0:  # not positive definite (no regularisation, W singular): Q⁺ = Fᵀ F
+    if not chol(Q, L)[0] > 0.0:  # not positive definite (round-off beyond ε > 0, or NaN): Q⁺ = Fᵀ F
         w, V = np.linalg.eigh(Q)
         F = np.ascontiguousarray(V.T).copy()
         for i in range(k):
