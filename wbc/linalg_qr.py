@@ -229,9 +229,7 @@ def qr_pinv(M, rcond, ref):  # pragma: no cover - compiled
     B = M.copy() if tall else np.ascontiguousarray(M.T)
     R, V, beta = householder(B)
     Ri = upper_inverse(R)
-    low = 1.0 / max(fro_norm(Ri), TINY)
-    top = fro_norm(R) if ref < 0 else ref
-    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * max(top, TINY)):
+    if not _clearly_kept(Ri, rcond, fro_norm(R) if ref < 0 else ref):
         return False, np.zeros((M.shape[1], M.shape[0]))
     Q = q_columns(V, beta, 0, R.shape[0])  # B = Q R
     if tall:
@@ -240,25 +238,41 @@ def qr_pinv(M, rcond, ref):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def _clearly_kept(Ri, rcond, top):  # pragma: no cover - compiled
+    """Whether every singular value of a QR's R (its inverse ``Ri``) clearly clears the cut at rcond ·
+    ``top`` (an upper bound of the largest, e.g. ‖R‖_F): σ_min >= 1/‖R⁻¹‖_F above RANK_MARGIN times it."""
+    low = 1.0 / max(fro_norm(Ri), TINY)
+    return np.isfinite(low) and low > RANK_MARGIN * rcond * max(top, TINY)
+
+
+@njit(cache=True, error_model="numpy")
+def qr_least_squares(M, b):  # pragma: no cover - compiled
+    """(R (n, n), R⁻¹, x (n,)) of a tall M (m, n), m >= n, by a Householder QR M = Q [R; 0]:
+    x = R⁻¹ (Qᵀ b)[:n], Qᵀ b by the reflectors (Q itself is not formed); x = M⁺ b where M has full
+    column rank, which the caller judges from R and R⁻¹."""
+    R, V, beta = householder(M)
+    n = R.shape[0]
+    qtb = b.copy().reshape((1, b.shape[0]))  # Qᵀ b = H_{n−1} ⋯ H_0 b
+    for j in range(n):
+        if beta[j] != 0.0:
+            reflect_rows(qtb, 0, 1, V[j], beta[j], j)
+    Ri = upper_inverse(R)
+    return R, Ri, Ri @ qtb[0, :n]
+
+
+@njit(cache=True, error_model="numpy")
 def qr_lstsq(M, b, rcond):  # pragma: no cover - compiled
-    """(ok, x (n,)): M⁺ b for a tall M (m, n), m >= n, of full column rank, by a Householder QR
-    M = Q [R; 0]: x = R⁻¹ (Qᵀ b)[:n], where :func:`qr_pinv`'s test (the cut at rcond · the
-    largest singular value) finds every singular value clearly kept; then also M⁺ M = I (to
-    round-off: nothing is left to a lower priority). ``ok`` False otherwise (or M not tall)."""
+    """(ok, x (n,)): M⁺ b for a tall M (m, n), m >= n, of full column rank (:func:`qr_least_squares`),
+    where :func:`qr_pinv`'s test (the cut at rcond · the largest singular value) finds every
+    singular value clearly kept; then also M⁺ M = I (to round-off: nothing is left to a lower
+    priority). ``ok`` False otherwise (or M not tall)."""
     m, n = M.shape
     if m < n or n == 0:
         return False, np.zeros(n)
-    R, V, beta = householder(M)
-    Ri = upper_inverse(R)
-    low = 1.0 / max(fro_norm(Ri), TINY)
-    if not (np.isfinite(low) and low > RANK_MARGIN * rcond * max(fro_norm(R), TINY)):
+    R, Ri, x = qr_least_squares(M, b)
+    if not _clearly_kept(Ri, rcond, fro_norm(R)):
         return False, np.zeros(n)
-    w = np.empty((1, m))  # Qᵀ b = H_{n−1} ⋯ H_0 b
-    w[0] = b
-    for j in range(n):
-        if beta[j] != 0.0:
-            reflect_rows(w, 0, 1, V[j], beta[j], j)
-    return True, Ri @ np.ascontiguousarray(w[0, :n])
+    return True, x
 
 
 @njit(cache=True, error_model="numpy")

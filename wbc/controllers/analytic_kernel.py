@@ -54,7 +54,7 @@ line counts: revision, a pass's posture by Woodbury, ``WOODBURY_C_MAX``, one cle
 ``_split_clear``, ``pivoted_chol``'s trailing update by rows, ``tree_inverse``'s norms vectorised,
 the bounds' norms without temporaries, ``fro_norm``, the clamp's C G by rows,
 ``lower_solve_inplace``, ``tree_inverse``'s test by ``inv_eig_low``, the force tasks' ``qr_lstsq``, the clamp
-whitened by Q's Cholesky factor and ``gram_pinv``)
+whitened by Q's Cholesky factor and ``gram_pinv``, one QR least squares ``qr_least_squares``)
 and ``analytic_pass``'s revision line.
 """
 

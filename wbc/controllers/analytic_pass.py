@@ -24,7 +24,7 @@ W_f⁺ and Woodbury, its ‖C‖ gate, ``_split_clear``, ``pivoted_chol``'s trai
 ``tree_inverse``'s norms vectorised, the bounds' norms without temporaries, ``fro_norm``, ``pinv_null``'s
 bounds by ``psd_top_bound`` / ``inv_eig_low``, the clamp's C G by rows,
 ``lower_solve_inplace``, ``tree_inverse``'s test by ``inv_eig_low``, the force tasks' ``qr_lstsq``, the clamp
-whitened by Q's Cholesky factor and ``gram_pinv``), or an
+whitened by Q's Cholesky factor and ``gram_pinv``, one QR least squares ``qr_least_squares``), or an
 installed cache keeps the former kernels;
 in a working tree, clearing ``wbc/controllers/__pycache__/analytic_pass*.nb[ic]`` does the same.
 """

@@ -15,7 +15,7 @@ from numba import njit
 
 from ..linalg import TINY
 from ..linalg_compiled import RANK_MARGIN, chol, chol_solve_inplace, fro_norm, inv_eig_low
-from ..linalg_qr import householder, left_null, reflect_rows, upper_inverse
+from ..linalg_qr import left_null, qr_least_squares
 
 #: the largest ‖C‖_F = ‖B W_f⁺‖_F that :func:`lstsq_fixed` answers: its rounding grows with ‖C‖²
 #: (measured on a strongly coupled W: ‖C‖_F 95 gave 6e-13 against the QR route's 5e-15); Talos's
@@ -46,17 +46,9 @@ def lstsq_null(Y, Zn, r, rcond):  # pragma: no cover - compiled
     p = B.shape[1]
     if p == 0 or Y.shape[0] < p:
         return False, np.zeros(n)
-    R, V, beta = householder(Y @ B if nz else Y)  # Y B = Q R
-    qtr = r.copy().reshape((1, r.shape[0]))  # Qᵀ r by the reflectors (Q itself is not formed)
-    for j in range(p):
-        if beta[j] != 0.0:
-            reflect_rows(qtr, 0, 1, V[j], beta[j], j)
-    Ri = upper_inverse(R)
-    top = fro_norm(R)
-    low = 1.0 / max(fro_norm(Ri), TINY)
-    if not _split_clear(low, top, Y, Zn, p, rcond):
+    R, Ri, x = qr_least_squares(Y @ B if nz else Y, r)  # Y B = Q R, x = R⁻¹ Qᵀ r
+    if not _split_clear(1.0 / max(fro_norm(Ri), TINY), fro_norm(R), Y, Zn, p, rcond):
         return False, np.zeros(n)
-    x = Ri @ qtr[0, :p]
     return True, B @ x if nz else x
 
 
