@@ -20,7 +20,7 @@ from numba import njit
 
 from ..contacts import LOCAL, Contact
 from ..jit import warm
-from ..linalg_compiled import chol, chol_solve_inplace
+from ..linalg_compiled import chol, chol_solve_inplace, lower_solve_rows
 
 
 def lighter_foot_share(zmp: np.ndarray, p_left: np.ndarray, p_right: np.ndarray) -> tuple[str, float]:
@@ -187,19 +187,13 @@ def least_torque_kkt(J, rows, nb, w2, g, reg):  # pragma: no cover - compiled
     rhs = Jw @ (sw * g[nb:])
     L = np.empty((m, m))
     if chol(H, L)[0] > 0.0:
-        W = np.empty((m, nb + 1))  # [J_u b], by rows, solved in place into L⁻¹ [J_u b] = [W w]
+        W = np.empty((m, nb + 1))  # [J_u b], solved in place into L⁻¹ [J_u b] = [W w]
         for i in range(m):
             Ji = J[rows[i]]
             for k in range(nb):
                 W[i, k] = Ji[k]
             W[i, nb] = rhs[i]
-            for j in range(i):
-                lij = L[i, j]
-                for k in range(nb + 1):
-                    W[i, k] -= lij * W[j, k]
-            d = 1.0 / L[i, i]
-            for k in range(nb + 1):
-                W[i, k] *= d
+        lower_solve_rows(L, W)
         S = np.zeros((nb, nb))  # Wᵀ W (lower triangle, then mirrored), λ's right-hand side Wᵀ w − g_u
         lam = -g[:nb]
         for i in range(m):
