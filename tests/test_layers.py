@@ -30,6 +30,7 @@ LAYERS: list[tuple[str, str]] = [
     ("wbc.contacts", "terms"),
     ("wbc.internal_forces", "terms"),
     ("wbc.tasks", "terms"),
+    ("wbc.task_references", "terms"),
     ("wbc.dynamics", "terms"),
     ("wbc.ik", "terms"),
     ("wbc.motion", "terms"),
