@@ -277,6 +277,36 @@ def test_torque_row_screening_gives_the_unscreened_command():
     assert seen[0] == "all" and "screened" in seen[1:3] and seen[3] == "resolved", seen
 
 
+def test_a_transition_ramp_keeps_the_step_and_its_bounds(compiled_robot):
+    """A contact's ramp moving at every step (a transition) keeps the last step's build
+    (``Builder.build_kept``: no general build) with the ramped f_z bound written: each step's
+    command equals a fresh controller's (the general build), and the bound binds."""
+    robot = compiled_robot
+    contacts, tasks = _setup(robot, 3, "double", user=False)
+    tasks = [t for t in tasks if t.role == "motion"]
+    kept = QpController()
+    general_builds = []
+    build = kept._builder.build_compiled_into
+    kept._builder.build_compiled_into = lambda *a, **k: general_builds.append(1) or build(*a, **k)
+    c = contacts[1]
+    ramps = (1.0, 1.0, 0.6, 0.3, 0.1, 0.05, 0.4)
+    steps = []
+    for ramp in ramps:
+        c.ramp = ramp
+        steps.append(kept.compute(robot, contacts, tasks))
+    # the first two steps build (the base template validates its split at the first repeat)
+    assert len(general_builds) == 2, len(general_builds)
+    bound = []
+    for k, (ramp, a) in enumerate(zip(ramps, steps, strict=True)):  # after: a new controller's
+        c.ramp = ramp                                                # first step marks the contacts
+        b = QpController().compute(robot, contacts, tasks)
+        assert a.status == b.status == "ok", (k, a.info)
+        assert np.abs(a.tau - b.tau).max() <= TOL, (k, np.abs(a.tau - b.tau).max())
+        assert np.abs(a.wrenches[1] - b.wrenches[1]).max() <= TOL * np.abs(b.wrenches[1]).max(), k
+        bound.append(c.fz_upper() - float(b.wrenches[1][2]))
+    assert min(bound) > -1e-6 and min(bound) < 1e-6 < max(bound), bound  # the bound binds and holds
+
+
 def test_the_raw_solve_equals_the_solver_objects(compiled_robot):
     robot = compiled_robot
     for seed in SEEDS:

@@ -91,8 +91,8 @@ class Builder:
         self.layout: Layout | None = None
         #: the last step's (contacts, their revisions, sizes, layout): get_layout's fast path
         self._last: tuple | None = None
-        #: the last compiled-terms step's (contacts, their (revision, ramp), layout, table), while
-        #: no other build ran since: :meth:`build_kept`'s
+        #: the last compiled-terms step's (contacts, their revisions, their ramps, layout, table),
+        #: while no other build ran since: :meth:`build_kept`'s
         self._kept: tuple | None = None
 
     def get_layout(self, robot, contacts, n_hard: int, n_hier: int) -> Layout:
@@ -156,7 +156,7 @@ class Builder:
             status = tab.build(robot, lay.r_tau if kb.screened else -1)
             lay.terms = "compiled"
             if status == kernel.OK and screen and not tab.has_python:
-                self._kept = (contacts, [(c.revision, c.ramp) for c in contacts], lay, tab)
+                self._kept = (contacts, [c.revision for c in contacts], [c.ramp for c in contacts], lay, tab)
         else:
             status = self._build_python_terms(robot, contacts, motion, force, index, lay, kb)
             lay.terms = "python"
@@ -172,17 +172,22 @@ class Builder:
     def build_kept(self, robot, contacts) -> bool:
         """The controller's step of :meth:`build_compiled_into` (``screen``) where it is the last
         step's over again: the same task and contact objects, unchanged (the base template kept
-        its split: the caller says so), the same contacts' revisions and ramps, no other build
-        since, every record compiled. Then the layout, the table, their declarations and the f_z
-        bounds are the last step's: only the per-step part runs (the table's copies and the frame
-        kernel's buffers followed, the joint-limit bounds, the compiled call). False where it
-        does not apply, or the build declined (the caller then takes the general way)."""
+        its split: the caller says so), the same contacts' revisions, no other build since, every
+        record compiled. Then the layout, the table and their declarations are the last step's:
+        only the per-step part runs (the table's copies and the frame kernel's buffers followed,
+        the f_z bounds where a contact's transition ramp moved (the one input of the build that a
+        ramp changes: ``rows.fz_bounds``), the joint-limit bounds, the compiled call). False where
+        it does not apply, or the build declined (the caller then takes the general way)."""
         kept = self._kept
-        if kept is None or kept[0] is not contacts or kept[1] != [(c.revision, c.ramp) for c in contacts]:
+        if kept is None or kept[0] is not contacts or kept[1] != [c.revision for c in contacts]:
             return False
-        lay, tab = kept[2], kept[3]
+        lay, tab = kept[3], kept[4]
         kb = lay.kernel
         self.layout = lay
+        ramps = [c.ramp for c in contacts]
+        if ramps != kept[2]:  # a transition: the ramped f_z bounds
+            fz_bounds(lay, contacts)
+            self._kept = (contacts, kept[1], ramps, lay, tab)
         moved = tab.follow(robot)
         if lay.n_jl:
             joint_limit_bounds(self.config, lay, robot)
