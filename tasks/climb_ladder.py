@@ -360,9 +360,8 @@ class ClimbLadder(HumanoidBehaviour):
             sw = self._foot_swing[s](t)
             self.set_swing(s, sw is not None)
             if sw is not None:
-                p, v, a = sw.traj(t)
                 self.set_task_gains(task, self._approach_gains if t >= sw.t_approach else self.foot_kp)
-                self.set_moving_point(task, self.foot_rot0[s], p, v, a)
+                task.follow(sw.traj, t, self.foot_rot0[s])
             h = self._foot_hold[s](t)
             set_active(self.pitch_tasks[s], h is not None and h.index >= 0)
             # hands
@@ -371,9 +370,8 @@ class ClimbLadder(HumanoidBehaviour):
             set_active(task, sw is not None)
             set_active(self.grasp_orient_tasks[s], self._hand_hold[s](t) is not None)
             if sw is not None:
-                p, v, a = sw.traj(t)
                 self.set_task_gains(task, self._approach_gains if t >= sw.t_approach else self.hand_kp)
-                self.set_moving_point(task, self.hand_rot0[s], p, v, a)
+                task.follow(sw.traj, t, self.hand_rot0[s])
 
     def update(self, t: float):
         self.references(t)

@@ -217,7 +217,7 @@ class Jump(HumanoidBehaviour):
                     c.ramp_force = ramp_force
         if flight:
             for s in ("left", "right"):
-                self.set_moving_point(self.foot_tasks[s], self.sole0[s].rotation, *self.swing[s](t))
+                self.foot_tasks[s].follow(self.swing[s], t, self.sole0[s].rotation)
         # landing compliance: low gains at touch-down, min-jerk back to standing
         s = min(max((t - self.t_touchdown) / self.gain_recover, 0.0), 1.0) if t >= self.t_touchdown else None
         if s != self._recover_now:

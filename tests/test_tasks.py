@@ -141,3 +141,38 @@ def test_com_follow_equals_set_reference(axes):
         assert a.revision == rev
     else:
         assert a.ref_acc.shape == (2,)
+
+
+@pytest.mark.parametrize("mode", ["pose", "position"])
+@pytest.mark.parametrize("make", ["piecewise", "swing"])
+def test_frame_follow_equals_set_reference(state, mode, make):
+    """FrameTask.follow(traj, t, R) stores what set_reference((R, p), [v; 0], [a; 0]) with
+    p, v, a = traj(t) stores, to the bit, over angular rates left non-zero by an earlier
+    reference: a pose task in place (the same placement and arrays, the revision kept), a
+    position task by set_reference's own checks (the selected acceleration)."""
+    from wbc.trajectories import PiecewiseMinJerk, swing_trajectory
+
+    robot, rng = state
+    traj = (PiecewiseMinJerk([0.0, 0.4, 1.1], [[0.0, 0.1, 0.05], [0.05, -0.1, 0.2], [0.1, 0.0, 0.1]])
+            if make == "piecewise" else swing_trajectory([0.0, 0.1, 0.0], [0.3, 0.1, 0.05], 0.2, 0.8, 0.06))
+    a, b = (wbc.FrameTask(robot.foot("left"), mode) for _ in range(2))
+    for task in (a, b):
+        task.set_reference(pin.SE3.Random(), velocity=rng.standard_normal(6), acceleration=rng.standard_normal(6))
+    held, rev = (a.ref, a.ref_twist, a.ref_acc), a.revision
+    zero = np.zeros(3)
+    for t in (0.0, 0.2, 0.63, 0.95, 1.5):
+        R = pin.SE3.Random().rotation
+        a.follow(traj, t, R)
+        p, v, acc = traj(t)
+        b.set_reference((R, p), velocity=np.concatenate((v, zero)), acceleration=np.concatenate((acc, zero)))
+        assert a.ref.homogeneous.tobytes() == b.ref.homogeneous.tobytes(), t
+        for name in ("ref_twist", "ref_acc"):
+            assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), (name, t)
+        np.testing.assert_array_equal(a.ref.rotation, R)
+        np.testing.assert_array_equal(a.ref.translation, p)
+    assert a.ref is held[0]
+    if mode == "pose":
+        assert all(x is y for x, y in zip((a.ref, a.ref_twist, a.ref_acc), held, strict=True))
+        assert a.revision == rev
+    else:
+        assert a.ref_acc.shape == (3,)

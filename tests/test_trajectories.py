@@ -101,7 +101,7 @@ def test_piecewise_min_jerk_waypoints_and_derivatives() -> None:
     lambda: MinJerk(np.zeros((2, 2)), np.ones((2, 2)), 0.0, 1.0),  # not a vector: the default copy
     lambda: PiecewiseMinJerk([0.0, 0.5, 1.5, 2.0], [[0.0, 0.0, 0.8], [1.0, -1.0, 0.9], [1.5, 2.0, 0.7],
                                                    [0.0, 0.0, 0.8]]),
-    lambda: swing_trajectory([0.0, 0.1, 0.0], [0.3, 0.1, 0.05], 0.2, 0.8, 0.06),  # the default copy
+    lambda: swing_trajectory([0.0, 0.1, 0.0], [0.3, 0.1, 0.05], 0.2, 0.8, 0.06),  # its floats written
 ])
 def test_sample_into_writes_the_call_in_place(make) -> None:
     """sample_into writes exactly traj(t) (to the bit: the same IEEE products and sums) into the

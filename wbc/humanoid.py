@@ -106,8 +106,6 @@ class HumanoidBehaviour(Behaviour):
         # the swing under way (follow_footsteps): its (plan key, step index) and trajectory
         self._swing_key: tuple[object, int] | None = None
         self._swing: SwingTrajectory | None = None
-        # set_moving_point's twist and acceleration (6,) [linear; 0 0 0] (the task copies them)
-        self._point_rates = (np.zeros(6), np.zeros(6))
         self.build()
 
     def build(self) -> None:
@@ -145,22 +143,15 @@ class HumanoidBehaviour(Behaviour):
 
     def track_swing(self, task, trajectory, t: float, t_start: float, t_end: float, rotation,
                     rot_kp: float | None = None) -> None:
-        """Point the swing foot's pose task along ``trajectory`` (t -> position, velocity,
-        acceleration) at time t, holding ``rotation``: the position gain follows
+        """Point the swing foot's pose task along ``trajectory`` (a
+        :class:`~wbc.trajectories.Trajectory`: t -> position, velocity, acceleration) at time t,
+        holding ``rotation`` (:meth:`wbc.tasks.FrameTask.follow`): the position gain follows
         :meth:`swing_position_kp` over [t_start, t_end] (compliant approach), the rotation
         gain is ``rot_kp`` (default ``foot_kp``)."""
-        p, v, a = trajectory(t)
         kp = self.swing_position_kp((t - t_start) / (t_end - t_start))
         kr = self.foot_kp if rot_kp is None else rot_kp
         self.set_task_gains(task, (kp, kp, kp, kr, kr, kr))
-        self.set_moving_point(task, rotation, p, v, a)
-
-    def set_moving_point(self, task, rotation, p, v, a) -> None:
-        """Point the pose task ``task`` at rotation (3, 3) and position p (3,) [m], the origin
-        moving at v [m/s] and a [m/s²] (3,) each, the rotation held (no angular rate)."""
-        twist, acc = self._point_rates
-        twist[:3], acc[:3] = v, a
-        task.set_reference((rotation, p), velocity=twist, acceleration=acc)
+        task.follow(trajectory, t, rotation)
 
     def follow_footsteps(self, plan, t: float, rotation, *, height: float, key=0, rot_kp: float | None = None,
                          depth: float = 0.0):

@@ -324,6 +324,7 @@ class FrameTask(Task):
         self.ref = pin.SE3.Identity()
         self.ref_twist = np.zeros(6)  # [linear; angular] world-aligned
         self._fid: int | None = None
+        self._point = np.zeros(3)  # follow's sample of the position [m] (the placement copies it)
 
     def fid(self, robot) -> int:
         if self._fid is None:
@@ -359,6 +360,28 @@ class FrameTask(Task):
             _store_rate(self, "ref_acc", "", None, self.dim)
         else:
             _put(self, "ref_acc", "the reference acceleration", ref.acceleration, 6, self._sel)
+
+    def follow(self, traj, t: float, rotation: np.ndarray) -> None:
+        """Point the task at ``rotation`` (3, 3) and the position of ``traj`` (a
+        :class:`~wbc.trajectories.Trajectory` of (3,) samples [m, m/s, m/s²]) at time t, the
+        origin moving at the sample's velocity and acceleration, the rotation held (no angular
+        rate): ``set_reference((rotation, p), velocity=[v; 0], acceleration=[a; 0])`` with
+        ``p, v, a = traj(t)``. A pose task's reference is written into its own arrays and
+        placement in place (:meth:`~wbc.trajectories.Trajectory.sample_into`: no arrays made,
+        the revision stays), the same numbers."""
+        d = self.__dict__
+        ref, tw, acc = d.get("ref"), d.get("ref_twist"), d.get("ref_acc")
+        if (self.mode == "pose" and isinstance(ref, pin.SE3) and type(tw) is type(acc) is np.ndarray
+                and tw.shape == acc.shape == (6,) and tw.dtype is acc.dtype is _F64):
+            p = self._point
+            traj.sample_into(t, p, tw[:3], acc[:3])
+            tw[3] = tw[4] = tw[5] = acc[3] = acc[4] = acc[5] = 0.0
+            ref.rotation, ref.translation = rotation, p
+        else:
+            p, v, a = traj(t)
+            zero = np.zeros(3)
+            self.set_reference((rotation, p), velocity=np.concatenate((v, zero)),
+                               acceleration=np.concatenate((a, zero)))
 
     def _set_placement(self, R: np.ndarray, p: np.ndarray) -> None:
         """The reference placement (rotation R (3, 3), position p (3,) [m]), written into the

@@ -169,7 +169,8 @@ class SwingTrajectory(Trajectory):
     def t_end(self) -> float:
         return self.t0 + self.duration
 
-    def __call__(self, t: float) -> Triple:
+    def _sample(self, t: float) -> tuple[float, float, float, float, float, float, float, float, float]:
+        """``traj(t)`` as nine floats: position [m], velocity [m/s], acceleration [m/s²] (x, y, z each)."""
         k = self._inv_t
         b, db, ddb = _mj_basis(min(max((t - self.t0) * k, 0.0), 1.0))
         (x0, y0, z_start), (dx, dy) = self._start, self._dxy_f
@@ -180,9 +181,15 @@ class SwingTrajectory(Trajectory):
             z0, dz, tau = self._apex, self._fall, t - self.t_apex
         kh = self._inv_half
         bz, dbz, ddbz = _mj_basis(min(max(tau * kh, 0.0), 1.0))
-        return (np.array((x0 + dx * b, y0 + dy * b, z0 + dz * bz)),
-                np.array((dx * vk, dy * vk, dz * dbz * kh)),
-                np.array((dx * ak, dy * ak, dz * ddbz * kh * kh)))
+        return (x0 + dx * b, y0 + dy * b, z0 + dz * bz, dx * vk, dy * vk, dz * dbz * kh,
+                dx * ak, dy * ak, dz * ddbz * kh * kh)
+
+    def __call__(self, t: float) -> Triple:
+        x, y, z, vx, vy, vz, ax, ay, az = self._sample(t)
+        return np.array((x, y, z)), np.array((vx, vy, vz)), np.array((ax, ay, az))
+
+    def sample_into(self, t: float, p: FloatArray, v: FloatArray, a: FloatArray) -> None:
+        p[0], p[1], p[2], v[0], v[1], v[2], a[0], a[1], a[2] = self._sample(t)
 
 
 def swing_trajectory(p_start: ArrayLike, p_end: ArrayLike, t0: float, duration: float,
