@@ -83,7 +83,7 @@ from wbc.humanoid import HumanoidBehaviour
 from wbc.motion import forces
 from wbc.motion.forces import stepped_bound
 from wbc.motion.ik import add_frame, arm_joints, multi_contact_posture
-from wbc.motion.ladder import ActiveWindow, ClimbPlan, LadderGeometry
+from wbc.motion.ladder import ActiveWindow, ActiveWindows, ClimbPlan, LadderGeometry
 from wbc.motion.measure import longest_run
 from wbc.sim.props import Ladder
 from wbc.tasks import ContactForceTask, FrameTask
@@ -337,6 +337,11 @@ class ClimbLadder(HumanoidBehaviour):
         self._hand_hold = {s: ActiveWindow([(h.make, h.brk, h) for h in self.hand_holds[s]]) for s in _SIDES}
         self._foot_swing = {s: ActiveWindow([(x.t0, x.t1, x) for x in self.foot_swings[s]]) for s in _SIDES}
         self._hand_swing = {s: ActiveWindow([(x.t0, x.t1, x) for x in self.hand_swings[s]]) for s in _SIDES}
+        # all of them per side (foot swing, foot hold, hand swing, hand hold): the tasks switch when it changes
+        self._limbs = ActiveWindows([w[s] for s in _SIDES for w in (self._foot_swing, self._foot_hold, self._hand_swing,
+                                                                    self._hand_hold)])
+        self._limbs_now: tuple | None = None
+        self._moving: list[tuple] = []  # the swinging limbs' (task, swing, rotation, gain): _switch_tasks
         self.t_end_plan = plan.t_end
         self.t_check = plan.t_end + self.t_final
         self.final_hand_rung = plan.final_hand_rung
@@ -354,24 +359,30 @@ class ClimbLadder(HumanoidBehaviour):
     # ------------------------------------------------------------------ per step
     def references(self, t: float) -> None:
         self.track_com(self.com_traj, t)
-        for s in _SIDES:
-            # feet
-            task = self.foot_tasks[s]
-            sw = self._foot_swing[s](t)
-            self.set_swing(s, sw is not None)
-            if sw is not None:
-                self.set_task_gains(task, self._approach_gains if t >= sw.t_approach else self.foot_kp)
-                task.follow(sw.traj, t, self.foot_rot0[s])
-            h = self._foot_hold[s](t)
-            set_active(self.pitch_tasks[s], h is not None and h.index >= 0)
-            # hands
-            task = self.hand_tasks[s]
-            sw = self._hand_swing[s](t)
-            set_active(task, sw is not None)
-            set_active(self.grasp_orient_tasks[s], self._hand_hold[s](t) is not None)
-            if sw is not None:
-                self.set_task_gains(task, self._approach_gains if t >= sw.t_approach else self.hand_kp)
-                task.follow(sw.traj, t, self.hand_rot0[s])
+        now = self._limbs(t)
+        if now is not self._limbs_now:  # a limb's window opened or closed
+            self._limbs_now = now
+            self._switch_tasks(now)
+        for task, sw, rotation, kp in self._moving:  # a swing: soft in position on its approach
+            self.set_task_gains(task, self._approach_gains if t >= sw.t_approach else kp)
+            task.follow(sw.traj, t, rotation)
+
+    def _switch_tasks(self, now: tuple) -> None:
+        """The tasks of the limbs' windows ``now`` (:attr:`_limbs`' tuple: per side the foot's swing
+        and hold, the hand's swing and hold, None where none is active): a swinging foot or hand
+        follows its pose task (listed in :attr:`_moving`), a foot on a rung holds its pitch, a
+        grasping hand its orientation."""
+        self._moving = []
+        for k, s in enumerate(_SIDES):
+            foot_swing, foot_hold, hand_swing, hand_hold = now[4 * k: 4 * k + 4]
+            self.set_swing(s, foot_swing is not None)
+            if foot_swing is not None:
+                self._moving.append((self.foot_tasks[s], foot_swing, self.foot_rot0[s], self.foot_kp))
+            set_active(self.pitch_tasks[s], foot_hold is not None and foot_hold.index >= 0)
+            set_active(self.hand_tasks[s], hand_swing is not None)
+            set_active(self.grasp_orient_tasks[s], hand_hold is not None)
+            if hand_swing is not None:
+                self._moving.append((self.hand_tasks[s], hand_swing, self.hand_rot0[s], self.hand_kp))
 
     def update(self, t: float):
         self.references(t)

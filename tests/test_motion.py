@@ -34,7 +34,7 @@ from wbc.motion.forces import (
 )
 from wbc.motion.gait import side_step_plan
 from wbc.motion.jump import lean_at, rot_y
-from wbc.motion.ladder import ActiveWindow, ClimbPlan, LadderGeometry
+from wbc.motion.ladder import ActiveWindow, ActiveWindows, ClimbPlan, LadderGeometry
 from wbc.motion.measure import longest_run, path_length, runs
 from wbc.motion.pose import PoseMinJerk
 from wbc.robot import load_robot
@@ -278,6 +278,36 @@ def test_active_window_equals_the_plan_scans(ladder_plan):
                 assert look(float(t)) is want, (s, t)
                 found += want is not None
             assert 0 < found < len(ts)  # both answers were asked
+
+
+def test_active_windows_equal_the_plan_scans_and_keep_their_tuple(ladder_plan):
+    """Every limb's windows at once: at every time of a grid over the plan (forward, then
+    shuffled: spans left in either direction) and at every window boundary and just before it,
+    the tuple holds ClimbPlan.holding / moving of each limb, and it is the same object as the
+    last answer exactly when every item is the same."""
+    _, _, plan = ladder_plan
+    rng = np.random.default_rng(4)
+    cases = []
+    for s in ("left", "right"):
+        cases += [(plan.foot_holds[s], ClimbPlan.holding, [(h.make, h.brk, h) for h in plan.foot_holds[s]]),
+                  (plan.foot_swings[s], ClimbPlan.moving, [(x.t0, x.t1, x) for x in plan.foot_swings[s]]),
+                  (plan.hand_holds[s], ClimbPlan.holding, [(h.make, h.brk, h) for h in plan.hand_holds[s]]),
+                  (plan.hand_swings[s], ClimbPlan.moving, [(x.t0, x.t1, x) for x in plan.hand_swings[s]])]
+    look = ActiveWindows([ActiveWindow(windows) for _, _, windows in cases])
+    edges = [b for _, _, windows in cases for t0, t1, _ in windows for b in (t0, t1) if np.isfinite(b)]
+    grid = np.arange(-0.5, plan.t_end + 1.0, 1e-3)
+    ts = [*grid, *rng.permutation(grid)[:3000], *edges, *(np.nextafter(b, -np.inf) for b in edges)]
+    last, kept, changed = None, 0, 0
+    for t in ts:
+        now = look(float(t))
+        want = tuple(scan(items, float(t)) for items, scan, _ in cases)
+        assert len(now) == len(want) and all(a is b for a, b in zip(now, want, strict=True)), t
+        same = last is not None and all(a is b for a, b in zip(now, last, strict=True))
+        assert (now is last) == same, t
+        kept += same
+        changed += not same
+        last = now
+    assert kept > 0 and changed > 20  # both answers were asked
 
 
 def test_side_step_plan():

@@ -139,6 +139,32 @@ class ActiveWindow:
             self._lo, self._hi, self._now = lo, hi, now
         return self._now
 
+    @property
+    def span(self) -> tuple[float, float]:
+        """[t_lo, t_hi) [s] around the last lookup where no window opens or closes (empty before one)."""
+        return self._lo, self._hi
+
+
+class ActiveWindows:
+    """The items of several :class:`ActiveWindow` s at t as one tuple (each one's, None where none
+    is active), the same tuple object while no window of any of them opens or closes, so that a
+    behaviour switches its tasks when the tuple changes (by identity), not at every step. Looked
+    up again only when t leaves the span of the last lookup that all of them share."""
+
+    def __init__(self, windows: list[ActiveWindow]) -> None:
+        self._windows = list(windows)
+        self._lo, self._hi = math.inf, -math.inf
+        self._now: tuple = ()
+
+    def __call__(self, t: float) -> tuple:
+        if not (self._lo <= t < self._hi):
+            now = tuple(w(t) for w in self._windows)
+            spans = [w.span for w in self._windows]
+            self._lo, self._hi = max(lo for lo, _ in spans), min(hi for _, hi in spans)
+            if len(now) != len(self._now) or any(a is not b for a, b in zip(now, self._now, strict=True)):
+                self._now = now
+        return self._now
+
 
 class ClimbPlan:
     """The climb from the ground to ``target_rung``, hands from ``hand_rung0`` up one rung per level.
