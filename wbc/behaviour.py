@@ -106,9 +106,20 @@ class ContactSchedule:
         out: list[Contact] = []
         T = self.transition
         for c, t0, t1, ramp_in in self._span_on:
-            up = 1.0 if (not ramp_in or T == 0) else min(1.0, (t - t0) / T)
-            down = 1.0 if (T == 0 or math.isinf(t1)) else min(1.0, (t1 - t) / T)
-            ramp = max(0.0, min(up, down))
+            # max(0, min(up, down)) of up = min(1, (t - t0) / T) (ramped in) and down = min(1, (t1 - t) / T)
+            # (a break ahead), by comparisons (what min and max return, without their calls)
+            ramp = 1.0
+            if T != 0:
+                if ramp_in:
+                    up = (t - t0) / T
+                    if up < 1.0:
+                        ramp = up
+                if t1 != math.inf:
+                    down = (t1 - t) / T
+                    if down < ramp:
+                        ramp = down
+                if not ramp > 0.0:
+                    ramp = 0.0
             if c.ramp != ramp:  # (mostly 1.0 step after step: the test costs less than the assignment)
                 c.ramp = ramp
             out.append(c)
