@@ -425,6 +425,42 @@ def test_f_max_and_ramp():
     assert c.margins(np.array([0, 0, 600.0]))["f_max"] == pytest.approx(-100.0)
 
 
+def test_a_ramp_rewrites_the_fz_bounds_only_and_equals_a_rebuild():
+    """While only the ramp moves, ``inequalities()`` keeps C (the same object) and writes the
+    f_z bounds of d anew; every step equals the rows built afresh (``_build_inequalities``), the
+    upper bound's row appearing and going with the ramp (f_max infinite) included, for each kind,
+    bilateral too. A subclass with rows of its own is rebuilt."""
+
+    class Softer(PlaneContact):
+        def _build_inequalities(self):
+            C, d = super()._build_inequalities()
+            return C, d * (1.0 + self.ramp)  # rows that read the ramp their own way
+
+    rng = np.random.default_rng(3)
+    ramps = [1.0, 0.7, 0.7, 0.2, 0.0, 1.0, 1.0, 0.5, 0.9, 1.0, *rng.uniform(0.0, 1.0, 20)]
+    made = [PlaneContact("c", *TALOS_SOLE, f_min=5.0, f_max=500.0), PlaneContact("c", *TALOS_SOLE),
+            LineContact("c", TALOS_SOLE[1], f_max=300.0), PointContact("c"),
+            PlaneContact("c", *TALOS_SOLE, bilateral=True, f_max=200.0), Softer("c", *TALOS_SOLE, f_max=400.0)]
+    moves = sum(a != b for a, b in zip(ramps[:-1], ramps[1:], strict=True))
+    for c in made:
+        kept = 0  # steps where the ramp moved and C stayed the same object
+        C_last, last = None, None
+        for ramp in ramps:
+            c.ramp = ramp
+            C, d = c.inequalities()
+            C0, d0 = c._build_inequalities()
+            assert np.array_equal(C, C0) and np.array_equal(d, d0), (type(c).__name__, ramp)
+            assert not C.flags.writeable and not d.flags.writeable
+            kept += C is C_last and ramp != last
+            C_last, last = C, ramp
+        if isinstance(c, Softer):
+            assert kept == 0  # rebuilt at every move
+        elif c.bilateral or math.isfinite(c.f_max):
+            assert kept == moves  # one C throughout
+        else:  # f_max infinite: the upper row appears and goes at ramp 1 (rebuilt there only)
+            assert 0 < kept < moves
+
+
 def test_bilateral_contact_bounds_force_components_only():
     c = PlaneContact("c", *TALOS_SOLE, bilateral=True, f_max=200.0)
     C, d = c.inequalities()

@@ -306,18 +306,45 @@ class Contact:
 
         Rebuilt only when a parameter changes (an attribute assigned: :attr:`revision`) or the
         ramp does (it changes only the bounds on fz, :meth:`fz_upper`, :meth:`fz_lower`, which
-        read the attributes and the ramp only). The cache is not an attribute change: keeping it
-        leaves :attr:`revision` alone.
+        read the attributes and the ramp only). Where only the ramp moved and the rows are this
+        class's own (:meth:`_build_inequalities` not overridden), C is kept and only the fz bounds
+        of d are written anew (:meth:`_ramped`): a transition's step rebuilds no row. The cache is
+        not an attribute change: keeping it leaves :attr:`revision` alone.
         """
         key = (self.revision, self.ramp)
         cached = self._ineq_cache
-        if cached is not None and cached[0] == key:
-            return cached[1], cached[2]
+        if cached is not None:
+            if cached[0] == key:
+                return cached[1], cached[2]
+            if cached[0][0] == key[0] and type(self)._build_inequalities is Contact._build_inequalities:
+                d = self._ramped(cached[2], cached[3])
+                if d is not None:
+                    object.__setattr__(self, "_ineq_cache", (key, cached[1], d, cached[3]))
+                    return cached[1], d
         C, d = self._build_inequalities()
         C.setflags(write=False)
         d.setflags(write=False)
-        object.__setattr__(self, "_ineq_cache", (key, C, d))
+        object.__setattr__(self, "_ineq_cache", (key, C, d, math.isfinite(self.fz_upper())))
         return C, d
+
+    def _ramped(self, d: np.ndarray, has_up: bool) -> np.ndarray | None:
+        """The right-hand side of :meth:`_build_inequalities`' rows (the same parameters) at this
+        ramp, from d at another, whose rows had an upper bound on f_z where ``has_up``: a
+        bilateral contact's rows do not read the ramp (d itself); a unilateral one's first row is
+        −f_z <= −fz_lower and, with an upper bound, its second f_z <= fz_upper (the rows' order
+        there). None where the upper bound's row appears or goes (f_max infinite and the ramp
+        reaching or leaving 1: other rows)."""
+        if self.bilateral:
+            return d
+        up = self.fz_upper()
+        if has_up != math.isfinite(up):
+            return None
+        out = d.copy()
+        out[0] = -self.fz_lower()
+        if has_up:
+            out[1] = up
+        out.setflags(write=False)
+        return out
 
     def geometry(self) -> tuple[float, ...]:
         """The type's own parameters of its conditions, in a fixed order: () for a point,

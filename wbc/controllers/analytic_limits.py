@@ -71,11 +71,16 @@ _LAST: list = [None, None]  # condition_rows' last (blocks, result): a contact's
 def condition_rows(contacts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The contact conditions C f <= d of the stacked wrenches f (m,): C (n, m), d (n,), and
     each row's contact normal-force column (n,) (int). The same arrays as the last call's when
-    every contact returns the same (cached) ``inequalities()`` arrays: read them, do not write them."""
+    every contact returns the same (cached) ``inequalities()`` arrays, the same C and columns with
+    a new d where only their right-hand sides are new (a transition's ramp): read them, do not
+    write them."""
     blocks = [c.inequalities() for c in contacts]
     last = _LAST[0]
-    if last is not None and len(last) == len(blocks) and all(
-            a[0] is b[0] and a[1] is b[1] for a, b in zip(last, blocks, strict=True)):
+    if last is not None and len(last) == len(blocks) and all(a[0] is b[0] for a, b in zip(last, blocks, strict=True)):
+        if all(a[1] is b[1] for a, b in zip(last, blocks, strict=True)):
+            return _LAST[1]
+        C, _, fz_col = _LAST[1]
+        _LAST[0], _LAST[1] = blocks, (C, np.concatenate([b[1] for b in blocks]), fz_col)
         return _LAST[1]
     m = sum(c.dim for c in contacts)
     C = np.zeros((sum(b[0].shape[0] for b in blocks), m))

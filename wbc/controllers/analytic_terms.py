@@ -168,7 +168,8 @@ class _Entry:
         self.contacts = contacts
         self.objs = [*ordered, *contacts, *force]
         self.revs: list = []
-        self.ramps: list | None = None  # the contacts' (revision, ramp) at the last step
+        self.contact_revs: list | None = None  # the contacts' revisions at the last step
+        self.ramps: list | None = None  # and their ramps
         self.sizes: tuple = ()  # the (strict, posture) levels' row counts it was built for
         tab = self.table
         self.out = StepRows(tab.Jt, tab.rt, lev, post, robot.S, self.buf.Jc, self.buf.drift,
@@ -180,15 +181,19 @@ class _Entry:
     def rows(self, robot, kept: bool = False) -> StepRows:
         """The rows at the robot's state, the table followed (their terms are filled by
         :func:`fast_terms`' compiled call). ``kept``: the same objects and revisions as the last
-        step's (it was this entry's); with the contacts' revisions and ramps the same too and every
-        record compiled, only the table's per-step part runs (``TermsTable.follow``) and the last
-        step's compiled arguments hold."""
+        step's (it was this entry's); with the contacts' revisions the same too and every record
+        compiled, only the table's per-step part runs (``TermsTable.follow``) and the last step's
+        compiled arguments hold, their contact conditions written anew where a transition ramp
+        moved (the one thing a ramp changes: the bounds on f_z)."""
         tab, out = self.table, self.out
-        ramps = [(c.revision, c.ramp) for c in self.contacts]
-        if kept and ramps == self.ramps and not tab.has_python:
+        revs_c, ramps = [c.revision for c in self.contacts], [c.ramp for c in self.contacts]
+        if kept and revs_c == self.contact_revs and not tab.has_python:
             tab.follow(robot)
+            if ramps != self.ramps:
+                self.ramps = ramps
+                self._conditions()
             return out
-        self.ramps = ramps
+        self.contact_revs, self.ramps = revs_c, ramps
         tab.refresh(robot)
         revs = [o.revision for o in self.objs]
         if revs != self.revs:  # a declaration changed (or the first step): the force columns and V.A layout again
@@ -203,10 +208,15 @@ class _Entry:
         elif tab.has_python:  # a user's posture task's J may change at every step (a compiled one's does not)
             self._fill(robot)
             out.every(robot.S)
-        plan = out.plan
-        if plan is not None and plan.clamp_on and not plan.conditions(condition_rows(self.contacts)):
-            out.plan = None  # the reaction-force control's conditions at this step's ramps: other shapes
+        self._conditions()
         return out
+
+    def _conditions(self) -> None:
+        """The kept plan's contact conditions at this step's ramps (:meth:`_Plan.conditions`), or
+        no plan where their shapes changed."""
+        plan = self.out.plan
+        if plan is not None and plan.clamp_on and not plan.conditions(condition_rows(self.contacts)):
+            self.out.plan = None  # the reaction-force control's conditions at this step's ramps: other shapes
 
     def _fill(self, robot) -> None:
         """The compiled records' terms at the robot's state (before ``StepRows.every`` reads them)."""
