@@ -132,12 +132,18 @@ class PiecewiseMinJerk(Trajectory):
         return self.points[k] + d * b, d * (db * inv), d * (ddb * inv * inv)
 
     def sample_into(self, t: float, p: FloatArray, v: FloatArray, a: FloatArray) -> None:
-        if self._flat is None:
+        flat = self._flat
+        if flat is None:
             return super().sample_into(t, p, v, a)
-        k = min(max(bisect.bisect_right(self._starts, t) - 1, 0), len(self._inv_dt) - 1)
+        # __call__'s segment and phase, their clips by comparisons (what min and max return)
+        starts = self._starts
+        k = bisect.bisect_right(starts, t) - 1
+        last = len(starts) - 2
+        k = 0 if k < 0 else last if k > last else k
         inv = self._inv_dt[k]
-        b, db, ddb = _mj_basis(min(max((t - self._starts[k]) * inv, 0.0), 1.0))
-        points, deltas = self._flat
+        s = (t - starts[k]) * inv
+        b, db, ddb = _mj_basis(0.0 if s < 0.0 else 1.0 if s > 1.0 else s)
+        points, deltas = flat
         _write_sample(p, v, a, points[k], deltas[k], b, db * inv, ddb * inv * inv)
 
 
