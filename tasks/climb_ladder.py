@@ -341,6 +341,7 @@ class ClimbLadder(HumanoidBehaviour):
         self._limbs = ActiveWindows([w[s] for s in _SIDES for w in (self._foot_swing, self._foot_hold, self._hand_swing,
                                                                     self._hand_hold)])
         self._limbs_now: tuple | None = None
+        self._hands = ActiveWindows([self._hand_hold[s] for s in _SIDES])  # the grasps on_step makes: (left, right)
         self._moving: list[tuple] = []  # the swinging limbs' (task, swing, rotation, gain): _switch_tasks
         self.t_end_plan = plan.t_end
         self.t_check = plan.t_end + self.t_final
@@ -424,24 +425,13 @@ class ClimbLadder(HumanoidBehaviour):
             allowed = {sc.body_name(sc.frame_body[f]) for f in self.contact_frames()}
             self._allowed = allowed
             self._other_contacts = []  # (t, robot body, environment geom) of unplanned touches
-            self._hand_hold_seen: dict = {}  # side -> the hold the last step saw
-        for s in _SIDES:
-            h = self._hand_hold[s](t)
-            if self._hand_hold_seen.get(s, _SIDES) is h:  # (a sentinel first) the same hold: the same want
-                continue
-            self._hand_hold_seen[s] = h
-            hand = self.robot.hand(s)
-            want = None if h is None else self.ladder.rung_name(h.index)
-            if self._grasped.get(s) != want:
-                if self._grasped.get(s) is not None:
-                    sim.release(hand)
-                if want is not None:
-                    try:
-                        sim.grasp(hand, want, kind="weld", max_distance=self.grasp_distance)
-                    except SimulationError as exc:  # the hand is not at the rung: record, do not grasp
-                        self._missed.append((round(t, 3), s, want, str(exc)))
-                self._grasped[s] = want
-                self._grasp_log.append((t, s, want))
+            self._hand_holds_seen = (_SIDES, _SIDES)  # (left, right) the holds the last step saw (sentinels first)
+        holds = self._hands(t)
+        if holds is not self._hand_holds_seen:  # a hand's hold began or ended (not step after step)
+            seen, self._hand_holds_seen = self._hand_holds_seen, holds
+            for s, h, h_seen in zip(_SIDES, holds, seen, strict=True):
+                if h is not h_seen:  # (the same hold: the same want)
+                    self._grasp_for(sim, t, s, h)
         # measurements (MuJoCo): which rungs each sole touches; other robot-ladder contacts
         if int(round(t * 1000)) % 10 == 0:
             pairs = sim.contact_pairs()
@@ -453,6 +443,23 @@ class ClimbLadder(HumanoidBehaviour):
             for b, g in pairs:
                 if b not in self._allowed and len(self._other_contacts) < 50:
                     self._other_contacts.append((round(t, 3), b, g))
+
+    def _grasp_for(self, sim, t: float, side: str, hold) -> None:
+        """The grasp of hand ``side`` that ``hold`` (a hand hold, None: none) asks for, made in
+        ``sim`` at time t [s] where the hand holds another rung or none: released, then welded to
+        the hold's rung (a miss, the hand too far from it, recorded instead)."""
+        hand = self.robot.hand(side)
+        want = None if hold is None else self.ladder.rung_name(hold.index)
+        if self._grasped.get(side) != want:
+            if self._grasped.get(side) is not None:
+                sim.release(hand)
+            if want is not None:
+                try:
+                    sim.grasp(hand, want, kind="weld", max_distance=self.grasp_distance)
+                except SimulationError as exc:  # the hand is not at the rung: record, do not grasp
+                    self._missed.append((round(t, 3), side, want, str(exc)))
+            self._grasped[side] = want
+            self._grasp_log.append((t, side, want))
 
     # ------------------------------------------------------------------ verdict
     def evaluate(self, log) -> Outcome:
