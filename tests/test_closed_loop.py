@@ -49,3 +49,25 @@ def test_one_foot_sequence_on_the_model_world():
     after = log.t > 2.4  # the right contact is broken at 2.3 s
     assert not log.touch["foot_right"][after].any()
     assert np.abs(log.wrench["foot_right"][after]).max() == 0.0
+
+
+def test_the_loop_freezes_the_collector_and_leaves_it_as_it_was():
+    """run() freezes the objects alive after the setup for its loop (the on_step callback sees a
+    freeze count) and unfreezes them after it; a caller's own freeze is left as it is (not
+    added to, not undone)."""
+    import gc
+
+    seen: list[int] = []
+    cfg = RunConfig(task="stand", controller="qp", duration=0.02)
+    assert gc.get_freeze_count() == 0
+    run(cfg, on_step=lambda i, t, world, cmd: seen.append(gc.get_freeze_count()))
+    assert seen and min(seen) > 0 and gc.get_freeze_count() == 0
+    gc.freeze()
+    try:
+        mine = gc.get_freeze_count()
+        seen.clear()
+        run(cfg, on_step=lambda i, t, world, cmd: seen.append(gc.get_freeze_count()))
+        # (frozen objects freed in between leave the permanent generation: the count only falls)
+        assert seen and 0 < min(seen) <= max(seen) <= mine and 0 < gc.get_freeze_count() <= mine
+    finally:
+        gc.unfreeze()

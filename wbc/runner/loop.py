@@ -9,6 +9,7 @@ measured during the step. The controller never sees the world.
 
 from __future__ import annotations
 
+import gc
 import time
 import traceback
 from collections.abc import Callable
@@ -99,15 +100,26 @@ def run(config: RunConfig, *, behaviour_cls: type[Behaviour] | None = None, on_s
 
     ``behaviour_cls`` overrides the lookup of ``config.task``; ``on_step(i, t, world, cmd)`` is
     called every step (see :class:`Loop`). Limits this process's BLAS and OpenMP threads to
-    one each (``wbc.set_thread_limits``), as a single-threaded control loop wants."""
+    one each (``wbc.set_thread_limits``), as a single-threaded control loop wants. During the
+    loop the objects alive after the setup are out of the garbage collector's reach
+    (``gc.freeze``, undone after it; unless the caller froze some itself): a full collection
+    in the loop then traverses the loop's own objects, not the models' and compiled code's
+    (a process's first run of climb_ladder: two full collections, 100 ms, in its loop)."""
     from .. import set_thread_limits
 
     set_thread_limits()
     s = setup(config, behaviour_cls)
-    loop = Loop(s, on_step)
-    for i in range(s.n):
-        if not loop.step(i):
-            break
+    freeze = gc.get_freeze_count() == 0
+    if freeze:
+        gc.freeze()
+    try:
+        loop = Loop(s, on_step)
+        for i in range(s.n):
+            if not loop.step(i):
+                break
+    finally:
+        if freeze:
+            gc.unfreeze()
     log = s.log
     log.wall_time = time.perf_counter() - loop.wall0
     s.recorder.finish()
