@@ -117,6 +117,25 @@ def test_sample_into_writes_the_call_in_place(make) -> None:
             assert got.tobytes() == np.asarray(want, dtype=float).tobytes(), t
 
 
+def test_piecewise_sample_into_strided_and_other_sizes() -> None:
+    """The compiled sample_into of vector waypoints writes traj(t) to the bit into strided views
+    too (a task's [linear; angular] halves), and leaves outputs of another size to the default
+    copy (which refuses them) without writing past them."""
+    traj = PiecewiseMinJerk([0.0, 0.5, 1.5, 2.0], [[0.0, 0.0, 0.8], [1.0, -1.0, 0.9], [1.5, 2.0, 0.7],
+                                                   [0.0, 0.0, 0.8]])
+    blocks = [np.full(7, np.nan) for _ in range(3)]
+    out = [b[1::2] for b in blocks]  # (3,) views, stride 2
+    for t in (-0.5, 0.0, 0.3, 0.5, 0.77, 1.49, 1.5, 1.9, 2.0, 2.5):
+        traj.sample_into(t, *out)
+        for got, want in zip(out, traj(t), strict=True):
+            assert got.tobytes() == want.tobytes(), t
+        assert all(np.isnan(b[0::2]).all() for b in blocks)  # nothing written between the entries
+    short = [np.full(2, np.nan) for _ in range(3)]
+    with pytest.raises(ValueError):
+        traj.sample_into(0.3, *short)
+    assert all(np.isnan(x).all() for x in short)
+
+
 # ---------------------------------------------------------------------------------------------- swing foot
 
 

@@ -7,9 +7,11 @@ import bisect
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
+from ..jit import warm
 from ._common import FloatArray, Triple, _mj_basis, _positive, _vec3
 
 
@@ -37,6 +39,51 @@ def _write_sample(p: FloatArray, v: FloatArray, a: FloatArray, p0: list[float], 
         p[i] = p0[i] + di * b
         v[i] = di * vk
         a[i] = di * ak
+
+
+#: :func:`_mj_basis` and :func:`_write_sample` compiled (the same source, the same IEEE operations) for
+#: :func:`_piecewise_sample`
+_basis_compiled = njit(cache=True)(_mj_basis)
+_write_compiled = njit(cache=True)(_write_sample)
+
+
+@njit(cache=True)
+def _piecewise_sample(t, starts, inv_dt, points, deltas, p, v, a):  # pragma: no cover - compiled
+    """:meth:`PiecewiseMinJerk.sample_into` of vector waypoints in one call: the segment k of t
+    (``bisect_right(starts, t) - 1`` within the n − 1 segments) and its phase (t − t_k) / Δt_k
+    within [0, 1], as :meth:`PiecewiseMinJerk.__call__` takes them, then :func:`_write_sample` of
+    the segment's start ``points[k]`` and change ``deltas[k]`` (each (m,)) into p, v, a; ``inv_dt``
+    (n − 1,) the segments' 1 / Δt [1/s]. False, nothing written, where p, v or a is not (m,)."""
+    m = points.shape[1]
+    if p.shape[0] != m or v.shape[0] != m or a.shape[0] != m:
+        return False
+    k = np.searchsorted(starts, t, side="right") - 1
+    last = starts.shape[0] - 2
+    k = 0 if k < 0 else last if k > last else k
+    inv = inv_dt[k]
+    s = (t - starts[k]) * inv
+    b, db, ddb = _basis_compiled(0.0 if s < 0.0 else 1.0 if s > 1.0 else s)
+    _write_compiled(p, v, a, points[k], deltas[k], b, db * inv, ddb * inv * inv)
+    return True
+
+
+_WARM: list[bool] = []  # (one entry once the kernel is loaded in this process)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) :func:`_piecewise_sample` for contiguous and strided
+    outputs, once per process, saying so on a cold start: every :class:`PiecewiseMinJerk` of
+    vector waypoints calls it at its construction, outside a control loop."""
+    if _WARM:
+        return
+
+    def run() -> None:
+        pts = np.zeros((2, 3))
+        for out in (np.zeros(3), np.zeros(6)[::2]):
+            _piecewise_sample(0.5, np.array([0.0, 1.0]), np.ones(1), pts[:-1], pts[1:], out, out, out)
+
+    warm("the min-jerk waypoint sampler", run, (_piecewise_sample,))
+    _WARM.append(True)
 
 
 def min_jerk(p0: ArrayLike, p1: ArrayLike, s: float) -> Any:
@@ -111,9 +158,12 @@ class PiecewiseMinJerk(Trajectory):
         self.times, self.points = tt, pts
         self._starts = tt.tolist()
         self._deltas = np.diff(pts, axis=0)
-        self._inv_dt = (1.0 / np.diff(tt)).tolist()
-        # vector waypoints and changes as floats, for sample_into
-        self._flat = (pts[:-1].tolist(), self._deltas.tolist()) if pts.ndim == 2 else None
+        inv_dt = 1.0 / np.diff(tt)
+        self._inv_dt = inv_dt.tolist()
+        # vector waypoints: the compiled sample_into's segment starts, changes and 1 / Δt
+        self._vector = (pts[:-1], self._deltas, inv_dt) if pts.ndim == 2 else None
+        if self._vector is not None:
+            warm_up()
 
     @property
     def t_start(self) -> float:
@@ -132,19 +182,11 @@ class PiecewiseMinJerk(Trajectory):
         return self.points[k] + d * b, d * (db * inv), d * (ddb * inv * inv)
 
     def sample_into(self, t: float, p: FloatArray, v: FloatArray, a: FloatArray) -> None:
-        flat = self._flat
-        if flat is None:
-            return super().sample_into(t, p, v, a)
-        # __call__'s segment and phase, their clips by comparisons (what min and max return)
-        starts = self._starts
-        k = bisect.bisect_right(starts, t) - 1
-        last = len(starts) - 2
-        k = 0 if k < 0 else last if k > last else k
-        inv = self._inv_dt[k]
-        s = (t - starts[k]) * inv
-        b, db, ddb = _mj_basis(0.0 if s < 0.0 else 1.0 if s > 1.0 else s)
-        points, deltas = flat
-        _write_sample(p, v, a, points[k], deltas[k], b, db * inv, ddb * inv * inv)
+        """``traj(t)`` into ``p``, ``v``, ``a`` in place: vector waypoints in one compiled call
+        (:func:`_piecewise_sample`, 1-D outputs of the waypoints' size), else the default copy."""
+        vec = self._vector
+        if vec is None or p.ndim != 1 or not _piecewise_sample(float(t), self.times, vec[2], vec[0], vec[1], p, v, a):
+            super().sample_into(t, p, v, a)
 
 
 class SwingTrajectory(Trajectory):
