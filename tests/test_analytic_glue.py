@@ -87,6 +87,31 @@ def test_kept_arguments_follow_settings_ramps_limits_and_moved_buffers(robot):
     assert max(clamped) > 0 and clamped[3:6] == [-1] * 3  # the clamp acted, and not while off
 
 
+def test_kept_arguments_follow_a_ramp_moving_below_one(robot):
+    """A transition's ramp moving at every step below 1 (the upper bound's row kept, its bound
+    moving: the kept plan's conditions take the new right-hand side only): each kept step equals,
+    bit for bit, a fresh controller's on a twin scene, and the ramped bound binds (the clamp acts
+    on it and holds it)."""
+    r = robot
+    r.update(r.q_nominal, np.zeros(r.nv))  # one state: only the ramp moves
+    scene, twin = (_feet(r), _tasks(r, 0)), (_feet(r), _tasks(r, 0))
+    ctrl = AnalyticController()
+    ramps = (0.3, 0.3, 0.3, 0.2, 0.1, 0.08, 0.06, 0.05)
+    kept, cmds = [], []
+    for ramp in ramps:  # the kept steps first: a fresh controller between them would make other rows
+        scene[0][0].ramp = ramp
+        cmds.append(ctrl.compute(r, *scene))
+        kept.append(ctrl._split_kept)
+    assert all(kept[2:])
+    margin = []
+    for ramp, cmd in zip(ramps, cmds, strict=True):
+        twin[0][0].ramp = ramp
+        assert cmd.info["path"] == "fast"
+        _same_command(cmd, AnalyticController().compute(r, *twin))
+        margin.append(twin[0][0].fz_upper() - float(cmd.wrenches[0][2]))
+    assert min(margin) > -1e-6 and min(margin[3:]) < 1e-6  # the moving bound binds, and holds
+
+
 def test_kept_arguments_read_q_and_v_written_in_place(robot):
     """A loop that writes its q and v arrays in place and updates the robot with the same arrays:
     the kept step reads the new state (its command equals a fresh controller's, and differs from

@@ -76,12 +76,19 @@ def condition_rows(contacts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     write them."""
     blocks = [c.inequalities() for c in contacts]
     last = _LAST[0]
-    if last is not None and len(last) == len(blocks) and all(a[0] is b[0] for a, b in zip(last, blocks, strict=True)):
-        if all(a[1] is b[1] for a, b in zip(last, blocks, strict=True)):
+    if last is not None and len(last) == len(blocks):
+        same_c = same_d = True
+        for a, b in zip(last, blocks, strict=True):  # (a loop: at every step, cheaper than two all())
+            if a[0] is not b[0]:
+                same_c = False
+                break
+            same_d = same_d and a[1] is b[1]
+        if same_c and same_d:
             return _LAST[1]
-        C, _, fz_col = _LAST[1]
-        _LAST[0], _LAST[1] = blocks, (C, np.concatenate([b[1] for b in blocks]), fz_col)
-        return _LAST[1]
+        if same_c:
+            C, _, fz_col = _LAST[1]
+            _LAST[0], _LAST[1] = blocks, (C, np.concatenate([b[1] for b in blocks]), fz_col)
+            return _LAST[1]
     m = sum(c.dim for c in contacts)
     C = np.zeros((sum(b[0].shape[0] for b in blocks), m))
     d = np.concatenate([b[1] for b in blocks])

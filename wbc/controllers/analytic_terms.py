@@ -274,7 +274,7 @@ class _Plan:
     A, b, g it points at, ``cond`` its own copies of the contact conditions (C, d, fz), ``clamp_on``,
     ``ci`` the V.A rows' buffer (or rows) and ``m`` the stacked wrench's size."""
 
-    __slots__ = ("settings", "pt", "keep", "abg", "cond", "clamp_on", "ci", "m")
+    __slots__ = ("settings", "pt", "keep", "abg", "cond", "clamp_on", "ci", "m", "_copied")
 
     def __init__(self, ctrl, robot, contacts: list, rows: StepRows) -> None:
         m = rows.Jc.shape[0]
@@ -290,7 +290,8 @@ class _Plan:
                 va_on, layout, axes, ci = True, ia.layout, ia.axes, ia.out
         clamp_on = ctrl.reaction_force_control and bool(contacts)
         # its own copies: refreshed in place where a ramp changes them (the table's addresses hold)
-        cond = [np.array(x) for x in condition_rows(contacts)] if clamp_on else list(none)
+        made = condition_rows(contacts) if clamp_on else none
+        cond = [np.array(x) for x in made] if clamp_on else list(none)
         Cf, tf = (rows.Cf, rows.tf) if use else none[:2]
         geo = rows.geo if rows.geo is not None else _NO_GEO
         tab = rows.table
@@ -303,6 +304,9 @@ class _Plan:
         self.pt = step_table(self.keep)
         self.settings, self.abg, self.cond = _settings(ctrl), (robot.A, robot.b, robot.g), cond
         self.clamp_on, self.ci, self.m = clamp_on, ci, m
+        #: the condition rows' C and columns last copied into ``cond`` (``conditions``: a ramp's
+        #: step brings the same two arrays and a new d)
+        self._copied: tuple = (made[0], made[2]) if clamp_on else ()
 
     def follow(self, robot) -> None:
         """Point at the robot's A, b, g where they are other arrays than the last step's (the frame
@@ -318,11 +322,19 @@ class _Plan:
 
     def conditions(self, rows: tuple) -> bool:
         """This step's contact conditions (``condition_rows``) into the kept copies; False where
-        their shapes changed (then the plan is made again)."""
+        their shapes changed (then the plan is made again). Where C and the columns are the arrays
+        last copied (``condition_rows`` keeps them while only the right-hand sides move), d only."""
+        C, d, fz = rows
+        if self._copied and C is self._copied[0] and fz is self._copied[1]:
+            if d.shape != self.cond[1].shape:
+                return False
+            np.copyto(self.cond[1], d)
+            return True
         if any(a.shape != b.shape for a, b in zip(self.cond, rows, strict=True)):
             return False
         for a, b in zip(self.cond, rows, strict=True):
             np.copyto(a, b)
+        self._copied = (C, fz)
         return True
 
 
