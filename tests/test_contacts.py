@@ -575,3 +575,18 @@ def test_a_moving_reference_is_written_in_place_and_owned(robot, random_state):
     before = pin.SE3(shared)
     c.set_reference(M2, w, a)
     assert shared.isApprox(before, 0.0) and c.oMc_ref is not shared and c.oMc_ref.isApprox(M2, 0.0)
+
+
+def test_validating_a_contact_again_leaves_its_revision(talos):
+    """A controller validates each contact it meets once (``Contact.validate``: its frame's id
+    among them); a second controller's validation of the same contact on the same robot is no
+    change (the revision stays, so the first controller's kept build stays kept), one where the
+    frame's id is another (a model with other frames) is (the revision moves)."""
+    c = PlaneContact(talos.foot("left"), *TALOS_SOLE)
+    c.validate(talos)
+    rev = c.revision
+    c.validate(talos)
+    assert c.revision == rev and c.fid(talos) == talos.frame_id(c.frame)
+    object.__setattr__(c, "_fid", -1)  # the id a model with other frames gave it (no revision moved)
+    c.validate(talos)
+    assert c.revision > rev and c.fid(talos) == talos.frame_id(c.frame)

@@ -297,8 +297,8 @@ def test_a_transition_ramp_keeps_the_step_and_its_bounds(compiled_robot):
     # the first two steps build (the base template validates its split at the first repeat)
     assert len(general_builds) == 2, len(general_builds)
     bound = []
-    for k, (ramp, a) in enumerate(zip(ramps, steps, strict=True)):  # after: a new controller's
-        c.ramp = ramp                                                # first step marks the contacts
+    for k, (ramp, a) in enumerate(zip(ramps, steps, strict=True)):  # each kept step against the
+        c.ramp = ramp                                                # general build of a fresh one
         b = QpController().compute(robot, contacts, tasks)
         assert a.status == b.status == "ok", (k, a.info)
         assert np.abs(a.tau - b.tau).max() <= TOL, (k, np.abs(a.tau - b.tau).max())

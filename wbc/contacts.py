@@ -234,7 +234,9 @@ class Contact:
         """Check the contact against ``robot`` once: its frame exists (else
         :class:`~wbc.errors.UnknownNameError` with the closest frame names) and its rows have
         the shapes J (dim, nv), J̇v (dim,) (else :class:`~wbc.errors.ConfigError`)."""
-        self._fid = robot.frame_id(self.frame)  # raises UnknownNameError for a frame the robot lacks
+        fid = robot.frame_id(self.frame)  # raises UnknownNameError for a frame the robot lacks
+        if fid != self._fid:  # an assignment moves the revision: only where the id is another (a new robot)
+            self._fid = fid
         t = self.terms(robot)
         for what, value, shape in (("Jacobian", t.J, (self.dim, robot.nv)), ("drift", t.drift, (self.dim,))):
             if np.shape(value) != shape:
