@@ -60,10 +60,11 @@ repeatable), and the fallback of a failed step (the base template's ``FallbackPo
 The package: :mod:`.config` (frozen, validated configuration), :mod:`.layout` (variables
 and preallocated arrays), :mod:`.rows` (constraints), :mod:`.costs`, :mod:`.hierarchy`,
 :mod:`.kernel` (the compiled build), :mod:`.terms` and :mod:`.table` (the compiled terms),
-:mod:`.controller` (``Builder``, :func:`build`, ``QpController``).
+:mod:`.builder` (``Builder``, :func:`build`), :mod:`.controller` (``QpController``).
 """
 
 from ..base import FallbackPolicy
+from .builder import Builder, build, new_solver
 from .config import (
     CONES,
     ENERGIES,
@@ -75,7 +76,7 @@ from .config import (
     SolverConfig,
     Weights,
 )
-from .controller import Builder, QpController, build, new_solver
+from .controller import QpController
 from .layout import VariableMap
 
 __all__ = ["CONES", "ENERGIES", "FORMULATIONS", "OPTION_GROUPS", "Builder", "FallbackPolicy", "Formulation",
