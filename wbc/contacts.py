@@ -329,22 +329,25 @@ class Contact:
         object.__setattr__(self, "_ineq_cache", (key, C, d, math.isfinite(self.fz_upper())))
         return C, d
 
+    def _fz_rhs(self) -> list[float]:
+        """The right-hand sides of a unilateral contact's first rows in :meth:`_build_inequalities`:
+        −f_z <= −fz_lower, then f_z <= fz_upper where that bound is finite (the ramp's rows)."""
+        up = self.fz_upper()
+        return [-self.fz_lower(), up] if math.isfinite(up) else [-self.fz_lower()]
+
     def _ramped(self, d: np.ndarray, has_up: bool) -> np.ndarray | None:
         """The right-hand side of :meth:`_build_inequalities`' rows (the same parameters) at this
         ramp, from d at another, whose rows had an upper bound on f_z where ``has_up``: a
-        bilateral contact's rows do not read the ramp (d itself); a unilateral one's first row is
-        −f_z <= −fz_lower and, with an upper bound, its second f_z <= fz_upper (the rows' order
-        there). None where the upper bound's row appears or goes (f_max infinite and the ramp
-        reaching or leaving 1: other rows)."""
+        bilateral contact's rows do not read the ramp (d itself); a unilateral one's first rows
+        take :meth:`_fz_rhs`. None where the upper bound's row appears or goes (f_max infinite
+        and the ramp reaching or leaving 1: other rows)."""
         if self.bilateral:
             return d
-        up = self.fz_upper()
-        if has_up != math.isfinite(up):
+        fz = self._fz_rhs()
+        if has_up != (len(fz) == 2):
             return None
         out = d.copy()
-        out[0] = -self.fz_lower()
-        if has_up:
-            out[1] = up
+        out[: len(fz)] = fz
         out.setflags(write=False)
         return out
 
@@ -369,17 +372,13 @@ class Contact:
             if not rows:
                 return np.zeros((0, dim)), np.zeros(0)
             return np.array(rows), np.array(rhs)
-        # unilateral with lower and upper bound on fz
-        r = np.zeros(dim)
-        r[2] = -1.0
-        rows.append(r)
-        rhs.append(-self.fz_lower())
-        up = self.fz_upper()
-        if math.isfinite(up):
+        # unilateral with lower and upper bound on fz: the first rows (_fz_rhs)
+        fz = self._fz_rhs()
+        rhs.extend(fz)
+        for sign in (-1.0, 1.0)[: len(fz)]:
             r = np.zeros(dim)
-            r[2] = 1.0
+            r[2] = sign
             rows.append(r)
-            rhs.append(up)
         # friction pyramid: n_i · f_t <= μ_p fz
         mp = self.mu_pyramid
         for nx, ny in self._pyramid():
