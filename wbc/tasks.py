@@ -370,13 +370,13 @@ class FrameTask(Task):
         placement in place (:meth:`~wbc.trajectories.Trajectory.sample_into`: no arrays made,
         the revision stays), the same numbers."""
         d = self.__dict__
-        ref, tw, acc = d.get("ref"), d.get("ref_twist"), d.get("ref_acc")
-        if (self.mode == "pose" and isinstance(ref, pin.SE3) and type(tw) is type(acc) is np.ndarray
-                and tw.shape == acc.shape == (6,) and tw.dtype is acc.dtype is _F64):
+        tw, acc = d.get("ref_twist"), d.get("ref_acc")
+        if (self.mode == "pose" and type(tw) is type(acc) is np.ndarray and tw.shape == acc.shape == (6,)
+                and tw.dtype is acc.dtype is _F64):
             p = self._point
             traj.sample_into(t, p, tw[:3], acc[:3])
             tw[3] = tw[4] = tw[5] = acc[3] = acc[4] = acc[5] = 0.0
-            ref.rotation, ref.translation = rotation, p
+            self._set_placement(rotation, p)
         else:
             p, v, a = traj(t)
             zero = np.zeros(3)
