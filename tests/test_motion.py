@@ -89,10 +89,10 @@ def test_least_torque_wrenches_hold_the_robot(talos):
 
 def test_least_torque_tables_kept_equal_a_fresh_solve(talos):
     """LeastTorqueWrenches (its contact set's tables kept, the Jacobian rows gathered from the frame
-    kernel's buffer, the ramps written where they changed, τ_max⁻² kept per tau_max array) equals,
-    to the last bit, the solve of the contacts' own stacked Jacobians with numpy's τ_max⁻², over
-    steps with the set, the ramps (kept or changed under the same set), the state and the
-    robot's torque limits (a new array) changing."""
+    kernel's buffer, the ramps written where they changed) equals, to the last bit, the solve of
+    the contacts' own stacked Jacobians, over steps with the set, the ramps (kept or changed under
+    the same set), the state and the robot's torque limits (a new array, then that array changed
+    in place) changing."""
     from wbc.motion import forces
 
     r = talos
@@ -104,15 +104,17 @@ def test_least_torque_tables_kept_equal_a_fresh_solve(talos):
     try:
         for k, (contacts, ramped) in enumerate([(feet, True), (feet, False), (feet, False), (feet, True),
                                                 ([*feet, hand], True), ([*feet, hand], True), ([feet[0], hand], False),
-                                                (feet, True), (feet, True)]):
+                                                (feet, True), (feet, True), (feet, False)]):
             r.update(pin.integrate(r.model, r.q_nominal, 0.05 * rng.standard_normal(r.nv)), np.zeros(r.nv))
             for c in contacts:
                 c.ramp = rng.uniform() if ramped else 1.0
             if k == 7:  # other limits: a new array
                 r.tau_max = tau_max * rng.uniform(0.5, 1.0, tau_max.size)
+            if k == 9:  # and that array changed in place
+                r.tau_max[:6] *= 0.8
             spec = np.array([(c.dim, c.ramp, 0.0 if c.bilateral else 3e-4) for c in contacts])
             J = np.concatenate([c.jacobian(r) for c in contacts])
-            want = forces._least_torque(J, np.arange(len(J)), r.n_base, r.tau_max ** -2.0, r.g, spec)
+            want = forces._least_torque(J, np.arange(len(J)), r.n_base, r.tau_max, r.g, spec)
             got = np.concatenate(targets(contacts))
             assert got.tobytes() == want.tobytes(), k
     finally:

@@ -92,8 +92,6 @@ class LeastTorqueWrenches:
         self._rows: np.ndarray | None = None  # the stacked rows in the frame kernel's jacobian_rows
         self._all_rows = np.zeros(0, dtype=np.intp)  # 0, ..., m − 1: the rows of J stacked here
         self._ramps: list[float] | None = None  # the ramps in _spec (None: to be written)
-        self._tau_max: np.ndarray | None = None  # the robot's tau_max whose τ_max⁻² is _w2
-        self._w2 = np.zeros(0)
 
     def _set_key(self, contacts) -> bool:
         """Whether the key of ``contacts`` (the objects, their revisions, the frame kernel's
@@ -122,9 +120,9 @@ class LeastTorqueWrenches:
         self._set_key(contacts)
 
     def __call__(self, contacts) -> list[np.ndarray]:
-        """The wrenches, one (c.dim,) array per contact of ``contacts`` (views of one solution).
-        The weights τ_max⁻² are computed once per array the robot's ``tau_max`` is (its
-        joints' limits, set with the model), the contacts' ramps written where they changed."""
+        """The wrenches, one (c.dim,) array per contact of ``contacts`` (views of one solution),
+        the contacts' ramps written into the kernel's spec where they changed; the weights
+        τ_max⁻² from the robot's ``tau_max`` as it is at this call (it may be changed in place)."""
         r = self.robot
         if not self._set_key(contacts):
             self._build(contacts)
@@ -132,14 +130,12 @@ class LeastTorqueWrenches:
         ramps = [c.ramp for c in contacts]
         if ramps != self._ramps:  # (mostly all 1.0, step after step)
             spec[:, 1] = self._ramps = ramps
-        if r.tau_max is not self._tau_max:
-            self._tau_max, self._w2 = r.tau_max, _inverse_square(r.tau_max)
         if self._rows is not None:  # each contact's (dim, nv) rows among the frame kernel's
             J, rows = r.frame_kernel.jacobian_rows, self._rows
         else:
             J = np.concatenate([c.jacobian(r) for c in contacts])
             rows = self._all_rows
-        sol = _least_torque(J, rows, r.n_base, self._w2, r.g, spec)
+        sol = _least_torque(J, rows, r.n_base, r.tau_max, r.g, spec)
         return [sol[a:b] for a, b in self._bounds]
 
 
@@ -159,16 +155,10 @@ def _regularisation(spec, m):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _inverse_square(tau_max):  # pragma: no cover - compiled
-    """w2 = τ_max⁻² (na,): the weights of the joints' torques [1/(N·m)²]."""
-    return tau_max ** -2.0
-
-
-@njit(cache=True, error_model="numpy")
-def _least_torque(J, rows, nb, w2, g, spec):  # pragma: no cover - compiled
-    """:func:`least_torque_kkt` with w2 = τ_max⁻² (nv − nb,) (:func:`_inverse_square`) and reg
-    from the contacts' ``spec`` (:func:`_regularisation`)."""
-    return least_torque_kkt(J, rows, nb, w2, g, _regularisation(spec, rows.shape[0]))
+def _least_torque(J, rows, nb, tau_max, g, spec):  # pragma: no cover - compiled
+    """:func:`least_torque_kkt` with w2 = τ_max⁻² (nv − nb,) and reg from the contacts' ``spec``
+    (:func:`_regularisation`)."""
+    return least_torque_kkt(J, rows, nb, tau_max ** -2.0, g, _regularisation(spec, rows.shape[0]))
 
 
 #: below this ratio of the Schur complement's smallest to largest Cholesky pivot (squared, about its
@@ -254,10 +244,9 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) the least-torque solve, saying so on a cold start: a
     behaviour that calls :func:`least_torque_wrenches` calls this at its setup, outside the loop."""
     def run() -> None:
-        _least_torque(np.eye(7)[:6], np.arange(6), 6, _inverse_square(np.ones(1)), np.zeros(7),
-                      np.array([[6.0, 1.0, 0.0]]))  # regular
+        _least_torque(np.eye(7)[:6], np.arange(6), 6, np.ones(1), np.zeros(7), np.array([[6.0, 1.0, 0.0]]))  # regular
 
-    warm("the least-torque wrench targets", run, (_least_torque, _inverse_square))
+    warm("the least-torque wrench targets", run, (_least_torque,))
 
 
 def sliding_friction(v_ref: np.ndarray, normal: np.ndarray, mu: float, fn: float, v0: float) -> np.ndarray:
